@@ -1,0 +1,1 @@
+"""Park and turbine files shipped with windcli (installed as the ``windcli.data`` resources)."""

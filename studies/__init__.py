@@ -1,0 +1,1 @@
+"""Study definitions (installed as the ``windcli.studydefs`` resources). No physics here."""

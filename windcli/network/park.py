@@ -1,0 +1,322 @@
+"""The park data model and its TOML file format.
+
+The schema is documented in docs/park-format.md. Files carry MW, MVAr, kV and per-unit
+impedances on ``[base] s_mva``; :class:`Park` holds everything per unit on that base (conversion
+happens here, at the edge). Sign convention: generation positive.
+
+Validation gives one :class:`~windcli.errors.InputError` per problem, naming the file, the field
+(``turbine[3].q_min_mvar``) and the value.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from windcli.errors import InputError
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+BoolArray = npt.NDArray[np.bool_]
+
+PAPER_PARK = "paper_park.toml"
+
+
+def paper_park_path() -> Path:
+    """Path of the paper's park (Fig. 1, Table I), shipped as ``windcli.data``."""
+    return Path(str(resources.files("windcli.data").joinpath(PAPER_PARK)))
+
+
+@dataclass(frozen=True)
+class Park:
+    """A wind park: buses, branches, turbines, per unit on ``s_mva``.
+
+    Arrays are indexed by bus, branch or turbine in file order. ``grid_bus`` is the index of the
+    infinite bus (slack), the point of common coupling where the request is measured.
+    """
+
+    name: str
+    source: str
+    s_mva: float
+    bus_names: tuple[str, ...]
+    bus_kv: FloatArray
+    grid_bus: int
+    grid_v_pu: float
+    grid_theta_rad: float
+    v_min_pu: float
+    v_max_pu: float
+    theta_min_rad: float
+    theta_max_rad: float
+    branch_names: tuple[str, ...]
+    branch_from: IntArray
+    branch_to: IntArray
+    branch_r_pu: FloatArray
+    branch_x_pu: FloatArray
+    branch_b_pu: FloatArray
+    branch_tap: FloatArray
+    branch_shift_rad: FloatArray
+    branch_is_line: BoolArray
+    branch_length_km: FloatArray
+    turbine_names: tuple[str, ...]
+    turbine_bus: IntArray
+    turbine_q_min_pu: FloatArray
+    turbine_q_max_pu: FloatArray
+    turbine_deload_pct: FloatArray
+    turbine_model: tuple[str, ...]
+    notes: str = ""
+    extra: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def n_bus(self) -> int:
+        return len(self.bus_names)
+
+    @property
+    def n_branch(self) -> int:
+        return len(self.branch_names)
+
+    @property
+    def n_turbine(self) -> int:
+        return len(self.turbine_names)
+
+    def turbine_bus_names(self) -> tuple[str, ...]:
+        return tuple(self.bus_names[i] for i in self.turbine_bus)
+
+
+def load_park(path: str | Path | None = None) -> Park:
+    """Read and validate a park file; ``None`` gives the paper's park."""
+    path = paper_park_path() if path is None else Path(path)
+    source = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputError(source, "file", source, "an existing park file (TOML)") from None
+    except OSError as exc:
+        raise InputError(source, "file", source, f"a readable file ({exc.strerror})") from None
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(source, "TOML", str(exc), "valid TOML") from None
+    return park_from_dict(doc, source=source)
+
+
+def park_from_dict(doc: Mapping[str, Any], source: str = "<park>") -> Park:
+    """Build and validate a :class:`Park` from a parsed park document."""
+    r = _Reader(source)
+    base = r.table(doc, "base")
+    s_mva = r.number(base, "base.s_mva", positive=True)
+    buses = r.array_of_tables(doc, "bus", min_len=2)
+    bus_names = tuple(r.string(b, f"bus[{i}].name") for i, b in enumerate(buses))
+    r.unique(bus_names, "bus", "name")
+    bus_index = {n: i for i, n in enumerate(bus_names)}
+    bus_kv = np.array([r.number(b, f"bus[{i}].kv", positive=True) for i, b in enumerate(buses)])
+
+    grid = r.table(doc, "grid")
+    grid_name = r.string(grid, "grid.bus")
+    if grid_name not in bus_index:
+        raise InputError(source, "grid.bus", grid_name, f"one of the bus names {_names(bus_names)}")
+    grid_bus = bus_index[grid_name]
+    grid_v = r.number(grid, "grid.v_pu", positive=True)
+    grid_theta = r.number(grid, "grid.theta_rad", default=0.0)
+
+    limits = r.table(doc, "limits")
+    v_min = r.number(limits, "limits.v_min_pu", positive=True)
+    v_max = r.number(limits, "limits.v_max_pu", positive=True)
+    r.ordered(v_min, v_max, "limits.v_min_pu", "limits.v_max_pu")
+    th_min = r.number(limits, "limits.theta_min_rad", default=-math.pi)
+    th_max = r.number(limits, "limits.theta_max_rad", default=math.pi)
+    r.ordered(th_min, th_max, "limits.theta_min_rad", "limits.theta_max_rad")
+
+    branches = r.array_of_tables(doc, "branch", min_len=1)
+    n_br = len(branches)
+    br_from = np.empty(n_br, dtype=np.int64)
+    br_to = np.empty(n_br, dtype=np.int64)
+    br_r, br_x, br_b = np.zeros(n_br), np.zeros(n_br), np.zeros(n_br)
+    br_tap, br_shift = np.ones(n_br), np.zeros(n_br)
+    br_line = np.zeros(n_br, dtype=bool)
+    br_len = np.full(n_br, np.nan)
+    br_names = []
+    for k, b in enumerate(branches):
+        where = f"branch[{k}]"
+        for end, out in (("from", br_from), ("to", br_to)):
+            name = r.string(b, f"{where}.{end}")
+            if name not in bus_index:
+                raise InputError(source, f"{where}.{end}", name, f"one of the bus names {_names(bus_names)}")
+            out[k] = bus_index[name]
+        if br_from[k] == br_to[k]:
+            raise InputError(source, f"{where}.to", bus_names[br_to[k]], "a bus other than 'from'")
+        br_r[k] = r.number(b, f"{where}.r_pu", default=0.0, nonnegative=True)
+        br_x[k] = r.number(b, f"{where}.x_pu")
+        if br_r[k] == 0.0 and br_x[k] == 0.0:
+            raise InputError(source, f"{where}.x_pu", 0.0, "a non-zero impedance (r_pu or x_pu)")
+        br_b[k] = r.number(b, f"{where}.b_pu", default=0.0)
+        kind = r.string(b, f"{where}.kind", default="line")
+        if kind not in ("line", "transformer"):
+            raise InputError(source, f"{where}.kind", kind, "'line' or 'transformer'")
+        br_line[k] = kind == "line"
+        br_tap[k] = r.number(b, f"{where}.tap", default=1.0, positive=True)
+        br_shift[k] = math.radians(r.number(b, f"{where}.shift_deg", default=0.0))
+        if "length_km" in b:
+            br_len[k] = r.number(b, f"{where}.length_km", nonnegative=True)
+        br_names.append(
+            r.string(b, f"{where}.name", default=f"{bus_names[br_from[k]]}-{bus_names[br_to[k]]}")
+        )
+    r.unique(br_names, "branch", "name")
+    _check_connected(source, bus_names, grid_bus, br_from, br_to)
+
+    turbines = r.array_of_tables(doc, "turbine", min_len=1)
+    n_t = len(turbines)
+    t_bus = np.empty(n_t, dtype=np.int64)
+    q_min, q_max, deload = np.empty(n_t), np.empty(n_t), np.empty(n_t)
+    t_names, t_model = [], []
+    for i, t in enumerate(turbines):
+        where = f"turbine[{i}]"
+        t_names.append(r.string(t, f"{where}.name"))
+        bus = r.string(t, f"{where}.bus")
+        if bus not in bus_index:
+            raise InputError(source, f"{where}.bus", bus, f"one of the bus names {_names(bus_names)}")
+        if bus_index[bus] == grid_bus:
+            raise InputError(source, f"{where}.bus", bus, "a bus other than the grid (slack) bus")
+        t_bus[i] = bus_index[bus]
+        q_lo_mvar = r.number(t, f"{where}.q_min_mvar")
+        q_hi_mvar = r.number(t, f"{where}.q_max_mvar")
+        r.ordered(q_lo_mvar, q_hi_mvar, f"{where}.q_min_mvar", f"{where}.q_max_mvar")
+        q_min[i], q_max[i] = q_lo_mvar / s_mva, q_hi_mvar / s_mva  # MVAr -> pu
+        deload[i] = r.number(t, f"{where}.deload_pct", default=20.0, nonnegative=True)
+        if deload[i] >= 100.0:
+            raise InputError(source, f"{where}.deload_pct", deload[i], "a percentage in [0, 100)")
+        t_model.append(r.string(t, f"{where}.model", default="paper-660kW"))
+    r.unique(t_names, "turbine", "name")
+
+    park = doc.get("park", {})
+    return Park(
+        name=str(park.get("name", Path(source).stem)) if isinstance(park, dict) else Path(source).stem,
+        source=source,
+        s_mva=s_mva,
+        bus_names=bus_names,
+        bus_kv=bus_kv,
+        grid_bus=grid_bus,
+        grid_v_pu=grid_v,
+        grid_theta_rad=grid_theta,
+        v_min_pu=v_min,
+        v_max_pu=v_max,
+        theta_min_rad=th_min,
+        theta_max_rad=th_max,
+        branch_names=tuple(br_names),
+        branch_from=br_from,
+        branch_to=br_to,
+        branch_r_pu=br_r,
+        branch_x_pu=br_x,
+        branch_b_pu=br_b,
+        branch_tap=br_tap,
+        branch_shift_rad=br_shift,
+        branch_is_line=br_line,
+        branch_length_km=br_len,
+        turbine_names=tuple(t_names),
+        turbine_bus=t_bus,
+        turbine_q_min_pu=q_min,
+        turbine_q_max_pu=q_max,
+        turbine_deload_pct=deload,
+        turbine_model=tuple(t_model),
+        notes=str(park.get("notes", "")) if isinstance(park, dict) else "",
+    )
+
+
+def _names(names: Sequence[str]) -> str:
+    shown = ", ".join(repr(n) for n in names[:8])
+    return f"[{shown}{', ...' if len(names) > 8 else ''}]"
+
+
+def _check_connected(
+    source: str, bus_names: Sequence[str], grid_bus: int, f: IntArray, t: IntArray
+) -> None:
+    """Every bus must be reachable from the grid bus (no islands)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    n = len(bus_names)
+    graph = coo_matrix((np.ones(len(f)), (f, t)), shape=(n, n))
+    _, labels = connected_components(graph, directed=False)
+    island = np.flatnonzero(labels != labels[grid_bus])
+    if island.size:
+        raise InputError(
+            source,
+            "bus",
+            bus_names[island[0]],
+            f"a bus connected to the grid bus (island of {island.size} bus(es) found)",
+        )
+
+
+class _Reader:
+    """Typed field access that raises :class:`InputError` with the field's full name."""
+
+    def __init__(self, source: str) -> None:
+        self.source = source
+
+    def table(self, doc: Mapping[str, Any], key: str) -> Mapping[str, Any]:
+        value = doc.get(key)
+        if not isinstance(value, dict):
+            raise InputError(self.source, f"[{key}]", value, "a table")
+        return value
+
+    def array_of_tables(self, doc: Mapping[str, Any], key: str, min_len: int) -> list[Any]:
+        value = doc.get(key)
+        if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
+            raise InputError(self.source, f"[[{key}]]", value, "an array of tables")
+        if len(value) < min_len:
+            raise InputError(self.source, f"[[{key}]]", len(value), f"at least {min_len} entries")
+        return value
+
+    def string(self, table: Mapping[str, Any], name: str, default: str | None = None) -> str:
+        key = name.rsplit(".", 1)[-1]
+        if key not in table:
+            if default is not None:
+                return default
+            raise InputError(self.source, name, None, "a string (missing)")
+        value = table[key]
+        if not isinstance(value, str) or not value:
+            raise InputError(self.source, name, value, "a non-empty string")
+        return value
+
+    def number(
+        self,
+        table: Mapping[str, Any],
+        name: str,
+        default: float | None = None,
+        positive: bool = False,
+        nonnegative: bool = False,
+    ) -> float:
+        key = name.rsplit(".", 1)[-1]
+        if key not in table:
+            if default is not None:
+                return default
+            raise InputError(self.source, name, None, "a number (missing)")
+        value = table[key]
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise InputError(self.source, name, value, "a number")
+        value = float(value)
+        if not math.isfinite(value):
+            raise InputError(self.source, name, value, "a finite number")
+        if positive and value <= 0:
+            raise InputError(self.source, name, value, "a positive number")
+        if nonnegative and value < 0:
+            raise InputError(self.source, name, value, "a non-negative number")
+        return value
+
+    def ordered(self, lo: float, hi: float, lo_name: str, hi_name: str) -> None:
+        if lo > hi:
+            raise InputError(self.source, lo_name, lo, f"at most {hi_name} = {hi}")
+
+    def unique(self, names: Sequence[str], what: str, key: str) -> None:
+        seen: set[str] = set()
+        for i, n in enumerate(names):
+            if n in seen:
+                raise InputError(self.source, f"{what}[{i}].{key}", n, f"a unique {what} name")
+            seen.add(n)

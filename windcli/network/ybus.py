@@ -1,0 +1,51 @@
+"""Admittance matrices of the park network (the pi branch model of MATPOWER's makeYbus).
+
+A branch from bus f to bus t has series admittance y_s = 1/(r + jx), total charging b and an
+off-nominal ratio tap = t e^{j shift} at the from end:
+
+    I_f = (y_s + jb/2)/|tap|^2 V_f - y_s/conj(tap) V_t
+    I_t = -y_s/tap V_f + (y_s + jb/2) V_t
+
+The paper gives only series impedances (Table I) and pure transformer reactances, so b = 0 and
+tap = 1 on the paper park; they are kept for general parks.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from windcli.network.park import Park
+
+
+@dataclass(frozen=True)
+class Admittance:
+    """Sparse admittance matrices [pu]: ``ybus`` (n_bus x n_bus), ``yf``/``yt`` (n_branch x
+    n_bus: branch current at the from/to end), ``cf``/``ct`` (branch-bus incidence)."""
+
+    ybus: sp.csr_matrix
+    yf: sp.csr_matrix
+    yt: sp.csr_matrix
+    cf: sp.csr_matrix
+    ct: sp.csr_matrix
+
+
+def build_admittance(park: Park) -> Admittance:
+    """Y-bus and branch admittance matrices of ``park``."""
+    nb, nl = park.n_bus, park.n_branch
+    ys = 1.0 / (park.branch_r_pu + 1j * park.branch_x_pu)
+    tap = park.branch_tap * np.exp(1j * park.branch_shift_rad)
+    ytt = ys + 0.5j * park.branch_b_pu
+    yff = ytt / (tap * np.conj(tap))
+    yft = -ys / np.conj(tap)
+    ytf = -ys / tap
+    rows = np.arange(nl)
+    f, t = park.branch_from, park.branch_to
+    cf = sp.csr_matrix((np.ones(nl), (rows, f)), shape=(nl, nb))
+    ct = sp.csr_matrix((np.ones(nl), (rows, t)), shape=(nl, nb))
+    yf = sp.csr_matrix((np.r_[yff, yft], (np.r_[rows, rows], np.r_[f, t])), shape=(nl, nb))
+    yt = sp.csr_matrix((np.r_[ytf, ytt], (np.r_[rows, rows], np.r_[f, t])), shape=(nl, nb))
+    ybus = sp.csr_matrix(cf.T @ yf + ct.T @ yt)
+    return Admittance(ybus=ybus, yf=yf, yt=yt, cf=cf, ct=ct)

@@ -1,0 +1,10 @@
+"""Generic sparse nonlinear programming: the problem protocol and our interior point method.
+
+Nothing here knows about wind parks (the scipy.optimize split: problem objects evaluate
+functions and derivatives; the algorithm only sees a generic NLP).
+"""
+
+from windcli.optimize.ipm import IPMOptions, IPMResult, solve_ipm
+from windcli.optimize.nlp import NonlinearProgram
+
+__all__ = ["IPMOptions", "IPMResult", "NonlinearProgram", "solve_ipm"]

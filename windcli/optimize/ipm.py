@@ -1,0 +1,686 @@
+"""Our primal-dual predictor-corrector interior point method for sparse nonlinear programs.
+
+The paper solves its dispatch with "a predictor-corrector primal-dual interior point algorithm"
+[10]; this is our implementation, for the generic problem of :mod:`windcli.optimize.nlp`.
+
+Method (references at the end):
+
+* Slacks s > 0 turn h(x) <= 0 into h(x) + s = 0; bounds on x are kept strictly interior.
+* Each iteration linearises the perturbed KKT conditions and eliminates the bound and slack
+  duals, leaving the symmetric quasi-definite augmented system [Wu94, TQ98]
+
+      [ W + Sigma + dw I     J^T   ] [dx  ]     [ -r_d' ]
+      [ J                  -dc I   ] [dlam]  =  [ -c    ]
+
+  with Sigma = Z_l/(X-L) + Z_u/(U-X) + J_h^T (N/S) J_h. It is factorised once per iteration by
+  SuperLU (scipy.sparse.linalg.splu) with diagonal pivots on a fill-reducing symmetric ordering
+  computed at the first iteration and reused after ("symbolic reuse"). With diagonal pivots the
+  factor is L D L^T, so the signs of U's diagonal give the inertia; dc > 0 (tiny) makes the matrix
+  quasi-definite so that any symmetric ordering is admissible [Van95], and iterative refinement on
+  the unregularised system removes the error dc introduces.
+* Inertia correction [WB06, sec. 3.1]: when the factor does not have n positive and m negative
+  pivots (W indefinite on the null space of J), dw is raised until it does.
+* Mehrotra predictor-corrector [Meh92, TQ98]: an affine step (sigma = 0) gives mu_aff; the
+  centring parameter is sigma = (mu_aff/mu)^3, safeguarded; the corrector adds the second-order
+  term dX_aff dZ_aff to the complementarity right-hand side. Both solves use one factorisation.
+* Fraction-to-boundary rule with separate primal and dual step lengths, tau = max(0.99, 1 - mu).
+* Globalisation: backtracking on the l1 exact-penalty barrier merit function
+  phi = f - mu sum log(slacks) + rho ||c||_1 with the penalty parameter raised as needed to make
+  the direction a descent direction [NW06, sec. 19.4], and one second-order correction when the
+  full step is rejected (Maratos effect).
+* Automatic scaling [WB06, sec. 3.8]: the objective by 1/||grad f(x0)||_inf and each constraint
+  row by 1/||grad c_i(x0)||_inf (both within [1e-6, 1e6]); all tests and reports are unscaled
+  back where stated.
+* Stopping (relative, after MATPOWER MIPS [ZM]): feasibility ||c||_inf/(1 + ||x||_inf), stationarity
+  ||grad L||_inf / (1 + ||(lam, nu, z)||_inf), complementarity sum(slack*z)/(1 + ||x||_inf), all in
+  scaled units, below ``tol`` (1e-10 by default).
+
+References
+----------
+[Meh92] S. Mehrotra, "On the implementation of a primal-dual interior point method", SIAM J.
+        Optim. 2(4), 1992.
+[Wu94]  Y.-C. Wu, A. S. Debs, R. E. Marsten, "A direct nonlinear predictor-corrector primal-dual
+        interior point algorithm for optimal power flows", IEEE Trans. Power Syst. 9(2), 1994.
+[TQ98]  G. L. Torres, V. H. Quintana, "An interior-point method for nonlinear optimal power flow
+        using voltage rectangular coordinates", IEEE Trans. Power Syst. 13(4), 1998.
+[Van95] R. J. Vanderbei, "Symmetric quasidefinite matrices", SIAM J. Optim. 5(1), 1995.
+[WB06]  A. Waechter, L. T. Biegler, "On the implementation of an interior-point filter line-search
+        algorithm for large-scale nonlinear programming", Math. Program. 106, 2006.
+[NW06]  J. Nocedal, S. J. Wright, Numerical Optimization, 2nd ed., Springer, 2006.
+[ZM]    R. D. Zimmerman, H. Wang, "MATPOWER Interior Point Solver (MIPS) User's Manual".
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from windcli.optimize.nlp import NonlinearProgram
+from windcli.status import TERMINATION_MESSAGES, SolverStatus
+
+FloatArray = npt.NDArray[np.float64]
+# filter line-search constants [WB06, sec. 3.2]
+_GAMMA_THETA = 1e-5
+_GAMMA_F = 1e-5
+_DELTA = 1.0
+_S_THETA = 1.1
+_S_PHI = 2.3
+
+
+@dataclass(frozen=True)
+class IPMOptions:
+    """Tuning of :func:`solve_ipm`. Defaults suit the dispatch problem; all are documented."""
+
+    tol: float = 1e-10  #: relative feasibility, stationarity and complementarity tolerance
+    max_iter: int = 150  #: iteration limit
+    bound_push: float = 1e-2  #: kappa_1 of [WB06, (3.6)]: push x0 into the interior
+    bound_frac: float = 1e-2  #: kappa_2 of [WB06, (3.6)]
+    bound_relax: float = 1e-12  #: relative relaxation of the bounds (floating-point safety)
+    z_init: float = 1.0  #: initial bound and slack duals (scaled units)
+    tau_min: float = 0.99  #: fraction-to-boundary parameter floor
+    sigma_min: float = 0.0  #: centring parameter safeguards
+    sigma_max: float = 1.0
+    delta_c: float = 1e-9  #: dual regularisation (quasi-definiteness), removed by refinement
+    delta_w_init: float = 1e-4  #: first primal regularisation tried when the inertia is wrong
+    delta_w_max: float = 1e40
+    armijo_eta: float = 1e-4  #: sufficient decrease of the merit function
+    backtrack: float = 0.5  #: step reduction factor in the line search
+    max_backtracks: int = 40
+    refine_steps: int = 3  #: iterative refinement steps on the unregularised system
+    scale: bool = True  #: automatic objective and constraint scaling
+    kappa_sigma: float = 1e10  #: keeps duals within [mu/(k s), k mu/s] [WB06, (16)]
+
+
+@dataclass(frozen=True)
+class IterationRecord:
+    """One row of the iteration table (scaled residuals unless said)."""
+
+    iteration: int
+    objective: float  #: unscaled f(x)
+    primal_infeasibility: float  #: ||c(x)||_inf, unscaled
+    dual_infeasibility: float  #: ||grad L||_inf, scaled
+    complementarity: float  #: mu, scaled
+    sigma: float
+    alpha_primal: float
+    alpha_dual: float
+    delta_w: float
+    backtracks: int
+
+
+@dataclass(frozen=True)
+class Residuals:
+    """Final residuals, relative (as used by the stopping test) and absolute (unscaled)."""
+
+    feasibility: float  #: relative, scaled
+    stationarity: float  #: relative, scaled
+    complementarity: float  #: relative, scaled
+    primal_abs: float  #: max |c_i(x)| and max(h_i(x), 0), unscaled
+    dual_abs: float  #: ||grad L||_inf, unscaled
+    complementarity_abs: float  #: max slack * dual, unscaled
+
+
+@dataclass(frozen=True)
+class IPMResult:
+    """Outcome of :func:`solve_ipm`. Multipliers follow the sign convention of
+    :mod:`windcli.optimize.nlp` and are unscaled."""
+
+    status: SolverStatus
+    message: str
+    x: FloatArray
+    objective: float
+    lam_eq: FloatArray
+    lam_ineq: FloatArray
+    z_lower: FloatArray
+    z_upper: FloatArray
+    iterations: int
+    residuals: Residuals
+    history: tuple[IterationRecord, ...]
+    solve_time_s: float
+    objective_scale: float = 1.0
+    stats: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def success(self) -> bool:
+        return self.status.success
+
+
+class _KKTSolver:
+    """Factorises the augmented system with symbolic (ordering) reuse and inertia detection."""
+
+    def __init__(self, n: int, m: int, delta_c: float, refine_steps: int) -> None:
+        self.n, self.m = n, m
+        self.delta_c = delta_c
+        self.refine_steps = refine_steps
+        self.perm: npt.NDArray[np.int64] | None = None
+        self.inv_perm: npt.NDArray[np.int64] | None = None
+        self.factorisations = 0
+        self._lu: spla.SuperLU | None = None
+        self._lu_permuted = False  # True when the factor is of K[perm][:, perm]
+        self._k0: sp.csc_matrix | None = None
+
+    def factorise(
+        self, w: sp.spmatrix, jac: sp.csr_matrix, delta_w: float
+    ) -> tuple[bool, int, int]:
+        """Factorise; return (ok, n_positive, n_negative)."""
+        n, m = self.n, self.m
+        upper = sp.csr_matrix(w) + delta_w * sp.identity(n, format="csr")
+        k0 = sp.bmat([[upper, jac.T], [jac, None]], format="csc")
+        reg = sp.bmat(
+            [[sp.csr_matrix((n, n)), None], [None, -self.delta_c * sp.identity(m)]], format="csc"
+        )
+        k = (k0 + reg).tocsc()
+        self._k0 = k0
+        self.factorisations += 1
+        try:
+            self._lu_permuted = self.perm is not None
+            if self.perm is None:
+                lu = spla.splu(
+                    k,
+                    permc_spec="MMD_AT_PLUS_A",
+                    diag_pivot_thresh=0.0,
+                    options={"SymmetricMode": True},
+                )
+                self.perm = np.asarray(lu.perm_c, dtype=np.int64)
+                self.inv_perm = np.argsort(self.perm)
+            else:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", sp.SparseEfficiencyWarning)
+                    kp = k[self.perm][:, self.perm].tocsc()
+                lu = spla.splu(
+                    kp,
+                    permc_spec="NATURAL",
+                    diag_pivot_thresh=0.0,
+                    options={"SymmetricMode": True},
+                )
+        except RuntimeError:  # exactly singular
+            self._lu = None
+            return False, 0, 0
+        self._lu = lu
+        d = lu.U.diagonal()
+        if not np.all(np.isfinite(d)):
+            return False, 0, 0
+        pivots_diagonal = bool(np.array_equal(lu.perm_r, lu.perm_c))
+        # Pivots of -dc size are expected (a constraint row eliminated before its variables);
+        # only exact zeros mean a singular factor.
+        if not pivots_diagonal or np.any(d == 0.0):
+            return False, 0, 0
+        return True, int(np.sum(d > 0)), int(np.sum(d < 0))
+
+    def _solve_reg(self, rhs: FloatArray) -> FloatArray:
+        assert self._lu is not None
+        if self._lu_permuted:
+            assert self.perm is not None and self.inv_perm is not None
+            sol_p = self._lu.solve(rhs[self.perm])
+            return np.asarray(sol_p[self.inv_perm])
+        return np.asarray(self._lu.solve(rhs))
+
+    def solve(self, rhs: FloatArray) -> FloatArray:
+        """Solve the unregularised system by refinement on the regularised factor."""
+        assert self._k0 is not None
+        sol = self._solve_reg(rhs)
+        norm_rhs = max(float(np.max(np.abs(rhs))), 1e-300)
+        for _ in range(self.refine_steps):
+            res = rhs - self._k0 @ sol
+            if float(np.max(np.abs(res))) <= 1e-15 * norm_rhs:
+                break
+            sol = sol + self._solve_reg(res)
+        return sol
+
+
+def _fraction_to_boundary(v: FloatArray, dv: FloatArray, tau: float) -> float:
+    """Largest alpha in (0, 1] with v + alpha dv >= (1 - tau) v, for v > 0."""
+    neg = dv < 0
+    if not np.any(neg):
+        return 1.0
+    return float(min(1.0, np.min(-tau * v[neg] / dv[neg])))
+
+
+def solve_ipm(
+    problem: NonlinearProgram,
+    options: IPMOptions | None = None,
+    x0: FloatArray | None = None,
+    callback: Callable[[IterationRecord], None] | None = None,
+) -> IPMResult:
+    """Solve ``problem`` with the primal-dual predictor-corrector interior point method.
+
+    Parameters
+    ----------
+    problem : NonlinearProgram
+        Functions and sparse derivatives of the NLP.
+    options : IPMOptions, optional
+    x0 : array, optional
+        Starting point (``problem.initial_point()`` by default); pushed into the bounds' interior.
+    callback : callable, optional
+        Called with each :class:`IterationRecord`.
+
+    Returns
+    -------
+    IPMResult
+    """
+    opt = options or IPMOptions()
+    t_start = time.perf_counter()
+    n, m, p = problem.n, problem.m_eq, problem.m_ineq
+    # Bounds are relaxed by bound_relax * max(1, |bound|) so that a slack cannot round to zero
+    # in floating point at the end of the run [WB06, sec. 3.5].
+    lo = np.asarray(problem.x_lower, dtype=float)
+    hi = np.asarray(problem.x_upper, dtype=float)
+    lo = lo - opt.bound_relax * np.maximum(1.0, np.abs(lo))
+    hi = hi + opt.bound_relax * np.maximum(1.0, np.abs(hi))
+    has_l = np.isfinite(lo)
+    has_u = np.isfinite(hi)
+    il = np.flatnonzero(has_l)
+    iu = np.flatnonzero(has_u)
+
+    # ---- interior initial point [WB06, (3.6)-(3.7)]
+    x = np.array(problem.initial_point() if x0 is None else x0, dtype=float)
+    width = np.where(has_l & has_u, hi - lo, np.inf)
+    push_l = np.minimum(opt.bound_push * np.maximum(1.0, np.abs(lo)), opt.bound_frac * width)
+    push_u = np.minimum(opt.bound_push * np.maximum(1.0, np.abs(hi)), opt.bound_frac * width)
+    x[il] = np.maximum(x[il], lo[il] + push_l[il])
+    x[iu] = np.minimum(x[iu], hi[iu] - push_u[iu])
+
+    # ---- scaling from derivatives at x0
+    grad0 = problem.gradient(x)
+    if opt.scale:
+        gmax = float(np.max(np.abs(grad0))) if n else 1.0
+        obj_scale = float(np.clip(1.0 / max(gmax, 1e-300), 1e-6, 1e6))
+        jc0 = sp.csr_matrix(problem.eq_jacobian(x))
+        row_c = _row_max(jc0)
+        c_scale = np.clip(1.0 / np.maximum(row_c, 1e-300), 1e-6, 1e6)
+        jh0 = sp.csr_matrix(problem.ineq_jacobian(x)) if p else sp.csr_matrix((0, n))
+        h_scale = np.clip(1.0 / np.maximum(_row_max(jh0), 1e-300), 1e-6, 1e6)
+    else:
+        obj_scale, c_scale, h_scale = 1.0, np.ones(m), np.ones(p)
+    dcs = sp.diags_array(c_scale, format="csr")
+    dhs = sp.diags_array(h_scale, format="csr")
+
+    def evaluate(x: FloatArray) -> tuple[float, FloatArray, FloatArray]:
+        f = obj_scale * problem.objective(x)
+        c = c_scale * problem.eq_constraints(x)
+        h = h_scale * problem.ineq_constraints(x) if p else np.zeros(0)
+        return f, c, h
+
+    f, c, h = evaluate(x)
+    s = np.maximum(-h, opt.bound_push) if p else np.zeros(0)  # slack for h(x) + s = 0
+    # Bound slacks are state, updated with the steps rather than recomputed as x - lo, so that
+    # they stay positive in floating point when they are far below the resolution of x.
+    sl = x[il] - lo[il]
+    su = hi[iu] - x[iu]
+    lam = np.zeros(m)
+    nu = np.full(p, opt.z_init)
+    zl = np.full(il.size, opt.z_init)
+    zu = np.full(iu.size, opt.z_init)
+    n_comp = il.size + iu.size + p
+
+    kkt = _KKTSolver(n, m, opt.delta_c, opt.refine_steps)
+    history: list[IterationRecord] = []
+    delta_w_last = 0.0
+    filter_: list[tuple[float, float]] = []
+    theta_max: float | None = None
+    theta_min = 0.0
+    status = SolverStatus.ITERATION_LIMIT
+    message = ""
+    alpha_p = alpha_d = 1.0
+    it = 0
+    feas = stat = comp = np.inf
+    small_steps = 0
+
+    def derivatives(x: FloatArray) -> tuple[FloatArray, sp.csr_matrix, sp.csr_matrix]:
+        g = obj_scale * problem.gradient(x)
+        jc = sp.csr_matrix(dcs @ problem.eq_jacobian(x))
+        jh = sp.csr_matrix(dhs @ problem.ineq_jacobian(x)) if p else sp.csr_matrix((0, n))
+        return g, jc, jh
+
+    g, jc, jh = derivatives(x)
+
+    def residual_measures() -> tuple[float, float, float, FloatArray, float]:
+        xl, xu = sl, su
+        rd = g + jc.T @ lam + (jh.T @ nu if p else 0.0)
+        rd[il] -= zl
+        rd[iu] += zu
+        gap = float(xl @ zl + xu @ zu + s @ nu)
+        mu = gap / n_comp if n_comp else 0.0
+        xnorm = float(np.max(np.abs(x))) if n else 0.0
+        dnorm = max(
+            [float(np.max(np.abs(a))) for a in (lam, nu, zl, zu) if a.size] or [0.0]
+        )
+        viol = max(
+            float(np.max(np.abs(c))) if m else 0.0,
+            float(np.max(np.abs(h + s))) if p else 0.0,
+        )
+        feas_ = viol / (1.0 + xnorm)
+        stat_ = float(np.max(np.abs(rd))) / (1.0 + dnorm) if n else 0.0
+        comp_ = gap / (1.0 + xnorm)
+        return feas_, stat_, comp_, rd, mu
+
+    while True:
+        feas, stat, comp, rd, mu = residual_measures()
+        if not (np.isfinite(feas) and np.isfinite(stat) and np.isfinite(comp)):
+            status = SolverStatus.NUMERICAL_FAILURE
+            message = "Non-finite residuals."
+            break
+        if feas <= opt.tol and stat <= opt.tol and comp <= opt.tol:
+            status = SolverStatus.OPTIMAL
+            break
+        if it >= opt.max_iter:
+            status = SolverStatus.ITERATION_LIMIT
+            break
+        it += 1
+
+        # ---- KKT matrix
+        xl, xu = sl, su
+        w = problem.lagrangian_hessian(x, obj_scale, c_scale * lam, h_scale * nu)
+        sig = np.zeros(n)
+        np.add.at(sig, il, zl / xl)
+        np.add.at(sig, iu, zu / xu)
+        wt = sp.csr_matrix(w) + sp.diags_array(sig, format="csr")
+        if p:
+            wt = wt + jh.T @ sp.diags_array(nu / s) @ jh
+
+        # ---- inertia correction [WB06, Alg. IC]
+        delta_w = 0.0
+        ok, npos, nneg = kkt.factorise(wt, jc, delta_w)
+        if not (ok and npos == n and nneg == m):
+            delta_w = (
+                opt.delta_w_init if delta_w_last == 0.0 else max(1e-20, delta_w_last / 3.0)
+            )
+            while True:
+                ok, npos, nneg = kkt.factorise(wt, jc, delta_w)
+                if ok and npos == n and nneg == m:
+                    break
+                delta_w *= 100.0 if delta_w_last == 0.0 else 8.0
+                if delta_w > opt.delta_w_max:
+                    break
+            if delta_w > opt.delta_w_max:
+                status = SolverStatus.NUMERICAL_FAILURE
+                message = "The KKT matrix could not be made to have the right inertia."
+                break
+            delta_w_last = delta_w
+
+        def direction(
+            r_l: FloatArray, r_u: FloatArray, r_s: FloatArray
+        ) -> tuple[FloatArray, ...]:
+            """Newton direction for complementarity right-hand sides r_* = X Z e - target."""
+            rhs_x = -rd.copy()
+            rhs_x[il] -= r_l / xl
+            rhs_x[iu] += r_u / xu
+            if p:
+                rhs_x -= jh.T @ ((nu * (h + s) - r_s) / s)
+            sol = kkt.solve(np.r_[rhs_x, -c])
+            dx, dlam = sol[:n], sol[n:]
+            dzl = -(r_l + zl * dx[il]) / xl
+            dzu = (-r_u + zu * dx[iu]) / xu
+            if p:
+                ds = -(h + s) - jh @ dx
+                dnu = -(r_s + nu * ds) / s
+            else:
+                ds = dnu = np.zeros(0)
+            return dx, dlam, dzl, dzu, ds, dnu
+
+        # ---- predictor (affine scaling)
+        dx_a, _, dzl_a, dzu_a, ds_a, dnu_a = direction(xl * zl, xu * zu, s * nu)
+        a_p = min(
+            _fraction_to_boundary(xl, dx_a[il], 1.0),
+            _fraction_to_boundary(xu, -dx_a[iu], 1.0),
+            _fraction_to_boundary(s, ds_a, 1.0) if p else 1.0,
+        )
+        a_d = min(
+            _fraction_to_boundary(zl, dzl_a, 1.0),
+            _fraction_to_boundary(zu, dzu_a, 1.0),
+            _fraction_to_boundary(nu, dnu_a, 1.0) if p else 1.0,
+        )
+        if n_comp:
+            mu_aff = (
+                float(
+                    (xl + a_p * dx_a[il]) @ (zl + a_d * dzl_a)
+                    + (xu - a_p * dx_a[iu]) @ (zu + a_d * dzu_a)
+                    + ((s + a_p * ds_a) @ (nu + a_d * dnu_a) if p else 0.0)
+                )
+                / n_comp
+            )
+            sigma = (max(mu_aff, 0.0) / mu) ** 3 if mu > 0 else 0.0
+            # safeguard: keep centring while feasibility lags far behind complementarity
+            if feas > 1e3 * max(comp, opt.tol):
+                sigma = max(sigma, 0.1)
+            sigma = float(np.clip(sigma, opt.sigma_min, opt.sigma_max))
+        else:
+            mu_aff, sigma = 0.0, 0.0
+        target = sigma * mu
+
+        # ---- corrector with the second-order term [Meh92]
+        r_l = xl * zl + dx_a[il] * dzl_a - target
+        r_u = xu * zu - dx_a[iu] * dzu_a - target
+        r_s = s * nu + ds_a * dnu_a - target if p else np.zeros(0)
+        dx, dlam, dzl, dzu, ds, dnu = direction(r_l, r_u, r_s)
+
+        tau = min(max(opt.tau_min, 1.0 - mu), 1.0 - 1e-12)  # < 1: stay strictly interior
+        ap_max = min(
+            _fraction_to_boundary(xl, dx[il], tau),
+            _fraction_to_boundary(xu, -dx[iu], tau),
+            _fraction_to_boundary(s, ds, tau) if p else 1.0,
+        )
+        ad_max = min(
+            _fraction_to_boundary(zl, dzl, tau),
+            _fraction_to_boundary(zu, dzu, tau),
+            _fraction_to_boundary(nu, dnu, tau) if p else 1.0,
+        )
+
+        # ---- filter line search [WB06, sec. 2.3]: a trial point is accepted when the filter
+        # of (infeasibility, objective) pairs allows it and it makes sufficient progress in
+        # either; where the direction is a good descent direction of the barrier function
+        # (switching condition) the Armijo rule on the barrier function decides instead.
+        mu_t = max(target, 0.0)
+
+        def barrier(f_: float, dx_: FloatArray, s_: FloatArray) -> float:
+            """Barrier function at x + dx_ (bound slacks from the step, see sl above)."""
+            if mu_t <= 0:
+                return f_
+            with np.errstate(divide="ignore", invalid="ignore"):
+                logs = float(
+                    np.sum(np.log(xl + dx_[il]))
+                    + np.sum(np.log(xu - dx_[iu]))
+                    + (np.sum(np.log(s_)) if p else 0.0)
+                )
+            return f_ - mu_t * logs if np.isfinite(logs) else np.inf
+
+        def infeasibility(c_: FloatArray, h_: FloatArray, s_: FloatArray) -> float:
+            return float(np.sum(np.abs(c_)) + (np.sum(np.abs(h_ + s_)) if p else 0.0))
+
+        theta0 = infeasibility(c, h, s)
+        if theta_max is None:
+            theta_max = 1e4 * max(1.0, theta0)
+            theta_min = 1e-4 * max(1.0, theta0)
+        gbar = g.copy()
+        if mu_t > 0:
+            gbar[il] -= mu_t / xl
+            gbar[iu] += mu_t / xu
+        slope = float(gbar @ dx) - (float(mu_t * np.sum(ds / s)) if p and mu_t > 0 else 0.0)
+        phi0 = barrier(f, np.zeros(n), s)
+
+        def acceptable(alpha_: float, f_: float, theta_: float, phi_: float) -> tuple[bool, bool]:
+            """(accepted, f-type step)."""
+            if not (np.isfinite(phi_) and np.isfinite(theta_)) or theta_ > theta_max:
+                return False, False
+            if any(theta_ >= th_j and f_ >= f_j for th_j, f_j in filter_):
+                return False, False
+            f_type = (
+                slope < 0
+                and theta0 <= theta_min
+                and alpha_ * (-slope) ** _S_PHI > _DELTA * theta0**_S_THETA
+            )
+            if f_type:
+                return phi_ <= phi0 + opt.armijo_eta * alpha_ * slope, True
+            return theta_ <= (1 - _GAMMA_THETA) * theta0 or f_ <= f - _GAMMA_F * theta0, False
+
+        alpha = ap_max
+        backtracks = 0
+        accepted = f_type = False
+        x_new = s_new = None
+        step_x = np.zeros(n)
+        f_new, c_new, h_new = f, c, h
+        for k in range(opt.max_backtracks):
+            x_try = x + alpha * dx
+            s_try = s + alpha * ds if p else s
+            f_try, c_try, h_try = evaluate(x_try)
+            theta_try = infeasibility(c_try, h_try, s_try)
+            accepted, f_type = acceptable(
+                alpha, f_try, theta_try, barrier(f_try, alpha * dx, s_try)
+            )
+            if accepted:
+                x_new, s_new, f_new, c_new, h_new = x_try, s_try, f_try, c_try, h_try
+                step_x = alpha * dx
+                break
+            if k == 0 and theta_try >= theta0:
+                # second-order correction of the full step (Maratos effect) [WB06, sec. 2.4]
+                corr = kkt.solve(np.r_[np.zeros(n), -c_try])[:n]
+                dx_soc = alpha * dx + corr  # x + alpha dx + corr, J corr = -c(x + alpha dx)
+                a_soc = min(
+                    _fraction_to_boundary(xl, dx_soc[il], tau),
+                    _fraction_to_boundary(xu, -dx_soc[iu], tau),
+                )
+                if a_soc >= 1.0:
+                    x_soc = x + dx_soc
+                    f_soc, c_soc, h_soc = evaluate(x_soc)
+                    theta_soc = infeasibility(c_soc, h_soc, s_try)
+                    accepted, f_type = acceptable(
+                        alpha, f_soc, theta_soc, barrier(f_soc, dx_soc, s_try)
+                    )
+                    if accepted:
+                        x_new, s_new, f_new, c_new, h_new = x_soc, s_try, f_soc, c_soc, h_soc
+                        step_x = dx_soc
+                        break
+            alpha *= opt.backtrack
+            backtracks += 1
+        if not accepted:
+            status = SolverStatus.NUMERICAL_FAILURE
+            message = "The line search could not find an acceptable step."
+            if feas > opt.tol and _infeasibility_stationary(jc, c):
+                status = SolverStatus.LOCALLY_INFEASIBLE
+                message = ""
+            break
+        if not f_type:  # h-type step: remember where we were [WB06, (22)]
+            filter_.append(((1 - _GAMMA_THETA) * theta0, f - _GAMMA_F * theta0))
+        alpha_p = alpha
+        alpha_d = ad_max
+        assert x_new is not None and s_new is not None
+        x, s, f, c, h = x_new, s_new, f_new, c_new, h_new
+        sl = sl + step_x[il]
+        su = su - step_x[iu]
+        lam = lam + alpha_d * dlam
+        zl = zl + alpha_d * dzl
+        zu = zu + alpha_d * dzu
+        if p:
+            nu = nu + alpha_d * dnu
+        # keep the primal-dual Hessian close to the primal one [WB06, (16)]
+        if mu_t > 0:
+            k_s = opt.kappa_sigma
+            zl = np.clip(zl, mu_t / (k_s * sl), k_s * mu_t / sl)
+            zu = np.clip(zu, mu_t / (k_s * su), k_s * mu_t / su)
+            if p:
+                nu = np.clip(nu, mu_t / (k_s * s), k_s * mu_t / s)
+        g, jc, jh = derivatives(x)
+        rec = IterationRecord(
+            iteration=it,
+            objective=f / obj_scale,
+            primal_infeasibility=float(np.max(np.abs(c / c_scale))) if m else 0.0,
+            dual_infeasibility=float(np.max(np.abs(rd))) if n else 0.0,
+            complementarity=mu,
+            sigma=sigma,
+            alpha_primal=alpha_p,
+            alpha_dual=alpha_d,
+            delta_w=delta_w,
+            backtracks=backtracks,
+        )
+        history.append(rec)
+        if callback is not None:
+            callback(rec)
+        small_steps = small_steps + 1 if alpha_p < 1e-10 else 0
+        if small_steps >= 5:
+            if feas > opt.tol and _infeasibility_stationary(jc, c):
+                status = SolverStatus.LOCALLY_INFEASIBLE
+            else:
+                status = SolverStatus.NUMERICAL_FAILURE
+                message = "The step length stayed below 1e-10 for five iterations."
+            break
+
+    feas, stat, comp, rd, mu = residual_measures()
+    if status is SolverStatus.ITERATION_LIMIT and not message:
+        message = f"{TERMINATION_MESSAGES[status]} ({opt.max_iter} iterations)"
+    message = message or TERMINATION_MESSAGES[status]
+
+    # ---- unscale multipliers to the problem's units
+    lam_u = c_scale * lam / obj_scale
+    nu_u = h_scale * nu / obj_scale
+    zl_full = np.zeros(n)
+    zu_full = np.zeros(n)
+    zl_full[il] = zl / obj_scale
+    zu_full[iu] = zu / obj_scale
+    rd_u = rd / obj_scale
+    comp_abs = max(
+        [
+            float(np.max(a))
+            for a in (
+                sl * zl_full[il],
+                su * zu_full[iu],
+                s * nu_u,
+            )
+            if a.size
+        ]
+        or [0.0]
+    )
+    primal_abs = max(
+        float(np.max(np.abs(c / c_scale))) if m else 0.0,
+        float(np.max(np.maximum(h / h_scale, 0.0))) if p else 0.0,
+    )
+    residuals = Residuals(
+        feasibility=feas,
+        stationarity=stat,
+        complementarity=comp,
+        primal_abs=primal_abs,
+        dual_abs=float(np.max(np.abs(rd_u))) if n else 0.0,
+        complementarity_abs=comp_abs,
+    )
+    return IPMResult(
+        status=status,
+        message=message,
+        x=x,
+        objective=f / obj_scale,
+        lam_eq=lam_u,
+        lam_ineq=nu_u,
+        z_lower=zl_full,
+        z_upper=zu_full,
+        iterations=it,
+        residuals=residuals,
+        history=tuple(history),
+        solve_time_s=time.perf_counter() - t_start,
+        objective_scale=obj_scale,
+        stats={"factorisations": float(kkt.factorisations)},
+    )
+
+
+def _row_max(a: sp.csr_matrix) -> FloatArray:
+    """Largest absolute entry of each row (0 for empty rows)."""
+    a = sp.csr_matrix(a)
+    if a.shape[0] == 0:
+        return np.zeros(0)
+    out = np.zeros(a.shape[0])
+    absdata = np.abs(a.data)
+    nonempty = np.diff(a.indptr) > 0
+    if absdata.size:
+        out[nonempty] = np.maximum.reduceat(absdata, a.indptr[:-1][nonempty])
+    return out
+
+
+def _infeasibility_stationary(jc: sp.csr_matrix, c: FloatArray) -> bool:
+    """True when x is (nearly) a stationary point of ||c||^2 with c != 0: J^T c ~ 0."""
+    cn = float(np.linalg.norm(c))
+    if cn == 0.0:
+        return False
+    return float(np.linalg.norm(jc.T @ c)) <= 1e-6 * cn

@@ -1,0 +1,65 @@
+"""The generic sparse NLP that our solvers accept.
+
+    minimise    f(x)
+    subject to  c(x) = 0            (m_eq equalities)
+                h(x) <= 0           (m_ineq general inequalities)
+                x_lower <= x <= x_upper   (bounds; +-inf where absent)
+
+Lagrangian and sign convention (used by every result in windcli):
+
+    L(x, lam, nu, z_l, z_u) = f(x) + lam^T c(x) + nu^T h(x) - z_l^T (x - x_lower) - z_u^T (x_upper - x)
+
+with nu, z_l, z_u >= 0 at a KKT point. ``lam_i`` is the sensitivity of the optimal objective to a
+perturbation c_i(x) = -eps_i, i.e. d f*/d eps_i.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+import numpy.typing as npt
+import scipy.sparse as sp
+
+FloatArray = npt.NDArray[np.float64]
+
+
+class NonlinearProgram(Protocol):
+    """What a problem must provide. Jacobians are sparse (m x n); the Hessian is the sparse,
+    symmetric (full, not triangular) n x n Hessian of
+
+        obj_factor * f(x) + lam_eq^T c(x) + lam_ineq^T h(x).
+    """
+
+    @property
+    def n(self) -> int: ...
+
+    @property
+    def m_eq(self) -> int: ...
+
+    @property
+    def m_ineq(self) -> int: ...
+
+    @property
+    def x_lower(self) -> FloatArray: ...
+
+    @property
+    def x_upper(self) -> FloatArray: ...
+
+    def initial_point(self) -> FloatArray: ...
+
+    def objective(self, x: FloatArray) -> float: ...
+
+    def gradient(self, x: FloatArray) -> FloatArray: ...
+
+    def eq_constraints(self, x: FloatArray) -> FloatArray: ...
+
+    def eq_jacobian(self, x: FloatArray) -> sp.csr_matrix: ...
+
+    def ineq_constraints(self, x: FloatArray) -> FloatArray: ...
+
+    def ineq_jacobian(self, x: FloatArray) -> sp.csr_matrix: ...
+
+    def lagrangian_hessian(
+        self, x: FloatArray, obj_factor: float, lam_eq: FloatArray, lam_ineq: FloatArray
+    ) -> sp.spmatrix: ...
