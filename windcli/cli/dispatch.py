@@ -1,0 +1,109 @@
+"""``windcli dispatch``: parse, call the dispatch, render."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import click
+
+from windcli.cli.options import FLOAT_LIST, WEIGHTS, finite_float
+
+
+@click.command()
+@click.option("--park", "park_path", type=click.Path(dir_okay=False, path_type=Path),
+              help="Park file (TOML). Default: the paper's park (Fig. 1, Table I).")
+@click.option("--case", type=click.Choice(["a", "b"]), default=None,
+              help="The paper's weights: a = (1, 0.5, 0), b = (1, 0.5, 0.5). Default a.")
+@click.option("--weights", type=WEIGHTS, default=None, help="Weights p1,p2,p3 of eq. (1).")
+@click.option("--p-request", type=float, default=2.5, show_default=True, callback=finite_float,
+              help="Active power requested at the grid connection [MW].")
+@click.option("--q-request", type=float, default=1.0, show_default=True, callback=finite_float,
+              help="Reactive power requested at the grid connection [MVAr].")
+@click.option("--available", type=FLOAT_LIST, default=None,
+              help="Available power Po [MW]: one value for all turbines or one per turbine.")
+@click.option("--wind", type=FLOAT_LIST, default=None,
+              help="Wind speed [m/s], one or per turbine, through the power curve. Default 12.")
+@click.option("--solver", type=click.Choice(["ipm"]), default="ipm", show_default=True,
+              help="ipm: our predictor-corrector interior point method.")
+@click.option("--max-iter", type=click.IntRange(min=1), default=150, show_default=True)
+@click.option("--tol", type=click.FloatRange(min=1e-14, max=1e-2), default=1e-10,
+              show_default=True, help="Relative stopping tolerance.")
+@click.option("--json", "json_path", type=click.Path(dir_okay=False, path_type=Path),
+              help="Write the result as JSON.")
+@click.option("--csv", "csv_path", type=click.Path(dir_okay=False, path_type=Path),
+              help="Write the per-turbine set-points as CSV.")
+@click.option("-v", "--verbose", is_flag=True, help="Print the iteration table.")
+def dispatch(
+    park_path: Path | None,
+    case: str | None,
+    weights: list[float] | None,
+    p_request: float,
+    q_request: float,
+    available: list[float] | None,
+    wind: list[float] | None,
+    solver: str,
+    max_iter: int,
+    tol: float,
+    json_path: Path | None,
+    csv_path: Path | None,
+    verbose: bool,
+) -> None:
+    """Optimal active and reactive set-points for every turbine, eqs. (1)-(9) of the paper.
+
+    The result is verified by an AC power flow with the dispatched injections. Exit status 1
+    (and no table) when the solver does not converge.
+    """
+    from windcli.cli import render
+    from windcli.dispatch import Request, Weights, resolve_availability, solve_dispatch
+    from windcli.network.park import load_park
+    from windcli.optimize.ipm import IPMOptions
+
+    if case is not None and weights is not None:
+        raise click.UsageError("give --case or --weights, not both")
+    w = Weights(*weights) if weights is not None else Weights.case(case or "a")
+    park = load_park(park_path)
+    avail = resolve_availability(park, available_mw=available, wind_ms=wind)
+    result = solve_dispatch(
+        park,
+        Request(p_request, q_request),
+        w,
+        avail,
+        solver=solver,
+        options=IPMOptions(tol=tol, max_iter=max_iter),
+    )
+    if verbose:
+        render.out.print(render.iteration_table(result.history))
+    if not result.success:
+        render.err.print(render.failure_report(result), soft_wrap=True)
+        if json_path is not None:
+            from windcli.io import write_json_atomic
+
+            write_json_atomic(json_path, result.to_dict())
+        sys.exit(1)
+    render.out.print(render.dispatch_table(result))
+    render.out.print(render.dispatch_summary(result), soft_wrap=True)
+    if json_path is not None:
+        from windcli.io import write_json_atomic
+
+        write_json_atomic(json_path, result.to_dict())
+    if csv_path is not None:
+        from windcli.io import write_text_atomic
+
+        write_text_atomic(csv_path, setpoints_csv(result))
+
+
+def setpoints_csv(result: object) -> str:
+    """Per-turbine set-points as CSV text."""
+    from windcli.dispatch.result import DispatchResult
+
+    assert isinstance(result, DispatchResult)
+    lines = ["name,bus,p_mw,q_mvar,v_pu,p_min_mw,p_max_mw,q_min_mvar,q_max_mvar,binding"]
+    marks = result.binding()
+    for i, n in enumerate(result.turbine_names):
+        lines.append(
+            f"{n},{result.turbine_buses[i]},{result.p_mw[i]:.10g},{result.q_mvar[i]:.10g},"
+            f"{result.v_pu[i]:.10g},{result.p_min_mw[i]:.10g},{result.p_max_mw[i]:.10g},"
+            f"{result.q_min_mvar[i]:.10g},{result.q_max_mvar[i]:.10g},\"{marks[i]}\""
+        )
+    return "\n".join(lines) + "\n"

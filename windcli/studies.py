@@ -1,0 +1,288 @@
+"""Study runner: a study file (studies/*.toml) in, tables (terminal, CSV, Markdown) out.
+
+Studies hold scenarios and the paper's published numbers, never physics. The runner calls the
+dispatch like any user would and compares.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from windcli.dispatch import (
+    DispatchResult,
+    Request,
+    Weights,
+    resolve_availability,
+    solve_dispatch,
+)
+from windcli.dispatch.problem import DispatchProblem
+from windcli.errors import InputError
+from windcli.network.park import Park, load_park
+from windcli.network.powerflow import solve_power_flow
+
+
+def study_names() -> list[str]:
+    root = resources.files("windcli.studydefs")
+    return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".toml"))
+
+
+def load_study(name_or_path: str) -> tuple[dict[str, Any], str]:
+    """A study by name (shipped in studies/) or by path."""
+    path = Path(name_or_path)
+    if path.suffix == ".toml" and path.exists():
+        text, source = path.read_text(encoding="utf-8"), str(path)
+    else:
+        res = resources.files("windcli.studydefs").joinpath(f"{name_or_path}.toml")
+        if not res.is_file():
+            raise InputError(
+                "study", "name", name_or_path, f"one of {study_names()} or a study file path"
+            )
+        text, source = res.read_text(encoding="utf-8"), f"studies/{name_or_path}.toml"
+    try:
+        return tomllib.loads(text), source
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(source, "TOML", str(exc), "valid TOML") from None
+
+
+def _data_park(name: str) -> Park:
+    path = Path(name)
+    if not path.exists():
+        path = Path(str(resources.files("windcli.data").joinpath(name)))
+    return load_park(path)
+
+
+@dataclass(frozen=True)
+class PaperPoint:
+    """The paper's published rows of one case, and what our model makes of them."""
+
+    bus: tuple[str, ...]
+    p_mw: np.ndarray
+    q_mvar: np.ndarray
+    total_p_mw: float
+    total_q_mvar: float
+    losses_printed_kw: float
+    delivered_p_mw: float
+    delivered_q_mvar: float
+    model_delivered_p_mw: float  #: our power flow with the paper's injections
+    model_delivered_q_mvar: float
+    model_objective: float  #: eq. (1) at the paper's injections, on our model [pu^2]
+
+
+@dataclass(frozen=True)
+class CaseResult:
+    name: str
+    weights: Weights
+    ours: DispatchResult
+    paper: PaperPoint
+
+
+@dataclass(frozen=True)
+class ReadingResult:
+    """One reading of Table I (park file): our dispatch and the paper's point on it."""
+
+    park_name: str
+    cases: tuple[CaseResult, ...]
+
+
+@dataclass(frozen=True)
+class Table2Result:
+    title: str
+    request: Request
+    readings: tuple[ReadingResult, ...]  #: the default reading first
+    footnotes: tuple[tuple[str, str], ...]
+
+    @property
+    def cases(self) -> tuple[CaseResult, ...]:
+        return self.readings[0].cases
+
+    @property
+    def success(self) -> bool:
+        return all(c.ours.success for r in self.readings for c in r.cases)
+
+
+def run_table2(study: dict[str, Any], source: str = "studies/table2.toml") -> Table2Result:
+    """Run cases a and b on the paper park (and on every variant reading of Table I)."""
+    meta = study.get("study", {})
+    request = Request(float(meta["p_request_mw"]), float(meta["q_request_mvar"]))
+    parks = [_data_park(meta["park"])] + [_data_park(v) for v in meta.get("variants", [])]
+    readings = []
+    for park in parks:
+        avail = resolve_availability(park, wind_ms=[float(meta.get("wind_ms", 12.0))])
+        cases = []
+        for case in study["case"]:
+            weights = Weights(*[float(v) for v in case["weights"]])
+            ours = solve_dispatch(park, request, weights, avail)
+            cases.append(
+                CaseResult(
+                    name=str(case["name"]),
+                    weights=weights,
+                    ours=ours,
+                    paper=_paper_point(park, request, weights, avail, case["paper"], source),
+                )
+            )
+        readings.append(ReadingResult(park_name=park.name, cases=tuple(cases)))
+    notes = tuple((str(f["mark"]), " ".join(str(f["text"]).split())) for f in study.get("footnote", []))
+    return Table2Result(
+        title=str(meta.get("title", "Table II")),
+        request=request,
+        readings=tuple(readings),
+        footnotes=notes,
+    )
+
+
+def _paper_point(
+    park: Park, request: Request, weights: Weights, avail: Any, paper: dict[str, Any], source: str
+) -> PaperPoint:
+    buses = tuple(str(b) for b in paper["bus"])
+    order = []
+    names = park.turbine_bus_names()
+    for b in buses:
+        if b not in names:
+            raise InputError(source, "case.paper.bus", b, f"a turbine bus of {park.name}")
+        order.append(names.index(b))
+    p = np.zeros(park.n_turbine)
+    q = np.zeros(park.n_turbine)
+    p[order] = paper["p_mw"]
+    q[order] = paper["q_mvar"]
+    prob = DispatchProblem(park, request, weights, avail.p_max_mw, avail.p_min_mw)
+    x = prob.state_from_injections(p / park.s_mva, q / park.s_mva)
+    s_spec = np.zeros(park.n_bus, dtype=complex)
+    np.add.at(s_spec, park.turbine_bus, (p + 1j * q) / park.s_mva)
+    pf = solve_power_flow(park, s_spec)
+    d = pf.delivered_pu * park.s_mva
+    return PaperPoint(
+        bus=buses,
+        p_mw=np.asarray(paper["p_mw"], dtype=float),
+        q_mvar=np.asarray(paper["q_mvar"], dtype=float),
+        total_p_mw=float(paper["total_p_mw"]),
+        total_q_mvar=float(paper["total_q_mvar"]),
+        losses_printed_kw=float(paper["losses_printed_kw"]),
+        delivered_p_mw=float(paper["delivered_p_mw"]),
+        delivered_q_mvar=float(paper["delivered_q_mvar"]),
+        model_delivered_p_mw=float(d.real),
+        model_delivered_q_mvar=float(d.imag),
+        model_objective=prob.objective(x),
+    )
+
+
+# ---- tables as rows (shared by the terminal, CSV and Markdown renderings)
+
+def table2_rows(result: Table2Result) -> list[dict[str, Any]]:
+    """Long-format rows: case, quantity, bus, paper, ours, deviation (ours - paper)."""
+    rows: list[dict[str, Any]] = []
+    for c in result.cases:
+        r, pp = c.ours, c.paper
+        by_bus = {b: i for i, b in enumerate(r.turbine_buses)}
+        for k, b in enumerate(pp.bus):
+            i = by_bus[b]
+            rows.append(_row(c.name, "P injected [MW]", b, pp.p_mw[k], r.p_mw[i]))
+            rows.append(_row(c.name, "Q injected [MVAr]", b, pp.q_mvar[k], r.q_mvar[i]))
+        rows.append(_row(c.name, "P injected total [MW]", "", pp.total_p_mw, r.injected_p_mw))
+        rows.append(_row(c.name, "Q injected total [MVAr]", "", pp.total_q_mvar, r.injected_q_mvar))
+        rows.append(_row(c.name, "P delivered [MW]", "", pp.delivered_p_mw, r.pcc_p_mw))
+        rows.append(_row(c.name, "Q delivered [MVAr]", "", pp.delivered_q_mvar, r.pcc_q_mvar))
+        rows.append(
+            _row(c.name, "losses, printed row [kW] (1)", "", pp.losses_printed_kw, r.losses_kw)
+        )
+        rows.append(
+            _row(
+                c.name,
+                "losses, injected - delivered [kW] (1)",
+                "",
+                1e3 * (pp.total_p_mw - pp.delivered_p_mw),
+                r.losses_kw,
+            )
+        )
+        rows.append(_row(c.name, "objective (1) [pu^2] (4)", "", pp.model_objective, r.objective))
+    return rows
+
+
+def _row(case: str, quantity: str, bus: str, paper: float, ours: float) -> dict[str, Any]:
+    return {
+        "case": case,
+        "quantity": quantity,
+        "bus": bus,
+        "paper": float(paper),
+        "windcli": float(ours),
+        "deviation": float(ours - paper),
+    }
+
+
+def readings_rows(result: Table2Result) -> list[dict[str, Any]]:
+    """Per reading of Table I and case: what the paper's injections deliver, and our dispatch."""
+    rows = []
+    for rd in result.readings:
+        for c in rd.cases:
+            rows.append(
+                {
+                    "park": rd.park_name,
+                    "case": c.name,
+                    "paper_delivered_p_mw": c.paper.delivered_p_mw,
+                    "paper_delivered_q_mvar": c.paper.delivered_q_mvar,
+                    "model_at_paper_injections_p_mw": c.paper.model_delivered_p_mw,
+                    "model_at_paper_injections_q_mvar": c.paper.model_delivered_q_mvar,
+                    "windcli_delivered_p_mw": c.ours.pcc_p_mw,
+                    "windcli_delivered_q_mvar": c.ours.pcc_q_mvar,
+                    "windcli_losses_kw": c.ours.losses_kw,
+                    "windcli_status": c.ours.status.value,
+                }
+            )
+    return rows
+
+
+def loss_decrease_kw(result: Table2Result) -> tuple[float, float]:
+    """(paper's text: 1.71 kW, ours): the decrease of the losses from case a to case b."""
+    a, b = result.cases[0].ours, result.cases[1].ours
+    return 1.71, a.losses_kw - b.losses_kw
+
+
+def to_csv(rows: list[dict[str, Any]]) -> str:
+    import csv
+    import io
+
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({k: (f"{v:.10g}" if isinstance(v, float) else v) for k, v in row.items()})
+    return buf.getvalue()
+
+
+def to_markdown(result: Table2Result) -> str:
+    rows = table2_rows(result)
+    lines = [f"# {result.title}", ""]
+    lines.append(
+        f"Request: {result.request.p_mw} MW, {result.request.q_mvar} MVAr at the grid connection."
+    )
+    lines.append("")
+    lines.append("| case | quantity | bus | paper | windcli | windcli - paper |")
+    lines.append("|---|---|---|---:|---:|---:|")
+    for r in rows:
+        fmt = ".4e" if "objective" in r["quantity"] else ".4f"
+        lines.append(
+            f"| {r['case']} | {r['quantity']} | {r['bus']} | {r['paper']:{fmt}} | "
+            f"{r['windcli']:{fmt}} | {r['deviation']:+{fmt}} |"
+        )
+    paper_dec, ours_dec = loss_decrease_kw(result)
+    lines += ["", f"Loss decrease from case a to case b: paper {paper_dec:.2f} kW, "
+              f"windcli {ours_dec:.2f} kW.", "", "## Readings of Table I", ""]
+    rr = readings_rows(result)
+    lines.append("| park | case | Table II delivered P, Q | paper injections through our model | "
+                 "windcli dispatch |")
+    lines.append("|---|---|---|---|---|")
+    for r in rr:
+        lines.append(
+            f"| {r['park']} | {r['case']} | {r['paper_delivered_p_mw']:.4f}, "
+            f"{r['paper_delivered_q_mvar']:.4f} | {r['model_at_paper_injections_p_mw']:.4f}, "
+            f"{r['model_at_paper_injections_q_mvar']:.4f} | {r['windcli_delivered_p_mw']:.4f}, "
+            f"{r['windcli_delivered_q_mvar']:.4f} |"
+        )
+    lines += ["", "## Notes", ""]
+    lines += [f"({m}) {t}" for m, t in result.footnotes]
+    return "\n".join(lines) + "\n"
