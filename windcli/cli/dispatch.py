@@ -56,12 +56,15 @@ def dispatch(
     """
     from windcli.cli import render
     from windcli.dispatch import Request, Weights, resolve_availability, solve_dispatch
+    from windcli.io import check_output_path
     from windcli.network.park import load_park
     from windcli.optimize.ipm import IPMOptions
 
     if case is not None and weights is not None:
         raise click.UsageError("give --case or --weights, not both")
     w = Weights(*weights) if weights is not None else Weights.case(case or "a")
+    check_output_path(json_path, "--json")
+    check_output_path(csv_path, "--csv")
     park = load_park(park_path)
     avail = resolve_availability(park, available_mw=available, wind_ms=wind)
     result = solve_dispatch(

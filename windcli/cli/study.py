@@ -30,6 +30,8 @@ def study(name: str, out_dir: Path) -> None:
         to_markdown,
     )
 
+    if out_dir.exists() and not out_dir.is_dir():
+        raise click.UsageError(f"--out {out_dir} is a file, not a folder")
     doc, source = load_study(name)
     kind = str(doc.get("study", {}).get("name", name))
     if kind != "table2":

@@ -42,9 +42,9 @@ import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
 
-from windcli.network.derivatives import d2sbr_dv2, d2sbus_dv2, dsbr_dv, dsbus_dv
+from windcli.network.forms import Pattern, VoltageForm
 from windcli.network.park import Park
-from windcli.network.powerflow import solve_power_flow
+from windcli.network.powerflow import PowerFlowModel
 from windcli.network.ybus import build_admittance
 
 FloatArray = npt.NDArray[np.float64]
@@ -154,7 +154,7 @@ class DispatchProblem:
         nb = park.n_bus
         self.slack = park.grid_bus
         self.free = np.setdiff1d(np.arange(nb), [self.slack])
-        self.order = np.r_[self.free, self.slack]  # row order of the balance equations
+        self.order = np.concatenate([self.free, [self.slack]])  # row order of the balance equations
         self.lines = np.flatnonzero(park.branch_is_line)
         self.layout = Layout(self.free.size, park.n_turbine, self.lines.size)
         ng = park.n_turbine
@@ -164,8 +164,6 @@ class DispatchProblem:
         self.cg = sp.csr_matrix(
             (np.ones(ng), (pos[park.turbine_bus], np.arange(ng))), shape=(nb, ng)
         )
-        e_grid = sp.csr_matrix(([1.0], ([nb - 1], [0])), shape=(nb, 1))
-        self._e_grid = e_grid
         self.v_slack = park.grid_v_pu * np.exp(1j * park.grid_theta_rad)
         lay = self.layout
         lo = np.full(lay.n, -np.inf)
@@ -180,6 +178,59 @@ class DispatchProblem:
         hdiag[lay.qd] = 2.0 * weights.p2
         hdiag[lay.loss] = 2.0 * weights.p3
         self._obj_hess_diag = hdiag
+        self.power_flow = PowerFlowModel(park, self.adm)
+        self._build_patterns()
+
+    # ---- fixed sparsity patterns (built once; every evaluation only fills values)
+    def _build_patterns(self) -> None:
+        park, lay, a = self.park, self.layout, self.adm
+        nb, ng = park.n_bus, park.n_turbine
+        nl = self.lines.size
+        self.sbus = VoltageForm.bus_injections(a.ybus)
+        f, t = park.branch_from[self.lines], park.branch_to[self.lines]
+        yf, yt = sp.csr_matrix(a.yf[self.lines]), sp.csr_matrix(a.yt[self.lines])
+        rows = np.arange(nl)
+        self.loss = VoltageForm.branch_loss(
+            f, t,
+            np.asarray(yf[rows, f]).ravel(), np.asarray(yf[rows, t]).ravel(),
+            np.asarray(yt[rows, f]).ravel(), np.asarray(yt[rows, t]).ravel(),
+            nb,
+        )
+        col_th = np.full(nb, -1)
+        col_vm = np.full(nb, -1)
+        col_th[self.free] = np.arange(lay.va.start, lay.va.stop)
+        col_vm[self.free] = np.arange(lay.vm.start, lay.vm.stop)
+        self._col_th, self._col_vm = col_th, col_vm
+        pos = np.empty(nb, dtype=np.int64)
+        pos[self.order] = np.arange(nb)
+        ones, zeros = np.ones(nb), np.zeros(nb)
+        # Jacobian triplets
+        sr, sb, _, _ = self.sbus.jacobian_triplets(ones, zeros)
+        lr, lb, _, _ = self.loss.jacobian_triplets(ones, zeros)
+        self._s_keep = col_th[sb] >= 0
+        self._l_keep = col_th[lb] >= 0
+        sr, sb = pos[sr[self._s_keep]], sb[self._s_keep]
+        lr, lb = lr[self._l_keep], lb[self._l_keep]
+        tb = pos[park.turbine_bus]
+        pg_cols = np.arange(lay.pg.start, lay.pg.stop)
+        qg_cols = np.arange(lay.qg.start, lay.qg.stop)
+        loss_cols = np.arange(lay.loss.start, lay.loss.stop)
+        j_rows = np.concatenate([sr, sr, sr + nb, sr + nb, 2 * nb + lr, 2 * nb + lr,
+                       tb, tb + nb, [nb - 1, 2 * nb - 1], 2 * nb + rows])
+        j_cols = np.concatenate([col_th[sb], col_vm[sb], col_th[sb], col_vm[sb], col_th[lb], col_vm[lb],
+                       pg_cols, qg_cols, [lay.pd, lay.qd], loss_cols])
+        self._jac = Pattern.from_triplets(j_rows, j_cols, (2 * nb + nl, lay.n))
+        self._jac_const = np.concatenate([-np.ones(ng), -np.ones(ng), [1.0, 1.0], np.ones(nl)])
+        # Hessian triplets: network part (both forms) and the objective's diagonal
+        hi_s, hj_s, *_ = self.sbus.hessian_triplets(ones, zeros, np.ones(nb, dtype=complex))
+        hi_l, hj_l, *_ = self.loss.hessian_triplets(ones, zeros, np.ones(nl, dtype=complex))
+        hi, hj = np.concatenate([hi_s, hi_l]), np.concatenate([hj_s, hj_l])
+        self._h_keep = (col_th[hi] >= 0) & (col_th[hj] >= 0)
+        hi, hj = hi[self._h_keep], hj[self._h_keep]
+        obj = np.arange(lay.pd, lay.n)
+        h_rows = np.concatenate([col_th[hi], col_th[hi], col_vm[hj], col_vm[hi], obj])
+        h_cols = np.concatenate([col_th[hj], col_vm[hj], col_th[hi], col_vm[hj], obj])
+        self._hess = Pattern.from_triplets(h_rows, h_cols, (lay.n, lay.n))
 
     # ---- NonlinearProgram protocol
     @property
@@ -227,25 +278,19 @@ class DispatchProblem:
         x[lay.pg], x[lay.qg] = pg, qg
         s_spec = np.zeros(self.park.n_bus, dtype=complex)
         np.add.at(s_spec, self.park.turbine_bus, pg + 1j * qg)
-        pf = solve_power_flow(self.park, s_spec, adm=self.adm)
+        pf = self.power_flow.solve(s_spec)
         if pf.converged:
             x[lay.va] = pf.theta_rad[self.free]
             x[lay.vm] = pf.v_pu[self.free]
         else:  # flat start
             x[lay.va] = 0.0
             x[lay.vm] = 1.0
-        v = self.voltage(x)
-        s = v * np.conj(self.adm.ybus @ v)
+        vm, va = self._polar(x)
+        s = self.sbus.value(vm, va)
         x[lay.pd] = -s[self.slack].real
         x[lay.qd] = -s[self.slack].imag
-        x[lay.loss] = self._line_losses(v)
+        x[lay.loss] = self.loss.value(vm, va).real
         return x
-
-    def _line_losses(self, v: npt.NDArray[np.complex128]) -> FloatArray:
-        a = self.adm
-        s_f = (a.cf @ v) * np.conj(a.yf @ v)
-        s_t = (a.ct @ v) * np.conj(a.yt @ v)
-        return np.asarray((s_f + s_t).real[self.lines])
 
     def objective(self, x: FloatArray) -> float:
         """Eq. (1) [pu^2]."""
@@ -263,47 +308,37 @@ class DispatchProblem:
         g[lay.loss] = 2.0 * w.p3 * x[lay.loss]
         return g
 
+    def _polar(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
+        lay = self.layout
+        vm = np.empty(self.park.n_bus)
+        va = np.empty(self.park.n_bus)
+        vm[self.free], va[self.free] = x[lay.vm], x[lay.va]
+        vm[self.slack], va[self.slack] = self.park.grid_v_pu, self.park.grid_theta_rad
+        return vm, va
+
     def eq_constraints(self, x: FloatArray) -> FloatArray:
         """Power balances (2)-(5), delivered-power and line-loss definitions."""
         lay = self.layout
-        v = self.voltage(x)
-        s = (v * np.conj(self.adm.ybus @ v))[self.order]
+        vm, va = self._polar(x)
+        s = self.sbus.value(vm, va)[self.order]
         gp = s.real - self.cg @ x[lay.pg]
         gq = s.imag - self.cg @ x[lay.qg]
         gp[-1] += x[lay.pd]
         gq[-1] += x[lay.qd]
-        gl = x[lay.loss] - self._line_losses(v)
+        gl = x[lay.loss] - self.loss.value(vm, va).real
         return np.concatenate([gp, gq, gl])
 
     def eq_jacobian(self, x: FloatArray) -> sp.csr_matrix:
-        a = self.adm
-        v = self.voltage(x)
-        ds_dva, ds_dvm = dsbus_dv(a.ybus, v)
-        dsa = ds_dva[self.order][:, self.free]
-        dsm = ds_dvm[self.order][:, self.free]
-        dfa, dfm, _ = dsbr_dv(a.yf, a.cf, v)
-        dta, dtm, _ = dsbr_dv(a.yt, a.ct, v)
-        dla = (dfa + dta)[self.lines][:, self.free].real
-        dlm = (dfm + dtm)[self.lines][:, self.free].real
-        nb, ng, nl = self.park.n_bus, self.park.n_turbine, self.lines.size
-        e = self._e_grid
-        eye_l = sp.identity(nl, format="csr") if nl else None
-        jac = sp.bmat(
-            [
-                [dsa.real, dsm.real, -self.cg, None, e, None, None],
-                [dsa.imag, dsm.imag, None, -self.cg, None, e, None],
-                [-dla, -dlm, None, None, None, None, eye_l],
-            ],
-            format="csr",
-        ) if nl else sp.bmat(
-            [
-                [dsa.real, dsm.real, -self.cg, None, e, None],
-                [dsa.imag, dsm.imag, None, -self.cg, None, e],
-            ],
-            format="csr",
+        """Sparse Jacobian of :meth:`eq_constraints` (same pattern at every x)."""
+        vm, va = self._polar(x)
+        _, _, s_th, s_vm = self.sbus.jacobian_triplets(vm, va)
+        _, _, l_th, l_vm = self.loss.jacobian_triplets(vm, va)
+        s_th, s_vm = s_th[self._s_keep], s_vm[self._s_keep]
+        l_th, l_vm = l_th[self._l_keep], l_vm[self._l_keep]
+        return self._jac.matrix(
+            np.concatenate([s_th.real, s_vm.real, s_th.imag, s_vm.imag, -l_th.real, -l_vm.real,
+                  self._jac_const])
         )
-        assert jac.shape == (2 * nb + nl, self.layout.n), (jac.shape, ng)
-        return jac
 
     def ineq_constraints(self, x: FloatArray) -> FloatArray:
         return np.zeros(0)
@@ -314,27 +349,21 @@ class DispatchProblem:
     def lagrangian_hessian(
         self, x: FloatArray, obj_factor: float, lam_eq: FloatArray, lam_ineq: FloatArray
     ) -> sp.csr_matrix:
-        a = self.adm
+        """Hessian of obj_factor f + lam^T c (same pattern at every x and lam)."""
         nb = self.park.n_bus
-        v = self.voltage(x)
+        vm, va = self._polar(x)
         lam_p = np.empty(nb)
         lam_q = np.empty(nb)
         lam_p[self.order] = lam_eq[:nb]
         lam_q[self.order] = lam_eq[nb : 2 * nb]
-        lam_br = np.zeros(self.park.n_branch)
-        lam_br[self.lines] = lam_eq[2 * nb :]
-        paa, pav, pva, pvv = d2sbus_dv2(a.ybus, v, lam_p)
-        qaa, qav, qva, qvv = d2sbus_dv2(a.ybus, v, lam_q)
-        faa, fav, fva, fvv = d2sbr_dv2(a.cf, a.yf, v, lam_br)
-        taa, tav, tva, tvv = d2sbr_dv2(a.ct, a.yt, v, lam_br)
-        haa = paa.real + qaa.imag - (faa + taa).real
-        hav = pav.real + qav.imag - (fav + tav).real
-        hva = pva.real + qva.imag - (fva + tva).real
-        hvv = pvv.real + qvv.imag - (fvv + tvv).real
-        fr = self.free
-        h_net = sp.bmat(
-            [[haa[fr][:, fr], hav[fr][:, fr]], [hva[fr][:, fr], hvv[fr][:, fr]]], format="csr"
+        # Re(mu S) = lam_p P + lam_q Q with mu = lam_p - j lam_q; the losses enter with -lam_L
+        _, _, saa, sav, svv = self.sbus.hessian_triplets(vm, va, lam_p - 1j * lam_q)
+        _, _, laa, lav, lvv = self.loss.hessian_triplets(
+            vm, va, -lam_eq[2 * nb :].astype(complex)
         )
-        n_rest = self.layout.n - h_net.shape[0]
-        h_obj = sp.diags_array(obj_factor * self._obj_hess_diag[-n_rest:], format="csr")
-        return sp.block_diag([h_net, h_obj], format="csr")  # type: ignore[no-any-return]
+        keep = self._h_keep
+        h_aa = np.concatenate([saa, laa])[keep]
+        h_av = np.concatenate([sav, lav])[keep]
+        h_vv = np.concatenate([svv, lvv])[keep]
+        obj = obj_factor * self._obj_hess_diag[self.layout.pd :]
+        return self._hess.matrix(np.concatenate([h_aa, h_av, h_av, h_vv, obj]))

@@ -98,6 +98,8 @@ def load_park(path: str | Path | None = None) -> Park:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise InputError(source, "file", source, "an existing park file (TOML)") from None
+    except UnicodeDecodeError as exc:
+        raise InputError(source, "encoding", f"byte {exc.start}", "UTF-8 text (TOML)") from None
     except OSError as exc:
         raise InputError(source, "file", source, f"a readable file ({exc.strerror})") from None
     try:
@@ -165,9 +167,15 @@ def park_from_dict(doc: Mapping[str, Any], source: str = "<park>") -> Park:
         br_shift[k] = math.radians(r.number(b, f"{where}.shift_deg", default=0.0))
         if "length_km" in b:
             br_len[k] = r.number(b, f"{where}.length_km", nonnegative=True)
-        br_names.append(
-            r.string(b, f"{where}.name", default=f"{bus_names[br_from[k]]}-{bus_names[br_to[k]]}")
-        )
+        if "name" in b:
+            br_names.append(r.string(b, f"{where}.name"))
+        else:  # default name; parallel branches get #2, #3, ...
+            base_name = f"{bus_names[br_from[k]]}-{bus_names[br_to[k]]}"
+            name, count = base_name, 1
+            while name in br_names:
+                count += 1
+                name = f"{base_name}#{count}"
+            br_names.append(name)
     r.unique(br_names, "branch", "name")
     _check_connected(source, bus_names, grid_bus, br_from, br_to)
 

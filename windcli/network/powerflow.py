@@ -18,7 +18,7 @@ import numpy.typing as npt
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from windcli.network.derivatives import dsbus_dv
+from windcli.network.forms import Pattern, VoltageForm
 from windcli.network.park import Park
 from windcli.network.ybus import Admittance, build_admittance
 
@@ -70,6 +70,91 @@ def branch_flows(adm: Admittance, v: ComplexArray) -> BranchFlows:
     )
 
 
+class PowerFlowModel:
+    """Newton-Raphson power flow of one park, with the Jacobian pattern built once.
+
+    Parameters
+    ----------
+    park : Park
+    adm : Admittance, optional
+        Precomputed admittance matrices.
+    """
+
+    def __init__(self, park: Park, adm: Admittance | None = None) -> None:
+        self.park = park
+        self.adm = build_admittance(park) if adm is None else adm
+        nb = park.n_bus
+        self.slack = park.grid_bus
+        self.pq = np.setdiff1d(np.arange(nb), [self.slack])
+        self.form = VoltageForm.bus_injections(self.adm.ybus)
+        # Jacobian triplets: rows P(pq), Q(pq); columns theta(pq), |V|(pq)
+        npq = self.pq.size
+        row_pos = np.full(nb, -1)
+        row_pos[self.pq] = np.arange(npq)
+        rows, buses, _, _ = self.form.jacobian_triplets(np.ones(nb), np.zeros(nb))
+        keep = (row_pos[rows] >= 0) & (row_pos[buses] >= 0)
+        r, c = row_pos[rows[keep]], row_pos[buses[keep]]
+        self._keep = keep
+        self._pattern = Pattern.from_triplets(
+            np.concatenate([r, r, r + npq, r + npq]), np.concatenate([c, c + npq, c, c + npq]), (2 * npq, 2 * npq)
+        )
+
+    def jacobian(self, vm: FloatArray, va: FloatArray) -> sp.csr_matrix:
+        """d[P; Q](pq) / d[theta; |V|](pq)."""
+        _, _, d_th, d_vm = self.form.jacobian_triplets(vm, va)
+        d_th, d_vm = d_th[self._keep], d_vm[self._keep]
+        return self._pattern.matrix(np.concatenate([d_th.real, d_vm.real, d_th.imag, d_vm.imag]))
+
+    def solve(
+        self,
+        s_spec_pu: ComplexArray,
+        *,
+        v0: ComplexArray | None = None,
+        tol_pu: float = 1e-12,
+        max_iter: int = 30,
+    ) -> PowerFlowResult:
+        """Solve with net bus injections ``s_spec_pu`` [pu, generation positive]; see
+        :func:`solve_power_flow`."""
+        park, pq, slack = self.park, self.pq, self.slack
+        nb = park.n_bus
+        v = np.ones(nb, dtype=complex) if v0 is None else np.array(v0, dtype=complex)
+        v[slack] = park.grid_v_pu * np.exp(1j * park.grid_theta_rad)
+        va, vm = np.angle(v), np.abs(v)
+
+        def mismatch() -> FloatArray:
+            ds = self.form.value(vm, va) - s_spec_pu
+            return np.concatenate([ds[pq].real, ds[pq].imag])
+
+        f = mismatch()
+        norm = float(np.max(np.abs(f))) if f.size else 0.0
+        it = 0
+        while norm > tol_pu and it < max_iter:
+            it += 1
+            try:
+                dx = spla.spsolve(self.jacobian(vm, va).tocsc(), -f)
+            except RuntimeError:
+                break
+            if not np.all(np.isfinite(dx)):
+                break
+            va[pq] += dx[: pq.size]
+            vm[pq] += dx[pq.size :]
+            f = mismatch()
+            norm = float(np.max(np.abs(f)))
+            if not np.isfinite(norm):
+                break
+        v = vm * np.exp(1j * va)
+        return PowerFlowResult(
+            converged=bool(norm <= tol_pu),
+            iterations=it,
+            max_mismatch_pu=norm,
+            v_pu=vm,
+            theta_rad=va,
+            s_bus_pu=self.form.value(vm, va),
+            flows=branch_flows(self.adm, v),
+            grid_bus=slack,
+        )
+
+
 def solve_power_flow(
     park: Park,
     s_spec_pu: ComplexArray,
@@ -93,51 +178,7 @@ def solve_power_flow(
         Initial voltages (flat start by default).
     tol_pu : float
         Convergence when the largest |P| or |Q| mismatch is below this [pu].
+    max_iter : int
+        Newton iterations at most.
     """
-    adm = build_admittance(park) if adm is None else adm
-    nb = park.n_bus
-    slack = park.grid_bus
-    pq = np.setdiff1d(np.arange(nb), [slack])
-    if v0 is None:
-        v = np.ones(nb, dtype=complex)
-    else:
-        v = np.array(v0, dtype=complex)
-    v[slack] = park.grid_v_pu * np.exp(1j * park.grid_theta_rad)
-    va, vm = np.angle(v), np.abs(v)
-
-    def mismatch(v: ComplexArray) -> FloatArray:
-        ds = v * np.conj(adm.ybus @ v) - s_spec_pu
-        return np.r_[ds[pq].real, ds[pq].imag]
-
-    f = mismatch(v)
-    norm = float(np.max(np.abs(f))) if f.size else 0.0
-    it = 0
-    while norm > tol_pu and it < max_iter:
-        it += 1
-        ds_dva, ds_dvm = dsbus_dv(adm.ybus, v)
-        j11 = ds_dva[pq][:, pq].real
-        j12 = ds_dvm[pq][:, pq].real
-        j21 = ds_dva[pq][:, pq].imag
-        j22 = ds_dvm[pq][:, pq].imag
-        jac = sp.bmat([[j11, j12], [j21, j22]], format="csc")
-        dx = spla.spsolve(jac, -f)
-        if not np.all(np.isfinite(dx)):
-            break
-        va[pq] += dx[: pq.size]
-        vm[pq] += dx[pq.size :]
-        v = vm * np.exp(1j * va)
-        f = mismatch(v)
-        norm = float(np.max(np.abs(f)))
-        if not np.isfinite(norm):
-            break
-    s_bus = v * np.conj(adm.ybus @ v)
-    return PowerFlowResult(
-        converged=bool(norm <= tol_pu),
-        iterations=it,
-        max_mismatch_pu=norm,
-        v_pu=np.abs(v),
-        theta_rad=np.angle(v),
-        s_bus_pu=s_bus,
-        flows=branch_flows(adm, v),
-        grid_bus=slack,
-    )
+    return PowerFlowModel(park, adm).solve(s_spec_pu, v0=v0, tol_pu=tol_pu, max_iter=max_iter)

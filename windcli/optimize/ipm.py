@@ -53,7 +53,6 @@ References
 from __future__ import annotations
 
 import time
-import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -62,6 +61,7 @@ import numpy.typing as npt
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from windcli.network.forms import Pattern
 from windcli.optimize.nlp import NonlinearProgram
 from windcli.status import TERMINATION_MESSAGES, SolverStatus
 
@@ -152,7 +152,13 @@ class IPMResult:
 
 
 class _KKTSolver:
-    """Factorises the augmented system with symbolic (ordering) reuse and inertia detection."""
+    """Assembles and factorises the augmented system on a fixed pattern.
+
+    The pattern of K is built from the first W and J (and rebuilt only if a problem returns a
+    different pattern later); the fill-reducing ordering of the first factorisation is kept and
+    K is assembled directly in that symmetric permutation, so later factorisations skip the
+    ordering (symbolic reuse) and assembly is one ``bincount``.
+    """
 
     def __init__(self, n: int, m: int, delta_c: float, refine_steps: int) -> None:
         self.n, self.m = n, m
@@ -162,47 +168,75 @@ class _KKTSolver:
         self.inv_perm: npt.NDArray[np.int64] | None = None
         self.factorisations = 0
         self._lu: spla.SuperLU | None = None
-        self._lu_permuted = False  # True when the factor is of K[perm][:, perm]
-        self._k0: sp.csc_matrix | None = None
+        self._k: sp.csc_matrix | None = None  # K (regularised), in permuted order once known
+        self._key: tuple[npt.NDArray[np.int32], ...] | None = None
+        self._rows = self._cols = np.zeros(0, dtype=np.int64)
+        self._pattern: Pattern | None = None
+        self._reg_mask = np.zeros(0)
+
+    def _build_pattern(self, w: sp.csr_matrix, jac: sp.csr_matrix) -> None:
+        n, m = self.n, self.m
+        wc, jc = w.tocoo(), jac.tocoo()
+        diag_n, diag_m = np.arange(n), n + np.arange(m)
+        self._rows = np.concatenate([wc.row, diag_n, n + jc.row, jc.col, diag_m]).astype(np.int64)
+        self._cols = np.concatenate([wc.col, diag_n, jc.col, n + jc.row, diag_m]).astype(np.int64)
+        self._key = (w.indptr.copy(), w.indices.copy(), jac.indptr.copy(), jac.indices.copy())
+        self._set_order()
+
+    def _set_order(self) -> None:
+        size = self.n + self.m
+        if self.inv_perm is None:
+            rows, cols = self._rows, self._cols
+        else:
+            rows, cols = self.inv_perm[self._rows], self.inv_perm[self._cols]
+        self._pattern = _csc_pattern(rows, cols, size)
 
     def factorise(
-        self, w: sp.spmatrix, jac: sp.csr_matrix, delta_w: float
+        self, w: sp.csr_matrix, jac: sp.csr_matrix, sigma: FloatArray, delta_w: float
     ) -> tuple[bool, int, int]:
-        """Factorise; return (ok, n_positive, n_negative)."""
+        """Factorise K(W + diag(sigma) + delta_w I, J); return (ok, n_positive, n_negative)."""
         n, m = self.n, self.m
-        upper = sp.csr_matrix(w) + delta_w * sp.identity(n, format="csr")
-        k0 = sp.bmat([[upper, jac.T], [jac, None]], format="csc")
-        reg = sp.bmat(
-            [[sp.csr_matrix((n, n)), None], [None, -self.delta_c * sp.identity(m)]], format="csc"
-        )
-        k = (k0 + reg).tocsc()
-        self._k0 = k0
+        w = sp.csr_matrix(w)
+        jac = sp.csr_matrix(jac)
+        key = self._key
+        if key is None or not (
+            np.array_equal(key[0], w.indptr) and np.array_equal(key[1], w.indices)
+            and np.array_equal(key[2], jac.indptr) and np.array_equal(key[3], jac.indices)
+        ):
+            self._build_pattern(w, jac)
+        assert self._pattern is not None
+        values = np.concatenate([w.data, sigma + delta_w, jac.data, jac.data, np.full(m, -self.delta_c)])
+        self._k = self._pattern.csc(values)
         self.factorisations += 1
         try:
-            self._lu_permuted = self.perm is not None
             if self.perm is None:
                 lu = spla.splu(
-                    k,
+                    self._k,
                     permc_spec="MMD_AT_PLUS_A",
                     diag_pivot_thresh=0.0,
                     options={"SymmetricMode": True},
                 )
-                self.perm = np.asarray(lu.perm_c, dtype=np.int64)
-                self.inv_perm = np.argsort(self.perm)
-            else:
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore", sp.SparseEfficiencyWarning)
-                    kp = k[self.perm][:, self.perm].tocsc()
-                lu = spla.splu(
-                    kp,
-                    permc_spec="NATURAL",
-                    diag_pivot_thresh=0.0,
-                    options={"SymmetricMode": True},
-                )
+                # keep this ordering for good: assemble K permuted from now on
+                # SuperLU factors A Pc with Pc[i, perm_c[i]] = 1: old index i moves to
+                # position perm_c[i]; perm maps new positions to old indices
+                self.inv_perm = np.asarray(lu.perm_c, dtype=np.int64)
+                self.perm = np.argsort(self.inv_perm)
+                self._set_order()
+                self._k = self._pattern.csc(values)
+            lu = spla.splu(
+                self._k,
+                permc_spec="NATURAL",
+                diag_pivot_thresh=0.0,
+                options={"SymmetricMode": True},
+            )
         except RuntimeError:  # exactly singular
             self._lu = None
             return False, 0, 0
         self._lu = lu
+        return self._inertia(lu)
+
+    @staticmethod
+    def _inertia(lu: spla.SuperLU) -> tuple[bool, int, int]:
         d = lu.U.diagonal()
         if not np.all(np.isfinite(d)):
             return False, 0, 0
@@ -213,25 +247,31 @@ class _KKTSolver:
             return False, 0, 0
         return True, int(np.sum(d > 0)), int(np.sum(d < 0))
 
-    def _solve_reg(self, rhs: FloatArray) -> FloatArray:
+    def _solve_reg(self, rhs_p: FloatArray) -> FloatArray:
         assert self._lu is not None
-        if self._lu_permuted:
-            assert self.perm is not None and self.inv_perm is not None
-            sol_p = self._lu.solve(rhs[self.perm])
-            return np.asarray(sol_p[self.inv_perm])
-        return np.asarray(self._lu.solve(rhs))
+        return np.asarray(self._lu.solve(rhs_p))
 
     def solve(self, rhs: FloatArray) -> FloatArray:
         """Solve the unregularised system by refinement on the regularised factor."""
-        assert self._k0 is not None
-        sol = self._solve_reg(rhs)
-        norm_rhs = max(float(np.max(np.abs(rhs))), 1e-300)
+        assert self._k is not None and self.perm is not None and self.inv_perm is not None
+        perm, n = self.perm, self.n
+        rhs_p = rhs[perm]
+        lower = perm >= n  # rows of the (2,2) block in permuted order
+        sol = self._solve_reg(rhs_p)
+        norm_rhs = max(float(np.max(np.abs(rhs_p))), 1e-300)
         for _ in range(self.refine_steps):
-            res = rhs - self._k0 @ sol
+            # residual of the unregularised system K0 = K + dc E_m
+            res = rhs_p - self._k @ sol
+            res[lower] -= self.delta_c * sol[lower]
             if float(np.max(np.abs(res))) <= 1e-15 * norm_rhs:
                 break
             sol = sol + self._solve_reg(res)
-        return sol
+        return np.asarray(sol[self.inv_perm])
+
+
+def _csc_pattern(rows: npt.NDArray[np.int64], cols: npt.NDArray[np.int64], size: int) -> Pattern:
+    # K is symmetric: its CSR pattern read as CSC is the same matrix
+    return Pattern.from_triplets(rows, cols, (size, size))
 
 
 def _fraction_to_boundary(v: FloatArray, dv: FloatArray, tau: float) -> float:
@@ -298,8 +338,6 @@ def solve_ipm(
         h_scale = np.clip(1.0 / np.maximum(_row_max(jh0), 1e-300), 1e-6, 1e6)
     else:
         obj_scale, c_scale, h_scale = 1.0, np.ones(m), np.ones(p)
-    dcs = sp.diags_array(c_scale, format="csr")
-    dhs = sp.diags_array(h_scale, format="csr")
 
     def evaluate(x: FloatArray) -> tuple[float, FloatArray, FloatArray]:
         f = obj_scale * problem.objective(x)
@@ -334,15 +372,15 @@ def solve_ipm(
 
     def derivatives(x: FloatArray) -> tuple[FloatArray, sp.csr_matrix, sp.csr_matrix]:
         g = obj_scale * problem.gradient(x)
-        jc = sp.csr_matrix(dcs @ problem.eq_jacobian(x))
-        jh = sp.csr_matrix(dhs @ problem.ineq_jacobian(x)) if p else sp.csr_matrix((0, n))
+        jc = _scale_rows(problem.eq_jacobian(x), c_scale)
+        jh = _scale_rows(problem.ineq_jacobian(x), h_scale) if p else sp.csr_matrix((0, n))
         return g, jc, jh
 
     g, jc, jh = derivatives(x)
 
     def residual_measures() -> tuple[float, float, float, FloatArray, float]:
         xl, xu = sl, su
-        rd = g + jc.T @ lam + (jh.T @ nu if p else 0.0)
+        rd = g + lam @ jc + (nu @ jh if p else 0.0)
         rd[il] -= zl
         rd[iu] += zu
         gap = float(xl @ zl + xu @ zu + s @ nu)
@@ -378,21 +416,21 @@ def solve_ipm(
         xl, xu = sl, su
         w = problem.lagrangian_hessian(x, obj_scale, c_scale * lam, h_scale * nu)
         sig = np.zeros(n)
-        np.add.at(sig, il, zl / xl)
-        np.add.at(sig, iu, zu / xu)
-        wt = sp.csr_matrix(w) + sp.diags_array(sig, format="csr")
+        sig[il] += zl / xl  # il, iu hold each index once
+        sig[iu] += zu / xu
+        wt = sp.csr_matrix(w)
         if p:
-            wt = wt + jh.T @ sp.diags_array(nu / s) @ jh
+            wt = sp.csr_matrix(wt + jh.T @ sp.diags_array(nu / s) @ jh)
 
         # ---- inertia correction [WB06, Alg. IC]
         delta_w = 0.0
-        ok, npos, nneg = kkt.factorise(wt, jc, delta_w)
+        ok, npos, nneg = kkt.factorise(wt, jc, sig, delta_w)
         if not (ok and npos == n and nneg == m):
             delta_w = (
                 opt.delta_w_init if delta_w_last == 0.0 else max(1e-20, delta_w_last / 3.0)
             )
             while True:
-                ok, npos, nneg = kkt.factorise(wt, jc, delta_w)
+                ok, npos, nneg = kkt.factorise(wt, jc, sig, delta_w)
                 if ok and npos == n and nneg == m:
                     break
                 delta_w *= 100.0 if delta_w_last == 0.0 else 8.0
@@ -413,7 +451,7 @@ def solve_ipm(
             rhs_x[iu] += r_u / xu
             if p:
                 rhs_x -= jh.T @ ((nu * (h + s) - r_s) / s)
-            sol = kkt.solve(np.r_[rhs_x, -c])
+            sol = kkt.solve(np.concatenate([rhs_x, -c]))
             dx, dlam = sol[:n], sol[n:]
             dzl = -(r_l + zl * dx[il]) / xl
             dzu = (-r_u + zu * dx[iu]) / xu
@@ -539,7 +577,7 @@ def solve_ipm(
                 break
             if k == 0 and theta_try >= theta0:
                 # second-order correction of the full step (Maratos effect) [WB06, sec. 2.4]
-                corr = kkt.solve(np.r_[np.zeros(n), -c_try])[:n]
+                corr = kkt.solve(np.concatenate([np.zeros(n), -c_try]))[:n]
                 dx_soc = alpha * dx + corr  # x + alpha dx + corr, J corr = -c(x + alpha dx)
                 a_soc = min(
                     _fraction_to_boundary(xl, dx_soc[il], tau),
@@ -663,6 +701,14 @@ def solve_ipm(
         objective_scale=obj_scale,
         stats={"factorisations": float(kkt.factorisations)},
     )
+
+
+def _scale_rows(a: sp.spmatrix, scale: FloatArray) -> sp.csr_matrix:
+    """diag(scale) @ a, keeping a's pattern (explicit zeros included)."""
+    a = sp.csr_matrix(a)
+    out = sp.csr_matrix((a.data * np.repeat(scale, np.diff(a.indptr)), a.indices, a.indptr),
+                        shape=a.shape)
+    return out
 
 
 def _row_max(a: sp.csr_matrix) -> FloatArray:

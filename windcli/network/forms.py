@@ -1,0 +1,175 @@
+"""Sums of voltage products with fixed sparsity, and their derivatives, vectorised.
+
+Both the bus injections and the branch losses of the park are sums of *terms*
+
+    T_e(V) = V_a conj(y_e V_b),        row r(e) collects  F_r = sum_{e in r} T_e
+
+in polar coordinates V_k = |V_k| e^{j theta_k}:
+
+* bus injections S_i = V_i conj(sum_k Y_ik V_k): one term per non-zero of Ybus (r = a = i, b = k);
+* active loss of branch l, Re(S_from + S_to), with S_from = V_f conj(Y_ff V_f + Y_ft V_t) and
+  S_to = V_t conj(Y_tf V_f + Y_tt V_t): four terms per branch, all in row l.
+
+With phi_e = theta_a - theta_b every term is |V_a||V_b| conj(y_e) e^{j phi_e}, so (Kundur, sec.
+6.4; MATPOWER TN2 in element form)
+
+    dT/dtheta_a = j T,  dT/dtheta_b = -j T,  dT/d|V_a| = T/|V_a|,  dT/d|V_b| = T/|V_b|
+
+(for a == b the angle derivatives cancel and d/d|V_a| = 2T/|V_a|), and the second derivatives
+follow the same pattern. Everything is computed on the term list with numpy and scattered into
+fixed CSR patterns, so the sparse structure is built once.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+import scipy.sparse as sp
+
+FloatArray = npt.NDArray[np.float64]
+ComplexArray = npt.NDArray[np.complex128]
+IntArray = npt.NDArray[np.int64]
+
+
+@dataclass(frozen=True)
+class Pattern:
+    """A fixed CSR pattern and, for each contribution (triplet), its slot in ``data``."""
+
+    shape: tuple[int, int]
+    indptr: IntArray
+    indices: IntArray
+    slot: IntArray  #: slot in data of each triplet (duplicates share a slot)
+
+    @classmethod
+    def from_triplets(cls, rows: IntArray, cols: IntArray, shape: tuple[int, int]) -> Pattern:
+        rows = np.asarray(rows, dtype=np.int64)
+        cols = np.asarray(cols, dtype=np.int64)
+        key = rows * shape[1] + cols
+        uniq, slot = np.unique(key, return_inverse=True)
+        r_u = uniq // shape[1]
+        c_u = uniq % shape[1]
+        indptr = np.zeros(shape[0] + 1, dtype=np.int64)
+        np.add.at(indptr, r_u + 1, 1)
+        np.cumsum(indptr, out=indptr)
+        return cls(shape=shape, indptr=indptr, indices=c_u.astype(np.int64), slot=slot)
+
+    @property
+    def nnz(self) -> int:
+        return int(self.indices.size)
+
+    def csc(self, values: FloatArray) -> sp.csc_matrix:
+        """The matrix of a *symmetric* pattern as CSC (its CSR arrays read column-wise)."""
+        data = np.bincount(self.slot, weights=values, minlength=self.nnz)
+        m = sp.csc_matrix((data, self.indices, self.indptr), shape=self.shape, copy=False)
+        m.has_sorted_indices = True
+        return m
+
+    def matrix(self, values: FloatArray) -> sp.csr_matrix:
+        """CSR matrix whose data are the triplet ``values`` summed into their slots."""
+        data = np.bincount(self.slot, weights=values, minlength=self.nnz)
+        m = sp.csr_matrix((data, self.indices, self.indptr), shape=self.shape, copy=False)
+        m.has_sorted_indices = True
+        return m
+
+
+class VoltageForm:
+    """Rows F_r(V) = sum_{e in r} V_a conj(y_e V_b) over a fixed term list.
+
+    Parameters
+    ----------
+    row, a, b : int arrays, shape (n_terms,)
+        Row of each term and the two buses it involves.
+    y : complex array, shape (n_terms,)
+        Admittance of each term [pu].
+    n_rows, n_bus : int
+    """
+
+    def __init__(
+        self, row: IntArray, a: IntArray, b: IntArray, y: ComplexArray, n_rows: int, n_bus: int
+    ) -> None:
+        self.row = np.asarray(row, dtype=np.int64)
+        self.a = np.asarray(a, dtype=np.int64)
+        self.b = np.asarray(b, dtype=np.int64)
+        self.yc = np.conj(np.asarray(y, dtype=complex))
+        self.n_rows = n_rows
+        self.n_bus = n_bus
+        self.diag = self.a == self.b
+
+    @classmethod
+    def bus_injections(cls, ybus: sp.csr_matrix) -> VoltageForm:
+        """S_i = V_i conj((Ybus V)_i), i.e. every bus's net injection."""
+        coo = sp.coo_matrix(ybus)
+        return cls(coo.row, coo.row, coo.col, coo.data, ybus.shape[0], ybus.shape[0])
+
+    @classmethod
+    def branch_loss(
+        cls,
+        f: IntArray,
+        t: IntArray,
+        yff: ComplexArray,
+        yft: ComplexArray,
+        ytf: ComplexArray,
+        ytt: ComplexArray,
+        n_bus: int,
+    ) -> VoltageForm:
+        """S_from + S_to of each branch (its real part is the active loss)."""
+        k = np.arange(f.size)
+        return cls(
+            np.concatenate([k, k, k, k]),
+            np.concatenate([f, f, t, t]),
+            np.concatenate([f, t, f, t]),
+            np.concatenate([yff, yft, ytf, ytt]),
+            f.size,
+            n_bus,
+        )
+
+    def terms(self, vm: FloatArray, va: FloatArray) -> ComplexArray:
+        return vm[self.a] * vm[self.b] * self.yc * np.exp(1j * (va[self.a] - va[self.b]))
+
+    def value(self, vm: FloatArray, va: FloatArray) -> ComplexArray:
+        t = self.terms(vm, va)
+        return np.bincount(self.row, weights=t.real, minlength=self.n_rows) + 1j * np.bincount(
+            self.row, weights=t.imag, minlength=self.n_rows
+        )
+
+    # ---- first derivatives as triplets: (row, bus, d/dtheta_bus, d/d|V|_bus)
+    def jacobian_triplets(
+        self, vm: FloatArray, va: FloatArray
+    ) -> tuple[IntArray, IntArray, ComplexArray, ComplexArray]:
+        """Triplets of dF/dtheta and dF/d|V| (two per term: with respect to bus a and bus b)."""
+        t = self.terms(vm, va)
+        rows = np.concatenate([self.row, self.row])
+        buses = np.concatenate([self.a, self.b])
+        d_theta = np.concatenate([1j * t, -1j * t])  # for a == b the two cancel
+        d_vm = np.concatenate([t / vm[self.a], t / vm[self.b]])  # for a == b they add to 2T/|V|
+        return rows, buses, d_theta, d_vm
+
+    # ---- second derivatives of sum_r Re(mu_r F_r), mu complex per row
+    def hessian_triplets(
+        self, vm: FloatArray, va: FloatArray, mu: ComplexArray
+    ) -> tuple[IntArray, IntArray, FloatArray, FloatArray, FloatArray]:
+        """Triplets (bus_i, bus_j, H_aa, H_av, H_vv) of the Hessian of sum_r Re(mu_r F_r).
+
+        H_aa[i, j] = d2/dtheta_i dtheta_j, H_av[i, j] = d2/dtheta_i d|V|_j,
+        H_vv[i, j] = d2/d|V|_i d|V|_j. Four entries per term: (a,a), (a,b), (b,a), (b,b).
+        """
+        t = mu[self.row] * self.terms(vm, va)
+        va_ = vm[self.a]
+        vb_ = vm[self.b]
+        off = ~self.diag
+        i = np.concatenate([self.a, self.a, self.b, self.b])
+        j = np.concatenate([self.a, self.b, self.a, self.b])
+        # angle-angle: d2/dta2 = -T, d2/dta dtb = +T, d2/dtb2 = -T (zero for a == b)
+        tr = np.where(off, t.real, 0.0)
+        h_aa = np.concatenate([-tr, tr, tr, -tr])
+        # angle-magnitude: d/dtheta_a of dT/d|V_a| = jT/|V_a|, d/dtheta_a of dT/d|V_b| = jT/|V_b|,
+        # d/dtheta_b: -jT/|V_a|, -jT/|V_b|  (zero for a == b)
+        jt = np.where(off, (1j * t).real, 0.0)
+        h_av = np.concatenate([jt / va_, jt / vb_, -jt / va_, -jt / vb_])
+        # magnitude-magnitude: d2/d|V_a|d|V_b| = T/(|V_a||V_b|); d2/d|V_a|^2 = 2T/|V_a|^2 if a == b
+        cross = t.real / (va_ * vb_)
+        h_vv = np.concatenate([np.where(off, 0.0, 2.0 * cross), np.where(off, cross, 0.0),
+                     np.where(off, cross, 0.0), np.zeros_like(cross)])
+        return i, j, h_aa, h_av, h_vv
