@@ -87,6 +87,7 @@ class IPMOptions:
     tau_min: float = 0.99  #: fraction-to-boundary parameter floor
     sigma_min: float = 0.0  #: centring parameter safeguards
     sigma_max: float = 1.0
+    mu_min_factor: float = 1e-5  #: barrier target floor, as a fraction of the tolerance
     delta_c: float = 1e-9  #: dual regularisation (quasi-definiteness), removed by refinement
     delta_w_init: float = 1e-4  #: first primal regularisation tried when the inertia is wrong
     delta_w_max: float = 1e40
@@ -490,7 +491,10 @@ def solve_ipm(
             sigma = float(np.clip(sigma, opt.sigma_min, opt.sigma_max))
         else:
             mu_aff, sigma = 0.0, 0.0
-        target = sigma * mu
+        # floor: mu is not driven far below what the stopping test needs (mu at 1e-26 makes
+        # Sigma = Z/S explode and the last steps fail) [WB06, mu_min]
+        mu_min = opt.mu_min_factor * opt.tol * (1.0 + float(np.max(np.abs(x)))) / max(n_comp, 1)
+        target = max(sigma * mu, min(mu, mu_min))
 
         # ---- corrector with the second-order term [Meh92]
         r_l = xl * zl + dx_a[il] * dzl_a - target
@@ -553,9 +557,14 @@ def solve_ipm(
                 and theta0 <= theta_min
                 and alpha_ * (-slope) ** _S_PHI > _DELTA * theta0**_S_THETA
             )
+            # changes at round-off level count as no change [WB06, sec. 3.9]
+            noise = 10.0 * np.finfo(float).eps * max(1.0, abs(phi0))
             if f_type:
-                return phi_ <= phi0 + opt.armijo_eta * alpha_ * slope, True
-            return theta_ <= (1 - _GAMMA_THETA) * theta0 or f_ <= f - _GAMMA_F * theta0, False
+                return phi_ <= phi0 + opt.armijo_eta * alpha_ * slope + noise, True
+            return (
+                theta_ <= (1 - _GAMMA_THETA) * theta0
+                or f_ <= f - _GAMMA_F * theta0 + noise
+            ), False
 
         alpha = ap_max
         backtracks = 0
@@ -616,13 +625,16 @@ def solve_ipm(
         zu = zu + alpha_d * dzu
         if p:
             nu = nu + alpha_d * dnu
-        # keep the primal-dual Hessian close to the primal one [WB06, (16)]
-        if mu_t > 0:
+        # keep the primal-dual Hessian close to the primal one [WB06, (16)], around the
+        # complementarity actually reached (not the predictor-corrector target, which can be
+        # 1e-40 in the last iterations and would wipe out the bound multipliers)
+        mu_new = (float(sl @ zl + su @ zu + s @ nu) / n_comp) if n_comp else 0.0
+        if mu_new > 0:
             k_s = opt.kappa_sigma
-            zl = np.clip(zl, mu_t / (k_s * sl), k_s * mu_t / sl)
-            zu = np.clip(zu, mu_t / (k_s * su), k_s * mu_t / su)
+            zl = np.clip(zl, mu_new / (k_s * sl), k_s * mu_new / sl)
+            zu = np.clip(zu, mu_new / (k_s * su), k_s * mu_new / su)
             if p:
-                nu = np.clip(nu, mu_t / (k_s * s), k_s * mu_t / s)
+                nu = np.clip(nu, mu_new / (k_s * s), k_s * mu_new / s)
         g, jc, jh = derivatives(x)
         rec = IterationRecord(
             iteration=it,
