@@ -14,11 +14,10 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-
-from windcli.errors import InputError
 from click.testing import CliRunner, Result
 
 from windcli.cli import cli, main
+from windcli.errors import InputError
 from windcli.network.generate import dumps_park, generate_park_doc
 from windcli.network.park import load_park
 

@@ -67,7 +67,9 @@ class DenseNLP:
             return sp.csr_matrix((0, self.n))
         return sp.csr_matrix(np.atleast_2d(self.jh(x)))
 
-    def lagrangian_hessian(self, x: Arr, obj_factor: float, lam_eq: Arr, lam_ineq: Arr) -> sp.csr_matrix:
+    def lagrangian_hessian(
+        self, x: Arr, obj_factor: float, lam_eq: Arr, lam_ineq: Arr
+    ) -> sp.csr_matrix:
         hess = obj_factor * self.hf(x)
         for lam, hc in zip(lam_eq, self.hc, strict=True):
             hess = hess + lam * hc(x)
@@ -107,8 +109,12 @@ def hs071() -> DenseNLP:
     def prod_hess(x: Arr) -> Arr:
         a, b, c, d = x
         return np.array(
-            [[0, c * d, b * d, b * c], [c * d, 0, a * d, a * c], [b * d, a * d, 0, a * b],
-             [b * c, a * c, a * b, 0]]
+            [
+                [0, c * d, b * d, b * c],
+                [c * d, 0, a * d, a * c],
+                [b * d, a * d, 0, a * b],
+                [b * c, a * c, a * b, 0],
+            ]
         )
 
     return DenseNLP(
@@ -124,8 +130,11 @@ def hs071() -> DenseNLP:
         hc=[lambda x: 2 * np.eye(4)],
         # 25 - x1 x2 x3 x4 <= 0 : a general inequality (exercises the slack path)
         h=lambda x: np.array([25.0 - np.prod(x)]),
-        jh=lambda x: -np.array([x[1] * x[2] * x[3], x[0] * x[2] * x[3], x[0] * x[1] * x[3],
-                                x[0] * x[1] * x[2]]),
+        jh=lambda x: (
+            -np.array(
+                [x[1] * x[2] * x[3], x[0] * x[2] * x[3], x[0] * x[1] * x[3], x[0] * x[1] * x[2]]
+            )
+        ),
         hh=[lambda x: -prod_hess(x)],
     )
 
@@ -141,8 +150,11 @@ def test_hs071() -> None:
     # stationarity of L = f + lam c + nu h - z_l (x - l) - z_u (u - x) with the returned duals
     p = hs071()
     grad_l = (
-        p.g(res.x) + res.lam_eq[0] * p.jc(res.x) + res.lam_ineq[0] * p.jh(res.x)
-        - res.z_lower + res.z_upper
+        p.g(res.x)
+        + res.lam_eq[0] * p.jc(res.x)
+        + res.lam_ineq[0] * p.jh(res.x)
+        - res.z_lower
+        + res.z_upper
     )
     # 1e-8: the stopping test is relative at 1e-10 on scaled quantities of order 10
     assert np.max(np.abs(grad_l)) < 1e-8

@@ -28,9 +28,7 @@ LIMIT_TOL_MW = 1e-9
 def results() -> dict[str, DispatchResult]:
     park = load_park()
     avail = resolve_availability(park)
-    return {
-        c: solve_dispatch(park, Request(2.5, 1.0), Weights.case(c), avail) for c in ("a", "b")
-    }
+    return {c: solve_dispatch(park, Request(2.5, 1.0), Weights.case(c), avail) for c in ("a", "b")}
 
 
 def _by_paper_bus(r: DispatchResult, values: np.ndarray, case: str) -> np.ndarray:
@@ -110,8 +108,9 @@ def test_case_b_is_at_least_as_good_as_the_paper(results: dict[str, DispatchResu
 
     park = load_park()
     avail = resolve_availability(park)
-    prob = DispatchProblem(park, Request(2.5, 1.0), Weights.case("b"), avail.p_max_mw,
-                           avail.p_min_mw)
+    prob = DispatchProblem(
+        park, Request(2.5, 1.0), Weights.case("b"), avail.p_max_mw, avail.p_min_mw
+    )
     order = [park.turbine_bus_names().index(b) for b in PAPER["b"]["bus"]]
     p = np.zeros(park.n_turbine)
     q = np.zeros(park.n_turbine)

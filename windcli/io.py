@@ -39,7 +39,9 @@ def write_text_atomic(path: str | Path, text: str) -> Path:
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=parent)
     except OSError as exc:
-        raise InputError(str(path), "output file", str(path), f"a writable path ({exc.strerror})") from None
+        raise InputError(
+            str(path), "output file", str(path), f"a writable path ({exc.strerror})"
+        ) from None
     try:
         with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
             fh.write(text)
@@ -47,7 +49,9 @@ def write_text_atomic(path: str | Path, text: str) -> Path:
         os.replace(tmp, path)
     except OSError as exc:
         Path(tmp).unlink(missing_ok=True)
-        raise InputError(str(path), "output file", str(path), f"a writable path ({exc.strerror})") from None
+        raise InputError(
+            str(path), "output file", str(path), f"a writable path ({exc.strerror})"
+        ) from None
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise

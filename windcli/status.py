@@ -6,10 +6,10 @@ status, never set by hand (the cvxpy STATUS_MAP pattern).
 
 from __future__ import annotations
 
-from enum import Enum
+from enum import StrEnum
 
 
-class SolverStatus(str, Enum):
+class SolverStatus(StrEnum):
     """Outcome of a solve."""
 
     OPTIMAL = "optimal"

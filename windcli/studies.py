@@ -127,7 +127,9 @@ def run_table2(study: dict[str, Any], source: str = "studies/table2.toml") -> Ta
                 )
             )
         readings.append(ReadingResult(park_name=park.name, cases=tuple(cases)))
-    notes = tuple((str(f["mark"]), " ".join(str(f["text"]).split())) for f in study.get("footnote", []))
+    notes = tuple(
+        (str(f["mark"]), " ".join(str(f["text"]).split())) for f in study.get("footnote", [])
+    )
     return Table2Result(
         title=str(meta.get("title", "Table II")),
         request=request,
@@ -172,6 +174,7 @@ def _paper_point(
 
 
 # ---- tables as rows (shared by the terminal, CSV and Markdown renderings)
+
 
 def table2_rows(result: Table2Result) -> list[dict[str, Any]]:
     """Long-format rows: case, quantity, bus, paper, ours, deviation (ours - paper)."""
@@ -270,11 +273,19 @@ def to_markdown(result: Table2Result) -> str:
             f"{r['windcli']:{fmt}} | {r['deviation']:+{fmt}} |"
         )
     paper_dec, ours_dec = loss_decrease_kw(result)
-    lines += ["", f"Loss decrease from case a to case b: paper {paper_dec:.2f} kW, "
-              f"windcli {ours_dec:.2f} kW.", "", "## Readings of Table I", ""]
+    lines += [
+        "",
+        f"Loss decrease from case a to case b: paper {paper_dec:.2f} kW, "
+        f"windcli {ours_dec:.2f} kW.",
+        "",
+        "## Readings of Table I",
+        "",
+    ]
     rr = readings_rows(result)
-    lines.append("| park | case | Table II delivered P, Q | paper injections through our model | "
-                 "windcli dispatch |")
+    lines.append(
+        "| park | case | Table II delivered P, Q | paper injections through our model | "
+        "windcli dispatch |"
+    )
     lines.append("|---|---|---|---|---|")
     for r in rr:
         lines.append(

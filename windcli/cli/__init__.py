@@ -71,9 +71,11 @@ def main(argv: list[str] | None = None) -> Any:
         click.echo("Aborted.", err=True)
         sys.exit(1)
     except click.UsageError as exc:
-        hint = f" (see 'windcli {exc.ctx.command_path.split(' ', 1)[1]} --help')" if (
-            exc.ctx is not None and " " in exc.ctx.command_path
-        ) else " (see 'windcli --help')"
+        hint = (
+            f" (see 'windcli {exc.ctx.command_path.split(' ', 1)[1]} --help')"
+            if (exc.ctx is not None and " " in exc.ctx.command_path)
+            else " (see 'windcli --help')"
+        )
         click.echo(f"error: {exc.format_message()}{hint}", err=True)
         sys.exit(2)
     except click.ClickException as exc:

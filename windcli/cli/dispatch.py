@@ -11,28 +11,74 @@ from windcli.cli.options import FLOAT_LIST, WEIGHTS, finite_float
 
 
 @click.command()
-@click.option("--park", "park_path", type=click.Path(dir_okay=False, path_type=Path),
-              help="Park file (TOML). Default: the paper's park (Fig. 1, Table I).")
-@click.option("--case", type=click.Choice(["a", "b"]), default=None,
-              help="The paper's weights: a = (1, 0.5, 0), b = (1, 0.5, 0.5). Default a.")
+@click.option(
+    "--park",
+    "park_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Park file (TOML). Default: the paper's park (Fig. 1, Table I).",
+)
+@click.option(
+    "--case",
+    type=click.Choice(["a", "b"]),
+    default=None,
+    help="The paper's weights: a = (1, 0.5, 0), b = (1, 0.5, 0.5). Default a.",
+)
 @click.option("--weights", type=WEIGHTS, default=None, help="Weights p1,p2,p3 of eq. (1).")
-@click.option("--p-request", type=float, default=2.5, show_default=True, callback=finite_float,
-              help="Active power requested at the grid connection [MW].")
-@click.option("--q-request", type=float, default=1.0, show_default=True, callback=finite_float,
-              help="Reactive power requested at the grid connection [MVAr].")
-@click.option("--available", type=FLOAT_LIST, default=None,
-              help="Available power Po [MW]: one value for all turbines or one per turbine.")
-@click.option("--wind", type=FLOAT_LIST, default=None,
-              help="Wind speed [m/s], one or per turbine, through the power curve. Default 12.")
-@click.option("--solver", type=click.Choice(["ipm"]), default="ipm", show_default=True,
-              help="ipm: our predictor-corrector interior point method.")
+@click.option(
+    "--p-request",
+    type=float,
+    default=2.5,
+    show_default=True,
+    callback=finite_float,
+    help="Active power requested at the grid connection [MW].",
+)
+@click.option(
+    "--q-request",
+    type=float,
+    default=1.0,
+    show_default=True,
+    callback=finite_float,
+    help="Reactive power requested at the grid connection [MVAr].",
+)
+@click.option(
+    "--available",
+    type=FLOAT_LIST,
+    default=None,
+    help="Available power Po [MW]: one value for all turbines or one per turbine.",
+)
+@click.option(
+    "--wind",
+    type=FLOAT_LIST,
+    default=None,
+    help="Wind speed [m/s], one or per turbine, through the power curve. Default 12.",
+)
+@click.option(
+    "--solver",
+    type=click.Choice(["ipm"]),
+    default="ipm",
+    show_default=True,
+    help="ipm: our predictor-corrector interior point method.",
+)
 @click.option("--max-iter", type=click.IntRange(min=1), default=150, show_default=True)
-@click.option("--tol", type=click.FloatRange(min=1e-14, max=1e-2), default=1e-10,
-              show_default=True, help="Relative stopping tolerance.")
-@click.option("--json", "json_path", type=click.Path(dir_okay=False, path_type=Path),
-              help="Write the result as JSON.")
-@click.option("--csv", "csv_path", type=click.Path(dir_okay=False, path_type=Path),
-              help="Write the per-turbine set-points as CSV.")
+@click.option(
+    "--tol",
+    type=click.FloatRange(min=1e-14, max=1e-2),
+    default=1e-10,
+    show_default=True,
+    help="Relative stopping tolerance.",
+)
+@click.option(
+    "--json",
+    "json_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Write the result as JSON.",
+)
+@click.option(
+    "--csv",
+    "csv_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Write the per-turbine set-points as CSV.",
+)
 @click.option("-v", "--verbose", is_flag=True, help="Print the iteration table.")
 def dispatch(
     park_path: Path | None,
@@ -107,6 +153,6 @@ def setpoints_csv(result: object) -> str:
         lines.append(
             f"{n},{result.turbine_buses[i]},{result.p_mw[i]:.10g},{result.q_mvar[i]:.10g},"
             f"{result.v_pu[i]:.10g},{result.p_min_mw[i]:.10g},{result.p_max_mw[i]:.10g},"
-            f"{result.q_min_mvar[i]:.10g},{result.q_max_mvar[i]:.10g},\"{marks[i]}\""
+            f'{result.q_min_mvar[i]:.10g},{result.q_max_mvar[i]:.10g},"{marks[i]}"'
         )
     return "\n".join(lines) + "\n"

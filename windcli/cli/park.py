@@ -35,8 +35,13 @@ def check(path: Path | None) -> None:
 
 @park.command("generate")
 @click.option("--feeders", type=click.IntRange(min=1), default=4, show_default=True)
-@click.option("--per-feeder", type=click.IntRange(min=1), default=10, show_default=True,
-              help="Turbines per feeder.")
+@click.option(
+    "--per-feeder",
+    type=click.IntRange(min=1),
+    default=10,
+    show_default=True,
+    help="Turbines per feeder.",
+)
 @click.option("--meshed", is_flag=True, help="Tie the feeder ends together (meshed network).")
 @click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), required=True)
 def generate(feeders: int, per_feeder: int, meshed: bool, output: Path) -> None:

@@ -11,8 +11,9 @@ from rich.table import Table
 
 if TYPE_CHECKING:
     from windcli.dispatch.result import DispatchResult
-    from windcli.studies import Table2Result
     from windcli.optimize.ipm import IterationRecord
+    from windcli.studies import Table2Result
+
 
 def _console(stderr: bool = False) -> Console:
     probe = Console(stderr=stderr)
@@ -61,9 +62,7 @@ def dispatch_table(r: DispatchResult) -> Table:
     t.add_section()
     t.add_row("Total injected", "", f"{r.injected_p_mw:.4f}", f"{r.injected_q_mvar:.4f}")
     t.add_row("Delivered to the grid", "", f"{r.pcc_p_mw:.4f}", f"{r.pcc_q_mvar:.4f}")
-    t.add_row(
-        "Losses (injected - delivered)", "", f"{r.losses_kw:.3f} kW", "", "", "", "", ""
-    )
+    t.add_row("Losses (injected - delivered)", "", f"{r.losses_kw:.3f} kW", "", "", "", "", "")
     return t
 
 
@@ -92,8 +91,18 @@ def failure_report(r: DispatchResult) -> str:
 
 def iteration_table(history: Sequence[IterationRecord]) -> Table:
     t = Table(title="Interior point iterations", title_justify="left")
-    for col in ["it", "objective", "inf_pr", "inf_du", "mu", "sigma", "alpha_pr", "alpha_du",
-                "delta_w", "ls"]:
+    for col in [
+        "it",
+        "objective",
+        "inf_pr",
+        "inf_du",
+        "mu",
+        "sigma",
+        "alpha_pr",
+        "alpha_du",
+        "delta_w",
+        "ls",
+    ]:
         t.add_column(col, justify="right")
     for h in history:
         t.add_row(
@@ -116,8 +125,14 @@ def table2(result: Table2Result) -> Table:
     from windcli.studies import loss_decrease_kw, readings_rows, table2_rows
 
     t = Table(title=result.title, title_justify="left", caption_justify="left")
-    for col, just in [("case", "left"), ("quantity", "left"), ("bus", "left"),
-                      ("paper", "right"), ("windcli", "right"), ("windcli - paper", "right")]:
+    for col, just in [
+        ("case", "left"),
+        ("quantity", "left"),
+        ("bus", "left"),
+        ("paper", "right"),
+        ("windcli", "right"),
+        ("windcli - paper", "right"),
+    ]:
         t.add_column(col, justify=just)  # type: ignore[arg-type]
     last = None
     for r in table2_rows(result):
@@ -125,8 +140,14 @@ def table2(result: Table2Result) -> Table:
             t.add_section()
         last = r["case"]
         fmt = ".4e" if "objective" in r["quantity"] else ".4f"
-        t.add_row(r["case"], escape(r["quantity"]), r["bus"], f"{r['paper']:{fmt}}",
-                  f"{r['windcli']:{fmt}}", f"{r['deviation']:+{fmt}}")
+        t.add_row(
+            r["case"],
+            escape(r["quantity"]),
+            r["bus"],
+            f"{r['paper']:{fmt}}",
+            f"{r['windcli']:{fmt}}",
+            f"{r['deviation']:+{fmt}}",
+        )
     paper_dec, ours_dec = loss_decrease_kw(result)
     notes = [f"Loss decrease a -> b: paper {paper_dec:.2f} kW, windcli {ours_dec:.2f} kW.", ""]
     notes.append("Readings of Table I (delivered P MW, Q MVAr):")
@@ -134,8 +155,9 @@ def table2(result: Table2Result) -> Table:
         notes.append(
             f"  {r['park']:<16} case {r['case']}: Table II {r['paper_delivered_p_mw']:.4f}, "
             f"{r['paper_delivered_q_mvar']:.4f} | paper injections on our model "
-            f"{r['model_at_paper_injections_p_mw']:.4f}, {r['model_at_paper_injections_q_mvar']:.4f}"
-            f" | windcli {r['windcli_delivered_p_mw']:.4f}, {r['windcli_delivered_q_mvar']:.4f}"
+            f"{r['model_at_paper_injections_p_mw']:.4f}, "
+            f"{r['model_at_paper_injections_q_mvar']:.4f} | windcli "
+            f"{r['windcli_delivered_p_mw']:.4f}, {r['windcli_delivered_q_mvar']:.4f}"
         )
     notes.append("")
     notes += [f"({m}) {text}" for m, text in result.footnotes]

@@ -10,9 +10,14 @@ import click
 
 @click.command()
 @click.argument("name", default="table2")
-@click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path),
-              default=Path("results"), show_default=True,
-              help="Folder for the CSV and Markdown files (created if missing).")
+@click.option(
+    "--out",
+    "out_dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=Path("results"),
+    show_default=True,
+    help="Folder for the CSV and Markdown files (created if missing).",
+)
 def study(name: str, out_dir: Path) -> None:
     """Run study NAME (default: table2, the paper's Table II) or a study file path.
 

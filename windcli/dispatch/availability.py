@@ -32,9 +32,7 @@ class Availability:
     source: str
 
 
-def per_turbine(
-    values: Sequence[float], park: Park, option: str, unit: str
-) -> FloatArray:
+def per_turbine(values: Sequence[float], park: Park, option: str, unit: str) -> FloatArray:
     """Broadcast one value to every turbine or check a per-turbine list's length and values."""
     arr = np.asarray(values, dtype=float)
     if arr.size == 1:

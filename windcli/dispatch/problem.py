@@ -191,9 +191,12 @@ class DispatchProblem:
         yf, yt = sp.csr_matrix(a.yf[self.lines]), sp.csr_matrix(a.yt[self.lines])
         rows = np.arange(nl)
         self.loss = VoltageForm.branch_loss(
-            f, t,
-            np.asarray(yf[rows, f]).ravel(), np.asarray(yf[rows, t]).ravel(),
-            np.asarray(yt[rows, f]).ravel(), np.asarray(yt[rows, t]).ravel(),
+            f,
+            t,
+            np.asarray(yf[rows, f]).ravel(),
+            np.asarray(yf[rows, t]).ravel(),
+            np.asarray(yt[rows, f]).ravel(),
+            np.asarray(yt[rows, t]).ravel(),
             nb,
         )
         col_th = np.full(nb, -1)
@@ -215,10 +218,34 @@ class DispatchProblem:
         pg_cols = np.arange(lay.pg.start, lay.pg.stop)
         qg_cols = np.arange(lay.qg.start, lay.qg.stop)
         loss_cols = np.arange(lay.loss.start, lay.loss.stop)
-        j_rows = np.concatenate([sr, sr, sr + nb, sr + nb, 2 * nb + lr, 2 * nb + lr,
-                       tb, tb + nb, [nb - 1, 2 * nb - 1], 2 * nb + rows])
-        j_cols = np.concatenate([col_th[sb], col_vm[sb], col_th[sb], col_vm[sb], col_th[lb], col_vm[lb],
-                       pg_cols, qg_cols, [lay.pd, lay.qd], loss_cols])
+        j_rows = np.concatenate(
+            [
+                sr,
+                sr,
+                sr + nb,
+                sr + nb,
+                2 * nb + lr,
+                2 * nb + lr,
+                tb,
+                tb + nb,
+                [nb - 1, 2 * nb - 1],
+                2 * nb + rows,
+            ]
+        )
+        j_cols = np.concatenate(
+            [
+                col_th[sb],
+                col_vm[sb],
+                col_th[sb],
+                col_vm[sb],
+                col_th[lb],
+                col_vm[lb],
+                pg_cols,
+                qg_cols,
+                [lay.pd, lay.qd],
+                loss_cols,
+            ]
+        )
         self._jac = Pattern.from_triplets(j_rows, j_cols, (2 * nb + nl, lay.n))
         self._jac_const = np.concatenate([-np.ones(ng), -np.ones(ng), [1.0, 1.0], np.ones(nl)])
         # Hessian triplets: network part (both forms) and the objective's diagonal
@@ -336,8 +363,17 @@ class DispatchProblem:
         s_th, s_vm = s_th[self._s_keep], s_vm[self._s_keep]
         l_th, l_vm = l_th[self._l_keep], l_vm[self._l_keep]
         return self._jac.matrix(
-            np.concatenate([s_th.real, s_vm.real, s_th.imag, s_vm.imag, -l_th.real, -l_vm.real,
-                  self._jac_const])
+            np.concatenate(
+                [
+                    s_th.real,
+                    s_vm.real,
+                    s_th.imag,
+                    s_vm.imag,
+                    -l_th.real,
+                    -l_vm.real,
+                    self._jac_const,
+                ]
+            )
         )
 
     def ineq_constraints(self, x: FloatArray) -> FloatArray:
@@ -358,9 +394,7 @@ class DispatchProblem:
         lam_q[self.order] = lam_eq[nb : 2 * nb]
         # Re(mu S) = lam_p P + lam_q Q with mu = lam_p - j lam_q; the losses enter with -lam_L
         _, _, saa, sav, svv = self.sbus.hessian_triplets(vm, va, lam_p - 1j * lam_q)
-        _, _, laa, lav, lvv = self.loss.hessian_triplets(
-            vm, va, -lam_eq[2 * nb :].astype(complex)
-        )
+        _, _, laa, lav, lvv = self.loss.hessian_triplets(vm, va, -lam_eq[2 * nb :].astype(complex))
         keep = self._h_keep
         h_aa = np.concatenate([saa, laa])[keep]
         h_av = np.concatenate([sav, lav])[keep]

@@ -23,9 +23,7 @@ SOLVERS = ("ipm",)
 def build_problem(
     park: Park, request: Request, weights: Weights, availability: Availability
 ) -> DispatchProblem:
-    return DispatchProblem(
-        park, request, weights, availability.p_max_mw, availability.p_min_mw
-    )
+    return DispatchProblem(park, request, weights, availability.p_max_mw, availability.p_min_mw)
 
 
 def solve_dispatch(
@@ -47,7 +45,9 @@ def solve_dispatch(
     return result_from_ipm(problem, res, build_time)
 
 
-def result_from_ipm(problem: DispatchProblem, res: IPMResult, build_time_s: float) -> DispatchResult:
+def result_from_ipm(
+    problem: DispatchProblem, res: IPMResult, build_time_s: float
+) -> DispatchResult:
     """Map the generic NLP solution back to the park, in MW / MVAr, and verify it."""
     park = problem.park
     lay = problem.layout

@@ -17,7 +17,7 @@ FloatArray = npt.NDArray[np.float64]
 
 
 def _diag(x: npt.ArrayLike) -> sp.csr_matrix:
-    return sp.diags_array(np.asarray(x), format="csr")  # type: ignore[return-value]
+    return sp.csr_matrix(sp.diags_array(np.asarray(x), format="csr"))
 
 
 def dsbus_dv(ybus: sp.csr_matrix, v: ComplexArray) -> tuple[sp.csr_matrix, sp.csr_matrix]:

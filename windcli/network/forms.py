@@ -170,6 +170,12 @@ class VoltageForm:
         h_av = np.concatenate([jt / va_, jt / vb_, -jt / va_, -jt / vb_])
         # magnitude-magnitude: d2/d|V_a|d|V_b| = T/(|V_a||V_b|); d2/d|V_a|^2 = 2T/|V_a|^2 if a == b
         cross = t.real / (va_ * vb_)
-        h_vv = np.concatenate([np.where(off, 0.0, 2.0 * cross), np.where(off, cross, 0.0),
-                     np.where(off, cross, 0.0), np.zeros_like(cross)])
+        h_vv = np.concatenate(
+            [
+                np.where(off, 0.0, 2.0 * cross),
+                np.where(off, cross, 0.0),
+                np.where(off, cross, 0.0),
+                np.zeros_like(cross),
+            ]
+        )
         return i, j, h_aa, h_av, h_vv

@@ -150,7 +150,9 @@ def park_from_dict(doc: Mapping[str, Any], source: str = "<park>") -> Park:
         for end, out in (("from", br_from), ("to", br_to)):
             name = r.string(b, f"{where}.{end}")
             if name not in bus_index:
-                raise InputError(source, f"{where}.{end}", name, f"one of the bus names {_names(bus_names)}")
+                raise InputError(
+                    source, f"{where}.{end}", name, f"one of the bus names {_names(bus_names)}"
+                )
             out[k] = bus_index[name]
         if br_from[k] == br_to[k]:
             raise InputError(source, f"{where}.to", bus_names[br_to[k]], "a bus other than 'from'")
@@ -189,7 +191,9 @@ def park_from_dict(doc: Mapping[str, Any], source: str = "<park>") -> Park:
         t_names.append(r.string(t, f"{where}.name"))
         bus = r.string(t, f"{where}.bus")
         if bus not in bus_index:
-            raise InputError(source, f"{where}.bus", bus, f"one of the bus names {_names(bus_names)}")
+            raise InputError(
+                source, f"{where}.bus", bus, f"one of the bus names {_names(bus_names)}"
+            )
         if bus_index[bus] == grid_bus:
             raise InputError(source, f"{where}.bus", bus, "a bus other than the grid (slack) bus")
         t_bus[i] = bus_index[bus]
@@ -205,7 +209,9 @@ def park_from_dict(doc: Mapping[str, Any], source: str = "<park>") -> Park:
 
     park = doc.get("park", {})
     return Park(
-        name=str(park.get("name", Path(source).stem)) if isinstance(park, dict) else Path(source).stem,
+        name=str(park.get("name", Path(source).stem))
+        if isinstance(park, dict)
+        else Path(source).stem,
         source=source,
         s_mva=s_mva,
         bus_names=bus_names,

@@ -96,7 +96,9 @@ class PowerFlowModel:
         r, c = row_pos[rows[keep]], row_pos[buses[keep]]
         self._keep = keep
         self._pattern = Pattern.from_triplets(
-            np.concatenate([r, r, r + npq, r + npq]), np.concatenate([c, c + npq, c, c + npq]), (2 * npq, 2 * npq)
+            np.concatenate([r, r, r + npq, r + npq]),
+            np.concatenate([c, c + npq, c, c + npq]),
+            (2 * npq, 2 * npq),
         )
 
     def jacobian(self, vm: FloatArray, va: FloatArray) -> sp.csr_matrix:

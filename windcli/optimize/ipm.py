@@ -196,17 +196,21 @@ class _KKTSolver:
         self, w: sp.csr_matrix, jac: sp.csr_matrix, sigma: FloatArray, delta_w: float
     ) -> tuple[bool, int, int]:
         """Factorise K(W + diag(sigma) + delta_w I, J); return (ok, n_positive, n_negative)."""
-        n, m = self.n, self.m
+        m = self.m
         w = sp.csr_matrix(w)
         jac = sp.csr_matrix(jac)
         key = self._key
         if key is None or not (
-            np.array_equal(key[0], w.indptr) and np.array_equal(key[1], w.indices)
-            and np.array_equal(key[2], jac.indptr) and np.array_equal(key[3], jac.indices)
+            np.array_equal(key[0], w.indptr)
+            and np.array_equal(key[1], w.indices)
+            and np.array_equal(key[2], jac.indptr)
+            and np.array_equal(key[3], jac.indices)
         ):
             self._build_pattern(w, jac)
         assert self._pattern is not None
-        values = np.concatenate([w.data, sigma + delta_w, jac.data, jac.data, np.full(m, -self.delta_c)])
+        values = np.concatenate(
+            [w.data, sigma + delta_w, jac.data, jac.data, np.full(m, -self.delta_c)]
+        )
         self._k = self._pattern.csc(values)
         self.factorisations += 1
         try:
@@ -387,9 +391,7 @@ def solve_ipm(
         gap = float(xl @ zl + xu @ zu + s @ nu)
         mu = gap / n_comp if n_comp else 0.0
         xnorm = float(np.max(np.abs(x))) if n else 0.0
-        dnorm = max(
-            [float(np.max(np.abs(a))) for a in (lam, nu, zl, zu) if a.size] or [0.0]
-        )
+        dnorm = max([float(np.max(np.abs(a))) for a in (lam, nu, zl, zu) if a.size] or [0.0])
         viol = max(
             float(np.max(np.abs(c))) if m else 0.0,
             float(np.max(np.abs(h + s))) if p else 0.0,
@@ -427,9 +429,7 @@ def solve_ipm(
         delta_w = 0.0
         ok, npos, nneg = kkt.factorise(wt, jc, sig, delta_w)
         if not (ok and npos == n and nneg == m):
-            delta_w = (
-                opt.delta_w_init if delta_w_last == 0.0 else max(1e-20, delta_w_last / 3.0)
-            )
+            delta_w = opt.delta_w_init if delta_w_last == 0.0 else max(1e-20, delta_w_last / 3.0)
             while True:
                 ok, npos, nneg = kkt.factorise(wt, jc, sig, delta_w)
                 if ok and npos == n and nneg == m:
@@ -443,9 +443,7 @@ def solve_ipm(
                 break
             delta_w_last = delta_w
 
-        def direction(
-            r_l: FloatArray, r_u: FloatArray, r_s: FloatArray
-        ) -> tuple[FloatArray, ...]:
+        def direction(r_l: FloatArray, r_u: FloatArray, r_s: FloatArray) -> tuple[FloatArray, ...]:
             """Newton direction for complementarity right-hand sides r_* = X Z e - target."""
             rhs_x = -rd.copy()
             rhs_x[il] -= r_l / xl
@@ -560,10 +558,9 @@ def solve_ipm(
             # changes at round-off level count as no change [WB06, sec. 3.9]
             noise = 10.0 * np.finfo(float).eps * max(1.0, abs(phi0))
             if f_type:
-                return phi_ <= phi0 + opt.armijo_eta * alpha_ * slope + noise, True
-            return (
-                theta_ <= (1 - _GAMMA_THETA) * theta0
-                or f_ <= f - _GAMMA_F * theta0 + noise
+                return bool(phi_ <= phi0 + opt.armijo_eta * alpha_ * slope + noise), True
+            return bool(
+                theta_ <= (1 - _GAMMA_THETA) * theta0 or f_ <= f - _GAMMA_F * theta0 + noise
             ), False
 
         alpha = ap_max
@@ -718,8 +715,9 @@ def solve_ipm(
 def _scale_rows(a: sp.spmatrix, scale: FloatArray) -> sp.csr_matrix:
     """diag(scale) @ a, keeping a's pattern (explicit zeros included)."""
     a = sp.csr_matrix(a)
-    out = sp.csr_matrix((a.data * np.repeat(scale, np.diff(a.indptr)), a.indices, a.indptr),
-                        shape=a.shape)
+    out = sp.csr_matrix(
+        (a.data * np.repeat(scale, np.diff(a.indptr)), a.indices, a.indptr), shape=a.shape
+    )
     return out
 
 

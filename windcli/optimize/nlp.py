@@ -7,7 +7,8 @@
 
 Lagrangian and sign convention (used by every result in windcli):
 
-    L(x, lam, nu, z_l, z_u) = f(x) + lam^T c(x) + nu^T h(x) - z_l^T (x - x_lower) - z_u^T (x_upper - x)
+    L(x, lam, nu, z_l, z_u) = f(x) + lam^T c(x) + nu^T h(x)
+                              - z_l^T (x - x_lower) - z_u^T (x_upper - x)
 
 with nu, z_l, z_u >= 0 at a KKT point. ``lam_i`` is the sensitivity of the optimal objective to a
 perturbation c_i(x) = -eps_i, i.e. d f*/d eps_i.
