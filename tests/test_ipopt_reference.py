@@ -39,7 +39,7 @@ FloatArray = npt.NDArray[np.float64]
 #: update stopping at tol = 1e-10 is 5e-6 off, so 1e-6 also tells a reference stopped early.
 OBJ_RTOL = 1e-6
 #: Objective, absolute [pu^2]. In case a the request is met exactly and f* = 0 up to round-off
-#: (1e-34 for ours, 1e-25 for IPOPT), so a relative test means nothing; 1e-12 pu^2 is a PCC
+#: (below 1e-30 for ours, 3e-25 for IPOPT), so a relative test means nothing; 1e-12 pu^2 is a PCC
 #: mismatch of 1e-6 pu = 0.1 kW, the last digit the CLI prints.
 OBJ_ATOL = 1e-12
 #: Turbine P [pu on 100 MVA] in case b, where the optimum is unique: 0.5e-5 pu = 0.5 kW, 0.1 % of

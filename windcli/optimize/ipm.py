@@ -88,6 +88,7 @@ class IPMOptions:
     sigma_min: float = 0.0  #: centring parameter safeguards
     sigma_max: float = 1.0
     mu_min_factor: float = 1e-5  #: barrier target floor, as a fraction of the tolerance
+    max_boosts: int = 4  #: retries of an iteration with stronger regularisation
     delta_c: float = 1e-9  #: dual regularisation (quasi-definiteness), removed by refinement
     delta_w_init: float = 1e-4  #: first primal regularisation tried when the inertia is wrong
     delta_w_max: float = 1e40
@@ -366,6 +367,10 @@ def solve_ipm(
     history: list[IterationRecord] = []
     delta_w_last = 0.0
     filter_: list[tuple[float, float]] = []
+    monotone = False  # predictor-corrector until its safeguard switches to monotone mode
+    delta_w_boost = 0.0  # extra primal regularisation after a failed line search
+    boosts = 0
+    mu_bar = 0.0
     theta_max: float | None = None
     theta_min = 0.0
     status = SolverStatus.ITERATION_LIMIT
@@ -425,11 +430,16 @@ def solve_ipm(
         if p:
             wt = sp.csr_matrix(wt + jh.T @ sp.diags_array(nu / s) @ jh)
 
-        # ---- inertia correction [WB06, Alg. IC]
-        delta_w = 0.0
+        # ---- inertia correction [WB06, Alg. IC]; after a failed line search the iteration is
+        # repeated with a stronger regularisation (delta_w_boost), which shortens and turns the
+        # step towards steepest descent where the reduced Hessian is nearly singular
+        delta_w = delta_w_boost
         ok, npos, nneg = kkt.factorise(wt, jc, sig, delta_w)
         if not (ok and npos == n and nneg == m):
-            delta_w = opt.delta_w_init if delta_w_last == 0.0 else max(1e-20, delta_w_last / 3.0)
+            delta_w = max(
+                delta_w_boost,
+                opt.delta_w_init if delta_w_last == 0.0 else max(1e-20, delta_w_last / 3.0),
+            )
             while True:
                 ok, npos, nneg = kkt.factorise(wt, jc, sig, delta_w)
                 if ok and npos == n and nneg == m:
@@ -461,43 +471,61 @@ def solve_ipm(
                 ds = dnu = np.zeros(0)
             return dx, dlam, dzl, dzu, ds, dnu
 
-        # ---- predictor (affine scaling)
-        dx_a, _, dzl_a, dzu_a, ds_a, dnu_a = direction(xl * zl, xu * zu, s * nu)
-        a_p = min(
-            _fraction_to_boundary(xl, dx_a[il], 1.0),
-            _fraction_to_boundary(xu, -dx_a[iu], 1.0),
-            _fraction_to_boundary(s, ds_a, 1.0) if p else 1.0,
-        )
-        a_d = min(
-            _fraction_to_boundary(zl, dzl_a, 1.0),
-            _fraction_to_boundary(zu, dzu_a, 1.0),
-            _fraction_to_boundary(nu, dnu_a, 1.0) if p else 1.0,
-        )
-        if n_comp:
-            mu_aff = (
-                float(
-                    (xl + a_p * dx_a[il]) @ (zl + a_d * dzl_a)
-                    + (xu - a_p * dx_a[iu]) @ (zu + a_d * dzu_a)
-                    + ((s + a_p * ds_a) @ (nu + a_d * dnu_a) if p else 0.0)
-                )
-                / n_comp
-            )
-            sigma = (max(mu_aff, 0.0) / mu) ** 3 if mu > 0 else 0.0
-            # safeguard: keep centring while feasibility lags far behind complementarity
-            if feas > 1e3 * max(comp, opt.tol):
-                sigma = max(sigma, 0.1)
-            sigma = float(np.clip(sigma, opt.sigma_min, opt.sigma_max))
-        else:
-            mu_aff, sigma = 0.0, 0.0
         # floor: mu is not driven far below what the stopping test needs (mu at 1e-26 makes
         # Sigma = Z/S explode and the last steps fail) [WB06, mu_min]
         mu_min = opt.mu_min_factor * opt.tol * (1.0 + float(np.max(np.abs(x)))) / max(n_comp, 1)
-        target = max(sigma * mu, min(mu, mu_min))
+        if not monotone:
+            # ---- predictor (affine scaling)
+            dx_a, _, dzl_a, dzu_a, ds_a, dnu_a = direction(xl * zl, xu * zu, s * nu)
+            a_p = min(
+                _fraction_to_boundary(xl, dx_a[il], 1.0),
+                _fraction_to_boundary(xu, -dx_a[iu], 1.0),
+                _fraction_to_boundary(s, ds_a, 1.0) if p else 1.0,
+            )
+            a_d = min(
+                _fraction_to_boundary(zl, dzl_a, 1.0),
+                _fraction_to_boundary(zu, dzu_a, 1.0),
+                _fraction_to_boundary(nu, dnu_a, 1.0) if p else 1.0,
+            )
+            if n_comp:
+                mu_aff = (
+                    float(
+                        (xl + a_p * dx_a[il]) @ (zl + a_d * dzl_a)
+                        + (xu - a_p * dx_a[iu]) @ (zu + a_d * dzu_a)
+                        + ((s + a_p * ds_a) @ (nu + a_d * dnu_a) if p else 0.0)
+                    )
+                    / n_comp
+                )
+                sigma = (max(mu_aff, 0.0) / mu) ** 3 if mu > 0 else 0.0
+                # safeguard: keep centring while feasibility lags far behind complementarity
+                if feas > 1e3 * max(comp, opt.tol):
+                    sigma = max(sigma, 0.1)
+                sigma = float(np.clip(sigma, opt.sigma_min, opt.sigma_max))
+            else:
+                mu_aff, sigma = 0.0, 0.0
+            target = max(sigma * mu, min(mu, mu_min))
+            # ---- corrector with the second-order term [Meh92]
+            r_l = xl * zl + dx_a[il] * dzl_a - target
+            r_u = xu * zu - dx_a[iu] * dzu_a - target
+            r_s = s * nu + ds_a * dnu_a - target if p else np.zeros(0)
+        else:
+            # ---- monotone (Fiacco-McCormick) safeguard mode [WB06, sec. 2.1]: a fixed barrier
+            # parameter, decreased once its barrier problem is solved to 10 mu_bar
+            def barrier_error(mu_b: float) -> float:
+                dev = max(
+                    [float(np.max(np.abs(a - mu_b))) for a in (xl * zl, xu * zu, s * nu) if a.size]
+                    or [0.0]
+                )
+                return max(feas, stat, dev / (1.0 + float(np.max(np.abs(x)))))
 
-        # ---- corrector with the second-order term [Meh92]
-        r_l = xl * zl + dx_a[il] * dzl_a - target
-        r_u = xu * zu - dx_a[iu] * dzu_a - target
-        r_s = s * nu + ds_a * dnu_a - target if p else np.zeros(0)
+            while mu_bar > mu_min and barrier_error(mu_bar) <= 10.0 * mu_bar:
+                mu_bar = max(mu_min, min(0.2 * mu_bar, mu_bar**1.5))
+                filter_.clear()
+            target = mu_bar
+            sigma = target / mu if mu > 0 else 0.0
+            r_l = xl * zl - target
+            r_u = xu * zu - target
+            r_s = s * nu - target if p else np.zeros(0)
         dx, dlam, dzl, dzu, ds, dnu = direction(r_l, r_u, r_s)
 
         tau = min(max(opt.tau_min, 1.0 - mu), 1.0 - 1e-12)  # < 1: stay strictly interior
@@ -603,12 +631,29 @@ def solve_ipm(
             alpha *= opt.backtrack
             backtracks += 1
         if not accepted:
+            if boosts < opt.max_boosts:
+                boosts += 1
+                delta_w_boost = max(opt.delta_w_init, 100.0 * max(delta_w, delta_w_boost))
+                continue
+            if not monotone:
+                # Safeguard: the predictor-corrector's aggressive mu (complementarity far ahead
+                # of feasibility and stationarity, typically in a nonconvex region) left no
+                # acceptable step. Continue from this point in monotone mode with mu_bar at the
+                # size of the remaining KKT error.
+                monotone = True
+                mu_bar = max(mu, 0.1 * max(feas, stat), mu_min)
+                filter_.clear()
+                boosts = 0
+                delta_w_boost = 0.0
+                continue
             status = SolverStatus.NUMERICAL_FAILURE
             message = "The line search could not find an acceptable step."
             if feas > opt.tol and _infeasibility_stationary(jc, c):
                 status = SolverStatus.LOCALLY_INFEASIBLE
                 message = ""
             break
+        delta_w_boost = 0.0 if delta_w_boost < 1e-12 else delta_w_boost / 10.0
+        boosts = 0
         if not f_type:  # h-type step: remember where we were [WB06, (22)]
             filter_.append(((1 - _GAMMA_THETA) * theta0, f - _GAMMA_F * theta0))
         alpha_p = alpha
@@ -617,7 +662,7 @@ def solve_ipm(
         x, s, f, c, h = x_new, s_new, f_new, c_new, h_new
         sl = sl + step_x[il]
         su = su - step_x[iu]
-        lam = lam + alpha_d * dlam
+        lam = lam + alpha_p * dlam  # equality multipliers move with the primal step [WB06]
         zl = zl + alpha_d * dzl
         zu = zu + alpha_d * dzu
         if p:

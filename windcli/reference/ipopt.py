@@ -5,7 +5,7 @@ point method, written again symbolically in CasADi (the same variable vector, th
 the same initial point, the same equality rows in the same order), so that the two solvers can be
 compared point for point and multiplier for multiplier. Only the functions are shared, not their
 derivatives: CasADi differentiates its own expressions, so the cross-check also exercises our
-hand-written Jacobian and Hessian (windcli.network.derivatives).
+hand-written Jacobian and Hessian (windcli.network).
 
 The network equations are written vectorised with sparse CasADi matrices (the real and imaginary
 parts of Y-bus and of the branch admittances), in rectangular parts of the voltage::
@@ -37,6 +37,11 @@ and a lowered ``mu_min`` also agrees, to about 7e-8.) IPOPT's default bound rela
 (``bound_relax_factor`` = 1e-8, i.e. 1 W on the 100 MVA base) is tightened to our 1e-12, so that
 both methods solve the same bounds. The linear solver is IPOPT's default (MUMPS). The reported
 objective and multipliers are unscaled (pu^2 and pu^2 per pu), like ours.
+
+Build cost. ``build_time_s`` is dominated by CasADi's symbolic Jacobian: the MV substation row
+couples every feeder's first node, so a column colouring needs 2 (n_feeders + 1) colours (202 for
+100 feeders) and the SX Jacobian is that many forward sweeps over the constraint graph, about
+2.4 s of the 3.3 s setup of the 1000-turbine park in benchmarks/bench_dispatch.py.
 
 References
 ----------

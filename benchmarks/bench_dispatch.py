@@ -1,0 +1,298 @@
+"""Benchmark: our interior point method against IPOPT (CasADi) on the dispatch problem (1)-(9).
+
+Run from the repository root::
+
+    python benchmarks/bench_dispatch.py [--sizes 50 200 1000] [--repeat N]
+
+For the paper's park (cases a and b, request 2.5 MW / 1.0 MVAr) and generated parks of 10-turbine
+radial feeders (every turbine available 0.5685 MW, request 0.9 sum(Po) MW and 0.35 times that in
+MVAr, case b) it times, in each run and on the same problem:
+
+* ours: the build (``DispatchProblem(...)``: Y-bus, patterns, bounds) and the solve
+  (``solve_ipm``, which includes the initial power flow), and our iterations;
+* IPOPT: the CasADi setup (symbolic expressions, automatic differentiation and sparsity, the
+  initial point) and the IPOPT call, and IPOPT's iterations.
+
+Each case is run N times (N adapted to its size) and the table gives medians; the ratio
+ours/IPOPT is the median of the per-run ratios (both solvers timed in the same run). Results,
+every run's raw times included, are written to benchmarks/results/dispatch.json. This is a
+figure, not an assertion: nothing here fails on a slow run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import scipy
+from rich import box
+from rich.console import Console
+from rich.table import Table
+
+from windcli.dispatch import DispatchProblem, Request, Weights, resolve_availability
+from windcli.network.generate import generate_park_doc
+from windcli.network.park import Park, load_park, park_from_dict
+from windcli.optimize.ipm import solve_ipm
+from windcli.reference.ipopt import solve_ipopt
+
+RESULTS = Path(__file__).resolve().parent / "results" / "dispatch.json"
+AVAILABLE_MW = 0.5685  #: Po of every generated turbine, the paper's 12 m/s point (sec. III-A)
+TURBINES_PER_FEEDER = 10
+
+
+@dataclass(frozen=True)
+class BenchCase:
+    """A dispatch problem to time: how to build it, and how many runs."""
+
+    name: str
+    park: Park
+    request: Request
+    weights: Weights
+    p_max_mw: np.ndarray
+    p_min_mw: np.ndarray
+    repeat: int
+
+    def build(self) -> DispatchProblem:
+        return DispatchProblem(self.park, self.request, self.weights, self.p_max_mw, self.p_min_mw)
+
+
+@dataclass(frozen=True)
+class Run:
+    """One timed run of both solvers [s]."""
+
+    ours_build_s: float
+    ours_solve_s: float
+    ours_iterations: int
+    ours_status: str
+    ours_objective: float
+    ipopt_build_s: float
+    ipopt_solve_s: float
+    ipopt_iterations: int
+    ipopt_status: str
+    ipopt_objective: float
+
+    @property
+    def ratio_total(self) -> float:
+        """(ours build + solve) / (IPOPT build + solve)."""
+        return (self.ours_build_s + self.ours_solve_s) / (self.ipopt_build_s + self.ipopt_solve_s)
+
+    @property
+    def ratio_solve(self) -> float:
+        return self.ours_solve_s / self.ipopt_solve_s
+
+
+def repeats_for(n_turbine: int) -> int:
+    """Runs per case: many for the small parks, few where one run takes seconds."""
+    if n_turbine <= 50:
+        return 15
+    if n_turbine <= 200:
+        return 7
+    return 3
+
+
+def paper_case(case: str) -> BenchCase:
+    park = load_park()
+    av = resolve_availability(park)
+    return BenchCase(
+        f"paper {case}",
+        park,
+        Request(2.5, 1.0),
+        Weights.case(case),
+        av.p_max_mw,
+        av.p_min_mw,
+        repeats_for(park.n_turbine),
+    )
+
+
+def generated_case(n_turbine: int) -> BenchCase:
+    if n_turbine % TURBINES_PER_FEEDER:
+        raise ValueError(f"n_turbine must be a multiple of {TURBINES_PER_FEEDER}")
+    n_feeders = n_turbine // TURBINES_PER_FEEDER
+    park = park_from_dict(generate_park_doc(n_feeders, TURBINES_PER_FEEDER))
+    av = resolve_availability(park, available_mw=[AVAILABLE_MW])
+    p_mw = 0.9 * float(np.sum(av.p_max_mw))
+    return BenchCase(
+        f"generated {n_turbine} ({n_feeders}x{TURBINES_PER_FEEDER})",
+        park,
+        Request(p_mw, 0.35 * p_mw),
+        Weights.case("b"),
+        av.p_max_mw,
+        av.p_min_mw,
+        repeats_for(n_turbine),
+    )
+
+
+def timed(fn: Callable[[], Any]) -> tuple[Any, float]:
+    t0 = time.perf_counter()
+    out = fn()
+    return out, time.perf_counter() - t0
+
+
+def run_once(case: BenchCase) -> Run:
+    problem, ours_build = timed(case.build)
+    ours, ours_solve = timed(lambda: solve_ipm(problem))
+    ref = solve_ipopt(problem)
+    return Run(
+        ours_build_s=ours_build,
+        ours_solve_s=ours_solve,
+        ours_iterations=ours.iterations,
+        ours_status=str(ours.status),
+        ours_objective=ours.objective,
+        ipopt_build_s=ref.build_time_s,
+        ipopt_solve_s=ref.solve_time_s,
+        ipopt_iterations=ref.iterations,
+        ipopt_status=str(ref.status),
+        ipopt_objective=ref.objective,
+    )
+
+
+def summarise(case: BenchCase, runs: list[Run]) -> dict[str, Any]:
+    med = statistics.median
+    problem = case.build()
+    last = runs[-1]
+    f_ours, f_ref = last.ours_objective, last.ipopt_objective
+    return {
+        "case": case.name,
+        "n_turbine": case.park.n_turbine,
+        "n_variables": problem.n,
+        "n_equalities": problem.m_eq,
+        "request_mw": case.request.p_mw,
+        "request_mvar": case.request.q_mvar,
+        "weights": list(case.weights.as_tuple()),
+        "repeat": len(runs),
+        "ours_build_s": med(r.ours_build_s for r in runs),
+        "ours_solve_s": med(r.ours_solve_s for r in runs),
+        "ours_iterations": med(r.ours_iterations for r in runs),
+        "ipopt_build_s": med(r.ipopt_build_s for r in runs),
+        "ipopt_solve_s": med(r.ipopt_solve_s for r in runs),
+        "ipopt_iterations": med(r.ipopt_iterations for r in runs),
+        "ratio_total": med(r.ratio_total for r in runs),
+        "ratio_solve": med(r.ratio_solve for r in runs),
+        "statuses": sorted({f"{r.ours_status}/{r.ipopt_status}" for r in runs}),
+        "objective_ours": f_ours,
+        "objective_ipopt": f_ref,
+        "objective_rel_diff": abs(f_ours - f_ref) / max(abs(f_ours), 1e-300),
+        "runs": [asdict(r) for r in runs],
+    }
+
+
+def machine_note() -> dict[str, Any]:
+    import casadi
+
+    affinity = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None
+    return {
+        "nproc": affinity if affinity is not None else os.cpu_count(),
+        "cpu_count": os.cpu_count(),
+        "machine": platform.machine(),
+        "processor": platform.processor() or platform.machine(),
+        "system": f"{platform.system()} {platform.release()}",
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+        "casadi": str(getattr(casadi, "__version__", "unknown")),
+    }
+
+
+def render(rows: list[dict[str, Any]], note: dict[str, Any], console: Console) -> None:
+    table = Table(
+        title="Dispatch (1)-(9): ours (solve_ipm) vs IPOPT (CasADi), medians",
+        box=box.MARKDOWN,
+        caption="ratio total = (ours build + solve)/(IPOPT build + solve), ratio solve = ours "
+        "solve/IPOPT solve: medians of per-run ratios; |df| between the two optima",
+    )
+    for col in (
+        "case",
+        "vars",
+        "N",
+        "ours build (ms)",
+        "ours solve (ms)",
+        "ours it",
+        "IPOPT build (ms)",
+        "IPOPT solve (ms)",
+        "IPOPT it",
+        "ratio total",
+        "ratio solve",
+        "|df| (pu^2)",
+        "|df|/f",
+        "status ours/IPOPT",
+    ):
+        left = col in ("case", "status ours/IPOPT")
+        table.add_column(col, justify="left" if left else "right", no_wrap=True)
+    for r in rows:
+        table.add_row(
+            r["case"],
+            str(r["n_variables"]),
+            str(r["repeat"]),
+            f"{1e3 * r['ours_build_s']:.2f}",
+            f"{1e3 * r['ours_solve_s']:.1f}",
+            f"{r['ours_iterations']:g}",
+            f"{1e3 * r['ipopt_build_s']:.1f}",
+            f"{1e3 * r['ipopt_solve_s']:.1f}",
+            f"{r['ipopt_iterations']:g}",
+            f"{r['ratio_total']:.2f}",
+            f"{r['ratio_solve']:.2f}",
+            f"{abs(r['objective_ours'] - r['objective_ipopt']):.1e}",
+            f"{r['objective_rel_diff']:.1e}",
+            ", ".join(r["statuses"]),
+        )
+    console.print(table)
+    console.print(
+        f"machine: nproc {note['nproc']} ({note['machine']}, {note['system']}); "
+        f"python {note['python']}, numpy {note['numpy']}, scipy {note['scipy']}, "
+        f"casadi {note['casadi']}"
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument(
+        "--sizes",
+        type=int,
+        nargs="*",
+        default=[50, 200, 1000],
+        help="turbine counts of the generated parks (multiples of 10)",
+    )
+    parser.add_argument("--repeat", type=int, default=None, help="runs per case (default: by size)")
+    parser.add_argument("--output", type=Path, default=RESULTS, help="JSON results file")
+    parser.add_argument(
+        "--render", type=Path, default=None, help="only print the table of a results file"
+    )
+    args = parser.parse_args(argv)
+
+    console = Console(width=None if sys.stdout.isatty() else 250)  # tables unwrapped in logs
+    progress = Console(stderr=True)
+    if args.render is not None:
+        saved = json.loads(args.render.read_text(encoding="utf-8"))
+        render(saved["cases"], saved["machine"], console)
+        return 0
+    cases = [paper_case("a"), paper_case("b"), *(generated_case(n) for n in args.sizes)]
+    run_once(cases[0])  # warm-up: imports, CasADi's IPOPT plugin, first-call caches
+    rows = []
+    for case in cases:
+        repeat = args.repeat or case.repeat
+        runs = []
+        for k in range(repeat):
+            progress.print(f"{case.name}: run {k + 1}/{repeat}", highlight=False)
+            runs.append(run_once(case))
+        rows.append(summarise(case, runs))
+    note = machine_note()
+    render(rows, note, console)
+    args.output.parent.mkdir(parents=True, exist_ok=True)
+    doc = {"machine": note, "argv": sys.argv[1:], "cases": rows}
+    args.output.write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
+    progress.print(f"wrote {args.output}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
