@@ -68,6 +68,7 @@ from windcli.status import TERMINATION_MESSAGES, SolverStatus
 FloatArray = npt.NDArray[np.float64]
 # filter line-search constants [WB06, sec. 3.2]
 _GAMMA_THETA = 1e-5
+_EPS = float(np.finfo(float).eps)
 _GAMMA_F = 1e-5
 _DELTA = 1.0
 _S_THETA = 1.1
@@ -198,8 +199,8 @@ class _KKTSolver:
     ) -> tuple[bool, int, int]:
         """Factorise K(W + diag(sigma) + delta_w I, J); return (ok, n_positive, n_negative)."""
         m = self.m
-        w = sp.csr_matrix(w)
-        jac = sp.csr_matrix(jac)
+        w = _as_csr(w)
+        jac = _as_csr(jac)
         key = self._key
         if key is None or not (
             np.array_equal(key[0], w.indptr)
@@ -390,7 +391,7 @@ def solve_ipm(
 
     def residual_measures() -> tuple[float, float, float, FloatArray, float]:
         xl, xu = sl, su
-        rd = g + lam @ jc + (nu @ jh if p else 0.0)
+        rd = g + _rmatvec(jc, lam) + (_rmatvec(jh, nu) if p else 0.0)
         rd[il] -= zl
         rd[iu] += zu
         gap = float(xl @ zl + xu @ zu + s @ nu)
@@ -426,7 +427,7 @@ def solve_ipm(
         sig = np.zeros(n)
         sig[il] += zl / xl  # il, iu hold each index once
         sig[iu] += zu / xu
-        wt = sp.csr_matrix(w)
+        wt = _as_csr(w)
         if p:
             wt = sp.csr_matrix(wt + jh.T @ sp.diags_array(nu / s) @ jh)
 
@@ -584,7 +585,7 @@ def solve_ipm(
                 and alpha_ * (-slope) ** _S_PHI > _DELTA * theta0**_S_THETA
             )
             # changes at round-off level count as no change [WB06, sec. 3.9]
-            noise = 10.0 * np.finfo(float).eps * max(1.0, abs(phi0))
+            noise = 10.0 * _EPS * max(1.0, abs(phi0))
             if f_type:
                 return bool(phi_ <= phi0 + opt.armijo_eta * alpha_ * slope + noise), True
             return bool(
@@ -757,9 +758,19 @@ def solve_ipm(
     )
 
 
+def _as_csr(a: sp.spmatrix) -> sp.csr_matrix:
+    return a if isinstance(a, sp.csr_matrix) else sp.csr_matrix(a)
+
+
+def _rmatvec(a: sp.csr_matrix, v: FloatArray) -> FloatArray:
+    """a.T @ v without building the transposed matrix (one bincount over the non-zeros)."""
+    rows = np.repeat(np.arange(a.shape[0]), np.diff(a.indptr))
+    return np.bincount(a.indices, weights=a.data * v[rows], minlength=a.shape[1])
+
+
 def _scale_rows(a: sp.spmatrix, scale: FloatArray) -> sp.csr_matrix:
     """diag(scale) @ a, keeping a's pattern (explicit zeros included)."""
-    a = sp.csr_matrix(a)
+    a = _as_csr(a)
     out = sp.csr_matrix(
         (a.data * np.repeat(scale, np.diff(a.indptr)), a.indices, a.indptr), shape=a.shape
     )
