@@ -765,7 +765,9 @@ def _as_csr(a: sp.spmatrix) -> sp.csr_matrix:
 def _rmatvec(a: sp.csr_matrix, v: FloatArray) -> FloatArray:
     """a.T @ v without building the transposed matrix (one bincount over the non-zeros)."""
     rows = np.repeat(np.arange(a.shape[0]), np.diff(a.indptr))
-    return np.bincount(a.indices, weights=a.data * v[rows], minlength=a.shape[1])
+    return np.asarray(
+        np.bincount(a.indices, weights=a.data * v[rows], minlength=a.shape[1]), dtype=float
+    )
 
 
 def _scale_rows(a: sp.spmatrix, scale: FloatArray) -> sp.csr_matrix:
