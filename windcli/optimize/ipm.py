@@ -63,6 +63,7 @@ import scipy.sparse.linalg as spla
 
 from windcli.network.forms import Pattern
 from windcli.optimize.nlp import NonlinearProgram
+from windcli.optimize.scaling import Scaling, compute_scaling, interior_point
 from windcli.status import TERMINATION_MESSAGES, SolverStatus
 
 FloatArray = npt.NDArray[np.float64]
@@ -325,26 +326,15 @@ def solve_ipm(
     il = np.flatnonzero(has_l)
     iu = np.flatnonzero(has_u)
 
-    # ---- interior initial point [WB06, (3.6)-(3.7)]
-    x = np.array(problem.initial_point() if x0 is None else x0, dtype=float)
-    width = np.where(has_l & has_u, hi - lo, np.inf)
-    push_l = np.minimum(opt.bound_push * np.maximum(1.0, np.abs(lo)), opt.bound_frac * width)
-    push_u = np.minimum(opt.bound_push * np.maximum(1.0, np.abs(hi)), opt.bound_frac * width)
-    x[il] = np.maximum(x[il], lo[il] + push_l[il])
-    x[iu] = np.minimum(x[iu], hi[iu] - push_u[iu])
-
-    # ---- scaling from derivatives at x0
-    grad0 = problem.gradient(x)
-    if opt.scale:
-        gmax = float(np.max(np.abs(grad0))) if n else 1.0
-        obj_scale = float(np.clip(1.0 / max(gmax, 1e-300), 1e-6, 1e6))
-        jc0 = sp.csr_matrix(problem.eq_jacobian(x))
-        row_c = _row_max(jc0)
-        c_scale = np.clip(1.0 / np.maximum(row_c, 1e-300), 1e-6, 1e6)
-        jh0 = sp.csr_matrix(problem.ineq_jacobian(x)) if p else sp.csr_matrix((0, n))
-        h_scale = np.clip(1.0 / np.maximum(_row_max(jh0), 1e-300), 1e-6, 1e6)
-    else:
-        obj_scale, c_scale, h_scale = 1.0, np.ones(m), np.ones(p)
+    # ---- interior initial point [WB06, (3.6)-(3.7)] and scaling from derivatives there
+    x = interior_point(
+        problem,
+        problem.initial_point() if x0 is None else x0,
+        opt.bound_push,
+        opt.bound_frac,
+    )
+    scaling = compute_scaling(problem, x) if opt.scale else Scaling.identity(m, p)
+    obj_scale, c_scale, h_scale = scaling.objective, scaling.eq, scaling.ineq
 
     def evaluate(x: FloatArray) -> tuple[float, FloatArray, FloatArray]:
         f = obj_scale * problem.objective(x)
@@ -776,19 +766,6 @@ def _scale_rows(a: sp.spmatrix, scale: FloatArray) -> sp.csr_matrix:
     out = sp.csr_matrix(
         (a.data * np.repeat(scale, np.diff(a.indptr)), a.indices, a.indptr), shape=a.shape
     )
-    return out
-
-
-def _row_max(a: sp.csr_matrix) -> FloatArray:
-    """Largest absolute entry of each row (0 for empty rows)."""
-    a = sp.csr_matrix(a)
-    if a.shape[0] == 0:
-        return np.zeros(0)
-    out = np.zeros(a.shape[0])
-    absdata = np.abs(a.data)
-    nonempty = np.diff(a.indptr) > 0
-    if absdata.size:
-        out[nonempty] = np.maximum.reduceat(absdata, a.indptr[:-1][nonempty])
     return out
 
 

@@ -1,0 +1,125 @@
+"""One KKT checker for every solver's point (ours, SCP's, IPOPT's, the relaxation's recovery).
+
+The checker does not trust a solver's multipliers: at a point x it identifies the active bounds,
+estimates the multipliers by linear least squares on the stationarity condition
+
+    s_f grad f(x) + J~(x)^T lam~ - E_l z_l + E_u z_u = 0       (J~ = D_c J, scaled as our IPM)
+
+and reports, in the same relative, scaled measures as the IPM's stopping test:
+
+* feasibility: max(||c(x)||_inf, bound violation) / (1 + ||x||_inf), unscaled c [pu];
+* stationarity: ||residual||_inf / (1 + ||(lam~, z)||_inf), plus any wrong-signed bound multiplier
+  (z < 0 means the point could move off that bound and improve: not a KKT point);
+* complementarity: max over active bounds of slack * |z| / (1 + ||x||_inf).
+
+Sign convention of the returned multipliers: that of :mod:`windcli.optimize.nlp`, unscaled.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from windcli.optimize.nlp import NonlinearProgram
+from windcli.optimize.scaling import Scaling, compute_scaling
+
+FloatArray = npt.NDArray[np.float64]
+
+#: a bound is active when its slack is below this, relative to max(1, |bound|)
+ACTIVE_TOL = 1e-7
+#: dense least squares up to this many matrix entries, LSQR beyond
+DENSE_LIMIT = 4_000_000
+
+
+@dataclass(frozen=True)
+class KKTReport:
+    feasibility: float
+    stationarity: float
+    complementarity: float
+    lam_eq: FloatArray
+    z_lower: FloatArray
+    z_upper: FloatArray
+    n_active: int
+
+    @property
+    def worst(self) -> float:
+        return max(self.feasibility, self.stationarity, self.complementarity)
+
+    def satisfied(self, tol: float) -> bool:
+        return self.worst <= tol
+
+
+def check_kkt(
+    problem: NonlinearProgram,
+    x: FloatArray,
+    scaling: Scaling | None = None,
+    active_tol: float = ACTIVE_TOL,
+) -> KKTReport:
+    """KKT residuals of ``problem`` at ``x`` with least-squares multipliers."""
+    if problem.m_ineq:
+        raise ValueError("the KKT checker handles bounds and equalities only")
+    x = np.asarray(x, dtype=float)
+    n, m = problem.n, problem.m_eq
+    if scaling is None:
+        scaling = compute_scaling(problem, problem.initial_point())
+    sf, cs = scaling.objective, scaling.eq
+    lo = np.asarray(problem.x_lower, dtype=float)
+    hi = np.asarray(problem.x_upper, dtype=float)
+    c = problem.eq_constraints(x)
+    xnorm = 1.0 + float(np.max(np.abs(x))) if n else 1.0
+    violation = max(
+        float(np.max(np.abs(c))) if m else 0.0,
+        float(np.max(np.maximum(lo - x, 0.0))) if n else 0.0,
+        float(np.max(np.maximum(x - hi, 0.0))) if n else 0.0,
+    )
+    g = sf * problem.gradient(x)
+    jt = sp.csr_matrix(sp.diags_array(cs) @ problem.eq_jacobian(x)).T.tocsc()
+    slack_l = x - lo
+    slack_u = hi - x
+    act_l = np.flatnonzero(np.isfinite(lo) & (slack_l <= active_tol * np.maximum(1.0, np.abs(lo))))
+    act_u = np.flatnonzero(np.isfinite(hi) & (slack_u <= active_tol * np.maximum(1.0, np.abs(hi))))
+    e_l = sp.csc_matrix(
+        (-np.ones(act_l.size), (act_l, np.arange(act_l.size))), shape=(n, act_l.size)
+    )
+    e_u = sp.csc_matrix(
+        (np.ones(act_u.size), (act_u, np.arange(act_u.size))), shape=(n, act_u.size)
+    )
+    a = sp.hstack([jt, e_l, e_u], format="csc")
+    if a.shape[0] * a.shape[1] <= DENSE_LIMIT:
+        y = np.linalg.lstsq(a.toarray(), -g, rcond=None)[0]
+    else:
+        y = spla.lsqr(a, -g, atol=1e-15, btol=1e-15, iter_lim=20 * a.shape[1])[0]
+    resid = g + a @ y
+    lam_s, zl_s, zu_s = y[:m], y[m : m + act_l.size], y[m + act_l.size :]
+    dnorm = float(np.max(np.abs(y))) if y.size else 0.0
+    wrong_sign = max(
+        float(np.max(-zl_s)) if zl_s.size else 0.0,
+        float(np.max(-zu_s)) if zu_s.size else 0.0,
+        0.0,
+    )
+    stationarity = (float(np.max(np.abs(resid))) if n else 0.0) / (1.0 + dnorm)
+    stationarity = max(stationarity, wrong_sign / (1.0 + dnorm))
+    comp = (
+        max(
+            float(np.max(slack_l[act_l] * np.abs(zl_s))) if act_l.size else 0.0,
+            float(np.max(slack_u[act_u] * np.abs(zu_s))) if act_u.size else 0.0,
+        )
+        / xnorm
+    )
+    z_lower = np.zeros(n)
+    z_upper = np.zeros(n)
+    z_lower[act_l] = zl_s / sf
+    z_upper[act_u] = zu_s / sf
+    return KKTReport(
+        feasibility=violation / xnorm,
+        stationarity=stationarity,
+        complementarity=comp,
+        lam_eq=cs * lam_s / sf,
+        z_lower=z_lower,
+        z_upper=z_upper,
+        n_active=int(act_l.size + act_u.size),
+    )

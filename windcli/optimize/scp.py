@@ -1,0 +1,449 @@
+"""Sequential convex programming (SCP) for the generic NLP, a cross-check of our IPM.
+
+At each iterate x the equalities are linearised and the objective keeps its own (separable,
+convex) quadratic model; a trust region bounds the step and an elastic l1 relaxation of the
+linearised equalities keeps every subproblem feasible:
+
+    min_d,t+,t-   1/2 d^T H_f d + g^T d + rho sum(t+ + t-)
+    s.t.          c + J d = t+ - t-,   t+, t- >= 0
+                  max(lo - x, -Delta) <= d <= min(hi - x, Delta)
+
+(all in the scaled units of :mod:`windcli.optimize.scaling`). A step is accepted when the l1
+merit function phi = f + rho ||c||_1 decreases by at least 10 % of what the model predicts; the
+trust region shrinks (x 0.25) on poor agreement and grows (x 2) on good agreement at its edge
+[NW06, Alg. 4.1 and sec. 18.5 (Sl1QP)].
+
+Two ways to solve the same QP subproblem:
+
+* ``"cvxpy"``: a cvxpy problem built once with Parameters (DPP) and re-solved with Clarabel each
+  iteration; the sparse Jacobian enters as a parameter vector of its non-zeros, J d =
+  S_row (j_values * (S_col d)), so the canonicalisation is done once;
+* any qpsolvers backend (``"qpsolvers:osqp"``, ``"qpsolvers:clarabel"``, ...), fed the matrices.
+
+Requirements on the problem: no general inequalities (bounds only) and an objective whose
+Hessian is diagonal and non-negative (true for eq. (1)); anything else raises ValueError.
+
+Reference: [NW06] J. Nocedal, S. J. Wright, Numerical Optimization, 2nd ed., 2006.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import scipy.sparse as sp
+
+from windcli.optimize.nlp import NonlinearProgram
+from windcli.optimize.scaling import compute_scaling
+from windcli.status import SolverStatus
+
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class SCPOptions:
+    """Tuning of :func:`solve_scp`."""
+
+    backend: str = "cvxpy"  #: "cvxpy" (Clarabel, parameterised) or "qpsolvers:NAME"
+    tol: float = 1e-9  #: step and feasibility tolerance (scaled)
+    max_iter: int = 200
+    delta_init: float = 0.1  #: initial trust region radius (scaled variables)
+    delta_min: float = 1e-12  #: below this radius the method has stalled
+    delta_max: float = 1.0
+    rho: float = 10.0  #: initial l1 penalty of the elastic relaxation (scaled), raised as needed
+    eta: float = 0.1  #: accept a step when actual / predicted decrease >= eta
+    qp_tol: float = 1e-10  #: tolerance passed to the QP solver
+
+
+@dataclass(frozen=True)
+class SCPIteration:
+    iteration: int
+    objective: float  #: unscaled
+    infeasibility: float  #: ||c||_inf, unscaled
+    delta: float
+    ratio: float
+    accepted: bool
+    qp_time_s: float
+
+
+@dataclass(frozen=True)
+class SCPResult:
+    status: SolverStatus
+    message: str
+    x: FloatArray
+    objective: float
+    lam_eq: FloatArray  #: multipliers of the equalities (sign convention of optimize.nlp)
+    iterations: int
+    qp_solves: int
+    qp_time_s: float  #: total time in the QP solver (including cvxpy's parameter update)
+    solve_time_s: float
+    build_time_s: float
+    history: tuple[SCPIteration, ...]
+    backend: str
+
+    @property
+    def success(self) -> bool:
+        return self.status.success
+
+
+@dataclass(frozen=True)
+class QPData:
+    """One subproblem as matrices (scaled units): variables z = [d, t+, t-]."""
+
+    h_diag: FloatArray
+    g: FloatArray
+    jac: sp.csr_matrix
+    c: FloatArray
+    d_lo: FloatArray
+    d_hi: FloatArray
+    rho: float
+
+    def matrices(self) -> dict[str, Any]:
+        n, m = self.g.size, self.c.size
+        p_mat = sp.block_diag([sp.diags_array(self.h_diag), sp.csc_matrix((2 * m, 2 * m))])
+        q = np.concatenate([self.g, np.full(2 * m, self.rho)])
+        eye = sp.identity(m, format="csr")
+        a_mat = sp.hstack([self.jac, -eye, eye], format="csc")
+        lb = np.concatenate([self.d_lo, np.zeros(2 * m)])
+        ub = np.concatenate([self.d_hi, np.full(2 * m, np.inf)])
+        return {
+            "P": sp.csc_matrix(p_mat),
+            "q": q,
+            "A": a_mat,
+            "b": -self.c,
+            "lb": lb,
+            "ub": ub,
+            "n": n,
+            "m": m,
+        }
+
+
+@dataclass(frozen=True)
+class QPSolution:
+    ok: bool
+    status: str
+    d: FloatArray
+    t_plus: FloatArray
+    t_minus: FloatArray
+    lam: FloatArray  #: multiplier of c + J d - t+ + t- = 0, convention of optimize.nlp
+
+
+class CvxpyQP:
+    """The subproblem as a DPP-parameterised cvxpy problem, canonicalised once."""
+
+    def __init__(self, jac: sp.csr_matrix, qp_tol: float) -> None:
+        import cvxpy as cp
+
+        m, n = jac.shape
+        coo = jac.tocoo()
+        nnz = coo.nnz
+        self.rows, self.cols = coo.row.copy(), coo.col.copy()
+        self._key = (jac.indptr.copy(), jac.indices.copy())
+        s_col = sp.csr_matrix((np.ones(nnz), (np.arange(nnz), coo.col)), shape=(nnz, n))
+        s_row = sp.csr_matrix((np.ones(nnz), (coo.row, np.arange(nnz))), shape=(m, nnz))
+        self.d = cp.Variable(n)
+        self.tp = cp.Variable(m, nonneg=True)
+        self.tm = cp.Variable(m, nonneg=True)
+        self.jv = cp.Parameter(nnz)
+        self.h = cp.Parameter(n, nonneg=True)
+        self.g = cp.Parameter(n)
+        self.c = cp.Parameter(m)
+        self.lo = cp.Parameter(n)
+        self.hi = cp.Parameter(n)
+        self.rho = cp.Parameter(nonneg=True)
+        jd = s_row @ cp.multiply(self.jv, s_col @ self.d)
+        self.eq = jd - self.tp + self.tm == -self.c
+        objective = (
+            0.5 * cp.sum(cp.multiply(self.h, cp.square(self.d)))
+            + self.g @ self.d
+            + self.rho * cp.sum(self.tp + self.tm)
+        )
+        self.problem = cp.Problem(
+            cp.Minimize(objective), [self.eq, self.d >= self.lo, self.d <= self.hi]
+        )
+        assert self.problem.is_dpp()
+        self.qp_tol = qp_tol
+        self._cp = cp
+
+    def matches(self, jac: sp.csr_matrix) -> bool:
+        return np.array_equal(self._key[0], jac.indptr) and np.array_equal(
+            self._key[1], jac.indices
+        )
+
+    def solve(self, qp: QPData) -> QPSolution:
+        cp = self._cp
+        self.jv.value = sp.csr_matrix(qp.jac).tocoo().data
+        self.h.value, self.g.value, self.c.value = qp.h_diag, qp.g, qp.c
+        self.lo.value, self.hi.value, self.rho.value = qp.d_lo, qp.d_hi, qp.rho
+        tol = self.qp_tol
+        try:
+            self.problem.solve(
+                solver=cp.CLARABEL,
+                tol_gap_abs=tol,
+                tol_gap_rel=tol,
+                tol_feas=tol,
+                max_iter=200,
+            )
+        except cp.error.SolverError as exc:
+            return _failed(qp, f"Clarabel: {exc}")
+        ok = self.problem.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
+        if not ok or self.d.value is None:
+            return _failed(qp, str(self.problem.status))
+        # cvxpy's dual of (J d - t+ + t- == -c) enters its Lagrangian as + y^T (lhs - rhs): the
+        # same convention as ours (checked against our IPM's multipliers in the tests)
+        return QPSolution(
+            ok=True,
+            status=str(self.problem.status),
+            d=np.asarray(self.d.value, dtype=float),
+            t_plus=np.asarray(self.tp.value, dtype=float),
+            t_minus=np.asarray(self.tm.value, dtype=float),
+            lam=np.asarray(self.eq.dual_value, dtype=float),
+        )
+
+
+class QpsolversQP:
+    """The subproblem through qpsolvers (matrix form) with one named backend."""
+
+    def __init__(self, solver: str, qp_tol: float) -> None:
+        import qpsolvers
+
+        if solver not in qpsolvers.available_solvers:
+            raise ModuleNotFoundError(
+                f"qpsolvers backend {solver!r} is not installed "
+                f"(available: {', '.join(sorted(qpsolvers.available_solvers))})"
+            )
+        self.solver = solver
+        self.qp_tol = qp_tol
+        self._qps = qpsolvers
+
+    def solve(self, qp: QPData) -> QPSolution:
+        mats = qp.matrices()
+        problem = self._qps.Problem(
+            mats["P"], mats["q"], None, None, mats["A"], mats["b"], mats["lb"], mats["ub"]
+        )
+        kwargs = _solver_tolerances(self.solver, self.qp_tol)
+        try:
+            sol = self._qps.solve_problem(problem, solver=self.solver, **kwargs)
+        except Exception as exc:  # a backend's own error: report it, do not crash compare
+            return _failed(qp, f"{self.solver}: {exc}")
+        if not sol.found or sol.x is None:
+            return _failed(qp, f"{self.solver}: no solution")
+        n, m = mats["n"], mats["m"]
+        z = np.asarray(sol.x, dtype=float)
+        # qpsolvers' y multiplies (A z - b) in L = 1/2 z'Pz + q'z + y'(Az - b) + ...: same as ours
+        y = np.zeros(m) if sol.y is None else np.asarray(sol.y, dtype=float)
+        return QPSolution(True, "optimal", z[:n], z[n : n + m], z[n + m :], y)
+
+
+def _solver_tolerances(solver: str, tol: float) -> dict[str, Any]:
+    """Each backend's own names for 'solve accurately'."""
+    return {
+        "osqp": {"eps_abs": tol, "eps_rel": tol, "max_iter": 200000, "polish": True},
+        "clarabel": {"tol_gap_abs": tol, "tol_gap_rel": tol, "tol_feas": tol},
+        "piqp": {"eps_abs": tol, "eps_rel": tol},
+        "proxqp": {"eps_abs": tol, "eps_rel": 0.0},
+        "highs": {},
+        "daqp": {},
+        "quadprog": {},
+        "scs": {"eps_abs": tol, "eps_rel": tol},
+    }.get(solver, {})
+
+
+def _failed(qp: QPData, status: str) -> QPSolution:
+    n, m = qp.g.size, qp.c.size
+    return QPSolution(False, status, np.zeros(n), np.zeros(m), np.zeros(m), np.zeros(m))
+
+
+def make_qp_solver(backend: str, jac: sp.csr_matrix, qp_tol: float) -> Any:
+    if backend == "cvxpy":
+        return CvxpyQP(jac, qp_tol)
+    if backend.startswith("qpsolvers:"):
+        return QpsolversQP(backend.split(":", 1)[1], qp_tol)
+    raise ValueError(f"unknown SCP backend {backend!r}; expected 'cvxpy' or 'qpsolvers:NAME'")
+
+
+def objective_hessian_diagonal(
+    problem: NonlinearProgram, x: FloatArray, obj_scale: float
+) -> FloatArray:
+    """The objective's Hessian, which SCP needs diagonal and non-negative."""
+    h = sp.csr_matrix(
+        problem.lagrangian_hessian(x, obj_scale, np.zeros(problem.m_eq), np.zeros(problem.m_ineq))
+    )
+    diag = h.diagonal()
+    off = h - sp.diags_array(diag)
+    if sp.csr_matrix(off).count_nonzero() or np.any(diag < 0):
+        raise ValueError("SCP needs an objective with a diagonal, non-negative Hessian")
+    return np.asarray(diag, dtype=float)
+
+
+def solve_scp(
+    problem: NonlinearProgram,
+    options: SCPOptions | None = None,
+    x0: FloatArray | None = None,
+    callback: Callable[[SCPIteration], None] | None = None,
+) -> SCPResult:
+    """Solve ``problem`` by sequential convex programming (see the module docstring)."""
+    opt = options or SCPOptions()
+    if problem.m_ineq:
+        raise ValueError("SCP handles bounds and equalities only")
+    t_start = time.perf_counter()
+    lo = np.asarray(problem.x_lower, dtype=float)
+    hi = np.asarray(problem.x_upper, dtype=float)
+    x = np.clip(np.array(problem.initial_point() if x0 is None else x0, dtype=float), lo, hi)
+    scaling = compute_scaling(problem, x)
+    sf, cs = scaling.objective, scaling.eq
+
+    def evaluate(x: FloatArray) -> tuple[float, FloatArray]:
+        return sf * problem.objective(x), cs * problem.eq_constraints(x)
+
+    f, c = evaluate(x)
+    jac = sp.csr_matrix(sp.diags_array(cs) @ problem.eq_jacobian(x))
+    t_build = time.perf_counter()
+    try:
+        qp_solver = make_qp_solver(opt.backend, jac, opt.qp_tol)
+    except ModuleNotFoundError as exc:
+        return _result(
+            SolverStatus.NOT_INSTALLED,
+            str(exc),
+            problem,
+            x,
+            np.zeros(problem.m_eq),
+            0,
+            0,
+            0.0,
+            t_start,
+            0.0,
+            [],
+            opt.backend,
+        )
+    build_time = time.perf_counter() - t_build
+    h_diag = objective_hessian_diagonal(problem, x, sf)
+    delta = opt.delta_init
+    rho = opt.rho
+    lam = np.zeros(problem.m_eq)
+    history: list[SCPIteration] = []
+    qp_time = 0.0
+    qp_solves = 0
+    status = SolverStatus.ITERATION_LIMIT
+    message = ""
+    it = 0
+    while it < opt.max_iter:
+        it += 1
+        g = sf * problem.gradient(x)
+        qp = QPData(h_diag, g, jac, c, np.maximum(lo - x, -delta), np.minimum(hi - x, delta), rho)
+        t0 = time.perf_counter()
+        if isinstance(qp_solver, CvxpyQP) and not qp_solver.matches(jac):
+            qp_solver = CvxpyQP(jac, opt.qp_tol)  # the Jacobian's pattern changed: rebuild
+        sol = qp_solver.solve(qp)
+        qp_time += time.perf_counter() - t0
+        qp_solves += 1
+        if not sol.ok:
+            status = SolverStatus.NUMERICAL_FAILURE
+            message = f"A QP subproblem failed ({sol.status})."
+            break
+        d = sol.d
+        model = 0.5 * float(h_diag @ d**2) + float(g @ d)
+        t_norm = float(np.sum(sol.t_plus + sol.t_minus))
+        c_norm = float(np.sum(np.abs(c)))
+        pred = -model + rho * (c_norm - t_norm)
+        phi = f + rho * c_norm
+        step = float(np.max(np.abs(d))) if d.size else 0.0
+        feas = float(np.max(np.abs(c / cs))) if c.size else 0.0
+        if step <= opt.tol and feas <= opt.tol * 10:
+            lam = sol.lam * 1.0
+            status = SolverStatus.OPTIMAL
+            message = "Converged: the step and the infeasibility are below tolerance."
+            break
+        if pred <= 1e-15 * max(1.0, abs(phi)):
+            # no decrease is possible in the model: a stationary point of the merit function
+            lam = sol.lam * 1.0
+            if feas <= 1e-8:
+                status = SolverStatus.OPTIMAL
+            else:
+                status = SolverStatus.LOCALLY_INFEASIBLE
+                message = "The linearised constraints cannot be met near this point."
+            break
+        x_try = np.clip(x + d, lo, hi)
+        f_try, c_try = evaluate(x_try)
+        ared = phi - (f_try + rho * float(np.sum(np.abs(c_try))))
+        ratio = ared / pred
+        accepted = ratio >= opt.eta
+        if accepted:
+            x, f, c = x_try, f_try, c_try
+            lam = sol.lam
+            # exact-penalty condition rho > ||lam||_inf (scaled) [NW06, Thm. 17.3]
+            rho = max(rho, 2.0 * float(np.max(np.abs(lam))) if lam.size else rho)
+            jac = sp.csr_matrix(sp.diags_array(cs) @ problem.eq_jacobian(x))
+            h_diag = objective_hessian_diagonal(problem, x, sf)
+            if ratio > 0.75 and step >= 0.99 * delta:
+                delta = min(2.0 * delta, opt.delta_max)
+        if ratio < 0.25:
+            delta = 0.25 * min(delta, step)
+        rec = SCPIteration(
+            it,
+            f / sf,
+            float(np.max(np.abs(c / cs))) if c.size else 0.0,
+            delta,
+            float(ratio),
+            bool(accepted),
+            time.perf_counter() - t0,
+        )
+        history.append(rec)
+        if callback is not None:
+            callback(rec)
+        if delta < opt.delta_min:
+            status = SolverStatus.STALLED
+            message = f"The trust region fell below {opt.delta_min:g} (the method stalled)."
+            break
+    # multipliers back to unscaled units
+    lam_u = cs * lam / sf
+    return _result(
+        status,
+        message,
+        problem,
+        x,
+        lam_u,
+        it,
+        qp_solves,
+        qp_time,
+        t_start,
+        build_time,
+        history,
+        opt.backend,
+    )
+
+
+def _result(
+    status: SolverStatus,
+    message: str,
+    problem: NonlinearProgram,
+    x: FloatArray,
+    lam: FloatArray,
+    it: int,
+    qp_solves: int,
+    qp_time: float,
+    t_start: float,
+    build_time: float,
+    history: list[SCPIteration],
+    backend: str,
+) -> SCPResult:
+    from windcli.status import TERMINATION_MESSAGES
+
+    return SCPResult(
+        status=status,
+        message=message or TERMINATION_MESSAGES[status],
+        x=x,
+        objective=problem.objective(x),
+        lam_eq=lam,
+        iterations=it,
+        qp_solves=qp_solves,
+        qp_time_s=qp_time,
+        solve_time_s=time.perf_counter() - t_start,
+        build_time_s=build_time,
+        history=tuple(history),
+        backend=backend,
+    )
