@@ -172,7 +172,7 @@ def _unknown_bus(doc: dict[str, Any]) -> None:
         (["--available", "nan"], "--available"),
         (["--available", "-1"], "--available"),
         (["--available", "0.5,0.5,0.5,0.5,-0.1"], "WT10"),
-        (["--wind", "10"], "--wind"),
+        (["--wind", "-3"], "--wind"),  # 10 m/s is valid since the turbine model (issue 4)
         (["--available", "0.5", "--wind", "12"], "--available"),
         (["--weights", "1,2"], "--weights"),
         (["--weights", "0,0,0"], "--weights"),

@@ -1,0 +1,246 @@
+"""The turbine model: Cp (11)-(12), the optimum curve (10), (14)-(16), the deloaded points and line
+(17)-(23), the steady-state pitch (24)-(25) and the deload search."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from windcli.dispatch import resolve_availability
+from windcli.errors import InputError
+from windcli.network.park import load_park
+from windcli.turbine import load_turbine_model, operating_points, smallest_deload_pct
+from windcli.turbine.aero import (
+    aerodynamic_power_pu,
+    cp_max,
+    k_opt_pu,
+    k_opt_si,
+    lambda_opt,
+    optimum_power_pu,
+    optimum_speed_pu,
+    power_coefficient,
+    rated_wind_ms,
+)
+from windcli.turbine.model import model_from_dict, model_names
+from windcli.turbine.operating import (
+    deloaded_line_pu,
+    deloaded_point,
+    deloaded_power_eq23,
+    optimum_point,
+    speed_reference_pu,
+)
+
+MODEL = load_turbine_model()
+PO_12_MW = 0.5685  # the paper, sec. III-A
+
+
+def cp_by_hand(lam: float, beta: float) -> float:
+    inv = 1 / (lam + 0.08 * beta) - 0.035 / (beta**3 + 1)
+    return 0.22 * (116 * inv - 0.4 * beta - 5) * math.exp(-12.5 * inv)
+
+
+@pytest.mark.parametrize(
+    ("lam", "beta", "expected"),
+    [
+        # hand-computed from (11)-(12): 1/lambda_i = 1/6 - 0.035 = 0.131667,
+        # 0.22 (15.2733 - 5) e^-1.64583 = 0.22 * 10.2733 * 0.192852 = 0.4359
+        (6.0, 0.0, 0.4359),
+        # 1/lambda_i = 1/10.16 - 0.035/9 = 0.094536; 0.22 (10.9662 - 0.8 - 5) e^-1.18170
+        # = 0.22 * 5.1662 * 0.306756 = 0.3486
+        (10.0, 2.0, 0.3486),
+        # 1/lambda_i = 1/5.4 - 0.035/126 = 0.184907; 0.22 (21.4493 - 2 - 5) e^-2.31134
+        # = 0.22 * 14.4493 * 0.099128 = 0.3151
+        (5.0, 5.0, 0.3151),
+    ],
+)
+def test_cp_hand_points(lam: float, beta: float, expected: float) -> None:
+    got = float(power_coefficient(lam, beta))
+    assert got == pytest.approx(cp_by_hand(lam, beta), rel=1e-14)  # same formula, round-off only
+    assert got == pytest.approx(expected, abs=1e-4)  # the hand values are rounded to 4 digits
+
+
+def test_cp_maximum() -> None:
+    # the issue's figures: Cp max about 0.438 at lambda about 6.32 (beta = 0)
+    assert cp_max() == pytest.approx(0.43821, abs=1e-5)
+    assert lambda_opt() == pytest.approx(6.3250, abs=1e-3)
+    lam = np.linspace(2, 14, 2001)
+    assert power_coefficient(lam, 0.0).max() <= cp_max() + 1e-12  # the grid cannot beat the max
+    betas = np.linspace(0, 30, 301)
+    assert power_coefficient(lambda_opt(), betas).max() <= cp_max() + 1e-12
+
+
+def test_calibration_reproduces_the_paper_power() -> None:
+    assert float(optimum_power_pu(MODEL, 12.0)) * MODEL.rated_power_mw == pytest.approx(
+        PO_12_MW, abs=1e-9
+    )  # the radius is solved from this very equation; round-off only
+    assert MODEL.rotor_radius_m == pytest.approx(19.75, abs=0.01)
+    assert MODEL.diameter_printed_m == 22.0
+    omega = float(optimum_speed_pu(MODEL, 12.0))
+    assert omega * 1500 == pytest.approx(1651.2, abs=0.1)  # about 1650 rpm (issue 4)
+    assert "calibrated" in MODEL.describe_calibration()
+
+
+def test_k_opt_and_p_opt_agree() -> None:
+    """P_opt (10) at the optimum speed equals k_opt omega^3 (14)-(15), in SI and in pu."""
+    u = np.array([5.0, 8.0, 12.0])
+    omega = optimum_speed_pu(MODEL, u)
+    p10 = optimum_power_pu(MODEL, u)
+    np.testing.assert_allclose(k_opt_pu(MODEL) * omega**3, p10, rtol=1e-12)  # round-off only
+    omega_t = omega * MODEL.omega_turbine_base_rad_s
+    np.testing.assert_allclose(
+        k_opt_si(MODEL) * omega_t**3 / 660e3, p10, rtol=1e-12
+    )  # round-off only
+    np.testing.assert_allclose(aerodynamic_power_pu(MODEL, omega, 0.0, u), p10, rtol=1e-12)
+
+
+def test_rated_wind_and_limits() -> None:
+    assert rated_wind_ms(MODEL) == pytest.approx(12.612, abs=1e-3)
+    w0, po, beta0 = optimum_point(MODEL, [3.9, 4.0, 12.0, 14.0, 25.0, 25.1])
+    assert np.isnan(po[[0, 5]]).all()  # below cut-in, above cut-out: stopped
+    assert po[1] > 0 and beta0[1] == 0.0
+    np.testing.assert_allclose(po[3:5], 1.0)  # capped at 660 kW above rated wind
+    assert (w0[1:5] <= MODEL.speed_max_pu).all()
+    assert (beta0[3:5] > 0).all()  # pitch limits the power above rated wind
+
+
+def test_deloaded_line_end_points() -> None:
+    u = np.array([6.0, 8.0, 12.0])
+    w0, po, _ = optimum_point(MODEL, u)
+    w1, w1_free, p1 = deloaded_point(MODEL, u, 20.0, w0, po)
+    np.testing.assert_allclose(deloaded_line_pu(w0, w0, w1, po, p1), po, rtol=1e-14)
+    np.testing.assert_allclose(deloaded_line_pu(w1, w0, w1, po, p1), p1, rtol=1e-14)
+    np.testing.assert_allclose(p1, 0.8 * po, rtol=1e-14)  # (18)-(19)
+    # unlimited deloaded point: on P = k_op1 omega^3 with one k_op1 below rated wind (20), (22)
+    k_op1 = p1 / w1_free**3
+    np.testing.assert_allclose(k_op1, k_op1[0], rtol=1e-9)  # bisection converged to ~1e-15
+    np.testing.assert_allclose(
+        aerodynamic_power_pu(MODEL, w1_free, 0.0, u), p1, rtol=1e-9
+    )  # at beta = 0 over-speeding gives P1 (our reading of (20))
+    ratio = w1_free / w0
+    w = np.linspace(0, 1, 5)[:, None] * (w1_free - w0) + w0
+    np.testing.assert_allclose(
+        deloaded_power_eq23(w, w0, po, 0.8, ratio),
+        deloaded_line_pu(w, w0, w1_free, po, p1),
+        rtol=1e-12,
+    )  # (23) is (17) rewritten; round-off only
+    # 12 m/s needs 1.50 pu for the unlimited point: the line ends at the 1.2 pu limit
+    assert w1_free[2] == pytest.approx(1.5025, abs=1e-4)
+    assert w1[2] == MODEL.speed_max_pu
+
+
+def test_operating_points_at_12_ms() -> None:
+    po = PO_12_MW
+    op = operating_points(MODEL, [12.0] * 3, [po, 0.9 * po, 0.8 * po])
+    np.testing.assert_allclose(op.omega_ref_pu, [1.1008, 1.1504, 1.2], atol=1e-4)
+    np.testing.assert_allclose(op.pitch_deg, [0.0, 2.1366, 5.1433], atol=1e-4)
+    np.testing.assert_allclose(op.p_aero_mw, op.p_set_mw, rtol=1e-6)  # the issue's tolerance
+    assert op.speed_limited.all() and not op.curve_moved.any()
+    np.testing.assert_allclose(op.t_mec_pu * op.omega_ref_pu, op.p_aero_mw / 0.66, rtol=1e-12)
+
+
+def test_paper_monotonicity_where_speed_limited() -> None:
+    """At 12 m/s: a lower set-point gives a higher speed reference and a larger pitch angle."""
+    p = np.linspace(PO_12_MW, 0.8 * PO_12_MW, 41)
+    op = operating_points(MODEL, np.full(p.size, 12.0), p)
+    assert (np.diff(op.omega_ref_pu) > 0).all()
+    assert (np.diff(op.pitch_deg) > 0).all()
+
+
+def test_pitch_is_not_monotonic_on_the_unlimited_line() -> None:
+    """Documented finding (docs/turbine.md): where the deloaded point is reached below the speed
+    limit, beta is 0 at both ends of the line by construction, so it cannot rise all the way."""
+    p = np.linspace(0.16844, 0.8 * 0.168444, 21)
+    op = operating_points(MODEL, np.full(p.size, 8.0), p)
+    assert not op.speed_limited.any()
+    assert (np.diff(op.omega_ref_pu) > 0).all()  # the speed reference does rise
+    assert op.pitch_deg[-1] == pytest.approx(0.0, abs=1e-9)
+    assert op.pitch_deg.max() > 3.0
+
+
+def test_deload_search_smallest_curve() -> None:
+    po = np.full(5, PO_12_MW)
+    p = np.array([0.5, 0.8, 0.75, 0.7, 0.69]) * PO_12_MW
+    d = smallest_deload_pct(MODEL, po, p, 20.0)
+    np.testing.assert_array_equal(d[1:], [20.0, 25.0, 30.0, 35.0])
+    assert d[0] == 50.0
+    assert np.isnan(smallest_deload_pct(MODEL, po[:1], [0.1 * PO_12_MW], 20.0)).all()
+    op = operating_points(MODEL, [12.0], [0.7 * PO_12_MW])
+    assert op.curve_moved[0] and op.deload_pct[0] == 30.0
+    assert float(op.p_aero_mw[0]) == pytest.approx(0.7 * PO_12_MW, rel=1e-6)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    u=st.floats(4.0, 25.0),
+    frac=st.floats(0.0, 1.0),
+    deload=st.sampled_from([0.0, 10.0, 20.0, 35.0]),
+)
+def test_steady_state_meets_the_set_point(u: float, frac: float, deload: float) -> None:
+    _, po, _ = optimum_point(MODEL, u)
+    p_set = float(po) * (1 - frac * deload / 100) * MODEL.rated_power_mw
+    op = operating_points(MODEL, [u], [p_set], deload)
+    assert float(op.p_aero_mw[0]) == pytest.approx(p_set, rel=1e-6)  # the issue's tolerance
+    assert 0.0 <= float(op.pitch_deg[0]) <= MODEL.pitch_max_deg
+    assert float(op.omega_r0_pu[0]) - 1e-12 <= float(op.omega_ref_pu[0]) <= MODEL.speed_max_pu
+    assert float(op.p1_mw[0]) - 1e-9 <= p_set <= float(op.po_mw[0]) + 1e-9
+    # the speed reference lies on the deloaded line (17)
+    if op.omega_r1_pu[0] > op.omega_r0_pu[0]:
+        line = deloaded_line_pu(
+            op.omega_ref_pu, op.omega_r0_pu, op.omega_r1_pu, po, op.p1_mw / 0.66
+        )
+        assert float(line[0]) * 0.66 == pytest.approx(p_set, rel=1e-9)
+
+
+@settings(max_examples=40, deadline=None)
+@given(u=st.floats(4.0, 25.0), a=st.floats(0.0, 1.0), b=st.floats(0.0, 1.0))
+def test_lower_set_point_higher_speed(u: float, a: float, b: float) -> None:
+    po = float(optimum_point(MODEL, u)[1]) * 0.66
+    p = np.array([1 - 0.2 * min(a, b), 1 - 0.2 * max(a, b)]) * po
+    op = operating_points(MODEL, [u, u], p)
+    assert op.omega_ref_pu[1] >= op.omega_ref_pu[0] - 1e-12
+
+
+def test_speed_reference_inverts_the_line() -> None:
+    w = speed_reference_pu([0.5, 0.45], 1.0, 1.2, 0.5, 0.4)
+    np.testing.assert_allclose(w, [1.0, 1.1])
+    np.testing.assert_allclose(speed_reference_pu(0.45, 1.2, 1.2, 0.5, 0.4), 1.2)  # vertical
+
+
+def test_bad_input() -> None:
+    with pytest.raises(InputError, match="wind speed"):
+        operating_points(MODEL, [-1.0])
+    with pytest.raises(InputError, match="at most Po"):
+        operating_points(MODEL, [12.0], [0.6])
+    with pytest.raises(InputError, match="stopped"):
+        operating_points(MODEL, [3.0], [0.1])
+    with pytest.raises(InputError, match="largest deloaded curve"):
+        operating_points(MODEL, [12.0], [0.05])
+    with pytest.raises(InputError, match="P1"):
+        operating_points(MODEL, [12.0], [0.4], search=False)
+    with pytest.raises(InputError, match="paper-660kW"):
+        load_turbine_model("no-such-turbine")
+    op = operating_points(MODEL, [3.0, 26.0])
+    assert op.state() == ["stopped", "stopped"]
+    assert op.row(0)["pitch_deg"] is None
+
+
+def test_model_file_errors() -> None:
+    doc = {"turbine": {"name": "x"}, "rotor": {"cut_in_ms": 4.0}}
+    with pytest.raises(InputError, match="cut_out_ms"):
+        model_from_dict(doc)
+    assert "paper-660kW" in model_names()
+
+
+def test_dispatch_power_curve_from_the_model() -> None:
+    park = load_park()
+    av = resolve_availability(park, wind_ms=[12.0])
+    np.testing.assert_allclose(av.p_max_mw, PO_12_MW, atol=1e-4)  # the issue's tolerance
+    np.testing.assert_allclose(av.p_min_mw, 0.4548, atol=1e-4)  # Table II's far turbines
+    av = resolve_availability(park, wind_ms=[3.0, 8.0, 12.0, 14.0, 30.0])
+    assert av.stopped is not None and av.stopped.tolist() == [True, False, False, False, True]
+    np.testing.assert_allclose(av.p_max_mw[[0, 4]], 0.0)
+    assert av.p_max_mw[3] == pytest.approx(0.66)

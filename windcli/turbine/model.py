@@ -1,0 +1,246 @@
+"""Turbine models as data: the machine, rotor, drive-train and control data of one turbine type.
+
+A model lives in ``data/turbines/NAME.toml`` (shipped as ``windcli.data`` resources) and is
+referenced by name from a park's ``[[turbine]] model``. The file format is in docs/turbine.md.
+Units are in the field names; conversion to per unit happens in the aerodynamic functions.
+
+References
+----------
+.. [1] R. G. de Almeida, E. D. Castronuovo, J. A. Pecas Lopes, "Optimum Generation Control in
+   Wind Parks When Carrying Out System Operator Requests", IEEE Trans. Power Systems, Appendix.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass
+from functools import cache
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from windcli.errors import InputError
+
+DEFAULT_MODEL = "paper-660kW"
+TURBINE_DIR = "turbines"
+
+
+@dataclass(frozen=True)
+class TurbineModel:
+    """One turbine type, SI units and percentages as named; derived per-unit bases as properties.
+
+    ``rotor_radius_m`` is the radius the aerodynamics use; ``calibration`` says where it came from
+    (the appendix's diameter cannot give the paper's 0.5685 MW at 12 m/s, see docs/turbine.md).
+    """
+
+    name: str
+    source: str
+    notes: str
+    rated_power_kw: float
+    rated_voltage_v: float
+    rs_pu: float
+    xs_pu: float
+    rr_pu: float
+    xr_pu: float
+    xm_pu: float
+    synchronous_speed_rpm: float
+    poles: int
+    rated_slip_pct: float
+    dc_voltage_v: float
+    dc_capacitor_uf: float
+    blades: int
+    diameter_printed_m: float
+    rotor_radius_m: float
+    cut_in_ms: float
+    cut_out_ms: float
+    air_density_kgm3: float
+    inertia_h_s: float
+    gearbox_ratio: float
+    speed_max_pu: float
+    deload_pct: float
+    deload_step_pct: float
+    deload_max_pct: float
+    pitch_max_deg: float
+    calibration: str
+
+    @property
+    def rated_power_mw(self) -> float:
+        return self.rated_power_kw / 1e3
+
+    @property
+    def area_m2(self) -> float:
+        return math.pi * self.rotor_radius_m**2
+
+    @property
+    def omega_base_el_rad_s(self) -> float:
+        """Synchronous electrical speed (p/2) * omega_sync,mech: the base of omega_r [rad/s]."""
+        return self.poles / 2 * self.synchronous_speed_rpm * 2 * math.pi / 60
+
+    @property
+    def omega_turbine_base_rad_s(self) -> float:
+        """Rotor (turbine side) speed at omega_r = 1 pu, from eq. (16) [rad/s]."""
+        return self.omega_base_el_rad_s / (self.poles / 2 * self.gearbox_ratio)  # Eq. (16)
+
+    @property
+    def generator_base_rad_s(self) -> float:
+        """Mechanical generator shaft speed at 1 pu [rad/s] (1500 rpm for the paper's machine)."""
+        return self.synchronous_speed_rpm * 2 * math.pi / 60
+
+    def describe_calibration(self) -> str:
+        return f"{self.calibration}; R = {self.rotor_radius_m:.4f} m"
+
+
+def model_names() -> list[str]:
+    root = resources.files("windcli.data").joinpath(TURBINE_DIR)
+    return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".toml"))
+
+
+def load_turbine_model(name_or_path: str = DEFAULT_MODEL) -> TurbineModel:
+    """A turbine model by name (``data/turbines/NAME.toml``) or by the path of a model file."""
+    return _load_cached(name_or_path)
+
+
+@cache
+def _load_cached(name_or_path: str) -> TurbineModel:
+    path = Path(name_or_path)
+    if path.suffix == ".toml" and path.is_file():
+        text, source = path.read_text(encoding="utf-8"), str(path)
+    else:
+        res = resources.files("windcli.data").joinpath(TURBINE_DIR, f"{name_or_path}.toml")
+        if not res.is_file():
+            raise InputError(
+                "turbine model",
+                "name",
+                name_or_path,
+                f"one of {model_names()} or the path of a turbine model file (.toml)",
+            )
+        text, source = res.read_text(encoding="utf-8"), f"data/turbines/{name_or_path}.toml"
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(source, "TOML", str(exc), "valid TOML") from None
+    return model_from_dict(doc, source)
+
+
+def model_from_dict(doc: Mapping[str, Any], source: str = "<turbine>") -> TurbineModel:
+    """Build and validate a :class:`TurbineModel` from a parsed model document."""
+    r = _Fields(doc, source)
+    cut_in = r.num("rotor", "cut_in_ms", positive=True)
+    cut_out = r.num("rotor", "cut_out_ms", positive=True)
+    if cut_out <= cut_in:
+        raise InputError(source, "rotor.cut_out_ms", cut_out, f"more than cut_in_ms = {cut_in}")
+    rho = r.num("rotor", "air_density_kgm3", positive=True)
+    rated_kw = r.num("generator", "rated_power_kw", positive=True)
+    deload = r.num("control", "deload_pct", default=20.0, nonnegative=True)
+    deload_max = r.num("control", "deload_max_pct", default=80.0, positive=True)
+    for key, v in (("deload_pct", deload), ("deload_max_pct", deload_max)):
+        if v >= 100.0:
+            raise InputError(source, f"control.{key}", v, "a percentage in [0, 100)")
+    if deload_max < deload:
+        raise InputError(source, "control.deload_max_pct", deload_max, f"at least {deload}")
+    diameter = r.num("rotor", "diameter_m", positive=True)
+    rotor = doc.get("rotor", {})
+    if "radius_m" in rotor:
+        radius = r.num("rotor", "radius_m", positive=True)
+        calibration = f"rotor radius as given in {source}"
+    elif "calibration" in doc:
+        wind = r.num("calibration", "wind_ms", positive=True)
+        p_mw = r.num("calibration", "p_mw", positive=True)
+        from windcli.turbine.aero import cp_max
+
+        radius = calibrated_radius_m(p_mw, wind, rho, cp_max())
+        calibration = (
+            f"rotor radius calibrated so that Po({wind:g} m/s) = {p_mw:g} MW at Cp max "
+            f"(the printed {diameter:g} m diameter is not used)"
+        )
+    else:
+        radius = diameter / 2
+        calibration = f"rotor radius = printed diameter / 2 = {radius:g} m"
+    poles = r.num("generator", "poles", positive=True)
+    if poles != int(poles) or int(poles) % 2:
+        raise InputError(source, "generator.poles", poles, "an even whole number")
+    speed_max = r.num("control", "speed_max_pu", positive=True)
+    return TurbineModel(
+        name=r.string("turbine", "name"),
+        source=source,
+        notes=str(doc.get("turbine", {}).get("notes", "")),
+        rated_power_kw=rated_kw,
+        rated_voltage_v=r.num("generator", "rated_voltage_v", positive=True),
+        rs_pu=r.num("generator", "rs_pu", nonnegative=True),
+        xs_pu=r.num("generator", "xs_pu", nonnegative=True),
+        rr_pu=r.num("generator", "rr_pu", nonnegative=True),
+        xr_pu=r.num("generator", "xr_pu", nonnegative=True),
+        xm_pu=r.num("generator", "xm_pu", positive=True),
+        synchronous_speed_rpm=r.num("generator", "synchronous_speed_rpm", positive=True),
+        poles=int(poles),
+        rated_slip_pct=r.num("generator", "rated_slip_pct", default=0.0),
+        dc_voltage_v=r.num("generator", "dc_voltage_v", default=math.nan),
+        dc_capacitor_uf=r.num("generator", "dc_capacitor_uf", default=math.nan),
+        blades=int(r.num("rotor", "blades", positive=True)),
+        diameter_printed_m=diameter,
+        rotor_radius_m=radius,
+        cut_in_ms=cut_in,
+        cut_out_ms=cut_out,
+        air_density_kgm3=rho,
+        inertia_h_s=r.num("rotor", "inertia_h_s", positive=True),
+        gearbox_ratio=r.num("rotor", "gearbox_ratio", positive=True),
+        speed_max_pu=speed_max,
+        deload_pct=deload,
+        deload_step_pct=r.num("control", "deload_step_pct", default=5.0, positive=True),
+        deload_max_pct=deload_max,
+        pitch_max_deg=r.num("control", "pitch_max_deg", default=45.0, positive=True),
+        calibration=calibration,
+    )
+
+
+def calibrated_radius_m(p_mw: float, wind_ms: float, rho_kgm3: float, cp: float) -> float:
+    """Rotor radius R with 0.5 rho pi R^2 cp U^3 = P, eq. (10) solved for R. [m]"""
+    return math.sqrt(p_mw * 1e6 / (0.5 * rho_kgm3 * math.pi * cp * wind_ms**3))  # Eq. (10)
+
+
+class _Fields:
+    """``section.key`` access that raises :class:`InputError` with the field's full name."""
+
+    def __init__(self, doc: Mapping[str, Any], source: str) -> None:
+        self.doc = doc
+        self.source = source
+
+    def _section(self, section: str) -> Mapping[str, Any]:
+        value = self.doc.get(section)
+        if not isinstance(value, dict):
+            raise InputError(self.source, f"[{section}]", value, "a table")
+        return value
+
+    def string(self, section: str, key: str) -> str:
+        value = self._section(section).get(key)
+        if not isinstance(value, str) or not value:
+            raise InputError(self.source, f"{section}.{key}", value, "a non-empty string")
+        return value
+
+    def num(
+        self,
+        section: str,
+        key: str,
+        default: float | None = None,
+        positive: bool = False,
+        nonnegative: bool = False,
+    ) -> float:
+        table = self.doc.get(section, {}) if default is not None else self._section(section)
+        name = f"{section}.{key}"
+        if not isinstance(table, dict) or key not in table:
+            if default is not None:
+                return default
+            raise InputError(self.source, name, None, "a number (missing)")
+        value = table[key]
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise InputError(self.source, name, value, "a number")
+        value = float(value)
+        if not math.isfinite(value):
+            raise InputError(self.source, name, value, "a finite number")
+        if positive and value <= 0:
+            raise InputError(self.source, name, value, "a positive number")
+        if nonnegative and value < 0:
+            raise InputError(self.source, name, value, "a non-negative number")
+        return value
