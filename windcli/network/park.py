@@ -73,6 +73,15 @@ class Park:
     turbine_model: tuple[str, ...]
     notes: str = ""
     extra: Mapping[str, Any] = field(default_factory=dict)
+    #: optional reactive shunt bank at each turbine bus (sec. II-A): MVAr per step at 1 pu
+    #: (> 0), number of steps (0 = no bank), +1 capacitive (generates Q) / -1 inductive / 0 none
+    turbine_shunt_step_mvar: FloatArray | None = None
+    turbine_shunt_steps: IntArray | None = None
+    turbine_shunt_sign: FloatArray | None = None
+
+    @property
+    def has_shunts(self) -> bool:
+        return self.turbine_shunt_steps is not None and bool(np.any(self.turbine_shunt_steps > 0))
 
     @property
     def n_bus(self) -> int:
@@ -186,6 +195,8 @@ def park_from_dict(doc: Mapping[str, Any], source: str = "<park>") -> Park:
     t_bus = np.empty(n_t, dtype=np.int64)
     q_min, q_max, deload = np.empty(n_t), np.empty(n_t), np.empty(n_t)
     t_names, t_model = [], []
+    sh_step, sh_sign = np.zeros(n_t), np.zeros(n_t)
+    sh_steps = np.zeros(n_t, dtype=np.int64)
     for i, t in enumerate(turbines):
         where = f"turbine[{i}]"
         t_names.append(r.string(t, f"{where}.name"))
@@ -205,6 +216,19 @@ def park_from_dict(doc: Mapping[str, Any], source: str = "<park>") -> Park:
         if deload[i] >= 100.0:
             raise InputError(source, f"{where}.deload_pct", deload[i], "a percentage in [0, 100)")
         t_model.append(r.string(t, f"{where}.model", default="paper-660kW"))
+        _check_turbine_model(source, f"{where}.model", t_model[-1])
+        if any(k in t for k in ("shunt_step_mvar", "shunt_steps", "shunt_kind")):
+            sh_step[i] = r.number(t, f"{where}.shunt_step_mvar", positive=True)
+            steps = r.number(t, f"{where}.shunt_steps")
+            if steps != int(steps) or steps < 1:
+                raise InputError(
+                    source, f"{where}.shunt_steps", t["shunt_steps"], "a whole number >= 1"
+                )
+            sh_steps[i] = int(steps)
+            kind = r.string(t, f"{where}.shunt_kind", default="capacitive")
+            if kind not in ("capacitive", "inductive"):
+                raise InputError(source, f"{where}.shunt_kind", kind, "'capacitive' or 'inductive'")
+            sh_sign[i] = 1.0 if kind == "capacitive" else -1.0
     r.unique(t_names, "turbine", "name")
 
     park = doc.get("park", {})
@@ -240,6 +264,20 @@ def park_from_dict(doc: Mapping[str, Any], source: str = "<park>") -> Park:
         turbine_deload_pct=deload,
         turbine_model=tuple(t_model),
         notes=str(park.get("notes", "")) if isinstance(park, dict) else "",
+        turbine_shunt_step_mvar=sh_step,
+        turbine_shunt_steps=sh_steps,
+        turbine_shunt_sign=sh_sign,
+    )
+
+
+def _check_turbine_model(source: str, field_name: str, name: str) -> None:
+    """A turbine model name must name a shipped model (data/turbines/NAME.toml) or a file."""
+    from windcli.turbine.model import model_names
+
+    if name in model_names() or (name.endswith(".toml") and Path(name).is_file()):
+        return
+    raise InputError(
+        source, field_name, name, f"one of the turbine models {model_names()} or a model file"
     )
 
 

@@ -1,0 +1,131 @@
+"""Shunt post-processing of a dispatch, sec. II-A of the paper.
+
+Where a turbine bus has a switched shunt bank (capacitive or inductive), part of the reactive
+injection Q_inj the optimiser asked of that bus can come from the bank. With the optimiser's bus
+voltages V, the number of connected steps n is the largest with
+
+    |V^2 y_sh| <= |Q_inj| and V^2 y_sh of the same sign as Q_inj,  y_sh = n * b_step * sign
+
+and the generator then produces Q_i = Q_inj_i - V_i^2 y_sh_i. The paper asks for the condition;
+taking the largest n (the most the bank can give without reversing the generator's Q) is our
+choice (docs/turbine.md). Since Q_i has the sign of Q_inj and a smaller magnitude, it stays inside
+the generator's limits (7) whenever Q_inj does.
+
+Sign convention: generation positive; a capacitive step at 1 pu injects ``b_step`` MVAr.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from windcli.errors import InputError
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+
+
+@dataclass(frozen=True)
+class ShuntPlan:
+    """Per turbine (park order): steps connected, shunt and generator reactive power [MVAr]."""
+
+    turbine_names: tuple[str, ...]
+    v_pu: FloatArray
+    q_inj_mvar: FloatArray
+    steps_available: IntArray
+    step_mvar: FloatArray
+    kind: tuple[str, ...]
+    steps: IntArray
+    q_shunt_mvar: FloatArray
+    q_generator_mvar: FloatArray
+
+    def rows(self) -> list[dict[str, Any]]:
+        return [
+            {
+                "name": self.turbine_names[i],
+                "kind": self.kind[i],
+                "step_mvar": float(self.step_mvar[i]),
+                "steps_available": int(self.steps_available[i]),
+                "steps": int(self.steps[i]),
+                "v_pu": float(self.v_pu[i]),
+                "q_inj_mvar": float(self.q_inj_mvar[i]),
+                "q_shunt_mvar": float(self.q_shunt_mvar[i]),
+                "q_generator_mvar": float(self.q_generator_mvar[i]),
+            }
+            for i in range(len(self.turbine_names))
+        ]
+
+
+def select_shunt_steps(
+    q_inj_mvar: npt.ArrayLike,
+    v_pu: npt.ArrayLike,
+    step_mvar: npt.ArrayLike,
+    steps_available: npt.ArrayLike,
+    sign: npt.ArrayLike,
+) -> tuple[IntArray, FloatArray, FloatArray]:
+    """Steps n, shunt Q = V^2 y_sh and generator Q = Q_inj - V^2 y_sh, sec. II-A (vectorised).
+
+    Parameters
+    ----------
+    q_inj_mvar : array_like
+        Reactive injection at each turbine bus from the dispatch, generation positive. [MVAr]
+    v_pu : array_like
+        Bus voltage magnitude from the dispatch. [pu]
+    step_mvar : array_like
+        Reactive power of one step at 1 pu, > 0 where a bank exists. [MVAr]
+    steps_available : array_like
+        Number of steps of the bank (0: no bank). [-]
+    sign : array_like
+        +1 capacitive, -1 inductive. [-]
+    """
+    q = np.asarray(q_inj_mvar, dtype=float)
+    v2 = np.asarray(v_pu, dtype=float) ** 2
+    b = np.asarray(step_mvar, dtype=float)
+    n_max = np.asarray(steps_available, dtype=np.int64)
+    sgn = np.asarray(sign, dtype=float)
+    per_step = v2 * b  # |V^2 y_sh| of one step
+    usable = (n_max > 0) & (per_step > 0) & (sgn * q > 0)  # same sign as Q_inj
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(usable, np.abs(q) / np.where(per_step > 0, per_step, 1.0), 0.0)
+    n = np.minimum(np.floor(ratio), n_max).astype(np.int64)
+    n = np.where(n * per_step > np.abs(q), n - 1, n)  # keep |V^2 y_sh| <= |Q_inj| after round-off
+    n = np.maximum(n, 0)
+    q_sh = sgn * n * per_step  # V^2 y_sh [MVAr]
+    q_gen = q - q_sh  # Q_i = Q_inj_i - V_i^2 y_sh_i, sec. II-A
+    return n, q_sh, q_gen
+
+
+def plan_shunts(park: Any, result: Any) -> ShuntPlan:
+    """Post-process a :class:`~windcli.dispatch.result.DispatchResult` on ``park``'s banks."""
+    if not park.has_shunts:
+        raise InputError(
+            park.source,
+            "[[turbine]] shunt_step_mvar/shunt_steps",
+            None,
+            "a shunt bank at one turbine bus at least (docs/park-format.md)",
+        )
+    n, q_sh, q_gen = select_shunt_steps(
+        result.q_mvar,
+        result.v_pu,
+        park.turbine_shunt_step_mvar,
+        park.turbine_shunt_steps,
+        park.turbine_shunt_sign,
+    )
+    kinds = tuple(
+        {1.0: "capacitive", -1.0: "inductive"}.get(float(s), "none")
+        for s in park.turbine_shunt_sign
+    )
+    return ShuntPlan(
+        turbine_names=tuple(result.turbine_names),
+        v_pu=np.asarray(result.v_pu, dtype=float),
+        q_inj_mvar=np.asarray(result.q_mvar, dtype=float),
+        steps_available=np.asarray(park.turbine_shunt_steps),
+        step_mvar=np.asarray(park.turbine_shunt_step_mvar),
+        kind=kinds,
+        steps=n,
+        q_shunt_mvar=q_sh,
+        q_generator_mvar=q_gen,
+    )
