@@ -16,6 +16,7 @@ COMMANDS = {
     "dispatch": ("windcli.cli.dispatch", "dispatch", "Optimal P/Q set-points for every turbine."),
     "study": ("windcli.cli.study", "study", "Run a study (the paper's tables and beyond)."),
     "park": ("windcli.cli.park", "park", "Inspect, check and generate park files."),
+    "turbine": ("windcli.cli.turbine", "turbine", "Turbine power curves and operating points."),
 }
 
 

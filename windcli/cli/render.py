@@ -11,8 +11,11 @@ from rich.table import Table
 
 if TYPE_CHECKING:
     from windcli.dispatch.result import DispatchResult
+    from windcli.dispatch.shunts import ShuntPlan
     from windcli.optimize.ipm import IterationRecord
     from windcli.studies import Table2Result
+    from windcli.turbine.curves import PowerCurves
+    from windcli.turbine.operating import OperatingPoints
 
 
 def _console(stderr: bool = False) -> Console:
@@ -162,4 +165,168 @@ def table2(result: Table2Result) -> Table:
     notes.append("")
     notes += [f"({m}) {text}" for m, text in result.footnotes]
     t.caption = escape("\n".join(notes))
+    return t
+
+
+# ---- turbine side (issue 4): operating points, curves, set-points, shunts
+
+
+def _fmt(value: float, spec: str, stopped: bool) -> str:
+    return "stopped" if stopped else format(value, spec)
+
+
+def operating_point_table(op: OperatingPoints) -> Table:
+    """One turbine's steady operating point (the first of ``op``), quantity by quantity."""
+    stopped = bool(op.stopped[0])
+    t = Table(
+        title=(
+            f"Operating point of '{op.model_name}' at {op.wind_speed_ms[0]:g} m/s: {op.state()[0]}"
+        ),
+        title_justify="left",
+        caption=escape(f"calibration: {op.calibration}"),
+        caption_justify="left",
+    )
+    for col, just in [("quantity", "left"), ("value", "right"), ("unit", "left")]:
+        t.add_column(col, justify=just)  # type: ignore[arg-type]
+    rows = [
+        ("P set-point", op.p_set_mw, ".4f", "MW"),
+        ("Po (optimum point)", op.po_mw, ".4f", "MW"),
+        ("P1 (deloaded point)", op.p1_mw, ".4f", "MW"),
+        ("deload in use", op.deload_pct, "g", "%"),
+        ("omega_r0 (optimum)", op.omega_r0_pu, ".4f", "pu"),
+        ("omega_r1 (deloaded, limited)", op.omega_r1_pu, ".4f", "pu"),
+        ("omega_r1 without the speed limit", op.omega_r1_unlimited_pu, ".4f", "pu"),
+        ("omega_ref (speed reference)", op.omega_ref_pu, ".4f", "pu"),
+        ("generator speed", op.generator_rpm, ".1f", "rpm"),
+        ("pitch angle beta", op.pitch_deg, ".4f", "deg"),
+        ("tip speed ratio lambda", op.tip_speed_ratio, ".4f", "-"),
+        ("Cp", op.cp, ".5f", "-"),
+        ("aerodynamic power", op.p_aero_mw, ".6f", "MW"),
+        ("T_mec", op.t_mec_pu, ".4f", "pu"),
+        ("T_mec (generator shaft)", op.t_mec_knm, ".4f", "kN m"),
+    ]
+    for name, arr, spec, unit in rows:
+        t.add_row(name, _fmt(float(arr[0]), spec, stopped), unit)
+    return t
+
+
+def setpoints_table(names: Sequence[str], op: OperatingPoints) -> Table:
+    """Each turbine's speed reference and pitch for its dispatched set-point."""
+    t = Table(
+        title=f"Turbine operating points ('{op.model_name}'; {op.calibration})",
+        title_justify="left",
+    )
+    for col in [
+        "Turbine",
+        "wind (m/s)",
+        "P set (MW)",
+        "deload (%)",
+        "omega_r0 (pu)",
+        "omega_r1 (pu)",
+        "omega_ref (pu)",
+        "beta (deg)",
+        "lambda",
+        "Cp",
+        "T_mec (pu)",
+        "state",
+    ]:
+        t.add_column(col, justify="left" if col in ("Turbine", "state") else "right")
+    states = op.state()
+    for i, name in enumerate(names):
+        s = bool(op.stopped[i])
+        t.add_row(
+            name,
+            f"{op.wind_speed_ms[i]:g}",
+            _fmt(float(op.p_set_mw[i]), ".4f", s),
+            _fmt(float(op.deload_pct[i]), "g", s),
+            _fmt(float(op.omega_r0_pu[i]), ".4f", s),
+            _fmt(float(op.omega_r1_pu[i]), ".4f", s),
+            _fmt(float(op.omega_ref_pu[i]), ".4f", s),
+            _fmt(float(op.pitch_deg[i]), ".3f", s),
+            _fmt(float(op.tip_speed_ratio[i]), ".3f", s),
+            _fmt(float(op.cp[i]), ".4f", s),
+            _fmt(float(op.t_mec_pu[i]), ".4f", s),
+            states[i],
+        )
+    return t
+
+
+def shunt_table(plan: ShuntPlan) -> Table:
+    """Shunt steps, shunt and generator reactive power per turbine (sec. II-A)."""
+    t = Table(
+        title="Shunt post-processing (sec. II-A): Q_gen = Q_inj - V^2 y_sh, |V^2 y_sh| <= |Q_inj|",
+        title_justify="left",
+    )
+    for col in [
+        "Turbine",
+        "bank",
+        "V (pu)",
+        "Q_inj (MVAr)",
+        "steps",
+        "shunt (MVAr)",
+        "generator (MVAr)",
+    ]:
+        t.add_column(col, justify="left" if col in ("Turbine", "bank") else "right")
+    for r in plan.rows():
+        bank = (
+            "none"
+            if r["steps_available"] == 0
+            else f"{r['kind']} {r['steps_available']} x {r['step_mvar']:g} MVAr"
+        )
+        t.add_row(
+            r["name"],
+            bank,
+            f"{r['v_pu']:.4f}",
+            f"{r['q_inj_mvar']:.4f}",
+            f"{r['steps']}/{r['steps_available']}",
+            f"{r['q_shunt_mvar']:.4f}",
+            f"{r['q_generator_mvar']:.4f}",
+        )
+    t.add_section()
+    t.add_row(
+        "Total",
+        "",
+        "",
+        f"{float(plan.q_inj_mvar.sum()):.4f}",
+        "",
+        f"{float(plan.q_shunt_mvar.sum()):.4f}",
+        f"{float(plan.q_generator_mvar.sum()):.4f}",
+    )
+    return t
+
+
+def curves_table(c: PowerCurves) -> Table:
+    """The optimum and deloaded points of each wind speed of a curve set."""
+    t = Table(
+        title=(
+            f"'{c.model_name}': k_opo = {c.k_opo_mw:.4f} MW/pu^3, k_op1 = {c.k_op1_mw:.4f} "
+            f"MW/pu^3, {c.deload_pct:g} % deload, speed limit {c.speed_max_pu:g} pu"
+        ),
+        title_justify="left",
+        caption=escape(f"calibration: {c.calibration}"),
+        caption_justify="left",
+    )
+    for col in [
+        "wind (m/s)",
+        "Po (MW)",
+        "omega_r0 (pu)",
+        "P1 (MW)",
+        "omega_r1 (pu)",
+        "omega_r1 unlimited (pu)",
+        "note",
+    ]:
+        t.add_column(col, justify="left" if col == "note" else "right")
+    for i, u in enumerate(c.wind_speed_ms):
+        s = bool(c.stopped[i])
+        limited = not s and c.omega_r1_unlimited_pu[i] > c.speed_max_pu
+        note = "stopped" if s else ("speed-limited: pitch takes over" if limited else "")
+        t.add_row(
+            f"{u:g}",
+            _fmt(float(c.po_mw[i]), ".4f", s),
+            _fmt(float(c.omega_r0_pu[i]), ".4f", s),
+            _fmt(float(c.p1_mw[i]), ".4f", s),
+            _fmt(float(c.omega_r1_pu[i]), ".4f", s),
+            _fmt(float(c.omega_r1_unlimited_pu[i]), ".4f", s),
+            note,
+        )
     return t

@@ -1,0 +1,125 @@
+"""``windcli turbine``: power curves and steady operating points of a turbine, eqs. (10)-(25)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from windcli.cli.options import FLOAT_LIST, finite_float
+
+MODEL_HELP = "Turbine model: a name under data/turbines/ or a model file. Default paper-660kW."
+
+
+@click.group()
+def turbine() -> None:
+    """Turbine aerodynamics and control set-points (sec. II-C, II-D of the paper)."""
+
+
+@turbine.command()
+@click.option("--model", "model_name", default="paper-660kW", show_default=True, help=MODEL_HELP)
+@click.option(
+    "--wind",
+    type=FLOAT_LIST,
+    default="6,8,10,12,14",
+    show_default=True,
+    help="Wind speeds of the curves [m/s].",
+)
+@click.option(
+    "--deload",
+    type=click.FloatRange(0, 100, max_open=True),
+    default=None,
+    help="Deload of the deloaded curve [%]. Default: the model's (20).",
+)
+@click.option(
+    "--out",
+    "out_dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=Path("results/turbine"),
+    show_default=True,
+    help="Folder for turbine-curves.csv and turbine-curves.png (created if missing).",
+)
+def curves(model_name: str, wind: list[float], deload: float | None, out_dir: Path) -> None:
+    """Optimum and deloaded power curves against generator speed (the paper's Figs. 3 and 4).
+
+    Writes turbine-curves.csv (long format: curve, wind_speed_ms, omega_pu, generator_rpm, p_mw)
+    and turbine-curves.png beside it.
+    """
+    from windcli.cli import render
+    from windcli.io import write_text_atomic
+    from windcli.studies import to_csv
+    from windcli.turbine.curves import plot_power_curves, power_curves
+    from windcli.turbine.model import load_turbine_model
+
+    if out_dir.exists() and not out_dir.is_dir():
+        raise click.UsageError(f"--out {out_dir} is a file, not a folder")
+    model = load_turbine_model(model_name)
+    c = power_curves(model, wind, deload)
+    render.out.print(render.curves_table(c))
+    out_dir.mkdir(parents=True, exist_ok=True)
+    csv_path = out_dir / "turbine-curves.csv"
+    png_path = out_dir / "turbine-curves.png"
+    write_text_atomic(csv_path, to_csv(c.csv_rows()))
+    tmp = out_dir / ".turbine-curves.png.tmp.png"
+    plot_power_curves(c, str(tmp))
+    tmp.replace(png_path)
+    render.err.print(f"wrote {csv_path}, {png_path}")
+
+
+@turbine.command("operating-point")
+@click.option("--model", "model_name", default="paper-660kW", show_default=True, help=MODEL_HELP)
+@click.option("--wind", type=float, required=True, callback=finite_float, help="Wind speed [m/s].")
+@click.option(
+    "--p-set",
+    type=float,
+    default=None,
+    callback=finite_float,
+    help="Active power set-point [MW]. Default: Po, the optimum point.",
+)
+@click.option(
+    "--deload",
+    type=click.FloatRange(0, 100, max_open=True),
+    default=None,
+    help="Deloaded curve in use before any search [%]. Default: the model's (20).",
+)
+@click.option(
+    "--no-search",
+    is_flag=True,
+    help="Refuse a set-point below P1 instead of searching for a deeper deloaded curve.",
+)
+@click.option(
+    "--json",
+    "json_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Write the operating point as JSON (keys name quantity and unit).",
+)
+def operating_point(
+    model_name: str,
+    wind: float,
+    p_set: float | None,
+    deload: float | None,
+    no_search: bool,
+    json_path: Path | None,
+) -> None:
+    """Speed reference, pitch angle, lambda, Cp and T_mec for a wind speed and a set-point.
+
+    Between P1 and Po the speed reference is on the deloaded line (17)/(23) and the pitch is the
+    steady state of the pitch loop (24); below P1 the deload search picks the smallest deloaded
+    curve that holds the set-point. Outside cut-in / cut-out the turbine is 'stopped'.
+    """
+    from windcli.cli import render
+    from windcli.io import check_output_path, write_json_atomic
+    from windcli.turbine.model import load_turbine_model
+    from windcli.turbine.operating import operating_points
+
+    check_output_path(json_path, "--json")
+    model = load_turbine_model(model_name)
+    op = operating_points(
+        model, [wind], None if p_set is None else [p_set], deload, search=not no_search
+    )
+    render.out.print(render.operating_point_table(op))
+    if json_path is not None:
+        write_json_atomic(
+            json_path,
+            {"model": model.name, "calibration": op.calibration, **op.row(0)},
+        )
