@@ -14,6 +14,11 @@ from windcli import __version__
 #: command name -> (module, attribute, short help)
 COMMANDS = {
     "dispatch": ("windcli.cli.dispatch", "dispatch", "Optimal P/Q set-points for every turbine."),
+    "compare": (
+        "windcli.cli.compare",
+        "compare",
+        "The same dispatch by every solver, side by side.",
+    ),
     "study": ("windcli.cli.study", "study", "Run a study (the paper's tables and beyond)."),
     "park": ("windcli.cli.park", "park", "Inspect, check and generate park files."),
     "turbine": ("windcli.cli.turbine", "turbine", "Turbine power curves and operating points."),

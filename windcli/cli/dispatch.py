@@ -3,75 +3,121 @@
 from __future__ import annotations
 
 import sys
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import click
 
 from windcli.cli.options import FLOAT_LIST, WEIGHTS, finite_float
 
+SOLVER_HELP = (
+    "ipm: our interior point method; scp: sequential convex programming (cvxpy/Clarabel or "
+    "--qp-solver); socp: branch-flow relaxation, a lower bound (where it is inexact the AC point "
+    "is recovered by ipm from it); ipopt: IPOPT via casadi (pip install 'windcli[reference]')."
+)
+
+
+def dispatch_inputs(f: Callable[..., Any]) -> Callable[..., Any]:
+    """The options that define one dispatch (shared by dispatch and compare)."""
+    options = [
+        click.option(
+            "--park",
+            "park_path",
+            type=click.Path(dir_okay=False, path_type=Path),
+            help="Park file (TOML). Default: the paper's park (Fig. 1, Table I).",
+        ),
+        click.option(
+            "--case",
+            type=click.Choice(["a", "b"]),
+            default=None,
+            help="The paper's weights: a = (1, 0.5, 0), b = (1, 0.5, 0.5). Default a.",
+        ),
+        click.option("--weights", type=WEIGHTS, default=None, help="Weights p1,p2,p3 of eq. (1)."),
+        click.option(
+            "--p-request",
+            type=float,
+            default=2.5,
+            show_default=True,
+            callback=finite_float,
+            help="Active power requested at the grid connection [MW].",
+        ),
+        click.option(
+            "--q-request",
+            type=float,
+            default=1.0,
+            show_default=True,
+            callback=finite_float,
+            help="Reactive power requested at the grid connection [MVAr].",
+        ),
+        click.option(
+            "--available",
+            type=FLOAT_LIST,
+            default=None,
+            help="Available power Po [MW]: one value for all turbines or one per turbine.",
+        ),
+        click.option(
+            "--wind",
+            type=FLOAT_LIST,
+            default=None,
+            help="Wind speed [m/s], one or per turbine, through the power curve. Default 12.",
+        ),
+        click.option("--max-iter", type=click.IntRange(min=1), default=150, show_default=True),
+        click.option(
+            "--tol",
+            type=click.FloatRange(min=1e-14, max=1e-2),
+            default=1e-10,
+            show_default=True,
+            help="Relative stopping tolerance.",
+        ),
+        click.option(
+            "--json",
+            "json_path",
+            type=click.Path(dir_okay=False, path_type=Path),
+            help="Write the result as JSON.",
+        ),
+    ]
+    for option in reversed(options):
+        f = option(f)
+    return f
+
+
+def load_inputs(
+    park_path: Path | None,
+    case: str | None,
+    weights: list[float] | None,
+    p_request: float,
+    q_request: float,
+    available: list[float] | None,
+    wind: list[float] | None,
+) -> tuple[Any, Any, Any, Any]:
+    """(park, weights, request, availability) from the shared options."""
+    from windcli.dispatch import Request, Weights, resolve_availability
+    from windcli.network.park import load_park
+
+    if case is not None and weights is not None:
+        raise click.UsageError("give --case or --weights, not both")
+    w = Weights(*weights) if weights is not None else Weights.case(case or "a")
+    park = load_park(park_path)
+    avail = resolve_availability(park, available_mw=available, wind_ms=wind)
+    return park, w, Request(p_request, q_request), avail
+
 
 @click.command()
-@click.option(
-    "--park",
-    "park_path",
-    type=click.Path(dir_okay=False, path_type=Path),
-    help="Park file (TOML). Default: the paper's park (Fig. 1, Table I).",
-)
-@click.option(
-    "--case",
-    type=click.Choice(["a", "b"]),
-    default=None,
-    help="The paper's weights: a = (1, 0.5, 0), b = (1, 0.5, 0.5). Default a.",
-)
-@click.option("--weights", type=WEIGHTS, default=None, help="Weights p1,p2,p3 of eq. (1).")
-@click.option(
-    "--p-request",
-    type=float,
-    default=2.5,
-    show_default=True,
-    callback=finite_float,
-    help="Active power requested at the grid connection [MW].",
-)
-@click.option(
-    "--q-request",
-    type=float,
-    default=1.0,
-    show_default=True,
-    callback=finite_float,
-    help="Reactive power requested at the grid connection [MVAr].",
-)
-@click.option(
-    "--available",
-    type=FLOAT_LIST,
-    default=None,
-    help="Available power Po [MW]: one value for all turbines or one per turbine.",
-)
-@click.option(
-    "--wind",
-    type=FLOAT_LIST,
-    default=None,
-    help="Wind speed [m/s], one or per turbine, through the power curve. Default 12.",
-)
+@dispatch_inputs
 @click.option(
     "--solver",
-    type=click.Choice(["ipm"]),
+    type=click.Choice(["ipm", "scp", "socp", "ipopt"]),
     default="ipm",
     show_default=True,
-    help="ipm: our predictor-corrector interior point method.",
-)
-@click.option("--max-iter", type=click.IntRange(min=1), default=150, show_default=True)
-@click.option(
-    "--tol",
-    type=click.FloatRange(min=1e-14, max=1e-2),
-    default=1e-10,
-    show_default=True,
-    help="Relative stopping tolerance.",
+    help=SOLVER_HELP,
 )
 @click.option(
-    "--json",
-    "json_path",
-    type=click.Path(dir_okay=False, path_type=Path),
-    help="Write the result as JSON.",
+    "--qp-solver",
+    default=None,
+    metavar="NAME",
+    help="qpsolvers backend for the SCP subproblems (osqp, piqp, proxqp, clarabel, highs, ...). "
+    "Default: cvxpy + Clarabel.",
 )
 @click.option(
     "--csv",
@@ -88,40 +134,41 @@ def dispatch(
     q_request: float,
     available: list[float] | None,
     wind: list[float] | None,
-    solver: str,
     max_iter: int,
     tol: float,
     json_path: Path | None,
+    solver: str,
+    qp_solver: str | None,
     csv_path: Path | None,
     verbose: bool,
 ) -> None:
     """Optimal active and reactive set-points for every turbine, eqs. (1)-(9) of the paper.
 
-    The result is verified by an AC power flow with the dispatched injections. Exit status 1
-    (and no table) when the solver does not converge.
+    The result is verified by an AC power flow with the dispatched injections and by a KKT
+    checker shared by all solvers. Exit status 1 (and no table) when the solver does not converge.
     """
     from windcli.cli import render
-    from windcli.dispatch import Request, Weights, resolve_availability, solve_dispatch
+    from windcli.dispatch import solve_dispatch
     from windcli.io import check_output_path
-    from windcli.network.park import load_park
     from windcli.optimize.ipm import IPMOptions
 
-    if case is not None and weights is not None:
-        raise click.UsageError("give --case or --weights, not both")
-    w = Weights(*weights) if weights is not None else Weights.case(case or "a")
+    if qp_solver is not None and solver != "scp":
+        raise click.UsageError("--qp-solver applies to --solver scp only")
     check_output_path(json_path, "--json")
     check_output_path(csv_path, "--csv")
-    park = load_park(park_path)
-    avail = resolve_availability(park, available_mw=available, wind_ms=wind)
+    park, w, request, avail = load_inputs(
+        park_path, case, weights, p_request, q_request, available, wind
+    )
     result = solve_dispatch(
         park,
-        Request(p_request, q_request),
+        request,
         w,
         avail,
         solver=solver,
         options=IPMOptions(tol=tol, max_iter=max_iter),
+        qp_solver=qp_solver,
     )
-    if verbose:
+    if verbose and result.history:
         render.out.print(render.iteration_table(result.history))
     if not result.success:
         render.err.print(render.failure_report(result), soft_wrap=True)

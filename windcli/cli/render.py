@@ -10,6 +10,7 @@ from rich.markup import escape
 from rich.table import Table
 
 if TYPE_CHECKING:
+    from windcli.dispatch.compare import Comparison
     from windcli.dispatch.result import DispatchResult
     from windcli.dispatch.shunts import ShuntPlan
     from windcli.optimize.ipm import IterationRecord
@@ -21,7 +22,7 @@ if TYPE_CHECKING:
 def _console(stderr: bool = False) -> Console:
     probe = Console(stderr=stderr)
     # a pipe or file gets a fixed, wide layout instead of rich's 80-column guess
-    width = None if probe.is_terminal else 132
+    width = None if probe.is_terminal else 160
     return Console(stderr=stderr, highlight=False, width=width)
 
 
@@ -79,6 +80,8 @@ def dispatch_summary(r: DispatchResult) -> str:
         f"solve {1e3 * r.solve_time_s:.1f} ms; residuals: feasibility {res.feasibility:.1e}, "
         f"stationarity {res.stationarity:.1e}, complementarity {res.complementarity:.1e} "
         f"(relative); power-flow check of the PCC {r.power_flow_mismatch_pu:.1e} pu"
+        + ("" if r.kkt is None else f"; shared KKT check {r.kkt.worst:.1e}")
+        + ("" if r.solver == "ipm" else f"\n{r.solver}: {r.message}")
     )
 
 
@@ -165,6 +168,78 @@ def table2(result: Table2Result) -> Table:
     notes.append("")
     notes += [f"({m}) {text}" for m, text in result.footnotes]
     t.caption = escape("\n".join(notes))
+    return t
+
+
+def _num(v: float, fmt: str) -> str:
+    return "-" if v != v else format(v, fmt)  # nan -> "-"
+
+
+def comparison_summary(comp: Comparison) -> Table:
+    """One row per solver: status, objective, gap, totals, effort and the checks."""
+    t = Table(
+        title="Solvers compared (gap: objective - relaxation bound; KKT: shared checker)",
+        title_justify="left",
+    )
+    cols = [
+        ("solver", "left"),
+        ("status", "left"),
+        ("objective pu^2", "right"),
+        ("gap abs", "right"),
+        ("gap rel", "right"),
+        ("P del (MW)", "right"),
+        ("Q del (MVAr)", "right"),
+        ("losses (kW)", "right"),
+        ("it", "right"),
+        ("time (ms)", "right"),
+        ("ms/QP", "right"),
+        ("PF mismatch", "right"),
+        ("KKT", "right"),
+    ]
+    for c, just in cols:
+        t.add_column(escape(c), justify=just)  # type: ignore[arg-type]
+    for r in comp.results:
+        gap_abs, gap_rel = comp.gap(r)
+        qp = r.extra.get("qp_time_per_solve_s")
+        t.add_row(
+            r.solver,
+            r.status.value,
+            _num(r.objective, ".6e"),
+            _num(gap_abs, ".1e"),
+            _num(gap_rel, ".1e"),
+            _num(r.pcc_p_mw, ".4f"),
+            _num(r.pcc_q_mvar, ".4f"),
+            _num(r.losses_kw, ".3f"),
+            str(r.iterations),
+            f"{1e3 * (r.build_time_s + r.solve_time_s):.1f}",
+            "-" if qp is None else f"{1e3 * qp:.2f}",
+            _num(r.power_flow_mismatch_pu, ".1e"),
+            "-" if r.kkt is None else f"{r.kkt.worst:.1e}",
+        )
+    bound = "-" if comp.bound is None else f"{comp.bound:.6e} pu^2"
+    t.caption = escape(f"relaxation bound (lower bound on the global optimum): {bound}")
+    return t
+
+
+def comparison_setpoints(comp: Comparison) -> Table:
+    """Per-turbine P and Q of every solver, side by side."""
+    t = Table(title="Set-points by solver: P (MW) / Q (MVAr)", title_justify="left")
+    t.add_column("Turbine")
+    t.add_column("Bus")
+    for r in comp.results:
+        t.add_column(escape(r.solver), justify="right")
+    first = comp.results[0]
+    for i, name in enumerate(first.turbine_names):
+        t.add_row(
+            name,
+            first.turbine_buses[i],
+            *[
+                f"{_num(r.p_mw[i], '.4f')} / {_num(r.q_mvar[i], '.4f')}"
+                if r.success
+                else f"({r.status.value})"
+                for r in comp.results
+            ],
+        )
     return t
 
 

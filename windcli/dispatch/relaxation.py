@@ -29,7 +29,10 @@ References: M. E. Baran, F. F. Wu, IEEE Trans. Power Delivery 4(2), 1989; M. Far
 from __future__ import annotations
 
 import time
+import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -40,7 +43,8 @@ from windcli.status import TERMINATION_MESSAGES, SolverStatus
 
 FloatArray = npt.NDArray[np.float64]
 
-#: a branch counts as exact when its fictitious loss is below this [kW]
+#: a branch counts as exact when its fictitious active and reactive losses are below this
+#: [kW, kVAr] (transformers have r = 0 but can still absorb fictitious reactive power)
 EXACT_TOL_KW = 1e-3
 
 
@@ -58,6 +62,7 @@ class RelaxationResult:
     pcc_q_mvar: float
     branch_names: tuple[str, ...]
     fictitious_loss_kw: FloatArray  #: r (l - (P^2 + Q^2)/v_f) per branch: 0 where exact
+    fictitious_q_kvar: FloatArray  #: x (l - (P^2 + Q^2)/v_f) per branch: 0 where exact
     cone_slack_rel: FloatArray  #: (v_f l - P^2 - Q^2) / (v_f l) per branch
     build_time_s: float
     solve_time_s: float
@@ -68,7 +73,10 @@ class RelaxationResult:
 
     @property
     def exact(self) -> bool:
-        return bool(np.all(self.fictitious_loss_kw <= EXACT_TOL_KW))
+        return bool(
+            np.all(self.fictitious_loss_kw <= EXACT_TOL_KW)
+            and np.all(np.abs(self.fictitious_q_kvar) <= EXACT_TOL_KW)
+        )
 
 
 def is_radial(problem: DispatchProblem) -> bool:
@@ -141,6 +149,7 @@ def solve_relaxation(problem: DispatchProblem, tol: float = 1e-10) -> Relaxation
         + w.p3 * cp.sum_squares(loss)
     )
     scale = cp.Parameter(nonneg=True, value=sf)
+    variables = [P, Q, ell, v, pg, qg, pd, qd]
     prob = cp.Problem(cp.Minimize(scale * objective), cons)
     build = time.perf_counter() - t0
     t1 = time.perf_counter()
@@ -148,39 +157,62 @@ def solve_relaxation(problem: DispatchProblem, tol: float = 1e-10) -> Relaxation
         # Two passes: the first finds the order of magnitude of the optimum; the second solves
         # with the objective scaled to ~1 there, so that Clarabel's relative tolerances resolve
         # the loss term (~1e-7 pu^2 in the paper's case b) instead of the whole objective.
-        for _ in range(2):
-            prob.solve(
-                solver=cp.CLARABEL, tol_gap_abs=tol, tol_gap_rel=tol, tol_feas=tol, max_iter=500
-            )
-            if prob.status not in ("optimal", "optimal_inaccurate") or prob.value is None:
+        first: tuple[str, float, list[np.ndarray | None]] | None = None
+        for attempt in range(2):
+            try:
+                with warnings.catch_warnings():  # "may be inaccurate": the status says it
+                    warnings.simplefilter("ignore")
+                    prob.solve(
+                        solver=cp.CLARABEL,
+                        tol_gap_abs=tol,
+                        tol_gap_rel=tol,
+                        tol_feas=tol,
+                        max_iter=500,
+                    )
+            except cp.error.SolverError:
+                if first is None:
+                    raise
+                prob_status, prob_value = first[0], first[1]  # keep the first pass
+                for var, val in zip(variables, first[2], strict=True):
+                    var.value = val
+                used_scale = sf
                 break
-            value = float(prob.value) / float(scale.value)
-            if value <= 0 or abs(np.log10(float(scale.value) * value)) < 1:
+            prob_status = prob.status
+            prob_value = float(prob.value) if prob.value is not None else float("nan")
+            used_scale = _value(scale)
+            if attempt == 1 or prob_status not in ("optimal", "optimal_inaccurate"):
                 break
-            scale.value = float(np.clip(1.0 / value, 1e-6, 1e12))
+            value = prob_value / _value(scale)
+            target = float(np.clip(1.0 / value, sf, 1e3 * sf)) if value > 0 else sf
+            if abs(np.log10(target / _value(scale))) < 1:
+                break  # already well scaled
+            first = (prob_status, prob_value, [var.value for var in variables])
+            scale.value = target
     except cp.error.SolverError as exc:
         return empty(SolverStatus.NUMERICAL_FAILURE, f"Clarabel failed: {exc}", t0)
     solve = time.perf_counter() - t1
-    status = _STATUS.get(prob.status, SolverStatus.NUMERICAL_FAILURE)
+    status = _STATUS.get(prob_status, SolverStatus.NUMERICAL_FAILURE)
     if status is not SolverStatus.OPTIMAL or pg.value is None:
-        return empty(status, f"The relaxation is {prob.status} (Clarabel).", t0)
+        return empty(status, f"The relaxation is {prob_status} (Clarabel).", t0)
     base = park.s_mva
     pv, qv, lv, vv = (np.asarray(a.value, dtype=float) for a in (P, Q, ell, v))
     vf = vv[f]
     with np.errstate(divide="ignore", invalid="ignore"):
         exact_l = (pv**2 + qv**2) / vf
         slack_rel = np.where(vf * lv > 0, (vf * lv - pv**2 - qv**2) / (vf * lv), 0.0)
+    note = " (Clarabel: optimal_inaccurate)" if prob_status == "optimal_inaccurate" else ""
     return RelaxationResult(
         status=status,
-        message=TERMINATION_MESSAGES[status],
-        bound=float(prob.value) / float(scale.value),
+        message=TERMINATION_MESSAGES[status] + note,
+        bound=prob_value / used_scale,
         p_mw=np.asarray(pg.value, dtype=float) * base,
         q_mvar=np.asarray(qg.value, dtype=float) * base,
         v_pu=np.sqrt(np.maximum(vv, 0.0)),
-        pcc_p_mw=float(pd.value) * base,
-        pcc_q_mvar=float(qd.value) * base,
+        pcc_p_mw=_value(pd) * base,
+        pcc_q_mvar=_value(qd) * base,
         branch_names=park.branch_names,
         fictitious_loss_kw=np.maximum(r * (lv - exact_l), 0.0) * base * 1e3,
+        fictitious_q_kvar=x * np.maximum(lv - exact_l, 0.0) * base * 1e3,
         cone_slack_rel=np.maximum(slack_rel, 0.0),
         build_time_s=build,
         solve_time_s=solve,
@@ -198,7 +230,12 @@ _STATUS = {
 }
 
 
-def _empty(problem: DispatchProblem):  # type: ignore[no-untyped-def]
+def _value(expr: Any) -> float:
+    """A scalar cvxpy variable's or parameter's value as a float."""
+    return float(np.asarray(expr.value, dtype=float))
+
+
+def _empty(problem: DispatchProblem) -> Callable[[SolverStatus, str, float], RelaxationResult]:
     park = problem.park
 
     def make(status: SolverStatus, message: str, t0: float) -> RelaxationResult:
@@ -214,6 +251,7 @@ def _empty(problem: DispatchProblem):  # type: ignore[no-untyped-def]
             pcc_q_mvar=float("nan"),
             branch_names=park.branch_names,
             fictitious_loss_kw=np.full(park.n_branch, np.nan),
+            fictitious_q_kvar=np.full(park.n_branch, np.nan),
             cone_slack_rel=np.full(park.n_branch, np.nan),
             build_time_s=time.perf_counter() - t0,
             solve_time_s=0.0,

@@ -10,6 +10,7 @@ import numpy.typing as npt
 
 from windcli.dispatch.problem import Request, Weights
 from windcli.optimize.ipm import IterationRecord, Residuals
+from windcli.optimize.kkt import KKTReport
 from windcli.status import SolverStatus
 
 FloatArray = npt.NDArray[np.float64]
@@ -59,6 +60,7 @@ class DispatchResult:
     residuals: Residuals
     power_flow_mismatch_pu: float  #: max |PCC P, Q (power flow) - PCC P, Q (optimiser)|
     history: tuple[IterationRecord, ...] = ()
+    kkt: KKTReport | None = None  #: the shared KKT checker's verdict on this point
     extra: dict[str, Any] = field(default_factory=dict)
 
     @property
@@ -152,5 +154,13 @@ class DispatchResult:
             "build_time_s": self.build_time_s,
             "solve_time_s": self.solve_time_s,
             "power_flow_mismatch_pu": self.power_flow_mismatch_pu,
+            "kkt": None
+            if self.kkt is None
+            else {
+                "feasibility": self.kkt.feasibility,
+                "stationarity": self.kkt.stationarity,
+                "complementarity": self.kkt.complementarity,
+                "active_bounds": self.kkt.n_active,
+            },
             **self.extra,
         }

@@ -28,8 +28,12 @@ Reference: [NW06] J. Nocedal, S. J. Wright, Numerical Optimization, 2nd ed., 200
 
 from __future__ import annotations
 
+import contextlib
+import os
+import sys
 import time
-from collections.abc import Callable
+import warnings
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -56,7 +60,7 @@ class SCPOptions:
     delta_max: float = 1.0
     rho: float = 10.0  #: initial l1 penalty of the elastic relaxation (scaled), raised as needed
     eta: float = 0.1  #: accept a step when actual / predicted decrease >= eta
-    qp_tol: float = 1e-10  #: tolerance passed to the QP solver
+    qp_tol: float = 1e-11  #: tolerance passed to the QP solver
 
 
 @dataclass(frozen=True)
@@ -181,13 +185,15 @@ class CvxpyQP:
         self.lo.value, self.hi.value, self.rho.value = qp.d_lo, qp.d_hi, qp.rho
         tol = self.qp_tol
         try:
-            self.problem.solve(
-                solver=cp.CLARABEL,
-                tol_gap_abs=tol,
-                tol_gap_rel=tol,
-                tol_feas=tol,
-                max_iter=200,
-            )
+            with warnings.catch_warnings():  # "may be inaccurate": the status says it
+                warnings.simplefilter("ignore")
+                self.problem.solve(
+                    solver=cp.CLARABEL,
+                    tol_gap_abs=tol,
+                    tol_gap_rel=tol,
+                    tol_feas=tol,
+                    max_iter=200,
+                )
         except cp.error.SolverError as exc:
             return _failed(qp, f"Clarabel: {exc}")
         ok = self.problem.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
@@ -227,7 +233,9 @@ class QpsolversQP:
         )
         kwargs = _solver_tolerances(self.solver, self.qp_tol)
         try:
-            sol = self._qps.solve_problem(problem, solver=self.solver, **kwargs)
+            with warnings.catch_warnings(), _quiet_stdout():  # banners and "inaccurate" notes
+                warnings.simplefilter("ignore")
+                sol = self._qps.solve_problem(problem, solver=self.solver, verbose=False, **kwargs)
         except Exception as exc:  # a backend's own error: report it, do not crash compare
             return _failed(qp, f"{self.solver}: {exc}")
         if not sol.found or sol.x is None:
@@ -239,18 +247,38 @@ class QpsolversQP:
         return QPSolution(True, "optimal", z[:n], z[n : n + m], z[n + m :], y)
 
 
+@contextlib.contextmanager
+def _quiet_stdout() -> Iterator[None]:
+    """Silence a backend that prints to the C-level stdout (HiGHS' banner) during one call."""
+    try:
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):  # no real file descriptor (pytest capture)
+        yield
+        return
+    sys.stdout.flush()
+    saved = os.dup(fd)
+    try:
+        with open(os.devnull, "w") as devnull:
+            os.dup2(devnull.fileno(), fd)
+            yield
+    finally:
+        os.dup2(saved, fd)
+        os.close(saved)
+
+
 def _solver_tolerances(solver: str, tol: float) -> dict[str, Any]:
     """Each backend's own names for 'solve accurately'."""
-    return {
+    table: dict[str, dict[str, Any]] = {
         "osqp": {"eps_abs": tol, "eps_rel": tol, "max_iter": 200000, "polish": True},
         "clarabel": {"tol_gap_abs": tol, "tol_gap_rel": tol, "tol_feas": tol},
         "piqp": {"eps_abs": tol, "eps_rel": tol},
         "proxqp": {"eps_abs": tol, "eps_rel": 0.0},
-        "highs": {},
+        "highs": {"output_flag": False},
         "daqp": {},
         "quadprog": {},
         "scs": {"eps_abs": tol, "eps_rel": tol},
-    }.get(solver, {})
+    }
+    return table.get(solver, {})
 
 
 def _failed(qp: QPData, status: str) -> QPSolution:
@@ -334,7 +362,18 @@ def solve_scp(
     while it < opt.max_iter:
         it += 1
         g = sf * problem.gradient(x)
-        qp = QPData(h_diag, g, jac, c, np.maximum(lo - x, -delta), np.minimum(hi - x, delta), rho)
+        # each QP's objective is scaled to ||g||_inf = 1 (kappa): its solution is unchanged, but
+        # the QP solver's absolute tolerances then resolve the small objective near the optimum
+        kappa = float(np.clip(1.0 / max(float(np.max(np.abs(g))), 1e-300), 1e-3, 1e6))
+        qp = QPData(
+            kappa * h_diag,
+            kappa * g,
+            jac,
+            c,
+            np.maximum(lo - x, -delta),
+            np.minimum(hi - x, delta),
+            kappa * rho,
+        )
         t0 = time.perf_counter()
         if isinstance(qp_solver, CvxpyQP) and not qp_solver.matches(jac):
             qp_solver = CvxpyQP(jac, opt.qp_tol)  # the Jacobian's pattern changed: rebuild
@@ -353,14 +392,16 @@ def solve_scp(
         phi = f + rho * c_norm
         step = float(np.max(np.abs(d))) if d.size else 0.0
         feas = float(np.max(np.abs(c / cs))) if c.size else 0.0
-        if step <= opt.tol and feas <= opt.tol * 10:
-            lam = sol.lam * 1.0
+        if step <= opt.tol and step < 0.5 * delta and feas <= opt.tol * 10:
+            # a step that small *inside* the trust region: x is a KKT point of the NLP (the
+            # QP's KKT conditions at d = 0 are the NLP's)
+            lam = sol.lam / kappa
             status = SolverStatus.OPTIMAL
             message = "Converged: the step and the infeasibility are below tolerance."
             break
         if pred <= 1e-15 * max(1.0, abs(phi)):
             # no decrease is possible in the model: a stationary point of the merit function
-            lam = sol.lam * 1.0
+            lam = sol.lam / kappa
             if feas <= 1e-8:
                 status = SolverStatus.OPTIMAL
             else:
@@ -372,9 +413,25 @@ def solve_scp(
         ared = phi - (f_try + rho * float(np.sum(np.abs(c_try))))
         ratio = ared / pred
         accepted = ratio >= opt.eta
+        if not accepted:
+            # second-order correction [NW06, sec. 18.5 / 15.6]: re-solve with the constraints
+            # linearised through c(x + d), which removes the curvature error of the step that
+            # the merit function punished (the Maratos effect near the solution)
+            qp2 = QPData(qp.h_diag, qp.g, jac, c_try - jac @ d, qp.d_lo, qp.d_hi, qp.rho)
+            t1 = time.perf_counter()
+            sol2 = qp_solver.solve(qp2)
+            qp_time += time.perf_counter() - t1
+            qp_solves += 1
+            if sol2.ok:
+                x_soc = np.clip(x + sol2.d, lo, hi)
+                f_soc, c_soc = evaluate(x_soc)
+                ared2 = phi - (f_soc + rho * float(np.sum(np.abs(c_soc))))
+                if ared2 / pred >= opt.eta:
+                    x_try, f_try, c_try, ratio, accepted = x_soc, f_soc, c_soc, ared2 / pred, True
+                    sol = sol2
         if accepted:
             x, f, c = x_try, f_try, c_try
-            lam = sol.lam
+            lam = sol.lam / kappa
             # exact-penalty condition rho > ||lam||_inf (scaled) [NW06, Thm. 17.3]
             rho = max(rho, 2.0 * float(np.max(np.abs(lam))) if lam.size else rho)
             jac = sp.csr_matrix(sp.diags_array(cs) @ problem.eq_jacobian(x))
