@@ -297,3 +297,58 @@ def to_markdown(result: Table2Result) -> str:
     lines += ["", "## Notes", ""]
     lines += [f"({m}) {t}" for m, t in result.footnotes]
     return "\n".join(lines) + "\n"
+
+
+# ---- the shunt study (sec. II-A)
+
+
+@dataclass(frozen=True)
+class ShuntCase:
+    name: str
+    dispatch: DispatchResult
+    plan: Any  #: windcli.dispatch.shunts.ShuntPlan
+
+
+@dataclass(frozen=True)
+class ShuntStudyResult:
+    title: str
+    park_name: str
+    cases: tuple[ShuntCase, ...]
+
+    @property
+    def success(self) -> bool:
+        return all(c.dispatch.success for c in self.cases)
+
+    def rows(self) -> list[dict[str, Any]]:
+        return [{"case": c.name, **row} for c in self.cases for row in c.plan.rows()]
+
+
+def run_shunts(study: dict[str, Any], source: str = "studies/shunts.toml") -> ShuntStudyResult:
+    """Dispatch each case on a park with shunt banks and post-process the reactive set-points."""
+    from windcli.dispatch.shunts import plan_shunts
+
+    meta = study.get("study", {})
+    park = _data_park(meta["park"])
+    request = Request(float(meta["p_request_mw"]), float(meta["q_request_mvar"]))
+    avail = resolve_availability(park, wind_ms=[float(meta.get("wind_ms", 12.0))])
+    cases = []
+    for case in study["case"]:
+        r = solve_dispatch(park, request, Weights(*[float(v) for v in case["weights"]]), avail)
+        plan = plan_shunts(park, r) if r.success else None
+        cases.append(ShuntCase(str(case["name"]), r, plan))
+    return ShuntStudyResult(str(meta.get("title", "shunts")), park.name, tuple(cases))
+
+
+def shunts_markdown(result: ShuntStudyResult) -> str:
+    lines = [f"# {result.title}", "", f"Park: {result.park_name}.", ""]
+    lines.append(
+        "| case | turbine | V (pu) | Q_inj (MVAr) | steps | shunt (MVAr) | generator (MVAr) |"
+    )
+    lines.append("|---|---|---:|---:|---:|---:|---:|")
+    for row in result.rows():
+        lines.append(
+            f"| {row['case']} | {row['name']} | {row['v_pu']:.4f} | {row['q_inj_mvar']:.4f} | "
+            f"{row['steps']}/{row['steps_available']} | {row['q_shunt_mvar']:.4f} | "
+            f"{row['q_generator_mvar']:.4f} |"
+        )
+    return "\n".join(lines) + "\n"

@@ -125,6 +125,23 @@ def load_inputs(
     type=click.Path(dir_okay=False, path_type=Path),
     help="Write the per-turbine set-points as CSV.",
 )
+@click.option(
+    "--setpoints",
+    is_flag=True,
+    help="Add each turbine's speed reference and pitch (eqs. (17)-(24)) for its set-point "
+    "(needs --wind).",
+)
+@click.option(
+    "--shunts",
+    is_flag=True,
+    help="Post-process the reactive set-points on the park's shunt banks (sec. II-A).",
+)
+@click.option(
+    "--deload-search",
+    is_flag=True,
+    help="When the request is below the deloaded range, widen it (search for deeper deloaded "
+    "curves, sec. II-C) and dispatch again; report the turbines moved to a new curve.",
+)
 @click.option("-v", "--verbose", is_flag=True, help="Print the iteration table.")
 def dispatch(
     park_path: Path | None,
@@ -140,6 +157,9 @@ def dispatch(
     solver: str,
     qp_solver: str | None,
     csv_path: Path | None,
+    setpoints: bool,
+    shunts: bool,
+    deload_search: bool,
     verbose: bool,
 ) -> None:
     """Optimal active and reactive set-points for every turbine, eqs. (1)-(9) of the paper.
@@ -159,15 +179,25 @@ def dispatch(
     park, w, request, avail = load_inputs(
         park_path, case, weights, p_request, q_request, available, wind
     )
-    result = solve_dispatch(
-        park,
-        request,
-        w,
-        avail,
-        solver=solver,
-        options=IPMOptions(tol=tol, max_iter=max_iter),
-        qp_solver=qp_solver,
-    )
+    if setpoints and available is not None:
+        raise click.UsageError("--setpoints needs the wind speed: give --wind, not --available")
+    if shunts and not park.has_shunts:
+        raise click.UsageError(
+            f"--shunts: {park.source} has no shunt bank ([[turbine]] shunt_step_mvar, "
+            "shunt_steps, shunt_kind; docs/park-format.md)"
+        )
+    kwargs: dict[str, Any] = {
+        "solver": solver,
+        "options": IPMOptions(tol=tol, max_iter=max_iter),
+        "qp_solver": qp_solver,
+    }
+    search = None
+    if deload_search:
+        from windcli.dispatch.postprocess import dispatch_with_deload_search
+
+        result, search = dispatch_with_deload_search(park, request, w, avail, **kwargs)
+    else:
+        result = solve_dispatch(park, request, w, avail, **kwargs)
     if verbose and result.history:
         render.out.print(render.iteration_table(result.history))
     if not result.success:
@@ -179,10 +209,28 @@ def dispatch(
         sys.exit(1)
     render.out.print(render.dispatch_table(result))
     render.out.print(render.dispatch_summary(result), soft_wrap=True)
+    data = result.to_dict()
+    if search is not None:
+        render.out.print(render.deload_search_note(search), soft_wrap=True)
+    if setpoints:
+        from windcli.dispatch.postprocess import turbine_setpoints
+
+        op = turbine_setpoints(park, avail, result)
+        render.out.print(render.setpoints_table(park.turbine_names, op))
+        for row, turbine in zip(
+            (op.row(i) for i in range(park.n_turbine)), data["turbines"], strict=True
+        ):
+            turbine.update({k: v for k, v in row.items() if k != "name"})
+    if shunts:
+        from windcli.dispatch.shunts import plan_shunts
+
+        plan = plan_shunts(park, result)
+        render.out.print(render.shunt_table(plan))
+        data["shunts"] = plan.rows()
     if json_path is not None:
         from windcli.io import write_json_atomic
 
-        write_json_atomic(json_path, result.to_dict())
+        write_json_atomic(json_path, data)
     if csv_path is not None:
         from windcli.io import write_text_atomic
 

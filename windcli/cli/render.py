@@ -11,6 +11,7 @@ from rich.table import Table
 
 if TYPE_CHECKING:
     from windcli.dispatch.compare import Comparison
+    from windcli.dispatch.postprocess import DeloadSearch
     from windcli.dispatch.result import DispatchResult
     from windcli.dispatch.shunts import ShuntPlan
     from windcli.optimize.ipm import IterationRecord
@@ -405,3 +406,11 @@ def curves_table(c: PowerCurves) -> Table:
             note,
         )
     return t
+
+
+def deload_search_note(search: DeloadSearch) -> str:
+    """One line on what the deload search did."""
+    if not search.widened:
+        return "deload search: the request lies within the deloaded range; no curve changed"
+    moved = ", ".join(f"{n} -> {d:g} % deload" for n, d in search.moved_with_deload())
+    return f"deload search: range widened; turbines moved to a new curve: {moved or 'none'}"

@@ -39,8 +39,11 @@ def study(name: str, out_dir: Path) -> None:
         raise click.UsageError(f"--out {out_dir} is a file, not a folder")
     doc, source = load_study(name)
     kind = str(doc.get("study", {}).get("name", name))
+    if kind == "shunts":
+        _run_shunts(doc, source, out_dir)
+        return
     if kind != "table2":
-        raise click.UsageError(f"study kind {kind!r} is not known (known: table2)")
+        raise click.UsageError(f"study kind {kind!r} is not known (known: table2, shunts)")
     result = run_table2(doc, source)
     if not result.success:
         for rd in result.readings:
@@ -58,3 +61,23 @@ def study(name: str, out_dir: Path) -> None:
     write_text_atomic(out_dir / f"{kind}-readings.csv", to_csv(readings_rows(result)))
     write_text_atomic(stem.with_suffix(".md"), to_markdown(result))
     render.err.print(f"wrote {stem}.csv, {out_dir / (kind + '-readings.csv')}, {stem}.md")
+
+
+def _run_shunts(doc: dict[str, object], source: str, out_dir: Path) -> None:
+    from windcli.cli import render
+    from windcli.io import write_text_atomic
+    from windcli.studies import run_shunts, shunts_markdown, to_csv
+
+    result = run_shunts(doc, source)
+    if not result.success:
+        for c in result.cases:
+            if not c.dispatch.success:
+                render.err.print(f"[case {c.name}] " + render.failure_report(c.dispatch))
+        sys.exit(1)
+    for c in result.cases:
+        render.out.print(f"case {c.name}")
+        render.out.print(render.shunt_table(c.plan))
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(out_dir / "shunts.csv", to_csv(result.rows()))
+    write_text_atomic(out_dir / "shunts.md", shunts_markdown(result))
+    render.err.print(f"wrote {out_dir / 'shunts.csv'}, {out_dir / 'shunts.md'}")
