@@ -22,6 +22,7 @@ COMMANDS = {
     "study": ("windcli.cli.study", "study", "Run a study (the paper's tables and beyond)."),
     "park": ("windcli.cli.park", "park", "Inspect, check and generate park files."),
     "turbine": ("windcli.cli.turbine", "turbine", "Turbine power curves and operating points."),
+    "simulate": ("windcli.cli.simulate", "simulate", "Time response of the park to a request."),
 }
 
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from rich.console import Console
 from rich.markup import escape
@@ -414,3 +414,51 @@ def deload_search_note(search: DeloadSearch) -> str:
         return "deload search: the request lies within the deloaded range; no curve changed"
     moved = ", ".join(f"{n} -> {d:g} % deload" for n, d in search.moved_with_deload())
     return f"deload search: range widened; turbines moved to a new curve: {moved or 'none'}"
+
+
+def simulation_table(s: dict[str, Any]) -> Table:
+    """Per turbine: set-points, final values, speed and pitch before and after, settling."""
+    req = s["requests"][-1] if s["requests"] else None
+    title = f"Simulation of park '{s['park']}', step {s['step_s']:g} s, {s['t_end_s']:g} s"
+    if req is not None:
+        title += f": request {req['p_mw']:.4f} MW, {req['q_mvar']:.4f} MVAr at {req['t_s']:g} s"
+    t = Table(title=title, title_justify="left")
+    for col in (
+        "Turbine",
+        "P set (MW)",
+        "P end (MW)",
+        "Q set (MVAr)",
+        "Q end (MVAr)",
+        "omega (pu)",
+        "beta (deg)",
+        "settling (s)",
+    ):
+        t.add_column(col, justify="left" if col == "Turbine" else "right")
+    for row in s["turbines"]:
+        settle = row.get("settling_time_s")
+        t.add_row(
+            escape(row["name"]),
+            f"{row['p_set_mw']:.4f}",
+            f"{row['p_final_mw']:.4f}",
+            f"{row['q_set_mvar']:.4f}",
+            f"{row['q_final_mvar']:.4f}",
+            f"{row['omega_initial_pu']:.4f} -> {row['omega_final_pu']:.4f}",
+            f"{row['pitch_initial_deg']:.3f} -> {row['pitch_final_deg']:.3f}",
+            "not settled" if settle is None else f"{settle:.2f}",
+        )
+    return t
+
+
+def simulation_summary(s: dict[str, Any]) -> str:
+    """PCC before and after, and the cost of the run."""
+    pcc = s["pcc"]
+    line = (
+        f"PCC: {pcc['p_initial_mw']:.4f} MW, {pcc['q_initial_mvar']:.4f} MVAr -> "
+        f"{pcc['p_final_mw']:.4f} MW, {pcc['q_final_mvar']:.4f} MVAr"
+    )
+    if pcc["p_request_mw"] is not None:
+        line += f" (request {pcc['p_request_mw']:.4f} MW, {pcc['q_request_mvar']:.4f} MVAr)"
+    return (
+        f"{line}\nwall time {s['wall_time_s']:.3f} s, {s['newton_iterations']} Newton iterations, "
+        f"{s['jacobian_factorizations']} Jacobian factorisations"
+    )

@@ -1,0 +1,312 @@
+"""``windcli simulate`` and windcli.dynamics: the issue's tests (flat start, settling, final
+operating points, the paper's speed/pitch claim where the model supports it, energy balance,
+step halving, figures) and bad input."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from windcli.cli import cli, main
+from windcli.dispatch.problem import Weights
+from windcli.dynamics.simulate import (
+    RequestEvent,
+    SimulationResult,
+    WindSchedule,
+    _step_grid,
+    simulate,
+)
+from windcli.dynamics.summary import energy_balance, settling_times_s
+from windcli.network.park import load_park
+from windcli.turbine.model import load_turbine_model
+from windcli.turbine.operating import operating_points
+
+PAPER_REQUEST = RequestEvent(5.0, 2.5, 1.0)  # sec. III: 2.5 MW, 1.0 MVAr at 5 s
+WIND_12 = WindSchedule.constant([12.0], 5)  # sec. III-A: 12 m/s at every turbine
+
+
+def run(case: str, t_end_s: float = 30.0, step_s: float = 0.01, **kw: object) -> SimulationResult:
+    return simulate(
+        load_park(),
+        requests=[PAPER_REQUEST],
+        weights=Weights.case(case),
+        wind=WIND_12,
+        t_end_s=t_end_s,
+        step_s=step_s,
+        **kw,  # type: ignore[arg-type]
+    )
+
+
+@pytest.fixture(scope="module", params=["a", "b"])
+def paper_run(request: pytest.FixtureRequest) -> SimulationResult:
+    # 30 s: the slowest mode (the rotor speeding up to 1.2 pu with the pitch loop) has settled
+    # to ~1e-8 pu by 25 s after the request (measured), so final values are steady states
+    return run(request.param)
+
+
+def test_flat_start_without_event() -> None:
+    r = simulate(
+        load_park(), requests=[], weights=Weights.case("a"), wind=WIND_12, t_end_s=10.0, step_s=0.01
+    )
+    assert r.success
+    # the issue's criterion: every state within 1e-6 of its initial value for 10 s
+    assert np.max(np.abs(r.states - r.states[0])) < 1e-6
+    assert np.allclose(r.p_mw[-1], 0.5685, atol=1e-9)  # Po at 12 m/s (sec. III-A)
+    assert np.allclose(r.q_mvar[-1], 0.27, atol=1e-9)  # the pre-request 0.27 MVAr
+
+
+def test_setpoints_and_pcc_reached(paper_run: SimulationResult) -> None:
+    r = paper_run
+    a = r.requests[-1]
+    # the issue's criterion: each turbine within 1 % of its set-point, the PCC within 1 % of
+    # the request
+    assert np.all(np.abs(r.p_mw[-1] - a.p_set_mw) <= 0.01 * a.p_set_mw)
+    assert np.all(np.abs(r.q_mvar[-1] - a.q_set_mvar) <= 0.01 * np.abs(a.q_set_mvar))
+    assert abs(r.pcc_p_mw[-1] - 2.5) <= 0.01 * 2.5
+    assert abs(r.pcc_q_mvar[-1] - 1.0) <= 0.01 * 1.0
+    # and the PCC agrees with the dispatch's own PCC to the Newton tolerance (1e-10 pu on
+    # 100 MVA = 1e-8 MW; 1e-6 leaves room for the controllers' last exponential tail)
+    assert abs(r.pcc_p_mw[-1] - a.dispatch_pcc_p_mw) < 1e-6
+    assert abs(r.pcc_q_mvar[-1] - a.dispatch_pcc_q_mvar) < 1e-6
+    settle = settling_times_s(r)
+    assert np.all(np.isfinite(settle))
+    assert np.all(settle < 5.0)  # "responding in a very fast way" (sec. III): measured < 1 s
+
+
+def test_reduced_turbines_speed_up_and_pitch(paper_run: SimulationResult) -> None:
+    # Figs. 9, 10, 13, 14. At 12 m/s the deloaded line is speed-limited and the steady pitch
+    # rises monotonically as the set-point falls (docs/turbine.md), so the claim is asserted
+    # here; below ~9.6 m/s the model does not support it all the way (docs/turbine.md)
+    r = paper_run
+    a = r.requests[-1]
+    reduced = a.p_set_mw < 0.5685 - 1e-6
+    assert reduced.any()
+    assert np.all(r.omega_pu[-1, reduced] > r.omega_pu[0, reduced] + 1e-3)
+    assert np.all(r.pitch_deg[-1, reduced] > r.pitch_deg[0, reduced] + 0.1)
+    # turbines kept at Po stay where they were (case b: WT02, WT04)
+    kept = ~reduced
+    assert np.allclose(r.omega_pu[-1, kept], r.omega_pu[0, kept], atol=1e-6)
+
+
+def test_final_points_are_the_turbine_steady_states(paper_run: SimulationResult) -> None:
+    r = paper_run
+    a = r.requests[-1]
+    op = operating_points(load_turbine_model(), np.full(5, 12.0), a.p_set_mw)
+    # the steady state of the turbine issue (speed reference (24), steady-state pitch) is the
+    # end of the run: 1e-6 pu / 1e-4 deg leave room for the remaining exponential tail at 30 s
+    # (measured 1e-8 pu, 1e-7 deg)
+    assert np.allclose(r.omega_pu[-1], op.omega_ref_pu, atol=1e-6)
+    assert np.allclose(r.pitch_deg[-1], op.pitch_deg, atol=1e-4)
+    assert np.allclose(r.p_mec_mw[-1], a.p_set_mw, atol=1e-6)  # lossless: P_mec = P
+
+
+def test_energy_balance(paper_run: SimulationResult) -> None:
+    eb = energy_balance(paper_run)
+    # mechanical in minus electrical out = change of kinetic energy; both integrals by the
+    # trapezoidal rule on the samples, which is the integrator's own rule, so the balance holds
+    # to the Newton tolerance (measured 3e-10 MJ against changes of up to 0.6 MJ)
+    assert np.all(np.abs(eb.error_mj) < 1e-6)
+    assert np.max(np.abs(eb.kinetic_change_mj)) > 0.2  # the balance is not trivially 0 = 0
+
+
+@pytest.mark.parametrize("case", ["a", "b"])
+def test_halving_the_step(case: str) -> None:
+    # 10 s with the request at 5 s holds the fast part of the response (the P and Q loops
+    # settle in < 1 s; the rest is slow and smooth)
+    coarse, fine = run(case, t_end_s=10.0, step_s=0.01), run(case, t_end_s=10.0, step_s=0.005)
+    assert np.array_equal(coarse.t_s, fine.t_s[::2])
+    for attr in ("p_mw", "q_mvar", "omega_pu", "pitch_deg", "v_pu", "i_dr_pu", "i_qr_pu"):
+        x, y = getattr(coarse, attr), getattr(fine, attr)[::2]
+        # the issue's criterion: < 0.5 % of the quantity's largest magnitude (measured: at most
+        # 0.23 %, Q of case b right after the request)
+        assert np.max(np.abs(x - y)) < 0.005 * np.max(np.abs(y)), attr
+
+
+def test_wind_steps_reach_the_new_optimum() -> None:
+    # beyond the paper: one turbine's wind drops before the request, then all drop to 10 m/s,
+    # where every set-point exceeds Po: each turbine returns to the optimum curve (14)
+    wind = WindSchedule(
+        np.array([0.0, 2.0, 15.0]),
+        np.array([[12.0] * 5, [12.0, 11.0, 12.0, 12.0, 12.0], [10.0] * 5]),
+    )
+    r = simulate(
+        load_park(),
+        requests=[PAPER_REQUEST],
+        weights=Weights.case("b"),
+        wind=wind,
+        t_end_s=40.0,
+        step_s=0.02,
+    )
+    assert r.success
+    op = operating_points(load_turbine_model(), np.full(5, 10.0))
+    # on the optimum curve the speed mode decays with tau = 2 H omega^2 / (3 P) ~ 5 s (the
+    # aerodynamic slope is zero at the Cp peak), so 25 s after the 0.18 pu speed drop about
+    # e^-5 of it remains: 5e-3 relative / 2e-3 pu (measured 1.2e-3 / 1.4e-4)
+    assert np.allclose(r.p_mw[-1], op.po_mw, rtol=5e-3)
+    assert np.allclose(r.omega_pu[-1], op.omega_r0_pu, atol=2e-3)
+
+
+def test_newton_failure_keeps_what_was_computed() -> None:
+    r = run("b", t_end_s=10.0, newton_max_iter=1)
+    assert r.status == "newton_failed"
+    assert "t = 5.01 s" in r.message
+    assert r.t_s[-1] == pytest.approx(5.0)  # everything up to the last converged step
+    assert np.all(np.isfinite(r.states))
+
+
+@settings(max_examples=50, deadline=None)
+@given(
+    events=st.lists(st.floats(0.0, 20.0, allow_nan=False), max_size=4),
+    t_end=st.floats(0.5, 20.0),
+    step=st.floats(0.001, 0.5),
+)
+def test_step_grid_hits_every_event(events: list[float], t_end: float, step: float) -> None:
+    t = _step_grid(events, t_end, step)
+    assert t[0] == 0.0 and t[-1] == pytest.approx(t_end, abs=1e-12)
+    assert np.all(np.diff(t) > 0)
+    assert np.all(np.diff(t) <= step * (1 + 1e-9))
+    for e in events:
+        if 0.0 < e < t_end:
+            assert np.min(np.abs(t - e)) < 1e-12
+
+
+# ------------------------------------------------------------------------------------ CLI
+def test_cli_writes_series_figures_and_json(tmp_path: Path) -> None:
+    out, js = tmp_path / "out", tmp_path / "s.json"
+    res = CliRunner().invoke(
+        cli,
+        [
+            "simulate",
+            "--case",
+            "b",
+            "--t-end",
+            "8",
+            "--step",
+            "0.02",
+            "--out",
+            str(out),
+            "--json",
+            str(js),
+        ],
+        catch_exceptions=False,
+    )
+    assert res.exit_code == 0, res.output
+    assert "WT10" in res.output
+    data = json.loads(js.read_text())
+    assert data["step_s"] == 0.02 and data["wall_time_s"] > 0
+    assert [t["name"] for t in data["turbines"]] == ["WT02", "WT04", "WT06", "WT08", "WT10"]
+    for key in (
+        "p_set_mw",
+        "q_set_mvar",
+        "p_final_mw",
+        "q_final_mvar",
+        "omega_initial_pu",
+        "omega_final_pu",
+        "pitch_initial_deg",
+        "pitch_final_deg",
+        "settling_time_s",
+    ):
+        assert key in data["turbines"][0]
+    assert set(data["pcc"]) >= {"p_final_mw", "q_final_mvar"}
+    header = (out / "simulate.csv").read_text().splitlines()[0].split(",")
+    assert header[0] == "t_s" and "WT02_omega_pu" in header and header[-1] == "pcc_q_mvar"
+    for stem in ("p", "q", "omega", "pitch", "v", "i_dr", "i_qr", "pcc"):
+        png = out / f"simulate-{stem}.png"
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 5000
+
+
+def test_cli_requests_and_wind_files(tmp_path: Path) -> None:
+    req = tmp_path / "req.csv"
+    req.write_text("t_s,p_mw,q_mvar\n1,2.6,1.0\n3,2.4,0.9\n")
+    wind = tmp_path / "wind.csv"
+    wind.write_text("t_s,WT10,WT02,WT04,WT06,WT08\n0,12,12,12,12,12\n2,11.5,12,12,12,12\n")
+    js = tmp_path / "s.json"
+    res = CliRunner().invoke(
+        cli,
+        [
+            "simulate",
+            "--requests-file",
+            str(req),
+            "--wind-file",
+            str(wind),
+            "--t-end",
+            "6",
+            "--step",
+            "0.02",
+            "--no-figures",
+            "--out",
+            str(tmp_path / "o"),
+            "--json",
+            str(js),
+        ],
+        catch_exceptions=False,
+    )
+    assert res.exit_code == 0, res.output
+    data = json.loads(js.read_text())
+    assert [r["t_s"] for r in data["requests"]] == [1.0, 3.0]
+    assert data["pcc"]["p_request_mw"] == 2.4
+
+
+def _main(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str]:
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+        raise SystemExit(0)
+    return int(info.value.code or 0), capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--request-at", "50", "--t-end", "10"], "request time"),
+        (["--request-at", "-1"], "request time"),
+        (["--step", "0"], "--step"),
+        (["--step", "-0.01"], "--step"),
+        (["--wind", "12,12"], "--wind"),
+    ],
+)
+def test_bad_options_exit_2(
+    args: list[str], needle: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code, err = _main(["simulate", "--out", str(tmp_path), *args], capsys)
+    assert code == 2
+    assert needle in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize(
+    ("text", "needle"),
+    [
+        ("t_s,WT02,WT04,WT06,WT08,WT10\n0,12,12,,12,12\n", "column 'WT06'"),
+        ("t_s,WT02,WT04,WT06,WT08,WT10\n0,12,12,abc,12,12\n", "abc"),
+        ("t_s,WT02,WT04,WT06,WT08,WT10\n0,12,12,12,12\n", "row 2"),
+        ("t_s,a,b,c\n0,12,12,12\n", "turbine columns"),
+        ("t_s,wind_ms\n0,12\n3,30\n", "wind speed in"),
+    ],
+)
+def test_bad_wind_file_exit_2(
+    text: str, needle: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    wind = tmp_path / "wind.csv"
+    wind.write_text(text)
+    code, err = _main(["simulate", "--wind-file", str(wind), "--out", str(tmp_path)], capsys)
+    assert code == 2
+    assert needle in err and len(err.strip().splitlines()) == 1
+
+
+def test_newton_failure_exit_1_keeps_csv(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "o"
+    code, err = _main(
+        ["simulate", "--case", "b", "--t-end", "8", "--newton-max-iter", "1", "--out", str(out)],
+        capsys,
+    )
+    assert code == 1
+    assert "t = 5.01 s" in err
+    rows = (out / "simulate.csv").read_text().splitlines()
+    assert len(rows) == 1 + 501  # header + 0 .. 5.00 s at 0.01 s

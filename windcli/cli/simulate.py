@@ -1,0 +1,204 @@
+"""``windcli simulate``: the park's time response to system operator requests (Figs. 7-14)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import click
+
+from windcli.cli.options import FLOAT_LIST, WEIGHTS, finite_float
+
+
+@click.command()
+@click.option(
+    "--park",
+    "park_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Park file (TOML). Default: the paper's park (Fig. 1, Table I).",
+)
+@click.option(
+    "--case",
+    type=click.Choice(["a", "b"]),
+    default=None,
+    help="The paper's weights: a = (1, 0.5, 0), b = (1, 0.5, 0.5). Default a.",
+)
+@click.option("--weights", type=WEIGHTS, default=None, help="Weights p1,p2,p3 of eq. (1).")
+@click.option(
+    "--p-request",
+    type=float,
+    default=2.5,
+    show_default=True,
+    callback=finite_float,
+    help="Active power requested at the grid connection [MW].",
+)
+@click.option(
+    "--q-request",
+    type=float,
+    default=1.0,
+    show_default=True,
+    callback=finite_float,
+    help="Reactive power requested at the grid connection [MVAr].",
+)
+@click.option(
+    "--request-at",
+    type=float,
+    default=5.0,
+    show_default=True,
+    callback=finite_float,
+    help="Time the request arrives [s] (the paper: 5 s).",
+)
+@click.option(
+    "--requests-file",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="CSV t_s,p_mw,q_mvar: several requests (replaces --p/q-request and --request-at).",
+)
+@click.option("--t-end", type=float, default=40.0, show_default=True, help="Run length [s].")
+@click.option("--step", type=float, default=0.01, show_default=True, help="Integration step [s].")
+@click.option(
+    "--wind",
+    type=FLOAT_LIST,
+    default=None,
+    help="Wind speed [m/s], one or one per turbine, constant. Default 12.",
+)
+@click.option(
+    "--wind-file",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="CSV t_s,<turbine names> (or t_s,wind_ms): piecewise-constant wind [m/s].",
+)
+@click.option(
+    "--out",
+    "out_dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=Path("results/simulate"),
+    show_default=True,
+    help="Folder for simulate.csv (and .parquet with pyarrow) and the PNG figures.",
+)
+@click.option("--no-figures", is_flag=True, help="Do not draw the PNG figures.")
+@click.option(
+    "--json",
+    "json_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Write the summary as JSON.",
+)
+@click.option(
+    "--newton-max-iter",
+    type=click.IntRange(min=1),
+    default=20,
+    show_default=True,
+    help="Newton iterations per step at most (then the run stops, exit status 1).",
+)
+def simulate(
+    park_path: Path | None,
+    case: str | None,
+    weights: list[float] | None,
+    p_request: float,
+    q_request: float,
+    request_at: float,
+    requests_file: Path | None,
+    t_end: float,
+    step: float,
+    wind: list[float] | None,
+    wind_file: Path | None,
+    out_dir: Path,
+    no_figures: bool,
+    json_path: Path | None,
+    newton_max_iter: int,
+) -> None:
+    """Time-domain (RMS) simulation of the park carrying out a request (sec. III, Figs. 7-14).
+
+    Starts flat from the pre-request point (every turbine at Po of its wind, 0.27 MVAr); at the
+    request the dispatch (1)-(9) sends each turbine its P and Q set-points, the pitch loop holds
+    the speed reference (24) on the deloaded line (17)/(23). Writes simulate.csv (time, per turbine
+    P, Q, omega_r, beta, V, i_dr, i_qr, and the PCC P and Q) and one PNG per quantity. Exit status
+    1 when Newton does not converge at some step (what was computed is kept and written).
+    """
+    from windcli.cli import render
+    from windcli.dispatch.availability import per_turbine
+    from windcli.dispatch.problem import Weights
+    from windcli.dynamics.inputs import read_requests_file, read_wind_file
+    from windcli.dynamics.simulate import RequestEvent, WindSchedule
+    from windcli.dynamics.simulate import simulate as run
+    from windcli.dynamics.summary import (
+        series_csv,
+        summary_dict,
+        write_figures,
+        write_parquet,
+    )
+    from windcli.errors import InputError
+    from windcli.io import check_output_path, write_json_atomic, write_text_atomic
+    from windcli.network.park import load_park
+
+    if case is not None and weights is not None:
+        raise click.UsageError("give --case or --weights, not both")
+    if wind is not None and wind_file is not None:
+        raise click.UsageError("give --wind or --wind-file, not both")
+    if out_dir.exists() and not out_dir.is_dir():
+        raise InputError("--out", "path", str(out_dir), "a folder, not a file")
+    for name, value in (("--step", step), ("--t-end", t_end)):
+        if not (value == value and abs(value) != float("inf")) or value <= 0:
+            raise InputError(name, "value", value, "a positive, finite number of seconds")
+    check_output_path(json_path, "--json")
+    w = Weights(*weights) if weights is not None else Weights.case(case or "a")
+    park = load_park(park_path)
+    if wind_file is not None:
+        schedule = read_wind_file(wind_file, park)
+    else:
+        schedule = WindSchedule.constant(
+            per_turbine([12.0] if wind is None else wind, park, "--wind", "m/s"), park.n_turbine
+        )
+    if requests_file is not None:
+        requests = read_requests_file(requests_file)
+    else:
+        requests = [RequestEvent(request_at, p_request, q_request)]
+
+    progress_cb = None
+    n_steps = t_end / step
+    if render.err.is_terminal and n_steps > 2000:
+        from rich.progress import Progress
+
+        bar = Progress(console=render.err, transient=True)
+        task = bar.add_task("simulating", total=t_end)
+        bar.start()
+
+        def progress_cb(t_done: float, total: float) -> None:
+            bar.update(task, completed=t_done)
+    else:
+        bar = None
+    try:
+        result = run(
+            park,
+            requests=requests,
+            weights=w,
+            wind=schedule,
+            t_end_s=t_end,
+            step_s=step,
+            newton_max_iter=newton_max_iter,
+            progress=progress_cb,
+        )
+    finally:
+        if bar is not None:
+            bar.stop()
+
+    summary = summary_dict(result)
+    written: list[Path] = []
+    if result.t_s.size:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        written.append(write_text_atomic(out_dir / "simulate.csv", series_csv(result)))
+        pq = write_parquet(result, out_dir / "simulate.parquet")
+        if pq is not None:
+            written.append(pq)
+        if not no_figures and result.t_s.size > 1:
+            written += write_figures(result, out_dir)
+    if json_path is not None:
+        written.append(write_json_atomic(json_path, summary))
+    if not result.success:
+        render.err.print(f"error: {result.message}", soft_wrap=True, markup=False)
+        if written:
+            render.err.print("wrote (up to the failure) " + ", ".join(map(str, written)))
+        sys.exit(1)
+    render.out.print(render.simulation_table(summary))
+    render.out.print(render.simulation_summary(summary), soft_wrap=True)
+    render.err.print("wrote " + ", ".join(map(str, written)), soft_wrap=True, markup=False)

@@ -1,0 +1,177 @@
+"""RMS model of one DFIG wind turbine and its controls, vectorised over the park's turbines.
+
+Per unit on each machine's own base (rated power, rated voltage, synchronous speed) inside this
+module; conversion to the park's base happens in :mod:`windcli.dynamics.simulate`.
+
+States per turbine (columns of an ``(n_turbine, N_STATES)`` array):
+
+==========  =====================================================================  ======
+``omega``   rotor speed referred to the generator side, omega_r of (16)            [pu]
+``pitch``   blade pitch angle beta                                                 [deg]
+``x_pitch`` integrator of the pitch PI (Fig. 5)                                    [deg]
+``i_dr``    rotor current, d axis (reactive power), stator-voltage frame           [pu]
+``i_qr``    rotor current, q axis (active power)                                   [pu]
+``x_p``     integrator of the outer active power PI -> i_qr_ref (Fig. 6)           [pu]
+``x_q``     integrator of the outer reactive power PI -> i_dr_ref (Fig. 6)         [pu]
+==========  =====================================================================  ======
+
+Model (a reduced, *current-controlled* DFIG; departures in docs/dynamics.md):
+
+* Generator: stator transients neglected and the rotor flux dynamics neglected (the rotor-side
+  converter's inner current loops are fast and compensate the rotor EMF), so the stator is the
+  algebraic equivalent circuit v_s = j X_ss i_s + j X_m i_r (motor convention, omega_s = 1 pu;
+  Kundur 1994, sec. 15.2 with d psi/dt = 0; Slootweg et al. 2003, "General model for representing
+  variable speed wind turbines in power system dynamics simulations", IEEE Trans. PWRS 18(1),
+  eqs. (10)-(13)). In the stator-voltage frame (q axis on the terminal voltage, the paper's
+  i_qr -> P, i_dr -> Q, [3] of the paper) this gives
+
+      P_s = X_m V i_qr / X_ss,     Q_s = (X_m V i_dr - V^2) / X_ss          (Slootweg 2003, (13))
+
+  Stator and rotor resistances are neglected (see docs/dynamics.md on Rs = 0.067 > Xs = 0.03).
+* Converters: the grid-side converter holds the dc link (algebraic, lossless, unity power
+  factor), so it passes the slip power P_r = -s P_s to the grid and the turbine's total output is
+  P = P_s + P_r = omega P_s, Q = Q_s (Slootweg 2003, (14)-(15)).
+* Inner current loops: closed-loop first-order lags, d i_r/dt = (i_r,ref - i_r) / T_i (a
+  documented reduction of the paper's inner PI blocks, Fig. 6).
+* Outer loops (Fig. 6): i_qr,ref = Kp_P (P_ref - P) + x_P, i_dr,ref = Kp_Q (Q_ref - Q) + x_Q, with
+  PI integrators.
+* P reference: P_ref = min(P_set, P_opt(omega)), P_opt = min(k_opo omega^3, P_rated) the optimum
+  curve (14). Without a set-point (before the request) the turbine follows (14); with one it
+  follows P_set, which is P_del(omega_ref) of (17)/(23) by construction of omega_ref (24).
+* Pitch (Fig. 5; Slootweg 2003, Fig. 4): beta_ref = clip(Kp_b (omega - omega_ref) + x_b,
+  0, beta_max), servo d beta/dt = clip((beta_ref - beta)/T_servo, -rate, +rate), with a
+  back-calculation anti-windup.
+* Shaft: one mass, 2 H omega d omega/dt = P_mec - P (Kundur 1994, (3.9) in power form with
+  T = P/omega), P_mec = 0.5 rho A Cp(lambda, beta) U^3 of (10)-(13).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from windcli.turbine.aero import power_coefficient
+
+FloatArray = npt.NDArray[np.float64]
+
+STATE_NAMES = ("omega", "pitch", "x_pitch", "i_dr", "i_qr", "x_p", "x_q")
+N_STATES = len(STATE_NAMES)
+OMEGA, PITCH, X_PITCH, I_DR, I_QR, X_P, X_Q = range(N_STATES)
+
+
+@dataclass(frozen=True)
+class ControlGains:
+    """Controller constants (windcli's choice; the paper gives none). Units as named."""
+
+    current_lag_s: float = 0.02  #: closed inner current loop time constant T_i
+    kp_p: float = 0.5  #: outer P loop proportional gain [pu current / pu power]
+    ki_p_per_s: float = 10.0  #: outer P loop integral gain
+    kp_q: float = 0.5
+    ki_q_per_s: float = 10.0
+    kp_pitch_deg_per_pu: float = 500.0  #: pitch PI proportional gain [deg / pu speed]
+    ki_pitch_deg_per_pu_s: float = 200.0  #: pitch PI integral gain [deg / (pu speed s)]
+    pitch_servo_s: float = 0.2  #: pitch servo time constant
+    pitch_tracking_s: float = 0.2  #: anti-windup tracking time constant of the pitch PI
+    pitch_rate_deg_s: float = 10.0  #: pitch rate limit (Slootweg 2001: about 10 deg/s)
+
+
+@dataclass(frozen=True)
+class TurbineParams:
+    """Per-turbine constants as arrays (one entry per turbine, park order)."""
+
+    h_s: FloatArray  #: inertia constant H [s]
+    xm_pu: FloatArray  #: magnetising reactance X_m [pu machine]
+    xss_pu: FloatArray  #: stator self reactance X_s + X_m [pu machine]
+    radius_m: FloatArray  #: rotor radius (calibrated, docs/turbine.md) [m]
+    omega_t_base_rad_s: FloatArray  #: turbine speed at omega_r = 1 pu, (16) [rad/s]
+    wind_power_coef: FloatArray  #: 0.5 rho A / P_rated: P_wind = coef U^3 [pu / (m/s)^3]
+    k_opo_pu: FloatArray  #: optimum-curve constant of (14)-(15) in pu
+    pitch_max_deg: FloatArray
+    rated_mw: FloatArray
+
+
+def aero_power_pu(
+    p: TurbineParams, omega: FloatArray, pitch: FloatArray, wind: FloatArray
+) -> FloatArray:
+    """P_mec = Cp(lambda, beta) 0.5 rho A U^3, eqs. (10)-(13), (16). [pu machine]"""
+    lam = omega * p.omega_t_base_rad_s * p.radius_m / wind  # Eq. (13), (16)
+    cp = power_coefficient(lam, pitch)  # Eq. (11)-(12)
+    return np.asarray(cp * p.wind_power_coef * wind**3)  # Eq. (10)
+
+
+def electrical_pq_pu(
+    p: TurbineParams, x: FloatArray, v_pu: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """Total turbine output P = omega P_s, Q = Q_s (Slootweg 2003, (13)-(15)). [pu machine]"""
+    ps = p.xm_pu * v_pu * x[:, I_QR] / p.xss_pu  # stator active power
+    q = (p.xm_pu * v_pu * x[:, I_DR] - v_pu**2) / p.xss_pu  # stator reactive power
+    return x[:, OMEGA] * ps, q  # lossless converters, GSC at unity power factor
+
+
+def p_reference_pu(p: TurbineParams, omega: FloatArray, p_set_pu: FloatArray) -> FloatArray:
+    """P_ref = min(P_set, min(k_opo omega^3, 1)): the optimum curve (14) capped by the set-point."""
+    return np.minimum(p_set_pu, np.minimum(p.k_opo_pu * omega**3, 1.0))  # Eq. (14)
+
+
+@dataclass(frozen=True)
+class Setpoints:
+    """What each turbine is told, per unit on its machine base; inf P means 'follow (14)'."""
+
+    p_set_pu: FloatArray
+    q_set_pu: FloatArray
+    omega_ref_pu: FloatArray
+    wind_ms: FloatArray
+
+
+def derivatives(
+    p: TurbineParams, g: ControlGains, x: FloatArray, v_pu: FloatArray, s: Setpoints
+) -> FloatArray:
+    """dx/dt of every turbine, shape (n_turbine, N_STATES); see the module docstring."""
+    omega, pitch = x[:, OMEGA], x[:, PITCH]
+    p_e, q_e = electrical_pq_pu(p, x, v_pu)
+    p_mec = aero_power_pu(p, omega, pitch, s.wind_ms)
+    dx = np.empty_like(x)
+    dx[:, OMEGA] = (p_mec - p_e) / (2.0 * p.h_s * omega)  # Kundur (3.9): 2H w dw/dt = Pm - Pe
+    # pitch PI and servo (Fig. 5), anti-windup by conditional integration
+    err = omega - s.omega_ref_pu
+    raw = g.kp_pitch_deg_per_pu * err + x[:, X_PITCH]
+    beta_ref = np.clip(raw, 0.0, p.pitch_max_deg)
+    # back-calculation anti-windup (Astrom & Hagglund): continuous in the states, so that the
+    # implicit step's Newton iteration has a solution at the limits (conditional integration
+    # switches discontinuously and the discrete equations can have none there)
+    dx[:, X_PITCH] = g.ki_pitch_deg_per_pu_s * err + (beta_ref - raw) / g.pitch_tracking_s
+    rate = g.pitch_rate_deg_s
+    dx[:, PITCH] = np.clip((beta_ref - pitch) / g.pitch_servo_s, -rate, rate)
+    # outer P and Q loops (Fig. 6) and the closed inner current loops (first-order lags)
+    e_p = p_reference_pu(p, omega, s.p_set_pu) - p_e
+    e_q = s.q_set_pu - q_e
+    dx[:, X_P] = g.ki_p_per_s * e_p
+    dx[:, X_Q] = g.ki_q_per_s * e_q
+    dx[:, I_QR] = (g.kp_p * e_p + x[:, X_P] - x[:, I_QR]) / g.current_lag_s
+    dx[:, I_DR] = (g.kp_q * e_q + x[:, X_Q] - x[:, I_DR]) / g.current_lag_s
+    return dx
+
+
+def initial_states(
+    p: TurbineParams,
+    v_pu: FloatArray,
+    p_pu: FloatArray,
+    q_pu: FloatArray,
+    omega_pu: FloatArray,
+    pitch_deg: FloatArray,
+) -> FloatArray:
+    """States of a steady operating point: output (p_pu, q_pu) at terminal voltage v_pu.
+
+    Inverts (13)-(15) for the rotor currents; PI integrators hold their outputs at zero error.
+    """
+    x = np.zeros((p.h_s.size, N_STATES))
+    x[:, OMEGA] = omega_pu
+    x[:, PITCH] = pitch_deg
+    x[:, X_PITCH] = pitch_deg
+    x[:, I_QR] = p_pu * p.xss_pu / (p.xm_pu * v_pu * omega_pu)  # P = omega Xm V i_qr / Xss
+    x[:, I_DR] = (q_pu * p.xss_pu + v_pu**2) / (p.xm_pu * v_pu)  # Q = (Xm V i_dr - V^2)/Xss
+    x[:, X_P] = x[:, I_QR]
+    x[:, X_Q] = x[:, I_DR]
+    return x

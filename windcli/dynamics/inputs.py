@@ -1,0 +1,104 @@
+"""Input files of ``windcli simulate``: wind per turbine over time and a list of requests (CSV).
+
+Wind file: a header ``t_s,<one column per turbine>`` (turbine names of the park, in any order, or
+exactly as many unnamed columns as the park has turbines, in park order), or ``t_s,wind_ms`` for
+one wind speed for every turbine. Rows: piecewise-constant wind from ``t_s`` on [s, m/s]; the
+first row must be at t_s = 0, times strictly increasing.
+
+Requests file: header ``t_s,p_mw,q_mvar``; one request per row [s, MW, MVAr].
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+
+from windcli.dynamics.simulate import RequestEvent, WindSchedule
+from windcli.errors import InputError
+from windcli.network.park import Park
+
+
+def _rows(path: Path) -> tuple[list[str], list[list[str]]]:
+    source = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputError(source, "file", source, "an existing CSV file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(source, "file", source, f"a readable UTF-8 CSV file ({exc})") from None
+    rows = [r for r in csv.reader(text.splitlines()) if r and any(c.strip() for c in r)]
+    rows = [r for r in rows if not r[0].lstrip().startswith("#")]
+    if len(rows) < 2:
+        raise InputError(source, "rows", len(rows), "a header and at least one data row")
+    return [c.strip() for c in rows[0]], rows[1:]
+
+
+def _number(source: str, where: str, text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise InputError(source, where, text, "a number") from None
+    if not math.isfinite(value):
+        raise InputError(source, where, text, "a finite number")
+    return value
+
+
+def _table(path: Path, header: list[str], rows: list[list[str]]) -> np.ndarray:
+    source = str(path)
+    out = np.empty((len(rows), len(header)))
+    for i, row in enumerate(rows):
+        if len(row) != len(header):
+            raise InputError(
+                source, f"row {i + 2}", ",".join(row), f"{len(header)} values like the header"
+            )
+        for j, cell in enumerate(row):
+            if cell.strip() == "":
+                raise InputError(source, f"row {i + 2}, column {header[j]!r}", "", "a number")
+            out[i, j] = _number(source, f"row {i + 2}, column {header[j]!r}", cell.strip())
+    t = out[:, 0]
+    if np.any(np.diff(t) <= 0):
+        k = int(np.flatnonzero(np.diff(t) <= 0)[0]) + 1
+        raise InputError(source, f"row {k + 2}, column 't_s'", t[k], "times strictly increasing")
+    return out
+
+
+def read_wind_file(path: Path, park: Park) -> WindSchedule:
+    """Read a wind file (see the module docstring) for ``park``."""
+    source = str(path)
+    header, rows = _rows(path)
+    if header[0] != "t_s":
+        raise InputError(source, "header", ",".join(header), "first column 't_s'")
+    data = _table(path, header, rows)
+    if data[0, 0] != 0.0:
+        raise InputError(source, "row 2, column 't_s'", data[0, 0], "0 (the wind at the start)")
+    cols = header[1:]
+    n = park.n_turbine
+    if cols == ["wind_ms"]:
+        wind = np.repeat(data[:, 1:2], n, axis=1)
+    elif set(cols) == set(park.turbine_names) and len(cols) == n:
+        order = [cols.index(name) for name in park.turbine_names]
+        wind = data[:, 1:][:, order]
+    elif len(cols) == n and not set(cols) & set(park.turbine_names):
+        wind = data[:, 1:]
+    else:
+        raise InputError(
+            source,
+            "turbine columns",
+            len(cols),
+            f"'wind_ms' or one column per turbine ({n} in {park.source}: "
+            f"{', '.join(park.turbine_names[:6])}{', ...' if n > 6 else ''})",
+        )
+    return WindSchedule(t_s=data[:, 0].copy(), wind_ms=np.ascontiguousarray(wind))
+
+
+def read_requests_file(path: Path) -> list[RequestEvent]:
+    """Read a requests file: ``t_s,p_mw,q_mvar`` rows."""
+    source = str(path)
+    header, rows = _rows(path)
+    if header != ["t_s", "p_mw", "q_mvar"]:
+        raise InputError(source, "header", ",".join(header), "'t_s,p_mw,q_mvar'")
+    data = _table(path, header, rows)
+    return [RequestEvent(float(t), float(p), float(q)) for t, p, q in data]

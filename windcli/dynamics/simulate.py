@@ -1,0 +1,683 @@
+"""Time-domain (RMS) simulation of the park carrying out system operator requests (sec. III).
+
+The park is a semi-explicit DAE: the turbines' states x (``windcli.dynamics.dfig``) and the
+network's bus voltages y = [theta, |V|] of every non-grid bus, with
+
+    dx/dt = f(x, V_turbine, set-points, wind)
+    0     = S(V) - S_inj(x, |V|)            S = V conj(Ybus V), the load-flow equations (Kundur)
+
+The grid bus is an infinite bus (V, angle fixed). The network is the park's own Y-bus
+(:func:`windcli.network.ybus.build_admittance`), its Jacobian the power flow's
+(:class:`windcli.network.powerflow.PowerFlowModel`). Integration: implicit trapezoidal rule on the
+stacked DAE with a fixed step, solved by Newton's method on the sparse Jacobian (analytic network
+part, finite differences per turbine block, vectorised over turbines), with the LU factors reused
+while Newton converges fast ("dishonest" Newton) and refreshed when it slows. Events (requests,
+wind steps) are step boundaries: the integration restarts there with the new inputs.
+
+Initialisation: the power flow of the pre-request operating point (every turbine at Po of its wind
+speed, ``q_initial_mvar`` each; sec. III-A: 0.27 MVAr), and every state from it, so that the run
+is flat until the first event. At each request the dispatch (1)-(9) is solved (our IPM) with the
+wind at that time; each turbine gets its P and Q set-points, the speed reference (24) of its
+set-point on the deloaded line (17)/(23) and the pitch loop's steady state from
+:func:`windcli.turbine.operating.operating_points`.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+import numpy.typing as npt
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from windcli.dynamics import dfig
+from windcli.dynamics.dfig import N_STATES, ControlGains, Setpoints, TurbineParams
+from windcli.errors import InputError
+from windcli.network.forms import Pattern
+from windcli.network.park import Park
+from windcli.network.powerflow import PowerFlowModel
+
+if TYPE_CHECKING:
+    from windcli.dispatch.problem import Weights
+
+FloatArray = npt.NDArray[np.float64]
+
+#: the paper's pre-request reactive injection of every turbine, sec. III-A [MVAr]
+Q_INITIAL_MVAR = 0.27
+
+#: set-points within this of Po are "give all you have": the turbine stays on the optimum curve
+#: (14) (as windcli.turbine.operating.SETPOINT_TOL_MW: the IPM meets its bounds to ~1e-8 MW)
+AT_PO_TOL_MW = 1e-6
+
+#: relative finite-difference step of the per-turbine Jacobian blocks: about sqrt(machine eps),
+#: the usual forward-difference choice (the Jacobian only steers Newton; the residual decides)
+FD_REL_STEP = 1.5e-8
+
+
+@dataclass(frozen=True)
+class RequestEvent:
+    """A system operator request arriving at ``t_s`` [s]: P and Q at the grid bus [MW, MVAr]."""
+
+    t_s: float
+    p_mw: float
+    q_mvar: float
+
+
+@dataclass(frozen=True)
+class WindSchedule:
+    """Piecewise-constant wind per turbine: row k holds from ``t_s[k]`` on. [s], [m/s]"""
+
+    t_s: FloatArray  #: shape (k,), t_s[0] == 0, increasing
+    wind_ms: FloatArray  #: shape (k, n_turbine)
+
+    @classmethod
+    def constant(cls, wind_ms: Sequence[float] | FloatArray, n_turbine: int) -> WindSchedule:
+        w = np.broadcast_to(np.asarray(wind_ms, dtype=float), (n_turbine,))
+        return cls(t_s=np.zeros(1), wind_ms=w.reshape(1, -1).copy())
+
+    def at(self, t_s: float) -> FloatArray:
+        k = int(np.searchsorted(self.t_s, t_s, side="right")) - 1
+        return np.asarray(self.wind_ms[max(k, 0)])
+
+
+@dataclass(frozen=True)
+class AppliedRequest:
+    """What one request made of the turbines (park order) [MW, MVAr, pu, deg]."""
+
+    t_s: float
+    p_request_mw: float
+    q_request_mvar: float
+    p_set_mw: FloatArray
+    q_set_mvar: FloatArray
+    omega_ref_pu: FloatArray  #: the speed reference (24) of each set-point
+    pitch_steady_deg: FloatArray  #: the pitch loop's steady state at omega_ref (turbine issue)
+    dispatch_status: str
+    dispatch_pcc_p_mw: float
+    dispatch_pcc_q_mvar: float
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """Sampled trajectories (one row per step, park order of turbines) and the run's outcome.
+
+    ``status`` is "completed" or "newton_failed" (then ``message`` names the time and reason and
+    the arrays hold what was computed up to the last converged step).
+    """
+
+    status: str
+    message: str
+    park_name: str
+    turbine_names: tuple[str, ...]
+    step_s: float
+    t_end_s: float
+    t_s: FloatArray  #: (n_samples,)
+    p_mw: FloatArray  #: (n_samples, n_turbine) turbine output at its bus
+    q_mvar: FloatArray
+    omega_pu: FloatArray
+    pitch_deg: FloatArray
+    v_pu: FloatArray  #: turbine bus voltage magnitude
+    i_dr_pu: FloatArray
+    i_qr_pu: FloatArray
+    p_mec_mw: FloatArray  #: aerodynamic power (10)
+    pcc_p_mw: FloatArray  #: (n_samples,) delivered to the grid at the grid bus
+    pcc_q_mvar: FloatArray
+    states: FloatArray  #: (n_samples, n_turbine, N_STATES), machine pu / deg
+    h_s: FloatArray  #: inertia constants (for energy balances) [s]
+    rated_mw: FloatArray
+    requests: tuple[AppliedRequest, ...]
+    wind: WindSchedule
+    wall_time_s: float
+    newton_iterations: int
+    factorizations: int
+    extra: dict[str, object] = field(default_factory=dict)
+
+    @property
+    def success(self) -> bool:
+        return self.status == "completed"
+
+    @property
+    def n_turbine(self) -> int:
+        return len(self.turbine_names)
+
+
+# --------------------------------------------------------------------------- set-up helpers
+def turbine_params(park: Park) -> tuple[TurbineParams, dict[str, npt.NDArray[np.int64]]]:
+    """Per-turbine model constants from each turbine's model file; the turbines of each model."""
+    from windcli.turbine.aero import k_opt_pu
+    from windcli.turbine.model import load_turbine_model
+
+    n = park.n_turbine
+    cols: dict[str, FloatArray] = {
+        k: np.empty(n)
+        for k in (
+            "h_s",
+            "xm_pu",
+            "xss_pu",
+            "radius_m",
+            "omega_t_base_rad_s",
+            "wind_power_coef",
+            "k_opo_pu",
+            "pitch_max_deg",
+            "rated_mw",
+        )
+    }
+    groups: dict[str, npt.NDArray[np.int64]] = {}
+    names = np.asarray(park.turbine_model)
+    for name in sorted(set(park.turbine_model)):
+        sel = np.flatnonzero(names == name)
+        groups[name] = sel
+        m = load_turbine_model(name)
+        cols["h_s"][sel] = m.inertia_h_s
+        cols["xm_pu"][sel] = m.xm_pu
+        cols["xss_pu"][sel] = m.xs_pu + m.xm_pu
+        cols["radius_m"][sel] = m.rotor_radius_m
+        cols["omega_t_base_rad_s"][sel] = m.omega_turbine_base_rad_s
+        cols["wind_power_coef"][sel] = (
+            0.5 * m.air_density_kgm3 * m.area_m2 / (m.rated_power_kw * 1e3)
+        )  # Eq. (10)
+        cols["k_opo_pu"][sel] = k_opt_pu(m)  # Eq. (14)-(15)
+        cols["pitch_max_deg"][sel] = m.pitch_max_deg
+        cols["rated_mw"][sel] = m.rated_power_mw
+    return TurbineParams(**cols), groups
+
+
+def _operating(
+    park: Park,
+    groups: dict[str, npt.NDArray[np.int64]],
+    wind: FloatArray,
+    p_set_mw: FloatArray | None,
+    source: str,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """(Po [MW], omega_ref [pu], steady pitch [deg]) per turbine from the turbine issue's model."""
+    from windcli.turbine.model import load_turbine_model
+    from windcli.turbine.operating import operating_points
+
+    n = park.n_turbine
+    po, w_ref, beta = np.empty(n), np.empty(n), np.empty(n)
+    for name, sel in groups.items():
+        m = load_turbine_model(name)
+        op = operating_points(
+            m,
+            wind[sel],
+            None if p_set_mw is None else p_set_mw[sel],
+            park.turbine_deload_pct[sel],
+            source=source,
+            names=tuple(park.turbine_names[i] for i in sel),
+        )
+        po[sel], w_ref[sel], beta[sel] = op.po_mw, op.omega_ref_pu, op.pitch_deg
+    return po, w_ref, beta
+
+
+def check_wind(park: Park, groups: dict[str, npt.NDArray[np.int64]], wind: WindSchedule) -> None:
+    """Every turbine must run (cut-in..cut-out) all the time: tripping is not modelled."""
+    from windcli.turbine.model import load_turbine_model
+
+    w = np.asarray(wind.wind_ms, dtype=float)
+    if w.ndim != 2 or w.shape[1] != park.n_turbine:
+        raise InputError(
+            "wind",
+            "turbine count",
+            w.shape[-1] if w.ndim else 0,
+            f"one wind speed per turbine ({park.n_turbine} in {park.source})",
+        )
+    for name, sel in groups.items():
+        m = load_turbine_model(name)
+        bad = np.argwhere(
+            ~np.isfinite(w[:, sel]) | (w[:, sel] < m.cut_in_ms) | (w[:, sel] > m.cut_out_ms)
+        )
+        if bad.size:
+            k, j = (int(v) for v in bad[0])
+            raise InputError(
+                "wind",
+                f"{park.turbine_names[sel[j]]} at t = {wind.t_s[k]:g} s",
+                float(w[k, sel[j]]),
+                f"a wind speed in [{m.cut_in_ms:g}, {m.cut_out_ms:g}] m/s "
+                "(stopping or tripping a turbine is not simulated)",
+            )
+
+
+# --------------------------------------------------------------------------- the DAE
+class ParkDAE:
+    """Residual and Jacobian of one implicit trapezoidal step of the park's DAE."""
+
+    def __init__(self, park: Park, params: TurbineParams, gains: ControlGains) -> None:
+        self.park = park
+        self.p = params
+        self.g = gains
+        self.pf = PowerFlowModel(park)
+        self.nt = park.n_turbine
+        self.nx = self.nt * N_STATES
+        self.pq = self.pf.pq
+        self.npq = self.pq.size
+        pos = np.full(park.n_bus, -1)
+        pos[self.pq] = np.arange(self.npq)
+        self.tb = park.turbine_bus
+        self.tpos = pos[self.tb]  # position of each turbine's bus among the pq buses
+        self.scale = params.rated_mw / park.s_mva  # machine pu -> park pu
+        self.vm = np.full(park.n_bus, park.grid_v_pu)
+        self.va = np.full(park.n_bus, park.grid_theta_rad)
+        self._build_pattern()
+
+    # ---- pieces
+    def split(self, z: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        x = z[: self.nx].reshape(self.nt, N_STATES)
+        vm, va = self.vm.copy(), self.va.copy()
+        va[self.pq] = z[self.nx : self.nx + self.npq]
+        vm[self.pq] = z[self.nx + self.npq :]
+        return x, vm, va
+
+    def network_mismatch(self, x: FloatArray, vm: FloatArray, va: FloatArray) -> FloatArray:
+        p_e, q_e = dfig.electrical_pq_pu(self.p, x, vm[self.tb])
+        nb = self.park.n_bus
+        s_inj = np.bincount(self.tb, p_e * self.scale, nb) + 1j * np.bincount(
+            self.tb, q_e * self.scale, nb
+        )
+        ds = self.pf.form.value(vm, va) - s_inj
+        return np.concatenate([ds[self.pq].real, ds[self.pq].imag])
+
+    def residual(
+        self, z: FloatArray, x_n: FloatArray, f_n: FloatArray, h: float, s: Setpoints
+    ) -> tuple[FloatArray, FloatArray]:
+        """[x - x_n - h/2 (f + f_n); g] and f at z."""
+        x, vm, va = self.split(z)
+        f = dfig.derivatives(self.p, self.g, x, vm[self.tb], s)
+        r_x = (x - x_n - 0.5 * h * (f + f_n)).ravel()
+        return np.concatenate([r_x, self.network_mismatch(x, vm, va)]), f
+
+    # ---- Jacobian: fixed pattern, values refreshed
+    def _build_pattern(self) -> None:
+        nt, ns, nx, npq = self.nt, N_STATES, self.nx, self.npq
+        i_t = np.arange(nt)
+        # turbine blocks: d f_i / d x_i (ns x ns each)
+        rb = (i_t[:, None, None] * ns + np.arange(ns)[None, :, None]) * np.ones((1, 1, ns), int)
+        cb = (i_t[:, None, None] * ns + np.arange(ns)[None, None, :]) * np.ones((1, ns, 1), int)
+        # d f_i / d |V_i|
+        rv = (i_t[:, None] * ns + np.arange(ns)[None, :]).ravel()
+        cv = np.repeat(nx + npq + self.tpos, ns)
+        # network: power-flow Jacobian triplets (rows P, Q of pq; cols theta, |V| of pq)
+        pfm = self.pf
+        rows, buses, _, _ = pfm.form.jacobian_triplets(np.ones(self.park.n_bus), self.va)
+        keep = pfm._keep
+        rpos = np.full(self.park.n_bus, -1)
+        rpos[self.pq] = np.arange(npq)
+        r, c = rpos[rows[keep]], rpos[buses[keep]]
+        self._n_pf = 4 * r.size
+        r_net = nx + np.concatenate([r, r, r + npq, r + npq])
+        c_net = nx + np.concatenate([c, c + npq, c, c + npq])
+        # d g / d x: P row <- omega, i_qr; Q row <- i_dr
+        r_gx = nx + np.concatenate([self.tpos, self.tpos, npq + self.tpos])
+        c_gx = np.concatenate([i_t * ns + dfig.OMEGA, i_t * ns + dfig.I_QR, i_t * ns + dfig.I_DR])
+        # d g / d |V_i| at the turbine buses: P and Q rows
+        r_gv = nx + np.concatenate([self.tpos, npq + self.tpos])
+        c_gv = nx + npq + np.concatenate([self.tpos, self.tpos])
+        self._rows = np.concatenate([rb.ravel(), rv, r_net, r_gx, r_gv])
+        self._cols = np.concatenate([cb.ravel(), cv, c_net, c_gx, c_gv])
+        n = nx + 2 * npq
+        self.pattern = Pattern.from_triplets(self._rows, self._cols, (n, n))
+
+    def jacobian(self, z: FloatArray, h: float, s: Setpoints) -> sp.csc_matrix:
+        p, ns = self.p, N_STATES
+        x, vm, va = self.split(z)
+        v_t = vm[self.tb]
+        f0 = dfig.derivatives(p, self.g, x, v_t, s)
+        blocks = np.empty((self.nt, ns, ns))
+        for k in range(ns):  # one perturbation of state k in every turbine at once
+            xp = x.copy()
+            dk = FD_REL_STEP * np.maximum(1.0, np.abs(x[:, k]))
+            xp[:, k] += dk
+            blocks[:, :, k] = (dfig.derivatives(p, self.g, xp, v_t, s) - f0) / dk[:, None]
+        dv = FD_REL_STEP * np.maximum(1.0, v_t)
+        fv = (dfig.derivatives(p, self.g, x, v_t + dv, s) - f0) / dv[:, None]
+        jb = -0.5 * h * blocks
+        jb[:, np.arange(ns), np.arange(ns)] += 1.0
+        # network part: the power flow's Jacobian values in its own triplet order
+        _, _, d_th, d_vm = self.pf.form.jacobian_triplets(vm, va)
+        d_th, d_vm = d_th[self.pf._keep], d_vm[self.pf._keep]
+        net = np.concatenate([d_th.real, d_vm.real, d_th.imag, d_vm.imag])
+        c = self.scale * p.xm_pu / p.xss_pu
+        omega, i_dr, i_qr = x[:, dfig.OMEGA], x[:, dfig.I_DR], x[:, dfig.I_QR]
+        # g = S(V) - S_inj: minus the injections' derivatives (Slootweg 2003, (13)-(15))
+        gx = -np.concatenate([c * v_t * i_qr, c * omega * v_t, c * v_t])
+        gv = -np.concatenate([c * omega * i_qr, c * (i_dr - 2.0 * v_t / p.xm_pu)])
+        vals = np.concatenate([jb.ravel(), -0.5 * h * fv.ravel(), net, gx, gv])
+        return self.pattern.matrix(vals).tocsc()
+
+
+# --------------------------------------------------------------------------- the run
+def _step_grid(events: Sequence[float], t_end_s: float, step_s: float) -> FloatArray:
+    """Sample times: a uniform step in each segment between events (events are step ends)."""
+    cuts = sorted({0.0, t_end_s, *(t for t in events if 0.0 < t < t_end_s)})
+    pieces = [np.zeros(1)]
+    for a, b in itertools.pairwise(cuts):
+        n = max(1, math.ceil((b - a) / step_s - 1e-9))
+        pieces.append(a + (b - a) * np.arange(1, n + 1) / n)
+    return np.concatenate(pieces)
+
+
+def simulate(
+    park: Park,
+    *,
+    requests: Sequence[RequestEvent],
+    weights: Weights,
+    wind: WindSchedule,
+    t_end_s: float,
+    step_s: float,
+    gains: ControlGains | None = None,
+    q_initial_mvar: float = Q_INITIAL_MVAR,
+    newton_tol: float = 1e-10,
+    newton_max_iter: int = 20,
+    progress: Callable[[float, float], None] | None = None,
+) -> SimulationResult:
+    """Simulate the park from its pre-request operating point through ``requests``.
+
+    Parameters
+    ----------
+    requests : sequence of RequestEvent
+        System operator requests; each one runs the dispatch (1)-(9) with ``weights``.
+    weights : windcli.dispatch.problem.Weights
+    wind : WindSchedule
+        Wind per turbine over time [m/s].
+    t_end_s, step_s : float
+        Length of the run and the integration step [s].
+    newton_tol : float
+        Newton stops when the largest residual (states in their units, network in pu) is below.
+    newton_max_iter : int
+        Newton iterations per step at most; beyond, the run stops with status "newton_failed".
+    progress : callable(t_done_s, t_end_s), optional
+    """
+    from windcli.dispatch import resolve_availability, solve_dispatch
+    from windcli.dispatch.problem import Request
+
+    t_wall = time.perf_counter()
+    gains = gains or ControlGains()
+    if not (math.isfinite(step_s) and step_s > 0):
+        raise InputError("--step", "step", step_s, "a positive number of seconds")
+    if not (math.isfinite(t_end_s) and t_end_s > 0):
+        raise InputError("--t-end", "t_end", t_end_s, "a positive number of seconds")
+    if step_s > t_end_s:
+        raise InputError("--step", "step", step_s, f"at most the run length {t_end_s:g} s")
+    for ev in requests:
+        if not (math.isfinite(ev.t_s) and 0.0 <= ev.t_s < t_end_s):
+            raise InputError(
+                "--request-at", "request time", ev.t_s, f"a time in [0, {t_end_s:g}) s (the run)"
+            )
+    params, groups = turbine_params(park)
+    check_wind(park, groups, wind)
+    nt = park.n_turbine
+    names = park.turbine_names
+    rated = params.rated_mw
+
+    # ---- pre-request operating point: Po of each wind speed, q_initial each (sec. III-A)
+    w0 = wind.at(0.0)
+    po0, omega0, beta0 = _operating(park, groups, w0, None, "--wind")
+    dae = ParkDAE(park, params, gains)
+    s_spec = np.zeros(park.n_bus, dtype=complex)
+    np.add.at(s_spec, park.turbine_bus, (po0 + 1j * q_initial_mvar) / park.s_mva)
+    pf = dae.pf.solve(s_spec)
+    if not pf.converged:
+        raise InputError(
+            park.source, "initial power flow", pf.max_mismatch_pu, "a park whose power flow solves"
+        )
+    v_t0 = pf.v_pu[park.turbine_bus]
+    x = dfig.initial_states(params, v_t0, po0 / rated, q_initial_mvar / rated, omega0, beta0)
+    setp = Setpoints(
+        p_set_pu=np.full(nt, np.inf),  # no set-point: follow the optimum curve (14)
+        q_set_pu=np.full(nt, q_initial_mvar) / rated,
+        omega_ref_pu=omega0,
+        wind_ms=w0,
+    )
+
+    # ---- the dispatch of every request (with the wind at its time), before integrating
+    applied: list[AppliedRequest] = []
+    for ev in sorted(requests, key=lambda e: e.t_s):
+        w_r = wind.at(ev.t_s)
+        avail = resolve_availability(park, wind_ms=list(w_r))
+        res = solve_dispatch(park, Request(ev.p_mw, ev.q_mvar), weights, avail)
+        if not res.success:
+            return _failed_before_start(park, ev, res.message, step_s, t_end_s, wind, t_wall)
+        p_set = np.clip(res.p_mw, 0.0, avail.p_max_mw)
+        _, w_ref, beta_ss = _operating(park, groups, w_r, p_set, "dispatch set-point")
+        applied.append(
+            AppliedRequest(
+                t_s=ev.t_s,
+                p_request_mw=ev.p_mw,
+                q_request_mvar=ev.q_mvar,
+                p_set_mw=p_set,
+                q_set_mvar=np.asarray(res.q_mvar, dtype=float),
+                omega_ref_pu=w_ref,
+                pitch_steady_deg=beta_ss,
+                dispatch_status=str(res.status),
+                dispatch_pcc_p_mw=res.pcc_p_mw,
+                dispatch_pcc_q_mvar=res.pcc_q_mvar,
+            )
+        )
+
+    # ---- events and samples
+    events = sorted({*(a.t_s for a in applied), *(float(t) for t in wind.t_s[1:])})
+    t_grid = _step_grid(events, t_end_s, step_s)
+    n_s = t_grid.size
+    states = np.full((n_s, nt, N_STATES), np.nan)
+    vm_hist = np.full((n_s, park.n_bus), np.nan)
+    va_hist = np.full((n_s, park.n_bus), np.nan)
+    z = np.concatenate([x.ravel(), pf.theta_rad[dae.pq], pf.v_pu[dae.pq]])
+    states[0], (_, vm_hist[0], va_hist[0]) = x, dae.split(z)[:3]
+
+    def setpoints_at(t: float) -> Setpoints:
+        """Inputs in force from ``t`` on (events at t included)."""
+        w = wind.at(t)
+        last = [a for a in applied if a.t_s <= t + 1e-12]
+        if last:
+            a = last[-1]
+            p_set = np.where(a.p_set_mw >= _po(w) - AT_PO_TOL_MW, np.inf, a.p_set_mw)
+            q_set = a.q_set_mvar
+        else:
+            p_set, q_set = np.full(nt, np.inf), np.full(nt, q_initial_mvar)
+        p_cmd = np.where(np.isfinite(p_set), p_set, np.nan)
+        _, w_ref, _ = _operating(
+            park, groups, w, None if not np.isfinite(p_cmd).any() else _fill(p_cmd, w), "set-point"
+        )
+        return Setpoints(
+            p_set_pu=p_set / rated, q_set_pu=q_set / rated, omega_ref_pu=w_ref, wind_ms=w
+        )
+
+    po_cache: dict[bytes, FloatArray] = {}
+
+    def _po(w: FloatArray) -> FloatArray:
+        key = w.tobytes()
+        if key not in po_cache:
+            po_cache[key] = _operating(park, groups, w, None, "--wind")[0]
+        return po_cache[key]
+
+    def _fill(p_cmd: FloatArray, w: FloatArray) -> FloatArray:
+        """Turbines without a set-point take Po (their optimum point)."""
+        return np.where(np.isnan(p_cmd), _po(w), np.minimum(p_cmd, _po(w)))
+
+    setp = setpoints_at(0.0) if any(a.t_s <= 0.0 for a in applied) else setp
+    event_set = set(events)
+    x_n = x
+    f_n = dfig.derivatives(params, gains, x_n, v_t0, setp)
+    lu = None
+    lu_h = -1.0
+    n_newton = n_fact = 0
+    status, message = "completed", "completed"
+    last = 0
+    report_every = max(1, n_s // 200)
+    for k in range(1, n_s):
+        t0, t1 = t_grid[k - 1], t_grid[k]
+        if t0 in event_set and t0 > 0.0:  # restart with the inputs in force from t0
+            setp = setpoints_at(t0)
+            _, vm0, _ = dae.split(z)
+            f_n = dfig.derivatives(params, gains, x_n, vm0[park.turbine_bus], setp)
+            lu = None
+        h = t1 - t0
+        if lu is not None and abs(h - lu_h) > 1e-12 * max(h, 1.0):
+            lu = None
+        z_new = z.copy()
+        r, f = dae.residual(z_new, x_n, f_n, h, setp)
+        norm = float(np.max(np.abs(r)))
+        it = 0
+        fresh = False  # the LU in use was factorised during this step
+        while norm > newton_tol:
+            if it >= newton_max_iter or not math.isfinite(norm):
+                break
+            if lu is None:
+                try:
+                    lu = spla.splu(dae.jacobian(z_new, h, setp))
+                except RuntimeError:  # singular Jacobian
+                    norm = math.inf
+                    break
+                lu_h, n_fact, fresh = h, n_fact + 1, True
+            z_new = z_new + lu.solve(-r)
+            prev = norm
+            r, f = dae.residual(z_new, x_n, f_n, h, setp)
+            norm = float(np.max(np.abs(r)))
+            it += 1
+            if norm > 0.25 * prev and not fresh:
+                lu = None  # a stale Jacobian that converges slowly: refresh it
+        n_newton += it
+        if not norm <= newton_tol:
+            status = "newton_failed"
+            why = "non-finite residual" if not math.isfinite(norm) else f"residual {norm:.3g}"
+            message = (
+                f"Newton did not converge at t = {t1:.6g} s (step from {t0:.6g} s) after {it} "
+                f"iterations: {why} > tol {newton_tol:g}"
+            )
+            break
+        z = z_new
+        x_n = z[: dae.nx].reshape(nt, N_STATES).copy()
+        f_n = f
+        states[k] = x_n
+        _, vm_hist[k], va_hist[k] = dae.split(z)
+        last = k
+        if progress is not None and (k % report_every == 0 or k == n_s - 1):
+            progress(float(t1), t_end_s)
+
+    keep = slice(0, last + 1)
+    return _result(
+        park,
+        params,
+        dae,
+        status,
+        message,
+        step_s,
+        t_end_s,
+        t_grid[keep],
+        states[keep],
+        vm_hist[keep],
+        va_hist[keep],
+        tuple(applied),
+        wind,
+        time.perf_counter() - t_wall,
+        n_newton,
+        n_fact,
+        names,
+    )
+
+
+def _result(
+    park: Park,
+    params: TurbineParams,
+    dae: ParkDAE,
+    status: str,
+    message: str,
+    step_s: float,
+    t_end_s: float,
+    t: FloatArray,
+    states: FloatArray,
+    vm: FloatArray,
+    va: FloatArray,
+    applied: tuple[AppliedRequest, ...],
+    wind: WindSchedule,
+    wall: float,
+    n_newton: int,
+    n_fact: int,
+    names: tuple[str, ...],
+) -> SimulationResult:
+    """Post-process the sampled states into MW, MVAr, pu and deg (vectorised over samples)."""
+    ns, nt = states.shape[0], states.shape[1]
+    flat = states.reshape(ns * nt, N_STATES)
+    tile = _tile_params(params, ns)
+    v_t = vm[:, park.turbine_bus]
+    p_e, q_e = dfig.electrical_pq_pu(tile, flat, v_t.ravel())
+    rated = params.rated_mw
+    winds = np.stack([wind.at(float(ti)) for ti in t]) if ns else np.zeros((0, nt))
+    p_mec = dfig.aero_power_pu(tile, flat[:, dfig.OMEGA], flat[:, dfig.PITCH], winds.ravel())
+    s_bus = np.stack([dae.pf.form.value(vm[i], va[i]) for i in range(ns)]) if ns else None
+    pcc = -s_bus[:, park.grid_bus] * park.s_mva if s_bus is not None else np.zeros(0, complex)
+    return SimulationResult(
+        status=status,
+        message=message,
+        park_name=park.name,
+        turbine_names=names,
+        step_s=step_s,
+        t_end_s=t_end_s,
+        t_s=t,
+        p_mw=p_e.reshape(ns, nt) * rated,
+        q_mvar=q_e.reshape(ns, nt) * rated,
+        omega_pu=states[:, :, dfig.OMEGA],
+        pitch_deg=states[:, :, dfig.PITCH],
+        v_pu=v_t,
+        i_dr_pu=states[:, :, dfig.I_DR],
+        i_qr_pu=states[:, :, dfig.I_QR],
+        p_mec_mw=p_mec.reshape(ns, nt) * rated,
+        pcc_p_mw=np.asarray(pcc.real),
+        pcc_q_mvar=np.asarray(pcc.imag),
+        states=states,
+        h_s=params.h_s,
+        rated_mw=rated,
+        requests=applied,
+        wind=wind,
+        wall_time_s=wall,
+        newton_iterations=n_newton,
+        factorizations=n_fact,
+    )
+
+
+def _tile_params(p: TurbineParams, n: int) -> TurbineParams:
+    return TurbineParams(**{k: np.tile(getattr(p, k), n) for k in p.__dataclass_fields__})
+
+
+def _failed_before_start(
+    park: Park,
+    r: RequestEvent,
+    why: str,
+    step_s: float,
+    t_end_s: float,
+    wind: WindSchedule,
+    t_wall: float,
+) -> SimulationResult:
+    nt = park.n_turbine
+    empty = np.zeros((0, nt))
+    return SimulationResult(
+        status="dispatch_failed",
+        message=f"the dispatch of the request at t = {r.t_s:g} s did not converge: {why}",
+        park_name=park.name,
+        turbine_names=park.turbine_names,
+        step_s=step_s,
+        t_end_s=t_end_s,
+        t_s=np.zeros(0),
+        p_mw=empty,
+        q_mvar=empty,
+        omega_pu=empty,
+        pitch_deg=empty,
+        v_pu=empty,
+        i_dr_pu=empty,
+        i_qr_pu=empty,
+        p_mec_mw=empty,
+        pcc_p_mw=np.zeros(0),
+        pcc_q_mvar=np.zeros(0),
+        states=np.zeros((0, nt, N_STATES)),
+        h_s=np.zeros(nt),
+        rated_mw=np.zeros(nt),
+        requests=(),
+        wind=wind,
+        wall_time_s=time.perf_counter() - t_wall,
+        newton_iterations=0,
+        factorizations=0,
+    )

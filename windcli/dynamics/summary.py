@@ -1,0 +1,262 @@
+"""Post-processing of a simulation: settling times, energy balance, the JSON summary, the
+time-series table (CSV, Parquet) and the figures (the paper's Figs. 7-14, one quantity each)."""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from windcli.dynamics.simulate import SimulationResult
+
+FloatArray = npt.NDArray[np.float64]
+
+#: the settling band: within 1 % of the set-point (the issue's criterion) ...
+SETTLING_BAND = 0.01
+#: ... but never narrower than this [MW or MVAr]: 1 % of a set-point near zero would ask for
+#: a band far below what the set-point itself means (0.1 % of a 660 kW turbine's rating)
+SETTLING_FLOOR = 6.6e-4
+
+#: per-turbine columns of the time series: (column suffix, result attribute)
+SERIES = (
+    ("p_mw", "p_mw"),
+    ("q_mvar", "q_mvar"),
+    ("omega_pu", "omega_pu"),
+    ("pitch_deg", "pitch_deg"),
+    ("v_pu", "v_pu"),
+    ("i_dr_pu", "i_dr_pu"),
+    ("i_qr_pu", "i_qr_pu"),
+)
+
+#: figures: (file stem, result attribute, axis label, title)
+FIGURES = (
+    ("p", "p_mw", "P (MW)", "Injected active power of each turbine"),
+    ("q", "q_mvar", "Q (MVAr)", "Injected reactive power of each turbine"),
+    ("omega", "omega_pu", "omega_r (pu)", "Rotor speed referred to the generator side"),
+    ("pitch", "pitch_deg", "beta (deg)", "Pitch angle of each turbine"),
+    ("v", "v_pu", "V (pu)", "Turbine bus voltage"),
+    ("i_dr", "i_dr_pu", "i_dr (pu)", "Rotor current, d axis"),
+    ("i_qr", "i_qr_pu", "i_qr (pu)", "Rotor current, q axis"),
+)
+
+
+def final_setpoints(r: SimulationResult) -> tuple[FloatArray, FloatArray, float]:
+    """(P set [MW], Q set [MVAr], time of the last request [s]); before any request: the
+    pre-request point (Po and the initial Q)."""
+    if r.requests:
+        a = r.requests[-1]
+        return a.p_set_mw, a.q_set_mvar, a.t_s
+    return r.p_mw[0], r.q_mvar[0], 0.0
+
+
+def settling_times_s(r: SimulationResult) -> FloatArray:
+    """Per turbine: time after the last request at which P and Q stay within 1 % of their
+    set-points until the end (NaN when still outside at the end). [s]"""
+    p_set, q_set, t_req = final_setpoints(r)
+    after = r.t_s >= t_req
+    t = r.t_s[after]
+    band_p = np.maximum(SETTLING_BAND * np.abs(p_set), SETTLING_FLOOR)
+    band_q = np.maximum(SETTLING_BAND * np.abs(q_set), SETTLING_FLOOR)
+    outside = (np.abs(r.p_mw[after] - p_set) > band_p) | (np.abs(r.q_mvar[after] - q_set) > band_q)
+    out = np.zeros(r.n_turbine)
+    for_any = outside.any(axis=0)
+    last = outside.shape[0] - 1 - np.argmax(outside[::-1], axis=0)  # last sample outside
+    settled_at = np.where(last + 1 < t.size, t[np.minimum(last + 1, t.size - 1)], np.nan)
+    out = np.where(for_any, settled_at - t_req, 0.0)
+    return np.where(outside[-1], np.nan, out)
+
+
+@dataclass(frozen=True)
+class EnergyBalance:
+    """Per turbine over the run [MJ]: the mechanical energy in, the electrical energy out (both
+    by the trapezoidal rule on the samples), the change of kinetic energy H omega^2 S_rated."""
+
+    mechanical_in_mj: FloatArray
+    electrical_out_mj: FloatArray
+    kinetic_change_mj: FloatArray
+
+    @property
+    def error_mj(self) -> FloatArray:
+        return self.mechanical_in_mj - self.electrical_out_mj - self.kinetic_change_mj
+
+
+def energy_balance(r: SimulationResult) -> EnergyBalance:
+    """Mechanical in minus electrical out against the change of kinetic energy, per turbine.
+
+    Kinetic energy of the one-mass shaft: E = H S_rated omega^2 (Kundur 1994, (3.9)); the
+    generator is lossless in this model, so the electrical output is the air-gap power.
+    """
+    t = r.t_s
+    e_m = np.trapezoid(r.p_mec_mw, t, axis=0)
+    e_e = np.trapezoid(r.p_mw, t, axis=0)
+    ke = r.h_s * r.rated_mw * r.omega_pu**2
+    return EnergyBalance(np.asarray(e_m), np.asarray(e_e), ke[-1] - ke[0])
+
+
+def summary_dict(r: SimulationResult) -> dict[str, Any]:
+    """The JSON summary (``windcli simulate --json``)."""
+    p_set, q_set, t_req = final_setpoints(r)
+    settle = settling_times_s(r)
+    eb = energy_balance(r) if r.t_s.size > 1 else None
+    last = -1
+    turbines = []
+    for i, name in enumerate(r.turbine_names):
+        row: dict[str, Any] = {"name": name}
+        if r.t_s.size:
+            row |= {
+                "p_set_mw": float(p_set[i]),
+                "q_set_mvar": float(q_set[i]),
+                "p_final_mw": float(r.p_mw[last, i]),
+                "q_final_mvar": float(r.q_mvar[last, i]),
+                "omega_initial_pu": float(r.omega_pu[0, i]),
+                "omega_final_pu": float(r.omega_pu[last, i]),
+                "pitch_initial_deg": float(r.pitch_deg[0, i]),
+                "pitch_final_deg": float(r.pitch_deg[last, i]),
+                "v_final_pu": float(r.v_pu[last, i]),
+                "settling_time_s": _num(settle[i]),
+            }
+            if r.requests:
+                a = r.requests[-1]
+                row |= {
+                    "omega_ref_pu": float(a.omega_ref_pu[i]),
+                    "pitch_steady_state_deg": float(a.pitch_steady_deg[i]),
+                }
+            if eb is not None:
+                row["energy_balance_error_mj"] = float(eb.error_mj[i])
+                row["kinetic_energy_change_mj"] = float(eb.kinetic_change_mj[i])
+        turbines.append(row)
+    return {
+        "status": r.status,
+        "message": r.message,
+        "park": r.park_name,
+        "t_end_s": r.t_end_s,
+        "t_last_s": float(r.t_s[-1]) if r.t_s.size else None,
+        "step_s": r.step_s,
+        "wall_time_s": r.wall_time_s,
+        "newton_iterations": r.newton_iterations,
+        "jacobian_factorizations": r.factorizations,
+        "requests": [
+            {
+                "t_s": a.t_s,
+                "p_mw": a.p_request_mw,
+                "q_mvar": a.q_request_mvar,
+                "dispatch_status": a.dispatch_status,
+                "dispatch_pcc_p_mw": a.dispatch_pcc_p_mw,
+                "dispatch_pcc_q_mvar": a.dispatch_pcc_q_mvar,
+            }
+            for a in r.requests
+        ],
+        "turbines": turbines,
+        "pcc": {
+            "p_initial_mw": float(r.pcc_p_mw[0]) if r.t_s.size else None,
+            "q_initial_mvar": float(r.pcc_q_mvar[0]) if r.t_s.size else None,
+            "p_final_mw": float(r.pcc_p_mw[-1]) if r.t_s.size else None,
+            "q_final_mvar": float(r.pcc_q_mvar[-1]) if r.t_s.size else None,
+            "p_request_mw": r.requests[-1].p_request_mw if r.requests else None,
+            "q_request_mvar": r.requests[-1].q_request_mvar if r.requests else None,
+        },
+        "request_t_s": t_req if r.requests else None,
+    }
+
+
+def _num(v: float) -> float | None:
+    return None if not math.isfinite(float(v)) else float(v)
+
+
+def column_names(r: SimulationResult) -> list[str]:
+    cols = ["t_s"]
+    for suffix, _ in SERIES:
+        cols += [f"{name}_{suffix}" for name in r.turbine_names]
+    return [*cols, "pcc_p_mw", "pcc_q_mvar"]
+
+
+def series_matrix(r: SimulationResult) -> FloatArray:
+    """The time series as one matrix, columns as :func:`column_names`."""
+    parts = [r.t_s[:, None]]
+    parts += [getattr(r, attr) for _, attr in SERIES]
+    parts += [r.pcc_p_mw[:, None], r.pcc_q_mvar[:, None]]
+    return np.hstack(parts)
+
+
+def series_csv(r: SimulationResult) -> str:
+    """The time series as CSV text (wide: one row per sample)."""
+    import io
+
+    buf = io.StringIO()
+    buf.write(",".join(column_names(r)) + "\n")
+    np.savetxt(buf, series_matrix(r), delimiter=",", fmt="%.10g")
+    return buf.getvalue()
+
+
+def _atomic_binary(path: Path, write: Any) -> Path:
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
+    try:
+        write(tmp)
+        mask = os.umask(0)
+        os.umask(mask)
+        os.chmod(tmp, 0o666 & ~mask)  # mkstemp makes 0600; give the usual mode
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def write_parquet(r: SimulationResult, path: Path) -> Path | None:
+    """The time series as Parquet when pyarrow is installed (else None: CSV only)."""
+    try:
+        import pyarrow  # noqa: F401
+    except ImportError:
+        return None
+    import pandas as pd
+
+    frame = pd.DataFrame(series_matrix(r), columns=column_names(r))
+    return _atomic_binary(path, lambda tmp: frame.to_parquet(tmp, index=False))
+
+
+def write_figures(r: SimulationResult, out_dir: Path, prefix: str = "simulate") -> list[Path]:
+    """One PNG per quantity (the paper's Figs. 7-14 and the PCC), one line per turbine, the
+    request times marked."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    paths = []
+    items: list[tuple[str, str, Any, str]] = [
+        (stem, label, getattr(r, attr), title) for stem, attr, label, title in FIGURES
+    ]
+    for stem, label, data, title in [
+        *items,
+        ("pcc", "P (MW), Q (MVAr)", None, "Power delivered at the grid connection"),
+    ]:
+        fig, ax = plt.subplots(figsize=(7.0, 4.0), dpi=100)
+        if data is None:
+            ax.plot(r.t_s, r.pcc_p_mw, label="P (MW)")
+            ax.plot(r.t_s, r.pcc_q_mvar, label="Q (MVAr)")
+        else:
+            for i, name in enumerate(r.turbine_names[:20]):
+                ax.plot(r.t_s, data[:, i], label=name, lw=1.2)
+        for a in r.requests:
+            ax.axvline(a.t_s, color="0.4", ls="--", lw=0.8)
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel(label)
+        ax.set_title(
+            title + (" (first 20 turbines)" if r.n_turbine > 20 and data is not None else "")
+        )
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7, ncol=2)
+        ax.ticklabel_format(axis="y", useOffset=False)
+        fig.tight_layout()
+        path = out_dir / f"{prefix}-{stem}.png"
+        _atomic_binary(path, lambda tmp, fig=fig: fig.savefig(tmp, format="png"))
+        plt.close(fig)
+        paths.append(path)
+    return paths
