@@ -80,8 +80,9 @@ def main() -> None:
         solvers.append(("socp relaxation", lambda p=prob: solve_relaxation(p)))
         times: dict[str, list[float]] = {s: [] for s, _ in solvers}
         last: dict[str, Any] = {}
-        for _ in range(args.repeat):
+        for rep in range(args.repeat):
             for s, fn in solvers:
+                console.log(f"{name}: {s} (run {rep + 1}/{args.repeat})")
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")
                     t0 = time.perf_counter()

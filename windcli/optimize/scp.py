@@ -269,14 +269,15 @@ def _quiet_stdout() -> Iterator[None]:
 def _solver_tolerances(solver: str, tol: float) -> dict[str, Any]:
     """Each backend's own names for 'solve accurately'."""
     table: dict[str, dict[str, Any]] = {
-        "osqp": {"eps_abs": tol, "eps_rel": tol, "max_iter": 200000, "polish": True},
+        # OSQP is first order: it rarely reaches 1e-11; cap its work so a failure is quick
+        "osqp": {"eps_abs": tol, "eps_rel": tol, "max_iter": 20000, "polish": True},
         "clarabel": {"tol_gap_abs": tol, "tol_gap_rel": tol, "tol_feas": tol},
         "piqp": {"eps_abs": tol, "eps_rel": tol},
         "proxqp": {"eps_abs": tol, "eps_rel": 0.0},
         "highs": {"output_flag": False},
         "daqp": {},
         "quadprog": {},
-        "scs": {"eps_abs": tol, "eps_rel": tol},
+        "scs": {"eps_abs": tol, "eps_rel": tol, "max_iters": 20000},
     }
     return table.get(solver, {})
 
