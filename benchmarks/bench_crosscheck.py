@@ -61,23 +61,37 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--sizes", type=int, nargs="*", default=[50, 200])
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument(
+        "--budget",
+        type=float,
+        default=10.0,
+        help="a solver slower than this [s] on one case is skipped on larger ones",
+    )
     args = ap.parse_args()
     console = Console()
     rows: list[dict[str, Any]] = []
+    too_slow: set[str] = set()  # backends whose first run on a smaller case exceeded the budget
     for name, park, req, av in cases(args.sizes):
         prob = DispatchProblem(park, req, Weights.case("b"), av.p_max_mw, av.p_min_mw)
         solvers: list[tuple[str, Any]] = [
             ("ipm", lambda p=prob: solve_ipm(p)),
-            ("scp cvxpy+clarabel (DPP)", lambda p=prob: solve_scp(p, SCPOptions(backend="cvxpy"))),
+            (
+                "scp cvxpy+clarabel (DPP)",
+                lambda p=prob: solve_scp(p, SCPOptions(backend="cvxpy", max_time_s=args.budget)),
+            ),
         ]
         solvers += [
             (
                 f"scp qpsolvers:{b}",
-                lambda p=prob, b=b: solve_scp(p, SCPOptions(backend=f"qpsolvers:{b}")),
+                lambda p=prob, b=b: solve_scp(
+                    p, SCPOptions(backend=f"qpsolvers:{b}", max_time_s=args.budget)
+                ),
             )
             for b in qp_backends()
         ]
         solvers.append(("socp relaxation", lambda p=prob: solve_relaxation(p)))
+        skipped = [s for s, _ in solvers if s in too_slow]
+        solvers = [(s, fn) for s, fn in solvers if s not in too_slow]
         times: dict[str, list[float]] = {s: [] for s, _ in solvers}
         last: dict[str, Any] = {}
         for rep in range(args.repeat):
@@ -89,6 +103,25 @@ def main() -> None:
                     res = fn()
                     times[s].append(time.perf_counter() - t0)
                 last[s] = res
+                if times[s][-1] > args.budget:
+                    too_slow.add(s)
+        for s in skipped:
+            rows.append(
+                {
+                    "case": name,
+                    "n_turbine": park.n_turbine,
+                    "solver": s,
+                    "status": "skipped (over the time budget on a smaller case)",
+                    "time_s": float("nan"),
+                    "ratio_to_ipm": float("nan"),
+                    "iterations": 0,
+                    "qp_solves": 0,
+                    "ms_per_qp": None,
+                    "cvxpy_build_s": None,
+                    "rel_objective_diff": None,
+                    "raw_times_s": [],
+                }
+            )
         t_ipm = statistics.median(times["ipm"])
         f_ipm = last["ipm"].objective
         for s, _ in solvers:

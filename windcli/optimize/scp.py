@@ -61,6 +61,7 @@ class SCPOptions:
     rho: float = 10.0  #: initial l1 penalty of the elastic relaxation (scaled), raised as needed
     eta: float = 0.1  #: accept a step when actual / predicted decrease >= eta
     qp_tol: float = 1e-11  #: tolerance passed to the QP solver
+    max_time_s: float = float("inf")  #: wall-time limit (checked between subproblems)
 
 
 @dataclass(frozen=True)
@@ -272,8 +273,8 @@ def _solver_tolerances(solver: str, tol: float) -> dict[str, Any]:
         # OSQP is first order: it rarely reaches 1e-11; cap its work so a failure is quick
         "osqp": {"eps_abs": tol, "eps_rel": tol, "max_iter": 20000, "polish": True},
         "clarabel": {"tol_gap_abs": tol, "tol_gap_rel": tol, "tol_feas": tol},
-        "piqp": {"eps_abs": tol, "eps_rel": tol},
-        "proxqp": {"eps_abs": tol, "eps_rel": 0.0},
+        "piqp": {"eps_abs": tol, "eps_rel": tol, "max_iter": 500},
+        "proxqp": {"eps_abs": tol, "eps_rel": 0.0, "max_iter": 10000},
         "highs": {"output_flag": False},
         "daqp": {},
         "quadprog": {},
@@ -361,6 +362,9 @@ def solve_scp(
     message = ""
     it = 0
     while it < opt.max_iter:
+        if time.perf_counter() - t_start > opt.max_time_s:
+            message = f"The time limit of {opt.max_time_s:g} s was reached."
+            break
         it += 1
         g = sf * problem.gradient(x)
         # each QP's objective is scaled to ||g||_inf = 1 (kappa): its solution is unchanged, but
