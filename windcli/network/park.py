@@ -22,6 +22,7 @@ import numpy as np
 import numpy.typing as npt
 
 from windcli.errors import InputError
+from windcli.validate import checked_number
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -350,17 +351,9 @@ class _Reader:
             if default is not None:
                 return default
             raise InputError(self.source, name, None, "a number (missing)")
-        value = table[key]
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise InputError(self.source, name, value, "a number")
-        value = float(value)
-        if not math.isfinite(value):
-            raise InputError(self.source, name, value, "a finite number")
-        if positive and value <= 0:
-            raise InputError(self.source, name, value, "a positive number")
-        if nonnegative and value < 0:
-            raise InputError(self.source, name, value, "a non-negative number")
-        return value
+        return checked_number(
+            self.source, name, table[key], positive=positive, nonnegative=nonnegative
+        )
 
     def ordered(self, lo: float, hi: float, lo_name: str, hi_name: str) -> None:
         if lo > hi:

@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from windcli.errors import InputError
+from windcli.validate import checked_number
 
 DEFAULT_MODEL = "paper-660kW"
 TURBINE_DIR = "turbines"
@@ -233,14 +234,6 @@ class _Fields:
             if default is not None:
                 return default
             raise InputError(self.source, name, None, "a number (missing)")
-        value = table[key]
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise InputError(self.source, name, value, "a number")
-        value = float(value)
-        if not math.isfinite(value):
-            raise InputError(self.source, name, value, "a finite number")
-        if positive and value <= 0:
-            raise InputError(self.source, name, value, "a positive number")
-        if nonnegative and value < 0:
-            raise InputError(self.source, name, value, "a non-negative number")
-        return value
+        return checked_number(
+            self.source, name, table[key], positive=positive, nonnegative=nonnegative
+        )
