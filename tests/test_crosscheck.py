@@ -12,6 +12,7 @@ import pytest
 from click.testing import CliRunner
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from nlp_cases import DenseNLP, circle, hs071
 
 from windcli.cli import cli
 from windcli.dispatch import Request, Weights, resolve_availability, solve_dispatch
@@ -189,11 +190,6 @@ def test_bound_never_above_a_feasible_objective(
 
 
 def test_kkt_checker_on_known_problems() -> None:
-    import sys
-
-    sys.path.insert(0, str(Path(__file__).parent))
-    from test_ipm import DenseNLP, hs071
-
     # min (x - 2)^2 on [0, 1]: x* = 1 with the upper bound active (z_u = 2)
     p = DenseNLP(
         n=1,
@@ -212,24 +208,13 @@ def test_kkt_checker_on_known_problems() -> None:
     # an interior non-stationary point
     assert check_kkt(p, np.array([0.5])).stationarity > 0.1
     # an equality: min x1 + x2 on the circle x1^2 + x2^2 = 2 -> (-1, -1), lam = 1/2
-    circle = DenseNLP(
-        n=2,
-        f=lambda x: float(x[0] + x[1]),
-        g=lambda x: np.ones(2),
-        hf=lambda x: np.zeros((2, 2)),
-        x0=np.array([1.0, 0.5]),
-        x_lower=np.full(2, -np.inf),
-        x_upper=np.full(2, np.inf),
-        c=lambda x: np.array([x @ x - 2.0]),
-        jc=lambda x: 2 * x,
-        hc=[lambda x: 2 * np.eye(2)],
-    )
-    k = check_kkt(circle, np.array([-1.0, -1.0]))
+    circle_nlp = circle()
+    k = check_kkt(circle_nlp, np.array([-1.0, -1.0]))
     assert k.satisfied(1e-12)
     assert k.lam_eq[0] == pytest.approx(0.5)
-    assert check_kkt(circle, np.array([1.0, 1.0])).satisfied(1e-12)  # the maximiser is a KKT
+    assert check_kkt(circle_nlp, np.array([1.0, 1.0])).satisfied(1e-12)  # the maximiser is a KKT
     # point too (first order only): the checker does not claim more than first order
-    assert check_kkt(circle, np.array([0.0, np.sqrt(2.0)])).stationarity > 0.1
+    assert check_kkt(circle_nlp, np.array([0.0, np.sqrt(2.0)])).stationarity > 0.1
     # general inequalities are outside the checker's scope: it says so
     with pytest.raises(ValueError, match="bounds and equalities"):
         check_kkt(hs071(), np.array([1.0, 4.7429994, 3.8211503, 1.3794082]))
