@@ -205,3 +205,30 @@ def test_random_availability_and_weights_converge(
     assert r.success, (r.status, r.message)
     assert r.power_flow_mismatch_pu <= 1e-6
     assert np.all(r.p_mw >= r.p_min_mw - 1e-9) and np.all(r.p_mw <= r.p_max_mw + 1e-9)
+
+
+def test_power_balance_multipliers_are_marginal_values() -> None:
+    """lam_p of bus i = d f* / d(extra withdrawal at i): perturb the balance row of bus i by a
+    small load eps and compare the change of the optimal objective (case b, unique optimum)."""
+    av = resolve_availability(PAPER)
+    prob = DispatchProblem(PAPER, Request(2.5, 1.0), Weights.case("b"), av.p_max_mw, av.p_min_mw)
+    base = solve_dispatch(PAPER, Request(2.5, 1.0), Weights.case("b"), av)
+    bus = PAPER.bus_names.index("05")
+    row = int(np.flatnonzero(prob.order == bus)[0])
+    eps = 1e-6  # pu (100 W): small enough for first order, large against the 1e-10 tolerance
+
+    class Loaded(DispatchProblem):
+        def eq_constraints(self, x: np.ndarray) -> np.ndarray:
+            c = super().eq_constraints(x)
+            c[row] += eps  # an extra withdrawal eps at the bus
+            return c
+
+    loaded = Loaded(PAPER, Request(2.5, 1.0), Weights.case("b"), av.p_max_mw, av.p_min_mw)
+    from windcli.optimize.ipm import solve_ipm
+
+    r = solve_ipm(loaded)
+    assert r.success
+    slope = (r.objective - base.objective) / eps
+    # central quantity ~1e-5 pu^2/pu; a first-order difference agrees to O(eps) relative, and
+    # the active set does not change for this eps
+    assert slope == pytest.approx(base.lam_p_bus[bus], rel=1e-2)
