@@ -62,6 +62,12 @@ def main() -> None:
     ap.add_argument("--sizes", type=int, nargs="*", default=[50, 200])
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument(
+        "--backends",
+        default="all",
+        help="qpsolvers backends to time on the generated parks (comma-separated or 'all'); "
+        "every installed one runs on the paper park",
+    )
+    ap.add_argument(
         "--budget",
         type=float,
         default=10.0,
@@ -80,6 +86,11 @@ def main() -> None:
                 lambda p=prob: solve_scp(p, SCPOptions(backend="cvxpy", max_time_s=args.budget)),
             ),
         ]
+        chosen = (
+            qp_backends()
+            if args.backends == "all" or name == "paper b"
+            else [b for b in args.backends.split(",") if b in qp_backends()]
+        )
         solvers += [
             (
                 f"scp qpsolvers:{b}",
@@ -87,7 +98,7 @@ def main() -> None:
                     p, SCPOptions(backend=f"qpsolvers:{b}", max_time_s=args.budget)
                 ),
             )
-            for b in qp_backends()
+            for b in chosen
         ]
         solvers.append(("socp relaxation", lambda p=prob: solve_relaxation(p)))
         skipped = [s for s, _ in solvers if s in too_slow]

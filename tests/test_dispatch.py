@@ -213,7 +213,7 @@ def test_power_balance_multipliers_are_marginal_values() -> None:
     av = resolve_availability(PAPER)
     prob = DispatchProblem(PAPER, Request(2.5, 1.0), Weights.case("b"), av.p_max_mw, av.p_min_mw)
     base = solve_dispatch(PAPER, Request(2.5, 1.0), Weights.case("b"), av)
-    bus = PAPER.bus_names.index("05")
+    bus = PAPER.bus_names.index("MV")  # lam ~2e-5: well above the tolerance
     row = int(np.flatnonzero(prob.order == bus)[0])
     eps = 1e-6  # pu (100 W): small enough for first order, large against the 1e-10 tolerance
 
