@@ -84,6 +84,15 @@ from windcli.cli.options import FLOAT_LIST, WEIGHTS, finite_float
     help="Write the summary as JSON.",
 )
 @click.option(
+    "--dfig",
+    "dfig_model",
+    type=click.Choice(["reduced", "third-order"]),
+    default="reduced",
+    show_default=True,
+    help="Turbine model: reduced (current-controlled, lossless) or third-order (rotor flux "
+    "transients, cascaded PI rotor-side control with converter limits; docs/dynamics.md).",
+)
+@click.option(
     "--newton-max-iter",
     type=click.IntRange(min=1),
     default=20,
@@ -105,6 +114,7 @@ def simulate(
     out_dir: Path,
     no_figures: bool,
     json_path: Path | None,
+    dfig_model: str,
     newton_max_iter: int,
 ) -> None:
     """Time-domain (RMS) simulation of the park carrying out a request (sec. III, Figs. 7-14).
@@ -175,6 +185,7 @@ def simulate(
             wind=schedule,
             t_end_s=t_end,
             step_s=step,
+            model=dfig_model,
             newton_max_iter=newton_max_iter,
             progress=progress_cb,
         )

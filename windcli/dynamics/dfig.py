@@ -48,6 +48,7 @@ Model (a reduced, *current-controlled* DFIG; departures in docs/dynamics.md):
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -84,6 +85,8 @@ class TurbineParams:
     h_s: FloatArray  #: inertia constant H [s]
     xm_pu: FloatArray  #: magnetising reactance X_m [pu machine]
     xss_pu: FloatArray  #: stator self reactance X_s + X_m [pu machine]
+    xrr_pu: FloatArray  #: rotor self reactance X_r + X_m [pu machine] (third-order model)
+    rr_pu: FloatArray  #: rotor resistance R_r [pu machine] (third-order model)
     radius_m: FloatArray  #: rotor radius (calibrated, docs/turbine.md) [m]
     omega_t_base_rad_s: FloatArray  #: turbine speed at omega_r = 1 pu, (16) [rad/s]
     wind_power_coef: FloatArray  #: 0.5 rho A / P_rated: P_wind = coef U^3 [pu / (m/s)^3]
@@ -125,6 +128,21 @@ class Setpoints:
     wind_ms: FloatArray
 
 
+def pitch_derivatives(
+    p: TurbineParams, g: ControlGains, x: FloatArray, s: Setpoints, dx: FloatArray
+) -> None:
+    """Pitch PI and servo (Fig. 5) into ``dx[:, X_PITCH]``, ``dx[:, PITCH]`` (both models)."""
+    err = x[:, OMEGA] - s.omega_ref_pu
+    raw = g.kp_pitch_deg_per_pu * err + x[:, X_PITCH]
+    beta_ref = np.clip(raw, 0.0, p.pitch_max_deg)
+    # back-calculation anti-windup (Astrom & Hagglund): continuous in the states, so that the
+    # implicit step's Newton iteration has a solution at the limits (conditional integration
+    # switches discontinuously and the discrete equations can have none there)
+    dx[:, X_PITCH] = g.ki_pitch_deg_per_pu_s * err + (beta_ref - raw) / g.pitch_tracking_s
+    rate = g.pitch_rate_deg_s
+    dx[:, PITCH] = np.clip((beta_ref - x[:, PITCH]) / g.pitch_servo_s, -rate, rate)
+
+
 def derivatives(
     p: TurbineParams, g: ControlGains, x: FloatArray, v_pu: FloatArray, s: Setpoints
 ) -> FloatArray:
@@ -134,16 +152,7 @@ def derivatives(
     p_mec = aero_power_pu(p, omega, pitch, s.wind_ms)
     dx = np.empty_like(x)
     dx[:, OMEGA] = (p_mec - p_e) / (2.0 * p.h_s * omega)  # Kundur (3.9): 2H w dw/dt = Pm - Pe
-    # pitch PI and servo (Fig. 5), anti-windup by conditional integration
-    err = omega - s.omega_ref_pu
-    raw = g.kp_pitch_deg_per_pu * err + x[:, X_PITCH]
-    beta_ref = np.clip(raw, 0.0, p.pitch_max_deg)
-    # back-calculation anti-windup (Astrom & Hagglund): continuous in the states, so that the
-    # implicit step's Newton iteration has a solution at the limits (conditional integration
-    # switches discontinuously and the discrete equations can have none there)
-    dx[:, X_PITCH] = g.ki_pitch_deg_per_pu_s * err + (beta_ref - raw) / g.pitch_tracking_s
-    rate = g.pitch_rate_deg_s
-    dx[:, PITCH] = np.clip((beta_ref - pitch) / g.pitch_servo_s, -rate, rate)
+    pitch_derivatives(p, g, x, s, dx)
     # outer P and Q loops (Fig. 6) and the closed inner current loops (first-order lags)
     e_p = p_reference_pu(p, omega, s.p_set_pu) - p_e
     e_q = s.q_set_pu - q_e
@@ -175,3 +184,114 @@ def initial_states(
     x[:, X_P] = x[:, I_QR]
     x[:, X_Q] = x[:, I_DR]
     return x
+
+
+class TurbineModel(Protocol):
+    """What the park's DAE needs of a turbine model (vectorised over turbines, machine pu).
+
+    States are columns of an ``(n_turbine, n_states)`` array; the first three are always
+    ``omega``, ``pitch``, ``x_pitch`` (OMEGA, PITCH, X_PITCH).
+    """
+
+    @property
+    def name(self) -> str:
+        """The model's name (``windcli simulate --dfig``)."""
+        ...
+
+    @property
+    def state_names(self) -> tuple[str, ...]: ...
+
+    @property
+    def gains(self) -> ControlGains: ...
+
+    def derivatives(
+        self, p: TurbineParams, x: FloatArray, v_pu: FloatArray, s: Setpoints
+    ) -> FloatArray: ...
+
+    def evaluate(
+        self, p: TurbineParams, x: FloatArray, v_pu: FloatArray, s: Setpoints
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """(dx/dt, P, Q) in one call (what the DAE's residual and Jacobian use)."""
+        ...
+
+    def electrical_pq(
+        self, p: TurbineParams, x: FloatArray, v_pu: FloatArray, s: Setpoints
+    ) -> tuple[FloatArray, FloatArray]:
+        """Output at the turbine bus, P and Q (may depend on the references). [pu machine]"""
+        ...
+
+    def rotor_currents(
+        self, p: TurbineParams, x: FloatArray, v_pu: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        """(i_dr, i_qr) in the terminal-voltage frame. [pu machine]"""
+        ...
+
+    def rotor_loss(self, p: TurbineParams, x: FloatArray, v_pu: FloatArray) -> FloatArray:
+        """Copper loss R_r |i_r|^2 (zero in a lossless model). [pu machine]"""
+        ...
+
+    def rotor_flux(self, p: TurbineParams, x: FloatArray, v_pu: FloatArray) -> FloatArray | None:
+        """psi_r = psi_dr + j psi_qr (complex), or None when the flux is not a state. [pu]"""
+        ...
+
+    def steady_state(
+        self,
+        p: TurbineParams,
+        v_pu: FloatArray,
+        p_mec_pu: FloatArray,
+        q_pu: FloatArray,
+        omega_pu: FloatArray,
+        pitch_deg: FloatArray,
+    ) -> tuple[FloatArray, FloatArray]:
+        """(states, P output) of the equilibrium with mechanical power ``p_mec_pu`` in and
+        ``q_pu`` out at terminal voltage ``v_pu``, speed ``omega_pu``, pitch ``pitch_deg``."""
+        ...
+
+
+class ReducedDFIG:
+    """The reduced, current-controlled model of this module as a :class:`TurbineModel`."""
+
+    name = "reduced"
+    state_names: tuple[str, ...] = STATE_NAMES
+
+    def __init__(self, gains: ControlGains | None = None) -> None:
+        self.gains = gains or ControlGains()
+
+    def derivatives(
+        self, p: TurbineParams, x: FloatArray, v_pu: FloatArray, s: Setpoints
+    ) -> FloatArray:
+        return derivatives(p, self.gains, x, v_pu, s)
+
+    def evaluate(
+        self, p: TurbineParams, x: FloatArray, v_pu: FloatArray, s: Setpoints
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        p_e, q_e = electrical_pq_pu(p, x, v_pu)
+        return derivatives(p, self.gains, x, v_pu, s), p_e, q_e
+
+    def electrical_pq(
+        self, p: TurbineParams, x: FloatArray, v_pu: FloatArray, s: Setpoints
+    ) -> tuple[FloatArray, FloatArray]:
+        return electrical_pq_pu(p, x, v_pu)
+
+    def rotor_currents(
+        self, p: TurbineParams, x: FloatArray, v_pu: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        return x[:, I_DR], x[:, I_QR]
+
+    def rotor_loss(self, p: TurbineParams, x: FloatArray, v_pu: FloatArray) -> FloatArray:
+        return np.zeros(x.shape[0])  # resistances neglected (docs/dynamics.md)
+
+    def rotor_flux(self, p: TurbineParams, x: FloatArray, v_pu: FloatArray) -> FloatArray | None:
+        return None
+
+    def steady_state(
+        self,
+        p: TurbineParams,
+        v_pu: FloatArray,
+        p_mec_pu: FloatArray,
+        q_pu: FloatArray,
+        omega_pu: FloatArray,
+        pitch_deg: FloatArray,
+    ) -> tuple[FloatArray, FloatArray]:
+        x = initial_states(p, v_pu, p_mec_pu, q_pu, omega_pu, pitch_deg)
+        return x, np.asarray(p_mec_pu, dtype=float)  # lossless: P = P_mec

@@ -1,7 +1,9 @@
 """Time-domain (RMS) simulation of the park carrying out system operator requests (sec. III).
 
-The park is a semi-explicit DAE: the turbines' states x (``windcli.dynamics.dfig``) and the
-network's bus voltages y = [theta, |V|] of every non-grid bus, with
+The park is a semi-explicit DAE: the turbines' states x (the turbine model, ``model=``:
+``reduced``, :mod:`windcli.dynamics.dfig`, or ``third-order``,
+:mod:`windcli.dynamics.dfig_third_order`) and the network's bus voltages y = [theta, |V|] of
+every non-grid bus, with
 
     dx/dt = f(x, V_turbine, set-points, wind)
     0     = S(V) - S_inj(x, |V|)            S = V conj(Ybus V), the load-flow equations (Kundur)
@@ -10,9 +12,10 @@ The grid bus is an infinite bus (V, angle fixed). The network is the park's own 
 (:func:`windcli.network.ybus.build_admittance`), its Jacobian the power flow's
 (:class:`windcli.network.powerflow.PowerFlowModel`). Integration: implicit trapezoidal rule on the
 stacked DAE with a fixed step, solved by Newton's method on the sparse Jacobian (analytic network
-part, finite differences per turbine block, vectorised over turbines), with the LU factors reused
-while Newton converges fast ("dishonest" Newton) and refreshed when it slows. Events (requests,
-wind steps) are step boundaries: the integration restarts there with the new inputs.
+part; finite differences for each turbine's block and its injections, vectorised over turbines,
+so any model of the :class:`windcli.dynamics.dfig.TurbineModel` form fits), with the LU factors
+reused while Newton converges fast ("dishonest" Newton) and refreshed when it slows. Events
+(requests, wind steps) are step boundaries: the integration restarts there with the new inputs.
 
 Initialisation: the power flow of the pre-request operating point (every turbine at Po of its wind
 speed, ``q_initial_mvar`` each; sec. III-A: 0.27 MVAr), and every state from it, so that the run
@@ -37,7 +40,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from windcli.dynamics import dfig
-from windcli.dynamics.dfig import N_STATES, ControlGains, Setpoints, TurbineParams
+from windcli.dynamics.dfig import ControlGains, Setpoints, TurbineModel, TurbineParams
 from windcli.errors import InputError
 from windcli.network.forms import Pattern
 from windcli.network.park import Park
@@ -58,6 +61,28 @@ AT_PO_TOL_MW = 1e-6
 #: relative finite-difference step of the per-turbine Jacobian blocks: about sqrt(machine eps),
 #: the usual forward-difference choice (the Jacobian only steers Newton; the residual decides)
 FD_REL_STEP = 1.5e-8
+
+#: the turbine models of ``simulate(model=...)`` / ``windcli simulate --dfig``
+MODELS = ("reduced", "third-order")
+DEFAULT_MODEL = "reduced"
+
+
+def turbine_model(name: str, gains: ControlGains | None = None) -> TurbineModel:
+    """The DFIG model called ``name`` (one of :data:`MODELS`) with ``gains`` (or its defaults).
+
+    ``reduced``: :class:`windcli.dynamics.dfig.ReducedDFIG` (current-controlled, lossless);
+    ``third-order``: :class:`windcli.dynamics.dfig_third_order.ThirdOrderDFIG` (rotor flux
+    transients, cascaded PI rotor-side control, converter limits; gains ``ThirdOrderGains``).
+    """
+    if name == "reduced":
+        return dfig.ReducedDFIG(gains)
+    if name == "third-order":
+        from windcli.dynamics.dfig_third_order import ThirdOrderDFIG, ThirdOrderGains
+
+        if gains is not None and not isinstance(gains, ThirdOrderGains):
+            gains = ThirdOrderGains(**{k: getattr(gains, k) for k in gains.__dataclass_fields__})
+        return ThirdOrderDFIG(gains)
+    raise InputError("--dfig", "model", name, "one of " + ", ".join(MODELS))
 
 
 @dataclass(frozen=True)
@@ -127,7 +152,7 @@ class SimulationResult:
     p_mec_mw: FloatArray  #: aerodynamic power (10)
     pcc_p_mw: FloatArray  #: (n_samples,) delivered to the grid at the grid bus
     pcc_q_mvar: FloatArray
-    states: FloatArray  #: (n_samples, n_turbine, N_STATES), machine pu / deg
+    states: FloatArray  #: (n_samples, n_turbine, n_states of the model), machine pu / deg
     h_s: FloatArray  #: inertia constants (for energy balances) [s]
     rated_mw: FloatArray
     requests: tuple[AppliedRequest, ...]
@@ -136,6 +161,13 @@ class SimulationResult:
     newton_iterations: int
     factorizations: int
     extra: dict[str, object] = field(default_factory=dict)
+    model: str = DEFAULT_MODEL  #: the turbine model (:data:`MODELS`)
+    state_names: tuple[str, ...] = dfig.STATE_NAMES
+    #: rotor copper loss R_r |i_r|^2 (None: a lossless model) [MW], (n_samples, n_turbine)
+    rotor_loss_mw: FloatArray | None = None
+    #: energy into the rotor's magnetic field since t = 0, the integral of
+    #: Re(conj(i_r) d psi_r)/omega_b (None: flux not a state) [MJ], (n_samples, n_turbine)
+    rotor_field_mj: FloatArray | None = None
 
     @property
     def success(self) -> bool:
@@ -159,6 +191,8 @@ def turbine_params(park: Park) -> tuple[TurbineParams, dict[str, npt.NDArray[np.
             "h_s",
             "xm_pu",
             "xss_pu",
+            "xrr_pu",
+            "rr_pu",
             "radius_m",
             "omega_t_base_rad_s",
             "wind_power_coef",
@@ -176,6 +210,8 @@ def turbine_params(park: Park) -> tuple[TurbineParams, dict[str, npt.NDArray[np.
         cols["h_s"][sel] = m.inertia_h_s
         cols["xm_pu"][sel] = m.xm_pu
         cols["xss_pu"][sel] = m.xs_pu + m.xm_pu
+        cols["xrr_pu"][sel] = m.xr_pu + m.xm_pu
+        cols["rr_pu"][sel] = m.rr_pu
         cols["radius_m"][sel] = m.rotor_radius_m
         cols["omega_t_base_rad_s"][sel] = m.omega_turbine_base_rad_s
         cols["wind_power_coef"][sel] = (
@@ -246,13 +282,14 @@ def check_wind(park: Park, groups: dict[str, npt.NDArray[np.int64]], wind: WindS
 class ParkDAE:
     """Residual and Jacobian of one implicit trapezoidal step of the park's DAE."""
 
-    def __init__(self, park: Park, params: TurbineParams, gains: ControlGains) -> None:
+    def __init__(self, park: Park, params: TurbineParams, model: TurbineModel) -> None:
         self.park = park
         self.p = params
-        self.g = gains
+        self.model = model
         self.pf = PowerFlowModel(park)
         self.nt = park.n_turbine
-        self.nx = self.nt * N_STATES
+        self.ns = len(model.state_names)
+        self.nx = self.nt * self.ns
         self.pq = self.pf.pq
         self.npq = self.pq.size
         pos = np.full(park.n_bus, -1)
@@ -262,18 +299,21 @@ class ParkDAE:
         self.scale = params.rated_mw / park.s_mva  # machine pu -> park pu
         self.vm = np.full(park.n_bus, park.grid_v_pu)
         self.va = np.full(park.n_bus, park.grid_theta_rad)
+        self.last_pq: tuple[FloatArray, FloatArray] = (np.zeros(self.nt), np.zeros(self.nt))
         self._build_pattern()
 
     # ---- pieces
     def split(self, z: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-        x = z[: self.nx].reshape(self.nt, N_STATES)
+        x = z[: self.nx].reshape(self.nt, self.ns)
         vm, va = self.vm.copy(), self.va.copy()
         va[self.pq] = z[self.nx : self.nx + self.npq]
         vm[self.pq] = z[self.nx + self.npq :]
         return x, vm, va
 
-    def network_mismatch(self, x: FloatArray, vm: FloatArray, va: FloatArray) -> FloatArray:
-        p_e, q_e = dfig.electrical_pq_pu(self.p, x, vm[self.tb])
+    def network_mismatch(
+        self, p_e: FloatArray, q_e: FloatArray, vm: FloatArray, va: FloatArray
+    ) -> FloatArray:
+        """S(V) - S_inj at the pq buses, injections P, Q [pu machine] of the turbines."""
         nb = self.park.n_bus
         s_inj = np.bincount(self.tb, p_e * self.scale, nb) + 1j * np.bincount(
             self.tb, q_e * self.scale, nb
@@ -286,13 +326,14 @@ class ParkDAE:
     ) -> tuple[FloatArray, FloatArray]:
         """[x - x_n - h/2 (f + f_n); g] and f at z."""
         x, vm, va = self.split(z)
-        f = dfig.derivatives(self.p, self.g, x, vm[self.tb], s)
+        f, p_e, q_e = self.model.evaluate(self.p, x, vm[self.tb], s)
+        self.last_pq = (p_e, q_e)  # the output at z (kept for the samples)
         r_x = (x - x_n - 0.5 * h * (f + f_n)).ravel()
-        return np.concatenate([r_x, self.network_mismatch(x, vm, va)]), f
+        return np.concatenate([r_x, self.network_mismatch(p_e, q_e, vm, va)]), f
 
     # ---- Jacobian: fixed pattern, values refreshed
     def _build_pattern(self) -> None:
-        nt, ns, nx, npq = self.nt, N_STATES, self.nx, self.npq
+        nt, ns, nx, npq = self.nt, self.ns, self.nx, self.npq
         i_t = np.arange(nt)
         # turbine blocks: d f_i / d x_i (ns x ns each)
         rb = (i_t[:, None, None] * ns + np.arange(ns)[None, :, None]) * np.ones((1, 1, ns), int)
@@ -307,13 +348,13 @@ class ParkDAE:
         rpos = np.full(self.park.n_bus, -1)
         rpos[self.pq] = np.arange(npq)
         r, c = rpos[rows[keep]], rpos[buses[keep]]
-        self._n_pf = 4 * r.size
         r_net = nx + np.concatenate([r, r, r + npq, r + npq])
         c_net = nx + np.concatenate([c, c + npq, c, c + npq])
-        # d g / d x: P row <- omega, i_qr; Q row <- i_dr
-        r_gx = nx + np.concatenate([self.tpos, self.tpos, npq + self.tpos])
-        c_gx = np.concatenate([i_t * ns + dfig.OMEGA, i_t * ns + dfig.I_QR, i_t * ns + dfig.I_DR])
-        # d g / d |V_i| at the turbine buses: P and Q rows
+        # d g / d x_i: the P and Q rows of turbine i's bus against all of its states
+        cols_x = (i_t[:, None] * ns + np.arange(ns)[None, :]).ravel()
+        r_gx = nx + np.concatenate([np.repeat(self.tpos, ns), npq + np.repeat(self.tpos, ns)])
+        c_gx = np.concatenate([cols_x, cols_x])
+        # d g / d |V_i| at the turbine buses: P and Q rows (the injections' part)
         r_gv = nx + np.concatenate([self.tpos, npq + self.tpos])
         c_gv = nx + npq + np.concatenate([self.tpos, self.tpos])
         self._rows = np.concatenate([rb.ravel(), rv, r_net, r_gx, r_gv])
@@ -322,29 +363,35 @@ class ParkDAE:
         self.pattern = Pattern.from_triplets(self._rows, self._cols, (n, n))
 
     def jacobian(self, z: FloatArray, h: float, s: Setpoints) -> sp.csc_matrix:
-        p, ns = self.p, N_STATES
+        """Forward differences for the turbine blocks and the injections (one perturbation per
+        state for all turbines at once), the power flow's analytic Jacobian for S(V)."""
+        p, ns, m = self.p, self.ns, self.model
         x, vm, va = self.split(z)
         v_t = vm[self.tb]
-        f0 = dfig.derivatives(p, self.g, x, v_t, s)
+        f0, p0, q0 = m.evaluate(p, x, v_t, s)
         blocks = np.empty((self.nt, ns, ns))
+        gp = np.empty((self.nt, ns))
+        gq = np.empty((self.nt, ns))
         for k in range(ns):  # one perturbation of state k in every turbine at once
             xp = x.copy()
             dk = FD_REL_STEP * np.maximum(1.0, np.abs(x[:, k]))
             xp[:, k] += dk
-            blocks[:, :, k] = (dfig.derivatives(p, self.g, xp, v_t, s) - f0) / dk[:, None]
+            fk, pk, qk = m.evaluate(p, xp, v_t, s)
+            blocks[:, :, k] = (fk - f0) / dk[:, None]
+            gp[:, k], gq[:, k] = (pk - p0) / dk, (qk - q0) / dk
         dv = FD_REL_STEP * np.maximum(1.0, v_t)
-        fv = (dfig.derivatives(p, self.g, x, v_t + dv, s) - f0) / dv[:, None]
+        fv, pv, qv = m.evaluate(p, x, v_t + dv, s)
+        fv = (fv - f0) / dv[:, None]
         jb = -0.5 * h * blocks
         jb[:, np.arange(ns), np.arange(ns)] += 1.0
         # network part: the power flow's Jacobian values in its own triplet order
         _, _, d_th, d_vm = self.pf.form.jacobian_triplets(vm, va)
         d_th, d_vm = d_th[self.pf._keep], d_vm[self.pf._keep]
         net = np.concatenate([d_th.real, d_vm.real, d_th.imag, d_vm.imag])
-        c = self.scale * p.xm_pu / p.xss_pu
-        omega, i_dr, i_qr = x[:, dfig.OMEGA], x[:, dfig.I_DR], x[:, dfig.I_QR]
-        # g = S(V) - S_inj: minus the injections' derivatives (Slootweg 2003, (13)-(15))
-        gx = -np.concatenate([c * v_t * i_qr, c * omega * v_t, c * v_t])
-        gv = -np.concatenate([c * omega * i_qr, c * (i_dr - 2.0 * v_t / p.xm_pu)])
+        # g = S(V) - S_inj: minus the injections' derivatives, in park pu
+        c = self.scale[:, None]
+        gx = -np.concatenate([(c * gp).ravel(), (c * gq).ravel()])
+        gv = -np.concatenate([self.scale * (pv - p0) / dv, self.scale * (qv - q0) / dv])
         vals = np.concatenate([jb.ravel(), -0.5 * h * fv.ravel(), net, gx, gv])
         return self.pattern.matrix(vals).tocsc()
 
@@ -369,6 +416,7 @@ def simulate(
     t_end_s: float,
     step_s: float,
     gains: ControlGains | None = None,
+    model: str = DEFAULT_MODEL,
     q_initial_mvar: float = Q_INITIAL_MVAR,
     newton_tol: float = 1e-10,
     newton_max_iter: int = 20,
@@ -389,13 +437,15 @@ def simulate(
         Newton stops when the largest residual (states in their units, network in pu) is below.
     newton_max_iter : int
         Newton iterations per step at most; beyond, the run stops with status "newton_failed".
+    model : str
+        The turbine model, one of :data:`MODELS` (``gains`` default to the model's own).
     progress : callable(t_done_s, t_end_s), optional
     """
     from windcli.dispatch import resolve_availability, solve_dispatch
     from windcli.dispatch.problem import Request
 
     t_wall = time.perf_counter()
-    gains = gains or ControlGains()
+    tm = turbine_model(model, gains)
     if not (math.isfinite(step_s) and step_s > 0):
         raise InputError("--step", "step", step_s, "a positive number of seconds")
     if not (math.isfinite(t_end_s) and t_end_s > 0):
@@ -416,16 +466,29 @@ def simulate(
     # ---- pre-request operating point: Po of each wind speed, q_initial each (sec. III-A)
     w0 = wind.at(0.0)
     po0, omega0, beta0 = _operating(park, groups, w0, None, "--wind")
-    dae = ParkDAE(park, params, gains)
-    s_spec = np.zeros(park.n_bus, dtype=complex)
-    np.add.at(s_spec, park.turbine_bus, (po0 + 1j * q_initial_mvar) / park.s_mva)
-    pf = dae.pf.solve(s_spec)
-    if not pf.converged:
-        raise InputError(
-            park.source, "initial power flow", pf.max_mismatch_pu, "a park whose power flow solves"
+    dae = ParkDAE(park, params, tm)
+    # the output is Po less the model's losses (which depend on V): a few power flows until the
+    # output and the voltages agree (one for the lossless model)
+    p_out0 = po0 / rated
+    for _ in range(10):
+        s_spec = np.zeros(park.n_bus, dtype=complex)
+        np.add.at(s_spec, park.turbine_bus, (p_out0 * rated + 1j * q_initial_mvar) / park.s_mva)
+        pf = dae.pf.solve(s_spec)
+        if not pf.converged:
+            raise InputError(
+                park.source,
+                "initial power flow",
+                pf.max_mismatch_pu,
+                "a park whose power flow solves",
+            )
+        v_t0 = pf.v_pu[park.turbine_bus]
+        x, p_new = tm.steady_state(
+            params, v_t0, po0 / rated, np.full(nt, q_initial_mvar) / rated, omega0, beta0
         )
-    v_t0 = pf.v_pu[park.turbine_bus]
-    x = dfig.initial_states(params, v_t0, po0 / rated, q_initial_mvar / rated, omega0, beta0)
+        done = bool(np.max(np.abs(p_new - p_out0)) < 1e-14)
+        p_out0 = p_new
+        if done:
+            break
     setp = Setpoints(
         p_set_pu=np.full(nt, np.inf),  # no set-point: follow the optimum curve (14)
         q_set_pu=np.full(nt, q_initial_mvar) / rated,
@@ -462,7 +525,9 @@ def simulate(
     events = sorted({*(a.t_s for a in applied), *(float(t) for t in wind.t_s[1:])})
     t_grid = _step_grid(events, t_end_s, step_s)
     n_s = t_grid.size
-    states = np.full((n_s, nt, N_STATES), np.nan)
+    states = np.full((n_s, nt, dae.ns), np.nan)
+    p_hist = np.full((n_s, nt), np.nan)
+    q_hist = np.full((n_s, nt), np.nan)
     vm_hist = np.full((n_s, park.n_bus), np.nan)
     va_hist = np.full((n_s, park.n_bus), np.nan)
     z = np.concatenate([x.ravel(), pf.theta_rad[dae.pq], pf.v_pu[dae.pq]])
@@ -501,7 +566,8 @@ def simulate(
     setp = setpoints_at(0.0) if any(a.t_s <= 0.0 for a in applied) else setp
     event_set = set(events)
     x_n = x
-    f_n = dfig.derivatives(params, gains, x_n, v_t0, setp)
+    f_n = tm.derivatives(params, x_n, v_t0, setp)
+    p_hist[0], q_hist[0] = tm.electrical_pq(params, x_n, v_t0, setp)
     lu = None
     lu_h = -1.0
     n_newton = n_fact = 0
@@ -513,7 +579,7 @@ def simulate(
         if t0 in event_set and t0 > 0.0:  # restart with the inputs in force from t0
             setp = setpoints_at(t0)
             _, vm0, _ = dae.split(z)
-            f_n = dfig.derivatives(params, gains, x_n, vm0[park.turbine_bus], setp)
+            f_n = tm.derivatives(params, x_n, vm0[park.turbine_bus], setp)
             lu = None
         h = t1 - t0
         if lu is not None and abs(h - lu_h) > 1e-12 * max(h, 1.0):
@@ -550,10 +616,12 @@ def simulate(
             )
             break
         z = z_new
-        x_n = z[: dae.nx].reshape(nt, N_STATES).copy()
+        x_n = z[: dae.nx].reshape(nt, dae.ns).copy()
         f_n = f
         states[k] = x_n
         _, vm_hist[k], va_hist[k] = dae.split(z)
+        # the output at the converged z with the inputs of this step (the last residual's)
+        p_hist[k], q_hist[k] = dae.last_pq
         last = k
         if progress is not None and (k % report_every == 0 or k == n_s - 1):
             progress(float(t1), t_end_s)
@@ -569,6 +637,8 @@ def simulate(
         t_end_s,
         t_grid[keep],
         states[keep],
+        p_hist[keep],
+        q_hist[keep],
         vm_hist[keep],
         va_hist[keep],
         tuple(applied),
@@ -590,6 +660,8 @@ def _result(
     t_end_s: float,
     t: FloatArray,
     states: FloatArray,
+    p_pu: FloatArray,
+    q_pu: FloatArray,
     vm: FloatArray,
     va: FloatArray,
     applied: tuple[AppliedRequest, ...],
@@ -601,11 +673,23 @@ def _result(
 ) -> SimulationResult:
     """Post-process the sampled states into MW, MVAr, pu and deg (vectorised over samples)."""
     ns, nt = states.shape[0], states.shape[1]
-    flat = states.reshape(ns * nt, N_STATES)
+    flat = states.reshape(ns * nt, dae.ns)
     tile = _tile_params(params, ns)
     v_t = vm[:, park.turbine_bus]
-    p_e, q_e = dfig.electrical_pq_pu(tile, flat, v_t.ravel())
+    tm = dae.model
+    i_dr, i_qr = tm.rotor_currents(tile, flat, v_t.ravel())
+    loss = tm.rotor_loss(tile, flat, v_t.ravel()).reshape(ns, nt)
+    psi = tm.rotor_flux(tile, flat, v_t.ravel())
     rated = params.rated_mw
+    field_mj = None
+    if psi is not None:
+        from windcli.dynamics.dfig_third_order import OMEGA_B_RAD_S
+
+        # energy into the rotor field: integral of Re(conj(i_r) d psi_r)/omega_b, the
+        # trapezoidal rule on the samples (i_r at the interval's mid-point) [pu s -> MJ]
+        psi2, i_r = psi.reshape(ns, nt), (i_dr + 1j * i_qr).reshape(ns, nt)
+        inc = np.real(np.conj(0.5 * (i_r[1:] + i_r[:-1])) * np.diff(psi2, axis=0))
+        field_mj = np.vstack([np.zeros((1, nt)), np.cumsum(inc, axis=0)]) * rated / OMEGA_B_RAD_S
     winds = np.stack([wind.at(float(ti)) for ti in t]) if ns else np.zeros((0, nt))
     p_mec = dfig.aero_power_pu(tile, flat[:, dfig.OMEGA], flat[:, dfig.PITCH], winds.ravel())
     s_bus = np.stack([dae.pf.form.value(vm[i], va[i]) for i in range(ns)]) if ns else None
@@ -618,13 +702,13 @@ def _result(
         step_s=step_s,
         t_end_s=t_end_s,
         t_s=t,
-        p_mw=p_e.reshape(ns, nt) * rated,
-        q_mvar=q_e.reshape(ns, nt) * rated,
+        p_mw=p_pu * rated,
+        q_mvar=q_pu * rated,
         omega_pu=states[:, :, dfig.OMEGA],
         pitch_deg=states[:, :, dfig.PITCH],
         v_pu=v_t,
-        i_dr_pu=states[:, :, dfig.I_DR],
-        i_qr_pu=states[:, :, dfig.I_QR],
+        i_dr_pu=i_dr.reshape(ns, nt),
+        i_qr_pu=i_qr.reshape(ns, nt),
         p_mec_mw=p_mec.reshape(ns, nt) * rated,
         pcc_p_mw=np.asarray(pcc.real),
         pcc_q_mvar=np.asarray(pcc.imag),
@@ -636,6 +720,10 @@ def _result(
         wall_time_s=wall,
         newton_iterations=n_newton,
         factorizations=n_fact,
+        model=tm.name,
+        state_names=tm.state_names,
+        rotor_loss_mw=None if psi is None else loss * rated,
+        rotor_field_mj=field_mj,
     )
 
 
@@ -672,7 +760,7 @@ def _failed_before_start(
         p_mec_mw=empty,
         pcc_p_mw=np.zeros(0),
         pcc_q_mvar=np.zeros(0),
-        states=np.zeros((0, nt, N_STATES)),
+        states=np.zeros((0, nt, len(dfig.STATE_NAMES))),
         h_s=np.zeros(nt),
         rated_mw=np.zeros(nt),
         requests=(),

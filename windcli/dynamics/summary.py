@@ -75,28 +75,46 @@ def settling_times_s(r: SimulationResult) -> FloatArray:
 @dataclass(frozen=True)
 class EnergyBalance:
     """Per turbine over the run [MJ]: the mechanical energy in, the electrical energy out (both
-    by the trapezoidal rule on the samples), the change of kinetic energy H omega^2 S_rated."""
+    by the trapezoidal rule on the samples), the rotor copper loss and the energy into the rotor
+    field (zero in a lossless model without rotor flux), the change of kinetic energy
+    H omega^2 S_rated."""
 
     mechanical_in_mj: FloatArray
     electrical_out_mj: FloatArray
     kinetic_change_mj: FloatArray
+    rotor_loss_mj: FloatArray
+    rotor_field_mj: FloatArray
 
     @property
     def error_mj(self) -> FloatArray:
-        return self.mechanical_in_mj - self.electrical_out_mj - self.kinetic_change_mj
+        return (
+            self.mechanical_in_mj
+            - self.electrical_out_mj
+            - self.rotor_loss_mj
+            - self.rotor_field_mj
+            - self.kinetic_change_mj
+        )
 
 
 def energy_balance(r: SimulationResult) -> EnergyBalance:
     """Mechanical in minus electrical out against the change of kinetic energy, per turbine.
 
-    Kinetic energy of the one-mass shaft: E = H S_rated omega^2 (Kundur 1994, (3.9)); the
-    generator is lossless in this model, so the electrical output is the air-gap power.
+    Kinetic energy of the one-mass shaft: E = H S_rated omega^2 (Kundur 1994, (3.9)). The
+    reduced model is lossless, so the electrical output is the shaft's electrical power. In the
+    third-order model P = omega T_e - R_r |i_r|^2 - Re(conj(i_r) d psi_r/dt)/omega_b exactly
+    (the rotor voltage equation times conj(i_r)), so the copper loss (trapezoidal rule) and the
+    field energy (``SimulationResult.rotor_field_mj``) are subtracted.
     """
     t = r.t_s
     e_m = np.trapezoid(r.p_mec_mw, t, axis=0)
     e_e = np.trapezoid(r.p_mw, t, axis=0)
     ke = r.h_s * r.rated_mw * r.omega_pu**2
-    return EnergyBalance(np.asarray(e_m), np.asarray(e_e), ke[-1] - ke[0])
+    zero = np.zeros(r.n_turbine)
+    e_loss = zero if r.rotor_loss_mw is None else np.trapezoid(r.rotor_loss_mw, t, axis=0)
+    e_field = zero if r.rotor_field_mj is None else r.rotor_field_mj[-1] - r.rotor_field_mj[0]
+    return EnergyBalance(
+        np.asarray(e_m), np.asarray(e_e), ke[-1] - ke[0], np.asarray(e_loss), np.asarray(e_field)
+    )
 
 
 def summary_dict(r: SimulationResult) -> dict[str, Any]:
@@ -130,11 +148,13 @@ def summary_dict(r: SimulationResult) -> dict[str, Any]:
             if eb is not None:
                 row["energy_balance_error_mj"] = float(eb.error_mj[i])
                 row["kinetic_energy_change_mj"] = float(eb.kinetic_change_mj[i])
+                row["rotor_loss_mj"] = float(eb.rotor_loss_mj[i])
         turbines.append(row)
     return {
         "status": r.status,
         "message": r.message,
         "park": r.park_name,
+        "dfig_model": r.model,
         "t_end_s": r.t_end_s,
         "t_last_s": float(r.t_s[-1]) if r.t_s.size else None,
         "step_s": r.step_s,

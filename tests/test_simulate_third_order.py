@@ -1,0 +1,196 @@
+"""The third-order DFIG (windcli.dynamics.dfig_third_order) in ``windcli simulate``: the issue's
+checks (flat start, set-points and PCC, final operating points, energy balance, step halving)
+and agreement with the reduced model's final operating points."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from windcli.cli import cli
+from windcli.dispatch.problem import Weights
+from windcli.dynamics.dfig_third_order import ThirdOrderGains
+from windcli.dynamics.simulate import MODELS, RequestEvent, SimulationResult, WindSchedule, simulate
+from windcli.dynamics.summary import energy_balance, settling_times_s
+from windcli.network.park import load_park
+from windcli.turbine.model import load_turbine_model
+from windcli.turbine.operating import operating_points, steady_state_pitch_deg
+
+PAPER_REQUEST = RequestEvent(5.0, 2.5, 1.0)  # sec. III: 2.5 MW, 1.0 MVAr at 5 s
+WIND_12 = WindSchedule.constant([12.0], 5)  # sec. III-A
+PO_12_MW = 0.5685  # Po at 12 m/s
+
+
+def run(
+    case: str,
+    model: str = "third-order",
+    t_end_s: float = 30.0,
+    step_s: float = 0.01,
+    **kw: object,
+) -> SimulationResult:
+    return simulate(
+        load_park(),
+        requests=[PAPER_REQUEST],
+        weights=Weights.case(case),
+        wind=WIND_12,
+        t_end_s=t_end_s,
+        step_s=step_s,
+        model=model,
+        **kw,  # type: ignore[arg-type]
+    )
+
+
+@pytest.fixture(scope="module", params=["a", "b"])
+def runs(request: pytest.FixtureRequest) -> tuple[SimulationResult, SimulationResult]:
+    # 30 s: as for the reduced model, the slow speed/pitch mode has settled by then
+    return run(request.param), run(request.param, model="reduced")
+
+
+def test_flat_start_without_event() -> None:
+    r = simulate(
+        load_park(),
+        requests=[],
+        weights=Weights.case("a"),
+        wind=WIND_12,
+        t_end_s=10.0,
+        step_s=0.01,
+        model="third-order",
+    )
+    assert r.success and r.model == "third-order" and r.states.shape[2] == 9
+    # the issue's criterion: every state within 1e-6 of its initial value for 10 s (measured 0)
+    assert np.max(np.abs(r.states - r.states[0])) < 1e-6
+    assert np.allclose(r.q_mvar[-1], 0.27, atol=1e-9)
+    # the output is Po less the rotor copper loss R_r |i_r|^2 (the MPPT tracks the optimum
+    # mechanical power, so the speed is omega_r0 of the turbine model)
+    assert r.rotor_loss_mw is not None
+    assert np.allclose(r.p_mw[-1] + r.rotor_loss_mw[-1], PO_12_MW, atol=1e-9)
+    op = operating_points(load_turbine_model(), np.full(5, 12.0))
+    assert np.allclose(r.omega_pu[-1], op.omega_r0_pu, atol=1e-12)
+
+
+def test_setpoints_and_pcc_reached(runs: tuple[SimulationResult, SimulationResult]) -> None:
+    r, _ = runs
+    a = r.requests[-1]
+    deloaded = a.p_set_mw < PO_12_MW - 1e-6
+    # the issue's criterion: each turbine within 1 % of its set-point, the PCC within 1 % of the
+    # request. The turbines asked for Po (case b: WT02, WT04) deliver Po less the rotor loss the
+    # lossless dispatch does not know of (measured -0.88 %); the deloaded ones meet P_set to
+    # the controllers' tail (measured 2e-8 relative)
+    assert np.all(np.abs(r.p_mw[-1] - a.p_set_mw) <= 0.01 * a.p_set_mw)
+    assert np.allclose(r.p_mw[-1, deloaded], a.p_set_mw[deloaded], rtol=1e-6)
+    assert np.allclose(r.q_mvar[-1], a.q_set_mvar, rtol=1e-6)
+    assert abs(r.pcc_p_mw[-1] - 2.5) <= 0.01 * 2.5  # measured: 2.5000 (a), 2.4892 (b)
+    assert abs(r.pcc_q_mvar[-1] - 1.0) <= 0.01 * 1.0
+    settle = settling_times_s(r)
+    assert np.all(np.isfinite(settle)) and np.all(settle < 1.0)  # measured 0.16 ... 0.70 s
+
+
+def test_final_points_are_the_turbine_steady_states(
+    runs: tuple[SimulationResult, SimulationResult],
+) -> None:
+    r, _ = runs
+    a = r.requests[-1]
+    model = load_turbine_model()
+    op = operating_points(model, np.full(5, 12.0), a.p_set_mw)
+    assert r.rotor_loss_mw is not None
+    loss = r.rotor_loss_mw[-1]
+    # the speed is the turbine model's: omega_ref (24) of the set-point, or omega_r0 on the
+    # optimum curve (1e-6 pu: the tail at 30 s, measured 3e-7)
+    assert np.allclose(r.omega_pu[-1], op.omega_ref_pu, atol=1e-6)
+    # the pitch is the turbine model's steady-state pitch for the mechanical power the turbine
+    # must deliver, P_set + R_r |i_r|^2 (1e-3 deg: the tail at 30 s). It is lower than the
+    # lossless model's by up to 0.19 deg (measured)
+    p_mec = np.minimum(a.p_set_mw + loss, PO_12_MW) / model.rated_power_mw
+    pitch = steady_state_pitch_deg(model, r.omega_pu[-1], 12.0, p_mec)
+    assert np.allclose(r.pitch_deg[-1], pitch, atol=1e-3)
+    assert np.all(r.pitch_deg[-1] <= op.pitch_deg + 1e-9)
+    assert np.allclose(r.p_mec_mw[-1], r.p_mw[-1] + loss, atol=1e-6)
+
+
+def test_same_final_points_as_the_reduced_model(
+    runs: tuple[SimulationResult, SimulationResult],
+) -> None:
+    third, reduced = runs
+    assert third.rotor_loss_mw is not None
+    loss = third.rotor_loss_mw[-1]
+    # same speeds, same Q; P the same where a set-point is delivered and short by exactly the
+    # rotor loss on the optimum curve; the mechanical power larger by the loss
+    assert np.allclose(third.omega_pu[-1], reduced.omega_pu[-1], atol=1e-6)
+    assert np.allclose(third.q_mvar[-1], reduced.q_mvar[-1], atol=1e-6)
+    at_po = reduced.requests[-1].p_set_mw >= PO_12_MW - 1e-6
+    assert np.allclose(third.p_mw[-1, ~at_po], reduced.p_mw[-1, ~at_po], atol=1e-6)
+    assert np.allclose(third.p_mw[-1, at_po] + loss[at_po], reduced.p_mw[-1, at_po], atol=1e-6)
+    assert np.allclose(third.p_mec_mw[-1], reduced.p_mec_mw[-1] + loss * ~at_po, atol=1e-6)
+    # the rotor currents are the same functions of P_s, Q and V in both models (the same
+    # steady state of the stator equations): equal to the voltage difference the loss makes
+    assert np.allclose(third.i_dr_pu[-1], reduced.i_dr_pu[-1], atol=1e-3)
+    assert np.allclose(third.v_pu[-1], reduced.v_pu[-1], atol=1e-3)
+
+
+def test_energy_balance(runs: tuple[SimulationResult, SimulationResult]) -> None:
+    eb = energy_balance(runs[0])
+    # mechanical in - electrical out - rotor copper loss - energy into the rotor field = change
+    # of kinetic energy. P = omega T_e - R_r |i_r|^2 - Re(conj(i_r) d psi_r/dt)/omega_b holds
+    # exactly in the model; the loss and field integrals are trapezoidal rules on the 10 ms
+    # samples, second order: 2e-5 MJ (measured at most 7.7e-6 MJ, against changes of kinetic
+    # energy up to 0.60 MJ and rotor losses of 0.09-0.15 MJ over the 30 s)
+    assert np.all(np.abs(eb.error_mj) < 2e-5)
+    assert np.max(np.abs(eb.kinetic_change_mj)) > 0.2  # not trivially 0 = 0
+    assert np.all(eb.rotor_loss_mj > 0.05)
+
+
+@pytest.mark.parametrize("case", ["a", "b"])
+def test_halving_the_step(case: str) -> None:
+    coarse = run(case, t_end_s=10.0, step_s=0.01)
+    fine = run(case, t_end_s=10.0, step_s=0.005)
+    assert np.array_equal(coarse.t_s, fine.t_s[::2])
+    for attr in ("p_mw", "q_mvar", "omega_pu", "pitch_deg", "v_pu", "i_dr_pu", "i_qr_pu"):
+        x, y = getattr(coarse, attr), getattr(fine, attr)[::2]
+        # the issue's criterion: < 0.5 % of the quantity's largest magnitude (measured: at most
+        # 0.08 %, P of case b right after the request)
+        assert np.max(np.abs(x - y)) < 0.005 * np.max(np.abs(y)), attr
+
+
+def test_rotor_current_limit_holds() -> None:
+    # a 1.0 pu limit below what the pre-request point (1.13 pu) and case a (1.09 pu) ask for:
+    # the run completes, the rotor current is pulled to the limit within the inner loop's lag
+    # (measured 0.99998 at 0.5 s), stays there (at most 1.0002, right after the request) and
+    # P and Q fall short of their set-points
+    r = run("a", t_end_s=10.0, gains=ThirdOrderGains(i_r_max_pu=1.0))
+    assert r.success
+    i_r = np.hypot(r.i_dr_pu, r.i_qr_pu)
+    assert np.all(np.abs(i_r[r.t_s >= 0.5] - 1.0) < 1e-3)
+    assert np.all(r.p_mw[-1] < r.requests[-1].p_set_mw - 0.01)
+    assert np.all(r.q_mvar[-1] < r.requests[-1].q_set_mvar - 0.01)
+
+
+def test_without_decoupling_settles_too() -> None:
+    r = run("a", t_end_s=10.0, gains=ThirdOrderGains(decoupling=False))
+    assert r.success
+    a = r.requests[-1]
+    assert np.allclose(r.p_mw[-1], a.p_set_mw, rtol=0.01)
+    assert np.allclose(r.q_mvar[-1], a.q_set_mvar, rtol=0.01)
+
+
+def test_cli_dfig_option(tmp_path: Path) -> None:
+    js = tmp_path / "s.json"
+    args = ["simulate", "--t-end", "6", "--step", "0.02", "--no-figures", "--out", str(tmp_path)]
+    res = CliRunner().invoke(
+        cli, [*args, "--dfig", "third-order", "--json", str(js)], catch_exceptions=False
+    )
+    assert res.exit_code == 0, res.output
+    data = json.loads(js.read_text())
+    assert data["dfig_model"] == "third-order"
+    assert data["turbines"][0]["rotor_loss_mj"] > 0
+    res = CliRunner().invoke(cli, [*args, "--dfig", "fifth-order"])
+    assert res.exit_code == 2
+    # the CLI's choices are the library's models (written out so that --help stays light)
+    from windcli.cli.simulate import simulate as command
+
+    opt = next(o for o in command.params if o.name == "dfig_model")
+    assert tuple(opt.type.choices) == MODELS  # type: ignore[attr-defined]
+    assert opt.default == "reduced"
