@@ -67,8 +67,9 @@ Rotor-side converter ([1] Fig. 6 and [3]; the paper's Fig. 6):
   holds omega_ref and the pitch settles where P_mec = P_set + R_r |i_r|^2.
 
 Departures: R_s and X_s as docs/dynamics.md (R_s neglected, X_s = 0.03); the frame rotation term
--j (d theta_V/dt) e' of a PLL frame is neglected (ideal PLL on a stiff park: the turbine bus
-angles move by ~1e-3 rad over seconds), as is the d V/dt term of the compensation.
+-j (d theta_V/dt) e' of a PLL frame is neglected (ideal PLL; in the paper's case b the turbine
+bus angles move by < 0.008 rad while the P loops settle, < 1 s, against a slip frequency
+|s| omega_b of 30-60 rad/s), as is the d V/dt term of the compensation.
 
 References
 ----------
