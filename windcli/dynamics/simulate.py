@@ -574,6 +574,8 @@ def simulate(
     status, message = "completed", "completed"
     last = 0
     report_every = max(1, n_s // 200)
+    z_prev: FloatArray | None = None  # the previous step's solution (for the predictor)
+    h_prev = -1.0
     for k in range(1, n_s):
         t0, t1 = t_grid[k - 1], t_grid[k]
         if t0 in event_set and t0 > 0.0:  # restart with the inputs in force from t0
@@ -581,10 +583,16 @@ def simulate(
             _, vm0, _ = dae.split(z)
             f_n = tm.derivatives(params, x_n, vm0[park.turbine_bus], setp)
             lu = None
+            z_prev = None
         h = t1 - t0
         if lu is not None and abs(h - lu_h) > 1e-12 * max(h, 1.0):
             lu = None
-        z_new = z.copy()
+        # Newton's starting point: linear extrapolation of the last two steps (same step, no
+        # event between them), else the last solution; it only saves iterations
+        if z_prev is not None and abs(h - h_prev) <= 1e-12 * max(h, 1.0):
+            z_new = 2.0 * z - z_prev
+        else:
+            z_new = z.copy()
         r, f = dae.residual(z_new, x_n, f_n, h, setp)
         norm = float(np.max(np.abs(r)))
         it = 0
@@ -615,6 +623,7 @@ def simulate(
                 f"iterations: {why} > tol {newton_tol:g}"
             )
             break
+        z_prev, h_prev = z, h
         z = z_new
         x_n = z[: dae.nx].reshape(nt, dae.ns).copy()
         f_n = f
