@@ -168,6 +168,43 @@ def test_rotor_current_limit_holds() -> None:
     assert np.all(r.q_mvar[-1] < r.requests[-1].q_set_mvar - 0.01)
 
 
+def test_rotor_voltage_limit_caps_the_slip() -> None:
+    # the steady |v_r| is about |s| X_m V / X_ss + |s| X_r' i_dr (0.15 pu at omega ~ 1.139 in
+    # case a): with a 0.15 pu limit the three turbines whose speed reference is above that stop
+    # there, short of omega_ref, and deliver more than their set-points (measured +0.034 to
+    # +0.039 MW at 10 s); the two below are as with the default 0.3 pu limit
+    limited = run("a", t_end_s=10.0, gains=ThirdOrderGains(v_r_max_pu=0.15))
+    free = run("a", t_end_s=10.0)
+    assert limited.success
+    p_set = limited.requests[-1].p_set_mw
+    assert np.all(limited.omega_pu[-1, 2:] < 1.1395)
+    assert np.all(limited.p_mw[-1, 2:] > p_set[2:] + 0.03)
+    assert np.allclose(limited.omega_pu[-1, :2], free.omega_pu[-1, :2], atol=1e-5)
+
+
+def test_wind_steps_reach_the_new_optimum() -> None:
+    # as the reduced model's test: the wind drops to 10 m/s where every set-point exceeds Po,
+    # so each turbine returns to the optimum curve (14): omega_r0 (the speed mode decays with
+    # ~5 s, 2e-3 pu left after 25 s as for the reduced model) and Po less the rotor loss
+    wind = WindSchedule(
+        np.array([0.0, 2.0, 15.0]),
+        np.array([[12.0] * 5, [12.0, 11.0, 12.0, 12.0, 12.0], [10.0] * 5]),
+    )
+    r = simulate(
+        load_park(),
+        requests=[PAPER_REQUEST],
+        weights=Weights.case("b"),
+        wind=wind,
+        t_end_s=40.0,
+        step_s=0.02,
+        model="third-order",
+    )
+    assert r.success and r.rotor_loss_mw is not None
+    op = operating_points(load_turbine_model(), np.full(5, 10.0))
+    assert np.allclose(r.omega_pu[-1], op.omega_r0_pu, atol=2e-3)
+    assert np.allclose(r.p_mw[-1] + r.rotor_loss_mw[-1], op.po_mw, rtol=5e-3)
+
+
 def test_without_decoupling_settles_too() -> None:
     r = run("a", t_end_s=10.0, gains=ThirdOrderGains(decoupling=False))
     assert r.success
