@@ -249,7 +249,8 @@ def test_cli_requests_and_wind_files(tmp_path: Path) -> None:
     )
     assert res.exit_code == 0, res.output
     data = json.loads(js.read_text())
-    assert [r["t_s"] for r in data["requests"]] == [1.0, 3.0]
+    # the file's requests at 1 and 3 s, and the re-dispatch of the first at the wind change (2 s)
+    assert [r["t_s"] for r in data["requests"]] == [1.0, 2.0, 3.0]
     assert data["pcc"]["p_request_mw"] == 2.4
 
 

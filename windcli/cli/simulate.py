@@ -99,6 +99,12 @@ from windcli.cli.options import FLOAT_LIST, WEIGHTS, finite_float
     show_default=True,
     help="Newton iterations per step at most (then the run stops, exit status 1).",
 )
+@click.option(
+    "--redispatch/--no-redispatch",
+    default=True,
+    show_default=True,
+    help="Re-run the dispatch of the request in force whenever the wind changes (--wind-file).",
+)
 def simulate(
     park_path: Path | None,
     case: str | None,
@@ -116,6 +122,7 @@ def simulate(
     json_path: Path | None,
     dfig_model: str,
     newton_max_iter: int,
+    redispatch: bool,
 ) -> None:
     """Time-domain (RMS) simulation of the park carrying out a request (sec. III, Figs. 7-14).
 
@@ -188,6 +195,7 @@ def simulate(
             model=dfig_model,
             newton_max_iter=newton_max_iter,
             progress=progress_cb,
+            redispatch_on_wind_change=redispatch,
         )
     finally:
         if bar is not None:

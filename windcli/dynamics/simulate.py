@@ -421,6 +421,7 @@ def simulate(
     newton_tol: float = 1e-10,
     newton_max_iter: int = 20,
     progress: Callable[[float, float], None] | None = None,
+    redispatch_on_wind_change: bool = True,
 ) -> SimulationResult:
     """Simulate the park from its pre-request operating point through ``requests``.
 
@@ -440,6 +441,9 @@ def simulate(
     model : str
         The turbine model, one of :data:`MODELS` (``gains`` default to the model's own).
     progress : callable(t_done_s, t_end_s), optional
+    redispatch_on_wind_change : bool
+        The supervisory controller re-runs the dispatch of the request in force at every change
+        of the wind (each appears in ``requests`` of the result at the wind's time).
     """
     from windcli.dispatch import resolve_availability, solve_dispatch
     from windcli.dispatch.problem import Request
@@ -496,9 +500,17 @@ def simulate(
         wind_ms=w0,
     )
 
-    # ---- the dispatch of every request (with the wind at its time), before integrating
+    # ---- the dispatch of every request (with the wind at its time), before integrating; with
+    # redispatch_on_wind_change the request in force is dispatched again at each wind change
+    pending = sorted(requests, key=lambda e: e.t_s)
+    if redispatch_on_wind_change and pending:
+        for t_w in (float(t) for t in wind.t_s[1:]):
+            in_force = [r for r in pending if r.t_s < t_w]
+            if in_force and not any(abs(r.t_s - t_w) < 1e-12 for r in pending):
+                pending.append(RequestEvent(t_w, in_force[-1].p_mw, in_force[-1].q_mvar))
+        pending.sort(key=lambda e: e.t_s)
     applied: list[AppliedRequest] = []
-    for ev in sorted(requests, key=lambda e: e.t_s):
+    for ev in pending:
         w_r = wind.at(ev.t_s)
         avail = resolve_availability(park, wind_ms=list(w_r))
         res = solve_dispatch(park, Request(ev.p_mw, ev.q_mvar), weights, avail)
