@@ -9,7 +9,7 @@ from typing import Any
 
 import click
 
-from windcli.cli.options import FLOAT_LIST, WEIGHTS, finite_float
+from windcli.cli.options import FLOAT_LIST, request_inputs
 
 SOLVER_HELP = (
     "ipm: our interior point method; scp: sequential convex programming (cvxpy/Clarabel or "
@@ -21,35 +21,6 @@ SOLVER_HELP = (
 def dispatch_inputs(f: Callable[..., Any]) -> Callable[..., Any]:
     """The options that define one dispatch (shared by dispatch and compare)."""
     options = [
-        click.option(
-            "--park",
-            "park_path",
-            type=click.Path(dir_okay=False, path_type=Path),
-            help="Park file (TOML). Default: the paper's park (Fig. 1, Table I).",
-        ),
-        click.option(
-            "--case",
-            type=click.Choice(["a", "b"]),
-            default=None,
-            help="The paper's weights: a = (1, 0.5, 0), b = (1, 0.5, 0.5). Default a.",
-        ),
-        click.option("--weights", type=WEIGHTS, default=None, help="Weights p1,p2,p3 of eq. (1)."),
-        click.option(
-            "--p-request",
-            type=float,
-            default=2.5,
-            show_default=True,
-            callback=finite_float,
-            help="Active power requested at the grid connection [MW].",
-        ),
-        click.option(
-            "--q-request",
-            type=float,
-            default=1.0,
-            show_default=True,
-            callback=finite_float,
-            help="Reactive power requested at the grid connection [MVAr].",
-        ),
         click.option(
             "--available",
             type=FLOAT_LIST,
@@ -79,7 +50,7 @@ def dispatch_inputs(f: Callable[..., Any]) -> Callable[..., Any]:
     ]
     for option in reversed(options):
         f = option(f)
-    return f
+    return request_inputs(f)
 
 
 def load_inputs(

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import click
@@ -49,3 +51,42 @@ def finite_float(ctx: click.Context, param: click.Parameter, value: Any) -> Any:
     if value is not None and not math.isfinite(value):
         raise click.BadParameter(f"{value!r} is not a finite number")
     return value
+
+
+def request_inputs(f: Callable[..., Any]) -> Callable[..., Any]:
+    """The park, the weights of eq. (1) and the request: options shared by dispatch, compare
+    and simulate (one definition, one wording)."""
+    options = [
+        click.option(
+            "--park",
+            "park_path",
+            type=click.Path(dir_okay=False, path_type=Path),
+            help="Park file (TOML). Default: the paper's park (Fig. 1, Table I).",
+        ),
+        click.option(
+            "--case",
+            type=click.Choice(["a", "b"]),
+            default=None,
+            help="The paper's weights: a = (1, 0.5, 0), b = (1, 0.5, 0.5). Default a.",
+        ),
+        click.option("--weights", type=WEIGHTS, default=None, help="Weights p1,p2,p3 of eq. (1)."),
+        click.option(
+            "--p-request",
+            type=float,
+            default=2.5,
+            show_default=True,
+            callback=finite_float,
+            help="Active power requested at the grid connection [MW].",
+        ),
+        click.option(
+            "--q-request",
+            type=float,
+            default=1.0,
+            show_default=True,
+            callback=finite_float,
+            help="Reactive power requested at the grid connection [MVAr].",
+        ),
+    ]
+    for option in reversed(options):
+        f = option(f)
+    return f

@@ -7,39 +7,11 @@ from pathlib import Path
 
 import click
 
-from windcli.cli.options import FLOAT_LIST, WEIGHTS, finite_float
+from windcli.cli.options import FLOAT_LIST, finite_float, request_inputs
 
 
 @click.command()
-@click.option(
-    "--park",
-    "park_path",
-    type=click.Path(dir_okay=False, path_type=Path),
-    help="Park file (TOML). Default: the paper's park (Fig. 1, Table I).",
-)
-@click.option(
-    "--case",
-    type=click.Choice(["a", "b"]),
-    default=None,
-    help="The paper's weights: a = (1, 0.5, 0), b = (1, 0.5, 0.5). Default a.",
-)
-@click.option("--weights", type=WEIGHTS, default=None, help="Weights p1,p2,p3 of eq. (1).")
-@click.option(
-    "--p-request",
-    type=float,
-    default=2.5,
-    show_default=True,
-    callback=finite_float,
-    help="Active power requested at the grid connection [MW].",
-)
-@click.option(
-    "--q-request",
-    type=float,
-    default=1.0,
-    show_default=True,
-    callback=finite_float,
-    help="Reactive power requested at the grid connection [MVAr].",
-)
+@request_inputs
 @click.option(
     "--request-at",
     type=float,
