@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
+from typing import TypeVar
 
 import click
 
 from windcli.cli.options import FLOAT_LIST, finite_float, request_inputs
+
+_T = TypeVar("_T")
 
 
 @click.command()
@@ -77,6 +80,14 @@ from windcli.cli.options import FLOAT_LIST, finite_float, request_inputs
     show_default=True,
     help="Re-run the dispatch of the request in force whenever the wind changes (--wind-file).",
 )
+@click.option(
+    "--trip",
+    "trips",
+    multiple=True,
+    metavar="NAME@SECONDS",
+    help="Turbine NAME trips at that time (repeatable): its output stops and the request in "
+    "force is dispatched again without it.",
+)
 def simulate(
     park_path: Path | None,
     case: str | None,
@@ -95,6 +106,7 @@ def simulate(
     dfig_model: str,
     newton_max_iter: int,
     redispatch: bool,
+    trips: tuple[str, ...],
 ) -> None:
     """Time-domain (RMS) simulation of the park carrying out a request (sec. III, Figs. 7-14).
 
@@ -108,7 +120,7 @@ def simulate(
     from windcli.dispatch.availability import per_turbine
     from windcli.dispatch.problem import Weights
     from windcli.dynamics.inputs import read_requests_file, read_wind_file
-    from windcli.dynamics.simulate import RequestEvent, WindSchedule
+    from windcli.dynamics.simulate import RequestEvent, TripEvent, WindSchedule
     from windcli.dynamics.simulate import simulate as run
     from windcli.dynamics.summary import (
         series_csv,
@@ -168,6 +180,7 @@ def simulate(
             newton_max_iter=newton_max_iter,
             progress=progress_cb,
             redispatch_on_wind_change=redispatch,
+            trips=[_parse_trip(text, TripEvent) for text in trips],
         )
     finally:
         if bar is not None:
@@ -193,3 +206,17 @@ def simulate(
     render.out.print(render.simulation_table(summary))
     render.out.print(render.simulation_summary(summary), soft_wrap=True)
     render.err.print("wrote " + ", ".join(map(str, written)), soft_wrap=True, markup=False)
+
+
+def _parse_trip(text: str, event: type[_T]) -> _T:
+    """NAME@SECONDS -> TripEvent (a one-line error otherwise)."""
+    name, sep, when = text.rpartition("@")
+    try:
+        t_s = float(when)
+    except ValueError:
+        t_s = float("nan")
+    if not sep or not name or t_s != t_s:
+        raise click.BadParameter(
+            f"{text!r}: expected NAME@SECONDS, e.g. WT02@10", param_hint="--trip"
+        )
+    return event(t_s, name)  # type: ignore[call-arg]

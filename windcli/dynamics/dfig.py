@@ -126,6 +126,8 @@ class Setpoints:
     q_set_pu: FloatArray
     omega_ref_pu: FloatArray
     wind_ms: FloatArray
+    #: 1 where the turbine is connected, 0 after it tripped (None: all connected)
+    online: FloatArray | None = None
 
 
 def pitch_derivatives(

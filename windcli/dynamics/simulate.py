@@ -27,6 +27,7 @@ set-point on the deloaded line (17)/(23) and the pitch loop's steady state from
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 import time
@@ -92,6 +93,14 @@ class RequestEvent:
     t_s: float
     p_mw: float
     q_mvar: float
+
+
+@dataclass(frozen=True)
+class TripEvent:
+    """Turbine ``name`` trips (its breaker opens) at ``t_s`` [s]: no output from then on."""
+
+    t_s: float
+    name: str
 
 
 @dataclass(frozen=True)
@@ -327,6 +336,8 @@ class ParkDAE:
         """[x - x_n - h/2 (f + f_n); g] and f at z."""
         x, vm, va = self.split(z)
         f, p_e, q_e = self.model.evaluate(self.p, x, vm[self.tb], s)
+        if s.online is not None:  # a tripped turbine: breaker open, states held
+            f, p_e, q_e = f * s.online[:, None], p_e * s.online, q_e * s.online
         self.last_pq = (p_e, q_e)  # the output at z (kept for the samples)
         r_x = (x - x_n - 0.5 * h * (f + f_n)).ravel()
         return np.concatenate([r_x, self.network_mismatch(p_e, q_e, vm, va)]), f
@@ -382,6 +393,15 @@ class ParkDAE:
         dv = FD_REL_STEP * np.maximum(1.0, v_t)
         fv, pv, qv = m.evaluate(p, x, v_t + dv, s)
         fv = (fv - f0) / dv[:, None]
+        if s.online is not None:  # a tripped turbine contributes nothing (see residual)
+            on = s.online
+            blocks, gp, gq, fv = (
+                blocks * on[:, None, None],
+                gp * on[:, None],
+                gq * on[:, None],
+                fv * on[:, None],
+            )
+            pv, qv, p0, q0 = pv * on, qv * on, p0 * on, q0 * on
         jb = -0.5 * h * blocks
         jb[:, np.arange(ns), np.arange(ns)] += 1.0
         # network part: the power flow's Jacobian values in its own triplet order
@@ -422,6 +442,7 @@ def simulate(
     newton_max_iter: int = 20,
     progress: Callable[[float, float], None] | None = None,
     redispatch_on_wind_change: bool = True,
+    trips: Sequence[TripEvent] = (),
 ) -> SimulationResult:
     """Simulate the park from its pre-request operating point through ``requests``.
 
@@ -444,6 +465,9 @@ def simulate(
     redispatch_on_wind_change : bool
         The supervisory controller re-runs the dispatch of the request in force at every change
         of the wind (each appears in ``requests`` of the result at the wind's time).
+    trips : sequence of TripEvent
+        Turbines that trip: from its time on a tripped turbine injects nothing and its states are
+        held; the request in force is dispatched again without it (P and Q limits 0).
     """
     from windcli.dispatch import resolve_availability, solve_dispatch
     from windcli.dispatch.problem import Request
@@ -463,6 +487,16 @@ def simulate(
             )
     params, groups = turbine_params(park)
     check_wind(park, groups, wind)
+    trip_time = np.full(park.n_turbine, np.inf)
+    for tr in trips:
+        if tr.name not in park.turbine_names:
+            raise InputError(
+                "--trip", "turbine", tr.name, f"one of {', '.join(park.turbine_names)}"
+            )
+        if not (math.isfinite(tr.t_s) and 0.0 < tr.t_s < t_end_s):
+            raise InputError("--trip", "trip time", tr.t_s, f"a time in (0, {t_end_s:g}) s")
+        i = park.turbine_names.index(tr.name)
+        trip_time[i] = min(trip_time[i], tr.t_s)
     nt = park.n_turbine
     names = park.turbine_names
     rated = params.rated_mw
@@ -509,22 +543,42 @@ def simulate(
             if in_force and not any(abs(r.t_s - t_w) < 1e-12 for r in pending):
                 pending.append(RequestEvent(t_w, in_force[-1].p_mw, in_force[-1].q_mvar))
         pending.sort(key=lambda e: e.t_s)
+    for t_trip in sorted({float(t) for t in trip_time if math.isfinite(t)}):
+        in_force = [r for r in pending if r.t_s < t_trip]
+        if in_force and not any(abs(r.t_s - t_trip) < 1e-12 for r in pending):
+            pending.append(RequestEvent(t_trip, in_force[-1].p_mw, in_force[-1].q_mvar))
+    pending.sort(key=lambda e: e.t_s)
     applied: list[AppliedRequest] = []
     for ev in pending:
         w_r = wind.at(ev.t_s)
         avail = resolve_availability(park, wind_ms=list(w_r))
-        res = solve_dispatch(park, Request(ev.p_mw, ev.q_mvar), weights, avail)
+        off = trip_time <= ev.t_s + 1e-12  # tripped by then: no P, no Q
+        park_d, avail_d = park, avail
+        if off.any():
+            park_d = dataclasses.replace(
+                park,
+                turbine_q_min_pu=np.where(off, 0.0, park.turbine_q_min_pu),
+                turbine_q_max_pu=np.where(off, 0.0, park.turbine_q_max_pu),
+            )
+            avail_d = dataclasses.replace(
+                avail,
+                p_max_mw=np.where(off, 0.0, avail.p_max_mw),
+                p_min_mw=np.where(off, 0.0, avail.p_min_mw),
+            )
+        res = solve_dispatch(park_d, Request(ev.p_mw, ev.q_mvar), weights, avail_d)
         if not res.success:
             return _failed_before_start(park, ev, res.message, step_s, t_end_s, wind, t_wall)
-        p_set = np.clip(res.p_mw, 0.0, avail.p_max_mw)
-        _, w_ref, beta_ss = _operating(park, groups, w_r, p_set, "dispatch set-point")
+        p_set = np.where(off, 0.0, np.clip(res.p_mw, 0.0, avail_d.p_max_mw))
+        # the operating point of a tripped turbine is not used (its states are held): Po
+        p_ops = np.where(off, avail.p_max_mw, p_set)
+        _, w_ref, beta_ss = _operating(park, groups, w_r, p_ops, "dispatch set-point")
         applied.append(
             AppliedRequest(
                 t_s=ev.t_s,
                 p_request_mw=ev.p_mw,
                 q_request_mvar=ev.q_mvar,
                 p_set_mw=p_set,
-                q_set_mvar=np.asarray(res.q_mvar, dtype=float),
+                q_set_mvar=np.where(off, 0.0, np.asarray(res.q_mvar, dtype=float)),
                 omega_ref_pu=w_ref,
                 pitch_steady_deg=beta_ss,
                 dispatch_status=str(res.status),
@@ -534,7 +588,13 @@ def simulate(
         )
 
     # ---- events and samples
-    events = sorted({*(a.t_s for a in applied), *(float(t) for t in wind.t_s[1:])})
+    events = sorted(
+        {
+            *(a.t_s for a in applied),
+            *(float(t) for t in wind.t_s[1:]),
+            *(float(t) for t in trip_time if math.isfinite(t)),
+        }
+    )
     t_grid = _step_grid(events, t_end_s, step_s)
     n_s = t_grid.size
     states = np.full((n_s, nt, dae.ns), np.nan)
@@ -555,12 +615,18 @@ def simulate(
             q_set = a.q_set_mvar
         else:
             p_set, q_set = np.full(nt, np.inf), np.full(nt, q_initial_mvar)
-        p_cmd = np.where(np.isfinite(p_set), p_set, np.nan)
+        online = (trip_time > t + 1e-12).astype(float)  # tripped from the trip's time on
+        # a tripped turbine's set-point is not used (its states are held): Po in its place
+        p_cmd = np.where(np.isfinite(p_set) & (online > 0), p_set, np.nan)
         _, w_ref, _ = _operating(
             park, groups, w, None if not np.isfinite(p_cmd).any() else _fill(p_cmd, w), "set-point"
         )
         return Setpoints(
-            p_set_pu=p_set / rated, q_set_pu=q_set / rated, omega_ref_pu=w_ref, wind_ms=w
+            p_set_pu=p_set / rated,
+            q_set_pu=q_set / rated,
+            omega_ref_pu=w_ref,
+            wind_ms=w,
+            online=None if online.all() else online,
         )
 
     po_cache: dict[bytes, FloatArray] = {}
@@ -668,6 +734,7 @@ def simulate(
         n_newton,
         n_fact,
         names,
+        trip_time,
     )
 
 
@@ -691,6 +758,7 @@ def _result(
     n_newton: int,
     n_fact: int,
     names: tuple[str, ...],
+    trip_time: FloatArray | None = None,
 ) -> SimulationResult:
     """Post-process the sampled states into MW, MVAr, pu and deg (vectorised over samples)."""
     ns, nt = states.shape[0], states.shape[1]
@@ -713,6 +781,12 @@ def _result(
         field_mj = np.vstack([np.zeros((1, nt)), np.cumsum(inc, axis=0)]) * rated / OMEGA_B_RAD_S
     winds = np.stack([wind.at(float(ti)) for ti in t]) if ns else np.zeros((0, nt))
     p_mec = dfig.aero_power_pu(tile, flat[:, dfig.OMEGA], flat[:, dfig.PITCH], winds.ravel())
+    if trip_time is not None and np.isfinite(trip_time).any():
+        # after a trip (samples later than its time) the turbine is out: no power, no current
+        on = (t[:, None] <= trip_time[None, :] + 1e-12).astype(float)
+        p_mec = p_mec * on.ravel()
+        i_dr, i_qr = i_dr * on.ravel(), i_qr * on.ravel()
+        loss = loss * on
     s_bus = np.stack([dae.pf.form.value(vm[i], va[i]) for i in range(ns)]) if ns else None
     pcc = -s_bus[:, park.grid_bus] * park.s_mva if s_bus is not None else np.zeros(0, complex)
     return SimulationResult(
