@@ -24,10 +24,13 @@ Method (references at the end):
   centring parameter is sigma = (mu_aff/mu)^3, safeguarded; the corrector adds the second-order
   term dX_aff dZ_aff to the complementarity right-hand side. Both solves use one factorisation.
 * Fraction-to-boundary rule with separate primal and dual step lengths, tau = max(0.99, 1 - mu).
-* Globalisation: backtracking on the l1 exact-penalty barrier merit function
-  phi = f - mu sum log(slacks) + rho ||c||_1 with the penalty parameter raised as needed to make
-  the direction a descent direction [NW06, sec. 19.4], and one second-order correction when the
-  full step is rejected (Maratos effect).
+* Globalisation: a filter line search on (||c||_1, f) with the switching condition and the
+  Armijo rule on the barrier function [WB06, sec. 2.3], one second-order correction when the full
+  step is rejected (Maratos effect), round-off-level changes counted as no change.
+* Safeguards for nonconvex regions: a failed line search first repeats the iteration with a
+  stronger primal regularisation, then switches from predictor-corrector to monotone
+  (Fiacco-McCormick) barrier updates [WB06, sec. 2.1]; the barrier target has a floor at
+  1e-5 * tol (relative) and the bound duals are kept within [mu/(1e10 s), 1e10 mu/s].
 * Automatic scaling [WB06, sec. 3.8]: the objective by 1/||grad f(x0)||_inf and each constraint
   row by 1/||grad c_i(x0)||_inf (both within [1e-6, 1e6]); all tests and reports are unscaled
   back where stated.
