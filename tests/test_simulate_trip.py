@@ -55,27 +55,23 @@ def test_energy_balance_holds_with_a_trip(tripped) -> None:  # type: ignore[no-u
     assert np.max(np.abs(eb.error_mj)) < 1e-6
 
 
+def _short_run_with(trip: TripEvent) -> None:
+    simulate(
+        PAPER,
+        requests=[],
+        weights=Weights.case("a"),
+        wind=WindSchedule.constant([12.0], 5),
+        t_end_s=2.0,
+        step_s=0.1,
+        trips=[trip],
+    )
+
+
 def test_bad_trips() -> None:
     with pytest.raises(InputError, match="WT99"):
-        simulate(
-            PAPER,
-            requests=[],
-            weights=Weights.case("a"),
-            wind=WindSchedule.constant([12.0], 5),
-            t_end_s=2.0,
-            step_s=0.1,
-            trips=[TripEvent(1.0, "WT99")],
-        )
+        _short_run_with(TripEvent(1.0, "WT99"))
     with pytest.raises(InputError, match="trip time"):
-        simulate(
-            PAPER,
-            requests=[],
-            weights=Weights.case("a"),
-            wind=WindSchedule.constant([12.0], 5),
-            t_end_s=2.0,
-            step_s=0.1,
-            trips=[TripEvent(5.0, "WT02")],
-        )
+        _short_run_with(TripEvent(5.0, "WT02"))
     res = CliRunner().invoke(cli, ["simulate", "--trip", "WT02", "--no-figures"])
     assert res.exit_code == 2
 
