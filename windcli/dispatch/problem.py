@@ -386,6 +386,62 @@ class PreparedPark:
         obj = offset + np.arange(n_obj)
         self._hess_gather = np.concatenate([g_aa, g_av, g_av, g_vv, obj])
         self._hess_sign = np.concatenate([s_aa, s_av, s_av, s_vv, np.ones(n_obj)])
+        self._build_one_term_list(e_s, e_l, gather)
+
+    def _build_one_term_list(self, e_s: int, e_l: int, jac_gather: IntArray) -> None:
+        """Both forms' terms as one list (bus injections first, then losses), for evaluations
+        that compute the terms, the Jacobian's primitives and the Hessian's once per call
+        instead of once per form (half the numpy calls on the paper park; docs/ipm.md, "Cost on
+        small problems"). Every value is computed by the same elementwise operations as per
+        form, so the same numbers; the gathers above are re-pointed into the combined layout.
+        """
+        nb, park = self.net.n_bus, self.park
+        e = e_s + e_l
+        self._n_terms_s = e_s
+        a = np.concatenate([self.sbus.a, self.loss.a])
+        b = np.concatenate([self.sbus.b, self.loss.b])
+        self._terms_yc = np.concatenate([self.sbus.yc, self.loss.yc])
+        # w = [theta | |V|] of every bus: the slack's from the template, the free buses' from
+        # x[va], x[vm] (x's first 2 n_free entries) in one assignment (DispatchProblem._polar)
+        w0 = np.zeros(2 * nb)
+        w0[self.slack], w0[nb + self.slack] = park.grid_theta_rad, park.grid_v_pu
+        self._polar_template = w0
+        self._polar_index = np.concatenate([self.free, nb + self.free])
+        #: w gathered into [|V_a| | |V_b| | theta_a | theta_b] of every term
+        self._terms_gather = np.concatenate([nb + a, nb + b, a, b])
+        # eq_constraints: Re S (balance rows), Im S (nb further) and Re of the loss terms (2 nb
+        # further) summed by one bincount over the terms viewed as floats (re, im
+        # interleaved); the losses' imaginary parts go to one extra bin, dropped
+        m = 2 * nb + self.lines.size
+        rows_f = np.empty(2 * e, dtype=np.int64)
+        rows_f[0 : 2 * e_s : 2] = self._sbus_row_pos
+        rows_f[1 : 2 * e_s : 2] = nb + self._sbus_row_pos
+        rows_f[2 * e_s :: 2] = 2 * nb + self.loss.row
+        rows_f[2 * e_s + 1 :: 2] = m
+        self._c_rows, self._c_size = rows_f, m + 1
+        #: C_g [P_inj; Q_inj] (x[pg], x[qg] are contiguous) into the P then the Q rows
+        self._cg_rows_pq = np.concatenate([self._cg_rows, nb + self._cg_rows])
+        lay = self.layout
+        self._pq_slice = slice(lay.pg.start, lay.qg.stop)
+
+        def remap(blocks: int, tail: int) -> IntArray:
+            # position in the per-form layout (blocks of e_s, then of e_l) -> combined layout
+            old = np.empty(blocks * e + tail, dtype=np.int64)
+            for k in range(blocks):
+                old[k * e_s : (k + 1) * e_s] = k * e + np.arange(e_s)
+                old[blocks * e_s + k * e_l : blocks * e_s + (k + 1) * e_l] = (
+                    k * e + e_s + np.arange(e_l)
+                )
+            old[blocks * e :] = blocks * e + np.arange(tail)
+            return old
+
+        # Jacobian base: [jT | -jT | T/|V_a| | T/|V_b|] of all terms, then the constants
+        # (complex entries; the gather indexes floats: 2 k + re/im)
+        jac_map = remap(4, self._jac_const.size)
+        self._jac_gather_one = 2 * jac_map[jac_gather // 2] + jac_gather % 2
+        # Hessian base: [Re T | Q_a | Q_b | C | 2C] of all terms, the objective's diagonal, 0
+        n_obj = self.layout.n - self.layout.pd
+        self._hess_gather_one = remap(5, n_obj + 1)[self._hess_gather]
 
 
 def _delivery_at_pcc(sbus: VoltageForm, adm: Any, pcc: int, slack: int, nb: int) -> VoltageForm:
@@ -501,10 +557,10 @@ class DispatchProblem:
         hdiag[lay.qd] = 2.0 * weights.p2
         hdiag[lay.loss] = 2.0 * weights.p3
         self._obj_hess_diag = hdiag
-        #: the last point's (x, vm, va, terms of sbus, terms of loss): the line search's
-        #: accepted point is where the Jacobian, and next the Hessian, are evaluated
+        #: the last point's (x, terms, |V_a|, |V_b|, |V_a||V_b|) (:meth:`_network`): the line
+        #: search's accepted point is where the Jacobian, and next the Hessian, are evaluated
         self._net_cache: (
-            tuple[FloatArray, FloatArray, FloatArray, ComplexArray, ComplexArray] | None
+            tuple[FloatArray, ComplexArray, FloatArray, FloatArray, FloatArray] | None
         ) = None
 
     @staticmethod
@@ -598,37 +654,42 @@ class DispatchProblem:
         vm[self.slack], va[self.slack] = self.park.grid_v_pu, self.park.grid_theta_rad
         return vm, va
 
-    def _network(self, x: FloatArray) -> tuple[FloatArray, FloatArray, ComplexArray, ComplexArray]:
-        """(vm, va, sbus terms, loss terms) at ``x``, kept for the next call at the same x
-        (compared by value: a caller may reuse its array). The same arrays each time: read
-        only."""
+    def _network(self, x: FloatArray) -> tuple[ComplexArray, FloatArray, FloatArray, FloatArray]:
+        """(terms of both forms, |V_a|, |V_b|, |V_a||V_b| per term) at ``x``
+        (PreparedPark._build_one_term_list: bus injections first, then losses), kept for the
+        next call at the same x (compared by value: a caller may reuse its array). The same
+        arrays each time: read only. The terms are :meth:`VoltageForm.terms`' arithmetic."""
         c = self._net_cache
         if c is not None and c[0].shape == x.shape and bool((c[0] == x).all()):
             return c[1:]
-        vm, va = self._polar(x)
-        ts = self.sbus.terms(vm, va)
-        tl = self.loss.terms(vm, va)
-        self._net_cache = (x.copy(), vm, va, ts, tl)
-        return vm, va, ts, tl
+        pp = self.prepared
+        w = pp._polar_template.copy()
+        w[pp._polar_index] = x[: pp._polar_index.size]
+        e = pp._terms_yc.size
+        g = w[pp._terms_gather]
+        vm_a, vm_b = g[:e], g[e : 2 * e]
+        vm_ab = vm_a * vm_b
+        t = vm_ab * pp._terms_yc * np.exp(1j * (g[2 * e : 3 * e] - g[3 * e :]))
+        self._net_cache = (x.copy(), t, vm_a, vm_b, vm_ab)
+        return t, vm_a, vm_b, vm_ab
 
     def eq_constraints(self, x: FloatArray) -> FloatArray:
         """Power balances (2)-(5), delivered-power and line-loss definitions."""
         pp = self.prepared
         lay = pp._slices
         nb = self.net.n_bus
-        _, _, t, tl = self._network(x)
-        # Re and Im of S = sbus.value(vm, va), summed straight into balance-equation order, and
-        # C_g P_inj as a bincount: the same sums in the same order as the complex bincount and
-        # the sparse product they replace (PreparedPark._build_gathers), a few calls fewer
-        rows = pp._sbus_row_pos
-        gp = np.bincount(rows, weights=t.real, minlength=nb)
-        gq = np.bincount(rows, weights=t.imag, minlength=nb)
-        gp -= np.bincount(pp._cg_rows, weights=x[lay.pg], minlength=nb)
-        gq -= np.bincount(pp._cg_rows, weights=x[lay.qg], minlength=nb)
-        gp[-1] += x[lay.pd]
-        gq[-1] += x[lay.qd]
-        gl = x[lay.loss] - np.bincount(self.loss.row, weights=tl.real, minlength=self.loss.n_rows)
-        return np.concatenate([gp, gq, gl])
+        t = self._network(x)[0]
+        # Re and Im of S = sbus.value(vm, va) summed straight into balance-equation order and
+        # the losses' Re into theirs by one bincount, C_g P_inj and C_g Q_inj by another: the
+        # same sums in the same order as per form and per part (PreparedPark._build_gathers,
+        # _build_one_term_list), a few calls fewer
+        sums: FloatArray = np.bincount(pp._c_rows, weights=t.view(np.float64), minlength=pp._c_size)
+        out = sums[: pp._c_size - 1]
+        out[: 2 * nb] -= np.bincount(pp._cg_rows_pq, weights=x[pp._pq_slice], minlength=2 * nb)
+        out[nb - 1] += x[lay.pd]
+        out[2 * nb - 1] += x[lay.qd]
+        np.subtract(x[lay.loss], out[2 * nb :], out=out[2 * nb :])
+        return out
 
     def eq_jacobian(self, x: FloatArray) -> sp.csr_matrix:
         """Sparse Jacobian of :meth:`eq_constraints` (same pattern at every x)."""
@@ -638,13 +699,17 @@ class DispatchProblem:
         """The triplet values of :meth:`eq_jacobian` on the fixed pattern ``_jac`` (its
         ``data`` is ``_jac.data(values)``), for callers that keep the pattern themselves:
         d/dtheta and d/d|V| of both forms, one gather (PreparedPark._build_gathers)."""
-        vm, va, ts, tl = self._network(x)
+        t, vm_a, vm_b, _ = self._network(x)
         pp = self.prepared
+        e = t.size
         base = np.empty(pp._jac_base_size, dtype=complex)
-        o = self.sbus.jacobian_primitives(vm, va, ts, base, 0)
-        o = self.loss.jacobian_primitives(vm, va, tl, base, o)
-        base[o:] = pp._jac_const_c
-        return base.view(np.float64)[pp._jac_gather] * pp._jac_sign
+        # VoltageForm.jacobian_primitives of both forms at once
+        np.multiply(1j, t, out=base[:e])
+        np.multiply(-1j, t, out=base[e : 2 * e])
+        np.divide(t, vm_a, out=base[2 * e : 3 * e])
+        np.divide(t, vm_b, out=base[3 * e : 4 * e])
+        base[4 * e :] = pp._jac_const_c
+        return base.view(np.float64)[pp._jac_gather_one] * pp._jac_sign
 
     def ineq_constraints(self, x: FloatArray) -> FloatArray:
         return np.zeros(0)
@@ -656,15 +721,29 @@ class DispatchProblem:
         self, x: FloatArray, obj_factor: float, lam_eq: FloatArray, lam_ineq: FloatArray
     ) -> sp.csr_matrix:
         """Hessian of obj_factor f + lam^T c (same pattern at every x and lam)."""
-        vm, va, ts, tl = self._network(x)
+        terms, vm_a, vm_b, vm_ab = self._network(x)
         # Re(mu S) = lam_p P + lam_q Q with mu = lam_p - j lam_q (lam_p, lam_q: the balance
         # multipliers of each bus); the losses enter with -lam_L. mu is gathered per term
         # straight from lam_eq (the same numbers as mu of each bus, then mu[row])
         pp = self.prepared
-        rp, rq, rl = pp._hess_lam_p, pp._hess_lam_q, pp._hess_lam_l
+        e, e_s = terms.size, pp._n_terms_s
+        mu = np.empty(e, dtype=complex)
+        np.subtract(lam_eq[pp._hess_lam_p], 1j * lam_eq[pp._hess_lam_q], out=mu[:e_s])
+        # -lam_L as complex: its imaginary part is +0 here, -0 per form before; a zero's sign
+        # cannot reach the matrix (zeros stay zeros through the products and quotients below,
+        # and the slot sums start at +0)
+        np.negative(lam_eq[pp._hess_lam_l], out=mu[e_s:])
+        # VoltageForm.hessian_primitives_by_term of both forms at once
         base = np.empty(pp._hess_base_size)
-        o = self.sbus.hessian_primitives_by_term(vm, va, lam_eq[rp] - 1j * lam_eq[rq], base, 0, ts)
-        o = self.loss.hessian_primitives_by_term(vm, va, -lam_eq[rl].astype(complex), base, o, tl)
-        base[o:-1] = obj_factor * self._obj_hess_diag[pp._slices.pd :]
+        t = mu * terms
+        jt = (1j * t).real
+        blk = base[: 5 * e].reshape(5, e)
+        tr = t.real
+        blk[0] = tr
+        np.divide(jt, vm_a, out=blk[1])
+        np.divide(jt, vm_b, out=blk[2])
+        np.divide(tr, vm_ab, out=blk[3])
+        np.multiply(2.0, blk[3], out=blk[4])
+        base[5 * e : -1] = obj_factor * self._obj_hess_diag[pp._slices.pd :]
         base[-1] = 0.0
-        return self._hess.matrix(base[pp._hess_gather] * pp._hess_sign)
+        return self._hess.matrix(base[pp._hess_gather_one] * pp._hess_sign)
