@@ -44,7 +44,7 @@ i is d f*/d(extra withdrawal at i) in objective-pu per pu, i.e. each bus's margi
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import numpy.typing as npt
@@ -683,7 +683,9 @@ class DispatchProblem:
         # the losses' Re into theirs by one bincount, C_g P_inj and C_g Q_inj by another: the
         # same sums in the same order as per form and per part (PreparedPark._build_gathers,
         # _build_one_term_list), a few calls fewer
-        sums: FloatArray = np.bincount(pp._c_rows, weights=t.view(np.float64), minlength=pp._c_size)
+        sums = cast(
+            FloatArray, np.bincount(pp._c_rows, weights=t.view(np.float64), minlength=pp._c_size)
+        )
         out = sums[: pp._c_size - 1]
         out[: 2 * nb] -= np.bincount(pp._cg_rows_pq, weights=x[pp._pq_slice], minlength=2 * nb)
         out[nb - 1] += x[lay.pd]
