@@ -10,6 +10,7 @@ effect); changes at round-off level count as no change [WB06, sec. 3.9].
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -63,28 +64,35 @@ def infeasibility(p: int, c: FloatArray, h: FloatArray, s: FloatArray) -> float:
 def barrier_value(
     fr: Frame, st: Iterate, mu_t: float, f: float, dx: FloatArray, s: FloatArray
 ) -> float:
-    """Barrier function at x + dx (bound slacks from the step, as the state carries them)."""
+    """Barrier function at x + dx (bound slacks from the step, as the state carries them).
+
+    A slack <= 0 (or NaN) makes the sum of logs non-finite and the barrier value infinite; it
+    is tested first, so that the logs never warn and need no ``np.errstate`` (~3 us per call).
+    The slacks [sl + dx[il], su - dx[iu]] are formed by one gather, ``dx[bounded] *
+    bound_sign`` (x - d is x + (-d) exactly); each group's logs are summed alone, as before."""
     if mu_t <= 0:
         return f
-    with np.errstate(divide="ignore", invalid="ignore"):
-        logs = float(
-            np.log(st.sl + dx[fr.il]).sum()
-            + np.log(st.su - dx[fr.iu]).sum()
-            + (np.log(s).sum() if fr.p else 0.0)
-        )
-    return f - mu_t * logs if np.isfinite(logs) else np.inf
+    nl = fr.il.size
+    v = st.primal_slacks[: nl + fr.iu.size] + dx[fr.bounded] * fr.bound_sign
+    if not (v > 0).all() or (fr.p and not (s > 0).all()):
+        return np.inf
+    lg = np.log(v)
+    logs = float(lg[:nl].sum() + lg[nl:].sum() + (np.log(s).sum() if fr.p else 0.0))
+    return f - mu_t * logs if math.isfinite(logs) else np.inf
 
 
 def _barrier_here(fr: Frame, st: Iterate, mu_t: float) -> float:
     """:func:`barrier_value` at the current point (dx = 0: sl + 0 is sl, so the same number
-    without the zero step)."""
+    without the zero step), on the state's concatenated slacks [sl, su, s]."""
     if mu_t <= 0:
         return st.f
-    with np.errstate(divide="ignore", invalid="ignore"):
-        logs = float(
-            np.log(st.sl).sum() + np.log(st.su).sum() + (np.log(st.s).sum() if fr.p else 0.0)
-        )
-    return st.f - mu_t * logs if np.isfinite(logs) else np.inf
+    v = st.primal_slacks
+    if not (v > 0).all():
+        return np.inf
+    lg = np.log(v)
+    nl, nb = fr.il.size, fr.il.size + fr.iu.size
+    logs = float(lg[:nl].sum() + lg[nl:nb].sum() + (lg[nb:].sum() if fr.p else 0.0))
+    return st.f - mu_t * logs if math.isfinite(logs) else np.inf
 
 
 @dataclass(frozen=True)
@@ -104,7 +112,7 @@ def acceptable(
 ) -> tuple[bool, bool]:
     """(accepted, f-type step) for a trial point with objective f, infeasibility theta and
     barrier value phi at step length alpha [WB06, (18)-(20)]."""
-    if not (np.isfinite(phi) and np.isfinite(theta)) or theta > ref.theta_max:
+    if not (math.isfinite(phi) and math.isfinite(theta)) or theta > ref.theta_max:
         return False, False
     if not filt.allows(theta, f):
         return False, False

@@ -300,11 +300,14 @@ class DenseKKTSystem:
     @staticmethod
     def _inertia(ldu: FloatArray, ipiv: npt.NDArray[np.int32]) -> tuple[bool, int, int]:
         d = ldu.diagonal()
-        two = ipiv < 0  # rows of 2x2 pivot blocks (both rows of a block carry the same < 0)
-        n_two = int(np.count_nonzero(two)) // 2
-        one = d[~two]
-        if not np.isfinite(d).all() or not one.all():  # one.all(): no exact zero pivot
+        if not np.isfinite(d).all():
             return False, 0, 0
+        # rows of 1x1 pivots have ipiv > 0, both rows of a 2x2 block the same ipiv < 0 (never
+        # 0: LAPACK's pivot indices are 1-based)
+        one = d[ipiv > 0]
+        if not one.all():  # an exact zero pivot
+            return False, 0, 0
+        n_two = (d.size - one.size) // 2
         n_pos = int(np.count_nonzero(one > 0))
         return True, n_pos + n_two, one.size - n_pos + n_two
 
@@ -317,15 +320,16 @@ class DenseKKTSystem:
         """Solve the unregularised system by refinement on the regularised factor."""
         n, dc = self.n, self.delta_c
         assert self._ldu is not None and self._ipiv is not None
-        ldu, ipiv, sytrs, k = self._ldu, self._ipiv, self._sytrs, self._k
+        ldu, ipiv, sytrs, dot = self._ldu, self._ipiv, self._sytrs, self._k.dot
         sol = sytrs(ldu, ipiv, rhs, 1)[0]  # 1: lower (positional: a little less call overhead)
         small = 1e-15 * max(float(np.abs(rhs).max()), 1e-300)
         for _ in range(self.refine_steps):
-            res = rhs - k @ sol
+            # K.dot(sol) is the BLAS dgemv of K @ sol, with less call overhead (the same bits)
+            res = rhs - dot(sol)
             res[n:] -= dc * sol[n:]
-            if float(np.abs(res).max()) <= small:
+            if np.abs(res).max() <= small:
                 break
-            sol = sol + sytrs(ldu, ipiv, res, 1, 1)[0]  # 1, 1: lower, overwrite res
+            sol += sytrs(ldu, ipiv, res, 1, 1)[0]  # 1, 1: lower, overwrite res
         return sol
 
 

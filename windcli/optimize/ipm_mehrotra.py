@@ -12,7 +12,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from windcli.optimize.ipm_state import Direction, FloatArray, Frame, Iterate, max_steps
+from windcli.optimize.ipm_state import (
+    _NONE,
+    Direction,
+    FloatArray,
+    Frame,
+    Iterate,
+    _dx_bounded,
+    max_steps,
+)
 
 
 @dataclass(frozen=True)
@@ -48,11 +56,12 @@ def mehrotra_target(
     while feasibility lags far behind complementarity; within [sigma_min, sigma_max]); target
     max(sigma mu, min(mu, mu_min)); the corrector's right-hand sides carry the second-order term
     dX_aff dZ_aff [Meh92]. ``products``: :func:`affine_rhs` of ``st`` when the caller has it."""
-    il, iu, p, n_comp = fr.il, fr.iu, fr.p, fr.n_comp
+    il, p, n_comp = fr.il, fr.p, fr.n_comp
     xl, xu, s, zl, zu, nu = st.sl, st.su, st.s, st.zl, st.zu, st.nu
-    dx_a, dzl_a, dzu_a, ds_a, dnu_a = affine.dx, affine.dzl, affine.dzu, affine.ds, affine.dnu
+    dzl_a, dzu_a, ds_a, dnu_a = affine.dzl, affine.dzu, affine.ds, affine.dnu
     a_p, a_d = max_steps(fr, st, affine, 1.0)
-    dxl_a, dxu_a = dx_a[il], dx_a[iu]
+    dxb = _dx_bounded(fr, affine)  # [dx_a[il], dx_a[iu]], gathered once
+    dxl_a, dxu_a = dxb[: il.size], dxb[il.size :]
     if n_comp:
         mu_aff = (
             float(
@@ -73,7 +82,7 @@ def mehrotra_target(
     xz_l, xz_u, sn = products if products is not None else affine_rhs(st)
     r_l = xz_l + dxl_a * dzl_a - target
     r_u = xz_u - dxu_a * dzu_a - target
-    r_s = sn + ds_a * dnu_a - target if p else np.zeros(0)
+    r_s = sn + ds_a * dnu_a - target if p else _NONE
     return Target(sigma, target, r_l, r_u, r_s)
 
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Protocol
+from typing import Protocol, cast
 
 import numpy as np
 import numpy.typing as npt
@@ -125,9 +125,8 @@ def nnz_rows(a: sp.csr_matrix) -> IndexArray:
 
 def rmatvec(a: sp.csr_matrix, v: FloatArray) -> FloatArray:
     """a.T @ v without building the transposed matrix (one bincount over the non-zeros)."""
-    return np.asarray(
-        np.bincount(a.indices, weights=a.data * v[nnz_rows(a)], minlength=a.shape[1]),
-        dtype=float,
+    return cast(
+        FloatArray, np.bincount(a.indices, weights=a.data * v[nnz_rows(a)], minlength=a.shape[1])
     )
 
 
@@ -146,12 +145,18 @@ def measures(fr: Frame, st: Iterate) -> Measures:
     rd = st.g + rmatvec(st.jc, st.lam) + (rmatvec(st.jh, st.nu) if p else 0.0)
     rd[il] -= st.zl
     rd[iu] += st.zu
-    gap = float(st.sl @ st.zl + st.su @ st.zu + st.s @ st.nu)
+    # s @ nu is an empty dot without inequalities: 0.0
+    gap = float(st.sl @ st.zl + st.su @ st.zu + (st.s @ st.nu if p else 0.0))
     mu = gap / n_comp if n_comp else 0.0
     xnorm = _absmax(st.x) if n else 0.0
     # the bound and slack duals are > 0 (the fraction-to-the-boundary rule keeps them so):
-    # their largest |value| is their largest value
-    dnorm = max(_absmax(st.lam), _posmax(st.nu), _posmax(st.zl), _posmax(st.zu))
+    # their largest |value| is their largest value; without inequalities the largest of [zl,
+    # zu] is one reduction over the state's concatenation (the same number; a NaN there makes
+    # rd, and so stat, NaN either way)
+    if p:
+        dnorm = max(_absmax(st.lam), _posmax(st.nu), _posmax(st.zl), _posmax(st.zu))
+    else:
+        dnorm = max(_absmax(st.lam), _posmax(st.duals))
     viol = max(
         _absmax(st.c) if m else 0.0,
         _absmax(st.h + st.s) if p else 0.0,
@@ -173,6 +178,24 @@ class Direction:
     ds: FloatArray
     dnu: FloatArray
 
+    @property
+    def duals(self) -> FloatArray:
+        """[dzl, dzu, dnu] (kept in the instance's __dict__, as :class:`Iterate` keeps its
+        concatenations; :func:`newton_direction` writes dzl and dzu into one array and sets
+        it there when there is no dnu)."""
+        v: FloatArray | None = self.__dict__.get("_duals")
+        if v is None:
+            v = self.__dict__["_duals"] = np.concatenate((self.dzl, self.dzu, self.dnu))
+        return v
+
+
+def _dx_bounded(fr: Frame, d: Direction) -> FloatArray:
+    """dx[bounded] = [dx[il], dx[iu]], gathered once per direction."""
+    v: FloatArray | None = d.__dict__.get("_dx_bounded")
+    if v is None:
+        v = d.__dict__["_dx_bounded"] = d.dx[fr.bounded]
+    return v
+
 
 def newton_direction(
     fr: Frame,
@@ -187,21 +210,35 @@ def newton_direction(
     factorised reduced system (bound and slack duals eliminated)."""
     n, p, il, iu = fr.n, fr.p, fr.il, fr.iu
     xl, xu, s, nu, jh = st.sl, st.su, st.s, st.nu, st.jh
-    rhs_x = -rd  # a new array
+    # the right-hand side [-rd - ..., -c] written into one array (no concatenation)
+    rhs = np.empty(n + st.c.size)
+    rhs_x = rhs[:n]
+    np.negative(rd, out=rhs_x)
     rhs_x[il] -= r_l / xl
     rhs_x[iu] += r_u / xu
     if p:
         rhs_x -= jh.T @ ((nu * (st.h + s) - r_s) / s)
-    sol = kkt.solve(np.concatenate([rhs_x, -st.c]))
+    np.negative(st.c, out=rhs[n:])
+    sol = kkt.solve(rhs)
     dx, dlam = sol[:n], sol[n:]
-    dzl = -(r_l + st.zl * dx[il]) / xl
-    dzu = (-r_u + st.zu * dx[iu]) / xu
+    # dx[il] and dx[iu] by one gather; dzl and dzu written into one array, [dzl, dzu], which is
+    # the duals' concatenation the step bounds need when there is no dnu
+    nl = il.size
+    dxb = dx[fr.bounded]
+    dz = np.empty(nl + iu.size)
+    dzl, dzu = dz[:nl], dz[nl:]
+    np.divide(-(r_l + st.zl * dxb[:nl]), xl, out=dzl)
+    np.divide(-r_u + st.zu * dxb[nl:], xu, out=dzu)
     if p:
         ds = -(st.h + s) - jh @ dx
         dnu = -(r_s + nu * ds) / s
     else:
         ds = dnu = _NONE
-    return Direction(dx, dlam, dzl, dzu, ds, dnu)
+    d = Direction(dx, dlam, dzl, dzu, ds, dnu)
+    d.__dict__["_dx_bounded"] = dxb
+    if not p:
+        d.__dict__["_duals"] = dz
+    return d
 
 
 _NONE = np.zeros(0)  # the slack parts of a direction without inequalities (never written to)
@@ -219,9 +256,9 @@ def max_steps(fr: Frame, st: Iterate, d: Direction, tau: float) -> tuple[float, 
 
     One :func:`fraction_to_boundary` over all primal slacks and one over all duals (the same
     numbers as one per group: each ratio is computed alike and the minimum is exact)."""
-    dv = d.dx[fr.bounded] * fr.bound_sign  # [dx[il], -dx[iu]]
+    dv = _dx_bounded(fr, d) * fr.bound_sign  # [dx[il], -dx[iu]]
     if fr.p:
         dv = np.concatenate((dv, d.ds))
     ap = fraction_to_boundary(st.primal_slacks, dv, tau)
-    ad = fraction_to_boundary(st.duals, np.concatenate((d.dzl, d.dzu, d.dnu)), tau)
+    ad = fraction_to_boundary(st.duals, d.duals, tau)
     return ap, ad
