@@ -401,14 +401,25 @@ class PreparedPark:
         a = np.concatenate([self.sbus.a, self.loss.a])
         b = np.concatenate([self.sbus.b, self.loss.b])
         self._terms_yc = np.concatenate([self.sbus.yc, self.loss.yc])
-        # w = [theta | |V|] of every bus: the slack's from the template, the free buses' from
-        # x[va], x[vm] (x's first 2 n_free entries) in one assignment (DispatchProblem._polar)
-        w0 = np.zeros(2 * nb)
-        w0[self.slack], w0[nb + self.slack] = park.grid_theta_rad, park.grid_v_pu
-        self._polar_template = w0
-        self._polar_index = np.concatenate([self.free, nb + self.free])
-        #: w gathered into [|V_a| | |V_b| | theta_a | theta_b] of every term
-        self._terms_gather = np.concatenate([nb + a, nb + b, a, b])
+        # [|V_a| | |V_b| | theta_a | theta_b] of every term by one gather from [x | theta_slack,
+        # |V_slack|] (the values DispatchProblem._polar puts in vm and va)
+        n = self.layout.n
+        col_th = np.where(self._col_th >= 0, self._col_th, n)
+        col_vm = np.where(self._col_vm >= 0, self._col_vm, n + 1)
+        self._slack_polar = np.array([park.grid_theta_rad, park.grid_v_pu], dtype=float)
+        self._terms_gather = np.concatenate([col_vm[a], col_vm[b], col_th[a], col_th[b]])
+        # mu of every term as floats (re, im interleaved), one gather from lam_eq times a sign:
+        # bus injections lam_p - j lam_q, losses -lam_L (+ 0j: the imaginary part gathers
+        # lam_L again, times 0)
+        mu_gather = np.empty(2 * e, dtype=np.int64)
+        mu_gather[0 : 2 * e_s : 2] = self._hess_lam_p
+        mu_gather[1 : 2 * e_s : 2] = self._hess_lam_q
+        mu_gather[2 * e_s :: 2] = self._hess_lam_l
+        mu_gather[2 * e_s + 1 :: 2] = self._hess_lam_l
+        mu_sign = np.empty(2 * e)
+        mu_sign[0 : 2 * e_s : 2], mu_sign[1 : 2 * e_s : 2] = 1.0, -1.0
+        mu_sign[2 * e_s :: 2], mu_sign[2 * e_s + 1 :: 2] = -1.0, 0.0
+        self._mu_gather, self._mu_sign = mu_gather, mu_sign
         # eq_constraints: Re S (balance rows), Im S (nb further) and Re of the loss terms (2 nb
         # further) summed by one bincount over the terms viewed as floats (re, im
         # interleaved); the losses' imaginary parts go to one extra bin, dropped
@@ -663,10 +674,8 @@ class DispatchProblem:
         if c is not None and c[0].shape == x.shape and bool((c[0] == x).all()):
             return c[1:]
         pp = self.prepared
-        w = pp._polar_template.copy()
-        w[pp._polar_index] = x[: pp._polar_index.size]
         e = pp._terms_yc.size
-        g = w[pp._terms_gather]
+        g = np.concatenate((x, pp._slack_polar))[pp._terms_gather]
         vm_a, vm_b = g[:e], g[e : 2 * e]
         vm_ab = vm_a * vm_b
         t = vm_ab * pp._terms_yc * np.exp(1j * (g[2 * e : 3 * e] - g[3 * e :]))
@@ -728,13 +737,12 @@ class DispatchProblem:
         # multipliers of each bus); the losses enter with -lam_L. mu is gathered per term
         # straight from lam_eq (the same numbers as mu of each bus, then mu[row])
         pp = self.prepared
-        e, e_s = terms.size, pp._n_terms_s
-        mu = np.empty(e, dtype=complex)
-        np.subtract(lam_eq[pp._hess_lam_p], 1j * lam_eq[pp._hess_lam_q], out=mu[:e_s])
-        # -lam_L as complex: its imaginary part is +0 here, -0 per form before; a zero's sign
-        # cannot reach the matrix (zeros stay zeros through the products and quotients below,
-        # and the slot sums start at +0)
-        np.negative(lam_eq[pp._hess_lam_l], out=mu[e_s:])
+        e = terms.size
+        # mu per term by one gather and one product (PreparedPark._build_one_term_list): the
+        # same non-zero numbers as lam_p - 1j lam_q and -(lam_L + 0j), which they are computed
+        # as per form; only a zero's sign can differ, and it cannot reach the matrix (zeros
+        # stay zeros through the products and quotients below, and the slot sums start at +0)
+        mu = (lam_eq[pp._mu_gather] * pp._mu_sign).view(complex)
         # VoltageForm.hessian_primitives_by_term of both forms at once
         base = np.empty(pp._hess_base_size)
         t = mu * terms

@@ -351,9 +351,20 @@ def _solve(
     wt = _empty_csr(n, n)
     no_rows = _empty_csr(0, n)  # J_h without inequalities
 
+    eq_rows: list[FloatArray | None] = [None, None]  # (indptr, c_scale of each stored entry)
+
+    def scale_eq(a: sp.spmatrix) -> sp.csr_matrix:
+        """_scale_rows(a, c_scale), with c_scale gathered per stored entry once per pattern."""
+        a = as_csr(a)
+        if eq_rows[0] is not a.indptr:
+            eq_rows[0], eq_rows[1] = a.indptr, c_scale[nnz_rows(a)]
+        scale = eq_rows[1]
+        assert scale is not None
+        return with_data(a, a.data * scale)
+
     def derivatives(x: FloatArray) -> tuple[FloatArray, sp.csr_matrix, sp.csr_matrix]:
         g = obj_scale * problem.gradient(x)
-        jc = _scale_rows(problem.eq_jacobian(x), c_scale)
+        jc = scale_eq(problem.eq_jacobian(x))
         jh = _scale_rows(problem.ineq_jacobian(x), h_scale) if p else no_rows
         return g, jc, jh
 
@@ -361,7 +372,7 @@ def _solve(
         # the scaling's own gradient and Jacobian at this very point (the same numbers as
         # derivatives(x) would compute again)
         g = obj_scale * g_cold
-        jc = _scale_rows(jac_cold, c_scale)
+        jc = scale_eq(jac_cold)
         jh = _scale_rows(problem.ineq_jacobian(x), h_scale) if p else no_rows
     else:
         g, jc, jh = derivatives(x)
@@ -400,11 +411,21 @@ def _solve(
             g, jc, jh = derivatives(x)
 
     fr = Frame(n, m, p, il, iu)
+    joined: tuple[FloatArray, ...] | None = None  # see the end of the loop
+    theta_at: tuple[FloatArray, float] | None = None
 
     while True:
         # the point and its measures (st is the iteration's state below: nothing changes x, s
         # or the duals before the step)
         st = Iterate(x, s, sl, su, lam, nu, zl, zu, f, c, h, g, jc, jh)
+        if (
+            joined is not None
+            and joined[0] is sl
+            and joined[1] is su
+            and joined[2] is zl
+            and joined[3] is zu
+        ):  # the last step made [sl, su] and [zl, zu] as one array each
+            st.__dict__["_primal_slacks"], st.__dict__["_duals"] = joined[4], joined[5]
         me = measures(fr, st)
         feas, stat, comp, rd, mu = me.feas, me.stat, me.comp, me.rd, me.mu
         if not (np.isfinite(feas) and np.isfinite(stat) and np.isfinite(comp)):
@@ -470,14 +491,17 @@ def _solve(
                 filter_.clear()
         target, sigma = tgt.target, tgt.sigma
         d = newton_direction(fr, st, kkt, rd, tgt.r_l, tgt.r_u, tgt.r_s)
-        dlam, dzl, dzu, dnu = d.dlam, d.dzl, d.dzu, d.dnu
+        dlam, dnu = d.dlam, d.dnu
 
         tau = min(max(opt.tau_min, 1.0 - mu), 1.0 - 1e-12)  # < 1: stay strictly interior
         ap_max, ad_max = max_steps(fr, st, d, tau)
 
         # ---- filter line search [WB06, sec. 2.3] (module ipm_filter)
         mu_t = max(target, 0.0)
-        theta0 = infeasibility(p, c, h, s)
+        # theta of this point: the line search computed it when it accepted the point
+        theta0 = theta_at[1] if theta_at is not None and theta_at[0] is c else None
+        if theta0 is None:
+            theta0 = infeasibility(p, c, h, s)
         if theta_max is None:
             theta_max = 1e4 * max(1.0, theta0)
             theta_min = 1e-4 * max(1.0, theta0)
@@ -633,25 +657,34 @@ def _solve(
         alpha_d = ad_max
         assert x_new is not None and s_new is not None
         x, s, f, c, h = x_new, s_new, f_new, c_new, h_new
-        sl = sl + step_x[il]
-        su = su - step_x[iu]
+        # the bound slacks and duals as the concatenations [sl, su] and [zl, zu] (sl, su, zl
+        # and zu are views of them): [sl + dx[il], su - dx[iu]] is [sl, su] + dx[bounded] *
+        # bound_sign exactly, and each operation below is elementwise, so the same numbers
+        # group by group as before, in fewer calls
+        n_b = il.size + iu.size
+        sb = st.primal_slacks[:n_b] + step_x[fr.bounded] * fr.bound_sign
+        sl, su = sb[: il.size], sb[il.size :]
         lam = lam + alpha_p * dlam  # equality multipliers move with the primal step [WB06]
-        zl = zl + alpha_d * dzl
-        zu = zu + alpha_d * dzu
+        zb = st.duals[:n_b] + alpha_d * d.duals[:n_b]
+        zl, zu = zb[: il.size], zb[il.size :]
         if p:
             nu = nu + alpha_d * dnu
         # keep the primal-dual Hessian close to the primal one [WB06, (16)], around the
         # complementarity actually reached (not the predictor-corrector target, which can be
         # 1e-40 in the last iterations and would wipe out the bound multipliers)
-        mu_new = (float(sl @ zl + su @ zu + s @ nu) / n_comp) if n_comp else 0.0
+        gap_new = sl @ zl + su @ zu + (s @ nu if p else 0.0)  # s @ nu: 0.0 when empty
+        mu_new = (float(gap_new) / n_comp) if n_comp else 0.0
         if mu_new > 0:
             k_s = opt.kappa_sigma
             # np.clip(a, lo, hi) is minimum(maximum(a, lo), hi); written out, without its
             # dispatch layer (the same numbers)
-            zl = np.minimum(np.maximum(zl, mu_new / (k_s * sl)), k_s * mu_new / sl)
-            zu = np.minimum(np.maximum(zu, mu_new / (k_s * su)), k_s * mu_new / su)
+            zb = np.minimum(np.maximum(zb, mu_new / (k_s * sb)), k_s * mu_new / sb)
+            zl, zu = zb[: il.size], zb[il.size :]
             if p:
                 nu = np.minimum(np.maximum(nu, mu_new / (k_s * s)), k_s * mu_new / s)
+        # the next Iterate's concatenations are these (no inequalities: s, nu are empty)
+        joined = None if p else (sl, su, zl, zu, sb, zb)
+        theta_at = (c, ls.theta)  # the accepted point's infeasibility, for the next iteration
         g, jc, jh = derivatives(x)
         rec = IterationRecord(
             iteration=it,

@@ -164,6 +164,7 @@ class LineSearchResult:
     c: FloatArray
     h: FloatArray
     step_x: FloatArray  #: x_new - x (with the second-order correction if one was taken)
+    theta: float = math.nan  #: infeasibility of the accepted point (nan if none accepted)
 
 
 def filter_line_search(
@@ -194,7 +195,9 @@ def filter_line_search(
         phi_try = barrier_value(fr, st, mu_t, f_try, step, s_try)
         accepted, f_type = acceptable(ref, filt, alpha, f_try, theta_try, phi_try, eta)
         if accepted:
-            return LineSearchResult(True, f_type, alpha, k, x_try, s_try, f_try, c_try, h_try, step)
+            return LineSearchResult(
+                True, f_type, alpha, k, x_try, s_try, f_try, c_try, h_try, step, theta_try
+            )
         if k == 0 and theta_try >= ref.theta:
             # second-order correction of the full step (Maratos effect) [WB06, sec. 2.4]
             corr = kkt.solve(np.concatenate([np.zeros(n), -c_try]))[:n]
@@ -210,7 +213,7 @@ def filter_line_search(
                 accepted, f_type = acceptable(ref, filt, alpha, f_soc, theta_soc, phi_soc, eta)
                 if accepted:
                     return LineSearchResult(
-                        True, f_type, alpha, k, x_soc, s_try, f_soc, c_soc, h_soc, dx_soc
+                        True, f_type, alpha, k, x_soc, s_try, f_soc, c_soc, h_soc, dx_soc, theta_soc
                     )
         alpha *= backtrack
     return LineSearchResult(

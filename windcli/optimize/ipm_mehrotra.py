@@ -18,7 +18,6 @@ from windcli.optimize.ipm_state import (
     FloatArray,
     Frame,
     Iterate,
-    _dx_bounded,
     max_steps,
 )
 
@@ -35,8 +34,16 @@ class Target:
 
 
 def affine_rhs(st: Iterate) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Right-hand sides of the predictor (affine scaling, sigma = 0) direction."""
-    return st.sl * st.zl, st.su * st.zu, st.s * st.nu
+    """Right-hand sides of the predictor (affine scaling, sigma = 0) direction: sl zl, su zu
+    and s nu, as one product of the state's concatenations [sl, su, s] * [zl, zu, nu]."""
+    hit: tuple[FloatArray, FloatArray, FloatArray] | None = st.__dict__.get("_xz_parts")
+    if hit is not None:
+        return hit
+    prod = st.primal_slacks * st.duals
+    nl, nb = st.sl.size, st.sl.size + st.su.size
+    parts = (prod[:nl], prod[nl:nb], prod[nb:])
+    st.__dict__["_xz"], st.__dict__["_xz_parts"] = prod, parts  # kept, as Iterate keeps its own
+    return parts
 
 
 def mehrotra_target(
@@ -57,18 +64,18 @@ def mehrotra_target(
     max(sigma mu, min(mu, mu_min)); the corrector's right-hand sides carry the second-order term
     dX_aff dZ_aff [Meh92]. ``products``: :func:`affine_rhs` of ``st`` when the caller has it."""
     il, p, n_comp = fr.il, fr.p, fr.n_comp
-    xl, xu, s, zl, zu, nu = st.sl, st.su, st.s, st.zl, st.zu, st.nu
-    dzl_a, dzu_a, ds_a, dnu_a = affine.dzl, affine.dzu, affine.ds, affine.dnu
     a_p, a_d = max_steps(fr, st, affine, 1.0)
-    dxb = _dx_bounded(fr, affine)  # [dx_a[il], dx_a[iu]], gathered once
-    dxl_a, dxu_a = dxb[: il.size], dxb[il.size :]
+    # on the concatenations [sl, su, s] and [zl, zu, nu], with the primal step [dx[il],
+    # -dx[iu], ds] of max_steps: xu - a dx is xu + a (-dx) exactly, so the same numbers as
+    # group by group, in fewer calls; each group's dot product alone, as before
+    dv = affine.__dict__["_primal_step"]
+    dz = affine.duals
+    nl, nb = il.size, il.size + fr.iu.size
     if n_comp:
+        pa = st.primal_slacks + a_p * dv
+        za = st.duals + a_d * dz
         mu_aff = (
-            float(
-                (xl + a_p * dxl_a) @ (zl + a_d * dzl_a)
-                + (xu - a_p * dxu_a) @ (zu + a_d * dzu_a)
-                + ((s + a_p * ds_a) @ (nu + a_d * dnu_a) if p else 0.0)
-            )
+            float(pa[:nl] @ za[:nl] + pa[nl:nb] @ za[nl:nb] + (pa[nb:] @ za[nb:] if p else 0.0))
             / n_comp
         )
         sigma = (max(mu_aff, 0.0) / mu) ** 3 if mu > 0 else 0.0
@@ -79,10 +86,16 @@ def mehrotra_target(
     else:
         sigma = 0.0
     target = max(sigma * mu, min(mu, mu_min))
-    xz_l, xz_u, sn = products if products is not None else affine_rhs(st)
-    r_l = xz_l + dxl_a * dzl_a - target
-    r_u = xz_u - dxu_a * dzu_a - target
-    r_s = sn + ds_a * dnu_a - target if p else _NONE
+    if products is None:
+        products = affine_rhs(st)
+    if products is st.__dict__.get("_xz_parts"):  # affine_rhs's: views of one product
+        xz = st.__dict__["_xz"]
+    else:
+        xz = np.concatenate(products)
+    # r = XZ e + dX_aff dZ_aff - target: xz_u - dxu dzu is xz_u + (-dxu) dzu exactly
+    r = xz + dv * dz - target
+    r_l, r_u = r[:nl], r[nl:nb]
+    r_s = r[nb:] if p else _NONE
     return Target(sigma, target, r_l, r_u, r_s)
 
 

@@ -44,6 +44,11 @@ class Frame:
         return np.concatenate((self.il, self.iu))
 
     @cached_property
+    def norm_offsets(self) -> IndexArray:
+        """Where x, lam, [zl, zu, nu], c and rd start in :func:`measures`' concatenation."""
+        return np.cumsum([0, self.n, self.m, self.n_comp, self.m])
+
+    @cached_property
     def bound_sign(self) -> FloatArray:
         return np.concatenate((np.ones(self.il.size), -np.ones(self.iu.size)))
 
@@ -148,15 +153,23 @@ def measures(fr: Frame, st: Iterate) -> Measures:
     # s @ nu is an empty dot without inequalities: 0.0
     gap = float(st.sl @ st.zl + st.su @ st.zu + (st.s @ st.nu if p else 0.0))
     mu = gap / n_comp if n_comp else 0.0
+    if not p and n and m and n_comp:
+        # the five largest |values| (x, lam, the duals, c, rd) by one reduceat over one array
+        # instead of ten reductions and absolute values: max is exact, so the same numbers.
+        # The bound duals are > 0 (the fraction-to-the-boundary rule keeps them so): their
+        # largest |value| is their largest value.
+        a = np.abs(np.concatenate((st.x, st.lam, st.duals, st.c, rd)))
+        xnorm, lam_max, dual_max, viol, rd_max = np.maximum.reduceat(a, fr.norm_offsets).tolist()
+        dnorm = max(lam_max, dual_max)
+        viol = max(viol, 0.0)
+        feas = viol / (1.0 + xnorm)
+        stat = rd_max / (1.0 + dnorm)
+        comp = gap / (1.0 + xnorm)
+        return Measures(feas, stat, comp, rd, mu, xnorm)
     xnorm = _absmax(st.x) if n else 0.0
     # the bound and slack duals are > 0 (the fraction-to-the-boundary rule keeps them so):
-    # their largest |value| is their largest value; without inequalities the largest of [zl,
-    # zu] is one reduction over the state's concatenation (the same number; a NaN there makes
-    # rd, and so stat, NaN either way)
-    if p:
-        dnorm = max(_absmax(st.lam), _posmax(st.nu), _posmax(st.zl), _posmax(st.zu))
-    else:
-        dnorm = max(_absmax(st.lam), _posmax(st.duals))
+    # their largest |value| is their largest value
+    dnorm = max(_absmax(st.lam), _posmax(st.nu), _posmax(st.zl), _posmax(st.zu))
     viol = max(
         _absmax(st.c) if m else 0.0,
         _absmax(st.h + st.s) if p else 0.0,
@@ -259,6 +272,7 @@ def max_steps(fr: Frame, st: Iterate, d: Direction, tau: float) -> tuple[float, 
     dv = _dx_bounded(fr, d) * fr.bound_sign  # [dx[il], -dx[iu]]
     if fr.p:
         dv = np.concatenate((dv, d.ds))
+    d.__dict__["_primal_step"] = dv  # for the caller that moves the slacks by it
     ap = fraction_to_boundary(st.primal_slacks, dv, tau)
     ad = fraction_to_boundary(st.duals, d.duals, tau)
     return ap, ad
