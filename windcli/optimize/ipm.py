@@ -67,6 +67,7 @@ References
 from __future__ import annotations
 
 import functools
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -428,7 +429,7 @@ def _solve(
             st.__dict__["_primal_slacks"], st.__dict__["_duals"] = joined[4], joined[5]
         me = measures(fr, st)
         feas, stat, comp, rd, mu = me.feas, me.stat, me.comp, me.rd, me.mu
-        if not (np.isfinite(feas) and np.isfinite(stat) and np.isfinite(comp)):
+        if not (math.isfinite(feas) and math.isfinite(stat) and math.isfinite(comp)):
             status = SolverStatus.NUMERICAL_FAILURE
             message = "Non-finite residuals."
             break
@@ -441,11 +442,15 @@ def _solve(
         it += 1
 
         # ---- KKT matrix
-        xl, xu = sl, su
         w = problem.lagrangian_hessian(x, obj_scale, c_scale * lam, h_scale * nu if p else nu)
-        sig = np.zeros(n)
-        sig[il] = zl / xl  # il, iu hold each index once (0 + v is v: set, then add)
-        sig[iu] += zu / xu
+        # Sigma = Z_l/(X-L) + Z_u/(U-X): [zl/sl, zu/su] by one division of the concatenations,
+        # summed into x's order by one bincount (il, iu hold each index once, so each entry is
+        # 0 + zl/sl + zu/su: the same as setting zl/sl and adding zu/su, as 0 + v is v for the
+        # v > 0 here)
+        n_b = il.size + iu.size
+        sig = np.bincount(
+            fr.bounded, weights=st.duals[:n_b] / st.primal_slacks[:n_b], minlength=n
+        ).astype(float, copy=False)
         wt = as_csr(w)
         if p:
             wt = sp.csr_matrix(wt + jh.T @ sp.diags_array(nu / s) @ jh)
@@ -690,7 +695,7 @@ def _solve(
             iteration=it,
             objective=f / obj_scale,
             primal_infeasibility=float(np.abs(c / c_scale).max()) if m else 0.0,
-            dual_infeasibility=float(np.abs(rd).max()) if n else 0.0,
+            dual_infeasibility=me.rd_max,  # float(np.abs(rd).max()), rd of this iteration
             complementarity=mu,
             sigma=sigma,
             alpha_primal=alpha_p,

@@ -145,8 +145,10 @@ def reference_point(
     theta0 = infeasibility(p, st.c, st.h, st.s) if theta is None else theta
     gbar = st.g.copy()
     if mu_t > 0:
-        gbar[il] -= mu_t / st.sl
-        gbar[iu] += mu_t / st.su
+        # [mu/sl, mu/su] by one division of the state's concatenation [sl, su, s]
+        q = mu_t / st.primal_slacks
+        gbar[il] -= q[: il.size]
+        gbar[iu] += q[il.size : il.size + iu.size]
     slope = float(gbar @ d.dx) - (float(mu_t * (d.ds / st.s).sum()) if p and mu_t > 0 else 0.0)
     phi0 = _barrier_here(fr, st, mu_t)
     return Reference(st.f, theta0, phi0, slope, theta_min, theta_max)

@@ -13,6 +13,7 @@ iterative refinement on the unregularised system removes its effect.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, cast
 
@@ -289,7 +290,7 @@ class DenseKKTSystem:
         self._k = cast(FloatArray, k.reshape(size, size))
         self.factorisations += 1
         self._ldu = None
-        if not np.isfinite(values).all():
+        if not _all_finite(values):
             return False, 0, 0
         ldu, ipiv, info = self._sytrf(self._k, 1)  # 1: lower
         if info != 0:  # info > 0: D exactly singular
@@ -300,7 +301,7 @@ class DenseKKTSystem:
     @staticmethod
     def _inertia(ldu: FloatArray, ipiv: npt.NDArray[np.int32]) -> tuple[bool, int, int]:
         d = ldu.diagonal()
-        if not np.isfinite(d).all():
+        if not _all_finite(d):
             return False, 0, 0
         # rows of 1x1 pivots have ipiv > 0, both rows of a 2x2 block the same ipiv < 0 (never
         # 0: LAPACK's pivot indices are 1-based)
@@ -331,6 +332,13 @@ class DenseKKTSystem:
                 break
             sol += sytrs(ldu, ipiv, res, 1, 1)[0]  # 1, 1: lower, overwrite res
         return sol
+
+
+def _all_finite(a: FloatArray) -> bool:
+    """np.isfinite(a).all(), by one reduction where it can: an inf or NaN makes the sum inf or
+    NaN, so a finite sum means every entry is finite; a non-finite sum (or an overflow of
+    finite entries) is settled by the elementwise test."""
+    return math.isfinite(a.sum()) or bool(np.isfinite(a).all())
 
 
 def _csc_pattern(rows: npt.NDArray[np.int64], cols: npt.NDArray[np.int64], size: int) -> Pattern:

@@ -105,6 +105,7 @@ class Measures:
     rd: FloatArray  #: grad L
     mu: float  #: sum(slack * dual) / n_comp
     xnorm: float = 0.0  #: ||x||_inf
+    rd_max: float = 0.0  #: ||rd||_inf (0 when n = 0)
 
 
 #: id(indptr) -> (indptr, row of each stored entry); see :func:`nnz_rows`
@@ -165,7 +166,7 @@ def measures(fr: Frame, st: Iterate) -> Measures:
         feas = viol / (1.0 + xnorm)
         stat = rd_max / (1.0 + dnorm)
         comp = gap / (1.0 + xnorm)
-        return Measures(feas, stat, comp, rd, mu, xnorm)
+        return Measures(feas, stat, comp, rd, mu, xnorm, rd_max)
     xnorm = _absmax(st.x) if n else 0.0
     # the bound and slack duals are > 0 (the fraction-to-the-boundary rule keeps them so):
     # their largest |value| is their largest value
@@ -175,9 +176,10 @@ def measures(fr: Frame, st: Iterate) -> Measures:
         _absmax(st.h + st.s) if p else 0.0,
     )
     feas = viol / (1.0 + xnorm)
-    stat = _absmax(rd) / (1.0 + dnorm) if n else 0.0
+    rd_max = _absmax(rd) if n else 0.0
+    stat = rd_max / (1.0 + dnorm) if n else 0.0
     comp = gap / (1.0 + xnorm)
-    return Measures(feas, stat, comp, rd, mu, xnorm)
+    return Measures(feas, stat, comp, rd, mu, xnorm, rd_max)
 
 
 @dataclass(frozen=True)
