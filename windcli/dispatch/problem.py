@@ -293,6 +293,10 @@ class PreparedPark:
         h_cols = np.concatenate([col_th[hj], col_vm[hj], col_th[hi], col_vm[hj], obj])
         self._hess = Pattern.from_triplets(h_rows, h_cols, (lay.n, lay.n))
         self._build_gathers()
+        # the patterns' validated CSR matrices (windcli.network.forms.with_data), built with
+        # the patterns, once per prepared park: lazily, they were built by the first
+        # evaluation, i.e. inside the first solve of every new park (two scipy constructions)
+        _ = self._jac.csr_template, self._hess.csr_template
 
     def _build_gathers(self) -> None:
         """Index maps that evaluate the Jacobian and Hessian values in one gather each.

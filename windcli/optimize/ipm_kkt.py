@@ -29,10 +29,11 @@ if TYPE_CHECKING:
 FloatArray = npt.NDArray[np.float64]
 
 
-#: what was built for a pattern of K, by the identity of W's and J's index arrays (every matrix
-#: of a fixed pattern shares them: windcli.network.forms.with_data), so that the solves of one
-#: prepared park build it once: (kind, n, m, ids) -> (those arrays, kept alive so that their ids
-#: stay theirs, and the payload). Bounded; nothing modifies an index array in place.
+#: what was built for a pattern of K, by the *values* of W's and J's index arrays, so that the
+#: solves of one pattern build it once, also across problems that do not share a prepared park
+#: (every DispatchProblem(...) built without ``prepared`` has index arrays of its own: the
+#: benchmark's, a CLI command's): (kind, n, m, the arrays' dtypes and bytes) -> (those arrays,
+#: the payload). A pattern changed in place has other bytes, so another key. Bounded.
 _BUILT: dict[tuple[object, ...], tuple[tuple[npt.NDArray[np.int32], ...], dict[str, object]]] = {}
 
 
@@ -40,11 +41,9 @@ def _built_for(
     kind: str, n: int, m: int, w: sp.csr_matrix, jac: sp.csr_matrix
 ) -> tuple[tuple[object, ...], tuple[npt.NDArray[np.int32], ...], dict[str, object] | None]:
     refs = (w.indptr, w.indices, jac.indptr, jac.indices)
-    key: tuple[object, ...] = (kind, n, m, *(id(a) for a in refs))
+    key: tuple[object, ...] = (kind, n, m, *((a.dtype.str, a.tobytes()) for a in refs))
     hit = _BUILT.get(key)
-    if hit is not None and all(a is b for a, b in zip(hit[0], refs, strict=True)):
-        return key, refs, hit[1]
-    return key, refs, None
+    return key, refs, (hit[1] if hit is not None else None)
 
 
 def _remember_built(
