@@ -475,7 +475,10 @@ def _solve(
         if not monotone:
             # ---- predictor (affine scaling), then the corrector's target [Meh92]
             products = affine_rhs(st)
-            affine = newton_direction(fr, st, kkt, rd, *products)
+            # [sl zl, su zu] as one array: affine_rhs's parts are views of one product
+            affine = newton_direction(
+                fr, st, kkt, rd, *products, r_bounded=st.__dict__["_xz"][: il.size + iu.size]
+            )
             tgt = mehrotra_target(
                 fr,
                 st,
@@ -495,7 +498,7 @@ def _solve(
             if decreased:
                 filter_.clear()
         target, sigma = tgt.target, tgt.sigma
-        d = newton_direction(fr, st, kkt, rd, tgt.r_l, tgt.r_u, tgt.r_s)
+        d = newton_direction(fr, st, kkt, rd, tgt.r_l, tgt.r_u, tgt.r_s, tgt.r_bounded)
         dlam, dnu = d.dlam, d.dnu
 
         tau = min(max(opt.tau_min, 1.0 - mu), 1.0 - 1e-12)  # < 1: stay strictly interior

@@ -74,7 +74,7 @@ def barrier_value(
         return f
     nl = fr.il.size
     v = st.primal_slacks[: nl + fr.iu.size] + dx[fr.bounded] * fr.bound_sign
-    if not (v > 0).all() or (fr.p and not (s > 0).all()):
+    if np.count_nonzero(v > 0) < v.size or (fr.p and not (s > 0).all()):
         return np.inf
     lg = np.log(v)
     logs = float(lg[:nl].sum() + lg[nl:].sum() + (np.log(s).sum() if fr.p else 0.0))
@@ -87,7 +87,7 @@ def _barrier_here(fr: Frame, st: Iterate, mu_t: float) -> float:
     if mu_t <= 0:
         return st.f
     v = st.primal_slacks
-    if not (v > 0).all():
+    if np.count_nonzero(v > 0) < v.size:
         return np.inf
     lg = np.log(v)
     nl, nb = fr.il.size, fr.il.size + fr.iu.size

@@ -305,7 +305,7 @@ class DenseKKTSystem:
         # rows of 1x1 pivots have ipiv > 0, both rows of a 2x2 block the same ipiv < 0 (never
         # 0: LAPACK's pivot indices are 1-based)
         one = d[ipiv > 0]
-        if not one.all():  # an exact zero pivot
+        if np.count_nonzero(one) < one.size:  # an exact zero pivot (one.all(), in one call)
             return False, 0, 0
         n_two = (d.size - one.size) // 2
         n_pos = int(np.count_nonzero(one > 0))
@@ -327,7 +327,8 @@ class DenseKKTSystem:
             # K.dot(sol) is the BLAS dgemv of K @ sol, with less call overhead (the same bits)
             res = rhs - dot(sol)
             res[n:] -= dc * sol[n:]
-            if np.abs(res).max() <= small:
+            # max |res| <= small, as a count (a NaN fails both tests)
+            if np.count_nonzero(np.abs(res) <= small) == res.size:
                 break
             sol += sytrs(ldu, ipiv, res, 1, 1)[0]  # 1, 1: lower, overwrite res
         return sol
@@ -337,7 +338,7 @@ def _all_finite(a: FloatArray) -> bool:
     """np.isfinite(a).all(), by one reduction where it can: an inf or NaN makes the sum inf or
     NaN, so a finite sum means every entry is finite; a non-finite sum (or an overflow of
     finite entries) is settled by the elementwise test."""
-    return math.isfinite(a.sum()) or bool(np.isfinite(a).all())
+    return math.isfinite(a.sum()) or np.count_nonzero(np.isfinite(a)) == a.size
 
 
 def _csc_pattern(rows: npt.NDArray[np.int64], cols: npt.NDArray[np.int64], size: int) -> Pattern:

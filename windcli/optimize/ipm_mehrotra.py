@@ -31,6 +31,7 @@ class Target:
     r_l: FloatArray
     r_u: FloatArray
     r_s: FloatArray
+    r_bounded: FloatArray | None = None  #: [r_l, r_u] as one array (r_l, r_u: views of it)
 
 
 def affine_rhs(st: Iterate) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -96,7 +97,7 @@ def mehrotra_target(
     r = xz + dv * dz - target
     r_l, r_u = r[:nl], r[nl:nb]
     r_s = r[nb:] if p else _NONE
-    return Target(sigma, target, r_l, r_u, r_s)
+    return Target(sigma, target, r_l, r_u, r_s, r[:nb])
 
 
 def barrier_error(st: Iterate, feas: float, stat: float, mu_b: float) -> float:

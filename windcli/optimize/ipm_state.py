@@ -220,17 +220,26 @@ def newton_direction(
     r_l: FloatArray,
     r_u: FloatArray,
     r_s: FloatArray,
+    r_bounded: FloatArray | None = None,
 ) -> Direction:
     """Newton direction for complementarity right-hand sides r_* = X Z e - target, from the
-    factorised reduced system (bound and slack duals eliminated)."""
+    factorised reduced system (bound and slack duals eliminated). ``r_bounded``: [r_l, r_u]
+    as one array, when the caller has it (the bound terms are then computed on the
+    concatenations, in fewer calls: the same numbers, see below)."""
     n, p, il, iu = fr.n, fr.p, fr.il, fr.iu
     xl, xu, s, nu, jh = st.sl, st.su, st.s, st.nu, st.jh
+    nl, n_b = il.size, il.size + iu.size
     # the right-hand side [-rd - ..., -c] written into one array (no concatenation)
     rhs = np.empty(n + st.c.size)
     rhs_x = rhs[:n]
     np.negative(rd, out=rhs_x)
-    rhs_x[il] -= r_l / xl
-    rhs_x[iu] += r_u / xu
+    if r_bounded is not None:
+        q = r_bounded / st.primal_slacks[:n_b]  # [r_l/xl, r_u/xu]
+        rhs_x[il] -= q[:nl]
+        rhs_x[iu] += q[nl:]
+    else:
+        rhs_x[il] -= r_l / xl
+        rhs_x[iu] += r_u / xu
     if p:
         rhs_x -= jh.T @ ((nu * (st.h + s) - r_s) / s)
     np.negative(st.c, out=rhs[n:])
@@ -238,21 +247,30 @@ def newton_direction(
     dx, dlam = sol[:n], sol[n:]
     # dx[il] and dx[iu] by one gather; dzl and dzu written into one array, [dzl, dzu], which is
     # the duals' concatenation the step bounds need when there is no dnu
-    nl = il.size
     dxb = dx[fr.bounded]
-    dz = np.empty(nl + iu.size)
-    dzl, dzu = dz[:nl], dz[nl:]
-    np.divide(-(r_l + st.zl * dxb[:nl]), xl, out=dzl)
-    np.divide(-r_u + st.zu * dxb[nl:], xu, out=dzu)
+    dv = dxb * fr.bound_sign  # the bound slacks' step [dx[il], -dx[iu]]
+    if r_bounded is not None:
+        # [-(r_l + zl dx_l), -(r_u - zu dx_u)] / [xl, xu]: -(a - b) and -a + b are the same
+        # rounded number (b - a) up to the sign of an exact zero, which no use of dz sees
+        # (each adds it to a dual or a product > 0, or tests it < 0)
+        dz = -(r_bounded + st.duals[:n_b] * dv) / st.primal_slacks[:n_b]
+        dzl, dzu = dz[:nl], dz[nl:]
+    else:
+        dz = np.empty(n_b)
+        dzl, dzu = dz[:nl], dz[nl:]
+        np.divide(-(r_l + st.zl * dxb[:nl]), xl, out=dzl)
+        np.divide(-r_u + st.zu * dxb[nl:], xu, out=dzu)
     if p:
         ds = -(st.h + s) - jh @ dx
         dnu = -(r_s + nu * ds) / s
     else:
         ds = dnu = _NONE
     d = Direction(dx, dlam, dzl, dzu, ds, dnu)
-    d.__dict__["_dx_bounded"] = dxb
+    cache = d.__dict__
+    cache["_dx_bounded"] = dxb
     if not p:
-        d.__dict__["_duals"] = dz
+        cache["_duals"] = dz
+        cache["_primal_step"] = dv
     return d
 
 
@@ -271,10 +289,12 @@ def max_steps(fr: Frame, st: Iterate, d: Direction, tau: float) -> tuple[float, 
 
     One :func:`fraction_to_boundary` over all primal slacks and one over all duals (the same
     numbers as one per group: each ratio is computed alike and the minimum is exact)."""
-    dv = _dx_bounded(fr, d) * fr.bound_sign  # [dx[il], -dx[iu]]
-    if fr.p:
-        dv = np.concatenate((dv, d.ds))
-    d.__dict__["_primal_step"] = dv  # for the caller that moves the slacks by it
+    dv: FloatArray | None = None if fr.p else d.__dict__.get("_primal_step")
+    if dv is None:
+        dv = _dx_bounded(fr, d) * fr.bound_sign  # [dx[il], -dx[iu]]
+        if fr.p:
+            dv = np.concatenate((dv, d.ds))
+        d.__dict__["_primal_step"] = dv  # for the caller that moves the slacks by it
     ap = fraction_to_boundary(st.primal_slacks, dv, tau)
     ad = fraction_to_boundary(st.duals, d.duals, tau)
     return ap, ad
