@@ -457,6 +457,11 @@ class PreparedPark:
         # Hessian base: [Re T | Q_a | Q_b | C | 2C] of all terms, the objective's diagonal, 0
         n_obj = self.layout.n - self.layout.pd
         self._hess_gather_one = remap(5, n_obj + 1)[self._hess_gather]
+        # lagrangian_hessian writes Im(T)/|V| where the per-form code has Re(jT)/|V| = -Im(T)/|V|
+        # (Re(jT) = 0 Re T - Im T): those entries (blocks 1, 2) take the opposite sign
+        block = self._hess_gather_one // e
+        flip = (self._hess_gather_one < 5 * e) & ((block == 1) | (block == 2))
+        self._hess_sign_one = np.where(flip, -self._hess_sign, self._hess_sign)
 
 
 def _delivery_at_pcc(sbus: VoltageForm, adm: Any, pcc: int, slack: int, nb: int) -> VoltageForm:
@@ -750,14 +755,15 @@ class DispatchProblem:
         # VoltageForm.hessian_primitives_by_term of both forms at once
         base = np.empty(pp._hess_base_size)
         t = mu * terms
-        jt = (1j * t).real
         blk = base[: 5 * e].reshape(5, e)
-        tr = t.real
+        tr, ti = t.real, t.imag
         blk[0] = tr
-        np.divide(jt, vm_a, out=blk[1])
-        np.divide(jt, vm_b, out=blk[2])
+        # Im T/|V| with the sign flipped in the gather: Re(jT) = 0 Re T - Im T is -Im T up to
+        # the sign of a zero (PreparedPark._build_one_term_list), one complex product fewer
+        np.divide(ti, vm_a, out=blk[1])
+        np.divide(ti, vm_b, out=blk[2])
         np.divide(tr, vm_ab, out=blk[3])
         np.multiply(2.0, blk[3], out=blk[4])
         base[5 * e : -1] = obj_factor * self._obj_hess_diag[pp._slices.pd :]
         base[-1] = 0.0
-        return self._hess.matrix(base[pp._hess_gather_one] * pp._hess_sign)
+        return self._hess.matrix(base[pp._hess_gather_one] * pp._hess_sign_one)
