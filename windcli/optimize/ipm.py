@@ -753,9 +753,10 @@ def _solve(
     zl_full[il] = zl / obj_scale
     zu_full[iu] = zu / obj_scale
     rd_u = rd / obj_scale
+    # array methods, not np.max/np.sum's dispatch layer (the same reductions)
     comp_abs = max(
         [
-            float(np.max(a))
+            float(a.max())
             for a in (
                 sl * zl_full[il],
                 su * zu_full[iu],
@@ -766,10 +767,10 @@ def _solve(
         or [0.0]
     )
     primal_abs = max(
-        float(np.max(np.abs(c / c_scale))) if m else 0.0,
-        float(np.max(np.maximum(h / h_scale, 0.0))) if p else 0.0,
+        float(np.abs(c / c_scale).max()) if m else 0.0,
+        float(np.maximum(h / h_scale, 0.0).max()) if p else 0.0,
     )
-    l1 = float(np.sum(np.abs(c)) + (np.sum(np.maximum(h, 0.0)) if p else 0.0))
+    l1 = float(np.abs(c).sum() + (np.maximum(h, 0.0).sum() if p else 0.0))
     if infeasible_point is not None:
         # the feasibility problem's multipliers: lam per unit of c_i, z per unit of x, both in
         # units of the scaled l1 infeasibility (docs/ipm.md)
@@ -781,7 +782,7 @@ def _solve(
         stationarity=stat,
         complementarity=comp,
         primal_abs=primal_abs,
-        dual_abs=float(np.max(np.abs(rd_u))) if n else 0.0,
+        dual_abs=float(np.abs(rd_u).max()) if n else 0.0,
         complementarity_abs=comp_abs,
     )
     if infeasible_point is not None:

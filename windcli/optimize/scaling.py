@@ -80,9 +80,14 @@ def interior_point(
     x = np.array(x0, dtype=float)
     has_l, has_u = np.isfinite(lo), np.isfinite(hi)
     width = np.where(has_l & has_u, hi - lo, np.inf)
-    with np.errstate(invalid="ignore"):
+    if push != 0.0 and frac != 0.0:
+        # no 0 * inf, the only invalid operation here: the same numbers without np.errstate
         push_l = np.minimum(push * np.maximum(1.0, np.abs(lo)), frac * width)
         push_u = np.minimum(push * np.maximum(1.0, np.abs(hi)), frac * width)
+    else:
+        with np.errstate(invalid="ignore"):
+            push_l = np.minimum(push * np.maximum(1.0, np.abs(lo)), frac * width)
+            push_u = np.minimum(push * np.maximum(1.0, np.abs(hi)), frac * width)
     x[has_l] = np.maximum(x[has_l], lo[has_l] + push_l[has_l])
     x[has_u] = np.minimum(x[has_u], hi[has_u] - push_u[has_u])
     return x
