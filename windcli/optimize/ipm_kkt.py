@@ -232,7 +232,7 @@ class DenseKKTSystem:
         self._key_refs: tuple[npt.NDArray[np.int32], ...] = ()
         self._flat = np.zeros(0, dtype=np.int64)
         self._minus_dc = np.full(m, -delta_c)
-        self._k = np.zeros((n + m, n + m))
+        self._k = np.zeros((0, 0))  # K, assembled by factorise
         self._ldu: FloatArray | None = None
         self._ipiv: npt.NDArray[np.int32] | None = None
 

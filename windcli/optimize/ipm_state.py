@@ -7,7 +7,6 @@ tested alone: tests/test_ipm_parts.py). All quantities are scaled.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cached_property
 from typing import Protocol, cast
 
 import numpy as np
@@ -37,20 +36,34 @@ class Frame:
         """Number of complementarity pairs."""
         return self.il.size + self.iu.size + self.p
 
-    @cached_property
+    # computed on first use and kept in the instance's __dict__ by hand (as Iterate does):
+    # functools' cached_property takes a lock on its first access (Python 3.11), and a Frame
+    # lives one run
+    @property
     def bounded(self) -> IndexArray:
         """[il, iu]: x[bounded] * bound_sign is [x[il], -x[iu]] (one gather and one product
         instead of two gathers, a negation and a concatenation; -v is v * -1.0 exactly)."""
-        return np.concatenate((self.il, self.iu))
+        v: IndexArray | None = self.__dict__.get("_bounded")
+        if v is None:
+            v = self.__dict__["_bounded"] = np.concatenate((self.il, self.iu))
+        return v
 
-    @cached_property
+    @property
     def norm_offsets(self) -> IndexArray:
         """Where x, lam, [zl, zu, nu], c and rd start in :func:`measures`' concatenation."""
-        return np.cumsum([0, self.n, self.m, self.n_comp, self.m])
+        v: IndexArray | None = self.__dict__.get("_norm_offsets")
+        if v is None:
+            v = self.__dict__["_norm_offsets"] = np.cumsum([0, self.n, self.m, self.n_comp, self.m])
+        return v
 
-    @cached_property
+    @property
     def bound_sign(self) -> FloatArray:
-        return np.concatenate((np.ones(self.il.size), -np.ones(self.iu.size)))
+        v: FloatArray | None = self.__dict__.get("_bound_sign")
+        if v is None:
+            v = self.__dict__["_bound_sign"] = np.concatenate(
+                (np.ones(self.il.size), -np.ones(self.iu.size))
+            )
+        return v
 
 
 @dataclass(frozen=True)
