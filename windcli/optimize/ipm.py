@@ -413,6 +413,7 @@ def _solve(
 
     fr = Frame(n, m, p, il, iu)
     joined: tuple[FloatArray, ...] | None = None  # see the end of the loop
+    logs_at: tuple[FloatArray, float] | None = None
     theta_at: tuple[FloatArray, float] | None = None
 
     while True:
@@ -427,6 +428,8 @@ def _solve(
             and joined[3] is zu
         ):  # the last step made [sl, su] and [zl, zu] as one array each
             st.__dict__["_primal_slacks"], st.__dict__["_duals"] = joined[4], joined[5]
+            if logs_at is not None and logs_at[0] is joined[4]:
+                st.__dict__["_logs"] = logs_at[1]  # the barrier's sum of logs here
         me = measures(fr, st)
         feas, stat, comp, rd, mu = me.feas, me.stat, me.comp, me.rd, me.mu
         if not (math.isfinite(feas) and math.isfinite(stat) and math.isfinite(comp)):
@@ -670,7 +673,10 @@ def _solve(
         # bound_sign exactly, and each operation below is elementwise, so the same numbers
         # group by group as before, in fewer calls
         n_b = il.size + iu.size
-        sb = st.primal_slacks[:n_b] + step_x[fr.bounded] * fr.bound_sign
+        if ls.slacks is not None:  # the line search formed them so, for its barrier value
+            sb = ls.slacks
+        else:
+            sb = st.primal_slacks[:n_b] + step_x[fr.bounded] * fr.bound_sign
         sl, su = sb[: il.size], sb[il.size :]
         lam = lam + alpha_p * dlam  # equality multipliers move with the primal step [WB06]
         zb = st.duals[:n_b] + alpha_d * d.duals[:n_b]
@@ -692,6 +698,7 @@ def _solve(
                 nu = np.minimum(np.maximum(nu, mu_new / (k_s * s)), k_s * mu_new / s)
         # the next Iterate's concatenations are these (no inequalities: s, nu are empty)
         joined = None if p else (sl, su, zl, zu, sb, zb)
+        logs_at = (sb, ls.logs) if ls.slacks is not None else None  # sum of log(sb)
         theta_at = (c, ls.theta)  # the accepted point's infeasibility, for the next iteration
         g, jc, jh = derivatives(x)
         rec = IterationRecord(

@@ -70,15 +70,26 @@ def barrier_value(
     is tested first, so that the logs never warn and need no ``np.errstate`` (~3 us per call).
     The slacks [sl + dx[il], su - dx[iu]] are formed by one gather, ``dx[bounded] *
     bound_sign`` (x - d is x + (-d) exactly); each group's logs are summed alone, as before."""
+    return _barrier_parts(fr, st, mu_t, f, dx, s)[0]
+
+
+def _barrier_parts(
+    fr: Frame, st: Iterate, mu_t: float, f: float, dx: FloatArray, s: FloatArray
+) -> tuple[float, FloatArray | None, float]:
+    """:func:`barrier_value`, and the bound slacks [sl + dx[il], su - dx[iu]] and the sum of
+    logs it computed (None and NaN where it did not), for the caller that moves to the point
+    (the IPM's next slacks are these very numbers, and its next barrier value takes the sum)."""
     if mu_t <= 0:
-        return f
+        return f, None, math.nan
     nl = fr.il.size
     v = st.primal_slacks[: nl + fr.iu.size] + dx[fr.bounded] * fr.bound_sign
     if np.count_nonzero(v > 0) < v.size or (fr.p and not (s > 0).all()):
-        return np.inf
+        return np.inf, None, math.nan
     lg = np.log(v)
     logs = float(lg[:nl].sum() + lg[nl:].sum() + (np.log(s).sum() if fr.p else 0.0))
-    return f - mu_t * logs if math.isfinite(logs) else np.inf
+    if not math.isfinite(logs):
+        return np.inf, None, math.nan
+    return f - mu_t * logs, v, logs
 
 
 def _barrier_here(fr: Frame, st: Iterate, mu_t: float) -> float:
@@ -86,6 +97,9 @@ def _barrier_here(fr: Frame, st: Iterate, mu_t: float) -> float:
     without the zero step), on the state's concatenated slacks [sl, su, s]."""
     if mu_t <= 0:
         return st.f
+    logs_known: float | None = st.__dict__.get("_logs")
+    if logs_known is not None:  # the line search's sum at this point (the IPM sets it)
+        return st.f - mu_t * logs_known
     v = st.primal_slacks
     if np.count_nonzero(v > 0) < v.size:
         return np.inf
@@ -167,6 +181,10 @@ class LineSearchResult:
     h: FloatArray
     step_x: FloatArray  #: x_new - x (with the second-order correction if one was taken)
     theta: float = math.nan  #: infeasibility of the accepted point (nan if none accepted)
+    #: without inequalities: the accepted point's bound slacks [sl + dx[il], su - dx[iu]] and
+    #: the (finite) sum of their logs, when the barrier value was computed from them
+    slacks: FloatArray | None = None
+    logs: float = math.nan
 
 
 def filter_line_search(
@@ -194,11 +212,23 @@ def filter_line_search(
         s_try = s + alpha * ds if p else s
         f_try, c_try, h_try = evaluate(x_try)
         theta_try = infeasibility(p, c_try, h_try, s_try)
-        phi_try = barrier_value(fr, st, mu_t, f_try, step, s_try)
+        phi_try, v_try, logs_try = _barrier_parts(fr, st, mu_t, f_try, step, s_try)
         accepted, f_type = acceptable(ref, filt, alpha, f_try, theta_try, phi_try, eta)
         if accepted:
             return LineSearchResult(
-                True, f_type, alpha, k, x_try, s_try, f_try, c_try, h_try, step, theta_try
+                True,
+                f_type,
+                alpha,
+                k,
+                x_try,
+                s_try,
+                f_try,
+                c_try,
+                h_try,
+                step,
+                theta_try,
+                None if p else v_try,
+                logs_try,
             )
         if k == 0 and theta_try >= ref.theta:
             # second-order correction of the full step (Maratos effect) [WB06, sec. 2.4]
@@ -211,11 +241,23 @@ def filter_line_search(
                 x_soc = x + dx_soc
                 f_soc, c_soc, h_soc = evaluate(x_soc)
                 theta_soc = infeasibility(p, c_soc, h_soc, s_try)
-                phi_soc = barrier_value(fr, st, mu_t, f_soc, dx_soc, s_try)
+                phi_soc, v_soc, logs_soc = _barrier_parts(fr, st, mu_t, f_soc, dx_soc, s_try)
                 accepted, f_type = acceptable(ref, filt, alpha, f_soc, theta_soc, phi_soc, eta)
                 if accepted:
                     return LineSearchResult(
-                        True, f_type, alpha, k, x_soc, s_try, f_soc, c_soc, h_soc, dx_soc, theta_soc
+                        True,
+                        f_type,
+                        alpha,
+                        k,
+                        x_soc,
+                        s_try,
+                        f_soc,
+                        c_soc,
+                        h_soc,
+                        dx_soc,
+                        theta_soc,
+                        None if p else v_soc,
+                        logs_soc,
                     )
         alpha *= backtrack
     return LineSearchResult(
