@@ -24,6 +24,7 @@ from windcli.optimize.ipm_state import (
     LinearSolver,
     fraction_to_boundary,
 )
+from windcli.optimize.records import fast_init
 
 # filter line-search constants [WB06, sec. 3.2]
 GAMMA_THETA = 1e-5
@@ -43,7 +44,10 @@ class Filter:
         self.entries: list[tuple[float, float]] = []
 
     def allows(self, theta: float, f: float) -> bool:
-        return not any(theta >= th_j and f >= f_j for th_j, f_j in self.entries)
+        for th_j, f_j in self.entries:  # a loop, not any() over a generator (the same test)
+            if theta >= th_j and f >= f_j:
+                return False
+        return True
 
     def augment(self, theta: float, f: float) -> None:
         """Forbid the region dominated by (theta, f) with the margins of [WB06, (22)]."""
@@ -109,6 +113,7 @@ def _barrier_here(fr: Frame, st: Iterate, mu_t: float) -> float:
     return st.f - mu_t * logs if math.isfinite(logs) else np.inf
 
 
+@fast_init
 @dataclass(frozen=True)
 class Reference:
     """The current point as the line search sees it."""
@@ -168,6 +173,7 @@ def reference_point(
     return Reference(st.f, theta0, phi0, slope, theta_min, theta_max)
 
 
+@fast_init
 @dataclass(frozen=True)
 class LineSearchResult:
     accepted: bool

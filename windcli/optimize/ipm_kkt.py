@@ -22,6 +22,7 @@ import numpy.typing as npt
 import scipy.sparse as sp
 
 from windcli.network.forms import Pattern
+from windcli.optimize.records import fast_init
 
 if TYPE_CHECKING:
     import scipy.sparse.linalg as spla
@@ -353,6 +354,7 @@ def as_csr(a: sp.spmatrix) -> sp.csr_matrix:
 _as_csr = as_csr
 
 
+@fast_init
 @dataclass(frozen=True)
 class InertiaOutcome:
     """Result of :func:`correct_inertia`."""

@@ -20,8 +20,10 @@ from windcli.optimize.ipm_state import (
     Iterate,
     max_steps,
 )
+from windcli.optimize.records import fast_init
 
 
+@fast_init
 @dataclass(frozen=True)
 class Target:
     """The barrier target of one iteration and the right-hand sides it gives."""

@@ -13,6 +13,8 @@ import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
 
+from windcli.optimize.records import fast_init
+
 FloatArray = npt.NDArray[np.float64]
 IndexArray = npt.NDArray[np.int64]
 
@@ -66,6 +68,7 @@ class Frame:
         return v
 
 
+@fast_init
 @dataclass(frozen=True)
 class Iterate:
     """The primal-dual point (scaled) and the functions and derivatives there.
@@ -108,6 +111,7 @@ class Iterate:
         return v
 
 
+@fast_init
 @dataclass(frozen=True)
 class Measures:
     """The stopping test's measures [ZM] and the average complementarity mu."""
@@ -195,6 +199,7 @@ def measures(fr: Frame, st: Iterate) -> Measures:
     return Measures(feas, stat, comp, rd, mu, xnorm, rd_max)
 
 
+@fast_init
 @dataclass(frozen=True)
 class Direction:
     """A primal-dual Newton direction."""
