@@ -44,10 +44,7 @@ class Filter:
         self.entries: list[tuple[float, float]] = []
 
     def allows(self, theta: float, f: float) -> bool:
-        for th_j, f_j in self.entries:  # a loop, not any() over a generator (the same test)
-            if theta >= th_j and f >= f_j:
-                return False
-        return True
+        return not any(theta >= th_j and f >= f_j for th_j, f_j in self.entries)
 
     def augment(self, theta: float, f: float) -> None:
         """Forbid the region dominated by (theta, f) with the margins of [WB06, (22)]."""
