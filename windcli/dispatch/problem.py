@@ -582,6 +582,13 @@ class DispatchProblem:
         self._net_cache: (
             tuple[FloatArray, ComplexArray, FloatArray, FloatArray, FloatArray] | None
         ) = None
+        #: the primitive arrays of eq_jacobian_values and lagrangian_hessian, kept between
+        #: calls with their constant parts written once (what they return is a gather from
+        #: them, a new array: nothing outside sees these); not for concurrent calls on one
+        #: problem, as the point cache is not
+        self._jac_buf: ComplexArray | None = None
+        self._hess_buf: FloatArray | None = None
+        self._hess_buf_factor = float("nan")
 
     @staticmethod
     def prepare(park: Park) -> PreparedPark:
@@ -722,13 +729,15 @@ class DispatchProblem:
         t, vm_a, vm_b, _ = self._network(x)
         pp = self.prepared
         e = t.size
-        base = np.empty(pp._jac_base_size, dtype=complex)
+        base = self._jac_buf  # the constants written once (the values returned are a gather)
+        if base is None:
+            base = self._jac_buf = np.empty(pp._jac_base_size, dtype=complex)
+            base[4 * e :] = pp._jac_const_c
         # VoltageForm.jacobian_primitives of both forms at once
         np.multiply(1j, t, out=base[:e])
         np.multiply(-1j, t, out=base[e : 2 * e])
         np.divide(t, vm_a, out=base[2 * e : 3 * e])
         np.divide(t, vm_b, out=base[3 * e : 4 * e])
-        base[4 * e :] = pp._jac_const_c
         return base.view(np.float64)[pp._jac_gather_one] * pp._jac_sign
 
     def ineq_constraints(self, x: FloatArray) -> FloatArray:
@@ -753,7 +762,12 @@ class DispatchProblem:
         # stay zeros through the products and quotients below, and the slot sums start at +0)
         mu = (lam_eq[pp._mu_gather] * pp._mu_sign).view(complex)
         # VoltageForm.hessian_primitives_by_term of both forms at once
-        base = np.empty(pp._hess_base_size)
+        base = self._hess_buf  # the objective's part and the zero rewritten only for a new
+        if base is None or self._hess_buf_factor != obj_factor:  # obj_factor (a gather returns)
+            base = self._hess_buf = np.empty(pp._hess_base_size)
+            base[5 * e : -1] = obj_factor * self._obj_hess_diag[pp._slices.pd :]
+            base[-1] = 0.0
+            self._hess_buf_factor = obj_factor
         t = mu * terms
         blk = base[: 5 * e].reshape(5, e)
         tr, ti = t.real, t.imag
@@ -764,6 +778,4 @@ class DispatchProblem:
         np.divide(ti, vm_b, out=blk[2])
         np.divide(tr, vm_ab, out=blk[3])
         np.multiply(2.0, blk[3], out=blk[4])
-        base[5 * e : -1] = obj_factor * self._obj_hess_diag[pp._slices.pd :]
-        base[-1] = 0.0
         return self._hess.matrix(base[pp._hess_gather_one] * pp._hess_sign_one)

@@ -285,7 +285,9 @@ class DenseKKTSystem:
         jac = as_csr(jac)
         if not self._same_pattern(w, jac):
             self._build_pattern(w, jac)
-        values = np.concatenate([w.data, sigma + delta_w, jac.data, jac.data, self._minus_dc])
+        # sigma + 0.0 is sigma but for a -0.0, which the assembly's sums (from +0) turn +0 too
+        diag = sigma if delta_w == 0.0 else sigma + delta_w
+        values = np.concatenate([w.data, diag, jac.data, jac.data, self._minus_dc])
         k = np.bincount(self._flat, weights=values, minlength=size * size)
         self._k = cast(FloatArray, k.reshape(size, size))
         self.factorisations += 1
