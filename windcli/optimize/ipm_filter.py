@@ -34,6 +34,10 @@ S_THETA = 1.1
 S_PHI = 2.3
 EPS = float(np.finfo(float).eps)
 
+# the reductions' ufuncs called directly: a.sum(), a.max() and a.min() of a 1-D array are these
+# very reductions behind a Python-level wrapper (numpy/_core/_methods.py, ~0.3 us a call)
+_sum = np.add.reduce
+
 Evaluate = Callable[[FloatArray], tuple[float, FloatArray, FloatArray]]
 
 
@@ -59,7 +63,7 @@ class Filter:
 
 def infeasibility(p: int, c: FloatArray, h: FloatArray, s: FloatArray) -> float:
     """theta = ||c||_1 + ||h + s||_1."""
-    return float(np.abs(c).sum() + (np.abs(h + s).sum() if p else 0.0))
+    return float(_sum(np.abs(c)) + (_sum(np.abs(h + s)) if p else 0.0))
 
 
 def barrier_value(
@@ -87,7 +91,7 @@ def _barrier_parts(
     if np.count_nonzero(v > 0) < v.size or (fr.p and not (s > 0).all()):
         return np.inf, None, math.nan
     lg = np.log(v)
-    logs = float(lg[:nl].sum() + lg[nl:].sum() + (np.log(s).sum() if fr.p else 0.0))
+    logs = float(_sum(lg[:nl]) + _sum(lg[nl:]) + (_sum(np.log(s)) if fr.p else 0.0))
     if not math.isfinite(logs):
         return np.inf, None, math.nan
     return f - mu_t * logs, v, logs
@@ -106,7 +110,7 @@ def _barrier_here(fr: Frame, st: Iterate, mu_t: float) -> float:
         return np.inf
     lg = np.log(v)
     nl, nb = fr.il.size, fr.il.size + fr.iu.size
-    logs = float(lg[:nl].sum() + lg[nl:nb].sum() + (lg[nb:].sum() if fr.p else 0.0))
+    logs = float(_sum(lg[:nl]) + _sum(lg[nl:nb]) + (_sum(lg[nb:]) if fr.p else 0.0))
     return st.f - mu_t * logs if math.isfinite(logs) else np.inf
 
 

@@ -29,6 +29,11 @@ if TYPE_CHECKING:
 
 FloatArray = npt.NDArray[np.float64]
 
+# the reductions' ufuncs called directly: a.sum(), a.max() and a.min() of a 1-D array are these
+# very reductions behind a Python-level wrapper (numpy/_core/_methods.py, ~0.3 us a call)
+_sum = np.add.reduce
+_max = np.maximum.reduce
+
 
 #: what was built for a pattern of K, by the *values* of W's and J's index arrays, so that the
 #: solves of one pattern build it once, also across problems that do not share a prepared park
@@ -325,7 +330,7 @@ class DenseKKTSystem:
         assert self._ldu is not None and self._ipiv is not None
         ldu, ipiv, sytrs, dot = self._ldu, self._ipiv, self._sytrs, self._k.dot
         sol = sytrs(ldu, ipiv, rhs, 1)[0]  # 1: lower (positional: a little less call overhead)
-        small = 1e-15 * max(float(np.abs(rhs).max()), 1e-300)
+        small = 1e-15 * max(float(_max(np.abs(rhs))), 1e-300)
         for _ in range(self.refine_steps):
             # K.dot(sol) is the BLAS dgemv of K @ sol, with less call overhead (the same bits)
             res = rhs - dot(sol)
@@ -341,7 +346,7 @@ def _all_finite(a: FloatArray) -> bool:
     """np.isfinite(a).all(), by one reduction where it can: an inf or NaN makes the sum inf or
     NaN, so a finite sum means every entry is finite; a non-finite sum (or an overflow of
     finite entries) is settled by the elementwise test."""
-    return math.isfinite(a.sum()) or np.count_nonzero(np.isfinite(a)) == a.size
+    return math.isfinite(_sum(a)) or np.count_nonzero(np.isfinite(a)) == a.size
 
 
 def _csc_pattern(rows: npt.NDArray[np.int64], cols: npt.NDArray[np.int64], size: int) -> Pattern:

@@ -18,6 +18,11 @@ from windcli.optimize.records import fast_init
 FloatArray = npt.NDArray[np.float64]
 IndexArray = npt.NDArray[np.int64]
 
+# the reductions' ufuncs called directly: a.sum(), a.max() and a.min() of a 1-D array are these
+# very reductions behind a Python-level wrapper (numpy/_core/_methods.py, ~0.3 us a call)
+_max = np.maximum.reduce
+_min = np.minimum.reduce
+
 
 class LinearSolver(Protocol):
     def solve(self, rhs: FloatArray) -> FloatArray: ...
@@ -155,12 +160,12 @@ def rmatvec(a: sp.csr_matrix, v: FloatArray) -> FloatArray:
 
 def _absmax(a: FloatArray) -> float:
     """max |a_i| (0 for an empty array); the array method, not np.max (no dispatch layer)."""
-    return float(np.abs(a).max()) if a.size else 0.0
+    return float(_max(np.abs(a))) if a.size else 0.0
 
 
 def _posmax(a: FloatArray) -> float:
     """max a_i of an array of positive numbers (0 for an empty array)."""
-    return float(a.max()) if a.size else 0.0
+    return float(_max(a)) if a.size else 0.0
 
 
 def measures(fr: Frame, st: Iterate) -> Measures:
@@ -299,7 +304,7 @@ def fraction_to_boundary(v: FloatArray, dv: FloatArray, tau: float) -> float:
     """Largest alpha in (0, 1] with v + alpha dv >= (1 - tau) v, for v > 0."""
     neg = dv < 0
     ratio = -tau * v[neg] / dv[neg]
-    return float(min(1.0, ratio.min())) if ratio.size else 1.0
+    return float(min(1.0, _min(ratio))) if ratio.size else 1.0
 
 
 def max_steps(fr: Frame, st: Iterate, d: Direction, tau: float) -> tuple[float, float]:
