@@ -243,3 +243,30 @@ def test_line_search_full_step_on_a_quadratic_and_backtracking() -> None:
         assert ls.accepted and ls.f_type
         assert ls.alpha == alpha_want
         assert ls.backtracks == (0 if alpha_want == 1.0 else 1)
+
+
+def test_fast_init_keeps_a_frozen_dataclass() -> None:
+    """records.fast_init: the same fields, defaults, equality and replace, and still frozen."""
+    import dataclasses
+
+    from windcli.optimize.records import IterationRecord
+
+    rec = IterationRecord(1, 2.0, 3.0, 4.0, 5.0, 0.5, 1.0, 1.0, 0.0, 0)
+    assert rec.phase == "main"  # the default
+    assert rec == IterationRecord(
+        iteration=1,
+        objective=2.0,
+        primal_infeasibility=3.0,
+        dual_infeasibility=4.0,
+        complementarity=5.0,
+        sigma=0.5,
+        alpha_primal=1.0,
+        alpha_dual=1.0,
+        delta_w=0.0,
+        backtracks=0,
+    )
+    assert dataclasses.replace(rec, iteration=7).iteration == 7
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        rec.iteration = 2  # type: ignore[misc]
+    with pytest.raises(TypeError):
+        IterationRecord(1, 2.0)  # type: ignore[call-arg]

@@ -59,3 +59,23 @@ def test_a_second_run_on_the_same_pattern_repeats_the_first(
     ipm_kkt._BUILT.clear()
     third = solve_ipm(problem, opt)  # builds them again
     assert _same(first, third)
+
+
+@pytest.mark.parametrize("dense_threshold", [100, 0])
+def test_a_problem_of_its_own_park_finds_the_pattern_built(dense_threshold: int) -> None:
+    """``_BUILT`` is keyed by the values of the index arrays: a DispatchProblem built anew (its
+    own prepared park, so index arrays of its own) finds what a run on an equal pattern built,
+    and repeats that run bit for bit."""
+    park = load_park()
+    av = resolve_availability(park)
+
+    def build() -> DispatchProblem:
+        return DispatchProblem(park, Request(2.5, 1.0), Weights.case("b"), av.p_max_mw, av.p_min_mw)
+
+    opt = IPMOptions(dense_threshold=dense_threshold)
+    ipm_kkt._BUILT.clear()
+    first = solve_ipm(build(), opt)
+    assert len(ipm_kkt._BUILT) == 1
+    second = solve_ipm(build(), opt)  # other arrays, equal values: the same entry
+    assert len(ipm_kkt._BUILT) == 1
+    assert first.success and _same(first, second)
