@@ -691,7 +691,8 @@ class DispatchProblem:
             return c[1:]
         pp = self.prepared
         e = pp._terms_yc.size
-        g = np.concatenate((x, pp._slack_polar))[pp._terms_gather]
+        # x[:n]: a wrapping problem may pass its longer x (windcli/dispatch/reserve.py)
+        g = np.concatenate((x[: pp.layout.n], pp._slack_polar))[pp._terms_gather]
         vm_a, vm_b = g[:e], g[e : 2 * e]
         vm_ab = vm_a * vm_b
         t = vm_ab * pp._terms_yc * np.exp(1j * (g[2 * e : 3 * e] - g[3 * e :]))
