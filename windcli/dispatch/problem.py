@@ -44,7 +44,7 @@ i is d f*/d(extra withdrawal at i) in objective-pu per pu, i.e. each bus's margi
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import numpy.typing as npt
@@ -293,6 +293,10 @@ class PreparedPark:
         h_cols = np.concatenate([col_th[hj], col_vm[hj], col_th[hi], col_vm[hj], obj])
         self._hess = Pattern.from_triplets(h_rows, h_cols, (lay.n, lay.n))
         self._build_gathers()
+        # the patterns' validated CSR matrices (windcli.network.forms.with_data), built with
+        # the patterns, once per prepared park: lazily, they were built by the first
+        # evaluation, i.e. inside the first solve of every new park (two scipy constructions)
+        _ = self._jac.csr_template, self._hess.csr_template
 
     def _build_gathers(self) -> None:
         """Index maps that evaluate the Jacobian and Hessian values in one gather each.
@@ -386,6 +390,78 @@ class PreparedPark:
         obj = offset + np.arange(n_obj)
         self._hess_gather = np.concatenate([g_aa, g_av, g_av, g_vv, obj])
         self._hess_sign = np.concatenate([s_aa, s_av, s_av, s_vv, np.ones(n_obj)])
+        self._build_one_term_list(e_s, e_l, gather)
+
+    def _build_one_term_list(self, e_s: int, e_l: int, jac_gather: IntArray) -> None:
+        """Both forms' terms as one list (bus injections first, then losses), for evaluations
+        that compute the terms, the Jacobian's primitives and the Hessian's once per call
+        instead of once per form (half the numpy calls on the paper park; docs/ipm.md, "Cost on
+        small problems"). Every value is computed by the same elementwise operations as per
+        form, so the same numbers; the gathers above are re-pointed into the combined layout.
+        """
+        nb, park = self.net.n_bus, self.park
+        e = e_s + e_l
+        self._n_terms_s = e_s
+        a = np.concatenate([self.sbus.a, self.loss.a])
+        b = np.concatenate([self.sbus.b, self.loss.b])
+        self._terms_yc = np.concatenate([self.sbus.yc, self.loss.yc])
+        # [|V_a| | |V_b| | theta_a | theta_b] of every term by one gather from [x | theta_slack,
+        # |V_slack|] (the values DispatchProblem._polar puts in vm and va)
+        n = self.layout.n
+        col_th = np.where(self._col_th >= 0, self._col_th, n)
+        col_vm = np.where(self._col_vm >= 0, self._col_vm, n + 1)
+        self._slack_polar = np.array([park.grid_theta_rad, park.grid_v_pu], dtype=float)
+        self._terms_gather = np.concatenate([col_vm[a], col_vm[b], col_th[a], col_th[b]])
+        # mu of every term as floats (re, im interleaved), one gather from lam_eq times a sign:
+        # bus injections lam_p - j lam_q, losses -lam_L (+ 0j: the imaginary part gathers
+        # lam_L again, times 0)
+        mu_gather = np.empty(2 * e, dtype=np.int64)
+        mu_gather[0 : 2 * e_s : 2] = self._hess_lam_p
+        mu_gather[1 : 2 * e_s : 2] = self._hess_lam_q
+        mu_gather[2 * e_s :: 2] = self._hess_lam_l
+        mu_gather[2 * e_s + 1 :: 2] = self._hess_lam_l
+        mu_sign = np.empty(2 * e)
+        mu_sign[0 : 2 * e_s : 2], mu_sign[1 : 2 * e_s : 2] = 1.0, -1.0
+        mu_sign[2 * e_s :: 2], mu_sign[2 * e_s + 1 :: 2] = -1.0, 0.0
+        self._mu_gather, self._mu_sign = mu_gather, mu_sign
+        # eq_constraints: Re S (balance rows), Im S (nb further) and Re of the loss terms (2 nb
+        # further) summed by one bincount over the terms viewed as floats (re, im
+        # interleaved); the losses' imaginary parts go to one extra bin, dropped
+        m = 2 * nb + self.lines.size
+        rows_f = np.empty(2 * e, dtype=np.int64)
+        rows_f[0 : 2 * e_s : 2] = self._sbus_row_pos
+        rows_f[1 : 2 * e_s : 2] = nb + self._sbus_row_pos
+        rows_f[2 * e_s :: 2] = 2 * nb + self.loss.row
+        rows_f[2 * e_s + 1 :: 2] = m
+        self._c_rows, self._c_size = rows_f, m + 1
+        #: C_g [P_inj; Q_inj] (x[pg], x[qg] are contiguous) into the P then the Q rows
+        self._cg_rows_pq = np.concatenate([self._cg_rows, nb + self._cg_rows])
+        lay = self.layout
+        self._pq_slice = slice(lay.pg.start, lay.qg.stop)
+
+        def remap(blocks: int, tail: int) -> IntArray:
+            # position in the per-form layout (blocks of e_s, then of e_l) -> combined layout
+            old = np.empty(blocks * e + tail, dtype=np.int64)
+            for k in range(blocks):
+                old[k * e_s : (k + 1) * e_s] = k * e + np.arange(e_s)
+                old[blocks * e_s + k * e_l : blocks * e_s + (k + 1) * e_l] = (
+                    k * e + e_s + np.arange(e_l)
+                )
+            old[blocks * e :] = blocks * e + np.arange(tail)
+            return old
+
+        # Jacobian base: [jT | -jT | T/|V_a| | T/|V_b|] of all terms, then the constants
+        # (complex entries; the gather indexes floats: 2 k + re/im)
+        jac_map = remap(4, self._jac_const.size)
+        self._jac_gather_one = 2 * jac_map[jac_gather // 2] + jac_gather % 2
+        # Hessian base: [Re T | Q_a | Q_b | C | 2C] of all terms, the objective's diagonal, 0
+        n_obj = self.layout.n - self.layout.pd
+        self._hess_gather_one = remap(5, n_obj + 1)[self._hess_gather]
+        # lagrangian_hessian writes Im(T)/|V| where the per-form code has Re(jT)/|V| = -Im(T)/|V|
+        # (Re(jT) = 0 Re T - Im T): those entries (blocks 1, 2) take the opposite sign
+        block = self._hess_gather_one // e
+        flip = (self._hess_gather_one < 5 * e) & ((block == 1) | (block == 2))
+        self._hess_sign_one = np.where(flip, -self._hess_sign, self._hess_sign)
 
 
 def _delivery_at_pcc(sbus: VoltageForm, adm: Any, pcc: int, slack: int, nb: int) -> VoltageForm:
@@ -501,11 +577,18 @@ class DispatchProblem:
         hdiag[lay.qd] = 2.0 * weights.p2
         hdiag[lay.loss] = 2.0 * weights.p3
         self._obj_hess_diag = hdiag
-        #: the last point's (x, vm, va, terms of sbus, terms of loss): the line search's
-        #: accepted point is where the Jacobian, and next the Hessian, are evaluated
+        #: the last point's (x, terms, |V_a|, |V_b|, |V_a||V_b|) (:meth:`_network`): the line
+        #: search's accepted point is where the Jacobian, and next the Hessian, are evaluated
         self._net_cache: (
-            tuple[FloatArray, FloatArray, FloatArray, ComplexArray, ComplexArray] | None
+            tuple[FloatArray, ComplexArray, FloatArray, FloatArray, FloatArray] | None
         ) = None
+        #: the primitive arrays of eq_jacobian_values and lagrangian_hessian, kept between
+        #: calls with their constant parts written once (what they return is a gather from
+        #: them, a new array: nothing outside sees these); not for concurrent calls on one
+        #: problem, as the point cache is not
+        self._jac_buf: ComplexArray | None = None
+        self._hess_buf: FloatArray | None = None
+        self._hess_buf_factor = float("nan")
 
     @staticmethod
     def prepare(park: Park) -> PreparedPark:
@@ -598,37 +681,43 @@ class DispatchProblem:
         vm[self.slack], va[self.slack] = self.park.grid_v_pu, self.park.grid_theta_rad
         return vm, va
 
-    def _network(self, x: FloatArray) -> tuple[FloatArray, FloatArray, ComplexArray, ComplexArray]:
-        """(vm, va, sbus terms, loss terms) at ``x``, kept for the next call at the same x
-        (compared by value: a caller may reuse its array). The same arrays each time: read
-        only."""
+    def _network(self, x: FloatArray) -> tuple[ComplexArray, FloatArray, FloatArray, FloatArray]:
+        """(terms of both forms, |V_a|, |V_b|, |V_a||V_b| per term) at ``x``
+        (PreparedPark._build_one_term_list: bus injections first, then losses), kept for the
+        next call at the same x (compared by value: a caller may reuse its array). The same
+        arrays each time: read only. The terms are :meth:`VoltageForm.terms`' arithmetic."""
         c = self._net_cache
         if c is not None and c[0].shape == x.shape and bool((c[0] == x).all()):
             return c[1:]
-        vm, va = self._polar(x)
-        ts = self.sbus.terms(vm, va)
-        tl = self.loss.terms(vm, va)
-        self._net_cache = (x.copy(), vm, va, ts, tl)
-        return vm, va, ts, tl
+        pp = self.prepared
+        e = pp._terms_yc.size
+        # x[:n]: a wrapping problem may pass its longer x (windcli/dispatch/reserve.py)
+        g = np.concatenate((x[: pp.layout.n], pp._slack_polar))[pp._terms_gather]
+        vm_a, vm_b = g[:e], g[e : 2 * e]
+        vm_ab = vm_a * vm_b
+        t = vm_ab * pp._terms_yc * np.exp(1j * (g[2 * e : 3 * e] - g[3 * e :]))
+        self._net_cache = (x.copy(), t, vm_a, vm_b, vm_ab)
+        return t, vm_a, vm_b, vm_ab
 
     def eq_constraints(self, x: FloatArray) -> FloatArray:
         """Power balances (2)-(5), delivered-power and line-loss definitions."""
         pp = self.prepared
         lay = pp._slices
         nb = self.net.n_bus
-        _, _, t, tl = self._network(x)
-        # Re and Im of S = sbus.value(vm, va), summed straight into balance-equation order, and
-        # C_g P_inj as a bincount: the same sums in the same order as the complex bincount and
-        # the sparse product they replace (PreparedPark._build_gathers), a few calls fewer
-        rows = pp._sbus_row_pos
-        gp = np.bincount(rows, weights=t.real, minlength=nb)
-        gq = np.bincount(rows, weights=t.imag, minlength=nb)
-        gp -= np.bincount(pp._cg_rows, weights=x[lay.pg], minlength=nb)
-        gq -= np.bincount(pp._cg_rows, weights=x[lay.qg], minlength=nb)
-        gp[-1] += x[lay.pd]
-        gq[-1] += x[lay.qd]
-        gl = x[lay.loss] - np.bincount(self.loss.row, weights=tl.real, minlength=self.loss.n_rows)
-        return np.concatenate([gp, gq, gl])
+        t = self._network(x)[0]
+        # Re and Im of S = sbus.value(vm, va) summed straight into balance-equation order and
+        # the losses' Re into theirs by one bincount, C_g P_inj and C_g Q_inj by another: the
+        # same sums in the same order as per form and per part (PreparedPark._build_gathers,
+        # _build_one_term_list), a few calls fewer
+        sums = cast(
+            FloatArray, np.bincount(pp._c_rows, weights=t.view(np.float64), minlength=pp._c_size)
+        )
+        out = sums[: pp._c_size - 1]
+        out[: 2 * nb] -= np.bincount(pp._cg_rows_pq, weights=x[pp._pq_slice], minlength=2 * nb)
+        out[nb - 1] += x[lay.pd]
+        out[2 * nb - 1] += x[lay.qd]
+        np.subtract(x[lay.loss], out[2 * nb :], out=out[2 * nb :])
+        return out
 
     def eq_jacobian(self, x: FloatArray) -> sp.csr_matrix:
         """Sparse Jacobian of :meth:`eq_constraints` (same pattern at every x)."""
@@ -638,13 +727,19 @@ class DispatchProblem:
         """The triplet values of :meth:`eq_jacobian` on the fixed pattern ``_jac`` (its
         ``data`` is ``_jac.data(values)``), for callers that keep the pattern themselves:
         d/dtheta and d/d|V| of both forms, one gather (PreparedPark._build_gathers)."""
-        vm, va, ts, tl = self._network(x)
+        t, vm_a, vm_b, _ = self._network(x)
         pp = self.prepared
-        base = np.empty(pp._jac_base_size, dtype=complex)
-        o = self.sbus.jacobian_primitives(vm, va, ts, base, 0)
-        o = self.loss.jacobian_primitives(vm, va, tl, base, o)
-        base[o:] = pp._jac_const_c
-        return base.view(np.float64)[pp._jac_gather] * pp._jac_sign
+        e = t.size
+        base = self._jac_buf  # the constants written once (the values returned are a gather)
+        if base is None:
+            base = self._jac_buf = np.empty(pp._jac_base_size, dtype=complex)
+            base[4 * e :] = pp._jac_const_c
+        # VoltageForm.jacobian_primitives of both forms at once
+        np.multiply(1j, t, out=base[:e])
+        np.multiply(-1j, t, out=base[e : 2 * e])
+        np.divide(t, vm_a, out=base[2 * e : 3 * e])
+        np.divide(t, vm_b, out=base[3 * e : 4 * e])
+        return base.view(np.float64)[pp._jac_gather_one] * pp._jac_sign
 
     def ineq_constraints(self, x: FloatArray) -> FloatArray:
         return np.zeros(0)
@@ -656,15 +751,32 @@ class DispatchProblem:
         self, x: FloatArray, obj_factor: float, lam_eq: FloatArray, lam_ineq: FloatArray
     ) -> sp.csr_matrix:
         """Hessian of obj_factor f + lam^T c (same pattern at every x and lam)."""
-        vm, va, ts, tl = self._network(x)
+        terms, vm_a, vm_b, vm_ab = self._network(x)
         # Re(mu S) = lam_p P + lam_q Q with mu = lam_p - j lam_q (lam_p, lam_q: the balance
         # multipliers of each bus); the losses enter with -lam_L. mu is gathered per term
         # straight from lam_eq (the same numbers as mu of each bus, then mu[row])
         pp = self.prepared
-        rp, rq, rl = pp._hess_lam_p, pp._hess_lam_q, pp._hess_lam_l
-        base = np.empty(pp._hess_base_size)
-        o = self.sbus.hessian_primitives_by_term(vm, va, lam_eq[rp] - 1j * lam_eq[rq], base, 0, ts)
-        o = self.loss.hessian_primitives_by_term(vm, va, -lam_eq[rl].astype(complex), base, o, tl)
-        base[o:-1] = obj_factor * self._obj_hess_diag[pp._slices.pd :]
-        base[-1] = 0.0
-        return self._hess.matrix(base[pp._hess_gather] * pp._hess_sign)
+        e = terms.size
+        # mu per term by one gather and one product (PreparedPark._build_one_term_list): the
+        # same non-zero numbers as lam_p - 1j lam_q and -(lam_L + 0j), which they are computed
+        # as per form; only a zero's sign can differ, and it cannot reach the matrix (zeros
+        # stay zeros through the products and quotients below, and the slot sums start at +0)
+        mu = (lam_eq[pp._mu_gather] * pp._mu_sign).view(complex)
+        # VoltageForm.hessian_primitives_by_term of both forms at once
+        base = self._hess_buf  # the objective's part and the zero rewritten only for a new
+        if base is None or self._hess_buf_factor != obj_factor:  # obj_factor (a gather returns)
+            base = self._hess_buf = np.empty(pp._hess_base_size)
+            base[5 * e : -1] = obj_factor * self._obj_hess_diag[pp._slices.pd :]
+            base[-1] = 0.0
+            self._hess_buf_factor = obj_factor
+        t = mu * terms
+        blk = base[: 5 * e].reshape(5, e)
+        tr, ti = t.real, t.imag
+        blk[0] = tr
+        # Im T/|V| with the sign flipped in the gather: Re(jT) = 0 Re T - Im T is -Im T up to
+        # the sign of a zero (PreparedPark._build_one_term_list), one complex product fewer
+        np.divide(ti, vm_a, out=blk[1])
+        np.divide(ti, vm_b, out=blk[2])
+        np.divide(tr, vm_ab, out=blk[3])
+        np.multiply(2.0, blk[3], out=blk[4])
+        return self._hess.matrix(base[pp._hess_gather_one] * pp._hess_sign_one)

@@ -10,6 +10,7 @@ effect); changes at round-off level count as no change [WB06, sec. 3.9].
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -23,6 +24,7 @@ from windcli.optimize.ipm_state import (
     LinearSolver,
     fraction_to_boundary,
 )
+from windcli.optimize.records import fast_init
 
 # filter line-search constants [WB06, sec. 3.2]
 GAMMA_THETA = 1e-5
@@ -31,6 +33,10 @@ DELTA = 1.0
 S_THETA = 1.1
 S_PHI = 2.3
 EPS = float(np.finfo(float).eps)
+
+# the reductions' ufuncs called directly: a.sum(), a.max() and a.min() of a 1-D array are these
+# very reductions behind a Python-level wrapper (numpy/_core/_methods.py, ~0.3 us a call)
+_sum = np.add.reduce
 
 Evaluate = Callable[[FloatArray], tuple[float, FloatArray, FloatArray]]
 
@@ -57,36 +63,58 @@ class Filter:
 
 def infeasibility(p: int, c: FloatArray, h: FloatArray, s: FloatArray) -> float:
     """theta = ||c||_1 + ||h + s||_1."""
-    return float(np.abs(c).sum() + (np.abs(h + s).sum() if p else 0.0))
+    return float(_sum(np.abs(c)) + (_sum(np.abs(h + s)) if p else 0.0))
 
 
 def barrier_value(
     fr: Frame, st: Iterate, mu_t: float, f: float, dx: FloatArray, s: FloatArray
 ) -> float:
-    """Barrier function at x + dx (bound slacks from the step, as the state carries them)."""
+    """Barrier function at x + dx (bound slacks from the step, as the state carries them).
+
+    A slack <= 0 (or NaN) makes the sum of logs non-finite and the barrier value infinite; it
+    is tested first, so that the logs never warn and need no ``np.errstate`` (~3 us per call).
+    The slacks [sl + dx[il], su - dx[iu]] are formed by one gather, ``dx[bounded] *
+    bound_sign`` (x - d is x + (-d) exactly); each group's logs are summed alone, as before."""
+    return _barrier_parts(fr, st, mu_t, f, dx, s)[0]
+
+
+def _barrier_parts(
+    fr: Frame, st: Iterate, mu_t: float, f: float, dx: FloatArray, s: FloatArray
+) -> tuple[float, FloatArray | None, float]:
+    """:func:`barrier_value`, and the bound slacks [sl + dx[il], su - dx[iu]] and the sum of
+    logs it computed (None and NaN where it did not), for the caller that moves to the point
+    (the IPM's next slacks are these very numbers, and its next barrier value takes the sum)."""
     if mu_t <= 0:
-        return f
-    with np.errstate(divide="ignore", invalid="ignore"):
-        logs = float(
-            np.log(st.sl + dx[fr.il]).sum()
-            + np.log(st.su - dx[fr.iu]).sum()
-            + (np.log(s).sum() if fr.p else 0.0)
-        )
-    return f - mu_t * logs if np.isfinite(logs) else np.inf
+        return f, None, math.nan
+    nl = fr.il.size
+    v = st.primal_slacks[: nl + fr.iu.size] + dx[fr.bounded] * fr.bound_sign
+    if np.count_nonzero(v > 0) < v.size or (fr.p and not (s > 0).all()):
+        return np.inf, None, math.nan
+    lg = np.log(v)
+    logs = float(_sum(lg[:nl]) + _sum(lg[nl:]) + (_sum(np.log(s)) if fr.p else 0.0))
+    if not math.isfinite(logs):
+        return np.inf, None, math.nan
+    return f - mu_t * logs, v, logs
 
 
 def _barrier_here(fr: Frame, st: Iterate, mu_t: float) -> float:
     """:func:`barrier_value` at the current point (dx = 0: sl + 0 is sl, so the same number
-    without the zero step)."""
+    without the zero step), on the state's concatenated slacks [sl, su, s]."""
     if mu_t <= 0:
         return st.f
-    with np.errstate(divide="ignore", invalid="ignore"):
-        logs = float(
-            np.log(st.sl).sum() + np.log(st.su).sum() + (np.log(st.s).sum() if fr.p else 0.0)
-        )
-    return st.f - mu_t * logs if np.isfinite(logs) else np.inf
+    logs_known: float | None = st.__dict__.get("_logs")
+    if logs_known is not None:  # the line search's sum at this point (the IPM sets it)
+        return st.f - mu_t * logs_known
+    v = st.primal_slacks
+    if np.count_nonzero(v > 0) < v.size:
+        return np.inf
+    lg = np.log(v)
+    nl, nb = fr.il.size, fr.il.size + fr.iu.size
+    logs = float(_sum(lg[:nl]) + _sum(lg[nl:nb]) + (_sum(lg[nb:]) if fr.p else 0.0))
+    return st.f - mu_t * logs if math.isfinite(logs) else np.inf
 
 
+@fast_init
 @dataclass(frozen=True)
 class Reference:
     """The current point as the line search sees it."""
@@ -104,7 +132,7 @@ def acceptable(
 ) -> tuple[bool, bool]:
     """(accepted, f-type step) for a trial point with objective f, infeasibility theta and
     barrier value phi at step length alpha [WB06, (18)-(20)]."""
-    if not (np.isfinite(phi) and np.isfinite(theta)) or theta > ref.theta_max:
+    if not (math.isfinite(phi) and math.isfinite(theta)) or theta > ref.theta_max:
         return False, False
     if not filt.allows(theta, f):
         return False, False
@@ -137,13 +165,16 @@ def reference_point(
     theta0 = infeasibility(p, st.c, st.h, st.s) if theta is None else theta
     gbar = st.g.copy()
     if mu_t > 0:
-        gbar[il] -= mu_t / st.sl
-        gbar[iu] += mu_t / st.su
+        # [mu/sl, mu/su] by one division of the state's concatenation [sl, su, s]
+        q = mu_t / st.primal_slacks
+        gbar[il] -= q[: il.size]
+        gbar[iu] += q[il.size : il.size + iu.size]
     slope = float(gbar @ d.dx) - (float(mu_t * (d.ds / st.s).sum()) if p and mu_t > 0 else 0.0)
     phi0 = _barrier_here(fr, st, mu_t)
     return Reference(st.f, theta0, phi0, slope, theta_min, theta_max)
 
 
+@fast_init
 @dataclass(frozen=True)
 class LineSearchResult:
     accepted: bool
@@ -156,6 +187,11 @@ class LineSearchResult:
     c: FloatArray
     h: FloatArray
     step_x: FloatArray  #: x_new - x (with the second-order correction if one was taken)
+    theta: float = math.nan  #: infeasibility of the accepted point (nan if none accepted)
+    #: without inequalities: the accepted point's bound slacks [sl + dx[il], su - dx[iu]] and
+    #: the (finite) sum of their logs, when the barrier value was computed from them
+    slacks: FloatArray | None = None
+    logs: float = math.nan
 
 
 def filter_line_search(
@@ -183,10 +219,24 @@ def filter_line_search(
         s_try = s + alpha * ds if p else s
         f_try, c_try, h_try = evaluate(x_try)
         theta_try = infeasibility(p, c_try, h_try, s_try)
-        phi_try = barrier_value(fr, st, mu_t, f_try, step, s_try)
+        phi_try, v_try, logs_try = _barrier_parts(fr, st, mu_t, f_try, step, s_try)
         accepted, f_type = acceptable(ref, filt, alpha, f_try, theta_try, phi_try, eta)
         if accepted:
-            return LineSearchResult(True, f_type, alpha, k, x_try, s_try, f_try, c_try, h_try, step)
+            return LineSearchResult(
+                True,
+                f_type,
+                alpha,
+                k,
+                x_try,
+                s_try,
+                f_try,
+                c_try,
+                h_try,
+                step,
+                theta_try,
+                None if p else v_try,
+                logs_try,
+            )
         if k == 0 and theta_try >= ref.theta:
             # second-order correction of the full step (Maratos effect) [WB06, sec. 2.4]
             corr = kkt.solve(np.concatenate([np.zeros(n), -c_try]))[:n]
@@ -198,11 +248,23 @@ def filter_line_search(
                 x_soc = x + dx_soc
                 f_soc, c_soc, h_soc = evaluate(x_soc)
                 theta_soc = infeasibility(p, c_soc, h_soc, s_try)
-                phi_soc = barrier_value(fr, st, mu_t, f_soc, dx_soc, s_try)
+                phi_soc, v_soc, logs_soc = _barrier_parts(fr, st, mu_t, f_soc, dx_soc, s_try)
                 accepted, f_type = acceptable(ref, filt, alpha, f_soc, theta_soc, phi_soc, eta)
                 if accepted:
                     return LineSearchResult(
-                        True, f_type, alpha, k, x_soc, s_try, f_soc, c_soc, h_soc, dx_soc
+                        True,
+                        f_type,
+                        alpha,
+                        k,
+                        x_soc,
+                        s_try,
+                        f_soc,
+                        c_soc,
+                        h_soc,
+                        dx_soc,
+                        theta_soc,
+                        None if p else v_soc,
+                        logs_soc,
                     )
         alpha *= backtrack
     return LineSearchResult(

@@ -13,6 +13,7 @@ iterative refinement on the unregularised system removes its effect.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, cast
 
@@ -21,17 +22,24 @@ import numpy.typing as npt
 import scipy.sparse as sp
 
 from windcli.network.forms import Pattern
+from windcli.optimize.records import fast_init
 
 if TYPE_CHECKING:
     import scipy.sparse.linalg as spla
 
 FloatArray = npt.NDArray[np.float64]
 
+# the reductions' ufuncs called directly: a.sum(), a.max() and a.min() of a 1-D array are these
+# very reductions behind a Python-level wrapper (numpy/_core/_methods.py, ~0.3 us a call)
+_sum = np.add.reduce
+_max = np.maximum.reduce
 
-#: what was built for a pattern of K, by the identity of W's and J's index arrays (every matrix
-#: of a fixed pattern shares them: windcli.network.forms.with_data), so that the solves of one
-#: prepared park build it once: (kind, n, m, ids) -> (those arrays, kept alive so that their ids
-#: stay theirs, and the payload). Bounded; nothing modifies an index array in place.
+
+#: what was built for a pattern of K, by the *values* of W's and J's index arrays, so that the
+#: solves of one pattern build it once, also across problems that do not share a prepared park
+#: (every DispatchProblem(...) built without ``prepared`` has index arrays of its own: the
+#: benchmark's, a CLI command's): (kind, n, m, the arrays' dtypes and bytes) -> (those arrays,
+#: the payload). A pattern changed in place has other bytes, so another key. Bounded.
 _BUILT: dict[tuple[object, ...], tuple[tuple[npt.NDArray[np.int32], ...], dict[str, object]]] = {}
 
 
@@ -39,11 +47,9 @@ def _built_for(
     kind: str, n: int, m: int, w: sp.csr_matrix, jac: sp.csr_matrix
 ) -> tuple[tuple[object, ...], tuple[npt.NDArray[np.int32], ...], dict[str, object] | None]:
     refs = (w.indptr, w.indices, jac.indptr, jac.indices)
-    key: tuple[object, ...] = (kind, n, m, *(id(a) for a in refs))
+    key: tuple[object, ...] = (kind, n, m, *((a.dtype.str, a.tobytes()) for a in refs))
     hit = _BUILT.get(key)
-    if hit is not None and all(a is b for a, b in zip(hit[0], refs, strict=True)):
-        return key, refs, hit[1]
-    return key, refs, None
+    return key, refs, (hit[1] if hit is not None else None)
 
 
 def _remember_built(
@@ -232,7 +238,7 @@ class DenseKKTSystem:
         self._key_refs: tuple[npt.NDArray[np.int32], ...] = ()
         self._flat = np.zeros(0, dtype=np.int64)
         self._minus_dc = np.full(m, -delta_c)
-        self._k = np.zeros((n + m, n + m))
+        self._k = np.zeros((0, 0))  # K, assembled by factorise
         self._ldu: FloatArray | None = None
         self._ipiv: npt.NDArray[np.int32] | None = None
 
@@ -284,12 +290,14 @@ class DenseKKTSystem:
         jac = as_csr(jac)
         if not self._same_pattern(w, jac):
             self._build_pattern(w, jac)
-        values = np.concatenate([w.data, sigma + delta_w, jac.data, jac.data, self._minus_dc])
+        # sigma + 0.0 is sigma but for a -0.0, which the assembly's sums (from +0) turn +0 too
+        diag = sigma if delta_w == 0.0 else sigma + delta_w
+        values = np.concatenate([w.data, diag, jac.data, jac.data, self._minus_dc])
         k = np.bincount(self._flat, weights=values, minlength=size * size)
         self._k = cast(FloatArray, k.reshape(size, size))
         self.factorisations += 1
         self._ldu = None
-        if not np.isfinite(values).all():
+        if not _all_finite(values):
             return False, 0, 0
         ldu, ipiv, info = self._sytrf(self._k, 1)  # 1: lower
         if info != 0:  # info > 0: D exactly singular
@@ -300,11 +308,14 @@ class DenseKKTSystem:
     @staticmethod
     def _inertia(ldu: FloatArray, ipiv: npt.NDArray[np.int32]) -> tuple[bool, int, int]:
         d = ldu.diagonal()
-        two = ipiv < 0  # rows of 2x2 pivot blocks (both rows of a block carry the same < 0)
-        n_two = int(np.count_nonzero(two)) // 2
-        one = d[~two]
-        if not np.isfinite(d).all() or not one.all():  # one.all(): no exact zero pivot
+        if not _all_finite(d):
             return False, 0, 0
+        # rows of 1x1 pivots have ipiv > 0, both rows of a 2x2 block the same ipiv < 0 (never
+        # 0: LAPACK's pivot indices are 1-based)
+        one = d[ipiv > 0]
+        if np.count_nonzero(one) < one.size:  # an exact zero pivot (one.all(), in one call)
+            return False, 0, 0
+        n_two = (d.size - one.size) // 2
         n_pos = int(np.count_nonzero(one > 0))
         return True, n_pos + n_two, one.size - n_pos + n_two
 
@@ -317,16 +328,25 @@ class DenseKKTSystem:
         """Solve the unregularised system by refinement on the regularised factor."""
         n, dc = self.n, self.delta_c
         assert self._ldu is not None and self._ipiv is not None
-        ldu, ipiv, sytrs, k = self._ldu, self._ipiv, self._sytrs, self._k
+        ldu, ipiv, sytrs, dot = self._ldu, self._ipiv, self._sytrs, self._k.dot
         sol = sytrs(ldu, ipiv, rhs, 1)[0]  # 1: lower (positional: a little less call overhead)
-        small = 1e-15 * max(float(np.abs(rhs).max()), 1e-300)
+        small = 1e-15 * max(float(_max(np.abs(rhs))), 1e-300)
         for _ in range(self.refine_steps):
-            res = rhs - k @ sol
+            # K.dot(sol) is the BLAS dgemv of K @ sol, with less call overhead (the same bits)
+            res = rhs - dot(sol)
             res[n:] -= dc * sol[n:]
-            if float(np.abs(res).max()) <= small:
+            # max |res| <= small, as a count (a NaN fails both tests)
+            if np.count_nonzero(np.abs(res) <= small) == res.size:
                 break
-            sol = sol + sytrs(ldu, ipiv, res, 1, 1)[0]  # 1, 1: lower, overwrite res
+            sol += sytrs(ldu, ipiv, res, 1, 1)[0]  # 1, 1: lower, overwrite res
         return sol
+
+
+def _all_finite(a: FloatArray) -> bool:
+    """np.isfinite(a).all(), by one reduction where it can: an inf or NaN makes the sum inf or
+    NaN, so a finite sum means every entry is finite; a non-finite sum (or an overflow of
+    finite entries) is settled by the elementwise test."""
+    return math.isfinite(_sum(a)) or np.count_nonzero(np.isfinite(a)) == a.size
 
 
 def _csc_pattern(rows: npt.NDArray[np.int64], cols: npt.NDArray[np.int64], size: int) -> Pattern:
@@ -341,6 +361,7 @@ def as_csr(a: sp.spmatrix) -> sp.csr_matrix:
 _as_csr = as_csr
 
 
+@fast_init
 @dataclass(frozen=True)
 class InertiaOutcome:
     """Result of :func:`correct_inertia`."""

@@ -7,15 +7,21 @@ tested alone: tests/test_ipm_parts.py). All quantities are scaled.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cached_property
-from typing import Protocol
+from typing import Protocol, cast
 
 import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
 
+from windcli.optimize.records import fast_init
+
 FloatArray = npt.NDArray[np.float64]
 IndexArray = npt.NDArray[np.int64]
+
+# the reductions' ufuncs called directly: a.sum(), a.max() and a.min() of a 1-D array are these
+# very reductions behind a Python-level wrapper (numpy/_core/_methods.py, ~0.3 us a call)
+_max = np.maximum.reduce
+_min = np.minimum.reduce
 
 
 class LinearSolver(Protocol):
@@ -37,17 +43,37 @@ class Frame:
         """Number of complementarity pairs."""
         return self.il.size + self.iu.size + self.p
 
-    @cached_property
+    # computed on first use and kept in the instance's __dict__ by hand (as Iterate does):
+    # functools' cached_property takes a lock on its first access (Python 3.11), and a Frame
+    # lives one run
+    @property
     def bounded(self) -> IndexArray:
         """[il, iu]: x[bounded] * bound_sign is [x[il], -x[iu]] (one gather and one product
         instead of two gathers, a negation and a concatenation; -v is v * -1.0 exactly)."""
-        return np.concatenate((self.il, self.iu))
+        v: IndexArray | None = self.__dict__.get("_bounded")
+        if v is None:
+            v = self.__dict__["_bounded"] = np.concatenate((self.il, self.iu))
+        return v
 
-    @cached_property
+    @property
+    def norm_offsets(self) -> IndexArray:
+        """Where x, lam, [zl, zu, nu], c and rd start in :func:`measures`' concatenation."""
+        v: IndexArray | None = self.__dict__.get("_norm_offsets")
+        if v is None:
+            v = self.__dict__["_norm_offsets"] = np.cumsum([0, self.n, self.m, self.n_comp, self.m])
+        return v
+
+    @property
     def bound_sign(self) -> FloatArray:
-        return np.concatenate((np.ones(self.il.size), -np.ones(self.iu.size)))
+        v: FloatArray | None = self.__dict__.get("_bound_sign")
+        if v is None:
+            v = self.__dict__["_bound_sign"] = np.concatenate(
+                (np.ones(self.il.size), -np.ones(self.iu.size))
+            )
+        return v
 
 
+@fast_init
 @dataclass(frozen=True)
 class Iterate:
     """The primal-dual point (scaled) and the functions and derivatives there.
@@ -90,6 +116,7 @@ class Iterate:
         return v
 
 
+@fast_init
 @dataclass(frozen=True)
 class Measures:
     """The stopping test's measures [ZM] and the average complementarity mu."""
@@ -100,6 +127,7 @@ class Measures:
     rd: FloatArray  #: grad L
     mu: float  #: sum(slack * dual) / n_comp
     xnorm: float = 0.0  #: ||x||_inf
+    rd_max: float = 0.0  #: ||rd||_inf (0 when n = 0)
 
 
 #: id(indptr) -> (indptr, row of each stored entry); see :func:`nnz_rows`
@@ -125,20 +153,19 @@ def nnz_rows(a: sp.csr_matrix) -> IndexArray:
 
 def rmatvec(a: sp.csr_matrix, v: FloatArray) -> FloatArray:
     """a.T @ v without building the transposed matrix (one bincount over the non-zeros)."""
-    return np.asarray(
-        np.bincount(a.indices, weights=a.data * v[nnz_rows(a)], minlength=a.shape[1]),
-        dtype=float,
+    return cast(
+        FloatArray, np.bincount(a.indices, weights=a.data * v[nnz_rows(a)], minlength=a.shape[1])
     )
 
 
 def _absmax(a: FloatArray) -> float:
     """max |a_i| (0 for an empty array); the array method, not np.max (no dispatch layer)."""
-    return float(np.abs(a).max()) if a.size else 0.0
+    return float(_max(np.abs(a))) if a.size else 0.0
 
 
 def _posmax(a: FloatArray) -> float:
     """max a_i of an array of positive numbers (0 for an empty array)."""
-    return float(a.max()) if a.size else 0.0
+    return float(_max(a)) if a.size else 0.0
 
 
 def measures(fr: Frame, st: Iterate) -> Measures:
@@ -146,8 +173,22 @@ def measures(fr: Frame, st: Iterate) -> Measures:
     rd = st.g + rmatvec(st.jc, st.lam) + (rmatvec(st.jh, st.nu) if p else 0.0)
     rd[il] -= st.zl
     rd[iu] += st.zu
-    gap = float(st.sl @ st.zl + st.su @ st.zu + st.s @ st.nu)
+    # s @ nu is an empty dot without inequalities: 0.0
+    gap = float(st.sl @ st.zl + st.su @ st.zu + (st.s @ st.nu if p else 0.0))
     mu = gap / n_comp if n_comp else 0.0
+    if not p and n and m and n_comp:
+        # the five largest |values| (x, lam, the duals, c, rd) by one reduceat over one array
+        # instead of ten reductions and absolute values: max is exact, so the same numbers.
+        # The bound duals are > 0 (the fraction-to-the-boundary rule keeps them so): their
+        # largest |value| is their largest value.
+        a = np.abs(np.concatenate((st.x, st.lam, st.duals, st.c, rd)))
+        xnorm, lam_max, dual_max, viol, rd_max = np.maximum.reduceat(a, fr.norm_offsets).tolist()
+        dnorm = max(lam_max, dual_max)
+        viol = max(viol, 0.0)
+        feas = viol / (1.0 + xnorm)
+        stat = rd_max / (1.0 + dnorm)
+        comp = gap / (1.0 + xnorm)
+        return Measures(feas, stat, comp, rd, mu, xnorm, rd_max)
     xnorm = _absmax(st.x) if n else 0.0
     # the bound and slack duals are > 0 (the fraction-to-the-boundary rule keeps them so):
     # their largest |value| is their largest value
@@ -157,11 +198,13 @@ def measures(fr: Frame, st: Iterate) -> Measures:
         _absmax(st.h + st.s) if p else 0.0,
     )
     feas = viol / (1.0 + xnorm)
-    stat = _absmax(rd) / (1.0 + dnorm) if n else 0.0
+    rd_max = _absmax(rd) if n else 0.0
+    stat = rd_max / (1.0 + dnorm) if n else 0.0
     comp = gap / (1.0 + xnorm)
-    return Measures(feas, stat, comp, rd, mu, xnorm)
+    return Measures(feas, stat, comp, rd, mu, xnorm, rd_max)
 
 
+@fast_init
 @dataclass(frozen=True)
 class Direction:
     """A primal-dual Newton direction."""
@@ -173,6 +216,24 @@ class Direction:
     ds: FloatArray
     dnu: FloatArray
 
+    @property
+    def duals(self) -> FloatArray:
+        """[dzl, dzu, dnu] (kept in the instance's __dict__, as :class:`Iterate` keeps its
+        concatenations; :func:`newton_direction` writes dzl and dzu into one array and sets
+        it there when there is no dnu)."""
+        v: FloatArray | None = self.__dict__.get("_duals")
+        if v is None:
+            v = self.__dict__["_duals"] = np.concatenate((self.dzl, self.dzu, self.dnu))
+        return v
+
+
+def _dx_bounded(fr: Frame, d: Direction) -> FloatArray:
+    """dx[bounded] = [dx[il], dx[iu]], gathered once per direction."""
+    v: FloatArray | None = d.__dict__.get("_dx_bounded")
+    if v is None:
+        v = d.__dict__["_dx_bounded"] = d.dx[fr.bounded]
+    return v
+
 
 def newton_direction(
     fr: Frame,
@@ -182,26 +243,58 @@ def newton_direction(
     r_l: FloatArray,
     r_u: FloatArray,
     r_s: FloatArray,
+    r_bounded: FloatArray | None = None,
 ) -> Direction:
     """Newton direction for complementarity right-hand sides r_* = X Z e - target, from the
-    factorised reduced system (bound and slack duals eliminated)."""
+    factorised reduced system (bound and slack duals eliminated). ``r_bounded``: [r_l, r_u]
+    as one array, when the caller has it (the bound terms are then computed on the
+    concatenations, in fewer calls: the same numbers, see below)."""
     n, p, il, iu = fr.n, fr.p, fr.il, fr.iu
     xl, xu, s, nu, jh = st.sl, st.su, st.s, st.nu, st.jh
-    rhs_x = -rd  # a new array
-    rhs_x[il] -= r_l / xl
-    rhs_x[iu] += r_u / xu
+    nl, n_b = il.size, il.size + iu.size
+    # the right-hand side [-rd - ..., -c] written into one array (no concatenation)
+    rhs = np.empty(n + st.c.size)
+    rhs_x = rhs[:n]
+    np.negative(rd, out=rhs_x)
+    if r_bounded is not None:
+        q = r_bounded / st.primal_slacks[:n_b]  # [r_l/xl, r_u/xu]
+        rhs_x[il] -= q[:nl]
+        rhs_x[iu] += q[nl:]
+    else:
+        rhs_x[il] -= r_l / xl
+        rhs_x[iu] += r_u / xu
     if p:
         rhs_x -= jh.T @ ((nu * (st.h + s) - r_s) / s)
-    sol = kkt.solve(np.concatenate([rhs_x, -st.c]))
+    np.negative(st.c, out=rhs[n:])
+    sol = kkt.solve(rhs)
     dx, dlam = sol[:n], sol[n:]
-    dzl = -(r_l + st.zl * dx[il]) / xl
-    dzu = (-r_u + st.zu * dx[iu]) / xu
+    # dx[il] and dx[iu] by one gather; dzl and dzu written into one array, [dzl, dzu], which is
+    # the duals' concatenation the step bounds need when there is no dnu
+    dxb = dx[fr.bounded]
+    dv = dxb * fr.bound_sign  # the bound slacks' step [dx[il], -dx[iu]]
+    if r_bounded is not None:
+        # [-(r_l + zl dx_l), -(r_u - zu dx_u)] / [xl, xu]: -(a - b) and -a + b are the same
+        # rounded number (b - a) up to the sign of an exact zero, which no use of dz sees
+        # (each adds it to a dual or a product > 0, or tests it < 0)
+        dz = -(r_bounded + st.duals[:n_b] * dv) / st.primal_slacks[:n_b]
+        dzl, dzu = dz[:nl], dz[nl:]
+    else:
+        dz = np.empty(n_b)
+        dzl, dzu = dz[:nl], dz[nl:]
+        np.divide(-(r_l + st.zl * dxb[:nl]), xl, out=dzl)
+        np.divide(-r_u + st.zu * dxb[nl:], xu, out=dzu)
     if p:
         ds = -(st.h + s) - jh @ dx
         dnu = -(r_s + nu * ds) / s
     else:
         ds = dnu = _NONE
-    return Direction(dx, dlam, dzl, dzu, ds, dnu)
+    d = Direction(dx, dlam, dzl, dzu, ds, dnu)
+    cache = d.__dict__
+    cache["_dx_bounded"] = dxb
+    if not p:
+        cache["_duals"] = dz
+        cache["_primal_step"] = dv
+    return d
 
 
 _NONE = np.zeros(0)  # the slack parts of a direction without inequalities (never written to)
@@ -211,7 +304,7 @@ def fraction_to_boundary(v: FloatArray, dv: FloatArray, tau: float) -> float:
     """Largest alpha in (0, 1] with v + alpha dv >= (1 - tau) v, for v > 0."""
     neg = dv < 0
     ratio = -tau * v[neg] / dv[neg]
-    return float(min(1.0, ratio.min())) if ratio.size else 1.0
+    return float(min(1.0, _min(ratio))) if ratio.size else 1.0
 
 
 def max_steps(fr: Frame, st: Iterate, d: Direction, tau: float) -> tuple[float, float]:
@@ -219,9 +312,12 @@ def max_steps(fr: Frame, st: Iterate, d: Direction, tau: float) -> tuple[float, 
 
     One :func:`fraction_to_boundary` over all primal slacks and one over all duals (the same
     numbers as one per group: each ratio is computed alike and the minimum is exact)."""
-    dv = d.dx[fr.bounded] * fr.bound_sign  # [dx[il], -dx[iu]]
-    if fr.p:
-        dv = np.concatenate((dv, d.ds))
+    dv: FloatArray | None = None if fr.p else d.__dict__.get("_primal_step")
+    if dv is None:
+        dv = _dx_bounded(fr, d) * fr.bound_sign  # [dx[il], -dx[iu]]
+        if fr.p:
+            dv = np.concatenate((dv, d.ds))
+        d.__dict__["_primal_step"] = dv  # for the caller that moves the slacks by it
     ap = fraction_to_boundary(st.primal_slacks, dv, tau)
-    ad = fraction_to_boundary(st.duals, np.concatenate((d.dzl, d.dzu, d.dnu)), tau)
+    ad = fraction_to_boundary(st.duals, d.duals, tau)
     return ap, ad
