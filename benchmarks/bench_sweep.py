@@ -16,8 +16,10 @@ of the available power with every tenth step at 110 %, Q at 0.2 P; case b):
     steps/s; the first ``--serial-steps`` steps again with ``batch=False`` (one solve after the
     other: steps/s, and how far its rows are from the batched ones); the first ``--warm-steps``
     steps again
-    with ``warm_start=True``: mean iterations of the warm-started steps against the same steps
-    cold, and how far the warm rows' set-points move from the cold ones;
+    with ``warm_start=True``: mean iterations of the steps that tried a warm start (every step
+    but the first of a chunk; a warm row's iterations include its discarded attempts) against
+    the same steps cold (and of the steps that used it), and how far the warm rows' set-points
+    move from the cold ones;
 (b) IPOPT through CasADi built once for the park and weights (the request a parameter, the
     bounds per step), warm-started primal and dual from the previous step (IPOPT's
     ``warm_start_init_point``), at the same tolerance (``tol`` 1e-10, the options of
@@ -49,6 +51,7 @@ from windcli.dispatch.availability import resolve_availability, turbine_power_cu
 from windcli.dispatch.problem import PreparedPark, Request, Weights
 from windcli.network.generate import generate_park_doc
 from windcli.network.park import Park, load_park, park_from_dict
+from windcli.sweep.engine import CHUNK_STEPS
 
 RESULTS = Path(__file__).resolve().parent / "results" / "sweep.json"
 YEAR_STEPS = 52_560
@@ -295,10 +298,21 @@ def main() -> None:
             same_status = bool((f1["status"].to_numpy() == fb["status"].to_numpy()).all())
             aw = run_windcli(warm_path, park, 1, warm=True)
             fw, fc = aw["frame"], a["frame"].iloc[:n_warm]
+            # every step that tried a warm start: not the first of its chunk, the step before
+            # optimal (a warm row's iterations count its discarded attempts too)
+            k = np.arange(len(fw))
+            prev_ok = np.concatenate([[False], (fw["status"] == "optimal").to_numpy()[:-1]])
+            tried = (k % CHUNK_STEPS != 0) & prev_ok
             used = fw["warm_start"].to_numpy()
-            its_w = float(fw.loc[used, "iterations"].mean())
-            its_c = float(fc.loc[used, "iterations"].mean())
-            print(f"[{name}] (a) first {n_warm} steps: warm {its_w:.2f} its, cold {its_c:.2f}")
+            its_w = float(fw.loc[tried, "iterations"].mean())
+            its_c = float(fc.loc[tried, "iterations"].mean())
+            its_w_used = float(fw.loc[used, "iterations"].mean())
+            its_c_used = float(fc.loc[used, "iterations"].mean())
+            print(
+                f"[{name}] (a) first {n_warm} steps, the {int(tried.sum())} that tried a warm "
+                f"start: warm {its_w:.2f} its, cold {its_c:.2f} ({int(used.sum())} used it: "
+                f"warm {its_w_used:.2f}, cold {its_c_used:.2f})"
+            )
             b = run_ipopt(park, data, args.steps)
             print(f"[{name}] (b) IPOPT warm: {b['steps_per_s']:.1f} steps/s")
             row: dict[str, Any] = {
@@ -313,9 +327,12 @@ def main() -> None:
                 "a_warm_prefix": {k: v for k, v in aw.items() if k not in ("objective", "frame")},
                 "b_ipopt_warm": {k: v for k, v in b.items() if k != "objective"},
                 "ratio_a_over_b": a["steps_per_s"] / b["steps_per_s"],
+                "warm_tried_steps": int(tried.sum()),
+                "warm_used_steps": int(used.sum()),
                 "warm_iterations_same_steps": its_w,
                 "cold_iterations_same_steps": its_c,
                 "warm_over_cold_iterations": its_w / its_c,
+                "warm_over_cold_iterations_used_steps": its_w_used / its_c_used,
                 **objective_diffs(a["objective"], b["objective"]),
             }
             # warm vs cold rows on the same steps: how far the warm start moves the answers

@@ -111,8 +111,12 @@ def test_rows_equal_single_dispatches(
     )
     assert res.exit_code == 0, res.output
     rows = pd.read_parquet(out / "sweep.parquet")
-    # steps 2, 3 and 5, 6: the chunks' later steps; case a (p3 = 0) starts every step cold
-    assert rows["warm_start"].sum() == (4 if (warm and case == "b") else 0)
+    # steps 2, 3 and 5, 6: the chunks' later steps; case a (p3 = 0) starts every step cold. A
+    # warm start whose active-set phase is not accepted is the cold solve (warm_start false):
+    # measured, 3 of the 4 used it here
+    assert not rows["warm_start"].iloc[[0, 3]].any()
+    assert rows["warm_start"].sum() >= (3 if (warm and case == "b") else 0)
+    assert rows["warm_start"].sum() <= (4 if (warm and case == "b") else 0)
     src = pd.read_csv(series)
     col = "--wind" if kind == "wind_ms" else "--available"
     for k in range(len(src)):
@@ -166,7 +170,10 @@ def test_warm_start_gives_the_cold_optimum(tmp_path: Path) -> None:
     series = write_series(tmp_path / "s.csv", 12)
     warm = api.sweep(series, case="b", chunk_steps=12, warm_start=True).to_frame()
     cold = api.sweep(series, case="b", chunk_steps=12).to_frame()
-    assert warm["warm_start"].sum() == 11 and not cold["warm_start"].any()
+    # every step but the first tries the warm start; measured, 10 of the 11 used it (the other's
+    # active-set phase was not accepted: the cold solve)
+    assert not warm["warm_start"].iloc[0] and warm["warm_start"].sum() >= 10
+    assert not cold["warm_start"].any()
     assert (warm["status"] == "optimal").all()
     np.testing.assert_allclose(warm["objective"], cold["objective"], rtol=1e-9, atol=1e-12)
     p_cols = [f"p_mw:{t}" for t in PAPER]
@@ -179,23 +186,33 @@ def test_a_failed_warm_start_is_solved_again_cold(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """The automatic cold restart: a warm start that does not converge costs time, never the
-    row (here every warm start is cut to one iteration, so each is restarted cold)."""
+    row (here the active-set phase is off and every interior point warm start is cut to one
+    iteration, so each is restarted cold; then the phase alone, given no Newton step, so that
+    it falls back to the cold solve at once). A row's iterations count the discarded ones."""
     import dataclasses
 
     from windcli.dispatch.solvers.ipm import IPMSolver
 
     real = IPMSolver.ipm_options
-
-    def one_warm_iteration(self: IPMSolver, options: Any) -> Any:
-        return dataclasses.replace(real(self, options), warm_max_iter=1)
-
-    monkeypatch.setattr(IPMSolver, "ipm_options", one_warm_iteration)
     series = write_series(tmp_path / "s.csv", 4)
-    rows = api.sweep(series, case="b", warm_start=True).to_frame()
     cold = api.sweep(series, case="b").to_frame()
-    assert (rows["status"] == "optimal").all()
-    assert not rows["warm_start"].any()  # every step ended cold ...
-    pd.testing.assert_frame_equal(rows, cold)  # ... and is the cold solve, exactly
+    for changes, discarded in (
+        ({"warm_active_set": False, "warm_max_iter": 1}, 1),
+        ({"warm_active_set_max_iter": 0}, 0),
+    ):
+
+        def failing(self: IPMSolver, options: Any, changes: Any = changes) -> Any:
+            return dataclasses.replace(real(self, options), **changes)
+
+        monkeypatch.setattr(IPMSolver, "ipm_options", failing)
+        rows = api.sweep(series, case="b", warm_start=True).to_frame()
+        assert (rows["status"] == "optimal").all()
+        assert not rows["warm_start"].any()  # every step ended cold ...
+        # ... and is the cold solve, exactly, with the discarded iterations counted
+        others = [c for c in rows.columns if c != "iterations"]
+        pd.testing.assert_frame_equal(rows[others], cold[others])
+        extra = (rows["iterations"] - cold["iterations"]).to_list()
+        assert extra == [0] + [discarded] * 3, changes
 
 
 # ---- the same rows whoever runs the chunks ---------------------------------------------------

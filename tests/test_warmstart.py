@@ -8,6 +8,7 @@ the rating), every step solved cold and warm from the previous warm result.
 from __future__ import annotations
 
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -62,11 +63,12 @@ def test_warm_gives_the_cold_optimum(pairs: list[walk.Pair]) -> None:
 
 
 def test_warm_start_saves_iterations(pairs: list[walk.Pair]) -> None:
-    """Measured on this walk: 5.4 warm against 10.7 cold (0.51); the target is <= 0.6."""
+    """Measured on this walk: 5.4 warm against 10.7 cold (0.51) before the active-set phase,
+    0.43 with it (4.64 against 10.73); the target is <= 0.6."""
     cold = np.mean([p.cold.iterations for p in pairs])
     warm = np.mean([p.warm.iterations + p.warm.warm_iterations_discarded for p in pairs])
     assert warm <= 0.6 * cold
-    assert all(p.warm.warm_start in ("used", "restarted") for p in pairs[1:])
+    assert all(p.warm.warm_start in ("active_set", "used", "restarted") for p in pairs[1:])
     assert pairs[0].warm.warm_start == "cold"  # the first step has no previous solution
 
 
@@ -75,9 +77,14 @@ def test_warm_from_the_solution_itself_stops_at_once() -> None:
     problem = walk.problem_for(PARK, step)
     cold = solve_ipm(problem, OPTIONS)
     again = solve_ipm(problem, OPTIONS, warm_start=cold.warm())
-    assert again.warm_start == "used"
+    assert again.warm_start == "active_set"
     assert again.iterations <= 2
     assert again.objective == pytest.approx(cold.objective, rel=1e-9)
+    # the interior point warm start alone (the phase off) stops at once too
+    ipm = solve_ipm(problem, replace(OPTIONS, warm_active_set=False), warm_start=cold.warm())
+    assert ipm.warm_start == "used"
+    assert ipm.iterations <= 2
+    assert ipm.objective == pytest.approx(cold.objective, rel=1e-9)
 
 
 def test_a_bad_warm_start_restarts_cold() -> None:
@@ -93,7 +100,9 @@ def test_a_bad_warm_start_restarts_cold() -> None:
         z_lower=np.full(n, 1e8),
         z_upper=np.zeros(n),
     )
-    res = solve_ipm(problem, IPMOptions(warm_max_iter=3), warm_start=bad)
+    # the interior point warm start's own restart (the active-set phase has its test in
+    # tests/test_active_set.py)
+    res = solve_ipm(problem, IPMOptions(warm_max_iter=3, warm_active_set=False), warm_start=bad)
     assert res.warm_start == "restarted"
     assert res.warm_iterations_discarded == 3
     assert res.status is SolverStatus.OPTIMAL

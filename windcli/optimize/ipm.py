@@ -138,6 +138,16 @@ class IPMOptions:
     warm_mult_push: float = 1e-9  #: floor of warm-start bound duals (scaled)
     warm_mu_factor: float = 1e-3  #: warm-start mu = this times the warm point's KKT error
     warm_max_iter: int = 40  #: iterations allowed to a warm start before the cold restart
+    #: a warm start first tries the active-set phase (module active_set: Newton's method on the
+    #: KKT conditions with the bounds the warm start says are active held fixed); off: the
+    #: interior point warm start alone (before the phase existed, bit for bit)
+    warm_active_set: bool = True
+    #: Newton steps (KKT factorisations) allowed to the active-set phase (docs/ipm.md)
+    warm_active_set_max_iter: int = 8
+    #: what follows an active-set phase that is not accepted: "interior_point" (the interior
+    #: point warm start, then its cold restart) or "cold" (the cold solve at once; measured
+    #: fewer iterations on the sweep series, docs/ipm.md)
+    warm_active_set_fallback: str = "cold"
     monotone: bool = False  #: monotone (Fiacco-McCormick) barrier updates from the start
     #: KKT systems of at most this many rows (n + m) are factorised dense (docs/ipm.md)
     dense_threshold: int = 100
@@ -169,10 +179,14 @@ class IPMResult:
     solve_time_s: float
     objective_scale: float = 1.0
     stats: dict[str, float] = field(default_factory=dict)
-    #: "cold" (no warm start given), "used" (the warm start converged) or "restarted" (it
-    #: failed or ran out of ``warm_max_iter``; the result is the cold solve's)
+    #: "cold" (no warm start given), "active_set" (the warm start's active-set phase converged:
+    #: ``iterations`` are its Newton steps, its ``history`` rows have phase "active_set"),
+    #: "used" (the interior point warm start converged) or "restarted" (it failed or ran out of
+    #: ``warm_max_iter``; the result is the cold solve's)
     warm_start: str = "cold"
-    #: iterations spent in the warm attempt that was abandoned (0 unless ``restarted``)
+    #: iterations spent in warm attempts that were abandoned: the active-set phase's Newton
+    #: steps when it was not accepted, plus the interior point warm attempt's when ``restarted``
+    #: (not included in ``iterations``)
     warm_iterations_discarded: int = 0
     #: iterations spent in restoration (feasibility) phases, included in ``iterations``
     restoration_iterations: int = 0
@@ -230,9 +244,11 @@ def solve_ipm(
         Called with each :class:`IterationRecord`.
     warm_start : WarmStart, optional
         A previous primal-dual solution (of a neighbouring problem) to start from, with the
-        safeguards of docs/ipm.md. When the warm start does not converge within
-        ``warm_max_iter`` iterations, the method restarts cold (``result.warm_start``
-        says ``"restarted"``).
+        safeguards of docs/ipm.md. Without general inequalities, and unless
+        ``warm_active_set`` is off, an active-set phase (module active_set) is tried first
+        (``result.warm_start`` says ``"active_set"`` when it is accepted). When the interior
+        point warm start does not converge within ``warm_max_iter`` iterations, the method
+        restarts cold (``result.warm_start`` says ``"restarted"``).
 
     Returns
     -------
@@ -242,15 +258,38 @@ def solve_ipm(
     if warm_start is None:
         return _solve(problem, opt, x0, callback)
     t0 = time.perf_counter()
+    spent = 0  # Newton steps of an active-set phase that was not accepted
+    if opt.warm_active_set and problem.m_ineq == 0:
+        from windcli.optimize.active_set import solve_active_set
+
+        phase = solve_active_set(problem, opt, x0, warm_start, callback)
+        if phase.result is not None:
+            return phase.result
+        spent = phase.iterations
+        if opt.warm_active_set_fallback == "cold":
+            cold = _solve(problem, opt, x0, callback)
+            return replace(
+                cold,
+                warm_start="restarted",
+                warm_iterations_discarded=spent,
+                solve_time_s=time.perf_counter() - t0,
+            )
     warm_opt = replace(opt, max_iter=min(opt.max_iter, opt.warm_max_iter))
     res = _solve(problem, warm_opt, x0, callback, warm=warm_start)
     if res.status is SolverStatus.OPTIMAL:
-        return replace(res, warm_start="used")
+        if not spent:
+            return replace(res, warm_start="used")
+        return replace(
+            res,
+            warm_start="used",
+            warm_iterations_discarded=spent,
+            solve_time_s=time.perf_counter() - t0,
+        )
     cold = _solve(problem, opt, x0, callback)
     return replace(
         cold,
         warm_start="restarted",
-        warm_iterations_discarded=res.iterations,
+        warm_iterations_discarded=spent + res.iterations,
         solve_time_s=time.perf_counter() - t0,
     )
 

@@ -355,8 +355,10 @@ class StepSolver:
 
     def _warm_ipm(self, problem: Any, prev: Any) -> tuple[Any, bool]:
         """Our IPM from the previous step's primal-dual point (windcli.optimize.ipm.WarmStart),
-        reported as the registry's IPM reports a solve; and whether the warm start was used (not
-        restarted cold by the IPM)."""
+        reported as the registry's IPM reports a solve (``iterations``: all the step cost, the
+        discarded warm attempts' included); and whether the warm start was used (its
+        active-set phase accepted or its interior point warm start converged; not restarted
+        cold by the IPM)."""
         from windcli.dispatch.solvers import SolverOutcome
         from windcli.dispatch.solvers.ipm import IPMSolver
         from windcli.optimize.ipm import WarmStart, solve_ipm
@@ -369,7 +371,9 @@ class StepSolver:
             message=res.message,
             x=res.x,
             objective=res.objective,
-            iterations=res.iterations,
+            # every iteration the step cost: those of an abandoned active-set phase or warm
+            # attempt included (their count is res.warm_iterations_discarded)
+            iterations=res.iterations + res.warm_iterations_discarded,
             solve_time_s=res.solve_time_s,
             name="ipm",
             lam_eq=res.lam_eq,
@@ -382,7 +386,9 @@ class StepSolver:
                 "warm_iterations_discarded": res.warm_iterations_discarded,
             },
         )
-        return outcome, res.warm_start == "used"
+        # "active_set" (the warm start's active-set phase was accepted) or "used" (its interior
+        # point warm start converged); "restarted" is the cold solve's point
+        return outcome, res.warm_start in ("active_set", "used")
 
 
 _SOLVERS: dict[str, StepSolver] = {}

@@ -6,7 +6,8 @@ solver-neutral options onto :class:`~windcli.optimize.ipm.IPMOptions` and the re
 
 Options: ``tol`` is the IPM's own stopping tolerance (relative, scaled: the measure of the shared
 checker), ``max_iter`` its iteration limit, ``warm_start`` its starting point (with multipliers:
-the IPM's primal-dual warm start with its safeguards and automatic cold restart, docs/ipm.md;
+the IPM's primal-dual warm start: its active-set phase, then the interior point warm start
+with its safeguards, and the automatic cold restart, docs/ipm.md;
 without: ``x`` pushed into the bounds' interior like the flat start). Fixed variables are taken
 out of the problem first (windcli/optimize/fixed.py). It has no
 wall-time limit, so ``time_limit_s`` is refused. Its own option ``ipm_options`` takes a whole
@@ -79,8 +80,9 @@ class IPMSolver(SolverBase):
             warm_start=warm,
         )
         kind = "primal-dual" if warm is not None else ("primal" if ws is not None else "")
-        if kind and getattr(res, "warm_start", "") == "restarted":
-            kind = "restarted"
+        if kind and getattr(res, "warm_start", "") in ("restarted", "active_set"):
+            # "active_set": the warm start's active-set phase gave the point (docs/ipm.md)
+            kind = res.warm_start
         return SolverOutcome(
             status=res.status,
             message=res.message,

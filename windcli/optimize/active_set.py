@@ -1,0 +1,370 @@
+"""Active-set phase of our interior point method's warm start: Newton's method on the KKT
+conditions with a guessed set of active bounds held fixed (docs/ipm.md, "Warm start: the
+active-set phase").
+
+An interior point warm start from a neighbouring optimum still has to walk down the barrier
+(docs/ipm.md, "Why the sweep series warm-starts poorly"). A previous primal-dual solution,
+however, nearly tells which bounds are active at the new optimum. With those bounds held at the
+*new* problem's bound values, the optimum is a solution of the equality-constrained KKT system
+
+    grad f(x) + J(x)^T lam - z_l + z_u = 0      (the rows of the free variables)
+    c(x) = 0,   x_i = bound_i for i active,
+
+which Newton's method solves in a few steps near a solution: each step is one factorisation of
+
+    [ W_FF + dw I   J_F^T ] [dx_F]     [ -(g + J^T lam)_F ]
+    [ J_F          -dc I  ] [lam+]  =  [ -c               ]
+
+(W the Lagrangian's Hessian of the new problem, F the free variables) through the IPM's own KKT
+system (module ipm_kkt; the fixed variables' rows and columns replaced by the identity, so that
+the pattern and the inertia test, n positive and m negative pivots [WB06, sec. 3.1], are the
+IPM's; a wrong inertia ends the phase, see below). The bound multipliers are the stationarity
+residuals of the active rows. After each step the active set is updated as a primal-dual
+active-set method does [HIK02]: a bound that the Newton point violates joins it (the variable put
+on the bound), an active bound whose multiplier has the wrong sign leaves it. The idea is that
+of OSQP's solution polishing [SBG20, sec. 4] and of SQP warm starts, whose active-set QP
+subproblems start from the previous active set [NW06, sec. 18.2; GMS05].
+
+A point is accepted only if it passes the IPM's own stopping test at the requested ``tol`` (the
+same scaled measures, :func:`windcli.optimize.ipm_state.measures`, the same scaling as the cold
+run, the slacks measured to the IPM's relaxed bounds), every bound holds (within the IPM's
+relaxation) and every active bound's multiplier is >= 0. Otherwise the phase reports failure
+and how many Newton steps it spent, and the caller falls back to the interior point warm start.
+Problems with general inequalities (m_ineq > 0) are not handled (the caller skips the phase).
+
+References
+----------
+[HIK02] M. Hintermueller, K. Ito, K. Kunisch, "The primal-dual active set strategy as a
+        semismooth Newton method", SIAM J. Optim. 13(3), 2002.
+[SBG20] B. Stellato, G. Banjac, P. Goulart, A. Bemporad, S. Boyd, "OSQP: an operator splitting
+        solver for quadratic programs", Math. Program. Comput. 12, 2020.
+[GMS05] P. E. Gill, W. Murray, M. A. Saunders, "SNOPT: an SQP algorithm for large-scale
+        constrained optimization", SIAM Review 47(1), 2005.
+[NW06]  J. Nocedal, S. J. Wright, Numerical Optimization, 2nd ed., Springer, 2006.
+[WB06]  A. Waechter, L. T. Biegler, Math. Program. 106, 2006.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+import numpy.typing as npt
+import scipy.sparse as sp
+
+from windcli.network.forms import with_data
+from windcli.optimize.ipm_kkt import DenseKKTSystem, KKTSystem, as_csr
+from windcli.optimize.ipm_state import Frame, Iterate, Measures, measures, nnz_rows, rmatvec
+from windcli.optimize.nlp import NonlinearProgram
+from windcli.optimize.records import IterationRecord, Residuals
+from windcli.optimize.scaling import Scaling, interior_point, scaling_at
+from windcli.status import TERMINATION_MESSAGES, SolverStatus
+
+if TYPE_CHECKING:
+    from windcli.optimize.ipm import IPMOptions, IPMResult, WarmStart
+
+FloatArray = npt.NDArray[np.float64]
+BoolArray = npt.NDArray[np.bool_]
+
+#: the phase's name in iteration records and in ``IPMResult.warm_start``
+PHASE = "active_set"
+#: a bound whose multiplier is within this factor of the largest bound multiplier is guessed
+#: active even when the new bound has moved from x by more than the multiplier (docs/ipm.md)
+RELATIVE_MULTIPLIER = 1e-3
+#: a change of the active set after the first is allowed only where the KKT error (the scaled
+#: equality violation and the free rows' stationarity) at the Newton point is at most this
+#: fraction of the error at the one before; else the phase gives up (docs/ipm.md: measured)
+PROGRESS = 0.5
+#: diagonal added to the free variables' rows of the KKT matrix (scaled units): a turbine's P
+#: and Q enter the power flow linearly and the objective not at all, so their rows of W are
+#: zero, where SuperLU's static diagonal pivots meet an exact zero and report a wrong inertia
+#: (the IPM never does: its barrier term z/s > 0 is there). 1e-10 slows Newton's convergence
+#: invisibly (a relative perturbation 1e-10 / the reduced Hessian's smallest eigenvalue per
+#: step) and does not move its fixed point: the residuals are evaluated exactly
+FREE_DIAGONAL = 1e-10
+
+
+@dataclass(frozen=True)
+class ActiveSetOutcome:
+    """What the phase did: an accepted result, or None and the Newton steps spent."""
+
+    result: IPMResult | None  #: status optimal, ``warm_start = "active_set"``; None: not accepted
+    iterations: int  #: Newton steps (one KKT factorisation each, inertia correction aside)
+    reason: str  #: why it was not accepted ("" when it was)
+
+
+def guess_active(
+    x: FloatArray,
+    z_lower: FloatArray,
+    z_upper: FloatArray,
+    lo: FloatArray,
+    hi: FloatArray,
+) -> tuple[BoolArray, BoolArray]:
+    """Bounds guessed active from a previous primal-dual solution, for the new bounds lo, hi.
+
+    A bound is guessed active when its (scaled) multiplier exceeds its slack to the new bound,
+    z > x - lo (z > hi - x): at an interior point solution slack * z ~ mu (1e-12 or below at
+    tol 1e-10), so an active bound has slack ~1e-10 and z ~1e-2..1, an inactive one slack
+    ~1e-2..1 and z ~1e-10: the test z > slack splits the two at slack ~ sqrt(mu) ~ 1e-6, six
+    decades from either, and it is scale-free in the sense that matters (z in the units the
+    IPM scales it to, slack in the variable's units, as in the complementarity the IPM drives
+    to mu). A bound the previous x violates (the new bound moved past it) is active too.
+    """
+    has_l, has_u = np.isfinite(lo), np.isfinite(hi)
+    z_big = RELATIVE_MULTIPLIER * max(
+        float(np.max(z_lower, initial=0.0)), float(np.max(z_upper, initial=0.0))
+    )
+    with np.errstate(invalid="ignore"):
+        at_lo = has_l & ((z_lower > x - lo) | (x < lo) | (z_lower > z_big))
+        at_hi = has_u & ((z_upper > hi - x) | (x > hi) | (z_upper > z_big))
+    both = at_lo & at_hi  # only where lo == hi or both multipliers are large: the larger wins
+    at_lo &= ~both | (z_lower >= z_upper)
+    at_hi &= ~at_lo
+    return at_lo, at_hi
+
+
+def solve_active_set(
+    problem: NonlinearProgram,
+    opt: IPMOptions,
+    x0: FloatArray | None,
+    warm: WarmStart,
+    callback: Callable[[IterationRecord], None] | None = None,
+) -> ActiveSetOutcome:
+    """The active-set phase from ``warm`` (module docstring), at most
+    ``opt.warm_active_set_max_iter`` Newton steps. ``x0`` is where the scaling is computed, as
+    for the cold run (``problem.initial_point()`` by default)."""
+    t_start = time.perf_counter()
+    n, m, p = problem.n, problem.m_eq, problem.m_ineq
+    if p:
+        return ActiveSetOutcome(None, 0, "general inequalities (m_ineq > 0) are not handled")
+    lo_b = np.asarray(problem.x_lower, dtype=float)
+    hi_b = np.asarray(problem.x_upper, dtype=float)
+    # the IPM's relaxed bounds (bound_relax, floating-point safety [WB06, sec. 3.5]): its slacks,
+    # and so its complementarity measure, are to these, and the cold run's active variables end
+    # on them; the active bounds are held there, so that warm and cold end at the same point
+    # (held at the unrelaxed bounds, the objectives differed by 1e-8 relative at tol 1e-12:
+    # z times the 1e-12 relaxation, on an objective of 7e-7 pu^2)
+    lo = lo_b - opt.bound_relax * np.maximum(1.0, np.abs(lo_b))
+    hi = hi_b + opt.bound_relax * np.maximum(1.0, np.abs(hi_b))
+    has_l, has_u = np.isfinite(lo_b), np.isfinite(hi_b)
+    il, iu = np.flatnonzero(has_l), np.flatnonzero(has_u)
+
+    # the cold run's scaling, so that the phase stops at the cold run's test
+    if opt.scale:
+        x_cold = interior_point(
+            problem,
+            problem.initial_point() if x0 is None else x0,
+            opt.bound_push,
+            opt.bound_frac,
+        )
+        scaling = scaling_at(problem, x_cold)[0]
+    else:
+        scaling = Scaling.identity(m, p)
+    sf, dc = scaling.objective, scaling.eq
+
+    x = np.array(warm.x, dtype=float)
+    lam = np.asarray(warm.lam_eq, dtype=float) * sf / dc
+    at_lo, at_hi = guess_active(
+        x,
+        np.asarray(warm.z_lower, dtype=float) * sf,
+        np.asarray(warm.z_upper, dtype=float) * sf,
+        lo_b,
+        hi_b,
+    )
+    kkt: KKTSystem | DenseKKTSystem
+    if n + m <= opt.dense_threshold:  # the IPM's choice of factorisation
+        kkt = DenseKKTSystem(n, m, opt.delta_c, opt.refine_steps)
+    else:
+        kkt = KKTSystem(n, m, opt.delta_c, opt.refine_steps)
+    fr = Frame(n, m, 0, il, iu)
+    no_h = np.zeros(0)
+    no_rows = sp.csr_matrix((0, n))  # J_h: no inequalities
+    budget = opt.warm_active_set_max_iter
+    history: list[IterationRecord] = []
+    it = 0
+    reason = ""
+    changes = 0
+    err_last = np.inf
+    while True:
+        x[at_lo] = lo[at_lo]
+        x[at_hi] = hi[at_hi]
+        f = sf * problem.objective(x)
+        c = dc * problem.eq_constraints(x)
+        g = sf * problem.gradient(x)
+        jc = _scale_rows(problem.eq_jacobian(x), dc)
+        r = g + rmatvec(jc, lam)  # grad L without the bound multipliers
+        if it > 0:
+            # ---- active-set update at the Newton point [HIK02]
+            drop_lo, drop_hi = at_lo & (r < 0.0), at_hi & (r > 0.0)
+            if drop_lo.any() or drop_hi.any():
+                # only the most negative multiplier leaves (dropping all at once, the
+                # semismooth Newton rule of [HIK02], freed several turbines' P at a time along
+                # the nearly flat valley of P splits and overshot: measured worse, docs/ipm.md)
+                wrong = np.where(drop_lo, -r, 0.0) + np.where(drop_hi, r, 0.0)
+                j = int(np.argmax(wrong))
+                drop_lo = np.zeros(n, dtype=bool)
+                drop_hi = np.zeros(n, dtype=bool)
+                (drop_lo if at_lo[j] else drop_hi)[j] = True
+            add_lo = has_l & ~at_lo & ~at_hi & (x < lo)
+            add_hi = has_u & ~at_lo & ~at_hi & (x > hi)
+            free_r = np.where(at_lo | at_hi, 0.0, r)
+            err = max(float(np.abs(c).max()) if m else 0.0, float(np.abs(free_r).max()))
+            if drop_lo.any() or drop_hi.any() or add_lo.any() or add_hi.any():
+                changes += 1
+                if changes > 1 and err > PROGRESS * err_last:
+                    # the active set keeps changing without the error falling: cycling or
+                    # wandering (seen at the steps after a 110 % request), give up
+                    reason = f"the active set changed again without progress ({changes} changes)"
+                    break
+                at_lo = (at_lo & ~drop_lo) | add_lo
+                at_hi = (at_hi & ~drop_hi) | add_hi
+                if add_lo.any() or add_hi.any():  # x moved onto the added bounds
+                    x[at_lo] = lo[at_lo]
+                    x[at_hi] = hi[at_hi]
+                    f = sf * problem.objective(x)
+                    c = dc * problem.eq_constraints(x)
+                    g = sf * problem.gradient(x)
+                    jc = _scale_rows(problem.eq_jacobian(x), dc)
+                    r = g + rmatvec(jc, lam)
+            err_last = err
+        # bound multipliers of the active set from the stationarity rows; 0 elsewhere
+        zl = np.where(at_lo, r, 0.0)[il]
+        zu = np.where(at_hi, -r, 0.0)[iu]
+        st = Iterate(
+            x, no_h, x[il] - lo[il], hi[iu] - x[iu], lam, no_h, zl, zu, f, c, no_h, g, jc, no_rows
+        )
+        me = measures(fr, st)
+        if it > 0:
+            rec = IterationRecord(
+                iteration=it,
+                objective=f / sf,
+                primal_infeasibility=float(np.abs(c / dc).max()) if m else 0.0,
+                dual_infeasibility=float(np.abs(me.rd).max()) if n else 0.0,
+                complementarity=me.mu,
+                sigma=0.0,
+                alpha_primal=1.0,
+                alpha_dual=1.0,
+                delta_w=0.0,
+                backtracks=0,
+                phase=PHASE,
+            )
+            history.append(rec)
+            if callback is not None:
+                callback(rec)
+        if not (np.isfinite(me.feas) and np.isfinite(me.stat) and np.isfinite(me.comp)):
+            reason = "non-finite residuals"
+            break
+        inside = bool(np.all(st.sl >= 0.0) and np.all(st.su >= 0.0))
+        signs = bool(np.all(zl >= 0.0) and np.all(zu >= 0.0))
+        if me.feas <= opt.tol and me.stat <= opt.tol and me.comp <= opt.tol and inside and signs:
+            return ActiveSetOutcome(
+                _result(problem, x, f, c, lam, zl, zu, st, me, scaling, it, history, kkt, t_start),
+                it,
+                "",
+            )
+        if it >= budget:
+            reason = f"not converged in {budget} Newton steps ({changes} active-set changes)"
+            break
+        it += 1
+
+        # ---- Newton step on the equality-constrained KKT system, active bounds held
+        fixed = at_lo | at_hi
+        w = as_csr(problem.lagrangian_hessian(x, sf, dc * lam, no_h))
+        w_data = np.where(fixed[nnz_rows(w)] | fixed[w.indices], 0.0, w.data)
+        w_f = with_data(w, w_data)
+        j_f = with_data(jc, np.where(fixed[jc.indices], 0.0, jc.data))
+        # the identity in the fixed variables' rows, FREE_DIAGONAL in the others
+        sigma = np.where(fixed, 1.0, FREE_DIAGONAL)
+        ok, n_pos, n_neg = kkt.factorise(w_f, j_f, sigma, 0.0)
+        if not (ok and n_pos == n and n_neg == m):
+            # W is not positive definite on the free variables' null space of J (or J_F has
+            # lost rank): not near a strict local minimum with this active set. The IPM's
+            # inertia correction [WB06, Alg. IC] would regularise the step, which then
+            # converges only linearly (measured: 10-40 steps instead of 2-4), so the interior
+            # point warm start takes over at once
+            reason = "wrong inertia: the reduced Hessian is not positive definite"
+            break
+        rhs_x = np.where(fixed, 0.0, -r)
+        sol = kkt.solve(np.concatenate([rhs_x, -c]))
+        if not np.all(np.isfinite(sol)):
+            reason = "non-finite Newton step"
+            break
+        dx = np.where(fixed, 0.0, sol[:n])
+        x = x + dx
+        lam = lam + sol[n:]
+    return ActiveSetOutcome(None, it, reason)
+
+
+def _scale_rows(a: sp.spmatrix, scale: FloatArray) -> sp.csr_matrix:
+    """diag(scale) @ a on a's pattern (as the IPM scales its Jacobian)."""
+    a = as_csr(a)
+    return with_data(a, a.data * scale[nnz_rows(a)])
+
+
+def _result(
+    problem: NonlinearProgram,
+    x: FloatArray,
+    f: float,
+    c: FloatArray,
+    lam: FloatArray,
+    zl: FloatArray,
+    zu: FloatArray,
+    st: Iterate,
+    me: Measures,
+    scaling: Scaling,
+    iterations: int,
+    history: list[IterationRecord],
+    kkt: KKTSystem | DenseKKTSystem,
+    t_start: float,
+) -> IPMResult:
+    """The accepted point as an :class:`~windcli.optimize.ipm.IPMResult`, unscaled as the IPM
+    unscales its own (multipliers in the sign convention of :mod:`windcli.optimize.nlp`)."""
+    from windcli.optimize.ipm import IPMResult
+
+    n = problem.n
+    sf, dc = scaling.objective, scaling.eq
+    il, iu = (
+        np.flatnonzero(np.isfinite(problem.x_lower)),
+        np.flatnonzero(np.isfinite(problem.x_upper)),
+    )
+    zl_full = np.zeros(n)
+    zu_full = np.zeros(n)
+    zl_full[il] = zl / sf
+    zu_full[iu] = zu / sf
+    comp_abs = max(
+        [float(np.max(a)) for a in (st.sl * zl_full[il], st.su * zu_full[iu]) if a.size] or [0.0]
+    )
+    residuals = Residuals(
+        feasibility=me.feas,
+        stationarity=me.stat,
+        complementarity=me.comp,
+        primal_abs=float(np.max(np.abs(c / dc))) if c.size else 0.0,
+        dual_abs=float(np.max(np.abs(me.rd / sf))) if n else 0.0,
+        complementarity_abs=comp_abs,
+    )
+    return IPMResult(
+        status=SolverStatus.OPTIMAL,
+        message=TERMINATION_MESSAGES[SolverStatus.OPTIMAL],
+        x=x,
+        objective=f / sf,
+        lam_eq=dc * lam / sf,
+        lam_ineq=np.zeros(0),
+        z_lower=zl_full,
+        z_upper=zu_full,
+        iterations=iterations,
+        residuals=residuals,
+        history=tuple(history),
+        solve_time_s=time.perf_counter() - t_start,
+        objective_scale=sf,
+        stats={
+            "factorisations": float(kkt.factorisations),
+            "restorations": 0.0,
+            "mu": float(me.mu),
+        },
+        warm_start=PHASE,
+        infeasibility_l1=float(np.sum(np.abs(c))),
+        eq_scale=dc,
+    )
