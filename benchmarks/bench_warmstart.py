@@ -2,7 +2,8 @@
 
 Run from the repository root::
 
-    python benchmarks/bench_warmstart.py [--steps 200] [--seed 5]
+    python benchmarks/bench_warmstart.py [--steps 200] [--seed 5] [--fallback cold]
+        [--no-active-set]
 
 A random walk of consecutive dispatch requests (what a sweep over a 10-minute series asks): at
 each step the request moves by up to +-5 % of the park's available power in P and Q and each
@@ -86,6 +87,7 @@ def summary(name: str, pairs: list[Pair]) -> str:
     it_w = statistics.fmean(p.warm.iterations + p.warm.warm_iterations_discarded for p in pairs)
     t_c = statistics.fmean(p.cold_s for p in pairs)
     t_w = statistics.fmean(p.warm_s for p in pairs)
+    active = sum(p.warm.warm_start == "active_set" for p in pairs)
     used = sum(p.warm.warm_start == "used" for p in pairs)
     restarted = sum(p.warm.warm_start == "restarted" for p in pairs)
     ok = sum(p.cold.success and p.warm.success for p in pairs)
@@ -95,8 +97,9 @@ def summary(name: str, pairs: list[Pair]) -> str:
     return (
         f"{name}: {len(pairs)} steps, both optimal {ok}; mean iterations cold {it_c:.2f}, warm "
         f"{it_w:.2f} (ratio {it_w / it_c:.2f}, restarted attempts included); mean solve cold "
-        f"{1e3 * t_c:.1f} ms, warm {1e3 * t_w:.1f} ms (ratio {t_w / t_c:.2f}); warm used {used}, "
-        f"restarted {restarted}; max |f_warm - f_cold|/f_cold {rel:.1e}"
+        f"{1e3 * t_c:.1f} ms, warm {1e3 * t_w:.1f} ms (ratio {t_w / t_c:.2f}); active set "
+        f"{active}, interior point warm start used {used}, restarted {restarted}; "
+        f"max |f_warm - f_cold|/f_cold {rel:.1e}"
     )
 
 
@@ -104,13 +107,23 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--steps", type=int, default=200)
     ap.add_argument("--seed", type=int, default=5)
+    ap.add_argument(
+        "--fallback",
+        default=IPMOptions().warm_active_set_fallback,
+        choices=["interior_point", "cold"],
+        help="IPMOptions.warm_active_set_fallback",
+    )
+    ap.add_argument("--no-active-set", action="store_true", help="warm_active_set=False")
     args = ap.parse_args()
+    options = IPMOptions(
+        warm_active_set=not args.no_active_set, warm_active_set_fallback=args.fallback
+    )
     parks = {
         "paper": load_park(),
         "generated 4x10": park_from_dict(generate_park_doc(4, 10)),
     }
     for name, park in parks.items():
-        print(summary(name, run(park, args.steps, args.seed)), flush=True)
+        print(summary(name, run(park, args.steps, args.seed, options)), flush=True)
 
 
 if __name__ == "__main__":

@@ -31,8 +31,9 @@ from windcli.optimize.kkt import check_kkt
 from windcli.status import SolverStatus
 
 #: tol 1e-12, as tests/test_warmstart.py and for its reason: at 1e-10 two correct solves of
-#: the same optimum agree only to ~1e-7 in the objective where the request is nearly met
-OPTIONS = IPMOptions(tol=1e-12)
+#: the same optimum agree only to ~1e-7 in the objective where the request is nearly met.
+#: The phase's fallback is the cold solve, as the sweep asks (windcli/sweep/engine.py)
+OPTIONS = IPMOptions(tol=1e-12, warm_active_set_fallback="cold")
 
 
 @dataclass(frozen=True)
@@ -90,9 +91,11 @@ def _ratio(steps: tuple[Step, ...]) -> float:
 @pytest.mark.parametrize(
     ("name", "n", "bound"),
     [
-        # measured: 0.XX (the phase accepted on NN of 59 steps); the target is <= 0.6
+        # measured: 0.564 (the phase accepted on 41 of 59 steps); the target is <= 0.6
         ("paper", 60, 0.6),
-        # measured: 0.XX on 20 steps of the 40-turbine park (target not met there: docs/ipm.md)
+        # measured: 0.888 (accepted on 7 of 19 steps): the target is not met on the 40-turbine
+        # park (docs/ipm.md says why); the bound guards against a phase that costs more than
+        # it saves there
         ("gen40", 20, 1.0),
     ],
 )
@@ -101,7 +104,7 @@ def test_active_set_warm_start_saves_iterations(name: str, n: int, bound: float)
     assert _ratio(steps) <= bound
     kinds = {s.warm.warm_start for s in steps[1:]}
     assert PHASE in kinds  # the phase is accepted on some steps ...
-    assert kinds <= {PHASE, "restarted"}  # ... and else the cold solve (the default fallback)
+    assert kinds <= {PHASE, "restarted"}  # ... and else the cold solve (the sweep's fallback)
 
 
 @pytest.mark.parametrize(("name", "n"), [("paper", 60), ("gen40", 20)])
@@ -184,10 +187,10 @@ def test_a_110_percent_step_changes_the_active_set_or_falls_back() -> None:
 
 
 def test_the_fallbacks() -> None:
-    """A warm start far from the solution: the phase is not accepted; the default fallback is
-    the cold solve (bit for bit, the phase's Newton steps counted as discarded); with
-    ``warm_active_set_fallback="interior_point"`` the interior point warm start follows, and
-    its restart counts both attempts."""
+    """A warm start far from the solution: the phase is not accepted; with
+    ``warm_active_set_fallback="cold"`` (the sweep's) the cold solve follows (bit for bit, the
+    phase's Newton steps counted as discarded); with the default "interior_point" the
+    interior point warm start follows, and its restart counts both attempts."""
     problem = _problems("paper", 1)[0]
     cold = solve_ipm(problem, OPTIONS)
     n, m = problem.n, problem.m_eq
@@ -204,6 +207,8 @@ def test_the_fallbacks() -> None:
     assert res.warm_iterations_discarded == phase.iterations
     assert np.array_equal(res.x, cold.x) and res.iterations == cold.iterations
 
+    # the default fallback: the interior point warm start (here cut to 3 iterations)
+    assert IPMOptions().warm_active_set_fallback == "interior_point"
     opt = replace(OPTIONS, warm_active_set_fallback="interior_point", warm_max_iter=3)
     res = solve_ipm(problem, opt, warm_start=bad)
     assert res.warm_start == "restarted"

@@ -76,8 +76,10 @@ PHASE = "active_set"
 RELATIVE_MULTIPLIER = 1e-3
 #: a change of the active set after the first is allowed only where the KKT error (the scaled
 #: equality violation and the free rows' stationarity) at the Newton point is at most this
-#: fraction of the error at the one before; else the phase gives up (docs/ipm.md: measured)
-PROGRESS = 0.5
+#: fraction of the error at the one before: a change that comes with a growing error is taken
+#: as cycling or wandering, and the phase gives up (docs/ipm.md: 1.0 against 0.5, 0.25 and 0.9
+#: measured; paper park the same, 40 turbines best at 1.0)
+PROGRESS = 1.0
 #: diagonal added to the free variables' rows of the KKT matrix (scaled units): a turbine's P
 #: and Q enter the power flow linearly and the objective not at all, so their rows of W are
 #: zero, where SuperLU's static diagonal pivots meet an exact zero and report a wrong inertia

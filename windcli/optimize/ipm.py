@@ -145,9 +145,10 @@ class IPMOptions:
     #: Newton steps (KKT factorisations) allowed to the active-set phase (docs/ipm.md)
     warm_active_set_max_iter: int = 8
     #: what follows an active-set phase that is not accepted: "interior_point" (the interior
-    #: point warm start, then its cold restart) or "cold" (the cold solve at once; measured
-    #: fewer iterations on the sweep series, docs/ipm.md)
-    warm_active_set_fallback: str = "cold"
+    #: point warm start, then its cold restart) or "cold" (the cold solve at once: fewer
+    #: iterations on the sweep series, more on the random walk of bench_warmstart.py, whose
+    #: 40-turbine cold runs need 50 iterations; docs/ipm.md; the sweep uses "cold")
+    warm_active_set_fallback: str = "interior_point"
     monotone: bool = False  #: monotone (Fiacco-McCormick) barrier updates from the start
     #: KKT systems of at most this many rows (n + m) are factorised dense (docs/ipm.md)
     dense_threshold: int = 100

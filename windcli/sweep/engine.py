@@ -20,7 +20,7 @@ import pickle
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -365,7 +365,12 @@ class StepSolver:
 
         assert isinstance(self.backend, IPMSolver)
         warm = WarmStart(x=prev.x, lam_eq=prev.lam_eq, z_lower=prev.z_lower, z_upper=prev.z_upper)
-        res = solve_ipm(problem, self.backend.ipm_options(self.options), warm_start=warm)
+        # where the warm start's active-set phase is not accepted, the cold solve at once: on
+        # the series of benchmarks/bench_sweep.py the interior point warm start took more
+        # iterations than a cold start at those steps (docs/ipm.md, "Warm start: the
+        # active-set phase"), and the row is then the cold solve's
+        options = replace(self.backend.ipm_options(self.options), warm_active_set_fallback="cold")
+        res = solve_ipm(problem, options, warm_start=warm)
         outcome = SolverOutcome(
             status=res.status,
             message=res.message,
