@@ -216,6 +216,11 @@ def test_the_fallbacks() -> None:
     assert np.array_equal(res.x, cold.x)
 
 
+def test_an_unknown_fallback_is_refused() -> None:
+    with pytest.raises(ValueError, match="warm_active_set_fallback"):
+        IPMOptions(warm_active_set_fallback="warm")
+
+
 def test_the_phase_off_is_the_interior_point_warm_start_exactly() -> None:
     """``warm_active_set=False``: the result is today's interior point warm start, bit for bit
     (the same run as without the phase: ipm._solve with the warm start)."""

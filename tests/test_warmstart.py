@@ -64,7 +64,7 @@ def test_warm_gives_the_cold_optimum(pairs: list[walk.Pair]) -> None:
 
 def test_warm_start_saves_iterations(pairs: list[walk.Pair]) -> None:
     """Measured on this walk: 5.4 warm against 10.7 cold (0.51) before the active-set phase,
-    0.43 with it (4.64 against 10.73); the target is <= 0.6."""
+    0.41 with it (4.40 against 10.73); the target is <= 0.6."""
     cold = np.mean([p.cold.iterations for p in pairs])
     warm = np.mean([p.warm.iterations + p.warm.warm_iterations_discarded for p in pairs])
     assert warm <= 0.6 * cold

@@ -94,7 +94,7 @@ class ActiveSetOutcome:
     """What the phase did: an accepted result, or None and the Newton steps spent."""
 
     result: IPMResult | None  #: status optimal, ``warm_start = "active_set"``; None: not accepted
-    iterations: int  #: Newton steps (one KKT factorisation each, inertia correction aside)
+    iterations: int  #: Newton steps (one KKT factorisation each)
     reason: str  #: why it was not accepted ("" when it was)
 
 
@@ -109,11 +109,13 @@ def guess_active(
 
     A bound is guessed active when its (scaled) multiplier exceeds its slack to the new bound,
     z > x - lo (z > hi - x): at an interior point solution slack * z ~ mu (1e-12 or below at
-    tol 1e-10), so an active bound has slack ~1e-10 and z ~1e-2..1, an inactive one slack
-    ~1e-2..1 and z ~1e-10: the test z > slack splits the two at slack ~ sqrt(mu) ~ 1e-6, six
-    decades from either, and it is scale-free in the sense that matters (z in the units the
-    IPM scales it to, slack in the variable's units, as in the complementarity the IPM drives
-    to mu). A bound the previous x violates (the new bound moved past it) is active too.
+    tol 1e-10), so an active bound has slack ~1e-10 and z ~1e-6..1, an inactive one slack
+    ~1e-4..1 and z ~1e-14: the test z > slack splits the two at slack ~ sqrt(mu), about six
+    decades from either (z in the units the IPM scales it to, slack in the variable's, as in
+    the complementarity the IPM drives to mu). A bound the previous x violates (the new bound
+    moved past it) is active too, and so is one whose multiplier is within
+    RELATIVE_MULTIPLIER of the largest: a P bound moves with the wind by more than its
+    multiplier where the request is met (docs/ipm.md).
     """
     has_l, has_u = np.isfinite(lo), np.isfinite(hi)
     z_big = RELATIVE_MULTIPLIER * max(

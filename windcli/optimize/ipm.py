@@ -36,9 +36,11 @@ Method (references at the end):
   minimises the scaled infeasibility (least squares, Gauss-Newton) over the bounds, and either
   resumes where the main filter accepts the point or reports ``locally_infeasible`` at a point of
   least infeasibility.
-* Warm start from a previous primal-dual solution (:class:`WarmStart`), moved onto the central
-  path at a barrier parameter set by its KKT error for the new problem, with an automatic cold
-  restart when it fails.
+* Warm start from a previous primal-dual solution (:class:`WarmStart`): first an active-set
+  phase (module active_set: Newton's method on the KKT conditions with the bounds the warm
+  start says are active held fixed, kept only if it passes this method's stopping test), else
+  the point moved onto the central path at a barrier parameter set by its KKT error for the new
+  problem, with an automatic cold restart when it fails.
 * Small KKT systems (``dense_threshold``) are factorised dense (LAPACK Bunch-Kaufman), larger
   ones sparse (SuperLU) (module ipm_kkt). The parts of an iteration are modules of their own:
   ipm_kkt, ipm_state, ipm_mehrotra, ipm_filter (docs/ipm.md, "Code layout").
@@ -157,6 +159,13 @@ class IPMOptions:
     stall_feasibility_repeat: float = 1e-6  #: the same once a restoration has run
     stall_multiplier: float = 1e3  #: ... and the largest scaled multiplier is above this
 
+    def __post_init__(self) -> None:
+        if self.warm_active_set_fallback not in ("interior_point", "cold"):
+            raise ValueError(
+                "IPMOptions.warm_active_set_fallback must be 'interior_point' or 'cold', not "
+                f"{self.warm_active_set_fallback!r}"
+            )
+
 
 _DEFAULT_OPTIONS = IPMOptions()  # frozen: one instance serves every call without options
 
@@ -183,7 +192,8 @@ class IPMResult:
     #: "cold" (no warm start given), "active_set" (the warm start's active-set phase converged:
     #: ``iterations`` are its Newton steps, its ``history`` rows have phase "active_set"),
     #: "used" (the interior point warm start converged) or "restarted" (it failed or ran out of
-    #: ``warm_max_iter``; the result is the cold solve's)
+    #: ``warm_max_iter``, or the active-set phase was not accepted with
+    #: ``warm_active_set_fallback="cold"``; the result is the cold solve's)
     warm_start: str = "cold"
     #: iterations spent in warm attempts that were abandoned: the active-set phase's Newton
     #: steps when it was not accepted, plus the interior point warm attempt's when ``restarted``

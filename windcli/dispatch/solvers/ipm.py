@@ -80,9 +80,9 @@ class IPMSolver(SolverBase):
             warm_start=warm,
         )
         kind = "primal-dual" if warm is not None else ("primal" if ws is not None else "")
-        if kind and getattr(res, "warm_start", "") in ("restarted", "active_set"):
-            # "active_set": the warm start's active-set phase gave the point (docs/ipm.md)
-            kind = res.warm_start
+        # (the IPM's "active_set" and "used" are both a primal-dual warm start here)
+        if kind and getattr(res, "warm_start", "") == "restarted":
+            kind = "restarted"
         return SolverOutcome(
             status=res.status,
             message=res.message,
