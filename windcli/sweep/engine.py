@@ -20,7 +20,7 @@ import pickle
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -51,10 +51,12 @@ class SweepSettings:
     qp_solver: str | None = None
     met_tol_mw: float = MET_TOL_MW
     met_tol_mvar: float = MET_TOL_MVAR
-    #: start each step from the previous step's solution within a chunk (our IPM only). Off by
-    #: default: measured on benchmarks/bench_sweep.py's series it took more iterations than a
-    #: cold start (1.07x paper park, 1.25x 40 turbines) and moved set-points by up to 3.5e-5 MW
-    #: and 1.6e-4 MW from the single dispatch (docs/scale.md)
+    #: start each step from the previous step's solution within a chunk (our IPM only: its
+    #: active-set phase, else the cold solve). Off by default: measured on
+    #: benchmarks/bench_sweep.py's series it took 0.59x the cold iterations on the paper park
+    #: and 1.00x on 40 turbines, but a warm chain cannot be batched and the batched cold sweep
+    #: is faster; warm rows moved set-points by up to 1.3e-6 MW and 1.7e-5 MW from the cold
+    #: rows (docs/scale.md)
     warm_start: bool = False
     #: solve a chunk's steps together with the batched IPM (windcli.optimize.batch_ipm; our IPM
     #: only, cold starts, no time limit); a step the batch does not solve is solved alone
@@ -355,21 +357,30 @@ class StepSolver:
 
     def _warm_ipm(self, problem: Any, prev: Any) -> tuple[Any, bool]:
         """Our IPM from the previous step's primal-dual point (windcli.optimize.ipm.WarmStart),
-        reported as the registry's IPM reports a solve; and whether the warm start was used (not
-        restarted cold by the IPM)."""
+        reported as the registry's IPM reports a solve (``iterations``: all the step cost, the
+        discarded warm attempts' included); and whether the warm start was used (its
+        active-set phase accepted or its interior point warm start converged; not restarted
+        cold by the IPM)."""
         from windcli.dispatch.solvers import SolverOutcome
         from windcli.dispatch.solvers.ipm import IPMSolver
         from windcli.optimize.ipm import WarmStart, solve_ipm
 
         assert isinstance(self.backend, IPMSolver)
         warm = WarmStart(x=prev.x, lam_eq=prev.lam_eq, z_lower=prev.z_lower, z_upper=prev.z_upper)
-        res = solve_ipm(problem, self.backend.ipm_options(self.options), warm_start=warm)
+        # where the warm start's active-set phase is not accepted, the cold solve at once: on
+        # the series of benchmarks/bench_sweep.py the interior point warm start took more
+        # iterations than a cold start at those steps (docs/ipm.md, "Warm start: the
+        # active-set phase"), and the row is then the cold solve's
+        options = replace(self.backend.ipm_options(self.options), warm_active_set_fallback="cold")
+        res = solve_ipm(problem, options, warm_start=warm)
         outcome = SolverOutcome(
             status=res.status,
             message=res.message,
             x=res.x,
             objective=res.objective,
-            iterations=res.iterations,
+            # every iteration the step cost: those of an abandoned active-set phase or warm
+            # attempt included (their count is res.warm_iterations_discarded)
+            iterations=res.iterations + res.warm_iterations_discarded,
             solve_time_s=res.solve_time_s,
             name="ipm",
             lam_eq=res.lam_eq,
@@ -382,7 +393,9 @@ class StepSolver:
                 "warm_iterations_discarded": res.warm_iterations_discarded,
             },
         )
-        return outcome, res.warm_start == "used"
+        # "active_set" (the warm start's active-set phase was accepted) or "used" (its interior
+        # point warm start converged); "restarted" is the cold solve's point
+        return outcome, res.warm_start in ("active_set", "used")
 
 
 _SOLVERS: dict[str, StepSolver] = {}

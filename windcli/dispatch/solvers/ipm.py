@@ -6,7 +6,8 @@ solver-neutral options onto :class:`~windcli.optimize.ipm.IPMOptions` and the re
 
 Options: ``tol`` is the IPM's own stopping tolerance (relative, scaled: the measure of the shared
 checker), ``max_iter`` its iteration limit, ``warm_start`` its starting point (with multipliers:
-the IPM's primal-dual warm start with its safeguards and automatic cold restart, docs/ipm.md;
+the IPM's primal-dual warm start: its active-set phase, then the interior point warm start
+with its safeguards, and the automatic cold restart, docs/ipm.md;
 without: ``x`` pushed into the bounds' interior like the flat start). Fixed variables are taken
 out of the problem first (windcli/optimize/fixed.py). It has no
 wall-time limit, so ``time_limit_s`` is refused. Its own option ``ipm_options`` takes a whole
@@ -79,6 +80,7 @@ class IPMSolver(SolverBase):
             warm_start=warm,
         )
         kind = "primal-dual" if warm is not None else ("primal" if ws is not None else "")
+        # (the IPM's "active_set" and "used" are both a primal-dual warm start here)
         if kind and getattr(res, "warm_start", "") == "restarted":
             kind = "restarted"
         return SolverOutcome(
