@@ -18,8 +18,8 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from nlp_cases import DenseNLP
 
-from tests.nlp_cases import DenseNLP
 from windcli.optimize.batch_ipm import BatchLDL, BlockKKT, NullSpaceKKT, solve_batch_ipm
 from windcli.optimize.fixed import solve_without_fixed
 from windcli.optimize.ipm import IPMOptions, solve_ipm
