@@ -226,21 +226,29 @@ def steady_state_pitch_deg(
     shape = w.shape
     w, u, p = w.ravel(), u.ravel(), p.ravel()
     grid = np.arange(0.0, model.pitch_max_deg + 0.5 * PITCH_SCAN_STEP_DEG, PITCH_SCAN_STEP_DEG)
-    excess = aerodynamic_power_pu(model, w[:, None], grid[None, :], u[:, None]) - p[:, None]
     # 1e-12 relative: the end points of the deloaded line are at beta = 0 by construction and
     # their powers agree with P to round-off only
-    crossed = excess <= 1e-12 * np.abs(p[:, None])
-    first = np.argmax(crossed, axis=1)
-    found = crossed[np.arange(len(p)), first]
-    lo = grid[np.maximum(first - 1, 0)]
-    hi = grid[first]
-    for _ in range(BISECTION_STEPS):
-        mid = 0.5 * (lo + hi)
-        still_above = aerodynamic_power_pu(model, w, mid, u) > p
-        lo = np.where(still_above, mid, lo)
-        hi = np.where(still_above, hi, mid)
-    beta = np.where(first == 0, 0.0, hi)
-    beta = np.where(found, beta, np.nan)
+    tol = 1e-12 * np.abs(p)
+    # the scan's first point, beta = 0, for all; the rest of the scan and the bisection only
+    # where it is not crossed there (above rated wind): below rated beta = 0 at once. The same
+    # elementwise arithmetic on fewer elements, so the same bits (tests/test_turbine.py); the
+    # whole scan for every step was a fifth of a 40-turbine sweep's time
+    beta = np.zeros(len(p))
+    pitch = ~(aerodynamic_power_pu(model, w, grid[0], u) - p <= tol)
+    if pitch.any():
+        w, u, p, tol = w[pitch], u[pitch], p[pitch], tol[pitch]
+        excess = aerodynamic_power_pu(model, w[:, None], grid[None, :], u[:, None]) - p[:, None]
+        crossed = excess <= tol[:, None]
+        first = np.argmax(crossed, axis=1)
+        found = crossed[np.arange(len(p)), first]
+        lo = grid[np.maximum(first - 1, 0)]
+        hi = grid[first]
+        for _ in range(BISECTION_STEPS):
+            mid = 0.5 * (lo + hi)
+            still_above = aerodynamic_power_pu(model, w, mid, u) > p
+            lo = np.where(still_above, mid, lo)
+            hi = np.where(still_above, hi, mid)
+        beta[pitch] = np.where(found, np.where(first == 0, 0.0, hi), np.nan)
     return beta.reshape(shape)
 
 
