@@ -183,6 +183,39 @@ def test_every_field_is_the_serial_one(name: str, n: int) -> None:
     assert all(r.status is SolverStatus.OPTIMAL for r in serial)
 
 
+@pytest.mark.parametrize(("name", "n"), [("paper", 40), ("generated", 12)])
+def test_initial_points_of_the_batched_ipm_give_the_serial_fields(name: str, n: int) -> None:
+    """The sweep hands judge_batch the batched IPM's starts (BatchDispatchProblem's batched
+    power flow, the serial initial point to ~1e-14) instead of a second power flow: every
+    field is still the serial one, and a wrong number of points is refused."""
+    from windcli.dispatch.batch import BatchDispatchProblem
+
+    steps = _steps(name, n, 7)
+    problems = [p for p, _ in steps]
+    outcomes = [o for _, o in steps]
+    pp = _prepared(name)
+    lay, base = pp.layout, pp.park.s_mva
+    lo = np.array([p.x_lower for p in problems])
+    hi = np.array([p.x_upper for p in problems])
+    bp = BatchDispatchProblem(
+        pp,
+        Weights.case("b"),
+        np.array([p.p_total_pu * base for p in problems]),
+        np.array([p.q_total_pu * base for p in problems]),
+        hi[:, lay.pg] * base,
+        lo[:, lay.pg] * base,
+        lo[:, lay.qg] * base,
+        hi[:, lay.qg] * base,
+    )
+    x0 = bp.initial_point()
+    assert np.max(np.abs(x0 - np.array([p.initial_point() for p in problems]))) < 1e-12
+    batch = judge_batch(problems, outcomes, "ipm", 0.01, TOL, initial_points=x0)
+    for s, b in zip(_serial(problems, outcomes), batch, strict=True):
+        assert_same(s, b)
+    with pytest.raises(ValueError, match="initial points"):
+        judge_batch(problems, outcomes, "ipm", 0.01, TOL, initial_points=x0[:-1])
+
+
 def test_not_optimal_and_contradicted_steps() -> None:
     """A step the solver stops at its iteration limit, a step whose point the checks
     contradict (a perturbed point, a point given as optimal at 1e-3), an infeasible status, no

@@ -88,14 +88,14 @@ def test_a_step_the_batch_does_not_verify_is_solved_alone(paper, monkeypatch) ->
     and the other steps keep the batch's results."""
     import windcli.dispatch.batch as batch
 
-    real = batch.solve_dispatch_batch
+    real = batch.solve_dispatch_batch_starts
 
     def spoiled(*args, **kwargs):
-        out = real(*args, **kwargs)
+        out, starts = real(*args, **kwargs)
         out[2] = dataclasses.replace(out[2], status=SolverStatus.ITERATION_LIMIT)
-        return out
+        return out, starts
 
-    monkeypatch.setattr(batch, "solve_dispatch_batch", spoiled)
+    monkeypatch.setattr(batch, "solve_dispatch_batch_starts", spoiled)
     solver = StepSolver(paper, Weights.case("b"), SweepSettings())
     requests, avails = _inputs(paper, 5)
     steps = solver.solve_batch(requests, avails)
@@ -111,7 +111,7 @@ def test_a_batch_that_raises_gives_the_one_by_one_rows(paper, monkeypatch) -> No
     def broken(*args, **kwargs):
         raise FloatingPointError("broken batch")
 
-    monkeypatch.setattr(batch, "solve_dispatch_batch", broken)
+    monkeypatch.setattr(batch, "solve_dispatch_batch_starts", broken)
     solver = StepSolver(paper, Weights.case("b"), SweepSettings())
     requests, avails = _inputs(paper, 4)
     steps = solver.solve_batch(requests, avails)

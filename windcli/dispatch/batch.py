@@ -133,6 +133,7 @@ class BatchDispatchProblem:
         hdiag[lay.qd] = 2.0 * weights.p2
         hdiag[lay.loss] = 2.0 * weights.p3
         self._obj_hess = hdiag[lay.pd :]
+        self._x0: FloatArray | None = None
 
     # ---- BatchNonlinearProgram protocol
     @property
@@ -185,10 +186,14 @@ class BatchDispatchProblem:
 
     def initial_point(self) -> FloatArray:
         """The serial problem's initial point for every block: turbines mid-range in P and Q,
-        the network from a (batched) Newton power flow there, flat where it does not converge."""
-        pg = 0.5 * (self.p_min_pu + self.p_max_pu)
-        qg = 0.5 * (self.q_min_pu + self.q_max_pu)
-        return self.state_from_injections(pg, qg)
+        the network from a (batched) Newton power flow there, flat where it does not converge.
+        Computed once per problem (a copy each call): :func:`solve_dispatch_batch_starts`
+        hands it to the batched checks."""
+        if self._x0 is None:
+            pg = 0.5 * (self.p_min_pu + self.p_max_pu)
+            qg = 0.5 * (self.q_min_pu + self.q_max_pu)
+            self._x0 = self.state_from_injections(pg, qg)
+        return self._x0.copy()
 
     def state_from_injections(self, pg: FloatArray, qg: FloatArray) -> FloatArray:
         """Points of the equalities (2)-(5) with injections pg, qg (B, n_turbine) [pu], as
@@ -428,6 +433,25 @@ def solve_dispatch_batch(
         (the restoration phase, not batched) are the serial ``ipm``'s outcome, with its own
         time and history.
     """
+    return solve_dispatch_batch_starts(
+        prepared, weights, requests, availabilities, options, max_batch=max_batch
+    )[0]
+
+
+def solve_dispatch_batch_starts(
+    prepared: PreparedPark,
+    weights: Weights,
+    requests: Sequence[Request],
+    availabilities: Sequence[Availability],
+    options: SolveOptions | None = None,
+    *,
+    max_batch: int = DEFAULT_MAX_BATCH,
+) -> tuple[list[SolverOutcome], FloatArray]:
+    """:func:`solve_dispatch_batch`, and the steps' initial points (steps, n): each the serial
+    problem's :meth:`~windcli.dispatch.problem.DispatchProblem.initial_point` to ~1e-14 (the
+    batched power flow, :meth:`BatchDispatchProblem.initial_point`), the point the batched
+    IPM started from; ``judge_batch(..., initial_points=...)`` takes its KKT check's scaling
+    there instead of running another batched power flow (docs/ipm.md)."""
     from windcli.dispatch.solvers import get_solver
     from windcli.dispatch.solvers.base import OptionRefused
     from windcli.optimize.batch_ipm import solve_batch_ipm
@@ -450,6 +474,7 @@ def solve_dispatch_batch(
     if max_batch < 1:
         raise ValueError(f"max_batch: expected >= 1, got {max_batch}")
     out: list[SolverOutcome] = []
+    starts: list[FloatArray] = []
     for start in range(0, len(requests), max_batch):
         req = requests[start : start + max_batch]
         av = availabilities[start : start + max_batch]
@@ -465,6 +490,7 @@ def solve_dispatch_batch(
             np.stack([a.q_max_mvar for a in av]),
         )
         res = solve_batch_ipm(problem, ipm_opts)
+        starts.append(problem.initial_point())
         per_step = (time.perf_counter() - t0) / len(req)
         for b in range(len(req)):
             if res.restoration_needed[b]:
@@ -495,4 +521,5 @@ def solve_dispatch_batch(
                     residuals=res.residuals(b),
                 )
             )
-    return out
+    n = prepared.layout.n
+    return out, np.concatenate(starts) if starts else np.zeros((0, n))

@@ -87,6 +87,8 @@ def judge_batch(
     tol: float,
     met_tol_mw: float = MET_TOL_MW,
     met_tol_mvar: float = MET_TOL_MVAR,
+    *,
+    initial_points: FloatArray | None = None,
 ) -> list[DispatchResult]:
     """The verified, judged result of every step: what
     ``judge(p, result_from_outcome(p, o, solver_name, build, tol), tol, met_tol_mw,
@@ -110,12 +112,23 @@ def judge_batch(
         :func:`~windcli.dispatch.solve.solve_dispatch` passes it.
     met_tol_mw, met_tol_mvar : float
         The verdict's tolerances [MW, MVAr].
+    initial_points : array, shape (steps, n), optional
+        Each problem's initial point, where the KKT check takes its scaling
+        (:func:`~windcli.optimize.scaling.compute_scaling` at ``problem.initial_point()``):
+        what :func:`~windcli.dispatch.batch.solve_dispatch_batch_starts` returns with the
+        outcomes (the batched IPM's start, the serial point to ~1e-14), so that a sweep runs
+        that power flow once. Computed here (a batched power flow, also the serial point to
+        rounding) when not given.
 
     Steps outside the batched scope (module docstring) take the serial path.
     """
     if len(problems) != len(outcomes):
         raise ValueError(f"{len(problems)} problems but {len(outcomes)} outcomes")
     n_step = len(problems)
+    if initial_points is not None:
+        initial_points = np.asarray(initial_points, dtype=float)
+        if initial_points.shape[0] != n_step:
+            raise ValueError(f"{n_step} steps but {initial_points.shape[0]} initial points")
     if isinstance(build_time_s, (int, float)):
         builds = [float(build_time_s)] * n_step
     else:
@@ -157,6 +170,7 @@ def judge_batch(
                 tol,
                 met_tol_mw,
                 met_tol_mvar,
+                None if initial_points is None else initial_points[part],
             )
             for k, res in zip(part, results, strict=True):
                 out[k] = res
@@ -261,11 +275,18 @@ def _row_max(pp: PreparedPark, data: FloatArray) -> FloatArray:
 
 
 def _scaling(
-    pp: PreparedPark, lo: FloatArray, hi: FloatArray, w: FloatArray, total: FloatArray
+    pp: PreparedPark,
+    lo: FloatArray,
+    hi: FloatArray,
+    w: FloatArray,
+    total: FloatArray,
+    x0: FloatArray | None = None,
 ) -> tuple[FloatArray, FloatArray]:
     """compute_scaling(problem, problem.initial_point()) per step: the objective factor and
-    the equality row factors the shared checker uses."""
-    x0 = _initial_points(pp, lo, hi)
+    the equality row factors the shared checker uses (``x0``: the initial points, when
+    known)."""
+    if x0 is None:
+        x0 = _initial_points(pp, lo, hi)
     g0 = _gradient(pp, x0, w, total)
     gmax = np.max(np.abs(g0), axis=1) if g0.shape[1] else np.ones(x0.shape[0])
     obj = np.clip(1.0 / np.maximum(gmax, 1e-300), SCALE_MIN, SCALE_MAX)
@@ -330,8 +351,10 @@ def _judge_group(
     tol: float,
     met_tol_mw: float,
     met_tol_mvar: float,
+    x0: FloatArray | None = None,
 ) -> list[DispatchResult]:
-    """:func:`judge_batch` for steps of one prepared park, all in the batched scope."""
+    """:func:`judge_batch` for steps of one prepared park, all in the batched scope (``x0``:
+    their initial points, when known)."""
     pp = problems[0].prepared
     park, lay = pp.park, pp.layout
     base = park.s_mva
@@ -353,7 +376,7 @@ def _judge_group(
     d = pf.delivered_pu
     mismatch = np.where(pf.converged, np.maximum(np.abs(d.real - pd), np.abs(d.imag - qd)), np.inf)
     # the shared KKT checker
-    sf, cs = _scaling(pp, lo, hi, w, total)
+    sf, cs = _scaling(pp, lo, hi, w, total, x0)
     g_unscaled = _gradient(pp, x, w, total)
     kkt: KKTBatch = check_kkt_batch(
         x,

@@ -269,7 +269,7 @@ class StepSolver:
         optimum (or a batch that raises) is solved again alone by :meth:`solve`, so that its row
         is what a single dispatch gives: the batch can save time, never change a result.
         """
-        from windcli.dispatch.batch import solve_dispatch_batch
+        from windcli.dispatch.batch import solve_dispatch_batch_starts
         from windcli.dispatch.batch_judge import judge_batch
 
         s = self.settings
@@ -285,7 +285,7 @@ class StepSolver:
         outcomes: list[Any]
         results: list[DispatchResult | None]
         try:
-            outcomes = solve_dispatch_batch(
+            outcomes, starts = solve_dispatch_batch_starts(
                 self.prepared, self.weights, requests, availabilities, self.options
             )
             results = list(
@@ -297,6 +297,7 @@ class StepSolver:
                     self.options.tol,
                     s.met_tol_mw,
                     s.met_tol_mvar,
+                    initial_points=starts,
                 )
             )
         except Exception:  # the batch is a shortcut: every step is then solved alone
