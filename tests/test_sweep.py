@@ -516,3 +516,33 @@ def test_series_reads_per_turbine_names_of_a_generated_park(tmp_path: Path) -> N
     frame = api.sweep(path, park_path, case="b").to_frame()
     assert frame["status"].tolist() == ["optimal"]
     assert [c for c in frame.columns if c.startswith("p_mw:")] == [f"p_mw:{n}" for n in names]
+
+
+def test_frame_csv_is_the_pandas_text() -> None:
+    """frame_csv writes what pandas' to_csv writes (the booleans as true/false): floats to 10
+    significant digits, NaN empty, inf, -0, integers, and RFC 4180 quoting of a message."""
+    from windcli.sweep.store import frame_csv
+
+    rng = np.random.default_rng(1)
+    n = 40
+    frame = pd.DataFrame(
+        {
+            "time": np.arange(n) * 600.0,
+            "status": ["optimal"] * (n - 1) + ["numerical_failure"],
+            "message": ["", 'a, "quoted"\nmessage', None, "plain"] * (n // 4),
+            "iterations": rng.integers(0, 200, n),
+            "warm_start": rng.random(n) < 0.5,
+            "request_met": rng.random(n) < 0.5,
+            "p_mw:WT,1": rng.normal(0.0, 1e3, n) * 10.0 ** rng.integers(-12, 12, n),
+        }
+    )
+    frame.loc[3, "p_mw:WT,1"] = np.nan
+    frame.loc[4, "p_mw:WT,1"] = np.inf
+    frame.loc[5, "p_mw:WT,1"] = -0.0
+    frame.loc[6, "time"] = -np.inf
+    old = frame.copy()
+    for col in ("warm_start", "request_met"):
+        old[col] = np.where(old[col].to_numpy(), "true", "false")
+    for f in (frame, frame.iloc[:0]):
+        o = old.iloc[: len(f)]
+        assert frame_csv(f) == o.to_csv(index=False, float_format="%.10g", lineterminator="\n")

@@ -188,10 +188,37 @@ class SweepStore:
         return paths
 
 
+def _csv_field(text: str) -> str:
+    """RFC 4180 minimal quoting (as the csv module's QUOTE_MINIMAL)."""
+    if any(c in text for c in ',"\n\r'):
+        return '"' + text.replace('"', '""') + '"'
+    return text
+
+
 def frame_csv(frame: Any) -> str:
     """The rows as CSV text: floats to 10 significant digits, empty where there is no value,
-    booleans as true/false, RFC 4180 quoting."""
-    out = frame.copy()
-    for col in ("warm_start", "request_met"):
-        out[col] = np.where(out[col].to_numpy(), "true", "false")
-    return str(out.to_csv(index=False, float_format="%.10g", lineterminator="\n"))
+    booleans as true/false, RFC 4180 quoting.
+
+    The text of ``frame.to_csv(index=False, float_format="%.10g", lineterminator="\\n")``
+    (the booleans as true/false), written column by column: pandas formats each float
+    through a Python call of its own, 0.25 s of a 2000-step 40-turbine sweep (~13 s), this
+    0.08 s (tests/test_sweep.py compares the two)."""
+    cols: list[list[str]] = []
+    for name in frame.columns:
+        v = frame[name].to_numpy()
+        if name in ("warm_start", "request_met"):
+            cols.append(np.where(v, "true", "false").tolist())
+        elif v.dtype == np.float64:
+            cols.append(["" if x != x else f"{x:.10g}" for x in v.tolist()])
+        elif v.dtype.kind in "iub":
+            cols.append([str(x) for x in v.tolist()])
+        else:
+            cols.append(
+                [
+                    "" if x is None or (isinstance(x, float) and x != x) else _csv_field(str(x))
+                    for x in v.tolist()
+                ]
+            )
+    lines = [",".join(_csv_field(str(c)) for c in frame.columns)]
+    lines.extend(",".join(row) for row in zip(*cols, strict=True))
+    return "\n".join(lines) + "\n"
