@@ -148,6 +148,71 @@ def test_forty_turbine_park_steps_equal_the_serial_ipm(case: str) -> None:
         assert met >= 3  # measured: 3 of the 12 meet their request
 
 
+def _stacked_derivatives(bp: BatchDispatchProblem, x, blocks, of, lam):
+    """The Jacobian and Hessian data as the batch formed them before the distinct-value
+    matrices: every triplet block stacked, then one slot sum (docs/ipm.md)."""
+    import scipy.sparse as sp
+
+    from windcli.dispatch.batch import _slot_sum
+    from windcli.network import batch_forms as bf
+
+    pp = bp.prepared
+    vm, va = bp._polar(x)
+    k, nb = x.shape[0], pp.net.n_bus
+    s_th, s_vm = bf.jacobian_values(pp.sbus, vm, va)
+    l_th, l_vm = bf.jacobian_values(pp.loss, vm, va)
+    s_th, s_vm = s_th[:, pp._s_keep], s_vm[:, pp._s_keep]
+    l_th, l_vm = l_th[:, pp._l_keep], l_vm[:, pp._l_keep]
+    const = np.broadcast_to(pp._jac_const, (k, pp._jac_const.size))
+    trip = np.hstack([s_th.real, s_vm.real, s_th.imag, s_vm.imag, -l_th.real, -l_vm.real, const])
+    jac = (_slot_sum(pp._jac) @ trip.T).T
+    lam_p, lam_q = np.empty((k, nb)), np.empty((k, nb))
+    lam_p[:, pp.order], lam_q[:, pp.order] = lam[:, :nb], lam[:, nb : 2 * nb]
+    saa, sav, svv = bf.hessian_values(pp.sbus, vm, va, lam_p - 1j * lam_q)
+    laa, lav, lvv = bf.hessian_values(pp.loss, vm, va, -lam[:, 2 * nb :].astype(complex))
+    keep = pp._h_keep
+    obj = of[:, None] * bp._obj_hess[None, :]
+    h_av = np.hstack([sav, lav])[:, keep]
+    trip = np.hstack(
+        [np.hstack([saa, laa])[:, keep], h_av, h_av, np.hstack([svv, lvv])[:, keep], obj]
+    )
+    hess = (sp.csr_matrix(_slot_sum(pp._hess)) @ trip.T).T
+    return jac, hess
+
+
+@pytest.mark.parametrize(("name", "k"), [("paper", 5), ("paper", 300), ("gen", 3), ("gen", 144)])
+def test_derivatives_are_the_stacked_triplets_bit_for_bit(name: str, k: int) -> None:
+    """eq_jacobian and lagrangian_hessian sum the distinct values with signs and factors in
+    the matrix: the same bits as the stacked triplets, for batches below and above the size
+    from which numpy reuses a temporary operand (the terms' copy in batch_forms)."""
+    park = load_park(None) if name == "paper" else park_from_dict(generate_park_doc(4, 10))
+    prepared = PreparedPark(park)
+    requests, avail = random_steps(park, k, seed=11)
+    bp = BatchDispatchProblem(
+        prepared,
+        Weights.case("b"),
+        np.array([r.p_mw for r in requests]),
+        np.array([r.q_mvar for r in requests]),
+        np.stack([a.p_max_mw for a in avail]),
+        np.stack([a.p_min_mw for a in avail]),
+        np.stack([a.q_min_mvar for a in avail]),
+        np.stack([a.q_max_mvar for a in avail]),
+    )
+    rng = np.random.default_rng(k)
+    x = bp.initial_point() + 1e-2 * rng.standard_normal((k, bp.n))
+    blocks = np.arange(k)
+    lam = rng.standard_normal((k, bp.m))
+    of = rng.uniform(0.5, 2.0, k)
+    jac, hess = _stacked_derivatives(bp, x, blocks, of, lam)
+    bp.eq_constraints(x, blocks)  # the terms then come from the cache, as in the IPM
+
+    def bits(a):
+        return np.ascontiguousarray(a).view(np.int64)
+
+    np.testing.assert_array_equal(bits(bp.eq_jacobian(x, blocks)), bits(jac))
+    np.testing.assert_array_equal(bits(bp.lagrangian_hessian(x, blocks, of, lam)), bits(hess))
+
+
 def test_initial_point_is_the_serial_problems(paper) -> None:
     park, prepared = paper
     requests, avail = random_steps(park, 9, seed=5)

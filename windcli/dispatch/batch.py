@@ -32,6 +32,7 @@ from windcli.network.forms import Pattern
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
+ComplexArray = npt.NDArray[np.complex128]
 
 #: steps solved together at most (memory: a few hundred kB per block on 40 turbines)
 DEFAULT_MAX_BATCH = 512
@@ -49,20 +50,107 @@ def _slot_sum(p: Pattern) -> sp.csr_matrix:
 
 
 def _hessian_sum(pp: PreparedPark) -> sp.csr_matrix:
-    """:func:`_slot_sum` of the Hessian pattern, its columns moved onto the terms as
-    :func:`windcli.network.batch_forms.hessian_values` gives them ([H_aa, H_av, H_vv] of the
-    power form and the loss form, then the objective's diagonal), so the kept terms are picked,
-    and H_av's two uses read, by the one product. Each row keeps its entries in their order,
-    so the sums are those of the kept, stacked triplets bit for bit."""
-    h = _slot_sum(pp._hess)
-    keep = np.flatnonzero(pp._h_keep)
-    nk, width = keep.size, pp._h_keep.size
+    """:func:`_slot_sum` of the Hessian pattern, its columns moved onto the distinct values
+    :func:`windcli.network.batch_forms.hessian_parts` gives ([Re t, Q_a, Q_b, C] of the power
+    form, then of the loss form, then the objective's diagonal): each triplet of
+    :func:`~windcli.network.batch_forms.hessian_values` ([-tr, tr, tr, -tr], [Q_a, Q_b, -Q_a,
+    -Q_b], [2C, C, C, 0], the entries where a == b zero but 2C's; H_av used twice) is one of
+    them times -1, 1 or 2 in the matrix, or left out where it is zero. Each row keeps its
+    entries in their order, the factors are exact (a sign, a power of two) and a zero left out
+    adds nothing to a sum that starts at +0, so the sums are those of the stacked triplets bit
+    for bit (tests/test_batch_dispatch.py), from a third of the values and without stacking
+    the twelve triplet blocks."""
+    h = _slot_sum(pp._hess).tocoo()  # entries in CSR order
+    keep = pp._h_keep
+    nk = int(np.count_nonzero(keep))
     n_obj = h.shape[1] - 4 * nk
-    colmap = np.concatenate(
-        [keep, width + keep, width + keep, 2 * width + keep, 3 * width + np.arange(n_obj)]
+    forms = (pp.sbus, pp.loss)
+    sizes = [f.a.size for f in forms]
+    starts = np.cumsum([0, *(4 * e for e in sizes)])
+    n_parts = int(starts[-1])
+
+    def block(
+        part: list[int], coef: list[float], diag_only: list[bool | None]
+    ) -> tuple[IntArray, FloatArray]:
+        """Part column and factor of the 4 pieces of every form's triplets (hessian_values'
+        order, then the kept ones): part index q, factor, and which entries are not zero
+        (True: where a == b only, False: where a != b only, None: none)."""
+        cols, vals = [], []
+        for f, e, o in zip(forms, sizes, starts[:-1].tolist(), strict=True):
+            term = np.arange(e)
+            for q, c, d in zip(part, coef, diag_only, strict=True):
+                on = np.zeros(e, dtype=bool) if d is None else (f.diag if d else ~f.diag)
+                cols.append(np.where(on, o + q * e + term, -1))
+                vals.append(np.full(e, c))
+        return np.concatenate(cols)[keep], np.concatenate(vals)[keep]
+
+    aa = block([0, 0, 0, 0], [-1.0, 1.0, 1.0, -1.0], [False] * 4)
+    av = block([1, 2, 1, 2], [1.0, 1.0, -1.0, -1.0], [False] * 4)
+    vv = block([3, 3, 3, 3], [2.0, 1.0, 1.0, 0.0], [True, False, False, None])
+    cols = np.concatenate([aa[0], av[0], av[0], vv[0], n_parts + np.arange(n_obj)])
+    coef = np.concatenate([aa[1], av[1], av[1], vv[1], np.ones(n_obj)])
+    new = cols[h.col]
+    kept = new >= 0
+    counts = np.bincount(h.row[kept], minlength=h.shape[0])
+    return sp.csr_matrix(
+        (h.data[kept] * coef[h.col[kept]], new[kept], np.concatenate([[0], np.cumsum(counts)])),
+        shape=(h.shape[0], n_parts + n_obj),
+    )
+
+
+def _jacobian_sum(pp: PreparedPark) -> sp.csr_matrix:
+    """:func:`_slot_sum` of the Jacobian pattern, its columns moved onto the distinct values
+    :func:`windcli.network.batch_forms.jacobian_parts` gives, as real rows: [Re jT, Im jT,
+    Re T/|V_a|, Im T/|V_a|, Re T/|V_b|, Im T/|V_b|] of the power form, [Re jT, Re T/|V_a|,
+    Re T/|V_b|] of the loss form, then a row of ones that the constant entries multiply.
+    Each triplet of ``eq_jacobian``'s former stack ([Re d_theta, Re d_vm, Im d_theta,
+    Im d_vm] of the kept power-form terms, [-Re d_theta, -Re d_vm] of the loss form's, the
+    constants) is one of them times +-1 (the constant: 1 times it), exact factors, in the
+    same order in every row: the same sums bit for bit (tests/test_batch_dispatch.py), from
+    fewer values and no stack."""
+    h = _slot_sum(pp._jac).tocoo()  # entries in CSR order
+    ns, nl = pp.sbus.a.size, pp.loss.a.size
+    s_idx = np.flatnonzero(pp._s_keep)  # into [first half (a side), second half (b side)]
+    l_idx = np.flatnonzero(pp._l_keep)
+    s_term, s_second = s_idx % ns, s_idx >= ns
+    l_term, l_second = l_idx % nl, l_idx >= nl
+    sign_s = np.where(s_second, -1.0, 1.0)  # -j T = -(j T)
+    one = np.ones(s_idx.size)
+    # rows of the values: power form 6 ns, loss form 3 nl, the ones row
+    jr, ji, ar_, ai_, br, bi = (q * ns for q in range(6))
+    lo_ = 6 * ns
+    l_jr, l_ar, l_br = lo_, lo_ + nl, lo_ + 2 * nl
+    ones_row = lo_ + 3 * nl
+    const = pp._jac_const
+    cols = np.concatenate(
+        [
+            jr + s_term,
+            np.where(s_second, br, ar_) + s_term,
+            ji + s_term,
+            np.where(s_second, bi, ai_) + s_term,
+            l_jr + l_term,
+            np.where(l_second, l_br, l_ar) + l_term,
+            np.full(const.size, ones_row),
+        ]
+    )
+    coef = np.concatenate(
+        [
+            sign_s,
+            one,
+            sign_s,
+            one,
+            np.where(l_second, 1.0, -1.0),  # -Re(j T) on the a side, -Re(-j T) on the b side
+            -np.ones(l_idx.size),
+            const,
+        ]
     )
     return sp.csr_matrix(
-        (h.data, colmap[h.indices], h.indptr), shape=(h.shape[0], 3 * width + n_obj)
+        (
+            h.data * coef[h.col],
+            cols[h.col],
+            np.concatenate([[0], np.cumsum(np.bincount(h.row, minlength=h.shape[0]))]),
+        ),
+        shape=(h.shape[0], ones_row + 1),
     )
 
 
@@ -124,7 +212,7 @@ class BatchDispatchProblem:
         self._s_rows = bf.row_sum_matrix(pp.sbus)
         self._l_rows = bf.row_sum_matrix(pp.loss)
         self._cg = sp.csr_matrix(pp.cg)
-        self._jac_sum = _slot_sum(pp._jac)
+        self._jac_sum = _jacobian_sum(pp)
         self._hess_sum = _hessian_sum(pp)
         self._jac_pattern = _pattern_rows_cols(pp._jac)
         self._hess_pattern = _pattern_rows_cols(pp._hess)
@@ -134,6 +222,10 @@ class BatchDispatchProblem:
         hdiag[lay.loss] = 2.0 * weights.p3
         self._obj_hess = hdiag[lay.pd :]
         self._x0: FloatArray | None = None
+        # the voltage forms' terms at the last point evaluated (see _terms)
+        self._at: (
+            tuple[FloatArray, IntArray, FloatArray, FloatArray, ComplexArray, ComplexArray] | None
+        ) = None
 
     # ---- BatchNonlinearProgram protocol
     @property
@@ -174,6 +266,29 @@ class BatchDispatchProblem:
     @property
     def hessian_pattern(self) -> tuple[IntArray, IntArray]:
         return self._hess_pattern
+
+    def _terms(
+        self, x: FloatArray, blocks: IntArray
+    ) -> tuple[FloatArray, FloatArray, ComplexArray, ComplexArray]:
+        """|V|, angles and the terms of the power and loss forms at ``x`` (the blocks'
+        points): those of the last call when ``x`` and ``blocks`` are the same bits. The IPM
+        evaluates the Jacobian at the point whose constraints it has just evaluated, and the
+        Hessian where it has just taken the Jacobian; the complex exponentials of the terms
+        are then computed once, not two or three times (the same values: the same arithmetic
+        on the same inputs)."""
+        at = self._at
+        if (
+            at is not None
+            and at[0].shape == x.shape
+            and np.array_equal(at[1], blocks)
+            and np.array_equal(at[0].view(np.int64), np.ascontiguousarray(x).view(np.int64))
+        ):
+            return at[2], at[3], at[4], at[5]
+        vm, va = self._polar(x)
+        ts = bf.terms(self.prepared.sbus, vm, va)
+        tl = bf.terms(self.prepared.loss, vm, va)
+        self._at = (np.array(x), np.array(blocks), vm, va, ts, tl)
+        return vm, va, ts, tl
 
     def _polar(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
         lay, park = self.layout, self.prepared.park
@@ -235,36 +350,26 @@ class BatchDispatchProblem:
     def eq_constraints(self, x: FloatArray, blocks: IntArray) -> FloatArray:
         """Power balances (2)-(5), delivered-power and line-loss definitions, per block."""
         lay = self.layout
-        vm, va = self._polar(x)
-        s = bf.value(self.prepared.sbus, self._s_rows, vm, va)[:, self.order]
+        vm, va, ts, tl = self._terms(x, blocks)
+        s = bf.value(self.prepared.sbus, self._s_rows, vm, va, ts)[:, self.order]
         gp = s.real - np.asarray(self._cg @ x[:, lay.pg].T).T
         gq = s.imag - np.asarray(self._cg @ x[:, lay.qg].T).T
         gp[:, -1] += x[:, lay.pd]
         gq[:, -1] += x[:, lay.qd]
-        gl = x[:, lay.loss] - bf.value(self.prepared.loss, self._l_rows, vm, va).real
+        gl = x[:, lay.loss] - bf.value(self.prepared.loss, self._l_rows, vm, va, tl).real
         return np.hstack([gp, gq, gl])
 
     def eq_jacobian(self, x: FloatArray, blocks: IntArray) -> FloatArray:
         """Data (k, nnz) of the Jacobian on the prepared park's pattern."""
         pp = self.prepared
-        vm, va = self._polar(x)
-        s_th, s_vm = bf.jacobian_values(pp.sbus, vm, va)
-        l_th, l_vm = bf.jacobian_values(pp.loss, vm, va)
-        s_th, s_vm = s_th[:, pp._s_keep], s_vm[:, pp._s_keep]
-        l_th, l_vm = l_th[:, pp._l_keep], l_vm[:, pp._l_keep]
+        vm, va, ts, tl = self._terms(x, blocks)
+        sj, sa, sb = bf.jacobian_parts(pp.sbus, vm, va, ts)
+        lj, la, lb = bf.jacobian_parts(pp.loss, vm, va, tl)
         k = x.shape[0]
-        trip = np.hstack(
-            [
-                s_th.real,
-                s_vm.real,
-                s_th.imag,
-                s_vm.imag,
-                -l_th.real,
-                -l_vm.real,
-                np.broadcast_to(pp._jac_const, (k, pp._jac_const.size)),
-            ]
-        )
-        return np.asarray((self._jac_sum @ trip.T).T)
+        # the distinct values, one row each (k last): _jacobian_sum picks, signs and sums them
+        parts = (sj.real, sj.imag, sa.real, sa.imag, sb.real, sb.imag, lj.real, la.real, lb.real)
+        vals = np.concatenate([*(a.T for a in parts), np.ones((1, k))])
+        return np.asarray((self._jac_sum @ vals).T)
 
     def lagrangian_hessian(
         self, x: FloatArray, blocks: IntArray, obj_factor: FloatArray, lam_eq: FloatArray
@@ -272,18 +377,18 @@ class BatchDispatchProblem:
         """Data (k, nnz) of the Hessian of obj_factor f + lam^T c on the prepared pattern."""
         pp = self.prepared
         nb = self._nbus
-        vm, va = self._polar(x)
+        vm, va, ts, tl = self._terms(x, blocks)
         k = x.shape[0]
         lam_p = np.empty((k, nb))
         lam_q = np.empty((k, nb))
         lam_p[:, self.order] = lam_eq[:, :nb]
         lam_q[:, self.order] = lam_eq[:, nb : 2 * nb]
-        saa, sav, svv = bf.hessian_values(pp.sbus, vm, va, lam_p - 1j * lam_q)
-        laa, lav, lvv = bf.hessian_values(pp.loss, vm, va, -lam_eq[:, 2 * nb :].astype(complex))
+        sp_ = bf.hessian_parts(pp.sbus, vm, va, lam_p - 1j * lam_q, ts)
+        lp_ = bf.hessian_parts(pp.loss, vm, va, -lam_eq[:, 2 * nb :].astype(complex), tl)
         obj = obj_factor[:, None] * self._obj_hess[None, :]
-        # all terms, unkept ones included: _hessian_sum picks and duplicates them
-        trip = np.hstack([saa, laa, sav, lav, svv, lvv, obj])
-        return np.asarray((self._hess_sum @ trip.T).T)
+        # the distinct values, one row each (k last): _hessian_sum picks, signs and sums them
+        vals = np.concatenate([a.T for a in (*sp_, *lp_, obj)])
+        return np.asarray((self._hess_sum @ vals).T)
 
 
 def batch_power_flow(

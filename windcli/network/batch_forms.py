@@ -25,35 +25,56 @@ def row_sum_matrix(form: VoltageForm) -> sp.csr_matrix:
     return sp.csr_matrix((np.ones(nt), (form.row, np.arange(nt))), shape=(form.n_rows, nt))
 
 
+def _temporary(t: ComplexArray) -> ComplexArray:
+    """A copy of given terms (same layout), so that ``mu * terms`` rounds as when the terms
+    are computed in the expression: numpy evaluates a product with a large temporary operand
+    (256 KiB and up) in that temporary, the operands swapped, and a complex product rounds
+    by the order of its operands (FMA). Measured: without the copy the Hessians of a
+    40-turbine batch differ in the last bit."""
+    return t.copy(order="K")
+
+
 def terms(form: VoltageForm, vm: FloatArray, va: FloatArray) -> ComplexArray:
     """T_e = |V_a||V_b| conj(y_e) e^{j(theta_a - theta_b)}, shape (k, n_terms)."""
     a, b = form.a, form.b
     return np.asarray(vm[:, a] * vm[:, b] * form.yc * np.exp(1j * (va[:, a] - va[:, b])))
 
 
-def value(form: VoltageForm, rows: sp.csr_matrix, vm: FloatArray, va: FloatArray) -> ComplexArray:
-    """F_r for every point, shape (k, n_rows); ``rows`` is :func:`row_sum_matrix` of form."""
-    t = terms(form, vm, va)
+def value(
+    form: VoltageForm,
+    rows: sp.csr_matrix,
+    vm: FloatArray,
+    va: FloatArray,
+    t: ComplexArray | None = None,
+) -> ComplexArray:
+    """F_r for every point, shape (k, n_rows); ``rows`` is :func:`row_sum_matrix` of form
+    (``t``: :func:`terms` at vm, va, when known)."""
+    t = terms(form, vm, va) if t is None else t
     return np.asarray((rows @ t.T).T)
 
 
 def jacobian_values(
-    form: VoltageForm, vm: FloatArray, va: FloatArray
+    form: VoltageForm, vm: FloatArray, va: FloatArray, t: ComplexArray | None = None
 ) -> tuple[ComplexArray, ComplexArray]:
     """dF/dtheta and dF/d|V| triplet values (k, 2 n_terms), the order of
-    :meth:`VoltageForm.jacobian_triplets`."""
-    t = terms(form, vm, va)
+    :meth:`VoltageForm.jacobian_triplets` (``t``: :func:`terms` at vm, va, when known)."""
+    t = terms(form, vm, va) if t is None else t
     d_theta = np.hstack([1j * t, -1j * t])
     d_vm = np.hstack([t / vm[:, form.a], t / vm[:, form.b]])
     return d_theta, d_vm
 
 
 def hessian_values(
-    form: VoltageForm, vm: FloatArray, va: FloatArray, mu: ComplexArray
+    form: VoltageForm,
+    vm: FloatArray,
+    va: FloatArray,
+    mu: ComplexArray,
+    t: ComplexArray | None = None,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """H_aa, H_av, H_vv triplet values (k, 4 n_terms) of sum_r Re(mu_r F_r), mu (k, n_rows);
-    the order of :meth:`VoltageForm.hessian_triplets`."""
-    t = mu[:, form.row] * terms(form, vm, va)
+    the order of :meth:`VoltageForm.hessian_triplets` (``t``: :func:`terms` at vm, va, when
+    known)."""
+    t = mu[:, form.row] * (terms(form, vm, va) if t is None else _temporary(t))
     va_ = vm[:, form.a]
     vb_ = vm[:, form.b]
     off = ~form.diag
@@ -71,3 +92,33 @@ def hessian_values(
         ]
     )
     return h_aa, h_av, h_vv
+
+
+def hessian_parts(
+    form: VoltageForm,
+    vm: FloatArray,
+    va: FloatArray,
+    mu: ComplexArray,
+    t: ComplexArray | None = None,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """The distinct values of :func:`hessian_values`' triplets, (k, n_terms) each: Re t,
+    Re(j t) / |V_a|, Re(j t) / |V_b| and Re t / (|V_a| |V_b|) with t = mu_row T (``t``:
+    :func:`terms` at vm, va, when known). Every triplet of :func:`hessian_values` is one of
+    them times -1, 1 or 2, or zero, computed by the same operations (the Hessian's slot sum in
+    windcli/dispatch/batch.py takes them so, with the factors in its matrix)."""
+    tt = mu[:, form.row] * (terms(form, vm, va) if t is None else _temporary(t))
+    va_ = vm[:, form.a]
+    vb_ = vm[:, form.b]
+    jt = (1j * tt).real
+    return tt.real, jt / va_, jt / vb_, tt.real / (va_ * vb_)
+
+
+def jacobian_parts(
+    form: VoltageForm, vm: FloatArray, va: FloatArray, t: ComplexArray | None = None
+) -> tuple[ComplexArray, ComplexArray, ComplexArray]:
+    """The distinct values of :func:`jacobian_values`' triplets, (k, n_terms) each: j T,
+    T / |V_a| and T / |V_b| (``t``: :func:`terms` at vm, va, when known). d_theta is
+    [j T, -j T], whose real and imaginary parts are those of j T negated exactly (products with
+    0 and 1 only); d_vm is [T / |V_a|, T / |V_b|], the same divisions."""
+    t = terms(form, vm, va) if t is None else t
+    return 1j * t, t / vm[:, form.a], t / vm[:, form.b]
