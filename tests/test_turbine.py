@@ -276,3 +276,40 @@ def test_dispatch_power_curve_from_the_model() -> None:
     assert av.stopped is not None and av.stopped.tolist() == [True, False, False, False, True]
     np.testing.assert_allclose(av.p_max_mw[[0, 4]], 0.0)
     assert av.p_max_mw[3] == pytest.approx(0.66)
+
+
+def _pitch_full_scan(model, w, u, p):
+    """steady_state_pitch_deg as it was: the scan and the bisection for every element."""
+    from windcli.turbine.aero import aerodynamic_power_pu
+    from windcli.turbine.operating import BISECTION_STEPS, PITCH_SCAN_STEP_DEG
+
+    step = PITCH_SCAN_STEP_DEG
+    grid = np.arange(0.0, model.pitch_max_deg + 0.5 * step, step)
+    excess = aerodynamic_power_pu(model, w[:, None], grid[None, :], u[:, None]) - p[:, None]
+    crossed = excess <= 1e-12 * np.abs(p[:, None])
+    first = np.argmax(crossed, axis=1)
+    found = crossed[np.arange(len(p)), first]
+    lo, hi = grid[np.maximum(first - 1, 0)], grid[first]
+    for _ in range(BISECTION_STEPS):
+        mid = 0.5 * (lo + hi)
+        above = aerodynamic_power_pu(model, w, mid, u) > p
+        lo, hi = np.where(above, mid, lo), np.where(above, hi, mid)
+    return np.where(found, np.where(first == 0, 0.0, hi), np.nan)
+
+
+def test_pitch_scans_only_where_needed_with_the_same_bits() -> None:
+    """The scan runs only where beta = 0 does not reach P; the results are those of the scan
+    over every element, bit for bit (NaN where no pitch reaches P or an input is NaN)."""
+    from windcli.turbine.operating import steady_state_pitch_deg
+
+    model = load_turbine_model(load_park(None).turbine_model[0])
+    rng = np.random.default_rng(5)
+    n = 3000
+    u = rng.uniform(0.0, 30.0, n)
+    w = rng.uniform(0.5, 1.3, n)
+    p = rng.uniform(-0.1, 1.2, n)
+    u[::97] = np.nan
+    got = steady_state_pitch_deg(model, w, u, p)
+    want = _pitch_full_scan(model, w, u, p)
+    assert np.array_equal(got, want, equal_nan=True)
+    assert np.sum(got > 0) > 100 and np.sum(got == 0) > 100 and np.isnan(got).any()
