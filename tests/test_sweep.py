@@ -563,3 +563,36 @@ def test_frame_csv_is_the_pandas_text() -> None:
     for f in (frame, frame.iloc[:0]):
         o = old.iloc[: len(f)]
         assert frame_csv(f) == o.to_csv(index=False, float_format="%.10g", lineterminator="\n")
+
+
+def test_iso_times_in_sweep_csv_are_date_times(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """sweep.csv writes ISO times as date-times (as pandas' to_csv did), not as nanoseconds
+    since 1970 (frame_csv took a datetime64 column's tolist(), which gives integers)."""
+    path = tmp_path / "s.csv"
+    path.write_text(
+        "time,p_request_mw,q_request_mvar,available_mw\n"
+        "2024-01-01 00:00,1.0,0.0,0.3\n"
+        "2024-01-01T00:30,1.0,0.0,0.3\n"
+    )
+    out = tmp_path / "out"
+    code, _, err = run_main(["sweep", "--series", str(path), "--out", str(out)], capsys)
+    assert code == 0, err
+    times = (out / "sweep.csv").read_text().splitlines()[1:]
+    assert [t.split(",")[0] for t in times] == ["2024-01-01 00:00:00", "2024-01-01 00:30:00"]
+
+
+def test_frame_csv_other_dtypes_are_the_pandas_text() -> None:
+    """Date-times (with NaT, sub-second, dates only), time deltas and float32 as pandas writes
+    them."""
+    from windcli.sweep.store import frame_csv
+
+    t = np.array(["2024-01-01T00:10", "NaT", "2024-01-01T00:20:00.5"], dtype="datetime64[ns]")
+    frames = [
+        pd.DataFrame({"time": t, "x": [1.0, 2.0, 3.0]}),
+        pd.DataFrame({"time": t[[0, 1]].astype("datetime64[D]").astype("datetime64[ns]")}),
+        pd.DataFrame({"dt": np.diff(t[[0, 2, 0]]), "y": np.float32([0.1, 1e-7])}),
+    ]
+    for f in frames:
+        assert frame_csv(f) == f.to_csv(index=False, float_format="%.10g", lineterminator="\n")

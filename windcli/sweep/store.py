@@ -212,6 +212,14 @@ def frame_csv(frame: Any) -> str:
             cols.append(["" if x != x else f"{x:.10g}" for x in v.tolist()])
         elif v.dtype.kind in "iub":
             cols.append([str(x) for x in v.tolist()])
+        elif v.dtype.kind in "fcmM":
+            # other floats, date-times (an ISO ``time``) and time deltas as pandas formats them
+            # (tolist() of datetime64[ns] gives nanoseconds as integers); their text has no
+            # comma, quote or line break, so one line per row
+            text = frame[[name]].to_csv(
+                index=False, header=False, float_format="%.10g", lineterminator="\n"
+            )
+            cols.append([t.strip('"') for t in text.split("\n")[:-1]])
         else:
             cols.append(
                 [
@@ -220,5 +228,6 @@ def frame_csv(frame: Any) -> str:
                 ]
             )
     lines = [",".join(_csv_field(str(c)) for c in frame.columns)]
-    lines.extend(",".join(row) for row in zip(*cols, strict=True))
+    # a row of one empty field is written "" (as the csv module does), not a blank line
+    lines.extend(",".join(row) or '""' for row in zip(*cols, strict=True))
     return "\n".join(lines) + "\n"
