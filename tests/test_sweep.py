@@ -596,3 +596,63 @@ def test_frame_csv_other_dtypes_are_the_pandas_text() -> None:
     ]
     for f in frames:
         assert frame_csv(f) == f.to_csv(index=False, float_format="%.10g", lineterminator="\n")
+
+
+def _stopping_series(path: Path, n: int, seed: int) -> Path:
+    """Paper park, winds around 9 m/s with a turbine below cut-in (stopped: P = Q = 0, fixed
+    variables) on ~15 % of its steps, requests jumping between 0.2 and 3.5 MW."""
+    rng = np.random.default_rng(seed)
+    wind = 9.0 + np.cumsum(rng.normal(0.0, 0.5, n))[:, None] + rng.normal(0.0, 0.5, (n, 5))
+    wind = np.clip(wind, 0.0, 30.0)
+    wind[rng.random((n, 5)) < 0.15] = 2.0
+    p, q = rng.uniform(0.2, 3.5, n), rng.uniform(-0.5, 0.8, n)
+    lines = ["time,p_request_mw,q_request_mvar," + ",".join(f"wind_ms:{t}" for t in PAPER)]
+    for k in range(n):
+        cells = [f"{600 * k}", f"{p[k]:.4f}", f"{q[k]:.4f}", *(f"{v:.3f}" for v in wind[k])]
+        lines.append(",".join(cells))
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_warm_sweep_rows_solved_cold_are_the_single_dispatch(tmp_path: Path) -> None:
+    """A --warm-start row whose warm start was not taken (warm_start false) is the single
+    dispatch bit for bit, also with a stopped turbine: the cold solve takes the fixed variables
+    out as the registry's IPM does (it solved the whole problem: 12 of 30 such rows differed,
+    by up to 3.3e-7 MW, every one with a stopped turbine)."""
+    path = _stopping_series(tmp_path / "s.csv", 60, 1)
+    warm = api.sweep(path, case="b", warm_start=True).to_frame()
+    single = api.sweep(path, case="b", batch=False).to_frame()
+    cold = ~warm["warm_start"].to_numpy()
+    stopped = (single[[f"p_mw:{t}" for t in PAPER]].to_numpy() == 0.0).any(axis=1)
+    assert np.sum(cold & stopped) >= 5 and warm["warm_start"].sum() >= 10  # both kinds met
+    cols = [c for c in single.columns if c.startswith(("p_mw:", "q_mvar:", "pcc_", "objective"))]
+    a, b = warm.loc[cold, cols].to_numpy(), single.loc[cold, cols].to_numpy()
+    assert np.array_equal(a, b), np.max(np.abs(a - b))
+    # and they cost the cold iterations plus the Newton steps of the abandoned phase
+    assert np.all(warm["iterations"][cold] >= single["iterations"][cold])
+
+
+def test_warm_rows_the_checks_contradict_count_the_warm_iterations(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A warm point the independent checks contradict is solved again cold; the row's
+    iterations are everything the step cost (docs/scale.md), the warm attempt's included."""
+    import dataclasses
+
+    from windcli.sweep.engine import StepSolver
+
+    original = StepSolver._warm_ipm
+    spent: list[int] = []
+
+    def spoiled(self: Any, problem: Any, prev: Any) -> tuple[Any, bool]:
+        outcome, _ = original(self, problem, prev)
+        spent.append(outcome.iterations)
+        return dataclasses.replace(outcome, x=outcome.x * 1.5), True  # the checks refuse it
+
+    series = write_series(tmp_path / "s.csv", 4)
+    single = api.sweep(series, case="b", batch=False).to_frame()
+    monkeypatch.setattr(StepSolver, "_warm_ipm", spoiled)
+    warm = api.sweep(series, case="b", warm_start=True).to_frame()
+    assert len(spent) == 3 and not warm["warm_start"].any()
+    want = single["iterations"].to_numpy() + np.array([0, *spent])
+    assert warm["iterations"].tolist() == want.tolist()

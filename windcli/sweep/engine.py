@@ -346,7 +346,14 @@ class StepSolver:
             )
             if result.success or not used:
                 return Step(result, used, outcome)
+            # the checks contradict the warm point: solved again cold below, and the row's
+            # iterations are everything the step cost (docs/scale.md), the warm attempt's too
+            spent = outcome.iterations
+        else:
+            spent = 0
         outcome = self.backend.solve(problem, self.options)
+        if spent:
+            outcome = replace(outcome, iterations=outcome.iterations + spent)
         result = sv.judge(
             problem,
             sv.result_from_outcome(problem, outcome, name, build, self.options.tol),
@@ -364,6 +371,7 @@ class StepSolver:
         cold by the IPM)."""
         from windcli.dispatch.solvers import SolverOutcome
         from windcli.dispatch.solvers.ipm import IPMSolver
+        from windcli.optimize.active_set import solve_active_set
         from windcli.optimize.ipm import WarmStart, solve_ipm
 
         assert isinstance(self.backend, IPMSolver)
@@ -373,7 +381,26 @@ class StepSolver:
         # iterations than a cold start at those steps (docs/ipm.md, "Warm start: the
         # active-set phase"), and the row is then the cold solve's
         options = replace(self.backend.ipm_options(self.options), warm_active_set_fallback="cold")
-        res = solve_ipm(problem, options, warm_start=warm)
+        if options.warm_active_set and problem.m_ineq == 0:
+            # the phase as solve_ipm runs it (an accepted point is its result, bit for bit);
+            # where it is not accepted, the single dispatch's cold solve, which takes the fixed
+            # variables (a stopped turbine's P = Q = 0) out: solve_ipm's own cold fallback
+            # solves the whole problem, and a stopped turbine's row then moved from the single
+            # dispatch by up to 3.3e-7 MW (tests/test_sweep.py)
+            phase = solve_active_set(problem, options, None, warm)
+            if phase.result is None:
+                cold = self.backend.solve(problem, self.options)
+                return replace(
+                    cold,
+                    iterations=cold.iterations + phase.iterations,
+                    extra={
+                        "warm_start": "restarted",
+                        "warm_iterations_discarded": phase.iterations,
+                    },
+                ), False
+            res = phase.result
+        else:
+            res = solve_ipm(problem, options, warm_start=warm)
         outcome = SolverOutcome(
             status=res.status,
             message=res.message,
