@@ -270,3 +270,32 @@ def test_fast_init_keeps_a_frozen_dataclass() -> None:
         rec.iteration = 2  # type: ignore[misc]
     with pytest.raises(TypeError):
         IterationRecord(1, 2.0)  # type: ignore[call-arg]
+
+
+def test_fast_init_refuses_what_it_would_skip() -> None:
+    """A __post_init__ (validation), an init=False or a kw_only field would be skipped by the
+    written __init__ without a word: fast_init refuses them."""
+    import dataclasses
+
+    from windcli.optimize.records import fast_init
+
+    @dataclasses.dataclass(frozen=True)
+    class Checked:
+        a: float
+
+        def __post_init__(self) -> None:
+            if self.a < 0:
+                raise ValueError("a < 0")
+
+    @dataclasses.dataclass(frozen=True)
+    class Derived:
+        a: float
+        b: float = dataclasses.field(init=False, default=0.0)
+
+    @dataclasses.dataclass(frozen=True, kw_only=True)
+    class Keywords:
+        a: float
+
+    for cls in (Checked, Derived, Keywords):
+        with pytest.raises(TypeError):
+            fast_init(cls)

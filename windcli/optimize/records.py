@@ -15,10 +15,16 @@ def fast_init(cls: type[_T]) -> type[_T]:
     update instead of one ``object.__setattr__`` per field: the same fields, defaults and
     instance (still frozen: assignment raises), in about 40 % of the time (1.3 against 3.2 us
     for 14 fields, measured with timeit). For the objects our IPM makes every iteration.
-    Fields with a default_factory are not supported (none of these has one)."""
+    Fields with a default_factory, init=False or kw_only, and a ``__post_init__``, are refused
+    (none of these has one)."""
     fields = dataclasses.fields(cls)  # type: ignore[arg-type]
+    # what the written __init__ would silently skip: refused, not dropped
+    if hasattr(cls, "__post_init__"):
+        raise TypeError(f"{cls.__name__}: __post_init__ is not supported (it would not run)")
     params, env = [], {}
     for f in fields:
+        if not f.init or f.kw_only:
+            raise TypeError(f"{cls.__name__}.{f.name}: init=False and kw_only are not supported")
         if f.default is not dataclasses.MISSING:
             env[f"_d_{f.name}"] = f.default
             params.append(f"{f.name}=_d_{f.name}")
