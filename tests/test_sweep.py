@@ -656,3 +656,14 @@ def test_warm_rows_the_checks_contradict_count_the_warm_iterations(
     assert len(spent) == 3 and not warm["warm_start"].any()
     want = single["iterations"].to_numpy() + np.array([0, *spent])
     assert warm["iterations"].tolist() == want.tolist()
+
+
+def test_frame_csv_reads_back_a_carriage_return() -> None:
+    """A message with a carriage return is quoted, so that it reads back as one field (the
+    text pandas writes with "\\n" lines leaves it bare, and read_csv splits the row there)."""
+    import io
+
+    from windcli.sweep.store import frame_csv
+
+    f = pd.DataFrame({"a": [1, 2], "message": ["x\ry", "z"]})
+    assert pd.read_csv(io.StringIO(frame_csv(f))).to_dict("list") == f.to_dict("list")
