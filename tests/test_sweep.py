@@ -17,6 +17,8 @@ import numpy as np
 import pandas as pd
 import pytest
 from click.testing import CliRunner
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from windcli import api
 from windcli.cli import cli, main
@@ -667,3 +669,46 @@ def test_frame_csv_reads_back_a_carriage_return() -> None:
 
     f = pd.DataFrame({"a": [1, 2], "message": ["x\ry", "z"]})
     assert pd.read_csv(io.StringIO(frame_csv(f))).to_dict("list") == f.to_dict("list")
+
+
+_FLOATS = st.floats(allow_nan=True, allow_infinity=True, width=64) | st.sampled_from(
+    [0.0, -0.0, 1e-300, -5e-324, 1.7976931348623157e308, 0.1, 1e16, 123456789012.5]
+)
+_TEXT = st.text(alphabet=st.sampled_from(list('ab ,"\n;x\t')), max_size=6)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.integers(1, 6).flatmap(
+        lambda n: st.tuples(
+            st.lists(_FLOATS, min_size=n, max_size=n),
+            st.lists(st.integers(-(2**62), 2**62), min_size=n, max_size=n),
+            st.lists(st.booleans(), min_size=n, max_size=n),
+            st.lists(st.none() | _TEXT, min_size=n, max_size=n),
+            st.lists(st.integers(0, 2**32) | st.none(), min_size=n, max_size=n),
+        )
+    )
+)
+def test_frame_csv_is_the_pandas_text_on_any_values(cols: tuple[list[Any], ...]) -> None:
+    """frame_csv against pandas' to_csv on the column kinds of a sweep frame: floats (NaN,
+    infinities, -0, subnormals, the largest), integers, the two boolean columns, messages
+    (None, commas, quotes, line breaks) and ISO times (NaT)."""
+    from windcli.sweep.store import frame_csv
+
+    floats, ints, bools, texts, secs = cols
+    frame = pd.DataFrame(
+        {
+            "time": pd.to_datetime(
+                [None if s is None else s * 10**5 + s % 7 for s in secs], unit="us"
+            ).to_numpy(),
+            "p_mw:WT 1": np.array(floats, dtype=float),
+            "iterations": np.array(ints, dtype=np.int64),
+            "warm_start": np.array(bools),
+            "request_met": np.array(bools[::-1]),
+            "message": texts,
+        }
+    )
+    old = frame.copy()
+    for col in ("warm_start", "request_met"):
+        old[col] = np.where(old[col].to_numpy(), "true", "false")
+    assert frame_csv(frame) == old.to_csv(index=False, float_format="%.10g", lineterminator="\n")
