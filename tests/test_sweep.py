@@ -712,3 +712,29 @@ def test_frame_csv_is_the_pandas_text_on_any_values(cols: tuple[list[Any], ...])
     for col in ("warm_start", "request_met"):
         old[col] = np.where(old[col].to_numpy(), "true", "false")
     assert frame_csv(frame) == old.to_csv(index=False, float_format="%.10g", lineterminator="\n")
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason=(
+        "defect: --warm-start can end at another local optimum than the single dispatch: on "
+        "this 2-step series (winds and requests far apart) the active-set phase is accepted "
+        "at a KKT point whose objective is 0.34 % above the single dispatch's (6.298e-5 "
+        "against 6.277e-5 pu^2), Q set-points 0.56 MVAr apart; the checks accept it (a KKT "
+        "point), so 'a warm start can cost time, never a result' (StepSolver.solve) does not "
+        "hold. No small fix: the phase cannot tell a worse local optimum from the cold one"
+    ),
+)
+def test_warm_start_after_a_large_change_is_the_single_dispatch_optimum(tmp_path: Path) -> None:
+    path = tmp_path / "s.csv"
+    path.write_text(
+        "time,p_request_mw,q_request_mvar,"
+        + ",".join(f"wind_ms:{t}" for t in PAPER)
+        + "\n0,0.9567,0.3762,21.518,2.504,6.125,9.774,15.300"
+        + "\n600,1.2014,-0.2541,11.076,24.066,7.187,16.041,21.445\n"
+    )
+    warm = api.sweep(path, case="b", warm_start=True).to_frame()
+    single = api.sweep(path, case="b", batch=False).to_frame()
+    assert warm["warm_start"].tolist() == [False, True]  # the step under test is warm
+    rel = abs(warm["objective"][1] - single["objective"][1]) / single["objective"][1]
+    assert rel <= 1e-6

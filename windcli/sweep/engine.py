@@ -322,7 +322,9 @@ class StepSolver:
 
         A warm start that does not converge is restarted cold by the IPM itself; one that
         converges to a point the independent checks contradict is solved again cold here: a
-        warm start can cost time, never a result.
+        warm start can cost time, never a wrong result. It can, however, end at another local
+        optimum than the cold solve after a large change between steps (the checks accept a
+        KKT point; docs/scale.md, tests/test_sweep.py).
         """
         from windcli.dispatch import solve as sv
 
