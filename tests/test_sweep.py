@@ -17,6 +17,8 @@ import numpy as np
 import pandas as pd
 import pytest
 from click.testing import CliRunner
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from windcli import api
 from windcli.cli import cli, main
@@ -563,3 +565,176 @@ def test_frame_csv_is_the_pandas_text() -> None:
     for f in (frame, frame.iloc[:0]):
         o = old.iloc[: len(f)]
         assert frame_csv(f) == o.to_csv(index=False, float_format="%.10g", lineterminator="\n")
+
+
+def test_iso_times_in_sweep_csv_are_date_times(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """sweep.csv writes ISO times as date-times (as pandas' to_csv did), not as nanoseconds
+    since 1970 (frame_csv took a datetime64 column's tolist(), which gives integers)."""
+    path = tmp_path / "s.csv"
+    path.write_text(
+        "time,p_request_mw,q_request_mvar,available_mw\n"
+        "2024-01-01 00:00,1.0,0.0,0.3\n"
+        "2024-01-01T00:30,1.0,0.0,0.3\n"
+    )
+    out = tmp_path / "out"
+    code, _, err = run_main(["sweep", "--series", str(path), "--out", str(out)], capsys)
+    assert code == 0, err
+    times = (out / "sweep.csv").read_text().splitlines()[1:]
+    assert [t.split(",")[0] for t in times] == ["2024-01-01 00:00:00", "2024-01-01 00:30:00"]
+
+
+def test_frame_csv_other_dtypes_are_the_pandas_text() -> None:
+    """Date-times (with NaT, sub-second, dates only), time deltas and float32 as pandas writes
+    them."""
+    from windcli.sweep.store import frame_csv
+
+    t = np.array(["2024-01-01T00:10", "NaT", "2024-01-01T00:20:00.5"], dtype="datetime64[ns]")
+    frames = [
+        pd.DataFrame({"time": t, "x": [1.0, 2.0, 3.0]}),
+        pd.DataFrame({"time": t[[0, 1]].astype("datetime64[D]").astype("datetime64[ns]")}),
+        pd.DataFrame({"dt": np.diff(t[[0, 2, 0]]), "y": np.float32([0.1, 1e-7])}),
+    ]
+    for f in frames:
+        assert frame_csv(f) == f.to_csv(index=False, float_format="%.10g", lineterminator="\n")
+
+
+def _stopping_series(path: Path, n: int, seed: int) -> Path:
+    """Paper park, winds around 9 m/s with a turbine below cut-in (stopped: P = Q = 0, fixed
+    variables) on ~15 % of its steps, requests jumping between 0.2 and 3.5 MW."""
+    rng = np.random.default_rng(seed)
+    wind = 9.0 + np.cumsum(rng.normal(0.0, 0.5, n))[:, None] + rng.normal(0.0, 0.5, (n, 5))
+    wind = np.clip(wind, 0.0, 30.0)
+    wind[rng.random((n, 5)) < 0.15] = 2.0
+    p, q = rng.uniform(0.2, 3.5, n), rng.uniform(-0.5, 0.8, n)
+    lines = ["time,p_request_mw,q_request_mvar," + ",".join(f"wind_ms:{t}" for t in PAPER)]
+    for k in range(n):
+        cells = [f"{600 * k}", f"{p[k]:.4f}", f"{q[k]:.4f}", *(f"{v:.3f}" for v in wind[k])]
+        lines.append(",".join(cells))
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_warm_sweep_rows_solved_cold_are_the_single_dispatch(tmp_path: Path) -> None:
+    """A --warm-start row whose warm start was not taken (warm_start false) is the single
+    dispatch bit for bit, also with a stopped turbine: the cold solve takes the fixed variables
+    out as the registry's IPM does (it solved the whole problem: 12 of 30 such rows differed,
+    by up to 3.3e-7 MW, every one with a stopped turbine)."""
+    path = _stopping_series(tmp_path / "s.csv", 60, 1)
+    warm = api.sweep(path, case="b", warm_start=True).to_frame()
+    single = api.sweep(path, case="b", batch=False).to_frame()
+    cold = ~warm["warm_start"].to_numpy()
+    stopped = (single[[f"p_mw:{t}" for t in PAPER]].to_numpy() == 0.0).any(axis=1)
+    assert np.sum(cold & stopped) >= 5 and warm["warm_start"].sum() >= 10  # both kinds met
+    cols = [c for c in single.columns if c.startswith(("p_mw:", "q_mvar:", "pcc_", "objective"))]
+    a, b = warm.loc[cold, cols].to_numpy(), single.loc[cold, cols].to_numpy()
+    assert np.array_equal(a, b), np.max(np.abs(a - b))
+    # and they cost the cold iterations plus the Newton steps of the abandoned phase
+    assert np.all(warm["iterations"][cold] >= single["iterations"][cold])
+
+
+def test_warm_rows_the_checks_contradict_count_the_warm_iterations(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A warm point the independent checks contradict is solved again cold; the row's
+    iterations are everything the step cost (docs/scale.md), the warm attempt's included."""
+    import dataclasses
+
+    from windcli.sweep.engine import StepSolver
+
+    original = StepSolver._warm_ipm
+    spent: list[int] = []
+
+    def spoiled(self: Any, problem: Any, prev: Any) -> tuple[Any, bool]:
+        outcome, _ = original(self, problem, prev)
+        spent.append(outcome.iterations)
+        return dataclasses.replace(outcome, x=outcome.x * 1.5), True  # the checks refuse it
+
+    series = write_series(tmp_path / "s.csv", 4)
+    single = api.sweep(series, case="b", batch=False).to_frame()
+    monkeypatch.setattr(StepSolver, "_warm_ipm", spoiled)
+    warm = api.sweep(series, case="b", warm_start=True).to_frame()
+    assert len(spent) == 3 and not warm["warm_start"].any()
+    want = single["iterations"].to_numpy() + np.array([0, *spent])
+    assert warm["iterations"].tolist() == want.tolist()
+
+
+def test_frame_csv_reads_back_a_carriage_return() -> None:
+    """A message with a carriage return is quoted, so that it reads back as one field (the
+    text pandas writes with "\\n" lines leaves it bare, and read_csv splits the row there)."""
+    import io
+
+    from windcli.sweep.store import frame_csv
+
+    f = pd.DataFrame({"a": [1, 2], "message": ["x\ry", "z"]})
+    assert pd.read_csv(io.StringIO(frame_csv(f))).to_dict("list") == f.to_dict("list")
+
+
+_FLOATS = st.floats(allow_nan=True, allow_infinity=True, width=64) | st.sampled_from(
+    [0.0, -0.0, 1e-300, -5e-324, 1.7976931348623157e308, 0.1, 1e16, 123456789012.5]
+)
+_TEXT = st.text(alphabet=st.sampled_from(list('ab ,"\n;x\t')), max_size=6)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.integers(1, 6).flatmap(
+        lambda n: st.tuples(
+            st.lists(_FLOATS, min_size=n, max_size=n),
+            st.lists(st.integers(-(2**62), 2**62), min_size=n, max_size=n),
+            st.lists(st.booleans(), min_size=n, max_size=n),
+            st.lists(st.none() | _TEXT, min_size=n, max_size=n),
+            st.lists(st.integers(0, 2**32) | st.none(), min_size=n, max_size=n),
+        )
+    )
+)
+def test_frame_csv_is_the_pandas_text_on_any_values(cols: tuple[list[Any], ...]) -> None:
+    """frame_csv against pandas' to_csv on the column kinds of a sweep frame: floats (NaN,
+    infinities, -0, subnormals, the largest), integers, the two boolean columns, messages
+    (None, commas, quotes, line breaks) and ISO times (NaT)."""
+    from windcli.sweep.store import frame_csv
+
+    floats, ints, bools, texts, secs = cols
+    frame = pd.DataFrame(
+        {
+            "time": pd.to_datetime(
+                [None if s is None else s * 10**5 + s % 7 for s in secs], unit="us"
+            ).to_numpy(),
+            "p_mw:WT 1": np.array(floats, dtype=float),
+            "iterations": np.array(ints, dtype=np.int64),
+            "warm_start": np.array(bools),
+            "request_met": np.array(bools[::-1]),
+            "message": texts,
+        }
+    )
+    old = frame.copy()
+    for col in ("warm_start", "request_met"):
+        old[col] = np.where(old[col].to_numpy(), "true", "false")
+    assert frame_csv(frame) == old.to_csv(index=False, float_format="%.10g", lineterminator="\n")
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason=(
+        "defect: --warm-start can end at another local optimum than the single dispatch: on "
+        "this 2-step series (winds and requests far apart) the active-set phase is accepted "
+        "at a KKT point whose objective is 0.34 % above the single dispatch's (6.298e-5 "
+        "against 6.277e-5 pu^2), Q set-points 0.56 MVAr apart; the checks accept it (a KKT "
+        "point), so 'a warm start can cost time, never a result' (StepSolver.solve) does not "
+        "hold. No small fix: the phase cannot tell a worse local optimum from the cold one"
+    ),
+)
+def test_warm_start_after_a_large_change_is_the_single_dispatch_optimum(tmp_path: Path) -> None:
+    path = tmp_path / "s.csv"
+    path.write_text(
+        "time,p_request_mw,q_request_mvar,"
+        + ",".join(f"wind_ms:{t}" for t in PAPER)
+        + "\n0,0.9567,0.3762,21.518,2.504,6.125,9.774,15.300"
+        + "\n600,1.2014,-0.2541,11.076,24.066,7.187,16.041,21.445\n"
+    )
+    warm = api.sweep(path, case="b", warm_start=True).to_frame()
+    single = api.sweep(path, case="b", batch=False).to_frame()
+    assert warm["warm_start"].tolist() == [False, True]  # the step under test is warm
+    rel = abs(warm["objective"][1] - single["objective"][1]) / single["objective"][1]
+    assert rel <= 1e-6
