@@ -93,10 +93,11 @@ def _ratio(steps: tuple[Step, ...]) -> float:
     [
         # measured: 0.564 (the phase accepted on 41 of 59 steps); the target is <= 0.6
         ("paper", 60, 0.6),
-        # measured: 0.888 (accepted on 7 of 19 steps): the target is not met on the 40-turbine
-        # park (docs/ipm.md says why); the bound guards against a phase that costs more than
-        # it saves there
-        ("gen40", 20, 1.0),
+        # measured: 0.728 (accepted on 14 of 19 steps; 0.888 and 7 of 19 before the inertia
+        # diagonal, the one-at-a-time adds and PROGRESS 3): the target is not met on this
+        # short prefix at tol 1e-12 (docs/ipm.md: 0.62 on it at the sweep's 1e-10); the bound
+        # holds the gain with a margin for round-off in the set changes
+        ("gen40", 20, 0.8),
     ],
 )
 def test_active_set_warm_start_saves_iterations(name: str, n: int, bound: float) -> None:

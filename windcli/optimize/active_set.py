@@ -76,10 +76,11 @@ PHASE = "active_set"
 RELATIVE_MULTIPLIER = 1e-3
 #: a change of the active set after the first is allowed only where the KKT error (the scaled
 #: equality violation and the free rows' stationarity) at the Newton point is at most this
-#: fraction of the error at the one before: a change that comes with a growing error is taken
-#: as cycling or wandering, and the phase gives up (docs/ipm.md: 1.0 against 0.5, 0.25 and 0.9
-#: measured; paper park the same, 40 turbines best at 1.0)
-PROGRESS = 1.0
+#: factor times the error at the one before: a change that comes with a much larger error is
+#: taken as cycling or wandering, and the phase gives up. Above 1 because a right change can
+#: raise the error: a dropped bound's multiplier becomes a free row's stationarity residual
+#: (docs/ipm.md: 3 against 1, 2, 5 and 10 measured; paper park the same up to 5)
+PROGRESS = 3.0
 #: diagonal added to the free variables' rows of the KKT matrix (scaled units): a turbine's P
 #: and Q enter the power flow linearly and the objective not at all, so their rows of W are
 #: zero, where SuperLU's static diagonal pivots meet an exact zero and report a wrong inertia
@@ -87,6 +88,14 @@ PROGRESS = 1.0
 #: invisibly (a relative perturbation 1e-10 / the reduced Hessian's smallest eigenvalue per
 #: step) and does not move its fixed point: the residuals are evaluated exactly
 FREE_DIAGONAL = 1e-10
+#: where the KKT matrix with FREE_DIAGONAL has the wrong inertia, it is factorised once more
+#: with this diagonal on the free rows (scaled units) before the phase gives up: on the
+#: 40-turbine park the P split along the valley of the loss term has a curvature at the level
+#: of FREE_DIAGONAL, which the static pivots see with either sign. Newton's fixed point does not
+#: move (the residuals are exact); its convergence becomes linear with a rate of about this
+#: value over the reduced Hessian's smallest eigenvalue (docs/ipm.md: 1e-6 against 1e-7, 1e-5
+#: and 1e-4 measured; 1e-4 on every step stalled, no step accepted)
+INERTIA_DIAGONAL = 1e-6
 
 
 @dataclass(frozen=True)
@@ -192,6 +201,7 @@ def solve_active_set(
     reason = ""
     changes = 0
     err_last = np.inf
+    diagonal = FREE_DIAGONAL  # on the free rows; INERTIA_DIAGONAL after a wrong inertia
     while True:
         x[at_lo] = lo[at_lo]
         x[at_hi] = hi[at_hi]
@@ -214,6 +224,20 @@ def solve_active_set(
                 (drop_lo if at_lo[j] else drop_hi)[j] = True
             add_lo = has_l & ~at_lo & ~at_hi & (x < lo)
             add_hi = has_u & ~at_lo & ~at_hi & (x > hi)
+            if add_lo.any() or add_hi.any():
+                # only the most violated bound (relative to the bound's size) joins: a full
+                # Newton step along the flat valley of P splits overshoots several turbines'
+                # bounds at once, and adding all of them pinned every P that carried the split
+                # (the error grew twentyfold, docs/ipm.md); the others come back inside or
+                # join at the next Newton points
+                with np.errstate(invalid="ignore"):
+                    v_lo = np.where(add_lo, (lo - x) / np.maximum(1.0, np.abs(lo)), 0.0)
+                    v_hi = np.where(add_hi, (x - hi) / np.maximum(1.0, np.abs(hi)), 0.0)
+                j = int(np.argmax(v_lo + v_hi))
+                one_lo, one_hi = bool(add_lo[j]), bool(add_hi[j])
+                add_lo = np.zeros(n, dtype=bool)
+                add_hi = np.zeros(n, dtype=bool)
+                add_lo[j], add_hi[j] = one_lo, one_hi
             free_r = np.where(at_lo | at_hi, 0.0, r)
             err = max(float(np.abs(c).max()) if m else 0.0, float(np.abs(free_r).max()))
             if drop_lo.any() or drop_hi.any() or add_lo.any() or add_hi.any():
@@ -281,14 +305,20 @@ def solve_active_set(
         w_f = with_data(w, w_data)
         j_f = with_data(jc, np.where(fixed[jc.indices], 0.0, jc.data))
         # the identity in the fixed variables' rows, FREE_DIAGONAL in the others
-        sigma = np.where(fixed, 1.0, FREE_DIAGONAL)
+        sigma = np.where(fixed, 1.0, diagonal)
         ok, n_pos, n_neg = kkt.factorise(w_f, j_f, sigma, 0.0)
+        if not (ok and n_pos == n and n_neg == m) and diagonal < INERTIA_DIAGONAL:
+            # a curvature at the level of FREE_DIAGONAL (INERTIA_DIAGONAL says where): one
+            # more factorisation with the larger diagonal, kept for the rest of the phase
+            diagonal = INERTIA_DIAGONAL
+            sigma = np.where(fixed, 1.0, diagonal)
+            ok, n_pos, n_neg = kkt.factorise(w_f, j_f, sigma, 0.0)
         if not (ok and n_pos == n and n_neg == m):
-            # W is not positive definite on the free variables' null space of J (or J_F has
-            # lost rank): not near a strict local minimum with this active set. The IPM's
-            # inertia correction [WB06, Alg. IC] would regularise the step, which then
-            # converges only linearly (measured: 10-40 steps instead of 2-4), so the interior
-            # point warm start takes over at once
+            # W + INERTIA_DIAGONAL is not positive definite on the free variables' null space
+            # of J (or J_F has lost rank): not near a strict local minimum with this active
+            # set. The IPM's inertia correction [WB06, Alg. IC] would regularise the step
+            # further, which then converges only linearly (measured: 10-40 steps instead of
+            # 2-4), so the fallback takes over at once
             reason = "wrong inertia: the reduced Hessian is not positive definite"
             break
         rhs_x = np.where(fixed, 0.0, -r)

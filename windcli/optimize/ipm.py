@@ -145,8 +145,9 @@ class IPMOptions:
     #: KKT conditions with the bounds the warm start says are active held fixed); off: the
     #: interior point warm start alone (before the phase existed, bit for bit)
     warm_active_set: bool = True
-    #: Newton steps (KKT factorisations) allowed to the active-set phase (docs/ipm.md)
-    warm_active_set_max_iter: int = 8
+    #: Newton steps allowed to the active-set phase (one KKT factorisation each, two where a
+    #: wrong inertia is corrected; docs/ipm.md: 10 against 8, 12 and 16 measured)
+    warm_active_set_max_iter: int = 10
     #: what follows an active-set phase that is not accepted: "interior_point" (the interior
     #: point warm start, then its cold restart) or "cold" (the cold solve at once: fewer
     #: iterations on the sweep series, more on the random walk of bench_warmstart.py, whose
