@@ -18,10 +18,12 @@ which Newton's method solves in a few steps near a solution: each step is one fa
 (W the Lagrangian's Hessian of the new problem, F the free variables) through the IPM's own KKT
 system (module ipm_kkt; the fixed variables' rows and columns replaced by the identity, so that
 the pattern and the inertia test, n positive and m negative pivots [WB06, sec. 3.1], are the
-IPM's; a wrong inertia ends the phase, see below). The bound multipliers are the stationarity
-residuals of the active rows. After each step the active set is updated as a primal-dual
-active-set method does [HIK02]: a bound that the Newton point violates joins it (the variable put
-on the bound), an active bound whose multiplier has the wrong sign leaves it. The idea is that
+IPM's; a wrong inertia is corrected once with a small diagonal, INERTIA_DIAGONAL, and ends the
+phase if it persists, see below). The bound multipliers are the stationarity residuals of the
+active rows. After each step the active set is updated as a primal-dual active-set method does
+[HIK02], one bound at a time: the bound that the Newton point violates most joins it (the
+variable put on the bound), the active bound whose multiplier has the most negative sign leaves
+it. The idea is that
 of OSQP's solution polishing [SBG20, sec. 4] and of SQP warm starts, whose active-set QP
 subproblems start from the previous active set [NW06, sec. 18.2; GMS05].
 
@@ -79,7 +81,7 @@ RELATIVE_MULTIPLIER = 1e-3
 #: factor times the error at the one before: a change that comes with a much larger error is
 #: taken as cycling or wandering, and the phase gives up. Above 1 because a right change can
 #: raise the error: a dropped bound's multiplier becomes a free row's stationarity residual
-#: (docs/ipm.md: 3 against 1, 2, 5 and 10 measured; paper park the same up to 5)
+#: (docs/ipm.md: 3 against 1, 1.5, 2, 5 and 10 measured; the paper park the same up to 5)
 PROGRESS = 3.0
 #: diagonal added to the free variables' rows of the KKT matrix (scaled units): a turbine's P
 #: and Q enter the power flow linearly and the objective not at all, so their rows of W are
@@ -93,8 +95,8 @@ FREE_DIAGONAL = 1e-10
 #: 40-turbine park the P split along the valley of the loss term has a curvature at the level
 #: of FREE_DIAGONAL, which the static pivots see with either sign. Newton's fixed point does not
 #: move (the residuals are exact); its convergence becomes linear with a rate of about this
-#: value over the reduced Hessian's smallest eigenvalue (docs/ipm.md: 1e-6 against 1e-7, 1e-5
-#: and 1e-4 measured; 1e-4 on every step stalled, no step accepted)
+#: value over the reduced Hessian's smallest eigenvalue (docs/ipm.md: one correction of 1e-6
+#: against the ladders 1e-7, 1e-6, 1e-5 and 3e-7, 3e-6 measured; 1e-4 on every step stalled)
 INERTIA_DIAGONAL = 1e-6
 
 
@@ -103,7 +105,7 @@ class ActiveSetOutcome:
     """What the phase did: an accepted result, or None and the Newton steps spent."""
 
     result: IPMResult | None  #: status optimal, ``warm_start = "active_set"``; None: not accepted
-    iterations: int  #: Newton steps (one KKT factorisation each)
+    iterations: int  #: Newton steps (one KKT factorisation each, two at an inertia correction)
     reason: str  #: why it was not accepted ("" when it was)
 
 
