@@ -29,6 +29,9 @@ of the available power with every tenth step at 110 %, Q at 0.2 P; case b):
     of 10-minute steps (52,560) on the paper park with 2 workers: run on ``--year-steps`` steps
     of such a year and extrapolated (said so in the output) unless ``--year-steps 52560``.
 
+(a) is timed after a 20-step sweep on a generated 2 x 3 park (not counted: what a process pays
+once, importing pandas and pyarrow and the first calls, as importing CasADi is not in (b)).
+
 Ratios are (a)/(b) and (c)/(b) steps/s and warm/cold mean iterations (same steps). Results go to
 benchmarks/results/sweep.json. Figures, not assertions: nothing fails on a slow run.
 """
@@ -278,6 +281,18 @@ def main() -> None:
     print(f"machine: {note}")
     with tempfile.TemporaryDirectory() as tmp:
         tmpd = Path(tmp)
+        # One short sweep on another park first, so that what a process pays once (importing
+        # pandas and pyarrow for the chunk files, numpy's and scipy's first calls) is not
+        # counted in (a), as importing CasADi is not counted in (b); nothing of the measured
+        # parks is prepared or cached by it (measured: the paper park's 2000 steps 2.8 s as the
+        # first sweep of the process, 2.3 s after this).
+        spare = park_from_dict(generate_park_doc(2, 3))
+        warmup = time.perf_counter()
+        run_windcli(
+            write_series(spare, make_series(spare, 20, 3), tmpd / "warmup.csv", 20), spare, 1
+        )
+        out["warmup_sweep_s"] = time.perf_counter() - warmup
+        print(f"warm-up sweep (2 x 3 park, 20 steps, not counted): {out['warmup_sweep_s']:.2f} s")
         for name in args.parks:
             park = load_park(None) if name == "paper" else park_from_dict(generate_park_doc(4, 10))
             data = make_series(park, args.steps, 7)
