@@ -204,14 +204,20 @@ def solve_active_set(
     changes = 0
     err_last = np.inf
     diagonal = FREE_DIAGONAL  # on the free rows; INERTIA_DIAGONAL after a wrong inertia
-    while True:
+
+    def held_point() -> tuple[float, FloatArray, FloatArray, sp.csr_matrix, FloatArray]:
+        """x moved onto the held bounds; f, c, g, J_c there and grad L without the bound
+        multipliers (scaled)."""
         x[at_lo] = lo[at_lo]
         x[at_hi] = hi[at_hi]
         f = sf * problem.objective(x)
         c = dc * problem.eq_constraints(x)
         g = sf * problem.gradient(x)
         jc = _scale_rows(problem.eq_jacobian(x), dc)
-        r = g + rmatvec(jc, lam)  # grad L without the bound multipliers
+        return f, c, g, jc, g + rmatvec(jc, lam)
+
+    while True:
+        f, c, g, jc, r = held_point()
         if it > 0:
             # ---- active-set update at the Newton point [HIK02]
             drop_lo, drop_hi = at_lo & (r < 0.0), at_hi & (r > 0.0)
@@ -252,13 +258,7 @@ def solve_active_set(
                 at_lo = (at_lo & ~drop_lo) | add_lo
                 at_hi = (at_hi & ~drop_hi) | add_hi
                 if add_lo.any() or add_hi.any():  # x moved onto the added bounds
-                    x[at_lo] = lo[at_lo]
-                    x[at_hi] = hi[at_hi]
-                    f = sf * problem.objective(x)
-                    c = dc * problem.eq_constraints(x)
-                    g = sf * problem.gradient(x)
-                    jc = _scale_rows(problem.eq_jacobian(x), dc)
-                    r = g + rmatvec(jc, lam)
+                    f, c, g, jc, r = held_point()
             err_last = err
         # bound multipliers of the active set from the stationarity rows; 0 elsewhere
         zl = np.where(at_lo, r, 0.0)[il]
