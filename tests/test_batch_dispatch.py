@@ -188,16 +188,7 @@ def test_derivatives_are_the_stacked_triplets_bit_for_bit(name: str, k: int) -> 
     park = load_park(None) if name == "paper" else park_from_dict(generate_park_doc(4, 10))
     prepared = PreparedPark(park)
     requests, avail = random_steps(park, k, seed=11)
-    bp = BatchDispatchProblem(
-        prepared,
-        Weights.case("b"),
-        np.array([r.p_mw for r in requests]),
-        np.array([r.q_mvar for r in requests]),
-        np.stack([a.p_max_mw for a in avail]),
-        np.stack([a.p_min_mw for a in avail]),
-        np.stack([a.q_min_mvar for a in avail]),
-        np.stack([a.q_max_mvar for a in avail]),
-    )
+    bp = BatchDispatchProblem.from_steps(prepared, Weights.case("b"), requests, avail)
     rng = np.random.default_rng(k)
     x = bp.initial_point() + 1e-2 * rng.standard_normal((k, bp.n))
     blocks = np.arange(k)
@@ -217,16 +208,7 @@ def test_initial_point_is_the_serial_problems(paper) -> None:
     park, prepared = paper
     requests, avail = random_steps(park, 9, seed=5)
     w = Weights.case("b")
-    bp = BatchDispatchProblem(
-        prepared,
-        w,
-        np.array([r.p_mw for r in requests]),
-        np.array([r.q_mvar for r in requests]),
-        np.stack([a.p_max_mw for a in avail]),
-        np.stack([a.p_min_mw for a in avail]),
-        np.stack([a.q_min_mvar for a in avail]),
-        np.stack([a.q_max_mvar for a in avail]),
-    )
+    bp = BatchDispatchProblem.from_steps(prepared, w, requests, avail)
     x0 = bp.initial_point()
     for k, (r, a) in enumerate(zip(requests, avail, strict=True)):
         pb = prepared.problem(r, w, a.p_max_mw, a.p_min_mw, a.q_min_mvar, a.q_max_mvar)

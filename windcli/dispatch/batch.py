@@ -299,6 +299,27 @@ class BatchDispatchProblem:
         vm[:, self.slack], va[:, self.slack] = park.grid_v_pu, park.grid_theta_rad
         return vm, va
 
+    @classmethod
+    def from_steps(
+        cls,
+        prepared: PreparedPark,
+        weights: Weights,
+        requests: Sequence[Request],
+        availabilities: Sequence[Availability],
+    ) -> BatchDispatchProblem:
+        """The batch of one (request, availability) pair per step, as the serial problems
+        ``prepared.problem(request, weights, *availability bounds)`` take them."""
+        return cls(
+            prepared,
+            weights,
+            np.array([r.p_mw for r in requests], dtype=float),
+            np.array([r.q_mvar for r in requests], dtype=float),
+            np.stack([a.p_max_mw for a in availabilities]),
+            np.stack([a.p_min_mw for a in availabilities]),
+            np.stack([a.q_min_mvar for a in availabilities]),
+            np.stack([a.q_max_mvar for a in availabilities]),
+        )
+
     def initial_point(self) -> FloatArray:
         """The serial problem's initial point for every block: turbines mid-range in P and Q,
         the network from a (batched) Newton power flow there, flat where it does not converge.
@@ -584,16 +605,7 @@ def solve_dispatch_batch_starts(
         req = requests[start : start + max_batch]
         av = availabilities[start : start + max_batch]
         t0 = time.perf_counter()
-        problem = BatchDispatchProblem(
-            prepared,
-            weights,
-            np.array([r.p_mw for r in req], dtype=float),
-            np.array([r.q_mvar for r in req], dtype=float),
-            np.stack([a.p_max_mw for a in av]),
-            np.stack([a.p_min_mw for a in av]),
-            np.stack([a.q_min_mvar for a in av]),
-            np.stack([a.q_max_mvar for a in av]),
-        )
+        problem = BatchDispatchProblem.from_steps(prepared, weights, req, av)
         res = solve_batch_ipm(problem, ipm_opts)
         starts.append(problem.initial_point())
         per_step = (time.perf_counter() - t0) / len(req)
