@@ -512,6 +512,42 @@ def test_resume_refuses_other_inputs(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert code == 2 and err.startswith("error: --resume: folder"), err
 
 
+def test_resume_refuses_rows_of_other_code(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The digest covers the code (the version number stayed 0.1.0 across many changes): rows
+    of an earlier windcli are not mixed with this one's."""
+    from windcli.sweep import engine
+
+    series = write_series(tmp_path / "s.csv", 2)
+    args = ["sweep", "--series", str(series), "--out", str(tmp_path / "out")]
+    assert run_main(args, capsys)[0] == 0
+    monkeypatch.setattr(engine, "code_digest", lambda: "another windcli")
+    code, _, err = run_main([*args, "--resume"], capsys)
+    assert code == 2 and err.startswith("error: --resume: inputs"), err
+
+
+def test_source_digest_sees_every_source_file(tmp_path: Path) -> None:
+    """One byte changed in any .py or .c file, or a file added, changes the digest; other files
+    do not."""
+    from windcli.sweep.engine import source_digest
+
+    pkg = tmp_path / "pkg"
+    (pkg / "sub").mkdir(parents=True)
+    (pkg / "a.py").write_text("x = 1\n")
+    (pkg / "sub" / "k.c").write_text("int f(void) { return 1; }\n")
+    first = source_digest(pkg)
+    assert source_digest(pkg) == first
+    (pkg / "notes.txt").write_text("not code")
+    assert source_digest(pkg) == first
+    (pkg / "sub" / "k.c").write_text("int f(void) { return 2; }\n")
+    second = source_digest(pkg)
+    assert second != first
+    (pkg / "sub" / "b.py").write_text("")
+    assert source_digest(pkg) != second
+    assert source_digest(pkg, "numpy 2") != source_digest(pkg, "numpy 3")
+
+
 def test_a_new_sweep_replaces_the_old_one(tmp_path: Path) -> None:
     """An output folder holds one sweep: a rerun with fewer chunks leaves no stale chunk."""
     out = tmp_path / "out"

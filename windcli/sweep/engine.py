@@ -15,12 +15,14 @@ status and no set-points; the sweep goes on.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import pickle
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -123,12 +125,34 @@ class ChunkRows:
         return len(self.status)
 
 
-def make_token(spec: SweepSpec, series_arrays: tuple[npt.NDArray[Any], ...], chunk: int) -> str:
-    """A digest of everything a row depends on (park, weights, settings, series, chunking)."""
-    from windcli import __version__
+@functools.cache
+def code_digest() -> str:
+    """A digest of the code a row is computed by: the installed windcli package's sources (the
+    version number is not bumped with every change, so it cannot tell a resumed sweep that the
+    code changed) and the numpy and scipy versions (their kernels round)."""
+    import scipy
 
+    return source_digest(
+        Path(__file__).resolve().parent.parent, f"numpy {np.__version__} scipy {scipy.__version__}"
+    )
+
+
+def source_digest(root: Path, salt: str = "") -> str:
+    """SHA-256 of ``salt`` and every Python and C source file under ``root`` (relative path and
+    bytes, in sorted order)."""
+    h = hashlib.sha256(salt.encode())
+    for path in sorted(p for pattern in ("*.py", "*.c") for p in root.rglob(pattern)):
+        h.update(path.relative_to(root).as_posix().encode() + b"\0")
+        h.update(path.read_bytes())
+    return h.hexdigest()
+
+
+def make_token(spec: SweepSpec, series_arrays: tuple[npt.NDArray[Any], ...], chunk: int) -> str:
+    """A digest of everything a row depends on (park, weights, settings, series, chunking, and
+    the code: :func:`code_digest`)."""
     h = hashlib.sha256()
-    h.update(pickle.dumps((spec.park, spec.weights, spec.settings, spec.kind, chunk, __version__)))
+    h.update(pickle.dumps((spec.park, spec.weights, spec.settings, spec.kind, chunk)))
+    h.update(code_digest().encode())
     for a in series_arrays:
         h.update(np.ascontiguousarray(a).tobytes())
     return h.hexdigest()[:32]
