@@ -37,9 +37,11 @@ from windcli.optimize.nlp import NonlinearProgram
 DATA = Path(__file__).resolve().parent / "data"
 PATH = DATA / "ipm_histories.json"
 #: record -> (file, options)
+#: (polish off: the records are of the method's iterations and where they end, recorded before
+#: the polish existed; tests/test_polish.py checks that the polish leaves the iterations alone)
 RECORDS: dict[str, tuple[Path, IPMOptions]] = {
-    "sparse": (PATH, IPMOptions(dense_threshold=0)),
-    "default": (DATA / "ipm_histories_default.json", IPMOptions()),
+    "sparse": (PATH, IPMOptions(dense_threshold=0, polish=False)),
+    "default": (DATA / "ipm_histories_default.json", IPMOptions(polish=False)),
 }
 #: the fields of IterationRecord that are recorded (all of them)
 FIELDS = (

@@ -226,7 +226,8 @@ def test_the_phase_off_is_the_interior_point_warm_start_exactly() -> None:
     """``warm_active_set=False``: the result is today's interior point warm start, bit for bit
     (the same run as without the phase: ipm._solve with the warm start)."""
     steps = chain("paper", 12)
-    opt = replace(OPTIONS, warm_active_set=False)
+    # the polish off: it follows either run and is tested alone (tests/test_polish.py)
+    opt = replace(OPTIONS, warm_active_set=False, polish=False)
     for k in range(1, 12):
         problem, ws = steps[k].problem, steps[k - 1].cold.warm()
         res = solve_ipm(problem, opt, warm_start=ws)

@@ -152,6 +152,8 @@ class BatchIPMResult:
     solve_time_s: float  #: the whole batch [s]
     #: factorisations (inertia tests on the null-space path), each covering many blocks
     factorisations: int
+    #: (B,) True where the optimal point was polished (optimize/polish.py)
+    polished: BoolArray = field(default_factory=lambda: np.zeros(0, dtype=bool))
 
     @property
     def batch_size(self) -> int:
@@ -1518,7 +1520,12 @@ def solve_batch_ipm(
         eq_scale=c_scale,
         solve_time_s=time.perf_counter() - t_start,
         factorisations=kkt.factorisations,
+        polished=np.zeros(nb, dtype=bool),
     )
+    if opt.polish:
+        from windcli.optimize.polish import polish_batch_result
+
+        result = polish_batch_result(problem, result, opt)
     return result
 
 

@@ -156,6 +156,9 @@ class IPMOptions:
     monotone: bool = False  #: monotone (Fiacco-McCormick) barrier updates from the start
     #: KKT systems of at most this many rows (n + m) are factorised dense (docs/ipm.md)
     dense_threshold: int = 100
+    #: after an optimal stop, one Newton step with the active bounds held (optimize/polish.py,
+    #: docs/ipm.md "Polishing"): the optimum to round-off rather than to tol
+    polish: bool = True
     stall_window: int = 10  #: restoration when theta fell < 10 % over this many iterations
     stall_feasibility: float = 1e-4  #: ... while the relative infeasibility is above this
     stall_feasibility_repeat: float = 1e-6  #: the same once a restoration has run
@@ -268,6 +271,22 @@ def solve_ipm(
     IPMResult
     """
     opt = options or _DEFAULT_OPTIONS
+    res = _solve_ipm(problem, opt, x0, callback, warm_start)
+    if not opt.polish:
+        return res
+    from windcli.optimize.polish import polish_result
+
+    return polish_result(problem, res, opt)
+
+
+def _solve_ipm(
+    problem: NonlinearProgram,
+    opt: IPMOptions,
+    x0: FloatArray | None,
+    callback: Callable[[IterationRecord], None] | None,
+    warm_start: WarmStart | None,
+) -> IPMResult:
+    """:func:`solve_ipm` before the polish: the cold solve, or the warm start's phases."""
     if warm_start is None:
         return _solve(problem, opt, x0, callback)
     t0 = time.perf_counter()

@@ -425,6 +425,10 @@ class StepSolver:
                     },
                 ), False
             res = phase.result
+            if options.polish:  # as solve_ipm polishes every optimum it returns
+                from windcli.optimize.polish import polish_result
+
+                res = polish_result(problem, res, options)
         else:
             res = solve_ipm(problem, options, warm_start=warm)
         outcome = SolverOutcome(
