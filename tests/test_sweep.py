@@ -696,6 +696,30 @@ def test_warm_rows_the_checks_contradict_count_the_warm_iterations(
     assert warm["iterations"].tolist() == want.tolist()
 
 
+def test_an_abandoned_active_set_phase_counts_in_the_solve_time(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Where the warm start's active-set phase is not accepted and the step is solved cold, the
+    phase's time is in the outcome's solve_time_s, as its Newton steps are in its iterations."""
+    import windcli.optimize.active_set as active_set
+    from windcli.dispatch.availability import resolve_availability
+    from windcli.dispatch.problem import Request, Weights
+    from windcli.sweep.engine import StepSolver, SweepSettings
+
+    def slow_refusal(*args: Any, **kwargs: Any) -> active_set.ActiveSetOutcome:
+        time.sleep(0.2)  # a phase that took 0.2 s and was not accepted
+        return active_set.ActiveSetOutcome(None, 3, "refused for the test")
+
+    park = load_park(None)
+    solver = StepSolver(park, Weights.case("b"), SweepSettings(warm_start=True))
+    avail = resolve_availability(park)
+    first = solver.solve(Request(2.5, 0.5), avail, None)
+    monkeypatch.setattr(active_set, "solve_active_set", slow_refusal)
+    step = solver.solve(Request(2.4, 0.5), avail, first)
+    assert not step.warm and step.outcome.extra["warm_iterations_discarded"] == 3
+    assert step.outcome.solve_time_s >= 0.2  # the sleep is in it (not a speed assertion)
+
+
 def test_frame_csv_reads_back_a_carriage_return() -> None:
     """A message with a carriage return is quoted, so that it reads back as one field (the
     text pandas writes with "\\n" lines leaves it bare, and read_csv splits the row there)."""

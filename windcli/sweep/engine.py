@@ -413,12 +413,16 @@ class StepSolver:
             # variables (a stopped turbine's P = Q = 0) out: solve_ipm's own cold fallback
             # solves the whole problem, and a stopped turbine's row then moved from the single
             # dispatch by up to 3.3e-7 MW (tests/test_sweep.py)
+            t_phase = time.perf_counter()
             phase = solve_active_set(problem, options, None, warm)
             if phase.result is None:
+                spent_s = time.perf_counter() - t_phase
                 cold = self.backend.solve(problem, self.options)
                 return replace(
                     cold,
                     iterations=cold.iterations + phase.iterations,
+                    # the abandoned phase's time too, as its Newton steps are in iterations
+                    solve_time_s=cold.solve_time_s + spent_s,
                     extra={
                         "warm_start": "restarted",
                         "warm_iterations_discarded": phase.iterations,
