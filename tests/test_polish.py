@@ -6,9 +6,11 @@ of bounds, a multiplier of the wrong sign), and give the same point on every lin
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
-from nlp_cases import DenseNLP
+from nlp_cases import DenseNLP, circle
 
 from windcli.optimize.ipm import IPMOptions, solve_ipm
 from windcli.optimize.polish import (
@@ -23,20 +25,9 @@ from windcli.optimize.polish import (
 
 
 def bounded_circle() -> DenseNLP:
-    """min x1 + x2 s.t. x1^2 + x2^2 = 2, x1 >= -0.5: x* = (-0.5, -sqrt(1.75)), the bound active
-    (z = 1 - 1/(2 sqrt(1.75)) > 0)."""
-    return DenseNLP(
-        n=2,
-        f=lambda x: float(x[0] + x[1]),
-        g=lambda x: np.ones(2),
-        hf=lambda x: np.zeros((2, 2)),
-        x0=np.array([1.0, 0.5]),
-        x_lower=np.array([-0.5, -np.inf]),
-        x_upper=np.full(2, np.inf),
-        c=lambda x: np.array([x @ x - 2.0]),
-        jc=lambda x: 2 * x,
-        hc=[lambda x: 2 * np.eye(2)],
-    )
+    """nlp_cases.circle (min x1 + x2 s.t. x1^2 + x2^2 = 2) with x1 >= -0.5:
+    x* = (-0.5, -sqrt(1.75)), the bound active (z = 1 - 1/(2 sqrt(1.75)) > 0)."""
+    return dataclasses.replace(circle(), x_lower=np.array([-0.5, -np.inf]))
 
 
 X_STAR = np.array([-0.5, -np.sqrt(1.75)])
