@@ -20,6 +20,7 @@ from windcli.turbine import aero
 
 #: modules that the IPM dispatch must not import (heavy, and not needed for it); the numpy
 #: submodules are those that scipy's copy of numpy's namespace imported (windcli/cli/scipy_clone.py)
+#: and numpy.ma, which np.unique imports (sp.diags_array and np.setdiff1d call it)
 HEAVY = (
     "cvxpy",
     "pandas",
@@ -31,6 +32,7 @@ HEAVY = (
     "numpy.f2py",
     "numpy.testing",
     "numpy.polynomial",
+    "numpy.ma",
 )
 
 PROBE = """
@@ -153,3 +155,25 @@ def test_scipy_clone_of_numpy_is_the_same_made_lazily() -> None:
     same = lean["same"]
     assert isinstance(same, list) and set(deferred) <= set(same)
     assert lean["same"] == plain["same"]
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_row_scaling_is_the_diagonal_matrix_it_replaces(seed: int) -> None:
+    """kkt.row_scaling (built without dia_array, which imports numpy.ma) is sp.diags_array's
+    diagonal in CSR, array for array, and so gives the same product with a Jacobian: bit for
+    bit (the same CSR-CSR product routine on the same operands), zeros of the scale included."""
+    import scipy.sparse as sp
+
+    from windcli.optimize.kkt import row_scaling
+
+    rng = np.random.default_rng(seed)
+    m, n = (int(v) for v in rng.integers(1, 40, 2))
+    scale = rng.random(m)
+    scale[rng.random(m) < 0.2] = 0.0
+    jac = sp.csr_matrix(sp.random(m, n, density=0.3, random_state=seed, format="csr"))
+    ours, theirs = row_scaling(scale), sp.diags_array(scale).tocsr()
+    for a, b in ((ours, theirs), (ours @ jac, theirs @ jac)):
+        assert a.shape == b.shape
+        assert a.indptr.dtype == b.indptr.dtype and a.indices.dtype == b.indices.dtype
+        assert np.array_equal(a.indptr, b.indptr) and np.array_equal(a.indices, b.indices)
+        assert np.array_equal(a.data, b.data)

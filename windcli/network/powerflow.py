@@ -110,7 +110,7 @@ class PowerFlowModel:
             adm = build_admittance(self.net)
         self.adm = adm
         self.slack = self.net.grid_bus
-        self.pq = np.setdiff1d(np.arange(nb), [self.slack])
+        self.pq = np.flatnonzero(np.arange(nb) != self.slack)  # (setdiff1d imports numpy.ma)
         self.form = VoltageForm.bus_injections(self.adm.ybus)
         # Jacobian triplets: rows P(pq), Q(pq); columns theta(pq), |V|(pq)
         npq = self.pq.size
