@@ -33,6 +33,7 @@ HEAVY = (
     "numpy.testing",
     "numpy.polynomial",
     "numpy.ma",
+    "importlib.resources",  # tempfile, shutil, zipfile: windcli/shipped.py finds the files
 )
 
 PROBE = """
@@ -177,3 +178,16 @@ def test_row_scaling_is_the_diagonal_matrix_it_replaces(seed: int) -> None:
         assert a.indptr.dtype == b.indptr.dtype and a.indices.dtype == b.indices.dtype
         assert np.array_equal(a.indptr, b.indptr) and np.array_equal(a.indices, b.indices)
         assert np.array_equal(a.data, b.data)
+
+
+@pytest.mark.parametrize("package", ["windcli.data", "windcli.studydefs"])
+def test_shipped_files_is_what_importlib_resources_gives(package: str) -> None:
+    """windcli.shipped.files (no importlib.resources at start-up) is, for a package installed as
+    files, the same Path as importlib.resources.files, and it lists the same files."""
+    from importlib import resources
+
+    from windcli import shipped
+
+    ours, theirs = shipped.files(package), resources.files(package)
+    assert type(ours) is type(theirs) and ours == theirs
+    assert sorted(p.name for p in ours.iterdir()) == sorted(p.name for p in theirs.iterdir())

@@ -24,13 +24,13 @@ import math
 import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
+from windcli import shipped
 from windcli.errors import InputError
 
 FloatArray = npt.NDArray[np.float64]
@@ -110,7 +110,7 @@ class GridCode:
 
 
 def grid_code_names() -> list[str]:
-    root = resources.files("windcli.data").joinpath(GRID_CODE_DIR)
+    root = shipped.files("windcli.data").joinpath(GRID_CODE_DIR)
     return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".toml"))
 
 
@@ -128,7 +128,7 @@ def load_grid_code(spec: str) -> GridCode:
     if path.suffix == ".toml" and path.is_file():
         text, source = path.read_text(encoding="utf-8"), str(path)
     else:
-        res = resources.files("windcli.data").joinpath(GRID_CODE_DIR, f"{name}.toml")
+        res = shipped.files("windcli.data").joinpath(GRID_CODE_DIR, f"{name}.toml")
         if not res.is_file():
             raise InputError(
                 "--grid-code",

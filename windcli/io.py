@@ -27,7 +27,6 @@ import contextlib
 import ctypes
 import errno
 import fnmatch
-import json
 import math
 import os
 import shutil
@@ -307,6 +306,8 @@ def json_safe(data: Any) -> Any:
 
 def json_text(data: Any) -> str:
     """Standard JSON (RFC 8259: no NaN or Infinity), indented, keys in their given order."""
+    import json  # here: only --json writes it (start-up, docs/startup.md)
+
     return json.dumps(json_safe(data), indent=2, allow_nan=False, ensure_ascii=False) + "\n"
 
 

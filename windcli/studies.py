@@ -9,12 +9,12 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from windcli import shipped
 from windcli.dispatch import (
     DispatchResult,
     Request,
@@ -29,7 +29,7 @@ from windcli.network.powerflow import solve_power_flow
 
 
 def study_names() -> list[str]:
-    root = resources.files("windcli.studydefs")
+    root = shipped.files("windcli.studydefs")
     return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".toml"))
 
 
@@ -78,7 +78,7 @@ def load_study(name_or_path: str) -> tuple[dict[str, Any], str]:
     if path.suffix == ".toml" and os.path.lexists(path):
         text, source = read_input_text(path, "study file (TOML)"), str(path)
     elif name_or_path in study_names():
-        res = resources.files("windcli.studydefs").joinpath(f"{name_or_path}.toml")
+        res = shipped.files("windcli.studydefs").joinpath(f"{name_or_path}.toml")
         text, source = res.read_text(encoding="utf-8"), f"studies/{name_or_path}.toml"
     else:
         raise InputError(
@@ -191,15 +191,15 @@ def _data_park(name: str, source: str) -> Park:
         return load_park(beside)
     if path.is_absolute() and path.exists():
         return load_park(path)
-    shipped = Path(str(resources.files("windcli.data").joinpath(name)))
-    if path.name != name or not shipped.is_file():
+    in_data = Path(str(shipped.files("windcli.data").joinpath(name)))
+    if path.name != name or not in_data.is_file():
         raise InputError(
             source,
             "study.park",
             name,
             "a park file beside the study file or a shipped park (data/*.toml)",
         )
-    return load_park(shipped)
+    return load_park(in_data)
 
 
 @dataclass(frozen=True)

@@ -34,12 +34,12 @@ import itertools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from windcli import shipped
 from windcli.errors import InputError
 
 SCENARIO_KEYS = {
@@ -257,7 +257,7 @@ def _resolve_park(name: str, base_dir: Path | None) -> Path | None:
     candidates = [Path(name)] if Path(name).is_absolute() else []
     if base_dir is not None:
         candidates.append(base_dir / name)
-    candidates.append(Path(str(resources.files("windcli.data").joinpath(name))))
+    candidates.append(Path(str(shipped.files("windcli.data").joinpath(name))))
     for p in candidates:
         if p.is_file():
             return p
@@ -407,7 +407,7 @@ def load_study_doc(name_or_path: str) -> tuple[dict[str, Any], str, Path | None]
     if path.suffix == ".toml" and (path.exists() or path.is_symlink()):
         text, source, base = read_input_text(path, "study file (TOML)"), str(path), path.parent
     elif name_or_path in study_names():
-        res = resources.files("windcli.studydefs").joinpath(f"{name_or_path}.toml")
+        res = shipped.files("windcli.studydefs").joinpath(f"{name_or_path}.toml")
         text, source, base = res.read_text(encoding="utf-8"), f"studies/{name_or_path}.toml", None
     else:
         raise InputError(

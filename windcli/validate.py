@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import difflib
 import math
 from collections.abc import Iterable, Mapping
 from typing import Any
@@ -28,6 +27,8 @@ def checked_number(
 
 def nearest_key(key: str, known: Iterable[str]) -> str:
     """The known key nearest to ``key`` (difflib's similarity ratio, case ignored)."""
+    import difflib  # here: only an input error asks (start-up, docs/startup.md)
+
     lowered = {k.lower(): k for k in sorted(known)}
     best = difflib.get_close_matches(key.lower(), list(lowered), n=1, cutoff=0.0)
     return lowered[best[0]] if best else next(iter(lowered.values()), "")

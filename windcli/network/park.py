@@ -14,13 +14,13 @@ import math
 import unicodedata
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
+from windcli import shipped
 from windcli.errors import InputError
 from windcli.validate import check_known_keys, checked_number
 
@@ -33,7 +33,7 @@ PAPER_PARK = "paper_park.toml"
 
 def paper_park_path() -> Path:
     """Path of the paper's park (Fig. 1, Table I), shipped as ``windcli.data``."""
-    return Path(str(resources.files("windcli.data").joinpath(PAPER_PARK)))
+    return Path(str(shipped.files("windcli.data").joinpath(PAPER_PARK)))
 
 
 @dataclass(frozen=True)

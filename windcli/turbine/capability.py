@@ -50,13 +50,13 @@ from __future__ import annotations
 import math
 import tomllib
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
+from windcli import shipped
 from windcli.errors import InputError
 from windcli.turbine.model import TURBINE_DIR, TurbineModel
 from windcli.validate import checked_number
@@ -123,7 +123,7 @@ def _model_document(model: TurbineModel) -> dict[str, Any]:
     if path.suffix == ".toml" and path.is_file():
         return tomllib.loads(path.read_text(encoding="utf-8"))
     stem = path.name[:-5] if path.name.endswith(".toml") else model.name
-    res = resources.files("windcli.data").joinpath(TURBINE_DIR, f"{stem}.toml")
+    res = shipped.files("windcli.data").joinpath(TURBINE_DIR, f"{stem}.toml")
     return tomllib.loads(res.read_text(encoding="utf-8"))
 
 

@@ -17,10 +17,10 @@ import os
 from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import cache
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from windcli import shipped
 from windcli.errors import InputError
 from windcli.validate import checked_number
 
@@ -94,7 +94,7 @@ class TurbineModel:
 
 
 def model_names() -> list[str]:
-    root = resources.files("windcli.data").joinpath(TURBINE_DIR)
+    root = shipped.files("windcli.data").joinpath(TURBINE_DIR)
     return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".toml"))
 
 
@@ -112,7 +112,7 @@ def _load_cached(name_or_path: str) -> TurbineModel:
     if path.suffix == ".toml" and os.path.lexists(path):
         text, source = read_input_text(path, "turbine model file (TOML)"), str(path)
     elif name_or_path in model_names():
-        res = resources.files("windcli.data").joinpath(TURBINE_DIR, f"{name_or_path}.toml")
+        res = shipped.files("windcli.data").joinpath(TURBINE_DIR, f"{name_or_path}.toml")
         text, source = res.read_text(encoding="utf-8"), f"data/turbines/{name_or_path}.toml"
     else:
         raise InputError(
