@@ -34,6 +34,7 @@ HEAVY = (
     "numpy.polynomial",
     "numpy.ma",
     "importlib.resources",  # tempfile, shutil, zipfile: windcli/shipped.py finds the files
+    "scipy.sparse.csgraph",  # the park's island check is a breadth-first pass (network/park.py)
 )
 
 PROBE = """
@@ -191,3 +192,28 @@ def test_shipped_files_is_what_importlib_resources_gives(package: str) -> None:
     ours, theirs = shipped.files(package), resources.files(package)
     assert type(ours) is type(theirs) and ours == theirs
     assert sorted(p.name for p in ours.iterdir()) == sorted(p.name for p in theirs.iterdir())
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_island_check_finds_what_connected_components_finds(seed: int) -> None:
+    """park._check_connected (a breadth-first pass, no scipy.sparse.csgraph at start-up) names
+    the same first island bus as scipy's connected_components, or none when there is none."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    from windcli.errors import InputError
+    from windcli.network.park import _check_connected
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 30))
+    m = int(rng.integers(0, 2 * n))
+    f, t = rng.integers(0, n, m), rng.integers(0, n, m)
+    grid = int(rng.integers(0, n))
+    names = [f"B{k}" for k in range(n)]
+    _, labels = connected_components(coo_matrix((np.ones(m), (f, t)), shape=(n, n)), directed=False)
+    island = np.flatnonzero(labels != labels[grid])
+    if island.size:
+        with pytest.raises(InputError, match=f"'B{island[0]}'.*island of {island.size} bus"):
+            _check_connected("park", names, grid, f, t)
+    else:
+        _check_connected("park", names, grid, f, t)

@@ -465,14 +465,24 @@ def _names(names: Sequence[str]) -> str:
 def _check_connected(
     source: str, bus_names: Sequence[str], grid_bus: int, f: IntArray, t: IntArray
 ) -> None:
-    """Every bus must be reachable from the grid bus (no islands)."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
+    """Every bus must be reachable from the grid bus (no islands).
 
+    Breadth-first from the grid bus over the branches in both directions, one level per pass
+    (a radial park's depth is its longest feeder); the buses never reached are the islands, in
+    index order as scipy's connected_components labelled them (whose import, scipy.sparse.csgraph,
+    cost ~0.004 s at start-up, docs/startup.md "Round 3")."""
     n = len(bus_names)
-    graph = coo_matrix((np.ones(len(f)), (f, t)), shape=(n, n))
-    _, labels = connected_components(graph, directed=False)
-    island = np.flatnonzero(labels != labels[grid_bus])
+    head = np.concatenate([np.asarray(f), np.asarray(t)])
+    tail = np.concatenate([np.asarray(t), np.asarray(f)])
+    reached = np.zeros(n, dtype=bool)
+    reached[grid_bus] = True
+    frontier = reached.copy()
+    while frontier.any():
+        frontier = np.zeros(n, dtype=bool)
+        frontier[tail[reached[head]]] = True
+        frontier &= ~reached
+        reached |= frontier
+    island = np.flatnonzero(~reached)
     if island.size:
         raise InputError(
             source,
