@@ -217,3 +217,14 @@ def test_island_check_finds_what_connected_components_finds(seed: int) -> None:
             _check_connected("park", names, grid, f, t)
     else:
         _check_connected("park", names, grid, f, t)
+
+
+def test_the_consoles_print_names_as_they_are() -> None:
+    """render's consoles neither read markup nor replace emoji codes (so rich's emoji table is
+    never loaded): a name such as "T:x: [/bold]" is printed as it is."""
+    from windcli.cli import render
+
+    console = render._console()
+    with console.capture() as captured:
+        console.print("T:x: :smile: [/bold]")
+    assert captured.get().strip() == "T:x: :smile: [/bold]"

@@ -29,8 +29,9 @@ def _console(stderr: bool = False) -> Console:
     width = None if probe.is_terminal else 160
     # markup=False: every string is shown as it is, so that a park, bus or turbine name such as
     # "[/bold]" can neither break the output (MarkupError) nor restyle it; windcli styles nothing
-    # through markup
-    return Console(stderr=stderr, highlight=False, width=width, markup=False)
+    # through markup. emoji=False likewise (a name "T:x:" stays "T:x:", not a cross mark), and rich
+    # then never loads its table of emoji codes (~0.003 s at start-up, docs/startup.md)
+    return Console(stderr=stderr, highlight=False, width=width, markup=False, emoji=False)
 
 
 out = _console()
