@@ -26,6 +26,10 @@ that of an installed windcli. Where PYTHONDONTWRITEBYTECODE is set (this session
 it) and nothing compiled them, every run would compile windcli's ~45 modules from source again,
 ~0.08 s of CPU (docs/startup.md, "Round 2"); ``--no-compile`` measures that case.
 A figure, not an assertion: nothing here fails on a slow run.
+
+``--instructions`` also counts the instructions of one run of each command under valgrind
+(callgrind), a figure that the other processes on a shared machine do not change (two runs of
+one tree agree to 0.05 %, docs/startup.md "Round 3"); each run takes ~30 s under valgrind.
 """
 
 from __future__ import annotations
@@ -33,7 +37,9 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import re
 import resource
+import shutil
 import statistics
 import subprocess
 import sys
@@ -56,6 +62,22 @@ def _time(cmd: list[str], env: dict[str, str] | None = None) -> tuple[float, flo
     return elapsed, cpu
 
 
+def _instructions(cmd: list[str], env: dict[str, str] | None = None) -> int:
+    """Instructions of one run of ``cmd`` under valgrind's callgrind (its "Collected" line)."""
+    done = subprocess.run(
+        ["valgrind", "--tool=callgrind", "--callgrind-out-file=/dev/null", *cmd],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        check=False,
+        env=env,
+    )
+    found = re.search(r"Collected\s*:\s*(\d+)", done.stderr)
+    if done.returncode != 0 or found is None:
+        raise SystemExit(f"valgrind {' '.join(cmd)} exited {done.returncode}: {done.stderr}")
+    return int(found.group(1))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--repeat", type=int, default=10)
@@ -63,6 +85,11 @@ def main() -> None:
     parser.add_argument("--windcli", type=Path, default=default)
     parser.add_argument(
         "--no-compile", action="store_true", help="do not compile windcli's byte code first"
+    )
+    parser.add_argument(
+        "--instructions",
+        action="store_true",
+        help="also count the instructions of one run of each command under valgrind",
     )
     args = parser.parse_args()
     if not args.no_compile:
@@ -100,6 +127,11 @@ def main() -> None:
             f"n={len(times)}; {med / floor:4.1f}x the interpreter; "
             f"CPU median {statistics.median(cpu[name]):.3f} s)"
         )
+    if args.instructions:
+        if shutil.which("valgrind") is None:
+            raise SystemExit("--instructions needs valgrind on PATH")
+        for name, (cmd, env) in commands.items():
+            print(f"{name:22s} {_instructions(cmd, env) / 1e6:8.1f} M instructions (valgrind)")
 
 
 if __name__ == "__main__":
