@@ -18,8 +18,24 @@ import pytest
 
 from windcli.turbine import aero
 
-#: modules that the IPM dispatch must not import (heavy, and not needed for it)
-HEAVY = ("cvxpy", "pandas", "matplotlib", "scipy.optimize", "casadi", "qpsolvers", "clarabel")
+#: modules that the IPM dispatch must not import (heavy, and not needed for it); the numpy
+#: submodules are those that scipy's copy of numpy's namespace imported (windcli/cli/scipy_clone.py)
+#: and numpy.ma, which np.unique imports (sp.diags_array and np.setdiff1d call it)
+HEAVY = (
+    "cvxpy",
+    "pandas",
+    "matplotlib",
+    "scipy.optimize",
+    "casadi",
+    "qpsolvers",
+    "clarabel",
+    "numpy.f2py",
+    "numpy.testing",
+    "numpy.polynomial",
+    "numpy.ma",
+    "importlib.resources",  # tempfile, shutil, zipfile: windcli/shipped.py finds the files
+    "scipy.sparse.csgraph",  # the park's island check is a breadth-first pass (network/park.py)
+)
 
 PROBE = """
 import json, sys
@@ -86,3 +102,129 @@ def test_cp_max_closed_form_is_the_maximum() -> None:
     # the printed values (sec. II-C and docs/turbine.md)
     assert aero.cp_max() == pytest.approx(0.43821, abs=5e-6)
     assert lam == pytest.approx(6.3250, abs=5e-5)
+
+
+#: prints what scipy's copy of numpy's namespace holds, after a command (or a plain import)
+CLONE_PROBE = """
+import json, sys
+if {command!r}:
+    from windcli.cli import main
+    main(["dispatch", "--case", "b"])
+else:
+    import scipy.sparse
+import numpy as np
+from windcli.cli import scipy_clone
+clone = sys.modules[scipy_clone.CLONE]
+names = dir(clone)
+print(json.dumps({{
+    "names": names,
+    "same": sorted(n for n in names if n in dir(np) and getattr(clone, n) is getattr(np, n)),
+    "numpy_all": sorted(np.__all__),
+    "numpy_dir": sorted(dir(np)),
+    "finder_left": any(f is scipy_clone._CloneFinder for f in sys.meta_path),
+}}), file=sys.stderr)
+"""
+
+
+def _clone(command: bool) -> dict[str, object]:
+    done = subprocess.run(
+        [sys.executable, "-c", CLONE_PROBE.format(command=command)],
+        capture_output=True,
+        text=True,
+        check=True,
+        timeout=120,
+    )
+    out: dict[str, object] = json.loads(done.stderr.strip().splitlines()[-1])
+    return out
+
+
+def test_scipy_clone_of_numpy_is_the_same_made_lazily() -> None:
+    """The CLI lets scipy copy numpy's namespace without importing numpy.f2py & co.
+    (windcli/cli/scipy_clone.py): the copy lists the same names as scipy's own (a plain
+    ``import scipy.sparse``), each deferred submodule is numpy's own object when asked for,
+    numpy's ``__all__`` and ``dir()`` are as they were, and the finder is gone."""
+    lean, plain = _clone(True), _clone(False)
+    assert lean["names"] == plain["names"]
+    assert lean["numpy_all"] == plain["numpy_all"]
+    assert lean["numpy_dir"] == plain["numpy_dir"]
+    assert lean["finder_left"] is False
+    names = plain["names"]
+    assert isinstance(names, list)
+    from windcli.cli import scipy_clone
+
+    deferred = sorted(scipy_clone.DEFERRED & set(names))
+    assert "f2py" in deferred and "testing" in deferred  # the step did something to check
+    same = lean["same"]
+    assert isinstance(same, list) and set(deferred) <= set(same)
+    assert lean["same"] == plain["same"]
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_row_scaling_is_the_diagonal_matrix_it_replaces(seed: int) -> None:
+    """kkt.row_scaling (built without dia_array, which imports numpy.ma) is sp.diags_array's
+    diagonal in CSR, array for array, and so gives the same product with a Jacobian: bit for
+    bit (the same CSR-CSR product routine on the same operands), zeros of the scale included."""
+    import scipy.sparse as sp
+
+    from windcli.optimize.kkt import row_scaling
+
+    rng = np.random.default_rng(seed)
+    m, n = (int(v) for v in rng.integers(1, 40, 2))
+    scale = rng.random(m)
+    scale[rng.random(m) < 0.2] = 0.0
+    jac = sp.csr_matrix(sp.random(m, n, density=0.3, random_state=seed, format="csr"))
+    ours, theirs = row_scaling(scale), sp.diags_array(scale).tocsr()
+    for a, b in ((ours, theirs), (ours @ jac, theirs @ jac)):
+        assert a.shape == b.shape
+        assert a.indptr.dtype == b.indptr.dtype and a.indices.dtype == b.indices.dtype
+        assert np.array_equal(a.indptr, b.indptr) and np.array_equal(a.indices, b.indices)
+        assert np.array_equal(a.data, b.data)
+
+
+@pytest.mark.parametrize("package", ["windcli.data", "windcli.studydefs"])
+def test_shipped_files_is_what_importlib_resources_gives(package: str) -> None:
+    """windcli.shipped.files (no importlib.resources at start-up) is, for a package installed as
+    files, the same Path as importlib.resources.files, and it lists the same files."""
+    from importlib import resources
+
+    from windcli import shipped
+
+    ours, theirs = shipped.files(package), resources.files(package)
+    assert type(ours) is type(theirs) and ours == theirs
+    assert sorted(p.name for p in ours.iterdir()) == sorted(p.name for p in theirs.iterdir())
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_island_check_finds_what_connected_components_finds(seed: int) -> None:
+    """park._check_connected (a breadth-first pass, no scipy.sparse.csgraph at start-up) names
+    the same first island bus as scipy's connected_components, or none when there is none."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    from windcli.errors import InputError
+    from windcli.network.park import _check_connected
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 30))
+    m = int(rng.integers(0, 2 * n))
+    f, t = rng.integers(0, n, m), rng.integers(0, n, m)
+    grid = int(rng.integers(0, n))
+    names = [f"B{k}" for k in range(n)]
+    _, labels = connected_components(coo_matrix((np.ones(m), (f, t)), shape=(n, n)), directed=False)
+    island = np.flatnonzero(labels != labels[grid])
+    if island.size:
+        with pytest.raises(InputError, match=f"'B{island[0]}'.*island of {island.size} bus"):
+            _check_connected("park", names, grid, f, t)
+    else:
+        _check_connected("park", names, grid, f, t)
+
+
+def test_the_consoles_print_names_as_they_are() -> None:
+    """render's consoles neither read markup nor replace emoji codes (so rich's emoji table is
+    never loaded): a name such as "T:x: [/bold]" is printed as it is."""
+    from windcli.cli import render
+
+    console = render._console()
+    with console.capture() as captured:
+        console.print("T:x: :smile: [/bold]")
+    assert captured.get().strip() == "T:x: :smile: [/bold]"
