@@ -391,6 +391,18 @@ class BlockKKT:
 
 _PAD_MAX = 8  # np.add.reduceat sums groups of up to 8 terms left to right (BatchLDL)
 
+try:  # BatchLDL's hot loops compiled (setup.py, optional): the numpy path's floats bit for bit
+    from windcli.optimize import _batch_ldl as _kernel
+except ImportError:  # pragma: no cover (not built: the numpy path)
+    _kernel = None
+
+
+def ldl_path() -> str:
+    """Which path a new :class:`BatchLDL` runs: "c" (the compiled kernel
+    windcli/optimize/_batch_ldl.c, built by ``pip install``) or "numpy" (it was not built).
+    Both give the same floats bit for bit (docs/ipm.md, "Batched solves")."""
+    return "numpy" if _kernel is None else "c"
+
 
 def _groups(sorted_keys: IntArray) -> tuple[IntArray, IntArray]:
     """The distinct keys of a sorted array and where each run starts (for np.add.reduceat)."""
@@ -450,6 +462,58 @@ class BatchLDL:
         pr, pc = inv_perm[rows], inv_perm[cols]
         self._pr, self._pc = pr, pc
         self._symbolic(pr, pc)
+        self._kern = _kernel
+        #: the path this solver runs, "c" or "numpy" (:func:`ldl_path`)
+        self.path = "numpy" if self._kern is None else "c"
+        if self._kern is not None:
+            self._pack()
+
+    def _pack(self) -> None:
+        """The levels as flat int64 arrays and a table per level, for the compiled kernel
+        (_batch_ldl.c): the same index arrays as the numpy path's, concatenated."""
+        i64 = np.int64
+        meta, parts = [], {k: [] for k in ("pp", "q", "kk", "st", "uq", "ls", "lj")}
+        at = {"pp": 0, "st": 0, "ls": 0}
+        for pp, q, kk, starts, width, uniq, ls, lj in self._levels:
+            meta.append([at["pp"], pp.size, at["st"], uniq.size, width, at["ls"], ls.size])
+            for key, a in (("pp", pp), ("q", q), ("kk", kk), ("st", starts), ("uq", uniq)):
+                parts[key].append(a)
+            parts["ls"].append(ls)
+            parts["lj"].append(lj)
+            at["pp"] += pp.size
+            at["st"] += uniq.size
+            at["ls"] += ls.size
+
+        def cat(a: list[IntArray]) -> IntArray:
+            return np.ascontiguousarray(np.concatenate(a) if a else np.zeros(0), dtype=i64)
+
+        self._kf = (np.array(meta, dtype=i64).reshape(-1, 7), *(cat(parts[k]) for k in parts))
+        solves = []
+        for steps in (self._fwd, self._bwd):
+            m_, idx_, st_ = [], [], []
+            io = so = 0
+            for lo, hi, idx, st, a, c, w in steps:
+                m_.append([lo, hi, io, so, a, c, w])
+                idx_.append(idx)
+                st_.append(st)
+                io += idx.size
+                so += st.size
+            solves += [np.array(m_, dtype=i64).reshape(-1, 7), cat(idx_), cat(st_)]
+        self._ks = tuple(solves)
+        self._init_csr = (
+            self._init.indptr.astype(i64),
+            self._init.indices.astype(i64),
+            np.ascontiguousarray(self._init.data, dtype=float),
+        )
+        lower = np.zeros(self.size, dtype=i64)
+        lower[self._lower_rows] = 1
+        self._kmat_csr = (
+            self._kmat.indptr.astype(i64),
+            self._kmat.indices.astype(i64),
+            np.ascontiguousarray(self._kmat.data, dtype=float),
+            np.ascontiguousarray(self._pc_r, dtype=i64),
+            lower,
+        )
 
     def _symbolic(self, pr: IntArray, pc: IntArray) -> None:
         size = self.size
@@ -662,10 +726,20 @@ class BatchLDL:
         vt[nw + self.n : nw + self.n + nj] = jt
         vt[nw + self.n + nj : nw + self.n + 2 * nj] = jt
         vt[nw + self.n + 2 * nj :] = -self.delta_c
+        if self._kern is not None and p.size:
+            # the same operations as the numpy path below, in the same order (_batch_ldl.c)
+            s = np.empty((self.n_slots + 1, p.size))
+            self._kern.csr_matvecs(*self._init_csr, vt, s, p.size)
+            self._kern.factorise(s, *self._kf, p.size)
+        else:
+            s = self._factorise_numpy(vt)
+        return self._keep(s, vt, p)
+
+    def _factorise_numpy(self, vt: FloatArray) -> FloatArray:
+        """The numeric factorisation's slots (n_slots + 1, k) by numpy, level by level."""
         s = np.asarray(self._init @ vt)
-        size = self.size
         with np.errstate(all="ignore"):
-            k = p.size
+            k = vt.shape[1]
             for pp, q, kk, starts, width, uniq, ls, lj in self._levels:
                 if pp.size:
                     t = s[pp] * s[q] * s[kk]
@@ -678,6 +752,11 @@ class BatchLDL:
                         s[uniq] -= t[:ng] + t[ng:].reshape(ng, width - 1, k).sum(axis=1)
                 if ls.size:
                     s[ls] /= s[lj]
+        return s
+
+    def _keep(self, s: FloatArray, vt: FloatArray, p: IntArray) -> tuple[BoolArray, BoolArray]:
+        """Inertia and the factor's values kept for the solves, from the factorised slots."""
+        size = self.size
         d = s[:size]
         ok = np.all(np.isfinite(s), axis=0) & np.all(d != 0.0, axis=0)
         npos = np.sum(d > 0, axis=0)
@@ -703,6 +782,11 @@ class BatchLDL:
         y = np.empty((size + 1, k))
         y[:size] = b
         y[size] = 0.0  # the padding's row
+        if self._kern is not None and k:
+            # the same operations as below, in the same order (_batch_ldl.c)
+            c = np.ascontiguousarray
+            self._kern.solve(y, c(lf), c(lb), c(dr), *self._ks, k)
+            return y[:size]
 
         def level(
             lv: FloatArray, lo: int, hi: int, idx: IntArray, starts: IntArray, w: int
@@ -737,8 +821,15 @@ class BatchLDL:
             sol = self._solve_reg(lf, lb, dr, b)
             lower = self._lower_rows
             for _ in range(self.refine_steps):
-                res = b - self._kmat @ (vals * sol[self._pc_r])
-                res[lower] -= self.delta_c * sol[lower]
+                if self._kern is not None and p.size:  # the same operations (_batch_ldl.c)
+                    res = b.copy()
+                    c = np.ascontiguousarray
+                    self._kern.kkt_residual(
+                        *self._kmat_csr, c(vals), c(sol), res, self.delta_c, p.size
+                    )
+                else:
+                    res = b - self._kmat @ (vals * sol[self._pc_r])
+                    res[lower] -= self.delta_c * sol[lower]
                 need = np.max(np.abs(res), axis=0) > 1e-15 * norm
                 if not np.any(need):
                     break

@@ -1,0 +1,21 @@
+"""The optional compiled kernel of BatchLDL (windcli/optimize/_batch_ldl.c); everything else is
+in pyproject.toml. ``optional=True``: if the compiler fails, the install goes on and
+windcli.optimize.batch_ipm runs its numpy path (the same floats, docs/ipm.md)."""
+
+import sys
+
+from setuptools import Extension, setup
+
+# The kernel must give the numpy path's floats bit for bit: no fast-math, no fused multiply-add.
+FLAGS = [] if sys.platform == "win32" else ["-fno-fast-math", "-ffp-contract=off"]
+
+setup(
+    ext_modules=[
+        Extension(
+            "windcli.optimize._batch_ldl",
+            sources=["windcli/optimize/_batch_ldl.c"],
+            extra_compile_args=FLAGS,
+            optional=True,
+        )
+    ]
+)
