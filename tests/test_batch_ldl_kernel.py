@@ -1,0 +1,227 @@
+"""BatchLDL's compiled kernel (windcli/optimize/_batch_ldl.c) against its numpy path.
+
+The kernel is an optional extension: where it is built, a sweep must give the same rows as
+where it is not, so every comparison here is exact (``np.array_equal``, and for floats the bits
+themselves, zero's sign included): no tolerance. The kernel's comparisons are skipped where the
+extension was not built (the install goes on without it, setup.py); the numpy path is run in
+every case (the kernel monkeypatched away).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from test_batch_dispatch import random_steps
+
+import windcli.optimize.batch_ipm as batch_ipm
+from windcli import api
+from windcli.dispatch.availability import turbine_power_curve_mw
+from windcli.dispatch.batch import BatchDispatchProblem
+from windcli.dispatch.problem import PreparedPark, Weights
+from windcli.dispatch.solvers import SolveOptions, get_solver
+from windcli.network.generate import generate_park_doc
+from windcli.network.park import load_park, park_from_dict
+from windcli.optimize.batch_ipm import BatchLDL, ldl_path, solve_batch_ipm
+
+KERNEL = batch_ipm._kernel
+needs_kernel = pytest.mark.skipif(KERNEL is None, reason="the optional extension is not built")
+
+
+def same_bits(a: np.ndarray, b: np.ndarray) -> bool:
+    """Equal arrays, floats equal in every bit (so -0.0 differs from 0.0 and NaN equals NaN)."""
+    a, b = np.asarray(a), np.asarray(b)
+    if a.dtype != b.dtype or a.shape != b.shape:
+        return False
+    if a.dtype.kind == "f":
+        return np.array_equal(np.ascontiguousarray(a).view(np.int64), b.view(np.int64))
+    return np.array_equal(a, b)
+
+
+@pytest.fixture(scope="module")
+def gen40() -> PreparedPark:
+    return PreparedPark(park_from_dict(generate_park_doc(4, 10)))
+
+
+@pytest.fixture(scope="module")
+def paper() -> PreparedPark:
+    return PreparedPark(load_park(None))
+
+
+def both_paths(prepared: PreparedPark, k: int, dense_threshold: int | None) -> list:
+    requests, avail = random_steps(prepared.park, k, seed=5)
+    opts = get_solver("ipm").ipm_options(SolveOptions())  # type: ignore[attr-defined]
+    if dense_threshold is not None:
+        opts = dataclasses.replace(opts, dense_threshold=dense_threshold)
+    out = []
+    for kernel in (KERNEL, None):
+        batch_ipm._kernel = kernel
+        try:
+            bp = BatchDispatchProblem.from_steps(prepared, Weights.case("b"), requests, avail)
+            out.append(solve_batch_ipm(bp, opts))
+        finally:
+            batch_ipm._kernel = KERNEL
+    return out
+
+
+@needs_kernel
+@pytest.mark.parametrize(
+    ("park", "dense_threshold"),
+    # the paper park's blocks (68 rows) take the null-space path by default: BatchLDL forced
+    [("gen40", None), ("paper", 0)],
+)
+def test_batched_ipm_is_the_numpy_paths_bit_for_bit(park: str, dense_threshold, request) -> None:
+    """Every result of a batch (points, multipliers, residuals, iterations, statuses) from
+    the kernel and from numpy: the same bits (no tolerance: sweep rows must not depend on
+    whether the extension was built)."""
+    prepared = request.getfixturevalue(park)
+    c, ref = both_paths(prepared, 24, dense_threshold)
+    assert c.factorisations == ref.factorisations > 0
+    for f in dataclasses.fields(c):
+        if f.name == "solve_time_s":
+            continue
+        a, b = getattr(c, f.name), getattr(ref, f.name)
+        if isinstance(a, np.ndarray):
+            assert same_bits(a, b), f.name
+        else:
+            assert a == b, f.name
+
+
+def series(park, n: int) -> dict[str, np.ndarray]:
+    """n steps of winds around 9.5 m/s, requests at 90 % of the available power (every fifth
+    at 110 %), Q at 0.2 P."""
+    rng = np.random.default_rng(2)
+    wind = np.round(np.clip(9.5 + rng.normal(0.0, 1.0, (n, park.n_turbine)), 3.5, 24.0), 3)
+    po = np.array([turbine_power_curve_mw(park, w)[0].sum() for w in wind])
+    p = np.round(np.where(np.arange(n) % 5 == 4, 1.1, 0.9) * po, 4)
+    cols = {"time": 600.0 * np.arange(n), "p_request_mw": p, "q_request_mvar": np.round(0.2 * p, 4)}
+    for i, name in enumerate(park.turbine_names):
+        cols[f"wind_ms:{name}"] = wind[:, i]
+    return cols
+
+
+@needs_kernel
+def test_sweep_rows_do_not_depend_on_the_kernel(gen40: PreparedPark) -> None:
+    """A 40-turbine sweep (BatchLDL's blocks) with and without the kernel: the same rows,
+    every column, bit for bit."""
+    park = gen40.park
+    data = series(park, 30)
+    frames = []
+    for kernel in (KERNEL, None):
+        batch_ipm._kernel = kernel
+        try:
+            frames.append(api.sweep(data, park, case="b", tol=1e-10).to_frame())
+        finally:
+            batch_ipm._kernel = KERNEL
+    c, ref = frames
+    assert list(c.columns) == list(ref.columns)
+    for col in c.columns:
+        assert same_bits(c[col].to_numpy(), ref[col].to_numpy()), col
+
+
+def test_fallback_without_the_kernel_solves(monkeypatch) -> None:
+    """With the kernel away, BatchLDL runs numpy and says so; its solves are K^-1 b (1e-9
+    relative: refinement on the -1e-9 regularised factor, as in test_batch_ipm)."""
+    monkeypatch.setattr(batch_ipm, "_kernel", None)
+    assert ldl_path() == "numpy"
+    _, x, ref, path = random_kkt_solve()
+    assert path == "numpy"
+    np.testing.assert_allclose(x, ref, rtol=1e-9, atol=1e-9 * np.abs(ref).max())
+
+
+@needs_kernel
+def test_kernel_solves_and_matches_the_fallback() -> None:
+    assert ldl_path() == "c"
+    right_c, x_c, ref, path = random_kkt_solve()
+    assert path == "c"
+    batch_ipm._kernel = None
+    try:
+        right_n, x_n, _, _ = random_kkt_solve()
+    finally:
+        batch_ipm._kernel = KERNEL
+    np.testing.assert_allclose(x_c, ref, rtol=1e-9, atol=1e-9 * np.abs(ref).max())
+    assert same_bits(right_c, right_n)
+    assert same_bits(x_c, x_n)
+
+
+def random_kkt_solve():
+    """A random KKT system of a banded pattern (n 30, m 12), 20 blocks, solved by BatchLDL,
+    some blocks refactorised alone; with a dense solve of each block for reference."""
+    rng = np.random.default_rng(3)
+    n, m, k = 30, 12, 20
+    wr, wc = np.nonzero(np.abs(np.subtract.outer(np.arange(n), np.arange(n))) <= 2)
+    jr = np.repeat(np.arange(m), 4)
+    jc = (np.arange(m)[:, None] * 2 + np.arange(4)[None, :]).ravel() % n
+    w = rng.normal(0.0, 0.3, (k, wr.size))
+    w = 0.5 * (w + w[:, np.lexsort((wr, wc))])  # W symmetric
+    jd = rng.normal(0.0, 1.0, (k, jr.size))
+    sig = rng.uniform(1.0, 3.0, (k, n))
+    free = np.ones((k, n), dtype=bool)
+    ldl = BatchLDL(n, m, (wr, wc), (jr, jc), 1e-9, 3)
+    ldl.begin(w, sig, jd, free)
+    right, _ = ldl.factorise_with(np.zeros(k), np.arange(k))
+    sub = np.array([3, 7, 11])
+    ldl.factorise_with(np.full(sub.size, 0.5), sub)
+    rhs = rng.normal(0.0, 1.0, (k, n + m))
+    x = ldl.solve(rhs, np.arange(k))
+    ref = np.empty_like(rhs)
+    for b in range(k):
+        wm = np.zeros((n, n))
+        np.add.at(wm, (wr, wc), w[b])
+        jm = np.zeros((m, n))
+        np.add.at(jm, (jr, jc), jd[b])
+        dw = 0.5 if b in sub else 0.0
+        kk = np.block([[wm + np.diag(sig[b] + dw), jm.T], [jm, np.zeros((m, m))]])
+        ref[b] = np.linalg.solve(kk, rhs[b])
+    return right, x, ref, ldl.path
+
+
+@needs_kernel
+@pytest.mark.parametrize("width", [0, 1, 2, 5, 8])
+def test_level_sums_are_numpys(width: int) -> None:
+    """One factorisation level with groups of 1 to 300 terms (beyond numpy's 8-accumulator
+    and 128-term blocks of its pairwise sum) or padded to ``width``: the kernel's update of s
+    is that of the numpy expression, bit for bit (random magnitudes over 12 decades, so that
+    any other order of the sums rounds differently)."""
+    rng = np.random.default_rng(width)
+    kcols = 7
+    sizes = np.array([1, 2, 3, 7, 8, 9, 15, 16, 17, 64, 127, 128, 129, 130, 255, 300])
+    if width:
+        sizes = np.minimum(sizes, width)
+    n_rows = 2000
+    s = rng.normal(0.0, 1.0, (n_rows, kcols)) * 10.0 ** rng.uniform(-6, 6, (n_rows, kcols))
+    uniq = np.arange(sizes.size) + 1500
+    n_terms = int(sizes.sum()) if width == 0 else sizes.size * width
+    pp, q, kk = (rng.integers(0, 1400, n_terms) for _ in range(3))
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
+    ls = np.arange(1600, 1640)
+    lj = rng.integers(0, 1400, ls.size)
+    ref = s.copy()
+    t = ref[pp] * ref[q] * ref[kk]
+    ng = uniq.size
+    if width == 0:
+        ref[uniq] -= np.add.reduceat(t, starts, axis=0)
+    elif width == 1:
+        ref[uniq] -= t
+    else:
+        ref[uniq] -= t[:ng] + t[ng:].reshape(ng, width - 1, kcols).sum(axis=1)
+    ref[ls] /= ref[lj]
+    meta = np.array([[0, n_terms, 0, ng, width, 0, ls.size]], dtype=np.int64)
+    got = s.copy()
+    KERNEL.factorise(got, meta, pp, q, kk, starts, uniq, ls, lj, kcols)
+    assert same_bits(got, ref)
+
+
+@needs_kernel
+def test_kernel_refuses_bad_input() -> None:
+    """Out-of-range indices and wrong dtypes raise instead of reading past an array."""
+    s = np.zeros((4, 2))
+    meta = np.array([[0, 1, 0, 1, 1, 0, 0]], dtype=np.int64)
+    one, bad, empty = np.array([1]), np.array([9]), np.zeros(0, dtype=np.int64)
+    with pytest.raises(IndexError):
+        KERNEL.factorise(s, meta, bad, one, one, np.array([0]), one, empty, empty, 2)
+    with pytest.raises(TypeError):
+        KERNEL.factorise(s, meta, one.astype(np.int32), one, one, one, one, empty, empty, 2)
+    with pytest.raises(TypeError):
+        KERNEL.factorise(s[:, :1], meta, one, one, one, one, one, empty, empty, 1)
