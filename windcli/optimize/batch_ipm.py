@@ -37,9 +37,10 @@ References: those of :mod:`windcli.optimize.ipm` ([Meh92], [WB06], [ZM], [Van95]
 
 from __future__ import annotations
 
+import importlib
 import time
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -391,10 +392,17 @@ class BlockKKT:
 
 _PAD_MAX = 8  # np.add.reduceat sums groups of up to 8 terms left to right (BatchLDL)
 
-try:  # BatchLDL's hot loops compiled (setup.py, optional): the numpy path's floats bit for bit
-    from windcli.optimize import _batch_ldl as _kernel
-except ImportError:  # pragma: no cover (not built: the numpy path)
-    _kernel = None
+
+def _load_kernel() -> Any:
+    """BatchLDL's hot loops compiled (_batch_ldl.c, the optional extension of setup.py): the
+    numpy path's floats bit for bit; None where it was not built."""
+    try:
+        return importlib.import_module("windcli.optimize._batch_ldl")
+    except ImportError:  # pragma: no cover (not built: the numpy path)
+        return None
+
+
+_kernel = _load_kernel()
 
 
 def ldl_path() -> str:
@@ -410,6 +418,15 @@ def _groups(sorted_keys: IntArray) -> tuple[IntArray, IntArray]:
         return sorted_keys, np.zeros(0, dtype=np.int64)
     starts = np.flatnonzero(np.concatenate([[True], sorted_keys[1:] != sorted_keys[:-1]]))
     return sorted_keys[starts], starts.astype(np.int64)
+
+
+#: BatchLDL's structure per pattern (BatchLDL.__init__), and the attributes it consists of
+_LDL_STRUCTURES: dict[tuple[object, ...], dict[str, Any]] = {}
+_LDL_STRUCTURE_ATTRS = (
+    "n", "m", "size", "n_triplets", "inv_perm", "perm", "_pr", "_pc", "n_slots", "_init",
+    "_levels", "_order", "_fwd", "_bwd", "_fs_all", "_bs_all", "_perm_r", "_inv_r", "_pc_r",
+    "_kmat", "_lower_rows", "_kf", "_ks", "_init_csr", "_kmat_csr",
+)  # fmt: skip
 
 
 class BatchLDL:
@@ -435,10 +452,33 @@ class BatchLDL:
         delta_c: float,
         refine_steps: int,
     ) -> None:
-        self.n, self.m, self.size = n, m, n + m
         self.delta_c = delta_c
         self.refine_steps = refine_steps
         self.factorisations = 0
+        self._kern = _kernel
+        #: the path this solver runs, "c" or "numpy" (:func:`ldl_path`)
+        self.path = "numpy" if self._kern is None else "c"
+        # the structure (order, symbolic factorisation, index arrays) depends on the patterns
+        # only: built once per pattern and process (a sweep makes a solver per chunk; 35-40 ms
+        # each on 40 turbines), shared read-only
+        key = (n, m, *(np.asarray(a, dtype=np.int64).tobytes() for a in (*w_pattern, *j_pattern)))
+        cached = _LDL_STRUCTURES.get(key)
+        if cached is None:
+            self._structure(n, m, w_pattern, j_pattern)
+            cached = {a: getattr(self, a) for a in _LDL_STRUCTURE_ATTRS}
+            if len(_LDL_STRUCTURES) >= 16:
+                _LDL_STRUCTURES.pop(next(iter(_LDL_STRUCTURES)))
+            _LDL_STRUCTURES[key] = cached
+        self.__dict__.update(cached)
+
+    def _structure(
+        self,
+        n: int,
+        m: int,
+        w_pattern: tuple[IntArray, IntArray],
+        j_pattern: tuple[IntArray, IntArray],
+    ) -> None:
+        self.n, self.m, self.size = n, m, n + m
         size = self.size
         rows, cols = _kkt_triplets(n, m, w_pattern, j_pattern)
         self.n_triplets = rows.size
@@ -462,17 +502,16 @@ class BatchLDL:
         pr, pc = inv_perm[rows], inv_perm[cols]
         self._pr, self._pc = pr, pc
         self._symbolic(pr, pc)
-        self._kern = _kernel
-        #: the path this solver runs, "c" or "numpy" (:func:`ldl_path`)
-        self.path = "numpy" if self._kern is None else "c"
-        if self._kern is not None:
-            self._pack()
+        self._pack()
 
     def _pack(self) -> None:
         """The levels as flat int64 arrays and a table per level, for the compiled kernel
         (_batch_ldl.c): the same index arrays as the numpy path's, concatenated."""
         i64 = np.int64
-        meta, parts = [], {k: [] for k in ("pp", "q", "kk", "st", "uq", "ls", "lj")}
+        meta: list[list[int]] = []
+        parts: dict[str, list[IntArray]] = {
+            k: [] for k in ("pp", "q", "kk", "st", "uq", "ls", "lj")
+        }
         at = {"pp": 0, "st": 0, "ls": 0}
         for pp, q, kk, starts, width, uniq, ls, lj in self._levels:
             meta.append([at["pp"], pp.size, at["st"], uniq.size, width, at["ls"], ls.size])
@@ -488,12 +527,14 @@ class BatchLDL:
             return np.ascontiguousarray(np.concatenate(a) if a else np.zeros(0), dtype=i64)
 
         self._kf = (np.array(meta, dtype=i64).reshape(-1, 7), *(cat(parts[k]) for k in parts))
-        solves = []
+        solves: list[IntArray] = []
         for steps in (self._fwd, self._bwd):
-            m_, idx_, st_ = [], [], []
+            m_: list[list[int]] = []
+            idx_: list[IntArray] = []
+            st_: list[IntArray] = []
             io = so = 0
-            for lo, hi, idx, st, a, c, w in steps:
-                m_.append([lo, hi, io, so, a, c, w])
+            for lo, hi, idx, st, v0, v1, w in steps:
+                m_.append([lo, hi, io, so, v0, v1, w])
                 idx_.append(idx)
                 st_.append(st)
                 io += idx.size
@@ -784,8 +825,8 @@ class BatchLDL:
         y[size] = 0.0  # the padding's row
         if self._kern is not None and k:
             # the same operations as below, in the same order (_batch_ldl.c)
-            c = np.ascontiguousarray
-            self._kern.solve(y, c(lf), c(lb), c(dr), *self._ks, k)
+            cg = np.ascontiguousarray
+            self._kern.solve(y, cg(lf), cg(lb), cg(dr), *self._ks, k)
             return y[:size]
 
         def level(
@@ -823,9 +864,9 @@ class BatchLDL:
             for _ in range(self.refine_steps):
                 if self._kern is not None and p.size:  # the same operations (_batch_ldl.c)
                     res = b.copy()
-                    c = np.ascontiguousarray
+                    cg = np.ascontiguousarray
                     self._kern.kkt_residual(
-                        *self._kmat_csr, c(vals), c(sol), res, self.delta_c, p.size
+                        *self._kmat_csr, cg(vals), cg(sol), res, self.delta_c, p.size
                     )
                 else:
                     res = b - self._kmat @ (vals * sol[self._pc_r])
