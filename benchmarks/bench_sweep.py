@@ -54,6 +54,7 @@ from windcli.dispatch.availability import resolve_availability, turbine_power_cu
 from windcli.dispatch.problem import PreparedPark, Request, Weights
 from windcli.network.generate import generate_park_doc
 from windcli.network.park import Park, load_park, park_from_dict
+from windcli.optimize.batch_ipm import ldl_path
 from windcli.sweep.engine import CHUNK_STEPS
 
 RESULTS = Path(__file__).resolve().parent / "results" / "sweep.json"
@@ -277,8 +278,15 @@ def main() -> None:
     ap.add_argument("--parks", nargs="+", default=["paper", "gen40"])
     args = ap.parse_args()
     note = machine_note()
-    out: dict[str, Any] = {"machine": note, "steps": args.steps, "parks": {}}
+    # BatchLDL's path (40 turbines): the compiled kernel or numpy (not built); the same floats
+    out: dict[str, Any] = {
+        "machine": note,
+        "steps": args.steps,
+        "ldl_path": ldl_path(),
+        "parks": {},
+    }
     print(f"machine: {note}")
+    print(f"BatchLDL path: {ldl_path()}")
     with tempfile.TemporaryDirectory() as tmp:
         tmpd = Path(tmp)
         # One short sweep on another park first, so that what a process pays once (importing

@@ -10,6 +10,9 @@ every case (the kernel monkeypatched away).
 from __future__ import annotations
 
 import dataclasses
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -225,3 +228,13 @@ def test_kernel_refuses_bad_input() -> None:
         KERNEL.factorise(s, meta, one.astype(np.int32), one, one, one, one, empty, empty, 2)
     with pytest.raises(TypeError):
         KERNEL.factorise(s[:, :1], meta, one, one, one, one, one, empty, empty, 1)
+
+
+def test_environment_selects_the_numpy_path() -> None:
+    """WINDCLI_LDL=numpy: a process runs the numpy path even where the kernel is built (what
+    benchmarks/bench_sweep.py's fallback runs use)."""
+    code = "from windcli.optimize.batch_ipm import ldl_path; print(ldl_path())"
+    env = {**os.environ, "WINDCLI_LDL": "numpy"}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "numpy"

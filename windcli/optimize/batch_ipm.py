@@ -38,6 +38,7 @@ References: those of :mod:`windcli.optimize.ipm` ([Meh92], [WB06], [ZM], [Van95]
 from __future__ import annotations
 
 import importlib
+import os
 import time
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -395,7 +396,10 @@ _PAD_MAX = 8  # np.add.reduceat sums groups of up to 8 terms left to right (Batc
 
 def _load_kernel() -> Any:
     """BatchLDL's hot loops compiled (_batch_ldl.c, the optional extension of setup.py): the
-    numpy path's floats bit for bit; None where it was not built."""
+    numpy path's floats bit for bit; None where it was not built or where the environment
+    says ``WINDCLI_LDL=numpy`` (to time the numpy path, benchmarks/bench_sweep.py)."""
+    if os.environ.get("WINDCLI_LDL", "") == "numpy":
+        return None
     try:
         return importlib.import_module("windcli.optimize._batch_ldl")
     except ImportError:  # pragma: no cover (not built: the numpy path)
