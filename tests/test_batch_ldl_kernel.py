@@ -181,19 +181,25 @@ def random_kkt_solve():
 
 
 @needs_kernel
+@pytest.mark.parametrize("kcols", [1, 7])
+@pytest.mark.parametrize("zeros", [False, True], ids=["values", "signed-zeros"])
 @pytest.mark.parametrize("width", [0, 1, 2, 5, 8])
-def test_level_sums_are_numpys(width: int) -> None:
+def test_level_sums_are_numpys(width: int, zeros: bool, kcols: int) -> None:
     """One factorisation level with groups of 1 to 300 terms (beyond numpy's 8-accumulator
     and 128-term blocks of its pairwise sum) or padded to ``width``: the kernel's update of s
     is that of the numpy expression, bit for bit (random magnitudes over 12 decades, so that
-    any other order of the sums rounds differently)."""
+    any other order of the sums rounds differently; or most entries +0.0 and -0.0, so that
+    where a sum starts shows in the sign of a zero); one block (numpy then reduces along a
+    contiguous axis) and seven."""
     rng = np.random.default_rng(width)
-    kcols = 7
     sizes = np.array([1, 2, 3, 7, 8, 9, 15, 16, 17, 64, 127, 128, 129, 130, 255, 300])
     if width:
         sizes = np.minimum(sizes, width)
     n_rows = 2000
     s = rng.normal(0.0, 1.0, (n_rows, kcols)) * 10.0 ** rng.uniform(-6, 6, (n_rows, kcols))
+    if zeros:
+        zero = rng.random((n_rows, kcols)) < 0.8
+        s[zero] = np.where(rng.random(int(zero.sum())) < 0.5, 0.0, -0.0)
     uniq = np.arange(sizes.size) + 1500
     n_terms = int(sizes.sum()) if width == 0 else sizes.size * width
     pp, q, kk = (rng.integers(0, 1400, n_terms) for _ in range(3))
@@ -209,7 +215,8 @@ def test_level_sums_are_numpys(width: int) -> None:
         ref[uniq] -= t
     else:
         ref[uniq] -= t[:ng] + t[ng:].reshape(ng, width - 1, kcols).sum(axis=1)
-    ref[ls] /= ref[lj]
+    with np.errstate(all="ignore"):  # zeros divide: +-inf and NaN, compared bit for bit too
+        ref[ls] /= ref[lj]
     meta = np.array([[0, n_terms, 0, ng, width, 0, ls.size]], dtype=np.int64)
     got = s.copy()
     KERNEL.factorise(got, meta, pp, q, kk, starts, uniq, ls, lj, kcols)

@@ -3,7 +3,7 @@
  * Every function does the arithmetic of the numpy path in BatchLDL (windcli/optimize/
  * batch_ipm.py) in the same order, so that the floats are the same bit for bit: products as
  * numpy evaluates them left to right ((a*b)*c), the padded sums as t_0 + (t_1 + ... + t_w-1)
- * with the inner sum left to right (what ndarray.sum over an outer axis does), the sums wider
+ * with the inner sum from +0.0 left to right (what ndarray.sum over an outer axis does), the sums wider
  * than the padding as np.add.reduceat does (t_0 + numpy's pairwise sum of the rest), and the
  * sparse products as scipy's csr_matvecs (y = 0, then y += a * x entry by entry). It must be
  * compiled without -ffast-math and with -ffp-contract=off (no fused multiply-add), see setup.py.
@@ -94,7 +94,8 @@ static double pairwise_sum(const double *a, Py_ssize_t n, Py_ssize_t stride) {
  *            np.add.reduceat(t, starts, axis=0);
  *   width 1: one term per group (row g);
  *   width w: row g is the first term, rows ng + g*(w-1) + r (r = 0..w-2) the rest, summed as
- *            t[:ng] + t[ng:].reshape(ng, w-1, k).sum(axis=1).
+ *            t[:ng] + t[ng:].reshape(ng, w-1, k).sum(axis=1) (that sum: +0.0, then the rest
+ *            added in order).
  * ``out`` row g is at out_rows[g] (or out0 + g when out_rows is NULL). acc: k scratch values. */
 static void subtract_groups(double *out, const idx_t *out_rows, idx_t out0, const double *t,
                             Py_ssize_t n_terms, const idx_t *starts, Py_ssize_t ng,
@@ -117,8 +118,9 @@ static void subtract_groups(double *out, const idx_t *out_rows, idx_t out0, cons
         } else {
             const double *first = t + g * k;
             const double *rest = t + (ng + g * (width - 1)) * k;
-            memcpy(acc, rest, (size_t)k * sizeof(double));
-            for (idx_t r = 1; r < width - 1; r++) {
+            /* ndarray.sum over an axis starts from +0.0 (-0.0 terms give +0.0, as there) */
+            for (Py_ssize_t c = 0; c < k; c++) acc[c] = 0.0;
+            for (idx_t r = 0; r < width - 1; r++) {
                 const double *row = rest + r * k;
                 for (Py_ssize_t c = 0; c < k; c++) acc[c] = acc[c] + row[c];
             }
