@@ -89,42 +89,71 @@ static double pairwise_sum(const double *a, Py_ssize_t n, Py_ssize_t stride) {
     }
 }
 
-/* out[g] -= sum of group g of the terms t (rows of k values), as BatchLDL sums them:
- *   width 0: group g is rows starts[g] .. starts[g+1]-1 (the last to n_terms-1), summed as
+/* The terms of one level, computed where they are summed (a group's terms at a time, in a
+ * small buffer, instead of the level's whole array of terms): the same values, as every term
+ * reads rows that no group of its level writes (earlier columns of the elimination tree).
+ *   factorisation: term e = (s[pp[e]] * s[q[e]]) * s[kk[e]];
+ *   solves:        term e = lv[e] * y[idx[e]]. */
+typedef struct {
+    const double *base;                  /* s or y */
+    const double *lv;                    /* solves: the level's L values; NULL: factorisation */
+    const idx_t *pp, *q, *kk;            /* factorisation */
+    const idx_t *idx;                    /* solves */
+    Py_ssize_t k;
+} terms_t;
+
+static inline void term(const terms_t *T, Py_ssize_t e, double *restrict out) {
+    const Py_ssize_t k = T->k;
+    if (T->lv == NULL) {
+        const double *restrict a = T->base + (Py_ssize_t)T->pp[e] * k;
+        const double *restrict b = T->base + (Py_ssize_t)T->q[e] * k;
+        const double *restrict c = T->base + (Py_ssize_t)T->kk[e] * k;
+        for (Py_ssize_t i = 0; i < k; i++) out[i] = (a[i] * b[i]) * c[i];
+    } else {
+        const double *restrict l = T->lv + e * k;
+        const double *restrict y = T->base + (Py_ssize_t)T->idx[e] * k;
+        for (Py_ssize_t i = 0; i < k; i++) out[i] = l[i] * y[i];
+    }
+}
+
+/* out[g] -= sum of group g of the level's terms t (rows of k values), as BatchLDL sums them:
+ *   width 0: group g is terms starts[g] .. starts[g+1]-1 (the last to n_terms-1), summed as
  *            np.add.reduceat(t, starts, axis=0);
- *   width 1: one term per group (row g);
- *   width w: row g is the first term, rows ng + g*(w-1) + r (r = 0..w-2) the rest, summed as
+ *   width 1: one term per group (term g);
+ *   width w: term g is the first, terms ng + g*(w-1) + r (r = 0..w-2) the rest, summed as
  *            t[:ng] + t[ng:].reshape(ng, w-1, k).sum(axis=1) (that sum: +0.0, then the rest
  *            added in order).
- * ``out`` row g is at out_rows[g] (or out0 + g when out_rows is NULL). acc: k scratch values. */
-static void subtract_groups(double *out, const idx_t *out_rows, idx_t out0, const double *t,
+ * ``out`` row g is at out_rows[g] (or out0 + g when out_rows is NULL). buf: room for a
+ * group's terms (n_terms rows of k), acc: k values. */
+static void subtract_groups(double *out, const idx_t *out_rows, idx_t out0, const terms_t *T,
                             Py_ssize_t n_terms, const idx_t *starts, Py_ssize_t ng,
-                            idx_t width, Py_ssize_t k, double *acc) {
+                            idx_t width, Py_ssize_t k, double *restrict buf,
+                            double *restrict acc) {
     for (Py_ssize_t g = 0; g < ng; g++) {
-        double *o = out + (Py_ssize_t)(out_rows ? out_rows[g] : out0 + g) * k;
+        double *restrict o = out + (Py_ssize_t)(out_rows ? out_rows[g] : out0 + g) * k;
         if (width == 0) {
             Py_ssize_t a = (Py_ssize_t)starts[g];
             Py_ssize_t b = g + 1 < ng ? (Py_ssize_t)starts[g + 1] : n_terms;
-            const double *first = t + a * k;
+            for (Py_ssize_t e = a; e < b; e++) term(T, e, buf + (e - a) * k);
             if (b - a > 1) {
                 for (Py_ssize_t c = 0; c < k; c++)
-                    o[c] = o[c] - (first[c] + pairwise_sum(first + k + c, b - a - 1, k));
+                    o[c] = o[c] - (buf[c] + pairwise_sum(buf + k + c, b - a - 1, k));
             } else {
-                for (Py_ssize_t c = 0; c < k; c++) o[c] = o[c] - first[c];
+                for (Py_ssize_t c = 0; c < k; c++) o[c] = o[c] - buf[c];
             }
         } else if (width == 1) {
-            const double *first = t + g * k;
-            for (Py_ssize_t c = 0; c < k; c++) o[c] = o[c] - first[c];
+            term(T, g, buf);
+            for (Py_ssize_t c = 0; c < k; c++) o[c] = o[c] - buf[c];
         } else {
-            const double *first = t + g * k;
-            const double *rest = t + (ng + g * (width - 1)) * k;
+            term(T, g, buf);
             /* ndarray.sum over an axis starts from +0.0 (-0.0 terms give +0.0, as there) */
             for (Py_ssize_t c = 0; c < k; c++) acc[c] = 0.0;
             for (idx_t r = 0; r < width - 1; r++) {
-                const double *row = rest + r * k;
+                double *restrict row = buf + k;
+                term(T, ng + g * (width - 1) + r, row);
                 for (Py_ssize_t c = 0; c < k; c++) acc[c] = acc[c] + row[c];
             }
-            for (Py_ssize_t c = 0; c < k; c++) o[c] = o[c] - (first[c] + acc[c]);
+            for (Py_ssize_t c = 0; c < k; c++) o[c] = o[c] - (buf[c] + acc[c]);
         }
     }
 }
@@ -322,15 +351,9 @@ static PyObject *factorise(PyObject *self, PyObject *args) {
             const idx_t *m = meta + 7 * l;
             idx_t off = m[0], nterm = m[1], so = m[2], ng = m[3], w = m[4];
             if (nterm > 0) {
-                for (idx_t e = 0; e < nterm; e++) {
-                    const double *a = s + (Py_ssize_t)pp[off + e] * k;
-                    const double *bq = s + (Py_ssize_t)q[off + e] * k;
-                    const double *ck = s + (Py_ssize_t)kk[off + e] * k;
-                    double *te = t + (Py_ssize_t)e * k;
-                    for (Py_ssize_t c = 0; c < k; c++) te[c] = (a[c] * bq[c]) * ck[c];
-                }
-                subtract_groups(s, uq + so, 0, t, (Py_ssize_t)nterm, st + so, (Py_ssize_t)ng, w,
-                                k, acc);
+                terms_t T = {s, NULL, pp + off, q + off, kk + off, NULL, k};
+                subtract_groups(s, uq + so, 0, &T, (Py_ssize_t)nterm, st + so, (Py_ssize_t)ng, w,
+                                k, t, acc);
             }
             for (idx_t e = 0; e < m[6]; e++) {
                 double *x = s + (Py_ssize_t)ls[m[5] + e] * k;
@@ -379,13 +402,8 @@ static int run_levels(double *y, Py_ssize_t yrows, const double *lv, Py_ssize_t 
             if (bad) return (int)l + 1;
             continue;
         }
-        for (idx_t e = 0; e < nterm; e++) {
-            const double *lvals = lv + (Py_ssize_t)(a + e) * k;
-            const double *yy = y + (Py_ssize_t)idx[io + e] * k;
-            double *te = t + (Py_ssize_t)e * k;
-            for (Py_ssize_t cc = 0; cc < k; cc++) te[cc] = lvals[cc] * yy[cc];
-        }
-        subtract_groups(y, NULL, lo, t, (Py_ssize_t)nterm, st + so, (Py_ssize_t)ng, w, k, acc);
+        terms_t T = {y, lv + (Py_ssize_t)a * k, NULL, NULL, NULL, idx + io, k};
+        subtract_groups(y, NULL, lo, &T, (Py_ssize_t)nterm, st + so, (Py_ssize_t)ng, w, k, t, acc);
     }
     return 0;
 }
