@@ -46,7 +46,7 @@ import numpy as np
 import numpy.typing as npt
 
 if TYPE_CHECKING:
-    from windcli.optimize.batch_ipm import BatchIPMResult, BatchLDL, BatchNonlinearProgram
+    from windcli.optimize.batch_ipm import BatchIPMResult, BatchNonlinearProgram
     from windcli.optimize.ipm import IPMOptions, IPMResult
     from windcli.optimize.nlp import NonlinearProgram
 
@@ -187,9 +187,6 @@ def sparse_solve(delta_c: float) -> LinearSolve:
     return solve
 
 
-_LDL_CACHE: dict[tuple[object, ...], BatchLDL] = {}
-
-
 def batch_ldl_solve(
     n: int,
     m: int,
@@ -198,16 +195,12 @@ def batch_ldl_solve(
     delta_c: float,
 ) -> LinearSolve:
     """All blocks at once through the batched method's L D L^T (optimize/batch_ipm.py), with the
-    diagonals of :func:`sparse_solve`; its symbolic factorisation is kept per pattern."""
+    diagonals of :func:`sparse_solve`."""
     from windcli.optimize.batch_ipm import BatchLDL
 
-    key = (n, m, *(a.tobytes() for a in (*w_pattern, *j_pattern)), delta_c)
-    ldl = _LDL_CACHE.get(key)
-    if ldl is None:
-        if len(_LDL_CACHE) >= 4:
-            _LDL_CACHE.clear()
-        # refined on the exact matrix instead of on the factor's own (REFINE_EXACT)
-        ldl = _LDL_CACHE[key] = BatchLDL(n, m, w_pattern, j_pattern, delta_c, 0)
+    # refined on the exact matrix instead of on the factor's own (REFINE_EXACT); its structure
+    # is built once per pattern and process (BatchLDL's own cache)
+    ldl = BatchLDL(n, m, w_pattern, j_pattern, delta_c, 0)
     small, large = _free_diagonals()
 
     def solve(kkt: KKTBlocks, rhs: FloatArray) -> FloatArray:
