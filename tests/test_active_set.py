@@ -24,7 +24,7 @@ from windcli.dispatch.availability import resolve_availability
 from windcli.dispatch.problem import DispatchProblem, PreparedPark, Request, Weights
 from windcli.network.generate import generate_park_doc
 from windcli.network.park import Park, load_park, park_from_dict
-from windcli.optimize import ipm
+from windcli.optimize import active_set, ipm
 from windcli.optimize.active_set import PHASE, guess_active, solve_active_set
 from windcli.optimize.ipm import IPMOptions, IPMResult, WarmStart, solve_ipm
 from windcli.optimize.kkt import check_kkt
@@ -259,3 +259,50 @@ def test_general_inequalities_skip_the_phase() -> None:
     phase = solve_active_set(WithInequality(problem), OPTIONS, None, ws)  # type: ignore[arg-type]
     assert phase.result is None and phase.iterations == 0
     assert "inequalities" in phase.reason
+
+
+def test_inner_updates_solve_the_changed_sets_kkt_system(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The inner updates' step (Sherman-Morrison-Woodbury on the held set's factor) solves the
+    KKT system of the set it returns: checked against the matrix assembled for that set and
+    solved directly, on the first 40-turbine steps, where the sets change by several bounds
+    (at step 9, the 110 % step, by some twenty)."""
+    calls: list[tuple[tuple[object, ...], tuple[np.ndarray, ...]]] = []
+    inner = active_set._inner_active_set
+
+    def spy(*args: object) -> object:
+        out = inner(*args)  # type: ignore[arg-type]
+        if out is not None:
+            calls.append((args, out))
+        return out
+
+    monkeypatch.setattr(active_set, "_inner_active_set", spy)
+    problems = _problems("gen40", 10)
+    prev = solve_ipm(problems[0], OPTIONS)
+    for problem in problems[1:]:
+        phase = solve_active_set(problem, OPTIONS, None, prev.warm())
+        prev = phase.result if phase.result is not None else solve_ipm(problem, OPTIONS)
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
+    changed = 0
+    for args, (dx, dlam, at_lo, at_hi) in calls:
+        _, w, jc, r, c, x, lo, hi, _, _, lo0, hi0, diagonal = args
+        fixed = at_lo | at_hi
+        changed += int(np.sum(fixed != (lo0 | hi0)))
+        wd = w.toarray()  # type: ignore[attr-defined]
+        wd[fixed, :] = 0.0
+        wd[:, fixed] = 0.0
+        wd += np.diag(np.where(fixed, 1.0, diagonal))
+        jd = jc.toarray()  # type: ignore[attr-defined]
+        jd[:, fixed] = 0.0
+        k = sp.csc_matrix(np.block([[wd, jd.T], [jd, np.zeros((jd.shape[0], jd.shape[0]))]]))
+        delta = np.where(at_lo, lo - x, 0.0) + np.where(at_hi, hi - x, 0.0)  # type: ignore[operator]
+        rhs_x = np.where(fixed, delta, -r - w @ delta)  # type: ignore[operator]
+        rhs = np.concatenate([rhs_x, -c - jc @ delta])  # type: ignore[operator]
+        ref = spla.spsolve(k, rhs)
+        got = np.concatenate([dx, dlam])
+        # the same solution from two factorisations of a KKT matrix whose condition reaches
+        # ~1e10 (the 1e-10 diagonal on the free P, Q rows): 1e-6 of the solution's size
+        assert np.max(np.abs(got - ref)) <= 1e-6 * max(1.0, float(np.max(np.abs(ref))))
+        assert np.array_equal(dx[fixed], delta[fixed])
+    assert changed >= 20  # the sets did change (measured: ...)

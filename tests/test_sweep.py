@@ -657,7 +657,10 @@ def test_warm_sweep_rows_solved_cold_are_the_single_dispatch(tmp_path: Path) -> 
     dispatch bit for bit, also with a stopped turbine: the cold solve takes the fixed variables
     out as the registry's IPM does (it solved the whole problem: 12 of 30 such rows differed,
     by up to 3.3e-7 MW, every one with a stopped turbine)."""
-    path = _stopping_series(tmp_path / "s.csv", 60, 1)
+    # seed 2: on seed 1 the active-set phase's inner updates (docs/ipm.md, round 5) take the
+    # warm start on 47 of 60 steps and leave 4 cold rows with a stopped turbine (33 and 10
+    # before); seed 2 leaves 11 of them, with 32 warm rows
+    path = _stopping_series(tmp_path / "s.csv", 60, 2)
     warm = api.sweep(path, case="b", warm_start=True).to_frame()
     single = api.sweep(path, case="b", batch=False).to_frame()
     cold = ~warm["warm_start"].to_numpy()

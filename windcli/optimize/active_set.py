@@ -56,6 +56,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
+from scipy.linalg import lapack
 
 from windcli.network.forms import with_data
 from windcli.optimize.ipm_kkt import DenseKKTSystem, KKTSystem, as_csr
@@ -323,6 +324,17 @@ def solve_active_set(
             # 2-4), so the fallback takes over at once
             reason = "wrong inertia: the reduced Hessian is not positive definite"
             break
+        if INNER_MAX:
+            step = _inner_active_set(
+                kkt, w, jc, r, c, x, lo, hi, has_l, has_u, at_lo, at_hi, diagonal
+            )
+            if step is None:
+                reason = "non-finite Newton step"
+                break
+            dx, dlam, at_lo, at_hi = step
+            x = x + dx
+            lam = lam + dlam
+            continue
         rhs_x = np.where(fixed, 0.0, -r)
         sol = kkt.solve(np.concatenate([rhs_x, -c]))
         if not np.all(np.isfinite(sol)):
@@ -332,6 +344,176 @@ def solve_active_set(
         x = x + dx
         lam = lam + sol[n:]
     return ActiveSetOutcome(None, it, reason)
+
+
+#: most active-set changes tried within one Newton step on its linearisation (0: none)
+INNER_MAX = 40
+_SYTRF, _SYTRS = lapack.dsytrf, lapack.dsytrs
+
+
+def _columns(vectors: dict[int, FloatArray], keys: npt.NDArray[np.intp], size: int) -> FloatArray:
+    """The vectors of ``keys`` as the columns of a (size, len(keys)) array."""
+    if keys.size == 0:
+        return np.zeros((size, 0))
+    return np.column_stack([vectors[int(j)] for j in keys])
+
+
+def _inner_active_set(
+    kkt: KKTSystem | DenseKKTSystem,
+    w: sp.csr_matrix,
+    jc: sp.csr_matrix,
+    r: FloatArray,
+    c: FloatArray,
+    x: FloatArray,
+    lo: FloatArray,
+    hi: FloatArray,
+    has_l: BoolArray,
+    has_u: BoolArray,
+    at_lo: BoolArray,
+    at_hi: BoolArray,
+    diagonal: float,
+) -> tuple[FloatArray, FloatArray, BoolArray, BoolArray] | None:
+    """The Newton step from x with the active set updated on the step's linearisation.
+
+    ``kkt`` holds the factorisation of K0, the KKT matrix of the held set (at_lo, at_hi). The
+    matrix of a held set that differs from it in the k variables T is K0 + U C U^T, U = [E_T,
+    B] (E_T the unit columns of T, B the change's columns T), C = [[-B_T, I], [I, 0]]; its step
+    is solved by the Sherman-Morrison-Woodbury formula with K0's factor and its inertia follows
+    from Haynsworth's, In(K) = In(K0) + In(-M) - (k, k) with M = C^-1 + U^T K0^-1 U [NW06, sec.
+    16.3: the Schur-complement method of active-set QP solvers]. K0^-1 E_T and K0^-1 B are
+    kept per variable (K0^-1 of a freed variable's column, of a unit column), so that a change
+    costs one or two solves and the step one more: no factorisation, no new evaluation. On each
+    such step the phase's rules update the set (the most violated bound added, the most
+    negative multiplier dropped, one of each), until none applies, a set repeats, the inertia
+    is wrong or INNER_MAX changes; the last step with the right inertia is returned with its
+    set (None: no finite step)."""
+    n, m = x.size, c.size
+    size = n + m
+    fixed0 = at_lo | at_hi
+    w_csc = w.tocsc()
+    j_csc = jc.tocsc()
+    jt = as_csr(jc.T)
+    # per variable j, computed when j first changes: G0_j, the KKT matrix's column j with j
+    # free and the others held as in K0 (for j free in K0, K0's own column); K0^-1 e_j; and
+    # for j held in K0, K0^-1 G0_j
+    g0: dict[int, FloatArray] = {}
+    w_col: dict[int, FloatArray] = {}  # W[:, j]
+    y_unit: dict[int, FloatArray] = {}
+    v_free: dict[int, FloatArray] = {}
+
+    def cache(j: int) -> None:
+        if j in g0:
+            return
+        v = np.zeros(size)
+        lo_w, hi_w = w_csc.indptr[j], w_csc.indptr[j + 1]
+        v[w_csc.indices[lo_w:hi_w]] = w_csc.data[lo_w:hi_w]
+        w_col[j] = v[:n].copy()
+        w_jj = v[j]
+        v[:n][fixed0] = 0.0
+        v[j] = w_jj + diagonal
+        lo_j, hi_j = j_csc.indptr[j], j_csc.indptr[j + 1]
+        v[n + j_csc.indices[lo_j:hi_j]] = j_csc.data[lo_j:hi_j]
+        g0[j] = v
+        e = np.zeros(size)
+        e[j] = 1.0
+        y_unit[j] = kkt.solve(e)
+        if fixed0[j]:
+            v_free[j] = kkt.solve(v)
+
+    rhs0 = np.concatenate([np.where(fixed0, 0.0, -r), -c])
+    y0 = kkt.solve(rhs0)
+    seen: set[bytes] = set()
+    best: tuple[FloatArray, FloatArray, BoolArray, BoolArray] | None = None
+    cur_lo, cur_hi = at_lo.copy(), at_hi.copy()
+    for _ in range(INNER_MAX + 1):
+        fixed = cur_lo | cur_hi
+        key = np.packbits(np.concatenate([cur_lo, cur_hi])).tobytes()
+        if key in seen:
+            break
+        seen.add(key)
+        # the step of the held variables onto their bounds (0 for those held in K0: x is there)
+        delta = np.where(cur_lo, lo - x, 0.0) + np.where(cur_hi, hi - x, 0.0)
+        changed = np.flatnonzero(fixed != fixed0)
+        src = np.flatnonzero(delta)  # newly held, or held on the other bound
+        rows = np.union1d(changed, src)
+        for j in rows:
+            cache(int(j))
+        y_rows = _columns(y_unit, rows, size)
+        if rows.size:
+            # K0^-1 of this set's right-hand side from y0: it differs from rhs0 by -delta_j
+            # G0_j for each moved j (K0^-1 G0_j = e_j where j is free in K0) and in the rows
+            rhs_rows = np.where(fixed, delta, -r - w @ delta)[rows]
+            d_src = delta[src]
+            beta = rhs_rows - (rhs0[rows] - _columns(g0, src, size)[rows] @ d_src)
+            y = y0 + y_rows @ beta
+            for j, dj in zip(src, d_src, strict=True):
+                if fixed0[j]:
+                    y -= dj * v_free[int(j)]
+                else:
+                    y[j] -= dj
+        else:
+            y = y0
+        if changed.size == 0:
+            sol = y
+        else:
+            k = changed.size
+            pos = np.searchsorted(rows, changed)
+            y_t = y_rows[:, pos]
+            freed = fixed0[changed]
+            g_t = _columns(g0, changed, size)
+            # B: newly held j, e_j - K0[:, j] (K0^-1 of it: K0^-1 e_j - e_j); freed j, G0_j
+            # with the rows T as held now, less e_j
+            w_tt = _columns(w_col, changed, n)[changed]  # W[T, T]
+            coeff = np.where(freed[:, None], 1.0, -1.0) * w_tt
+            np.fill_diagonal(coeff, 0.0)
+            coeff[:, ~freed] = 0.0
+            b = np.where(freed, g_t, -g_t)
+            b[changed, np.arange(k)] += np.where(freed, -1.0, 1.0)
+            b[changed] += coeff
+            kb = y_t.copy()  # K0^-1 B
+            kb[changed[~freed], np.flatnonzero(~freed)] -= 1.0
+            if freed.any():
+                v_t = np.column_stack([v_free[int(j)] for j in changed[freed]])
+                kb[:, freed] = v_t - y_t[:, freed] + y_t @ coeff[:, freed]
+            mm = np.empty((2 * k, 2 * k))
+            mm[:k, :k] = y_t[changed]
+            mm[:k, k:] = np.eye(k) + kb[changed]
+            mm[k:, :k] = np.eye(k) + b.T @ y_t
+            mm[k:, k:] = b[changed] + b.T @ kb
+            mm = 0.5 * (mm + mm.T)
+            ldu, ipiv, info = _SYTRF(mm, 1)  # Bunch-Kaufman, as DenseKKTSystem
+            ok, n_pos, n_neg = DenseKKTSystem._inertia(ldu, ipiv) if info == 0 else (0, 0, 0)
+            if not (ok and n_pos == k and n_neg == k):
+                break  # the updated set's reduced Hessian is not positive definite
+            ut_y = np.concatenate([y[changed], b.T @ y])
+            sol = y - np.hstack([y_t, kb]) @ _SYTRS(ldu, ipiv, ut_y, 1)[0]
+        if not np.all(np.isfinite(sol)):
+            break
+        dx = np.where(fixed, delta, sol[:n])
+        dlam = sol[n:]
+        best = (dx, dlam, cur_lo.copy(), cur_hi.copy())
+        # the rules of the outer loop on the linearised point
+        r_lin = r + w @ dx + jt @ dlam
+        xn = x + dx
+        drop_lo, drop_hi = cur_lo & (r_lin < 0.0), cur_hi & (r_lin > 0.0)
+        add_lo = has_l & ~fixed & (xn < lo)
+        add_hi = has_u & ~fixed & (xn > hi)
+        change = False
+        if drop_lo.any() or drop_hi.any():
+            wrong = np.where(drop_lo, -r_lin, 0.0) + np.where(drop_hi, r_lin, 0.0)
+            j = int(np.argmax(wrong))
+            cur_lo[j] = cur_hi[j] = False
+            change = True
+        if add_lo.any() or add_hi.any():
+            with np.errstate(invalid="ignore"):
+                v_lo = np.where(add_lo, (lo - xn) / np.maximum(1.0, np.abs(lo)), 0.0)
+                v_hi = np.where(add_hi, (xn - hi) / np.maximum(1.0, np.abs(hi)), 0.0)
+            j = int(np.argmax(v_lo + v_hi))
+            cur_lo[j], cur_hi[j] = bool(add_lo[j]), bool(add_hi[j])
+            change = True
+        if not change:
+            break
+    return best
 
 
 def _scale_rows(a: sp.spmatrix, scale: FloatArray) -> sp.csr_matrix:
