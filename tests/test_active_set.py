@@ -91,13 +91,13 @@ def _ratio(steps: tuple[Step, ...]) -> float:
 @pytest.mark.parametrize(
     ("name", "n", "bound"),
     [
-        # measured: 0.564 (the phase accepted on 41 of 59 steps); the target is <= 0.6
+        # measured: 0.293 (the phase accepted on 59 of 59 steps; 0.564 and 41 before the
+        # inner updates of round 5); the target is <= 0.6
         ("paper", 60, 0.6),
-        # measured: 0.728 (accepted on 14 of 19 steps; 0.888 and 7 of 19 before the inertia
-        # diagonal, the one-at-a-time adds and PROGRESS 3): the target is not met on this
-        # short prefix at tol 1e-12 (docs/ipm.md: 0.62 on it at the sweep's 1e-10); the bound
-        # holds the gain with a margin for round-off in the set changes
-        ("gen40", 20, 0.8),
+        # measured: 0.244 (accepted on 19 of 19 steps; 0.728 and 14 before round 5, 0.888 and
+        # 7 before round 4): the bound holds round 5's gain with a margin for round-off in the
+        # set changes (the target is 0.6)
+        ("gen40", 20, 0.4),
     ],
 )
 def test_active_set_warm_start_saves_iterations(name: str, n: int, bound: float) -> None:
@@ -305,4 +305,5 @@ def test_inner_updates_solve_the_changed_sets_kkt_system(monkeypatch: pytest.Mon
         # ~1e10 (the 1e-10 diagonal on the free P, Q rows): 1e-6 of the solution's size
         assert np.max(np.abs(got - ref)) <= 1e-6 * max(1.0, float(np.max(np.abs(ref))))
         assert np.array_equal(dx[fixed], delta[fixed])
-    assert changed >= 20  # the sets did change (measured: ...)
+    # the sets did change (measured: 28 bounds over the 28 Newton steps of the 9 time steps)
+    assert changed >= 20

@@ -351,13 +351,6 @@ INNER_MAX = 40
 _SYTRF, _SYTRS = lapack.dsytrf, lapack.dsytrs
 
 
-def _columns(vectors: dict[int, FloatArray], keys: npt.NDArray[np.intp], size: int) -> FloatArray:
-    """The vectors of ``keys`` as the columns of a (size, len(keys)) array."""
-    if keys.size == 0:
-        return np.zeros((size, 0))
-    return np.column_stack([vectors[int(j)] for j in keys])
-
-
 def _inner_active_set(
     kkt: KKTSystem | DenseKKTSystem,
     w: sp.csr_matrix,
@@ -393,32 +386,46 @@ def _inner_active_set(
     w_csc = w.tocsc()
     j_csc = jc.tocsc()
     jt = as_csr(jc.T)
-    # per variable j, computed when j first changes: G0_j, the KKT matrix's column j with j
-    # free and the others held as in K0 (for j free in K0, K0's own column); K0^-1 e_j; and
-    # for j held in K0, K0^-1 G0_j
-    g0: dict[int, FloatArray] = {}
-    w_col: dict[int, FloatArray] = {}  # W[:, j]
-    y_unit: dict[int, FloatArray] = {}
-    v_free: dict[int, FloatArray] = {}
+    # per variable j, computed when j first changes, as column slot[j] of: G0, the KKT
+    # matrix's column j with j free and the others held as in K0 (for j free in K0, K0's own
+    # column); WC, W[:, j]; Y, K0^-1 e_j; V, K0^-1 G0_j (for j held in K0)
+    slot = np.full(n, -1, dtype=np.intp)
+    cap = 16
+    g0, wc, yu, vf = (
+        np.zeros((size, cap)),
+        np.zeros((n, cap)),
+        np.zeros((size, cap)),
+        np.zeros((size, cap)),
+    )
+    used = 0
 
-    def cache(j: int) -> None:
-        if j in g0:
-            return
-        v = np.zeros(size)
-        lo_w, hi_w = w_csc.indptr[j], w_csc.indptr[j + 1]
-        v[w_csc.indices[lo_w:hi_w]] = w_csc.data[lo_w:hi_w]
-        w_col[j] = v[:n].copy()
-        w_jj = v[j]
-        v[:n][fixed0] = 0.0
-        v[j] = w_jj + diagonal
-        lo_j, hi_j = j_csc.indptr[j], j_csc.indptr[j + 1]
-        v[n + j_csc.indices[lo_j:hi_j]] = j_csc.data[lo_j:hi_j]
-        g0[j] = v
-        e = np.zeros(size)
-        e[j] = 1.0
-        y_unit[j] = kkt.solve(e)
-        if fixed0[j]:
-            v_free[j] = kkt.solve(v)
+    def cache(idx: npt.NDArray[np.intp]) -> npt.NDArray[np.intp]:
+        nonlocal g0, wc, yu, vf, used, cap
+        for j in idx[slot[idx] < 0]:
+            j = int(j)
+            if used == cap:
+                cap *= 2
+                g0, wc, yu, vf = (np.hstack([a, np.zeros_like(a)]) for a in (g0, wc, yu, vf))
+            v = np.zeros(size)
+            lo_w, hi_w = w_csc.indptr[j], w_csc.indptr[j + 1]
+            v[w_csc.indices[lo_w:hi_w]] = w_csc.data[lo_w:hi_w]
+            wc[:, used] = v[:n]
+            w_jj = v[j]
+            v[:n][fixed0] = 0.0
+            v[j] = w_jj + diagonal
+            lo_j, hi_j = j_csc.indptr[j], j_csc.indptr[j + 1]
+            v[n + j_csc.indices[lo_j:hi_j]] = j_csc.data[lo_j:hi_j]
+            g0[:, used] = v
+            e = np.zeros(size)
+            e[j] = 1.0
+            if fixed0[j]:  # K0's column j is e_j (a held variable's row and column): K0^-1 e_j
+                yu[:, used] = e
+                vf[:, used] = kkt.solve(v)
+            else:
+                yu[:, used] = kkt.solve(e)
+            slot[j] = used
+            used += 1
+        return slot[idx]
 
     rhs0 = np.concatenate([np.where(fixed0, 0.0, -r), -c])
     y0 = kkt.solve(rhs0)
@@ -436,35 +443,34 @@ def _inner_active_set(
         changed = np.flatnonzero(fixed != fixed0)
         src = np.flatnonzero(delta)  # newly held, or held on the other bound
         rows = np.union1d(changed, src)
-        for j in rows:
-            cache(int(j))
-        y_rows = _columns(y_unit, rows, size)
+        s_rows = cache(rows)
+        y_rows = yu[:, s_rows]
         if rows.size:
             # K0^-1 of this set's right-hand side from y0: it differs from rhs0 by -delta_j
             # G0_j for each moved j (K0^-1 G0_j = e_j where j is free in K0) and in the rows
-            rhs_rows = np.where(fixed, delta, -r - w @ delta)[rows]
+            s_src = slot[src]
             d_src = delta[src]
-            beta = rhs_rows - (rhs0[rows] - _columns(g0, src, size)[rows] @ d_src)
+            w_delta = wc[np.ix_(rows, s_src)] @ d_src  # (W delta)[rows]
+            rhs_rows = np.where(fixed[rows], delta[rows], -r[rows] - w_delta)
+            beta = rhs_rows - (rhs0[rows] - g0[np.ix_(rows, s_src)] @ d_src)
             y = y0 + y_rows @ beta
-            for j, dj in zip(src, d_src, strict=True):
-                if fixed0[j]:
-                    y -= dj * v_free[int(j)]
-                else:
-                    y[j] -= dj
+            held0 = fixed0[src]
+            if held0.any():
+                y -= vf[:, s_src[held0]] @ d_src[held0]
+            y[src[~held0]] -= d_src[~held0]
         else:
             y = y0
         if changed.size == 0:
             sol = y
         else:
             k = changed.size
-            pos = np.searchsorted(rows, changed)
-            y_t = y_rows[:, pos]
+            s_t = slot[changed]
+            y_t = yu[:, s_t]
             freed = fixed0[changed]
-            g_t = _columns(g0, changed, size)
+            g_t = g0[:, s_t]
             # B: newly held j, e_j - K0[:, j] (K0^-1 of it: K0^-1 e_j - e_j); freed j, G0_j
             # with the rows T as held now, less e_j
-            w_tt = _columns(w_col, changed, n)[changed]  # W[T, T]
-            coeff = np.where(freed[:, None], 1.0, -1.0) * w_tt
+            coeff = np.where(freed[:, None], 1.0, -1.0) * wc[np.ix_(changed, s_t)]  # W[T, T]
             np.fill_diagonal(coeff, 0.0)
             coeff[:, ~freed] = 0.0
             b = np.where(freed, g_t, -g_t)
@@ -473,20 +479,23 @@ def _inner_active_set(
             kb = y_t.copy()  # K0^-1 B
             kb[changed[~freed], np.flatnonzero(~freed)] -= 1.0
             if freed.any():
-                v_t = np.column_stack([v_free[int(j)] for j in changed[freed]])
-                kb[:, freed] = v_t - y_t[:, freed] + y_t @ coeff[:, freed]
+                kb[:, freed] = vf[:, s_t[freed]] - y_t[:, freed] + y_t @ coeff[:, freed]
+            bt_y = b.T @ np.column_stack([y_t, kb, y])
             mm = np.empty((2 * k, 2 * k))
             mm[:k, :k] = y_t[changed]
-            mm[:k, k:] = np.eye(k) + kb[changed]
-            mm[k:, :k] = np.eye(k) + b.T @ y_t
-            mm[k:, k:] = b[changed] + b.T @ kb
+            mm[:k, k:] = kb[changed]
+            mm[k:, :k] = bt_y[:, :k]
+            mm[k:, k:] = b[changed] + bt_y[:, k : 2 * k]
+            mm[:k, k:] += np.eye(k)
+            mm[k:, :k] += np.eye(k)
             mm = 0.5 * (mm + mm.T)
             ldu, ipiv, info = _SYTRF(mm, 1)  # Bunch-Kaufman, as DenseKKTSystem
             ok, n_pos, n_neg = DenseKKTSystem._inertia(ldu, ipiv) if info == 0 else (0, 0, 0)
             if not (ok and n_pos == k and n_neg == k):
                 break  # the updated set's reduced Hessian is not positive definite
-            ut_y = np.concatenate([y[changed], b.T @ y])
-            sol = y - np.hstack([y_t, kb]) @ _SYTRS(ldu, ipiv, ut_y, 1)[0]
+            ut_y = np.concatenate([y[changed], bt_y[:, 2 * k]])
+            coef = _SYTRS(ldu, ipiv, ut_y, 1)[0]
+            sol = y - y_t @ coef[:k] - kb @ coef[k:]
         if not np.all(np.isfinite(sol)):
             break
         dx = np.where(fixed, delta, sol[:n])
