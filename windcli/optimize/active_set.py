@@ -27,6 +27,16 @@ it. The idea is that
 of OSQP's solution polishing [SBG20, sec. 4] and of SQP warm starts, whose active-set QP
 subproblems start from the previous active set [NW06, sec. 18.2; GMS05].
 
+Within each Newton step the same rules are also applied to the step's linearisation (the inner
+updates, INNER_MAX, round 5 of docs/ipm.md): the step of a set that differs from the factorised
+one in k bounds is solved from the same factorisation by the Sherman-Morrison-Woodbury formula
+(a rank-2k change of the KKT matrix; one solve per changed bound, no factorisation, no
+evaluation) and its inertia read from the small capacitance matrix (Haynsworth), as the
+Schur-complement method of active-set QP solvers does [NW06, sec. 16.3]; the Newton step taken
+is that of the last set whose inertia is right, with that set. An active-set QP on the
+linearisation, in short, whose iterations cost solves; the Newton steps (the counted
+iterations, one factorisation and one evaluation each) then mostly see the set already right.
+
 A point is accepted only if it passes the IPM's own stopping test at the requested ``tol`` (the
 same scaled measures, :func:`windcli.optimize.ipm_state.measures`, the same scaling as the cold
 run, the slacks measured to the IPM's relaxed bounds), every bound holds (within the IPM's
@@ -346,7 +356,9 @@ def solve_active_set(
     return ActiveSetOutcome(None, it, reason)
 
 
-#: most active-set changes tried within one Newton step on its linearisation (0: none)
+#: most active-set changes tried within one Newton step on its linearisation (0: none, the
+#: phase of round 4). At a 110 % step of the sweep benchmark some twenty P bounds change at once
+#: (docs/ipm.md, round 5)
 INNER_MAX = 40
 _SYTRF, _SYTRS = lapack.dsytrf, lapack.dsytrs
 

@@ -55,10 +55,11 @@ class SweepSettings:
     met_tol_mvar: float = MET_TOL_MVAR
     #: start each step from the previous step's solution within a chunk (our IPM only: its
     #: active-set phase, else the cold solve). Off by default: measured on
-    #: benchmarks/bench_sweep.py's series it took 0.595x the cold iterations on the paper park
-    #: and 0.79x on 40 turbines, but a warm chain cannot be batched and the batched cold sweep
-    #: is faster; warm rows moved set-points by up to 1.9e-6 MW and 8.0e-5 MW from the cold
-    #: rows, and after a large change it can end at another local optimum (docs/scale.md)
+    #: benchmarks/bench_sweep.py's series it took 0.26x the cold iterations on the paper park
+    #: and 0.23x on 40 turbines (the phase's inner updates, docs/ipm.md round 5), but a warm
+    #: chain cannot be batched and the batched cold sweep is faster; warm rows moved set-points
+    #: by up to 1.6e-6 MW / 2.2e-4 MVAr and 1.2e-4 MW / 9.6e-4 MVAr from the cold rows, and
+    #: after a large change it can end at another local optimum (docs/scale.md)
     warm_start: bool = False
     #: solve a chunk's steps together with the batched IPM (windcli.optimize.batch_ipm; our IPM
     #: only, cold starts, no time limit); a step the batch does not solve is solved alone
