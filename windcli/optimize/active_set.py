@@ -387,7 +387,7 @@ def _inner_active_set(
     from Haynsworth's, In(K) = In(K0) + In(-M) - (k, k) with M = C^-1 + U^T K0^-1 U [NW06, sec.
     16.3: the Schur-complement method of active-set QP solvers]. K0^-1 E_T and K0^-1 B are
     kept per variable (K0^-1 of a freed variable's column, of a unit column), so that a change
-    costs one or two solves and the step one more: no factorisation, no new evaluation. On each
+    costs one solve and the step none: no factorisation, no new evaluation. On each
     such step the phase's rules update the set (the most violated bound added, the most
     negative multiplier dropped, one of each), until none applies, a set repeats, the inertia
     is wrong or INNER_MAX changes; the last step with the right inertia is returned with its
@@ -395,9 +395,6 @@ def _inner_active_set(
     n, m = x.size, c.size
     size = n + m
     fixed0 = at_lo | at_hi
-    w_csc = w.tocsc()
-    j_csc = jc.tocsc()
-    jt = as_csr(jc.T)
     # per variable j, computed when j first changes, as column slot[j] of: G0, the KKT
     # matrix's column j with j free and the others held as in K0 (for j free in K0, K0's own
     # column); WC, W[:, j]; Y, K0^-1 e_j; V, K0^-1 G0_j (for j held in K0)
@@ -411,10 +408,15 @@ def _inner_active_set(
     )
     used = 0
 
+    csc: list[sp.csc_matrix] = []  # W and J_c by columns, built at the first change
+
     def cache(idx: npt.NDArray[np.intp]) -> npt.NDArray[np.intp]:
         nonlocal g0, wc, yu, vf, used, cap
         for j in idx[slot[idx] < 0]:
             j = int(j)
+            if not csc:
+                csc.extend((w.tocsc(), jc.tocsc()))
+            w_csc, j_csc = csc
             if used == cap:
                 cap *= 2
                 g0, wc, yu, vf = (np.hstack([a, np.zeros_like(a)]) for a in (g0, wc, yu, vf))
@@ -514,7 +516,7 @@ def _inner_active_set(
         dlam = sol[n:]
         best = (dx, dlam, cur_lo.copy(), cur_hi.copy())
         # the rules of the outer loop on the linearised point
-        r_lin = r + w @ dx + jt @ dlam
+        r_lin = r + w @ dx + rmatvec(jc, dlam)
         xn = x + dx
         drop_lo, drop_hi = cur_lo & (r_lin < 0.0), cur_hi & (r_lin > 0.0)
         add_lo = has_l & ~fixed & (xn < lo)
