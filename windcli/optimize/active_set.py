@@ -363,6 +363,24 @@ INNER_MAX = 40
 _SYTRF, _SYTRS = lapack.dsytrf, lapack.dsytrs
 
 
+#: refinement steps (at most) of the inner updates' column solves, K0^-1 e_j and K0^-1 G0_j
+#: (the Newton step's own solve keeps the IPM's refine_steps). Measured on the sweep chain of
+#: 40 turbines (docs/ipm.md, round 5): 1 gives the same iterations on every step as 3, in
+#: 10-30 % less CPU time; 0 (the regularised factor alone) breaks the Woodbury identity, whose
+#: solves must all be of one operator, beyond the 1e-6 of tests/test_active_set.py
+COLUMN_REFINE = 1
+
+
+def _column_solve(kkt: KKTSystem | DenseKKTSystem, rhs: FloatArray) -> FloatArray:
+    """kkt.solve with at most COLUMN_REFINE refinement steps."""
+    steps = kkt.refine_steps
+    kkt.refine_steps = min(steps, COLUMN_REFINE)
+    try:
+        return kkt.solve(rhs)
+    finally:
+        kkt.refine_steps = steps
+
+
 def _inner_active_set(
     kkt: KKTSystem | DenseKKTSystem,
     w: sp.csr_matrix,
@@ -434,9 +452,9 @@ def _inner_active_set(
             e[j] = 1.0
             if fixed0[j]:  # K0's column j is e_j (a held variable's row and column): K0^-1 e_j
                 yu[:, used] = e
-                vf[:, used] = kkt.solve(v)
+                vf[:, used] = _column_solve(kkt, v)
             else:
-                yu[:, used] = kkt.solve(e)
+                yu[:, used] = _column_solve(kkt, e)
             slot[j] = used
             used += 1
         return slot[idx]
