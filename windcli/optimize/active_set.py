@@ -27,6 +27,16 @@ it. The idea is that
 of OSQP's solution polishing [SBG20, sec. 4] and of SQP warm starts, whose active-set QP
 subproblems start from the previous active set [NW06, sec. 18.2; GMS05].
 
+Within each Newton step the same rules are also applied to the step's linearisation (the inner
+updates, INNER_MAX, round 5 of docs/ipm.md): the step of a set that differs from the factorised
+one in k bounds is solved from the same factorisation by the Sherman-Morrison-Woodbury formula
+(a rank-2k change of the KKT matrix; one solve per changed bound, no factorisation, no
+evaluation) and its inertia read from the small capacitance matrix (Haynsworth), as the
+Schur-complement method of active-set QP solvers does [NW06, sec. 16.3]; the Newton step taken
+is that of the last set whose inertia is right, with that set. An active-set QP on the
+linearisation, in short, whose iterations cost solves; the Newton steps (the counted
+iterations, one factorisation and one evaluation each) then mostly see the set already right.
+
 A point is accepted only if it passes the IPM's own stopping test at the requested ``tol`` (the
 same scaled measures, :func:`windcli.optimize.ipm_state.measures`, the same scaling as the cold
 run, the slacks measured to the IPM's relaxed bounds), every bound holds (within the IPM's
@@ -56,6 +66,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
+from scipy.linalg import lapack
 
 from windcli.network.forms import with_data
 from windcli.optimize.ipm_kkt import DenseKKTSystem, KKTSystem, as_csr
@@ -323,6 +334,17 @@ def solve_active_set(
             # 2-4), so the fallback takes over at once
             reason = "wrong inertia: the reduced Hessian is not positive definite"
             break
+        if INNER_MAX:
+            step = _inner_active_set(
+                kkt, w, jc, r, c, x, lo, hi, has_l, has_u, at_lo, at_hi, diagonal
+            )
+            if step is None:
+                reason = "non-finite Newton step"
+                break
+            dx, dlam, at_lo, at_hi = step
+            x = x + dx
+            lam = lam + dlam
+            continue
         rhs_x = np.where(fixed, 0.0, -r)
         sol = kkt.solve(np.concatenate([rhs_x, -c]))
         if not np.all(np.isfinite(sol)):
@@ -332,6 +354,207 @@ def solve_active_set(
         x = x + dx
         lam = lam + sol[n:]
     return ActiveSetOutcome(None, it, reason)
+
+
+#: most active-set changes tried within one Newton step on its linearisation (0: none, the
+#: phase of round 4). At a 110 % step of the sweep benchmark some twenty P bounds change at once
+#: (docs/ipm.md, round 5)
+INNER_MAX = 40
+_SYTRF, _SYTRS = lapack.dsytrf, lapack.dsytrs
+
+
+#: refinement steps (at most) of the inner updates' column solves, K0^-1 e_j and K0^-1 G0_j
+#: (the Newton step's own solve keeps the IPM's refine_steps). Measured on the sweep chain of
+#: 40 turbines (docs/ipm.md, round 5): 1 gives the same iterations on every step as 3, in
+#: 10-30 % less CPU time; 0 (the regularised factor alone) breaks the Woodbury identity, whose
+#: solves must all be of one operator, beyond the 1e-6 of tests/test_active_set.py
+COLUMN_REFINE = 1
+
+
+def _column_solve(kkt: KKTSystem | DenseKKTSystem, rhs: FloatArray) -> FloatArray:
+    """kkt.solve with at most COLUMN_REFINE refinement steps."""
+    steps = kkt.refine_steps
+    kkt.refine_steps = min(steps, COLUMN_REFINE)
+    try:
+        return kkt.solve(rhs)
+    finally:
+        kkt.refine_steps = steps
+
+
+def _inner_active_set(
+    kkt: KKTSystem | DenseKKTSystem,
+    w: sp.csr_matrix,
+    jc: sp.csr_matrix,
+    r: FloatArray,
+    c: FloatArray,
+    x: FloatArray,
+    lo: FloatArray,
+    hi: FloatArray,
+    has_l: BoolArray,
+    has_u: BoolArray,
+    at_lo: BoolArray,
+    at_hi: BoolArray,
+    diagonal: float,
+) -> tuple[FloatArray, FloatArray, BoolArray, BoolArray] | None:
+    """The Newton step from x with the active set updated on the step's linearisation.
+
+    ``kkt`` holds the factorisation of K0, the KKT matrix of the held set (at_lo, at_hi). The
+    matrix of a held set that differs from it in the k variables T is K0 + U C U^T, U = [E_T,
+    B] (E_T the unit columns of T, B the change's columns T), C = [[-B_T, I], [I, 0]]; its step
+    is solved by the Sherman-Morrison-Woodbury formula with K0's factor and its inertia follows
+    from Haynsworth's, In(K) = In(K0) + In(-M) - (k, k) with M = C^-1 + U^T K0^-1 U [NW06, sec.
+    16.3: the Schur-complement method of active-set QP solvers]. K0^-1 E_T and K0^-1 B are
+    kept per variable (K0^-1 of a freed variable's column, of a unit column), so that a change
+    costs one solve and the step none: no factorisation, no new evaluation. On each
+    such step the phase's rules update the set (the most violated bound added, the most
+    negative multiplier dropped, one of each), until none applies, a set repeats, the inertia
+    is wrong or INNER_MAX changes; the last step with the right inertia is returned with its
+    set (None: no finite step)."""
+    n, m = x.size, c.size
+    size = n + m
+    fixed0 = at_lo | at_hi
+    # per variable j, computed when j first changes, as column slot[j] of: G0, the KKT
+    # matrix's column j with j free and the others held as in K0 (for j free in K0, K0's own
+    # column); WC, W[:, j]; Y, K0^-1 e_j; V, K0^-1 G0_j (for j held in K0)
+    slot = np.full(n, -1, dtype=np.intp)
+    cap = 16
+    g0, wc, yu, vf = (
+        np.zeros((size, cap)),
+        np.zeros((n, cap)),
+        np.zeros((size, cap)),
+        np.zeros((size, cap)),
+    )
+    used = 0
+
+    csc: list[sp.csc_matrix] = []  # W and J_c by columns, built at the first change
+
+    def cache(idx: npt.NDArray[np.intp]) -> npt.NDArray[np.intp]:
+        nonlocal g0, wc, yu, vf, used, cap
+        for j in idx[slot[idx] < 0]:
+            j = int(j)
+            if not csc:
+                csc.extend((w.tocsc(), jc.tocsc()))
+            w_csc, j_csc = csc
+            if used == cap:
+                cap *= 2
+                g0, wc, yu, vf = (np.hstack([a, np.zeros_like(a)]) for a in (g0, wc, yu, vf))
+            v = np.zeros(size)
+            lo_w, hi_w = w_csc.indptr[j], w_csc.indptr[j + 1]
+            v[w_csc.indices[lo_w:hi_w]] = w_csc.data[lo_w:hi_w]
+            wc[:, used] = v[:n]
+            w_jj = v[j]
+            v[:n][fixed0] = 0.0
+            v[j] = w_jj + diagonal
+            lo_j, hi_j = j_csc.indptr[j], j_csc.indptr[j + 1]
+            v[n + j_csc.indices[lo_j:hi_j]] = j_csc.data[lo_j:hi_j]
+            g0[:, used] = v
+            e = np.zeros(size)
+            e[j] = 1.0
+            if fixed0[j]:  # K0's column j is e_j (a held variable's row and column): K0^-1 e_j
+                yu[:, used] = e
+                vf[:, used] = _column_solve(kkt, v)
+            else:
+                yu[:, used] = _column_solve(kkt, e)
+            slot[j] = used
+            used += 1
+        return slot[idx]
+
+    rhs0 = np.concatenate([np.where(fixed0, 0.0, -r), -c])
+    y0 = kkt.solve(rhs0)
+    seen: set[bytes] = set()
+    best: tuple[FloatArray, FloatArray, BoolArray, BoolArray] | None = None
+    cur_lo, cur_hi = at_lo.copy(), at_hi.copy()
+    for _ in range(INNER_MAX + 1):
+        fixed = cur_lo | cur_hi
+        key = np.packbits(np.concatenate([cur_lo, cur_hi])).tobytes()
+        if key in seen:
+            break
+        seen.add(key)
+        # the step of the held variables onto their bounds (0 for those held in K0: x is there)
+        delta = np.where(cur_lo, lo - x, 0.0) + np.where(cur_hi, hi - x, 0.0)
+        changed = np.flatnonzero(fixed != fixed0)
+        src = np.flatnonzero(delta)  # newly held, or held on the other bound
+        rows = np.union1d(changed, src)
+        s_rows = cache(rows)
+        y_rows = yu[:, s_rows]
+        if rows.size:
+            # K0^-1 of this set's right-hand side from y0: it differs from rhs0 by -delta_j
+            # G0_j for each moved j (K0^-1 G0_j = e_j where j is free in K0) and in the rows
+            s_src = slot[src]
+            d_src = delta[src]
+            w_delta = wc[np.ix_(rows, s_src)] @ d_src  # (W delta)[rows]
+            rhs_rows = np.where(fixed[rows], delta[rows], -r[rows] - w_delta)
+            beta = rhs_rows - (rhs0[rows] - g0[np.ix_(rows, s_src)] @ d_src)
+            y = y0 + y_rows @ beta
+            held0 = fixed0[src]
+            if held0.any():
+                y -= vf[:, s_src[held0]] @ d_src[held0]
+            y[src[~held0]] -= d_src[~held0]
+        else:
+            y = y0
+        if changed.size == 0:
+            sol = y
+        else:
+            k = changed.size
+            s_t = slot[changed]
+            y_t = yu[:, s_t]
+            freed = fixed0[changed]
+            g_t = g0[:, s_t]
+            # B: newly held j, e_j - K0[:, j] (K0^-1 of it: K0^-1 e_j - e_j); freed j, G0_j
+            # with the rows T as held now, less e_j
+            coeff = np.where(freed[:, None], 1.0, -1.0) * wc[np.ix_(changed, s_t)]  # W[T, T]
+            np.fill_diagonal(coeff, 0.0)
+            coeff[:, ~freed] = 0.0
+            b = np.where(freed, g_t, -g_t)
+            b[changed, np.arange(k)] += np.where(freed, -1.0, 1.0)
+            b[changed] += coeff
+            kb = y_t.copy()  # K0^-1 B
+            kb[changed[~freed], np.flatnonzero(~freed)] -= 1.0
+            if freed.any():
+                kb[:, freed] = vf[:, s_t[freed]] - y_t[:, freed] + y_t @ coeff[:, freed]
+            bt_y = b.T @ np.column_stack([y_t, kb, y])
+            mm = np.empty((2 * k, 2 * k))
+            mm[:k, :k] = y_t[changed]
+            mm[:k, k:] = kb[changed]
+            mm[k:, :k] = bt_y[:, :k]
+            mm[k:, k:] = b[changed] + bt_y[:, k : 2 * k]
+            mm[:k, k:] += np.eye(k)
+            mm[k:, :k] += np.eye(k)
+            mm = 0.5 * (mm + mm.T)
+            ldu, ipiv, info = _SYTRF(mm, 1)  # Bunch-Kaufman, as DenseKKTSystem
+            ok, n_pos, n_neg = DenseKKTSystem._inertia(ldu, ipiv) if info == 0 else (0, 0, 0)
+            if not (ok and n_pos == k and n_neg == k):
+                break  # the updated set's reduced Hessian is not positive definite
+            ut_y = np.concatenate([y[changed], bt_y[:, 2 * k]])
+            coef = _SYTRS(ldu, ipiv, ut_y, 1)[0]
+            sol = y - y_t @ coef[:k] - kb @ coef[k:]
+        if not np.all(np.isfinite(sol)):
+            break
+        dx = np.where(fixed, delta, sol[:n])
+        dlam = sol[n:]
+        best = (dx, dlam, cur_lo.copy(), cur_hi.copy())
+        # the rules of the outer loop on the linearised point
+        r_lin = r + w @ dx + rmatvec(jc, dlam)
+        xn = x + dx
+        drop_lo, drop_hi = cur_lo & (r_lin < 0.0), cur_hi & (r_lin > 0.0)
+        add_lo = has_l & ~fixed & (xn < lo)
+        add_hi = has_u & ~fixed & (xn > hi)
+        change = False
+        if drop_lo.any() or drop_hi.any():
+            wrong = np.where(drop_lo, -r_lin, 0.0) + np.where(drop_hi, r_lin, 0.0)
+            j = int(np.argmax(wrong))
+            cur_lo[j] = cur_hi[j] = False
+            change = True
+        if add_lo.any() or add_hi.any():
+            with np.errstate(invalid="ignore"):
+                v_lo = np.where(add_lo, (lo - xn) / np.maximum(1.0, np.abs(lo)), 0.0)
+                v_hi = np.where(add_hi, (xn - hi) / np.maximum(1.0, np.abs(hi)), 0.0)
+            j = int(np.argmax(v_lo + v_hi))
+            cur_lo[j], cur_hi[j] = bool(add_lo[j]), bool(add_hi[j])
+            change = True
+        if not change:
+            break
+    return best
 
 
 def _scale_rows(a: sp.spmatrix, scale: FloatArray) -> sp.csr_matrix:
