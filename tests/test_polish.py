@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from nlp_cases import DenseNLP, circle
 
+from windcli.optimize import polish
 from windcli.optimize.ipm import IPMOptions, solve_ipm
 from windcli.optimize.polish import (
     Derivatives,
@@ -65,7 +66,7 @@ def test_polish_off_is_the_method_alone() -> None:
 # ---- polish_points on a small QP whose active set we choose
 
 
-def _qp_evaluate(x: np.ndarray, lam: np.ndarray | None) -> Derivatives:
+def _qp_evaluate(x: np.ndarray, lam: np.ndarray | None, sel: np.ndarray) -> Derivatives:
     """min 0.5 (x1 - 2)^2 + 0.5 (x2 - 0.5)^2 s.t. x1 + x2 = 1.2, 0 <= x <= 1, one block per row:
     x* = (1, 0.2), the upper bound of x1 active, lam* = 0.3, z_u* = 0.7."""
     k = x.shape[0]
@@ -107,17 +108,35 @@ def test_the_right_active_set_is_accepted_at_the_optimum() -> None:
     assert pol.error_after[0] < 1e-15 < pol.error_before[0]
 
 
-def test_a_step_out_of_the_bounds_is_refused() -> None:
+def test_a_step_out_of_the_bounds_is_refused_then_corrected(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
     # x2 claimed at its lower bound: with x2 = 0, x1 = 1.2 leaves [0, 1]
-    pol = _polish_qp([0.99, 0.01], [1e-9, 1.0], [1e-9, 1e-9])
-    assert not pol.accepted[0]
+    claim = ([0.99, 0.01], [1e-9, 1.0], [1e-9, 1e-9])
+    monkeypatch.setattr(polish, "CORRECTIONS", 0)
+    assert not _polish_qp(*claim).accepted[0]
+    monkeypatch.undo()
+    # x1's upper bound joins, x2's lower bound (its multiplier then of the wrong sign) leaves:
+    # the right set and the optimum
+    pol = _polish_qp(*claim)
+    assert pol.accepted[0]
+    np.testing.assert_allclose(pol.x[0], [1 + 1e-12, 0.2 - 1e-12], rtol=0, atol=1e-15)
 
 
-def test_a_multiplier_of_the_wrong_sign_is_refused() -> None:
+def test_a_multiplier_of_the_wrong_sign_is_refused_then_corrected(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
     # x2 claimed at its upper bound: x1 = 0.2 is inside, but z_u of x2 = -(x2 - 0.5 + lam) < 0
-    pol = _polish_qp([0.25, 0.99], [1e-9, 1e-9], [1e-9, 1.0])
-    assert not pol.accepted[0]
-    assert pol.z_upper[0, 1] < 0
+    claim = ([0.25, 0.99], [1e-9, 1e-9], [1e-9, 1.0])
+    monkeypatch.setattr(polish, "CORRECTIONS", 0)
+    pol = _polish_qp(*claim)
+    assert not pol.accepted[0] and pol.z_upper[0, 1] < 0
+    monkeypatch.undo()
+    # x2's bound leaves the set; then x1 = 1.35 and x2 = -0.15 leave [0, 1], and only the more
+    # violated bound joins (both would make x1 + x2 = 1.2 impossible): the optimum
+    pol = _polish_qp(*claim)
+    assert pol.accepted[0]
+    np.testing.assert_allclose(pol.x[0], [1 + 1e-12, 0.2 - 1e-12], rtol=0, atol=1e-15)
 
 
 @pytest.mark.parametrize("path", ["sparse", "batch_ldl"])

@@ -37,6 +37,7 @@ References
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -67,8 +68,16 @@ class Derivatives:
     hess: tuple[IntArray, IntArray, FloatArray] | None
 
 
-#: evaluate(x (k, n), lam (k, m) unscaled or None) -> Derivatives; the Hessian where lam is given
-Evaluate = Callable[[FloatArray, FloatArray | None], Derivatives]
+#: evaluate(x (j, n), lam (j, m) unscaled or None, sel (j,)) -> Derivatives of the blocks ``sel``
+#: (indices into the k blocks polished); the Hessian where lam is given
+Evaluate = Callable[[FloatArray, FloatArray | None, IntArray], Derivatives]
+
+#: rounds of active-set corrections after a refused step: a free variable the step took past
+#: its bound joins the held set, a held bound with a multiplier of the wrong sign leaves it, and
+#: the step is taken again from the method's point. Weakly active bounds (slack and multiplier
+#: both ~1e-8, so z > slack guesses wrong) refused 2 of 300 steps of the 40-turbine series
+#: without them, whose rows then stayed 1.6e-4 MVAr from the single dispatch's
+CORRECTIONS = 2
 
 
 @dataclass(frozen=True)
@@ -247,7 +256,7 @@ def _jt_times(jr: IntArray, jc: IntArray, jd: FloatArray, v: FloatArray, n: int)
     return np.asarray(out, dtype=float).reshape(k, n)
 
 
-def polish_points(
+def _one_pass(
     x: FloatArray,
     lam_s: FloatArray,
     zl_s: FloatArray,
@@ -259,14 +268,11 @@ def polish_points(
     eq_scale: FloatArray,
     evaluate: Evaluate,
     solve: LinearSolve,
-) -> Polished:
-    """One Newton step with the active bounds held, for k blocks (module docstring).
-
-    ``x`` (k, n) is the method's point, ``lam_s``, ``zl_s``, ``zu_s`` its multipliers in its
-    scaling (z zero where there is no bound), ``lo``, ``hi`` the bounds it measures its slacks
-    to (relaxed by bound_relax), ``fixed`` the variables it holds at their value (not moved),
-    ``obj_scale`` (k,) and ``eq_scale`` (k, m) its scaling; ``solve`` solves the k Newton
-    systems (:func:`dense_solve`, :func:`batch_ldl_solve` or :func:`sparse_solve`).
+    sel: IntArray,
+) -> tuple[Polished, BoolArray, BoolArray, BoolArray, BoolArray]:
+    """One Newton step with the active bounds held, for the blocks ``sel`` (module docstring);
+    also where a refused step went past a free variable's bound (below lo, above hi) and which
+    held bounds' multipliers have the wrong sign. Arguments as :func:`polish_points`'s.
     """
     n = x.shape[1]
     sf, dc = obj_scale[:, None], eq_scale
@@ -285,7 +291,7 @@ def polish_points(
         r = sf * d.g + _jt_times(jr, jc, jd_s, lam, n)
         return np.where(free, r, 0.0), dc * d.c, jd_s
 
-    d0 = evaluate(xh, lam_u)
+    d0 = evaluate(xh, lam_u, sel)
     r0, c0, jd_s = scaled(d0, lam_s)
     err0 = np.maximum(np.max(np.abs(r0), axis=1), np.max(np.abs(c0), axis=1, initial=0.0))
 
@@ -303,7 +309,7 @@ def polish_points(
     lam1_s = lam_s + np.where(ok[:, None], np.nan_to_num(sol[:, n:]), 0.0)
 
     # ---- the new point: multipliers of the held bounds from the stationarity rows
-    d1 = evaluate(x1, None)
+    d1 = evaluate(x1, None, sel)
     jr1, jc1, jd1 = d1.jac
     jd1_s = dc[:, jr1] * jd1
     r_all = sf * d1.g + _jt_times(jr1, jc1, jd1_s, lam1_s, n)
@@ -313,10 +319,11 @@ def polish_points(
     zl1 = np.where(at_lo, r_all, 0.0)
     zu1 = np.where(at_hi, -r_all, 0.0)
     with np.errstate(invalid="ignore"):
-        inside = np.all(~free | ~np.isfinite(lo) | (x1 >= lo), axis=1) & np.all(
-            ~free | ~np.isfinite(hi) | (x1 <= hi), axis=1
-        )
-    signs = np.all(zl1 >= 0.0, axis=1) & np.all(zu1 >= 0.0, axis=1)
+        below = free & np.isfinite(lo) & (x1 < lo)
+        above = free & np.isfinite(hi) & (x1 > hi)
+    inside = ~np.any(below | above, axis=1)
+    wrong_l, wrong_u = zl1 < 0.0, zu1 < 0.0
+    signs = ~np.any(wrong_l | wrong_u, axis=1)
     finite = np.isfinite(err1) & np.isfinite(d1.f)
     accepted = ok & finite & inside & signs & (err1 < err0)
 
@@ -328,7 +335,7 @@ def polish_points(
         np.max(np.abs(lam1_s), axis=1, initial=0.0),
         np.max(np.maximum(zl1, zu1) * ~fixed, axis=1, initial=0.0),
     )
-    return Polished(
+    pol = Polished(
         accepted=accepted,
         x=x1,
         objective=d1.f,
@@ -342,6 +349,78 @@ def polish_points(
         primal_abs=np.max(np.abs(d1.c), axis=1, initial=0.0),
         dual_abs=np.max(np.abs(r1), axis=1, initial=0.0) / obj_scale,
     )
+    return pol, below, above, wrong_l, wrong_u
+
+
+def _row_argmax_mask(a: FloatArray) -> BoolArray:
+    """True at each row's largest positive entry (none in a row without one)."""
+    mask = np.zeros(a.shape, dtype=bool)
+    j = np.argmax(a, axis=1)
+    rows = np.arange(a.shape[0])
+    mask[rows, j] = a[rows, j] > 0.0
+    return mask
+
+
+def polish_points(
+    x: FloatArray,
+    lam_s: FloatArray,
+    zl_s: FloatArray,
+    zu_s: FloatArray,
+    lo: FloatArray,
+    hi: FloatArray,
+    fixed: BoolArray,
+    obj_scale: FloatArray,
+    eq_scale: FloatArray,
+    evaluate: Evaluate,
+    solve: LinearSolve,
+) -> Polished:
+    """One Newton step with the active bounds held, for k blocks (module docstring), with up to
+    CORRECTIONS rounds of active-set corrections where a step is refused.
+
+    ``x`` (k, n) is the method's point, ``lam_s``, ``zl_s``, ``zu_s`` its multipliers in its
+    scaling (z zero where there is no bound), ``lo``, ``hi`` the bounds it measures its slacks
+    to (relaxed by bound_relax), ``fixed`` the variables it holds at their value (not moved),
+    ``obj_scale`` (k,) and ``eq_scale`` (k, m) its scaling; ``solve`` solves the Newton
+    systems (:func:`dense_solve`, :func:`batch_ldl_solve` or :func:`sparse_solve`).
+    """
+    sel = np.arange(x.shape[0], dtype=np.int64)
+    out, below, above, wrong_l, wrong_u = _one_pass(
+        x, lam_s, zl_s, zu_s, lo, hi, fixed, obj_scale, eq_scale, evaluate, solve, sel
+    )
+    fields = [f.name for f in dataclasses.fields(Polished)]
+    zl_g, zu_g = zl_s, zu_s
+    for _ in range(CORRECTIONS):
+        change = below | above | wrong_l | wrong_u
+        redo = np.flatnonzero(~out.accepted & np.any(change, axis=1))
+        if redo.size == 0:
+            break
+        # one bound at a time, as the active-set phase changes its set (optimize/active_set.py):
+        # the most violated joins, the most negative multiplier's leaves (all at once, both
+        # bounds of a constraint's two free variables could join, and then none of the split
+        # is left to meet it); the guess z > slack, forced: inf holds a bound, 0 frees it
+        with np.errstate(invalid="ignore"):
+            v = np.where(below, (lo - out.x) / np.maximum(1.0, np.abs(lo)), 0.0) + np.where(
+                above, (out.x - hi) / np.maximum(1.0, np.abs(hi)), 0.0
+            )
+        w = np.where(wrong_l, -out.z_lower, 0.0) + np.where(wrong_u, -out.z_upper, 0.0)
+        one_add = _row_argmax_mask(v)
+        one_drop = _row_argmax_mask(w)
+        zl_g = np.where(below & one_add, np.inf, np.where(wrong_l & one_drop, 0.0, zl_g))
+        zu_g = np.where(above & one_add, np.inf, np.where(wrong_u & one_drop, 0.0, zu_g))
+        r = redo
+        sub, b2, a2, wl2, wu2 = _one_pass(
+            x[r], lam_s[r], zl_g[r], zu_g[r], lo[r], hi[r], fixed[r], obj_scale[r],
+            eq_scale[r], evaluate, solve, sel[r],
+        )  # fmt: skip
+        merged = {}
+        for name in fields:
+            whole = np.array(getattr(out, name), copy=True)
+            whole[r] = getattr(sub, name)
+            merged[name] = whole
+        out = Polished(**merged)
+        below, above, wrong_l, wrong_u = (np.zeros_like(below) for _ in range(4))
+        below[r], above[r], wrong_l[r], wrong_u[r] = b2, a2, wl2, wu2
+    return out
 
 
 def polish_result(problem: NonlinearProgram, res: IPMResult, opt: IPMOptions) -> IPMResult:
@@ -366,8 +445,8 @@ def polish_result(problem: NonlinearProgram, res: IPMResult, opt: IPMOptions) ->
     fixed = np.isfinite(lo_b) & (lo_b == hi_b)
     no_h = np.zeros(0)
 
-    def evaluate(xb: FloatArray, lam: FloatArray | None) -> Derivatives:
-        xv = xb[0]
+    def evaluate(xb: FloatArray, lam: FloatArray | None, sel: IntArray) -> Derivatives:
+        xv = xb[0]  # one block (sel is [0])
         jac = as_csr(problem.eq_jacobian(xv))
         hess = None
         if lam is not None:
@@ -447,17 +526,17 @@ def polish_batch_result(
     fixed = np.isfinite(lo_b) & (lo_b == hi_b)
     lo = lo_b - opt.bound_relax * np.maximum(1.0, np.abs(lo_b))
     hi = hi_b + opt.bound_relax * np.maximum(1.0, np.abs(hi_b))
-    ones = np.ones(blocks.size)
 
-    def evaluate(xb: FloatArray, lam: FloatArray | None) -> Derivatives:
+    def evaluate(xb: FloatArray, lam: FloatArray | None, sel: IntArray) -> Derivatives:
+        bl = blocks[sel]
         return Derivatives(
-            f=problem.objective(xb, blocks),
-            g=problem.gradient(xb, blocks),
-            c=problem.eq_constraints(xb, blocks),
-            jac=(jr, jc, problem.eq_jacobian(xb, blocks)),
+            f=problem.objective(xb, bl),
+            g=problem.gradient(xb, bl),
+            c=problem.eq_constraints(xb, bl),
+            jac=(jr, jc, problem.eq_jacobian(xb, bl)),
             hess=None
             if lam is None
-            else (hr, hc, problem.lagrangian_hessian(xb, blocks, ones, lam)),
+            else (hr, hc, problem.lagrangian_hessian(xb, bl, np.ones(bl.size), lam)),
         )
 
     sf = res.objective_scale[blocks]
