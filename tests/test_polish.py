@@ -174,3 +174,23 @@ def test_the_dispatch_optimum_is_polished_without_changing_the_iterations(name: 
     assert polished.residuals.stationarity <= 1e-15
     assert polished.residuals.feasibility <= 1e-14
     assert polished.residuals.complementarity == 0.0  # held bounds: slack 0; free ones: z 0
+
+
+def test_the_dispatch_polishes_above_its_size_threshold() -> None:
+    """windcli's IPM back-end polishes dispatch problems above POLISH_FROM_ROWS rows (the whole
+    problem's n + m, so that the batch and the single dispatch decide alike), unless the caller
+    gives IPMOptions of its own."""
+    from windcli.dispatch.solvers import SolveOptions, get_solver
+    from windcli.dispatch.solvers.ipm import POLISH_FROM_ROWS
+
+    ipm = get_solver("ipm")
+    assert not ipm.ipm_options(SolveOptions(), POLISH_FROM_ROWS).polish  # type: ignore[attr-defined]
+    assert ipm.ipm_options(SolveOptions(), POLISH_FROM_ROWS + 1).polish  # type: ignore[attr-defined]
+    own = SolveOptions(extras={"ipm_options": IPMOptions(polish=True)})
+    assert ipm.ipm_options(own, 10).polish  # type: ignore[attr-defined]
+    # the paper park (39 + 29 rows) is not polished: its stop at tol is exact enough
+    from windcli import api
+
+    res = api.dispatch(case="b").result
+    assert res.success and res.residuals is not None
+    assert res.residuals.complementarity > 0.0  # a polished point has exactly 0

@@ -203,8 +203,10 @@ def test_a_failed_warm_start_is_solved_again_cold(
         ({"warm_active_set_max_iter": 0}, 0),
     ):
 
-        def failing(self: IPMSolver, options: Any, changes: Any = changes) -> Any:
-            return dataclasses.replace(real(self, options), **changes)
+        def failing(
+            self: IPMSolver, options: Any, size: int | None = None, changes: Any = changes
+        ) -> Any:
+            return dataclasses.replace(real(self, options, size), **changes)
 
         monkeypatch.setattr(IPMSolver, "ipm_options", failing)
         rows = api.sweep(series, case="b", warm_start=True).to_frame()

@@ -592,7 +592,6 @@ def solve_dispatch_batch_starts(
             "a WarmStart",
             "not set: every step of a batch starts cold",
         )
-    ipm_opts = serial.ipm_options(opts)  # type: ignore[attr-defined]
     if len(requests) != len(availabilities):
         raise ValueError(
             f"requests and availabilities: {len(requests)} and {len(availabilities)} steps"
@@ -606,7 +605,9 @@ def solve_dispatch_batch_starts(
         av = availabilities[start : start + max_batch]
         t0 = time.perf_counter()
         problem = BatchDispatchProblem.from_steps(prepared, weights, req, av)
-        res = solve_batch_ipm(problem, ipm_opts)
+        # the polish decided on the whole problem's size, as the single dispatch decides it
+        sized = serial.ipm_options(opts, problem.n + problem.m)  # type: ignore[attr-defined]
+        res = solve_batch_ipm(problem, sized)
         starts.append(problem.initial_point())
         per_step = (time.perf_counter() - t0) / len(req)
         for b in range(len(req)):

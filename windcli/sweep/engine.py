@@ -407,7 +407,10 @@ class StepSolver:
         # the series of benchmarks/bench_sweep.py the interior point warm start took more
         # iterations than a cold start at those steps (docs/ipm.md, "Warm start: the
         # active-set phase"), and the row is then the cold solve's
-        options = replace(self.backend.ipm_options(self.options), warm_active_set_fallback="cold")
+        options = replace(
+            self.backend.ipm_options(self.options, problem.n + problem.m_eq),
+            warm_active_set_fallback="cold",
+        )
         if options.warm_active_set and problem.m_ineq == 0:
             # the phase as solve_ipm runs it (an accepted point is its result, bit for bit);
             # where it is not accepted, the single dispatch's cold solve, which takes the fixed

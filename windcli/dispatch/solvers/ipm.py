@@ -29,6 +29,18 @@ if TYPE_CHECKING:  # pragma: no cover
     from windcli.optimize.ipm import IPMOptions
 
 
+#: dispatch problems of more rows (n + m) than this get their optimum polished
+#: (windcli/optimize/polish.py, docs/ipm.md "Polishing the optimum"). Below, the stop at tol
+#: already pins the point down: batched and single paper-park rows agree to 2.5e-10 MW over
+#: bench_sweep.py's 300 steps and to 2.8e-7 MW over 400 random steps unpolished
+#: (tests/test_sweep_batch_qa.py), and the polish would cost a paper-park solve 11-16 %
+#: (its two evaluations are about one iteration's), enough to make it slower than IPOPT's.
+#: Above (the 40-turbine park: 450 rows), unpolished rows were 1.6e-4 MVAr apart. The size
+#: of the whole problem, so that the batch (which keeps stopped turbines in) and the single
+#: dispatch (which takes them out) decide alike.
+POLISH_FROM_ROWS = 100
+
+
 class IPMSolver(SolverBase):
     name = "ipm"
     description = "our primal-dual predictor-corrector interior point method (the paper's)"
@@ -44,12 +56,17 @@ class IPMSolver(SolverBase):
         if given is not None and not isinstance(given, IPMOptions):
             raise InputError(f"solver {self.name}", "ipm_options", given, "an IPMOptions")
 
-    def ipm_options(self, options: SolveOptions) -> IPMOptions:
-        """The IPMOptions for these neutral options (and the ``ipm_options`` extra)."""
+    def ipm_options(self, options: SolveOptions, size: int | None = None) -> IPMOptions:
+        """The IPMOptions for these neutral options (and the ``ipm_options`` extra), for a
+        dispatch problem of ``size`` = n + m rows (the whole problem, before its fixed
+        variables are taken out): without the extra, the optimum is polished only above
+        POLISH_FROM_ROWS rows (None: as IPMOptions says)."""
         from windcli.optimize.ipm import IPMOptions
 
         base: IPMOptions = options.extra("ipm_options") or IPMOptions()
         changes: dict[str, Any] = {"tol": options.tol}
+        if size is not None and options.extra("ipm_options") is None:
+            changes["polish"] = size > POLISH_FROM_ROWS
         if options.max_iter is not None or options.extra("ipm_options") is None:
             changes["max_iter"] = self.max_iter(options)
         return dataclasses.replace(base, **changes)
@@ -75,7 +92,7 @@ class IPMSolver(SolverBase):
         res = solve_without_fixed(
             solve_ipm,
             problem,
-            self.ipm_options(options),
+            self.ipm_options(options, problem.n + problem.m_eq),
             x0=None if (ws is None or warm is not None) else ws.x,
             warm_start=warm,
         )
