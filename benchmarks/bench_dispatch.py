@@ -10,7 +10,8 @@ MVAr, case b) it times, in each run and on the same problem:
 
 * ours: the build (``DispatchProblem(...)``: Y-bus, patterns, bounds), the initial point
   (``problem.initial_point()``: turbines mid-range and a power flow) and the solve
-  (``solve_ipm(problem, x0=x0)``), and our iterations;
+  (``solve_ipm(problem, options, x0=x0)`` with the options ``windcli dispatch`` gives it: its
+  polish only above 100 rows, windcli/dispatch/solvers/ipm.py), and our iterations;
 * ours on the sparse (SuperLU) KKT path, where the default takes the dense one (paper park);
 * IPOPT: the CasADi setup (symbolic expressions, automatic differentiation and sparsity, the
   initial point) and the IPOPT call from the same x0, and IPOPT's iterations.
@@ -27,6 +28,7 @@ figure, not an assertion: nothing here fails on a slow run.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import platform
@@ -45,6 +47,7 @@ from rich.console import Console
 from rich.table import Table
 
 from windcli.dispatch import DispatchProblem, Request, Weights, resolve_availability
+from windcli.dispatch.solvers import SolveOptions, get_solver
 from windcli.network.generate import generate_park_doc
 from windcli.network.park import Park, load_park, park_from_dict
 from windcli.optimize.ipm import IPMOptions, solve_ipm
@@ -149,9 +152,11 @@ def timed(fn: Callable[[], Any]) -> tuple[Any, float]:
 def run_once(case: BenchCase) -> Run:
     problem, ours_build = timed(case.build)
     x0, ours_init = timed(problem.initial_point)
-    ours, ours_solve = timed(lambda: solve_ipm(problem, x0=x0))
+    # the options windcli dispatch gives the IPM for this problem (its polish by size)
+    opt = get_solver("ipm").ipm_options(SolveOptions(), problem.n + problem.m_eq)  # type: ignore[attr-defined]
+    ours, ours_solve = timed(lambda: solve_ipm(problem, opt, x0=x0))
     if problem.n + problem.m_eq <= IPMOptions().dense_threshold:
-        sparse_opt = IPMOptions(dense_threshold=0)
+        sparse_opt = dataclasses.replace(opt, dense_threshold=0)
         _, ours_sparse = timed(lambda: solve_ipm(problem, sparse_opt, x0=x0))
     else:  # the default is the sparse path already
         ours_sparse = ours_solve
