@@ -256,24 +256,70 @@ def _jt_times(jr: IntArray, jc: IntArray, jd: FloatArray, v: FloatArray, n: int)
     return np.asarray(out, dtype=float).reshape(k, n)
 
 
+@dataclass(frozen=True)
+class Start:
+    """The method's point for k blocks, in its scaling: ``x`` (k, n), the multipliers ``lam_s``
+    (k, m), ``zl_s``, ``zu_s`` (k, n; zero where there is no bound), the bounds ``lo``, ``hi`` it
+    measures its slacks to (relaxed by bound_relax), the variables it holds at their value
+    (``fixed``, not moved) and its scaling ``obj_scale`` (k,), ``eq_scale`` (k, m)."""
+
+    x: FloatArray
+    lam_s: FloatArray
+    zl_s: FloatArray
+    zu_s: FloatArray
+    lo: FloatArray
+    hi: FloatArray
+    fixed: BoolArray
+    obj_scale: FloatArray
+    eq_scale: FloatArray
+
+    @classmethod
+    def from_method(
+        cls,
+        x: FloatArray,
+        lam_eq: FloatArray,
+        z_lower: FloatArray,
+        z_upper: FloatArray,
+        x_lower: FloatArray,
+        x_upper: FloatArray,
+        obj_scale: FloatArray,
+        eq_scale: FloatArray,
+        bound_relax: float,
+    ) -> Start:
+        """From a result's unscaled point and multipliers (k, ...) and the problem's bounds:
+        the bounds relaxed as the method relaxes them [WB06, sec. 3.5], variables with
+        lo == hi held at that value."""
+        fixed = np.isfinite(x_lower) & (x_lower == x_upper)
+        lo = x_lower - bound_relax * np.maximum(1.0, np.abs(x_lower))
+        hi = x_upper + bound_relax * np.maximum(1.0, np.abs(x_upper))
+        sf = obj_scale[:, None]
+        with np.errstate(invalid="ignore"):
+            return cls(
+                x=np.where(fixed, x_lower, x),
+                lam_s=lam_eq * sf / eq_scale,
+                zl_s=np.where(np.isfinite(lo) & ~fixed, z_lower, 0.0) * sf,
+                zu_s=np.where(np.isfinite(hi) & ~fixed, z_upper, 0.0) * sf,
+                lo=lo,
+                hi=hi,
+                fixed=fixed,
+                obj_scale=obj_scale,
+                eq_scale=eq_scale,
+            )
+
+    def take(self, rows: IntArray) -> Start:
+        """The blocks ``rows`` alone."""
+        return Start(*(getattr(self, f.name)[rows] for f in dataclasses.fields(self)))
+
+
 def _one_pass(
-    x: FloatArray,
-    lam_s: FloatArray,
-    zl_s: FloatArray,
-    zu_s: FloatArray,
-    lo: FloatArray,
-    hi: FloatArray,
-    fixed: BoolArray,
-    obj_scale: FloatArray,
-    eq_scale: FloatArray,
-    evaluate: Evaluate,
-    solve: LinearSolve,
-    sel: IntArray,
+    start: Start, evaluate: Evaluate, solve: LinearSolve, sel: IntArray
 ) -> tuple[Polished, BoolArray, BoolArray, BoolArray, BoolArray]:
     """One Newton step with the active bounds held, for the blocks ``sel`` (module docstring);
     also where a refused step went past a free variable's bound (below lo, above hi) and which
-    held bounds' multipliers have the wrong sign. Arguments as :func:`polish_points`'s.
-    """
+    held bounds' multipliers have the wrong sign."""
+    x, lam_s, zl_s, zu_s = start.x, start.lam_s, start.zl_s, start.zu_s
+    lo, hi, fixed = start.lo, start.hi, start.fixed
+    obj_scale, eq_scale = start.obj_scale, start.eq_scale
     n = x.shape[1]
     sf, dc = obj_scale[:, None], eq_scale
     has_l, has_u = np.isfinite(lo) & ~fixed, np.isfinite(hi) & ~fixed
@@ -375,20 +421,22 @@ def polish_points(
     solve: LinearSolve,
 ) -> Polished:
     """One Newton step with the active bounds held, for k blocks (module docstring), with up to
-    CORRECTIONS rounds of active-set corrections where a step is refused.
+    CORRECTIONS rounds of active-set corrections where a step is refused: :func:`polish` of
+    ``Start(x, lam_s, zl_s, zu_s, lo, hi, fixed, obj_scale, eq_scale)`` (see there)."""
+    start = Start(x, lam_s, zl_s, zu_s, lo, hi, fixed, obj_scale, eq_scale)
+    return polish(start, evaluate, solve)
 
-    ``x`` (k, n) is the method's point, ``lam_s``, ``zl_s``, ``zu_s`` its multipliers in its
-    scaling (z zero where there is no bound), ``lo``, ``hi`` the bounds it measures its slacks
-    to (relaxed by bound_relax), ``fixed`` the variables it holds at their value (not moved),
-    ``obj_scale`` (k,) and ``eq_scale`` (k, m) its scaling; ``solve`` solves the Newton
-    systems (:func:`dense_solve`, :func:`batch_ldl_solve` or :func:`sparse_solve`).
-    """
-    sel = np.arange(x.shape[0], dtype=np.int64)
-    out, below, above, wrong_l, wrong_u = _one_pass(
-        x, lam_s, zl_s, zu_s, lo, hi, fixed, obj_scale, eq_scale, evaluate, solve, sel
-    )
+
+def polish(start: Start, evaluate: Evaluate, solve: LinearSolve) -> Polished:
+    """One Newton step with the active bounds held from ``start``, for its k blocks (module
+    docstring), with up to CORRECTIONS rounds of active-set corrections where a step is refused;
+    ``solve`` solves the Newton systems (:func:`dense_solve`, :func:`batch_ldl_solve` or
+    :func:`sparse_solve`)."""
+    lo, hi = start.lo, start.hi
+    sel = np.arange(start.x.shape[0], dtype=np.int64)
+    out, below, above, wrong_l, wrong_u = _one_pass(start, evaluate, solve, sel)
     fields = [f.name for f in dataclasses.fields(Polished)]
-    zl_g, zu_g = zl_s, zu_s
+    zl_g, zu_g = start.zl_s, start.zu_s
     for _ in range(CORRECTIONS):
         change = below | above | wrong_l | wrong_u
         redo = np.flatnonzero(~out.accepted & np.any(change, axis=1))
@@ -408,10 +456,8 @@ def polish_points(
         zl_g = np.where(below & one_add, np.inf, np.where(wrong_l & one_drop, 0.0, zl_g))
         zu_g = np.where(above & one_add, np.inf, np.where(wrong_u & one_drop, 0.0, zu_g))
         r = redo
-        sub, b2, a2, wl2, wu2 = _one_pass(
-            x[r], lam_s[r], zl_g[r], zu_g[r], lo[r], hi[r], fixed[r], obj_scale[r],
-            eq_scale[r], evaluate, solve, sel[r],
-        )  # fmt: skip
+        guessed = dataclasses.replace(start, zl_s=zl_g, zu_s=zu_g).take(r)
+        sub, b2, a2, wl2, wu2 = _one_pass(guessed, evaluate, solve, sel[r])
         merged = {}
         for name in fields:
             whole = np.array(getattr(out, name), copy=True)
@@ -427,8 +473,6 @@ def polish_result(problem: NonlinearProgram, res: IPMResult, opt: IPMOptions) ->
     """``res`` polished (module docstring) where it is optimal and the step is accepted; the
     result's ``stats["polished"]`` says 1.0 where it was, 0.0 where the method's point stands.
     Problems with general inequalities are returned as they are."""
-    from dataclasses import replace
-
     from windcli.optimize.ipm_kkt import as_csr
     from windcli.optimize.ipm_state import nnz_rows
     from windcli.status import SolverStatus
@@ -436,13 +480,6 @@ def polish_result(problem: NonlinearProgram, res: IPMResult, opt: IPMOptions) ->
     if res.status is not SolverStatus.OPTIMAL or problem.m_ineq or res.eq_scale is None:
         return res
     n, m = problem.n, problem.m_eq
-    lo_b = np.asarray(problem.x_lower, dtype=float)
-    hi_b = np.asarray(problem.x_upper, dtype=float)
-    lo = lo_b - opt.bound_relax * np.maximum(1.0, np.abs(lo_b))
-    hi = hi_b + opt.bound_relax * np.maximum(1.0, np.abs(hi_b))
-    # variables with lo == hi stay at that value (solve_ipm's callers take them out first,
-    # optimize/fixed.py; the warm start's active-set phase keeps them in)
-    fixed = np.isfinite(lo_b) & (lo_b == hi_b)
     no_h = np.zeros(0)
 
     def evaluate(xb: FloatArray, lam: FloatArray | None, sel: IntArray) -> Derivatives:
@@ -460,30 +497,35 @@ def polish_result(problem: NonlinearProgram, res: IPMResult, opt: IPMOptions) ->
             hess=hess,
         )
 
+    def one(a: object) -> FloatArray:
+        return np.asarray(a, dtype=float)[None, :]
+
     t0 = time.perf_counter()
-    sf = np.array([res.objective_scale])
-    dc = np.asarray(res.eq_scale, dtype=float)[None, :]
-    with np.errstate(invalid="ignore"):
-        pol = polish_points(
-            np.where(fixed, lo_b, np.asarray(res.x, dtype=float))[None, :],
-            (res.lam_eq * sf[0] / dc[0])[None, :],
-            np.where(np.isfinite(lo) & ~fixed, res.z_lower, 0.0)[None, :] * sf[0],
-            np.where(np.isfinite(hi) & ~fixed, res.z_upper, 0.0)[None, :] * sf[0],
-            lo[None, :],
-            hi[None, :],
-            fixed[None, :],
-            sf,
-            dc,
-            evaluate,
-            dense_solve if n + m <= opt.dense_threshold else sparse_solve(opt.delta_c),
-        )
+    # variables with lo == hi stay at that value (solve_ipm's callers take them out first,
+    # optimize/fixed.py; the warm start's active-set phase keeps them in)
+    start = Start.from_method(
+        one(res.x),
+        one(res.lam_eq),
+        one(res.z_lower),
+        one(res.z_upper),
+        one(problem.x_lower),
+        one(problem.x_upper),
+        np.array([res.objective_scale]),
+        one(res.eq_scale),
+        opt.bound_relax,
+    )
+    pol = polish(
+        start,
+        evaluate,
+        dense_solve if n + m <= opt.dense_threshold else sparse_solve(opt.delta_c),
+    )
     spent = time.perf_counter() - t0
     stats = dict(res.stats)
     if not pol.accepted[0]:
         stats["polished"] = 0.0
-        return replace(res, stats=stats, solve_time_s=res.solve_time_s + spent)
+        return dataclasses.replace(res, stats=stats, solve_time_s=res.solve_time_s + spent)
     stats["polished"] = 1.0
-    residuals = replace(
+    residuals = dataclasses.replace(
         res.residuals,
         feasibility=float(pol.feasibility[0]),
         stationarity=float(pol.stationarity[0]),
@@ -492,7 +534,7 @@ def polish_result(problem: NonlinearProgram, res: IPMResult, opt: IPMOptions) ->
         dual_abs=float(pol.dual_abs[0]),
         complementarity_abs=0.0,
     )
-    return replace(
+    return dataclasses.replace(
         res,
         x=pol.x[0],
         objective=float(pol.objective[0]),
@@ -510,8 +552,6 @@ def polish_batch_result(
 ) -> BatchIPMResult:
     """The optimal blocks of a batched solve polished, as :func:`polish_result` polishes one
     (the same step, evaluated for all those blocks at once); the others as they are."""
-    from dataclasses import replace
-
     from windcli.status import SolverStatus
 
     t0 = time.perf_counter()
@@ -521,11 +561,6 @@ def polish_batch_result(
     n, m, nb = problem.n, problem.m, problem.batch_size
     jr, jc = (np.asarray(a, dtype=np.int64) for a in problem.jacobian_pattern)
     hr, hc = (np.asarray(a, dtype=np.int64) for a in problem.hessian_pattern)
-    lo_b = np.asarray(problem.x_lower, dtype=float).reshape(nb, n)[blocks]
-    hi_b = np.asarray(problem.x_upper, dtype=float).reshape(nb, n)[blocks]
-    fixed = np.isfinite(lo_b) & (lo_b == hi_b)
-    lo = lo_b - opt.bound_relax * np.maximum(1.0, np.abs(lo_b))
-    hi = hi_b + opt.bound_relax * np.maximum(1.0, np.abs(hi_b))
 
     def evaluate(xb: FloatArray, lam: FloatArray | None, sel: IntArray) -> Derivatives:
         bl = blocks[sel]
@@ -539,24 +574,24 @@ def polish_batch_result(
             else (hr, hc, problem.lagrangian_hessian(xb, bl, np.ones(bl.size), lam)),
         )
 
-    sf = res.objective_scale[blocks]
-    dc = res.eq_scale[blocks]
-    with np.errstate(invalid="ignore"):
-        pol = polish_points(
-            res.x[blocks],
-            res.lam_eq[blocks] * sf[:, None] / dc,
-            np.where(np.isfinite(lo) & ~fixed, res.z_lower[blocks], 0.0) * sf[:, None],
-            np.where(np.isfinite(hi) & ~fixed, res.z_upper[blocks], 0.0) * sf[:, None],
-            lo,
-            hi,
-            fixed,
-            sf,
-            dc,
-            evaluate,
-            dense_solve
-            if n + m <= opt.dense_threshold
-            else batch_ldl_solve(n, m, (hr, hc), (jr, jc), opt.delta_c),
-        )
+    start = Start.from_method(
+        res.x[blocks],
+        res.lam_eq[blocks],
+        res.z_lower[blocks],
+        res.z_upper[blocks],
+        np.asarray(problem.x_lower, dtype=float).reshape(nb, n)[blocks],
+        np.asarray(problem.x_upper, dtype=float).reshape(nb, n)[blocks],
+        res.objective_scale[blocks],
+        res.eq_scale[blocks],
+        opt.bound_relax,
+    )
+    pol = polish(
+        start,
+        evaluate,
+        dense_solve
+        if n + m <= opt.dense_threshold
+        else batch_ldl_solve(n, m, (hr, hc), (jr, jc), opt.delta_c),
+    )
     acc = blocks[pol.accepted]
     a = pol.accepted
 
@@ -565,7 +600,7 @@ def polish_batch_result(
         out[acc] = new[a]
         return out
 
-    return replace(
+    return dataclasses.replace(
         res,
         x=put(res.x, pol.x),
         objective=put(res.objective, pol.objective),
