@@ -34,6 +34,7 @@ from windcli.dispatch.result import DispatchResult
 from windcli.dispatch.verdict import MET_TOL_MVAR, MET_TOL_MW
 from windcli.network.park import Park
 from windcli.status import SolverStatus
+from windcli.sweep.allocator import tune_allocator
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -502,7 +503,9 @@ def run_chunk(
     spec: SweepSpec, chunk: Chunk, on_step: Callable[[int], None] | None = None
 ) -> ChunkRows:
     """Solve the steps of ``chunk`` in order (warm start within it), one BLAS thread.
-    ``on_step(k)`` is called after each step (progress)."""
+    ``on_step(k)`` is called after each step (progress). The process's allocator thresholds
+    are raised once first (windcli/sweep/allocator.py)."""
+    tune_allocator()
     with one_blas_thread():
         return _run_chunk(spec, chunk, on_step)
 
