@@ -3,6 +3,7 @@
 Run from the repository root::
 
     python benchmarks/bench_sweep.py [--steps 2000] [--warm-steps 500] [--year-steps 5256]
+                                      [--repeat 3]
 
 On the same machine and in the same run, for the paper's park and a generated 40-turbine park
 (``windcli park generate --feeders 4 --per-feeder 10``), over one series of 10-minute steps
@@ -31,6 +32,10 @@ of the available power with every tenth step at 110 %, Q at 0.2 P; case b):
 
 (a) is timed after a 20-step sweep on a generated 2 x 3 park (not counted: what a process pays
 once, importing pandas and pyarrow and the first calls, as importing CasADi is not in (b)).
+
+(a) and (b) run ``--repeat`` times (default 3), alternated, on each park: the machine is shared
+and its speed drifts by 20-30 % over minutes, so a ratio compares the runs of one round and the
+figure is the median of the rounds' ratios (the steps/s reported are the median runs').
 
 Ratios are (a)/(b) and (c)/(b) steps/s and warm/cold mean iterations (same steps). Results go to
 benchmarks/results/sweep.json. Figures, not assertions: nothing fails on a slow run.
@@ -232,6 +237,12 @@ def run_ipopt(park: Park, data: dict[str, np.ndarray], n: int) -> dict[str, Any]
     }
 
 
+def median_run(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """The run of median steps/s (the lower middle one of an even number)."""
+    ranked = sorted(runs, key=lambda r: r["steps_per_s"])
+    return ranked[(len(ranked) - 1) // 2]
+
+
 def objective_diffs(ours: np.ndarray, ipopt: np.ndarray) -> dict[str, float]:
     """Ours against IPOPT's optimum: the largest absolute difference [pu^2], the largest
     relative one over the steps whose objective exceeds 1e-6 pu^2 (below it, where the request
@@ -276,7 +287,18 @@ def main() -> None:
     )
     ap.add_argument("--year-steps", type=int, default=5256, help="steps of the year run (c)")
     ap.add_argument("--parks", nargs="+", default=["paper", "gen40"])
+    ap.add_argument(
+        "--repeat",
+        type=int,
+        default=3,
+        help="rounds of (a) then (b) per park, alternated; the ratio is the median of the rounds'",
+    )
     args = ap.parse_args()
+    if args.repeat < 1:
+        ap.error("--repeat: expected >= 1")
+    for flag, v in (("--serial-steps", args.serial_steps), ("--warm-steps", args.warm_steps)):
+        if v < 2:
+            ap.error(f"{flag}: expected >= 2 steps, got {v}")
     note = machine_note()
     # BatchLDL's path (40 turbines): the compiled kernel or numpy (not built); the same floats
     out: dict[str, Any] = {
@@ -307,8 +329,27 @@ def main() -> None:
             path = write_series(park, data, tmpd / f"{name}.csv", args.steps)
             n_warm = min(args.warm_steps, args.steps)  # the same first steps, warm-started
             warm_path = write_series(park, data, tmpd / f"{name}-warm.csv", n_warm)
-            a = run_windcli(path, park, 1)
-            print(f"[{name}] (a) windcli 1 worker: {a['steps_per_s']:.1f} steps/s")
+            # (a) and (b) alternated: the machine is shared and its speed drifts over minutes;
+            # a round's ratio compares runs a minute apart, the median of the rounds' ratios
+            # is the figure (each round's figures are in the results)
+            rounds: list[tuple[dict[str, Any], dict[str, Any]]] = []
+            for r in range(args.repeat):
+                a_r = run_windcli(path, park, 1)
+                b_r = run_ipopt(park, data, args.steps)
+                rounds.append((a_r, b_r))
+                print(
+                    f"[{name}] round {r + 1}: (a) windcli 1 worker {a_r['steps_per_s']:.1f} "
+                    f"steps/s, (b) IPOPT warm {b_r['steps_per_s']:.1f} steps/s, ratio "
+                    f"{a_r['steps_per_s'] / b_r['steps_per_s']:.2f}"
+                )
+            ratios = [ar["steps_per_s"] / br["steps_per_s"] for ar, br in rounds]
+            a = median_run([ar for ar, _ in rounds])
+            b = median_run([br for _, br in rounds])
+            print(
+                f"[{name}] (a) windcli 1 worker: {a['steps_per_s']:.1f} steps/s, (b) IPOPT warm: "
+                f"{b['steps_per_s']:.1f} steps/s (medians of {args.repeat}); ratio, median of "
+                f"the rounds: {float(np.median(ratios)):.2f}"
+            )
             n_ser = min(args.serial_steps, args.steps)
             ser_path = write_series(park, data, tmpd / f"{name}-serial.csv", n_ser)
             a1 = run_windcli(ser_path, park, 1, batch=False)
@@ -336,8 +377,6 @@ def main() -> None:
                 f"start: warm {its_w:.2f} its, cold {its_c:.2f} ({int(used.sum())} used it: "
                 f"warm {its_w_used:.2f}, cold {its_c_used:.2f})"
             )
-            b = run_ipopt(park, data, args.steps)
-            print(f"[{name}] (b) IPOPT warm: {b['steps_per_s']:.1f} steps/s")
             row: dict[str, Any] = {
                 "turbines": park.n_turbine,
                 "a_windcli_1_worker": {
@@ -349,7 +388,10 @@ def main() -> None:
                 "ratio_a_serial_over_b": a1["steps_per_s"] / b["steps_per_s"],
                 "a_warm_prefix": {k: v for k, v in aw.items() if k not in ("objective", "frame")},
                 "b_ipopt_warm": {k: v for k, v in b.items() if k != "objective"},
-                "ratio_a_over_b": a["steps_per_s"] / b["steps_per_s"],
+                "ratio_a_over_b": float(np.median(ratios)),
+                "ratio_a_over_b_rounds": ratios,
+                "a_steps_per_s_rounds": [ar["steps_per_s"] for ar, _ in rounds],
+                "b_steps_per_s_rounds": [br["steps_per_s"] for _, br in rounds],
                 "warm_tried_steps": int(tried.sum()),
                 "warm_used_steps": int(used.sum()),
                 "warm_iterations_same_steps": its_w,
