@@ -124,7 +124,6 @@ def test_forty_turbine_park_steps_equal_the_serial_ipm(case: str) -> None:
     batch = solve_dispatch_batch(prepared, weights, requests, avail, options)
     serial = serial_outcomes(prepared, weights, requests, avail, options)
     ipm = get_solver("ipm")
-    rng = np.random.default_rng(0)
     sensitive = []
     for k, (b, s) in enumerate(zip(batch, serial, strict=True)):
         assert b.x is not None and s.x is not None
@@ -132,10 +131,22 @@ def test_forty_turbine_park_steps_equal_the_serial_ipm(case: str) -> None:
             continue
         r, a = requests[k], avail[k]
         pb = prepared.problem(r, weights, a.p_max_mw, a.p_min_mw, a.q_min_mvar, a.q_max_mvar)
-        x0 = pb.initial_point() * (1.0 + 1e-14 * rng.standard_normal(prepared.layout.n))
-        moved = ipm.solve(pb, SolveOptions(warm_start=WarmStart(x=x0)))
-        assert moved.x is not None
-        assert np.max(np.abs(moved.x - s.x)) > 1e-6  # the serial IPM is as sensitive here
+        # the serial IPM is as sensitive here: from one of a few starts perturbed by round-off
+        # (1e-14 or 1e-13 relative) it ends at the batch's point. Measured on step 7 of case
+        # b: 5 of these 16 starts do (the first at seed 2, 1e-13), the others end at s.x
+        reached = False
+        for seed in range(8):
+            rng = np.random.default_rng(seed)
+            for eps in (1e-14, 1e-13):
+                x0 = pb.initial_point() * (1.0 + eps * rng.standard_normal(prepared.layout.n))
+                moved = ipm.solve(pb, SolveOptions(warm_start=WarmStart(x=x0)))
+                assert moved.x is not None
+                if np.max(np.abs(moved.x - b.x)) <= 1e-6:
+                    reached = True
+                    break
+            if reached:
+                break
+        assert reached, f"step {k}: no perturbed serial start reaches the batch's point"
         assert b.status is SolverStatus.OPTIMAL is s.status
         assert b.objective == pytest.approx(s.objective, rel=5e-3)
         sensitive.append(k)

@@ -420,110 +420,27 @@ def batch_power_flow(
 ) -> tuple[FloatArray, FloatArray, npt.NDArray[np.bool_]]:
     """Newton-Raphson power flows of ``prepared``'s network for k injections at once.
 
-    The method of :meth:`windcli.network.powerflow.PowerFlowModel.solve` (flat start, the
-    grid bus the slack, stop at ``tol_pu`` on the largest mismatch, at most ``max_iter``
-    iterations, a non-finite step ends a block unconverged), per block; the Jacobians are
-    dense (k, 2 n_pq, 2 n_pq) stacks solved by LAPACK (np.linalg.solve). s_bus: (k, n_bus)
-    net injections [pu]. Returns |V|, angle (k, n_bus) and the converged mask (k,).
+    The method of :meth:`windcli.network.powerflow.PowerFlowModel.solve` (flat start, the grid
+    bus the slack, stop at ``tol_pu`` on the largest mismatch, at most ``max_iter``
+    iterations), per block, by :func:`windcli.network.powerflow.solve_power_flow_batch`, which
+    the batched checks' verifying power flow uses too: the blocks still running share one
+    linear solve per iteration (batched dense LU for small parks, the static-order sparse LU
+    above). Each block's point is the serial one to rounding, not to the bit (the LU
+    differs): a step sensitive to round-off can then end at another optimum, as it can from
+    the batch's own rounding (docs/scale.md). s_bus: (k, n_bus) net injections [pu]. Returns
+    |V|, angle (k, n_bus) and the converged mask (k,).
+
+    Until 2026-12-24 one SuperLU factorisation of the blocks' block-diagonal matrix per Newton
+    iteration, in the serial solve's column order (the serial point's bits). Measured on 144
+    random steps (tests/test_batch_dispatch.py's ``random_steps``, seed 5; median of 5): the
+    paper park 26.6 -> 13.5 ms, 40 turbines 183 -> 114 ms per batch; the points are 1.2e-14 and
+    2.6e-14 from the serial ones at most.
     """
-    park = prepared.park
-    form = prepared.power_flow.form
-    rows_sum = bf.row_sum_matrix(form)
-    nb = prepared.net.n_bus
-    pq = prepared.free
-    npq = pq.size
-    k = s_bus.shape[0]
-    vm = np.ones((k, nb))
-    va = np.zeros((k, nb))
-    vm[:, prepared.slack] = park.grid_v_pu
-    va[:, prepared.slack] = park.grid_theta_rad
-    # Jacobian triplets (the pattern of PowerFlowModel: rows P(pq), Q(pq), cols theta, |V|)
-    row_pos = np.full(nb, -1)
-    row_pos[pq] = np.arange(npq)
-    rows = np.concatenate([form.row, form.row])
-    buses = np.concatenate([form.a, form.b])
-    keep = (row_pos[rows] >= 0) & (row_pos[buses] >= 0)
-    r, c = row_pos[rows[keep]], row_pos[buses[keep]]
-    size = 2 * npq
-    pat = Pattern.from_triplets(
-        np.concatenate([r, r, r + npq, r + npq]),
-        np.concatenate([c, c + npq, c, c + npq]),
-        (size, size),
-    )
-    summer = _slot_sum(pat)
 
-    def mismatch(vm_: FloatArray, va_: FloatArray, blocks: IntArray) -> FloatArray:
-        ds = bf.value(form, rows_sum, vm_, va_) - s_bus[blocks]
-        return np.hstack([ds[:, pq].real, ds[:, pq].imag])
+    from windcli.network.powerflow import solve_power_flow_batch
 
-    f = mismatch(vm, va, np.arange(k))
-    norm = np.max(np.abs(f), axis=1, initial=0.0)
-    run = norm > tol_pu
-    for _ in range(max_iter):
-        idx = np.flatnonzero(run)
-        if idx.size == 0:
-            break
-        d_th, d_vm = bf.jacobian_values(form, vm[idx], va[idx])
-        d_th, d_vm = d_th[:, keep], d_vm[:, keep]
-        vals = np.hstack([d_th.real, d_vm.real, d_th.imag, d_vm.imag])
-        data = np.asarray((summer @ vals.T).T)
-        dx, finite = _block_sparse_solve(pat, data, -f[idx])
-        go = idx[finite]
-        run[idx[~finite]] = False
-        va[go[:, None], pq[None, :]] += dx[finite][:, :npq]
-        vm[go[:, None], pq[None, :]] += dx[finite][:, npq:]
-        f[go] = mismatch(vm[go], va[go], go)
-        norm[go] = np.max(np.abs(f[go]), axis=1, initial=0.0)
-        run[go] = np.isfinite(norm[go]) & (norm[go] > tol_pu)
-    return vm, va, norm <= tol_pu
-
-
-def _block_sparse_solve(
-    pat: Pattern, data: FloatArray, rhs: FloatArray
-) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
-    """Solve k systems of one sparse pattern (data (k, nnz), rhs (k, size)) by one SuperLU
-    factorisation of their block-diagonal matrix; per block a finite-solution mask.
-
-    Every block's columns are put in the COLAMD order of the pattern (what ``spsolve`` uses for
-    one system) and the block-diagonal matrix is factorised in that order as it stands
-    (NATURAL), so each block is eliminated the same way whatever the other blocks are: a
-    block's solution does not depend on the batch it is in. Where the block-diagonal matrix is
-    singular, each block is solved alone (rare path)."""
-    import scipy.sparse.linalg as spla
-
-    k, size = rhs.shape
-    nnz = pat.nnz
-    one = sp.csc_matrix(sp.csr_matrix((np.ones(nnz), pat.indices, pat.indptr), shape=(size, size)))
-    try:
-        order = np.argsort(np.asarray(spla.splu(one + sp.eye(size, format="csc")).perm_c))
-    except RuntimeError:  # pragma: no cover (a unit-diagonal probe is not singular in practice)
-        order = np.arange(size)
-    indptr = np.concatenate(
-        [(pat.indptr[:-1][None, :] + nnz * np.arange(k)[:, None]).ravel(), [k * nnz]]
-    )
-    indices = (pat.indices[None, :] + size * np.arange(k)[:, None]).ravel()
-    mat = sp.csr_matrix((data.ravel(), indices, indptr), shape=(k * size, k * size)).tocsc()
-    cols = (order[None, :] + size * np.arange(k)[:, None]).ravel()
-    ok = np.all(np.isfinite(data), axis=1) & np.all(np.isfinite(rhs), axis=1)
-    if np.all(ok):
-        try:
-            lu = spla.splu(mat[:, cols], permc_spec="NATURAL")
-            y = np.asarray(lu.solve(rhs.ravel()))
-            x = np.empty(k * size)
-            x[cols] = y
-            x = x.reshape(k, size)
-            return x, np.all(np.isfinite(x), axis=1)
-        except RuntimeError:
-            pass
-    x = np.zeros((k, size))
-    for j in np.flatnonzero(ok):  # rare path: a singular (or non-finite) system somewhere
-        try:
-            x[j] = spla.splu(
-                sp.csr_matrix((data[j], pat.indices, pat.indptr), shape=(size, size)).tocsc()
-            ).solve(rhs[j])
-        except RuntimeError:
-            ok[j] = False
-    return x, ok & np.all(np.isfinite(x), axis=1)
+    pf = solve_power_flow_batch(prepared.power_flow, s_bus, tol_pu=tol_pu, max_iter=max_iter)
+    return pf.v_pu, pf.theta_rad, pf.converged
 
 
 def solve_dispatch_batch(
