@@ -753,10 +753,10 @@ class BatchLDL:
         k = w.shape[0]
         self._w, self._diag, self._jd, self._free = w, diag, jd, free
         self._k = k
-        self._vals = np.zeros((self.n_triplets, k))
-        self._lf = np.zeros((self._fs_all.size, k))
-        self._lb = np.zeros((self._bs_all.size, k))
-        self._dr = np.zeros((self.size, k))
+        # the factor's arrays are made by the first factorisation (_keep): a factorisation of
+        # all blocks, the usual case, keeps its own arrays, and zeroing four (entries, k)
+        # arrays per iteration here cost 1-2 % of a 40-turbine sweep
+        self._made = False
 
     def factorise_with(
         self, delta_w: FloatArray, positions: IntArray
@@ -814,7 +814,15 @@ class BatchLDL:
         lf, lb, dr = s[self._fs_all], s[self._bs_all], d[self._order]
         if p.size == self._k:  # all blocks (positions are distinct): keep, do not copy
             self._vals, self._lf, self._lb, self._dr = vt, lf, lb, dr
+            self._made = True
         else:
+            if not self._made:  # a first factorisation of some blocks only
+                k = self._k
+                self._vals = np.zeros((self.n_triplets, k))
+                self._lf = np.zeros((self._fs_all.size, k))
+                self._lb = np.zeros((self._bs_all.size, k))
+                self._dr = np.zeros((self.size, k))
+                self._made = True
             self._vals[:, p] = vt
             self._lf[:, p] = lf
             self._lb[:, p] = lb
