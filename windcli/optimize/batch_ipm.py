@@ -763,12 +763,16 @@ class BatchLDL:
     ) -> tuple[BoolArray, BoolArray]:
         p = positions
         self.factorisations += 1
-        diag = np.where(self._free[p], self._diag[p] + delta_w[:, None], 1.0)
+        if p.size == self._k:  # all blocks, in their order (as _keep takes them): no gathers
+            w_, d_, jd_, fr_ = self._w, self._diag, self._jd, self._free
+        else:
+            w_, d_, jd_, fr_ = self._w[p], self._diag[p], self._jd[p], self._free[p]
+        diag = np.where(fr_, d_ + delta_w[:, None], 1.0)
         # the triplet values (W, Sigma + dw, J, J^T, -dc), slot-major
         nw, nj = self._w.shape[1], self._jd.shape[1]
         vt = np.empty((self.n_triplets, p.size))
-        jt = self._jd[p].T
-        vt[:nw] = self._w[p].T
+        jt = jd_.T
+        vt[:nw] = w_.T
         vt[nw : nw + self.n] = diag.T
         vt[nw + self.n : nw + self.n + nj] = jt
         vt[nw + self.n + nj : nw + self.n + 2 * nj] = jt
