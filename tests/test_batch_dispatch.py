@@ -296,3 +296,28 @@ def test_options_the_batch_cannot_honour_are_refused(paper) -> None:
         solve_dispatch_batch(
             prepared, Weights.case("b"), requests, avail, SolveOptions(time_limit_s=1.0)
         )
+
+
+@pytest.mark.parametrize(("name", "k"), [("paper", 5), ("paper", 300), ("gen", 144)])
+def test_shared_phasors_give_the_terms_bit_for_bit(name: str, k: int) -> None:
+    """The power and loss forms' terms with the phasors computed once (cos + j sin) are those
+    of two batch_forms.terms calls (np.exp) to the bit, zero angle differences included."""
+    from windcli.network import batch_forms as bf
+
+    park = load_park(None) if name == "paper" else park_from_dict(generate_park_doc(4, 10))
+    pp = PreparedPark(park)
+    pairs = bf.shared_pairs(pp.sbus, pp.loss)
+    assert pairs is not None
+    rng = np.random.default_rng(4)
+    nb = pp.net.n_bus
+    vm = 1.0 + 0.05 * rng.standard_normal((k, nb))
+    va = 0.2 * rng.standard_normal((k, nb))
+    va[0] = 0.0
+    va[1, : nb // 2] = -0.0
+    ts, tl = bf.terms_shared(pp.sbus, pp.loss, pairs, vm, va)
+
+    def bits(a):
+        return np.ascontiguousarray(a).view(np.int64)
+
+    np.testing.assert_array_equal(bits(ts), bits(bf.terms(pp.sbus, vm, va)))
+    np.testing.assert_array_equal(bits(tl), bits(bf.terms(pp.loss, vm, va)))

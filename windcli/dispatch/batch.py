@@ -211,6 +211,7 @@ class BatchDispatchProblem:
         self._nbus = pp.net.n_bus
         self._s_rows = bf.row_sum_matrix(pp.sbus)
         self._l_rows = bf.row_sum_matrix(pp.loss)
+        self._loss_pairs = bf.shared_pairs(pp.sbus, pp.loss)
         self._cg = sp.csr_matrix(pp.cg)
         self._jac_sum = _jacobian_sum(pp)
         self._hess_sum = _hessian_sum(pp)
@@ -285,8 +286,13 @@ class BatchDispatchProblem:
         ):
             return at[2], at[3], at[4], at[5]
         vm, va = self._polar(x)
-        ts = bf.terms(self.prepared.sbus, vm, va)
-        tl = bf.terms(self.prepared.loss, vm, va)
+        if self._loss_pairs is not None:  # the same bits, the phasors once (batch_forms.py)
+            ts, tl = bf.terms_shared(
+                self.prepared.sbus, self.prepared.loss, self._loss_pairs, vm, va
+            )
+        else:
+            ts = bf.terms(self.prepared.sbus, vm, va)
+            tl = bf.terms(self.prepared.loss, vm, va)
         self._at = (np.array(x), np.array(blocks), vm, va, ts, tl)
         return vm, va, ts, tl
 

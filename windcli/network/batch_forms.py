@@ -40,6 +40,43 @@ def terms(form: VoltageForm, vm: FloatArray, va: FloatArray) -> ComplexArray:
     return np.asarray(vm[:, a] * vm[:, b] * form.yc * np.exp(1j * (va[:, a] - va[:, b])))
 
 
+def shared_pairs(form: VoltageForm, other: VoltageForm) -> npt.NDArray[np.int64] | None:
+    """For each term of ``other``, the term of ``form`` with the same buses (a, b), or None if
+    some term of ``other`` has no such twin. The branch-loss form's terms are pairs of the
+    power form's (both are made of the same branch admittances)."""
+    index = {(int(a), int(b)): k for k, (a, b) in enumerate(zip(form.a, form.b, strict=True))}
+    got = [index.get((int(a), int(b)), -1) for a, b in zip(other.a, other.b, strict=True)]
+    out = np.asarray(got, dtype=np.int64)
+    return None if np.any(out < 0) else out
+
+
+def terms_shared(
+    form: VoltageForm,
+    other: VoltageForm,
+    pairs: npt.NDArray[np.int64],
+    vm: FloatArray,
+    va: FloatArray,
+) -> tuple[ComplexArray, ComplexArray]:
+    """:func:`terms` of ``form`` and of ``other`` (``pairs``: :func:`shared_pairs`), with the
+    phasors e^{j(theta_a - theta_b)} computed once for both: the same bits as two calls of
+    :func:`terms` (the same angle differences; cos + j sin is numpy's complex exponential of an
+    imaginary number, bit for bit, at about half its cost; the products in the same order)."""
+    a, b = form.a, form.b
+    e = _unit_phasor(va[:, a] - va[:, b])
+    t = np.asarray(vm[:, a] * vm[:, b] * form.yc * e)
+    t_other = np.asarray(vm[:, other.a] * vm[:, other.b] * other.yc * e[:, pairs])
+    return t, t_other
+
+
+def _unit_phasor(angle_rad: FloatArray) -> ComplexArray:
+    """cos + j sin of the angles, in their memory layout (a product of arrays of one layout is
+    faster than of two): the bits of ``np.exp(1j * angle_rad)`` for finite angles."""
+    out = np.empty_like(angle_rad, dtype=np.complex128)
+    np.cos(angle_rad, out=out.real)
+    np.sin(angle_rad, out=out.imag)
+    return out
+
+
 def value(
     form: VoltageForm,
     rows: sp.csr_matrix,
