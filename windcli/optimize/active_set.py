@@ -70,7 +70,15 @@ from scipy.linalg import lapack
 
 from windcli.network.forms import with_data
 from windcli.optimize.ipm_kkt import DenseKKTSystem, KKTSystem, as_csr
-from windcli.optimize.ipm_state import Frame, Iterate, Measures, measures, nnz_rows, rmatvec
+from windcli.optimize.ipm_state import (
+    Frame,
+    Iterate,
+    Measures,
+    measures,
+    nnz_rows,
+    relaxed_bounds,
+    rmatvec,
+)
 from windcli.optimize.nlp import NonlinearProgram
 from windcli.optimize.records import IterationRecord, Residuals
 from windcli.optimize.scaling import Scaling, interior_point, scaling_at
@@ -173,8 +181,7 @@ def solve_active_set(
     # on them; the active bounds are held there, so that warm and cold end at the same point
     # (held at the unrelaxed bounds, the objectives differed by 1e-8 relative at tol 1e-12:
     # z times the 1e-12 relaxation, on an objective of 7e-7 pu^2)
-    lo = lo_b - opt.bound_relax * np.maximum(1.0, np.abs(lo_b))
-    hi = hi_b + opt.bound_relax * np.maximum(1.0, np.abs(hi_b))
+    lo, hi = relaxed_bounds(lo_b, hi_b, opt.bound_relax)
     has_l, has_u = np.isfinite(lo_b), np.isfinite(hi_b)
     il, iu = np.flatnonzero(has_l), np.flatnonzero(has_u)
 

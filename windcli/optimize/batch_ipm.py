@@ -51,6 +51,7 @@ import scipy.sparse.linalg as spla
 from windcli.network.forms import Pattern
 from windcli.optimize.ipm import IPMOptions
 from windcli.optimize.ipm_filter import DELTA, EPS, GAMMA_F, GAMMA_THETA, S_PHI, S_THETA
+from windcli.optimize.ipm_state import relaxed_bounds
 from windcli.optimize.records import Residuals
 from windcli.optimize.scaling import SCALE_MAX, SCALE_MIN
 from windcli.status import TERMINATION_MESSAGES, SolverStatus
@@ -1229,8 +1230,7 @@ def solve_batch_ipm(
     fixed = np.isfinite(lo0) & (lo0 == hi0)
     free = ~fixed
     # bounds relaxed by bound_relax * max(1, |bound|) [WB06, sec. 3.5]
-    lo = lo0 - opt.bound_relax * np.maximum(1.0, np.abs(lo0))
-    hi = hi0 + opt.bound_relax * np.maximum(1.0, np.abs(hi0))
+    lo, hi = relaxed_bounds(lo0, hi0, opt.bound_relax)
     has_l = np.isfinite(lo) & free
     has_u = np.isfinite(hi) & free
     n_comp = (np.sum(has_l, axis=1) + np.sum(has_u, axis=1)).astype(float)

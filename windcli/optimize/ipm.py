@@ -89,6 +89,7 @@ from windcli.optimize.ipm_state import (
     measures,
     newton_direction,
     nnz_rows,
+    relaxed_bounds,
     rmatvec,
 )
 from windcli.optimize.nlp import NonlinearProgram
@@ -343,8 +344,7 @@ def _solve(
     # in floating point at the end of the run [WB06, sec. 3.5].
     lo = np.asarray(problem.x_lower, dtype=float)
     hi = np.asarray(problem.x_upper, dtype=float)
-    lo = lo - opt.bound_relax * np.maximum(1.0, np.abs(lo))
-    hi = hi + opt.bound_relax * np.maximum(1.0, np.abs(hi))
+    lo, hi = relaxed_bounds(lo, hi, opt.bound_relax)
     has_l = np.isfinite(lo)
     has_u = np.isfinite(hi)
     il = np.flatnonzero(has_l)

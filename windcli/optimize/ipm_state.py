@@ -24,6 +24,18 @@ _max = np.maximum.reduce
 _min = np.minimum.reduce
 
 
+def relaxed_bounds(
+    lower: FloatArray, upper: FloatArray, bound_relax: float
+) -> tuple[FloatArray, FloatArray]:
+    """The bounds the method's slacks are measured to: relaxed by bound_relax * max(1, |bound|),
+    so that a slack cannot round to zero in floating point at the end of a run [WB06, sec.
+    3.5]. Any shape (one problem or (blocks, n)); infinite bounds stay infinite. The serial and
+    batched methods, the warm start's active-set phase and the polish all take them from here."""
+    lo = lower - bound_relax * np.maximum(1.0, np.abs(lower))
+    hi = upper + bound_relax * np.maximum(1.0, np.abs(upper))
+    return lo, hi
+
+
 class LinearSolver(Protocol):
     def solve(self, rhs: FloatArray) -> FloatArray: ...
 

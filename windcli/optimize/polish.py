@@ -46,6 +46,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 import numpy.typing as npt
 
+from windcli.optimize.ipm_state import relaxed_bounds
+
 if TYPE_CHECKING:
     from windcli.optimize.batch_ipm import BatchIPMResult, BatchNonlinearProgram
     from windcli.optimize.ipm import IPMOptions, IPMResult
@@ -290,8 +292,7 @@ class Start:
         the bounds relaxed as the method relaxes them [WB06, sec. 3.5], variables with
         lo == hi held at that value."""
         fixed = np.isfinite(x_lower) & (x_lower == x_upper)
-        lo = x_lower - bound_relax * np.maximum(1.0, np.abs(x_lower))
-        hi = x_upper + bound_relax * np.maximum(1.0, np.abs(x_upper))
+        lo, hi = relaxed_bounds(x_lower, x_upper, bound_relax)
         sf = obj_scale[:, None]
         with np.errstate(invalid="ignore"):
             return cls(
