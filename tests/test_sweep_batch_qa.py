@@ -432,8 +432,9 @@ def test_forty_turbines_q_set_points_to_1e_6(tmp_path: Path) -> None:
     from one by one by up to 8.9e-5 MVAr with the same optimum (objective equal to 3e-14 pu^2,
     13 against 14 iterations: the reactive split along a nearly flat valley of eq. (1)) before
     both runs polished their optimum (optimize/polish.py); measured since: 2.8e-9 MVAr and
-    8.5e-12 MW at most over the 59 of these 60 steps that end at the same optimum (the 60th,
-    step 38, ends at another local optimum, 1.2e-5 relative apart)."""
+    8.6e-12 MW at most over the 58 of these 60 steps that end at the same optimum (steps 38 and
+    15 end at other local optima, 1.2e-5 and 7.4e-4 relative apart; step 15 since the batched
+    initial power flow of 2026-12-24)."""
     park = _write_park(tmp_path / "g40.toml", generate_park_doc(4, 10))
     requests, avails = _inputs(park, 60, seed=3)
     pick = [1, 56]  # two of the 6 of 60 steps found more than 1e-6 apart before the polish
