@@ -1024,7 +1024,12 @@ class NullSpaceKKT:
         jb, jn = jac[:, :, b], jac[:, :, o]
         ok = np.all(np.isfinite(h0), axis=(1, 2)) & np.all(np.isfinite(jac), axis=(1, 2))
         eye_m = np.eye(m)
-        jb = np.where(ok[:, None, None], jb, eye_m)
+        # a non-finite block: the identity in its place; C order either way (the gathered
+        # columns are not, and the einsums of solve round by their operands' layout)
+        if np.all(ok):
+            jb = np.ascontiguousarray(jb)
+        else:
+            jb = np.where(ok[:, None, None], jb, eye_m)
         inv = np.empty_like(jb)
         try:
             inv[:] = np.linalg.inv(jb)
@@ -1085,7 +1090,13 @@ class NullSpaceKKT:
         """Exact solutions of K [dx; dlam] = rhs for the blocks at ``positions``."""
         p, n, b = positions, self.n, self.basis
         r1, r2 = rhs[:, :n], rhs[:, n:]
-        h0, inv, z, free, dw = self._h0[p], self._inv[p], self._z[p], self._free[p], self._dw[p]
+        if p.size == self._h0.shape[0] and np.array_equal(p, np.arange(p.size)):
+            # all blocks in order: the arrays themselves, not gathered copies
+            h0, inv, z, free, dw = self._h0, self._inv, self._z, self._free, self._dw
+            rinv, fixed_u = self._rinv, self._fixed_u
+        else:
+            h0, inv, z, free, dw = self._h0[p], self._inv[p], self._z[p], self._free[p], self._dw[p]
+            rinv, fixed_u = self._rinv[p], self._fixed_u[p]
 
         def h_times(v: FloatArray) -> FloatArray:
             return np.asarray(np.einsum("kij,kj->ki", h0, v) + dw[:, None] * free * v)
@@ -1093,8 +1104,8 @@ class NullSpaceKKT:
         xp = np.zeros_like(r1)
         xp[:, b] = np.einsum("kij,kj->ki", inv, r2)
         ru = np.einsum("kji,kj->ki", z, r1 - h_times(xp))
-        ru = np.where(self._fixed_u[p], 0.0, ru)
-        du = np.einsum("kij,kj->ki", self._rinv[p], ru)
+        ru = np.where(fixed_u, 0.0, ru)
+        du = np.einsum("kij,kj->ki", rinv, ru)
         dx = xp + np.einsum("kij,kj->ki", z, du)
         t = (r1 - h_times(dx))[:, b]
         dlam = np.einsum("kji,kj->ki", inv, t)
