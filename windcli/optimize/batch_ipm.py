@@ -756,7 +756,7 @@ class BatchLDL:
         self._k = k
         # the factor's arrays are made by the first factorisation (_keep): a factorisation of
         # all blocks, the usual case, keeps its own arrays, and zeroing four (entries, k)
-        # arrays per iteration here cost 1-2 % of a 40-turbine sweep
+        # arrays per iteration here cost about 1 % of a 40-turbine sweep
         self._made = False
 
     def factorise_with(
