@@ -321,3 +321,20 @@ def test_shared_phasors_give_the_terms_bit_for_bit(name: str, k: int) -> None:
 
     np.testing.assert_array_equal(bits(ts), bits(bf.terms(pp.sbus, vm, va)))
     np.testing.assert_array_equal(bits(tl), bits(bf.terms(pp.loss, vm, va)))
+
+
+def test_shared_pairs_finds_every_twin_or_none() -> None:
+    """shared_pairs maps each term of the other form to a term of the first with the same buses
+    (any of equal ones: their phasors are the same bits), and says None if one has no twin."""
+    from windcli.network import batch_forms as bf
+    from windcli.network.forms import VoltageForm
+
+    y = np.ones(4, dtype=complex)
+    form = VoltageForm(np.arange(4), np.array([0, 0, 1, 2]), np.array([0, 1, 0, 2]), y, 4, 3)
+    other = VoltageForm(np.zeros(3, int), np.array([1, 0, 2]), np.array([0, 0, 2]), y[:3], 1, 3)
+    pairs = bf.shared_pairs(form, other)
+    assert pairs is not None
+    np.testing.assert_array_equal(form.a[pairs], other.a)
+    np.testing.assert_array_equal(form.b[pairs], other.b)
+    missing = VoltageForm(np.zeros(1, int), np.array([2]), np.array([1]), y[:1], 1, 3)
+    assert bf.shared_pairs(form, missing) is None

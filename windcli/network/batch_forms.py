@@ -44,10 +44,13 @@ def shared_pairs(form: VoltageForm, other: VoltageForm) -> npt.NDArray[np.int64]
     """For each term of ``other``, the term of ``form`` with the same buses (a, b), or None if
     some term of ``other`` has no such twin. The branch-loss form's terms are pairs of the
     power form's (both are made of the same branch admittances)."""
-    index = {(int(a), int(b)): k for k, (a, b) in enumerate(zip(form.a, form.b, strict=True))}
-    got = [index.get((int(a), int(b)), -1) for a, b in zip(other.a, other.b, strict=True)]
-    out = np.asarray(got, dtype=np.int64)
-    return None if np.any(out < 0) else out
+    size = max(form.n_bus, other.n_bus)
+    key = np.asarray(form.a, dtype=np.int64) * size + form.b
+    want = np.asarray(other.a, dtype=np.int64) * size + other.b
+    order = np.argsort(key, kind="stable")  # of equal keys the first (their phasors are equal)
+    at = np.minimum(np.searchsorted(key[order], want), key.size - 1)
+    found = key[order][at] == want
+    return np.asarray(order[at], dtype=np.int64) if np.all(found) and key.size else None
 
 
 def terms_shared(
