@@ -1026,10 +1026,7 @@ class NullSpaceKKT:
         eye_m = np.eye(m)
         # a non-finite block: the identity in its place; C order either way (the gathered
         # columns are not, and the einsums of solve round by their operands' layout)
-        if np.all(ok):
-            jb = np.ascontiguousarray(jb)
-        else:
-            jb = np.where(ok[:, None, None], jb, eye_m)
+        jb = np.ascontiguousarray(jb) if np.all(ok) else np.where(ok[:, None, None], jb, eye_m)
         inv = np.empty_like(jb)
         try:
             inv[:] = np.linalg.inv(jb)
