@@ -235,6 +235,24 @@ def test_kernel_refuses_bad_input() -> None:
         KERNEL.factorise(s, meta, one.astype(np.int32), one, one, one, one, empty, empty, 2)
     with pytest.raises(TypeError):
         KERNEL.factorise(s[:, :1], meta, one, one, one, one, one, empty, empty, 1)
+    # a CSR row pointer that decreases or does not end at the entries' count
+    ix, d, x = np.array([0, 1]), np.ones(2), np.ones((2, 3))
+    for ip in (np.array([0, 2, 1]), np.array([0, 1, 1]), np.array([1, 1, 2])):
+        with pytest.raises(ValueError, match="csr_matvecs: bad indptr"):
+            KERNEL.csr_matvecs(ip, ix, d, x, np.zeros((2, 3)), 3)
+        with pytest.raises(ValueError, match="kkt_residual: bad indptr"):
+            KERNEL.kkt_residual(
+                ip,
+                ix,
+                d,
+                np.array([0, 1]),
+                np.array([0, 1]),
+                np.ones((2, 3)),
+                x,
+                np.zeros((2, 3)),
+                0.0,
+                3,
+            )
 
 
 def test_environment_selects_the_numpy_path() -> None:

@@ -65,6 +65,15 @@ static int check_range(const idx_t *a, Py_ssize_t n, idx_t lo, idx_t hi, const c
     return 0;
 }
 
+/* A CSR row pointer of ``rows`` rows over ``nnz`` entries: starts at 0, ends at nnz, never
+ * decreases ("<fn>: bad indptr" otherwise). */
+static int check_indptr(const idx_t *ip, Py_ssize_t rows, Py_ssize_t nnz, const char *fn) {
+    int bad = ip[0] != 0 || ip[rows] != nnz;
+    for (Py_ssize_t i = 0; !bad && i < rows; i++) bad = ip[i + 1] < ip[i];
+    if (bad) PyErr_Format(PyExc_ValueError, "%s: bad indptr", fn);
+    return bad ? -1 : 0;
+}
+
 /* ------------------------------------------------------------------ numpy's sums */
 /* numpy's pairwise sum (numpy/_core/src/umath/loops_utils.h.src, PW_BLOCKSIZE 128) of the n
  * values a[0], a[stride], ...: what np.add.reduceat adds to a group's first term. */
@@ -181,15 +190,7 @@ static PyObject *csr_matvecs(PyObject *self, PyObject *args) {
         const idx_t *ip = IPTR(b[0]), *ix = IPTR(b[1]);
         const double *ad = DPTR(b[2]), *x = DPTR(b[3]);
         double *y = DPTR(b[4]);
-        if (ip[0] != 0 || ip[rows] != LEN(b[1])) {
-            PyErr_SetString(PyExc_ValueError, "csr_matvecs: bad indptr");
-            goto fail;
-        }
-        for (Py_ssize_t i = 0; i < rows; i++)
-            if (ip[i + 1] < ip[i]) {
-                PyErr_SetString(PyExc_ValueError, "csr_matvecs: bad indptr");
-                goto fail;
-            }
+        if (check_indptr(ip, rows, LEN(b[1]), "csr_matvecs") != 0) goto fail;
         if (check_range(ix, LEN(b[1]), 0, xrows, "indices") != 0) goto fail;
         Py_BEGIN_ALLOW_THREADS
         for (Py_ssize_t i = 0; i < rows; i++) {
@@ -238,15 +239,7 @@ static PyObject *kkt_residual(PyObject *self, PyObject *args) {
         const idx_t *ip = IPTR(b[0]), *ix = IPTR(b[1]), *pc = IPTR(b[3]), *lower = IPTR(b[4]);
         const double *ad = DPTR(b[2]), *vals = DPTR(b[5]), *sol = DPTR(b[6]);
         double *res = DPTR(b[7]);
-        if (ip[0] != 0 || ip[n] != LEN(b[1])) {
-            PyErr_SetString(PyExc_ValueError, "kkt_residual: bad indptr");
-            goto fail;
-        }
-        for (Py_ssize_t i = 0; i < n; i++)
-            if (ip[i + 1] < ip[i]) {
-                PyErr_SetString(PyExc_ValueError, "kkt_residual: bad indptr");
-                goto fail;
-            }
+        if (check_indptr(ip, n, LEN(b[1]), "kkt_residual") != 0) goto fail;
         if (check_range(ix, LEN(b[1]), 0, nt, "indices") != 0 ||
             check_range(pc, nt, 0, n, "pc") != 0)
             goto fail;
