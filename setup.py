@@ -1,6 +1,6 @@
-"""The optional compiled kernel of BatchLDL (windcli/optimize/_batch_ldl.c); everything else is
+"""The optional compiled kernel of BatchLDL (windcli/optimize/ipm/_batch_ldl.c); everything else is
 in pyproject.toml. ``optional=True``: if the compiler fails, the install goes on and
-windcli.optimize.batch_ipm runs its numpy path (the same floats, docs/ipm.md)."""
+windcli.optimize.ipm.batched runs its numpy path (the same floats, docs/ipm.md)."""
 
 import sys
 
@@ -12,8 +12,8 @@ FLAGS = [] if sys.platform == "win32" else ["-fno-fast-math", "-ffp-contract=off
 setup(
     ext_modules=[
         Extension(
-            "windcli.optimize._batch_ldl",
-            sources=["windcli/optimize/_batch_ldl.c"],
+            "windcli.optimize.ipm._batch_ldl",
+            sources=["windcli/optimize/ipm/_batch_ldl.c"],
             extra_compile_args=FLAGS,
             optional=True,
         )

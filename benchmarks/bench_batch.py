@@ -40,12 +40,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_sweep import machine_note, make_series, run_ipopt
 
-from windcli.dispatch.availability import resolve_availability
 from windcli.dispatch.batch import solve_dispatch_batch
 from windcli.dispatch.problem import PreparedPark, Request, Weights
 from windcli.dispatch.solvers import SolveOptions, get_solver
 from windcli.network.generate import generate_park_doc
 from windcli.network.park import load_park, park_from_dict
+from windcli.resource.availability import resolve_availability
 
 RESULTS = Path(__file__).resolve().parent / "results" / "batch.json"
 TOL = 1e-10
@@ -150,13 +150,13 @@ def main() -> None:
 
 
 def compare_paths(args: argparse.Namespace) -> None:
-    """The same steps through each linear-algebra path of windcli/optimize/batch_ipm.py: the
+    """The same steps through each linear-algebra path of windcli/optimize/ipm/batched.py: the
     dense null-space path (the paper park only: it needs n + m <= dense_threshold), our
     level-scheduled L D L^T and SuperLU on the block-diagonal matrix."""
     import dataclasses
 
-    import windcli.optimize.batch_ipm as bi
-    from windcli.optimize.ipm import IPMOptions
+    import windcli.optimize.ipm.batched as bi
+    from windcli.optimize.ipm.serial import IPMOptions
 
     weights = Weights.case("b")
     bs = max(args.batch_sizes)

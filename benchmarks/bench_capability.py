@@ -12,9 +12,9 @@ themselves, so the points between them are the ones timed). Each point is two pr
 solvers: the previous point's solution (warm), the heuristic fill and the problem's initial point
 (cold); the best is kept (docs/capability.md, "Local optima").
 
-* ours: :func:`windcli.dispatch.capability.capability_chart`, the solve times of every start
+* ours: :func:`windcli.capability.chart.capability_chart`, the solve times of every start
   (``solve_ipm`` including its own set-up per call);
-* IPOPT: :class:`windcli.reference.chart_ipopt.ChartIpopt` (one CasADi build per voltage, not
+* IPOPT: :class:`windcli.capability.chart_ipopt.ChartIpopt` (one CasADi build per voltage, not
   timed per point; its build time is reported apart), the IPOPT calls of every start.
 
 Both are timed in the same run on the same points. The table gives, per park and voltage, the
@@ -38,10 +38,10 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
-from windcli.dispatch.availability import resolve_availability
-from windcli.dispatch.capability import STARTS, build_chart_model, capability_chart
+from windcli.capability.chart import STARTS, build_chart_model, capability_chart
 from windcli.network.generate import generate_park_doc
 from windcli.network.park import load_park, park_from_dict
+from windcli.resource.availability import resolve_availability
 
 VOLTAGES = (0.95, 1.0, 1.05)
 
@@ -64,7 +64,7 @@ def ipopt_chart(
 ) -> dict[str, Any]:
     """IPOPT on the chart's interior points with the same starts and the same continuation as
     ours: q_min upwards from the least P, q_max downwards from the largest."""
-    from windcli.reference.chart_ipopt import ChartIpopt
+    from windcli.capability.chart_ipopt import ChartIpopt
 
     t0 = time.perf_counter()
     ip = ChartIpopt(model)
@@ -109,7 +109,7 @@ def run(size: int, n_points: int, q_capability: str) -> list[dict[str, Any]]:
         model = build_chart_model(park, avail, v, q_capability)
         lay = model.base.layout
         # the losses at the two range ends, for the heuristic fill (as capability_chart does)
-        from windcli.dispatch.capability import p_range
+        from windcli.capability.chart import p_range
 
         rs = p_range(model)
         assert rs.x_low is not None and rs.x_high is not None

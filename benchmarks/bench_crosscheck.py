@@ -31,7 +31,7 @@ from windcli.dispatch import DispatchProblem, Request, Weights, resolve_availabi
 from windcli.dispatch.relaxation import solve_relaxation
 from windcli.network.generate import generate_park_doc
 from windcli.network.park import load_park, park_from_dict
-from windcli.optimize.ipm import solve_ipm
+from windcli.optimize.ipm.serial import solve_ipm
 from windcli.optimize.scp import SCPOptions, solve_scp
 
 RESULTS = Path(__file__).resolve().parent / "results" / "crosscheck.json"

@@ -48,10 +48,10 @@ from rich.table import Table
 
 from windcli.dispatch import DispatchProblem, Request, Weights, resolve_availability
 from windcli.dispatch.solvers import SolveOptions, get_solver
+from windcli.dispatch.solvers.ipopt import solve_ipopt
 from windcli.network.generate import generate_park_doc
 from windcli.network.park import Park, load_park, park_from_dict
-from windcli.optimize.ipm import IPMOptions, solve_ipm
-from windcli.reference.ipopt import solve_ipopt
+from windcli.optimize.ipm.serial import IPMOptions, solve_ipm
 
 RESULTS = Path(__file__).resolve().parent / "results" / "dispatch.json"
 AVAILABLE_MW = 0.5685  #: Po of every generated turbine, the paper's 12 m/s point (sec. III-A)

@@ -20,9 +20,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from test_infeasible import CASES, Hostile
 
+from windcli.dispatch.solvers.ipopt import solve_ipopt
 from windcli.network.generate import dumps_park, generate_park_doc
-from windcli.optimize.ipm import solve_ipm
-from windcli.reference.ipopt import solve_ipopt
+from windcli.optimize.ipm.serial import solve_ipm
 
 BIG = dumps_park(generate_park_doc(10, 100))
 

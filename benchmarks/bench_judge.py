@@ -25,13 +25,13 @@ import time
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from windcli.dispatch.availability import rated_power_mw, resolve_availability
 from windcli.dispatch.batch_judge import judge_batch
 from windcli.dispatch.problem import DispatchProblem, PreparedPark, Request, Weights
 from windcli.dispatch.solve import judge, prepare, result_from_outcome
 from windcli.dispatch.solvers import SolveOptions, SolverOutcome
 from windcli.network.generate import generate_park_doc
 from windcli.network.park import Park, load_park, park_from_dict
+from windcli.resource.availability import rated_power_mw, resolve_availability
 
 TOL = 1e-10
 

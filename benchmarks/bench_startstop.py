@@ -25,7 +25,7 @@ from rich.console import Console
 from rich.table import Table
 
 from windcli.dispatch import Request, Weights, resolve_availability
-from windcli.dispatch.startstop import dispatch_with_start_stop
+from windcli.dispatch.variants.startstop import dispatch_with_start_stop
 from windcli.network.generate import generate_park_doc
 from windcli.network.park import Park, load_park, park_from_dict
 

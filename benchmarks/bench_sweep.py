@@ -24,7 +24,7 @@ of the available power with every tenth step at 110 %, Q at 0.2 P; case b):
 (b) IPOPT through CasADi built once for the park and weights (the request a parameter, the
     bounds per step), warm-started primal and dual from the previous step (IPOPT's
     ``warm_start_init_point``), at the same tolerance (``tol`` 1e-10, the options of
-    windcli.reference.ipopt), over the same steps: steps/s of the loop (per-step bounds and
+    windcli.dispatch.solvers.ipopt), over the same steps: steps/s of the loop (per-step bounds and
     the IPOPT call; no checks), and its optima against ours;
 (c) ``windcli.api.sweep`` with 2 worker processes on the same series (paper park), and a year
     of 10-minute steps (52,560) on the paper park with 2 workers: run on ``--year-steps`` steps
@@ -55,11 +55,11 @@ from typing import Any
 import numpy as np
 
 from windcli import api
-from windcli.dispatch.availability import resolve_availability, turbine_power_curve_mw
 from windcli.dispatch.problem import PreparedPark, Request, Weights
 from windcli.network.generate import generate_park_doc
 from windcli.network.park import Park, load_park, park_from_dict
-from windcli.optimize.batch_ipm import ldl_path
+from windcli.optimize.ipm.batched import ldl_path
+from windcli.resource.availability import resolve_availability, turbine_power_curve_mw
 from windcli.sweep.engine import CHUNK_STEPS
 
 RESULTS = Path(__file__).resolve().parent / "results" / "sweep.json"

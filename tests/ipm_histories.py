@@ -1,5 +1,5 @@
 """Iteration histories of our interior point method on fixed test problems: the guard that a
-refactor of :mod:`windcli.optimize.ipm` keeps the arithmetic of every iteration.
+refactor of :mod:`windcli.optimize.ipm.serial` keeps the arithmetic of every iteration.
 
 Two records:
 
@@ -31,7 +31,7 @@ from nlp_cases import DenseNLP, circle, equality_quadratic, hs071
 from windcli.dispatch import DispatchProblem, Request, Weights, resolve_availability
 from windcli.network.generate import generate_park_doc
 from windcli.network.park import load_park, park_from_dict
-from windcli.optimize.ipm import IPMOptions, solve_ipm
+from windcli.optimize.ipm.serial import IPMOptions, solve_ipm
 from windcli.optimize.nlp import NonlinearProgram
 
 DATA = Path(__file__).resolve().parent / "data"

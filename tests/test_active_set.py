@@ -1,4 +1,4 @@
-"""The active-set phase of our IPM's warm start (windcli/optimize/active_set.py, docs/ipm.md).
+"""The active-set phase of our IPM's warm start (windcli/optimize/ipm/active_set.py, docs/ipm.md).
 
 On a prefix of the sweep benchmark's series (benchmarks/bench_sweep.py ``make_series``: AR(1)
 winds per turbine, requests at 90 % of the available power with every tenth step at 110 %),
@@ -20,15 +20,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
 from bench_sweep import make_series
 
-from windcli.dispatch.availability import resolve_availability
+from windcli.core.status import SolverStatus
 from windcli.dispatch.problem import DispatchProblem, PreparedPark, Request, Weights
 from windcli.network.generate import generate_park_doc
 from windcli.network.park import Park, load_park, park_from_dict
-from windcli.optimize import active_set, ipm
-from windcli.optimize.active_set import PHASE, guess_active, solve_active_set
-from windcli.optimize.ipm import IPMOptions, IPMResult, WarmStart, solve_ipm
+from windcli.optimize.ipm.active_set import PHASE, guess_active, solve_active_set
+from windcli.optimize.ipm.serial import IPMOptions, IPMResult, WarmStart, active_set, solve_ipm
+from windcli.optimize.ipm.serial import serial as ipm
 from windcli.optimize.kkt import check_kkt
-from windcli.status import SolverStatus
+from windcli.resource.availability import resolve_availability
 
 #: tol 1e-12, as tests/test_warmstart.py and for its reason: at 1e-10 two correct solves of
 #: the same optimum agree only to ~1e-7 in the objective where the request is nearly met.

@@ -15,7 +15,7 @@ from click.testing import CliRunner
 from windcli import api
 from windcli.cli import cli, main
 from windcli.cli.params import PARAMETER_FLAGS
-from windcli.errors import InputError
+from windcli.core.errors import InputError
 
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "api.md"
 

@@ -15,15 +15,15 @@ import dataclasses
 import numpy as np
 import pytest
 
-import windcli.optimize.batch_ipm as batch_ipm
-from windcli.dispatch.availability import rated_power_mw, resolve_availability
+import windcli.optimize.ipm.batched as batch_ipm
+from windcli.core.errors import InputError
+from windcli.core.status import SolverStatus
 from windcli.dispatch.batch import BatchDispatchProblem, solve_dispatch_batch
 from windcli.dispatch.problem import PreparedPark, Request, Weights
 from windcli.dispatch.solvers import SolveOptions, WarmStart, get_solver
-from windcli.errors import InputError
 from windcli.network.generate import generate_park_doc
 from windcli.network.park import load_park, park_from_dict
-from windcli.status import SolverStatus
+from windcli.resource.availability import rated_power_mw, resolve_availability
 
 
 def random_steps(park, n: int, seed: int):

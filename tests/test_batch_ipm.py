@@ -1,4 +1,4 @@
-"""The batched interior point method (windcli/optimize/batch_ipm.py) on a small generic NLP.
+"""The batched interior point method (windcli/optimize/ipm/batched.py) on a small generic NLP.
 
 Each block is
 
@@ -7,7 +7,7 @@ Each block is
 
 (the projection of (a, b) onto a circle, nonconvex), with per-block a, b, r, hi1 and, in some
 blocks, x1 fixed (lower = upper bound). Every block is compared with the serial method
-(windcli/optimize/ipm.py, fixed variables taken out by windcli/optimize/fixed.py) on the same
+(windcli/optimize/ipm/serial.py, fixed variables taken out by windcli/optimize/fixed.py) on the same
 problem: both stop at tol = 1e-10 relative, so their points agree to well below 1e-7 (measured
 ~1e-12; the directions differ only by round-off).
 """
@@ -20,10 +20,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from nlp_cases import DenseNLP
 
-from windcli.optimize.batch_ipm import BatchLDL, BlockKKT, NullSpaceKKT, solve_batch_ipm
+from windcli.core.status import SolverStatus
 from windcli.optimize.fixed import solve_without_fixed
-from windcli.optimize.ipm import IPMOptions, solve_ipm
-from windcli.status import SolverStatus
+from windcli.optimize.ipm.batched import BatchLDL, BlockKKT, NullSpaceKKT, solve_batch_ipm
+from windcli.optimize.ipm.serial import IPMOptions, solve_ipm
 
 N, M = 3, 2
 J_ROWS = np.array([0, 0, 1, 1, 1])

@@ -16,7 +16,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from windcli.dispatch.availability import rated_power_mw, resolve_availability
+from windcli.core.status import SolverStatus
 from windcli.dispatch.batch_judge import judge_batch
 from windcli.dispatch.problem import DispatchProblem, PreparedPark, Request, Weights
 from windcli.dispatch.result import DispatchResult
@@ -25,7 +25,7 @@ from windcli.dispatch.solvers import SolveOptions, SolverOutcome
 from windcli.network.generate import generate_park_doc
 from windcli.network.park import Park, load_park, park_from_dict
 from windcli.network.powerflow import solve_power_flow_batch
-from windcli.status import SolverStatus
+from windcli.resource.availability import rated_power_mw, resolve_availability
 
 TOL = 1e-10  # the solvers' default tolerance (what the sweep runs)
 
@@ -273,8 +273,8 @@ def test_a_step_the_serial_path_cannot_check_raises_alike() -> None:
 
 def test_outside_the_batched_scope_is_serial() -> None:
     """A control mode's problem and a Thevenin park go through the serial path unchanged."""
-    from windcli.dispatch.modes import PowerFactor
     from windcli.dispatch.solve import build_problem
+    from windcli.dispatch.variants.modes import PowerFactor
 
     park = _park("paper")
     av = resolve_availability(park, available_mw=[0.5] * park.n_turbine)
@@ -385,8 +385,8 @@ def test_static_lu_solves_like_a_pivoting_lu() -> None:
     """The static-order LU (no pivoting) of many matrices of one pattern with fill (a meshed
     park's power-flow Jacobian): each solution is numpy's pivoting LU's to round-off, and a
     matrix with a vanishing pivot gives non-finite entries (which the callers detect)."""
+    from windcli.core.static_lu import StaticLU
     from windcli.network.powerflow import PowerFlowModel
-    from windcli.optimize.batch_lu import StaticLU
 
     park = park_from_dict(generate_park_doc(3, 6, meshed=True))
     model = PowerFlowModel(park)

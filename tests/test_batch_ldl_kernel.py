@@ -1,4 +1,4 @@
-"""BatchLDL's compiled kernel (windcli/optimize/_batch_ldl.c) against its numpy path.
+"""BatchLDL's compiled kernel (windcli/optimize/ipm/_batch_ldl.c) against its numpy path.
 
 The kernel is an optional extension: where it is built, a sweep must give the same rows as
 where it is not, so every comparison here is exact (``np.array_equal``, and for floats the bits
@@ -18,15 +18,15 @@ import numpy as np
 import pytest
 from test_batch_dispatch import random_steps
 
-import windcli.optimize.batch_ipm as batch_ipm
+import windcli.optimize.ipm.batched as batch_ipm
 from windcli import api
-from windcli.dispatch.availability import turbine_power_curve_mw
 from windcli.dispatch.batch import BatchDispatchProblem
 from windcli.dispatch.problem import PreparedPark, Weights
 from windcli.dispatch.solvers import SolveOptions, get_solver
 from windcli.network.generate import generate_park_doc
 from windcli.network.park import load_park, park_from_dict
-from windcli.optimize.batch_ipm import BatchLDL, ldl_path, solve_batch_ipm
+from windcli.optimize.ipm.batched import BatchLDL, ldl_path, solve_batch_ipm
+from windcli.resource.availability import turbine_power_curve_mw
 
 KERNEL = batch_ipm._kernel
 needs_kernel = pytest.mark.skipif(KERNEL is None, reason="the optional extension is not built")
@@ -258,7 +258,7 @@ def test_kernel_refuses_bad_input() -> None:
 def test_environment_selects_the_numpy_path() -> None:
     """WINDCLI_LDL=numpy: a process runs the numpy path even where the kernel is built (what
     benchmarks/bench_sweep.py's fallback runs use)."""
-    code = "from windcli.optimize.batch_ipm import ldl_path; print(ldl_path())"
+    code = "from windcli.optimize.ipm.batched import ldl_path; print(ldl_path())"
     env = {**os.environ, "WINDCLI_LDL": "numpy"}
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
     assert out.returncode == 0, out.stderr

@@ -1,19 +1,19 @@
-"""The PCC P-Q chart (windcli/dispatch/capability.py): against IPOPT, Table II, the limits."""
+"""The PCC P-Q chart (windcli/capability/chart.py): against IPOPT, Table II, the limits."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from windcli.dispatch.availability import resolve_availability
-from windcli.dispatch.capability import (
+from windcli.capability.chart import (
     build_chart_model,
     capability_chart,
     solve_ipm,
 )
-from windcli.errors import InputError
+from windcli.core.errors import InputError
 from windcli.network.park import load_park
-from windcli.optimize.ipm import IPMOptions
+from windcli.optimize.ipm.serial import IPMOptions
+from windcli.resource.availability import resolve_availability
 
 PARK = load_park()
 AVAIL = resolve_availability(PARK)  # 12 m/s: Po = 0.5685 MW, Pmin = 0.4548 MW (sec. III-A)
@@ -38,7 +38,7 @@ def test_chart_matches_ipopt(chart) -> None:  # type: ignore[no-untyped-def]
     The q_max ends agree to ~4e-8 MVAr.
     """
     pytest.importorskip("casadi")
-    from windcli.reference.chart_ipopt import ChartIpopt
+    from windcli.capability.chart_ipopt import ChartIpopt
 
     for v in chart.v_grid_pu:
         model = build_chart_model(PARK, AVAIL, v, chart.q_capability)
@@ -67,7 +67,7 @@ def test_chart_contains_table2() -> None:
 def test_ends_are_dispatches_a_power_flow_confirms() -> None:
     """At each end the turbines' injections, put through the AC power flow, deliver the
     chart's (P, Q) at the PCC: 1e-8 MVAr, the solver's 1e-10 pu tolerance on 100 MVA."""
-    from windcli.dispatch.capability import STARTS, _end
+    from windcli.capability.chart import STARTS, _end
 
     model = build_chart_model(PARK, AVAIL, 1.0, "box")
     base = model.base

@@ -15,7 +15,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from windcli.errors import InputError
+from windcli.core.errors import InputError
 from windcli.turbine.capability import (
     CapabilityArrays,
     SpeedLine,

@@ -1,14 +1,14 @@
-"""The fixed power factor mode at the PCC (windcli/dispatch/modes.py)."""
+"""The fixed power factor mode at the PCC (windcli/dispatch/variants/modes.py)."""
 
 from __future__ import annotations
 
 import pytest
 
-from windcli.dispatch.availability import resolve_availability
-from windcli.dispatch.modes import pf_slope, solve_dispatch_power_factor
+from windcli.core.errors import InputError
 from windcli.dispatch.problem import Weights
-from windcli.errors import InputError
+from windcli.dispatch.variants.modes import pf_slope, solve_dispatch_power_factor
 from windcli.network.park import load_park
+from windcli.resource.availability import resolve_availability
 
 PARK = load_park()
 AVAIL = resolve_availability(PARK)

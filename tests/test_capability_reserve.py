@@ -1,17 +1,18 @@
-"""The frequency-response reserve (windcli/dispatch/reserve.py) in the dispatch and the chart."""
+"""The frequency-response reserve (windcli/dispatch/variants/reserve.py) in the dispatch and the
+chart."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from windcli.dispatch.availability import resolve_availability
-from windcli.dispatch.capability import capability_chart
+from windcli.capability.chart import capability_chart
+from windcli.core.errors import InputError
 from windcli.dispatch.problem import Request, Weights
-from windcli.dispatch.reserve import solve_dispatch_with_reserve
 from windcli.dispatch.solve import solve_dispatch
-from windcli.errors import InputError
+from windcli.dispatch.variants.reserve import solve_dispatch_with_reserve
 from windcli.network.park import load_park
+from windcli.resource.availability import resolve_availability
 
 PARK = load_park()
 AVAIL = resolve_availability(PARK)

@@ -17,7 +17,7 @@ import pytest
 from click.testing import CliRunner, Result
 
 from windcli.cli import cli, main
-from windcli.errors import OutputError
+from windcli.core.errors import OutputError
 from windcli.network.generate import dumps_park, generate_park_doc
 from windcli.network.park import load_park
 
@@ -40,7 +40,7 @@ def run_main(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, 
 
 
 def tmp_files(directory: Path) -> list[Path]:
-    """Leftovers of an interrupted atomic write (windcli.io writes .NAME.XXXX.tmp)."""
+    """Leftovers of an interrupted atomic write (windcli.core.io writes .NAME.XXXX.tmp)."""
     return [p for p in directory.iterdir() if p.name.endswith(".tmp")]
 
 
@@ -442,7 +442,7 @@ def test_unwritable_output_is_one_line_error(
     _failing_replace_in(tmp_path, monkeypatch)
     code, _, err = run_main(["park", "generate", "-o", str(tmp_path / "gen.toml")], capsys)
     # the path passed the checks made before the work; a write refused after them is an
-    # output failure (exit 1, windcli.errors.OutputError), not bad input
+    # output failure (exit 1, windcli.core.errors.OutputError), not bad input
     assert code == 1
     assert_one_error_line(err)
     assert list(tmp_path.iterdir()) == []

@@ -15,17 +15,17 @@ from hypothesis import strategies as st
 from nlp_cases import DenseNLP, circle, hs071
 
 from windcli.cli import cli
+from windcli.core.errors import InputError
+from windcli.core.status import SolverStatus
 from windcli.dispatch import Request, Weights, resolve_availability, solve_dispatch
 from windcli.dispatch.compare import compare_solvers
 from windcli.dispatch.problem import DispatchProblem
 from windcli.dispatch.relaxation import solve_relaxation
-from windcli.errors import InputError
 from windcli.network.generate import generate_park_doc
 from windcli.network.park import Park, load_park, park_from_dict
-from windcli.optimize.ipm import solve_ipm
+from windcli.optimize.ipm.serial import solve_ipm
 from windcli.optimize.kkt import check_kkt
 from windcli.optimize.scp import SCPOptions, solve_scp
-from windcli.status import SolverStatus
 
 PAPER = load_park()
 HAS_CASADI = importlib.util.find_spec("casadi") is not None

@@ -8,6 +8,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from windcli.core.errors import InputError
+from windcli.core.status import SolverStatus
 from windcli.dispatch import (
     Availability,
     Request,
@@ -16,10 +18,8 @@ from windcli.dispatch import (
     solve_dispatch,
 )
 from windcli.dispatch.problem import DispatchProblem
-from windcli.errors import InputError
 from windcli.network.generate import generate_park_doc
 from windcli.network.park import Park, load_park, park_from_dict
-from windcli.status import SolverStatus
 
 PAPER = load_park()
 PAPER_AVAIL = resolve_availability(PAPER)
@@ -224,7 +224,7 @@ def test_power_balance_multipliers_are_marginal_values() -> None:
             return c
 
     loaded = Loaded(PAPER, Request(2.5, 1.0), Weights.case("b"), av.p_max_mw, av.p_min_mw)
-    from windcli.optimize.ipm import solve_ipm
+    from windcli.optimize.ipm.serial import solve_ipm
 
     r = solve_ipm(loaded)
     assert r.success

@@ -26,7 +26,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from windcli.cli import main
-from windcli.errors import InputError
+from windcli.core.errors import InputError
 from windcli.network.generate import dumps_park
 from windcli.network.park import Park, paper_park_path, park_from_dict
 
@@ -349,7 +349,7 @@ STUDY_DOC = tomllib.loads(
 @given(data=st.data())
 def test_study_check_fuzz(data: st.DataObject) -> None:
     """check_study: accepts, or one InputError naming the file."""
-    from windcli.studies import check_study
+    from windcli.studies.runner import check_study
 
     doc = copy.deepcopy(STUDY_DOC)
     for _ in range(data.draw(st.integers(1, 3))):

@@ -6,14 +6,14 @@ import math
 
 import pytest
 
-from windcli.dispatch.capability import CapabilityChart, ChartPoint
-from windcli.errors import InputError
-from windcli.gridcode import (
+from windcli.capability.chart import CapabilityChart, ChartPoint
+from windcli.capability.gridcode import (
     EDGE_TOL_MVAR,
     check_chart,
     grid_code_names,
     load_grid_code,
 )
+from windcli.core.errors import InputError
 
 
 def test_templates_are_shipped() -> None:
@@ -154,9 +154,9 @@ def test_nordic_allows_a_wider_range() -> None:
 
 def test_chart_ends_are_not_checked_and_inside_points_are() -> None:
     """At the least and largest P the chart is one Q: a required range would always fail there."""
+    from windcli.capability.chart import capability_chart
+    from windcli.capability.gridcode import check_chart, load_grid_code
     from windcli.dispatch import resolve_availability
-    from windcli.dispatch.capability import capability_chart
-    from windcli.gridcode import check_chart, load_grid_code
     from windcli.network.park import load_park
 
     park = load_park(None)

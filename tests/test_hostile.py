@@ -364,7 +364,7 @@ def test_failed_solve_json_is_standard_json(tmp_path: Path) -> None:
 def test_json_writer_turns_non_finite_numbers_into_null(tmp_path: Path) -> None:
     import numpy as np
 
-    from windcli.io import write_json_atomic
+    from windcli.core.io import write_json_atomic
 
     path = write_json_atomic(
         tmp_path / "n.json", {"a": float("nan"), "b": [np.inf, np.float64(1.5)], "c": np.int64(3)}

@@ -17,13 +17,13 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
+from windcli.core.status import SolverStatus
 from windcli.dispatch import DispatchProblem, Request, Weights, resolve_availability
 from windcli.network.generate import dumps_park, generate_park_doc
 from windcli.network.park import paper_park_path, park_from_dict
-from windcli.optimize.ipm import IPMOptions, solve_ipm
-from windcli.status import SolverStatus
+from windcli.optimize.ipm.serial import IPMOptions, solve_ipm
 
-ipopt = pytest.importorskip("windcli.reference.ipopt", reason="casadi (IPOPT) not installed")
+ipopt = pytest.importorskip("windcli.dispatch.solvers.ipopt", reason="casadi (IPOPT) not installed")
 
 PAPER_TOML = paper_park_path().read_text(encoding="utf-8")
 #: iteration bound for a verdict: main iterations plus restoration iterations. The default

@@ -1,4 +1,5 @@
-"""windcli.io: inputs read only from regular files, outputs written whole (one file, one folder as
+"""windcli.core.io: inputs read only from regular files, outputs written whole (one file, one
+folder as
 one set), paths checked before the work; and determinism: the same inputs give the same bytes."""
 
 from __future__ import annotations
@@ -11,9 +12,9 @@ from typing import Any
 import pytest
 from test_hostile import run
 
-import windcli.io as wio
-from windcli.errors import InputError, OutputError
-from windcli.io import OutputDir, check_outputs, read_input_text, write_text_atomic
+import windcli.core.io as wio
+from windcli.core.errors import InputError, OutputError
+from windcli.core.io import OutputDir, check_outputs, read_input_text, write_text_atomic
 
 # ---- inputs --------------------------------------------------------------------------------------
 

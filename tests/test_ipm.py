@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from nlp_cases import DenseNLP, circle, equality_quadratic, hs071
 
-from windcli.optimize.ipm import IPMOptions, solve_ipm
-from windcli.status import SolverStatus
+from windcli.core.status import SolverStatus
+from windcli.optimize.ipm.serial import IPMOptions, solve_ipm
 
 Arr = np.ndarray
 

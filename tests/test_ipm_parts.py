@@ -8,16 +8,16 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from windcli.optimize.ipm_filter import (
+from windcli.optimize.ipm.filter import (
     Filter,
     Reference,
     acceptable,
     filter_line_search,
     reference_point,
 )
-from windcli.optimize.ipm_kkt import KKTSystem, correct_inertia
-from windcli.optimize.ipm_mehrotra import affine_rhs, mehrotra_target, monotone_target
-from windcli.optimize.ipm_state import (
+from windcli.optimize.ipm.kkt_system import KKTSystem, correct_inertia
+from windcli.optimize.ipm.mehrotra import affine_rhs, mehrotra_target, monotone_target
+from windcli.optimize.ipm.state import (
     Direction,
     Frame,
     Iterate,

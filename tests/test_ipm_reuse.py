@@ -1,5 +1,6 @@
 """What the IPM keeps between runs on one prepared park (the KKT pattern of the dense path, the
-pattern and fill-reducing ordering of the sparse path: windcli/optimize/ipm_kkt.py, ``_BUILT``)
+pattern and fill-reducing ordering of the sparse path: windcli/optimize/ipm/kkt_system.py,
+``_BUILT``)
 changes no number: a run that finds them built repeats, bit for bit, the run that built them.
 
 Exact equality, no tolerance: the ordering is structural (SuperLU's MMD on the pattern of
@@ -15,8 +16,8 @@ import pytest
 from windcli.dispatch import DispatchProblem, Request, Weights, resolve_availability
 from windcli.network.generate import generate_park_doc
 from windcli.network.park import load_park, park_from_dict
-from windcli.optimize import ipm_kkt
-from windcli.optimize.ipm import IPMOptions, IPMResult, solve_ipm
+from windcli.optimize.ipm.serial import IPMOptions, IPMResult, solve_ipm
+from windcli.optimize.ipm.serial import kkt_system as ipm_kkt
 
 FIELDS = ("objective", "primal_infeasibility", "dual_infeasibility", "complementarity", "sigma")
 

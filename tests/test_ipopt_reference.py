@@ -18,6 +18,7 @@ import pytest
 
 casadi = pytest.importorskip("casadi")
 
+from windcli.core.status import SolverStatus  # noqa: E402
 from windcli.dispatch import DispatchProblem, Request, Weights, resolve_availability  # noqa: E402
 from windcli.dispatch.solvers.ipopt import (  # noqa: E402
     STATUS_MAP,
@@ -27,8 +28,7 @@ from windcli.dispatch.solvers.ipopt import (  # noqa: E402
 )
 from windcli.network.generate import generate_park_doc  # noqa: E402
 from windcli.network.park import load_park, park_from_dict  # noqa: E402
-from windcli.optimize.ipm import IPMResult, solve_ipm  # noqa: E402
-from windcli.status import SolverStatus  # noqa: E402
+from windcli.optimize.ipm.serial import IPMResult, solve_ipm  # noqa: E402
 
 FloatArray = npt.NDArray[np.float64]
 

@@ -14,7 +14,7 @@ from nlp_cases import DenseNLP
 from windcli.dispatch import Request, Weights, resolve_availability
 from windcli.dispatch.problem import DispatchProblem
 from windcli.network.park import load_park, paper_park_path, park_from_dict
-from windcli.optimize.ipm import solve_ipm
+from windcli.optimize.ipm.serial import solve_ipm
 from windcli.optimize.kkt import check_kkt
 
 PAPER = load_park()
@@ -74,7 +74,7 @@ def test_an_ipm_optimum_with_fixed_variables_passes(name: str) -> None:
 @pytest.mark.skipif(not HAS_CASADI, reason="casadi (IPOPT) is not installed")
 @pytest.mark.parametrize("name", list(FIXED))
 def test_ipopt_finds_the_same_optimum_and_passes(name: str) -> None:
-    from windcli.reference.ipopt import solve_ipopt
+    from windcli.dispatch.solvers.ipopt import solve_ipopt
 
     prob = FIXED[name]
     ours, ref = solve_ipm(prob), solve_ipopt(prob, tol=1e-10)
@@ -205,7 +205,7 @@ def test_without_fixed_is_the_same_nlp_on_the_free_variables() -> None:
 def test_an_ipm_point_at_a_loose_tolerance_passes_at_that_tolerance(tol: float, case: str) -> None:
     """The check can govern the status at any tolerance: an IPM point solved to ``tol`` passes
     the shared check at ``tol`` when bounds within active_tol_for(tol) count as active."""
-    from windcli.optimize.ipm import IPMOptions
+    from windcli.optimize.ipm.serial import IPMOptions
     from windcli.optimize.kkt import active_tol_for
 
     av = resolve_availability(PAPER)
@@ -247,7 +247,7 @@ def test_general_inequalities_hs071() -> None:
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from nlp_cases import hs071
 
-    from windcli.optimize.ipm import solve_ipm
+    from windcli.optimize.ipm.serial import solve_ipm
     from windcli.optimize.kkt import check_kkt
 
     p = hs071()

@@ -1,5 +1,6 @@
 """The operator's control modes at the PCC on the paper park with a Thevenin grid
-(windcli/dispatch/modes.py, docs/control-modes.md): power factor, voltage set-point, Q(V) droop."""
+(windcli/dispatch/variants/modes.py, docs/control-modes.md): power factor, voltage set-point, Q(V)
+droop."""
 
 from __future__ import annotations
 
@@ -17,8 +18,9 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from windcli.cli import cli, main
+from windcli.core.errors import InputError
 from windcli.dispatch import Request, Weights, resolve_availability, solve_dispatch
-from windcli.dispatch.modes import (
+from windcli.dispatch.variants.modes import (
     DROOP_SMOOTH_MVAR,
     Droop,
     ModeProblem,
@@ -27,7 +29,6 @@ from windcli.dispatch.modes import (
     installed_q_ref_mvar,
     mode_problem,
 )
-from windcli.errors import InputError
 from windcli.network.park import load_park, paper_park_path, park_from_dict
 
 DOC = tomllib.loads(paper_park_path().read_text())

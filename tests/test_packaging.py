@@ -6,7 +6,7 @@ import subprocess
 import sys
 
 from windcli.network.park import paper_park_path
-from windcli.studies import study_names
+from windcli.studies.runner import study_names
 
 
 def test_help_imports_no_heavy_library() -> None:

@@ -1,6 +1,6 @@
 """The park file loader: windcli.network.park.load_park / park_from_dict.
 
-Every bad input must raise :class:`windcli.errors.InputError` whose message names the file (or
+Every bad input must raise :class:`windcli.core.errors.InputError` whose message names the file (or
 source), the field and the offending value, so that the CLI can print it on one line.
 """
 
@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from windcli.errors import InputError
+from windcli.core.errors import InputError
 from windcli.network.generate import dumps_park, generate_park_doc
 from windcli.network.park import Park, load_park, paper_park_path, park_from_dict
 

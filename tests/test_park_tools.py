@@ -15,7 +15,7 @@ import pytest
 from click.testing import CliRunner, Result
 
 from windcli.cli import cli, main
-from windcli.errors import InputError
+from windcli.core.errors import InputError
 from windcli.network import interop
 from windcli.network.generate import dumps_park, generate_park_doc
 from windcli.network.park import Park, load_park, park_from_dict

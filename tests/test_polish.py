@@ -1,4 +1,5 @@
-"""The optimum polished (windcli/optimize/polish.py): one Newton step with the active bounds held
+"""The optimum polished (windcli/optimize/ipm/polish.py): one Newton step with the active bounds
+held
 after an optimal stop. It must reach the optimum to round-off from a point the stopping test
 accepted, leave the method's iterations alone, refuse a step that a wrong active set makes (out
 of bounds, a multiplier of the wrong sign), and give the same point on every linear-algebra path.
@@ -12,9 +13,7 @@ import numpy as np
 import pytest
 from nlp_cases import DenseNLP, circle
 
-from windcli.optimize import polish
-from windcli.optimize.ipm import IPMOptions, solve_ipm
-from windcli.optimize.polish import (
+from windcli.optimize.ipm.polish import (
     Derivatives,
     LinearSolve,
     Polished,
@@ -23,6 +22,7 @@ from windcli.optimize.polish import (
     polish_points,
     sparse_solve,
 )
+from windcli.optimize.ipm.serial import IPMOptions, polish, solve_ipm
 
 
 def bounded_circle() -> DenseNLP:

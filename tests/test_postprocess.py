@@ -11,7 +11,7 @@ from click.testing import CliRunner
 
 from windcli.cli import cli
 from windcli.dispatch import Request, Weights, resolve_availability, solve_dispatch
-from windcli.dispatch.postprocess import dispatch_with_deload_search, turbine_setpoints
+from windcli.dispatch.variants.deload import dispatch_with_deload_search, turbine_setpoints
 from windcli.network.park import load_park, paper_park_path
 from windcli.turbine.model import load_turbine_model
 from windcli.turbine.operating import operating_points

@@ -17,7 +17,7 @@ from windcli.network.generate import generate_park_doc
 from windcli.network.park import Park, load_park, park_from_dict
 from windcli.network.powerflow import PowerFlowResult, solve_power_flow
 from windcli.network.ybus import build_admittance
-from windcli.studies import load_study
+from windcli.studies.runner import load_study
 
 ComplexArray = npt.NDArray[np.complex128]
 FloatArray = npt.NDArray[np.float64]

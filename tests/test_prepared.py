@@ -9,7 +9,7 @@ from windcli.dispatch import Request, Weights, resolve_availability
 from windcli.dispatch.problem import DispatchProblem, PreparedPark
 from windcli.network.generate import generate_park_doc
 from windcli.network.park import Park, load_park, park_from_dict
-from windcli.optimize.ipm import solve_ipm
+from windcli.optimize.ipm.serial import solve_ipm
 
 PAPER = load_park()
 PARKS = {

@@ -8,9 +8,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from windcli.core.errors import InputError
 from windcli.dispatch import Request, Weights, resolve_availability, solve_dispatch
 from windcli.dispatch.rules import RULES, apply_rule, rule_shares
-from windcli.errors import InputError
 from windcli.network.park import load_park
 
 PAPER = load_park(None)

@@ -6,14 +6,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from windcli.core.status import SolverStatus
 from windcli.dispatch import Request, Weights, resolve_availability
 from windcli.dispatch.problem import DispatchProblem
 from windcli.network.generate import generate_park_doc
 from windcli.network.park import load_park, park_from_dict
-from windcli.optimize.ipm import solve_ipm
+from windcli.optimize.ipm.serial import solve_ipm
 from windcli.optimize.kkt import check_kkt
 from windcli.optimize.scp import SCPOptions, solve_scp
-from windcli.status import SolverStatus
 
 PAPER = load_park()
 #: the park of the report: `windcli park generate --feeders 3 --per-feeder 5`

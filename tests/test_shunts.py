@@ -8,9 +8,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from windcli.core.errors import InputError
 from windcli.dispatch import Request, Weights, resolve_availability, solve_dispatch
 from windcli.dispatch.shunts import plan_shunts, select_shunt_steps
-from windcli.errors import InputError
 from windcli.network.generate import generate_park_doc
 from windcli.network.park import load_park, park_from_dict
 

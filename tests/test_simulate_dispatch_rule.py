@@ -6,12 +6,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from windcli.dispatch.availability import Availability
+from windcli.core.errors import InputError
 from windcli.dispatch.problem import Request, Weights
 from windcli.dynamics.simulate import RequestEvent, TripEvent, WindSchedule, simulate
 from windcli.dynamics.supervisor import DispatchRule, DispatchSetpoints, WindcliDispatch
-from windcli.errors import InputError
 from windcli.network.park import load_park
+from windcli.resource.availability import Availability
 
 PAPER = load_park()
 

@@ -1,4 +1,4 @@
-"""The fifth-order DFIG (windcli.dynamics.dfig_fifth_order, ``--dfig fifth-order``): flat start,
+"""The fifth-order DFIG (windcli.dynamics.machines.fifth_order, ``--dfig fifth-order``): flat start,
 the third-order model's steady states, the energy balance with the stator field, the step it
 needs, and the CLI option."""
 
@@ -13,9 +13,9 @@ from click.testing import CliRunner
 
 from windcli.cli import cli
 from windcli.dispatch.problem import Weights
-from windcli.dynamics import dfig_fifth_order as f5
 from windcli.dynamics.dae import _tile_params, turbine_params
-from windcli.dynamics.dfig_third_order import OMEGA_B_RAD_S
+from windcli.dynamics.machines import fifth_order as f5
+from windcli.dynamics.machines.third_order import OMEGA_B_RAD_S
 from windcli.dynamics.simulate import RequestEvent, SimulationResult, WindSchedule, simulate
 from windcli.dynamics.summary import energy_balance
 from windcli.network.park import load_park

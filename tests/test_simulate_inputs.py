@@ -1,4 +1,4 @@
-"""simulate's input files are read as every input is (windcli.io.read_input_text): a FIFO or
+"""simulate's input files are read as every input is (windcli.core.io.read_input_text): a FIFO or
 /dev/stdin given as --wind-file hung the command (it waited for a writer, or read a terminal)."""
 
 from __future__ import annotations

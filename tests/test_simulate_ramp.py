@@ -12,10 +12,10 @@ import pytest
 from click.testing import CliRunner
 
 from windcli.cli import cli
+from windcli.core.errors import InputError
 from windcli.dispatch.problem import Weights
 from windcli.dynamics.simulate import RequestEvent, SimulationResult, WindSchedule, simulate
 from windcli.dynamics.summary import largest_ramp_pct_per_min, ramp_summary
-from windcli.errors import InputError
 from windcli.network.park import load_park
 
 INSTALLED_MW = 5 * 0.66  # the paper park: five 660 kW turbines

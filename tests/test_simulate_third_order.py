@@ -1,4 +1,5 @@
-"""The third-order DFIG (windcli.dynamics.dfig_third_order), the default of ``windcli simulate``:
+"""The third-order DFIG (windcli.dynamics.machines.third_order), the default of ``windcli
+simulate``:
 the issue's checks (flat start, set-points and PCC, final operating points, energy balance, step
 halving) and agreement with the reduced model's final operating points (both pay the rotor loss
 that the dispatch's available power includes, docs/turbine.md "Rotor loss")."""
@@ -14,7 +15,7 @@ from click.testing import CliRunner
 
 from windcli.cli import cli
 from windcli.dispatch.problem import Weights
-from windcli.dynamics.dfig_third_order import ThirdOrderGains
+from windcli.dynamics.machines.third_order import ThirdOrderGains
 from windcli.dynamics.simulate import MODELS, RequestEvent, SimulationResult, WindSchedule, simulate
 from windcli.dynamics.summary import energy_balance, settling_times_s
 from windcli.network.park import load_park

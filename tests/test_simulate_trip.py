@@ -10,10 +10,10 @@ import pytest
 from click.testing import CliRunner
 
 from windcli.cli import cli
+from windcli.core.errors import InputError
 from windcli.dispatch.problem import Weights
 from windcli.dynamics.simulate import RequestEvent, TripEvent, WindSchedule, simulate
 from windcli.dynamics.summary import energy_balance
-from windcli.errors import InputError
 from windcli.network.park import load_park
 
 PAPER = load_park()

@@ -23,6 +23,8 @@ import pytest
 from click.testing import CliRunner
 
 from windcli.cli import cli, main
+from windcli.core.errors import InputError
+from windcli.core.status import SolverStatus
 from windcli.dispatch import Request, Weights, resolve_availability, solve_dispatch
 from windcli.dispatch.compare import compare_solvers
 from windcli.dispatch.solve import check_tolerances
@@ -37,10 +39,8 @@ from windcli.dispatch.solvers import (
     installed_qp_solvers,
     solver_table,
 )
-from windcli.errors import InputError
 from windcli.network.generate import generate_park_doc
 from windcli.network.park import load_park, park_from_dict
-from windcli.status import SolverStatus
 
 PAPER = load_park()
 PAPER_AVAIL = resolve_availability(PAPER)

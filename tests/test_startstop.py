@@ -8,9 +8,9 @@ import itertools
 import numpy as np
 import pytest
 
+from windcli.core.errors import InputError
 from windcli.dispatch import Request, Weights, resolve_availability, solve_dispatch
-from windcli.dispatch.startstop import dispatch_with_start_stop, with_running
-from windcli.errors import InputError
+from windcli.dispatch.variants.startstop import dispatch_with_start_stop, with_running
 from windcli.network.generate import generate_park_doc
 from windcli.network.park import load_park, park_from_dict
 

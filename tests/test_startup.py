@@ -33,7 +33,7 @@ HEAVY = (
     "numpy.testing",
     "numpy.polynomial",
     "numpy.ma",
-    "importlib.resources",  # tempfile, shutil, zipfile: windcli/shipped.py finds the files
+    "importlib.resources",  # tempfile, shutil, zipfile: windcli/core/shipped.py finds the files
     "scipy.sparse.csgraph",  # the park's island check is a breadth-first pass (network/park.py)
 )
 
@@ -183,11 +183,12 @@ def test_row_scaling_is_the_diagonal_matrix_it_replaces(seed: int) -> None:
 
 @pytest.mark.parametrize("package", ["windcli.data", "windcli.studydefs"])
 def test_shipped_files_is_what_importlib_resources_gives(package: str) -> None:
-    """windcli.shipped.files (no importlib.resources at start-up) is, for a package installed as
+    """windcli.core.shipped.files (no importlib.resources at start-up) is, for a package installed
+    as
     files, the same Path as importlib.resources.files, and it lists the same files."""
     from importlib import resources
 
-    from windcli import shipped
+    from windcli.core import shipped
 
     ours, theirs = shipped.files(package), resources.files(package)
     assert type(ours) is type(theirs) and ours == theirs
@@ -201,7 +202,7 @@ def test_island_check_finds_what_connected_components_finds(seed: int) -> None:
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
-    from windcli.errors import InputError
+    from windcli.core.errors import InputError
     from windcli.network.park import _check_connected
 
     rng = np.random.default_rng(seed)

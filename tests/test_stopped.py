@@ -15,13 +15,13 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from windcli.cli import cli, main
+from windcli.core.errors import InputError
 from windcli.dispatch import Availability, Request, Weights, resolve_availability, solve_dispatch
 from windcli.dispatch.problem import DispatchProblem
-from windcli.errors import InputError
 from windcli.network.generate import generate_park_doc
 from windcli.network.park import load_park, park_from_dict
 from windcli.optimize.fixed import solve_without_fixed
-from windcli.optimize.ipm import solve_ipm
+from windcli.optimize.ipm.serial import solve_ipm
 from windcli.optimize.kkt import check_kkt
 
 PAPER = load_park()
@@ -208,7 +208,7 @@ def test_the_hard_stopped_case_without_fixed_variables() -> None:
     assert red.success, red.message
     assert red.iterations <= 30  # observed 16
     if HAS_CASADI:
-        from windcli.reference.ipopt import solve_ipopt
+        from windcli.dispatch.solvers.ipopt import solve_ipopt
 
         ref = solve_ipopt(prob, tol=1e-10)
         assert abs(red.objective - ref.objective) <= 1e-6 * ref.objective  # as test_ipopt_reference

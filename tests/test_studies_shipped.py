@@ -11,9 +11,9 @@ import pytest
 from click.testing import CliRunner
 
 from windcli.cli import cli, main
-from windcli.errors import InputError
-from windcli.studies import study_names
-from windcli.studyfile import load_study_doc, load_study_file, read_study, run_study
+from windcli.core.errors import InputError
+from windcli.studies.runner import study_names
+from windcli.studies.scenario import load_study_doc, load_study_file, read_study, run_study
 
 SCENARIO_STUDIES = [n for n in study_names() if load_study_doc(n)[0]["study"].get("kind")]
 

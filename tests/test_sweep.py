@@ -706,9 +706,9 @@ def test_an_abandoned_active_set_phase_counts_in_the_solve_time(
 ) -> None:
     """Where the warm start's active-set phase is not accepted and the step is solved cold, the
     phase's time is in the outcome's solve_time_s, as its Newton steps are in its iterations."""
-    import windcli.optimize.active_set as active_set
-    from windcli.dispatch.availability import resolve_availability
+    import windcli.optimize.ipm.active_set as active_set
     from windcli.dispatch.problem import Request, Weights
+    from windcli.resource.availability import resolve_availability
     from windcli.sweep.engine import StepSolver, SweepSettings
 
     def slow_refusal(*args: Any, **kwargs: Any) -> active_set.ActiveSetOutcome:

@@ -9,10 +9,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from windcli.dispatch.availability import resolve_availability
+from windcli.core.status import SolverStatus
 from windcli.dispatch.problem import Request, Weights
 from windcli.network.park import load_park
-from windcli.status import SolverStatus
+from windcli.resource.availability import resolve_availability
 from windcli.sweep.engine import StepSolver, SweepSettings
 
 

@@ -21,10 +21,10 @@ from click.testing import CliRunner
 
 from windcli import api
 from windcli.cli import cli
-from windcli.dispatch.availability import resolve_availability
 from windcli.dispatch.problem import Request, Weights
 from windcli.network.generate import dumps_park, generate_park_doc
 from windcli.network.park import Park, load_park
+from windcli.resource.availability import resolve_availability
 from windcli.sweep.engine import StepSolver, SweepSettings
 
 PAPER = ("WT02", "WT04", "WT06", "WT08", "WT10")

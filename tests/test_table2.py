@@ -138,7 +138,7 @@ def test_regression_against_our_reference(results: dict[str, DispatchResult], ca
 
 def test_study_table2_rows() -> None:
     """The study runner reports the same numbers as the dispatch and the paper's rows."""
-    from windcli.studies import load_study, run_table2, table2_rows
+    from windcli.studies.runner import load_study, run_table2, table2_rows
 
     doc, source = load_study("table2")
     result = run_table2(doc, source)

@@ -11,9 +11,9 @@ from typing import Any
 import numpy as np
 import pytest
 
+from windcli.core.errors import InputError
 from windcli.dispatch import Request, Weights, resolve_availability, solve_dispatch
 from windcli.dispatch.problem import DispatchProblem
-from windcli.errors import InputError
 from windcli.network.interop import park_to_doc
 from windcli.network.park import load_park, paper_park_path, park_from_dict
 from windcli.network.powerflow import solve_power_flow

@@ -10,8 +10,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from windcli.core.errors import InputError
 from windcli.dispatch import resolve_availability
-from windcli.errors import InputError
 from windcli.network.park import load_park
 from windcli.turbine import load_turbine_model, operating_points, smallest_deload_pct
 from windcli.turbine.aero import (

@@ -51,7 +51,7 @@ def test_below_the_deloaded_range_is_not_met_and_names_pmin(paper) -> None:
     line = r.verdict.line()
     assert "MW and" in line and "above the request" in line and "Pmin at" in line
     # the library names the Python function; the CLI maps it to the flag (windcli/cli/params.py)
-    assert "try windcli.dispatch.postprocess.dispatch_with_deload_search" in line
+    assert "try windcli.dispatch.variants.deload.dispatch_with_deload_search" in line
     assert "--" not in line
     from windcli.cli.params import SUGGESTION_FLAGS
 

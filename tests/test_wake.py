@@ -1,4 +1,5 @@
-"""Wake-aware availability (windcli.wake): PyWake's own numbers reproduced for a two-turbine row,
+"""Wake-aware availability (windcli.resource.wake): PyWake's own numbers reproduced for a
+two-turbine row,
 Jensen's formula by hand, the thrust curve against the V80 data, the geometry, and the Horns Rev 1
 park file against its generator."""
 
@@ -13,7 +14,7 @@ import pytest
 from click.testing import CliRunner
 
 from windcli.cli import cli, main
-from windcli.errors import InputError
+from windcli.core.errors import InputError
 from windcli.network.generate import dumps_park, generate_park_doc
 from windcli.network.park import Park, load_park, park_from_dict
 from windcli.turbine.model import load_turbine_model
@@ -22,7 +23,7 @@ pytest.importorskip("py_wake")
 
 from py_wake.examples.data import hornsrev1
 
-from windcli import wake
+from windcli.resource import wake
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 
@@ -249,7 +250,7 @@ def test_horns_rev1_wakes_match_pywake_v80() -> None:
 
 def test_direction_sweep_on_the_paper_park(tmp_path: Path) -> None:
     from windcli.dispatch.problem import Request, Weights
-    from windcli.wake_study import direction_sweep, sweep_csv, write_sweep
+    from windcli.studies.wake_direction import direction_sweep, sweep_csv, write_sweep
 
     park = load_park()
     s = direction_sweep(park, 12.0, [0.0, 90.0, 270.0], Request(2.5, 1.0), Weights.case("b"))

@@ -15,7 +15,7 @@ pytest.importorskip("py_wake")
 
 
 def test_dispatch_uses_the_wake_availability(tmp_path) -> None:
-    from windcli.wake import wake_available_mw
+    from windcli.resource.wake import wake_available_mw
 
     js = tmp_path / "w.json"
     args = ["dispatch", "--wind", "12", "--wind-direction", "270", "--case", "b", "--json", str(js)]

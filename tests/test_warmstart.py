@@ -18,10 +18,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
 import bench_warmstart as walk
 
+from windcli.core.status import SolverStatus
 from windcli.network.park import load_park
-from windcli.optimize.ipm import IPMOptions, WarmStart, solve_ipm
+from windcli.optimize.ipm.serial import IPMOptions, WarmStart, solve_ipm
 from windcli.optimize.kkt import check_kkt
-from windcli.status import SolverStatus
 
 PARK = load_park()
 #: tol 1e-12: at the default 1e-10 the objective itself is pinned only to ~1e-7 relative where

@@ -8,7 +8,7 @@
 
 Both functions take the park as a path to a park file, a loaded :class:`~windcli.network.park.Park`
 or None (the paper's park), and the weights of eq. (1) as ``case="a"``/``"b"`` or
-``weights=(p1, p2, p3)``. Errors are :class:`~windcli.errors.InputError` (a ``ValueError``)
+``weights=(p1, p2, p3)``. Errors are :class:`~windcli.core.errors.InputError` (a ``ValueError``)
 naming the Python parameter (``wind_ms``, ``workers``, ...) or the file and its row and column.
 docs/api.md has the whole story.
 """
@@ -23,10 +23,10 @@ from typing import Any
 
 import numpy as np
 
+from windcli.core.errors import InputError
 from windcli.dispatch.problem import Request, Weights
 from windcli.dispatch.result import DispatchResult
 from windcli.dispatch.verdict import MET_TOL_MVAR, MET_TOL_MW
-from windcli.errors import InputError
 from windcli.network.park import Park
 from windcli.sweep.engine import CHUNK_STEPS, SweepSettings
 from windcli.sweep.run import SweepSummary
@@ -270,9 +270,9 @@ def dispatch(
         own default) and wall-time limit [s] (for the solvers that honour one)
     met_tol_mw, met_tol_mvar : how close the PCC must come to the request for request_met.
     """
-    from windcli.dispatch.availability import per_turbine, resolve_availability
     from windcli.dispatch.solve import solve_dispatch
     from windcli.dispatch.solvers import SolveOptions
+    from windcli.resource.availability import per_turbine, resolve_availability
 
     w = _weights(case, weights)
     s = _settings(solver, tol, max_iter, time_limit_s, qp_solver, met_tol_mw, met_tol_mvar)

@@ -83,13 +83,13 @@ EXIT_TERMINATED = 143  #: 128 + SIGTERM
 def main(argv: list[str] | None = None) -> Any:
     """Entry point: every expected failure is one line on stderr, no traceback.
 
-    Exit status: 2 bad input (:class:`~windcli.errors.InputError`, click usage errors); 1 the
+    Exit status: 2 bad input (:class:`~windcli.core.errors.InputError`, click usage errors); 1 the
     run did not complete (a solver did not converge, or an output could not be written:
-    :class:`~windcli.errors.OutputError`); 130 interrupted (Ctrl-C), 143 terminated (SIGTERM).
-    An interrupted run removes its staged outputs and keeps the previous ones (windcli/io.py).
+    :class:`~windcli.core.errors.OutputError`); 130 interrupted (Ctrl-C), 143 terminated (SIGTERM).
+    An interrupted run removes its staged outputs and keeps the previous ones (windcli/core/io.py).
     """
     from windcli.cli import scipy_clone
-    from windcli.errors import InputError, OutputError
+    from windcli.core.errors import InputError, OutputError
 
     _one_blas_thread()
     scipy_clone.install()  # scipy's copy of numpy's namespace without numpy.f2py & co.

@@ -130,14 +130,14 @@ def capability(
     delivered is reported with its reason and no numbers. Exit status 0 when every point was
     solved (delivered or shown infeasible), 1 when a solver failed at some point, 2 bad input.
     """
+    from windcli.capability.chart import capability_chart, plot_chart
+    from windcli.capability.gridcode import check_chart, load_grid_code
     from windcli.cli import render
+    from windcli.core.io import check_output_path, write_json_atomic, write_text_atomic
     from windcli.dispatch import resolve_availability
-    from windcli.dispatch.capability import capability_chart, plot_chart
-    from windcli.gridcode import check_chart, load_grid_code
-    from windcli.io import check_output_path, write_json_atomic, write_text_atomic
     from windcli.network.park import load_park
-    from windcli.optimize.ipm import IPMOptions
-    from windcli.studies import to_csv
+    from windcli.optimize.ipm.serial import IPMOptions
+    from windcli.studies.runner import to_csv
 
     check_output_path(json_path, "--json")
     if out_dir.exists() and not out_dir.is_dir():
@@ -145,7 +145,7 @@ def capability(
     code = load_grid_code(grid_code) if grid_code is not None else None
     k = None
     if pf is not None:
-        from windcli.dispatch.modes import pf_slope
+        from windcli.dispatch.variants.modes import pf_slope
 
         k = pf_slope(pf, pf_sense)
     park = load_park(park_path)

@@ -56,9 +56,9 @@ def compare(
     """
     from windcli.cli import render
     from windcli.cli.dispatch import solve_options
+    from windcli.core.io import check_outputs, write_json_atomic
     from windcli.dispatch.compare import compare_solvers
     from windcli.dispatch.solvers import SolveOptions, installed_qp_solvers
-    from windcli.io import check_outputs, write_json_atomic
 
     known = solver_names()
     chosen: tuple[str, ...] | None = None

@@ -40,9 +40,9 @@ def solve_options(
     """The checked SolveOptions for ``solver`` from the command-line options; an option the
     solver cannot honour is a usage error naming the flag (exit 2). This is the one place where
     the library's parameter names become flags."""
+    from windcli.core.errors import InputError
     from windcli.dispatch.solve import prepare
     from windcli.dispatch.solvers import OptionRefused, SolveOptions, solvers_taking
-    from windcli.errors import InputError
 
     flags: dict[str, str] = {**OPTION_FLAGS, "qp_solver": qp_flag}
     try:
@@ -150,9 +150,9 @@ def load_inputs(
 
 def wake_availability_inputs(park: Any, wind: list[float] | None, direction_deg: float) -> Any:
     """The availability behind the wakes: each turbine's effective wind from the wake model
-    (windcli/wake.py), through the turbine's power curve as --wind would."""
+    (windcli/resource/wake.py), through the turbine's power curve as --wind would."""
     from windcli.dispatch import resolve_availability
-    from windcli.wake import wake_availability
+    from windcli.resource.wake import wake_availability
 
     if wind is None or len(wind) != 1:
         raise click.UsageError("--wind-direction needs one --wind value (the free-stream speed)")
@@ -360,8 +360,8 @@ def dispatch(
     request is not met.
     """
     from windcli.cli import render
+    from windcli.core.io import check_outputs
     from windcli.dispatch import solve_dispatch
-    from windcli.io import check_outputs
 
     options = solve_options(solver, tol, max_iter, time_limit, qp_solver)
     check_outputs(files={"--json": json_path, "--csv": csv_path}, inputs={"--park": park_path})
@@ -409,11 +409,11 @@ def dispatch(
     if deload_search and allow_stop:
         raise click.UsageError("give --deload-search or --allow-stop, not both")
     if deload_search:
-        from windcli.dispatch.postprocess import dispatch_with_deload_search
+        from windcli.dispatch.variants.deload import dispatch_with_deload_search
 
         result, search = dispatch_with_deload_search(park, request, w, avail, **kwargs)
     elif allow_stop:
-        from windcli.dispatch.startstop import dispatch_with_start_stop
+        from windcli.dispatch.variants.startstop import dispatch_with_start_stop
 
         start_stop = dispatch_with_start_stop(
             park,
@@ -426,13 +426,13 @@ def dispatch(
         )
         result = start_stop.result
     elif q_capability == "machine":
-        from windcli.dispatch.capability import solve_dispatch_machine
+        from windcli.capability.chart import solve_dispatch_machine
 
         result = solve_dispatch_machine(
             park, request, w, avail, met_tol_mw=met_tol_mw, met_tol_mvar=met_tol_mvar
         )
     elif reserve_mw > 0:
-        from windcli.dispatch.reserve import solve_dispatch_with_reserve
+        from windcli.dispatch.variants.reserve import solve_dispatch_with_reserve
 
         result = solve_dispatch_with_reserve(park, request, w, avail, reserve_mw)
     else:
@@ -442,7 +442,7 @@ def dispatch(
     if not result.success:
         render.err.print(render.failure_report(result), soft_wrap=True)
         if json_path is not None:
-            from windcli.io import write_json_atomic
+            from windcli.core.io import write_json_atomic
 
             write_json_atomic(json_path, result.to_dict())
         sys.exit(1)
@@ -459,7 +459,7 @@ def dispatch(
         render.out.print(render.start_stop_note(start_stop), soft_wrap=True)
         data["start_stop"] = start_stop.to_dict()
     if setpoints:
-        from windcli.dispatch.postprocess import turbine_setpoints
+        from windcli.dispatch.variants.deload import turbine_setpoints
 
         op = turbine_setpoints(park, avail, result)
         render.out.print(render.setpoints_table(park.turbine_names, op))
@@ -474,11 +474,11 @@ def dispatch(
         render.out.print(render.shunt_table(plan))
         data["shunts"] = plan.rows()
     if json_path is not None:
-        from windcli.io import write_json_atomic
+        from windcli.core.io import write_json_atomic
 
         write_json_atomic(json_path, data)
     if csv_path is not None:
-        from windcli.io import write_text_atomic
+        from windcli.core.io import write_text_atomic
 
         write_text_atomic(csv_path, setpoints_csv(result))
     if require_met and not result.request_met:
@@ -495,7 +495,7 @@ def control_mode(
 ) -> Any:
     """The control mode of the options (None: the (P, Q) request); bad values are InputErrors
     naming the option (exit 2)."""
-    from windcli.dispatch.modes import (
+    from windcli.dispatch.variants.modes import (
         Droop,
         PowerFactor,
         VoltageSetpoint,

@@ -9,7 +9,7 @@ from __future__ import annotations
 from collections.abc import Iterator
 from contextlib import contextmanager
 
-from windcli.errors import InputError
+from windcli.core.errors import InputError
 
 #: Python parameter -> command-line flag
 PARAMETER_FLAGS = {

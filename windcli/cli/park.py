@@ -47,7 +47,7 @@ def check(path: Path | None) -> None:
 @click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), required=True)
 def generate(feeders: int, per_feeder: int, meshed: bool, output: Path) -> None:
     """Write a park of FEEDERS radial feeders with paper-like turbines and cables."""
-    from windcli.io import write_text_atomic
+    from windcli.core.io import write_text_atomic
     from windcli.network.generate import dumps_park, generate_park_doc
 
     write_text_atomic(output, dumps_park(generate_park_doc(feeders, per_feeder, meshed=meshed)))
@@ -90,7 +90,7 @@ def export(path: Path | None, fmt: str, output: Path) -> None:
     """Write a park (default: the paper's) as a pandapower JSON network or a MATPOWER case, per
     unit on the park's base (mapping: docs/park-tools.md). Turbines inject P = Q = 0."""
     from windcli.cli import render
-    from windcli.io import check_output_path, write_text_atomic
+    from windcli.core.io import check_output_path, write_text_atomic
     from windcli.network import interop
     from windcli.network.park import load_park
 
@@ -119,7 +119,7 @@ def import_(source: Path, fmt: str | None, output: Path) -> None:
     """Convert a pandapower JSON network or a MATPOWER case into a park file (TOML), checked
     as any park file is. Static generators (MATPOWER: generators off the ref bus) are turbines."""
     from windcli.cli import render
-    from windcli.io import check_output_path, write_text_atomic
+    from windcli.core.io import check_output_path, write_text_atomic
     from windcli.network import interop
     from windcli.network.generate import dumps_park
     from windcli.network.park import park_from_dict
@@ -158,7 +158,7 @@ def draw(path: Path | None, dispatch_json: Path | None, site: bool, output: Path
     """Draw the one-line diagram of a park as a PNG (the paper's Fig. 1 for the paper's park),
     or with --site its map at the turbine positions."""
     from windcli.cli import render
-    from windcli.io import check_output_path
+    from windcli.core.io import check_output_path
     from windcli.network.drawing import draw_park, draw_site, read_dispatch
     from windcli.network.park import load_park
 
@@ -208,9 +208,9 @@ def wake(
     """Each turbine's available power behind the wakes of the others (needs positions x_m, y_m
     in the park file and PyWake: pip install 'windcli[wake]'). Default park: the paper's."""
     from windcli.cli import render, render_park
-    from windcli.io import check_output_path, write_json_atomic
+    from windcli.core.io import check_output_path, write_json_atomic
     from windcli.network.park import load_park
-    from windcli.wake import wake_availability
+    from windcli.resource.wake import wake_availability
 
     check_output_path(json_path, "--json")
     p = load_park(path)
@@ -247,7 +247,7 @@ def _directions(text: str) -> list[float]:
     """START:STOP:STEP (STOP excluded, as in numpy.arange) or a comma-separated list [deg]."""
     import numpy as np
 
-    from windcli.errors import InputError
+    from windcli.core.errors import InputError
 
     try:
         if ":" in text:
@@ -310,7 +310,7 @@ def wake_sweep(
     from windcli.cli import render, render_park
     from windcli.dispatch.problem import Request, Weights
     from windcli.network.park import load_park
-    from windcli.wake_study import direction_sweep, write_sweep
+    from windcli.studies.wake_direction import direction_sweep, write_sweep
 
     p = load_park(path)
     s = direction_sweep(

@@ -14,11 +14,11 @@ from windcli.cli.params import SUGGESTION_FLAGS
 
 if TYPE_CHECKING:
     from windcli.dispatch.compare import Comparison
-    from windcli.dispatch.postprocess import DeloadSearch
     from windcli.dispatch.result import DispatchResult
     from windcli.dispatch.shunts import ShuntPlan
+    from windcli.dispatch.variants.deload import DeloadSearch
     from windcli.optimize.records import IterationRecord
-    from windcli.studies import Table2Result
+    from windcli.studies.runner import Table2Result
     from windcli.turbine.curves import PowerCurves
     from windcli.turbine.operating import OperatingPoints
 
@@ -188,7 +188,7 @@ def iteration_table(history: Sequence[IterationRecord]) -> Table:
 
 def table2(result: Table2Result) -> Table:
     """Table II beside the paper's numbers, with deviations and footnotes."""
-    from windcli.studies import loss_decrease_kw, readings_rows, table2_rows
+    from windcli.studies.runner import loss_decrease_kw, readings_rows, table2_rows
 
     t = Table(title=result.title, title_justify="left", caption_justify="left")
     for col, just in [

@@ -21,8 +21,8 @@ from windcli.network.park import Park
 from windcli.network.topology import Tree, spanning_tree
 
 if TYPE_CHECKING:
-    from windcli.wake import WakeAvailability
-    from windcli.wake_study import DirectionSweep
+    from windcli.resource.wake import WakeAvailability
+    from windcli.studies.wake_direction import DirectionSweep
 
 
 def _z(r: float, x: float, digits: int = 4) -> str:
@@ -239,7 +239,7 @@ def tree_drawing(park: Park, tree: Tree | None = None) -> RichTree:
 
 def wake_table(w: WakeAvailability) -> Table:
     """Each turbine's wind and available power with and without the wakes of the others."""
-    from windcli.wake import WAKE_MODELS
+    from windcli.resource.wake import WAKE_MODELS
 
     t = Table(
         title=(

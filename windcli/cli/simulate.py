@@ -214,7 +214,8 @@ def simulate(
     click.get_current_context().call_on_close(workers.close)
 
     from windcli.cli import render
-    from windcli.dispatch.availability import per_turbine
+    from windcli.core.errors import InputError
+    from windcli.core.io import OutputDir, check_outputs, write_json_atomic
     from windcli.dispatch.problem import Weights
     from windcli.dynamics.figures import STEMS
     from windcli.dynamics.inputs import (
@@ -232,9 +233,8 @@ def simulate(
         write_parquet,
     )
     from windcli.dynamics.supervisor import LfsmSettings
-    from windcli.errors import InputError
-    from windcli.io import OutputDir, check_outputs, write_json_atomic
     from windcli.network.park import load_park
+    from windcli.resource.availability import per_turbine
 
     if case is not None and weights is not None:
         raise click.UsageError("give --case or --weights, not both")
@@ -257,7 +257,7 @@ def simulate(
     w = Weights(*weights) if weights is not None else Weights.case(case or "a")
     park = load_park(park_path)
     if park.has_thevenin:  # the simulation's network has an infinite bus (docs/control-modes.md)
-        from windcli.errors import InputError
+        from windcli.core.errors import InputError
 
         raise InputError(
             str(park_path),
@@ -325,7 +325,7 @@ def simulate(
         else "weights p = (" + ", ".join(f"{v:g}" for v in weights) + ")",
     )
     written: list[Path] = []
-    if result.t_s.size:  # the folder is one set: staged, then swapped in (windcli/io.py)
+    if result.t_s.size:  # the folder is one set: staged, then swapped in (windcli/core/io.py)
         with out.writing() as stage:
             draw = not no_figures and result.t_s.size > 1
             if draw and workers.procs:  # they draw while this process writes the series

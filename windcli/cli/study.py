@@ -49,8 +49,8 @@ def study() -> None:
 def list_studies() -> None:
     """The shipped studies: name and one line each."""
     from windcli.cli import render
-    from windcli.studies import study_names
-    from windcli.studyfile import load_study_doc
+    from windcli.studies.runner import study_names
+    from windcli.studies.scenario import load_study_doc
 
     rows = []
     for name in study_names():
@@ -84,7 +84,7 @@ def run(name: str, out_dir: Path | None) -> None:
     paper has one, and the claims checked), claims.json and the figures to --out. Exit status 1
     when a claim of the study fails or a dispatch does not converge.
     """
-    from windcli.studyfile import is_scenario_study, load_study_doc
+    from windcli.studies.scenario import is_scenario_study, load_study_doc
 
     doc, _, _ = load_study_doc(name)
     if is_scenario_study(doc):
@@ -95,8 +95,8 @@ def run(name: str, out_dir: Path | None) -> None:
 
 def _run_scenarios(name: str, out_dir: Path | None) -> None:
     from windcli.cli import render
-    from windcli.io import OutputDir, check_outputs, json_text
-    from windcli.studyfile import (
+    from windcli.core.io import OutputDir, check_outputs, json_text
+    from windcli.studies.scenario import (
         OUTPUT_FILES,
         load_study_file,
         render_figures,
@@ -136,8 +136,8 @@ def _run_scenarios(name: str, out_dir: Path | None) -> None:
 def _run_named(name: str, out_dir: Path | None) -> None:
     """The Table II and shunt studies (their own kinds)."""
     from windcli.cli import render
-    from windcli.io import OutputDir, check_outputs
-    from windcli.studies import (
+    from windcli.core.io import OutputDir, check_outputs
+    from windcli.studies.runner import (
         load_study,
         readings_rows,
         run_table2,
@@ -177,8 +177,8 @@ def _run_named(name: str, out_dir: Path | None) -> None:
 
 def _run_shunts(doc: dict[str, object], source: str, out: object) -> None:
     from windcli.cli import render
-    from windcli.io import OutputDir
-    from windcli.studies import run_shunts, shunts_markdown, to_csv
+    from windcli.core.io import OutputDir
+    from windcli.studies.runner import run_shunts, shunts_markdown, to_csv
 
     assert isinstance(out, OutputDir)
     result = run_shunts(doc, source)

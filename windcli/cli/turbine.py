@@ -47,8 +47,8 @@ def curves(model_name: str, wind: list[float], deload: float | None, out_dir: Pa
     and turbine-curves.png beside it.
     """
     from windcli.cli import render
-    from windcli.io import OutputDir, check_outputs
-    from windcli.studies import to_csv
+    from windcli.core.io import OutputDir, check_outputs
+    from windcli.studies.runner import to_csv
     from windcli.turbine.curves import plot_power_curves, power_curves
     from windcli.turbine.model import load_turbine_model
 
@@ -112,7 +112,7 @@ def operating_point(
     curve that holds the set-point. Outside cut-in / cut-out the turbine is 'stopped'.
     """
     from windcli.cli import render
-    from windcli.io import check_outputs, write_json_atomic
+    from windcli.core.io import check_outputs, write_json_atomic
     from windcli.turbine.model import load_turbine_model
     from windcli.turbine.operating import operating_points
 
@@ -180,8 +180,8 @@ def capability(
     from rich.table import Table
 
     from windcli.cli import render
-    from windcli.io import check_output_path, write_json_atomic, write_text_atomic
-    from windcli.studies import to_csv
+    from windcli.core.io import check_output_path, write_json_atomic, write_text_atomic
+    from windcli.studies.runner import to_csv
     from windcli.turbine.capability import plot_turbine_chart, turbine_chart
     from windcli.turbine.model import load_turbine_model
 

@@ -10,14 +10,14 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # pragma: no cover
-    from windcli.dispatch.availability import Availability, resolve_availability
     from windcli.dispatch.problem import DispatchProblem, Request, Weights
     from windcli.dispatch.result import DispatchResult
     from windcli.dispatch.solve import solve_dispatch
+    from windcli.resource.availability import Availability, resolve_availability
 
 _WHERE = {
-    "Availability": "windcli.dispatch.availability",
-    "resolve_availability": "windcli.dispatch.availability",
+    "Availability": "windcli.resource.availability",
+    "resolve_availability": "windcli.resource.availability",
     "DispatchProblem": "windcli.dispatch.problem",
     "Request": "windcli.dispatch.problem",
     "Weights": "windcli.dispatch.problem",

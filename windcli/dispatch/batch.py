@@ -2,13 +2,13 @@
 
 :class:`BatchDispatchProblem` is the problem of :mod:`windcli.dispatch.problem` (same variable
 layout, same equations, same sparsity patterns, same initial point) for B steps stacked along a
-leading axis; it implements :class:`~windcli.optimize.batch_ipm.BatchNonlinearProgram`, and its
+leading axis; it implements :class:`~windcli.optimize.ipm.batched.BatchNonlinearProgram`, and its
 evaluations are vectorised over blocks and terms (windcli/network/batch_forms.py). Only the
 request (P_total, Q_total of eq. (1)) and the bounds (6)-(7) differ between blocks; the weights
 are one for the batch.
 
 :func:`solve_dispatch_batch` is the entry a sweep calls: the steps in chunks of ``max_batch``,
-each solved by the batched interior point method (windcli/optimize/batch_ipm.py), each step's
+each solved by the batched interior point method (windcli/optimize/ipm/batched.py), each step's
 outcome the :class:`~windcli.dispatch.solvers.base.SolverOutcome` the registry's ``ipm`` returns
 for it alone. A block the batched method hands back (it would need the restoration phase, which
 is not batched) is solved again by the registry's serial ``ipm``.
@@ -24,11 +24,11 @@ import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
 
-from windcli.dispatch.availability import Availability
 from windcli.dispatch.problem import PreparedPark, Request, Weights
 from windcli.dispatch.solvers.base import SolveOptions, SolverOutcome
 from windcli.network import batch_forms as bf
 from windcli.network.forms import Pattern
+from windcli.resource.availability import Availability
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -156,7 +156,7 @@ def _jacobian_sum(pp: PreparedPark) -> sp.csr_matrix:
 
 class BatchDispatchProblem:
     """Eqs. (1)-(9) of ``prepared``'s park for B steps; implements
-    :class:`~windcli.optimize.batch_ipm.BatchNonlinearProgram`.
+    :class:`~windcli.optimize.ipm.batched.BatchNonlinearProgram`.
 
     Parameters
     ----------
@@ -503,7 +503,7 @@ def solve_dispatch_batch_starts(
     there instead of running another batched power flow (docs/ipm.md)."""
     from windcli.dispatch.solvers import get_solver
     from windcli.dispatch.solvers.base import OptionRefused
-    from windcli.optimize.batch_ipm import solve_batch_ipm
+    from windcli.optimize.ipm.batched import solve_batch_ipm
 
     opts = options or SolveOptions()
     serial = get_solver("ipm")

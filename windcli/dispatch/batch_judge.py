@@ -27,7 +27,8 @@ step to the serial path).
 
 Scope: plain :class:`~windcli.dispatch.problem.DispatchProblem` of an infinite-bus park (what
 the sweep builds), a solver point with no ``pcc_pu`` override. Any other step (a control mode's
-:class:`~windcli.dispatch.modes.ModeProblem`, a problem with inequalities, a Thevenin grid, an
+:class:`~windcli.dispatch.variants.modes.ModeProblem`, a problem with inequalities, a Thevenin
+grid, an
 outcome without a point or with non-finite entries, a relaxation's own PCC) goes through the
 serial path, one step at a time, and gets exactly what the serial path gives.
 """
@@ -40,6 +41,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from windcli.core.status import TERMINATION_MESSAGES, SolverStatus
 from windcli.dispatch.problem import DispatchProblem, PreparedPark
 from windcli.dispatch.result import DispatchResult
 from windcli.dispatch.solve import (
@@ -66,7 +68,6 @@ from windcli.network.powerflow import (
 )
 from windcli.optimize.kkt import KKTBatch, active_tol_for, check_kkt_batch
 from windcli.optimize.scaling import SCALE_MAX, SCALE_MIN
-from windcli.status import TERMINATION_MESSAGES, SolverStatus
 
 FloatArray = npt.NDArray[np.float64]
 

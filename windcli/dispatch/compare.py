@@ -17,7 +17,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from windcli.dispatch.availability import Availability
+from windcli.core.errors import InputError
 from windcli.dispatch.problem import Request, Weights
 from windcli.dispatch.result import DispatchResult
 from windcli.dispatch.solve import build_problem, prepare, solve_dispatch
@@ -28,9 +28,9 @@ from windcli.dispatch.solvers import (
     solver_names,
 )
 from windcli.dispatch.verdict import MET_TOL_MVAR, MET_TOL_MW
-from windcli.errors import InputError
 from windcli.network.park import Park
-from windcli.optimize.ipm import IPMOptions
+from windcli.optimize.ipm.serial import IPMOptions
+from windcli.resource.availability import Availability
 
 #: objectives below this [pu^2] are zero for the relative gap
 OBJECTIVE_FLOOR = 1e-14

@@ -691,7 +691,7 @@ class DispatchProblem:
             return c[1:]
         pp = self.prepared
         e = pp._terms_yc.size
-        # x[:n]: a wrapping problem may pass its longer x (windcli/dispatch/reserve.py)
+        # x[:n]: a wrapping problem may pass its longer x (windcli/dispatch/variants/reserve.py)
         g = np.concatenate((x[: pp.layout.n], pp._slack_polar))[pp._terms_gather]
         vm_a, vm_b = g[:e], g[e : 2 * e]
         vm_ab = vm_a * vm_b

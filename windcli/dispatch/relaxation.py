@@ -37,9 +37,9 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from windcli.core.status import TERMINATION_MESSAGES, SolverStatus
 from windcli.dispatch.problem import DispatchProblem
 from windcli.optimize.scaling import compute_scaling
-from windcli.status import TERMINATION_MESSAGES, SolverStatus
 
 FloatArray = npt.NDArray[np.float64]
 

@@ -8,11 +8,11 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from windcli.core.status import SolverStatus
 from windcli.dispatch.problem import Request, Weights
 from windcli.dispatch.verdict import Verdict
 from windcli.optimize.kkt import KKTReport
 from windcli.optimize.records import IterationRecord, Residuals
-from windcli.status import SolverStatus
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -165,7 +165,7 @@ class DispatchResult:
             "solver": self.solver,
             "park": self.park_name,
             "s_mva": self.s_mva,
-            # q_mvar null: a voltage set-point asks no Q (windcli/dispatch/modes.py)
+            # q_mvar null: a voltage set-point asks no Q (windcli/dispatch/variants/modes.py)
             "request": {"p_mw": self.request.p_mw, "q_mvar": _finite(self.request.q_mvar)},
             "weights": list(self.weights.as_tuple()),
             **verdict,

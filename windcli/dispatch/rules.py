@@ -27,13 +27,13 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from windcli.dispatch.availability import Availability
+from windcli.core.errors import InputError
 from windcli.dispatch.problem import Request, Weights
 from windcli.dispatch.verdict import MET_TOL_MVAR, MET_TOL_MW
-from windcli.errors import InputError
 from windcli.network.park import Park
 from windcli.network.powerflow import PowerFlowModel, PowerFlowResult
 from windcli.network.ybus import build_admittance
+from windcli.resource.availability import Availability
 
 FloatArray = npt.NDArray[np.float64]
 

@@ -17,16 +17,8 @@ from typing import Any
 
 import numpy as np
 
-from windcli.dispatch.availability import Availability
-from windcli.dispatch.modes import (
-    HOLDS,
-    MET_TOL_V_PU,
-    Mode,
-    ModeProblem,
-    check_mode_applies,
-    mode_check,
-    mode_problem,
-)
+from windcli.core.errors import InputError
+from windcli.core.status import TERMINATION_MESSAGES, SolverStatus
 from windcli.dispatch.problem import DispatchProblem, Request, Weights
 from windcli.dispatch.result import DispatchResult
 from windcli.dispatch.solvers import (
@@ -37,6 +29,15 @@ from windcli.dispatch.solvers import (
     solver_names,
 )
 from windcli.dispatch.solvers.base import DEFAULT_TOL
+from windcli.dispatch.variants.modes import (
+    HOLDS,
+    MET_TOL_V_PU,
+    Mode,
+    ModeProblem,
+    check_mode_applies,
+    mode_check,
+    mode_problem,
+)
 from windcli.dispatch.verdict import (
     MET_TOL_MVAR,
     MET_TOL_MW,
@@ -47,12 +48,11 @@ from windcli.dispatch.verdict import (
     infeasibility_marginals,
     objective_marginals,
 )
-from windcli.errors import InputError
 from windcli.network.park import Park
-from windcli.optimize.ipm import IPMOptions
+from windcli.optimize.ipm.serial import IPMOptions
 from windcli.optimize.kkt import KKTReport, active_tol_for, check_kkt
 from windcli.optimize.records import Residuals
-from windcli.status import TERMINATION_MESSAGES, SolverStatus
+from windcli.resource.availability import Availability
 
 #: the registered solvers (windcli.dispatch.solvers.REGISTRY), for callers of the old name
 SOLVERS = solver_names()
@@ -91,7 +91,8 @@ def build_problem(
     *,
     hard: bool = True,
 ) -> DispatchProblem:
-    """The problem (1)-(9); with a control ``mode`` (windcli/dispatch/modes.py) eq. (1)'s Q term
+    """The problem (1)-(9); with a control ``mode`` (windcli/dispatch/variants/modes.py) eq. (1)'s
+    Q term
     is on the mode's target and, when ``hard``, the target is an equality."""
     if mode is not None:
         return mode_problem(park, request, weights, availability, mode, hard=hard)  # type: ignore[return-value]
@@ -111,7 +112,8 @@ def solve_options(
 ) -> SolveOptions:
     """``options`` as :class:`SolveOptions`.
 
-    An :class:`~windcli.optimize.ipm.IPMOptions` (the form before the solver registry) gives its
+    An :class:`~windcli.optimize.ipm.serial.IPMOptions` (the form before the solver registry) gives
+    its
     ``tol`` and ``max_iter``, and goes whole to the IPM as its ``ipm_options``. ``qp_solver`` is
     the SCP option of that name (a shorthand for ``extras={"qp_solver": ...}``).
     """
@@ -167,7 +169,7 @@ def solve_dispatch(
         A registered solver (:data:`windcli.dispatch.solvers.REGISTRY`).
     options : SolveOptions, optional
         Tolerance, iteration and time limits, warm start, per-solver extras; an option the
-        solver cannot honour raises :class:`~windcli.errors.InputError`.
+        solver cannot honour raises :class:`~windcli.core.errors.InputError`.
     qp_solver : str, optional
         Shorthand for the SCP option ``qp_solver``: None (cvxpy + Clarabel, parameterised) or an
         installed qpsolvers backend name (``osqp``, ``piqp``, ``clarabel``, ``highs``, ...).
@@ -175,7 +177,8 @@ def solve_dispatch(
         How close the PCC must come to the request for ``request_met`` [MW, MVAr].
     mode : PowerFactor, VoltageSetpoint or Droop, optional
         The operator's control mode at the PCC instead of the request's Q
-        (windcli/dispatch/modes.py, docs/control-modes.md); ``request.q_mvar`` is then ignored.
+        (windcli/dispatch/variants/modes.py, docs/control-modes.md); ``request.q_mvar`` is then
+        ignored.
     mode_hold : {"hard", "soft"}
         "hard": the mode's target is an equality (when the limits do not allow it, the dispatch
         is solved again with the target as the penalty of eq. (1), and ``extra["mode_hold"]``

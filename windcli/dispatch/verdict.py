@@ -51,7 +51,7 @@ LIMIT_LABELS = {
     "v_max": "Vmax",
     "v_min": "Vmin",
     "angle": "angle",
-    "reserve": "reserve",  # dispatch --reserve-mw (windcli/dispatch/reserve.py)
+    "reserve": "reserve",  # dispatch --reserve-mw (windcli/dispatch/variants/reserve.py)
 }
 
 
@@ -83,7 +83,7 @@ class Limit:
 
 @dataclass(frozen=True)
 class ControlCheck:
-    """The operator's control mode at the PCC, judged (windcli/dispatch/modes.py).
+    """The operator's control mode at the PCC, judged (windcli/dispatch/variants/modes.py).
 
     Besides a (P, Q) request the operator may ask for P with a power factor, a PCC voltage or a
     Q(V) droop line instead of Q. ``deviation`` is achieved minus target in ``unit`` (MVAr for
@@ -246,7 +246,7 @@ def _group(limits: tuple[Limit, ...], most: int = 4) -> str:
 _AT_PMIN = "every running turbine at Pmin"
 
 #: a suggestion's name -> how a Python user runs it (the CLI maps the name to its flag)
-SUGGESTIONS = {"deload_search": "windcli.dispatch.postprocess.dispatch_with_deload_search"}
+SUGGESTIONS = {"deload_search": "windcli.dispatch.variants.deload.dispatch_with_deload_search"}
 
 
 def _hint(limits: tuple[Limit, ...], shortfall_p_mw: float, n_running: int) -> str:

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import numpy.typing as npt
 
-from windcli.errors import InputError
+from windcli.core.errors import InputError
 from windcli.network.park import Park
 
 if TYPE_CHECKING:

@@ -7,7 +7,8 @@ style and the figures to draw), draws them with :func:`windcli.dynamics.figures.
 writes the paths as JSON on its stdout and exits 0; on an error it exits 1 with the traceback on
 its stderr. A worker whose stdin closes without a job (the run failed, or was interrupted) exits 0
 at once. Workers write only into the staging folder of the command's output set
-(:class:`windcli.io.OutputDir`): the set is swapped in by the command once every worker is done,
+(:class:`windcli.core.io.OutputDir`): the set is swapped in by the command once every worker is
+done,
 so the outputs stay written whole or not at all.
 
 The figures are shared out by their measured cost (:data:`COST`): the overview sheet costs about
@@ -173,8 +174,8 @@ def _feed(proc: subprocess.Popen[bytes], data: bytes) -> None:
 
 def _serve() -> int:
     """The worker: import, read the job, draw, report."""
+    from windcli.core.plotting import pyplot
     from windcli.dynamics import figures
-    from windcli.plotting import pyplot
 
     pyplot()  # matplotlib, its back-end and fonts, before the job arrives
     data = sys.stdin.buffer.read()

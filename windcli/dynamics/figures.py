@@ -209,7 +209,7 @@ def write_figures(
     titled with the park, the case and the request; and one overview sheet with all of them as
     panels (``{prefix}-overview``). Format and resolution from ``style``; ``stems`` (of
     :data:`STEMS`; None: all) draws some of them (the figure workers share the set out)."""
-    from windcli.plotting import pyplot
+    from windcli.core.plotting import pyplot
 
     plt = pyplot()
     r = FigureData.of(result)

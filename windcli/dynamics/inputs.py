@@ -19,16 +19,17 @@ from pathlib import Path
 
 import numpy as np
 
+from windcli.core.errors import InputError
+from windcli.core.io import read_input_text
 from windcli.dynamics.simulate import RequestEvent, WindSchedule
 from windcli.dynamics.supervisor import FrequencySchedule
-from windcli.errors import InputError
-from windcli.io import read_input_text
 from windcli.network.park import Park
 
 
 def _rows(path: Path, what: str) -> tuple[list[str], list[list[str]]]:
     """The header and the data rows of the CSV file ``path``, read as every input is
-    (:func:`windcli.io.read_input_text`: a regular file only, so a FIFO or /dev/stdin is refused
+    (:func:`windcli.core.io.read_input_text`: a regular file only, so a FIFO or /dev/stdin is
+    refused
     at once instead of hanging the run; size capped; UTF-8)."""
     source = str(path)
     text = read_input_text(path, what)

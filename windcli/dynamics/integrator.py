@@ -21,7 +21,7 @@ import numpy.typing as npt
 import scipy.sparse.linalg as spla
 
 from windcli.dynamics.dae import ParkDAE
-from windcli.dynamics.dfig import Setpoints
+from windcli.dynamics.machines.reduced import Setpoints
 
 FloatArray = npt.NDArray[np.float64]
 

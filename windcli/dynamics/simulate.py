@@ -8,8 +8,8 @@ set-point ramps, the PCC ramp limit, the frequency droop), the DAE
 trapezoidal step by Newton's method).
 
 The park is a semi-explicit DAE: the turbines' states x (the turbine model, ``model=``:
-``reduced``, :mod:`windcli.dynamics.dfig`, or ``third-order``,
-:mod:`windcli.dynamics.dfig_third_order`) and the network's bus voltages y = [theta, |V|] of
+``reduced``, :mod:`windcli.dynamics.machines.reduced`, or ``third-order``,
+:mod:`windcli.dynamics.machines.third_order`) and the network's bus voltages y = [theta, |V|] of
 every non-grid bus, with
 
     dx/dt = f(x, V_turbine, set-points, wind)
@@ -20,7 +20,8 @@ The grid bus is an infinite bus (V, angle fixed). The network is the park's own 
 (:class:`windcli.network.powerflow.PowerFlowModel`). Integration: implicit trapezoidal rule on the
 stacked DAE with a fixed step, solved by Newton's method on the sparse Jacobian (analytic network
 part; finite differences for each turbine's block and its injections, vectorised over turbines,
-so any model of the :class:`windcli.dynamics.dfig.TurbineModel` form fits), with the LU factors
+so any model of the :class:`windcli.dynamics.machines.reduced.TurbineModel` form fits), with the LU
+factors
 reused while Newton converges fast ("dishonest" Newton) and refreshed when it slows. Events
 (requests, wind steps) are step boundaries: the integration restarts there with the new inputs.
 
@@ -44,9 +45,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 import numpy.typing as npt
 
-from windcli.dynamics import dfig
+from windcli.core.errors import InputError
 from windcli.dynamics.dae import ParkDAE, _tile_params, turbine_params
-from windcli.dynamics.dfig import ControlGains, Setpoints, TurbineModel, TurbineParams
 from windcli.dynamics.events import (
     AERO_MIN_WIND_MS,
     BRAKE_TORQUE_PU,
@@ -64,6 +64,8 @@ from windcli.dynamics.events import (
     outages,
 )
 from windcli.dynamics.integrator import NewtonState, trapezoid_step
+from windcli.dynamics.machines import reduced as dfig
+from windcli.dynamics.machines.reduced import ControlGains, Setpoints, TurbineModel, TurbineParams
 from windcli.dynamics.supervisor import (
     DispatchRule,
     DispatchSetpoints,
@@ -75,12 +77,11 @@ from windcli.dynamics.supervisor import (
     falling_speed_ramp,
     setpoint_ramp,
 )
-from windcli.errors import InputError
 from windcli.network.park import Park
 
 if TYPE_CHECKING:
-    from windcli.dispatch.availability import Availability
     from windcli.dispatch.problem import Weights
+    from windcli.resource.availability import Availability
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -104,20 +105,21 @@ DEFAULT_MODEL = "reduced"
 def turbine_model(name: str, gains: ControlGains | None = None) -> TurbineModel:
     """The DFIG model called ``name`` (one of :data:`MODELS`) with ``gains`` (or its defaults).
 
-    ``reduced``: :class:`windcli.dynamics.dfig.ReducedDFIG` (current-controlled, lossless);
-    ``third-order``: :class:`windcli.dynamics.dfig_third_order.ThirdOrderDFIG` (rotor flux
+    ``reduced``: :class:`windcli.dynamics.machines.reduced.ReducedDFIG` (current-controlled,
+    lossless);
+    ``third-order``: :class:`windcli.dynamics.machines.third_order.ThirdOrderDFIG` (rotor flux
     transients, cascaded PI rotor-side control, converter limits; gains ``ThirdOrderGains``).
     """
     if name == "reduced":
         return dfig.ReducedDFIG(gains)
     if name == "third-order":
-        from windcli.dynamics.dfig_third_order import ThirdOrderDFIG, ThirdOrderGains
+        from windcli.dynamics.machines.third_order import ThirdOrderDFIG, ThirdOrderGains
 
         if gains is not None and not isinstance(gains, ThirdOrderGains):
             gains = ThirdOrderGains(**{k: getattr(gains, k) for k in gains.__dataclass_fields__})
         return ThirdOrderDFIG(gains)
     if name == "fifth-order":  # the third-order model with the stator flux transients
-        from windcli.dynamics.dfig_fifth_order import FifthOrderDFIG
+        from windcli.dynamics.machines.fifth_order import FifthOrderDFIG
 
         return FifthOrderDFIG(gains)
     raise InputError("--dfig", "model", name, "one of " + ", ".join(MODELS))
@@ -902,7 +904,7 @@ def _result(
     rated = params.rated_mw
     field_mj = None
     if psi is not None:
-        from windcli.dynamics.dfig_third_order import OMEGA_B_RAD_S
+        from windcli.dynamics.machines.third_order import OMEGA_B_RAD_S
 
         # energy into the rotor field: integral of Re(conj(i_r) d psi_r)/omega_b, the
         # trapezoidal rule on the samples (i_r at the interval's mid-point) [pu s -> MJ]

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from windcli.errors import InputError
+from windcli.core.errors import InputError
 from windcli.network.park import Park
 from windcli.network.topology import Tree, spanning_tree
 
@@ -115,7 +115,7 @@ def site_layout(park: Park, tree: Tree | None = None) -> Layout:
 def draw_site(park: Park, path: str | Path, dispatch: DispatchView | None = None) -> Layout:
     """Write a site map of ``park`` as a PNG: turbines at their positions, cables as straight
     lines, buses coloured by |V| and turbines annotated with P and Q when a dispatch is given."""
-    from windcli.plotting import pyplot
+    from windcli.core.plotting import pyplot
 
     plt = pyplot()
     from matplotlib.colors import Normalize
@@ -270,7 +270,7 @@ def read_dispatch(path: str | Path, park: Park) -> DispatchView:
 
 def _write_bytes_atomic(path: Path, data: bytes) -> None:
     """Whole or not at all: a temporary file beside the target, renamed over it."""
-    from windcli.io import check_output_path
+    from windcli.core.io import check_output_path
 
     check_output_path(path, str(path))
     parent = path.parent if str(path.parent) else Path(".")
@@ -296,7 +296,7 @@ def write_figure_png(fig: Any, path: str | Path, dpi: int = 130) -> None:
 
 def draw_park(park: Park, path: str | Path, dispatch: DispatchView | None = None) -> Layout:
     """Write the one-line diagram of ``park`` as a PNG; returns the layout used."""
-    from windcli.plotting import pyplot
+    from windcli.core.plotting import pyplot
 
     plt = pyplot()
     from matplotlib.colors import Normalize

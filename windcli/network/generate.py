@@ -35,7 +35,7 @@ def generate_park_doc(
     ``meshed=True`` ties the ends of neighbouring feeders with a cable (a meshed network, for
     power-flow tests).
     """
-    from windcli.errors import InputError
+    from windcli.core.errors import InputError
 
     if n_feeders < 1 or turbines_per_feeder < 1:
         raise InputError(

@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from windcli.errors import InputError
+from windcli.core.errors import InputError
 from windcli.network.park import Park
 
 FloatArray = npt.NDArray[np.float64]
@@ -277,7 +277,7 @@ def _cell(table: Any, row: Any, column: str, default: Any = None) -> Any:
 
 
 def _num(source: str, where: str, value: Any, **kw: bool) -> float:
-    from windcli.validate import checked_number
+    from windcli.core.validate import checked_number
 
     if isinstance(value, np.generic):
         value = value.item()

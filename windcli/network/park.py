@@ -4,7 +4,8 @@ The schema is documented in docs/park-format.md. Files carry MW, MVAr, kV and pe
 impedances on ``[base] s_mva``; :class:`Park` holds everything per unit on that base (conversion
 happens here, at the edge). Sign convention: generation positive.
 
-Validation gives one :class:`~windcli.errors.InputError` per problem, naming the file, the field
+Validation gives one :class:`~windcli.core.errors.InputError` per problem, naming the file, the
+field
 (``turbine[3].q_min_mvar``) and the value.
 """
 
@@ -20,9 +21,9 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from windcli import shipped
-from windcli.errors import InputError
-from windcli.validate import check_known_keys, checked_number
+from windcli.core import shipped
+from windcli.core.errors import InputError
+from windcli.core.validate import check_known_keys, checked_number
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -80,7 +81,7 @@ class Park:
     turbine_shunt_steps: IntArray | None = None
     turbine_shunt_sign: FloatArray | None = None
     #: optional turbine positions [m] (x east, y north, any origin), for wake models
-    #: (windcli.wake); both None unless every turbine gives x_m and y_m
+    #: (windcli.resource.wake); both None unless every turbine gives x_m and y_m
     turbine_x_m: FloatArray | None = None
     turbine_y_m: FloatArray | None = None
     #: optional Thevenin grid behind the grid bus (docs/control-modes.md): the short-circuit
@@ -182,8 +183,8 @@ def load_park(path: str | Path | None = None) -> Park:
 
     A relative turbine ``model = "file.toml"`` is found beside the park file.
     """
-    from windcli.io import read_input_text
-    from windcli.validate import parse_toml
+    from windcli.core.io import read_input_text
+    from windcli.core.validate import parse_toml
 
     path = paper_park_path() if path is None else Path(path)
     source = str(path)

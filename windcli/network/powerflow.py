@@ -25,11 +25,11 @@ import numpy.typing as npt
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from windcli.core.static_lu import StaticLU
 from windcli.network.forms import Pattern, VoltageForm
 from windcli.network.park import Park
 from windcli.network.thevenin import delivery_branch, thevenin_network
 from windcli.network.ybus import Admittance, build_admittance
-from windcli.optimize.batch_lu import StaticLU
 
 FloatArray = npt.NDArray[np.float64]
 ComplexArray = npt.NDArray[np.complex128]
@@ -230,7 +230,7 @@ def solve_power_flow(
 # are done together (one batched dense LU for small parks, a batched static-order sparse LU above).
 
 #: batched dense LU (numpy) for Newton systems up to this size, a batched sparse LU with a static
-#: elimination order above (windcli/optimize/batch_lu.py). Measured, one thread, 1024 cases: the
+#: elimination order above (windcli/core/static_lu.py). Measured, one thread, 1024 cases: the
 #: paper park (22 unknowns) 4.4 us per case dense, 4.1 us sparse; 40 turbines (162 unknowns)
 #: 29 us sparse, ~250 us SuperLU per block (batched or not), dense n^3 more still
 DENSE_NEWTON_MAX = 64
@@ -305,7 +305,7 @@ def _solve_batch(
     that stops (converged, iteration limit, singular Jacobian, non-finite step or mismatch): the
     cases still running share one linear solve per iteration (batched dense LU up to
     :data:`DENSE_NEWTON_MAX` unknowns, the static-order sparse LU of
-    windcli/optimize/batch_lu.py above). A case whose shared solve fails, is not finite or (no
+    windcli/core/static_lu.py above). A case whose shared solve fails, is not finite or (no
     pivoting) is not solved to round-off is solved alone with the serial ``spsolve``, as
     :meth:`PowerFlowModel.solve` solves it.
     Results equal the serial ones to rounding (the LU differs, not the equations).

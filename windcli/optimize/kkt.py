@@ -33,7 +33,7 @@ import numpy.typing as npt
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from windcli.optimize.batch_lu import StaticLU, run_sum
+from windcli.core.static_lu import StaticLU, run_sum
 from windcli.optimize.nlp import NonlinearProgram
 from windcli.optimize.scaling import Scaling, compute_scaling
 
@@ -150,7 +150,7 @@ def check_kkt(
 ) -> KKTReport:
     """KKT residuals of ``problem`` at ``x`` with least-squares multipliers.
 
-    General inequalities h(x) <= 0 (the DFIG capability of windcli/dispatch/capability.py) are
+    General inequalities h(x) <= 0 (the DFIG capability of windcli/capability/chart.py) are
     treated like the bounds: those within ``active_tol`` of zero (scaled) are active, each with a
     multiplier that must be non-negative; their violation counts in the feasibility.
     """
@@ -620,7 +620,7 @@ def check_kkt_batch(
     squares go through :func:`least_squares_batch` (batched dense Schur complements) where a
     point has at most :data:`DENSE_LS_MAX` columns, otherwise through the normal matrix of the
     equality multipliers in one pattern for every active set (:class:`_Superset`, factorised by
-    windcli/optimize/batch_lu.py). Where the active constraints are linearly dependent the
+    windcli/core/static_lu.py). Where the active constraints are linearly dependent the
     multipliers are not unique and their split is round-off, here as in :func:`check_kkt`.
     """
     x = np.asarray(x, dtype=float)

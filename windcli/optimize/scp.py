@@ -42,10 +42,10 @@ import numpy.typing as npt
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from windcli.core.status import SolverStatus
 from windcli.optimize.kkt import KKTReport, active_tol_for, check_kkt
 from windcli.optimize.nlp import NonlinearProgram
 from windcli.optimize.scaling import compute_scaling
-from windcli.status import SolverStatus
 
 FloatArray = npt.NDArray[np.float64]
 #: relative size of a merit-function change that is round-off (a few hundred ulps)
@@ -675,7 +675,7 @@ def _result(
     backend: str,
     kkt: KKTReport | None = None,
 ) -> SCPResult:
-    from windcli.status import TERMINATION_MESSAGES
+    from windcli.core.status import TERMINATION_MESSAGES
 
     return SCPResult(
         status=status,

@@ -7,7 +7,7 @@ With ``warm_start``, each step after the first of a chunk starts from the step b
 another. By default every step starts cold, as a single dispatch does.
 
 Each step is the dispatch ``windcli dispatch`` runs on the same inputs: the same availability
-(:func:`~windcli.dispatch.availability.resolve_availability`, from the wind through the turbine
+(:func:`~windcli.resource.availability.resolve_availability`, from the wind through the turbine
 model or from the available power), the same problem (1)-(9), the same checks and verdict
 (:func:`~windcli.dispatch.solve.judge`). A step whose solve fails, or raises, is a row with its
 status and no set-points; the sweep goes on.
@@ -28,12 +28,12 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from windcli.dispatch.availability import Availability, resolve_availability
+from windcli.core.status import SolverStatus
 from windcli.dispatch.problem import Request, Weights
 from windcli.dispatch.result import DispatchResult
 from windcli.dispatch.verdict import MET_TOL_MVAR, MET_TOL_MW
 from windcli.network.park import Park
-from windcli.status import SolverStatus
+from windcli.resource.availability import Availability, resolve_availability
 from windcli.sweep.allocator import tune_allocator
 
 FloatArray = npt.NDArray[np.float64]
@@ -62,7 +62,7 @@ class SweepSettings:
     #: by up to 1.6e-6 MW / 2.2e-4 MVAr and 1.2e-4 MW / 9.6e-4 MVAr from the cold rows, and
     #: after a large change it can end at another local optimum (docs/scale.md)
     warm_start: bool = False
-    #: solve a chunk's steps together with the batched IPM (windcli.optimize.batch_ipm; our IPM
+    #: solve a chunk's steps together with the batched IPM (windcli.optimize.ipm.batched; our IPM
     #: only, cold starts, no time limit); a step the batch does not solve is solved alone
     batch: bool = True
 
@@ -392,15 +392,16 @@ class StepSolver:
         return Step(result, False, outcome)
 
     def _warm_ipm(self, problem: Any, prev: Any) -> tuple[Any, bool]:
-        """Our IPM from the previous step's primal-dual point (windcli.optimize.ipm.WarmStart),
+        """Our IPM from the previous step's primal-dual point
+        (windcli.optimize.ipm.serial.WarmStart),
         reported as the registry's IPM reports a solve (``iterations``: all the step cost, the
         discarded warm attempts' included); and whether the warm start was used (its
         active-set phase accepted or its interior point warm start converged; not restarted
         cold by the IPM)."""
         from windcli.dispatch.solvers import SolverOutcome
         from windcli.dispatch.solvers.ipm import IPMSolver
-        from windcli.optimize.active_set import solve_active_set
-        from windcli.optimize.ipm import WarmStart, solve_ipm
+        from windcli.optimize.ipm.active_set import solve_active_set
+        from windcli.optimize.ipm.serial import WarmStart, solve_ipm
 
         assert isinstance(self.backend, IPMSolver)
         warm = WarmStart(x=prev.x, lam_eq=prev.lam_eq, z_lower=prev.z_lower, z_upper=prev.z_upper)
@@ -435,7 +436,7 @@ class StepSolver:
                 ), False
             res = phase.result
             if options.polish:  # as solve_ipm polishes every optimum it returns
-                from windcli.optimize.polish import polish_result
+                from windcli.optimize.ipm.polish import polish_result
 
                 res = polish_result(problem, res, options)
         else:

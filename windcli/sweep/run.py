@@ -11,10 +11,10 @@ from typing import Any
 
 import numpy as np
 
+from windcli.core.errors import InputError
+from windcli.core.status import SolverStatus
 from windcli.dispatch.problem import Weights
-from windcli.errors import InputError
 from windcli.network.park import Park
-from windcli.status import SolverStatus
 from windcli.sweep.engine import (
     CHUNK_STEPS,
     ChunkRows,

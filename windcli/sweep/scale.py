@@ -13,7 +13,7 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from typing import Any
 
-from windcli.errors import InputError
+from windcli.core.errors import InputError
 from windcli.sweep.engine import Chunk, ChunkRows, SweepSpec, run_chunk
 
 _WORKER_SPEC: SweepSpec | None = None

@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from windcli.errors import InputError
+from windcli.core.errors import InputError
 from windcli.network.park import Park
 
 FloatArray = npt.NDArray[np.float64]
@@ -202,7 +202,7 @@ def _series(
             [_numbers(source, c, columns[c], row, unit, non_negative=True) for c in per]
         )
     if kind == "available_mw":
-        from windcli.dispatch.availability import rated_power_mw
+        from windcli.resource.availability import rated_power_mw
 
         rated = rated_power_mw(park)
         over = np.argwhere(values > rated[None, :])

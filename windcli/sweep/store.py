@@ -24,8 +24,8 @@ from typing import Any
 
 import numpy as np
 
-from windcli.errors import InputError
-from windcli.io import write_json_atomic, write_text_atomic
+from windcli.core.errors import InputError
+from windcli.core.io import write_json_atomic, write_text_atomic
 from windcli.sweep.engine import ChunkRows
 
 CHUNK_DIR = "chunks"

@@ -56,10 +56,10 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from windcli import shipped
-from windcli.errors import InputError
+from windcli.core import shipped
+from windcli.core.errors import InputError
+from windcli.core.validate import checked_number
 from windcli.turbine.model import TURBINE_DIR, TurbineModel
-from windcli.validate import checked_number
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -130,7 +130,7 @@ def _model_document(model: TurbineModel) -> dict[str, Any]:
 def load_capability(model: TurbineModel) -> MachineCapability:
     """The :class:`MachineCapability` of ``model`` from its file's ``[capability]`` table.
 
-    Raises :class:`~windcli.errors.InputError` when the table or a key is missing.
+    Raises :class:`~windcli.core.errors.InputError` when the table or a key is missing.
     """
     doc = _model_document(model)
     table = doc.get("capability")
@@ -496,7 +496,7 @@ def turbine_chart(
 
 def plot_turbine_chart(chart: TurbineChart, path: str) -> None:
     """The turbine's P-Q chart (Q on x, P on y, one closed curve per voltage) as a PNG."""
-    from windcli.plotting import pyplot
+    from windcli.core.plotting import pyplot
 
     plt = pyplot()
 

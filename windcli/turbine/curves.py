@@ -121,7 +121,7 @@ def power_curves(
 
 def plot_power_curves(curves: PowerCurves, path: str) -> None:
     """Write Fig. 3 (left) and Fig. 4 (right) as a PNG."""
-    from windcli.plotting import pyplot
+    from windcli.core.plotting import pyplot
 
     plt = pyplot()
 

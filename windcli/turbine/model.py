@@ -20,9 +20,9 @@ from functools import cache
 from pathlib import Path
 from typing import Any
 
-from windcli import shipped
-from windcli.errors import InputError
-from windcli.validate import checked_number
+from windcli.core import shipped
+from windcli.core.errors import InputError
+from windcli.core.validate import checked_number
 
 DEFAULT_MODEL = "paper-660kW"
 TURBINE_DIR = "turbines"
@@ -105,8 +105,8 @@ def load_turbine_model(name_or_path: str = DEFAULT_MODEL) -> TurbineModel:
 
 @cache
 def _load_cached(name_or_path: str) -> TurbineModel:
-    from windcli.io import read_input_text
-    from windcli.validate import parse_toml
+    from windcli.core.io import read_input_text
+    from windcli.core.validate import parse_toml
 
     path = Path(name_or_path)
     if path.suffix == ".toml" and os.path.lexists(path):
@@ -206,7 +206,7 @@ MODEL_BOUNDS: dict[str, float] = {
 
 def model_from_dict(doc: Mapping[str, Any], source: str = "<turbine>") -> TurbineModel:
     """Build and validate a :class:`TurbineModel` from a parsed model document."""
-    from windcli.validate import check_known_keys
+    from windcli.core.validate import check_known_keys
 
     check_known_keys(source, doc, MODEL_KEYS[""], "")
     for section, value in doc.items():

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from windcli.errors import InputError
+from windcli.core.errors import InputError
 from windcli.turbine.aero import (
     aerodynamic_power_pu,
     lambda_opt,

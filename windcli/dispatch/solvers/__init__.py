@@ -8,6 +8,7 @@ it solves.
 
 from __future__ import annotations
 
+from windcli.core.errors import InputError
 from windcli.dispatch.solvers.base import (
     DEFAULT_TOL,
     NEUTRAL_OPTIONS,
@@ -23,7 +24,6 @@ from windcli.dispatch.solvers.ipopt import SOLVER as _IPOPT
 from windcli.dispatch.solvers.scp import SOLVER as _SCP
 from windcli.dispatch.solvers.scp import installed_qp_solvers
 from windcli.dispatch.solvers.socp import SOLVER as _SOCP
-from windcli.errors import InputError
 
 #: name -> solver, in the order the CLI, compare and the docs list them
 REGISTRY: dict[str, SolverBase] = {s.name: s for s in (_IPM, _SCP, _SOCP, _IPOPT)}

@@ -10,7 +10,7 @@ Every back-end (one module per solver in this package) is an object with
 * ``applies_to(problem)``: None, or why the method cannot solve this problem (a meshed park for
   the branch-flow relaxation): bad input, not a solver failure;
 * ``solve(problem, options) -> SolverOutcome``: the point in the problem's variable layout and
-  the solver's own status mapped onto :class:`~windcli.status.SolverStatus`.
+  the solver's own status mapped onto :class:`~windcli.core.status.SolverStatus`.
 
 The solver knows nothing about the verdict: :func:`windcli.dispatch.solve.solve_dispatch` maps
 the outcome back to the park, verifies it (power flow, the shared KKT checker) and judges it.
@@ -27,8 +27,8 @@ from dataclasses import dataclass, field, fields
 from types import MappingProxyType
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
-from windcli.errors import InputError
-from windcli.status import SolverStatus
+from windcli.core.errors import InputError
+from windcli.core.status import SolverStatus
 
 if TYPE_CHECKING:  # pragma: no cover
     import numpy as np

@@ -1,7 +1,8 @@
 """``ipm``: our primal-dual predictor-corrector interior point method (the paper's method).
 
-The algorithm is :func:`windcli.optimize.ipm.solve_ipm` (docs/ipm.md); this module only maps the
-solver-neutral options onto :class:`~windcli.optimize.ipm.IPMOptions` and the result onto a
+The algorithm is :func:`windcli.optimize.ipm.serial.solve_ipm` (docs/ipm.md); this module only maps
+the
+solver-neutral options onto :class:`~windcli.optimize.ipm.serial.IPMOptions` and the result onto a
 :class:`~windcli.dispatch.solvers.base.SolverOutcome`.
 
 Options: ``tol`` is the IPM's own stopping tolerance (relative, scaled: the measure of the shared
@@ -11,7 +12,8 @@ with its safeguards, and the automatic cold restart, docs/ipm.md;
 without: ``x`` pushed into the bounds' interior like the flat start). Fixed variables are taken
 out of the problem first (windcli/optimize/fixed.py). It has no
 wall-time limit, so ``time_limit_s`` is refused. Its own option ``ipm_options`` takes a whole
-:class:`~windcli.optimize.ipm.IPMOptions` (tuning), whose ``tol`` and ``max_iter`` the neutral
+:class:`~windcli.optimize.ipm.serial.IPMOptions` (tuning), whose ``tol`` and ``max_iter`` the
+neutral
 options then override when they are set.
 """
 
@@ -21,16 +23,16 @@ import dataclasses
 from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
 
+from windcli.core.errors import InputError
 from windcli.dispatch.solvers.base import SolveOptions, SolverBase, SolverOutcome
-from windcli.errors import InputError
 
 if TYPE_CHECKING:  # pragma: no cover
     from windcli.dispatch.problem import DispatchProblem
-    from windcli.optimize.ipm import IPMOptions
+    from windcli.optimize.ipm.serial import IPMOptions
 
 
 #: dispatch problems of more rows (n + m) than this get their optimum polished
-#: (windcli/optimize/polish.py, docs/ipm.md "Polishing the optimum"). Below, the stop at tol
+#: (windcli/optimize/ipm/polish.py, docs/ipm.md "Polishing the optimum"). Below, the stop at tol
 #: already pins the point down: batched and single paper-park rows agree to 2.5e-10 MW over
 #: bench_sweep.py's 300 steps and to 2.8e-7 MW over 400 random steps unpolished
 #: (tests/test_sweep_batch_qa.py), and the polish would cost a paper-park solve 11-16 %
@@ -46,11 +48,11 @@ class IPMSolver(SolverBase):
     description = "our primal-dual predictor-corrector interior point method (the paper's)"
     honours = frozenset({"tol", "max_iter", "warm_start"})
     extras = MappingProxyType({"ipm_options": "an IPMOptions (tuning of the method)"})
-    module = "windcli/optimize/ipm.py"
+    module = "windcli/optimize/ipm/serial.py"
     default_max_iter = 150
 
     def check_extras(self, options: SolveOptions) -> None:
-        from windcli.optimize.ipm import IPMOptions
+        from windcli.optimize.ipm.serial import IPMOptions
 
         given = options.extra("ipm_options")
         if given is not None and not isinstance(given, IPMOptions):
@@ -61,7 +63,7 @@ class IPMSolver(SolverBase):
         dispatch problem of ``size`` = n + m rows (the whole problem, before its fixed
         variables are taken out): without the extra, the optimum is polished only above
         POLISH_FROM_ROWS rows (None: as IPMOptions says)."""
-        from windcli.optimize.ipm import IPMOptions
+        from windcli.optimize.ipm.serial import IPMOptions
 
         base: IPMOptions = options.extra("ipm_options") or IPMOptions()
         changes: dict[str, Any] = {"tol": options.tol}
@@ -75,7 +77,7 @@ class IPMSolver(SolverBase):
         import numpy as np
 
         from windcli.optimize.fixed import solve_without_fixed
-        from windcli.optimize.ipm import WarmStart, solve_ipm
+        from windcli.optimize.ipm.serial import WarmStart, solve_ipm
 
         ws = options.warm_start
         warm = None

@@ -1,7 +1,8 @@
 """``ipopt``: IPOPT through CasADi, an independent reference solver for the dispatch (1)-(9).
 
 The solver of the registry is :class:`IPOPTSolver` at the end of this module (formerly
-windcli/reference/ipopt.py, which re-exports it): ``tol`` is IPOPT's ``tol``, ``max_iter`` its
+windcli/dispatch/solvers/ipopt.py, which re-exports it): ``tol`` is IPOPT's ``tol``, ``max_iter``
+its
 ``max_iter``, ``time_limit_s`` its ``max_wall_time`` (the CasADi setup is not counted), and a
 ``warm_start`` gives the starting point and, when it carries multipliers, IPOPT's dual start
 (``warm_start_init_point``). Its own option ``ipopt_options`` passes further IPOPT options.
@@ -66,9 +67,9 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
 
+from windcli.core.errors import InputError
+from windcli.core.status import TERMINATION_MESSAGES, SolverStatus
 from windcli.dispatch.solvers.base import SolveOptions, SolverBase, SolverOutcome
-from windcli.errors import InputError
-from windcli.status import TERMINATION_MESSAGES, SolverStatus
 
 if TYPE_CHECKING:  # pragma: no cover
     import casadi
@@ -108,7 +109,7 @@ _INSTALL_HINT = (
 @dataclass(frozen=True)
 class IpoptResult:
     """Outcome of :func:`solve_ipopt`, in the fields and units of
-    :class:`~windcli.optimize.ipm.IPMResult` where they mean the same thing.
+    :class:`~windcli.optimize.ipm.serial.IPMResult` where they mean the same thing.
 
     Multipliers follow the sign convention of :mod:`windcli.optimize.nlp` and are unscaled.
     ``residuals`` are recomputed by windcli from the problem's own functions and derivatives at
@@ -161,7 +162,7 @@ def _objective_scale(problem: DispatchProblem, x0: FloatArray) -> float:
     """Our interior point method's objective scale, 1/||grad f(x0)||_inf in [1e-6, 1e6]."""
     import numpy as np
 
-    from windcli.optimize.ipm import IPMOptions
+    from windcli.optimize.ipm.serial import IPMOptions
 
     opt = IPMOptions()
     lo, hi = problem.x_lower, problem.x_upper
@@ -336,7 +337,7 @@ def solve_ipopt(
 
     import numpy as np
 
-    from windcli.optimize.ipm import IPMOptions
+    from windcli.optimize.ipm.serial import IPMOptions
 
     t0 = time.perf_counter()
     x_start = np.array(problem.initial_point() if x0 is None else x0, dtype=float)

@@ -13,8 +13,8 @@ import dataclasses
 from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
 
+from windcli.core.errors import InputError
 from windcli.dispatch.solvers.base import SolveOptions, SolverBase, SolverOutcome
-from windcli.errors import InputError
 
 if TYPE_CHECKING:  # pragma: no cover
     from windcli.dispatch.problem import DispatchProblem

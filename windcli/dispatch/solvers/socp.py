@@ -17,9 +17,9 @@ from __future__ import annotations
 import dataclasses
 from typing import TYPE_CHECKING, Any
 
+from windcli.core.status import SolverStatus
 from windcli.dispatch.solvers.base import SolveOptions, SolverBase, SolverOutcome, no_point
 from windcli.dispatch.solvers.ipm import SOLVER as IPM
-from windcli.status import SolverStatus
 
 if TYPE_CHECKING:  # pragma: no cover
     from windcli.dispatch.problem import DispatchProblem
@@ -95,7 +95,7 @@ class SOCPSolver(SolverBase):
         ipm_opts = dataclasses.replace(options, warm_start=None, extras={})
         if options.max_iter is None:
             ipm_opts = dataclasses.replace(ipm_opts, max_iter=IPM.default_max_iter)
-        from windcli.optimize.ipm import solve_ipm
+        from windcli.optimize.ipm.serial import solve_ipm
 
         res = solve_ipm(problem, IPM.ipm_options(ipm_opts), x0=x)
         extra["recovered_by"] = "ipm"

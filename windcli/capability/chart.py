@@ -1,0 +1,1112 @@
+"""What the park can offer at the grid connection: the P-Q chart at the PCC (docs/capability.md).
+
+For a PCC active power P the chart gives the least and the largest PCC reactive power the park can
+deliver within every turbine's P range (6), its Q capability ((7): the paper's box, or the DFIG
+machine capability of :mod:`windcli.turbine.capability`) and the voltage and angle limits (8)-(9),
+with the collection grid's losses and reactive consumption in the power flow (2)-(5). Each end is
+one AC optimal power flow, solved by our interior point method::
+
+    minimise  +-Q_d    subject to  (2)-(9) of the dispatch problem,  P_d = P
+                                   [machine capability h(P_i, Q_i, V_i) <= 0 per turbine]
+
+The network part is :class:`~windcli.dispatch.problem.DispatchProblem` as it stands (composition:
+its equalities, bounds and Hessian are used, its objective (1) is not). The deliverable range of
+P is found first by two more solves (maximise and minimise P_d, Q free).
+
+The binding limit at each end is read from the multipliers: each active bound or capability
+inequality is a :class:`Limit` (``kind``: p_max, p_min, q_max, q_min, v_max, v_min, angle;
+``where``: the turbine or bus; ``marginal``: how much the end of the chart moves per unit of that
+limit, MVAr per MW, MVAr, pu or rad), ranked by its marginal.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import scipy.sparse as sp
+
+from windcli.core.errors import InputError
+from windcli.core.status import SolverStatus
+from windcli.dispatch.problem import DispatchProblem, Request, Weights
+from windcli.network.forms import Pattern
+from windcli.network.park import Park
+from windcli.optimize.ipm.serial import IPMOptions, solve_ipm
+from windcli.resource.availability import Availability
+from windcli.turbine.capability import (
+    LIMITS,
+    CapabilityArrays,
+    SpeedLine,
+    inequalities,
+    load_capability,
+    speed_line,
+    wind_for_available_power,
+)
+
+FloatArray = npt.NDArray[np.float64]
+
+Q_CAPABILITIES = ("box", "machine")
+
+#: a multiplier above this (in the units of :attr:`Limit.marginal`) marks an active limit: the
+#: interior point method ends with inactive multipliers of the order of its barrier parameter
+#: (< 1e-9 at tol = 1e-10), active ones are O(1e-3..1)
+ACTIVE_MARGINAL = 1e-6
+
+#: starts tried for each end of the chart (docs/capability.md, "Local optima"): the previous
+#: point's solution (warm) and the turbines' P filled farthest-first (q_min) or nearest-first
+#: (q_max); "far", "near" and "cold" (the problem's own initial point) may be added
+STARTS = ("warm", "heuristic", "cold")
+
+#: with the machine capability the Q bounds (7) become this multiple of each turbine's rated
+#: apparent power, a box that never binds (the stator circle alone caps |Q| near 1 pu)
+_WIDE_Q = 2.0
+
+
+@dataclass(frozen=True)
+class Limit:
+    """One active limit at an end of the chart (the verdict's {kind, where, bound, marginal})."""
+
+    kind: str  #: p_max, p_min, q_max, q_min, v_max, v_min, angle
+    where: str  #: the turbine or bus name
+    bound: float  #: the limit's value [MW, MVAr, pu or rad]
+    marginal: float  #: d(chart end)/d(limit) [MVAr per MW, per MVAr, per pu or per rad]
+    detail: str = ""  #: the machine limit (stator_current, rotor_current, rotor_voltage) or 'box'
+
+    def as_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {
+            "kind": self.kind,
+            "where": self.where,
+            "bound": self.bound,
+            "marginal": self.marginal,
+        }
+        if self.detail:
+            out["detail"] = self.detail
+        return out
+
+
+@dataclass(frozen=True)
+class EndPoint:
+    """One solved end (q_min or q_max) of a chart point."""
+
+    status: SolverStatus
+    message: str
+    q_mvar: float
+    limits: tuple[Limit, ...]
+    iterations: int
+    solve_time_s: float
+    x: FloatArray = field(repr=False)
+    p_turbine_mw: FloatArray = field(repr=False)
+    q_turbine_mvar: FloatArray = field(repr=False)
+
+
+@dataclass(frozen=True)
+class ChartPoint:
+    """The chart at one (grid voltage, PCC active power). ``None`` where it cannot be delivered."""
+
+    v_grid_pu: float
+    p_mw: float
+    q_min_mvar: float | None
+    q_max_mvar: float | None
+    limit_q_min: Limit | None
+    limit_q_max: Limit | None
+    limits_q_min: tuple[Limit, ...] = ()
+    limits_q_max: tuple[Limit, ...] = ()
+    reason: str | None = None
+    iterations: int = 0  #: both ends together
+    solve_time_s: float = 0.0  #: both ends together [s]
+
+    @property
+    def delivered(self) -> bool:
+        return self.q_min_mvar is not None and self.q_max_mvar is not None
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "v_grid_pu": self.v_grid_pu,
+            "p_mw": self.p_mw,
+            "q_min_mvar": self.q_min_mvar,
+            "q_max_mvar": self.q_max_mvar,
+            "limit_q_min": None if self.limit_q_min is None else self.limit_q_min.as_dict(),
+            "limit_q_max": None if self.limit_q_max is None else self.limit_q_max.as_dict(),
+            "limits_q_min": [lim.as_dict() for lim in self.limits_q_min],
+            "limits_q_max": [lim.as_dict() for lim in self.limits_q_max],
+            "reason": self.reason,
+            "iterations": self.iterations,
+            "solve_time_s": self.solve_time_s,
+        }
+
+
+@dataclass(frozen=True)
+class PRange:
+    """The PCC active power the park can deliver at one grid voltage [MW]."""
+
+    v_grid_pu: float
+    p_min_mw: float | None
+    p_max_mw: float | None
+    q_at_p_min_mvar: float | None
+    q_at_p_max_mvar: float | None
+    reason: str | None = None
+
+    @property
+    def ok(self) -> bool:
+        return self.p_min_mw is not None and self.p_max_mw is not None
+
+
+@dataclass(frozen=True)
+class CapabilityChart:
+    """The PCC P-Q chart of a park for one availability and several grid voltages."""
+
+    park_name: str
+    q_capability: str
+    availability_source: str
+    wind_ms: tuple[float, ...] | None
+    available_mw: tuple[float, ...]
+    installed_mw: float  #: sum of the turbines' rated power (P_b,inst of the grid codes)
+    v_grid_pu: tuple[float, ...]
+    ranges: tuple[PRange, ...]
+    points: tuple[ChartPoint, ...]
+    solver: str = "ipm"
+    total_time_s: float = 0.0
+    reserve_mw: float = 0.0  #: headroom kept below the available power [MW]
+
+    @property
+    def all_delivered(self) -> bool:
+        return all(p.delivered for p in self.points)
+
+    def points_at(self, v_grid_pu: float) -> tuple[ChartPoint, ...]:
+        return tuple(p for p in self.points if p.v_grid_pu == v_grid_pu)
+
+    def as_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {
+            "park": self.park_name,
+            "q_capability": self.q_capability,
+            "availability_source": self.availability_source,
+        }
+        if self.wind_ms is not None:
+            out["wind_ms"] = list(self.wind_ms)
+        out["available_mw"] = list(self.available_mw)
+        out["installed_mw"] = self.installed_mw
+        out["reserve_mw"] = self.reserve_mw
+        out["solver"] = self.solver
+        out["ranges"] = [dataclasses.asdict(r) for r in self.ranges]
+        out["points"] = [p.as_dict() for p in self.points]
+        return out
+
+    def csv_rows(self) -> list[dict[str, Any]]:
+        """A row per chart point, and one per grid voltage at which nothing can be delivered
+        (no P range: null values and the reason)."""
+        rows = []
+        for r in self.ranges:
+            if not r.ok:
+                rows.append(
+                    {
+                        "v_grid_pu": r.v_grid_pu,
+                        "p_mw": "",
+                        "q_min_mvar": "",
+                        "q_max_mvar": "",
+                        "limit_q_min": "",
+                        "limit_q_max": "",
+                        "reason": r.reason or "no deliverable P range",
+                    }
+                )
+        for p in self.points:
+            rows.append(
+                {
+                    "v_grid_pu": p.v_grid_pu,
+                    "p_mw": p.p_mw,
+                    "q_min_mvar": "" if p.q_min_mvar is None else p.q_min_mvar,
+                    "q_max_mvar": "" if p.q_max_mvar is None else p.q_max_mvar,
+                    "limit_q_min": _limit_text(p.limit_q_min),
+                    "limit_q_max": _limit_text(p.limit_q_max),
+                    "reason": p.reason or "",
+                }
+            )
+        return rows
+
+
+def _limit_text(lim: Limit | None) -> str:
+    if lim is None:
+        return ""
+    detail = f" ({lim.detail})" if lim.detail and lim.detail != "box" else ""
+    return f"{lim.kind}@{lim.where}{detail}"
+
+
+# ------------------------------------------------------------------------------------------
+# The NLPs
+# ------------------------------------------------------------------------------------------
+
+
+class MachineConstraints:
+    """The DFIG capability inequalities of every turbine on the dispatch layout (six rows each).
+
+    ``h`` is in the machine's pu of Q; the variables are the dispatch's (park pu).
+    """
+
+    def __init__(self, base: DispatchProblem, arr: CapabilityArrays, s_machine_mva: FloatArray):
+        self.base = base
+        self.arr = arr
+        park, lay = base.park, base.layout
+        self.alpha = park.s_mva / np.asarray(s_machine_mva, dtype=float)  # machine pu per park pu
+        ng = park.n_turbine
+        self.m = 6 * ng
+        col_vm = np.full(park.n_bus, -1)
+        col_vm[base.free] = np.arange(lay.vm.start, lay.vm.stop)
+        self.vm_col = col_vm[park.turbine_bus]  # -1: a turbine at the grid bus (V fixed)
+        self.has_v = self.vm_col >= 0
+        pg_col = np.arange(lay.pg.start, lay.pg.stop)
+        qg_col = np.arange(lay.qg.start, lay.qg.stop)
+        rows = np.arange(self.m).reshape(ng, 6)
+        self._pg_col, self._qg_col = pg_col, qg_col
+        vcol = np.where(self.has_v, self.vm_col, pg_col)  # placeholder column, value 0 below
+        jr = np.concatenate([rows.ravel(), rows.ravel(), rows.ravel()])
+        jc = np.concatenate([np.repeat(pg_col, 6), np.repeat(qg_col, 6), np.repeat(vcol, 6)])
+        self._jac = Pattern.from_triplets(jr, jc, (self.m, base.n))
+        self._hr = np.concatenate(
+            [np.repeat(pg_col, 6), np.repeat(pg_col, 6), np.repeat(vcol, 6), np.repeat(vcol, 6)]
+        )
+        self._hc = np.concatenate(
+            [np.repeat(pg_col, 6), np.repeat(vcol, 6), np.repeat(pg_col, 6), np.repeat(vcol, 6)]
+        )
+
+    def _pqv(self, x: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        lay, park = self.base.layout, self.base.park
+        p = self.alpha * x[lay.pg]
+        q = self.alpha * x[lay.qg]
+        v = np.where(self.has_v, x[np.maximum(self.vm_col, 0)], park.grid_v_pu)
+        return p, q, v
+
+    def evaluate(self, x: FloatArray) -> Any:
+        return inequalities(self.arr, *self._pqv(x))
+
+    def values(self, x: FloatArray) -> FloatArray:
+        return np.asarray(self.evaluate(x).h.ravel(), dtype=float)
+
+    def jacobian(self, x: FloatArray) -> sp.csr_matrix:
+        ev = self.evaluate(x)
+        a = self.alpha[:, None]
+        gv = np.where(self.has_v[:, None], ev.grad[:, :, 2], 0.0)
+        return self._jac.matrix(
+            np.concatenate(
+                [(a * ev.grad[:, :, 0]).ravel(), (a * ev.grad[:, :, 1]).ravel(), gv.ravel()]
+            )
+        )
+
+    def hessian_values(self, x: FloatArray, nu: FloatArray) -> FloatArray:
+        """Values on (rows, cols) = (self._hr, self._hc) of sum_r nu_r Hess h_r."""
+        ev = self.evaluate(x)
+        nu = nu.reshape(-1, 6)
+        a = self.alpha[:, None]
+        hv = self.has_v[:, None]
+        pp = (nu * a**2 * ev.hess[:, :, 0]).ravel()
+        pv = np.where(hv, nu * a * ev.hess[:, :, 1], 0.0).ravel()
+        vv = np.where(hv, nu * ev.hess[:, :, 2], 0.0).ravel()
+        return np.concatenate([pp, pv, pv, vv])
+
+
+class ChartProblem:
+    """min sense * y  s.t. the dispatch constraints (2)-(9), [P_d = P], [machine capability].
+
+    ``y`` is Q_d (``target = "q"``, with P_d fixed at ``p_pu``) or P_d (``target = "p"``, the
+    range solves). Implements :class:`~windcli.optimize.nlp.NonlinearProgram`.
+    """
+
+    def __init__(
+        self,
+        base: DispatchProblem,
+        machine: MachineConstraints | None,
+        target: str,
+        sense: float,
+        p_pu: float = 0.0,
+    ) -> None:
+        self.base = base
+        self.machine = machine
+        self.target = target
+        self.sense = float(sense)
+        self.p_pu = float(p_pu)
+        lay = base.layout
+        self._col = lay.qd if target == "q" else lay.pd
+        self._fix_p = target == "q"
+        self._m_base = base.m_eq
+        self._h_pattern: Pattern | None = None
+        self._j_pattern: Pattern | None = None
+
+    # NonlinearProgram protocol
+    @property
+    def n(self) -> int:
+        return self.base.n
+
+    @property
+    def m_eq(self) -> int:
+        return self._m_base + (1 if self._fix_p else 0)
+
+    @property
+    def m_ineq(self) -> int:
+        return 0 if self.machine is None else self.machine.m
+
+    @property
+    def x_lower(self) -> FloatArray:
+        return self.base.x_lower
+
+    @property
+    def x_upper(self) -> FloatArray:
+        return self.base.x_upper
+
+    @property
+    def layout(self) -> Any:
+        return self.base.layout
+
+    def initial_point(self) -> FloatArray:
+        return self.base.initial_point()
+
+    def objective(self, x: FloatArray) -> float:
+        return self.sense * float(x[self._col])
+
+    def gradient(self, x: FloatArray) -> FloatArray:
+        g = np.zeros(self.n)
+        g[self._col] = self.sense
+        return g
+
+    def eq_constraints(self, x: FloatArray) -> FloatArray:
+        c = self.base.eq_constraints(x)
+        if self._fix_p:
+            c = np.append(c, x[self.base.layout.pd] - self.p_pu)
+        return c
+
+    def eq_jacobian(self, x: FloatArray) -> sp.csr_matrix:
+        j = self.base.eq_jacobian(x)
+        if not self._fix_p:
+            return j
+        if self._j_pattern is None:
+            jc = j.tocoo()
+            self._j_rows = np.concatenate([jc.row, [self._m_base]])
+            self._j_cols = np.concatenate([jc.col, [self.base.layout.pd]])
+            self._j_pattern = Pattern.from_triplets(self._j_rows, self._j_cols, (self.m_eq, self.n))
+            self._j_order = _csr_data_order(j)
+        return self._j_pattern.matrix(np.concatenate([j.data[self._j_order], [1.0]]))
+
+    def ineq_constraints(self, x: FloatArray) -> FloatArray:
+        return np.zeros(0) if self.machine is None else self.machine.values(x)
+
+    def ineq_jacobian(self, x: FloatArray) -> sp.csr_matrix:
+        if self.machine is None:
+            return sp.csr_matrix((0, self.n))
+        return self.machine.jacobian(x)
+
+    def lagrangian_hessian(
+        self, x: FloatArray, obj_factor: float, lam_eq: FloatArray, lam_ineq: FloatArray
+    ) -> sp.csr_matrix:
+        # the objective is linear: only the constraints have curvature
+        h = self.base.lagrangian_hessian(x, 0.0, lam_eq[: self._m_base], np.zeros(0))
+        if self.machine is None:
+            return h
+        if self._h_pattern is None:
+            hc = h.tocoo()
+            self._h_order = _csr_data_order(h)
+            self._h_pattern = Pattern.from_triplets(
+                np.concatenate([hc.row, self.machine._hr]),
+                np.concatenate([hc.col, self.machine._hc]),
+                (self.n, self.n),
+            )
+        values = np.concatenate(
+            [h.data[self._h_order], self.machine.hessian_values(x, np.asarray(lam_ineq))]
+        )
+        return self._h_pattern.matrix(values)
+
+
+def _csr_data_order(m: sp.csr_matrix) -> npt.NDArray[np.int64]:
+    """The order of ``m.data`` that matches ``m.tocoo()`` (identity for a canonical CSR)."""
+    return np.arange(m.nnz)
+
+
+# ------------------------------------------------------------------------------------------
+# Building the problems for a park
+# ------------------------------------------------------------------------------------------
+
+
+@dataclass
+class ChartModel:
+    """The network problem at one grid voltage and, optionally, the machine capability."""
+
+    base: DispatchProblem
+    machine: MachineConstraints | None
+    _reactance: FloatArray | None = None
+
+    def problem(self, target: str, sense: float, p_pu: float = 0.0) -> ChartProblem:
+        return ChartProblem(self.base, self.machine, target, sense, p_pu)
+
+    @property
+    def reactance_to_grid(self) -> FloatArray:
+        """Driving-point reactance Im Z_ii of each turbine bus seen from the grid bus [pu]:
+        how far a turbine's current travels through the collection grid."""
+        if self._reactance is None:
+            import scipy.sparse.linalg as spla
+
+            base = self.base
+            y = sp.csc_matrix(base.adm.ybus[base.free][:, base.free])
+            pos = np.full(base.park.n_bus, -1)
+            pos[base.free] = np.arange(base.free.size)
+            cols = pos[base.park.turbine_bus]
+            z = np.zeros(base.park.n_turbine)
+            ok = cols >= 0
+            if np.any(ok):
+                rhs = np.zeros((base.free.size, int(ok.sum())), dtype=complex)
+                rhs[cols[ok], np.arange(int(ok.sum()))] = 1.0
+                sol = spla.splu(y).solve(rhs)
+                z[ok] = sol[cols[ok], np.arange(int(ok.sum()))].imag
+            self._reactance = z
+        return self._reactance
+
+    def heuristic_start(self, p_inj_pu: float, sense: float, far_first: bool) -> FloatArray:
+        """A start with the turbines' P filled from Pmin towards Po, farthest (or nearest)
+        turbine first, until their sum is ``p_inj_pu``, and every Q at the end of its range
+        that the objective pushes towards; the network state from the power flow."""
+        base = self.base
+        lo, hi = base.p_min_pu, base.p_max_pu
+        order = np.argsort(-self.reactance_to_grid if far_first else self.reactance_to_grid)
+        room = (hi - lo)[order]
+        need = max(p_inj_pu - float(lo.sum()), 0.0)
+        fill = np.clip(need - (np.cumsum(room) - room), 0.0, room)
+        pg = lo.copy()
+        pg[order] += fill
+        park = base.park
+        q_box = park.turbine_q_max_pu if sense < 0 else park.turbine_q_min_pu
+        if self.machine is not None:
+            from windcli.turbine.capability import q_range
+
+            rng = q_range(self.machine.arr, self.machine.alpha * pg, 1.0)
+            q_m = rng.q_max_pu if sense < 0 else rng.q_min_pu
+            q_box = np.where(np.isfinite(q_m), 0.9 * q_m, 0.0) / self.machine.alpha
+        return base.state_from_injections(pg, 0.999 * q_box)
+
+
+def _models_of(park: Park) -> list[Any]:
+    from windcli.turbine.model import load_turbine_model
+
+    return [load_turbine_model(name) for name in park.turbine_model]
+
+
+def machine_arrays(park: Park, availability: Availability) -> tuple[CapabilityArrays, FloatArray]:
+    """Per-turbine capability coefficients and speed lines (one model load per distinct model)."""
+    models = _models_of(park)
+    caps = {}
+    for m in models:
+        if m.name not in caps:
+            caps[m.name] = load_capability(m)
+    cap_list = [caps[m.name] for m in models]
+    ng = park.n_turbine
+    a = np.empty(ng)
+    b = np.empty(ng)
+    names = np.asarray(park.turbine_model)
+    for name in sorted(set(park.turbine_model)):
+        sel = names == name
+        model = next(m for m in models if m.name == name or m.source.endswith(f"{name}.toml"))
+        if availability.wind_ms is not None:
+            wind = availability.wind_ms[sel]
+        else:
+            wind = wind_for_available_power(model, availability.p_max_mw[sel])
+            wind = np.where(np.isnan(wind), 0.0, wind)  # Po = 0: stopped
+        line = speed_line(model, wind, park.turbine_deload_pct[sel])
+        a[sel], b[sel] = line.a, line.b
+    s_machine = np.array([c.s_base_mva for c in cap_list])
+    return CapabilityArrays.of(cap_list, SpeedLine(a, b)), s_machine
+
+
+def build_chart_model(
+    park: Park,
+    availability: Availability,
+    v_grid_pu: float,
+    q_capability: str = "box",
+    machine: tuple[CapabilityArrays, FloatArray] | None = None,
+    reserve_mw: float = 0.0,
+) -> ChartModel:
+    """The problem data at grid voltage ``v_grid_pu``: the park with that grid set-point and,
+    for ``q_capability = "machine"``, wide Q bounds (7) and the capability inequalities."""
+    if q_capability not in Q_CAPABILITIES:
+        raise InputError("--q-capability", "value", q_capability, f"one of {Q_CAPABILITIES}")
+    changes: dict[str, Any] = {"grid_v_pu": float(v_grid_pu)}
+    if q_capability == "machine":
+        arr, s_machine = machine if machine is not None else machine_arrays(park, availability)
+        wide = _WIDE_Q * s_machine / park.s_mva
+        changes["turbine_q_min_pu"] = -wide
+        changes["turbine_q_max_pu"] = wide
+    p = dataclasses.replace(park, **changes)
+    base: Any = DispatchProblem(
+        p, Request(0.0, 0.0), Weights(0.0, 0.0, 0.0), availability.p_max_mw, availability.p_min_mw
+    )
+    if reserve_mw > 0.0:
+        from windcli.dispatch.variants.reserve import ReserveProblem
+
+        base = ReserveProblem(base, reserve_mw)
+    mc = None
+    if q_capability == "machine":
+        mc = MachineConstraints(base, arr, s_machine)
+    return ChartModel(base, mc)
+
+
+# ------------------------------------------------------------------------------------------
+# Reading the binding limits
+# ------------------------------------------------------------------------------------------
+
+
+def active_limits(model: ChartModel, res: Any) -> tuple[Limit, ...]:
+    """Every active bound and capability inequality of a solved end, ranked by its marginal."""
+    base = model.base
+    park, lay = base.park, base.layout
+    s = park.s_mva
+    x = np.asarray(res.x)
+    zl = np.asarray(res.z_lower)
+    zu = np.asarray(res.z_upper)
+    out: list[Limit] = []
+
+    def add(
+        z: FloatArray,
+        sl: slice,
+        kind: str,
+        names: Sequence[str],
+        scale: float,
+        value: FloatArray,
+        unit_scale: float,
+        detail: str = "",
+    ) -> None:
+        zz = z[sl] * scale
+        for i in np.flatnonzero(zz > ACTIVE_MARGINAL):
+            out.append(
+                Limit(kind, names[int(i)], float(value[i] * unit_scale), float(zz[i]), detail)
+            )
+
+    # the objective is pu of Q_d; a bound in pu of P or Q moves it by z pu per pu = MVAr per
+    # MW/MVAr; a voltage bound by z pu per pu = z * s MVAr per pu; an angle bound likewise per rad
+    tn = park.turbine_names
+    bus_free = [park.bus_names[i] for i in base.free]
+    lo, hi = base.x_lower, base.x_upper
+    add(zu, lay.pg, "p_max", tn, 1.0, hi[lay.pg], s)
+    add(zl, lay.pg, "p_min", tn, 1.0, lo[lay.pg], s)
+    if model.machine is None:
+        add(zu, lay.qg, "q_max", tn, 1.0, hi[lay.qg], s, "box")
+        add(zl, lay.qg, "q_min", tn, 1.0, lo[lay.qg], s, "box")
+    add(zu, lay.vm, "v_max", bus_free, s, hi[lay.vm], 1.0)
+    add(zl, lay.vm, "v_min", bus_free, s, lo[lay.vm], 1.0)
+    add(zu, lay.va, "angle", bus_free, s, hi[lay.va], 1.0, "upper")
+    add(zl, lay.va, "angle", bus_free, s, lo[lay.va], 1.0, "lower")
+    reserve = getattr(base, "reserve_mw", 0.0)
+    if reserve > 0.0 and zl.size > lay.n and zl[lay.n] > ACTIVE_MARGINAL:
+        # the reserve's slack at 0: sum(Po - P) = R binds; z is pu of the objective per pu
+        out.append(Limit("reserve", "park", float(reserve), float(zl[lay.n]), "sum(Po - P) >= R"))
+    if model.machine is not None and np.size(res.lam_ineq):
+        nu = np.asarray(res.lam_ineq).reshape(-1, 6)
+        # h is in machine pu of Q: relaxing it by e moves the objective nu e (park pu), i.e.
+        # nu * s_park / s_machine MVAr per MVAr (alpha = s_park / s_machine)
+        marg = nu * model.machine.alpha[:, None]
+        q = x[lay.qg] * s
+        for i, k in zip(*np.nonzero(marg > ACTIVE_MARGINAL), strict=True):
+            kind = "q_max" if k < 3 else "q_min"
+            out.append(Limit(kind, tn[i], float(q[i]), float(marg[i, k]), LIMITS[k % 3]))
+    out.sort(key=lambda lim: -lim.marginal)
+    return tuple(out)
+
+
+# ------------------------------------------------------------------------------------------
+# The chart
+# ------------------------------------------------------------------------------------------
+
+
+def _solve_multistart(
+    model: ChartModel,
+    prob: ChartProblem,
+    options: IPMOptions,
+    x_warm: FloatArray | None,
+    p_inj_pu: float,
+    starts: Sequence[str],
+) -> tuple[Any, int, float]:
+    """Solve from each start; keep the best successful point (the least objective).
+
+    Returns the best result (or the last failure), the iterations and the time of all starts.
+    While no start has succeeded, a failed start is followed once by the problem's own initial
+    point (cold).
+    """
+    best = None
+    last = None
+    its = 0
+    t = 0.0
+    tried_cold = False
+    for name in starts:
+        if name == "warm":
+            x0 = x_warm
+        elif name == "cold":
+            x0 = None
+        else:
+            # "heuristic": farthest-first for q_min (the grid's reactive consumption grows with
+            # the distance the current travels), nearest-first for q_max
+            far = name == "far" or (name == "heuristic" and prob.sense > 0)
+            x0 = model.heuristic_start(p_inj_pu, prob.sense, far_first=far)
+        res = solve_ipm(prob, options, x0=x0)
+        its += res.iterations
+        t += res.solve_time_s
+        last = res
+        if not res.status.success and not tried_cold and best is None:
+            tried_cold = True
+            res = solve_ipm(prob, options)
+            its += res.iterations
+            t += res.solve_time_s
+            last = res
+        if res.status.success and (best is None or res.objective < best.objective):
+            best = res
+    return (best if best is not None else last), its, t
+
+
+def _end(
+    model: ChartModel,
+    prob: ChartProblem,
+    options: IPMOptions,
+    x0: FloatArray | None,
+    p_inj_pu: float,
+    starts: Sequence[str] = STARTS,
+) -> EndPoint:
+    res, its, t = _solve_multistart(model, prob, options, x0, p_inj_pu, starts)
+    base = model.base
+    lay, s = base.layout, base.park.s_mva
+    x = np.asarray(res.x)
+    return EndPoint(
+        status=res.status,
+        message=res.message,
+        q_mvar=float(x[lay.qd] * s),
+        limits=active_limits(model, res) if res.status.success else (),
+        iterations=its,
+        solve_time_s=t,
+        x=x,
+        p_turbine_mw=x[lay.pg] * s,
+        q_turbine_mvar=x[lay.qg] * s,
+    )
+
+
+@dataclass(frozen=True)
+class RangeSolve:
+    """The two range solves at one grid voltage."""
+
+    p_range: PRange
+    x_low: FloatArray | None
+    x_high: FloatArray | None
+    limits_low: tuple[Limit, ...] = ()
+    limits_high: tuple[Limit, ...] = ()
+
+
+def p_range(model: ChartModel, options: IPMOptions | None = None) -> RangeSolve:
+    """The deliverable PCC P at this grid voltage (two solves: max and min P_d, Q free)."""
+    opt = options or IPMOptions()
+    base = model.base
+    lay, s = base.layout, base.park.s_mva
+    v = base.park.grid_v_pu
+    hi = solve_ipm(model.problem("p", -1.0), opt)
+    # the least P_d wastes the most power in losses: nonconvex (the losses grow with |Q| either
+    # way), so it is solved from the initial point and from every turbine at Pmin with all Q
+    # absorbed and with all Q delivered; the best is kept
+    lo_prob = model.problem("p", +1.0)
+    p_low = float(np.sum(base.p_min_pu))
+    lo = None
+    for x0 in (
+        None,
+        model.heuristic_start(p_low, +1.0, far_first=True),
+        model.heuristic_start(p_low, -1.0, far_first=True),
+    ):
+        r = solve_ipm(lo_prob, opt, x0=x0)
+        if lo is None or (
+            r.status.success and (not lo.status.success or r.objective < lo.objective)
+        ):
+            lo = r
+    assert lo is not None
+    if not (hi.status.success and lo.status.success):
+        bad = hi if not hi.status.success else lo
+        reason = f"no operating point found at this grid voltage: {bad.status}: {bad.message}"
+        return RangeSolve(PRange(v, None, None, None, None, reason), None, None)
+    # the multipliers of max/min P_d are in pu of P per unit of the limit: MW per MW, ...
+    return RangeSolve(
+        PRange(
+            v,
+            float(lo.x[lay.pd] * s),
+            float(hi.x[lay.pd] * s),
+            float(lo.x[lay.qd] * s),
+            float(hi.x[lay.qd] * s),
+        ),
+        np.asarray(lo.x),
+        np.asarray(hi.x),
+        active_limits(model, lo),
+        active_limits(model, hi),
+    )
+
+
+def installed_mw(park: Park) -> float:
+    return float(sum(m.rated_power_mw for m in _models_of(park)))
+
+
+def capability_chart(
+    park: Park,
+    availability: Availability,
+    v_grid_pu: Sequence[float] = (0.95, 1.0, 1.05),
+    p_mw: Sequence[float] | None = None,
+    n_points: int = 21,
+    q_capability: str = "box",
+    options: IPMOptions | None = None,
+    warm_start: bool = True,
+    starts: Sequence[str] = STARTS,
+    reserve_mw: float = 0.0,
+) -> CapabilityChart:
+    """The PCC P-Q chart: for each grid voltage and PCC active power, the Q range [MVAr].
+
+    ``p_mw`` gives the PCC powers; otherwise ``n_points`` span the deliverable range at each grid
+    voltage (its two ends are the range solves themselves: there the Q range is one point).
+    A requested P outside every voltage's deliverable range is an :class:`InputError`; outside
+    one voltage's range only, that point is reported not delivered, with the reason.
+    """
+    t0 = time.perf_counter()
+    opt = options or IPMOptions()
+    for v in v_grid_pu:
+        if not (np.isfinite(v) and v > 0):
+            raise InputError("--v-grid", "value", v, "a positive grid voltage [pu]")
+    if p_mw is None and n_points < 2:
+        raise InputError("--points", "value", n_points, "at least 2 points")
+    machine = machine_arrays(park, availability) if q_capability == "machine" else None
+    models = [
+        build_chart_model(park, availability, v, q_capability, machine, reserve_mw)
+        for v in v_grid_pu
+    ]
+    solves = [p_range(model, opt) for model in models]
+    ranges = [rs.p_range for rs in solves]
+    if p_mw is not None:
+        ok = [r for r in ranges if r.ok]
+        if ok:
+            lo_all = min(r.p_min_mw for r in ok if r.p_min_mw is not None)
+            hi_all = max(r.p_max_mw for r in ok if r.p_max_mw is not None)
+            tol = 1e-9 * max(1.0, abs(hi_all))
+            for p in p_mw:
+                if not (np.isfinite(p) and lo_all - tol <= p <= hi_all + tol):
+                    raise InputError(
+                        "--p",
+                        "value",
+                        p,
+                        f"a PCC active power the park can deliver: {lo_all:.6g} .. {hi_all:.6g} MW "
+                        "(at the given grid voltages and availability)",
+                    )
+    points: list[ChartPoint] = []
+    s = park.s_mva
+    for model, rs in zip(models, solves, strict=True):
+        r = rs.p_range
+        v = model.base.park.grid_v_pu
+        if not r.ok:
+            ps = list(p_mw) if p_mw is not None else []
+            points.extend(
+                ChartPoint(v, float(p), None, None, None, None, reason=r.reason) for p in ps
+            )
+            continue
+        assert r.p_min_mw is not None and r.p_max_mw is not None
+        if p_mw is not None:
+            targets = sorted(float(p) for p in p_mw)
+        else:
+            targets = list(np.linspace(r.p_min_mw, r.p_max_mw, n_points))
+        lay = model.base.layout
+        loss_lo = loss_hi = 0.0
+        if rs.x_low is not None and rs.x_high is not None:
+            loss_lo = float(rs.x_low[lay.pg].sum() - rs.x_low[lay.pd])
+            loss_hi = float(rs.x_high[lay.pg].sum() - rs.x_high[lay.pd])
+        span = r.p_max_mw - r.p_min_mw
+        edge = 1e-9 * max(1.0, abs(r.p_max_mw))
+        fixed: dict[int, ChartPoint] = {}
+        solve_at: list[int] = []
+        for j, p in enumerate(targets):
+            if p < r.p_min_mw - edge or p > r.p_max_mw + edge:
+                fixed[j] = ChartPoint(
+                    v,
+                    p,
+                    None,
+                    None,
+                    None,
+                    None,
+                    reason=f"outside the deliverable range at this grid voltage: "
+                    f"{r.p_min_mw:.6g} .. {r.p_max_mw:.6g} MW",
+                )
+                continue
+            at_end = (p_mw is None and (j == 0 or j == len(targets) - 1)) or span <= edge
+            if at_end or abs(p - r.p_min_mw) <= edge or abs(p - r.p_max_mw) <= edge:
+                # the end of the range: the feasible set is the one point of the range solve
+                top = abs(p - r.p_max_mw) <= abs(p - r.p_min_mw)
+                q = r.q_at_p_max_mvar if top else r.q_at_p_min_mvar
+                lims = rs.limits_high if top else rs.limits_low
+                first = lims[0] if lims else None
+                fixed[j] = ChartPoint(v, p, q, q, first, first, lims, lims)
+                continue
+            solve_at.append(j)
+
+        # the turbines' total injection for the heuristic starts: P plus the losses,
+        # interpolated between those of the two range ends
+        p_bottom = float(r.p_min_mw)
+        p_inj = {
+            j: (1 - (targets[j] - p_bottom) / span) * loss_lo
+            + (targets[j] - p_bottom) / span * loss_hi
+            + targets[j] / s
+            for j in solve_at
+        }
+
+        # each end follows its own curve from the range end it grows out of: the q_min ends
+        # upwards from the least P (whose point absorbs), the q_max ends downwards from the
+        # largest P (continuation: the warm start is the neighbour on that side)
+        ends: dict[tuple[int, float], EndPoint] = {}
+        for sense, order, x_prev in (
+            (+1.0, solve_at, rs.x_low),
+            (-1.0, solve_at[::-1], rs.x_high),
+        ):
+            x_prev = x_prev if warm_start else None
+            for j in order:
+                p = targets[j]
+                end_pt = _end(
+                    model, model.problem("q", sense, p / s), opt, x_prev, p_inj[j], starts
+                )
+                ends[(j, sense)] = end_pt
+                if warm_start and end_pt.status.success:
+                    x_prev = end_pt.x
+        for j, p in enumerate(targets):
+            if j in fixed:
+                points.append(fixed[j])
+                continue
+            lo_end, hi_end = ends[(j, +1.0)], ends[(j, -1.0)]
+            its = lo_end.iterations + hi_end.iterations
+            tsolve = lo_end.solve_time_s + hi_end.solve_time_s
+            if not (lo_end.status.success and hi_end.status.success):
+                bad = lo_end if not lo_end.status.success else hi_end
+                which = "q_min" if bad is lo_end else "q_max"
+                points.append(
+                    ChartPoint(
+                        v,
+                        p,
+                        None,
+                        None,
+                        None,
+                        None,
+                        reason=f"{which}: {bad.status}: {bad.message}",
+                        iterations=its,
+                        solve_time_s=tsolve,
+                    )
+                )
+                continue
+            points.append(
+                ChartPoint(
+                    v_grid_pu=v,
+                    p_mw=p,
+                    q_min_mvar=lo_end.q_mvar,
+                    q_max_mvar=hi_end.q_mvar,
+                    limit_q_min=lo_end.limits[0] if lo_end.limits else None,
+                    limit_q_max=hi_end.limits[0] if hi_end.limits else None,
+                    limits_q_min=lo_end.limits,
+                    limits_q_max=hi_end.limits,
+                    iterations=its,
+                    solve_time_s=tsolve,
+                )
+            )
+    wind = None if availability.wind_ms is None else tuple(float(w) for w in availability.wind_ms)
+    return CapabilityChart(
+        park_name=park.name,
+        q_capability=q_capability,
+        availability_source=availability.source,
+        wind_ms=wind,
+        available_mw=tuple(float(p) for p in availability.p_max_mw),
+        installed_mw=installed_mw(park),
+        v_grid_pu=tuple(float(v) for v in v_grid_pu),
+        ranges=tuple(ranges),
+        points=tuple(points),
+        total_time_s=time.perf_counter() - t0,
+        reserve_mw=float(reserve_mw),
+    )
+
+
+def plot_chart(
+    chart: CapabilityChart,
+    path: str,
+    grid_code: Any = None,
+    pf_slope_q_over_p: float | None = None,
+) -> None:
+    """The PCC P-Q chart (Q on x, P on y), one closed curve per grid voltage, the grid-code
+    envelope (the required Q range) dashed in the same colour, as a PNG."""
+    from windcli.core.plotting import pyplot
+
+    plt = pyplot()
+
+    fig, ax = plt.subplots(figsize=(8, 6), constrained_layout=True)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for i, v in enumerate(chart.v_grid_pu):
+        c = colours[i % len(colours)]
+        pts = [p for p in chart.points_at(v) if p.delivered]
+        if pts:
+            p = np.array([pt.p_mw for pt in pts])
+            qlo = np.array([pt.q_min_mvar for pt in pts], dtype=float)
+            qhi = np.array([pt.q_max_mvar for pt in pts], dtype=float)
+            ax.plot(
+                np.concatenate([qlo, qhi[::-1], qlo[:1]]),
+                np.concatenate([p, p[::-1], p[:1]]),
+                color=c,
+                lw=1.6,
+                label=f"park at V_grid = {v:g} pu",
+            )
+            bad = [pt for pt in chart.points_at(v) if not pt.delivered]
+            if bad:
+                ax.plot([0.0] * len(bad), [b.p_mw for b in bad], "x", color=c, ms=6)
+            if grid_code is not None:
+                from windcli.capability.gridcode import envelope_curve
+
+                pp = np.linspace(p.min(), p.max(), 200)
+                lo, hi = envelope_curve(grid_code, chart.installed_mw, v, pp)
+                ax.plot(lo, pp, "--", color=c, lw=1.0)
+                ax.plot(hi, pp, "--", color=c, lw=1.0, label=f"{grid_code.name} at {v:g} pu")
+    if pf_slope_q_over_p is not None:
+        ps = [p.p_mw for p in chart.points]
+        pp = np.linspace(min(ps), max(ps), 2)
+        ax.plot(pf_slope_q_over_p * pp, pp, "k:", lw=1.2, label=f"Q = {pf_slope_q_over_p:+.3f} P")
+    ax.axvline(0.0, color="0.5", lw=0.6)
+    ax.set_xlabel("PCC reactive power Q [MVAr] (> 0 delivered, overexcited)")
+    ax.set_ylabel("PCC active power P [MW]")
+    ax.set_title(
+        f"P-Q chart at the grid connection: park '{chart.park_name}', Q capability "
+        f"'{chart.q_capability}', {chart.availability_source}",
+        fontsize=9,
+    )
+    ax.grid(alpha=0.3)
+    if ax.get_legend_handles_labels()[0]:  # nothing to label when no voltage has a chart
+        ax.legend(fontsize=8)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+# ------------------------------------------------------------------------------------------
+# The dispatch (1)-(9) with the machine capability in place of the Q box (7)
+# ------------------------------------------------------------------------------------------
+
+
+class MachineDispatchProblem:
+    """Eqs. (1)-(9) with each turbine's Q box (7) replaced by its DFIG machine capability (six
+    smooth inequalities per turbine, :class:`MachineConstraints`): the paper's objective and
+    equalities, general inequalities h(x) <= 0 added. Implements
+    :class:`~windcli.optimize.nlp.NonlinearProgram`; everything else is the base problem's."""
+
+    def __init__(self, base: DispatchProblem, machine: MachineConstraints) -> None:
+        self.base = base
+        self.machine = machine
+        self._h_pattern: Pattern | None = None
+
+    def __getattr__(self, name: str) -> Any:  # park, layout, voltage, power_flow, running, ...
+        return getattr(self.base, name)
+
+    @property
+    def m_ineq(self) -> int:
+        return self.machine.m
+
+    def ineq_constraints(self, x: FloatArray) -> FloatArray:
+        return self.machine.values(x)
+
+    def ineq_jacobian(self, x: FloatArray) -> sp.csr_matrix:
+        return self.machine.jacobian(x)
+
+    def lagrangian_hessian(
+        self, x: FloatArray, obj_factor: float, lam_eq: FloatArray, lam_ineq: FloatArray
+    ) -> sp.csr_matrix:
+        h = self.base.lagrangian_hessian(x, obj_factor, lam_eq, np.zeros(0))
+        if self._h_pattern is None:
+            hc = h.tocoo()
+            self._h_order = _csr_data_order(h)
+            self._h_pattern = Pattern.from_triplets(
+                np.concatenate([hc.row, self.machine._hr]),
+                np.concatenate([hc.col, self.machine._hc]),
+                (self.base.n, self.base.n),
+            )
+        values = np.concatenate(
+            [h.data[self._h_order], self.machine.hessian_values(x, np.asarray(lam_ineq))]
+        )
+        return self._h_pattern.matrix(values)
+
+
+def solve_dispatch_machine(
+    park: Park,
+    request: Request,
+    weights: Weights,
+    availability: Availability,
+    options: IPMOptions | None = None,
+    met_tol_mw: float = 1e-3,
+    met_tol_mvar: float = 1e-3,
+) -> Any:
+    """The dispatch with the machine capability (``windcli dispatch --q-capability machine``),
+    by our IPM, verified and judged as every dispatch is (windcli/dispatch/solve.py)."""
+    from windcli.dispatch.solve import judge, result_from_point
+    from windcli.optimize.fixed import solve_without_fixed
+
+    t0 = time.perf_counter()
+    arr, s_machine = machine_arrays(park, availability)
+    wide = _WIDE_Q * s_machine / park.s_mva
+    # the box (7) opened to the machine's reach (its capability inequalities bind instead), 0..0
+    # where a turbine is stopped
+    q_lo = np.where(availability.stopped, 0.0, -wide * park.s_mva)
+    q_hi = np.where(availability.stopped, 0.0, wide * park.s_mva)
+    base = DispatchProblem(
+        park, request, weights, availability.p_max_mw, availability.p_min_mw, q_lo, q_hi
+    )
+    problem = MachineDispatchProblem(base, MachineConstraints(base, arr, s_machine))
+    build = time.perf_counter() - t0
+    opt = options or IPMOptions()
+    res = solve_without_fixed(solve_ipm, problem, opt)
+    result = result_from_point(
+        problem,  # type: ignore[arg-type]
+        res,
+        "ipm",
+        build,
+        extra={"q_capability": "machine"},
+        tol=opt.tol,
+    )
+    if np.all(np.isfinite(result.p_mw)):
+        # the Q range shown is the machine's at each turbine's P and terminal V (the opened box
+        # is only the solver's outer bound)
+        from windcli.turbine.capability import q_range
+
+        qr = q_range(arr, result.p_mw / s_machine, result.v_pu)
+        run = ~availability.stopped
+        result = dataclasses.replace(
+            result,
+            q_min_mvar=np.where(run, qr.q_min_pu * s_machine, 0.0),
+            q_max_mvar=np.where(run, qr.q_max_pu * s_machine, 0.0),
+        )
+    judged = judge(problem, result, opt.tol, met_tol_mw, met_tol_mvar)  # type: ignore[arg-type]
+    v = judged.verdict
+    extra_limits = _machine_limits(problem, judged) if judged.success else []
+    if v is None or not extra_limits:
+        return judged
+    binding = tuple(v.binding) + tuple(extra_limits)
+    limits = v.limits
+    if not v.request_met and not v.infeasible:
+        limits = tuple(sorted((*v.limits, *extra_limits), key=lambda x: -(x.marginal or 0.0)))
+    return dataclasses.replace(
+        judged, verdict=dataclasses.replace(v, binding=binding, limits=limits)
+    )
+
+
+def _machine_limits(problem: MachineDispatchProblem, result: Any) -> list[Any]:
+    """The active capability inequalities as the verdict's Q limits of their turbine: ``q_max``
+    where the row bounds Q from above (dh/dQ > 0), ``q_min`` below; the bound is the turbine's
+    Q at the point [MVAr], the marginal the checker's multiplier (pu^2 per machine pu)."""
+    from windcli.dispatch.verdict import Limit
+
+    kkt = result.kkt
+    if kkt is None or result.x is None or not np.size(kkt.nu_ineq):
+        return []
+    nu = np.asarray(kkt.nu_ineq, dtype=float)
+    floor = 1e-6 * float(np.max(np.abs(problem.base.gradient(result.x)), initial=0.0))
+    rows = np.flatnonzero(nu > floor)
+    if rows.size == 0:
+        return []
+    jac = problem.machine.jacobian(result.x).tocsc()
+    lay = problem.base.layout
+    out = []
+    for r in rows.tolist():  # a handful of active rows, not a loop over every turbine
+        i = r // 6
+        dq = float(jac[r, lay.qg.start + i])
+        kind = "q_max" if dq > 0 else "q_min"
+        name = problem.base.park.turbine_names[i]
+        out.append(Limit(kind, name, float(result.q_mvar[i]), float(nu[r])))
+    return out

@@ -1,0 +1,272 @@
+"""The filter line search of our interior point method [WB06, sec. 2.3-2.4] (split out of
+:mod:`windcli.optimize.ipm.serial` to be tested alone: tests/test_ipm_parts.py).
+
+A trial point is accepted when the filter of (infeasibility, objective) pairs allows it and it
+makes sufficient progress in either; where the direction is a good descent direction of the
+barrier function (switching condition) the Armijo rule on the barrier function decides instead.
+One second-order correction of the full step when it is rejected for infeasibility (Maratos
+effect); changes at round-off level count as no change [WB06, sec. 3.9].
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from windcli.optimize.ipm.state import (
+    Direction,
+    FloatArray,
+    Frame,
+    Iterate,
+    LinearSolver,
+    fraction_to_boundary,
+)
+from windcli.optimize.records import fast_init
+
+# filter line-search constants [WB06, sec. 3.2]
+GAMMA_THETA = 1e-5
+GAMMA_F = 1e-5
+DELTA = 1.0
+S_THETA = 1.1
+S_PHI = 2.3
+EPS = float(np.finfo(float).eps)
+
+# the reductions' ufuncs called directly: a.sum(), a.max() and a.min() of a 1-D array are these
+# very reductions behind a Python-level wrapper (numpy/_core/_methods.py, ~0.3 us a call)
+_sum = np.add.reduce
+
+Evaluate = Callable[[FloatArray], tuple[float, FloatArray, FloatArray]]
+
+
+class Filter:
+    """The set of forbidden (theta, f) corners [WB06, (21)-(22)]."""
+
+    def __init__(self) -> None:
+        self.entries: list[tuple[float, float]] = []
+
+    def allows(self, theta: float, f: float) -> bool:
+        return not any(theta >= th_j and f >= f_j for th_j, f_j in self.entries)
+
+    def augment(self, theta: float, f: float) -> None:
+        """Forbid the region dominated by (theta, f) with the margins of [WB06, (22)]."""
+        self.entries.append(((1 - GAMMA_THETA) * theta, f - GAMMA_F * theta))
+
+    def clear(self) -> None:
+        self.entries.clear()
+
+    def __len__(self) -> int:
+        return len(self.entries)
+
+
+def infeasibility(p: int, c: FloatArray, h: FloatArray, s: FloatArray) -> float:
+    """theta = ||c||_1 + ||h + s||_1."""
+    return float(_sum(np.abs(c)) + (_sum(np.abs(h + s)) if p else 0.0))
+
+
+def barrier_value(
+    fr: Frame, st: Iterate, mu_t: float, f: float, dx: FloatArray, s: FloatArray
+) -> float:
+    """Barrier function at x + dx (bound slacks from the step, as the state carries them).
+
+    A slack <= 0 (or NaN) makes the sum of logs non-finite and the barrier value infinite; it
+    is tested first, so that the logs never warn and need no ``np.errstate`` (~3 us per call).
+    The slacks [sl + dx[il], su - dx[iu]] are formed by one gather, ``dx[bounded] *
+    bound_sign`` (x - d is x + (-d) exactly); each group's logs are summed alone, as before."""
+    return _barrier_parts(fr, st, mu_t, f, dx, s)[0]
+
+
+def _barrier_parts(
+    fr: Frame, st: Iterate, mu_t: float, f: float, dx: FloatArray, s: FloatArray
+) -> tuple[float, FloatArray | None, float]:
+    """:func:`barrier_value`, and the bound slacks [sl + dx[il], su - dx[iu]] and the sum of
+    logs it computed (None and NaN where it did not), for the caller that moves to the point
+    (the IPM's next slacks are these very numbers, and its next barrier value takes the sum)."""
+    if mu_t <= 0:
+        return f, None, math.nan
+    nl = fr.il.size
+    v = st.primal_slacks[: nl + fr.iu.size] + dx[fr.bounded] * fr.bound_sign
+    if np.count_nonzero(v > 0) < v.size or (fr.p and not (s > 0).all()):
+        return np.inf, None, math.nan
+    lg = np.log(v)
+    logs = float(_sum(lg[:nl]) + _sum(lg[nl:]) + (_sum(np.log(s)) if fr.p else 0.0))
+    if not math.isfinite(logs):
+        return np.inf, None, math.nan
+    return f - mu_t * logs, v, logs
+
+
+def _barrier_here(fr: Frame, st: Iterate, mu_t: float) -> float:
+    """:func:`barrier_value` at the current point (dx = 0: sl + 0 is sl, so the same number
+    without the zero step), on the state's concatenated slacks [sl, su, s]."""
+    if mu_t <= 0:
+        return st.f
+    logs_known: float | None = st.__dict__.get("_logs")
+    if logs_known is not None:  # the line search's sum at this point (the IPM sets it)
+        return st.f - mu_t * logs_known
+    v = st.primal_slacks
+    if np.count_nonzero(v > 0) < v.size:
+        return np.inf
+    lg = np.log(v)
+    nl, nb = fr.il.size, fr.il.size + fr.iu.size
+    logs = float(_sum(lg[:nl]) + _sum(lg[nl:nb]) + (_sum(lg[nb:]) if fr.p else 0.0))
+    return st.f - mu_t * logs if math.isfinite(logs) else np.inf
+
+
+@fast_init
+@dataclass(frozen=True)
+class Reference:
+    """The current point as the line search sees it."""
+
+    f: float  #: objective (scaled)
+    theta: float  #: infeasibility
+    phi: float  #: barrier function
+    slope: float  #: directional derivative of the barrier function along dx
+    theta_min: float  #: switching condition applies below this infeasibility
+    theta_max: float  #: no trial point above this infeasibility
+
+
+def acceptable(
+    ref: Reference, filt: Filter, alpha: float, f: float, theta: float, phi: float, eta: float
+) -> tuple[bool, bool]:
+    """(accepted, f-type step) for a trial point with objective f, infeasibility theta and
+    barrier value phi at step length alpha [WB06, (18)-(20)]."""
+    if not (math.isfinite(phi) and math.isfinite(theta)) or theta > ref.theta_max:
+        return False, False
+    if not filt.allows(theta, f):
+        return False, False
+    f_type = (
+        ref.slope < 0
+        and ref.theta <= ref.theta_min
+        and alpha * (-ref.slope) ** S_PHI > DELTA * ref.theta**S_THETA
+    )
+    # changes at round-off level count as no change [WB06, sec. 3.9]
+    noise = 10.0 * EPS * max(1.0, abs(ref.phi))
+    if f_type:
+        return bool(phi <= ref.phi + eta * alpha * ref.slope + noise), True
+    return bool(
+        theta <= (1 - GAMMA_THETA) * ref.theta or f <= ref.f - GAMMA_F * ref.theta + noise
+    ), False
+
+
+def reference_point(
+    fr: Frame,
+    st: Iterate,
+    d: Direction,
+    mu_t: float,
+    theta_min: float,
+    theta_max: float,
+    theta: float | None = None,
+) -> Reference:
+    """The barrier function and its slope along ``d`` at the current point (``theta``: its
+    infeasibility, when the caller has it)."""
+    il, iu, p = fr.il, fr.iu, fr.p
+    theta0 = infeasibility(p, st.c, st.h, st.s) if theta is None else theta
+    gbar = st.g.copy()
+    if mu_t > 0:
+        # [mu/sl, mu/su] by one division of the state's concatenation [sl, su, s]
+        q = mu_t / st.primal_slacks
+        gbar[il] -= q[: il.size]
+        gbar[iu] += q[il.size : il.size + iu.size]
+    slope = float(gbar @ d.dx) - (float(mu_t * (d.ds / st.s).sum()) if p and mu_t > 0 else 0.0)
+    phi0 = _barrier_here(fr, st, mu_t)
+    return Reference(st.f, theta0, phi0, slope, theta_min, theta_max)
+
+
+@fast_init
+@dataclass(frozen=True)
+class LineSearchResult:
+    accepted: bool
+    f_type: bool  #: accepted by the Armijo rule (no filter entry)
+    alpha: float  #: primal step length taken
+    backtracks: int
+    x: FloatArray  #: the accepted point (the current one if not accepted)
+    s: FloatArray
+    f: float
+    c: FloatArray
+    h: FloatArray
+    step_x: FloatArray  #: x_new - x (with the second-order correction if one was taken)
+    theta: float = math.nan  #: infeasibility of the accepted point (nan if none accepted)
+    #: without inequalities: the accepted point's bound slacks [sl + dx[il], su - dx[iu]] and
+    #: the (finite) sum of their logs, when the barrier value was computed from them
+    slacks: FloatArray | None = None
+    logs: float = math.nan
+
+
+def filter_line_search(
+    fr: Frame,
+    st: Iterate,
+    d: Direction,
+    ref: Reference,
+    filt: Filter,
+    alpha_max: float,
+    tau: float,
+    mu_t: float,
+    evaluate: Evaluate,
+    kkt: LinearSolver,
+    eta: float,
+    backtrack: float,
+    max_backtracks: int,
+) -> LineSearchResult:
+    """Backtracking from alpha_max by ``backtrack`` until a trial point is acceptable."""
+    n, p, il, iu = fr.n, fr.p, fr.il, fr.iu
+    x, s, dx, ds = st.x, st.s, d.dx, d.ds
+    alpha = alpha_max
+    for k in range(max_backtracks):
+        step = alpha * dx
+        x_try = x + step
+        s_try = s + alpha * ds if p else s
+        f_try, c_try, h_try = evaluate(x_try)
+        theta_try = infeasibility(p, c_try, h_try, s_try)
+        phi_try, v_try, logs_try = _barrier_parts(fr, st, mu_t, f_try, step, s_try)
+        accepted, f_type = acceptable(ref, filt, alpha, f_try, theta_try, phi_try, eta)
+        if accepted:
+            return LineSearchResult(
+                True,
+                f_type,
+                alpha,
+                k,
+                x_try,
+                s_try,
+                f_try,
+                c_try,
+                h_try,
+                step,
+                theta_try,
+                None if p else v_try,
+                logs_try,
+            )
+        if k == 0 and theta_try >= ref.theta:
+            # second-order correction of the full step (Maratos effect) [WB06, sec. 2.4]
+            corr = kkt.solve(np.concatenate([np.zeros(n), -c_try]))[:n]
+            dx_soc = alpha * dx + corr  # x + alpha dx + corr, J corr = -c(x + alpha dx)
+            a_soc = fraction_to_boundary(
+                np.concatenate((st.sl, st.su)), np.concatenate((dx_soc[il], -dx_soc[iu])), tau
+            )
+            if a_soc >= 1.0:
+                x_soc = x + dx_soc
+                f_soc, c_soc, h_soc = evaluate(x_soc)
+                theta_soc = infeasibility(p, c_soc, h_soc, s_try)
+                phi_soc, v_soc, logs_soc = _barrier_parts(fr, st, mu_t, f_soc, dx_soc, s_try)
+                accepted, f_type = acceptable(ref, filt, alpha, f_soc, theta_soc, phi_soc, eta)
+                if accepted:
+                    return LineSearchResult(
+                        True,
+                        f_type,
+                        alpha,
+                        k,
+                        x_soc,
+                        s_try,
+                        f_soc,
+                        c_soc,
+                        h_soc,
+                        dx_soc,
+                        theta_soc,
+                        None if p else v_soc,
+                        logs_soc,
+                    )
+        alpha *= backtrack
+    return LineSearchResult(
+        False, False, alpha, max_backtracks, st.x, st.s, st.f, st.c, st.h, np.zeros(n)
+    )

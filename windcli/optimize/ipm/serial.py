@@ -1,0 +1,1043 @@
+"""Our primal-dual predictor-corrector interior point method for sparse nonlinear programs.
+
+The paper solves its dispatch with "a predictor-corrector primal-dual interior point algorithm"
+[10]; this is our implementation, for the generic problem of :mod:`windcli.optimize.nlp`.
+
+Method (references at the end):
+
+* Slacks s > 0 turn h(x) <= 0 into h(x) + s = 0; bounds on x are kept strictly interior.
+* Each iteration linearises the perturbed KKT conditions and eliminates the bound and slack
+  duals, leaving the symmetric quasi-definite augmented system [Wu94, TQ98]
+
+      [ W + Sigma + dw I     J^T   ] [dx  ]     [ -r_d' ]
+      [ J                  -dc I   ] [dlam]  =  [ -c    ]
+
+  with Sigma = Z_l/(X-L) + Z_u/(U-X) + J_h^T (N/S) J_h. It is factorised once per iteration by
+  SuperLU (scipy.sparse.linalg.splu) with diagonal pivots on a fill-reducing symmetric ordering
+  computed at the first iteration and reused after ("symbolic reuse"). With diagonal pivots the
+  factor is L D L^T, so the signs of U's diagonal give the inertia; dc > 0 (tiny) makes the matrix
+  quasi-definite so that any symmetric ordering is admissible [Van95], and iterative refinement on
+  the unregularised system removes the error dc introduces.
+* Inertia correction [WB06, sec. 3.1]: when the factor does not have n positive and m negative
+  pivots (W indefinite on the null space of J), dw is raised until it does.
+* Mehrotra predictor-corrector [Meh92, TQ98]: an affine step (sigma = 0) gives mu_aff; the
+  centring parameter is sigma = (mu_aff/mu)^3, safeguarded; the corrector adds the second-order
+  term dX_aff dZ_aff to the complementarity right-hand side. Both solves use one factorisation.
+* Fraction-to-boundary rule with separate primal and dual step lengths, tau = max(0.99, 1 - mu).
+* Globalisation: a filter line search on (||c||_1, f) with the switching condition and the
+  Armijo rule on the barrier function [WB06, sec. 2.3], one second-order correction when the full
+  step is rejected (Maratos effect), round-off-level changes counted as no change.
+* Safeguards for nonconvex regions: a failed line search first repeats the iteration with a
+  stronger primal regularisation, then switches from predictor-corrector to monotone
+  (Fiacco-McCormick) barrier updates [WB06, sec. 2.1]; the barrier target has a floor at
+  1e-5 * tol (relative) and the bound duals are kept within [mu/(1e10 s), 1e10 mu/s].
+* Restoration phase [WB06, sec. 3.3] (module restoration): when the line search fails after
+  those safeguards, or the infeasibility stalls while the multipliers diverge, the method
+  minimises the scaled infeasibility (least squares, Gauss-Newton) over the bounds, and either
+  resumes where the main filter accepts the point or reports ``locally_infeasible`` at a point of
+  least infeasibility.
+* Warm start from a previous primal-dual solution (:class:`WarmStart`): first an active-set
+  phase (module active_set: Newton's method on the KKT conditions with the bounds the warm
+  start says are active held fixed, kept only if it passes this method's stopping test), else
+  the point moved onto the central path at a barrier parameter set by its KKT error for the new
+  problem, with an automatic cold restart when it fails.
+* Small KKT systems (``dense_threshold``) are factorised dense (LAPACK Bunch-Kaufman), larger
+  ones sparse (SuperLU) (module ipm_kkt). The parts of an iteration are modules of their own:
+  ipm_kkt, ipm_state, ipm_mehrotra, ipm_filter (docs/ipm.md, "Code layout").
+* Automatic scaling [WB06, sec. 3.8]: the objective by 1/||grad f(x0)||_inf and each constraint
+  row by 1/||grad c_i(x0)||_inf (both within [1e-6, 1e6]); all tests and reports are unscaled
+  back where stated.
+* Stopping (relative, after MATPOWER MIPS [ZM]): feasibility ||c||_inf/(1 + ||x||_inf), stationarity
+  ||grad L||_inf / (1 + ||(lam, nu, z)||_inf), complementarity sum(slack*z)/(1 + ||x||_inf), all in
+  scaled units, below ``tol`` (1e-10 by default).
+
+References
+----------
+[Meh92] S. Mehrotra, "On the implementation of a primal-dual interior point method", SIAM J.
+        Optim. 2(4), 1992.
+[Wu94]  Y.-C. Wu, A. S. Debs, R. E. Marsten, "A direct nonlinear predictor-corrector primal-dual
+        interior point algorithm for optimal power flows", IEEE Trans. Power Syst. 9(2), 1994.
+[TQ98]  G. L. Torres, V. H. Quintana, "An interior-point method for nonlinear optimal power flow
+        using voltage rectangular coordinates", IEEE Trans. Power Syst. 13(4), 1998.
+[Van95] R. J. Vanderbei, "Symmetric quasidefinite matrices", SIAM J. Optim. 5(1), 1995.
+[WB06]  A. Waechter, L. T. Biegler, "On the implementation of an interior-point filter line-search
+        algorithm for large-scale nonlinear programming", Math. Program. 106, 2006.
+[NW06]  J. Nocedal, S. J. Wright, Numerical Optimization, 2nd ed., Springer, 2006.
+[ZM]    R. D. Zimmerman, H. Wang, "MATPOWER Interior Point Solver (MIPS) User's Manual".
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+import numpy.typing as npt
+import scipy.sparse as sp
+
+from windcli.core.status import TERMINATION_MESSAGES, SolverStatus
+from windcli.network.forms import with_data
+from windcli.optimize.ipm.filter import Filter, filter_line_search, infeasibility, reference_point
+from windcli.optimize.ipm.kkt_system import DenseKKTSystem, KKTSystem, as_csr, correct_inertia
+from windcli.optimize.ipm.mehrotra import affine_rhs, mehrotra_target, monotone_target
+from windcli.optimize.ipm.restoration import FeasibilityProblem
+from windcli.optimize.ipm.state import (
+    Frame,
+    Iterate,
+    max_steps,
+    measures,
+    newton_direction,
+    nnz_rows,
+    relaxed_bounds,
+    rmatvec,
+)
+from windcli.optimize.nlp import NonlinearProgram
+from windcli.optimize.records import IterationRecord, Residuals
+from windcli.optimize.scaling import Scaling, interior_point, scaling_at
+
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class IPMOptions:
+    """Tuning of :func:`solve_ipm`. Defaults suit the dispatch problem; all are documented."""
+
+    tol: float = 1e-10  #: relative feasibility, stationarity and complementarity tolerance
+    max_iter: int = 150  #: iteration limit
+    bound_push: float = 1e-2  #: kappa_1 of [WB06, (3.6)]: push x0 into the interior
+    bound_frac: float = 1e-2  #: kappa_2 of [WB06, (3.6)]
+    bound_relax: float = 1e-12  #: relative relaxation of the bounds (floating-point safety)
+    z_init: float = 1.0  #: initial bound and slack duals (scaled units)
+    tau_min: float = 0.99  #: fraction-to-boundary parameter floor
+    sigma_min: float = 0.0  #: centring parameter safeguards
+    sigma_max: float = 1.0
+    mu_min_factor: float = 1e-5  #: barrier target floor, as a fraction of the tolerance
+    max_boosts: int = 4  #: retries of an iteration with stronger regularisation
+    delta_c: float = 1e-9  #: dual regularisation (quasi-definiteness), removed by refinement
+    delta_w_init: float = 1e-4  #: first primal regularisation tried when the inertia is wrong
+    delta_w_max: float = 1e40
+    armijo_eta: float = 1e-4  #: sufficient decrease of the merit function
+    backtrack: float = 0.5  #: step reduction factor in the line search
+    max_backtracks: int = 40
+    refine_steps: int = 3  #: iterative refinement steps on the unregularised system
+    scale: bool = True  #: automatic objective and constraint scaling
+    kappa_sigma: float = 1e10  #: keeps duals within [mu/(k s), k mu/s] [WB06, (16)]
+    restoration: bool = True  #: feasibility phase when the line search fails [WB06, sec. 3.3]
+    max_restorations: int = 3  #: restoration phases per solve
+    restoration_kappa: float = 0.9  #: leave restoration once theta <= kappa theta_R [WB06]
+    #: the same for the second and later restorations of a run: the main method failed again
+    #: after a restoration, so the next one goes (nearly) all the way to feasibility
+    restoration_kappa_repeat: float = 1e-4
+    restoration_tol: float = 1e-8  #: KKT tolerance of the feasibility problem
+    #: a restoration that converges at a scaled l1 infeasibility at most this is taken as
+    #: having found the feasible region, and the main method resumes there (at most
+    #: max_restorations times), instead of "locally infeasible": the feasibility problem's
+    #: tolerance stops it near 1e-8, short of the main tolerance (seen: a paper-park step
+    #: declared infeasible at l1 1.5e-8 that the batched IPM solved to KKT 2e-11)
+    restoration_feasible_l1: float = 1e-6
+    warm_bound_push: float = 1e-9  #: push of a warm-start x into the bounds (relative)
+    warm_mult_push: float = 1e-9  #: floor of warm-start bound duals (scaled)
+    warm_mu_factor: float = 1e-3  #: warm-start mu = this times the warm point's KKT error
+    warm_max_iter: int = 40  #: iterations allowed to a warm start before the cold restart
+    #: a warm start first tries the active-set phase (module active_set: Newton's method on the
+    #: KKT conditions with the bounds the warm start says are active held fixed); off: the
+    #: interior point warm start alone (before the phase existed, bit for bit)
+    warm_active_set: bool = True
+    #: Newton steps allowed to the active-set phase (one KKT factorisation each, two where a
+    #: wrong inertia is corrected; docs/ipm.md: 10 against 8, 12 and 16 measured)
+    warm_active_set_max_iter: int = 10
+    #: what follows an active-set phase that is not accepted: "interior_point" (the interior
+    #: point warm start, then its cold restart) or "cold" (the cold solve at once: fewer
+    #: iterations on the sweep series, more on the random walk of bench_warmstart.py, whose
+    #: 40-turbine cold runs need 50 iterations; docs/ipm.md; the sweep uses "cold")
+    warm_active_set_fallback: str = "interior_point"
+    monotone: bool = False  #: monotone (Fiacco-McCormick) barrier updates from the start
+    #: KKT systems of at most this many rows (n + m) are factorised dense (docs/ipm.md)
+    dense_threshold: int = 100
+    #: after an optimal stop, one Newton step with the active bounds held (optimize/polish.py,
+    #: docs/ipm.md "Polishing"): the optimum to round-off rather than to tol
+    polish: bool = True
+    stall_window: int = 10  #: restoration when theta fell < 10 % over this many iterations
+    stall_feasibility: float = 1e-4  #: ... while the relative infeasibility is above this
+    stall_feasibility_repeat: float = 1e-6  #: the same once a restoration has run
+    stall_multiplier: float = 1e3  #: ... and the largest scaled multiplier is above this
+
+    def __post_init__(self) -> None:
+        if self.warm_active_set_fallback not in ("interior_point", "cold"):
+            raise ValueError(
+                "IPMOptions.warm_active_set_fallback must be 'interior_point' or 'cold', not "
+                f"{self.warm_active_set_fallback!r}"
+            )
+
+
+_DEFAULT_OPTIONS = IPMOptions()  # frozen: one instance serves every call without options
+
+
+@dataclass(frozen=True)
+class IPMResult:
+    """Outcome of :func:`solve_ipm`. Multipliers follow the sign convention of
+    :mod:`windcli.optimize.nlp` and are unscaled."""
+
+    status: SolverStatus
+    message: str
+    x: FloatArray
+    objective: float
+    lam_eq: FloatArray
+    lam_ineq: FloatArray
+    z_lower: FloatArray
+    z_upper: FloatArray
+    iterations: int
+    residuals: Residuals
+    history: tuple[IterationRecord, ...]
+    solve_time_s: float
+    objective_scale: float = 1.0
+    stats: dict[str, float] = field(default_factory=dict)
+    #: "cold" (no warm start given), "active_set" (the warm start's active-set phase converged:
+    #: ``iterations`` are its Newton steps, its ``history`` rows have phase "active_set"),
+    #: "used" (the interior point warm start converged) or "restarted" (it failed or ran out of
+    #: ``warm_max_iter``, or the active-set phase was not accepted with
+    #: ``warm_active_set_fallback="cold"``; the result is the cold solve's)
+    warm_start: str = "cold"
+    #: iterations spent in warm attempts that were abandoned: the active-set phase's Newton
+    #: steps when it was not accepted, plus the interior point warm attempt's when ``restarted``
+    #: (not included in ``iterations``)
+    warm_iterations_discarded: int = 0
+    #: iterations spent in restoration (feasibility) phases, included in ``iterations``
+    restoration_iterations: int = 0
+    #: l1 norm of the scaled constraint violation at ``x`` (``locally_infeasible``: the least
+    #: infeasibility found; its bound multipliers are then those of the feasibility problem)
+    infeasibility_l1: float = 0.0
+    #: row scaling of the equalities used (multiply c(x) by it to get the scaled violation)
+    eq_scale: FloatArray | None = None
+
+    @property
+    def success(self) -> bool:
+        return self.status.success
+
+    def warm(self) -> WarmStart:
+        """This result as a warm start for a neighbouring problem."""
+        return WarmStart(
+            x=self.x,
+            lam_eq=self.lam_eq,
+            z_lower=self.z_lower,
+            z_upper=self.z_upper,
+            lam_ineq=self.lam_ineq,
+        )
+
+
+@dataclass(frozen=True)
+class WarmStart:
+    """A previous primal-dual solution to start :func:`solve_ipm` from (unscaled, the sign
+    convention of :mod:`windcli.optimize.nlp`). ``IPMResult.warm()`` makes one."""
+
+    x: FloatArray
+    lam_eq: FloatArray
+    z_lower: FloatArray
+    z_upper: FloatArray
+    lam_ineq: FloatArray | None = None
+
+
+def solve_ipm(
+    problem: NonlinearProgram,
+    options: IPMOptions | None = None,
+    x0: FloatArray | None = None,
+    callback: Callable[[IterationRecord], None] | None = None,
+    warm_start: WarmStart | None = None,
+) -> IPMResult:
+    """Solve ``problem`` with the primal-dual predictor-corrector interior point method.
+
+    Parameters
+    ----------
+    problem : NonlinearProgram
+        Functions and sparse derivatives of the NLP.
+    options : IPMOptions, optional
+    x0 : array, optional
+        Starting point (``problem.initial_point()`` by default); pushed into the bounds' interior.
+        With ``warm_start`` it is only where the scaling is computed (as a cold start would).
+    callback : callable, optional
+        Called with each :class:`IterationRecord`.
+    warm_start : WarmStart, optional
+        A previous primal-dual solution (of a neighbouring problem) to start from, with the
+        safeguards of docs/ipm.md. Without general inequalities, and unless
+        ``warm_active_set`` is off, an active-set phase (module active_set) is tried first
+        (``result.warm_start`` says ``"active_set"`` when it is accepted). When the interior
+        point warm start does not converge within ``warm_max_iter`` iterations, the method
+        restarts cold (``result.warm_start`` says ``"restarted"``).
+
+    Returns
+    -------
+    IPMResult
+    """
+    opt = options or _DEFAULT_OPTIONS
+    res = _solve_ipm(problem, opt, x0, callback, warm_start)
+    if not opt.polish:
+        return res
+    from windcli.optimize.ipm.polish import polish_result
+
+    return polish_result(problem, res, opt)
+
+
+def _solve_ipm(
+    problem: NonlinearProgram,
+    opt: IPMOptions,
+    x0: FloatArray | None,
+    callback: Callable[[IterationRecord], None] | None,
+    warm_start: WarmStart | None,
+) -> IPMResult:
+    """:func:`solve_ipm` before the polish: the cold solve, or the warm start's phases."""
+    if warm_start is None:
+        return _solve(problem, opt, x0, callback)
+    t0 = time.perf_counter()
+    spent = 0  # Newton steps of an active-set phase that was not accepted
+    if opt.warm_active_set and problem.m_ineq == 0:
+        from windcli.optimize.ipm.active_set import solve_active_set
+
+        phase = solve_active_set(problem, opt, x0, warm_start, callback)
+        if phase.result is not None:
+            return phase.result
+        spent = phase.iterations
+        if opt.warm_active_set_fallback == "cold":
+            cold = _solve(problem, opt, x0, callback)
+            return replace(
+                cold,
+                warm_start="restarted",
+                warm_iterations_discarded=spent,
+                solve_time_s=time.perf_counter() - t0,
+            )
+    warm_opt = replace(opt, max_iter=min(opt.max_iter, opt.warm_max_iter))
+    res = _solve(problem, warm_opt, x0, callback, warm=warm_start)
+    if res.status is SolverStatus.OPTIMAL:
+        if not spent:
+            return replace(res, warm_start="used")
+        return replace(
+            res,
+            warm_start="used",
+            warm_iterations_discarded=spent,
+            solve_time_s=time.perf_counter() - t0,
+        )
+    cold = _solve(problem, opt, x0, callback)
+    return replace(
+        cold,
+        warm_start="restarted",
+        warm_iterations_discarded=spent + res.iterations,
+        solve_time_s=time.perf_counter() - t0,
+    )
+
+
+def _solve(
+    problem: NonlinearProgram,
+    opt: IPMOptions,
+    x0: FloatArray | None,
+    callback: Callable[[IterationRecord], None] | None,
+    warm: WarmStart | None = None,
+    stop: Callable[[FloatArray], bool] | None = None,
+    phase: str = "main",
+) -> IPMResult:
+    """One run of the method. ``stop(x)``, called after each iteration, ends the run (the
+    restoration phase's return test); a run with ``stop`` has no restoration of its own."""
+    t_start = time.perf_counter()
+    n, m, p = problem.n, problem.m_eq, problem.m_ineq
+    # Bounds are relaxed by bound_relax * max(1, |bound|) so that a slack cannot round to zero
+    # in floating point at the end of the run [WB06, sec. 3.5].
+    lo = np.asarray(problem.x_lower, dtype=float)
+    hi = np.asarray(problem.x_upper, dtype=float)
+    lo, hi = relaxed_bounds(lo, hi, opt.bound_relax)
+    has_l = np.isfinite(lo)
+    has_u = np.isfinite(hi)
+    il = np.flatnonzero(has_l)
+    iu = np.flatnonzero(has_u)
+
+    # ---- interior initial point [WB06, (3.6)-(3.7)] and scaling from derivatives there
+    x_cold = interior_point(
+        problem,
+        problem.initial_point() if x0 is None else x0,
+        opt.bound_push,
+        opt.bound_frac,
+    )
+    # a warm start is scaled as the cold start would be, so that both stop at the same test
+    g_cold: FloatArray | None = None
+    jac_cold: sp.spmatrix | None = None
+    if opt.scale:
+        scaling, g_cold, jac_cold = scaling_at(problem, x_cold)
+    else:
+        scaling = Scaling.identity(m, p)
+    obj_scale, c_scale, h_scale = scaling.objective, scaling.eq, scaling.ineq
+    if warm is None:
+        x = x_cold
+    else:
+        x = interior_point(problem, warm.x, opt.warm_bound_push, opt.warm_bound_push)
+
+    no_h = np.zeros(0)  # h without inequalities (never written to)
+
+    def evaluate(x: FloatArray) -> tuple[float, FloatArray, FloatArray]:
+        f = obj_scale * problem.objective(x)
+        c = c_scale * problem.eq_constraints(x)
+        h = h_scale * problem.ineq_constraints(x) if p else no_h
+        return f, c, h
+
+    f, c, h = evaluate(x)
+    push_s = opt.bound_push if warm is None else opt.warm_bound_push
+    s = np.maximum(-h, push_s) if p else np.zeros(0)  # slack for h(x) + s = 0
+    # Bound slacks are state, updated with the steps rather than recomputed as x - lo, so that
+    # they stay positive in floating point when they are far below the resolution of x.
+    sl = x[il] - lo[il]
+    su = hi[iu] - x[iu]
+    lam = np.zeros(m)
+    nu = np.full(p, opt.z_init)
+    zl = np.full(il.size, opt.z_init)
+    zu = np.full(iu.size, opt.z_init)
+    n_comp = il.size + iu.size + p
+    if warm is not None:
+        lam, zl, zu, nu = _warm_duals(warm, opt, scaling, il, iu, sl, su, s)
+
+    # the augmented system: dense (LAPACK) below dense_threshold rows, sparse (SuperLU) above
+    kkt: KKTSystem | DenseKKTSystem
+    if n + m <= opt.dense_threshold:
+        kkt = DenseKKTSystem(n, m, opt.delta_c, opt.refine_steps)
+    else:
+        kkt = KKTSystem(n, m, opt.delta_c, opt.refine_steps)
+    history: list[IterationRecord] = []
+    delta_w_last = 0.0
+    filter_ = Filter()
+    # predictor-corrector until its safeguard switches to monotone mode (or monotone from the
+    # start: the restoration phase)
+    monotone = opt.monotone
+    delta_w_boost = 0.0  # extra primal regularisation after a failed line search
+    boosts = 0
+    mu_bar = -1.0 if opt.monotone else 0.0  # < 0: set from the first iterate's mu
+    theta_max: float | None = None
+    theta_min = 0.0
+    status = SolverStatus.ITERATION_LIMIT
+    message = ""
+    alpha_p = alpha_d = 1.0
+    it = 0
+    feas = stat = comp = np.inf
+    small_steps = 0
+    restorations = resto_iterations = 0
+    infeasible_point: IPMResult | None = None
+    theta_log: list[float] = []  # infeasibility at each iteration (stall test)
+    wt = _empty_csr(n, n)
+    no_rows = _empty_csr(0, n)  # J_h without inequalities
+
+    eq_rows: list[FloatArray | None] = [None, None]  # (indptr, c_scale of each stored entry)
+
+    def scale_eq(a: sp.spmatrix) -> sp.csr_matrix:
+        """_scale_rows(a, c_scale), with c_scale gathered per stored entry once per pattern."""
+        a = as_csr(a)
+        if eq_rows[0] is not a.indptr:
+            eq_rows[0], eq_rows[1] = a.indptr, c_scale[nnz_rows(a)]
+        scale = eq_rows[1]
+        assert scale is not None
+        return with_data(a, a.data * scale)
+
+    def derivatives(x: FloatArray) -> tuple[FloatArray, sp.csr_matrix, sp.csr_matrix]:
+        g = obj_scale * problem.gradient(x)
+        jc = scale_eq(problem.eq_jacobian(x))
+        jh = _scale_rows(problem.ineq_jacobian(x), h_scale) if p else no_rows
+        return g, jc, jh
+
+    if x is x_cold and g_cold is not None and jac_cold is not None:
+        # the scaling's own gradient and Jacobian at this very point (the same numbers as
+        # derivatives(x) would compute again)
+        g = obj_scale * g_cold
+        jc = scale_eq(jac_cold)
+        jh = _scale_rows(problem.ineq_jacobian(x), h_scale) if p else no_rows
+    else:
+        g, jc, jh = derivatives(x)
+    if warm is not None and n_comp:
+        # ---- warm start: move the previous solution onto the central path at the barrier
+        # parameter its KKT error for this problem asks for (docs/ipm.md, "Warm start")
+        rd0 = g + rmatvec(jc, lam) + (rmatvec(jh, nu) if p else 0.0)
+        rd0[il] -= zl
+        rd0[iu] += zu
+        dn0 = max([float(np.max(np.abs(a))) for a in (lam, nu, zl, zu) if a.size] or [0.0])
+        xn0 = float(np.max(np.abs(x))) if n else 0.0
+        err0 = max(
+            float(np.max(np.abs(c), initial=0.0)) / (1.0 + xn0),
+            float(np.max(np.abs(rd0), initial=0.0)) / (1.0 + dn0),
+        )
+        mu_w = opt.warm_mu_factor * err0
+        if mu_w > 0.0:
+            width = hi - lo
+            cap_l = np.minimum(
+                opt.bound_push * np.maximum(1.0, np.abs(lo[il])), opt.bound_frac * width[il]
+            )
+            cap_u = np.minimum(
+                opt.bound_push * np.maximum(1.0, np.abs(hi[iu])), opt.bound_frac * width[iu]
+            )
+            sl_new = np.maximum(sl, np.minimum(mu_w / zl, cap_l))
+            su_new = np.maximum(su, np.minimum(mu_w / zu, cap_u))
+            x = x.copy()
+            x[il] += sl_new - sl
+            x[iu] -= su_new - su
+            sl, su = x[il] - lo[il], hi[iu] - x[iu]
+            zl = np.maximum(zl, mu_w / sl)
+            zu = np.maximum(zu, mu_w / su)
+            if p:
+                nu = np.maximum(nu, mu_w / s)
+            f, c, h = evaluate(x)
+            g, jc, jh = derivatives(x)
+
+    fr = Frame(n, m, p, il, iu)
+    joined: tuple[FloatArray, ...] | None = None  # see the end of the loop
+    logs_at: tuple[FloatArray, float] | None = None
+    theta_at: tuple[FloatArray, float] | None = None
+
+    while True:
+        # the point and its measures (st is the iteration's state below: nothing changes x, s
+        # or the duals before the step)
+        st = Iterate(x, s, sl, su, lam, nu, zl, zu, f, c, h, g, jc, jh)
+        if (
+            joined is not None
+            and joined[0] is sl
+            and joined[1] is su
+            and joined[2] is zl
+            and joined[3] is zu
+        ):  # the last step made [sl, su] and [zl, zu] as one array each
+            st.__dict__["_primal_slacks"], st.__dict__["_duals"] = joined[4], joined[5]
+            if logs_at is not None and logs_at[0] is joined[4]:
+                st.__dict__["_logs"] = logs_at[1]  # the barrier's sum of logs here
+        me = measures(fr, st)
+        feas, stat, comp, rd, mu = me.feas, me.stat, me.comp, me.rd, me.mu
+        if not (math.isfinite(feas) and math.isfinite(stat) and math.isfinite(comp)):
+            status = SolverStatus.NUMERICAL_FAILURE
+            message = "Non-finite residuals."
+            break
+        if feas <= opt.tol and stat <= opt.tol and comp <= opt.tol:
+            status = SolverStatus.OPTIMAL
+            break
+        if it >= opt.max_iter:
+            status = SolverStatus.ITERATION_LIMIT
+            break
+        it += 1
+
+        # ---- KKT matrix
+        w = problem.lagrangian_hessian(x, obj_scale, c_scale * lam, h_scale * nu if p else nu)
+        # Sigma = Z_l/(X-L) + Z_u/(U-X): [zl/sl, zu/su] by one division of the concatenations,
+        # summed into x's order by one bincount (il, iu hold each index once, so each entry is
+        # 0 + zl/sl + zu/su: the same as setting zl/sl and adding zu/su, as 0 + v is v for the
+        # v > 0 here)
+        n_b = il.size + iu.size
+        sig = np.bincount(
+            fr.bounded, weights=st.duals[:n_b] / st.primal_slacks[:n_b], minlength=n
+        ).astype(float, copy=False)
+        wt = as_csr(w)
+        if p:
+            wt = sp.csr_matrix(wt + jh.T @ sp.diags_array(nu / s) @ jh)
+
+        # ---- inertia correction [WB06, Alg. IC]; after a failed line search the iteration is
+        # repeated with a stronger regularisation (delta_w_boost), which shortens and turns the
+        # step towards steepest descent where the reduced Hessian is nearly singular
+        inertia = correct_inertia(
+            kkt, wt, jc, sig, delta_w_boost, delta_w_last, opt.delta_w_init, opt.delta_w_max
+        )
+        delta_w = inertia.delta_w
+        if not inertia.ok:
+            status = SolverStatus.NUMERICAL_FAILURE
+            message = "The KKT matrix could not be made to have the right inertia."
+            break
+        if inertia.corrected:
+            delta_w_last = delta_w
+
+        # floor: mu is not driven far below what the stopping test needs (mu at 1e-26 makes
+        # Sigma = Z/S explode and the last steps fail) [WB06, mu_min]
+        mu_min = opt.mu_min_factor * opt.tol * (1.0 + me.xnorm) / max(n_comp, 1)
+        if not monotone:
+            # ---- predictor (affine scaling), then the corrector's target [Meh92]
+            products = affine_rhs(st)
+            # [sl zl, su zu] as one array: affine_rhs's parts are views of one product
+            affine = newton_direction(
+                fr, st, kkt, rd, *products, r_bounded=st.__dict__["_xz"][: il.size + iu.size]
+            )
+            tgt = mehrotra_target(
+                fr,
+                st,
+                affine,
+                mu,
+                feas,
+                comp,
+                opt.tol,
+                opt.sigma_min,
+                opt.sigma_max,
+                mu_min,
+                products,
+            )
+        else:
+            # ---- monotone (Fiacco-McCormick) safeguard mode [WB06, sec. 2.1]
+            tgt, mu_bar, decreased = monotone_target(fr, st, mu, mu_bar, feas, stat, mu_min)
+            if decreased:
+                filter_.clear()
+        target, sigma = tgt.target, tgt.sigma
+        d = newton_direction(fr, st, kkt, rd, tgt.r_l, tgt.r_u, tgt.r_s, tgt.r_bounded)
+        dlam, dnu = d.dlam, d.dnu
+
+        tau = min(max(opt.tau_min, 1.0 - mu), 1.0 - 1e-12)  # < 1: stay strictly interior
+        ap_max, ad_max = max_steps(fr, st, d, tau)
+
+        # ---- filter line search [WB06, sec. 2.3] (module ipm_filter)
+        mu_t = max(target, 0.0)
+        # theta of this point: the line search computed it when it accepted the point
+        theta0 = theta_at[1] if theta_at is not None and theta_at[0] is c else None
+        if theta0 is None:
+            theta0 = infeasibility(p, c, h, s)
+        if theta_max is None:
+            theta_max = 1e4 * max(1.0, theta0)
+            theta_min = 1e-4 * max(1.0, theta0)
+        ref = reference_point(fr, st, d, mu_t, theta_min, theta_max, theta0)
+        ls = filter_line_search(
+            fr,
+            st,
+            d,
+            ref,
+            filter_,
+            ap_max,
+            tau,
+            mu_t,
+            evaluate,
+            kkt,
+            opt.armijo_eta,
+            opt.backtrack,
+            opt.max_backtracks,
+        )
+        accepted, f_type, alpha, backtracks = ls.accepted, ls.f_type, ls.alpha, ls.backtracks
+        x_new, s_new, f_new, c_new, h_new, step_x = ls.x, ls.s, ls.f, ls.c, ls.h, ls.step_x
+        # stall test: the infeasibility has not dropped by 10 % over stall_window iterations
+        # while far above the tolerance, and the multipliers diverge (scaled, > 1e3: the
+        # signature of constraints that cannot be met; feasible problems have O(1) scaled
+        # multipliers): restoration now, without the safeguards below, which cost iterations
+        # and do not help there
+        theta_log.append(theta0)
+        can_restore = (
+            opt.restoration
+            and stop is None
+            and restorations < opt.max_restorations
+            and feas > opt.tol
+        )
+        stalled = (
+            can_restore
+            and len(theta_log) > opt.stall_window
+            and feas > (opt.stall_feasibility if not restorations else opt.stall_feasibility_repeat)
+            and theta0 > 0.9 * theta_log[-1 - opt.stall_window]
+            and (
+                restorations > 0  # a restoration ran already: the stall alone is enough
+                or max(
+                    float(np.max(np.abs(lam), initial=0.0)),
+                    float(np.max(zl, initial=0.0)),
+                    float(np.max(zu, initial=0.0)),
+                    float(np.max(nu, initial=0.0)),
+                )
+                > opt.stall_multiplier
+            )
+        )
+        if not accepted or stalled:
+            if not stalled and boosts < opt.max_boosts:
+                boosts += 1
+                delta_w_boost = max(opt.delta_w_init, 100.0 * max(delta_w, delta_w_boost))
+                continue
+            if not stalled and not monotone:
+                # Safeguard: the predictor-corrector's aggressive mu (complementarity far ahead
+                # of feasibility and stationarity, typically in a nonconvex region) left no
+                # acceptable step. Continue from this point in monotone mode with mu_bar at the
+                # size of the remaining KKT error.
+                monotone = True
+                mu_bar = max(mu, 0.1 * max(feas, stat), mu_min)
+                filter_.clear()
+                boosts = 0
+                delta_w_boost = 0.0
+                continue
+            if can_restore:
+                # ---- restoration phase [WB06, sec. 3.3]: minimise the infeasibility from here
+                restorations += 1
+                filter_.augment(theta0, f)
+                resto = _restore(
+                    problem,
+                    opt,
+                    x,
+                    c_scale,
+                    h_scale,
+                    theta0,
+                    opt.restoration_kappa if restorations == 1 else opt.restoration_kappa_repeat,
+                    list(filter_.entries),
+                    theta_max,
+                    evaluate,
+                    it,
+                    callback,
+                )
+                history.extend(resto.result.history)
+                it += resto.result.iterations
+                resto_iterations += resto.result.iterations
+                x_r = resto.result.x[:n]
+                if resto.returned or resto.feasible:
+                    # resume the main method at the restored point [WB06, sec. 3.3]
+                    x = x_r
+                    f, c, h = evaluate(x)
+                    sl = x[il] - lo[il]
+                    su = hi[iu] - x[iu]
+                    if p:
+                        s = np.maximum(-h, max(mu, opt.warm_bound_push))
+                    # bound duals from the feasibility problem, kept within the safeguard
+                    # band around its final complementarity (not reset to z_init: a jump of
+                    # mu to ~1 would make the next steps tiny)
+                    mu_f = max(resto.result.stats.get("mu", mu), mu_min)
+                    k_s = opt.kappa_sigma
+                    zl = np.clip(resto.result.z_lower[:n][il], mu_f / (k_s * sl), k_s * mu_f / sl)
+                    zu = np.clip(resto.result.z_upper[:n][iu], mu_f / (k_s * su), k_s * mu_f / su)
+                    nu = np.full(p, opt.z_init)
+                    g, jc, jh = derivatives(x)
+                    lam = _least_squares_multipliers(kkt, wt, jc, g, zl, zu, il, iu)
+                    if not resto.returned:
+                        filter_.clear()
+                    theta_log.clear()
+                    boosts = 0
+                    delta_w_boost = 0.0
+                    continue
+                x, sl, su = x_r, x_r[il] - lo[il], hi[iu] - x_r[iu]
+                f, c, h = evaluate(x)
+                infeasible_point = resto.result
+                if resto.result.status is SolverStatus.OPTIMAL:
+                    status = SolverStatus.LOCALLY_INFEASIBLE
+                    message = (
+                        f"{TERMINATION_MESSAGES[status]} (restoration phase: least scaled l1 "
+                        f"infeasibility {resto.l1:.3g} after {resto.result.iterations} "
+                        "iterations)"
+                    )
+                elif resto.result.status is SolverStatus.ITERATION_LIMIT:
+                    status = SolverStatus.ITERATION_LIMIT
+                    message = (
+                        f"{TERMINATION_MESSAGES[status]} ({opt.max_iter} iterations, the last "
+                        f"{resto.result.iterations} in the restoration phase)"
+                    )
+                elif _infeasibility_stationary(jc, c):
+                    status = SolverStatus.LOCALLY_INFEASIBLE
+                    message = (
+                        f"{TERMINATION_MESSAGES[status]} (restoration phase: "
+                        f"{resto.result.status.value}, l1 infeasibility {resto.l1:.3g})"
+                    )
+                else:
+                    status = SolverStatus.NUMERICAL_FAILURE
+                    message = (
+                        "The line search could not find an acceptable step and the restoration "
+                        f"phase did not converge ({resto.result.status.value}: "
+                        f"{resto.result.message})."
+                    )
+                break
+            status = SolverStatus.NUMERICAL_FAILURE
+            message = "The line search could not find an acceptable step."
+            if feas > opt.tol and _infeasibility_stationary(jc, c):
+                status = SolverStatus.LOCALLY_INFEASIBLE
+                message = ""
+            break
+        delta_w_boost = 0.0 if delta_w_boost < 1e-12 else delta_w_boost / 10.0
+        boosts = 0
+        if not f_type:  # h-type step: remember where we were [WB06, (22)]
+            filter_.augment(theta0, f)
+        alpha_p = alpha
+        alpha_d = ad_max
+        assert x_new is not None and s_new is not None
+        x, s, f, c, h = x_new, s_new, f_new, c_new, h_new
+        # the bound slacks and duals as the concatenations [sl, su] and [zl, zu] (sl, su, zl
+        # and zu are views of them): [sl + dx[il], su - dx[iu]] is [sl, su] + dx[bounded] *
+        # bound_sign exactly, and each operation below is elementwise, so the same numbers
+        # group by group as before, in fewer calls
+        n_b = il.size + iu.size
+        if ls.slacks is not None:  # the line search formed them so, for its barrier value
+            sb = ls.slacks
+        else:
+            sb = st.primal_slacks[:n_b] + step_x[fr.bounded] * fr.bound_sign
+        sl, su = sb[: il.size], sb[il.size :]
+        lam = lam + alpha_p * dlam  # equality multipliers move with the primal step [WB06]
+        zb = st.duals[:n_b] + alpha_d * d.duals[:n_b]
+        zl, zu = zb[: il.size], zb[il.size :]
+        if p:
+            nu = nu + alpha_d * dnu
+        # keep the primal-dual Hessian close to the primal one [WB06, (16)], around the
+        # complementarity actually reached (not the predictor-corrector target, which can be
+        # 1e-40 in the last iterations and would wipe out the bound multipliers)
+        gap_new = sl @ zl + su @ zu + (s @ nu if p else 0.0)  # s @ nu: 0.0 when empty
+        mu_new = (float(gap_new) / n_comp) if n_comp else 0.0
+        if mu_new > 0:
+            k_s = opt.kappa_sigma
+            # np.clip(a, lo, hi) is minimum(maximum(a, lo), hi); written out, without its
+            # dispatch layer (the same numbers)
+            zb = np.minimum(np.maximum(zb, mu_new / (k_s * sb)), k_s * mu_new / sb)
+            zl, zu = zb[: il.size], zb[il.size :]
+            if p:
+                nu = np.minimum(np.maximum(nu, mu_new / (k_s * s)), k_s * mu_new / s)
+        # the next Iterate's concatenations are these (no inequalities: s, nu are empty)
+        joined = None if p else (sl, su, zl, zu, sb, zb)
+        logs_at = (sb, ls.logs) if ls.slacks is not None else None  # sum of log(sb)
+        theta_at = (c, ls.theta)  # the accepted point's infeasibility, for the next iteration
+        g, jc, jh = derivatives(x)
+        rec = IterationRecord(
+            iteration=it,
+            objective=f / obj_scale,
+            primal_infeasibility=float(np.abs(c / c_scale).max()) if m else 0.0,
+            dual_infeasibility=me.rd_max,  # float(np.abs(rd).max()), rd of this iteration
+            complementarity=mu,
+            sigma=sigma,
+            alpha_primal=alpha_p,
+            alpha_dual=alpha_d,
+            delta_w=delta_w,
+            backtracks=backtracks,
+            phase=phase,
+        )
+        history.append(rec)
+        if callback is not None:
+            callback(rec)
+        if stop is not None and stop(x):
+            status = SolverStatus.OPTIMAL
+            message = "stopped by the caller's test"
+            break
+        small_steps = small_steps + 1 if alpha_p < 1e-10 else 0
+        if small_steps >= 5:
+            if feas > opt.tol and _infeasibility_stationary(jc, c):
+                status = SolverStatus.LOCALLY_INFEASIBLE
+            else:
+                status = SolverStatus.NUMERICAL_FAILURE
+                message = "The step length stayed below 1e-10 for five iterations."
+            break
+
+    if not (
+        st.x is x
+        and st.s is s
+        and st.lam is lam
+        and st.nu is nu
+        and st.zl is zl
+        and st.zu is zu
+        and st.sl is sl
+        and st.su is su
+        and st.c is c
+        and st.h is h
+        and st.g is g
+        and st.jc is jc
+        and st.jh is jh
+        and st.f == f
+    ):  # the point moved since the measures at the top of the last iteration
+        me = measures(fr, Iterate(x, s, sl, su, lam, nu, zl, zu, f, c, h, g, jc, jh))
+    feas, stat, comp, rd, mu = me.feas, me.stat, me.comp, me.rd, me.mu
+    if status is SolverStatus.ITERATION_LIMIT and not message:
+        message = f"{TERMINATION_MESSAGES[status]} ({opt.max_iter} iterations)"
+    message = message or TERMINATION_MESSAGES[status]
+
+    # ---- unscale multipliers to the problem's units
+    lam_u = c_scale * lam / obj_scale
+    nu_u = h_scale * nu / obj_scale
+    zl_full = np.zeros(n)
+    zu_full = np.zeros(n)
+    zl_full[il] = zl / obj_scale
+    zu_full[iu] = zu / obj_scale
+    rd_u = rd / obj_scale
+    # array methods, not np.max/np.sum's dispatch layer (the same reductions)
+    comp_abs = max(
+        [
+            float(a.max())
+            for a in (
+                sl * zl_full[il],
+                su * zu_full[iu],
+                s * nu_u,
+            )
+            if a.size
+        ]
+        or [0.0]
+    )
+    primal_abs = max(
+        float(np.abs(c / c_scale).max()) if m else 0.0,
+        float(np.maximum(h / h_scale, 0.0).max()) if p else 0.0,
+    )
+    l1 = float(np.abs(c).sum() + (np.maximum(h, 0.0).sum() if p else 0.0))
+    if infeasible_point is not None:
+        # the feasibility problem's multipliers: lam per unit of c_i, z per unit of x, both in
+        # units of the scaled l1 infeasibility (docs/ipm.md)
+        lam_u = c.copy()
+        zl_full = infeasible_point.z_lower[:n].copy()
+        zu_full = infeasible_point.z_upper[:n].copy()
+    residuals = Residuals(
+        feasibility=feas,
+        stationarity=stat,
+        complementarity=comp,
+        primal_abs=primal_abs,
+        dual_abs=float(np.abs(rd_u).max()) if n else 0.0,
+        complementarity_abs=comp_abs,
+    )
+    if infeasible_point is not None:
+        # the violation is the main problem's; stationarity and complementarity are those of
+        # the feasibility problem whose solution x is (the main duals mean nothing there)
+        rr = infeasible_point.residuals
+        residuals = replace(
+            residuals,
+            stationarity=rr.stationarity,
+            complementarity=rr.complementarity,
+            dual_abs=rr.dual_abs,
+            complementarity_abs=rr.complementarity_abs,
+        )
+    return IPMResult(
+        status=status,
+        message=message,
+        x=x,
+        objective=f / obj_scale,
+        lam_eq=lam_u,
+        lam_ineq=nu_u,
+        z_lower=zl_full,
+        z_upper=zu_full,
+        iterations=it,
+        residuals=residuals,
+        history=tuple(history),
+        solve_time_s=time.perf_counter() - t_start,
+        objective_scale=obj_scale,
+        stats={
+            "factorisations": float(kkt.factorisations),
+            "restorations": float(restorations),
+            "mu": float(mu),
+        },
+        restoration_iterations=resto_iterations,
+        infeasibility_l1=l1,
+        eq_scale=c_scale,
+    )
+
+
+@functools.lru_cache(maxsize=16)
+def _empty_csr(rows: int, cols: int) -> sp.csr_matrix:
+    """An all-zero CSR matrix, shared (read only: nothing writes to it; a scipy construction
+    is ~40 us, twice per solve before)."""
+    return sp.csr_matrix((rows, cols))
+
+
+def _scale_rows(a: sp.spmatrix, scale: FloatArray) -> sp.csr_matrix:
+    """diag(scale) @ a, keeping a's pattern (explicit zeros included; index arrays shared with
+    ``a``, not validated again: windcli.network.forms.with_data)."""
+    a = as_csr(a)
+    return with_data(a, a.data * scale[nnz_rows(a)])
+
+
+def _infeasibility_stationary(jc: sp.csr_matrix, c: FloatArray) -> bool:
+    """True when x is (nearly) a stationary point of ||c||^2 with c != 0: J^T c ~ 0."""
+    cn = float(np.linalg.norm(c))
+    if cn == 0.0:
+        return False
+    return float(np.linalg.norm(jc.T @ c)) <= 1e-6 * cn
+
+
+def _warm_duals(
+    warm: WarmStart,
+    opt: IPMOptions,
+    scaling: Scaling,
+    il: npt.NDArray[np.int64],
+    iu: npt.NDArray[np.int64],
+    sl: FloatArray,
+    su: FloatArray,
+    s: FloatArray,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Scaled duals (lam, z_l, z_u, nu) of a warm start, safeguarded.
+
+    * multipliers scaled as the run scales the problem (lam~ = lam s_f / d_c, z~ = z s_f);
+    * bound duals floored at ``warm_mult_push`` (strictly interior).
+    """
+    sf, dc, dh = scaling.objective, scaling.eq, scaling.ineq
+    lam = np.asarray(warm.lam_eq, dtype=float) * sf / dc
+    zl = np.maximum(np.asarray(warm.z_lower, dtype=float)[il] * sf, opt.warm_mult_push)
+    zu = np.maximum(np.asarray(warm.z_upper, dtype=float)[iu] * sf, opt.warm_mult_push)
+    if s.size:
+        nu0 = warm.lam_ineq if warm.lam_ineq is not None else np.full(s.size, opt.z_init / sf)
+        nu = np.maximum(np.asarray(nu0, dtype=float) * sf / dh, opt.warm_mult_push)
+    else:
+        nu = np.zeros(0)
+    return lam, zl, zu, nu
+
+
+@dataclass(frozen=True)
+class _Restoration:
+    """Outcome of a restoration phase."""
+
+    result: IPMResult  #: the run on the feasibility problem
+    returned: bool  #: ended at a point the main method's filter accepts
+    feasible: bool  #: converged to a point that meets the main constraints
+    l1: float  #: scaled l1 infeasibility of the main problem at the final x
+
+
+def _restore(
+    problem: NonlinearProgram,
+    opt: IPMOptions,
+    x: FloatArray,
+    c_scale: FloatArray,
+    h_scale: FloatArray,
+    theta_r: float,
+    kappa: float,
+    filter_entries: list[tuple[float, float]],
+    theta_max: float | None,
+    evaluate: Callable[[FloatArray], tuple[float, FloatArray, FloatArray]],
+    it: int,
+    callback: Callable[[IterationRecord], None] | None,
+) -> _Restoration:
+    """Minimise the scaled infeasibility from ``x`` (module restoration) [WB06, sec. 3.3].
+
+    A cold run of the method on the feasibility problem from x_R = x, left as soon as a point is
+    acceptable to the main filter (augmented with x_R) with theta <= kappa theta_R.
+    """
+    n = problem.n
+    feas_problem = FeasibilityProblem(problem, c_scale, h_scale, x)
+    limit = np.inf if theta_max is None else theta_max
+    fired = [False]
+
+    def back_to_main(z: FloatArray) -> bool:
+        f_, c_, h_ = evaluate(z)
+        theta = float(np.sum(np.abs(c_)) + np.sum(np.maximum(h_, 0.0)))
+        if not np.isfinite(theta) or theta > limit:
+            return False
+        if theta > kappa * theta_r:
+            return False
+        if any(theta >= th_j and f_ >= f_j for th_j, f_j in filter_entries):
+            return False
+        fired[0] = True
+        return True
+
+    def offset(rec: IterationRecord) -> None:
+        if callback is not None:
+            callback(replace(rec, iteration=it + rec.iteration))
+
+    # the restoration shares the run's iteration budget: max_iter bounds main + restoration
+    ropt = replace(opt, tol=max(opt.tol, opt.restoration_tol), max_iter=max(1, opt.max_iter - it))
+    res = _solve(feas_problem, ropt, x, offset, stop=back_to_main, phase="restoration")
+    res = replace(res, history=tuple(replace(r, iteration=it + r.iteration) for r in res.history))
+    xr = res.x[:n]
+    _, c_x, h_x = evaluate(xr)
+    l1 = float(np.sum(np.abs(c_x)) + np.sum(np.maximum(h_x, 0.0)))
+    viol = max(float(np.max(np.abs(c_x), initial=0.0)), float(np.max(h_x, initial=0.0)))
+    feasible = (
+        not fired[0]
+        and res.status is SolverStatus.OPTIMAL
+        and (
+            viol / (1.0 + float(np.max(np.abs(xr), initial=0.0))) <= opt.tol
+            or l1 <= opt.restoration_feasible_l1
+        )
+    )
+    return _Restoration(res, fired[0], feasible, l1)
+
+
+def _least_squares_multipliers(
+    kkt: KKTSystem | DenseKKTSystem,
+    w: sp.csr_matrix,
+    jac: sp.csr_matrix,
+    g: FloatArray,
+    zl: FloatArray,
+    zu: FloatArray,
+    il: npt.NDArray[np.int64],
+    iu: npt.NDArray[np.int64],
+) -> FloatArray:
+    """lam minimising ||g - z_l + z_u + J^T lam||_2, from [[I, J^T], [J, 0]] (IPOPT's
+    least-squares multiplier estimate); zero when it is large (> 1e3) or the system singular."""
+    n, m = jac.shape[1], jac.shape[0]
+    w0 = as_csr(w).copy()
+    w0.data[:] = 0.0
+    ok, _, _ = kkt.factorise(w0, jac, np.ones(n), 0.0)
+    if not ok or m == 0:
+        return np.zeros(m)
+    r = g.copy()
+    r[il] -= zl
+    r[iu] += zu
+    lam = kkt.solve(np.concatenate([-r, np.zeros(m)]))[n:]
+    if not np.all(np.isfinite(lam)) or float(np.max(np.abs(lam))) > 1e3:
+        return np.zeros(m)
+    return np.asarray(lam)

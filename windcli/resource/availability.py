@@ -1,0 +1,187 @@
+"""Available power Po and minimum deloaded power Pmin of each turbine, eq. (6) and (19).
+
+Po comes from ``--available`` (MW) or from ``--wind`` (m/s, one or per turbine) through each
+turbine's model (``[[turbine]] model`` of the park, ``data/turbines/NAME.toml``): the optimum
+power (10)-(16), capped at the rated power above rated wind, 0 where the turbine is stopped
+(outside cut-in / cut-out). The paper's model is calibrated so that 12 m/s gives the paper's
+0.5685 MW (sec. III-A; docs/turbine.md). Pmin = k_del Po with k_del = 1 - deload_pct/100,
+eqs. (18)-(19).
+
+A stopped turbine (wind outside cut-in / cut-out, or an available power of 0) injects neither P
+nor Q: its limits (6)-(7) are 0..0. The paper has no stopped turbines; a DFIG at standstill has no
+rotor current to control, so its reactive capability (7) is taken as zero (docs/crosscheck.md).
+An available power above the turbine's rated power (its model's ``rated_power_mw``) is bad input.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from windcli.core.errors import InputError
+from windcli.network.park import Park
+
+FloatArray = npt.NDArray[np.float64]
+
+#: (wind speed [m/s], available power [MW]) points the paper states, sec. III-A; the turbine
+#: model reproduces them (tests/test_turbine.py)
+PAPER_POWER_CURVE_MW = {12.0: 0.5685}
+
+
+@dataclass(frozen=True)
+class Availability:
+    """Po, Pmin and the Q limits per turbine [MW, MVAr], the stopped mask, and their source.
+
+    The fields are kept consistent on construction (also through ``dataclasses.replace``): a
+    turbine with Po = 0 is stopped, and a stopped turbine has Po = Pmin = 0 and Q limits 0..0.
+    """
+
+    p_max_mw: FloatArray
+    p_min_mw: FloatArray
+    source: str
+    #: per turbine: reactive power limits of eq. (7) [MVAr]: the park's, 0..0 where stopped
+    q_min_mvar: FloatArray
+    q_max_mvar: FloatArray
+    #: per turbine: True where the turbine is stopped (wind outside cut-in / cut-out, or Po = 0)
+    stopped: npt.NDArray[np.bool_]
+    #: per turbine: wind speed [m/s] when Po came from --wind (else None)
+    wind_ms: FloatArray | None = None
+
+    def __post_init__(self) -> None:
+        p_max = np.asarray(self.p_max_mw, dtype=float)
+        stopped = np.asarray(self.stopped, dtype=bool) | (p_max <= 0.0)
+        object.__setattr__(self, "stopped", stopped)
+        object.__setattr__(self, "p_max_mw", np.where(stopped, 0.0, p_max))
+        for name in ("p_min_mw", "q_min_mvar", "q_max_mvar"):
+            arr = np.asarray(getattr(self, name), dtype=float)
+            object.__setattr__(self, name, np.where(stopped, 0.0, arr))
+
+    @property
+    def running(self) -> npt.NDArray[np.bool_]:
+        return ~self.stopped
+
+    @classmethod
+    def for_park(
+        cls,
+        park: Park,
+        p_max_mw: FloatArray,
+        source: str,
+        *,
+        stopped: npt.NDArray[np.bool_] | None = None,
+        wind_ms: FloatArray | None = None,
+    ) -> Availability:
+        """Pmin from the park's deload (eqs. (18)-(19)) and the park's Q limits, 0 where
+        stopped."""
+        p_max = np.asarray(p_max_mw, dtype=float)
+        base = park.s_mva
+        return cls(
+            p_max_mw=p_max,
+            p_min_mw=(1.0 - park.turbine_deload_pct / 100.0) * p_max,  # eqs. (18)-(19)
+            source=source,
+            q_min_mvar=park.turbine_q_min_pu * base,
+            q_max_mvar=park.turbine_q_max_pu * base,
+            stopped=np.zeros(park.n_turbine, dtype=bool) if stopped is None else stopped,
+            wind_ms=wind_ms,
+        )
+
+
+def per_turbine(values: Sequence[float], park: Park, option: str, unit: str) -> FloatArray:
+    """Broadcast one value to every turbine or check a per-turbine list's length and values."""
+    arr = np.asarray(values, dtype=float)
+    if arr.size == 1:
+        arr = np.full(park.n_turbine, arr.item())
+    elif arr.size != park.n_turbine:
+        raise InputError(
+            option,
+            "count",
+            arr.size,
+            f"1 value or one per turbine ({park.n_turbine} in {park.source})",
+        )
+    bad = np.flatnonzero(~np.isfinite(arr) | (arr < 0))
+    if bad.size:
+        i = int(bad[0])
+        raise InputError(
+            option,
+            f"value for {park.turbine_names[i]}",
+            float(arr[i]),
+            f"a finite, non-negative power or speed [{unit}]",
+        )
+    return arr
+
+
+def resolve_availability(
+    park: Park,
+    available_mw: Sequence[float] | None = None,
+    wind_ms: Sequence[float] | None = None,
+) -> Availability:
+    """Po and Pmin for every turbine of ``park`` (default: 12 m/s everywhere)."""
+    if available_mw is not None and wind_ms is not None:
+        raise InputError("--available/--wind", "options", "both", "only one of them")
+    if available_mw is not None:
+        p_max = per_turbine(available_mw, park, "--available", "MW")
+        rated = rated_power_mw(park)
+        over = np.flatnonzero(p_max > rated)
+        if over.size:
+            i = int(over[0])
+            raise InputError(
+                "--available",
+                f"value for {park.turbine_names[i]}",
+                float(p_max[i]),
+                f"at most its rated power, {rated[i]:g} MW (turbine model "
+                f"{park.turbine_model[i]!r})",
+            )
+        return Availability.for_park(park, p_max, "--available")
+    wind = per_turbine([12.0] if wind_ms is None else wind_ms, park, "--wind", "m/s")
+    p_max, stopped = turbine_power_curve_mw(park, wind)
+    return Availability.for_park(
+        park,
+        p_max,
+        "--wind (turbine model: " + ", ".join(sorted(set(park.turbine_model))) + ")",
+        stopped=stopped,
+        wind_ms=wind,
+    )
+
+
+def rated_power_mw(park: Park) -> FloatArray:
+    """The rated power of every turbine's model [MW] (one model load per distinct model)."""
+    from windcli.turbine.model import load_turbine_model
+
+    rated = np.zeros(park.n_turbine)
+    models = np.asarray(park.turbine_model)
+    for name in sorted(set(park.turbine_model)):
+        sel = models == name
+        try:
+            rated[sel] = load_turbine_model(name).rated_power_mw
+        except InputError as exc:
+            i = int(np.flatnonzero(sel)[0])
+            raise InputError(park.source, f"turbine[{i}].model", name, exc.expected) from None
+    return rated
+
+
+def turbine_power_curve_mw(
+    park: Park, wind_ms: FloatArray
+) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
+    """Po of every turbine from its model at its wind speed [MW], and the stopped mask.
+
+    Vectorised per turbine model (one call per distinct model in the park, not per turbine).
+    """
+    from windcli.turbine.model import load_turbine_model
+    from windcli.turbine.operating import optimum_point
+
+    p_max = np.zeros(park.n_turbine)
+    stopped = np.zeros(park.n_turbine, dtype=bool)
+    models = np.asarray(park.turbine_model)
+    for name in sorted(set(park.turbine_model)):
+        sel = models == name
+        try:
+            model = load_turbine_model(name)
+        except InputError as exc:
+            i = int(np.flatnonzero(sel)[0])
+            raise InputError(park.source, f"turbine[{i}].model", name, exc.expected) from None
+        _, po_pu, _ = optimum_point(model, wind_ms[sel])
+        stopped[sel] = np.isnan(po_pu)
+        p_max[sel] = np.where(np.isnan(po_pu), 0.0, po_pu) * model.rated_power_mw
+    return p_max, stopped
