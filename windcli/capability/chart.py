@@ -33,6 +33,7 @@ import scipy.sparse as sp
 
 from windcli.core.errors import InputError
 from windcli.core.status import SolverStatus
+from windcli.core.types import FloatArray
 from windcli.dispatch.problem import DispatchProblem, Request, Weights
 from windcli.network.forms import Pattern
 from windcli.network.park import Park
@@ -47,8 +48,6 @@ from windcli.turbine.capability import (
     speed_line,
     wind_for_available_power,
 )
-
-FloatArray = npt.NDArray[np.float64]
 
 Q_CAPABILITIES = ("box", "machine")
 

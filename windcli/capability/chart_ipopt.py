@@ -19,14 +19,12 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 
 from windcli.capability.chart import ChartModel
 from windcli.core.status import SolverStatus
+from windcli.core.types import FloatArray
 from windcli.dispatch.solvers.ipopt import STATUS_MAP, build_casadi_nlp
 from windcli.optimize.ipm.serial import IPMOptions
-
-FloatArray = npt.NDArray[np.float64]
 
 
 @dataclass(frozen=True)

@@ -32,8 +32,7 @@ import numpy.typing as npt
 
 from windcli.core import shipped
 from windcli.core.errors import InputError
-
-FloatArray = npt.NDArray[np.float64]
+from windcli.core.types import FloatArray
 
 GRID_CODE_DIR = "grid_codes"
 

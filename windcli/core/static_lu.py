@@ -25,11 +25,9 @@ import heapq
 from dataclasses import dataclass
 
 import numpy as np
-import numpy.typing as npt
 import scipy.sparse as sp
 
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
+from windcli.core.types import FloatArray, IntArray
 
 
 def minimum_degree_order(adj: list[set[int]]) -> list[int]:

@@ -24,15 +24,12 @@ import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
 
+from windcli.core.types import ComplexArray, FloatArray, IntArray
 from windcli.dispatch.problem import PreparedPark, Request, Weights
 from windcli.dispatch.solvers.base import SolveOptions, SolverOutcome
 from windcli.network import batch_forms as bf
 from windcli.network.forms import Pattern
 from windcli.resource.availability import Availability
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
-ComplexArray = npt.NDArray[np.complex128]
 
 #: steps solved together at most (memory: a few hundred kB per block on 40 turbines)
 DEFAULT_MAX_BATCH = 512

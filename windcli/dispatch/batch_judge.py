@@ -42,6 +42,7 @@ import numpy as np
 import numpy.typing as npt
 
 from windcli.core.status import TERMINATION_MESSAGES, SolverStatus
+from windcli.core.types import FloatArray
 from windcli.dispatch.problem import DispatchProblem, PreparedPark
 from windcli.dispatch.result import DispatchResult
 from windcli.dispatch.solve import (
@@ -68,8 +69,6 @@ from windcli.network.powerflow import (
 )
 from windcli.optimize.kkt import KKTBatch, active_tol_for, check_kkt_batch
 from windcli.optimize.scaling import SCALE_MAX, SCALE_MIN
-
-FloatArray = npt.NDArray[np.float64]
 
 #: steps checked together at most; above LARGE_N variables fewer: the static-order LU's slot
 #: arrays of a few hundred steps of a large park already leave the cache (measured at 40

@@ -50,15 +50,12 @@ import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
 
+from windcli.core.types import ComplexArray, FloatArray, IntArray
 from windcli.network.forms import Pattern, VoltageForm
 from windcli.network.park import Park
 from windcli.network.powerflow import PowerFlowModel
 from windcli.network.thevenin import thevenin_network
 from windcli.network.ybus import build_admittance
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
-ComplexArray = npt.NDArray[np.complex128]
 
 
 @dataclass(frozen=True)

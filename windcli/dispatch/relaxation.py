@@ -35,13 +35,11 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 
 from windcli.core.status import TERMINATION_MESSAGES, SolverStatus
+from windcli.core.types import FloatArray
 from windcli.dispatch.problem import DispatchProblem
 from windcli.optimize.scaling import compute_scaling
-
-FloatArray = npt.NDArray[np.float64]
 
 #: a branch counts as exact when its fictitious active and reactive losses are below this
 #: [kW, kVAr] (transformers have r = 0 but can still absorb fictitious reactive power)

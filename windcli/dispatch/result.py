@@ -9,12 +9,11 @@ import numpy as np
 import numpy.typing as npt
 
 from windcli.core.status import SolverStatus
+from windcli.core.types import FloatArray
 from windcli.dispatch.problem import Request, Weights
 from windcli.dispatch.verdict import Verdict
 from windcli.optimize.kkt import KKTReport
 from windcli.optimize.records import IterationRecord, Residuals
-
-FloatArray = npt.NDArray[np.float64]
 
 #: a limit counts as binding within this distance [MW or MVAr]; the IPM converges to ~1e-12 pu
 BINDING_TOL = 1e-6

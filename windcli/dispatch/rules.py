@@ -28,14 +28,13 @@ import numpy as np
 import numpy.typing as npt
 
 from windcli.core.errors import InputError
+from windcli.core.types import FloatArray
 from windcli.dispatch.problem import Request, Weights
 from windcli.dispatch.verdict import MET_TOL_MVAR, MET_TOL_MW
 from windcli.network.park import Park
 from windcli.network.powerflow import PowerFlowModel, PowerFlowResult
 from windcli.network.ybus import build_admittance
 from windcli.resource.availability import Availability
-
-FloatArray = npt.NDArray[np.float64]
 
 RULES = ("even", "proportional", "fixed_q")
 #: secant iterations of the modelled PCC loop (it converges in 3-5 on the paper park)

@@ -23,9 +23,7 @@ import numpy as np
 import numpy.typing as npt
 
 from windcli.core.errors import InputError
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
+from windcli.core.types import FloatArray, IntArray
 
 
 @dataclass(frozen=True)

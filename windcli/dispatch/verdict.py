@@ -26,9 +26,8 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 
-FloatArray = npt.NDArray[np.float64]
+from windcli.core.types import FloatArray
 
 #: default tolerances of ``request_met`` [MW, MVAr]: 1 kW and 1 kVAr (the issue's default; the
 #: metering class of a park's PCC is coarser than this)

@@ -7,12 +7,11 @@ import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
 
+from windcli.core.types import FloatArray
 from windcli.dynamics.machines.reduced import Setpoints, TurbineModel, TurbineParams
 from windcli.network.forms import Pattern
 from windcli.network.park import Park
 from windcli.network.powerflow import PowerFlowModel
-
-FloatArray = npt.NDArray[np.float64]
 
 #: relative finite-difference step of the per-turbine Jacobian blocks: about sqrt(machine eps),
 #: the usual forward-difference choice (the Jacobian only steers Newton; the residual decides)

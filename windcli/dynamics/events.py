@@ -13,12 +13,12 @@ import numpy as np
 import numpy.typing as npt
 
 from windcli.core.errors import InputError
+from windcli.core.types import FloatArray
 from windcli.network.park import Park
 
 if TYPE_CHECKING:
     from windcli.dispatch.problem import Weights
 
-FloatArray = npt.NDArray[np.float64]
 
 #: the largest wind speed accepted in a wind file or --wind [m/s] (about the strongest gust ever
 #: measured at the surface; beyond it the input is a mistake, not weather)

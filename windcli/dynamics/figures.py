@@ -21,12 +21,12 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import numpy.typing as npt
+
+from windcli.core.types import FloatArray
 
 if TYPE_CHECKING:
     from windcli.dynamics.simulate import SimulationResult
 
-FloatArray = npt.NDArray[np.float64]
 
 #: figures: (file stem, result attribute, axis label with symbol and unit, title, the paper's
 #: figure numbers for case a / case b)

@@ -17,13 +17,11 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 import scipy.sparse.linalg as spla
 
+from windcli.core.types import FloatArray
 from windcli.dynamics.dae import ParkDAE
 from windcli.dynamics.machines.reduced import Setpoints
-
-FloatArray = npt.NDArray[np.float64]
 
 #: a stale Jacobian is refreshed when Newton contracts by less than this per iteration
 CONTRACTION = 0.25

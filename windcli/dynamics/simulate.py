@@ -46,6 +46,7 @@ import numpy as np
 import numpy.typing as npt
 
 from windcli.core.errors import InputError
+from windcli.core.types import FloatArray
 from windcli.dynamics.dae import ParkDAE, _tile_params, turbine_params
 from windcli.dynamics.events import (
     AERO_MIN_WIND_MS,
@@ -83,7 +84,6 @@ if TYPE_CHECKING:
     from windcli.dispatch.problem import Weights
     from windcli.resource.availability import Availability
 
-FloatArray = npt.NDArray[np.float64]
 
 #: the paper's pre-request reactive injection of every turbine, sec. III-A [MVAr]
 Q_INITIAL_MVAR = 0.27

@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from windcli.core.types import FloatArray
 from windcli.dynamics.figures import (  # noqa: F401 (the figures' names, kept importable here)
     FIGURE_FORMATS,
     FIGURES,
@@ -21,8 +22,6 @@ from windcli.dynamics.figures import (  # noqa: F401 (the figures' names, kept i
     write_figures,
 )
 from windcli.dynamics.simulate import SimulationResult
-
-FloatArray = npt.NDArray[np.float64]
 
 #: the settling band: within 1 % of the set-point (the issue's criterion) ...
 SETTLING_BAND = 0.01

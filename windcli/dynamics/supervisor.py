@@ -32,12 +32,13 @@ from typing import TYPE_CHECKING, Protocol
 import numpy as np
 import numpy.typing as npt
 
+from windcli.core.types import FloatArray
+
 if TYPE_CHECKING:
     from windcli.dispatch.problem import Request, Weights
     from windcli.network.park import Park
     from windcli.resource.availability import Availability
 
-FloatArray = npt.NDArray[np.float64]
 
 #: the share of the power step P_set - P_mec that the speed ramp spends on decelerating the rotor:
 #: the pitch loop supplies the rest by lowering the pitch (1 would ask for the pitch to stay where

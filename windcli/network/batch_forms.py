@@ -13,10 +13,8 @@ import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
 
+from windcli.core.types import ComplexArray, FloatArray
 from windcli.network.forms import VoltageForm
-
-FloatArray = npt.NDArray[np.float64]
-ComplexArray = npt.NDArray[np.complex128]
 
 
 def row_sum_matrix(form: VoltageForm) -> sp.csr_matrix:

@@ -12,8 +12,7 @@ import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
 
-ComplexArray = npt.NDArray[np.complex128]
-FloatArray = npt.NDArray[np.float64]
+from windcli.core.types import ComplexArray, FloatArray
 
 
 def _diag(x: npt.ArrayLike) -> sp.csr_matrix:

@@ -24,13 +24,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 
 from windcli.core.errors import InputError
+from windcli.core.types import FloatArray
 from windcli.network.park import Park
 from windcli.network.topology import Tree, spanning_tree
-
-FloatArray = npt.NDArray[np.float64]
 
 
 @dataclass(frozen=True)

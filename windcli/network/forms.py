@@ -30,9 +30,8 @@ import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
 
-FloatArray = npt.NDArray[np.float64]
-ComplexArray = npt.NDArray[np.complex128]
-IntArray = npt.NDArray[np.int64]
+from windcli.core.types import ComplexArray, FloatArray, IntArray
+
 _Compressed = TypeVar("_Compressed", sp.csr_matrix, sp.csc_matrix)
 
 

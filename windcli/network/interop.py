@@ -33,12 +33,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 
 from windcli.core.errors import InputError
+from windcli.core.types import FloatArray
 from windcli.network.park import Park
-
-FloatArray = npt.NDArray[np.float64]
 
 #: default Q range of an imported static generator without min/max_q_mvar: power factor 0.95 on
 #: its rating (a common grid-code requirement); documented in docs/park-tools.md

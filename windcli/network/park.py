@@ -19,15 +19,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 
 from windcli.core import shipped
 from windcli.core.errors import InputError
+from windcli.core.types import BoolArray, FloatArray, IntArray
 from windcli.core.validate import check_known_keys, checked_number
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
-BoolArray = npt.NDArray[np.bool_]
 
 PAPER_PARK = "paper_park.toml"
 

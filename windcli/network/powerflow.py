@@ -26,13 +26,11 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from windcli.core.static_lu import StaticLU
+from windcli.core.types import ComplexArray, FloatArray
 from windcli.network.forms import Pattern, VoltageForm
 from windcli.network.park import Park
 from windcli.network.thevenin import delivery_branch, thevenin_network
 from windcli.network.ybus import Admittance, build_admittance
-
-FloatArray = npt.NDArray[np.float64]
-ComplexArray = npt.NDArray[np.complex128]
 
 
 @dataclass(frozen=True)

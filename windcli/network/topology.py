@@ -11,11 +11,9 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
-import numpy.typing as npt
 
+from windcli.core.types import IntArray
 from windcli.network.park import Park
-
-IntArray = npt.NDArray[np.int64]
 
 
 @dataclass(frozen=True)

@@ -21,9 +21,9 @@ import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
 
+from windcli.core.types import FloatArray
 from windcli.optimize.nlp import NonlinearProgram
 
-FloatArray = npt.NDArray[np.float64]
 R = TypeVar("R")
 
 

@@ -34,10 +34,9 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from windcli.core.static_lu import StaticLU, run_sum
+from windcli.core.types import FloatArray
 from windcli.optimize.nlp import NonlinearProgram
 from windcli.optimize.scaling import Scaling, compute_scaling
-
-FloatArray = npt.NDArray[np.float64]
 
 #: a bound is active when its slack is below this, relative to max(1, |bound|)
 ACTIVE_TOL = 1e-7

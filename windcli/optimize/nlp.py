@@ -18,11 +18,9 @@ from __future__ import annotations
 
 from typing import Protocol
 
-import numpy as np
-import numpy.typing as npt
 import scipy.sparse as sp
 
-FloatArray = npt.NDArray[np.float64]
+from windcli.core.types import FloatArray
 
 
 class NonlinearProgram(Protocol):

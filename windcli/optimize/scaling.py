@@ -11,12 +11,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import numpy.typing as npt
 import scipy.sparse as sp
 
+from windcli.core.types import FloatArray
 from windcli.optimize.nlp import NonlinearProgram
-
-FloatArray = npt.NDArray[np.float64]
 
 SCALE_MIN, SCALE_MAX = 1e-6, 1e6
 

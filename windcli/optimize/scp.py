@@ -38,16 +38,15 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from windcli.core.status import SolverStatus
+from windcli.core.types import FloatArray
 from windcli.optimize.kkt import KKTReport, active_tol_for, check_kkt
 from windcli.optimize.nlp import NonlinearProgram
 from windcli.optimize.scaling import compute_scaling
 
-FloatArray = npt.NDArray[np.float64]
 #: relative size of a merit-function change that is round-off (a few hundred ulps)
 ROUNDOFF = 1e-13
 #: a polished point may raise the objective by this much (relative): restoring feasibility

@@ -22,9 +22,8 @@ import numpy as np
 import numpy.typing as npt
 
 from windcli.core.errors import InputError
+from windcli.core.types import FloatArray
 from windcli.network.park import Park
-
-FloatArray = npt.NDArray[np.float64]
 
 #: (wind speed [m/s], available power [MW]) points the paper states, sec. III-A; the turbine
 #: model reproduces them (tests/test_turbine.py)

@@ -42,13 +42,11 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 
 from windcli.core.errors import InputError
+from windcli.core.types import FloatArray
 from windcli.network.park import Park
 from windcli.turbine.model import TurbineModel, load_turbine_model
-
-FloatArray = npt.NDArray[np.float64]
 
 #: thrust coefficient at the power coefficient's maximum (the design point); V80 data 0.79-0.82
 CT_AT_CP_MAX = 0.80

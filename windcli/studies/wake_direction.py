@@ -14,14 +14,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import numpy.typing as npt
 
+from windcli.core.types import FloatArray
 from windcli.dispatch.problem import Request, Weights
 from windcli.network.park import Park
 from windcli.resource.availability import Availability
 from windcli.resource.wake import DEFAULT_WAKE_MODEL, wake_availability_sweep
-
-FloatArray = npt.NDArray[np.float64]
 
 
 @dataclass(frozen=True)

@@ -29,14 +29,13 @@ import numpy as np
 import numpy.typing as npt
 
 from windcli.core.status import SolverStatus
+from windcli.core.types import FloatArray
 from windcli.dispatch.problem import Request, Weights
 from windcli.dispatch.result import DispatchResult
 from windcli.dispatch.verdict import MET_TOL_MVAR, MET_TOL_MW
 from windcli.network.park import Park
 from windcli.resource.availability import Availability, resolve_availability
 from windcli.sweep.allocator import tune_allocator
-
-FloatArray = npt.NDArray[np.float64]
 
 #: steps per chunk by default: a day of 10-minute steps. One cold start per chunk; at most this
 #: many steps per worker are recomputed after an interruption

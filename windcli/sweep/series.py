@@ -32,9 +32,8 @@ import numpy as np
 import numpy.typing as npt
 
 from windcli.core.errors import InputError
+from windcli.core.types import FloatArray
 from windcli.network.park import Park
-
-FloatArray = npt.NDArray[np.float64]
 
 REQUEST_COLUMNS = ("p_request_mw", "q_request_mvar")
 KINDS = {"wind_ms": "m/s", "available_mw": "MW"}

@@ -20,9 +20,9 @@ import math
 import numpy as np
 import numpy.typing as npt
 
+from windcli.core.types import FloatArray
 from windcli.turbine.model import TurbineModel
 
-FloatArray = npt.NDArray[np.float64]
 ArrayLike = npt.ArrayLike
 
 

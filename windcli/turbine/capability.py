@@ -58,10 +58,9 @@ import numpy.typing as npt
 
 from windcli.core import shipped
 from windcli.core.errors import InputError
+from windcli.core.types import FloatArray
 from windcli.core.validate import checked_number
 from windcli.turbine.model import TURBINE_DIR, TurbineModel
-
-FloatArray = npt.NDArray[np.float64]
 
 #: the three circles, in the row order of :func:`inequalities` (upper ends, then lower ends)
 LIMITS = ("stator_current", "rotor_current", "rotor_voltage")

@@ -15,11 +15,10 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from windcli.core.types import FloatArray
 from windcli.turbine.aero import aerodynamic_power_pu, k_opt_pu
 from windcli.turbine.model import TurbineModel
 from windcli.turbine.operating import check_wind, deloaded_point, optimum_point
-
-FloatArray = npt.NDArray[np.float64]
 
 
 @dataclass(frozen=True)

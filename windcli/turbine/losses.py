@@ -39,9 +39,8 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
+from windcli.core.types import FloatArray
 from windcli.turbine.model import TurbineModel
-
-FloatArray = npt.NDArray[np.float64]
 
 #: reactive output at which the available power's rotor loss is taken [pu machine]: the upper
 #: end of the paper's Q box (7), 0.28 MVAr on the 660 kVA machine (0.4242 pu; about power factor

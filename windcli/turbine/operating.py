@@ -30,6 +30,7 @@ import numpy as np
 import numpy.typing as npt
 
 from windcli.core.errors import InputError
+from windcli.core.types import BoolArray, FloatArray
 from windcli.turbine.aero import (
     aerodynamic_power_pu,
     lambda_opt,
@@ -41,8 +42,6 @@ from windcli.turbine.aero import (
 from windcli.turbine.losses import rotor_loss_of_output_pu, rotor_loss_pu
 from windcli.turbine.model import TurbineModel
 
-FloatArray = npt.NDArray[np.float64]
-BoolArray = npt.NDArray[np.bool_]
 ArrayLike = npt.ArrayLike
 
 #: a set-point within this distance of Po or P1 is taken as Po or P1 [MW]: the dispatch's

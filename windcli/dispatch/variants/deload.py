@@ -15,15 +15,13 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 
 from windcli.core.errors import InputError
+from windcli.core.types import FloatArray
 from windcli.dispatch.problem import Request, Weights
 from windcli.dispatch.result import BINDING_TOL, DispatchResult
 from windcli.network.park import Park
 from windcli.resource.availability import Availability
-
-FloatArray = npt.NDArray[np.float64]
 
 
 def turbine_setpoints(park: Park, availability: Availability, result: DispatchResult) -> Any:

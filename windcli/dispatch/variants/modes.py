@@ -49,10 +49,10 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
-import numpy.typing as npt
 import scipy.sparse as sp
 
 from windcli.core.errors import InputError
+from windcli.core.types import FloatArray
 from windcli.dispatch.problem import DispatchProblem, Request, Weights
 from windcli.dispatch.result import DispatchResult
 from windcli.dispatch.verdict import MET_TOL_MVAR, ControlCheck
@@ -60,8 +60,6 @@ from windcli.network.forms import Pattern
 from windcli.network.park import Park
 from windcli.optimize.ipm.serial import IPMOptions
 from windcli.resource.availability import Availability
-
-FloatArray = npt.NDArray[np.float64]
 
 PF_SENSES = ("lagging", "leading")
 #: how the mode's target is held: "hard" (the equality r(x) = 0; soft when infeasible), "soft"

@@ -20,10 +20,10 @@ import time
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 import scipy.sparse as sp
 
 from windcli.core.errors import InputError
+from windcli.core.types import FloatArray
 from windcli.dispatch.problem import DispatchProblem, Request, Weights
 from windcli.dispatch.result import DispatchResult
 from windcli.dispatch.verdict import Limit
@@ -31,8 +31,6 @@ from windcli.network.forms import Pattern
 from windcli.network.park import Park
 from windcli.optimize.ipm.serial import IPMOptions, solve_ipm
 from windcli.resource.availability import Availability
-
-FloatArray = npt.NDArray[np.float64]
 
 
 class ReserveProblem:

@@ -38,12 +38,11 @@ import numpy as np
 import numpy.typing as npt
 
 from windcli.core.errors import InputError
+from windcli.core.types import BoolArray
 from windcli.dispatch.problem import Request, Weights
 from windcli.dispatch.result import DispatchResult
 from windcli.network.park import Park
 from windcli.resource.availability import Availability
-
-BoolArray = npt.NDArray[np.bool_]
 
 #: enumerate exactly up to this many candidate turbines (2^10 - 1 = 1023 dispatches)
 EXACT_LIMIT = 10

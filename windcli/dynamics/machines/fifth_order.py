@@ -50,8 +50,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import numpy.typing as npt
 
+from windcli.core.types import FloatArray
 from windcli.dynamics.machines import third_order as third
 from windcli.dynamics.machines.reduced import ControlGains, Setpoints, TurbineParams
 from windcli.dynamics.machines.third_order import (
@@ -61,8 +61,6 @@ from windcli.dynamics.machines.third_order import (
     ThirdOrderDFIG,
     ThirdOrderGains,
 )
-
-FloatArray = npt.NDArray[np.float64]
 
 STATE_NAMES = (*third.STATE_NAMES, "psi_ds", "psi_qs")
 N_STATES = len(STATE_NAMES)

@@ -56,11 +56,9 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
-import numpy.typing as npt
 
+from windcli.core.types import FloatArray
 from windcli.turbine.aero import power_coefficient
-
-FloatArray = npt.NDArray[np.float64]
 
 #: the power reference may exceed the available power Po by this share (of Po): with a cap at Po
 #: exactly, a rotor above its optimum speed at zero pitch decelerates on Po - P_mec(omega), which

@@ -91,8 +91,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import numpy.typing as npt
 
+from windcli.core.types import FloatArray
 from windcli.dynamics.machines.reduced import (
     OMEGA,
     PITCH,
@@ -104,8 +104,6 @@ from windcli.dynamics.machines.reduced import (
     p_reference_pu,
     pitch_derivatives,
 )
-
-FloatArray = npt.NDArray[np.float64]
 
 STATE_NAMES = ("omega", "pitch", "x_pitch", "e_d", "e_q", "x_p", "x_q", "x_id", "x_iq")
 N_STATES = len(STATE_NAMES)

@@ -69,6 +69,7 @@ import scipy.sparse as sp
 from scipy.linalg import lapack
 
 from windcli.core.status import TERMINATION_MESSAGES, SolverStatus
+from windcli.core.types import BoolArray, FloatArray
 from windcli.network.forms import with_data
 from windcli.optimize.ipm.kkt_system import DenseKKTSystem, KKTSystem, as_csr
 from windcli.optimize.ipm.state import (
@@ -87,8 +88,6 @@ from windcli.optimize.scaling import Scaling, interior_point, scaling_at
 if TYPE_CHECKING:
     from windcli.optimize.ipm.serial import IPMOptions, IPMResult, WarmStart
 
-FloatArray = npt.NDArray[np.float64]
-BoolArray = npt.NDArray[np.bool_]
 
 #: the phase's name in iteration records and in ``IPMResult.warm_start``
 PHASE = "active_set"

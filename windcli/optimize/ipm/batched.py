@@ -44,21 +44,17 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
-import numpy.typing as npt
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from windcli.core.status import TERMINATION_MESSAGES, SolverStatus
+from windcli.core.types import BoolArray, FloatArray, IntArray
 from windcli.network.forms import Pattern
 from windcli.optimize.ipm.filter import DELTA, EPS, GAMMA_F, GAMMA_THETA, S_PHI, S_THETA
 from windcli.optimize.ipm.serial import IPMOptions
 from windcli.optimize.ipm.state import relaxed_bounds
 from windcli.optimize.records import Residuals
 from windcli.optimize.scaling import SCALE_MAX, SCALE_MIN
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
-BoolArray = npt.NDArray[np.bool_]
 
 #: backtracks evaluated together after a rejected full step (one problem evaluation for all)
 LS_TRIALS = 4

@@ -22,13 +22,13 @@ import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
 
+from windcli.core.types import FloatArray
 from windcli.network.forms import Pattern
 from windcli.optimize.records import fast_init
 
 if TYPE_CHECKING:
     import scipy.sparse.linalg as spla
 
-FloatArray = npt.NDArray[np.float64]
 
 # the reductions' ufuncs called directly: a.sum(), a.max() and a.min() of a 1-D array are these
 # very reductions behind a Python-level wrapper (numpy/_core/_methods.py, ~0.3 us a call)

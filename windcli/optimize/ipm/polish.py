@@ -44,18 +44,14 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
-import numpy.typing as npt
 
+from windcli.core.types import BoolArray, FloatArray, IntArray
 from windcli.optimize.ipm.state import relaxed_bounds
 
 if TYPE_CHECKING:
     from windcli.optimize.ipm.batched import BatchIPMResult, BatchNonlinearProgram
     from windcli.optimize.ipm.serial import IPMOptions, IPMResult
     from windcli.optimize.nlp import NonlinearProgram
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
-BoolArray = npt.NDArray[np.bool_]
 
 
 @dataclass(frozen=True)

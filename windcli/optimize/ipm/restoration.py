@@ -32,12 +32,10 @@ multipliers, which say which bounds stop the violation from decreasing further.
 from __future__ import annotations
 
 import numpy as np
-import numpy.typing as npt
 import scipy.sparse as sp
 
+from windcli.core.types import FloatArray
 from windcli.optimize.nlp import NonlinearProgram
-
-FloatArray = npt.NDArray[np.float64]
 
 #: weight of the proximal term
 PROXIMAL_WEIGHT = 1e-8

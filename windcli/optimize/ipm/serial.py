@@ -79,6 +79,7 @@ import numpy.typing as npt
 import scipy.sparse as sp
 
 from windcli.core.status import TERMINATION_MESSAGES, SolverStatus
+from windcli.core.types import FloatArray
 from windcli.network.forms import with_data
 from windcli.optimize.ipm.filter import Filter, filter_line_search, infeasibility, reference_point
 from windcli.optimize.ipm.kkt_system import DenseKKTSystem, KKTSystem, as_csr, correct_inertia
@@ -97,8 +98,6 @@ from windcli.optimize.ipm.state import (
 from windcli.optimize.nlp import NonlinearProgram
 from windcli.optimize.records import IterationRecord, Residuals
 from windcli.optimize.scaling import Scaling, interior_point, scaling_at
-
-FloatArray = npt.NDArray[np.float64]
 
 
 @dataclass(frozen=True)

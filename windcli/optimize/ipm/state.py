@@ -13,9 +13,9 @@ import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
 
+from windcli.core.types import FloatArray
 from windcli.optimize.records import fast_init
 
-FloatArray = npt.NDArray[np.float64]
 IndexArray = npt.NDArray[np.int64]
 
 # the reductions' ufuncs called directly: a.sum(), a.max() and a.min() of a 1-D array are these
