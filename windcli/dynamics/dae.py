@@ -133,22 +133,11 @@ class ParkDAE:
         vm[self.pq] = z[self.nx + self.npq :]
         return x, vm, va
 
-    def network_mismatch(
-        self, p_e: FloatArray, q_e: FloatArray, vm: FloatArray, va: FloatArray
-    ) -> FloatArray:
-        """S(V) - S_inj at the pq buses, injections P, Q [pu machine] of the turbines."""
-        nb = self.park.n_bus
-        s_inj = np.bincount(self.tb, p_e * self.scale, nb) + 1j * np.bincount(
-            self.tb, q_e * self.scale, nb
-        )
-        ds = self.pf.form.value(vm, va) - s_inj
-        return np.concatenate([ds[self.pq].real, ds[self.pq].imag])
-
     def residual(
         self, z: FloatArray, x_n: FloatArray, f_n: FloatArray, h: float, s: Setpoints
     ) -> tuple[FloatArray, FloatArray]:
-        """[x - x_n - h/2 (f + f_n); g] and f at z (g as :meth:`network_mismatch`, computed on
-        the pq buses alone: this is the integrator's inner loop)."""
+        """[x - x_n - h/2 (f + f_n); g] and f at z, g = S(V) - S_inj of the turbines at the pq
+        buses alone (the grid bus's voltage is fixed): this is the integrator's inner loop."""
         nx, npq = self.nx, self.npq
         x = z[:nx].reshape(self.nt, self.ns)
         va_pq, vm_pq = z[nx : nx + npq], z[nx + npq :]
