@@ -66,7 +66,8 @@ from windcli.dynamics.events import (
 )
 from windcli.dynamics.integrator import NewtonState, trapezoid_step
 from windcli.dynamics.machines import reduced as dfig
-from windcli.dynamics.machines.reduced import ControlGains, Setpoints, TurbineModel, TurbineParams
+from windcli.dynamics.machines.reduced import ControlGains, Setpoints, TurbineParams
+from windcli.dynamics.machines.registry import DEFAULT_MODEL, MODELS, machine_model
 from windcli.dynamics.supervisor import (
     DispatchRule,
     DispatchSetpoints,
@@ -84,6 +85,19 @@ if TYPE_CHECKING:
     from windcli.dispatch.problem import Weights
     from windcli.resource.availability import Availability
 
+__all__ = [
+    "DEFAULT_MODEL",
+    "MODELS",
+    "OVERSPEED_TRIP_PU",
+    "STOP_RAMP_S",
+    "AppliedRequest",
+    "RequestEvent",
+    "SimulationResult",
+    "TripEvent",
+    "WindSchedule",
+    "_step_grid",
+    "simulate",
+]
 
 #: the paper's pre-request reactive injection of every turbine, sec. III-A [MVAr]
 Q_INITIAL_MVAR = 0.27
@@ -96,33 +110,6 @@ AT_PO_TOL_MW = 1e-6
 #: sample): 5e7 float64 = 400 MB, several times that during post-processing. The paper park
 #: stores 79 values a sample: 6.3e5 samples, 1.7 hours at 10 ms (30 s is 3000 samples)
 MAX_STORED_VALUES = 50_000_000
-
-#: the turbine models of ``simulate(model=...)`` / ``windcli simulate --dfig``
-MODELS = ("reduced", "third-order", "fifth-order")
-DEFAULT_MODEL = "reduced"
-
-
-def turbine_model(name: str, gains: ControlGains | None = None) -> TurbineModel:
-    """The DFIG model called ``name`` (one of :data:`MODELS`) with ``gains`` (or its defaults).
-
-    ``reduced``: :class:`windcli.dynamics.machines.reduced.ReducedDFIG` (current-controlled,
-    lossless);
-    ``third-order``: :class:`windcli.dynamics.machines.third_order.ThirdOrderDFIG` (rotor flux
-    transients, cascaded PI rotor-side control, converter limits; gains ``ThirdOrderGains``).
-    """
-    if name == "reduced":
-        return dfig.ReducedDFIG(gains)
-    if name == "third-order":
-        from windcli.dynamics.machines.third_order import ThirdOrderDFIG, ThirdOrderGains
-
-        if gains is not None and not isinstance(gains, ThirdOrderGains):
-            gains = ThirdOrderGains(**{k: getattr(gains, k) for k in gains.__dataclass_fields__})
-        return ThirdOrderDFIG(gains)
-    if name == "fifth-order":  # the third-order model with the stator flux transients
-        from windcli.dynamics.machines.fifth_order import FifthOrderDFIG
-
-        return FifthOrderDFIG(gains)
-    raise InputError("--dfig", "model", name, "one of " + ", ".join(MODELS))
 
 
 @dataclass(frozen=True)
@@ -302,7 +289,7 @@ def simulate(
     from windcli.dispatch.problem import Request
 
     t_wall = time.perf_counter()
-    tm = turbine_model(model, gains)
+    tm = machine_model(model, gains)
     if not (math.isfinite(step_s) and step_s > 0):
         raise InputError("--step", "step", step_s, "a positive number of seconds")
     if not (math.isfinite(t_end_s) and t_end_s > 0):
