@@ -108,19 +108,19 @@ class ParkDAE:
         #: unchanged (simulate.py engages it: the overspeed trip of a stopping turbine)
         self.brake_torque_pu = np.zeros(self.nt)
         self._brake_dw = np.zeros(self.nt)
-        self._brake_on = False
+        self.brake_on = False
         self._build_pattern()
 
     def set_brake(self, torque_pu: FloatArray) -> None:
         """The brake torque of every turbine from now on [pu] (0: released)."""
         self.brake_torque_pu = np.asarray(torque_pu, dtype=float).copy()
         self._brake_dw = self.brake_torque_pu / (2.0 * self.p.h_s)
-        self._brake_on = bool(self.brake_torque_pu.any())
+        self.brake_on = bool(self.brake_torque_pu.any())
 
     def state_derivatives(self, x: FloatArray, v_t: FloatArray, s: Setpoints) -> FloatArray:
         """dx/dt of the turbine model with the brake (what the residual's f holds)."""
         f = self.model.derivatives(self.p, x, v_t, s)
-        if self._brake_on:
+        if self.brake_on:
             f = f.copy()
             f[:, 0] -= self._brake_dw  # column 0 is omega in every model (TurbineModel)
         return f
@@ -146,7 +146,7 @@ class ParkDAE:
         else:
             v_t = np.where(self._t_on_pq, vm_pq[self.tpos], self.vm[self.tb])
         f, p_e, q_e = self.model.evaluate(self.p, x, v_t, s)
-        if self._brake_on:
+        if self.brake_on:
             f = f.copy()
             f[:, 0] -= self._brake_dw  # the brake's load on the shaft (column 0: omega)
         if s.online is not None:  # a tripped turbine: breaker open, states held

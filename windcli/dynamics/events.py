@@ -1,5 +1,6 @@
 """Events of a simulation: requests, trips, the wind schedule and the stops it causes (a wind
-outside cut-in..cut-out), the step grid between them, and the checks of these inputs."""
+outside cut-in..cut-out), where each turbine stands over the run (:class:`OutageTimeline`), the
+step grid between the events, and the checks of these inputs."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ import numpy as np
 import numpy.typing as npt
 
 from windcli.core.errors import InputError
-from windcli.core.types import FloatArray
+from windcli.core.types import BoolArray, FloatArray
 from windcli.network.park import Park
 
 if TYPE_CHECKING:
@@ -42,6 +43,11 @@ OVERSPEED_TRIP_PU = 1.3
 #: at its speed at the stop with the wind's power below the generator's (windcli's choice: twice
 #: the rated torque, a mechanical brake sized to hold more than the rated aerodynamic torque)
 BRAKE_TORQUE_PU = 2.0
+
+#: the most values the sampled trajectories may hold (states, P, Q and the bus voltages of every
+#: sample): 5e7 float64 = 400 MB, several times that during post-processing. The paper park
+#: stores 79 values a sample: 6.3e5 samples, 1.7 hours at 10 ms (30 s is 3000 samples)
+MAX_STORED_VALUES = 50_000_000
 
 #: the wind the aerodynamics of a stopped or stopping turbine is evaluated at, at least [m/s]:
 #: lambda = omega R / U of (13) has no value at U = 0 (a stopped turbine's P_mec is not used)
@@ -203,3 +209,125 @@ def _step_grid(events: Sequence[float], t_end_s: float, step_s: float) -> FloatA
         n = max(1, math.ceil((b - a) / step_s - 1e-9))
         pieces.append(a + (b - a) * np.arange(1, n + 1) / n)
     return np.concatenate(pieces)
+
+
+def check_run(
+    park: Park,
+    requests: Sequence[RequestEvent],
+    wind: WindSchedule,
+    trips: Sequence[TripEvent],
+    t_end_s: float,
+    step_s: float,
+    n_states: int,
+) -> None:
+    """The run's length and step positive, every request within the run, and the samples within
+    :data:`MAX_STORED_VALUES` (``n_states`` states a turbine)."""
+    if not (math.isfinite(step_s) and step_s > 0):
+        raise InputError("--step", "step", step_s, "a positive number of seconds")
+    if not (math.isfinite(t_end_s) and t_end_s > 0):
+        raise InputError("--t-end", "t_end", t_end_s, "a positive number of seconds")
+    if step_s > t_end_s:
+        raise InputError("--step", "step", step_s, f"at most the run length {t_end_s:g} s")
+    for ev in requests:
+        if not (math.isfinite(ev.t_s) and 0.0 <= ev.t_s < t_end_s):
+            raise InputError(
+                "--request-at", "request time", ev.t_s, f"a time in [0, {t_end_s:g}) s (the run)"
+            )
+    n_samples = _n_samples(
+        [ev.t_s for ev in requests]
+        + [float(t) for t in wind.t_s[1:]]
+        + [tr.t_s for tr in trips if math.isfinite(tr.t_s)],
+        t_end_s,
+        step_s,
+    )
+    per_sample = park.n_turbine * (n_states + 4) + 2 * park.n_bus
+    if n_samples * per_sample > MAX_STORED_VALUES:
+        most = MAX_STORED_VALUES // per_sample
+        raise InputError(
+            "--t-end/--step",
+            "samples",
+            n_samples,
+            f"at most {most} (what this park's {park.n_turbine} turbines can keep in memory; "
+            "give a larger --step or a shorter --t-end)",
+        )
+
+
+def trip_times(park: Park, trips: Sequence[TripEvent], t_end_s: float) -> FloatArray:
+    """When each turbine trips (its first trip; inf: never) [s], the trips checked."""
+    trip_time = np.full(park.n_turbine, np.inf)
+    for tr in trips:
+        if tr.name not in park.turbine_names:
+            raise InputError(
+                "--trip", "turbine", tr.name, f"one of {', '.join(park.turbine_names)}"
+            )
+        if not (math.isfinite(tr.t_s) and 0.0 < tr.t_s < t_end_s):
+            raise InputError("--trip", "trip time", tr.t_s, f"a time in (0, {t_end_s:g}) s")
+        i = park.turbine_names.index(tr.name)
+        trip_time[i] = min(trip_time[i], tr.t_s)
+    return trip_time
+
+
+@dataclass(frozen=True)
+class OutageTimeline:
+    """Where each turbine stands over the run: running (its wind within cut-in..cut-out, per row
+    of the wind schedule), tripped (from ``trip_time_s`` on) and stopping or stopped
+    (``outs``). [s]"""
+
+    wind: WindSchedule
+    running: BoolArray  #: (wind rows, turbines)
+    trip_time_s: FloatArray  #: (turbines,), inf: no trip
+    outs: tuple[Outage, ...]
+
+    def running_at(self, t: float) -> BoolArray:
+        """Where the wind in force at ``t`` is within cut-in..cut-out."""
+        k = int(np.searchsorted(self.wind.t_s, t, side="right")) - 1
+        return np.asarray(self.running[max(k, 0)])
+
+    def out_of_dispatch(self, t: float) -> BoolArray:
+        """Tripped, stopping or stopped at ``t``: no set-point from the dispatch."""
+        out = self.trip_time_s <= t + 1e-12
+        for o in self.outs:
+            if o.t_stop_s <= t + 1e-12 < o.t_restart_s:
+                out[o.index] = True
+        return out
+
+    def breaker_open(self, t: float) -> BoolArray:
+        """Tripped, or stopped (after its stop ramp) and not yet restarted, from ``t`` on."""
+        out = self.trip_time_s <= t + 1e-12
+        for o in self.outs:
+            if o.t_off_s <= t + 1e-12 < o.t_restart_s:
+                out[o.index] = True
+        return out
+
+    def stops_or_restarts_at(self, t: float) -> bool:
+        """A turbine starts its stop ramp, or restarts, at ``t``."""
+        return any(
+            (abs(o.t_stop_s - t) < 1e-12 and o.t_off_s > o.t_stop_s)
+            or abs(o.t_restart_s - t) < 1e-12
+            for o in self.outs
+        )
+
+    def restarting_at(self, t: float) -> list[int]:
+        """The turbines that restart at ``t``."""
+        return [o.index for o in self.outs if abs(o.t_restart_s - t) < 1e-12]
+
+    def event_times(self, t_end_s: float) -> set[float]:
+        """The wind changes, trips, stops, breaker openings and restarts within the run."""
+        return {
+            *(float(t) for t in self.wind.t_s[1:] if t < t_end_s),
+            *(float(t) for t in self.trip_time_s if math.isfinite(t)),
+            *(o.t_stop_s for o in self.outs),
+            *(o.t_off_s for o in self.outs),
+            *(o.t_restart_s for o in self.outs if o.t_restart_s < t_end_s),
+        }
+
+    def off_samples(self, t: FloatArray) -> BoolArray:
+        """(samples, turbines): the breaker open at the sample (a sample at an event's time
+        still holds what the step before computed: the breaker opens after it)."""
+        off = t[:, None] > self.trip_time_s[None, :] + 1e-12
+        for o in self.outs:
+            if o.t_off_s == 0.0:  # stopped from the start
+                off[:, o.index] |= t <= o.t_restart_s + 1e-12
+            else:
+                off[:, o.index] |= (t > o.t_off_s + 1e-12) & (t <= o.t_restart_s + 1e-12)
+        return off

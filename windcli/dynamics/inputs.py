@@ -21,7 +21,7 @@ import numpy as np
 
 from windcli.core.errors import InputError
 from windcli.core.io import read_input_text
-from windcli.dynamics.simulate import RequestEvent, WindSchedule
+from windcli.dynamics.events import RequestEvent, WindSchedule
 from windcli.dynamics.supervisor import FrequencySchedule
 from windcli.network.park import Park
 

@@ -1,0 +1,502 @@
+"""The park controller of a simulation (sec. III): the dispatch of every scheduled request
+(:func:`dispatch_requests`) and, between events, the turbines' inputs (:class:`ParkController`:
+set-points, the stop ramps, the speed and set-point ramps, restarts and the overspeed trip's
+rotor brake). The ramps themselves are :mod:`windcli.dynamics.supervisor`'s."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from windcli.core.errors import InputError
+from windcli.core.types import BoolArray, FloatArray, IntArray
+from windcli.dynamics.dae import ParkDAE
+from windcli.dynamics.events import (
+    AERO_MIN_WIND_MS,
+    BRAKE_TORQUE_PU,
+    OVERSPEED_TRIP_PU,
+    STOP_RAMP_S,
+    OutageTimeline,
+    RequestEvent,
+    WindSchedule,
+)
+from windcli.dynamics.machines import reduced as dfig
+from windcli.dynamics.machines.reduced import Setpoints, TurbineParams
+from windcli.dynamics.result import AppliedRequest
+from windcli.dynamics.schedule import DispatchSchedule
+from windcli.dynamics.supervisor import (
+    DispatchRule,
+    DispatchSetpoints,
+    FrequencySchedule,
+    LfsmSettings,
+    SetpointRamp,
+    SpeedRamp,
+    falling_speed_ramp,
+    setpoint_ramp,
+)
+from windcli.network.park import Park
+from windcli.network.powerflow import PowerFlowModel
+
+if TYPE_CHECKING:
+    from windcli.dispatch.problem import Request
+    from windcli.resource.availability import Availability
+
+#: set-points within this of Po are "give all you have": the turbine stays on the optimum curve
+#: (14) (as windcli.turbine.operating.SETPOINT_TOL_MW: the IPM meets its bounds to ~1e-8 MW)
+AT_PO_TOL_MW = 1e-6
+
+
+def operating(
+    park: Park,
+    groups: dict[str, IntArray],
+    wind: FloatArray,
+    p_set_mw: FloatArray | None,
+    source: str,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """(Po [MW], omega_ref [pu], steady pitch [deg]) per turbine from the turbine issue's model:
+    the speed reference (24) of each set-point on the deloaded line (17)/(23) (None: Po)."""
+    from windcli.turbine.model import load_turbine_model
+    from windcli.turbine.operating import operating_points
+
+    n = park.n_turbine
+    po, w_ref, beta = np.empty(n), np.empty(n), np.empty(n)
+    for name, sel in groups.items():
+        m = load_turbine_model(name)
+        op = operating_points(
+            m,
+            wind[sel],
+            None if p_set_mw is None else p_set_mw[sel],
+            park.turbine_deload_pct[sel],
+            source=source,
+            names=tuple(park.turbine_names[i] for i in sel),
+        )
+        po[sel], w_ref[sel], beta[sel] = op.po_mw, op.omega_ref_pu, op.pitch_deg
+    return po, w_ref, beta
+
+
+# --------------------------------------------------------------------------- dispatch of events
+class DispatchFailed(Exception):
+    """The dispatch of ``event`` failed (``why``): the run stops before it starts."""
+
+    def __init__(self, event: RequestEvent, why: str) -> None:
+        super().__init__(why)
+        self.event = event
+        self.why = why
+
+
+def checked_dispatch(
+    rule: DispatchRule,
+    request: Request,
+    availability: Availability,
+    park: Park,
+    pf: PowerFlowModel,
+) -> DispatchSetpoints:
+    """The rule's set-points, checked (one finite P and Q per turbine, nothing from a stopped
+    one); the PCC from the load flow of the set-points when the rule gives none."""
+    nt = park.n_turbine
+    out = rule(request, availability)
+    if not out.success:
+        return out
+    p = np.asarray(out.p_mw, dtype=float)
+    q = np.asarray(out.q_mvar, dtype=float)
+    if p.shape != (nt,) or q.shape != (nt,) or not (np.isfinite(p).all() and np.isfinite(q).all()):
+        raise InputError(
+            "dispatch",
+            "set-points",
+            f"P {p.shape}, Q {q.shape}",
+            f"{nt} finite values each (one per turbine, park order)",
+        )
+    p = np.where(availability.stopped, 0.0, p)
+    q = np.where(availability.stopped, 0.0, q)
+    if out.pcc_p_mw is None or out.pcc_q_mvar is None:
+        s_spec = np.zeros(park.n_bus, dtype=complex)
+        np.add.at(s_spec, park.turbine_bus, (p + 1j * q) / park.s_mva)
+        flow = pf.solve(s_spec)
+        if not flow.converged:
+            return dataclasses.replace(
+                out, success=False, message="the load flow of its set-points did not solve"
+            )
+        s_g = -pf.form.value(flow.v_pu, flow.theta_rad)[park.grid_bus] * park.s_mva
+        out = dataclasses.replace(out, pcc_p_mw=float(s_g.real), pcc_q_mvar=float(s_g.imag))
+    return dataclasses.replace(out, p_mw=p, q_mvar=q)
+
+
+def dispatch_requests(
+    park: Park,
+    groups: dict[str, IntArray],
+    schedule: DispatchSchedule,
+    timeline: OutageTimeline,
+    rule: DispatchRule,
+    pf: PowerFlowModel,
+    frequency: FrequencySchedule | None,
+    lfsm: LfsmSettings,
+    installed_mw: float,
+) -> list[AppliedRequest]:
+    """The dispatch of every scheduled request with the wind at its time (tripped, stopping and
+    stopped turbines out of it), the droop's change of P on top when there is a frequency
+    series, and the speed reference (24) and steady pitch of each set-point. Raises
+    :class:`DispatchFailed` at the first dispatch that fails."""
+    from windcli.dispatch import resolve_availability
+    from windcli.dispatch.problem import Request
+
+    applied: list[AppliedRequest] = []
+    for ev in schedule.requests:
+        w_r = timeline.wind.at(ev.t_s)
+        avail = resolve_availability(park, wind_ms=list(w_r))
+        off = timeline.out_of_dispatch(ev.t_s)  # tripped, stopping or stopped: no P, no Q
+        run_now = timeline.running_at(ev.t_s)
+        avail = dataclasses.replace(
+            avail,
+            p_max_mw=np.where(run_now, np.nan_to_num(avail.p_max_mw), 0.0),
+            p_min_mw=np.where(run_now, np.nan_to_num(avail.p_min_mw), 0.0),
+        )
+        # tripped, stopping or stopped: out of the dispatch (stopped: Po = Pmin = 0, Q 0..0)
+        avail_d = dataclasses.replace(
+            avail,
+            p_max_mw=np.where(off, 0.0, avail.p_max_mw),
+            p_min_mw=np.where(off, 0.0, avail.p_min_mw),
+            stopped=avail.stopped | off,
+        )
+        p_req = ev.p_mw
+        f_now = base_pcc = droop = None
+        try:
+            res = checked_dispatch(rule, Request(p_req, ev.q_mvar), avail_d, park, pf)
+            if frequency is not None and res.success:
+                # P(f) at the park level: the droop's change on top of what the request gives
+                f_now = frequency.at(ev.t_s)
+                base_pcc = float(res.pcc_p_mw)  # type: ignore[arg-type]
+                droop = lfsm.delta_p_mw(f_now, installed_mw)
+                if droop != 0.0:
+                    p_req = base_pcc + droop
+                    res = checked_dispatch(rule, Request(p_req, ev.q_mvar), avail_d, park, pf)
+        except (OverflowError, FloatingPointError, ZeroDivisionError) as exc:
+            raise DispatchFailed(ev, f"numerical failure ({type(exc).__name__}: {exc})") from exc
+        if not res.success:
+            raise DispatchFailed(ev, res.message)
+        p_set = np.where(off, 0.0, np.clip(res.p_mw, 0.0, avail_d.p_max_mw))
+        # the operating point of a turbine out of the dispatch is not used: Po (0 if stopped)
+        p_ops = np.where(off, avail.p_max_mw, p_set)
+        _, w_ref, beta_ss = operating(park, groups, w_r, p_ops, "dispatch set-point")
+        applied.append(
+            AppliedRequest(
+                t_s=ev.t_s,
+                p_request_mw=p_req,
+                q_request_mvar=ev.q_mvar,
+                p_set_mw=p_set,
+                q_set_mvar=np.where(off, 0.0, np.asarray(res.q_mvar, dtype=float)),
+                omega_ref_pu=w_ref,
+                pitch_steady_deg=beta_ss,
+                dispatch_status=res.status,
+                dispatch_pcc_p_mw=float(res.pcc_p_mw),  # type: ignore[arg-type]
+                dispatch_pcc_q_mvar=float(res.pcc_q_mvar),  # type: ignore[arg-type]
+                reason=schedule.reason(ev.t_s),
+                f_hz=f_now,
+                base_pcc_p_mw=base_pcc,
+                droop_delta_p_mw=droop,
+            )
+        )
+    return applied
+
+
+# --------------------------------------------------------------------------- between events
+class ParkController:
+    """The turbines' inputs over the run: the set-points of the request in force, the ramps
+    that move them (the PCC ramp limit, the stop ramps, a falling speed reference), restarts,
+    and the rotor brake of the overspeed trip (with the energy it takes, ``brake_mj``).
+
+    ``ramp``, ``sp_ramp``: the speed ramp and the set-point ramp in force (None: none)."""
+
+    def __init__(
+        self,
+        park: Park,
+        params: TurbineParams,
+        groups: dict[str, IntArray],
+        dae: ParkDAE,
+        timeline: OutageTimeline,
+        applied: list[AppliedRequest],
+        q_initial_mvar: float,
+        ramp_limit_mw_s: float | None,
+        step_s: float,
+    ) -> None:
+        from windcli.turbine.model import load_turbine_model
+
+        self.park, self.params, self.groups, self.dae = park, params, groups, dae
+        self.timeline = timeline
+        self.wind: WindSchedule = timeline.wind
+        self.applied = applied
+        self.q_initial_mvar = q_initial_mvar
+        self.ramp_limit_mw_s = ramp_limit_mw_s
+        self.step_s = step_s
+        self.frequency_times = {a.t_s for a in applied if a.reason == "frequency"}
+        self.nt = nt = park.n_turbine
+        self.rated = params.rated_mw
+        #: the stopping turbines: index -> (P, Q at the stop [pu], speed at the stop [pu], t_stop)
+        self.stop_from: dict[int, tuple[float, float, float, float]] = {}
+        self.brake_mj = np.zeros(nt)
+        self.brake = np.zeros(nt)  #: the rotor brake's torque in force [pu]
+        self.cut_out_ms = np.empty(nt)
+        for name, sel in groups.items():
+            self.cut_out_ms[sel] = load_turbine_model(name).cut_out_ms
+        self.ramp: SpeedRamp | None = None
+        self.sp_ramp: SetpointRamp | None = None
+        self._po_cache: dict[bytes, FloatArray] = {}
+
+    # ---- available power
+    def po(self, w: FloatArray) -> FloatArray:
+        """Po of each turbine at the wind ``w`` [MW] (a stopped turbine has none: 0)."""
+        key = w.tobytes()
+        if key not in self._po_cache:
+            po = operating(self.park, self.groups, w, None, "--wind")[0]
+            self._po_cache[key] = np.nan_to_num(po)
+        return self._po_cache[key]
+
+    def fill(self, p_cmd: FloatArray, w: FloatArray) -> FloatArray:
+        """Turbines without a set-point take Po (their optimum point)."""
+        return np.where(np.isnan(p_cmd), self.po(w), np.minimum(p_cmd, self.po(w)))
+
+    # ---- set-points
+    def start(
+        self,
+        x: FloatArray,
+        p_out0: FloatArray,
+        omega0: FloatArray,
+        po0_mw: FloatArray,
+        setp: Setpoints,
+    ) -> Setpoints:
+        """The inputs at t = 0 from the pre-request point (states ``x``, output ``p_out0``,
+        speed ``omega0`` [pu], available power ``po0_mw``, inputs ``setp``), a request at 0
+        included."""
+        if any(a.t_s <= 0.0 for a in self.applied):
+            return self.setpoints_at(0.0, x, p_out0, omega0, setp.p_set_pu)
+        return dataclasses.replace(setp, p_avail_pu=po0_mw / self.rated)
+
+    def setpoints_at(
+        self,
+        t: float,
+        x_now: FloatArray,
+        p_now: FloatArray,
+        omega_ref_now: FloatArray,
+        p_set_now: FloatArray,
+    ) -> Setpoints:
+        """Inputs in force from ``t`` on (events at t included); sets the speed ramp and the
+        set-point ramp (the PCC ramp limit) that start at ``t`` from the states ``x_now`` with
+        outputs ``p_now``, the speed reference ``omega_ref_now`` and the P set-points
+        ``p_set_now`` (inf: the optimum curve) in force until ``t`` (None: no ramp). [pu]"""
+        nt, rated = self.nt, self.rated
+        w = self.wind.at(t)
+        out = self.timeline.out_of_dispatch(t)
+        last = [a for a in self.applied if a.t_s <= t + 1e-12]
+        if last:
+            a = last[-1]
+            at_po = (a.p_set_mw >= self.po(w) - AT_PO_TOL_MW) & ~out
+            p_set = np.where(at_po, np.inf, a.p_set_mw)
+            q_set = a.q_set_mvar
+        else:
+            p_set, q_set = np.full(nt, np.inf), np.full(nt, self.q_initial_mvar)
+        p_set = np.where(out, 0.0, p_set)
+        q_set = np.where(out, 0.0, q_set)
+        online = (~self.timeline.breaker_open(t)).astype(float)  # tripped or stopped
+        # a turbine out of the dispatch has no set-point of its own: Po (0 if stopped) in its
+        # place for the operating point (its speed reference is held, below)
+        p_cmd = np.where(np.isfinite(p_set) & ~out, p_set, np.nan)
+        p_ops = None if not np.isfinite(p_cmd).any() else self.fill(p_cmd, w)
+        _, w_ref, _ = operating(self.park, self.groups, w, p_ops, "set-point")
+        w_ref = np.where(out | ~np.isfinite(w_ref), omega_ref_now, w_ref)
+        # the power reference's cap: the available power, or the output before the event when
+        # that was more (a wind drop: the rotor's kinetic energy eases the fall; supervisor.py)
+        p_avail = self.po(w) / rated
+        p_avail = np.maximum(p_avail, p_now / (1.0 + dfig.P_AVAIL_MARGIN))
+        s = Setpoints(
+            p_set_pu=p_set / rated,
+            q_set_pu=q_set / rated,
+            omega_ref_pu=w_ref,
+            wind_ms=np.maximum(w, AERO_MIN_WIND_MS),
+            online=None if online.all() else online,
+            p_avail_pu=p_avail,
+        )
+        s = self.apply_stops(s, t)
+        self.sp_ramp = None
+        self.ramp = None
+        # the set-points ramp under the PCC ramp limit (the frequency response is exempt:
+        # windcli's reading, a droop delayed by a ramp limit is no droop), and over the stop ramp
+        # when a turbine stops (the rest take over its output as it ramps down)
+        limited = self.ramp_limit_mw_s is not None and t not in self.frequency_times
+        stopping = self.timeline.stops_or_restarts_at(t)
+        if limited or stopping:
+            p_from = np.where(np.isfinite(p_set_now), p_set_now, p_now)
+            to_opt = ~np.isfinite(s.p_set_pu)
+            p_to = np.where(to_opt, self.po(w) / rated, s.p_set_pu)
+            # a turbine out of the dispatch goes at once (tripped) or along its own stop ramp
+            p_from = np.where(out, p_to, p_from)
+            self.sp_ramp = setpoint_ramp(
+                t,
+                self.ramp_limit_mw_s if limited else None,
+                rated,
+                p_from,
+                p_to,
+                omega_ref_now,
+                w_ref,
+                to_opt,
+                min_duration_s=self.step_s,
+                duration_s=STOP_RAMP_S if stopping else 0.0,
+            )
+        if self.sp_ramp is not None:
+            p0, w0_ref = self.sp_ramp.at(t)
+            s = self.apply_stops(dataclasses.replace(s, p_set_pu=p0, omega_ref_pu=w0_ref), t)
+        else:
+            self.ramp = self.speed_ramp(t, x_now, omega_ref_now, s)
+            if self.ramp is not None:
+                s = dataclasses.replace(s, omega_ref_pu=self.ramp.at(t))
+        return s
+
+    def step_setpoints(self, t0: float, t1: float, x_n: FloatArray, setp: Setpoints) -> Setpoints:
+        """The inputs at the end ``t1`` of the step from ``t0`` (the trapezoidal rule's): the
+        ramps in force moved on, and the stop ramps."""
+        sp_ramp = self.sp_ramp
+        if sp_ramp is not None and t0 >= sp_ramp.t1_s:
+            # the set-points have arrived: a speed reference held up during the ramp falls now
+            target = dataclasses.replace(setp, omega_ref_pu=sp_ramp.omega_to_pu)
+            self.ramp = self.speed_ramp(t0, x_n, setp.omega_ref_pu, target, sp_ramp.to_optimum)
+            setp = (
+                target
+                if self.ramp is None
+                else dataclasses.replace(target, omega_ref_pu=self.ramp.at(t0))
+            )
+            self.sp_ramp = sp_ramp = None
+        if sp_ramp is not None:  # the ramped set-points and speed references at the step's end
+            p_k, w_k = sp_ramp.at(t1)
+            setp = dataclasses.replace(setp, p_set_pu=p_k, omega_ref_pu=w_k)
+        elif self.ramp is not None:  # the ramped speed reference at the step's end
+            setp = dataclasses.replace(setp, omega_ref_pu=self.ramp.at(t1))
+        setp = self.apply_stops(setp, t1)
+        if self.ramp is not None and t0 >= self.ramp.t_end_s:
+            self.ramp = None
+        return setp
+
+    def apply_stops(self, s: Setpoints, t: float) -> Setpoints:
+        """A stopping turbine's output ramps linearly to zero over STOP_RAMP_S from what it gave
+        at its stop; its speed reference is zero, so the pitch loop feathers the blades at the
+        pitch rate limit (the aerodynamic brake)."""
+        if not self.stop_from:
+            return s
+        p, q, w_r = s.p_set_pu.copy(), s.q_set_pu.copy(), s.omega_ref_pu.copy()
+        for i, (p0, q0, _, t_stop) in self.stop_from.items():
+            k = max(0.0, 1.0 - (t - t_stop) / STOP_RAMP_S)
+            p[i], q[i], w_r[i] = p0 * k, q0 * k, 0.0
+        return dataclasses.replace(s, p_set_pu=p, q_set_pu=q, omega_ref_pu=w_r)
+
+    def speed_ramp(
+        self,
+        t: float,
+        x_now: FloatArray,
+        omega_ref_now: FloatArray,
+        s: Setpoints,
+        on_optimum: BoolArray | None = None,
+    ) -> SpeedRamp | None:
+        """The ramp of a falling speed reference, from ``omega_ref_now`` to ``s.omega_ref_pu``
+        (supervisor.py)."""
+        params = self.params
+        omega_now = x_now[:, dfig.OMEGA]
+        return falling_speed_ramp(
+            t,
+            omega_now,
+            omega_ref_now,
+            s.omega_ref_pu,
+            dfig.p_reference_pu(params, s.omega_ref_pu, s),  # the power at the new speed
+            dfig.aero_power_pu(params, omega_now, x_now[:, dfig.PITCH], s.wind_ms),
+            params.h_s,
+            s.online,
+            on_optimum=~np.isfinite(s.p_set_pu) if on_optimum is None else on_optimum,
+        )
+
+    # ---- stops, restarts, the brake
+    def at_event(
+        self,
+        t0: float,
+        x_n: FloatArray,
+        z: FloatArray,
+        p_before: FloatArray,
+        q_before: FloatArray,
+        setp: Setpoints,
+    ) -> tuple[FloatArray, FloatArray, Setpoints]:
+        """The states, the DAE's unknowns and the inputs from the event at ``t0`` on: the stops
+        that begin (from ``p_before``, ``q_before``, the output before the event [pu]), the
+        breakers that open, the restarts, and the new set-points with their ramps."""
+        for o in self.timeline.outs:
+            if abs(o.t_stop_s - t0) < 1e-12 and o.t_off_s > o.t_stop_s:
+                i = o.index
+                self.stop_from[i] = (p_before[i], q_before[i], x_n[i, dfig.OMEGA], t0)
+                if self.wind.at(t0)[i] > self.cut_out_ms[i]:  # a storm stop: braked from then
+                    self.brake[i] = BRAKE_TORQUE_PU
+                    self.dae.set_brake(self.brake)
+            if abs(o.t_off_s - t0) < 1e-12:
+                self.stop_from.pop(o.index, None)
+                self.brake[o.index] = 0.0  # the breaker open: the states are held
+                self.dae.set_brake(self.brake)
+        restarting = self.timeline.restarting_at(t0)
+        if restarting:
+            x_n, z = self.restart(restarting, t0, x_n, z)
+            w_held = setp.omega_ref_pu.copy()
+            w_held[restarting] = x_n[restarting, dfig.OMEGA]
+            setp = dataclasses.replace(setp, omega_ref_pu=w_held)
+        setp = self.setpoints_at(t0, x_n, p_before, setp.omega_ref_pu, setp.p_set_pu)
+        return x_n, z, setp
+
+    def restart(
+        self, idx: list[int], t: float, x_now: FloatArray, z_now: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        """Turbines ``idx`` restart at ``t``: the rotor at the optimum speed and pitch of the wind
+        then, no output yet (P = Q = 0); the set-point then ramps up over STOP_RAMP_S while the
+        pitch loop holds the speed (the spinning-up from standstill and the pitching from
+        feather are not modelled: the rotor is at its speed at once)."""
+        nt, dae = self.nt, self.dae
+        w = self.wind.at(t)
+        po, w_r0, b0 = operating(self.park, self.groups, w, None, "--wind")
+        _, vm_now, _ = dae.split(z_now)
+        ok = np.isfinite(po)
+        x_ss, _ = dae.model.steady_state(
+            self.params,
+            vm_now[self.park.turbine_bus],
+            np.zeros(nt),
+            np.zeros(nt),
+            np.where(ok, w_r0, 1.0),
+            np.where(ok, b0, 0.0),
+        )
+        x_new = x_now.copy()
+        x_new[idx] = x_ss[idx]
+        # the kinetic energy the rotor brake took between the stop and the restart (the held
+        # speed to the restart's): kept for the energy balance (summary.energy_balance)
+        ke = self.params.h_s * self.rated * (x_now[:, dfig.OMEGA] ** 2 - x_new[:, dfig.OMEGA] ** 2)
+        self.brake_mj[idx] += ke[idx]
+        z_new = z_now.copy()
+        z_new[: dae.nx] = x_new.ravel()
+        return x_new, z_new
+
+    def brake_work(self, x_n: FloatArray, x_new: FloatArray, h: float) -> None:
+        """The brake's work over the step of ``h`` from ``x_n`` to ``x_new`` (its torque
+        constant in it) [MJ]."""
+        if self.dae.brake_on:
+            w_mid = 0.5 * (x_n[:, dfig.OMEGA] + x_new[:, dfig.OMEGA])
+            self.brake_mj += self.brake * w_mid * self.rated * h
+
+    def overspeed(self, x_now: FloatArray, p_e: FloatArray, s: Setpoints) -> bool:
+        """The overspeed trip of the stopping turbines: the rotor brake engages above
+        OVERSPEED_TRIP_PU and releases once the rotor is back at its speed at the stop with
+        the wind's power below the generator's (the pitch has shed enough: it slows unbraked).
+        True when the brake changed."""
+        if not self.stop_from:
+            return False
+        changed = False
+        brake = self.brake
+        omega = x_now[:, dfig.OMEGA]
+        p_mec = dfig.aero_power_pu(self.params, omega, x_now[:, dfig.PITCH], s.wind_ms)
+        for i, (_, _, w_stop, _) in self.stop_from.items():
+            if brake[i] == 0.0 and omega[i] > OVERSPEED_TRIP_PU:
+                brake[i], changed = BRAKE_TORQUE_PU, True
+            elif brake[i] > 0.0 and omega[i] <= w_stop and p_mec[i] <= p_e[i]:
+                brake[i], changed = 0.0, True
+        if changed:
+            self.dae.set_brake(brake)
+        return changed
