@@ -285,17 +285,18 @@ class OutageTimeline:
 
     def out_of_dispatch(self, t: float) -> BoolArray:
         """Tripped, stopping or stopped at ``t``: no set-point from the dispatch."""
-        out = self.trip_time_s <= t + 1e-12
-        for o in self.outs:
-            if o.t_stop_s <= t + 1e-12 < o.t_restart_s:
-                out[o.index] = True
-        return out
+        return self._out_at(t, stopping=True)
 
     def breaker_open(self, t: float) -> BoolArray:
         """Tripped, or stopped (after its stop ramp) and not yet restarted, from ``t`` on."""
+        return self._out_at(t, stopping=False)
+
+    def _out_at(self, t: float, stopping: bool) -> BoolArray:
+        """Tripped at ``t``, or out from its stop (``stopping``) or its breaker's opening on
+        until its restart."""
         out = self.trip_time_s <= t + 1e-12
         for o in self.outs:
-            if o.t_off_s <= t + 1e-12 < o.t_restart_s:
+            if (o.t_stop_s if stopping else o.t_off_s) <= t + 1e-12 < o.t_restart_s:
                 out[o.index] = True
         return out
 

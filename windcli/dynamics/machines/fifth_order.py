@@ -121,18 +121,9 @@ class FifthOrderDFIG(ThirdOrderDFIG):
         i_ds, i_qs, i_dr, i_qr = self._currents(p, x, v_pu)
         return np.asarray(p.rr_pu * (i_dr**2 + i_qr**2) + self.rs_pu * (i_ds**2 + i_qs**2))
 
-    def steady_state(
-        self,
-        p: TurbineParams,
-        v_pu: FloatArray,
-        p_mec_pu: FloatArray,
-        q_pu: FloatArray,
-        omega_pu: FloatArray,
-        pitch_deg: FloatArray,
-    ) -> tuple[FloatArray, FloatArray]:
+    def _steady_states(self, x: FloatArray, v_pu: FloatArray) -> FloatArray:
         """The third-order equilibrium with psi_s = -j v_s = V (d axis; R_s = 0)."""
-        x3, p_out = super().steady_state(p, v_pu, p_mec_pu, q_pu, omega_pu, pitch_deg)
-        x = np.zeros((x3.shape[0], N_STATES))
-        x[:, : third.N_STATES] = x3
-        x[:, PSI_DS] = v_pu
-        return x, p_out
+        x5 = np.zeros((x.shape[0], N_STATES))
+        x5[:, : third.N_STATES] = x
+        x5[:, PSI_DS] = v_pu
+        return x5

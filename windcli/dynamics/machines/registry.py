@@ -19,23 +19,19 @@ from dataclasses import dataclass, fields
 
 from windcli.core.errors import InputError
 from windcli.dynamics.machines.fifth_order import FifthOrderDFIG, FifthOrderGains
-from windcli.dynamics.machines.reduced import ControlGains, ReducedDFIG, TurbineModel
+from windcli.dynamics.machines.reduced import (
+    ControlGains,
+    ReducedDFIG,
+    TurbineModel,
+    TurbineParams,
+)
 from windcli.dynamics.machines.third_order import ThirdOrderDFIG, ThirdOrderGains
 
 #: the turbine constants (fields of TurbineParams) every model reads: the shaft (H), the
-#: aerodynamics (10)-(16) and the optimum curve (14), the pitch limit, the stator circuit
-_COMMON = (
-    "h_s",
-    "xm_pu",
-    "xss_pu",
-    "rr_pu",
-    "radius_m",
-    "omega_t_base_rad_s",
-    "wind_power_coef",
-    "k_opo_pu",
-    "pitch_max_deg",
-    "rated_mw",
-)
+#: aerodynamics (10)-(16) and the optimum curve (14), the pitch limit, the stator circuit; the
+#: rotor's self reactance X_rr only where the rotor flux is a state
+_ROTOR_FLUX = ("xrr_pu",)
+_COMMON = tuple(f.name for f in fields(TurbineParams) if f.name not in _ROTOR_FLUX)
 
 
 @dataclass(frozen=True)
@@ -77,14 +73,14 @@ MACHINE_MODELS: dict[str, MachineModel] = {
             "third-order",
             _third,
             ThirdOrderGains,
-            (*_COMMON, "xrr_pu"),
+            (*_COMMON, *_ROTOR_FLUX),
             "rotor flux transients, cascaded PI rotor-side control, converter limits",
         ),
         MachineModel(
             "fifth-order",
             _fifth,
             FifthOrderGains,
-            (*_COMMON, "xrr_pu"),
+            (*_COMMON, *_ROTOR_FLUX),
             "the third-order model with the stator flux transients",
         ),
     )

@@ -332,4 +332,9 @@ class ThirdOrderDFIG:
         else:
             x[:, X_ID], x[:, X_IQ] = v_dr, v_qr
         loss = p.rr_pu * (i_dr**2 + i_qr**2)
-        return x, np.asarray(p_mec_pu - loss)
+        return self._steady_states(x, v_pu), np.asarray(p_mec_pu - loss)
+
+    def _steady_states(self, x: FloatArray, v_pu: FloatArray) -> FloatArray:
+        """The states of the equilibrium from this model's ``x`` (a model with more states
+        adds theirs)."""
+        return x
