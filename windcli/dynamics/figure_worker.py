@@ -31,7 +31,7 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from windcli.dynamics.figures import FigureData, FigureStyle
-    from windcli.dynamics.simulate import SimulationResult
+    from windcli.dynamics.result import SimulationResult
 
 #: the workers at most: one for the overview sheet, one for the single figures
 MAX_WORKERS = 2

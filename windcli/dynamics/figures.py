@@ -25,7 +25,7 @@ import numpy as np
 from windcli.core.types import FloatArray
 
 if TYPE_CHECKING:
-    from windcli.dynamics.simulate import SimulationResult
+    from windcli.dynamics.result import SimulationResult
 
 
 #: figures: (file stem, result attribute, axis label with symbol and unit, title, the paper's
@@ -96,7 +96,7 @@ class EventMark:
 
 @dataclass(frozen=True)
 class FigureData:
-    """What the figures read of a :class:`~windcli.dynamics.simulate.SimulationResult`: the
+    """What the figures read of a :class:`~windcli.dynamics.result.SimulationResult`: the
     sampled series they plot (by the result's attribute names of :data:`FIGURES`), the PCC's,
     the names and the events (a small object of this module's own, so that a figure worker
     unpickles it without importing the simulation). [s, MW, MVAr, pu, deg]"""

@@ -21,7 +21,7 @@ from windcli.dynamics.figures import (  # noqa: F401 (the figures' names, kept i
     _atomic_binary,
     write_figures,
 )
-from windcli.dynamics.simulate import SimulationResult
+from windcli.dynamics.result import SimulationResult
 
 #: the settling band: within 1 % of the set-point (the issue's criterion) ...
 SETTLING_BAND = 0.01
