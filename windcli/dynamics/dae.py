@@ -108,19 +108,19 @@ class ParkDAE:
         #: unchanged (simulate.py engages it: the overspeed trip of a stopping turbine)
         self.brake_torque_pu = np.zeros(self.nt)
         self._brake_dw = np.zeros(self.nt)
-        self._brake_on = False
+        self.brake_on = False
         self._build_pattern()
 
     def set_brake(self, torque_pu: FloatArray) -> None:
         """The brake torque of every turbine from now on [pu] (0: released)."""
         self.brake_torque_pu = np.asarray(torque_pu, dtype=float).copy()
         self._brake_dw = self.brake_torque_pu / (2.0 * self.p.h_s)
-        self._brake_on = bool(self.brake_torque_pu.any())
+        self.brake_on = bool(self.brake_torque_pu.any())
 
     def state_derivatives(self, x: FloatArray, v_t: FloatArray, s: Setpoints) -> FloatArray:
         """dx/dt of the turbine model with the brake (what the residual's f holds)."""
         f = self.model.derivatives(self.p, x, v_t, s)
-        if self._brake_on:
+        if self.brake_on:
             f = f.copy()
             f[:, 0] -= self._brake_dw  # column 0 is omega in every model (TurbineModel)
         return f
@@ -133,22 +133,11 @@ class ParkDAE:
         vm[self.pq] = z[self.nx + self.npq :]
         return x, vm, va
 
-    def network_mismatch(
-        self, p_e: FloatArray, q_e: FloatArray, vm: FloatArray, va: FloatArray
-    ) -> FloatArray:
-        """S(V) - S_inj at the pq buses, injections P, Q [pu machine] of the turbines."""
-        nb = self.park.n_bus
-        s_inj = np.bincount(self.tb, p_e * self.scale, nb) + 1j * np.bincount(
-            self.tb, q_e * self.scale, nb
-        )
-        ds = self.pf.form.value(vm, va) - s_inj
-        return np.concatenate([ds[self.pq].real, ds[self.pq].imag])
-
     def residual(
         self, z: FloatArray, x_n: FloatArray, f_n: FloatArray, h: float, s: Setpoints
     ) -> tuple[FloatArray, FloatArray]:
-        """[x - x_n - h/2 (f + f_n); g] and f at z (g as :meth:`network_mismatch`, computed on
-        the pq buses alone: this is the integrator's inner loop)."""
+        """[x - x_n - h/2 (f + f_n); g] and f at z, g = S(V) - S_inj of the turbines at the pq
+        buses alone (the grid bus's voltage is fixed): this is the integrator's inner loop."""
         nx, npq = self.nx, self.npq
         x = z[:nx].reshape(self.nt, self.ns)
         va_pq, vm_pq = z[nx : nx + npq], z[nx + npq :]
@@ -157,7 +146,7 @@ class ParkDAE:
         else:
             v_t = np.where(self._t_on_pq, vm_pq[self.tpos], self.vm[self.tb])
         f, p_e, q_e = self.model.evaluate(self.p, x, v_t, s)
-        if self._brake_on:
+        if self.brake_on:
             f = f.copy()
             f[:, 0] -= self._brake_dw  # the brake's load on the shaft (column 0: omega)
         if s.online is not None:  # a tripped turbine: breaker open, states held
