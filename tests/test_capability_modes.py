@@ -6,7 +6,8 @@ import pytest
 
 from windcli.core.errors import InputError
 from windcli.dispatch.problem import Weights
-from windcli.dispatch.variants.modes import pf_slope, solve_dispatch_power_factor
+from windcli.dispatch.variants.modes import pf_slope
+from windcli.dispatch.variants.power_factor import solve_dispatch_power_factor
 from windcli.network.park import load_park
 from windcli.resource.availability import resolve_availability
 

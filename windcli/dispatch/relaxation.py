@@ -39,6 +39,7 @@ import numpy as np
 from windcli.core.status import TERMINATION_MESSAGES, SolverStatus
 from windcli.core.types import FloatArray
 from windcli.dispatch.problem import DispatchProblem
+from windcli.network.park import Park
 from windcli.optimize.scaling import compute_scaling
 
 #: a branch counts as exact when its fictitious active and reactive losses are below this
@@ -77,8 +78,10 @@ class RelaxationResult:
         )
 
 
-def is_radial(problem: DispatchProblem) -> bool:
-    park = problem.park
+def is_radial(park: Park | DispatchProblem) -> bool:
+    """A tree: the branch-flow relaxation's networks (``park``, or a problem's park)."""
+    if isinstance(park, DispatchProblem):
+        park = park.park
     return park.n_branch == park.n_bus - 1  # connected (checked on loading) and a tree
 
 

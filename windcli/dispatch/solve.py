@@ -38,6 +38,7 @@ from windcli.dispatch.variants.modes import (
     mode_check,
     mode_problem,
 )
+from windcli.dispatch.variants.variant import DispatchLike
 from windcli.dispatch.verdict import (
     MET_TOL_MVAR,
     MET_TOL_MW,
@@ -90,12 +91,12 @@ def build_problem(
     mode: Mode | None = None,
     *,
     hard: bool = True,
-) -> DispatchProblem:
+) -> DispatchProblem | ModeProblem:
     """The problem (1)-(9); with a control ``mode`` (windcli/dispatch/variants/modes.py) eq. (1)'s
     Q term
     is on the mode's target and, when ``hard``, the target is an equality."""
     if mode is not None:
-        return mode_problem(park, request, weights, availability, mode, hard=hard)  # type: ignore[return-value]
+        return mode_problem(park, request, weights, availability, mode, hard=hard)
     return DispatchProblem(
         park,
         request,
@@ -198,7 +199,7 @@ def solve_dispatch(
         raise InputError("--mode-hold", "value", mode_hold, f"one of {HOLDS}")
     hard = mode_hold == "hard"
 
-    def run(hard: bool) -> tuple[DispatchProblem, DispatchResult]:
+    def run(hard: bool) -> tuple[DispatchLike, DispatchResult]:
         t0 = time.perf_counter()
         problem = build_problem(park, request, weights, availability, mode, hard=hard)
         build_time = time.perf_counter() - t0
@@ -234,7 +235,7 @@ def solve_dispatch(
 
 
 def result_from_outcome(
-    problem: DispatchProblem,
+    problem: DispatchLike,
     outcome: SolverOutcome,
     solver: str,
     build_time_s: float,
@@ -252,7 +253,7 @@ def result_from_outcome(
 
 
 def judge(
-    problem: DispatchProblem,
+    problem: DispatchLike,
     result: DispatchResult,
     tol: float,
     met_tol_mw: float = MET_TOL_MW,
@@ -303,7 +304,7 @@ def judge(
 
 
 def _verdict(
-    problem: DispatchProblem,
+    problem: DispatchLike,
     result: DispatchResult,
     status: SolverStatus,
     met_tol_mw: float,
@@ -353,7 +354,7 @@ def _replace(result: DispatchResult, **changes: Any) -> DispatchResult:
 
 
 def result_from_point(
-    problem: DispatchProblem,
+    problem: DispatchLike,
     res: Any,
     solver: str,
     build_time_s: float,
@@ -488,7 +489,7 @@ def _residuals_from_kkt(kkt: KKTReport) -> Residuals:
 
 
 def unavailable(
-    problem: DispatchProblem, solver: str, status: SolverStatus, message: str, build_time_s: float
+    problem: DispatchLike, solver: str, status: SolverStatus, message: str, build_time_s: float
 ) -> DispatchResult:
     """A result for a solver that produced no point (not installed, relaxation infeasible...)."""
     park = problem.park

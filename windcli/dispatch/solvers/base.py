@@ -35,6 +35,7 @@ if TYPE_CHECKING:  # pragma: no cover
     import numpy.typing as npt
 
     from windcli.dispatch.problem import DispatchProblem
+    from windcli.dispatch.variants.variant import DispatchLike
     from windcli.optimize.records import IterationRecord, Residuals
 
     FloatArray = npt.NDArray[np.float64]
@@ -191,11 +192,11 @@ class Solver(Protocol):
 
     def is_installed(self) -> bool: ...
 
-    def applies_to(self, problem: DispatchProblem) -> str | None: ...
+    def applies_to(self, problem: DispatchLike) -> str | None: ...
 
     def check_options(self, options: SolveOptions) -> None: ...
 
-    def solve(self, problem: DispatchProblem, options: SolveOptions) -> SolverOutcome: ...
+    def solve(self, problem: DispatchLike, options: SolveOptions) -> SolverOutcome: ...
 
 
 class SolverBase:
@@ -212,7 +213,7 @@ class SolverBase:
     def is_installed(self) -> bool:
         return True
 
-    def applies_to(self, problem: DispatchProblem) -> str | None:
+    def applies_to(self, problem: DispatchLike) -> str | None:
         return None
 
     def check_options(self, options: SolveOptions) -> None:
@@ -245,8 +246,23 @@ class SolverBase:
     def max_iter(self, options: SolveOptions) -> int:
         return self.default_max_iter if options.max_iter is None else options.max_iter
 
-    def solve(self, problem: DispatchProblem, options: SolveOptions) -> SolverOutcome:
+    def solve(self, problem: DispatchLike, options: SolveOptions) -> SolverOutcome:
         raise NotImplementedError
+
+
+def paper_problem(solver: str, problem: DispatchLike) -> DispatchProblem:
+    """``problem`` as the paper's problem (1)-(9) itself: the back-ends that write its equations
+    themselves (socp, ipopt) take no variant (windcli/dispatch/variants/)."""
+    from windcli.dispatch.problem import DispatchProblem
+
+    if not isinstance(problem, DispatchProblem):
+        raise InputError(
+            f"solver {solver}",
+            "problem",
+            type(problem).__name__,
+            "the dispatch problem (1)-(9) without a variant: use ipm or scp",
+        )
+    return problem
 
 
 def no_point(

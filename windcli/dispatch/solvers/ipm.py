@@ -27,7 +27,7 @@ from windcli.core.errors import InputError
 from windcli.dispatch.solvers.base import SolveOptions, SolverBase, SolverOutcome
 
 if TYPE_CHECKING:  # pragma: no cover
-    from windcli.dispatch.problem import DispatchProblem
+    from windcli.dispatch.variants.variant import DispatchLike
     from windcli.optimize.ipm.serial import IPMOptions
 
 
@@ -73,7 +73,7 @@ class IPMSolver(SolverBase):
             changes["max_iter"] = self.max_iter(options)
         return dataclasses.replace(base, **changes)
 
-    def solve(self, problem: DispatchProblem, options: SolveOptions) -> SolverOutcome:
+    def solve(self, problem: DispatchLike, options: SolveOptions) -> SolverOutcome:
         import numpy as np
 
         from windcli.optimize.fixed import solve_without_fixed

@@ -69,7 +69,7 @@ from typing import TYPE_CHECKING, Any
 
 from windcli.core.errors import InputError
 from windcli.core.status import TERMINATION_MESSAGES, SolverStatus
-from windcli.dispatch.solvers.base import SolveOptions, SolverBase, SolverOutcome
+from windcli.dispatch.solvers.base import SolveOptions, SolverBase, SolverOutcome, paper_problem
 
 if TYPE_CHECKING:  # pragma: no cover
     import casadi
@@ -78,6 +78,7 @@ if TYPE_CHECKING:  # pragma: no cover
     import scipy.sparse as sp
 
     from windcli.dispatch.problem import DispatchProblem
+    from windcli.dispatch.variants.variant import DispatchLike
     from windcli.optimize.records import IterationRecord, Residuals
 
     FloatArray = npt.NDArray[np.float64]
@@ -433,7 +434,7 @@ class IPOPTSolver(SolverBase):
     def is_installed(self) -> bool:
         return importlib.util.find_spec("casadi") is not None
 
-    def applies_to(self, problem: DispatchProblem) -> str | None:
+    def applies_to(self, problem: DispatchLike) -> str | None:
         # build_casadi_nlp writes the infinite bus's equations (docs/control-modes.md)
         if problem.park.has_thevenin:
             return "an infinite bus (no [grid] s_sc_mva): use ipm or scp with a Thevenin grid"
@@ -453,11 +454,11 @@ class IPOPTSolver(SolverBase):
                 "the solver-neutral option instead (tol, max_iter, time_limit_s)",
             )
 
-    def solve(self, problem: DispatchProblem, options: SolveOptions) -> SolverOutcome:
+    def solve(self, problem: DispatchLike, options: SolveOptions) -> SolverOutcome:
         ws = options.warm_start
         try:
             res = solve_ipopt(
-                problem,
+                paper_problem(self.name, problem),
                 tol=options.tol,
                 max_iter=self.max_iter(options),
                 x0=None if ws is None else ws.x,

@@ -17,7 +17,7 @@ from windcli.core.errors import InputError
 from windcli.dispatch.solvers.base import SolveOptions, SolverBase, SolverOutcome
 
 if TYPE_CHECKING:  # pragma: no cover
-    from windcli.dispatch.problem import DispatchProblem
+    from windcli.dispatch.variants.variant import DispatchLike
 
 
 def installed_qp_solvers() -> tuple[str, ...]:
@@ -73,7 +73,7 @@ class SCPSolver(SolverBase):
             kwargs[key] = float(options.time_limit_s)
         return SCPOptions(**kwargs)
 
-    def solve(self, problem: DispatchProblem, options: SolveOptions) -> SolverOutcome:
+    def solve(self, problem: DispatchLike, options: SolveOptions) -> SolverOutcome:
         from windcli.optimize.scp import solve_scp
 
         ws = options.warm_start

@@ -18,11 +18,17 @@ import dataclasses
 from typing import TYPE_CHECKING, Any
 
 from windcli.core.status import SolverStatus
-from windcli.dispatch.solvers.base import SolveOptions, SolverBase, SolverOutcome, no_point
+from windcli.dispatch.solvers.base import (
+    SolveOptions,
+    SolverBase,
+    SolverOutcome,
+    no_point,
+    paper_problem,
+)
 from windcli.dispatch.solvers.ipm import SOLVER as IPM
 
 if TYPE_CHECKING:  # pragma: no cover
-    from windcli.dispatch.problem import DispatchProblem
+    from windcli.dispatch.variants.variant import DispatchLike
 
 
 class SOCPSolver(SolverBase):
@@ -35,7 +41,7 @@ class SOCPSolver(SolverBase):
     module = "windcli/dispatch/relaxation.py"
     default_max_iter = 500
 
-    def applies_to(self, problem: DispatchProblem) -> str | None:
+    def applies_to(self, problem: DispatchLike) -> str | None:
         import numpy as np
 
         from windcli.dispatch.relaxation import is_radial
@@ -43,7 +49,7 @@ class SOCPSolver(SolverBase):
         park = problem.park
         if park.has_thevenin:  # the relaxation writes the infinite bus (docs/control-modes.md)
             return "an infinite bus (no [grid] s_sc_mva): use ipm or scp with a Thevenin grid"
-        if not is_radial(problem):
+        if not is_radial(problem.park):
             return (
                 f"a radial park (a tree) for the branch-flow relaxation; this one is meshed "
                 f"({park.n_branch} branches for {park.n_bus} buses): use ipm, scp or ipopt"
@@ -55,11 +61,12 @@ class SOCPSolver(SolverBase):
             )
         return None
 
-    def solve(self, problem: DispatchProblem, options: SolveOptions) -> SolverOutcome:
+    def solve(self, problem: DispatchLike, options: SolveOptions) -> SolverOutcome:
         import numpy as np
 
         from windcli.dispatch.relaxation import solve_relaxation
 
+        problem = paper_problem(self.name, problem)
         rel = solve_relaxation(problem, tol=options.tol, max_iter=self.max_iter(options))
         if not rel.success:
             return no_point(rel.status, rel.message, name=self.name)

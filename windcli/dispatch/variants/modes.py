@@ -34,8 +34,9 @@ method's Newton steps: max(u, 0) ~ (u + sqrt(u^2 + eps^2)) / 2 with eps chosen s
 smoothed line is within DROOP_SMOOTH_MVAR of the exact one everywhere (the error is largest,
 Q_ref / s * eps / 2, at a kink). The verdict judges the point against the exact line.
 
-:class:`ModeProblem` wraps a :class:`~windcli.dispatch.problem.DispatchProblem` by composition
-(one equality row more, no new variable), so the shared KKT checker and
+:class:`ModeProblem` is the :class:`~windcli.dispatch.problem.DispatchProblem` with the
+additions of :class:`ModeTarget` (one objective term and one equality row, no new variable:
+windcli/optimize/compose.py), so the shared KKT checker and
 :func:`~windcli.dispatch.solve.result_from_point` apply. A voltage mode needs a grid that
 responds: a Thevenin grid in the park file (``[grid] s_sc_mva``, ``x_over_r``); on an infinite
 bus the PCC voltage is fixed, so ``v_set`` is refused and the droop gives a constant Q.
@@ -46,19 +47,17 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Protocol
 
 import numpy as np
-import scipy.sparse as sp
 
 from windcli.core.errors import InputError
-from windcli.core.types import FloatArray
+from windcli.core.types import FloatArray, IntArray
 from windcli.dispatch.problem import DispatchProblem, Request, Weights
-from windcli.dispatch.result import DispatchResult
+from windcli.dispatch.variants.variant import DispatchVariant
 from windcli.dispatch.verdict import MET_TOL_MVAR, ControlCheck
-from windcli.network.forms import Pattern
 from windcli.network.park import Park
-from windcli.optimize.ipm.serial import IPMOptions
+from windcli.optimize.compose import Extension
 from windcli.resource.availability import Availability
 
 PF_SENSES = ("lagging", "leading")
@@ -326,11 +325,81 @@ def check_mode_applies(park: Park, mode: Mode | None, solver: str = "ipm") -> No
         )
 
 
-class ModeProblem:
+class ModeTarget(Extension):
+    """The mode's additions to eq. (1): the term p2 r(x)^2 and, when ``hard``, the row r(x) = 0
+    (no new variable). ``cols`` are the columns r depends on: P_d, Q_d [, V_pcc]."""
+
+    def __init__(
+        self, base: DispatchProblem, mode: Mode, p2: float, hard: bool, v_col: int | None
+    ) -> None:
+        lay = base.layout
+        self.mode = mode
+        self.p2 = p2
+        self.m_eq = 1 if hard else 0
+        self.pd, self.qd, self.s_mva = lay.pd, lay.qd, base.park.s_mva
+        self.grid_v_pu = base.park.grid_v_pu
+        self.v_col = v_col
+        #: the voltage set-point's residual is (V_pcc - V_set) / |Z_th| [pu of power]: the
+        #: reactive power that would correct the deviation through the grid impedance, so that
+        #: p2 weighs a Q-equivalent in every mode (departure from eq. (1): its Q term is on Q)
+        self.r_scale = 1.0
+        if mode.kind == "v_set" and base.park.has_thevenin:
+            self.r_scale = 1.0 / abs(base.park.thevenin_z_pu)
+        cols = [lay.pd, lay.qd] + ([] if v_col is None else [v_col])
+        self.cols = np.array(cols, dtype=np.int64)
+
+    def v_pcc(self, x: FloatArray) -> float:
+        return float(x[self.v_col]) if self.v_col is not None else self.grid_v_pu
+
+    def r(self, x: FloatArray) -> tuple[float, FloatArray, float]:
+        """r(x), its gradient on ``self.cols`` and d2r/dV2."""
+        pd, qd, v = float(x[self.pd]), float(x[self.qd]), self.v_pcc(x)
+        c = self.r_scale
+        r = c * self.mode.residual(pd, qd, v, self.s_mva)
+        dp, dq, dv, d2v = (c * d for d in self.mode.partials(pd, qd, v, self.s_mva))
+        g = np.array([dp, dq] + ([] if self.v_col is None else [dv]))
+        return r, g, d2v
+
+    def objective(self, x: FloatArray) -> float:
+        # eq. (1) with the Q term on the mode's residual: departure, module docstring
+        r = self.r(x)[0]
+        return self.p2 * r * r
+
+    def gradient(self, x: FloatArray) -> tuple[IntArray, FloatArray]:
+        r, g, _ = self.r(x)
+        return self.cols, 2.0 * self.p2 * r * g
+
+    def eq_values(self, x: FloatArray) -> FloatArray:
+        return np.array([self.r(x)[0]])
+
+    def eq_pattern(self) -> tuple[IntArray, IntArray]:
+        return np.zeros(self.cols.size, dtype=np.int64), self.cols
+
+    def eq_jacobian_values(self, x: FloatArray) -> FloatArray:
+        return self.r(x)[1]
+
+    def hessian_pattern(self) -> tuple[IntArray, IntArray]:
+        k = self.cols.size
+        return np.repeat(self.cols, k), np.tile(self.cols, k)
+
+    def hessian_values(
+        self, x: FloatArray, obj_factor: float, lam_eq: FloatArray, lam_ineq: FloatArray
+    ) -> FloatArray:
+        r, g, d2v = self.r(x)
+        # obj_factor p2 (2 g g^T + 2 r H_r) + lam_r H_r; H_r has the V_pcc diagonal only
+        block = 2.0 * obj_factor * self.p2 * np.outer(g, g)
+        if self.v_col is not None:
+            lam_r = float(lam_eq[0]) if self.m_eq else 0.0
+            block[-1, -1] += (2.0 * obj_factor * self.p2 * r + lam_r) * d2v
+        return block.ravel()
+
+
+class ModeProblem(DispatchVariant[ModeTarget]):
     """The dispatch problem with a control mode's target (module docstring).
 
-    ``base`` must be built with the Q weight p2 = 0 (:func:`mode_problem` does so): this class
-    adds p2 r(x)^2 with the user's p2 (``weights``), and the equality r(x) = 0 when ``hard``.
+    ``base`` must be built with the Q weight p2 = 0 (:func:`mode_problem` does so): the
+    extension :class:`ModeTarget` adds p2 r(x)^2 with the user's p2 (``weights``), and the
+    equality r(x) = 0 when ``hard``.
     """
 
     def __init__(
@@ -344,140 +413,49 @@ class ModeProblem:
     ) -> None:
         if base.weights.p2 != 0.0:
             raise ValueError("the base problem of a control mode has no Q term (p2 = 0)")
-        self.base = base
         self.mode = mode
-        self.weights = weights
-        self.request = request
-        self.q_total_pu = request.q_mvar / base.park.s_mva
+        self._weights = weights
+        self._request = request
+        self._q_total_pu = request.q_mvar / base.park.s_mva
         self.hard = hard
-        lay = base.layout
         vi = base.prepared.pcc_free_index
         if mode.needs_v() and vi is None and mode.kind == "v_set":
             raise ValueError("v_set needs a Thevenin grid (check_mode_applies)")
         #: column of V_pcc in x, or None on an infinite bus (V_pcc = grid v, fixed)
-        self.v_col = None if vi is None else lay.vm.start + vi
-        #: the voltage set-point's residual is (V_pcc - V_set) / |Z_th| [pu of power]: the
-        #: reactive power that would correct the deviation through the grid impedance, so that
-        #: p2 weighs a Q-equivalent in every mode (departure from eq. (1): its Q term is on Q)
-        self.r_scale = 1.0
-        if mode.kind == "v_set" and base.park.has_thevenin:
-            self.r_scale = 1.0 / abs(base.park.thevenin_z_pu)
-        cols = [lay.pd, lay.qd] + ([] if self.v_col is None else [self.v_col])
-        self._cols = np.array(cols, dtype=np.int64)
-        self._jac: Pattern | None = None
-        self._hess: Pattern | None = None
+        self.v_col = None if vi is None else base.layout.vm.start + vi
+        super().__init__(base, ModeTarget(base, mode, weights.p2, hard, self.v_col))
 
-    def __getattr__(self, name: str) -> Any:  # layout, park, net, voltage, power_flow, ...
-        return getattr(self.base, name)
+    @property
+    def weights(self) -> Weights:
+        """The user's weights (the base's p2 is 0)."""
+        return self._weights
 
-    # ---- the mode's residual at x
+    @property
+    def request(self) -> Request:
+        """P as requested, Q the mode's target at it (nan where it depends on V_pcc)."""
+        return self._request
+
+    @property
+    def q_total_pu(self) -> float:
+        return self._q_total_pu
+
+    @property
+    def r_scale(self) -> float:
+        return self.extension.r_scale
+
     def v_pcc(self, x: FloatArray) -> float:
-        return float(x[self.v_col]) if self.v_col is not None else self.base.park.grid_v_pu
-
-    def _r(self, x: FloatArray) -> tuple[float, FloatArray, float]:
-        """r(x), its gradient on ``self._cols`` and d2r/dV2."""
-        lay, s = self.base.layout, self.base.park.s_mva
-        pd, qd, v = float(x[lay.pd]), float(x[lay.qd]), self.v_pcc(x)
-        c = self.r_scale
-        r = c * self.mode.residual(pd, qd, v, s)
-        dp, dq, dv, d2v = (c * d for d in self.mode.partials(pd, qd, v, s))
-        g = np.array([dp, dq] + ([] if self.v_col is None else [dv]))
-        return r, g, d2v
-
-    # ---- NonlinearProgram protocol
-    @property
-    def n(self) -> int:
-        return self.base.n
-
-    @property
-    def m_eq(self) -> int:
-        return self.base.m_eq + (1 if self.hard else 0)
-
-    @property
-    def m_ineq(self) -> int:
-        return 0
-
-    @property
-    def x_lower(self) -> FloatArray:
-        return self.base.x_lower
-
-    @property
-    def x_upper(self) -> FloatArray:
-        return self.base.x_upper
-
-    def initial_point(self) -> FloatArray:
-        return self.base.initial_point()
-
-    def state_from_injections(
-        self, pg: FloatArray, qg: FloatArray, x: FloatArray | None = None
-    ) -> FloatArray:
-        return self.base.state_from_injections(pg, qg, x)
+        return self.extension.v_pcc(x)
 
     def objective_terms(self, x: FloatArray) -> tuple[float, float, float]:
         """(p1 dP^2, p2 r^2, p3 sum L^2) of eq. (1) with the mode's Q term [pu^2]."""
         lay, w = self.base.layout, self.weights
-        r = self._r(x)[0]
+        r = self.extension.r(x)[0]
         loss = x[lay.loss]
         return (
             float(w.p1 * (x[lay.pd] - self.base.p_total_pu) ** 2),
             float(w.p2 * r * r),
             float(w.p3 * loss @ loss),
         )
-
-    def objective(self, x: FloatArray) -> float:
-        # eq. (1) with the Q term on the mode's residual: departure, module docstring
-        r = self._r(x)[0]
-        return self.base.objective(x) + self.weights.p2 * r * r
-
-    def gradient(self, x: FloatArray) -> FloatArray:
-        r, g, _ = self._r(x)
-        out = self.base.gradient(x).copy()
-        out[self._cols] += 2.0 * self.weights.p2 * r * g
-        return out
-
-    def eq_constraints(self, x: FloatArray) -> FloatArray:
-        c = self.base.eq_constraints(x)
-        return np.append(c, self._r(x)[0]) if self.hard else c
-
-    def eq_jacobian(self, x: FloatArray) -> sp.csr_matrix:
-        j = self.base.eq_jacobian(x)
-        if not self.hard:
-            return j
-        jc = j.tocoo()
-        if self._jac is None:
-            row = self.base.m_eq
-            self._jac = Pattern.from_triplets(
-                np.concatenate([jc.row, np.full(self._cols.size, row)]),
-                np.concatenate([jc.col, self._cols]),
-                (self.m_eq, self.n),
-            )
-        return self._jac.matrix(np.concatenate([jc.data, self._r(x)[1]]))
-
-    def ineq_constraints(self, x: FloatArray) -> FloatArray:
-        return np.zeros(0)
-
-    def ineq_jacobian(self, x: FloatArray) -> sp.csr_matrix:
-        return sp.csr_matrix((0, self.n))
-
-    def lagrangian_hessian(
-        self, x: FloatArray, obj_factor: float, lam_eq: FloatArray, lam_ineq: FloatArray
-    ) -> sp.csr_matrix:
-        m = self.base.m_eq
-        h = self.base.lagrangian_hessian(x, obj_factor, lam_eq[:m], lam_ineq).tocoo()
-        r, g, d2v = self._r(x)
-        # obj_factor p2 (2 g g^T + 2 r H_r) + lam_r H_r; H_r has the V_pcc diagonal only
-        block = 2.0 * obj_factor * self.weights.p2 * np.outer(g, g)
-        if self.v_col is not None:
-            lam_r = float(lam_eq[m]) if self.hard else 0.0
-            block[-1, -1] += (2.0 * obj_factor * self.weights.p2 * r + lam_r) * d2v
-        k = self._cols.size
-        if self._hess is None:
-            self._hess = Pattern.from_triplets(
-                np.concatenate([h.row, np.repeat(self._cols, k)]),
-                np.concatenate([h.col, np.tile(self._cols, k)]),
-                (self.n, self.n),
-            )
-        return self._hess.matrix(np.concatenate([h.data, block.ravel()]))
 
 
 def mode_problem(
@@ -511,36 +489,6 @@ def mode_check(problem: ModeProblem, x: FloatArray, met_tol: float) -> ControlCh
     """The mode's target judged at ``x`` (PCC P, Q in MW, MVAr; V_pcc in pu)."""
     lay, s = problem.base.layout, problem.base.park.s_mva
     return problem.mode.check(float(x[lay.pd]) * s, float(x[lay.qd]) * s, problem.v_pcc(x), met_tol)
-
-
-def solve_dispatch_power_factor(
-    park: Park,
-    p_request_mw: float,
-    pf: float,
-    sense: str,
-    weights: Weights,
-    availability: Availability,
-    options: IPMOptions | None = None,
-) -> DispatchResult:
-    """The dispatch with P requested at the PCC and the power factor held there exactly.
-
-    ``extra`` holds ``pf_target``, ``pf_sense``, ``pf_achieved`` and ``q_over_p``.
-    """
-    from windcli.dispatch.solve import solve_dispatch
-
-    mode = PowerFactor(pf, sense)
-    r = solve_dispatch(
-        park, Request(p_request_mw, 0.0), weights, availability, options=options, mode=mode
-    )
-    pd, qd = r.pcc_p_mw, r.pcc_q_mvar
-    s = math.hypot(pd, qd)
-    extra = {
-        "pf_target": pf,
-        "pf_sense": sense,
-        "pf_achieved": pd / s if s > 0 else float("nan"),
-        "q_over_p": qd / pd if pd != 0 else float("nan"),
-    }
-    return dataclasses.replace(r, extra={**r.extra, **extra})
 
 
 __all__ = [

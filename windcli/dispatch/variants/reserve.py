@@ -9,31 +9,62 @@ available power Po can rise to Po when the frequency falls. With ``reserve_mw = 
 (a slack s appended to the variable vector, so that the problem keeps equalities and bounds only
 and the shared KKT checker applies). The result reports the headroom Po_i - P_i of every turbine
 (where the reserve sits) and the reserve's multiplier (what one more MW of reserve costs in the
-objective). :class:`ReserveProblem` wraps a :class:`~windcli.dispatch.problem.DispatchProblem`
-by composition and is used the same way (its attributes are the wrapped problem's).
+objective). :class:`ReserveProblem` is the :class:`~windcli.dispatch.problem.DispatchProblem`
+with the additions of :class:`ReserveRow` (one variable, one row: windcli/optimize/compose.py).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import time
-from typing import Any
 
 import numpy as np
-import scipy.sparse as sp
 
 from windcli.core.errors import InputError
-from windcli.core.types import FloatArray
+from windcli.core.types import FloatArray, IntArray
 from windcli.dispatch.problem import DispatchProblem, Request, Weights
 from windcli.dispatch.result import DispatchResult
+from windcli.dispatch.variants.variant import DispatchVariant
 from windcli.dispatch.verdict import Limit
-from windcli.network.forms import Pattern
 from windcli.network.park import Park
+from windcli.optimize.compose import Extension
 from windcli.optimize.ipm.serial import IPMOptions, solve_ipm
 from windcli.resource.availability import Availability
 
 
-class ReserveProblem:
+class ReserveRow(Extension):
+    """The reserve's additions: the slack s in [0, s_max] and the row sum_i P_i + s = cap."""
+
+    n_var = 1
+    m_eq = 1
+
+    def __init__(self, base: DispatchProblem, cap_pu: float) -> None:
+        lay = base.layout
+        self.pg = lay.pg
+        self.cap_pu = cap_pu
+        self.slack_index = base.n
+        self.slack_max = max(cap_pu - float(np.sum(base.p_min_pu)), 0.0)
+        self._cols = np.append(np.arange(lay.pg.start, lay.pg.stop), self.slack_index)
+        self._ones = np.ones(self._cols.size)
+
+    def var_bounds(self) -> tuple[FloatArray, FloatArray]:
+        return np.zeros(1), np.array([self.slack_max])
+
+    def var_start(self, x_base: FloatArray) -> FloatArray:
+        slack = np.clip(self.cap_pu - float(np.sum(x_base[self.pg])), 0.0, self.slack_max)
+        return np.array([float(slack)])
+
+    def eq_values(self, x: FloatArray) -> FloatArray:
+        return np.array([float(np.sum(x[self.pg])) + x[self.slack_index] - self.cap_pu])
+
+    def eq_pattern(self) -> tuple[IntArray, IntArray]:
+        return np.zeros(self._cols.size, dtype=np.int64), self._cols
+
+    def eq_jacobian_values(self, x: FloatArray) -> FloatArray:
+        return self._ones  # the row is linear (and so adds nothing to the Hessian)
+
+
+class ReserveProblem(DispatchVariant[ReserveRow]):
     """The dispatch problem with sum_i (Po_i - P_i) >= R (module docstring)."""
 
     def __init__(self, base: DispatchProblem, reserve_mw: float) -> None:
@@ -46,94 +77,13 @@ class ReserveProblem:
                 reserve_mw,
                 f"a reserve in [0, {room_mw:.6g}] MW (the turbines' headroom sum(Po - Pmin))",
             )
-        self.base = base
         self.reserve_mw = float(reserve_mw)
         self.cap_pu = float(np.sum(base.p_max_pu)) - reserve_mw / s  # sum P_i + slack = cap
-        self._slack_max = max(self.cap_pu - float(np.sum(base.p_min_pu)), 0.0)
-        self._lo = np.append(base.x_lower, 0.0)
-        self._hi = np.append(base.x_upper, self._slack_max)
-        self._jac: Pattern | None = None
-
-    def __getattr__(self, name: str) -> Any:  # layout, park, voltage, power_flow, p_max_pu, ...
-        return getattr(self.base, name)
+        super().__init__(base, ReserveRow(base, self.cap_pu))
 
     @property
     def slack_index(self) -> int:
-        return self.base.n
-
-    @property
-    def n(self) -> int:
-        return self.base.n + 1
-
-    @property
-    def m_eq(self) -> int:
-        return self.base.m_eq + 1
-
-    @property
-    def m_ineq(self) -> int:
-        return 0
-
-    @property
-    def x_lower(self) -> FloatArray:
-        return self._lo
-
-    @property
-    def x_upper(self) -> FloatArray:
-        return self._hi
-
-    def _with_slack(self, x: FloatArray) -> FloatArray:
-        lay = self.base.layout
-        slack = float(np.clip(self.cap_pu - float(np.sum(x[lay.pg])), 0.0, self._slack_max))
-        return np.append(x[: self.base.n], slack)
-
-    def initial_point(self) -> FloatArray:
-        return self._with_slack(self.base.initial_point())
-
-    def state_from_injections(
-        self, pg: FloatArray, qg: FloatArray, x: FloatArray | None = None
-    ) -> FloatArray:
-        xb = None if x is None else x[: self.base.n]
-        return self._with_slack(self.base.state_from_injections(pg, qg, xb))
-
-    def objective(self, x: FloatArray) -> float:
-        return self.base.objective(x)
-
-    def gradient(self, x: FloatArray) -> FloatArray:
-        return np.append(self.base.gradient(x), 0.0)
-
-    def eq_constraints(self, x: FloatArray) -> FloatArray:
-        lay = self.base.layout
-        row = float(np.sum(x[lay.pg])) + x[self.slack_index] - self.cap_pu
-        return np.append(self.base.eq_constraints(x), row)
-
-    def eq_jacobian(self, x: FloatArray) -> sp.csr_matrix:
-        j = self.base.eq_jacobian(x)
-        lay = self.base.layout
-        if self._jac is None:
-            jc = j.tocoo()
-            cols = np.append(np.arange(lay.pg.start, lay.pg.stop), self.slack_index)
-            self._jac = Pattern.from_triplets(
-                np.concatenate([jc.row, np.full(cols.size, self.base.m_eq)]),
-                np.concatenate([jc.col, cols]),
-                (self.m_eq, self.n),
-            )
-            self._ones = np.ones(cols.size)
-        return self._jac.matrix(np.concatenate([j.data, self._ones]))
-
-    def ineq_constraints(self, x: FloatArray) -> FloatArray:
-        return np.zeros(0)
-
-    def ineq_jacobian(self, x: FloatArray) -> sp.csr_matrix:
-        return sp.csr_matrix((0, self.n))
-
-    def lagrangian_hessian(
-        self, x: FloatArray, obj_factor: float, lam_eq: FloatArray, lam_ineq: FloatArray
-    ) -> sp.csr_matrix:
-        h = self.base.lagrangian_hessian(x, obj_factor, lam_eq[: self.base.m_eq], lam_ineq)
-        # the reserve row is linear: the Hessian gains an empty row and column for the slack
-        return sp.csr_matrix(
-            (h.data, h.indices, np.append(h.indptr, h.indptr[-1])), shape=(self.n, self.n)
-        )
+        return self.extension.slack_index
 
 
 def headroom_mw(problem: ReserveProblem, x: FloatArray) -> FloatArray:
@@ -184,8 +134,8 @@ def solve_dispatch_with_reserve(
         "reserve_marginal": lam / park.s_mva,
     }
     tol = (options or IPMOptions()).tol
-    result = result_from_point(problem, res, "ipm", build, extra=extra, tol=tol)  # type: ignore[arg-type]
-    judged = judge(problem, result, tol)  # type: ignore[arg-type]
+    result = result_from_point(problem, res, "ipm", build, extra=extra, tol=tol)
+    judged = judge(problem, result, tol)
     v = judged.verdict
     if v is not None and binding and not v.request_met and not v.infeasible:
         # the reserve row is a constraint, not a bound: name it beside the bounds it competes with

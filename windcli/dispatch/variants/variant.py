@@ -1,0 +1,114 @@
+"""A variant of the dispatch problem (1)-(9): the problem with an :class:`Extension`'s additions.
+
+:class:`DispatchVariant` is :class:`~windcli.optimize.compose.ExtendedProblem` over a
+:class:`~windcli.dispatch.problem.DispatchProblem` with the park's side of the dispatch (the
+park, its layout, the request, the bounds (6)-(7), the power flow...) read from the base, typed,
+so that :func:`windcli.dispatch.solve.result_from_point`, the verdict and the shared checks take
+a variant where they take the problem itself. A new variant is an :class:`Extension` (its rows,
+variables and objective terms) and, where it needs a name of its own, a short subclass.
+"""
+
+from __future__ import annotations
+
+from typing import Any, TypeVar
+
+import numpy as np
+import numpy.typing as npt
+
+from windcli.core.types import FloatArray, IntArray
+from windcli.dispatch.problem import DispatchProblem, Layout, PreparedPark, Request, Weights
+from windcli.network.park import Park
+from windcli.network.powerflow import PowerFlowModel
+from windcli.network.ybus import Admittance
+from windcli.optimize.compose import ExtendedProblem, Extension
+
+E = TypeVar("E", bound=Extension)
+
+
+class DispatchVariant(ExtendedProblem[DispatchProblem, E]):
+    """The dispatch problem with ``extension``'s additions (module docstring)."""
+
+    # ---- the park's side of the dispatch, the base's
+    @property
+    def park(self) -> Park:
+        return self.base.park
+
+    @property
+    def prepared(self) -> PreparedPark:
+        return self.base.prepared
+
+    @property
+    def layout(self) -> Layout:
+        return self.base.layout
+
+    @property
+    def request(self) -> Request:
+        return self.base.request
+
+    @property
+    def weights(self) -> Weights:
+        return self.base.weights
+
+    @property
+    def net(self) -> Park:
+        return self.base.net
+
+    @property
+    def adm(self) -> Admittance:
+        return self.base.adm
+
+    @property
+    def free(self) -> IntArray:
+        return self.base.free
+
+    @property
+    def order(self) -> IntArray:
+        return self.base.order
+
+    @property
+    def power_flow(self) -> PowerFlowModel:
+        return self.base.power_flow
+
+    @property
+    def running(self) -> npt.NDArray[np.bool_]:
+        return self.base.running
+
+    @property
+    def p_total_pu(self) -> float:
+        return self.base.p_total_pu
+
+    @property
+    def q_total_pu(self) -> float:
+        return self.base.q_total_pu
+
+    @property
+    def p_min_pu(self) -> FloatArray:
+        return self.base.p_min_pu
+
+    @property
+    def p_max_pu(self) -> FloatArray:
+        return self.base.p_max_pu
+
+    @property
+    def q_min_pu(self) -> FloatArray:
+        return self.base.q_min_pu
+
+    @property
+    def q_max_pu(self) -> FloatArray:
+        return self.base.q_max_pu
+
+    def voltage(self, x: FloatArray) -> npt.NDArray[np.complex128]:
+        return self.base.voltage(self.base_point(x))
+
+    def state_from_injections(
+        self, pg: FloatArray, qg: FloatArray, x: FloatArray | None = None
+    ) -> FloatArray:
+        """The base's point of (2)-(5) at these injections, with the new variables' start."""
+        xb = None if x is None else self.base_point(x)
+        return self.lift(self.base.state_from_injections(pg, qg, xb))
+
+
+#: what the dispatch's checks and the chart take: the problem itself or a variant of it
+DispatchLike = DispatchProblem | DispatchVariant[Any]
+
+__all__ = ["DispatchLike", "DispatchVariant"]
