@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from windcli.capability.chart import machine_arrays, solve_dispatch_machine
+from windcli.capability.machine import machine_arrays, solve_dispatch_machine
 from windcli.cli import cli
 from windcli.dispatch import Request, Weights, resolve_availability, solve_dispatch
 from windcli.network.park import load_park

@@ -28,26 +28,24 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 import scipy.sparse as sp
 
+# the machine-capability dispatch lives in windcli/capability/machine.py; its entry point is
+# still importable from here (windcli/cli/dispatch.py imports it so)
+from windcli.capability.machine import WIDE_Q, MachineConstraints, machine_arrays, models_of
+from windcli.capability.machine import solve_dispatch_machine as solve_dispatch_machine
 from windcli.core.errors import InputError
 from windcli.core.status import SolverStatus
-from windcli.core.types import FloatArray
-from windcli.dispatch.problem import DispatchProblem, Request, Weights
-from windcli.network.forms import Pattern
+from windcli.core.types import FloatArray, IntArray
+from windcli.dispatch.problem import DispatchProblem, Layout, Request, Weights
+from windcli.dispatch.variants.reserve import ReserveProblem
+from windcli.dispatch.variants.variant import DispatchLike
 from windcli.network.park import Park
+from windcli.optimize.compose import ExtendedProblem, Extension
 from windcli.optimize.ipm.serial import IPMOptions, solve_ipm
+from windcli.optimize.nlp import NonlinearProgram
 from windcli.resource.availability import Availability
-from windcli.turbine.capability import (
-    LIMITS,
-    CapabilityArrays,
-    SpeedLine,
-    inequalities,
-    load_capability,
-    speed_line,
-    wind_for_available_power,
-)
+from windcli.turbine.capability import LIMITS, CapabilityArrays
 
 Q_CAPABILITIES = ("box", "machine")
 
@@ -60,10 +58,6 @@ ACTIVE_MARGINAL = 1e-6
 #: point's solution (warm) and the turbines' P filled farthest-first (q_min) or nearest-first
 #: (q_max); "far", "near" and "cold" (the problem's own initial point) may be added
 STARTS = ("warm", "heuristic", "cold")
-
-#: with the machine capability the Q bounds (7) become this multiple of each turbine's rated
-#: apparent power, a box that never binds (the stator circle alone caps |Q| near 1 pu)
-_WIDE_Q = 2.0
 
 
 @dataclass(frozen=True)
@@ -239,186 +233,70 @@ def _limit_text(lim: Limit | None) -> str:
 # ------------------------------------------------------------------------------------------
 
 
-class MachineConstraints:
-    """The DFIG capability inequalities of every turbine on the dispatch layout (six rows each).
+class ChartTarget(Extension):
+    """The chart's additions: the objective sense * y in place of eq. (1) and, for a Q end, the
+    row P_d - P = 0. ``y`` is Q_d (``target = "q"``) or P_d (``target = "p"``, the range
+    solves)."""
 
-    ``h`` is in the machine's pu of Q; the variables are the dispatch's (park pu).
-    """
+    replaces_objective = True
 
-    def __init__(self, base: DispatchProblem, arr: CapabilityArrays, s_machine_mva: FloatArray):
-        self.base = base
-        self.arr = arr
-        park, lay = base.park, base.layout
-        self.alpha = park.s_mva / np.asarray(s_machine_mva, dtype=float)  # machine pu per park pu
-        ng = park.n_turbine
-        self.m = 6 * ng
-        col_vm = np.full(park.n_bus, -1)
-        col_vm[base.free] = np.arange(lay.vm.start, lay.vm.stop)
-        self.vm_col = col_vm[park.turbine_bus]  # -1: a turbine at the grid bus (V fixed)
-        self.has_v = self.vm_col >= 0
-        pg_col = np.arange(lay.pg.start, lay.pg.stop)
-        qg_col = np.arange(lay.qg.start, lay.qg.stop)
-        rows = np.arange(self.m).reshape(ng, 6)
-        self._pg_col, self._qg_col = pg_col, qg_col
-        vcol = np.where(self.has_v, self.vm_col, pg_col)  # placeholder column, value 0 below
-        jr = np.concatenate([rows.ravel(), rows.ravel(), rows.ravel()])
-        jc = np.concatenate([np.repeat(pg_col, 6), np.repeat(qg_col, 6), np.repeat(vcol, 6)])
-        self._jac = Pattern.from_triplets(jr, jc, (self.m, base.n))
-        self._hr = np.concatenate(
-            [np.repeat(pg_col, 6), np.repeat(pg_col, 6), np.repeat(vcol, 6), np.repeat(vcol, 6)]
-        )
-        self._hc = np.concatenate(
-            [np.repeat(pg_col, 6), np.repeat(vcol, 6), np.repeat(pg_col, 6), np.repeat(vcol, 6)]
-        )
+    def __init__(self, layout: Layout, target: str, sense: float, p_pu: float) -> None:
+        self.sense = float(sense)
+        self.p_pu = float(p_pu)
+        self.pd = layout.pd
+        self.col = layout.qd if target == "q" else layout.pd
+        self.m_eq = 1 if target == "q" else 0
 
-    def _pqv(self, x: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-        lay, park = self.base.layout, self.base.park
-        p = self.alpha * x[lay.pg]
-        q = self.alpha * x[lay.qg]
-        v = np.where(self.has_v, x[np.maximum(self.vm_col, 0)], park.grid_v_pu)
-        return p, q, v
+    def objective(self, x: FloatArray) -> float:
+        return self.sense * float(x[self.col])
 
-    def evaluate(self, x: FloatArray) -> Any:
-        return inequalities(self.arr, *self._pqv(x))
+    def gradient(self, x: FloatArray) -> tuple[IntArray, FloatArray]:
+        return np.array([self.col]), np.array([self.sense])
 
-    def values(self, x: FloatArray) -> FloatArray:
-        return np.asarray(self.evaluate(x).h.ravel(), dtype=float)
+    def eq_values(self, x: FloatArray) -> FloatArray:
+        return np.array([x[self.pd] - self.p_pu])
 
-    def jacobian(self, x: FloatArray) -> sp.csr_matrix:
-        ev = self.evaluate(x)
-        a = self.alpha[:, None]
-        gv = np.where(self.has_v[:, None], ev.grad[:, :, 2], 0.0)
-        return self._jac.matrix(
-            np.concatenate(
-                [(a * ev.grad[:, :, 0]).ravel(), (a * ev.grad[:, :, 1]).ravel(), gv.ravel()]
-            )
-        )
+    def eq_pattern(self) -> tuple[IntArray, IntArray]:
+        return np.zeros(1, dtype=np.int64), np.array([self.pd])
 
-    def hessian_values(self, x: FloatArray, nu: FloatArray) -> FloatArray:
-        """Values on (rows, cols) = (self._hr, self._hc) of sum_r nu_r Hess h_r."""
-        ev = self.evaluate(x)
-        nu = nu.reshape(-1, 6)
-        a = self.alpha[:, None]
-        hv = self.has_v[:, None]
-        pp = (nu * a**2 * ev.hess[:, :, 0]).ravel()
-        pv = np.where(hv, nu * a * ev.hess[:, :, 1], 0.0).ravel()
-        vv = np.where(hv, nu * ev.hess[:, :, 2], 0.0).ravel()
-        return np.concatenate([pp, pv, pv, vv])
+    def eq_jacobian_values(self, x: FloatArray) -> FloatArray:
+        return np.ones(1)
 
 
-class ChartProblem:
+class ChartProblem(ExtendedProblem[NonlinearProgram, ChartTarget]):
     """min sense * y  s.t. the dispatch constraints (2)-(9), [P_d = P], [machine capability].
 
     ``y`` is Q_d (``target = "q"``, with P_d fixed at ``p_pu``) or P_d (``target = "p"``, the
-    range solves). Implements :class:`~windcli.optimize.nlp.NonlinearProgram`.
+    range solves): :class:`ChartTarget` on the dispatch problem (or its reserve variant),
+    itself extended by the machine capability rows when ``machine`` is given (the
+    linear objective leaves the constraints' curvature alone in the Hessian).
     """
 
     def __init__(
         self,
-        base: DispatchProblem,
+        base: DispatchLike,
         machine: MachineConstraints | None,
         target: str,
         sense: float,
         p_pu: float = 0.0,
     ) -> None:
-        self.base = base
+        self.dispatch = base
         self.machine = machine
         self.target = target
-        self.sense = float(sense)
-        self.p_pu = float(p_pu)
-        lay = base.layout
-        self._col = lay.qd if target == "q" else lay.pd
-        self._fix_p = target == "q"
-        self._m_base = base.m_eq
-        self._h_pattern: Pattern | None = None
-        self._j_pattern: Pattern | None = None
-
-    # NonlinearProgram protocol
-    @property
-    def n(self) -> int:
-        return self.base.n
+        inner: NonlinearProgram = base if machine is None else ExtendedProblem(base, machine)
+        super().__init__(inner, ChartTarget(base.layout, target, sense, p_pu))
 
     @property
-    def m_eq(self) -> int:
-        return self._m_base + (1 if self._fix_p else 0)
+    def sense(self) -> float:
+        return self.extension.sense
 
     @property
-    def m_ineq(self) -> int:
-        return 0 if self.machine is None else self.machine.m
+    def p_pu(self) -> float:
+        return self.extension.p_pu
 
     @property
-    def x_lower(self) -> FloatArray:
-        return self.base.x_lower
-
-    @property
-    def x_upper(self) -> FloatArray:
-        return self.base.x_upper
-
-    @property
-    def layout(self) -> Any:
-        return self.base.layout
-
-    def initial_point(self) -> FloatArray:
-        return self.base.initial_point()
-
-    def objective(self, x: FloatArray) -> float:
-        return self.sense * float(x[self._col])
-
-    def gradient(self, x: FloatArray) -> FloatArray:
-        g = np.zeros(self.n)
-        g[self._col] = self.sense
-        return g
-
-    def eq_constraints(self, x: FloatArray) -> FloatArray:
-        c = self.base.eq_constraints(x)
-        if self._fix_p:
-            c = np.append(c, x[self.base.layout.pd] - self.p_pu)
-        return c
-
-    def eq_jacobian(self, x: FloatArray) -> sp.csr_matrix:
-        j = self.base.eq_jacobian(x)
-        if not self._fix_p:
-            return j
-        if self._j_pattern is None:
-            jc = j.tocoo()
-            self._j_rows = np.concatenate([jc.row, [self._m_base]])
-            self._j_cols = np.concatenate([jc.col, [self.base.layout.pd]])
-            self._j_pattern = Pattern.from_triplets(self._j_rows, self._j_cols, (self.m_eq, self.n))
-            self._j_order = _csr_data_order(j)
-        return self._j_pattern.matrix(np.concatenate([j.data[self._j_order], [1.0]]))
-
-    def ineq_constraints(self, x: FloatArray) -> FloatArray:
-        return np.zeros(0) if self.machine is None else self.machine.values(x)
-
-    def ineq_jacobian(self, x: FloatArray) -> sp.csr_matrix:
-        if self.machine is None:
-            return sp.csr_matrix((0, self.n))
-        return self.machine.jacobian(x)
-
-    def lagrangian_hessian(
-        self, x: FloatArray, obj_factor: float, lam_eq: FloatArray, lam_ineq: FloatArray
-    ) -> sp.csr_matrix:
-        # the objective is linear: only the constraints have curvature
-        h = self.base.lagrangian_hessian(x, 0.0, lam_eq[: self._m_base], np.zeros(0))
-        if self.machine is None:
-            return h
-        if self._h_pattern is None:
-            hc = h.tocoo()
-            self._h_order = _csr_data_order(h)
-            self._h_pattern = Pattern.from_triplets(
-                np.concatenate([hc.row, self.machine._hr]),
-                np.concatenate([hc.col, self.machine._hc]),
-                (self.n, self.n),
-            )
-        values = np.concatenate(
-            [h.data[self._h_order], self.machine.hessian_values(x, np.asarray(lam_ineq))]
-        )
-        return self._h_pattern.matrix(values)
-
-
-def _csr_data_order(m: sp.csr_matrix) -> npt.NDArray[np.int64]:
-    """The order of ``m.data`` that matches ``m.tocoo()`` (identity for a canonical CSR)."""
-    return np.arange(m.nnz)
+    def layout(self) -> Layout:
+        return self.dispatch.layout
 
 
 # ------------------------------------------------------------------------------------------
@@ -430,7 +308,7 @@ def _csr_data_order(m: sp.csr_matrix) -> npt.NDArray[np.int64]:
 class ChartModel:
     """The network problem at one grid voltage and, optionally, the machine capability."""
 
-    base: DispatchProblem
+    base: DispatchProblem | ReserveProblem
     machine: MachineConstraints | None
     _reactance: FloatArray | None = None
 
@@ -482,38 +360,6 @@ class ChartModel:
         return base.state_from_injections(pg, 0.999 * q_box)
 
 
-def _models_of(park: Park) -> list[Any]:
-    from windcli.turbine.model import load_turbine_model
-
-    return [load_turbine_model(name) for name in park.turbine_model]
-
-
-def machine_arrays(park: Park, availability: Availability) -> tuple[CapabilityArrays, FloatArray]:
-    """Per-turbine capability coefficients and speed lines (one model load per distinct model)."""
-    models = _models_of(park)
-    caps = {}
-    for m in models:
-        if m.name not in caps:
-            caps[m.name] = load_capability(m)
-    cap_list = [caps[m.name] for m in models]
-    ng = park.n_turbine
-    a = np.empty(ng)
-    b = np.empty(ng)
-    names = np.asarray(park.turbine_model)
-    for name in sorted(set(park.turbine_model)):
-        sel = names == name
-        model = next(m for m in models if m.name == name or m.source.endswith(f"{name}.toml"))
-        if availability.wind_ms is not None:
-            wind = availability.wind_ms[sel]
-        else:
-            wind = wind_for_available_power(model, availability.p_max_mw[sel])
-            wind = np.where(np.isnan(wind), 0.0, wind)  # Po = 0: stopped
-        line = speed_line(model, wind, park.turbine_deload_pct[sel])
-        a[sel], b[sel] = line.a, line.b
-    s_machine = np.array([c.s_base_mva for c in cap_list])
-    return CapabilityArrays.of(cap_list, SpeedLine(a, b)), s_machine
-
-
 def build_chart_model(
     park: Park,
     availability: Availability,
@@ -529,17 +375,14 @@ def build_chart_model(
     changes: dict[str, Any] = {"grid_v_pu": float(v_grid_pu)}
     if q_capability == "machine":
         arr, s_machine = machine if machine is not None else machine_arrays(park, availability)
-        wide = _WIDE_Q * s_machine / park.s_mva
+        wide = WIDE_Q * s_machine / park.s_mva
         changes["turbine_q_min_pu"] = -wide
         changes["turbine_q_max_pu"] = wide
     p = dataclasses.replace(park, **changes)
-    base: Any = DispatchProblem(
+    network = DispatchProblem(
         p, Request(0.0, 0.0), Weights(0.0, 0.0, 0.0), availability.p_max_mw, availability.p_min_mw
     )
-    if reserve_mw > 0.0:
-        from windcli.dispatch.variants.reserve import ReserveProblem
-
-        base = ReserveProblem(base, reserve_mw)
+    base = ReserveProblem(network, reserve_mw) if reserve_mw > 0.0 else network
     mc = None
     if q_capability == "machine":
         mc = MachineConstraints(base, arr, s_machine)
@@ -591,7 +434,7 @@ def active_limits(model: ChartModel, res: Any) -> tuple[Limit, ...]:
     add(zl, lay.vm, "v_min", bus_free, s, lo[lay.vm], 1.0)
     add(zu, lay.va, "angle", bus_free, s, hi[lay.va], 1.0, "upper")
     add(zl, lay.va, "angle", bus_free, s, lo[lay.va], 1.0, "lower")
-    reserve = getattr(base, "reserve_mw", 0.0)
+    reserve = base.reserve_mw if isinstance(base, ReserveProblem) else 0.0
     if reserve > 0.0 and zl.size > lay.n and zl[lay.n] > ACTIVE_MARGINAL:
         # the reserve's slack at 0: sum(Po - P) = R binds; z is pu of the objective per pu
         out.append(Limit("reserve", "park", float(reserve), float(zl[lay.n]), "sum(Po - P) >= R"))
@@ -738,7 +581,146 @@ def p_range(model: ChartModel, options: IPMOptions | None = None) -> RangeSolve:
 
 
 def installed_mw(park: Park) -> float:
-    return float(sum(m.rated_power_mw for m in _models_of(park)))
+    return float(sum(m.rated_power_mw for m in models_of(park)))
+
+
+def _check_requested(ranges: Sequence[PRange], p_mw: Sequence[float]) -> None:
+    """:class:`InputError` for a requested PCC P outside every voltage's deliverable range."""
+    ok = [r for r in ranges if r.ok]
+    if ok:
+        lo_all = min(r.p_min_mw for r in ok if r.p_min_mw is not None)
+        hi_all = max(r.p_max_mw for r in ok if r.p_max_mw is not None)
+        tol = 1e-9 * max(1.0, abs(hi_all))
+        for p in p_mw:
+            if not (np.isfinite(p) and lo_all - tol <= p <= hi_all + tol):
+                raise InputError(
+                    "--p",
+                    "value",
+                    p,
+                    f"a PCC active power the park can deliver: {lo_all:.6g} .. {hi_all:.6g} MW "
+                    "(at the given grid voltages and availability)",
+                )
+
+
+def _points_at(
+    model: ChartModel,
+    rs: RangeSolve,
+    p_mw: Sequence[float] | None,
+    n_points: int,
+    opt: IPMOptions,
+    warm_start: bool,
+    starts: Sequence[str],
+) -> list[ChartPoint]:
+    """The chart points at one grid voltage (its range solve ``rs`` done)."""
+    r = rs.p_range
+    v = model.base.park.grid_v_pu
+    s = model.base.park.s_mva
+    points: list[ChartPoint] = []
+    if not r.ok:
+        ps = list(p_mw) if p_mw is not None else []
+        return [ChartPoint(v, float(p), None, None, None, None, reason=r.reason) for p in ps]
+    assert r.p_min_mw is not None and r.p_max_mw is not None
+    if p_mw is not None:
+        targets = sorted(float(p) for p in p_mw)
+    else:
+        targets = list(np.linspace(r.p_min_mw, r.p_max_mw, n_points))
+    lay = model.base.layout
+    loss_lo = loss_hi = 0.0
+    if rs.x_low is not None and rs.x_high is not None:
+        loss_lo = float(rs.x_low[lay.pg].sum() - rs.x_low[lay.pd])
+        loss_hi = float(rs.x_high[lay.pg].sum() - rs.x_high[lay.pd])
+    span = r.p_max_mw - r.p_min_mw
+    edge = 1e-9 * max(1.0, abs(r.p_max_mw))
+    fixed: dict[int, ChartPoint] = {}
+    solve_at: list[int] = []
+    for j, p in enumerate(targets):
+        if p < r.p_min_mw - edge or p > r.p_max_mw + edge:
+            fixed[j] = ChartPoint(
+                v,
+                p,
+                None,
+                None,
+                None,
+                None,
+                reason=f"outside the deliverable range at this grid voltage: "
+                f"{r.p_min_mw:.6g} .. {r.p_max_mw:.6g} MW",
+            )
+            continue
+        at_end = (p_mw is None and (j == 0 or j == len(targets) - 1)) or span <= edge
+        if at_end or abs(p - r.p_min_mw) <= edge or abs(p - r.p_max_mw) <= edge:
+            # the end of the range: the feasible set is the one point of the range solve
+            top = abs(p - r.p_max_mw) <= abs(p - r.p_min_mw)
+            q = r.q_at_p_max_mvar if top else r.q_at_p_min_mvar
+            lims = rs.limits_high if top else rs.limits_low
+            first = lims[0] if lims else None
+            fixed[j] = ChartPoint(v, p, q, q, first, first, lims, lims)
+            continue
+        solve_at.append(j)
+
+    # the turbines' total injection for the heuristic starts: P plus the losses,
+    # interpolated between those of the two range ends
+    p_bottom = float(r.p_min_mw)
+    p_inj = {
+        j: (1 - (targets[j] - p_bottom) / span) * loss_lo
+        + (targets[j] - p_bottom) / span * loss_hi
+        + targets[j] / s
+        for j in solve_at
+    }
+
+    # each end follows its own curve from the range end it grows out of: the q_min ends
+    # upwards from the least P (whose point absorbs), the q_max ends downwards from the
+    # largest P (continuation: the warm start is the neighbour on that side)
+    ends: dict[tuple[int, float], EndPoint] = {}
+    for sense, order, x_prev in (
+        (+1.0, solve_at, rs.x_low),
+        (-1.0, solve_at[::-1], rs.x_high),
+    ):
+        x_prev = x_prev if warm_start else None
+        for j in order:
+            p = targets[j]
+            end_pt = _end(model, model.problem("q", sense, p / s), opt, x_prev, p_inj[j], starts)
+            ends[(j, sense)] = end_pt
+            if warm_start and end_pt.status.success:
+                x_prev = end_pt.x
+    for j, p in enumerate(targets):
+        if j in fixed:
+            points.append(fixed[j])
+            continue
+        lo_end, hi_end = ends[(j, +1.0)], ends[(j, -1.0)]
+        its = lo_end.iterations + hi_end.iterations
+        tsolve = lo_end.solve_time_s + hi_end.solve_time_s
+        if not (lo_end.status.success and hi_end.status.success):
+            bad = lo_end if not lo_end.status.success else hi_end
+            which = "q_min" if bad is lo_end else "q_max"
+            points.append(
+                ChartPoint(
+                    v,
+                    p,
+                    None,
+                    None,
+                    None,
+                    None,
+                    reason=f"{which}: {bad.status}: {bad.message}",
+                    iterations=its,
+                    solve_time_s=tsolve,
+                )
+            )
+            continue
+        points.append(
+            ChartPoint(
+                v_grid_pu=v,
+                p_mw=p,
+                q_min_mvar=lo_end.q_mvar,
+                q_max_mvar=hi_end.q_mvar,
+                limit_q_min=lo_end.limits[0] if lo_end.limits else None,
+                limit_q_max=hi_end.limits[0] if hi_end.limits else None,
+                limits_q_min=lo_end.limits,
+                limits_q_max=hi_end.limits,
+                iterations=its,
+                solve_time_s=tsolve,
+            )
+        )
+    return points
 
 
 def capability_chart(
@@ -775,134 +757,10 @@ def capability_chart(
     solves = [p_range(model, opt) for model in models]
     ranges = [rs.p_range for rs in solves]
     if p_mw is not None:
-        ok = [r for r in ranges if r.ok]
-        if ok:
-            lo_all = min(r.p_min_mw for r in ok if r.p_min_mw is not None)
-            hi_all = max(r.p_max_mw for r in ok if r.p_max_mw is not None)
-            tol = 1e-9 * max(1.0, abs(hi_all))
-            for p in p_mw:
-                if not (np.isfinite(p) and lo_all - tol <= p <= hi_all + tol):
-                    raise InputError(
-                        "--p",
-                        "value",
-                        p,
-                        f"a PCC active power the park can deliver: {lo_all:.6g} .. {hi_all:.6g} MW "
-                        "(at the given grid voltages and availability)",
-                    )
+        _check_requested(ranges, p_mw)
     points: list[ChartPoint] = []
-    s = park.s_mva
     for model, rs in zip(models, solves, strict=True):
-        r = rs.p_range
-        v = model.base.park.grid_v_pu
-        if not r.ok:
-            ps = list(p_mw) if p_mw is not None else []
-            points.extend(
-                ChartPoint(v, float(p), None, None, None, None, reason=r.reason) for p in ps
-            )
-            continue
-        assert r.p_min_mw is not None and r.p_max_mw is not None
-        if p_mw is not None:
-            targets = sorted(float(p) for p in p_mw)
-        else:
-            targets = list(np.linspace(r.p_min_mw, r.p_max_mw, n_points))
-        lay = model.base.layout
-        loss_lo = loss_hi = 0.0
-        if rs.x_low is not None and rs.x_high is not None:
-            loss_lo = float(rs.x_low[lay.pg].sum() - rs.x_low[lay.pd])
-            loss_hi = float(rs.x_high[lay.pg].sum() - rs.x_high[lay.pd])
-        span = r.p_max_mw - r.p_min_mw
-        edge = 1e-9 * max(1.0, abs(r.p_max_mw))
-        fixed: dict[int, ChartPoint] = {}
-        solve_at: list[int] = []
-        for j, p in enumerate(targets):
-            if p < r.p_min_mw - edge or p > r.p_max_mw + edge:
-                fixed[j] = ChartPoint(
-                    v,
-                    p,
-                    None,
-                    None,
-                    None,
-                    None,
-                    reason=f"outside the deliverable range at this grid voltage: "
-                    f"{r.p_min_mw:.6g} .. {r.p_max_mw:.6g} MW",
-                )
-                continue
-            at_end = (p_mw is None and (j == 0 or j == len(targets) - 1)) or span <= edge
-            if at_end or abs(p - r.p_min_mw) <= edge or abs(p - r.p_max_mw) <= edge:
-                # the end of the range: the feasible set is the one point of the range solve
-                top = abs(p - r.p_max_mw) <= abs(p - r.p_min_mw)
-                q = r.q_at_p_max_mvar if top else r.q_at_p_min_mvar
-                lims = rs.limits_high if top else rs.limits_low
-                first = lims[0] if lims else None
-                fixed[j] = ChartPoint(v, p, q, q, first, first, lims, lims)
-                continue
-            solve_at.append(j)
-
-        # the turbines' total injection for the heuristic starts: P plus the losses,
-        # interpolated between those of the two range ends
-        p_bottom = float(r.p_min_mw)
-        p_inj = {
-            j: (1 - (targets[j] - p_bottom) / span) * loss_lo
-            + (targets[j] - p_bottom) / span * loss_hi
-            + targets[j] / s
-            for j in solve_at
-        }
-
-        # each end follows its own curve from the range end it grows out of: the q_min ends
-        # upwards from the least P (whose point absorbs), the q_max ends downwards from the
-        # largest P (continuation: the warm start is the neighbour on that side)
-        ends: dict[tuple[int, float], EndPoint] = {}
-        for sense, order, x_prev in (
-            (+1.0, solve_at, rs.x_low),
-            (-1.0, solve_at[::-1], rs.x_high),
-        ):
-            x_prev = x_prev if warm_start else None
-            for j in order:
-                p = targets[j]
-                end_pt = _end(
-                    model, model.problem("q", sense, p / s), opt, x_prev, p_inj[j], starts
-                )
-                ends[(j, sense)] = end_pt
-                if warm_start and end_pt.status.success:
-                    x_prev = end_pt.x
-        for j, p in enumerate(targets):
-            if j in fixed:
-                points.append(fixed[j])
-                continue
-            lo_end, hi_end = ends[(j, +1.0)], ends[(j, -1.0)]
-            its = lo_end.iterations + hi_end.iterations
-            tsolve = lo_end.solve_time_s + hi_end.solve_time_s
-            if not (lo_end.status.success and hi_end.status.success):
-                bad = lo_end if not lo_end.status.success else hi_end
-                which = "q_min" if bad is lo_end else "q_max"
-                points.append(
-                    ChartPoint(
-                        v,
-                        p,
-                        None,
-                        None,
-                        None,
-                        None,
-                        reason=f"{which}: {bad.status}: {bad.message}",
-                        iterations=its,
-                        solve_time_s=tsolve,
-                    )
-                )
-                continue
-            points.append(
-                ChartPoint(
-                    v_grid_pu=v,
-                    p_mw=p,
-                    q_min_mvar=lo_end.q_mvar,
-                    q_max_mvar=hi_end.q_mvar,
-                    limit_q_min=lo_end.limits[0] if lo_end.limits else None,
-                    limit_q_max=hi_end.limits[0] if hi_end.limits else None,
-                    limits_q_min=lo_end.limits,
-                    limits_q_max=hi_end.limits,
-                    iterations=its,
-                    solve_time_s=tsolve,
-                )
-            )
+        points.extend(_points_at(model, rs, p_mw, n_points, opt, warm_start, starts))
     wind = None if availability.wind_ms is None else tuple(float(w) for w in availability.wind_ms)
     return CapabilityChart(
         park_name=park.name,
@@ -974,138 +832,3 @@ def plot_chart(
         ax.legend(fontsize=8)
     fig.savefig(path, dpi=120)
     plt.close(fig)
-
-
-# ------------------------------------------------------------------------------------------
-# The dispatch (1)-(9) with the machine capability in place of the Q box (7)
-# ------------------------------------------------------------------------------------------
-
-
-class MachineDispatchProblem:
-    """Eqs. (1)-(9) with each turbine's Q box (7) replaced by its DFIG machine capability (six
-    smooth inequalities per turbine, :class:`MachineConstraints`): the paper's objective and
-    equalities, general inequalities h(x) <= 0 added. Implements
-    :class:`~windcli.optimize.nlp.NonlinearProgram`; everything else is the base problem's."""
-
-    def __init__(self, base: DispatchProblem, machine: MachineConstraints) -> None:
-        self.base = base
-        self.machine = machine
-        self._h_pattern: Pattern | None = None
-
-    def __getattr__(self, name: str) -> Any:  # park, layout, voltage, power_flow, running, ...
-        return getattr(self.base, name)
-
-    @property
-    def m_ineq(self) -> int:
-        return self.machine.m
-
-    def ineq_constraints(self, x: FloatArray) -> FloatArray:
-        return self.machine.values(x)
-
-    def ineq_jacobian(self, x: FloatArray) -> sp.csr_matrix:
-        return self.machine.jacobian(x)
-
-    def lagrangian_hessian(
-        self, x: FloatArray, obj_factor: float, lam_eq: FloatArray, lam_ineq: FloatArray
-    ) -> sp.csr_matrix:
-        h = self.base.lagrangian_hessian(x, obj_factor, lam_eq, np.zeros(0))
-        if self._h_pattern is None:
-            hc = h.tocoo()
-            self._h_order = _csr_data_order(h)
-            self._h_pattern = Pattern.from_triplets(
-                np.concatenate([hc.row, self.machine._hr]),
-                np.concatenate([hc.col, self.machine._hc]),
-                (self.base.n, self.base.n),
-            )
-        values = np.concatenate(
-            [h.data[self._h_order], self.machine.hessian_values(x, np.asarray(lam_ineq))]
-        )
-        return self._h_pattern.matrix(values)
-
-
-def solve_dispatch_machine(
-    park: Park,
-    request: Request,
-    weights: Weights,
-    availability: Availability,
-    options: IPMOptions | None = None,
-    met_tol_mw: float = 1e-3,
-    met_tol_mvar: float = 1e-3,
-) -> Any:
-    """The dispatch with the machine capability (``windcli dispatch --q-capability machine``),
-    by our IPM, verified and judged as every dispatch is (windcli/dispatch/solve.py)."""
-    from windcli.dispatch.solve import judge, result_from_point
-    from windcli.optimize.fixed import solve_without_fixed
-
-    t0 = time.perf_counter()
-    arr, s_machine = machine_arrays(park, availability)
-    wide = _WIDE_Q * s_machine / park.s_mva
-    # the box (7) opened to the machine's reach (its capability inequalities bind instead), 0..0
-    # where a turbine is stopped
-    q_lo = np.where(availability.stopped, 0.0, -wide * park.s_mva)
-    q_hi = np.where(availability.stopped, 0.0, wide * park.s_mva)
-    base = DispatchProblem(
-        park, request, weights, availability.p_max_mw, availability.p_min_mw, q_lo, q_hi
-    )
-    problem = MachineDispatchProblem(base, MachineConstraints(base, arr, s_machine))
-    build = time.perf_counter() - t0
-    opt = options or IPMOptions()
-    res = solve_without_fixed(solve_ipm, problem, opt)
-    result = result_from_point(
-        problem,  # type: ignore[arg-type]
-        res,
-        "ipm",
-        build,
-        extra={"q_capability": "machine"},
-        tol=opt.tol,
-    )
-    if np.all(np.isfinite(result.p_mw)):
-        # the Q range shown is the machine's at each turbine's P and terminal V (the opened box
-        # is only the solver's outer bound)
-        from windcli.turbine.capability import q_range
-
-        qr = q_range(arr, result.p_mw / s_machine, result.v_pu)
-        run = ~availability.stopped
-        result = dataclasses.replace(
-            result,
-            q_min_mvar=np.where(run, qr.q_min_pu * s_machine, 0.0),
-            q_max_mvar=np.where(run, qr.q_max_pu * s_machine, 0.0),
-        )
-    judged = judge(problem, result, opt.tol, met_tol_mw, met_tol_mvar)  # type: ignore[arg-type]
-    v = judged.verdict
-    extra_limits = _machine_limits(problem, judged) if judged.success else []
-    if v is None or not extra_limits:
-        return judged
-    binding = tuple(v.binding) + tuple(extra_limits)
-    limits = v.limits
-    if not v.request_met and not v.infeasible:
-        limits = tuple(sorted((*v.limits, *extra_limits), key=lambda x: -(x.marginal or 0.0)))
-    return dataclasses.replace(
-        judged, verdict=dataclasses.replace(v, binding=binding, limits=limits)
-    )
-
-
-def _machine_limits(problem: MachineDispatchProblem, result: Any) -> list[Any]:
-    """The active capability inequalities as the verdict's Q limits of their turbine: ``q_max``
-    where the row bounds Q from above (dh/dQ > 0), ``q_min`` below; the bound is the turbine's
-    Q at the point [MVAr], the marginal the checker's multiplier (pu^2 per machine pu)."""
-    from windcli.dispatch.verdict import Limit
-
-    kkt = result.kkt
-    if kkt is None or result.x is None or not np.size(kkt.nu_ineq):
-        return []
-    nu = np.asarray(kkt.nu_ineq, dtype=float)
-    floor = 1e-6 * float(np.max(np.abs(problem.base.gradient(result.x)), initial=0.0))
-    rows = np.flatnonzero(nu > floor)
-    if rows.size == 0:
-        return []
-    jac = problem.machine.jacobian(result.x).tocsc()
-    lay = problem.base.layout
-    out = []
-    for r in rows.tolist():  # a handful of active rows, not a loop over every turbine
-        i = r // 6
-        dq = float(jac[r, lay.qg.start + i])
-        kind = "q_max" if dq > 0 else "q_min"
-        name = problem.base.park.turbine_names[i]
-        out.append(Limit(kind, name, float(result.q_mvar[i]), float(nu[r])))
-    return out

@@ -23,6 +23,7 @@ import numpy as np
 from windcli.capability.chart import ChartModel
 from windcli.core.status import SolverStatus
 from windcli.core.types import FloatArray
+from windcli.dispatch.problem import DispatchProblem
 from windcli.dispatch.solvers.ipopt import STATUS_MAP, build_casadi_nlp
 from windcli.optimize.ipm.serial import IPMOptions
 
@@ -78,6 +79,8 @@ class ChartIpopt:
         t0 = time.perf_counter()
         self.model = model
         base = model.base
+        if not isinstance(base, DispatchProblem):  # the reserve's row is not written here
+            raise ValueError("the IPOPT reference of the chart has no reserve (reserve_mw = 0)")
         lay = base.layout
         x, _, g = build_casadi_nlp(base)
         par = cs.SX.sym("par", 2)  # PCC P [pu], sense (+1 minimise Q_d, -1 maximise)
