@@ -38,7 +38,7 @@ from windcli.dispatch.variants.modes import (
     mode_check,
     mode_problem,
 )
-from windcli.dispatch.variants.variant import DispatchLike
+from windcli.dispatch.variants.variant import DispatchLike, dispatch_problem
 from windcli.dispatch.verdict import (
     MET_TOL_MVAR,
     MET_TOL_MW,
@@ -97,15 +97,7 @@ def build_problem(
     is on the mode's target and, when ``hard``, the target is an equality."""
     if mode is not None:
         return mode_problem(park, request, weights, availability, mode, hard=hard)
-    return DispatchProblem(
-        park,
-        request,
-        weights,
-        availability.p_max_mw,
-        availability.p_min_mw,
-        availability.q_min_mvar,
-        availability.q_max_mvar,
-    )
+    return dispatch_problem(park, request, weights, availability)
 
 
 def solve_options(

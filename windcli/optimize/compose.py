@@ -23,6 +23,7 @@ the interior point method sees the same evaluations bit for bit.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Generic, TypeVar
 
 import numpy as np
@@ -213,29 +214,34 @@ class ExtendedProblem(Generic[B, E]):
 
     def eq_constraints(self, x: FloatArray) -> FloatArray:
         c = self.base.eq_constraints(self.base_point(x))
-        if not self.extension.m_eq:
-            return c
-        return np.append(c, self.extension.eq_values(x))
+        return np.append(c, self.extension.eq_values(x)) if self.extension.m_eq else c
 
     def eq_jacobian(self, x: FloatArray) -> sp.csr_matrix:
         j = self.base.eq_jacobian(self.base_point(x))
-        if not self.extension.m_eq:
-            return _widen(j, (j.shape[0], self.n)) if self.extension.n_var else j
-        values = self.extension.eq_jacobian_values(x)
-        return self._jac_eq.matrix(j, values, (self.m_eq, self.n))
+        ext = self.extension
+        return self._stacked(j, self._jac_eq, ext.m_eq, ext.eq_jacobian_values, x)
 
     def ineq_constraints(self, x: FloatArray) -> FloatArray:
         h = self.base.ineq_constraints(self.base_point(x))
-        if not self.extension.m_ineq:
-            return h
-        return np.append(h, self.extension.ineq_values(x))
+        return np.append(h, self.extension.ineq_values(x)) if self.extension.m_ineq else h
 
     def ineq_jacobian(self, x: FloatArray) -> sp.csr_matrix:
         j = self.base.ineq_jacobian(self.base_point(x))
-        if not self.extension.m_ineq:
+        ext = self.extension
+        return self._stacked(j, self._jac_ineq, ext.m_ineq, ext.ineq_jacobian_values, x)
+
+    def _stacked(
+        self,
+        j: sp.spmatrix,
+        stack: _Stack,
+        m: int,
+        values: Callable[[FloatArray], FloatArray],
+        x: FloatArray,
+    ) -> sp.csr_matrix:
+        """A base Jacobian ``j`` with the extension's ``m`` rows (their triplet values at x)."""
+        if not m:
             return _widen(j, (j.shape[0], self.n)) if self.extension.n_var else j
-        values = self.extension.ineq_jacobian_values(x)
-        return self._jac_ineq.matrix(j, values, (self.m_ineq, self.n))
+        return stack.matrix(j, values(x), (j.shape[0] + m, self.n))
 
     def lagrangian_hessian(
         self, x: FloatArray, obj_factor: float, lam_eq: FloatArray, lam_ineq: FloatArray

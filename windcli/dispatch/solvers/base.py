@@ -265,6 +265,25 @@ def paper_problem(solver: str, problem: DispatchLike) -> DispatchProblem:
     return problem
 
 
+def outcome_of(res: Any, name: str, *, multipliers: bool = True, **more: Any) -> SolverOutcome:
+    """The outcome of an NLP solver's result ``res``: its status, message, point, objective,
+    iterations, solve time and ``lam_eq`` and, with ``multipliers``, its bound multipliers and
+    residuals; ``more`` sets the other fields (history, setup_time_s, extra) or overrides."""
+    fields: dict[str, Any] = {
+        "status": res.status,
+        "message": res.message,
+        "x": res.x,
+        "objective": res.objective,
+        "iterations": res.iterations,
+        "solve_time_s": res.solve_time_s,
+        "name": name,
+        "lam_eq": res.lam_eq,
+    }
+    if multipliers:
+        fields.update(z_lower=res.z_lower, z_upper=res.z_upper, residuals=res.residuals)
+    return SolverOutcome(**{**fields, **more})
+
+
 def no_point(
     status: SolverStatus, message: str, *, name: str = "", setup_time_s: float = 0.0
 ) -> SolverOutcome:

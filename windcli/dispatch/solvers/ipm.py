@@ -24,7 +24,7 @@ from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
 
 from windcli.core.errors import InputError
-from windcli.dispatch.solvers.base import SolveOptions, SolverBase, SolverOutcome
+from windcli.dispatch.solvers.base import SolveOptions, SolverBase, SolverOutcome, outcome_of
 
 if TYPE_CHECKING:  # pragma: no cover
     from windcli.dispatch.variants.variant import DispatchLike
@@ -102,21 +102,8 @@ class IPMSolver(SolverBase):
         # (the IPM's "active_set" and "used" are both a primal-dual warm start here)
         if kind and getattr(res, "warm_start", "") == "restarted":
             kind = "restarted"
-        return SolverOutcome(
-            status=res.status,
-            message=res.message,
-            x=res.x,
-            objective=res.objective,
-            iterations=res.iterations,
-            solve_time_s=res.solve_time_s,
-            name=self.name,
-            lam_eq=res.lam_eq,
-            z_lower=res.z_lower,
-            z_upper=res.z_upper,
-            residuals=res.residuals,
-            history=res.history,
-            extra={"warm_start": kind} if kind else {},
-        )
+        extra = {"warm_start": kind} if kind else {}
+        return outcome_of(res, self.name, history=res.history, extra=extra)
 
 
 SOLVER = IPMSolver()

@@ -69,7 +69,13 @@ from typing import TYPE_CHECKING, Any
 
 from windcli.core.errors import InputError
 from windcli.core.status import TERMINATION_MESSAGES, SolverStatus
-from windcli.dispatch.solvers.base import SolveOptions, SolverBase, SolverOutcome, paper_problem
+from windcli.dispatch.solvers.base import (
+    SolveOptions,
+    SolverBase,
+    SolverOutcome,
+    outcome_of,
+    paper_problem,
+)
 
 if TYPE_CHECKING:  # pragma: no cover
     import casadi
@@ -475,21 +481,7 @@ class IPOPTSolver(SolverBase):
         extra: dict[str, Any] = {"return_status": res.return_status}
         if ws is not None:
             extra["warm_start"] = "primal-dual" if ws.has_duals else "primal"
-        return SolverOutcome(
-            status=res.status,
-            message=res.message,
-            x=res.x,
-            objective=res.objective,
-            iterations=res.iterations,
-            solve_time_s=res.solve_time_s,
-            setup_time_s=res.build_time_s,
-            name=self.name,
-            lam_eq=res.lam_eq,
-            z_lower=res.z_lower,
-            z_upper=res.z_upper,
-            residuals=res.residuals,
-            extra=extra,
-        )
+        return outcome_of(res, self.name, setup_time_s=res.build_time_s, extra=extra)
 
 
 SOLVER = IPOPTSolver()

@@ -14,7 +14,7 @@ from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
 
 from windcli.core.errors import InputError
-from windcli.dispatch.solvers.base import SolveOptions, SolverBase, SolverOutcome
+from windcli.dispatch.solvers.base import SolveOptions, SolverBase, SolverOutcome, outcome_of
 
 if TYPE_CHECKING:  # pragma: no cover
     from windcli.dispatch.variants.variant import DispatchLike
@@ -88,17 +88,8 @@ class SCPSolver(SolverBase):
         }
         if ws is not None:
             extra["warm_start"] = "primal"
-        return SolverOutcome(
-            status=res.status,
-            message=res.message,
-            x=res.x,
-            objective=res.objective,
-            iterations=res.iterations,
-            solve_time_s=res.solve_time_s,
-            name=self.name if qp is None else f"{self.name}:{qp}",
-            lam_eq=res.lam_eq,
-            extra=extra,
-        )
+        name = self.name if qp is None else f"{self.name}:{qp}"
+        return outcome_of(res, name, multipliers=False, extra=extra)
 
 
 SOLVER = SCPSolver()

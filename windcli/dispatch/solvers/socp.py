@@ -23,6 +23,7 @@ from windcli.dispatch.solvers.base import (
     SolverBase,
     SolverOutcome,
     no_point,
+    outcome_of,
     paper_problem,
 )
 from windcli.dispatch.solvers.ipm import SOLVER as IPM
@@ -112,19 +113,12 @@ class SOCPSolver(SolverBase):
             f"kVAr on a branch); the AC point was recovered by our IPM started from its "
             f"injections: {res.message}"
         )
-        return SolverOutcome(
-            status=res.status,
+        return outcome_of(
+            res,
+            f"{self.name}+ipm",
             message=message,
-            x=res.x,
-            objective=res.objective,
-            iterations=res.iterations,
             solve_time_s=res.solve_time_s + rel.solve_time_s,
             setup_time_s=rel.build_time_s,
-            name=f"{self.name}+ipm",
-            lam_eq=res.lam_eq,
-            z_lower=res.z_lower,
-            z_upper=res.z_upper,
-            residuals=res.residuals,
             history=res.history,
             extra=extra,
         )

@@ -54,7 +54,7 @@ import numpy as np
 from windcli.core.errors import InputError
 from windcli.core.types import FloatArray, IntArray
 from windcli.dispatch.problem import DispatchProblem, Request, Weights
-from windcli.dispatch.variants.variant import DispatchVariant
+from windcli.dispatch.variants.variant import DispatchVariant, dispatch_problem
 from windcli.dispatch.verdict import MET_TOL_MVAR, ControlCheck
 from windcli.network.park import Park
 from windcli.optimize.compose import Extension
@@ -472,14 +472,8 @@ def mode_problem(
     ``request.q_mvar`` is not a target in a mode; the problem's request carries the Q the mode
     asks at the requested P (pf) or nan (v_set, droop: it depends on V_pcc).
     """
-    base = DispatchProblem(
-        park,
-        Request(request.p_mw, 0.0),
-        dataclasses.replace(weights, p2=0.0),
-        availability.p_max_mw,
-        availability.p_min_mw,
-        availability.q_min_mvar,
-        availability.q_max_mvar,
+    base = dispatch_problem(
+        park, Request(request.p_mw, 0.0), dataclasses.replace(weights, p2=0.0), availability
     )
     q = mode.q_target_mvar(request.p_mw, park.grid_v_pu) if mode.kind == "pf" else float("nan")
     return ModeProblem(base, mode, weights, Request(request.p_mw, q), hard=hard)

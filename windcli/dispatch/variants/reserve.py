@@ -24,7 +24,7 @@ from windcli.core.errors import InputError
 from windcli.core.types import FloatArray, IntArray
 from windcli.dispatch.problem import DispatchProblem, Request, Weights
 from windcli.dispatch.result import DispatchResult
-from windcli.dispatch.variants.variant import DispatchVariant
+from windcli.dispatch.variants.variant import DispatchVariant, dispatch_problem
 from windcli.dispatch.verdict import Limit
 from windcli.network.park import Park
 from windcli.optimize.compose import Extension
@@ -109,15 +109,7 @@ def solve_dispatch_with_reserve(
     from windcli.dispatch.solve import judge, result_from_point
 
     t0 = time.perf_counter()
-    base = DispatchProblem(
-        park,
-        request,
-        weights,
-        availability.p_max_mw,
-        availability.p_min_mw,
-        availability.q_min_mvar,
-        availability.q_max_mvar,
-    )
+    base = dispatch_problem(park, request, weights, availability)
     problem = ReserveProblem(base, reserve_mw)
     build = time.perf_counter() - t0
     res = solve_ipm(problem, options)

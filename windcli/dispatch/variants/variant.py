@@ -21,6 +21,7 @@ from windcli.network.park import Park
 from windcli.network.powerflow import PowerFlowModel
 from windcli.network.ybus import Admittance
 from windcli.optimize.compose import ExtendedProblem, Extension
+from windcli.resource.availability import Availability
 
 E = TypeVar("E", bound=Extension)
 
@@ -108,7 +109,22 @@ class DispatchVariant(ExtendedProblem[DispatchProblem, E]):
         return self.lift(self.base.state_from_injections(pg, qg, xb))
 
 
+def dispatch_problem(
+    park: Park, request: Request, weights: Weights, availability: Availability
+) -> DispatchProblem:
+    """The problem (1)-(9) for ``park`` at this availability (its P range (6) and Q box (7))."""
+    return DispatchProblem(
+        park,
+        request,
+        weights,
+        availability.p_max_mw,
+        availability.p_min_mw,
+        availability.q_min_mvar,
+        availability.q_max_mvar,
+    )
+
+
 #: what the dispatch's checks and the chart take: the problem itself or a variant of it
 DispatchLike = DispatchProblem | DispatchVariant[Any]
 
-__all__ = ["DispatchLike", "DispatchVariant"]
+__all__ = ["DispatchLike", "DispatchVariant", "dispatch_problem"]
