@@ -242,22 +242,20 @@ def _rfg(
             f"{q_min}..{q_max}",
             f"a range inside the outer envelope {o_lo}..{o_hi} Q/Pmax",
         )
-    if q_max - q_min > float(limits["q_range"]) + 1e-12:
-        raise InputError(
-            "--grid-code",
-            "q_max - q_min",
-            round(q_max - q_min, 12),
-            f"at most {limits['q_range']} Q/Pmax (Table 9, {area})",
-        )
+
+    def span_at_most(what: str, lo: float, hi: float, key: str, unit: str) -> None:
+        if hi - lo > float(limits[key]) + 1e-12:
+            raise InputError(
+                "--grid-code",
+                f"{what}_max - {what}_min",
+                round(hi - lo, 12),
+                f"at most {limits[key]} {unit} (Table 9, {area})",
+            )
+
+    span_at_most("q", q_min, q_max, "q_range", "Q/Pmax")
     if not 0 < v_min < v_max:
         raise InputError("--grid-code", "v_min..v_max", f"{v_min}..{v_max}", "0 < v_min < v_max")
-    if v_max - v_min > float(limits["v_span"]) + 1e-12:
-        raise InputError(
-            "--grid-code",
-            "v_max - v_min",
-            round(v_max - v_min, 12),
-            f"at most {limits['v_span']} pu (Table 9, {area})",
-        )
+    span_at_most("v", v_min, v_max, "v_span", "pu")
     if not 0.0 <= p_min < 1.0:
         raise InputError("--grid-code", "p_min", p_min, "a fraction of Pmax in [0, 1)")
     if p_min > 0:

@@ -414,34 +414,16 @@ class ModeProblem(DispatchVariant[ModeTarget]):
         if base.weights.p2 != 0.0:
             raise ValueError("the base problem of a control mode has no Q term (p2 = 0)")
         self.mode = mode
-        self._weights = weights
-        self._request = request
-        self._q_total_pu = request.q_mvar / base.park.s_mva
         self.hard = hard
         vi = base.prepared.pcc_free_index
         if mode.needs_v() and vi is None and mode.kind == "v_set":
             raise ValueError("v_set needs a Thevenin grid (check_mode_applies)")
         #: column of V_pcc in x, or None on an infinite bus (V_pcc = grid v, fixed)
         self.v_col = None if vi is None else base.layout.vm.start + vi
-        super().__init__(base, ModeTarget(base, mode, weights.p2, hard, self.v_col))
-
-    @property
-    def weights(self) -> Weights:
-        """The user's weights (the base's p2 is 0)."""
-        return self._weights
-
-    @property
-    def request(self) -> Request:
-        """P as requested, Q the mode's target at it (nan where it depends on V_pcc)."""
-        return self._request
-
-    @property
-    def q_total_pu(self) -> float:
-        return self._q_total_pu
-
-    @property
-    def r_scale(self) -> float:
-        return self.extension.r_scale
+        # the user's weights (the base's p2 is 0); P as requested and Q the mode's target at it
+        # (nan where it depends on V_pcc)
+        target = ModeTarget(base, mode, weights.p2, hard, self.v_col)
+        super().__init__(base, target, request=request, weights=weights)
 
     def v_pcc(self, x: FloatArray) -> float:
         return self.extension.v_pcc(x)

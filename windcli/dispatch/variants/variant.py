@@ -27,7 +27,24 @@ E = TypeVar("E", bound=Extension)
 
 
 class DispatchVariant(ExtendedProblem[DispatchProblem, E]):
-    """The dispatch problem with ``extension``'s additions (module docstring)."""
+    """The dispatch problem with ``extension``'s additions (module docstring).
+
+    ``request`` and ``weights``, when given, are what the variant reports in place of the
+    base's (a control mode's base has no Q target and no Q weight of its own).
+    """
+
+    def __init__(
+        self,
+        base: DispatchProblem,
+        extension: E,
+        *,
+        request: Request | None = None,
+        weights: Weights | None = None,
+    ) -> None:
+        super().__init__(base, extension)
+        self._request = base.request if request is None else request
+        self._weights = base.weights if weights is None else weights
+        self._q_total_pu = base.q_total_pu if request is None else request.q_mvar / base.park.s_mva
 
     # ---- the park's side of the dispatch, the base's
     @property
@@ -44,11 +61,11 @@ class DispatchVariant(ExtendedProblem[DispatchProblem, E]):
 
     @property
     def request(self) -> Request:
-        return self.base.request
+        return self._request
 
     @property
     def weights(self) -> Weights:
-        return self.base.weights
+        return self._weights
 
     @property
     def net(self) -> Park:
@@ -80,7 +97,7 @@ class DispatchVariant(ExtendedProblem[DispatchProblem, E]):
 
     @property
     def q_total_pu(self) -> float:
-        return self.base.q_total_pu
+        return self._q_total_pu
 
     @property
     def p_min_pu(self) -> FloatArray:
