@@ -9,8 +9,10 @@ one AC optimal power flow, solved by our interior point method::
     minimise  +-Q_d    subject to  (2)-(9) of the dispatch problem,  P_d = P
                                    [machine capability h(P_i, Q_i, V_i) <= 0 per turbine]
 
-The network part is :class:`~windcli.dispatch.problem.DispatchProblem` as it stands (composition:
-its equalities, bounds and Hessian are used, its objective (1) is not). The deliverable range of
+The network part is :class:`~windcli.dispatch.problem.DispatchProblem` as it stands, extended
+(windcli/optimize/compose.py) by :class:`ChartTarget`: its equalities, bounds and Hessian are
+used, its objective (1) is replaced; the machine capability rows are
+:class:`~windcli.capability.machine.MachineConstraints`. The deliverable range of
 P is found first by two more solves (maximise and minimise P_d, Q free).
 
 The binding limit at each end is read from the multipliers: each active bound or capability
