@@ -248,12 +248,13 @@ class ChartTarget(Extension):
         self.pd = layout.pd
         self.col = layout.qd if target == "q" else layout.pd
         self.m_eq = 1 if target == "q" else 0
+        self._grad = (np.array([self.col]), np.array([self.sense]))
 
     def objective(self, x: FloatArray) -> float:
         return self.sense * float(x[self.col])
 
     def gradient(self, x: FloatArray) -> tuple[IntArray, FloatArray]:
-        return np.array([self.col]), np.array([self.sense])
+        return self._grad
 
     def eq_values(self, x: FloatArray) -> FloatArray:
         return np.array([x[self.pd] - self.p_pu])

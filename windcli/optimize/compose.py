@@ -124,8 +124,14 @@ class _Stack:
         self.pattern: Pattern | None = None
 
     def matrix(
-        self, base: sp.spmatrix, values: FloatArray, shape: tuple[int, int]
+        self, base: sp.spmatrix | None, values: FloatArray, shape: tuple[int, int]
     ) -> sp.csr_matrix:
+        """The matrix of ``base``'s entries and then the triplet ``values`` (``base`` None: a
+        base without rows, whose empty matrix need not be built)."""
+        if base is None:
+            if self.pattern is None:
+                self.pattern = Pattern.from_triplets(self.rows, self.cols, shape)
+            return self.pattern.matrix(values)
         if self.pattern is None:
             coo = base.tocoo()
             rows = self.rows + base.shape[0] if self.row_offset else self.rows
@@ -226,8 +232,10 @@ class ExtendedProblem(Generic[B, E]):
         return np.append(h, self.extension.ineq_values(x)) if self.extension.m_ineq else h
 
     def ineq_jacobian(self, x: FloatArray) -> sp.csr_matrix:
-        j = self.base.ineq_jacobian(self.base_point(x))
         ext = self.extension
+        if ext.m_ineq and not self.base.m_ineq:  # the extension's rows alone
+            return self._jac_ineq.matrix(None, ext.ineq_jacobian_values(x), (ext.m_ineq, self.n))
+        j = self.base.ineq_jacobian(self.base_point(x))
         return self._stacked(j, self._jac_ineq, ext.m_ineq, ext.ineq_jacobian_values, x)
 
     def _stacked(
