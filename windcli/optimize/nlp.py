@@ -12,6 +12,10 @@ Lagrangian and sign convention (used by every result in windcli):
 
 with nu, z_l, z_u >= 0 at a KKT point. ``lam_i`` is the sensitivity of the optimal objective to a
 perturbation c_i(x) = -eps_i, i.e. d f*/d eps_i.
+
+A problem with extra variables, rows or objective terms on top of another is an
+:class:`~windcli.optimize.compose.ExtendedProblem` (windcli/optimize/compose.py); one with its
+fixed variables taken out is a :class:`~windcli.optimize.fixed.WithoutFixed`.
 """
 
 from __future__ import annotations
