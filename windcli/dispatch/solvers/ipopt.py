@@ -69,7 +69,13 @@ from typing import TYPE_CHECKING, Any
 
 from windcli.core.errors import InputError
 from windcli.core.status import TERMINATION_MESSAGES, SolverStatus
-from windcli.dispatch.solvers.base import SolveOptions, SolverBase, SolverOutcome
+from windcli.dispatch.solvers.base import (
+    SolveOptions,
+    SolverBase,
+    SolverOutcome,
+    outcome_of,
+    paper_problem,
+)
 
 if TYPE_CHECKING:  # pragma: no cover
     import casadi
@@ -78,6 +84,7 @@ if TYPE_CHECKING:  # pragma: no cover
     import scipy.sparse as sp
 
     from windcli.dispatch.problem import DispatchProblem
+    from windcli.dispatch.variants.variant import DispatchLike
     from windcli.optimize.records import IterationRecord, Residuals
 
     FloatArray = npt.NDArray[np.float64]
@@ -433,7 +440,7 @@ class IPOPTSolver(SolverBase):
     def is_installed(self) -> bool:
         return importlib.util.find_spec("casadi") is not None
 
-    def applies_to(self, problem: DispatchProblem) -> str | None:
+    def applies_to(self, problem: DispatchLike) -> str | None:
         # build_casadi_nlp writes the infinite bus's equations (docs/control-modes.md)
         if problem.park.has_thevenin:
             return "an infinite bus (no [grid] s_sc_mva): use ipm or scp with a Thevenin grid"
@@ -453,11 +460,11 @@ class IPOPTSolver(SolverBase):
                 "the solver-neutral option instead (tol, max_iter, time_limit_s)",
             )
 
-    def solve(self, problem: DispatchProblem, options: SolveOptions) -> SolverOutcome:
+    def solve(self, problem: DispatchLike, options: SolveOptions) -> SolverOutcome:
         ws = options.warm_start
         try:
             res = solve_ipopt(
-                problem,
+                paper_problem(self.name, problem),
                 tol=options.tol,
                 max_iter=self.max_iter(options),
                 x0=None if ws is None else ws.x,
@@ -474,21 +481,7 @@ class IPOPTSolver(SolverBase):
         extra: dict[str, Any] = {"return_status": res.return_status}
         if ws is not None:
             extra["warm_start"] = "primal-dual" if ws.has_duals else "primal"
-        return SolverOutcome(
-            status=res.status,
-            message=res.message,
-            x=res.x,
-            objective=res.objective,
-            iterations=res.iterations,
-            solve_time_s=res.solve_time_s,
-            setup_time_s=res.build_time_s,
-            name=self.name,
-            lam_eq=res.lam_eq,
-            z_lower=res.z_lower,
-            z_upper=res.z_upper,
-            residuals=res.residuals,
-            extra=extra,
-        )
+        return outcome_of(res, self.name, setup_time_s=res.build_time_s, extra=extra)
 
 
 SOLVER = IPOPTSolver()
