@@ -18,8 +18,9 @@ rows and columns, values at each x) summed in after the base's entries, on a pat
 first call (:class:`~windcli.network.forms.Pattern`), so the base's matrices must keep one
 sparsity pattern from call to call (as the dispatch problems do: explicit zeros stay); a base
 matrix with nothing added is returned as the base gives it (widened by empty columns for new
-variables). The numbers, and the order in which duplicates are summed, are those of the hand-written wrappers this replaced, so
-the interior point method sees the same evaluations bit for bit.
+variables). The numbers, and the order in which duplicates are summed, are those of the
+hand-written wrappers this replaced, so the interior point method sees the same evaluations bit
+for bit.
 """
 
 from __future__ import annotations
