@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -295,22 +295,51 @@ def _unique_names(raw: list[Any], prefix: str, index: list[Any]) -> list[str]:
     return names
 
 
-def pandapower_to_doc(net: Any, source: str) -> dict[str, Any]:
-    """A park document from a pandapower network (see the module docstring for the mapping)."""
-    notes: list[str] = [f"imported from pandapower network {source}"]
-    s_mva = _num(source, "sn_mva", net.sn_mva, positive=True)
-    f_hz = _num(source, "f_hz", net.f_hz, positive=True)
+def _in_service(net: Any, table_name: str) -> Any:
+    """The in-service rows of ``net[table_name]``, or None when there are none."""
+    table = net.get(table_name, None)
+    if table is None or len(table) == 0:
+        return None
+    if "in_service" in table.columns:
+        table = table[table["in_service"].astype(bool)]
+    return table if len(table) else None
 
-    def in_service(table_name: str) -> Any:
-        table = net.get(table_name, None)
-        if table is None or len(table) == 0:
+
+@dataclass
+class _Import:
+    """What the steps of :func:`pandapower_to_doc` share: the network, its base, its in-service
+    buses (name and kV by pandapower index), the lines and transformers opened by a switch, and
+    the notes gathered for the park."""
+
+    net: Any
+    source: str
+    s_mva: float
+    f_hz: float
+    name_of: dict[Any, str]
+    kv_of: dict[Any, float]
+    open_elements: set[tuple[str, int]]
+    notes: list[str]
+
+    def num(self, where: str, value: Any, **kw: bool) -> float:
+        return _num(self.source, where, value, **kw)
+
+    def bus_ref(self, table: str, row: Any, column: str) -> str | None:
+        """The park bus name of ``net[table].at[row, column]`` (None: an out-of-service bus)."""
+        b = int(self.net[table].at[row, column])
+        return self.name_of.get(b)
+
+    def closed(self, table_name: str) -> Any:
+        """In-service rows of a branch table that no open switch disconnects (or None)."""
+        table = _in_service(self.net, table_name)
+        if table is None:
             return None
-        if "in_service" in table.columns:
-            table = table[table["in_service"].astype(bool)]
-        return table if len(table) else None
+        return table[[(table_name, int(i)) not in self.open_elements for i in table.index]]
 
+
+def _refuse_unsupported(net: Any, source: str) -> None:
+    """An in-service row of a table the park model cannot hold is an :class:`InputError`."""
     for name in UNSUPPORTED_TABLES:
-        table = in_service(name)
+        table = _in_service(net, name)
         if table is not None:
             raise InputError(
                 source,
@@ -319,11 +348,13 @@ def pandapower_to_doc(net: Any, source: str) -> dict[str, Any]:
                 f"no in-service '{name}' element (a windcli park holds an external grid, "
                 "lines, two-winding transformers, impedances and static generators)",
             )
-    bus = in_service("bus")
-    if bus is None:
-        raise InputError(source, "bus", 0, "at least two in-service buses")
+
+
+def _open_elements(net: Any, source: str) -> set[tuple[str, int]]:
+    """Lines and transformers opened by an in-service switch; a closed bus-bus switch is
+    refused."""
     open_elements: set[tuple[str, int]] = set()
-    switch = in_service("switch")
+    switch = _in_service(net, "switch")
     if switch is not None:
         for idx in switch.index:
             et, closed = str(switch.at[idx, "et"]), bool(switch.at[idx, "closed"])
@@ -338,110 +369,107 @@ def pandapower_to_doc(net: Any, source: str) -> dict[str, Any]:
                 open_elements.add(
                     ("line" if et == "l" else "trafo", int(switch.at[idx, "element"]))
                 )
-    bus_idx = list(bus.index)
-    bus_names = _unique_names(list(bus["name"]), "bus", bus_idx)
-    name_of = dict(zip(bus_idx, bus_names, strict=True))
-    kv_of = {i: _num(source, f"bus[{i}].vn_kv", bus.at[i, "vn_kv"], positive=True) for i in bus_idx}
+    return open_elements
 
-    ext = in_service("ext_grid")
-    if ext is None or len(ext) != 1:
-        raise InputError(
-            source, "ext_grid", 0 if ext is None else len(ext), "exactly one in-service ext_grid"
-        )
-    e = ext.index[0]
-    grid_bus = int(ext.at[e, "bus"])
-    if grid_bus not in name_of:
-        raise InputError(source, f"ext_grid[{e}].bus", grid_bus, "an in-service bus")
 
-    def bus_ref(table: str, row: Any, column: str) -> str | None:
-        b = int(net[table].at[row, column])
-        return name_of.get(b)
-
+def _voltage_limits(bus: Any, notes: list[str]) -> tuple[float, float]:
+    """Eq. (8)'s band: the tightest min/max_vm_pu of the buses, or 0.9..1.1 pu (said in notes)."""
     v_lo = bus["min_vm_pu"].dropna() if "min_vm_pu" in bus.columns else []
     v_hi = bus["max_vm_pu"].dropna() if "max_vm_pu" in bus.columns else []
     if len(v_lo) and len(v_hi):
-        v_min, v_max = float(np.max(v_lo)), float(np.min(v_hi))
-    else:
-        v_min, v_max = 0.9, 1.1
-        notes.append("no bus voltage limits (min/max_vm_pu): 0.9..1.1 pu assumed")
+        return float(np.max(v_lo)), float(np.min(v_hi))
+    notes.append("no bus voltage limits (min/max_vm_pu): 0.9..1.1 pu assumed")
+    return 0.9, 1.1
 
+
+def _line_branches(imp: _Import) -> list[dict[str, Any]]:
+    """Branches of the in-service lines: ohm/km data per unit on the from bus, over length and
+    parallel systems."""
     branches: list[dict[str, Any]] = []
-    line = in_service("line")
-    if line is not None:
-        line = line[[("line", int(i)) not in open_elements for i in line.index]]
-        names = _unique_names(list(line["name"]), "line", list(line.index))
-        for idx, name in zip(line.index, names, strict=True):
-            where = f"line[{idx}]"
-            fb, tb = bus_ref("line", idx, "from_bus"), bus_ref("line", idx, "to_bus")
-            if fb is None or tb is None:
-                continue  # at an out-of-service bus: out of service, as pandapower treats it
-            length = _num(source, f"{where}.length_km", line.at[idx, "length_km"], positive=True)
-            parallel = _num(
-                source, f"{where}.parallel", _cell(line, idx, "parallel", 1), positive=True
-            )
-            g = _num(source, f"{where}.g_us_per_km", _cell(line, idx, "g_us_per_km", 0.0))
-            if g != 0.0:
-                raise InputError(source, f"{where}.g_us_per_km", g, "0 (no line conductance)")
-            z_base = kv_of[int(line.at[idx, "from_bus"])] ** 2 / s_mva
-            r_ohm = _num(source, f"{where}.r_ohm_per_km", line.at[idx, "r_ohm_per_km"])
-            x_ohm = _num(source, f"{where}.x_ohm_per_km", line.at[idx, "x_ohm_per_km"])
-            c_nf = _num(source, f"{where}.c_nf_per_km", line.at[idx, "c_nf_per_km"])
-            branches.append(
-                {
-                    "name": name,
-                    "from": fb,
-                    "to": tb,
-                    "r_pu": r_ohm * length / parallel / z_base,
-                    "x_pu": x_ohm * length / parallel / z_base,
-                    "b_pu": 2 * math.pi * f_hz * c_nf * 1e-9 * length * parallel * z_base,
-                    "kind": "line",
-                    "length_km": length,
-                    "_order": _cell(line, idx, "windcli_index", math.inf),
-                }
-            )
-    trafo = in_service("trafo")
+    line = imp.closed("line")
+    if line is None:
+        return branches
+    names = _unique_names(list(line["name"]), "line", list(line.index))
+    for idx, name in zip(line.index, names, strict=True):
+        where = f"line[{idx}]"
+        fb, tb = imp.bus_ref("line", idx, "from_bus"), imp.bus_ref("line", idx, "to_bus")
+        if fb is None or tb is None:
+            continue  # at an out-of-service bus: out of service, as pandapower treats it
+        length = imp.num(f"{where}.length_km", line.at[idx, "length_km"], positive=True)
+        parallel = imp.num(f"{where}.parallel", _cell(line, idx, "parallel", 1), positive=True)
+        g = imp.num(f"{where}.g_us_per_km", _cell(line, idx, "g_us_per_km", 0.0))
+        if g != 0.0:
+            raise InputError(imp.source, f"{where}.g_us_per_km", g, "0 (no line conductance)")
+        z_base = imp.kv_of[int(line.at[idx, "from_bus"])] ** 2 / imp.s_mva
+        r_ohm = imp.num(f"{where}.r_ohm_per_km", line.at[idx, "r_ohm_per_km"])
+        x_ohm = imp.num(f"{where}.x_ohm_per_km", line.at[idx, "x_ohm_per_km"])
+        c_nf = imp.num(f"{where}.c_nf_per_km", line.at[idx, "c_nf_per_km"])
+        branches.append(
+            {
+                "name": name,
+                "from": fb,
+                "to": tb,
+                "r_pu": r_ohm * length / parallel / z_base,
+                "x_pu": x_ohm * length / parallel / z_base,
+                "b_pu": 2 * math.pi * imp.f_hz * c_nf * 1e-9 * length * parallel * z_base,
+                "kind": "line",
+                "length_km": length,
+                "_order": _cell(line, idx, "windcli_index", math.inf),
+            }
+        )
+    return branches
+
+
+def _tap_rated_kv(imp: _Import, trafo: Any, idx: Any) -> tuple[float, float]:
+    """The rated hv and lv voltages of a transformer with its tap changer's position applied
+    (percent steps only: the rated voltage on the tap side moves)."""
+    where = f"trafo[{idx}]"
+    vn_hv = imp.num(f"{where}.vn_hv_kv", trafo.at[idx, "vn_hv_kv"], positive=True)
+    vn_lv = imp.num(f"{where}.vn_lv_kv", trafo.at[idx, "vn_lv_kv"], positive=True)
+    step = _cell(trafo, idx, "tap_step_percent", 0.0)
+    pos, neutral = _cell(trafo, idx, "tap_pos", 0.0), _cell(trafo, idx, "tap_neutral", 0.0)
+    side = _cell(trafo, idx, "tap_side", "hv")
+    degree = _cell(trafo, idx, "tap_step_degree", 0.0)
+    if degree and float(degree) != 0.0 and float(pos) != float(neutral):
+        raise InputError(
+            imp.source, f"{where}.tap_step_degree", degree, "0 (no phase-shifting taps)"
+        )
+    factor = 1.0 + (float(pos) - float(neutral)) * float(step) / 100.0
+    if side == "hv":
+        vn_hv *= factor
+    elif side == "lv":
+        vn_lv *= factor
+    else:
+        raise InputError(imp.source, f"{where}.tap_side", side, "'hv' or 'lv'")
+    return vn_hv, vn_lv
+
+
+def _trafo_branches(imp: _Import) -> list[dict[str, Any]]:
+    """Branches of the in-service two-winding transformers (pandapower's model: ideal ratio at
+    the hv end, impedance referred to the lv bus); dropped magnetising data said in the notes."""
+    branches: list[dict[str, Any]] = []
+    trafo = imp.closed("trafo")
     dropped_magnetising = []
     if trafo is not None:
-        trafo = trafo[[("trafo", int(i)) not in open_elements for i in trafo.index]]
         names = _unique_names(list(trafo["name"]), "trafo", list(trafo.index))
         for idx, name in zip(trafo.index, names, strict=True):
             where = f"trafo[{idx}]"
-            hv, lv = bus_ref("trafo", idx, "hv_bus"), bus_ref("trafo", idx, "lv_bus")
+            hv, lv = imp.bus_ref("trafo", idx, "hv_bus"), imp.bus_ref("trafo", idx, "lv_bus")
             if hv is None or lv is None:
                 continue
-            sn = _num(source, f"{where}.sn_mva", trafo.at[idx, "sn_mva"], positive=True)
-            vk = _num(source, f"{where}.vk_percent", trafo.at[idx, "vk_percent"], positive=True)
-            vkr = _num(
-                source, f"{where}.vkr_percent", trafo.at[idx, "vkr_percent"], nonnegative=True
-            )
+            sn = imp.num(f"{where}.sn_mva", trafo.at[idx, "sn_mva"], positive=True)
+            vk = imp.num(f"{where}.vk_percent", trafo.at[idx, "vk_percent"], positive=True)
+            vkr = imp.num(f"{where}.vkr_percent", trafo.at[idx, "vkr_percent"], nonnegative=True)
             if vkr > vk:
-                raise InputError(source, f"{where}.vkr_percent", vkr, f"at most vk_percent = {vk}")
-            parallel = _num(
-                source, f"{where}.parallel", _cell(trafo, idx, "parallel", 1), positive=True
-            )
-            vn_hv = _num(source, f"{where}.vn_hv_kv", trafo.at[idx, "vn_hv_kv"], positive=True)
-            vn_lv = _num(source, f"{where}.vn_lv_kv", trafo.at[idx, "vn_lv_kv"], positive=True)
-            # tap changer (percent steps only): the rated voltage on the tap side moves
-            step = _cell(trafo, idx, "tap_step_percent", 0.0)
-            pos, neutral = _cell(trafo, idx, "tap_pos", 0.0), _cell(trafo, idx, "tap_neutral", 0.0)
-            side = _cell(trafo, idx, "tap_side", "hv")
-            degree = _cell(trafo, idx, "tap_step_degree", 0.0)
-            if degree and float(degree) != 0.0 and float(pos) != float(neutral):
                 raise InputError(
-                    source, f"{where}.tap_step_degree", degree, "0 (no phase-shifting taps)"
+                    imp.source, f"{where}.vkr_percent", vkr, f"at most vk_percent = {vk}"
                 )
-            factor = 1.0 + (float(pos) - float(neutral)) * float(step) / 100.0
-            if side == "hv":
-                vn_hv *= factor
-            elif side == "lv":
-                vn_lv *= factor
-            else:
-                raise InputError(source, f"{where}.tap_side", side, "'hv' or 'lv'")
-            kv_hv = kv_of[int(trafo.at[idx, "hv_bus"])]
-            kv_lv = kv_of[int(trafo.at[idx, "lv_bus"])]
-            # pandapower's model: ideal ratio at the hv end, impedance referred to the lv bus
+            parallel = imp.num(f"{where}.parallel", _cell(trafo, idx, "parallel", 1), positive=True)
+            vn_hv, vn_lv = _tap_rated_kv(imp, trafo, idx)
+            kv_hv = imp.kv_of[int(trafo.at[idx, "hv_bus"])]
+            kv_lv = imp.kv_of[int(trafo.at[idx, "lv_bus"])]
             ratio = (vn_hv / kv_hv) / (vn_lv / kv_lv)
-            z_ref = (vn_lv / kv_lv) ** 2 * s_mva / sn / parallel
+            z_ref = (vn_lv / kv_lv) ** 2 * imp.s_mva / sn / parallel
             z_pu, r_pu = vk / 100.0 * z_ref, vkr / 100.0 * z_ref
             if _cell(trafo, idx, "pfe_kw", 0.0) or _cell(trafo, idx, "i0_percent", 0.0):
                 dropped_magnetising.append(name)
@@ -456,53 +484,159 @@ def pandapower_to_doc(net: Any, source: str) -> dict[str, Any]:
             }
             if ratio != 1.0:
                 b["tap"] = ratio
-            shift = _num(source, f"{where}.shift_degree", _cell(trafo, idx, "shift_degree", 0.0))
+            shift = imp.num(f"{where}.shift_degree", _cell(trafo, idx, "shift_degree", 0.0))
             if shift != 0.0:
                 b["shift_deg"] = shift
             branches.append(b)
     if dropped_magnetising:
-        notes.append(
+        imp.notes.append(
             "magnetising branches (pfe_kw, i0_percent) not modelled: "
             + ", ".join(dropped_magnetising)
         )
-    imp = in_service("impedance")
-    if imp is not None:
-        names = _unique_names(list(imp["name"]), "impedance", list(imp.index))
-        for idx, name in zip(imp.index, names, strict=True):
-            where = f"impedance[{idx}]"
-            fb, tb = bus_ref("impedance", idx, "from_bus"), bus_ref("impedance", idx, "to_bus")
-            if fb is None or tb is None:
-                continue
-            sn = _num(source, f"{where}.sn_mva", imp.at[idx, "sn_mva"], positive=True)
-            vals = {
-                c: _num(source, f"{where}.{c}", _cell(imp, idx, c, 0.0))
-                for c in (
-                    "rft_pu",
-                    "xft_pu",
-                    "rtf_pu",
-                    "xtf_pu",
-                    "gf_pu",
-                    "bf_pu",
-                    "gt_pu",
-                    "bt_pu",
-                )
+    return branches
+
+
+#: the columns of a pandapower impedance read (symmetric, no shunt admittance accepted)
+_IMPEDANCE_COLUMNS = ("rft_pu", "xft_pu", "rtf_pu", "xtf_pu", "gf_pu", "bf_pu", "gt_pu", "bt_pu")
+
+
+def _impedance_branches(imp: _Import) -> list[dict[str, Any]]:
+    """Branches of the in-service impedance elements (per unit on their own ``sn_mva``)."""
+    branches: list[dict[str, Any]] = []
+    table = _in_service(imp.net, "impedance")
+    if table is None:
+        return branches
+    names = _unique_names(list(table["name"]), "impedance", list(table.index))
+    for idx, name in zip(table.index, names, strict=True):
+        where = f"impedance[{idx}]"
+        fb, tb = imp.bus_ref("impedance", idx, "from_bus"), imp.bus_ref("impedance", idx, "to_bus")
+        if fb is None or tb is None:
+            continue
+        sn = imp.num(f"{where}.sn_mva", table.at[idx, "sn_mva"], positive=True)
+        vals = {c: imp.num(f"{where}.{c}", _cell(table, idx, c, 0.0)) for c in _IMPEDANCE_COLUMNS}
+        for a, bb in (("rft_pu", "rtf_pu"), ("xft_pu", "xtf_pu")):
+            if vals[a] != vals[bb]:
+                raise InputError(imp.source, f"{where}.{bb}", vals[bb], f"equal to {a} (symmetric)")
+        for c in ("gf_pu", "bf_pu", "gt_pu", "bt_pu"):
+            if vals[c] != 0.0:
+                raise InputError(imp.source, f"{where}.{c}", vals[c], "0 (no shunt admittance)")
+        branches.append(
+            {
+                "name": name,
+                "from": fb,
+                "to": tb,
+                "r_pu": vals["rft_pu"] * imp.s_mva / sn,
+                "x_pu": vals["xft_pu"] * imp.s_mva / sn,
+                "kind": "line",
             }
-            for a, bb in (("rft_pu", "rtf_pu"), ("xft_pu", "xtf_pu")):
-                if vals[a] != vals[bb]:
-                    raise InputError(source, f"{where}.{bb}", vals[bb], f"equal to {a} (symmetric)")
-            for c in ("gf_pu", "bf_pu", "gt_pu", "bt_pu"):
-                if vals[c] != 0.0:
-                    raise InputError(source, f"{where}.{c}", vals[c], "0 (no shunt admittance)")
-            branches.append(
-                {
-                    "name": name,
-                    "from": fb,
-                    "to": tb,
-                    "r_pu": vals["rft_pu"] * s_mva / sn,
-                    "x_pu": vals["xft_pu"] * s_mva / sn,
-                    "kind": "line",
-                }
+        )
+    return branches
+
+
+def _turbine(imp: _Import, sgen: Any, idx: Any, name: str, at: str) -> tuple[dict[str, Any], bool]:
+    """The turbine of one static generator, and whether its Q range was defaulted (power factor
+    :data:`DEFAULT_POWER_FACTOR` on ``sn_mva``, eq. (7))."""
+    where = f"sgen[{idx}]"
+    defaulted = False
+    q_lo, q_hi = _cell(sgen, idx, "min_q_mvar"), _cell(sgen, idx, "max_q_mvar")
+    if q_lo is None or q_hi is None:
+        sn = _cell(sgen, idx, "sn_mva")
+        if sn is None:
+            raise InputError(
+                imp.source,
+                f"{where}.max_q_mvar",
+                None,
+                "min_q_mvar and max_q_mvar, or sn_mva (then Q at power factor 0.95)",
             )
+        sn = imp.num(f"{where}.sn_mva", sn, positive=True)
+        q_hi = sn * math.sin(math.acos(DEFAULT_POWER_FACTOR))
+        q_lo = -q_hi
+        defaulted = True
+    t: dict[str, Any] = {
+        "name": name,
+        "bus": at,
+        "q_min_mvar": imp.num(f"{where}.min_q_mvar", q_lo),
+        "q_max_mvar": imp.num(f"{where}.max_q_mvar", q_hi),
+    }
+    deload = _cell(sgen, idx, "windcli_deload_pct")
+    if deload is not None:
+        t["deload_pct"] = imp.num(f"{where}.windcli_deload_pct", deload, nonnegative=True)
+    model = _cell(sgen, idx, "windcli_model")
+    if model is not None:
+        t["model"] = str(model)
+    steps = _cell(sgen, idx, "windcli_shunt_steps")
+    if steps is not None and int(steps) > 0:
+        t["shunt_steps"] = int(steps)
+        t["shunt_step_mvar"] = imp.num(
+            f"{where}.windcli_shunt_step_mvar", _cell(sgen, idx, "windcli_shunt_step_mvar")
+        )
+        sign = _cell(sgen, idx, "windcli_shunt_sign", 1.0)
+        t["shunt_kind"] = "capacitive" if float(sign) > 0 else "inductive"
+    x, y = _cell(sgen, idx, "windcli_x_m"), _cell(sgen, idx, "windcli_y_m")
+    if x is not None and y is not None:
+        t["x_m"] = imp.num(f"{where}.windcli_x_m", x)
+        t["y_m"] = imp.num(f"{where}.windcli_y_m", y)
+    return t, defaulted
+
+
+def _turbines(imp: _Import) -> list[dict[str, Any]]:
+    """The turbines of the in-service static generators; positions only when all have one."""
+    sgen = _in_service(imp.net, "sgen")
+    if sgen is None:
+        raise InputError(
+            imp.source, "sgen", 0, "at least one in-service static generator (turbine)"
+        )
+    turbines: list[dict[str, Any]] = []
+    names = _unique_names(list(sgen["name"]), "sgen", list(sgen.index))
+    defaulted_q: list[str] = []
+    for idx, name in zip(sgen.index, names, strict=True):
+        at = imp.bus_ref("sgen", idx, "bus")
+        if at is None:
+            continue
+        t, defaulted = _turbine(imp, sgen, idx, name, at)
+        if defaulted:
+            defaulted_q.append(name)
+        turbines.append(t)
+    if defaulted_q:
+        imp.notes.append(
+            f"Q limits at power factor {DEFAULT_POWER_FACTOR} of sn_mva (no min/max_q_mvar): "
+            + ", ".join(defaulted_q)
+        )
+    if any("x_m" in t for t in turbines) and not all("x_m" in t for t in turbines):
+        for t in turbines:
+            t.pop("x_m", None)
+            t.pop("y_m", None)
+    return turbines
+
+
+def pandapower_to_doc(net: Any, source: str) -> dict[str, Any]:
+    """A park document from a pandapower network (see the module docstring for the mapping)."""
+    notes: list[str] = [f"imported from pandapower network {source}"]
+    s_mva = _num(source, "sn_mva", net.sn_mva, positive=True)
+    f_hz = _num(source, "f_hz", net.f_hz, positive=True)
+    _refuse_unsupported(net, source)
+    bus = _in_service(net, "bus")
+    if bus is None:
+        raise InputError(source, "bus", 0, "at least two in-service buses")
+    open_elements = _open_elements(net, source)
+    bus_idx = list(bus.index)
+    bus_names = _unique_names(list(bus["name"]), "bus", bus_idx)
+    name_of = dict(zip(bus_idx, bus_names, strict=True))
+    kv_of = {i: _num(source, f"bus[{i}].vn_kv", bus.at[i, "vn_kv"], positive=True) for i in bus_idx}
+
+    ext = _in_service(net, "ext_grid")
+    if ext is None or len(ext) != 1:
+        raise InputError(
+            source, "ext_grid", 0 if ext is None else len(ext), "exactly one in-service ext_grid"
+        )
+    e = ext.index[0]
+    grid_bus = int(ext.at[e, "bus"])
+    if grid_bus not in name_of:
+        raise InputError(source, f"ext_grid[{e}].bus", grid_bus, "an in-service bus")
+    v_min, v_max = _voltage_limits(bus, notes)
+
+    imp = _Import(net, source, s_mva, f_hz, name_of, kv_of, open_elements, notes)
+    branches = _line_branches(imp) + _trafo_branches(imp) + _impedance_branches(imp)
     if not branches:
         raise InputError(source, "line/trafo/impedance", 0, "at least one in-service branch")
     # the branch order of an exported park (windcli_index), then pandapower's table order
@@ -511,68 +645,7 @@ def pandapower_to_doc(net: Any, source: str) -> dict[str, Any]:
         for key in ("r_pu", "x_pu", "b_pu", "tap"):
             if key in br:
                 br[key] = _tidy(br[key])
-
-    sgen = in_service("sgen")
-    if sgen is None:
-        raise InputError(source, "sgen", 0, "at least one in-service static generator (turbine)")
-    turbines: list[dict[str, Any]] = []
-    names = _unique_names(list(sgen["name"]), "sgen", list(sgen.index))
-    defaulted_q: list[str] = []
-    for idx, name in zip(sgen.index, names, strict=True):
-        where = f"sgen[{idx}]"
-        at = bus_ref("sgen", idx, "bus")
-        if at is None:
-            continue
-        q_lo, q_hi = _cell(sgen, idx, "min_q_mvar"), _cell(sgen, idx, "max_q_mvar")
-        if q_lo is None or q_hi is None:
-            sn = _cell(sgen, idx, "sn_mva")
-            if sn is None:
-                raise InputError(
-                    source,
-                    f"{where}.max_q_mvar",
-                    None,
-                    "min_q_mvar and max_q_mvar, or sn_mva (then Q at power factor 0.95)",
-                )
-            sn = _num(source, f"{where}.sn_mva", sn, positive=True)
-            q_hi = sn * math.sin(math.acos(DEFAULT_POWER_FACTOR))
-            q_lo = -q_hi
-            defaulted_q.append(name)
-        t: dict[str, Any] = {
-            "name": name,
-            "bus": at,
-            "q_min_mvar": _num(source, f"{where}.min_q_mvar", q_lo),
-            "q_max_mvar": _num(source, f"{where}.max_q_mvar", q_hi),
-        }
-        deload = _cell(sgen, idx, "windcli_deload_pct")
-        if deload is not None:
-            t["deload_pct"] = _num(source, f"{where}.windcli_deload_pct", deload, nonnegative=True)
-        model = _cell(sgen, idx, "windcli_model")
-        if model is not None:
-            t["model"] = str(model)
-        steps = _cell(sgen, idx, "windcli_shunt_steps")
-        if steps is not None and int(steps) > 0:
-            t["shunt_steps"] = int(steps)
-            t["shunt_step_mvar"] = _num(
-                source,
-                f"{where}.windcli_shunt_step_mvar",
-                _cell(sgen, idx, "windcli_shunt_step_mvar"),
-            )
-            sign = _cell(sgen, idx, "windcli_shunt_sign", 1.0)
-            t["shunt_kind"] = "capacitive" if float(sign) > 0 else "inductive"
-        x, y = _cell(sgen, idx, "windcli_x_m"), _cell(sgen, idx, "windcli_y_m")
-        if x is not None and y is not None:
-            t["x_m"] = _num(source, f"{where}.windcli_x_m", x)
-            t["y_m"] = _num(source, f"{where}.windcli_y_m", y)
-        turbines.append(t)
-    if defaulted_q:
-        notes.append(
-            f"Q limits at power factor {DEFAULT_POWER_FACTOR} of sn_mva (no min/max_q_mvar): "
-            + ", ".join(defaulted_q)
-        )
-    if any("x_m" in t for t in turbines) and not all("x_m" in t for t in turbines):
-        for t in turbines:
-            t.pop("x_m", None)
-            t.pop("y_m", None)
+    turbines = _turbines(imp)
     return {
         "park": {"name": str(net.name or Path(source).stem), "notes": "; ".join(notes)},
         "base": {"s_mva": s_mva},
@@ -826,7 +899,3 @@ def read_foreign(path: str | Path, fmt: str | None = None) -> dict[str, Any]:
     """A park document from a pandapower JSON (``.json``) or MATPOWER case (``.m``) file."""
     fmt = fmt or ("matpower" if str(path).endswith(".m") else "pandapower")
     return read_matpower(path) if fmt == "matpower" else read_pandapower_json(path)
-
-
-def doc_summary(doc: Mapping[str, Any]) -> str:
-    return f"{len(doc['bus'])} buses, {len(doc['branch'])} branches, {len(doc['turbine'])} turbines"
