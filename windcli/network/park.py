@@ -19,6 +19,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy.sparse import coo_array
+from scipy.sparse.csgraph import connected_components
 
 from windcli.core import shipped
 from windcli.core.errors import InputError
@@ -194,40 +196,123 @@ def park_from_dict(
     """Build and validate a :class:`Park` from a parsed park document.
 
     ``base_dir`` is the folder relative turbine model paths are found in (the park file's;
-    default: the working folder).
+    default: the working folder). The tables are read in the order of the file format
+    (docs/park-format.md): park, base, bus, grid, limits, branch, turbine; the first problem
+    found is the one reported.
     """
     r = _Reader(source)
     if not isinstance(doc, Mapping):
         raise InputError(source, "document", type(doc).__name__, "a TOML document (a table)")
     r.known(doc, "", "")
+    park_name, notes = _read_header(r, doc)
+    s_mva = r.number(r.table(doc, "base"), "base.s_mva", within=S_MVA_RANGE)
+    bus_names, bus_kv = _read_buses(r, doc)
+    bus_index = {n: i for i, n in enumerate(bus_names)}
+    grid = _read_grid(r, doc, bus_names, bus_index, s_mva)
+    v_min, v_max, th_min, th_max = _read_limits(r, doc)
+    br = _read_branches(r, doc, bus_names, bus_index)
+    _check_connected(source, bus_names, grid.bus, br.from_bus, br.to_bus)
+    tu = _read_turbines(r, doc, bus_names, bus_index, grid.bus, s_mva, base_dir)
+    return Park(
+        name=park_name,
+        source=source,
+        s_mva=s_mva,
+        bus_names=bus_names,
+        bus_kv=bus_kv,
+        grid_bus=grid.bus,
+        grid_v_pu=grid.v_pu,
+        grid_theta_rad=grid.theta_rad,
+        v_min_pu=v_min,
+        v_max_pu=v_max,
+        theta_min_rad=th_min,
+        theta_max_rad=th_max,
+        branch_names=br.names,
+        branch_from=br.from_bus,
+        branch_to=br.to_bus,
+        branch_r_pu=br.r_pu,
+        branch_x_pu=br.x_pu,
+        branch_b_pu=br.b_pu,
+        branch_tap=br.tap,
+        branch_shift_rad=br.shift_rad,
+        branch_is_line=br.is_line,
+        branch_length_km=br.length_km,
+        turbine_names=tu.names,
+        turbine_bus=tu.bus,
+        turbine_q_min_pu=tu.q_min_pu,
+        turbine_q_max_pu=tu.q_max_pu,
+        turbine_deload_pct=tu.deload_pct,
+        turbine_model=tu.model,
+        notes=notes,
+        turbine_shunt_step_mvar=tu.shunt_step_mvar,
+        turbine_shunt_steps=tu.shunt_steps,
+        turbine_shunt_sign=tu.shunt_sign,
+        turbine_x_m=tu.x_m,
+        turbine_y_m=tu.y_m,
+        grid_s_sc_mva=grid.s_sc_mva,
+        grid_x_over_r=grid.x_over_r,
+    )
+
+
+def _read_header(r: _Reader, doc: Mapping[str, Any]) -> tuple[str, str]:
+    """The optional ``[park]`` table: the park's name (default: the file's stem) and notes."""
     meta = doc.get("park", {})
     if not isinstance(meta, dict):
-        raise InputError(source, "[park]", meta, "a table")
+        raise InputError(r.source, "[park]", meta, "a table")
     r.known(meta, "park", "park")
-    park_name = r.name(meta, "park.name") if "name" in meta else (Path(source).stem or "park")
-    notes = r.text(meta, "park.notes")
+    park_name = r.name(meta, "park.name") if "name" in meta else (Path(r.source).stem or "park")
+    return park_name, r.text(meta, "park.notes")
 
-    base = r.table(doc, "base")
-    s_mva = r.number(base, "base.s_mva", within=S_MVA_RANGE)
+
+def _read_buses(r: _Reader, doc: Mapping[str, Any]) -> tuple[tuple[str, ...], FloatArray]:
+    """The ``[[bus]]`` tables: unique names and nominal voltages [kV]."""
     buses = r.array_of_tables(doc, "bus", min_len=2)
     bus_names = tuple(r.name(b, f"bus[{i}].name") for i, b in enumerate(buses))
     r.unique(bus_names, "bus", "name")
-    bus_index = {n: i for i, n in enumerate(bus_names)}
     for i, b in enumerate(buses):
         r.known(b, "bus", f"bus[{i}]")
     bus_kv = np.array(
         [r.number(b, f"bus[{i}].kv", within=(0.0, 1e4), positive=True) for i, b in enumerate(buses)]
     )
+    return bus_names, bus_kv
 
+
+def _bus_of(
+    r: _Reader, name: str, bus_names: Sequence[str], bus_index: Mapping[str, int], where: str
+) -> int:
+    """The index of the bus called ``name`` (the value of field ``where``)."""
+    if name not in bus_index:
+        raise InputError(r.source, where, name, f"one of the bus names {_names(bus_names)}")
+    return bus_index[name]
+
+
+@dataclass(frozen=True)
+class _Grid:
+    """The ``[grid]`` table: the grid (slack) bus, its voltage and the optional Thevenin grid."""
+
+    bus: int
+    v_pu: float
+    theta_rad: float
+    s_sc_mva: float | None
+    x_over_r: float | None
+
+
+def _read_grid(
+    r: _Reader,
+    doc: Mapping[str, Any],
+    bus_names: Sequence[str],
+    bus_index: Mapping[str, int],
+    s_mva: float,
+) -> _Grid:
     grid = r.table(doc, "grid")
-    grid_name = r.string(grid, "grid.bus")
-    if grid_name not in bus_index:
-        raise InputError(source, "grid.bus", grid_name, f"one of the bus names {_names(bus_names)}")
-    grid_bus = bus_index[grid_name]
+    grid_bus = _bus_of(r, r.string(grid, "grid.bus"), bus_names, bus_index, "grid.bus")
     grid_v = r.number(grid, "grid.v_pu", within=GRID_V_RANGE)
     grid_theta = r.number(grid, "grid.theta_rad", default=0.0, within=(-math.pi, math.pi))
     s_sc, x_over_r = _thevenin(r, grid, s_mva)
+    return _Grid(grid_bus, grid_v, grid_theta, s_sc, x_over_r)
 
+
+def _read_limits(r: _Reader, doc: Mapping[str, Any]) -> tuple[float, float, float, float]:
+    """The ``[limits]`` table: eq. (8)'s voltage band [pu] and the angle band [rad]."""
     limits = r.table(doc, "limits")
     v_min = r.number(limits, "limits.v_min_pu", within=LIMIT_V_RANGE)
     v_max = r.number(limits, "limits.v_max_pu", within=LIMIT_V_RANGE)
@@ -236,7 +321,29 @@ def park_from_dict(
     th_min = r.number(limits, "limits.theta_min_rad", default=-math.pi, within=angle)
     th_max = r.number(limits, "limits.theta_max_rad", default=math.pi, within=angle)
     r.ordered(th_min, th_max, "limits.theta_min_rad", "limits.theta_max_rad")
+    return v_min, v_max, th_min, th_max
 
+
+@dataclass(frozen=True)
+class _Branches:
+    """The ``[[branch]]`` tables, per unit on s_mva, in file order (the Park's branch_* fields)."""
+
+    names: tuple[str, ...]
+    from_bus: IntArray
+    to_bus: IntArray
+    r_pu: FloatArray
+    x_pu: FloatArray
+    b_pu: FloatArray
+    tap: FloatArray
+    shift_rad: FloatArray
+    is_line: BoolArray
+    length_km: FloatArray
+
+
+def _read_branches(
+    r: _Reader, doc: Mapping[str, Any], bus_names: Sequence[str], bus_index: Mapping[str, int]
+) -> _Branches:
+    source = r.source
     branches = r.array_of_tables(doc, "branch", min_len=1)
     n_br = len(branches)
     br_from = np.empty(n_br, dtype=np.int64)
@@ -245,18 +352,14 @@ def park_from_dict(
     br_tap, br_shift = np.ones(n_br), np.zeros(n_br)
     br_line = np.zeros(n_br, dtype=bool)
     br_len = np.full(n_br, np.nan)
-    br_names = []
+    br_names: list[str] = []
     z_max = (-MAX_IMPEDANCE_PU, MAX_IMPEDANCE_PU)
     for k, b in enumerate(branches):
         where = f"branch[{k}]"
         r.known(b, "branch", where)
         for end, out in (("from", br_from), ("to", br_to)):
             name = r.string(b, f"{where}.{end}")
-            if name not in bus_index:
-                raise InputError(
-                    source, f"{where}.{end}", name, f"one of the bus names {_names(bus_names)}"
-                )
-            out[k] = bus_index[name]
+            out[k] = _bus_of(r, name, bus_names, bus_index, f"{where}.{end}")
         if br_from[k] == br_to[k]:
             raise InputError(source, f"{where}.to", bus_names[br_to[k]], "a bus other than 'from'")
         br_r[k] = r.number(b, f"{where}.r_pu", default=0.0, within=(0.0, MAX_IMPEDANCE_PU))
@@ -292,8 +395,39 @@ def park_from_dict(
                 name = f"{base_name}#{count}"
             br_names.append(name)
     r.unique(br_names, "branch", "name")
-    _check_connected(source, bus_names, grid_bus, br_from, br_to)
+    return _Branches(
+        tuple(br_names), br_from, br_to, br_r, br_x, br_b, br_tap, br_shift, br_line, br_len
+    )
 
+
+@dataclass(frozen=True)
+class _Turbines:
+    """The ``[[turbine]]`` tables, per unit on s_mva, in file order (the Park's turbine_*
+    fields)."""
+
+    names: tuple[str, ...]
+    bus: IntArray
+    q_min_pu: FloatArray
+    q_max_pu: FloatArray
+    deload_pct: FloatArray
+    model: tuple[str, ...]
+    shunt_step_mvar: FloatArray
+    shunt_steps: IntArray
+    shunt_sign: FloatArray
+    x_m: FloatArray | None
+    y_m: FloatArray | None
+
+
+def _read_turbines(
+    r: _Reader,
+    doc: Mapping[str, Any],
+    bus_names: Sequence[str],
+    bus_index: Mapping[str, int],
+    grid_bus: int,
+    s_mva: float,
+    base_dir: str | Path | None,
+) -> _Turbines:
+    source = r.source
     turbines = r.array_of_tables(doc, "turbine", min_len=1)
     n_t = len(turbines)
     t_bus = np.empty(n_t, dtype=np.int64)
@@ -307,14 +441,11 @@ def park_from_dict(
         where = f"turbine[{i}]"
         r.known(t, "turbine", where)
         t_names.append(r.name(t, f"{where}.name"))
-        bus = r.string(t, f"{where}.bus")
-        if bus not in bus_index:
+        t_bus[i] = _bus_of(r, r.string(t, f"{where}.bus"), bus_names, bus_index, f"{where}.bus")
+        if t_bus[i] == grid_bus:
             raise InputError(
-                source, f"{where}.bus", bus, f"one of the bus names {_names(bus_names)}"
+                source, f"{where}.bus", t["bus"], "a bus other than the grid (slack) bus"
             )
-        if bus_index[bus] == grid_bus:
-            raise InputError(source, f"{where}.bus", bus, "a bus other than the grid (slack) bus")
-        t_bus[i] = bus_index[bus]
         q_lo_mvar = r.number(t, f"{where}.q_min_mvar", within=q_range)
         q_hi_mvar = r.number(t, f"{where}.q_max_mvar", within=q_range)
         r.ordered(q_lo_mvar, q_hi_mvar, f"{where}.q_min_mvar", f"{where}.q_max_mvar")
@@ -330,63 +461,40 @@ def park_from_dict(
             if key in t:
                 r.number(t, f"{where}.{key}", within=(-MAX_POSITION_M, MAX_POSITION_M))
         if any(k in t for k in ("shunt_step_mvar", "shunt_steps", "shunt_kind")):
-            sh_step[i] = r.number(
-                t, f"{where}.shunt_step_mvar", within=(0.0, MAX_Q_MVAR), positive=True
-            )
-            steps = r.number(t, f"{where}.shunt_steps")
-            if steps != int(steps) or not 1 <= steps <= MAX_SHUNT_STEPS:
-                raise InputError(
-                    source,
-                    f"{where}.shunt_steps",
-                    t["shunt_steps"],
-                    f"a whole number in [1, {MAX_SHUNT_STEPS}]",
-                )
-            sh_steps[i] = int(steps)
-            kind = r.string(t, f"{where}.shunt_kind", default="capacitive")
-            if kind not in ("capacitive", "inductive"):
-                raise InputError(source, f"{where}.shunt_kind", kind, "'capacitive' or 'inductive'")
-            sh_sign[i] = 1.0 if kind == "capacitive" else -1.0
+            sh_step[i], sh_steps[i], sh_sign[i] = _shunt_bank(r, t, where)
     r.unique(t_names, "turbine", "name")
     t_x, t_y = _positions(r, turbines)
-
-    return Park(
-        name=park_name,
-        source=source,
-        s_mva=s_mva,
-        bus_names=bus_names,
-        bus_kv=bus_kv,
-        grid_bus=grid_bus,
-        grid_v_pu=grid_v,
-        grid_theta_rad=grid_theta,
-        v_min_pu=v_min,
-        v_max_pu=v_max,
-        theta_min_rad=th_min,
-        theta_max_rad=th_max,
-        branch_names=tuple(br_names),
-        branch_from=br_from,
-        branch_to=br_to,
-        branch_r_pu=br_r,
-        branch_x_pu=br_x,
-        branch_b_pu=br_b,
-        branch_tap=br_tap,
-        branch_shift_rad=br_shift,
-        branch_is_line=br_line,
-        branch_length_km=br_len,
-        turbine_names=tuple(t_names),
-        turbine_bus=t_bus,
-        turbine_q_min_pu=q_min,
-        turbine_q_max_pu=q_max,
-        turbine_deload_pct=deload,
-        turbine_model=tuple(t_model),
-        notes=notes,
-        turbine_shunt_step_mvar=sh_step,
-        turbine_shunt_steps=sh_steps,
-        turbine_shunt_sign=sh_sign,
-        turbine_x_m=t_x,
-        turbine_y_m=t_y,
-        grid_s_sc_mva=s_sc,
-        grid_x_over_r=x_over_r,
+    return _Turbines(
+        tuple(t_names),
+        t_bus,
+        q_min,
+        q_max,
+        deload,
+        tuple(t_model),
+        sh_step,
+        sh_steps,
+        sh_sign,
+        t_x,
+        t_y,
     )
+
+
+def _shunt_bank(r: _Reader, t: Mapping[str, Any], where: str) -> tuple[float, int, float]:
+    """A turbine's shunt bank (sec. II-A): MVAr per step, number of steps, +1 capacitive or -1
+    inductive."""
+    step_mvar = r.number(t, f"{where}.shunt_step_mvar", within=(0.0, MAX_Q_MVAR), positive=True)
+    steps = r.number(t, f"{where}.shunt_steps")
+    if steps != int(steps) or not 1 <= steps <= MAX_SHUNT_STEPS:
+        raise InputError(
+            r.source,
+            f"{where}.shunt_steps",
+            t["shunt_steps"],
+            f"a whole number in [1, {MAX_SHUNT_STEPS}]",
+        )
+    kind = r.string(t, f"{where}.shunt_kind", default="capacitive")
+    if kind not in ("capacitive", "inductive"):
+        raise InputError(r.source, f"{where}.shunt_kind", kind, "'capacitive' or 'inductive'")
+    return step_mvar, int(steps), 1.0 if kind == "capacitive" else -1.0
 
 
 def _thevenin(r: _Reader, grid: Mapping[str, Any], s_mva: float) -> tuple[Any, Any]:
@@ -462,24 +570,12 @@ def _names(names: Sequence[str]) -> str:
 def _check_connected(
     source: str, bus_names: Sequence[str], grid_bus: int, f: IntArray, t: IntArray
 ) -> None:
-    """Every bus must be reachable from the grid bus (no islands).
-
-    Breadth-first from the grid bus over the branches in both directions, one level per pass
-    (a radial park's depth is its longest feeder); the buses never reached are the islands, in
-    index order as scipy's connected_components labelled them (whose import, scipy.sparse.csgraph,
-    cost ~0.004 s at start-up, docs/startup.md "Round 3")."""
+    """Every bus must be reachable from the grid bus (no islands): the buses outside the grid
+    bus's connected component, in index order, are the islands."""
     n = len(bus_names)
-    head = np.concatenate([np.asarray(f), np.asarray(t)])
-    tail = np.concatenate([np.asarray(t), np.asarray(f)])
-    reached = np.zeros(n, dtype=bool)
-    reached[grid_bus] = True
-    frontier = reached.copy()
-    while frontier.any():
-        frontier = np.zeros(n, dtype=bool)
-        frontier[tail[reached[head]]] = True
-        frontier &= ~reached
-        reached |= frontier
-    island = np.flatnonzero(~reached)
+    graph = coo_array((np.ones(len(f)), (np.asarray(f), np.asarray(t))), shape=(n, n))
+    _, labels = connected_components(graph, directed=False)
+    island = np.flatnonzero(labels != labels[grid_bus])
     if island.size:
         raise InputError(
             source,
