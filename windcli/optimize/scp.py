@@ -344,13 +344,90 @@ def objective_hessian_diagonal(
     return np.asarray(diag, dtype=float)
 
 
+@dataclass(frozen=True)
+class _Context:
+    """What every step of :func:`solve_scp` reads: the problem, its bounds, the scaling of the
+    QPs (objective ``sf``, equality rows ``cs``) and of the stopping test."""
+
+    problem: NonlinearProgram
+    opt: SCPOptions
+    lo: FloatArray
+    hi: FloatArray
+    sf: float
+    cs: FloatArray
+    #: the stopping test is the shared KKT checker with its own default scaling (at the
+    #: problem's initial point), i.e. the very measure a caller verifies the result with
+    check_scaling: Any
+    t_start: float
+
+    def evaluate(self, x: FloatArray) -> tuple[float, FloatArray]:
+        """The scaled objective and equalities at ``x``."""
+        return self.sf * self.problem.objective(x), self.cs * self.problem.eq_constraints(x)
+
+    def jacobian(self, x: FloatArray) -> sp.csr_matrix:
+        """The scaled equality Jacobian at ``x``."""
+        return sp.csr_matrix(sp.diags_array(self.cs) @ self.problem.eq_jacobian(x))
+
+    def kkt_at(self, x: FloatArray, c: FloatArray) -> KKTReport | None:
+        """The checker's report at x, or None when x is not feasible to the tolerance (the
+        cheap part of the measure, tested first)."""
+        xnorm = 1.0 + float(np.max(np.abs(x))) if x.size else 1.0
+        if c.size and float(np.max(np.abs(c / self.cs))) / xnorm > self.opt.tol:
+            return None
+        return check_kkt(
+            self.problem, x, scaling=self.check_scaling, active_tol=active_tol_for(self.opt.tol)
+        )
+
+    def infeasibility(self, c: FloatArray) -> float:
+        """||c||_inf in the problem's own units."""
+        return float(np.max(np.abs(c / self.cs))) if c.size else 0.0
+
+
+@dataclass
+class _State:
+    """The iterate of :func:`solve_scp` and its counters (changed by the steps in place)."""
+
+    x: FloatArray
+    f: float
+    c: FloatArray
+    jac: sp.csr_matrix
+    h_diag: FloatArray
+    qp_solver: Any
+    delta: float
+    rho: float
+    lam: FloatArray  #: scaled, from the last QP
+    history: list[SCPIteration]
+    qp_time: float = 0.0
+    qp_solves: int = 0
+    it: int = 0
+    report: KKTReport | None = None
+    x_changed: bool = True
+
+    def solve_qp(self, qp: QPData) -> QPSolution:
+        t0 = time.perf_counter()
+        sol: QPSolution = self.qp_solver.solve(qp)
+        self.qp_time += time.perf_counter() - t0
+        self.qp_solves += 1
+        return sol
+
+
+#: why the loop of :func:`solve_scp` ends: a status and its message
+_Stop = tuple[SolverStatus, str]
+
+
 def solve_scp(
     problem: NonlinearProgram,
     options: SCPOptions | None = None,
     x0: FloatArray | None = None,
     callback: Callable[[SCPIteration], None] | None = None,
 ) -> SCPResult:
-    """Solve ``problem`` by sequential convex programming (see the module docstring)."""
+    """Solve ``problem`` by sequential convex programming (see the module docstring).
+
+    Each iteration: test the new iterate (the shared KKT check, after a Newton polish near
+    it), the limits, then solve the QP subproblem, stop if its step is zero, try the step
+    (with a second-order correction if the merit test rejects it), take it and update the
+    penalty and the trust region.
+    """
     opt = options or SCPOptions()
     opt.validate()
     if problem.m_ineq:
@@ -360,24 +437,10 @@ def solve_scp(
     hi = np.asarray(problem.x_upper, dtype=float)
     x = np.clip(np.array(problem.initial_point() if x0 is None else x0, dtype=float), lo, hi)
     scaling = compute_scaling(problem, x)
-    sf, cs = scaling.objective, scaling.eq
-    # the stopping test is the shared KKT checker with its own default scaling (at the
-    # problem's initial point), i.e. the very measure a caller verifies the result with
     check_scaling = scaling if x0 is None else compute_scaling(problem, problem.initial_point())
-
-    def evaluate(x: FloatArray) -> tuple[float, FloatArray]:
-        return sf * problem.objective(x), cs * problem.eq_constraints(x)
-
-    def kkt_at(x: FloatArray, c: FloatArray) -> KKTReport | None:
-        """The checker's report at x, or None when x is not feasible to the tolerance (the
-        cheap part of the measure, tested first)."""
-        xnorm = 1.0 + float(np.max(np.abs(x))) if x.size else 1.0
-        if c.size and float(np.max(np.abs(c / cs))) / xnorm > opt.tol:
-            return None
-        return check_kkt(problem, x, scaling=check_scaling, active_tol=active_tol_for(opt.tol))
-
-    f, c = evaluate(x)
-    jac = sp.csr_matrix(sp.diags_array(cs) @ problem.eq_jacobian(x))
+    ctx = _Context(problem, opt, lo, hi, scaling.objective, scaling.eq, check_scaling, t_start)
+    f, c = ctx.evaluate(x)
+    jac = ctx.jacobian(x)
     t_build = time.perf_counter()
     try:
         qp_solver = make_qp_solver(opt.backend, jac, opt.qp_tol)
@@ -397,184 +460,209 @@ def solve_scp(
             opt.backend,
         )
     build_time = time.perf_counter() - t_build
-    h_diag = objective_hessian_diagonal(problem, x, sf)
-    delta = opt.delta_init
-    rho = opt.rho
-    lam = np.zeros(problem.m_eq)  # scaled, from the last QP
-    history: list[SCPIteration] = []
-    qp_time = 0.0
-    qp_solves = 0
-    status = SolverStatus.ITERATION_LIMIT
-    message = ""
-    it = 0
-    report: KKTReport | None = None
-    x_changed = True
-    polishes = 0
+    h_diag = objective_hessian_diagonal(problem, x, ctx.sf)
+    st = _State(
+        x, f, c, jac, h_diag, qp_solver, opt.delta_init, opt.rho, np.zeros(problem.m_eq), []
+    )
     while True:
-        if x_changed:
-            report = kkt_at(x, c)
-            x_changed = False
-            if (
-                report is not None
-                and not report.satisfied(opt.tol)
-                and report.worst <= opt.polish_below
-            ):
-                polished = _polish(problem, x, report, lo, hi, kkt_at, opt.polish_steps)
-                if polished is not None:
-                    f_pol, c_pol = evaluate(polished[0])
-                    # Newton on the KKT conditions does not tell a minimum from a saddle: keep
-                    # the polished point only where it does not raise the objective (x and it
-                    # are both feasible to tol), i.e. the minimum SCP was converging to
-                    if f_pol <= f + POLISH_RISE * abs(f):
-                        x, report = polished
-                        f, c = f_pol, c_pol
-                        polishes += 1
-            if report is not None and report.satisfied(opt.tol):
-                status = SolverStatus.OPTIMAL
-                message = (
-                    f"Converged: the shared KKT check gives {report.worst:.1e} <= tol = "
-                    f"{opt.tol:g}."
-                )
-                break
-        if it >= opt.max_iter:
-            status = SolverStatus.ITERATION_LIMIT
-            message = f"The iteration limit of {opt.max_iter} was reached ({_kkt_text(report)})."
+        stop = _test_iterate(ctx, st) or _limits(ctx, st) or _iterate(ctx, st, callback)
+        if stop is not None:
             break
-        if time.perf_counter() - t_start > opt.time_limit_s:
-            status = SolverStatus.ITERATION_LIMIT
-            message = f"The time limit of {opt.time_limit_s:g} s was reached ({_kkt_text(report)})."
-            break
-        it += 1
-        g = sf * problem.gradient(x)
-        # each QP's objective is scaled to ||g||_inf = 1 (kappa): its solution is unchanged, but
-        # the QP solver's absolute tolerances then resolve the small objective near the optimum
-        kappa = float(np.clip(1.0 / max(float(np.max(np.abs(g))), 1e-300), 1e-3, 1e6))
-        qp = QPData(
-            kappa * h_diag,
-            kappa * g,
-            jac,
-            c,
-            np.maximum(lo - x, -delta),
-            np.minimum(hi - x, delta),
-            kappa * rho,
-        )
-        t0 = time.perf_counter()
-        if isinstance(qp_solver, CvxpyQP) and not qp_solver.matches(jac):
-            qp_solver = CvxpyQP(jac, opt.qp_tol)  # the Jacobian's pattern changed: rebuild
-        sol = qp_solver.solve(qp)
-        qp_time += time.perf_counter() - t0
-        qp_solves += 1
-        if not sol.ok:
-            status = SolverStatus.NUMERICAL_FAILURE
-            message = f"A QP subproblem failed ({sol.status}; {_kkt_text(report)})."
-            break
-        d = sol.d
-        model = 0.5 * float(h_diag @ d**2) + float(g @ d)
-        t_norm = float(np.sum(sol.t_plus + sol.t_minus))
-        c_norm = float(np.sum(np.abs(c)))
-        pred = -model + rho * (c_norm - t_norm)
-        phi = f + rho * c_norm
-        step = float(np.max(np.abs(d))) if d.size else 0.0
-        feas = float(np.max(np.abs(c / cs))) if c.size else 0.0
-        if step <= 1e-15 * (1.0 + float(np.max(np.abs(x)))) or pred < -1e-12 * max(1.0, abs(phi)):
-            # the QP's step is zero (or predicts an increase of the merit function): x is a
-            # stationary point of the QP model, and the KKT check above did not pass: say so,
-            # never "optimal"
-            lam = sol.lam / kappa
-            if feas > max(1e-8, opt.tol):
-                status = SolverStatus.LOCALLY_INFEASIBLE
-                message = (
-                    "The linearised constraints cannot be met near this point "
-                    f"(||c||_inf = {feas:.1e})."
-                )
-            else:
-                status = SolverStatus.STALLED
-                message = (
-                    "The method stalled: its model predicts no further decrease, but the "
-                    f"shared KKT check is not met ({_kkt_text(report)}, tol = {opt.tol:g})."
-                )
-            break
-        # below this the merit function's change is round-off and the ratio means nothing
-        roundoff = ROUNDOFF * max(1.0, abs(phi))
-        x_try = _snap(np.clip(x + d, lo, hi), lo, hi, opt.snap_tol)
-        f_try, c_try = evaluate(x_try)
-        ared = phi - (f_try + rho * float(np.sum(np.abs(c_try))))
-        ratio = ared / pred if pred > 0 else 0.0
-        accepted = ratio >= opt.eta
-        if not accepted and pred <= roundoff and ared >= -roundoff:
-            # predicted and actual change both at round-off level (near the optimum of a small
-            # objective): the merit test cannot judge the step; take it, the KKT check at the
-            # next iterate judges the point [cf. WB06, sec. 3.9: round-off-level changes]
-            accepted, ratio = True, 1.0
-        if not accepted:
-            # second-order correction [NW06, sec. 18.5 / 15.6]: re-solve with the constraints
-            # linearised through c(x + d), which removes the curvature error of the step that
-            # the merit function punished (the Maratos effect near the solution)
-            qp2 = QPData(qp.h_diag, qp.g, jac, c_try - jac @ d, qp.d_lo, qp.d_hi, qp.rho)
-            t1 = time.perf_counter()
-            sol2 = qp_solver.solve(qp2)
-            qp_time += time.perf_counter() - t1
-            qp_solves += 1
-            if sol2.ok:
-                x_soc = _snap(np.clip(x + sol2.d, lo, hi), lo, hi, opt.snap_tol)
-                f_soc, c_soc = evaluate(x_soc)
-                ared2 = phi - (f_soc + rho * float(np.sum(np.abs(c_soc))))
-                if ared2 / pred >= opt.eta:
-                    x_try, f_try, c_try, ratio, accepted = x_soc, f_soc, c_soc, ared2 / pred, True
-                    sol = sol2
-        if accepted:
-            x, f, c = x_try, f_try, c_try
-            x_changed = True
-            lam = sol.lam / kappa
-            # exact-penalty condition rho > ||lam||_inf (scaled) [NW06, Thm. 17.3]
-            rho = max(rho, 2.0 * float(np.max(np.abs(lam))) if lam.size else rho)
-            jac = sp.csr_matrix(sp.diags_array(cs) @ problem.eq_jacobian(x))
-            h_diag = objective_hessian_diagonal(problem, x, sf)
-            if ratio > 0.75 and step >= 0.99 * delta:
-                delta = min(2.0 * delta, opt.delta_max)
-        if ratio < 0.25:
-            delta = 0.25 * min(delta, step)
-        rec = SCPIteration(
-            it,
-            f / sf,
-            float(np.max(np.abs(c / cs))) if c.size else 0.0,
-            delta,
-            float(ratio),
-            bool(accepted),
-            time.perf_counter() - t0,
-        )
-        history.append(rec)
-        if callback is not None:
-            callback(rec)
-        if delta < opt.delta_min:
-            report = kkt_at(x, c) if x_changed else report
-            if report is not None and report.satisfied(opt.tol):
-                continue  # the last accepted step converged: the test at the top says so
-            status = SolverStatus.STALLED
-            message = (
-                f"The trust region fell below {opt.delta_min:g} before the shared KKT check was "
-                f"met ({_kkt_text(report)}, tol = {opt.tol:g}): the method stalled."
-            )
-            break
-    if status is SolverStatus.OPTIMAL and report is not None:
-        lam_u = report.lam_eq  # the checker's multipliers, unscaled, at the converged point
+    status, message = stop
+    if status is SolverStatus.OPTIMAL and st.report is not None:
+        lam_u = st.report.lam_eq  # the checker's multipliers, unscaled, at the converged point
     else:
-        lam_u = cs * lam / sf  # the last QP's, back to unscaled units
+        lam_u = ctx.cs * st.lam / ctx.sf  # the last QP's, back to unscaled units
     return _result(
         status,
         message,
         problem,
-        x,
+        st.x,
         lam_u,
-        it,
-        qp_solves,
-        qp_time,
+        st.it,
+        st.qp_solves,
+        st.qp_time,
         t_start,
         build_time,
-        history,
+        st.history,
         opt.backend,
-        report,
+        st.report,
     )
+
+
+def _test_iterate(ctx: _Context, st: _State) -> _Stop | None:
+    """The shared KKT check at a new iterate, after a Newton polish (:func:`_polish`) near it;
+    ``optimal`` when it is met."""
+    if not st.x_changed:
+        return None
+    opt = ctx.opt
+    st.report = ctx.kkt_at(st.x, st.c)
+    st.x_changed = False
+    if (
+        st.report is not None
+        and not st.report.satisfied(opt.tol)
+        and st.report.worst <= opt.polish_below
+    ):
+        polished = _polish(
+            ctx.problem, st.x, st.report, ctx.lo, ctx.hi, ctx.kkt_at, opt.polish_steps
+        )
+        if polished is not None:
+            f_pol, c_pol = ctx.evaluate(polished[0])
+            # Newton on the KKT conditions does not tell a minimum from a saddle: keep
+            # the polished point only where it does not raise the objective (x and it
+            # are both feasible to tol), i.e. the minimum SCP was converging to
+            if f_pol <= st.f + POLISH_RISE * abs(st.f):
+                st.x, st.report = polished
+                st.f, st.c = f_pol, c_pol
+    if st.report is not None and st.report.satisfied(opt.tol):
+        return (
+            SolverStatus.OPTIMAL,
+            f"Converged: the shared KKT check gives {st.report.worst:.1e} <= tol = {opt.tol:g}.",
+        )
+    return None
+
+
+def _limits(ctx: _Context, st: _State) -> _Stop | None:
+    """The iteration and time limits (``iteration_limit``)."""
+    opt = ctx.opt
+    if st.it >= opt.max_iter:
+        return (
+            SolverStatus.ITERATION_LIMIT,
+            f"The iteration limit of {opt.max_iter} was reached ({_kkt_text(st.report)}).",
+        )
+    if time.perf_counter() - ctx.t_start > opt.time_limit_s:
+        return (
+            SolverStatus.ITERATION_LIMIT,
+            f"The time limit of {opt.time_limit_s:g} s was reached ({_kkt_text(st.report)}).",
+        )
+    return None
+
+
+def _iterate(
+    ctx: _Context, st: _State, callback: Callable[[SCPIteration], None] | None
+) -> _Stop | None:
+    """One SCP iteration: the QP subproblem, its step tried, taken or refused, the trust
+    region updated, the iteration recorded."""
+    opt, x, c = ctx.opt, st.x, st.c
+    st.it += 1
+    g = ctx.sf * ctx.problem.gradient(x)
+    # each QP's objective is scaled to ||g||_inf = 1 (kappa): its solution is unchanged, but
+    # the QP solver's absolute tolerances then resolve the small objective near the optimum
+    kappa = float(np.clip(1.0 / max(float(np.max(np.abs(g))), 1e-300), 1e-3, 1e6))
+    qp = QPData(
+        kappa * st.h_diag,
+        kappa * g,
+        st.jac,
+        c,
+        np.maximum(ctx.lo - x, -st.delta),
+        np.minimum(ctx.hi - x, st.delta),
+        kappa * st.rho,
+    )
+    t0 = time.perf_counter()
+    if isinstance(st.qp_solver, CvxpyQP) and not st.qp_solver.matches(st.jac):
+        st.qp_solver = CvxpyQP(st.jac, opt.qp_tol)  # the Jacobian's pattern changed: rebuild
+        st.qp_time += time.perf_counter() - t0  # counted as QP time
+    sol = st.solve_qp(qp)
+    if not sol.ok:
+        return (
+            SolverStatus.NUMERICAL_FAILURE,
+            f"A QP subproblem failed ({sol.status}; {_kkt_text(st.report)}).",
+        )
+    d = sol.d
+    model = 0.5 * float(st.h_diag @ d**2) + float(g @ d)
+    t_norm = float(np.sum(sol.t_plus + sol.t_minus))
+    c_norm = float(np.sum(np.abs(c)))
+    pred = -model + st.rho * (c_norm - t_norm)
+    phi = st.f + st.rho * c_norm
+    step = float(np.max(np.abs(d))) if d.size else 0.0
+    if step <= 1e-15 * (1.0 + float(np.max(np.abs(x)))) or pred < -1e-12 * max(1.0, abs(phi)):
+        st.lam = sol.lam / kappa
+        return _zero_step(ctx, st)
+    x_try, f_try, c_try, ratio, accepted, sol = _try_step(ctx, st, qp, sol, pred, phi)
+    if accepted:
+        st.x, st.f, st.c = x_try, f_try, c_try
+        st.x_changed = True
+        st.lam = sol.lam / kappa
+        # exact-penalty condition rho > ||lam||_inf (scaled) [NW06, Thm. 17.3]
+        st.rho = max(st.rho, 2.0 * float(np.max(np.abs(st.lam))) if st.lam.size else st.rho)
+        st.jac = ctx.jacobian(st.x)
+        st.h_diag = objective_hessian_diagonal(ctx.problem, st.x, ctx.sf)
+        if ratio > 0.75 and step >= 0.99 * st.delta:
+            st.delta = min(2.0 * st.delta, opt.delta_max)
+    if ratio < 0.25:
+        st.delta = 0.25 * min(st.delta, step)
+    rec = SCPIteration(
+        st.it,
+        st.f / ctx.sf,
+        ctx.infeasibility(st.c),
+        st.delta,
+        float(ratio),
+        bool(accepted),
+        time.perf_counter() - t0,
+    )
+    st.history.append(rec)
+    if callback is not None:
+        callback(rec)
+    if st.delta < opt.delta_min:
+        st.report = ctx.kkt_at(st.x, st.c) if st.x_changed else st.report
+        if st.report is not None and st.report.satisfied(opt.tol):
+            return None  # the last accepted step converged: the test at the top says so
+        return (
+            SolverStatus.STALLED,
+            f"The trust region fell below {opt.delta_min:g} before the shared KKT check was "
+            f"met ({_kkt_text(st.report)}, tol = {opt.tol:g}): the method stalled.",
+        )
+    return None
+
+
+def _zero_step(ctx: _Context, st: _State) -> _Stop:
+    """The QP's step is zero (or predicts an increase of the merit function): x is a stationary
+    point of the QP model, and the KKT check did not pass: say so, never "optimal"."""
+    feas = ctx.infeasibility(st.c)
+    if feas > max(1e-8, ctx.opt.tol):
+        return (
+            SolverStatus.LOCALLY_INFEASIBLE,
+            f"The linearised constraints cannot be met near this point (||c||_inf = {feas:.1e}).",
+        )
+    return (
+        SolverStatus.STALLED,
+        "The method stalled: its model predicts no further decrease, but the "
+        f"shared KKT check is not met ({_kkt_text(st.report)}, tol = {ctx.opt.tol:g}).",
+    )
+
+
+def _try_step(
+    ctx: _Context, st: _State, qp: QPData, sol: QPSolution, pred: float, phi: float
+) -> tuple[FloatArray, float, FloatArray, float, bool, QPSolution]:
+    """The trial point x + d and the merit test (actual / predicted decrease of phi >= eta),
+    with a second-order correction when the test rejects it; the trial point, its objective
+    and equalities, the ratio, whether it is accepted and the QP solution that gave it."""
+    opt, x, d, rho = ctx.opt, st.x, sol.d, st.rho
+    # below this the merit function's change is round-off and the ratio means nothing
+    roundoff = ROUNDOFF * max(1.0, abs(phi))
+    x_try = _snap(np.clip(x + d, ctx.lo, ctx.hi), ctx.lo, ctx.hi, opt.snap_tol)
+    f_try, c_try = ctx.evaluate(x_try)
+    ared = phi - (f_try + rho * float(np.sum(np.abs(c_try))))
+    ratio = ared / pred if pred > 0 else 0.0
+    accepted = ratio >= opt.eta
+    if not accepted and pred <= roundoff and ared >= -roundoff:
+        # predicted and actual change both at round-off level (near the optimum of a small
+        # objective): the merit test cannot judge the step; take it, the KKT check at the
+        # next iterate judges the point [cf. WB06, sec. 3.9: round-off-level changes]
+        accepted, ratio = True, 1.0
+    if not accepted:
+        # second-order correction [NW06, sec. 18.5 / 15.6]: re-solve with the constraints
+        # linearised through c(x + d), which removes the curvature error of the step that
+        # the merit function punished (the Maratos effect near the solution)
+        qp2 = QPData(qp.h_diag, qp.g, st.jac, c_try - st.jac @ d, qp.d_lo, qp.d_hi, qp.rho)
+        sol2 = st.solve_qp(qp2)
+        if sol2.ok:
+            x_soc = _snap(np.clip(x + sol2.d, ctx.lo, ctx.hi), ctx.lo, ctx.hi, opt.snap_tol)
+            f_soc, c_soc = ctx.evaluate(x_soc)
+            ared2 = phi - (f_soc + rho * float(np.sum(np.abs(c_soc))))
+            if ared2 / pred >= opt.eta:
+                return x_soc, f_soc, c_soc, ared2 / pred, True, sol2
+    return x_try, f_try, c_try, ratio, accepted, sol
 
 
 def _kkt_text(report: KKTReport | None) -> str:
