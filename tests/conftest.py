@@ -3,14 +3,45 @@
 Hypothesis runs derandomized by default (the same examples on every run and machine), so that CI
 is reproducible and a red run can be replayed; set ``WINDCLI_HYPOTHESIS=explore`` to draw new
 examples (what found the cases now pinned as regressions in the tests and tests/data/fuzz).
+
+Tests marked ``slow`` (the longest runs) are deselected locally and run in CI: they run when the
+environment sets ``CI`` (as CI runners do), with ``--runslow``, or when ``-m`` names the marker
+(``-m slow`` runs only them).
 """
 
 from __future__ import annotations
 
 import os
 
+import pytest
 from hypothesis import settings
 
 settings.register_profile("default", derandomize=True, print_blob=True)
 settings.register_profile("explore", derandomize=False, print_blob=True)
 settings.load_profile(os.environ.get("WINDCLI_HYPOTHESIS", "default"))
+
+
+def pytest_addoption(parser: pytest.Parser) -> None:
+    parser.addoption(
+        "--runslow",
+        action="store_true",
+        default=False,
+        help="also run the tests marked slow (CI, with CI set, runs them always)",
+    )
+
+
+def _run_slow(config: pytest.Config) -> bool:
+    return (
+        bool(os.environ.get("CI"))
+        or bool(config.getoption("--runslow"))
+        or "slow" in (config.getoption("markexpr") or "")
+    )
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    if _run_slow(config):
+        return
+    slow = [item for item in items if item.get_closest_marker("slow") is not None]
+    if slow:
+        config.hook.pytest_deselected(items=slow)
+        items[:] = [item for item in items if item.get_closest_marker("slow") is None]

@@ -25,7 +25,14 @@ def _reduced(name: str):
     return spec
 
 
-@pytest.mark.parametrize("name", SCENARIO_STUDIES)
+#: the studies that take seconds even reduced (start-stop: 6.5 s, measured with --durations)
+SLOW_STUDIES = {"start-stop"}
+
+
+@pytest.mark.parametrize(
+    "name",
+    [pytest.param(n, marks=pytest.mark.slow) if n in SLOW_STUDIES else n for n in SCENARIO_STUDIES],
+)
 def test_shipped_study_claims_hold(name: str) -> None:
     if name.startswith("wake"):
         pytest.importorskip("py_wake")  # the optional extra .[wake]

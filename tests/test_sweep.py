@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -236,7 +237,7 @@ def test_dask_cluster_gives_the_serial_rows(tmp_path: Path) -> None:
     series = write_series(tmp_path / "s.csv", 6)
     serial = api.sweep(series, case="b", chunk_steps=2).to_frame()
     with distributed.LocalCluster(
-        n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None
+        n_workers=1, threads_per_worker=1, processes=False, scheduler_port=0, dashboard_address=None
     ) as cluster:
         out = tmp_path / "out"
         on_dask = api.sweep(
@@ -247,13 +248,19 @@ def test_dask_cluster_gives_the_serial_rows(tmp_path: Path) -> None:
     assert on_dask.summary.extra["dask_workers"] == 1
 
 
+@pytest.mark.slow  # the client tries to connect until its 10 s timeout
 def test_unreachable_scheduler_is_bad_input(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     pytest.importorskip("dask.distributed")
     series = write_series(tmp_path / "s.csv", 2)
     args = ["sweep", "--series", str(series), "--out", str(tmp_path / "o")]
-    code, _, err = run_main([*args, "--scheduler", "tcp://127.0.0.1:9"], capsys)
+    # a port the system gave this test and nothing listens on (bound, never listening), rather
+    # than a fixed one that another process may hold
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as held:
+        held.bind(("127.0.0.1", 0))
+        port = held.getsockname()[1]
+        code, _, err = run_main([*args, "--scheduler", f"tcp://127.0.0.1:{port}"], capsys)
     assert code == 2 and err.startswith("error: --scheduler: address"), err
 
 
@@ -458,6 +465,7 @@ def test_interrupted_sweep_resumes_without_recomputing(
     assert summary["run"]["computed_steps"] == 4 and summary["run"]["resumed_steps"] == 6
 
 
+@pytest.mark.slow
 def test_killed_sweep_resumes(tmp_path: Path) -> None:
     """SIGKILL while it runs (a real process): every chunk file on disk is whole, no temporary
     file is left behind, and --resume computes exactly the steps without a file."""

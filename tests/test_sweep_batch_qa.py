@@ -371,6 +371,7 @@ def _assert_same_as_no_batch(
     assert (ok & ~same).sum() <= other_optima
 
 
+@pytest.mark.slow
 def test_chunk_sizes_workers_and_no_batch(tmp_path: Path) -> None:
     """Chunks of 1 and 1000 steps, batched, against --no-batch; --workers 2 against serial,
     row for row (the same chunks give the same rows whoever runs them)."""

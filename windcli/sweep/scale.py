@@ -101,6 +101,7 @@ def run_dask(
                 n_workers=workers,
                 threads_per_worker=1,
                 processes=True,
+                scheduler_port=0,  # any free port: two runs (or test sessions) never collide
                 dashboard_address=None,
             )
             client = Client(cluster)
