@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 import pytest
 from click.testing import CliRunner, Result
+from park_docs import park_to_doc
 
 from windcli.cli import cli, main
 from windcli.core.errors import InputError
@@ -247,7 +248,7 @@ def _park_arg(park: Park, tmp_path: Path) -> list[str]:
     if park.name == "paper":
         return []
     path = tmp_path / "park.toml"
-    path.write_text(dumps_park(interop.park_to_doc(park)), encoding="utf-8")
+    path.write_text(dumps_park(park_to_doc(park)), encoding="utf-8")
     return [str(path)]
 
 

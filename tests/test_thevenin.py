@@ -10,11 +10,11 @@ from typing import Any
 
 import numpy as np
 import pytest
+from park_docs import park_to_doc
 
 from windcli.core.errors import InputError
 from windcli.dispatch import Request, Weights, resolve_availability, solve_dispatch
 from windcli.dispatch.problem import DispatchProblem
-from windcli.network.interop import park_to_doc
 from windcli.network.park import load_park, paper_park_path, park_from_dict
 from windcli.network.powerflow import solve_power_flow
 from windcli.network.thevenin import thevenin_network

@@ -134,9 +134,6 @@ class StudyRun:
     def all_claims_hold(self) -> bool:
         return all(c.holds for c in self.claims)
 
-    def methods(self) -> list[str]:
-        return list(dict.fromkeys(r["method"] for r in self.rows))
-
 
 # ---- reading
 

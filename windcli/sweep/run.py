@@ -138,7 +138,7 @@ def summarize(frame: Any, hours: np.ndarray, **run: Any) -> SweepSummary:
 
 @dataclass(frozen=True)
 class SweepRun:
-    """The rows (a pandas DataFrame, columns as :func:`~windcli.sweep.store.row_columns`), the
+    """The rows (a pandas DataFrame, columns as :func:`~windcli.sweep.store.chunk_frame`), the
     summary, and the files written (none for a sweep kept in memory)."""
 
     frame: Any

@@ -70,10 +70,6 @@ class Series:
             dt_s = np.diff(self.time.astype(float))
         return np.append(dt_s, dt_s[-1]) / 3600.0
 
-    def time_values(self) -> list[Any]:
-        """The times as they go into the output table (float seconds or datetime64)."""
-        return list(self.time)
-
 
 def read_series(path: str | Path, park: Park) -> Series:
     """Read and check a series CSV for ``park`` (module docstring)."""

@@ -33,28 +33,6 @@ MANIFEST = "manifest.json"
 OUTPUTS = ("sweep.parquet", "sweep.csv", "summary.json")
 
 
-def row_columns(turbine_names: Sequence[str]) -> list[str]:
-    """The columns of a sweep row, in order."""
-    return [
-        "time",
-        "p_request_mw",
-        "q_request_mvar",
-        "status",
-        "iterations",
-        "warm_start",
-        "pcc_p_mw",
-        "pcc_q_mvar",
-        "losses_kw",
-        "objective",
-        "request_met",
-        "shortfall_p_mw",
-        "shortfall_q_mvar",
-        *(f"p_mw:{n}" for n in turbine_names),
-        *(f"q_mvar:{n}" for n in turbine_names),
-        "message",
-    ]
-
-
 def chunk_frame(
     rows: ChunkRows,
     time: np.ndarray,
@@ -62,7 +40,9 @@ def chunk_frame(
     q_request_mvar: np.ndarray,
     turbine_names: Sequence[str],
 ) -> Any:
-    """The rows of a chunk as a pandas DataFrame (columns as :func:`row_columns`)."""
+    """The rows of a chunk as a pandas DataFrame, indexed by step; the columns in order: time,
+    the request, status, iterations, warm start, the PCC, losses, objective, whether the request
+    is met and its shortfall, ``p_mw:NAME`` then ``q_mvar:NAME`` of each turbine, message."""
     import pandas as pd
 
     sl = slice(rows.start, rows.start + rows.n_step)
