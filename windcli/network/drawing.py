@@ -183,11 +183,7 @@ def draw_site(park: Park, path: str | Path, dispatch: DispatchView | None = None
     title = (
         f"Park '{park.name}': site map ({park.n_turbine} turbines; substation placed schematically)"
     )
-    if dispatch is not None and dispatch.title:
-        title += "\n" + dispatch.title
-    ax.set_title(title, fontsize=9)
-    write_figure_png(fig, path)
-    plt.close(fig)
+    _finish(plt, fig, ax, path, title, dispatch)
     return lay
 
 
@@ -290,6 +286,17 @@ def write_figure_png(fig: Any, path: str | Path, dpi: int = 130) -> None:
     buf = BytesIO()
     fig.savefig(buf, format="png", dpi=dpi)
     _write_bytes_atomic(Path(path), buf.getvalue())
+
+
+def _finish(
+    plt: Any, fig: Any, ax: Any, path: str | Path, title: str, dispatch: DispatchView | None
+) -> None:
+    """Title the figure (with the dispatch's title below), write it as a PNG and close it."""
+    if dispatch is not None and dispatch.title:
+        title += "\n" + dispatch.title
+    ax.set_title(title, fontsize=9)
+    write_figure_png(fig, path)
+    plt.close(fig)
 
 
 def draw_park(park: Park, path: str | Path, dispatch: DispatchView | None = None) -> Layout:
@@ -407,10 +414,12 @@ def draw_park(park: Park, path: str | Path, dispatch: DispatchView | None = None
     ax.set_aspect("equal")
     ax.margins(0.12)
     ax.set_axis_off()
-    title = f"Park '{park.name}': one-line diagram ({park.n_turbine} turbines)"
-    if dispatch is not None and dispatch.title:
-        title += "\n" + dispatch.title
-    ax.set_title(title, fontsize=9)
-    write_figure_png(fig, path)
-    plt.close(fig)
+    _finish(
+        plt,
+        fig,
+        ax,
+        path,
+        f"Park '{park.name}': one-line diagram ({park.n_turbine} turbines)",
+        dispatch,
+    )
     return lay

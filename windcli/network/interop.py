@@ -28,9 +28,10 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -255,6 +256,18 @@ class _Import:
         b = int(self.net[table].at[row, column])
         return self.name_of.get(b)
 
+    def rows(
+        self, table_name: str, table: Any, ends: tuple[str, ...]
+    ) -> Iterator[tuple[Any, str, str, tuple[str, ...]]]:
+        """Each row of ``table`` (rows of ``net[table_name]``) with its unique name, its field
+        prefix (``line[3]``) and the park bus names at the columns ``ends``; a row at an
+        out-of-service bus is out of service, as pandapower treats it, and skipped."""
+        names = _unique_names(list(table["name"]), table_name, list(table.index))
+        for idx, name in zip(table.index, names, strict=True):
+            at = tuple(self.bus_ref(table_name, idx, column) for column in ends)
+            if all(b is not None for b in at):
+                yield idx, name, f"{table_name}[{idx}]", cast(tuple[str, ...], at)
+
     def closed(self, table_name: str) -> Any:
         """In-service rows of a branch table that no open switch disconnects (or None)."""
         table = _in_service(self.net, table_name)
@@ -316,12 +329,7 @@ def _line_branches(imp: _Import) -> list[dict[str, Any]]:
     line = imp.closed("line")
     if line is None:
         return branches
-    names = _unique_names(list(line["name"]), "line", list(line.index))
-    for idx, name in zip(line.index, names, strict=True):
-        where = f"line[{idx}]"
-        fb, tb = imp.bus_ref("line", idx, "from_bus"), imp.bus_ref("line", idx, "to_bus")
-        if fb is None or tb is None:
-            continue  # at an out-of-service bus: out of service, as pandapower treats it
+    for idx, name, where, (fb, tb) in imp.rows("line", line, ("from_bus", "to_bus")):
         length = imp.num(f"{where}.length_km", line.at[idx, "length_km"], positive=True)
         parallel = imp.num(f"{where}.parallel", _cell(line, idx, "parallel", 1), positive=True)
         g = imp.num(f"{where}.g_us_per_km", _cell(line, idx, "g_us_per_km", 0.0))
@@ -378,12 +386,7 @@ def _trafo_branches(imp: _Import) -> list[dict[str, Any]]:
     trafo = imp.closed("trafo")
     dropped_magnetising = []
     if trafo is not None:
-        names = _unique_names(list(trafo["name"]), "trafo", list(trafo.index))
-        for idx, name in zip(trafo.index, names, strict=True):
-            where = f"trafo[{idx}]"
-            hv, lv = imp.bus_ref("trafo", idx, "hv_bus"), imp.bus_ref("trafo", idx, "lv_bus")
-            if hv is None or lv is None:
-                continue
+        for idx, name, where, (hv, lv) in imp.rows("trafo", trafo, ("hv_bus", "lv_bus")):
             sn = imp.num(f"{where}.sn_mva", trafo.at[idx, "sn_mva"], positive=True)
             vk = imp.num(f"{where}.vk_percent", trafo.at[idx, "vk_percent"], positive=True)
             vkr = imp.num(f"{where}.vkr_percent", trafo.at[idx, "vkr_percent"], nonnegative=True)
@@ -433,12 +436,7 @@ def _impedance_branches(imp: _Import) -> list[dict[str, Any]]:
     table = _in_service(imp.net, "impedance")
     if table is None:
         return branches
-    names = _unique_names(list(table["name"]), "impedance", list(table.index))
-    for idx, name in zip(table.index, names, strict=True):
-        where = f"impedance[{idx}]"
-        fb, tb = imp.bus_ref("impedance", idx, "from_bus"), imp.bus_ref("impedance", idx, "to_bus")
-        if fb is None or tb is None:
-            continue
+    for idx, name, where, (fb, tb) in imp.rows("impedance", table, ("from_bus", "to_bus")):
         sn = imp.num(f"{where}.sn_mva", table.at[idx, "sn_mva"], positive=True)
         vals = {c: imp.num(f"{where}.{c}", _cell(table, idx, c, 0.0)) for c in _IMPEDANCE_COLUMNS}
         for a, bb in (("rft_pu", "rtf_pu"), ("xft_pu", "xtf_pu")):
@@ -460,10 +458,11 @@ def _impedance_branches(imp: _Import) -> list[dict[str, Any]]:
     return branches
 
 
-def _turbine(imp: _Import, sgen: Any, idx: Any, name: str, at: str) -> tuple[dict[str, Any], bool]:
+def _turbine(
+    imp: _Import, sgen: Any, idx: Any, where: str, name: str, at: str
+) -> tuple[dict[str, Any], bool]:
     """The turbine of one static generator, and whether its Q range was defaulted (power factor
     :data:`DEFAULT_POWER_FACTOR` on ``sn_mva``, eq. (7))."""
-    where = f"sgen[{idx}]"
     defaulted = False
     q_lo, q_hi = _cell(sgen, idx, "min_q_mvar"), _cell(sgen, idx, "max_q_mvar")
     if q_lo is None or q_hi is None:
@@ -514,13 +513,9 @@ def _turbines(imp: _Import) -> list[dict[str, Any]]:
             imp.source, "sgen", 0, "at least one in-service static generator (turbine)"
         )
     turbines: list[dict[str, Any]] = []
-    names = _unique_names(list(sgen["name"]), "sgen", list(sgen.index))
     defaulted_q: list[str] = []
-    for idx, name in zip(sgen.index, names, strict=True):
-        at = imp.bus_ref("sgen", idx, "bus")
-        if at is None:
-            continue
-        t, defaulted = _turbine(imp, sgen, idx, name, at)
+    for idx, name, where, (at,) in imp.rows("sgen", sgen, ("bus",)):
+        t, defaulted = _turbine(imp, sgen, idx, where, name, at)
         if defaulted:
             defaulted_q.append(name)
         turbines.append(t)

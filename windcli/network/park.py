@@ -206,19 +206,18 @@ def park_from_dict(
     r.known(doc, "", "")
     park_name, notes = _read_header(r, doc)
     s_mva = r.number(r.table(doc, "base"), "base.s_mva", within=S_MVA_RANGE)
-    bus_names, bus_kv = _read_buses(r, doc)
-    bus_index = {n: i for i, n in enumerate(bus_names)}
-    grid = _read_grid(r, doc, bus_names, bus_index, s_mva)
+    buses = _read_buses(r, doc)
+    grid = _read_grid(r, doc, buses, s_mva)
     v_min, v_max, th_min, th_max = _read_limits(r, doc)
-    br = _read_branches(r, doc, bus_names, bus_index)
-    _check_connected(source, bus_names, grid.bus, br.from_bus, br.to_bus)
-    tu = _read_turbines(r, doc, bus_names, bus_index, grid.bus, s_mva, base_dir)
+    br = _read_branches(r, doc, buses)
+    _check_connected(source, buses.names, grid.bus, br.from_bus, br.to_bus)
+    tu = _read_turbines(r, doc, buses, grid.bus, s_mva, base_dir)
     return Park(
         name=park_name,
         source=source,
         s_mva=s_mva,
-        bus_names=bus_names,
-        bus_kv=bus_kv,
+        bus_names=buses.names,
+        bus_kv=buses.kv,
         grid_bus=grid.bus,
         grid_v_pu=grid.v_pu,
         grid_theta_rad=grid.theta_rad,
@@ -263,8 +262,22 @@ def _read_header(r: _Reader, doc: Mapping[str, Any]) -> tuple[str, str]:
     return park_name, r.text(meta, "park.notes")
 
 
-def _read_buses(r: _Reader, doc: Mapping[str, Any]) -> tuple[tuple[str, ...], FloatArray]:
-    """The ``[[bus]]`` tables: unique names and nominal voltages [kV]."""
+@dataclass(frozen=True)
+class _Buses:
+    """The ``[[bus]]`` tables: unique names (in file order) and nominal voltages [kV]."""
+
+    names: tuple[str, ...]
+    kv: FloatArray
+    index: Mapping[str, int]
+
+    def of(self, r: _Reader, name: str, where: str) -> int:
+        """The index of the bus called ``name`` (the value of field ``where``)."""
+        if name not in self.index:
+            raise InputError(r.source, where, name, f"one of the bus names {_names(self.names)}")
+        return self.index[name]
+
+
+def _read_buses(r: _Reader, doc: Mapping[str, Any]) -> _Buses:
     buses = r.array_of_tables(doc, "bus", min_len=2)
     bus_names = tuple(r.name(b, f"bus[{i}].name") for i, b in enumerate(buses))
     r.unique(bus_names, "bus", "name")
@@ -273,16 +286,7 @@ def _read_buses(r: _Reader, doc: Mapping[str, Any]) -> tuple[tuple[str, ...], Fl
     bus_kv = np.array(
         [r.number(b, f"bus[{i}].kv", within=(0.0, 1e4), positive=True) for i, b in enumerate(buses)]
     )
-    return bus_names, bus_kv
-
-
-def _bus_of(
-    r: _Reader, name: str, bus_names: Sequence[str], bus_index: Mapping[str, int], where: str
-) -> int:
-    """The index of the bus called ``name`` (the value of field ``where``)."""
-    if name not in bus_index:
-        raise InputError(r.source, where, name, f"one of the bus names {_names(bus_names)}")
-    return bus_index[name]
+    return _Buses(bus_names, bus_kv, {n: i for i, n in enumerate(bus_names)})
 
 
 @dataclass(frozen=True)
@@ -296,15 +300,9 @@ class _Grid:
     x_over_r: float | None
 
 
-def _read_grid(
-    r: _Reader,
-    doc: Mapping[str, Any],
-    bus_names: Sequence[str],
-    bus_index: Mapping[str, int],
-    s_mva: float,
-) -> _Grid:
+def _read_grid(r: _Reader, doc: Mapping[str, Any], buses: _Buses, s_mva: float) -> _Grid:
     grid = r.table(doc, "grid")
-    grid_bus = _bus_of(r, r.string(grid, "grid.bus"), bus_names, bus_index, "grid.bus")
+    grid_bus = buses.of(r, r.string(grid, "grid.bus"), "grid.bus")
     grid_v = r.number(grid, "grid.v_pu", within=GRID_V_RANGE)
     grid_theta = r.number(grid, "grid.theta_rad", default=0.0, within=(-math.pi, math.pi))
     s_sc, x_over_r = _thevenin(r, grid, s_mva)
@@ -340,10 +338,8 @@ class _Branches:
     length_km: FloatArray
 
 
-def _read_branches(
-    r: _Reader, doc: Mapping[str, Any], bus_names: Sequence[str], bus_index: Mapping[str, int]
-) -> _Branches:
-    source = r.source
+def _read_branches(r: _Reader, doc: Mapping[str, Any], buses: _Buses) -> _Branches:
+    source, bus_names = r.source, buses.names
     branches = r.array_of_tables(doc, "branch", min_len=1)
     n_br = len(branches)
     br_from = np.empty(n_br, dtype=np.int64)
@@ -359,7 +355,7 @@ def _read_branches(
         r.known(b, "branch", where)
         for end, out in (("from", br_from), ("to", br_to)):
             name = r.string(b, f"{where}.{end}")
-            out[k] = _bus_of(r, name, bus_names, bus_index, f"{where}.{end}")
+            out[k] = buses.of(r, name, f"{where}.{end}")
         if br_from[k] == br_to[k]:
             raise InputError(source, f"{where}.to", bus_names[br_to[k]], "a bus other than 'from'")
         br_r[k] = r.number(b, f"{where}.r_pu", default=0.0, within=(0.0, MAX_IMPEDANCE_PU))
@@ -421,8 +417,7 @@ class _Turbines:
 def _read_turbines(
     r: _Reader,
     doc: Mapping[str, Any],
-    bus_names: Sequence[str],
-    bus_index: Mapping[str, int],
+    buses: _Buses,
     grid_bus: int,
     s_mva: float,
     base_dir: str | Path | None,
@@ -441,7 +436,7 @@ def _read_turbines(
         where = f"turbine[{i}]"
         r.known(t, "turbine", where)
         t_names.append(r.name(t, f"{where}.name"))
-        t_bus[i] = _bus_of(r, r.string(t, f"{where}.bus"), bus_names, bus_index, f"{where}.bus")
+        t_bus[i] = buses.of(r, r.string(t, f"{where}.bus"), f"{where}.bus")
         if t_bus[i] == grid_bus:
             raise InputError(
                 source, f"{where}.bus", t["bus"], "a bus other than the grid (slack) bus"

@@ -41,6 +41,7 @@ import numpy as np
 
 from windcli.core import shipped
 from windcli.core.errors import InputError
+from windcli.core.types import FloatArray
 
 SCENARIO_KEYS = {
     "name",
@@ -665,6 +666,14 @@ def _energy(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
 # ---- claims
 
 
+def _first_break(y: FloatArray, up: bool, tol: float) -> int | None:
+    """The first i where ``y`` falls from y[i] to y[i + 1] by more than ``tol`` (``up``: it
+    should not fall) or rises by more (not ``up``: it should not rise); None if nowhere."""
+    d = np.diff(y)
+    bad = np.flatnonzero(d < -tol) if up else np.flatnonzero(d > tol)
+    return int(bad[0]) if bad.size else None
+
+
 def _select(rows: Sequence[Mapping[str, Any]], claim: Mapping[str, Any]) -> list[Mapping[str, Any]]:
     method = claim.get("method", "optimum")
     sel = [r for r in rows if r["method"] == method]
@@ -681,11 +690,9 @@ def check_claim(claim: Mapping[str, Any], rows: Sequence[Mapping[str, Any]]) -> 
         if kind == "monotone":
             sel = sorted(_select(rows, claim), key=lambda r: r[claim["x"]])
             y = np.array([r[claim["y"]] for r in sel], dtype=float)
-            d = np.diff(y)
             up = claim.get("direction", "increasing") == "increasing"
-            bad = np.flatnonzero(d < -tol) if up else np.flatnonzero(d > tol)
-            if bad.size:
-                i = int(bad[0])
+            i = _first_break(y, up, tol)
+            if i is not None:
                 return Claim(
                     text,
                     False,
@@ -767,10 +774,8 @@ def check_claim(claim: Mapping[str, Any], rows: Sequence[Mapping[str, Any]]) -> 
             up = claim.get("direction", "non_increasing") == "non_decreasing"
             for r in _select(rows, claim):
                 y = np.array([r[c] for c in cols], dtype=float)
-                d = np.diff(y)
-                bad = np.flatnonzero(d < -tol) if up else np.flatnonzero(d > tol)
-                if bad.size:
-                    i = int(bad[0])
+                i = _first_break(y, up, tol)
+                if i is not None:
                     return Claim(
                         text,
                         False,

@@ -351,26 +351,16 @@ class StepSolver:
         optimum than the cold solve after a large change between steps (the checks accept a
         KKT point; docs/scale.md, tests/test_sweep.py).
         """
-        from windcli.dispatch import solve as sv
-
-        s = self.settings
         a = availability
         t0 = time.perf_counter()
         problem = self.prepared.problem(
             request, self.weights, a.p_max_mw, a.p_min_mw, a.q_min_mvar, a.q_max_mvar
         )
         build = time.perf_counter() - t0
-        name = self.backend.name
         prev = None if previous is None or not previous.result.success else previous.outcome
         if self.warm_starts and prev is not None and prev.lam_eq is not None:
             outcome, used = self._warm_ipm(problem, prev)
-            result = sv.judge(
-                problem,
-                sv.result_from_outcome(problem, outcome, name, build, self.options.tol),
-                self.options.tol,
-                s.met_tol_mw,
-                s.met_tol_mvar,
-            )
+            result = self._judge(problem, outcome, build)
             if result.success or not used:
                 return Step(result, used, outcome)
             # the checks contradict the warm point: solved again cold below, and the row's
@@ -381,14 +371,15 @@ class StepSolver:
         outcome = self.backend.solve(problem, self.options)
         if spent:
             outcome = replace(outcome, iterations=outcome.iterations + spent)
-        result = sv.judge(
-            problem,
-            sv.result_from_outcome(problem, outcome, name, build, self.options.tol),
-            self.options.tol,
-            s.met_tol_mw,
-            s.met_tol_mvar,
-        )
-        return Step(result, False, outcome)
+        return Step(self._judge(problem, outcome, build), False, outcome)
+
+    def _judge(self, problem: Any, outcome: Any, build_s: float) -> DispatchResult:
+        """The verified result of ``outcome`` (solve -> verify -> judge, dispatch.solve)."""
+        from windcli.dispatch import solve as sv
+
+        s, tol = self.settings, self.options.tol
+        result = sv.result_from_outcome(problem, outcome, self.backend.name, build_s, tol)
+        return sv.judge(problem, result, tol, s.met_tol_mw, s.met_tol_mvar)
 
     def _warm_ipm(self, problem: Any, prev: Any) -> tuple[Any, bool]:
         """Our IPM from the previous step's primal-dual point
