@@ -26,6 +26,7 @@ Sign convention of the returned multipliers: that of :mod:`windcli.optimize.nlp`
 from __future__ import annotations
 
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -310,6 +311,7 @@ def least_squares_batch(
     """
     n_sys = b.shape[0]
     n_cols = np.asarray(n_cols, dtype=np.int64)
+    t = _Triplets(step, row, col, val)
     kmax = int(n_cols.max()) if n_sys else 0
     ys: FloatArray | None = None
     if n_sys == 0:
@@ -317,33 +319,41 @@ def least_squares_batch(
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            if kmax <= DENSE_LS_MAX:
-                ys = _ls_dense(step, row, col, val, n_cols, b)
-            else:
-                ys = _ls_sparse(step, row, col, val, n_cols, b)
+            ys = (_ls_dense if kmax <= DENSE_LS_MAX else _ls_sparse)(t, n_cols, b)
     except (RuntimeError, np.linalg.LinAlgError):  # a singular factor: each system alone below
         ys = None
     if ys is None:
         ys = np.full((n_sys, kmax), np.nan)
     for s in np.flatnonzero(~np.all(np.isfinite(ys), axis=1)).tolist():
         ys[s] = 0.0
-        ys[s, : n_cols[s]] = _alone(s, step, row, col, val, int(n_cols[s]), b[s])
+        ys[s, : n_cols[s]] = t.alone(s, int(n_cols[s]), b[s])
     return [ys[s, : n_cols[s]] for s in range(n_sys)]
 
 
-def _alone(
-    s: int,
-    step: npt.NDArray[np.int64],
-    row: npt.NDArray[np.int64],
-    col: npt.NDArray[np.int64],
-    val: FloatArray,
-    n_cols: int,
-    b: FloatArray,
-) -> FloatArray:
-    """System ``s`` by :func:`least_squares` alone (with its own fallbacks)."""
-    sel = step == s
-    a = sp.csc_matrix((val[sel], (row[sel], col[sel])), shape=(b.size, n_cols))
-    return least_squares(a, b)
+@dataclass(frozen=True)
+class _Triplets:
+    """Many independent matrices a_s as triplets: entry e is a_step[e][row[e], col[e]] =
+    val[e]."""
+
+    step: npt.NDArray[np.int64]
+    row: npt.NDArray[np.int64]
+    col: npt.NDArray[np.int64]
+    val: FloatArray
+
+    def alone(self, s: int, n_cols: int, b: FloatArray) -> FloatArray:
+        """System ``s`` by :func:`least_squares` alone (with its own fallbacks)."""
+        sel = self.step == s
+        a = sp.csc_matrix((self.val[sel], (self.row[sel], self.col[sel])), shape=(b.size, n_cols))
+        return least_squares(a, b)
+
+    def apply(self, y: FloatArray, n: int, transpose: bool = False) -> FloatArray:
+        """a_s @ y_s of every system (y padded to (systems, kmax)): shape (systems, n); with
+        ``transpose`` (and ``n`` = kmax), a_s^T @ y_s."""
+        row, col = (self.col, self.row) if transpose else (self.row, self.col)
+        n_sys = y.shape[0]
+        idx = self.step * n + row
+        out = np.bincount(idx, weights=self.val * y[self.step, col], minlength=n_sys * n)
+        return np.asarray(out, dtype=np.float64).reshape(n_sys, n)
 
 
 @dataclass(frozen=True)
@@ -483,28 +493,9 @@ def _sum_into(idx: npt.NDArray[np.int64], values: FloatArray, size: int) -> Floa
     return np.asarray(out, dtype=np.float64).reshape(n_pt, size)
 
 
-def _apply(
-    step: npt.NDArray[np.int64],
-    row: npt.NDArray[np.int64],
-    col: npt.NDArray[np.int64],
-    val: FloatArray,
-    y: FloatArray,
-    n: int,
-) -> FloatArray:
-    """a_s @ y_s of every system (y padded to (systems, kmax)): shape (systems, n). With ``row``
-    and ``col`` swapped (and ``n`` = kmax), a_s^T @ y_s."""
-    n_sys = y.shape[0]
-    idx = step * n + row
-    out = np.bincount(idx, weights=val * y[step, col], minlength=n_sys * n)
-    return np.asarray(out, dtype=np.float64).reshape(n_sys, n)
-
-
 def _refine(
-    solve: object,
-    step: npt.NDArray[np.int64],
-    row: npt.NDArray[np.int64],
-    col: npt.NDArray[np.int64],
-    val: FloatArray,
+    solve: Callable[[FloatArray], FloatArray],
+    t: _Triplets,
     b: FloatArray,
     sol: FloatArray,
     kmax: int,
@@ -513,32 +504,23 @@ def _refine(
     n = b.shape[1]
     d = AUGMENTED_DELTA
     r_part, y = sol[:, :n], sol[:, n:]
-    ay = _apply(step, row, col, val, y, n)
+    ay = t.apply(y, n)
     r = b - ay
-    rhs = np.concatenate([b - r_part - ay, -_apply(step, col, row, val, r_part, kmax) + d * y], 1)
-    corr = solve(rhs)  # type: ignore[operator]
+    rhs = np.concatenate([b - r_part - ay, -t.apply(r_part, kmax, transpose=True) + d * y], 1)
+    corr = solve(rhs)
     y2 = y + corr[:, n:]
-    better = np.linalg.norm(b - _apply(step, row, col, val, y2, n), axis=1) <= np.linalg.norm(
-        r, axis=1
-    )
+    better = np.linalg.norm(b - t.apply(y2, n), axis=1) <= np.linalg.norm(r, axis=1)
     return np.where(better[:, None], y2, y)
 
 
-def _ls_dense(
-    step: npt.NDArray[np.int64],
-    row: npt.NDArray[np.int64],
-    col: npt.NDArray[np.int64],
-    val: FloatArray,
-    n_cols: npt.NDArray[np.int64],
-    b: FloatArray,
-) -> FloatArray:
+def _ls_dense(t: _Triplets, n_cols: npt.NDArray[np.int64], b: FloatArray) -> FloatArray:
     """The augmented systems of :func:`least_squares`, solved through their Schur complement:
     [I A; A^T -delta I] [r; y] = [f; h]  <=>  (A^T A + delta I) y = A^T f - h, r = f - A y
     (the same equations; one batched dense LU of the k x k complement per right-hand side)."""
     n_sys, n = b.shape
     kmax = int(n_cols.max())
     a = np.zeros((n_sys, n, kmax))
-    a[step, row, col] = val
+    a[t.step, t.row, t.col] = t.val
     pad = np.arange(kmax)[None, :] >= n_cols[:, None]
     schur = np.matmul(a.transpose(0, 2, 1), a)
     diag = np.arange(kmax)
@@ -553,17 +535,11 @@ def _ls_dense(
 
     rhs = np.concatenate([b, np.zeros((n_sys, kmax))], axis=1)
     sol = solve(rhs)
-    return _refine(solve, step, row, col, val, b, sol, kmax)
+    return _refine(solve, t, b, sol, kmax)
 
 
-def _ls_sparse(
-    step: npt.NDArray[np.int64],
-    row: npt.NDArray[np.int64],
-    col: npt.NDArray[np.int64],
-    val: FloatArray,
-    n_cols: npt.NDArray[np.int64],
-    b: FloatArray,
-) -> FloatArray:
+def _ls_sparse(t: _Triplets, n_cols: npt.NDArray[np.int64], b: FloatArray) -> FloatArray:
+    step, row, col, val = t.step, t.row, t.col, t.val
     n_sys, n = b.shape
     kmax = int(n_cols.max())
     size = n + kmax
@@ -586,7 +562,7 @@ def _ls_sparse(
 
     rhs = np.concatenate([b, np.zeros((n_sys, kmax))], axis=1)
     sol = solve(rhs)
-    return _refine(solve, step, row, col, val, b, sol, kmax)
+    return _refine(solve, t, b, sol, kmax)
 
 
 def check_kkt_batch(
@@ -663,6 +639,7 @@ def check_kkt_batch(
     row = np.concatenate([j_row, *(grp[1] for grp in groups)])
     col = np.concatenate([j_col, *(grp[2] for grp in groups)])
     val = np.concatenate([j_val, *(np.full(grp[0].size, grp[3]) for grp in groups)])
+    t = _Triplets(step, row, col, val)
     kmax = int(n_cols.max())
     y = np.zeros((n_pt, kmax))
     if kmax <= DENSE_LS_MAX:
@@ -678,8 +655,8 @@ def check_kkt_batch(
             y[p, pos] = y_full[p, m + v]
         for s in np.flatnonzero(~np.all(np.isfinite(y), axis=1)).tolist():
             y[s] = 0.0
-            y[s, : n_cols[s]] = _alone(s, step, row, col, val, int(n_cols[s]), -gs[s])
-    resid = gs + _apply(step, row, col, val, y, n)
+            y[s, : n_cols[s]] = t.alone(s, int(n_cols[s]), -gs[s])
+    resid = gs + t.apply(y, n)
     dnorm = np.max(np.abs(y), axis=1)
     (pl, vl, posl, _), (pu, vu, posu, _), (pf, vf, posf, _) = groups
     zl_s, zu_s, v_f = y[pl, posl], y[pu, posu], y[pf, posf]
