@@ -43,10 +43,7 @@ class Layout:
 def one_line_layout(park: Park, tree: Tree | None = None) -> Layout:
     """Positions of every bus: feeders along rows, turbine buses one step below their node."""
     tree = spanning_tree(park) if tree is None else tree
-    size = np.ones(park.n_bus, dtype=np.int64)
-    for b in reversed(tree.order()):
-        if tree.parent[b] >= 0:
-            size[tree.parent[b]] += size[b]
+    size = tree.subtree_sizes()
     x = np.zeros(park.n_bus)
     y = np.zeros(park.n_bus)
     row_height = 2.8  # a feeder row, its turbine buses, turbines and their labels

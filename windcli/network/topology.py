@@ -38,6 +38,14 @@ class Tree:
     def is_radial(self) -> bool:
         return not self.ties
 
+    def subtree_sizes(self) -> IntArray:
+        """The number of buses in the subtree of each bus (itself included; 1 at a leaf)."""
+        size = np.ones(len(self.parent), dtype=np.int64)
+        for b in reversed(self.order()):
+            if self.parent[b] >= 0:
+                size[self.parent[b]] += size[b]
+        return size
+
     def order(self) -> list[int]:
         """Buses in depth-first pre-order from the root (the order of the text drawing)."""
         n = len(self.parent)
