@@ -6,7 +6,8 @@ examples (what found the cases now pinned as regressions in the tests and tests/
 
 Tests marked ``slow`` (the longest runs) are deselected locally and run in CI: they run when the
 environment sets ``CI`` (as CI runners do), with ``--runslow``, or when ``-m`` names the marker
-(``-m slow`` runs only them).
+(``-m slow`` runs only them), or when a test is named by its node id
+(``tests/test_sweep.py::test_killed_sweep_resumes``).
 """
 
 from __future__ import annotations
@@ -38,10 +39,23 @@ def _run_slow(config: pytest.Config) -> bool:
     )
 
 
+def _named(item: pytest.Item, config: pytest.Config) -> bool:
+    """The test was asked for by its node id (``tests/test_x.py::test_y``): it runs."""
+    for arg in config.args:
+        path, sep, rest = arg.partition("::")
+        if not sep or "::" not in item.nodeid:
+            continue
+        same_file = (config.invocation_params.dir / path).resolve() == item.path.resolve()
+        if same_file and item.nodeid.split("::", 1)[1].startswith(rest):
+            return True
+    return False
+
+
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     if _run_slow(config):
         return
-    slow = [item for item in items if item.get_closest_marker("slow") is not None]
+    slow = [i for i in items if i.get_closest_marker("slow") is not None and not _named(i, config)]
     if slow:
         config.hook.pytest_deselected(items=slow)
-        items[:] = [item for item in items if item.get_closest_marker("slow") is None]
+        keep = {id(i) for i in slow}
+        items[:] = [i for i in items if id(i) not in keep]
