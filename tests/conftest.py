@@ -33,7 +33,7 @@ def pytest_addoption(parser: pytest.Parser) -> None:
 
 def _run_slow(config: pytest.Config) -> bool:
     return (
-        bool(os.environ.get("CI"))
+        os.environ.get("CI", "").strip().lower() not in ("", "0", "false", "no")
         or bool(config.getoption("--runslow"))
         or "slow" in (config.getoption("markexpr") or "")
     )
