@@ -105,6 +105,29 @@ def test_spanning_tree_depths_of_the_paper_park() -> None:
     assert depth["GRID"] == 0 and depth["02"] == 3 and depth["09"] == 6 and depth["10"] == 7
 
 
+def test_spanning_tree_of_a_meshed_park_follows_the_file() -> None:
+    """Breadth-first from the grid bus, each bus's branches in file order: the first branch to
+    reach a bus is its tree edge (of parallel branches the first), the rest are ties; children
+    in file order (bus 2 before bus 1 here), the text drawing's order depth-first."""
+    lines = [(0, 2), (0, 1), (1, 2), (2, 3), (2, 3), (1, 4)]
+    doc = {
+        "base": {"s_mva": 10.0},
+        "grid": {"bus": "B0", "v_pu": 1.0},
+        "limits": {"v_min_pu": 0.9, "v_max_pu": 1.1},
+        "bus": [{"name": f"B{i}", "kv": 20.0} for i in range(5)],
+        "branch": [{"from": f"B{f}", "to": f"B{t}", "x_pu": 0.1} for f, t in lines],
+        "turbine": [{"name": "T", "bus": "B4", "q_min_mvar": -1.0, "q_max_mvar": 1.0}],
+    }
+    tree = spanning_tree(park_from_dict(doc))
+    assert tree.parent.tolist() == [-1, 0, 0, 2, 1]
+    assert tree.via.tolist() == [-1, 1, 0, 3, 5]
+    assert tree.depth.tolist() == [0, 1, 1, 2, 2]
+    assert tree.children == (((0, 2), (1, 1)), ((5, 4),), ((3, 3),), (), ())
+    assert tree.ties == (2, 4) and not tree.is_radial
+    assert tree.order() == [0, 2, 3, 1, 4]
+    assert tree.subtree_sizes().tolist() == [5, 2, 2, 1, 1]
+
+
 def test_show_bad_park_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     code, _, err = run_main(["park", "show", str(tmp_path / "none.toml")], capsys)
     assert code == 2 and "none.toml" in err
