@@ -43,10 +43,7 @@ class Layout:
 def one_line_layout(park: Park, tree: Tree | None = None) -> Layout:
     """Positions of every bus: feeders along rows, turbine buses one step below their node."""
     tree = spanning_tree(park) if tree is None else tree
-    size = np.ones(park.n_bus, dtype=np.int64)
-    for b in reversed(tree.order()):
-        if tree.parent[b] >= 0:
-            size[tree.parent[b]] += size[b]
+    size = tree.subtree_sizes()
     x = np.zeros(park.n_bus)
     y = np.zeros(park.n_bus)
     row_height = 2.8  # a feeder row, its turbine buses, turbines and their labels
@@ -183,11 +180,7 @@ def draw_site(park: Park, path: str | Path, dispatch: DispatchView | None = None
     title = (
         f"Park '{park.name}': site map ({park.n_turbine} turbines; substation placed schematically)"
     )
-    if dispatch is not None and dispatch.title:
-        title += "\n" + dispatch.title
-    ax.set_title(title, fontsize=9)
-    write_figure_png(fig, path)
-    plt.close(fig)
+    _finish(plt, fig, ax, path, title, dispatch)
     return lay
 
 
@@ -290,6 +283,17 @@ def write_figure_png(fig: Any, path: str | Path, dpi: int = 130) -> None:
     buf = BytesIO()
     fig.savefig(buf, format="png", dpi=dpi)
     _write_bytes_atomic(Path(path), buf.getvalue())
+
+
+def _finish(
+    plt: Any, fig: Any, ax: Any, path: str | Path, title: str, dispatch: DispatchView | None
+) -> None:
+    """Title the figure (with the dispatch's title below), write it as a PNG and close it."""
+    if dispatch is not None and dispatch.title:
+        title += "\n" + dispatch.title
+    ax.set_title(title, fontsize=9)
+    write_figure_png(fig, path)
+    plt.close(fig)
 
 
 def draw_park(park: Park, path: str | Path, dispatch: DispatchView | None = None) -> Layout:
@@ -407,10 +411,12 @@ def draw_park(park: Park, path: str | Path, dispatch: DispatchView | None = None
     ax.set_aspect("equal")
     ax.margins(0.12)
     ax.set_axis_off()
-    title = f"Park '{park.name}': one-line diagram ({park.n_turbine} turbines)"
-    if dispatch is not None and dispatch.title:
-        title += "\n" + dispatch.title
-    ax.set_title(title, fontsize=9)
-    write_figure_png(fig, path)
-    plt.close(fig)
+    _finish(
+        plt,
+        fig,
+        ax,
+        path,
+        f"Park '{park.name}': one-line diagram ({park.n_turbine} turbines)",
+        dispatch,
+    )
     return lay
