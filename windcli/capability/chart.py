@@ -168,10 +168,6 @@ class CapabilityChart:
     total_time_s: float = 0.0
     reserve_mw: float = 0.0  #: headroom kept below the available power [MW]
 
-    @property
-    def all_delivered(self) -> bool:
-        return all(p.delivered for p in self.points)
-
     def points_at(self, v_grid_pu: float) -> tuple[ChartPoint, ...]:
         return tuple(p for p in self.points if p.v_grid_pu == v_grid_pu)
 

@@ -7,7 +7,7 @@ the turbine's own supervisory control makes of them in time (docs/dynamics.md, "
 rise"):
 
 * the power reference is capped at the available power Po of the wind in force
-  (``Setpoints.p_avail_pu``; :func:`windcli.dynamics.machines.reduced.p_optimum_pu`);
+  (``Setpoints.p_avail_pu``; :func:`windcli.dynamics.machines.reduced.p_reference_pu`);
 * a speed reference that *falls* (a rising set-point, the rotor giving back the kinetic energy it
   stored while deloaded) is not stepped but ramped from the rotor's speed at the event to the new
   reference (:class:`SpeedRamp`), at the rate that the power step can pay for: a fraction

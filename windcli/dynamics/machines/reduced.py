@@ -134,21 +134,6 @@ def electrical_pq_pu(
     return x[:, OMEGA] * ps - rotor_loss_pu(p, x), q
 
 
-def p_optimum_pu(p: TurbineParams, omega: FloatArray, s: Setpoints) -> FloatArray:
-    """min(k_opo omega^3, 1, Po): the optimum curve (14), capped at the available power, without
-    the rotor loss (the models use :func:`p_reference_pu`, which takes it off the curve).
-
-    The cap at Po (``Setpoints.p_avail_pu``, with the margin ``P_AVAIL_MARGIN``) is windcli's
-    (docs/dynamics.md, "Set-points that rise"): a rotor above its optimum speed would otherwise
-    draw k_opo omega^3 > Po from its kinetic energy (13 % more than the available power at
-    1.146 pu and 12 m/s).
-    """
-    p_opt = np.minimum(p.k_opo_pu * omega**3, 1.0)  # Eq. (14)
-    if s.p_avail_pu is None:
-        return p_opt
-    return np.minimum(p_opt, (1.0 + P_AVAIL_MARGIN) * s.p_avail_pu)
-
-
 def p_reference_pu(
     p: TurbineParams, omega: FloatArray, s: Setpoints, loss_pu: FloatArray | float = 0.0
 ) -> FloatArray:
