@@ -17,6 +17,8 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cache
+from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
@@ -24,6 +26,9 @@ import numpy.typing as npt
 from windcli.core.errors import InputError
 from windcli.core.types import FloatArray
 from windcli.network.park import Park
+
+if TYPE_CHECKING:
+    from windcli.turbine.fleet import Fleet
 
 #: (wind speed [m/s], available power [MW]) points the paper states, sec. III-A; the turbine
 #: model reproduces them (tests/test_turbine.py)
@@ -144,43 +149,28 @@ def resolve_availability(
     )
 
 
-def rated_power_mw(park: Park) -> FloatArray:
-    """The rated power of every turbine's model [MW] (one model load per distinct model)."""
-    from windcli.turbine.model import load_turbine_model
+def park_fleet(park: Park) -> Fleet:
+    """The turbine models of ``park``'s turbines as per-turbine arrays (built once per set of
+    model names; a model that does not load is bad input of the park file)."""
+    return _fleet(park.turbine_model, park.source)
 
-    rated = np.zeros(park.n_turbine)
-    models = np.asarray(park.turbine_model)
-    for name in sorted(set(park.turbine_model)):
-        sel = models == name
-        try:
-            rated[sel] = load_turbine_model(name).rated_power_mw
-        except InputError as exc:
-            i = int(np.flatnonzero(sel)[0])
-            raise InputError(park.source, f"turbine[{i}].model", name, exc.expected) from None
-    return rated
+
+@cache
+def _fleet(turbine_model: tuple[str, ...], source: str) -> Fleet:
+    from windcli.turbine.fleet import Fleet
+
+    return Fleet.of(turbine_model, source)
+
+
+def rated_power_mw(park: Park) -> FloatArray:
+    """The rated power of every turbine's model [MW]."""
+    return park_fleet(park).rated_power_mw.copy()
 
 
 def turbine_power_curve_mw(
     park: Park, wind_ms: FloatArray
 ) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
-    """Po of every turbine from its model at its wind speed [MW], and the stopped mask.
-
-    Vectorised per turbine model (one call per distinct model in the park, not per turbine).
-    """
-    from windcli.turbine.model import load_turbine_model
-    from windcli.turbine.operating import optimum_point
-
-    p_max = np.zeros(park.n_turbine)
-    stopped = np.zeros(park.n_turbine, dtype=bool)
-    models = np.asarray(park.turbine_model)
-    for name in sorted(set(park.turbine_model)):
-        sel = models == name
-        try:
-            model = load_turbine_model(name)
-        except InputError as exc:
-            i = int(np.flatnonzero(sel)[0])
-            raise InputError(park.source, f"turbine[{i}].model", name, exc.expected) from None
-        _, po_pu, _ = optimum_point(model, wind_ms[sel])
-        stopped[sel] = np.isnan(po_pu)
-        p_max[sel] = np.where(np.isnan(po_pu), 0.0, po_pu) * model.rated_power_mw
-    return p_max, stopped
+    """Po of every turbine from its model at its wind speed [MW], and the stopped mask
+    (:meth:`~windcli.turbine.fleet.Fleet.available_power_mw`; ``wind_ms`` may hold several
+    steps, shape (..., n_turbine))."""
+    return park_fleet(park).available_power_mw(wind_ms)

@@ -91,6 +91,18 @@ def optimum_point(
     return np.where(running, omega0, nan), np.where(running, po, nan), np.where(running, beta0, nan)
 
 
+def available_power_mw(
+    model: TurbineModel, wind_speed_ms: ArrayLike
+) -> tuple[FloatArray, BoolArray]:
+    """The available power Po of eq. (6) at each wind speed [MW], 0 where the turbine is
+    stopped, and the stopped mask: :func:`optimum_point`'s Po times the rated power (the one
+    place Po in MW is made; a park's, per turbine, is
+    :meth:`windcli.turbine.fleet.Fleet.available_power_mw`)."""
+    _, po_pu, _ = optimum_point(model, wind_speed_ms)
+    stopped = np.isnan(po_pu)
+    return np.where(stopped, 0.0, po_pu) * model.rated_power_mw, stopped
+
+
 def optimum_aero_power_pu(model: TurbineModel, wind_speed_ms: ArrayLike) -> FloatArray:
     """What the rotor takes at the optimum point: Po plus its rotor loss, eq. (10) at
     (omega_r0, beta_0) (NaN where stopped). [pu of rated power]"""
