@@ -61,12 +61,7 @@ from windcli.dispatch.verdict import (
     assess,
     infeasibility_marginals,
 )
-from windcli.network.powerflow import (
-    form_jacobian_batch,
-    form_values_batch,
-    pattern_data_batch,
-    solve_power_flow_batch,
-)
+from windcli.network.powerflow import solve_power_flow_batch
 from windcli.optimize.kkt import KKTBatch, active_tol_for, check_kkt_batch
 from windcli.optimize.scaling import SCALE_MAX, SCALE_MIN
 
@@ -203,27 +198,27 @@ def _eq_constraints(pp: PreparedPark, x: FloatArray) -> FloatArray:
     """DispatchProblem.eq_constraints per step."""
     lay = pp.layout
     vm, va = _polar(pp, x)
-    s = form_values_batch(pp.sbus, vm, va)[:, pp.order]
+    s = pp.sbus.value(vm, va)[:, pp.order]
     gp = s.real - (pp.cg @ x[:, lay.pg].T).T
     gq = s.imag - (pp.cg @ x[:, lay.qg].T).T
     gp[:, -1] += x[:, lay.pd]
     gq[:, -1] += x[:, lay.qd]
-    gl = x[:, lay.loss] - form_values_batch(pp.loss, vm, va).real
+    gl = x[:, lay.loss] - pp.loss.value(vm, va).real
     return np.concatenate([gp, gq, gl], axis=1)
 
 
 def _jacobian_data(pp: PreparedPark, x: FloatArray) -> FloatArray:
     """DispatchProblem.eq_jacobian's CSR data per step (the pattern is ``pp._jac``'s)."""
     vm, va = _polar(pp, x)
-    s_th, s_vm = form_jacobian_batch(pp.sbus, vm, va)
-    l_th, l_vm = form_jacobian_batch(pp.loss, vm, va)
+    s_th, s_vm = pp.sbus.jacobian_values(vm, va)
+    l_th, l_vm = pp.loss.jacobian_values(vm, va)
     s_th, s_vm = s_th[:, pp._s_keep], s_vm[:, pp._s_keep]
     l_th, l_vm = l_th[:, pp._l_keep], l_vm[:, pp._l_keep]
     const = np.broadcast_to(pp._jac_const, (x.shape[0], pp._jac_const.size))
     values = np.concatenate(
         [s_th.real, s_vm.real, s_th.imag, s_vm.imag, -l_th.real, -l_vm.real, const], axis=1
     )
-    return pattern_data_batch(pp._jac, values)
+    return pp._jac.data(values)
 
 
 def _gradient(pp: PreparedPark, x: FloatArray, w: FloatArray, total: FloatArray) -> FloatArray:
@@ -257,10 +252,10 @@ def _initial_points(pp: PreparedPark, lo: FloatArray, hi: FloatArray) -> FloatAr
     x[:, lay.va] = np.where(ok, pf.theta_rad[:, pp.free], 0.0)
     x[:, lay.vm] = np.where(ok, pf.v_pu[:, pp.free], 1.0)
     vm, va = _polar(pp, x)
-    s = form_values_batch(pp.sbus, vm, va)
+    s = pp.sbus.value(vm, va)
     x[:, lay.pd] = -s[:, pp.slack].real
     x[:, lay.qd] = -s[:, pp.slack].imag
-    x[:, lay.loss] = form_values_batch(pp.loss, vm, va).real
+    x[:, lay.loss] = pp.loss.value(vm, va).real
     return x
 
 

@@ -731,7 +731,7 @@ class DispatchProblem:
         if base is None:
             base = self._jac_buf = np.empty(pp._jac_base_size, dtype=complex)
             base[4 * e :] = pp._jac_const_c
-        # VoltageForm.jacobian_primitives of both forms at once
+        # VoltageForm.jacobian_values (j T, -j T, T/|V_a|, T/|V_b|) of both forms at once
         np.multiply(1j, t, out=base[:e])
         np.multiply(-1j, t, out=base[e : 2 * e])
         np.divide(t, vm_a, out=base[2 * e : 3 * e])
@@ -759,7 +759,7 @@ class DispatchProblem:
         # as per form; only a zero's sign can differ, and it cannot reach the matrix (zeros
         # stay zeros through the products and quotients below, and the slot sums start at +0)
         mu = (lam_eq[pp._mu_gather] * pp._mu_sign).view(complex)
-        # VoltageForm.hessian_primitives_by_term of both forms at once
+        # VoltageForm.hessian_parts of both forms at once, and 2C
         base = self._hess_buf  # the objective's part and the zero rewritten only for a new
         if base is None or self._hess_buf_factor != obj_factor:  # obj_factor (a gather returns)
             base = self._hess_buf = np.empty(pp._hess_base_size)

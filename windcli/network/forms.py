@@ -27,7 +27,6 @@ from functools import cached_property
 from typing import TypeVar, cast
 
 import numpy as np
-import numpy.typing as npt
 import scipy.sparse as sp
 
 from windcli.core.types import ComplexArray, FloatArray, IntArray
@@ -50,6 +49,19 @@ def with_data(template: _Compressed, data: FloatArray) -> _Compressed:
     out.__dict__.update(template.__dict__)
     out.data = data
     return out
+
+
+def bin_sums(index: IntArray, weights: FloatArray, size: int) -> FloatArray:
+    """``np.bincount(index, weights, minlength=size)`` along the last axis of ``weights``, for
+    any leading shape: each case's weights summed into its bins in their order (one bincount
+    over the cases' bins side by side), shape (..., size)."""
+    if weights.ndim == 1:
+        return cast(FloatArray, np.bincount(index, weights=weights, minlength=size))
+    lead = weights.shape[:-1]
+    n_case = int(np.prod(lead))
+    idx = (index[None, :] + size * np.arange(n_case)[:, None]).ravel()
+    out = np.bincount(idx, weights=weights.reshape(n_case, -1).ravel(), minlength=n_case * size)
+    return np.asarray(out, dtype=np.float64).reshape(*lead, size)
 
 
 @dataclass(frozen=True)
@@ -79,8 +91,9 @@ class Pattern:
         return int(self.indices.size)
 
     def data(self, values: FloatArray) -> FloatArray:
-        """The ``data`` array of the matrix: the triplet ``values`` summed into their slots."""
-        return cast(FloatArray, np.bincount(self.slot, weights=values, minlength=self.nnz))
+        """The ``data`` array of the matrix: the triplet ``values`` summed into their slots
+        (``values`` (..., n_triplets): every case's, shape (..., nnz))."""
+        return bin_sums(self.slot, values, self.nnz)
 
     @cached_property
     def csr_template(self) -> sp.csr_matrix:
@@ -157,14 +170,19 @@ class VoltageForm:
             n_bus,
         )
 
+    # ---- evaluations: any leading shape (..., n_bus) of vm, va gives (..., n_terms) or
+    # (..., n_rows): one point, or k points of a batch (windcli/dispatch/batch.py), the same
+    # elementwise operations in the same order, so a point's numbers do not depend on its batch
     def terms(self, vm: FloatArray, va: FloatArray) -> ComplexArray:
-        return vm[self.a] * vm[self.b] * self.yc * np.exp(1j * (va[self.a] - va[self.b]))
+        """T_e = |V_a||V_b| conj(y_e) e^{j(theta_a - theta_b)} of every term."""
+        a, b = self.a, self.b
+        return vm[..., a] * vm[..., b] * self.yc * np.exp(1j * (va[..., a] - va[..., b]))
 
-    def value(self, vm: FloatArray, va: FloatArray) -> ComplexArray:
-        t = self.terms(vm, va)
-        return np.bincount(self.row, weights=t.real, minlength=self.n_rows) + 1j * np.bincount(
-            self.row, weights=t.imag, minlength=self.n_rows
-        )
+    def value(self, vm: FloatArray, va: FloatArray, t: ComplexArray | None = None) -> ComplexArray:
+        """F_r of every row (``t``: the :meth:`terms` at vm, va, when known)."""
+        t = self.terms(vm, va) if t is None else t
+        n = self.n_rows
+        return bin_sums(self.row, t.real, n) + 1j * bin_sums(self.row, t.imag, n)
 
     # ---- first derivatives as triplets: (row, bus, d/dtheta_bus, d/d|V|_bus)
     def jacobian_values(
@@ -175,23 +193,20 @@ class VoltageForm:
         :meth:`terms` at (vm, va) when the caller has them already."""
         if t is None:
             t = self.terms(vm, va)
-        d_theta = np.concatenate([1j * t, -1j * t])  # for a == b the two cancel
-        d_vm = np.concatenate([t / vm[self.a], t / vm[self.b]])  # for a == b they add to 2T/|V|
+        d_theta = np.concatenate([1j * t, -1j * t], axis=-1)  # for a == b the two cancel
+        # for a == b they add to 2T/|V|
+        d_vm = np.concatenate([t / vm[..., self.a], t / vm[..., self.b]], axis=-1)
         return d_theta, d_vm
 
-    def jacobian_primitives(
-        self, vm: FloatArray, va: FloatArray, t: ComplexArray, out: ComplexArray, offset: int
-    ) -> int:
-        """Write :meth:`jacobian_values` (d/dtheta then d/d|V|, 2 n_terms each) into
-        ``out[offset:]`` for the :meth:`terms` ``t`` at (vm, va): the same operations without
-        the concatenations. Returns the offset after them."""
-        e = self.a.size
-        blk = out[offset : offset + 4 * e]
-        np.multiply(1j, t, out=blk[:e])
-        np.multiply(-1j, t, out=blk[e : 2 * e])
-        np.divide(t, vm[self.a], out=blk[2 * e : 3 * e])
-        np.divide(t, vm[self.b], out=blk[3 * e :])
-        return offset + 4 * e
+    def jacobian_parts(
+        self, vm: FloatArray, va: FloatArray, t: ComplexArray | None = None
+    ) -> tuple[ComplexArray, ComplexArray, ComplexArray]:
+        """The distinct values of :meth:`jacobian_values`, (..., n_terms) each: j T, T / |V_a|
+        and T / |V_b| (``t``: :meth:`terms` at vm, va, when known). d_theta is [j T, -j T],
+        whose real and imaginary parts are those of j T negated exactly (products with 0 and 1
+        only); d_vm is [T / |V_a|, T / |V_b|], the same divisions."""
+        t = self.terms(vm, va) if t is None else t
+        return 1j * t, t / vm[..., self.a], t / vm[..., self.b]
 
     def jacobian_triplets(
         self, vm: FloatArray, va: FloatArray
@@ -203,26 +218,37 @@ class VoltageForm:
         return rows, buses, d_theta, d_vm
 
     # ---- second derivatives of sum_r Re(mu_r F_r), mu complex per row
-    @cached_property
-    def _off(self) -> npt.NDArray[np.bool_]:
-        return ~self.diag
+    def _mu_terms(
+        self, vm: FloatArray, va: FloatArray, mu: ComplexArray, t: ComplexArray | None
+    ) -> ComplexArray:
+        """mu_r T_e of every term (``t``: the :meth:`terms`, when known, copied first: numpy
+        evaluates a product with a large temporary operand (256 KiB and up) in that temporary,
+        the operands swapped, and a complex product rounds by the order of its operands (FMA);
+        the copy makes given terms round as terms computed in the expression. Measured: without
+        it the Hessians of a 40-turbine batch differ in the last bit)."""
+        return mu[..., self.row] * (self.terms(vm, va) if t is None else t.copy(order="K"))
 
     def hessian_values(
-        self, vm: FloatArray, va: FloatArray, mu: ComplexArray
+        self,
+        vm: FloatArray,
+        va: FloatArray,
+        mu: ComplexArray,
+        t: ComplexArray | None = None,
     ) -> tuple[FloatArray, FloatArray, FloatArray]:
         """The values (H_aa, H_av, H_vv) of :meth:`hessian_triplets` without the index arrays,
-        which do not change with V and mu (the same arithmetic, so the same numbers)."""
-        t = mu[self.row] * self.terms(vm, va)
-        va_ = vm[self.a]
-        vb_ = vm[self.b]
-        off = self._off
+        which do not change with V and mu (the same arithmetic, so the same numbers); mu has
+        one entry per row, (..., n_rows) (``t``: :meth:`terms` at vm, va, when known)."""
+        t = self._mu_terms(vm, va, mu, t)
+        va_ = vm[..., self.a]
+        vb_ = vm[..., self.b]
+        off = ~self.diag
         # angle-angle: d2/dta2 = -T, d2/dta dtb = +T, d2/dtb2 = -T (zero for a == b)
         tr = np.where(off, t.real, 0.0)
-        h_aa = np.concatenate([-tr, tr, tr, -tr])
+        h_aa = np.concatenate([-tr, tr, tr, -tr], axis=-1)
         # angle-magnitude: d/dtheta_a of dT/d|V_a| = jT/|V_a|, d/dtheta_a of dT/d|V_b| = jT/|V_b|,
         # d/dtheta_b: -jT/|V_a|, -jT/|V_b|  (zero for a == b)
         jt = np.where(off, (1j * t).real, 0.0)
-        h_av = np.concatenate([jt / va_, jt / vb_, -jt / va_, -jt / vb_])
+        h_av = np.concatenate([jt / va_, jt / vb_, -jt / va_, -jt / vb_], axis=-1)
         # magnitude-magnitude: d2/d|V_a|d|V_b| = T/(|V_a||V_b|); d2/d|V_a|^2 = 2T/|V_a|^2 if a == b
         cross = t.real / (va_ * vb_)
         h_vv = np.concatenate(
@@ -231,51 +257,28 @@ class VoltageForm:
                 np.where(off, cross, 0.0),
                 np.where(off, cross, 0.0),
                 np.zeros_like(cross),
-            ]
+            ],
+            axis=-1,
         )
         return h_aa, h_av, h_vv
 
-    def hessian_primitives(
+    def hessian_parts(
         self,
         vm: FloatArray,
         va: FloatArray,
         mu: ComplexArray,
-        out: FloatArray,
-        offset: int,
-        terms: ComplexArray | None = None,
-    ) -> int:
-        """Write the five vectors every value of :meth:`hessian_values` is made of (up to sign
-        and zeros) into ``out[offset:]``: Re T, Re(jT)/|V_a|, Re(jT)/|V_b|, C = Re T/(|V_a||V_b|)
-        and 2C, with T = mu_r T_e (the same arithmetic as :meth:`hessian_values`). Returns the
-        offset after them. ``terms``: the :meth:`terms` at (vm, va) when the caller has them."""
-        return self.hessian_primitives_by_term(
-            vm, va, mu[self.row], out, offset, self.terms(vm, va) if terms is None else terms
-        )
-
-    def hessian_primitives_by_term(
-        self,
-        vm: FloatArray,
-        va: FloatArray,
-        mu_term: ComplexArray,
-        out: FloatArray,
-        offset: int,
-        terms: ComplexArray,
-    ) -> int:
-        """:meth:`hessian_primitives` with mu already given per term (``mu[row]``) and the
-        terms given."""
-        e = self.a.size
-        t = mu_term * terms
-        va_ = vm[self.a]
-        vb_ = vm[self.b]
-        jt = (1j * t).real
-        blk = out[offset : offset + 5 * e].reshape(5, e)
-        tr = t.real
-        blk[0] = tr
-        np.divide(jt, va_, out=blk[1])
-        np.divide(jt, vb_, out=blk[2])
-        np.divide(tr, va_ * vb_, out=blk[3])
-        np.multiply(2.0, blk[3], out=blk[4])
-        return offset + 5 * e
+        t: ComplexArray | None = None,
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """The distinct values of :meth:`hessian_values`, (..., n_terms) each: Re t,
+        Re(j t) / |V_a|, Re(j t) / |V_b| and Re t / (|V_a| |V_b|) with t = mu_row T (``t``:
+        :meth:`terms` at vm, va, when known). Every triplet of :meth:`hessian_values` is one
+        of them times -1, 1 or 2, or zero, computed by the same operations (the Hessian's slot
+        sum in windcli/dispatch/evaluate.py takes them so, with the factors in its matrix)."""
+        tt = self._mu_terms(vm, va, mu, t)
+        va_ = vm[..., self.a]
+        vb_ = vm[..., self.b]
+        jt = (1j * tt).real
+        return tt.real, jt / va_, jt / vb_, tt.real / (va_ * vb_)
 
     def hessian_triplets(
         self, vm: FloatArray, va: FloatArray, mu: ComplexArray

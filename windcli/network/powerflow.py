@@ -27,7 +27,7 @@ import scipy.sparse.linalg as spla
 
 from windcli.core.static_lu import StaticLU
 from windcli.core.types import ComplexArray, FloatArray
-from windcli.network.forms import Pattern, VoltageForm
+from windcli.network.forms import Pattern, VoltageForm, bin_sums
 from windcli.network.park import Park
 from windcli.network.thevenin import delivery_branch, thevenin_network
 from windcli.network.ybus import Admittance, build_admittance
@@ -238,43 +238,6 @@ DENSE_NEWTON_MAX = 64
 STATIC_LU_RESIDUAL = 1e-11
 
 
-def form_values_batch(form: VoltageForm, vm: FloatArray, va: FloatArray) -> ComplexArray:
-    """:meth:`VoltageForm.value` of every row of ``vm``, ``va`` (shape (cases, n_bus)): the same
-    terms summed into their rows in the same order (np.bincount), per case."""
-    t = vm[:, form.a] * vm[:, form.b] * form.yc * np.exp(1j * (va[:, form.a] - va[:, form.b]))
-    return _sum_rows(form.row, t, form.n_rows)
-
-
-def form_jacobian_batch(
-    form: VoltageForm, vm: FloatArray, va: FloatArray
-) -> tuple[ComplexArray, ComplexArray]:
-    """d_theta and d_vm of :meth:`VoltageForm.jacobian_triplets` for every case (shape (cases,
-    2 n_terms)); the rows and buses of the triplets are the form's, the same for every case."""
-    t = vm[:, form.a] * vm[:, form.b] * form.yc * np.exp(1j * (va[:, form.a] - va[:, form.b]))
-    d_theta = np.concatenate([1j * t, -1j * t], axis=1)
-    d_vm = np.concatenate([t / vm[:, form.a], t / vm[:, form.b]], axis=1)
-    return d_theta, d_vm
-
-
-def _sum_rows(row: npt.NDArray[np.int64], t: ComplexArray, n_rows: int) -> ComplexArray:
-    n_case = t.shape[0]
-    idx = (row[None, :] + n_rows * np.arange(n_case)[:, None]).ravel()
-    size = n_case * n_rows
-    re = np.bincount(idx, weights=t.real.ravel(), minlength=size)
-    im = np.bincount(idx, weights=t.imag.ravel(), minlength=size)
-    return (re + 1j * im).reshape(n_case, n_rows)
-
-
-def pattern_data_batch(pattern: Pattern, values: FloatArray) -> FloatArray:
-    """:meth:`Pattern.matrix`'s data for every row of ``values`` (shape (cases, n_triplets)):
-    each case's triplets summed into their slots in the same order, shape (cases, nnz)."""
-    n_case = values.shape[0]
-    nnz = pattern.nnz
-    idx = (pattern.slot[None, :] + nnz * np.arange(n_case)[:, None]).ravel()
-    data = np.bincount(idx, weights=values.ravel(), minlength=n_case * nnz)
-    return np.asarray(data, dtype=np.float64).reshape(n_case, nnz)
-
-
 @dataclass(frozen=True)
 class BatchPowerFlowResult:
     """Many power flows of one park (one row per case): what :class:`PowerFlowResult` says of
@@ -325,7 +288,7 @@ def _solve_batch(
     npq = pq.size
 
     def mismatch(idx: npt.NDArray[np.int64]) -> FloatArray:
-        ds = form_values_batch(model.form, vm[idx], va[idx]) - s_spec[idx]
+        ds = model.form.value(vm[idx], va[idx]) - s_spec[idx]
         return np.concatenate([ds[:, pq].real, ds[:, pq].imag], axis=1)
 
     everyone = np.arange(n_case)
@@ -345,7 +308,7 @@ def _solve_batch(
         f[good] = mismatch(good)
         norm[good] = np.max(np.abs(f[good]), axis=1)
         live[good] = np.isfinite(norm[good]) & (norm[good] > tol_pu) & (it[good] < max_iter)
-    s_bus = form_values_batch(model.form, vm, va)
+    s_bus = model.form.value(vm, va)
     if model.delivery_branch is not None:
         k = model.delivery_branch
         v = vm * np.exp(1j * va)
@@ -369,12 +332,12 @@ def _newton_steps(
     """The Newton step J dx = -f of every case (rows), and whether each one was found (a
     singular Jacobian or a non-finite step ends that case, as in the serial solve)."""
     n_case, dim = f.shape
-    d_th, d_vm = form_jacobian_batch(model.form, vm, va)
+    d_th, d_vm = model.form.jacobian_values(vm, va)
     keep = model._keep
     d_th, d_vm = d_th[:, keep], d_vm[:, keep]
     values = np.concatenate([d_th.real, d_vm.real, d_th.imag, d_vm.imag], axis=1)
     pattern = model._pattern
-    data = pattern_data_batch(pattern, values)
+    data = pattern.data(values)
     dx: FloatArray | None = None
     try:
         if dim <= DENSE_NEWTON_MAX:
@@ -394,8 +357,8 @@ def _newton_steps(
     if dim > DENSE_NEWTON_MAX:  # no pivoting: keep only the steps solved to round-off
         rows = np.repeat(np.arange(dim), np.diff(pattern.indptr))
         with np.errstate(invalid="ignore", over="ignore"):
-            jdx = _rows_sum(rows, data * dx[:, pattern.indices], dim)
-            scale = _rows_sum(rows, np.abs(data), dim).max(axis=1) * np.abs(dx).max(axis=1)
+            jdx = bin_sums(rows, data * dx[:, pattern.indices], dim)
+            scale = bin_sums(rows, np.abs(data), dim).max(axis=1) * np.abs(dx).max(axis=1)
             resid = np.abs(jdx + f).max(axis=1)
             ok &= resid <= STATIC_LU_RESIDUAL * (scale + np.abs(f).max(axis=1))
     for k in np.flatnonzero(~ok):  # alone, exactly as PowerFlowModel.solve does it
@@ -419,14 +382,6 @@ def _static_lu(model: PowerFlowModel) -> StaticLU:
         lu = StaticLU(rows, p.indices, p.shape[0])
         _STATIC_LU[model] = lu
     return lu
-
-
-def _rows_sum(rows: npt.NDArray[np.int64], values: FloatArray, n_rows: int) -> FloatArray:
-    """Per case, the sum of ``values`` (cases, entries) into ``rows``: shape (cases, n_rows)."""
-    n_case = values.shape[0]
-    idx = (rows[None, :] + n_rows * np.arange(n_case)[:, None]).ravel()
-    out = np.bincount(idx, weights=values.ravel(), minlength=n_case * n_rows)
-    return np.asarray(out, dtype=np.float64).reshape(n_case, n_rows)
 
 
 def solve_power_flow_batch(
