@@ -164,7 +164,7 @@ def _stacked_derivatives(bp: BatchDispatchProblem, x, blocks, of, lam):
     matrices: every triplet block stacked, then one slot sum (docs/ipm.md)."""
     import scipy.sparse as sp
 
-    from windcli.dispatch.batch import _slot_sum
+    from windcli.dispatch.evaluate import _slot_sum
     from windcli.network import batch_forms as bf
 
     pp = bp.prepared

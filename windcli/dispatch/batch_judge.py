@@ -36,13 +36,15 @@ serial path, one step at a time, and gets exactly what the serial path gives.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
 from windcli.core.status import TERMINATION_MESSAGES, SolverStatus
-from windcli.core.types import FloatArray
+from windcli.core.types import ComplexArray, FloatArray
+from windcli.dispatch.evaluate import ParkEquations
 from windcli.dispatch.problem import DispatchProblem, PreparedPark
 from windcli.dispatch.result import DispatchResult
 from windcli.dispatch.solve import (
@@ -58,6 +60,7 @@ from windcli.dispatch.verdict import (
     MET_TOL_MVAR,
     MET_TOL_MW,
     Limit,
+    Verdict,
     assess,
     infeasibility_marginals,
 )
@@ -182,86 +185,9 @@ def _batchable(problem: Any, outcome: SolverOutcome) -> bool:
     return np.shape(outcome.x) == (problem.prepared.layout.n,)
 
 
-# ---- eqs. (1)-(5) of many problems of one prepared park (DispatchProblem, row by row)
-def _polar(pp: PreparedPark, x: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """|V| and angle of every bus per step (DispatchProblem._polar)."""
-    lay, park = pp.layout, pp.park
-    n_step, nb = x.shape[0], pp.net.n_bus
-    vm = np.empty((n_step, nb))
-    va = np.empty((n_step, nb))
-    vm[:, pp.free], va[:, pp.free] = x[:, lay.vm], x[:, lay.va]
-    vm[:, pp.slack], va[:, pp.slack] = park.grid_v_pu, park.grid_theta_rad
-    return vm, va
-
-
-def _eq_constraints(pp: PreparedPark, x: FloatArray) -> FloatArray:
-    """DispatchProblem.eq_constraints per step."""
-    lay = pp.layout
-    vm, va = _polar(pp, x)
-    s = pp.sbus.value(vm, va)[:, pp.order]
-    gp = s.real - (pp.cg @ x[:, lay.pg].T).T
-    gq = s.imag - (pp.cg @ x[:, lay.qg].T).T
-    gp[:, -1] += x[:, lay.pd]
-    gq[:, -1] += x[:, lay.qd]
-    gl = x[:, lay.loss] - pp.loss.value(vm, va).real
-    return np.concatenate([gp, gq, gl], axis=1)
-
-
-def _jacobian_data(pp: PreparedPark, x: FloatArray) -> FloatArray:
-    """DispatchProblem.eq_jacobian's CSR data per step (the pattern is ``pp._jac``'s)."""
-    vm, va = _polar(pp, x)
-    s_th, s_vm = pp.sbus.jacobian_values(vm, va)
-    l_th, l_vm = pp.loss.jacobian_values(vm, va)
-    s_th, s_vm = s_th[:, pp._s_keep], s_vm[:, pp._s_keep]
-    l_th, l_vm = l_th[:, pp._l_keep], l_vm[:, pp._l_keep]
-    const = np.broadcast_to(pp._jac_const, (x.shape[0], pp._jac_const.size))
-    values = np.concatenate(
-        [s_th.real, s_vm.real, s_th.imag, s_vm.imag, -l_th.real, -l_vm.real, const], axis=1
-    )
-    return pp._jac.data(values)
-
-
-def _gradient(pp: PreparedPark, x: FloatArray, w: FloatArray, total: FloatArray) -> FloatArray:
-    """DispatchProblem.gradient per step; ``w`` (steps, 3) the weights, ``total`` (steps, 2) the
-    requested P, Q [pu]."""
-    lay = pp.layout
-    g = np.zeros_like(x)
-    g[:, lay.pd] = 2.0 * w[:, 0] * (x[:, lay.pd] - total[:, 0])
-    g[:, lay.qd] = 2.0 * w[:, 1] * (x[:, lay.qd] - total[:, 1])
-    g[:, lay.loss] = 2.0 * w[:, 2, None] * x[:, lay.loss]
-    return g
-
-
-def _injections(pp: PreparedPark, pg: FloatArray, qg: FloatArray) -> npt.NDArray[np.complex128]:
-    """Each bus's specified injection per step (turbines summed per bus, in turbine order)."""
-    s_spec = np.zeros((pg.shape[0], pp.net.n_bus), dtype=complex)
-    np.add.at(s_spec, (slice(None), pp.park.turbine_bus), pg + 1j * qg)  # type: ignore[arg-type]
-    return s_spec
-
-
-def _initial_points(pp: PreparedPark, lo: FloatArray, hi: FloatArray) -> FloatArray:
-    """DispatchProblem.initial_point per step: turbines mid-range, the network from a power flow
-    (flat start) at those injections, or flat where it does not converge."""
-    lay = pp.layout
-    x = np.zeros_like(lo)
-    pg = 0.5 * (lo[:, lay.pg] + hi[:, lay.pg])
-    qg = 0.5 * (lo[:, lay.qg] + hi[:, lay.qg])
-    x[:, lay.pg], x[:, lay.qg] = pg, qg
-    pf = solve_power_flow_batch(pp.power_flow, _injections(pp, pg, qg))
-    ok = pf.converged[:, None]
-    x[:, lay.va] = np.where(ok, pf.theta_rad[:, pp.free], 0.0)
-    x[:, lay.vm] = np.where(ok, pf.v_pu[:, pp.free], 1.0)
-    vm, va = _polar(pp, x)
-    s = pp.sbus.value(vm, va)
-    x[:, lay.pd] = -s[:, pp.slack].real
-    x[:, lay.qd] = -s[:, pp.slack].imag
-    x[:, lay.loss] = pp.loss.value(vm, va).real
-    return x
-
-
-def _row_max(pp: PreparedPark, data: FloatArray) -> FloatArray:
+def _row_max(eqs: ParkEquations, data: FloatArray) -> FloatArray:
     """scaling.row_max of each step's Jacobian (largest |entry| per row, 0 for an empty row)."""
-    indptr = pp._jac.indptr
+    indptr = eqs.jacobian_pattern.indptr
     out = np.zeros((data.shape[0], indptr.size - 1))
     nonempty = np.diff(indptr) > 0
     if data.shape[1]:
@@ -270,22 +196,20 @@ def _row_max(pp: PreparedPark, data: FloatArray) -> FloatArray:
 
 
 def _scaling(
-    pp: PreparedPark,
-    lo: FloatArray,
-    hi: FloatArray,
-    w: FloatArray,
-    total: FloatArray,
-    x0: FloatArray | None = None,
+    eqs: ParkEquations, steps: _Steps, x0: FloatArray | None = None
 ) -> tuple[FloatArray, FloatArray]:
     """compute_scaling(problem, problem.initial_point()) per step: the objective factor and
     the equality row factors the shared checker uses (``x0``: the initial points, when
-    known)."""
+    known; else each problem's, turbines mid-range and the network from a power flow)."""
     if x0 is None:
-        x0 = _initial_points(pp, lo, hi)
-    g0 = _gradient(pp, x0, w, total)
+        lay = eqs.layout
+        pg = 0.5 * (steps.lo[:, lay.pg] + steps.hi[:, lay.pg])
+        qg = 0.5 * (steps.lo[:, lay.qg] + steps.hi[:, lay.qg])
+        x0 = eqs.state_from_injections(pg, qg)[0]
+    g0 = eqs.gradient(x0, steps.weights, steps.total[:, 0], steps.total[:, 1])
     gmax = np.max(np.abs(g0), axis=1) if g0.shape[1] else np.ones(x0.shape[0])
     obj = np.clip(1.0 / np.maximum(gmax, 1e-300), SCALE_MIN, SCALE_MAX)
-    rows = _row_max(pp, _jacobian_data(pp, x0))
+    rows = _row_max(eqs, eqs.jacobian(x0))
     eq = np.clip(1.0 / np.maximum(rows, 1e-300), SCALE_MIN, SCALE_MAX)
     return obj, eq
 
@@ -338,6 +262,144 @@ class _LimitSlots:
         return active, bound
 
 
+@dataclass(frozen=True)
+class _Steps:
+    """The steps of one group as arrays, one row per step: the points (a variable whose
+    bounds coincide is its bound, as result_from_point takes it), the bounds, the weights
+    (p1, p2, p3 columns) and the requests (P, Q) [pu]."""
+
+    x: FloatArray
+    lo: FloatArray
+    hi: FloatArray
+    weights: tuple[FloatArray, FloatArray, FloatArray]
+    total: FloatArray
+
+    @classmethod
+    def of(cls, problems: list[DispatchProblem], outcomes: list[SolverOutcome]) -> _Steps:
+        x = np.array([np.asarray(o.x, dtype=float) for o in outcomes])
+        lo = np.array([p.x_lower for p in problems])
+        hi = np.array([p.x_upper for p in problems])
+        w = np.array([p.weights.as_tuple() for p in problems])
+        total = np.array([(p.p_total_pu, p.q_total_pu) for p in problems])
+        fixed = lo == hi
+        return cls(np.where(fixed, lo, x), lo, hi, (w[:, 0], w[:, 1], w[:, 2]), total)
+
+
+@dataclass(frozen=True)
+class _Checks:
+    """The independent checks of every step of a group: the verifying power flow's PCC
+    mismatch [pu] (inf where it does not converge), the bus voltages the optimiser's point
+    gives, the shared KKT check and the unscaled gradient it was given."""
+
+    mismatch: FloatArray
+    v: ComplexArray
+    kkt: KKTBatch
+    gradient: FloatArray
+
+
+def _check(eqs: ParkEquations, steps: _Steps, tol: float, x0: FloatArray | None) -> _Checks:
+    """The verifying power flow from the optimiser's voltages and the shared KKT checker, for
+    all steps at once."""
+    lay, x = eqs.layout, steps.x
+    vm, va = eqs.polar(x)
+    v = vm * np.exp(1j * va)
+    pg, qg = x[:, lay.pg], x[:, lay.qg]
+    pd, qd = x[:, lay.pd], x[:, lay.qd]
+    pf = solve_power_flow_batch(eqs.prepared.power_flow, eqs.injections(pg, qg), v0=v)
+    d = pf.delivered_pu
+    mismatch = np.where(pf.converged, np.maximum(np.abs(d.real - pd), np.abs(d.imag - qd)), np.inf)
+    sf, cs = _scaling(eqs, steps, x0)
+    g_unscaled = eqs.gradient(x, steps.weights, steps.total[:, 0], steps.total[:, 1])
+    pattern = eqs.jacobian_pattern
+    kkt = check_kkt_batch(
+        x,
+        steps.lo,
+        steps.hi,
+        eqs.constraints(x),
+        g_unscaled,
+        pattern.indptr,
+        pattern.indices,
+        eqs.jacobian(x),
+        sf,
+        cs,
+        active_tol=active_tol_for(tol),
+    )
+    return _Checks(mismatch, v, kkt, g_unscaled)
+
+
+def _status(
+    outcome: SolverOutcome, name: str, worst: float, mismatch: float, tols: dict[str, float]
+) -> tuple[SolverStatus, str]:
+    """The step's status and message (judge's rule: a reported optimum stands only if the
+    independent checks confirm it)."""
+    status = outcome.status
+    message = outcome.message or TERMINATION_MESSAGES[status]
+    if status is not SolverStatus.OPTIMAL:
+        return status, message
+    failed = []
+    if not worst <= tols["kkt"]:
+        failed.append(f"shared KKT check {worst:.1e} (tolerance {tols['kkt']:.0e})")
+    if not mismatch <= tols["power_flow_pu"]:
+        what = (
+            f"{mismatch:.1e} pu"
+            if np.isfinite(mismatch)
+            else "not available (no converged power flow)"
+        )
+        failed.append(
+            f"power-flow check of the PCC {what} (tolerance {tols['power_flow_pu']:.0e} pu)"
+        )
+    if failed:
+        status = SolverStatus.INACCURATE
+        message = (
+            f"{name} reports convergence, but the independent checks contradict it: "
+            + "; ".join(failed)
+            + ". Tighten --tol, or compare solvers (windcli compare)."
+        )
+    return status, message
+
+
+class _Limits:
+    """The verdict's active limits of every step (verdict.active_limits, vectorised): which
+    slots are active, their bounds, and the marginals of an optimal step
+    (objective_marginals: multipliers below the floor count as zero)."""
+
+    def __init__(self, pp: PreparedPark, steps: _Steps, checks: _Checks) -> None:
+        kkt = checks.kkt
+        floor = MARGINAL_FLOOR * np.max(np.abs(checks.gradient), axis=1, initial=0.0)
+        zl = np.where(np.abs(kkt.z_lower) > floor[:, None], kkt.z_lower, 0.0)
+        zu = np.where(np.abs(kkt.z_upper) > floor[:, None], kkt.z_upper, 0.0)
+        self.slots = slots = _LimitSlots(pp)
+        self.active, self.bound = slots.masks(steps.x, steps.lo, steps.hi)
+        self.marginal = np.where(slots.upper, zu[:, slots.var], zl[:, slots.var])
+
+    def of_step(
+        self, k: int, problem: DispatchProblem, x: FloatArray, ok: bool, infeasible: bool
+    ) -> list[Limit]:
+        """Step k's active limits with their marginals (an infeasible step's: those of the
+        least-infeasible point, verdict.infeasibility_marginals); none unless the step is
+        optimal or infeasible."""
+        if not (ok or infeasible):
+            return []
+        slots = self.slots
+        if ok:
+            m_k = self.marginal[k]
+        else:
+            zli, zui = infeasibility_marginals(problem, x)
+            m_k = np.where(slots.upper, zui[slots.var], zli[slots.var])
+        idx = np.flatnonzero(self.active[k])
+        marginal = m_k[idx]
+        return [
+            Limit(slots.kind[i], slots.where[i], b, z if fin else None)
+            for i, b, z, fin in zip(
+                idx.tolist(),
+                self.bound[k, idx].tolist(),
+                marginal.tolist(),
+                np.isfinite(marginal).tolist(),
+                strict=True,
+            )
+        ]
+
+
 def _judge_group(
     problems: list[DispatchProblem],
     outcomes: list[SolverOutcome],
@@ -349,182 +411,148 @@ def _judge_group(
     x0: FloatArray | None = None,
 ) -> list[DispatchResult]:
     """:func:`judge_batch` for steps of one prepared park, all in the batched scope (``x0``:
-    their initial points, when known)."""
+    their initial points, when known): the steps as arrays, the checks, the limits, then
+    each step's result."""
     pp = problems[0].prepared
-    park, lay = pp.park, pp.layout
-    base = park.s_mva
-    n_step = len(problems)
-    x = np.array([np.asarray(o.x, dtype=float) for o in outcomes])
-    lo = np.array([p.x_lower for p in problems])
-    hi = np.array([p.x_upper for p in problems])
-    w = np.array([p.weights.as_tuple() for p in problems])
-    total = np.array([(p.p_total_pu, p.q_total_pu) for p in problems])
-    # result_from_point: a variable whose bounds coincide is its bound
-    fixed = lo == hi
-    x = np.where(fixed, lo, x)
-    # the verifying power flow from the optimiser's voltages
-    vm, va = _polar(pp, x)
-    v = vm * np.exp(1j * va)
-    pg, qg = x[:, lay.pg], x[:, lay.qg]
-    pd, qd = x[:, lay.pd], x[:, lay.qd]
-    pf = solve_power_flow_batch(pp.power_flow, _injections(pp, pg, qg), v0=v)
-    d = pf.delivered_pu
-    mismatch = np.where(pf.converged, np.maximum(np.abs(d.real - pd), np.abs(d.imag - qd)), np.inf)
-    # the shared KKT checker
-    sf, cs = _scaling(pp, lo, hi, w, total, x0)
-    g_unscaled = _gradient(pp, x, w, total)
-    kkt: KKTBatch = check_kkt_batch(
-        x,
-        lo,
-        hi,
-        _eq_constraints(pp, x),
-        g_unscaled,
-        pp._jac.indptr,
-        pp._jac.indices,
-        _jacobian_data(pp, x),
-        sf,
-        cs,
-        active_tol=active_tol_for(tol),
-    )
-    # the park's view (result_from_point), all steps at once
-    nb = pp.net.n_bus
-    lam = np.array(
-        [
-            np.zeros(p.m_eq) if o.lam_eq is None else np.asarray(o.lam_eq, float)
-            for p, o in zip(problems, outcomes, strict=True)
-        ]
-    )
-    no_lam = ~np.any(lam, axis=1)
-    lam[no_lam] = kkt.lam_eq[no_lam]
-    lam_p = np.empty((n_step, nb))
-    lam_q = np.empty((n_step, nb))
-    lam_p[:, pp.order] = lam[:, :nb]
-    lam_q[:, pp.order] = lam[:, nb : 2 * nb]
-    loss = x[:, lay.loss]
-    terms_p = w[:, 0] * (pd - total[:, 0]) ** 2
-    terms_q = w[:, 1] * (qd - total[:, 1]) ** 2
-    losses_kw = np.sum(loss, axis=1) * base * 1e3
-    bus_v, bus_th = np.abs(v), np.angle(v)
-    tv = bus_v[:, park.turbine_bus]
-    p_mw, q_mvar = pg * base, qg * base
-    p_lim = lo[:, lay.pg] * base, hi[:, lay.pg] * base
-    q_lim = lo[:, lay.qg] * base, hi[:, lay.qg] * base
-    worst = kkt.worst
-    # the verdict's marginals (objective_marginals) and active limits, all steps at once
-    floor = MARGINAL_FLOOR * np.max(np.abs(g_unscaled), axis=1, initial=0.0)
-    zl = np.where(np.abs(kkt.z_lower) > floor[:, None], kkt.z_lower, 0.0)
-    zu = np.where(np.abs(kkt.z_upper) > floor[:, None], kkt.z_upper, 0.0)
-    slots = _LimitSlots(pp)
-    active, bound = slots.masks(x, lo, hi)
-    marg = np.where(slots.upper, zu[:, slots.var], zl[:, slots.var])
-    tols = check_tolerances(tol, base, met_tol_mw, met_tol_mvar)
-    nan = float("nan")
-    turbine_buses = park.turbine_bus_names()
+    eqs = ParkEquations(pp)
+    steps = _Steps.of(problems, outcomes)
+    checks = _check(eqs, steps, tol, x0)
+    limits = _Limits(pp, steps, checks)
+    tols = check_tolerances(tol, pp.park.s_mva, met_tol_mw, met_tol_mvar)
+    view = _ParkView(pp, problems, outcomes, steps, checks)
     out = []
     for k, (problem, outcome) in enumerate(zip(problems, outcomes, strict=True)):
         name = outcome.name or solver_name
-        status = outcome.status
-        message = outcome.message or TERMINATION_MESSAGES[status]
-        report = kkt.report(k)
-        if status is SolverStatus.OPTIMAL:  # judge: the status follows the independent checks
-            failed = []
-            wk = float(worst[k])
-            if not wk <= tols["kkt"]:
-                failed.append(f"shared KKT check {wk:.1e} (tolerance {tols['kkt']:.0e})")
-            mk = float(mismatch[k])
-            if not mk <= tols["power_flow_pu"]:
-                what = (
-                    f"{mk:.1e} pu" if np.isfinite(mk) else "not available (no converged power flow)"
-                )
-                failed.append(
-                    f"power-flow check of the PCC {what} (tolerance {tols['power_flow_pu']:.0e} pu)"
-                )
-            if failed:
-                status = SolverStatus.INACCURATE
-                message = (
-                    f"{name} reports convergence, but the independent checks contradict it: "
-                    + "; ".join(failed)
-                    + ". Tighten --tol, or compare solvers (windcli compare)."
-                )
+        status, message = _status(
+            outcome, name, float(checks.kkt.worst[k]), float(checks.mismatch[k]), tols
+        )
         ok = status is SolverStatus.OPTIMAL
         infeasible = status in _INFEASIBLE
-        limits: list[Limit] = []
-        if ok or infeasible:
-            if ok:
-                m_k = marg[k]
-            else:
-                zli, zui = infeasibility_marginals(problem, x[k])
-                m_k = np.where(slots.upper, zui[slots.var], zli[slots.var])
-            idx = np.flatnonzero(active[k])
-            marginal = m_k[idx]
-            limits = [
-                Limit(slots.kind[i], slots.where[i], b, z if fin else None)
-                for i, b, z, fin in zip(
-                    idx.tolist(),
-                    bound[k, idx].tolist(),
-                    marginal.tolist(),
-                    np.isfinite(marginal).tolist(),
-                    strict=True,
-                )
-            ]
-        pcc_p, pcc_q = float(pd[k] * base), float(qd[k] * base)
+        active = limits.of_step(k, problem, steps.x[k], ok, infeasible)
         verdict = assess(
-            pcc_p_mw=pcc_p if ok else nan,
-            pcc_q_mvar=pcc_q if ok else nan,
+            pcc_p_mw=view.pcc_p_mw[k] if ok else float("nan"),
+            pcc_q_mvar=view.pcc_q_mvar[k] if ok else float("nan"),
             request_p_mw=problem.request.p_mw,
             request_q_mvar=problem.request.q_mvar,
             control=None,
-            active=limits,
+            active=active,
             met_tol_mw=met_tol_mw,
             met_tol_mvar=met_tol_mvar,
             loss_weight=problem.weights.p3 > 0,
             infeasible=infeasible,
             n_running=int(np.count_nonzero(problem.running)),
         )
-        residuals = outcome.residuals if outcome.residuals is not None else None
-        if residuals is None:
-            residuals = _residuals_from_kkt(report)
-        terms = (float(terms_p[k]), float(terms_q[k]), float(w[k, 2] * loss[k] @ loss[k]))
         out.append(
-            DispatchResult(
-                status=status,
-                message=message,
-                solver=name,
-                park_name=park.name,
-                s_mva=base,
-                request=problem.request,
-                weights=problem.weights,
-                turbine_names=park.turbine_names,
-                turbine_buses=turbine_buses,
-                p_mw=p_mw[k],
-                q_mvar=q_mvar[k],
-                v_pu=tv[k],
-                p_min_mw=p_lim[0][k],
-                p_max_mw=p_lim[1][k],
-                q_min_mvar=q_lim[0][k],
-                q_max_mvar=q_lim[1][k],
-                pcc_p_mw=pcc_p,
-                pcc_q_mvar=pcc_q,
-                objective=float(outcome.objective),
-                objective_terms=terms,
-                line_losses_kw=float(losses_kw[k]),
-                bus_names=park.bus_names,
-                bus_v_pu=bus_v[k],
-                bus_theta_rad=bus_th[k],
-                lam_p_bus=lam_p[k],
-                lam_q_bus=lam_q[k],
-                iterations=int(outcome.iterations),
-                build_time_s=builds[k] + outcome.setup_time_s,
-                solve_time_s=float(outcome.solve_time_s),
-                residuals=residuals,
-                power_flow_mismatch_pu=float(mismatch[k]),
-                history=tuple(outcome.history or ()),
-                kkt=report,
-                extra=dict(outcome.extra),
-                verdict=verdict,
-                running=problem.running,
-                check_tolerances=dict(tols),
-                x=x[k].copy(),  # its own: a warm start may hand it to a solver
-            )
+            view.result(k, problem, outcome, name, status, message, verdict, builds[k], tols)
         )
     return out
+
+
+class _ParkView:
+    """What result_from_point reports of every step of a group, computed for all at once:
+    set-points, limits, voltages, the balance multipliers per bus, the objective's terms and
+    the line losses."""
+
+    def __init__(
+        self,
+        pp: PreparedPark,
+        problems: list[DispatchProblem],
+        outcomes: list[SolverOutcome],
+        steps: _Steps,
+        checks: _Checks,
+    ) -> None:
+        park, lay = pp.park, pp.layout
+        self.park = park
+        base = self.base = park.s_mva
+        x, lo, hi = steps.x, steps.lo, steps.hi
+        n_step, nb = x.shape[0], pp.net.n_bus
+        lam = np.array(
+            [
+                np.zeros(p.m_eq) if o.lam_eq is None else np.asarray(o.lam_eq, float)
+                for p, o in zip(problems, outcomes, strict=True)
+            ]
+        )
+        no_lam = ~np.any(lam, axis=1)
+        lam[no_lam] = checks.kkt.lam_eq[no_lam]
+        self.lam_p = np.empty((n_step, nb))
+        self.lam_q = np.empty((n_step, nb))
+        self.lam_p[:, pp.order] = lam[:, :nb]
+        self.lam_q[:, pp.order] = lam[:, nb : 2 * nb]
+        pd, qd = x[:, lay.pd], x[:, lay.qd]
+        w1, w2, w3 = steps.weights
+        total = steps.total
+        loss = x[:, lay.loss]
+        self.x = x
+        self.terms_p = w1 * (pd - total[:, 0]) ** 2
+        self.terms_q = w2 * (qd - total[:, 1]) ** 2
+        self.terms_l = [float(w3[k] * loss[k] @ loss[k]) for k in range(n_step)]
+        self.losses_kw = np.sum(loss, axis=1) * base * 1e3
+        self.bus_v, self.bus_th = np.abs(checks.v), np.angle(checks.v)
+        self.tv = self.bus_v[:, park.turbine_bus]
+        self.p_mw, self.q_mvar = x[:, lay.pg] * base, x[:, lay.qg] * base
+        self.p_lim = lo[:, lay.pg] * base, hi[:, lay.pg] * base
+        self.q_lim = lo[:, lay.qg] * base, hi[:, lay.qg] * base
+        self.pcc_p_mw = [float(v) for v in pd * base]
+        self.pcc_q_mvar = [float(v) for v in qd * base]
+        self.kkt = checks.kkt
+        self.mismatch = checks.mismatch
+        self.turbine_buses = park.turbine_bus_names()
+
+    def result(
+        self,
+        k: int,
+        problem: DispatchProblem,
+        outcome: SolverOutcome,
+        name: str,
+        status: SolverStatus,
+        message: str,
+        verdict: Verdict,
+        build_s: float,
+        tols: dict[str, float],
+    ) -> DispatchResult:
+        """Step k's DispatchResult."""
+        park, base = self.park, self.base
+        report = self.kkt.report(k)
+        residuals = outcome.residuals
+        if residuals is None:
+            residuals = _residuals_from_kkt(report)
+        return DispatchResult(
+            status=status,
+            message=message,
+            solver=name,
+            park_name=park.name,
+            s_mva=base,
+            request=problem.request,
+            weights=problem.weights,
+            turbine_names=park.turbine_names,
+            turbine_buses=self.turbine_buses,
+            p_mw=self.p_mw[k],
+            q_mvar=self.q_mvar[k],
+            v_pu=self.tv[k],
+            p_min_mw=self.p_lim[0][k],
+            p_max_mw=self.p_lim[1][k],
+            q_min_mvar=self.q_lim[0][k],
+            q_max_mvar=self.q_lim[1][k],
+            pcc_p_mw=self.pcc_p_mw[k],
+            pcc_q_mvar=self.pcc_q_mvar[k],
+            objective=float(outcome.objective),
+            objective_terms=(float(self.terms_p[k]), float(self.terms_q[k]), self.terms_l[k]),
+            line_losses_kw=float(self.losses_kw[k]),
+            bus_names=park.bus_names,
+            bus_v_pu=self.bus_v[k],
+            bus_theta_rad=self.bus_th[k],
+            lam_p_bus=self.lam_p[k],
+            lam_q_bus=self.lam_q[k],
+            iterations=int(outcome.iterations),
+            build_time_s=build_s + outcome.setup_time_s,
+            solve_time_s=float(outcome.solve_time_s),
+            residuals=residuals,
+            power_flow_mismatch_pu=float(self.mismatch[k]),
+            history=tuple(outcome.history or ()),
+            kkt=report,
+            extra=dict(outcome.extra),
+            verdict=verdict,
+            running=problem.running,
+            check_tolerances=dict(tols),
+            x=self.x[k].copy(),  # its own: a warm start may hand it to a solver
+        )

@@ -50,7 +50,7 @@ import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
 
-from windcli.core.types import ComplexArray, FloatArray, IntArray
+from windcli.core.types import BoolArray, ComplexArray, FloatArray, IntArray
 from windcli.network.forms import Pattern, VoltageForm
 from windcli.network.park import Park
 from windcli.network.powerflow import PowerFlowModel
@@ -194,6 +194,38 @@ class PreparedPark:
         if not self.thevenin:
             return None
         return int(np.flatnonzero(self.free == self.pcc_bus)[0])
+
+    # ---- the fixed structure of eqs. (2)-(5), read only, for evaluators of many points
+    # (windcli/dispatch/evaluate.py)
+    @property
+    def jacobian_pattern(self) -> Pattern:
+        """The Jacobian's fixed CSR pattern; its triplets are ``[Re, Re, Im, Im]`` of (d/dtheta,
+        d/d|V|) of the kept power-form triplets, ``-Re`` of the kept loss-form triplets, then
+        :attr:`jacobian_constants`."""
+        return self._jac
+
+    @property
+    def hessian_pattern(self) -> Pattern:
+        """The Lagrangian Hessian's fixed CSR pattern (network part, then the objective's
+        diagonal from ``layout.pd`` on)."""
+        return self._hess
+
+    @property
+    def jacobian_kept(self) -> tuple[BoolArray, BoolArray]:
+        """Which triplets of :meth:`VoltageForm.jacobian_triplets` of the power form and of the
+        loss form enter the Jacobian (those whose bus is free)."""
+        return self._s_keep, self._l_keep
+
+    @property
+    def hessian_kept(self) -> BoolArray:
+        """Which triplets of both forms' :meth:`VoltageForm.hessian_triplets` (power form
+        first) enter the Hessian (both buses free)."""
+        return self._h_keep
+
+    @property
+    def jacobian_constants(self) -> FloatArray:
+        """The Jacobian's constant entries: -C_g (P, Q), +1 for P_d, Q_d and each loss."""
+        return self._jac_const
 
     def problem(
         self,
@@ -461,6 +493,34 @@ class PreparedPark:
         self._hess_sign_one = np.where(flip, -self._hess_sign, self._hess_sign)
 
 
+def objective_gradient(
+    x: FloatArray,
+    layout: Layout | _Slices,
+    weights: tuple[Any, Any, Any],
+    p_total_pu: Any,
+    q_total_pu: Any,
+) -> FloatArray:
+    """The gradient of eq. (1) at one point ``x`` (n,) or at k points (k, n): the weights
+    (p1, p2, p3) and the requests [pu] are numbers or (k,) arrays. The only non-zeros are
+    2 p1 (P_d - P_total), 2 p2 (Q_d - Q_total) and 2 p3 L_k."""
+    lay = layout
+    p1, p2, p3 = weights
+    g = np.zeros_like(x)
+    g[..., lay.pd] = 2.0 * p1 * (x[..., lay.pd] - p_total_pu)
+    g[..., lay.qd] = 2.0 * p2 * (x[..., lay.qd] - q_total_pu)
+    g[..., lay.loss] = 2.0 * np.asarray(p3)[..., None] * x[..., lay.loss]
+    return g
+
+
+def objective_hessian_diagonal(layout: Layout, weights: Weights) -> FloatArray:
+    """The diagonal of eq. (1)'s Hessian (n,): 2 p1 at P_d, 2 p2 at Q_d, 2 p3 at each loss."""
+    hdiag = np.zeros(layout.n)
+    hdiag[layout.pd] = 2.0 * weights.p1
+    hdiag[layout.qd] = 2.0 * weights.p2
+    hdiag[layout.loss] = 2.0 * weights.p3
+    return hdiag
+
+
 def _delivery_at_pcc(sbus: VoltageForm, adm: Any, pcc: int, slack: int, nb: int) -> VoltageForm:
     """The bus-injection form with the source bus's row replaced by minus the power entering
     Z_th at the PCC, so that the delivered-power row ``P_d + Re(row) = 0`` measures P_d at the
@@ -569,11 +629,7 @@ class DispatchProblem:
         lo[lay.pg], hi[lay.pg] = self.p_min_pu, self.p_max_pu  # (6)
         lo[lay.qg], hi[lay.qg] = self.q_min_pu, self.q_max_pu  # (7)
         self._lo, self._hi = lo, hi
-        hdiag = np.zeros(lay.n)
-        hdiag[lay.pd] = 2.0 * weights.p1
-        hdiag[lay.qd] = 2.0 * weights.p2
-        hdiag[lay.loss] = 2.0 * weights.p3
-        self._obj_hess_diag = hdiag
+        self._obj_hess_diag = objective_hessian_diagonal(lay, weights)
         #: the last point's (x, terms, |V_a|, |V_b|, |V_a||V_b|) (:meth:`_network`): the line
         #: search's accepted point is where the Jacobian, and next the Hessian, are evaluated
         self._net_cache: (
@@ -663,12 +719,13 @@ class DispatchProblem:
         return float(w.p1 * dp**2 + w.p2 * dq**2 + w.p3 * loss @ loss)
 
     def gradient(self, x: FloatArray) -> FloatArray:
-        lay, w = self.prepared._slices, self.weights
-        g = np.zeros(lay.n)
-        g[lay.pd] = 2.0 * w.p1 * (x[lay.pd] - self.p_total_pu)
-        g[lay.qd] = 2.0 * w.p2 * (x[lay.qd] - self.q_total_pu)
-        g[lay.loss] = 2.0 * w.p3 * x[lay.loss]
-        return g
+        return objective_gradient(
+            x[: self.layout.n],
+            self.prepared._slices,
+            self.weights.as_tuple(),
+            self.p_total_pu,
+            self.q_total_pu,
+        )
 
     def _polar(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
         lay = self.prepared._slices
