@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from windcli.dispatch.evaluate import ParkEquations
+from windcli.dispatch.evaluate import Objective, ParkEquations
 from windcli.dispatch.problem import PreparedPark, Request, Weights, objective_hessian_diagonal
 from windcli.network.generate import generate_park_doc
 from windcli.network.park import load_park, park_from_dict
@@ -46,7 +46,7 @@ def test_rows_are_the_single_problems_bit_for_bit(name: str) -> None:
     q_total = np.array([pb.q_total_pu for pb in problems])
     c = eqs.constraints(x)
     jac = eqs.jacobian(x)
-    g = eqs.gradient(x, weights, p_total, q_total)
+    g = eqs.gradient(x, Objective(*weights, p_total, q_total))
     for k, pb in enumerate(problems):
         diag = objective_hessian_diagonal(pp.layout, pb.weights)[pp.layout.pd :]
         hess = eqs.hessian(x[k : k + 1], np.array([0.7]), lam[k : k + 1], diag)[0]

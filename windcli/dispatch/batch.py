@@ -23,7 +23,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from windcli.core.types import FloatArray, IntArray
-from windcli.dispatch.evaluate import ParkEquations, pattern_rows_cols
+from windcli.dispatch.evaluate import Objective, ParkEquations, pattern_rows_cols
 from windcli.dispatch.problem import PreparedPark, Request, Weights, objective_hessian_diagonal
 from windcli.dispatch.solvers.base import SolveOptions, SolverOutcome
 from windcli.resource.availability import Availability
@@ -173,16 +173,17 @@ class BatchDispatchProblem:
         (:meth:`~windcli.dispatch.evaluate.ParkEquations.state_from_injections`)."""
         return self.equations.state_from_injections(pg, qg)[0]
 
+    def _objective(self, blocks: IntArray) -> Objective:
+        """Eq. (1) of the blocks: the batch's weights, the blocks' requests."""
+        p1, p2, p3 = self._weights
+        return Objective(p1, p2, p3, self.p_total_pu[blocks], self.q_total_pu[blocks])
+
     def objective(self, x: FloatArray, blocks: IntArray) -> FloatArray:
         """Eq. (1) per block [pu^2]."""
-        return self.equations.objective(
-            x, self._weights, self.p_total_pu[blocks], self.q_total_pu[blocks]
-        )
+        return self.equations.objective(x, self._objective(blocks))
 
     def gradient(self, x: FloatArray, blocks: IntArray) -> FloatArray:
-        return self.equations.gradient(
-            x, self._weights, self.p_total_pu[blocks], self.q_total_pu[blocks]
-        )
+        return self.equations.gradient(x, self._objective(blocks))
 
     def eq_constraints(self, x: FloatArray, blocks: IntArray) -> FloatArray:
         """Power balances (2)-(5), delivered-power and line-loss definitions, per block."""

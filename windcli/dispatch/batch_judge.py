@@ -44,7 +44,7 @@ import numpy.typing as npt
 
 from windcli.core.status import TERMINATION_MESSAGES, SolverStatus
 from windcli.core.types import ComplexArray, FloatArray
-from windcli.dispatch.evaluate import ParkEquations
+from windcli.dispatch.evaluate import Objective, ParkEquations
 from windcli.dispatch.problem import DispatchProblem, PreparedPark
 from windcli.dispatch.result import DispatchResult
 from windcli.dispatch.solve import (
@@ -206,7 +206,7 @@ def _scaling(
         pg = 0.5 * (steps.lo[:, lay.pg] + steps.hi[:, lay.pg])
         qg = 0.5 * (steps.lo[:, lay.qg] + steps.hi[:, lay.qg])
         x0 = eqs.state_from_injections(pg, qg)[0]
-    g0 = eqs.gradient(x0, steps.weights, steps.total[:, 0], steps.total[:, 1])
+    g0 = eqs.gradient(x0, steps.objective)
     gmax = np.max(np.abs(g0), axis=1) if g0.shape[1] else np.ones(x0.shape[0])
     obj = np.clip(1.0 / np.maximum(gmax, 1e-300), SCALE_MIN, SCALE_MAX)
     rows = _row_max(eqs, eqs.jacobian(x0))
@@ -274,6 +274,11 @@ class _Steps:
     weights: tuple[FloatArray, FloatArray, FloatArray]
     total: FloatArray
 
+    @property
+    def objective(self) -> Objective:
+        """Eq. (1) of every step."""
+        return Objective(*self.weights, self.total[:, 0], self.total[:, 1])
+
     @classmethod
     def of(cls, problems: list[DispatchProblem], outcomes: list[SolverOutcome]) -> _Steps:
         x = np.array([np.asarray(o.x, dtype=float) for o in outcomes])
@@ -309,7 +314,7 @@ def _check(eqs: ParkEquations, steps: _Steps, tol: float, x0: FloatArray | None)
     d = pf.delivered_pu
     mismatch = np.where(pf.converged, np.maximum(np.abs(d.real - pd), np.abs(d.imag - qd)), np.inf)
     sf, cs = _scaling(eqs, steps, x0)
-    g_unscaled = eqs.gradient(x, steps.weights, steps.total[:, 0], steps.total[:, 1])
+    g_unscaled = eqs.gradient(x, steps.objective)
     pattern = eqs.jacobian_pattern
     kkt = check_kkt_batch(
         x,

@@ -202,6 +202,33 @@ def _structure(pp: PreparedPark) -> _Structure:
     return st
 
 
+@dataclass(frozen=True)
+class Objective:
+    """Eq. (1) of k steps: the weights p1, p2, p3 (numbers, or (k,) arrays for steps of
+    several weights) and the requests P_total, Q_total (k,) [pu]."""
+
+    p1: FloatArray | float
+    p2: FloatArray | float
+    p3: FloatArray | float
+    p_total_pu: FloatArray
+    q_total_pu: FloatArray
+
+    def value(self, x: FloatArray, layout: Layout) -> FloatArray:
+        """f at each point of ``x`` (k, n) [pu^2]: the losses' sum of squares per row by
+        ``np.sum`` (the serial problem's dot product differs in the last bits; module
+        docstring)."""
+        dp = x[:, layout.pd] - self.p_total_pu
+        dq = x[:, layout.qd] - self.q_total_pu
+        loss = x[:, layout.loss]
+        return np.asarray(self.p1 * dp**2 + self.p2 * dq**2 + self.p3 * np.sum(loss * loss, axis=1))
+
+    def gradient(self, x: FloatArray, layout: Layout) -> FloatArray:
+        """The gradient of f at each point, (k, n)
+        (:func:`~windcli.dispatch.problem.objective_gradient`)."""
+        weights = (self.p1, self.p2, self.p3)
+        return objective_gradient(x, layout, weights, self.p_total_pu, self.q_total_pu)
+
+
 class ParkEquations:
     """Eqs. (1)-(5) of ``prepared``'s park at k points at once (module docstring).
 
@@ -330,32 +357,13 @@ class ParkEquations:
         vals = np.concatenate([a.T for a in (*sp_, *lp_, obj)])
         return np.asarray((self._hess_sum @ vals).T)
 
-    def objective(
-        self,
-        x: FloatArray,
-        weights: tuple[FloatArray | float, FloatArray | float, FloatArray | float],
-        p_total_pu: FloatArray,
-        q_total_pu: FloatArray,
-    ) -> FloatArray:
-        """Eq. (1) at each point [pu^2] (k,); the weights (p1, p2, p3) numbers or (k,) arrays,
-        the requests (k,) [pu]."""
-        lay = self.layout
-        p1, p2, p3 = weights
-        dp = x[:, lay.pd] - p_total_pu
-        dq = x[:, lay.qd] - q_total_pu
-        loss = x[:, lay.loss]
-        return np.asarray(p1 * dp**2 + p2 * dq**2 + p3 * np.sum(loss * loss, axis=1))
+    def objective(self, x: FloatArray, f: Objective) -> FloatArray:
+        """Eq. (1) ``f`` at each point [pu^2], (k,)."""
+        return f.value(x, self.layout)
 
-    def gradient(
-        self,
-        x: FloatArray,
-        weights: tuple[FloatArray | float, FloatArray | float, FloatArray | float],
-        p_total_pu: FloatArray,
-        q_total_pu: FloatArray,
-    ) -> FloatArray:
-        """The gradient of eq. (1) at each point, (k, n)
-        (:func:`~windcli.dispatch.problem.objective_gradient`)."""
-        return objective_gradient(x, self.layout, weights, p_total_pu, q_total_pu)
+    def gradient(self, x: FloatArray, f: Objective) -> FloatArray:
+        """The gradient of eq. (1) ``f`` at each point, (k, n)."""
+        return f.gradient(x, self.layout)
 
     def injections(self, pg: FloatArray, qg: FloatArray) -> ComplexArray:
         """Each bus's net injection (k, n_bus) [pu] from turbine injections (k, n_turbine):

@@ -566,6 +566,11 @@ class DispatchProblem:
     prepared : PreparedPark, optional
         The park's prepared parts (:meth:`prepare`); built here when not given.
 
+    The park's equations at k points are :class:`~windcli.dispatch.evaluate.ParkEquations`;
+    this problem's equalities, Jacobian, Hessian and gradient are its k = 1 row to the bit
+    (tests/test_evaluate.py), computed here by one gather per call instead, for the serial
+    interior point method's speed (windcli/dispatch/evaluate.py says why, and what differs).
+
     Attributes
     ----------
     p_min_pu, p_max_pu, q_min_pu, q_max_pu : array

@@ -253,23 +253,35 @@ class BatchPowerFlowResult:
     delivered_pu: ComplexArray
 
 
-def _solve_batch(
+def solve_power_flow_batch(
     model: PowerFlowModel,
     s_spec_pu: ComplexArray,
+    *,
     v0: ComplexArray | None = None,
     tol_pu: float = 1e-12,
     max_iter: int = 30,
 ) -> BatchPowerFlowResult:
-    """:meth:`PowerFlowModel.solve` for every row of ``s_spec_pu`` (and of ``v0``) at once.
+    """Newton-Raphson power flows of one park for many injections at once.
 
-    Each case takes the Newton steps :meth:`PowerFlowModel.solve` takes for it and stops where
-    that stops (converged, iteration limit, singular Jacobian, non-finite step or mismatch): the
-    cases still running share one linear solve per iteration (batched dense LU up to
-    :data:`DENSE_NEWTON_MAX` unknowns, the static-order sparse LU of
+    Parameters
+    ----------
+    model : PowerFlowModel
+        The park's power-flow model (its Jacobian pattern is shared by every case).
+    s_spec_pu : array of complex, shape (cases, n_bus)
+        Net injection of every bus per case [pu], as :meth:`PowerFlowModel.solve` takes it.
+    v0 : array of complex, shape (cases, n_bus), optional
+        Initial voltages per case (flat start by default).
+    tol_pu, max_iter : float, int
+        As :meth:`PowerFlowModel.solve`, applied to each case.
+
+    Each case is what ``model.solve(s_spec_pu[k], v0=v0[k])`` gives, to rounding (the LU
+    differs, not the equations): each case takes the Newton steps :meth:`PowerFlowModel.solve`
+    takes for it and stops where that stops (converged, iteration limit, singular Jacobian,
+    non-finite step or mismatch); the cases still running share one linear solve per iteration
+    (batched dense LU up to :data:`DENSE_NEWTON_MAX` unknowns, the static-order sparse LU of
     windcli/core/static_lu.py above). A case whose shared solve fails, is not finite or (no
     pivoting) is not solved to round-off is solved alone with the serial ``spsolve``, as
     :meth:`PowerFlowModel.solve` solves it.
-    Results equal the serial ones to rounding (the LU differs, not the equations).
     """
     park, pq, slack = model.park, model.pq, model.slack
     nb = model.net.n_bus
@@ -382,29 +394,3 @@ def _static_lu(model: PowerFlowModel) -> StaticLU:
         lu = StaticLU(rows, p.indices, p.shape[0])
         _STATIC_LU[model] = lu
     return lu
-
-
-def solve_power_flow_batch(
-    model: PowerFlowModel,
-    s_spec_pu: ComplexArray,
-    *,
-    v0: ComplexArray | None = None,
-    tol_pu: float = 1e-12,
-    max_iter: int = 30,
-) -> BatchPowerFlowResult:
-    """Newton-Raphson power flows of one park for many injections at once.
-
-    Parameters
-    ----------
-    model : PowerFlowModel
-        The park's power-flow model (its Jacobian pattern is shared by every case).
-    s_spec_pu : array of complex, shape (cases, n_bus)
-        Net injection of every bus per case [pu], as :meth:`PowerFlowModel.solve` takes it.
-    v0 : array of complex, shape (cases, n_bus), optional
-        Initial voltages per case (flat start by default).
-    tol_pu, max_iter : float, int
-        As :meth:`PowerFlowModel.solve`, applied to each case.
-
-    Each case is what ``model.solve(s_spec_pu[k], v0=v0[k])`` gives, to rounding.
-    """
-    return _solve_batch(model, s_spec_pu, v0, tol_pu, max_iter)
