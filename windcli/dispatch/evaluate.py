@@ -172,12 +172,10 @@ def _jacobian_sum(pp: PreparedPark) -> sp.csr_matrix:
 
 @dataclass(frozen=True)
 class _Structure:
-    """What :class:`ParkEquations` needs of a prepared park beyond its own members (the row
-    sums, the shared phasors' pairs, the derivatives' slot sums): fixed, built once per
+    """What :class:`ParkEquations` needs of a prepared park beyond its own members (the
+    shared phasors' pairs, the derivatives' slot sums): fixed, built once per
     prepared park (a few ms) and shared, read only, by every evaluator of it."""
 
-    s_rows: sp.csr_matrix
-    l_rows: sp.csr_matrix
     loss_pairs: npt.NDArray[np.int64] | None
     cg: sp.csr_matrix
     jac_sum: sp.csr_matrix
@@ -191,8 +189,6 @@ def _structure(pp: PreparedPark) -> _Structure:
     st = _STRUCTURES.get(pp)
     if st is None:
         st = _Structure(
-            s_rows=bf.row_sum_matrix(pp.sbus),
-            l_rows=bf.row_sum_matrix(pp.loss),
             loss_pairs=bf.shared_pairs(pp.sbus, pp.loss),
             cg=sp.csr_matrix(pp.cg),
             jac_sum=_jacobian_sum(pp),
@@ -248,7 +244,7 @@ class ParkEquations:
         self.layout: Layout = pp.layout
         self._nbus = pp.net.n_bus
         st = _structure(pp)
-        self._s_rows, self._l_rows, self._loss_pairs = st.s_rows, st.l_rows, st.loss_pairs
+        self._loss_pairs = st.loss_pairs
         self._cg, self._jac_sum, self._hess_sum = st.cg, st.jac_sum, st.hess_sum
         self._at: tuple[FloatArray, FloatArray, FloatArray, ComplexArray, ComplexArray] | None = (
             None
@@ -311,12 +307,12 @@ class ParkEquations:
         """Power balances (2)-(5), delivered-power and line-loss definitions, (k, m)."""
         lay, pp = self.layout, self.prepared
         vm, va, ts, tl = self.terms(x)
-        s = bf.value(pp.sbus, self._s_rows, vm, va, ts)[:, pp.order]
+        s = pp.sbus.value(vm, va, ts)[:, pp.order]
         gp = s.real - np.asarray(self._cg @ x[:, lay.pg].T).T
         gq = s.imag - np.asarray(self._cg @ x[:, lay.qg].T).T
         gp[:, -1] += x[:, lay.pd]
         gq[:, -1] += x[:, lay.qd]
-        gl = x[:, lay.loss] - bf.value(pp.loss, self._l_rows, vm, va, tl).real
+        gl = x[:, lay.loss] - pp.loss.value(vm, va, tl).real
         return np.hstack([gp, gq, gl])
 
     def jacobian(self, x: FloatArray) -> FloatArray:
@@ -390,8 +386,8 @@ class ParkEquations:
         x[:, lay.va] = np.where(conv[:, None], pf.theta_rad[:, pp.free], 0.0)
         x[:, lay.vm] = np.where(conv[:, None], pf.v_pu[:, pp.free], 1.0)
         vm, va = self.polar(x)
-        s = bf.value(pp.sbus, self._s_rows, vm, va)
+        s = pp.sbus.value(vm, va)
         x[:, lay.pd] = -s[:, pp.slack].real
         x[:, lay.qd] = -s[:, pp.slack].imag
-        x[:, lay.loss] = bf.value(pp.loss, self._l_rows, vm, va).real
+        x[:, lay.loss] = pp.loss.value(vm, va).real
         return x, conv

@@ -4,16 +4,14 @@ are evaluated for many operating points at once (k points: the blocks of a batch
 The forms' methods take any leading shape (``vm``, ``va`` of shape (k, n_bus) give the values
 with a leading axis k, in the same term order, so the triplets go into the same fixed patterns):
 :func:`terms`, :func:`jacobian_values`, :func:`hessian_values`, :func:`jacobian_parts` and
-:func:`hessian_parts` here are those methods. What is batch-only: the row sums as a sparse
-matrix (:func:`row_sum_matrix`, :func:`value`) and the phasors shared by the power and loss forms
-(:func:`shared_pairs`, :func:`terms_shared`).
+:func:`hessian_parts` here are those methods. What is batch-only: the phasors shared by the
+power and loss forms (:func:`shared_pairs`, :func:`terms_shared`).
 """
 
 from __future__ import annotations
 
 import numpy as np
 import numpy.typing as npt
-import scipy.sparse as sp
 
 from windcli.core.types import ComplexArray, FloatArray
 from windcli.network.forms import VoltageForm
@@ -23,12 +21,6 @@ jacobian_values = VoltageForm.jacobian_values
 jacobian_parts = VoltageForm.jacobian_parts
 hessian_values = VoltageForm.hessian_values
 hessian_parts = VoltageForm.hessian_parts
-
-
-def row_sum_matrix(form: VoltageForm) -> sp.csr_matrix:
-    """(n_rows, n_terms) 0/1 matrix: F = terms @ M.T sums each row's terms."""
-    nt = form.row.size
-    return sp.csr_matrix((np.ones(nt), (form.row, np.arange(nt))), shape=(form.n_rows, nt))
 
 
 def shared_pairs(form: VoltageForm, other: VoltageForm) -> npt.NDArray[np.int64] | None:
@@ -69,16 +61,3 @@ def _unit_phasor(angle_rad: FloatArray) -> ComplexArray:
     np.cos(angle_rad, out=out.real)
     np.sin(angle_rad, out=out.imag)
     return out
-
-
-def value(
-    form: VoltageForm,
-    rows: sp.csr_matrix,
-    vm: FloatArray,
-    va: FloatArray,
-    t: ComplexArray | None = None,
-) -> ComplexArray:
-    """F_r for every point, shape (k, n_rows); ``rows`` is :func:`row_sum_matrix` of form
-    (``t``: the form's terms at vm, va, when known)."""
-    t = form.terms(vm, va) if t is None else t
-    return np.asarray((rows @ t.T).T)

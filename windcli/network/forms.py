@@ -60,7 +60,9 @@ def bin_sums(index: IntArray, weights: FloatArray, size: int) -> FloatArray:
     lead = weights.shape[:-1]
     n_case = int(np.prod(lead))
     idx = (index[None, :] + size * np.arange(n_case)[:, None]).ravel()
-    out = np.bincount(idx, weights=weights.reshape(n_case, -1).ravel(), minlength=n_case * size)
+    out = np.bincount(
+        idx, weights=weights.reshape(n_case, weights.shape[-1]).ravel(), minlength=n_case * size
+    )
     return np.asarray(out, dtype=np.float64).reshape(*lead, size)
 
 
@@ -178,11 +180,29 @@ class VoltageForm:
         a, b = self.a, self.b
         return vm[..., a] * vm[..., b] * self.yc * np.exp(1j * (va[..., a] - va[..., b]))
 
+    @cached_property
+    def row_sums(self) -> sp.csr_matrix:
+        """(n_rows, n_terms) 0/1 matrix whose product with term values sums each row's terms
+        in term order (the order of ``np.bincount(row, values)``, from +0; a product with 1.0
+        is exact, so the same sums bit for bit; for many points at a fraction of the cost)."""
+        nt = self.row.size
+        return sp.csr_matrix((np.ones(nt), (self.row, np.arange(nt))), shape=(self.n_rows, nt))
+
     def value(self, vm: FloatArray, va: FloatArray, t: ComplexArray | None = None) -> ComplexArray:
-        """F_r of every row (``t``: the :meth:`terms` at vm, va, when known)."""
+        """F_r of every row (``t``: the :meth:`terms` at vm, va, when known). The real and
+        imaginary parts are summed apart, as real numbers (a non-finite part of a term stays in
+        its own part), by np.bincount for one point and by :attr:`row_sums` for many: the same
+        sums in the same order."""
         t = self.terms(vm, va) if t is None else t
-        n = self.n_rows
-        return bin_sums(self.row, t.real, n) + 1j * bin_sums(self.row, t.imag, n)
+        if t.ndim == 1:  # one point: np.bincount costs less than a sparse product
+            n = self.n_rows
+            return bin_sums(self.row, t.real, n) + 1j * bin_sums(self.row, t.imag, n)
+        rows = self.row_sums
+        lead = t.shape[:-1]
+        flat = t.reshape(-1, t.shape[-1])
+        re = np.asarray((rows @ flat.real.T).T)
+        im = np.asarray((rows @ flat.imag.T).T)
+        return (re + 1j * im).reshape(*lead, self.n_rows)
 
     # ---- first derivatives as triplets: (row, bus, d/dtheta_bus, d/d|V|_bus)
     def jacobian_values(
