@@ -272,14 +272,8 @@ class ParkEquations:
 
     def polar(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
         """|V| and angle of every bus of the network at each point, (k, n_bus) each [pu, rad]
-        (the slack's fixed)."""
-        pp, lay = self.prepared, self.layout
-        k = x.shape[0]
-        vm = np.empty((k, self._nbus))
-        va = np.empty((k, self._nbus))
-        vm[:, pp.free], va[:, pp.free] = x[:, lay.vm], x[:, lay.va]
-        vm[:, pp.slack], va[:, pp.slack] = pp.park.grid_v_pu, pp.park.grid_theta_rad
-        return vm, va
+        (the slack's fixed; :meth:`PreparedPark.polar`)."""
+        return self.prepared.polar(x)
 
     def terms(self, x: FloatArray) -> tuple[FloatArray, FloatArray, ComplexArray, ComplexArray]:
         """|V|, angles and the terms of the power and loss forms at ``x``: those of the last
@@ -385,9 +379,5 @@ class ParkEquations:
         conv = pf.converged
         x[:, lay.va] = np.where(conv[:, None], pf.theta_rad[:, pp.free], 0.0)
         x[:, lay.vm] = np.where(conv[:, None], pf.v_pu[:, pp.free], 1.0)
-        vm, va = self.polar(x)
-        s = pp.sbus.value(vm, va)
-        x[:, lay.pd] = -s[:, pp.slack].real
-        x[:, lay.qd] = -s[:, pp.slack].imag
-        x[:, lay.loss] = pp.loss.value(vm, va).real
+        pp.complete_state(x)
         return x, conv

@@ -195,6 +195,27 @@ class PreparedPark:
             return None
         return int(np.flatnonzero(self.free == self.pcc_bus)[0])
 
+    def polar(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """|V| and angle of every bus of :attr:`net` at a point ``x`` (n,) or at k points
+        (k, n), the slack's fixed: shape (..., n_bus) each [pu, rad]."""
+        lay = self._slices
+        shape = (*x.shape[:-1], self.net.n_bus)
+        vm = np.empty(shape)
+        va = np.empty(shape)
+        vm[..., self.free], va[..., self.free] = x[..., lay.vm], x[..., lay.va]
+        vm[..., self.slack], va[..., self.slack] = self.park.grid_v_pu, self.park.grid_theta_rad
+        return vm, va
+
+    def complete_state(self, x: FloatArray) -> None:
+        """Write P_d, Q_d and the line losses of a point (n,) or of k points (k, n) from their
+        voltages and angles (the delivered-power and loss equalities met exactly)."""
+        lay = self._slices
+        vm, va = self.polar(x)
+        s = self.sbus.value(vm, va)
+        x[..., lay.pd] = -s[..., self.slack].real
+        x[..., lay.qd] = -s[..., self.slack].imag
+        x[..., lay.loss] = self.loss.value(vm, va).real
+
     # ---- the fixed structure of eqs. (2)-(5), read only, for evaluators of many points
     # (windcli/dispatch/evaluate.py)
     @property
@@ -708,11 +729,7 @@ class DispatchProblem:
         else:  # flat start
             x[lay.va] = 0.0
             x[lay.vm] = 1.0
-        vm, va = self._polar(x)
-        s = self.sbus.value(vm, va)
-        x[lay.pd] = -s[self.slack].real
-        x[lay.qd] = -s[self.slack].imag
-        x[lay.loss] = self.loss.value(vm, va).real
+        self.prepared.complete_state(x)
         return x
 
     def objective(self, x: FloatArray) -> float:
@@ -733,12 +750,7 @@ class DispatchProblem:
         )
 
     def _polar(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
-        lay = self.prepared._slices
-        vm = np.empty(self.net.n_bus)
-        va = np.empty(self.net.n_bus)
-        vm[self.free], va[self.free] = x[lay.vm], x[lay.va]
-        vm[self.slack], va[self.slack] = self.park.grid_v_pu, self.park.grid_theta_rad
-        return vm, va
+        return self.prepared.polar(x)
 
     def _network(self, x: FloatArray) -> tuple[ComplexArray, FloatArray, FloatArray, FloatArray]:
         """(terms of both forms, |V_a|, |V_b|, |V_a||V_b| per term) at ``x``
