@@ -143,7 +143,7 @@ def resolve_availability(
     return Availability.for_park(
         park,
         p_max,
-        "--wind (turbine model: " + ", ".join(sorted(set(park.turbine_model))) + ")",
+        "--wind (turbine model: " + ", ".join(park_fleet(park).model_names) + ")",
         stopped=stopped,
         wind_ms=wind,
     )

@@ -16,33 +16,14 @@ References
 from __future__ import annotations
 
 import math
-from typing import Protocol
 
 import numpy as np
 import numpy.typing as npt
 
 from windcli.core.types import FloatArray
+from windcli.turbine.parameters import TurbineModel
 
 ArrayLike = npt.ArrayLike
-
-
-class RotorData(Protocol):
-    """The rotor and generator data eqs. (10)-(16) read: what a
-    :class:`windcli.turbine.model.TurbineModel` provides (a Protocol, so that these pure
-    functions sit below the model file, which calibrates its rotor radius with them)."""
-
-    @property
-    def rotor_radius_m(self) -> float: ...
-    @property
-    def air_density_kgm3(self) -> float: ...
-    @property
-    def rated_power_kw(self) -> float: ...
-    @property
-    def synchronous_speed_rpm(self) -> float: ...
-    @property
-    def area_m2(self) -> float: ...
-    @property
-    def omega_turbine_base_rad_s(self) -> float: ...
 
 
 def power_coefficient(tip_speed_ratio: ArrayLike, pitch_deg: ArrayLike) -> FloatArray:
@@ -93,7 +74,9 @@ def cp_max() -> float:
     return _CP_MAX
 
 
-def tip_speed_ratio(model: RotorData, omega_pu: ArrayLike, wind_speed_ms: ArrayLike) -> FloatArray:
+def tip_speed_ratio(
+    model: TurbineModel, omega_pu: ArrayLike, wind_speed_ms: ArrayLike
+) -> FloatArray:
     """lambda = omega_t R / U_w, eq. (13), with omega_t from omega_r by eq. (16).
 
     Parameters
@@ -107,14 +90,14 @@ def tip_speed_ratio(model: RotorData, omega_pu: ArrayLike, wind_speed_ms: ArrayL
     return omega_t * model.rotor_radius_m / np.asarray(wind_speed_ms, dtype=float)  # Eq. (13)
 
 
-def wind_power_pu(model: RotorData, wind_speed_ms: ArrayLike) -> FloatArray:
+def wind_power_pu(model: TurbineModel, wind_speed_ms: ArrayLike) -> FloatArray:
     """0.5 rho A U^3, the power in the wind through the rotor disc, eq. (10) without Cp. [pu]"""
     u = np.asarray(wind_speed_ms, dtype=float)
     return 0.5 * model.air_density_kgm3 * model.area_m2 * u**3 / (model.rated_power_kw * 1e3)
 
 
 def aerodynamic_power_pu(
-    model: RotorData, omega_pu: ArrayLike, pitch_deg: ArrayLike, wind_speed_ms: ArrayLike
+    model: TurbineModel, omega_pu: ArrayLike, pitch_deg: ArrayLike, wind_speed_ms: ArrayLike
 ) -> FloatArray:
     """Mechanical power of the rotor, 0.5 rho Cp(lambda, beta) A U^3, eq. (10). [pu]
 
@@ -124,18 +107,18 @@ def aerodynamic_power_pu(
     return power_coefficient(lam, pitch_deg) * wind_power_pu(model, wind_speed_ms)  # Eq. (10)
 
 
-def optimum_power_pu(model: RotorData, wind_speed_ms: ArrayLike) -> FloatArray:
+def optimum_power_pu(model: TurbineModel, wind_speed_ms: ArrayLike) -> FloatArray:
     """P_opt = 0.5 rho Cp_max A U^3, eq. (10), before the rated-power cap. [pu]"""
     return cp_max() * wind_power_pu(model, wind_speed_ms)  # Eq. (10)
 
 
-def optimum_speed_pu(model: RotorData, wind_speed_ms: ArrayLike) -> FloatArray:
+def optimum_speed_pu(model: TurbineModel, wind_speed_ms: ArrayLike) -> FloatArray:
     """omega_r at lambda_opt, eqs. (13) and (16), before the speed limit. [pu]"""
     omega_t = lambda_opt() * np.asarray(wind_speed_ms, dtype=float) / model.rotor_radius_m  # (13)
     return omega_t / model.omega_turbine_base_rad_s  # Eq. (16)
 
 
-def k_opt_si(model: RotorData, cp: float | None = None, lam: float | None = None) -> float:
+def k_opt_si(model: TurbineModel, cp: float | None = None, lam: float | None = None) -> float:
     """k_opt = 0.5 rho (Cp / lambda^3) pi R^5, eq. (15), on the turbine shaft. [W s^3 / rad^3]
 
     P = k_opt omega_t^3 with omega_t the rotor speed in rad/s. The paper's (14) writes
@@ -148,18 +131,18 @@ def k_opt_si(model: RotorData, cp: float | None = None, lam: float | None = None
     return 0.5 * model.air_density_kgm3 * (cp / lam**3) * math.pi * model.rotor_radius_m**5  # (15)
 
 
-def k_opt_pu(model: RotorData, cp: float | None = None, lam: float | None = None) -> float:
+def k_opt_pu(model: TurbineModel, cp: float | None = None, lam: float | None = None) -> float:
     """k_opt of eq. (14)-(15) with P in pu of rated power and omega_r in pu: P = k omega^3."""
     return (
         k_opt_si(model, cp, lam) * model.omega_turbine_base_rad_s**3 / (model.rated_power_kw * 1e3)
     )  # Eq. (14)-(16)
 
 
-def rated_wind_ms(model: RotorData) -> float:
+def rated_wind_ms(model: TurbineModel) -> float:
     """Wind speed at which P_opt of eq. (10) reaches the rated power. [m/s]"""
     return float((1.0 / float(optimum_power_pu(model, 1.0))) ** (1.0 / 3.0))
 
 
-def generator_rpm(model: RotorData, omega_pu: ArrayLike) -> FloatArray:
+def generator_rpm(model: TurbineModel, omega_pu: ArrayLike) -> FloatArray:
     """Mechanical generator shaft speed for omega_r in pu. [rpm]"""
     return np.asarray(omega_pu, dtype=float) * model.synchronous_speed_rpm

@@ -36,26 +36,11 @@ References
 
 from __future__ import annotations
 
-from typing import Protocol
-
 import numpy as np
 import numpy.typing as npt
 
 from windcli.core.types import FloatArray
-
-
-class MachineData(Protocol):
-    """The machine data the rotor loss reads: what a :class:`windcli.turbine.model.TurbineModel`
-    provides (a Protocol, so that this module sits below the model file, which calibrates its
-    rotor radius with the loss)."""
-
-    @property
-    def xs_pu(self) -> float: ...
-    @property
-    def xm_pu(self) -> float: ...
-    @property
-    def rr_pu(self) -> float: ...
-
+from windcli.turbine.parameters import TurbineModel
 
 #: reactive output at which the available power's rotor loss is taken [pu machine]: the upper
 #: end of the paper's Q box (7), 0.28 MVAr on the 660 kVA machine (0.4242 pu; about power factor
@@ -67,7 +52,7 @@ LOSS_REFERENCE_V_PU = 1.0
 
 
 def _coefficients(
-    model: MachineData, omega_pu: npt.ArrayLike, q_pu: npt.ArrayLike, v_pu: npt.ArrayLike
+    model: TurbineModel, omega_pu: npt.ArrayLike, q_pu: npt.ArrayLike, v_pu: npt.ArrayLike
 ) -> tuple[FloatArray, FloatArray]:
     """(a, b) with R_r |i_r|^2 = R_r ((a P_mec)^2 + b^2): a = X_ss/(X_m V omega), b = i_dr."""
     xss = model.xs_pu + model.xm_pu
@@ -80,7 +65,7 @@ def _coefficients(
 
 
 def rotor_loss_pu(
-    model: MachineData,
+    model: TurbineModel,
     p_mec_pu: npt.ArrayLike,
     omega_pu: npt.ArrayLike,
     q_pu: npt.ArrayLike = LOSS_REFERENCE_Q_PU,
@@ -94,7 +79,7 @@ def rotor_loss_pu(
 
 
 def rotor_loss_of_output_pu(
-    model: MachineData,
+    model: TurbineModel,
     p_out_pu: npt.ArrayLike,
     omega_pu: npt.ArrayLike,
     q_pu: npt.ArrayLike = LOSS_REFERENCE_Q_PU,

@@ -2,7 +2,9 @@
 
 A model lives in ``data/turbines/NAME.toml`` (shipped as ``windcli.data`` resources) and is
 referenced by name from a park's ``[[turbine]] model``. The file format is in docs/turbine.md.
-Units are in the field names; conversion to per unit happens in the aerodynamic functions.
+Units are in the field names; conversion to per unit happens in the aerodynamic functions. The
+model's data class, :class:`~windcli.turbine.parameters.TurbineModel`, lives below this loader
+(the loader calibrates the rotor radius with the aerodynamics and the rotor loss, which read it).
 
 References
 ----------
@@ -12,10 +14,10 @@ References
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 from collections.abc import Mapping
-from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
 from typing import Any
@@ -23,74 +25,12 @@ from typing import Any
 from windcli.core import shipped
 from windcli.core.errors import InputError
 from windcli.core.validate import checked_number
+from windcli.turbine.aero import cp_max, optimum_speed_pu
+from windcli.turbine.losses import rotor_loss_of_output_pu
+from windcli.turbine.parameters import TurbineModel
 
 DEFAULT_MODEL = "paper-660kW"
 TURBINE_DIR = "turbines"
-
-
-@dataclass(frozen=True)
-class TurbineModel:
-    """One turbine type, SI units and percentages as named; derived per-unit bases as properties.
-
-    ``rotor_radius_m`` is the radius the aerodynamics use; ``calibration`` says where it came from
-    (the appendix's diameter cannot give the paper's 0.5685 MW at 12 m/s, see docs/turbine.md).
-    """
-
-    name: str
-    source: str
-    notes: str
-    rated_power_kw: float
-    rated_voltage_v: float
-    rs_pu: float
-    xs_pu: float
-    rr_pu: float
-    xr_pu: float
-    xm_pu: float
-    synchronous_speed_rpm: float
-    poles: int
-    rated_slip_pct: float
-    dc_voltage_v: float
-    dc_capacitor_uf: float
-    blades: int
-    diameter_printed_m: float
-    rotor_radius_m: float
-    cut_in_ms: float
-    cut_out_ms: float
-    air_density_kgm3: float
-    inertia_h_s: float
-    gearbox_ratio: float
-    speed_max_pu: float
-    deload_pct: float
-    deload_step_pct: float
-    deload_max_pct: float
-    pitch_max_deg: float
-    calibration: str
-
-    @property
-    def rated_power_mw(self) -> float:
-        return self.rated_power_kw / 1e3
-
-    @property
-    def area_m2(self) -> float:
-        return math.pi * self.rotor_radius_m**2
-
-    @property
-    def omega_base_el_rad_s(self) -> float:
-        """Synchronous electrical speed (p/2) * omega_sync,mech: the base of omega_r [rad/s]."""
-        return self.poles / 2 * self.synchronous_speed_rpm * 2 * math.pi / 60
-
-    @property
-    def omega_turbine_base_rad_s(self) -> float:
-        """Rotor (turbine side) speed at omega_r = 1 pu, from eq. (16) [rad/s]."""
-        return self.omega_base_el_rad_s / (self.poles / 2 * self.gearbox_ratio)  # Eq. (16)
-
-    @property
-    def generator_base_rad_s(self) -> float:
-        """Mechanical generator shaft speed at 1 pu [rad/s] (1500 rpm for the paper's machine)."""
-        return self.synchronous_speed_rpm * 2 * math.pi / 60
-
-    def describe_calibration(self) -> str:
-        return f"{self.calibration}; R = {self.rotor_radius_m:.4f} m"
 
 
 def model_names() -> list[str]:
@@ -236,8 +176,6 @@ def model_from_dict(doc: Mapping[str, Any], source: str = "<turbine>") -> Turbin
     elif "calibration" in doc:
         wind = r.num("calibration", "wind_ms", positive=True)
         p_mw = r.num("calibration", "p_mw", positive=True)
-        from windcli.turbine.aero import cp_max
-
         radius = calibrated_radius_m(p_mw, wind, rho, cp_max())
         calibration = (
             f"rotor radius calibrated so that Po({wind:g} m/s) = {p_mw:g} MW at Cp max, "
@@ -296,11 +234,6 @@ def _calibrated_on_output(
     the radius; the fixed point contracts by ~0.005 per pass (the loss's share of the power),
     so 6 passes leave the radius exact to round-off.
     """
-    import dataclasses
-
-    from windcli.turbine.aero import cp_max, optimum_speed_pu
-    from windcli.turbine.losses import rotor_loss_of_output_pu
-
     m = model
     for _ in range(6):
         omega0 = min(float(optimum_speed_pu(m, wind_ms)), m.speed_max_pu)  # Eq. (16)

@@ -1,0 +1,76 @@
+"""The parameters of one turbine type (a turbine model), as one frozen dataclass.
+
+The lowest module of :mod:`windcli.turbine`: the aerodynamics (:mod:`~windcli.turbine.aero`),
+the rotor loss (:mod:`~windcli.turbine.losses`) and the loader that reads and calibrates models
+(:mod:`~windcli.turbine.model`, which also exports this class) all read it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class TurbineModel:
+    """One turbine type, SI units and percentages as named; derived per-unit bases as properties.
+
+    ``rotor_radius_m`` is the radius the aerodynamics use; ``calibration`` says where it came from
+    (the appendix's diameter cannot give the paper's 0.5685 MW at 12 m/s, see docs/turbine.md).
+    """
+
+    name: str
+    source: str
+    notes: str
+    rated_power_kw: float
+    rated_voltage_v: float
+    rs_pu: float
+    xs_pu: float
+    rr_pu: float
+    xr_pu: float
+    xm_pu: float
+    synchronous_speed_rpm: float
+    poles: int
+    rated_slip_pct: float
+    dc_voltage_v: float
+    dc_capacitor_uf: float
+    blades: int
+    diameter_printed_m: float
+    rotor_radius_m: float
+    cut_in_ms: float
+    cut_out_ms: float
+    air_density_kgm3: float
+    inertia_h_s: float
+    gearbox_ratio: float
+    speed_max_pu: float
+    deload_pct: float
+    deload_step_pct: float
+    deload_max_pct: float
+    pitch_max_deg: float
+    calibration: str
+
+    @property
+    def rated_power_mw(self) -> float:
+        return self.rated_power_kw / 1e3
+
+    @property
+    def area_m2(self) -> float:
+        return math.pi * self.rotor_radius_m**2
+
+    @property
+    def omega_base_el_rad_s(self) -> float:
+        """Synchronous electrical speed (p/2) * omega_sync,mech: the base of omega_r [rad/s]."""
+        return self.poles / 2 * self.synchronous_speed_rpm * 2 * math.pi / 60
+
+    @property
+    def omega_turbine_base_rad_s(self) -> float:
+        """Rotor (turbine side) speed at omega_r = 1 pu, from eq. (16) [rad/s]."""
+        return self.omega_base_el_rad_s / (self.poles / 2 * self.gearbox_ratio)  # Eq. (16)
+
+    @property
+    def generator_base_rad_s(self) -> float:
+        """Mechanical generator shaft speed at 1 pu [rad/s] (1500 rpm for the paper's machine)."""
+        return self.synchronous_speed_rpm * 2 * math.pi / 60
+
+    def describe_calibration(self) -> str:
+        return f"{self.calibration}; R = {self.rotor_radius_m:.4f} m"
