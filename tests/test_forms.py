@@ -1,12 +1,12 @@
 """The vectorised voltage forms (used by the dispatch and the power flow) against the matrix
-derivatives of MATPOWER's technical note (windcli/network/derivatives.py)."""
+derivatives of MATPOWER's technical note (tests/matpower_derivatives.py)."""
 
 from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
+from matpower_derivatives import d2sbus_dv2, dsbus_dv
 
-from windcli.network.derivatives import d2sbus_dv2, dsbus_dv
 from windcli.network.forms import VoltageForm
 from windcli.network.generate import generate_park_doc
 from windcli.network.park import park_from_dict

@@ -1,5 +1,5 @@
 """Newton-Raphson AC power flow (windcli.network.powerflow) and the derivatives it and the
-dispatch use (windcli.network.derivatives), checked against physics and finite differences."""
+dispatch use (tests/matpower_derivatives.py), checked against physics and finite differences."""
 
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 import pytest
+from matpower_derivatives import d2sbr_dv2, d2sbus_dv2, dsbr_dv, dsbus_dv
 
-from windcli.network.derivatives import d2sbr_dv2, d2sbus_dv2, dsbr_dv, dsbus_dv
 from windcli.network.generate import generate_park_doc
 from windcli.network.park import Park, load_park, park_from_dict
 from windcli.network.powerflow import PowerFlowResult, solve_power_flow

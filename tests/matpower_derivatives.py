@@ -1,4 +1,5 @@
-"""First and second derivatives of bus injections and branch flows in polar coordinates.
+"""The voltage forms' independent reference (test-only): first and second derivatives of bus
+injections and branch flows in polar coordinates.
 
 Vectorised sparse forms after R. D. Zimmerman, "AC Power Flows, Generalized OPF Costs and their
 Derivatives using Complex Matrix Notation", MATPOWER Technical Note 2 (2010) [TN2]; the names
