@@ -141,8 +141,3 @@ def k_opt_pu(model: TurbineModel, cp: float | None = None, lam: float | None = N
 def rated_wind_ms(model: TurbineModel) -> float:
     """Wind speed at which P_opt of eq. (10) reaches the rated power. [m/s]"""
     return float((1.0 / float(optimum_power_pu(model, 1.0))) ** (1.0 / 3.0))
-
-
-def generator_rpm(model: TurbineModel, omega_pu: ArrayLike) -> FloatArray:
-    """Mechanical generator shaft speed for omega_r in pu. [rpm]"""
-    return np.asarray(omega_pu, dtype=float) * model.synchronous_speed_rpm
