@@ -527,9 +527,10 @@ def objective_gradient(
     lay = layout
     p1, p2, p3 = weights
     g = np.zeros_like(x)
-    g[..., lay.pd] = 2.0 * p1 * (x[..., lay.pd] - p_total_pu)
-    g[..., lay.qd] = 2.0 * p2 * (x[..., lay.qd] - q_total_pu)
-    g[..., lay.loss] = 2.0 * np.asarray(p3)[..., None] * x[..., lay.loss]
+    xt, gt = x.T, g.T  # the variable first: one indexing for one point and for k
+    gt[lay.pd] = 2.0 * p1 * (xt[lay.pd] - p_total_pu)
+    gt[lay.qd] = 2.0 * p2 * (xt[lay.qd] - q_total_pu)
+    gt[lay.loss] = 2.0 * p3 * xt[lay.loss]
     return g
 
 
