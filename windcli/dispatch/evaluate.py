@@ -16,8 +16,9 @@ the equalities, the Jacobian, the Hessian and the gradient at a row are those of
 The serial problem is not computed through this class, for two reasons said once here:
 
 * speed: the serial interior point method evaluates one point per call, where this class's
-  sparse row sums cost their call overhead (measured on the paper park: constraints, Jacobian
-  and Hessian 370 us per call here with k = 1, 102 us by the serial problem's gathers);
+  sparse row sums cost their call overhead (measured on the paper park, one thread: the
+  constraints, Jacobian and Hessian at one point 170 us per call here with k = 1, 40-50 us by
+  the serial problem's gathers; an iteration of the serial method costs about 1 ms);
 * two results that differ in their last bits and are kept so: the serial objective takes the
   losses' sum of squares as a dot product (``loss @ loss``), this class as ``np.sum`` per row
   (the recorded iteration histories and the batched iterates rest on each); and the initial
