@@ -27,7 +27,7 @@ import scipy.sparse.linalg as spla
 
 from windcli.core.static_lu import StaticLU
 from windcli.core.types import ComplexArray, FloatArray
-from windcli.network.forms import Pattern, VoltageForm
+from windcli.network.forms import Pattern, VoltageForm, bin_sums
 from windcli.network.park import Park
 from windcli.network.thevenin import delivery_branch, thevenin_network
 from windcli.network.ybus import Admittance, build_admittance
@@ -238,43 +238,6 @@ DENSE_NEWTON_MAX = 64
 STATIC_LU_RESIDUAL = 1e-11
 
 
-def form_values_batch(form: VoltageForm, vm: FloatArray, va: FloatArray) -> ComplexArray:
-    """:meth:`VoltageForm.value` of every row of ``vm``, ``va`` (shape (cases, n_bus)): the same
-    terms summed into their rows in the same order (np.bincount), per case."""
-    t = vm[:, form.a] * vm[:, form.b] * form.yc * np.exp(1j * (va[:, form.a] - va[:, form.b]))
-    return _sum_rows(form.row, t, form.n_rows)
-
-
-def form_jacobian_batch(
-    form: VoltageForm, vm: FloatArray, va: FloatArray
-) -> tuple[ComplexArray, ComplexArray]:
-    """d_theta and d_vm of :meth:`VoltageForm.jacobian_triplets` for every case (shape (cases,
-    2 n_terms)); the rows and buses of the triplets are the form's, the same for every case."""
-    t = vm[:, form.a] * vm[:, form.b] * form.yc * np.exp(1j * (va[:, form.a] - va[:, form.b]))
-    d_theta = np.concatenate([1j * t, -1j * t], axis=1)
-    d_vm = np.concatenate([t / vm[:, form.a], t / vm[:, form.b]], axis=1)
-    return d_theta, d_vm
-
-
-def _sum_rows(row: npt.NDArray[np.int64], t: ComplexArray, n_rows: int) -> ComplexArray:
-    n_case = t.shape[0]
-    idx = (row[None, :] + n_rows * np.arange(n_case)[:, None]).ravel()
-    size = n_case * n_rows
-    re = np.bincount(idx, weights=t.real.ravel(), minlength=size)
-    im = np.bincount(idx, weights=t.imag.ravel(), minlength=size)
-    return (re + 1j * im).reshape(n_case, n_rows)
-
-
-def pattern_data_batch(pattern: Pattern, values: FloatArray) -> FloatArray:
-    """:meth:`Pattern.matrix`'s data for every row of ``values`` (shape (cases, n_triplets)):
-    each case's triplets summed into their slots in the same order, shape (cases, nnz)."""
-    n_case = values.shape[0]
-    nnz = pattern.nnz
-    idx = (pattern.slot[None, :] + nnz * np.arange(n_case)[:, None]).ravel()
-    data = np.bincount(idx, weights=values.ravel(), minlength=n_case * nnz)
-    return np.asarray(data, dtype=np.float64).reshape(n_case, nnz)
-
-
 @dataclass(frozen=True)
 class BatchPowerFlowResult:
     """Many power flows of one park (one row per case): what :class:`PowerFlowResult` says of
@@ -288,145 +251,6 @@ class BatchPowerFlowResult:
     s_bus_pu: ComplexArray
     #: P + jQ delivered to the grid at the PCC per case [pu] (:attr:`PowerFlowResult.delivered_pu`)
     delivered_pu: ComplexArray
-
-
-def _solve_batch(
-    model: PowerFlowModel,
-    s_spec_pu: ComplexArray,
-    v0: ComplexArray | None = None,
-    tol_pu: float = 1e-12,
-    max_iter: int = 30,
-) -> BatchPowerFlowResult:
-    """:meth:`PowerFlowModel.solve` for every row of ``s_spec_pu`` (and of ``v0``) at once.
-
-    Each case takes the Newton steps :meth:`PowerFlowModel.solve` takes for it and stops where
-    that stops (converged, iteration limit, singular Jacobian, non-finite step or mismatch): the
-    cases still running share one linear solve per iteration (batched dense LU up to
-    :data:`DENSE_NEWTON_MAX` unknowns, the static-order sparse LU of
-    windcli/core/static_lu.py above). A case whose shared solve fails, is not finite or (no
-    pivoting) is not solved to round-off is solved alone with the serial ``spsolve``, as
-    :meth:`PowerFlowModel.solve` solves it.
-    Results equal the serial ones to rounding (the LU differs, not the equations).
-    """
-    park, pq, slack = model.park, model.pq, model.slack
-    nb = model.net.n_bus
-    s_spec = np.atleast_2d(np.asarray(s_spec_pu, dtype=complex))
-    if s_spec.shape[1] == nb - 1:
-        s_spec = np.concatenate([s_spec, np.zeros((s_spec.shape[0], 1))], axis=1)
-    n_case = s_spec.shape[0]
-    if v0 is None:
-        v = np.ones((n_case, nb), dtype=complex)
-    else:
-        v = np.array(np.atleast_2d(v0), dtype=complex)
-        if v.shape[1] == nb - 1:
-            v = np.concatenate([v, np.zeros((n_case, 1))], axis=1)
-    v[:, slack] = park.grid_v_pu * np.exp(1j * park.grid_theta_rad)
-    va, vm = np.angle(v), np.abs(v)
-    npq = pq.size
-
-    def mismatch(idx: npt.NDArray[np.int64]) -> FloatArray:
-        ds = form_values_batch(model.form, vm[idx], va[idx]) - s_spec[idx]
-        return np.concatenate([ds[:, pq].real, ds[:, pq].imag], axis=1)
-
-    everyone = np.arange(n_case)
-    f = mismatch(everyone)
-    norm = np.max(np.abs(f), axis=1) if f.shape[1] else np.zeros(n_case)
-    it = np.zeros(n_case, dtype=np.int64)
-    live = (norm > tol_pu) & (it < max_iter)
-    while np.any(live):
-        idx = np.flatnonzero(live)
-        it[idx] += 1
-        dx, ok = _newton_steps(model, vm[idx], va[idx], f[idx])
-        live[idx[~ok]] = False  # the serial loop breaks: this case keeps its last point
-        good = idx[ok]
-        dx = dx[ok]
-        va[good[:, None], pq[None, :]] += dx[:, :npq]
-        vm[good[:, None], pq[None, :]] += dx[:, npq:]
-        f[good] = mismatch(good)
-        norm[good] = np.max(np.abs(f[good]), axis=1)
-        live[good] = np.isfinite(norm[good]) & (norm[good] > tol_pu) & (it[good] < max_iter)
-    s_bus = form_values_batch(model.form, vm, va)
-    if model.delivery_branch is not None:
-        k = model.delivery_branch
-        v = vm * np.exp(1j * va)
-        delivered = (model.adm.cf[k] @ v.T).ravel() * np.conj((model.adm.yf[k] @ v.T).ravel())
-    else:
-        delivered = -s_bus[:, slack]
-    return BatchPowerFlowResult(
-        converged=norm <= tol_pu,
-        iterations=it,
-        max_mismatch_pu=norm,
-        v_pu=vm,
-        theta_rad=va,
-        s_bus_pu=s_bus,
-        delivered_pu=np.asarray(delivered, dtype=complex),
-    )
-
-
-def _newton_steps(
-    model: PowerFlowModel, vm: FloatArray, va: FloatArray, f: FloatArray
-) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
-    """The Newton step J dx = -f of every case (rows), and whether each one was found (a
-    singular Jacobian or a non-finite step ends that case, as in the serial solve)."""
-    n_case, dim = f.shape
-    d_th, d_vm = form_jacobian_batch(model.form, vm, va)
-    keep = model._keep
-    d_th, d_vm = d_th[:, keep], d_vm[:, keep]
-    values = np.concatenate([d_th.real, d_vm.real, d_th.imag, d_vm.imag], axis=1)
-    pattern = model._pattern
-    data = pattern_data_batch(pattern, values)
-    dx: FloatArray | None = None
-    try:
-        if dim <= DENSE_NEWTON_MAX:
-            rows = np.repeat(np.arange(dim), np.diff(pattern.indptr))
-            dense = np.zeros((n_case, dim * dim))
-            dense[:, rows * dim + pattern.indices] = data
-            step = np.linalg.solve(dense.reshape(n_case, dim, dim), -f[:, :, None])
-            dx = np.asarray(step[:, :, 0], dtype=np.float64)
-        else:
-            lu = _static_lu(model)
-            dx = lu.solve(lu.factor(data), -f)
-    except (RuntimeError, np.linalg.LinAlgError):
-        dx = None
-    if dx is None:
-        dx = np.full((n_case, dim), np.nan)
-    ok = np.all(np.isfinite(dx), axis=1)
-    if dim > DENSE_NEWTON_MAX:  # no pivoting: keep only the steps solved to round-off
-        rows = np.repeat(np.arange(dim), np.diff(pattern.indptr))
-        with np.errstate(invalid="ignore", over="ignore"):
-            jdx = _rows_sum(rows, data * dx[:, pattern.indices], dim)
-            scale = _rows_sum(rows, np.abs(data), dim).max(axis=1) * np.abs(dx).max(axis=1)
-            resid = np.abs(jdx + f).max(axis=1)
-            ok &= resid <= STATIC_LU_RESIDUAL * (scale + np.abs(f).max(axis=1))
-    for k in np.flatnonzero(~ok):  # alone, exactly as PowerFlowModel.solve does it
-        try:
-            dx[k] = spla.spsolve(model.jacobian(vm[k], va[k]).tocsc(), -f[k])
-        except RuntimeError:
-            continue
-        ok[k] = bool(np.all(np.isfinite(dx[k])))
-    return dx, ok
-
-
-_STATIC_LU: weakref.WeakKeyDictionary[PowerFlowModel, StaticLU] = weakref.WeakKeyDictionary()
-
-
-def _static_lu(model: PowerFlowModel) -> StaticLU:
-    """The static-order LU of the model's Jacobian pattern (built once per model)."""
-    lu = _STATIC_LU.get(model)
-    if lu is None:
-        p = model._pattern
-        rows = np.repeat(np.arange(p.shape[0]), np.diff(p.indptr))
-        lu = StaticLU(rows, p.indices, p.shape[0])
-        _STATIC_LU[model] = lu
-    return lu
-
-
-def _rows_sum(rows: npt.NDArray[np.int64], values: FloatArray, n_rows: int) -> FloatArray:
-    """Per case, the sum of ``values`` (cases, entries) into ``rows``: shape (cases, n_rows)."""
-    n_case = values.shape[0]
-    idx = (rows[None, :] + n_rows * np.arange(n_case)[:, None]).ravel()
-    out = np.bincount(idx, weights=values.ravel(), minlength=n_case * n_rows)
-    return np.asarray(out, dtype=np.float64).reshape(n_case, n_rows)
 
 
 def solve_power_flow_batch(
@@ -450,6 +274,123 @@ def solve_power_flow_batch(
     tol_pu, max_iter : float, int
         As :meth:`PowerFlowModel.solve`, applied to each case.
 
-    Each case is what ``model.solve(s_spec_pu[k], v0=v0[k])`` gives, to rounding.
+    Each case is what ``model.solve(s_spec_pu[k], v0=v0[k])`` gives, to rounding (the LU
+    differs, not the equations): each case takes the Newton steps :meth:`PowerFlowModel.solve`
+    takes for it and stops where that stops (converged, iteration limit, singular Jacobian,
+    non-finite step or mismatch); the cases still running share one linear solve per iteration
+    (batched dense LU up to :data:`DENSE_NEWTON_MAX` unknowns, the static-order sparse LU of
+    windcli/core/static_lu.py above). A case whose shared solve fails, is not finite or (no
+    pivoting) is not solved to round-off is solved alone with the serial ``spsolve``, as
+    :meth:`PowerFlowModel.solve` solves it.
     """
-    return _solve_batch(model, s_spec_pu, v0, tol_pu, max_iter)
+    park, pq, slack = model.park, model.pq, model.slack
+    nb = model.net.n_bus
+    s_spec = np.atleast_2d(np.asarray(s_spec_pu, dtype=complex))
+    if s_spec.shape[1] == nb - 1:
+        s_spec = np.concatenate([s_spec, np.zeros((s_spec.shape[0], 1))], axis=1)
+    n_case = s_spec.shape[0]
+    if v0 is None:
+        v = np.ones((n_case, nb), dtype=complex)
+    else:
+        v = np.array(np.atleast_2d(v0), dtype=complex)
+        if v.shape[1] == nb - 1:
+            v = np.concatenate([v, np.zeros((n_case, 1))], axis=1)
+    v[:, slack] = park.grid_v_pu * np.exp(1j * park.grid_theta_rad)
+    va, vm = np.angle(v), np.abs(v)
+    npq = pq.size
+
+    def mismatch(idx: npt.NDArray[np.int64]) -> FloatArray:
+        ds = model.form.value(vm[idx], va[idx]) - s_spec[idx]
+        return np.concatenate([ds[:, pq].real, ds[:, pq].imag], axis=1)
+
+    everyone = np.arange(n_case)
+    f = mismatch(everyone)
+    norm = np.max(np.abs(f), axis=1) if f.shape[1] else np.zeros(n_case)
+    it = np.zeros(n_case, dtype=np.int64)
+    live = (norm > tol_pu) & (it < max_iter)
+    while np.any(live):
+        idx = np.flatnonzero(live)
+        it[idx] += 1
+        dx, ok = _newton_steps(model, vm[idx], va[idx], f[idx])
+        live[idx[~ok]] = False  # the serial loop breaks: this case keeps its last point
+        good = idx[ok]
+        dx = dx[ok]
+        va[good[:, None], pq[None, :]] += dx[:, :npq]
+        vm[good[:, None], pq[None, :]] += dx[:, npq:]
+        f[good] = mismatch(good)
+        norm[good] = np.max(np.abs(f[good]), axis=1)
+        live[good] = np.isfinite(norm[good]) & (norm[good] > tol_pu) & (it[good] < max_iter)
+    s_bus = model.form.value(vm, va)
+    if model.delivery_branch is not None:
+        k = model.delivery_branch
+        v = vm * np.exp(1j * va)
+        delivered = (model.adm.cf[k] @ v.T).ravel() * np.conj((model.adm.yf[k] @ v.T).ravel())
+    else:
+        delivered = -s_bus[:, slack]
+    return BatchPowerFlowResult(
+        converged=norm <= tol_pu,
+        iterations=it,
+        max_mismatch_pu=norm,
+        v_pu=vm,
+        theta_rad=va,
+        s_bus_pu=s_bus,
+        delivered_pu=np.asarray(delivered, dtype=complex),
+    )
+
+
+def _newton_steps(
+    model: PowerFlowModel, vm: FloatArray, va: FloatArray, f: FloatArray
+) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
+    """The Newton step J dx = -f of every case (rows), and whether each one was found (a
+    singular Jacobian or a non-finite step ends that case, as in the serial solve)."""
+    n_case, dim = f.shape
+    d_th, d_vm = model.form.jacobian_values(vm, va)
+    keep = model._keep
+    d_th, d_vm = d_th[:, keep], d_vm[:, keep]
+    values = np.concatenate([d_th.real, d_vm.real, d_th.imag, d_vm.imag], axis=1)
+    pattern = model._pattern
+    data = pattern.data(values)
+    dx: FloatArray | None = None
+    try:
+        if dim <= DENSE_NEWTON_MAX:
+            rows = np.repeat(np.arange(dim), np.diff(pattern.indptr))
+            dense = np.zeros((n_case, dim * dim))
+            dense[:, rows * dim + pattern.indices] = data
+            step = np.linalg.solve(dense.reshape(n_case, dim, dim), -f[:, :, None])
+            dx = np.asarray(step[:, :, 0], dtype=np.float64)
+        else:
+            lu = _static_lu(model)
+            dx = lu.solve(lu.factor(data), -f)
+    except (RuntimeError, np.linalg.LinAlgError):
+        dx = None
+    if dx is None:
+        dx = np.full((n_case, dim), np.nan)
+    ok = np.all(np.isfinite(dx), axis=1)
+    if dim > DENSE_NEWTON_MAX:  # no pivoting: keep only the steps solved to round-off
+        rows = np.repeat(np.arange(dim), np.diff(pattern.indptr))
+        with np.errstate(invalid="ignore", over="ignore"):
+            jdx = bin_sums(rows, data * dx[:, pattern.indices], dim)
+            scale = bin_sums(rows, np.abs(data), dim).max(axis=1) * np.abs(dx).max(axis=1)
+            resid = np.abs(jdx + f).max(axis=1)
+            ok &= resid <= STATIC_LU_RESIDUAL * (scale + np.abs(f).max(axis=1))
+    for k in np.flatnonzero(~ok):  # alone, exactly as PowerFlowModel.solve does it
+        try:
+            dx[k] = spla.spsolve(model.jacobian(vm[k], va[k]).tocsc(), -f[k])
+        except RuntimeError:
+            continue
+        ok[k] = bool(np.all(np.isfinite(dx[k])))
+    return dx, ok
+
+
+_STATIC_LU: weakref.WeakKeyDictionary[PowerFlowModel, StaticLU] = weakref.WeakKeyDictionary()
+
+
+def _static_lu(model: PowerFlowModel) -> StaticLU:
+    """The static-order LU of the model's Jacobian pattern (built once per model)."""
+    lu = _STATIC_LU.get(model)
+    if lu is None:
+        p = model._pattern
+        rows = np.repeat(np.arange(p.shape[0]), np.diff(p.indptr))
+        lu = StaticLU(rows, p.indices, p.shape[0])
+        _STATIC_LU[model] = lu
+    return lu
