@@ -89,7 +89,8 @@ def main(argv: list[str] | None = None) -> Any:
     An interrupted run removes its staged outputs and keeps the previous ones (windcli/core/io.py).
     """
     from windcli.cli import scipy_clone
-    from windcli.core.errors import InputError, OutputError
+    from windcli.cli.params import FLAGS, with_flags
+    from windcli.core.errors import InputError, OutputError, ParameterError
 
     _one_blas_thread()
     scipy_clone.install()  # scipy's copy of numpy's namespace without numpy.f2py & co.
@@ -114,8 +115,11 @@ def main(argv: list[str] | None = None) -> Any:
     except click.ClickException as exc:
         click.echo(f"error: {_one_line(exc.format_message())}", err=True)
         sys.exit(exc.exit_code)
+    except ParameterError as exc:  # a command that did not word it (windcli/cli/params.py)
+        click.echo(f"error: {_one_line(exc.worded(FLAGS))} (see 'windcli --help')", err=True)
+        sys.exit(2)
     except InputError as exc:
-        click.echo(f"error: {exc}", err=True)
+        click.echo(f"error: {with_flags(exc) or exc}", err=True)
         sys.exit(2)
     except OutputError as exc:
         click.echo(f"error: {exc}", err=True)

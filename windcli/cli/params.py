@@ -1,17 +1,23 @@
 """The one place where command-line flags meet the library's Python parameters.
 
-The library (windcli.api, windcli.sweep) names its Python parameters in its errors
-(``workers = 0: expected ...``); the commands say the flag the user typed (``--workers``).
+The library (windcli.api, windcli.sweep, windcli.dispatch.options, windcli.resource, ...) names
+its Python parameters in its errors (``workers = 0: expected ...``, ``give case or weights, not
+both``); the commands say the flag the user typed (``--workers``, ``give --case or --weights,
+not both``). :func:`flags_in_errors` (around a command's call into the library) and the entry
+point's error handler (windcli/cli/__init__.py) word every library error with these flags.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+import re
+from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 
-from windcli.core.errors import InputError
+import click
 
-#: Python parameter -> command-line flag
+from windcli.core.errors import InputError, ParameterError
+
+#: windcli.api's parameters (dispatch, sweep) -> command-line flag, the same in every command
 PARAMETER_FLAGS = {
     "park": "--park",
     "series": "--series",
@@ -37,17 +43,81 @@ PARAMETER_FLAGS = {
     "wind_ms": "--wind",
 }
 
+#: the parameters of the library functions behind the other commands (turbine) -> flag;
+#: with PARAMETER_FLAGS, the whole map (:data:`FLAGS`)
+LIBRARY_FLAGS = {
+    "wind_speed_ms": "--wind",
+    "v_pu": "--v",
+    "p_set_mw": "--p-set",
+    "wind_direction_deg": "--wind-direction",
+}
+
+#: every library parameter -> its flag
+FLAGS = {**PARAMETER_FLAGS, **LIBRARY_FLAGS}
+
+#: where one command spells a parameter otherwise (compare takes a list of QP solvers)
+COMMAND_FLAGS: dict[str, dict[str, str]] = {"compare": {"qp_solver": "--qp-solvers"}}
+
 #: a verdict's suggestion (windcli.dispatch.verdict.SUGGESTIONS) -> the flag that runs it
 SUGGESTION_FLAGS = {"deload_search": "--deload-search"}
 
+#: how an error's source joins several parameters ("available_mw/wind_ms", "feeders x per_feeder")
+_JOINS = re.compile(r"(/|, | x )")
+
+
+def flags_of(command: str | None = None) -> dict[str, str]:
+    """Parameter -> flag for ``command`` (a command path such as ``"compare"``)."""
+    return {**FLAGS, **COMMAND_FLAGS.get(command or "", {})}
+
+
+def flagged_source(source: str, flags: Mapping[str, str]) -> str | None:
+    """``source`` with its parameters as flags, when it names only parameters (one, or several
+    joined by ``/``, ``, `` or `` x ``); None otherwise (a file, a row, a solver)."""
+    parts = _JOINS.split(source)
+    names = parts[::2]
+    if not all(p in flags for p in names):
+        return None
+    return "".join(flags[p] if i % 2 == 0 else p for i, p in enumerate(parts))
+
+
+def with_flags(exc: InputError, flags: Mapping[str, str] = FLAGS) -> InputError | None:
+    """The library error ``exc`` worded with flags (None: it names no parameter)."""
+    source = flagged_source(exc.source, flags)
+    if source is None:
+        return None
+    return InputError(source, exc.field, exc.value, exc.expected)
+
 
 @contextmanager
-def flags_in_errors() -> Iterator[None]:
-    """Re-raise a library InputError that names a Python parameter with the flag instead."""
+def flags_in_errors(command: str | None = None) -> Iterator[None]:
+    """Re-raise a library error that names Python parameters with the flags of ``command``:
+
+    - :class:`~windcli.core.errors.ParameterError` (parameters that do not go together): a click
+      usage error, worded with the flags;
+    - an option the chosen solver cannot honour: a usage error naming the flag and the solvers
+      that can; a solver option's bad value: a bad parameter naming the flag;
+    - any other :class:`~windcli.core.errors.InputError` naming a parameter: the same error
+      naming the flag.
+    """
+    from windcli.dispatch.solvers import OptionRefused, solvers_taking
+
+    flags = flags_of(command)
     try:
         yield
+    except ParameterError as exc:
+        raise click.UsageError(exc.worded(flags)) from None
+    except OptionRefused as exc:
+        able = ", ".join(solvers_taking(exc.option)) or "none"
+        raise click.UsageError(
+            f"{flags.get(exc.option) or exc.option}: {flags['solver']} {exc.solver} cannot "
+            f"honour it (solvers that can: {able})"
+        ) from None
     except InputError as exc:
-        flag = PARAMETER_FLAGS.get(exc.source)
-        if flag is None:
+        if exc.source.startswith("solver ") and exc.field in flags:
+            raise click.BadParameter(
+                f"{exc.value!s}: expected {exc.expected}", param_hint=flags[exc.field]
+            ) from None
+        flagged = with_flags(exc, flags)
+        if flagged is None:
             raise
-        raise InputError(flag, exc.field, exc.value, exc.expected) from None
+        raise flagged from None

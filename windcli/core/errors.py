@@ -1,12 +1,17 @@
 """Errors that reach the user as one line, without a traceback.
 
 - :class:`InputError`: bad input (a file, an option, a value): exit status 2.
+- :class:`ParameterError`: library parameters that do not go together (an :class:`InputError`,
+  exit status 2), told in a sentence that names the Python parameters; the command line words it
+  with its flags (windcli/cli/params.py).
 - :class:`OutputError`: an output could not be written although the request was good (a full
   disk, a folder removed during the run, a quota): exit status 1, the previous output is kept.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from string import Formatter
 from typing import Any
 
 
@@ -25,6 +30,33 @@ class InputError(ValueError):
             f"{_printable(source)}: {_printable(field)} = {_show(value)}: "
             f"expected {_printable(expected)}"
         )
+
+
+class ParameterError(InputError):
+    """Library parameters that do not go together, or one that needs another: a sentence with a
+    ``{name}`` field for each Python parameter it names (``"give {case} or {weights}, not
+    both"``); the other fields are filled from ``values``.
+
+    ``str(error)`` names the Python parameters; :meth:`worded` names them otherwise (the command
+    line: its flags). ``source`` is the first parameter named, ``parameters`` all of them.
+    """
+
+    def __init__(self, template: str, **values: Any) -> None:
+        self.template = template
+        self.values = values
+        fields = (f for _, f, _, _ in Formatter().parse(template) if f)
+        self.parameters = tuple(dict.fromkeys(f for f in fields if f not in values))
+        text = self.worded({})
+        self.source = self.parameters[0] if self.parameters else ""
+        self.field = "parameters"
+        self.value = self.parameters
+        self.expected = text
+        ValueError.__init__(self, text)
+
+    def worded(self, names: Mapping[str, str]) -> str:
+        """The sentence with each parameter called ``names[parameter]`` (default: its name)."""
+        named = {p: names.get(p, p) for p in self.parameters}
+        return self.template.format(**named, **self.values)
 
 
 class OutputError(Exception):

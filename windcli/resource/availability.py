@@ -118,15 +118,15 @@ def resolve_availability(
 ) -> Availability:
     """Po and Pmin for every turbine of ``park`` (default: 12 m/s everywhere)."""
     if available_mw is not None and wind_ms is not None:
-        raise InputError("--available/--wind", "options", "both", "only one of them")
+        raise InputError("available_mw/wind_ms", "options", "both", "only one of them")
     if available_mw is not None:
-        p_max = per_turbine(available_mw, park, "--available", "MW")
+        p_max = per_turbine(available_mw, park, "available_mw", "MW")
         rated = rated_power_mw(park)
         over = np.flatnonzero(p_max > rated)
         if over.size:
             i = int(over[0])
             raise InputError(
-                "--available",
+                "available_mw",
                 f"value for {park.turbine_names[i]}",
                 float(p_max[i]),
                 f"at most its rated power, {rated[i]:g} MW (turbine model "

@@ -437,7 +437,7 @@ def turbine_chart(
     u = check_wind([wind_speed_ms])
     if not bool(running_mask(model, u)[0]):
         raise InputError(
-            "--wind",
+            "wind_speed_ms",
             "value",
             wind_speed_ms,
             f"a wind speed within cut-in {model.cut_in_ms:g} .. cut-out {model.cut_out_ms:g} m/s "
@@ -445,7 +445,7 @@ def turbine_chart(
         )
     for v in v_pu:
         if not (math.isfinite(v) and v > 0):
-            raise InputError("--v", "value", v, "a positive terminal voltage [pu]")
+            raise InputError("v_pu", "value", v, "a positive terminal voltage [pu]")
     cap = load_capability(model)
     deload = model.deload_pct if deload_pct is None else float(deload_pct)
     line = speed_line(model, u, [deload])

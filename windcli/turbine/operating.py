@@ -336,7 +336,7 @@ class OperatingPoints:
         }
 
 
-def check_wind(wind_speed_ms: ArrayLike, source: str = "--wind") -> FloatArray:
+def check_wind(wind_speed_ms: ArrayLike, source: str = "wind_speed_ms") -> FloatArray:
     """Finite, non-negative wind speeds, or an :class:`InputError`."""
     u = np.atleast_1d(np.asarray(wind_speed_ms, dtype=float))
     bad = np.flatnonzero(~np.isfinite(u) | (u < 0))
@@ -383,7 +383,7 @@ def operating_points(
     deload_pct: ArrayLike | None = None,
     *,
     search: bool = True,
-    source: str = "--p-set",
+    source: str = "p_set_mw",
     names: tuple[str, ...] | None = None,
 ) -> OperatingPoints:
     """Steady operating points for wind speeds and active power set-points (vectorised).
