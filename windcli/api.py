@@ -19,20 +19,29 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from windcli.core.errors import InputError
+from windcli.core.errors import InputError, ParameterError
 from windcli.dispatch.problem import Request, Weights
 from windcli.dispatch.result import DispatchResult
+from windcli.dispatch.variants.modes import MET_TOL_V_PU
 from windcli.dispatch.verdict import MET_TOL_MVAR, MET_TOL_MW
 from windcli.network.park import Park
 from windcli.sweep.engine import CHUNK_STEPS, SweepSettings
 from windcli.sweep.run import SweepSummary
 from windcli.sweep.series import Series
 
-__all__ = ["Dispatch", "Sweep", "dispatch", "load_park", "sweep"]
+if TYPE_CHECKING:
+    from windcli.dispatch.compare import Comparison
+    from windcli.dispatch.shunts import ShuntPlan
+    from windcli.dispatch.variants.deload import DeloadSearch
+    from windcli.dispatch.variants.startstop import StartStop
+    from windcli.resource.availability import Availability
+    from windcli.turbine.operating import OperatingPoints
+
+__all__ = ["Dispatch", "Sweep", "compare", "dispatch", "load_park", "sweep"]
 
 ParkLike = Park | str | Path | None
 
@@ -51,9 +60,15 @@ def load_park(park: ParkLike = None) -> Park:
 @dataclass(frozen=True)
 class Dispatch:
     """One dispatch: the verified :class:`~windcli.dispatch.result.DispatchResult` (``result``,
-    every figure) and the few that a notebook asks for first."""
+    every figure) and the few that a notebook asks for first; what the deload search or the
+    start/stop search did, and the extras asked for (each turbine's operating point, the shunt
+    steps), where the dispatch succeeded."""
 
     result: DispatchResult
+    deload_search: DeloadSearch | None = None
+    start_stop: StartStop | None = None
+    setpoints: OperatingPoints | None = None
+    shunt_plan: ShuntPlan | None = None
 
     @property
     def status(self) -> str:
@@ -95,8 +110,21 @@ class Dispatch:
         return "request not met: no set-points" if v is None else v.line()
 
     def to_dict(self) -> dict[str, Any]:
-        """What ``windcli dispatch --json`` writes."""
-        return self.result.to_dict()
+        """What ``windcli dispatch --json`` writes: the result, with the start/stop search, each
+        turbine's operating point and the shunt steps where the dispatch succeeded."""
+        data = self.result.to_dict()
+        if not self.result.success:
+            return data
+        if self.start_stop is not None:
+            data["start_stop"] = self.start_stop.to_dict()
+        op = self.setpoints
+        if op is not None:
+            rows = (op.row(i) for i in range(len(self.result.turbine_names)))
+            for row, turbine in zip(rows, data["turbines"], strict=True):
+                turbine.update({k: v for k, v in row.items() if k != "name"})
+        if self.shunt_plan is not None:
+            data["shunts"] = self.shunt_plan.rows()
+        return data
 
     def to_frame(self) -> Any:
         """The set-points as a pandas DataFrame, one row per turbine (index: turbine name).
@@ -145,7 +173,7 @@ class Sweep:
 
 def _weights(case: str | None, weights: Sequence[float] | None) -> Weights:
     if case is not None and weights is not None:
-        raise InputError("case", "value", case, "case or weights, not both")
+        raise ParameterError("give {case} or {weights}, not both")
     if weights is not None:
         try:
             w = [float(v) for v in weights]
@@ -175,7 +203,7 @@ def _settings(
     batch: bool = True,
 ) -> SweepSettings:
     """The checked solver settings; errors name the Python parameter."""
-    from windcli.dispatch.solvers import REGISTRY, OptionRefused, solvers_taking
+    from windcli.dispatch.solvers import REGISTRY
     from windcli.sweep.engine import solver_and_options
 
     if not isinstance(solver, str) or solver not in REGISTRY:
@@ -204,13 +232,7 @@ def _settings(
         warm_start=bool(warm_start),
         batch=bool(batch),
     )
-    try:
-        backend, _ = solver_and_options(settings)
-    except OptionRefused as exc:
-        able = ", ".join(solvers_taking(exc.option)) or "none"
-        raise InputError(
-            exc.option, "value", exc.value, f"an option solver {solver!r} honours ({able} do)"
-        ) from None
+    backend, _ = solver_and_options(settings)  # OptionRefused: an option it cannot honour
     if not backend.is_installed():
         raise InputError("solver", "value", solver, f"an installed solver ({backend.install_hint})")
     return settings
@@ -238,7 +260,7 @@ def _values(name: str, value: float | Sequence[float]) -> list[float]:
 def dispatch(
     park: ParkLike = None,
     p_request_mw: float = 2.5,
-    q_request_mvar: float = 1.0,
+    q_request_mvar: float | None = None,
     *,
     case: str | None = None,
     weights: Sequence[float] | None = None,
@@ -251,6 +273,22 @@ def dispatch(
     qp_solver: str | None = None,
     met_tol_mw: float = MET_TOL_MW,
     met_tol_mvar: float = MET_TOL_MVAR,
+    wind_direction_deg: float | None = None,
+    setpoints: bool = False,
+    shunts: bool = False,
+    deload_search: bool = False,
+    allow_stop: bool = False,
+    min_running: int = 1,
+    exact_up_to: int = 10,
+    q_capability: str = "box",
+    reserve_mw: float = 0.0,
+    pf: float | None = None,
+    pf_sense: str | None = None,
+    v_set_pu: float | None = None,
+    droop: Sequence[float] | None = None,
+    droop_q_ref_mvar: float | None = None,
+    mode_hold: str = "hard",
+    met_tol_v_pu: float = MET_TOL_V_PU,
 ) -> Dispatch:
     """The optimal set-points for one request, eqs. (1)-(9): what ``windcli dispatch`` computes.
 
@@ -259,7 +297,8 @@ def dispatch(
     park : path, Park or None
         The park (None: the paper's park).
     p_request_mw, q_request_mvar : float
-        The request at the grid connection. [MW], [MVAr]
+        The request at the grid connection (Q default 1.0; none with a control mode, whose
+        target replaces it). [MW], [MVAr]
     case, weights : str or (p1, p2, p3), optional
         The weights of eq. (1): the paper's case "a" (default) or "b", or your own.
     wind_ms, available_mw : float or one per turbine, optional
@@ -269,45 +308,150 @@ def dispatch(
     tol, max_iter, time_limit_s : the solver's relative tolerance, iteration limit (None: its
         own default) and wall-time limit [s] (for the solvers that honour one)
     met_tol_mw, met_tol_mvar : how close the PCC must come to the request for request_met.
+    wind_direction_deg, setpoints, shunts, deload_search, allow_stop, min_running, exact_up_to,
+    q_capability, reserve_mw, pf, pf_sense, v_set_pu, droop, droop_q_ref_mvar, mode_hold,
+    met_tol_v_pu
+        The wakes, extras, variants and control modes of
+        :class:`~windcli.dispatch.options.DispatchOptions`; the options that do not go together
+        raise :class:`~windcli.core.errors.ParameterError` naming them.
     """
-    from windcli.dispatch.solve import solve_dispatch
+    from windcli.dispatch.options import DispatchOptions, run_dispatch
     from windcli.dispatch.solvers import SolveOptions
-    from windcli.resource.availability import per_turbine, resolve_availability
 
     w = _weights(case, weights)
     s = _settings(solver, tol, max_iter, time_limit_s, qp_solver, met_tol_mw, met_tol_mvar)
     request = Request(
         _finite("p_request_mw", p_request_mw, "MW"),
-        _finite("q_request_mvar", q_request_mvar, "MVAr"),
+        1.0 if q_request_mvar is None else _finite("q_request_mvar", q_request_mvar, "MVAr"),
     )
-    if wind_ms is not None and available_mw is not None:
-        raise InputError("wind_ms", "value", wind_ms, "wind_ms or available_mw, not both")
+    opts = DispatchOptions(
+        solver=s.solver,
+        wind_direction_deg=wind_direction_deg,
+        setpoints=setpoints,
+        shunts=shunts,
+        deload_search=deload_search,
+        allow_stop=allow_stop,
+        min_running=min_running,
+        exact_up_to=exact_up_to,
+        q_capability=q_capability,
+        reserve_mw=reserve_mw,
+        pf=pf,
+        pf_sense=pf_sense,
+        v_set_pu=v_set_pu,
+        droop=droop,
+        droop_q_ref_mvar=droop_q_ref_mvar,
+        mode_hold=mode_hold,
+        met_tol_v_pu=met_tol_v_pu,
+    )
     p = load_park(park)
-    # checked here so that the error names the Python parameter, not the command-line flag
-    if available_mw is not None:
-        avail = resolve_availability(
-            p,
-            available_mw=list(
-                per_turbine(_values("available_mw", available_mw), p, "available_mw", "MW")
-            ),
-        )
-    else:
-        wind = None if wind_ms is None else _values("wind_ms", wind_ms)
-        avail = resolve_availability(
-            p, wind_ms=None if wind is None else list(per_turbine(wind, p, "wind_ms", "m/s"))
-        )
-    result = solve_dispatch(
+    avail, wind = _availability(p, wind_ms, available_mw)
+    opts.check_availability(wind, available_mw)
+    if wind_direction_deg is not None:
+        from windcli.resource.wake import wake_availability
+
+        assert wind is not None  # check_availability: one free-stream speed
+        wakes = wake_availability(p, float(wind[0]), wind_direction_deg)
+        avail = _availability(p, list(wakes.effective_wind_ms), None)[0]
+    opts.check_park(p)
+    mode = opts.control_mode(p)
+    opts.check_variant(mode, q_request_given=q_request_mvar is not None)
+    outcome = run_dispatch(
         p,
         request,
         w,
         avail,
+        opts,
+        mode,
         solver=s.solver,
         options=SolveOptions(tol=s.tol, max_iter=s.max_iter, time_limit_s=s.time_limit_s),
         qp_solver=s.qp_solver,
         met_tol_mw=s.met_tol_mw,
         met_tol_mvar=s.met_tol_mvar,
     )
-    return Dispatch(result)
+    return Dispatch(
+        outcome.result,
+        outcome.deload_search,
+        outcome.start_stop,
+        outcome.setpoints,
+        outcome.shunt_plan,
+    )
+
+
+def _availability(
+    park: Park,
+    wind_ms: float | Sequence[float] | None,
+    available_mw: float | Sequence[float] | None,
+) -> tuple[Availability, list[float] | None]:
+    """Po of every turbine from ``available_mw`` or ``wind_ms`` (errors name the Python
+    parameter, not the command-line flag), and the wind speeds as given."""
+    from windcli.resource.availability import per_turbine, resolve_availability
+
+    if available_mw is not None and wind_ms is not None:  # InputError: only one of them
+        resolve_availability(
+            park, _values("available_mw", available_mw), _values("wind_ms", wind_ms)
+        )
+    if available_mw is not None:
+        values = list(
+            per_turbine(_values("available_mw", available_mw), park, "available_mw", "MW")
+        )
+        return resolve_availability(park, available_mw=values), None
+    wind = None if wind_ms is None else _values("wind_ms", wind_ms)
+    per = None if wind is None else list(per_turbine(wind, park, "wind_ms", "m/s"))
+    return resolve_availability(park, wind_ms=per), wind
+
+
+def compare(
+    park: ParkLike = None,
+    p_request_mw: float = 2.5,
+    q_request_mvar: float = 1.0,
+    *,
+    case: str | None = None,
+    weights: Sequence[float] | None = None,
+    wind_ms: float | Sequence[float] | None = None,
+    available_mw: float | Sequence[float] | None = None,
+    solvers: Sequence[str] | None = None,
+    qp_solvers: Sequence[str] = (),
+    tol: float = 1e-10,
+    max_iter: int | None = None,
+    time_limit_s: float | None = None,
+    met_tol_mw: float = MET_TOL_MW,
+    met_tol_mvar: float = MET_TOL_MVAR,
+) -> Comparison:
+    """The same dispatch by every solver (or those of ``solvers``; SCP also once per qpsolvers
+    back-end of ``qp_solvers``), side by side: what ``windcli compare`` computes.
+
+    Every solver gets the same ``tol``, ``max_iter`` and ``time_limit_s``; an option a chosen
+    solver cannot honour raises :class:`~windcli.dispatch.solvers.OptionRefused` before any work.
+    The other parameters are those of :func:`dispatch`.
+    """
+    from windcli.dispatch.compare import compare_solvers
+    from windcli.dispatch.solve import prepare
+    from windcli.dispatch.solvers import SolveOptions, solver_names
+
+    chosen = None if solvers is None else tuple(solvers)
+    options = SolveOptions(tol=tol, max_iter=max_iter, time_limit_s=time_limit_s)
+    for name in chosen if chosen is not None else solver_names():
+        prepare(name, options)
+    for qp in qp_solvers:
+        prepare("scp", options, qp)
+    w = _weights(case, weights)
+    request = Request(
+        _finite("p_request_mw", p_request_mw, "MW"),
+        _finite("q_request_mvar", q_request_mvar, "MVAr"),
+    )
+    p = load_park(park)
+    avail, _ = _availability(p, wind_ms, available_mw)
+    return compare_solvers(
+        p,
+        request,
+        w,
+        avail,
+        solvers=chosen,
+        qp_solvers=tuple(qp_solvers),
+        options=options,
+        met_tol_mw=met_tol_mw,
+        met_tol_mvar=met_tol_mvar,
+    )
 
 
 def sweep(
@@ -366,6 +510,8 @@ def sweep(
     from windcli.sweep.run import check_run_options, run_sweep
     from windcli.sweep.series import read_series, series_from_frame
 
+    if qp_solver is not None and solver != "scp":
+        raise ParameterError("{qp_solver} applies to {solver} scp only")
     check_run_options(workers, chunk_steps, resume, out_dir, scheduler)
     w = _weights(case, weights)
     s = _settings(

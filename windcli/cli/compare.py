@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
+from typing import Any
 
 import click
 
-from windcli.cli.dispatch import dispatch_inputs, load_inputs
+from windcli.cli.dispatch import dispatch_inputs
 from windcli.dispatch.solvers import solver_names
 
 
@@ -34,16 +35,10 @@ def compare(
     weights: list[float] | None,
     p_request: float,
     q_request: float,
-    available: list[float] | None,
-    wind: list[float] | None,
-    max_iter: int | None,
-    tol: float,
-    time_limit: float | None,
-    met_tol_mw: float,
-    met_tol_mvar: float,
     json_path: Path | None,
     solvers: str | None,
     qp_solvers: str,
+    **options: Any,
 ) -> None:
     """Solve one dispatch with every solver and compare: status, objective, optimality gap
     against the branch-flow relaxation's bound, set-points, delivered P and Q, losses,
@@ -54,11 +49,11 @@ def compare(
     or is not installed is reported and the others carry on. Exit status 1 when our IPM (if run)
     does not converge.
     """
+    from windcli import api
     from windcli.cli import render
-    from windcli.cli.dispatch import solve_options
+    from windcli.cli.params import flags_in_errors
     from windcli.core.io import check_outputs, write_json_atomic
-    from windcli.dispatch.compare import compare_solvers
-    from windcli.dispatch.solvers import SolveOptions, installed_qp_solvers
+    from windcli.dispatch.solvers import installed_qp_solvers
 
     known = solver_names()
     chosen: tuple[str, ...] | None = None
@@ -74,26 +69,18 @@ def compare(
         qps = installed_qp_solvers()
     else:
         qps = tuple(q.strip() for q in qp_solvers.split(",") if q.strip())
-    # every option checked against every solver it goes to, before any work
-    for s in chosen if chosen is not None else known:
-        solve_options(s, tol, max_iter, time_limit)
-    for q in qps:
-        solve_options("scp", tol, max_iter, time_limit, q, qp_flag="--qp-solvers")
     check_outputs(files={"--json": json_path}, inputs={"--park": park_path})
-    park, w, request, avail = load_inputs(
-        park_path, case, weights, p_request, q_request, available, wind
-    )
-    comp = compare_solvers(
-        park,
-        request,
-        w,
-        avail,
-        solvers=chosen,
-        qp_solvers=qps,
-        options=SolveOptions(tol=tol, max_iter=max_iter, time_limit_s=time_limit),
-        met_tol_mw=met_tol_mw,
-        met_tol_mvar=met_tol_mvar,
-    )
+    with flags_in_errors("compare"):
+        comp = api.compare(
+            park_path,
+            p_request,
+            q_request,
+            case=case,
+            weights=weights,
+            solvers=chosen,
+            qp_solvers=qps,
+            **options,
+        )
     render.out.print(render.comparison_summary(comp))
     render.out.print(render.comparison_setpoints(comp))
     for name, reason in comp.skipped:

@@ -41,6 +41,22 @@ PARAMETER_FLAGS = {
     "q_request_mvar": "--q-request",
     "available_mw": "--available",
     "wind_ms": "--wind",
+    "wind_direction_deg": "--wind-direction",
+    "setpoints": "--setpoints",
+    "shunts": "--shunts",
+    "deload_search": "--deload-search",
+    "allow_stop": "--allow-stop",
+    "min_running": "--min-running",
+    "exact_up_to": "--exact-up-to",
+    "q_capability": "--q-capability",
+    "reserve_mw": "--reserve-mw",
+    "pf": "--pf",
+    "pf_sense": "--pf-sense",
+    "v_set_pu": "--v-set",
+    "droop": "--droop",
+    "droop_q_ref_mvar": "--droop-q-ref",
+    "mode_hold": "--mode-hold",
+    "met_tol_v_pu": "--met-tol-v",
 }
 
 #: the parameters of the library functions behind the other commands (turbine) -> flag;
@@ -49,7 +65,6 @@ LIBRARY_FLAGS = {
     "wind_speed_ms": "--wind",
     "v_pu": "--v",
     "p_set_mw": "--p-set",
-    "wind_direction_deg": "--wind-direction",
 }
 
 #: every library parameter -> its flag

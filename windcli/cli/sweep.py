@@ -166,13 +166,9 @@ def sweep(
     from windcli.cli import render
     from windcli.cli.params import flags_in_errors
 
-    if qp_solver is not None and solver != "scp":
-        raise click.UsageError("--qp-solver applies to --solver scp only")
-    if case is not None and weights is not None:
-        raise click.UsageError("give --case or --weights, not both")
     progress = _Progress(render.err)
     try:
-        with flags_in_errors():
+        with flags_in_errors("sweep"):
             result = api.sweep(
                 series_path,
                 park_path,

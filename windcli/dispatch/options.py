@@ -1,0 +1,252 @@
+"""What one dispatch does beyond the paper's problem, and the rules of which options go together.
+
+The variants (the deload search, start/stop, the machine capability, a reserve), a control mode
+at the PCC (a power factor, a voltage set-point, a Q(V) droop) and the extras computed from the
+set-points (each turbine's speed and pitch, the shunt steps) are options of
+:func:`windcli.api.dispatch`; ``windcli dispatch`` maps its flags onto them
+(windcli/cli/params.py). Every rule is a :class:`~windcli.core.errors.ParameterError` naming the
+Python parameters, checked here once for both.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+from windcli.core.errors import InputError, ParameterError
+from windcli.dispatch.variants.modes import MET_TOL_V_PU
+
+if TYPE_CHECKING:
+    from windcli.dispatch.problem import Request, Weights
+    from windcli.dispatch.result import DispatchResult
+    from windcli.dispatch.shunts import ShuntPlan
+    from windcli.dispatch.variants.deload import DeloadSearch
+    from windcli.dispatch.variants.modes import Mode
+    from windcli.dispatch.variants.startstop import StartStop
+    from windcli.network.park import Park
+    from windcli.resource.availability import Availability
+    from windcli.turbine.operating import OperatingPoints
+
+#: the turbines' Q limits: the park file's box (eq. (7)) or the DFIG machine capability
+Q_CAPABILITIES = ("box", "machine")
+
+
+@dataclass(frozen=True)
+class DispatchOptions:
+    """The options of one dispatch beyond the request, the park, the weights and the solver's
+    settings (the parameters of :func:`windcli.api.dispatch` of the same names).
+
+    Parameters
+    ----------
+    solver : str
+        The registered solver (the variants but the deload search and start/stop take ``ipm``).
+    wind_direction_deg : float, optional
+        With one ``wind_ms`` (the free stream): each turbine's wind behind the others' wakes
+        (windcli/resource/wake.py). [deg from north]
+    setpoints, shunts : bool
+        Add each turbine's speed reference and pitch (eqs. (17)-(24); needs ``wind_ms``), or the
+        shunt steps of the park's banks (sec. II-A).
+    deload_search, allow_stop : bool
+        Widen the deloaded range (sec. II-C), or choose the turbines to stop; not both.
+    min_running, exact_up_to : int
+        With ``allow_stop``: the turbines kept running at least, and the size up to which every
+        running set is enumerated.
+    q_capability : str
+        "box" (eq. (7)) or "machine" (the DFIG capability; solver ipm alone).
+    reserve_mw : float
+        Headroom kept below the available power across the turbines (solver ipm alone). [MW]
+    pf, pf_sense, v_set_pu, droop, droop_q_ref_mvar : optional
+        One control mode at the PCC: a power factor (in (0, 1], "lagging" or "leading"), a
+        voltage set-point [pu] or a Q(V) droop (v_set_pu, slope_pct[, deadband_pu]) with the Q
+        of its full line [MVAr] (default: the turbines' installed Q).
+    mode_hold : str
+        "hard" (the target as an equality) or "soft" (a penalty only).
+    met_tol_v_pu : float
+        With a voltage set-point: the target counts as met within this. [pu]
+    """
+
+    solver: str = "ipm"
+    wind_direction_deg: float | None = None
+    setpoints: bool = False
+    shunts: bool = False
+    deload_search: bool = False
+    allow_stop: bool = False
+    min_running: int = 1
+    exact_up_to: int = 10
+    q_capability: str = "box"
+    reserve_mw: float = 0.0
+    pf: float | None = None
+    pf_sense: str | None = None
+    v_set_pu: float | None = None
+    droop: Sequence[float] | None = None
+    droop_q_ref_mvar: float | None = None
+    mode_hold: str = "hard"
+    met_tol_v_pu: float = MET_TOL_V_PU
+
+    def check_availability(self, wind_ms: Sequence[float] | None, available_mw: object) -> None:
+        """The options that need the wind (``wind_ms``, as given) rather than the available
+        power (``available_mw``: given or None)."""
+        if self.setpoints and available_mw is not None:
+            raise ParameterError(
+                "{setpoints} needs the wind speed: give {wind_ms}, not {available_mw}"
+            )
+        if self.wind_direction_deg is not None and (wind_ms is None or len(wind_ms) != 1):
+            raise ParameterError(
+                "{wind_direction_deg} needs one {wind_ms} value (the free-stream speed)"
+            )
+
+    def check_park(self, park: Park) -> None:
+        """The options that need something of the park."""
+        if self.shunts and not park.has_shunts:
+            raise ParameterError(
+                "{shunts}: {source} has no shunt bank ([[turbine]] shunt_step_mvar, "
+                "shunt_steps, shunt_kind; docs/park-format.md)",
+                source=park.source,
+            )
+
+    def control_mode(self, park: Park) -> Mode | None:
+        """The control mode of the options (None: the (P, Q) request); a bad value is an
+        InputError naming it."""
+        from windcli.dispatch.variants.modes import (
+            Droop,
+            PowerFactor,
+            VoltageSetpoint,
+            check_mode_applies,
+            installed_q_ref_mvar,
+        )
+
+        modes = (("pf", self.pf), ("v_set_pu", self.v_set_pu), ("droop", self.droop))
+        given = [name for name, v in modes if v is not None]
+        if len(given) > 1:
+            raise ParameterError(
+                "give one control mode, not " + " and ".join("{" + n + "}" for n in given)
+            )
+        if self.pf_sense is not None and self.pf is None:
+            raise ParameterError("{pf_sense}: only with {pf}")
+        if self.droop_q_ref_mvar is not None and self.droop is None:
+            raise ParameterError("{droop_q_ref_mvar}: only with {droop}")
+        mode: Any = None
+        if self.pf is not None:
+            mode = PowerFactor(self.pf, self.pf_sense or "lagging")
+        elif self.v_set_pu is not None:
+            mode = VoltageSetpoint(self.v_set_pu)
+        elif self.droop is not None:
+            d = list(self.droop)
+            if len(d) not in (2, 3):
+                raise InputError("droop", "count", len(d), "(v_set_pu, slope_pct[, deadband_pu])")
+            q_ref = (
+                installed_q_ref_mvar(park)
+                if self.droop_q_ref_mvar is None
+                else self.droop_q_ref_mvar
+            )
+            mode = Droop(d[0], d[1], d[2] if len(d) == 3 else 0.0, q_ref)
+        check_mode_applies(park, mode)
+        return mode
+
+    def check_variant(self, mode: Mode | None, q_request_given: bool) -> None:
+        """The options that do not go together: a control mode replaces the Q request and
+        takes neither search; the machine capability and a reserve are our IPM's alone."""
+        if mode is not None:
+            if q_request_given:
+                raise ParameterError(
+                    "{q_request_mvar}: not with a control mode ({mode})", mode=mode.describe()
+                )
+            if self.deload_search or self.allow_stop:
+                search = "{deload_search}" if self.deload_search else "{allow_stop}"
+                raise ParameterError(
+                    search + ": not with a control mode ({pf}, {v_set_pu}, {droop})"
+                )
+        if self.q_capability not in Q_CAPABILITIES:
+            raise InputError("q_capability", "value", self.q_capability, f"one of {Q_CAPABILITIES}")
+        ipm_alone = self.solver != "ipm" or self.deload_search or self.allow_stop
+        if self.q_capability == "machine" and (ipm_alone or self.reserve_mw > 0):
+            raise ParameterError(
+                "{q_capability} machine goes with {solver} ipm alone (no {deload_search}, "
+                "{allow_stop}, {reserve_mw})"
+            )
+        if self.reserve_mw > 0 and ipm_alone:
+            raise ParameterError(
+                "{reserve_mw} goes with {solver} ipm alone (no {deload_search}, {allow_stop})"
+            )
+        if self.deload_search and self.allow_stop:
+            raise ParameterError("give {deload_search} or {allow_stop}, not both")
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """The verified result of the chosen variant, what its search did, and the extras."""
+
+    result: DispatchResult
+    deload_search: DeloadSearch | None = None
+    start_stop: StartStop | None = None
+    setpoints: OperatingPoints | None = None
+    shunt_plan: ShuntPlan | None = None
+
+
+def run_dispatch(
+    park: Park,
+    request: Request,
+    weights: Weights,
+    availability: Availability,
+    variant: DispatchOptions,
+    mode: Mode | None,
+    **solve_kwargs: Any,
+) -> Outcome:
+    """The dispatch of ``variant``'s options (checked: :meth:`DispatchOptions.check_variant`),
+    then its extras where it succeeded. ``solve_kwargs``: solver, options, qp_solver,
+    met_tol_mw, met_tol_mvar (as :func:`~windcli.dispatch.solve.solve_dispatch`)."""
+    from windcli.dispatch.solve import solve_dispatch
+
+    o = variant
+    search = start_stop = None
+    if mode is not None:
+        solve_kwargs.update(mode=mode, mode_hold=o.mode_hold, met_tol_v_pu=o.met_tol_v_pu)
+    if o.deload_search:
+        from windcli.dispatch.variants.deload import dispatch_with_deload_search
+
+        result, search = dispatch_with_deload_search(
+            park, request, weights, availability, **solve_kwargs
+        )
+    elif o.allow_stop:
+        from windcli.dispatch.variants.startstop import dispatch_with_start_stop
+
+        start_stop = dispatch_with_start_stop(
+            park,
+            request,
+            weights,
+            availability,
+            min_running=o.min_running,
+            exact_limit=o.exact_up_to,
+            **solve_kwargs,
+        )
+        result = start_stop.result
+    elif o.q_capability == "machine":
+        from windcli.capability.chart import solve_dispatch_machine
+
+        result = solve_dispatch_machine(
+            park,
+            request,
+            weights,
+            availability,
+            met_tol_mw=solve_kwargs["met_tol_mw"],
+            met_tol_mvar=solve_kwargs["met_tol_mvar"],
+        )
+    elif o.reserve_mw > 0:
+        from windcli.dispatch.variants.reserve import solve_dispatch_with_reserve
+
+        result = solve_dispatch_with_reserve(park, request, weights, availability, o.reserve_mw)
+    else:
+        result = solve_dispatch(park, request, weights, availability, **solve_kwargs)
+    if not result.success:
+        return Outcome(result, search, start_stop)
+    setpoints = shunt_plan = None
+    if o.setpoints:
+        from windcli.dispatch.variants.deload import turbine_setpoints
+
+        setpoints = turbine_setpoints(park, availability, result)
+    if o.shunts:
+        from windcli.dispatch.shunts import plan_shunts
+
+        shunt_plan = plan_shunts(park, result)
+    return Outcome(result, search, start_stop, setpoints, shunt_plan)
