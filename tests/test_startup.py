@@ -1,10 +1,12 @@
-"""Start-up of ``windcli dispatch`` (issue 9, item 7): what the IPM path imports, and the
-turbine constants computed once.
+"""Start-up of ``windcli dispatch`` (issue 9, item 7; issue 18): the lazy click group and the
+lazy solver back-ends, and the turbine constants computed once.
 
-The whole-process time is a figure, not a test (benchmarks/bench_startup.py); what is tested is
-what makes it: no cvxpy, pandas or matplotlib on the IPM path (each costs 0.2-1 s to import), no
-scipy.optimize (it was imported only to find the Cp maximum), and Cp max / lambda_opt as
-constants of the closed form rather than a search on each new process.
+The whole-process time is a figure, not a test (benchmarks/bench_startup.py; under 1 s for
+``windcli dispatch`` with ordinary imports is enough, issue 18); what is tested is what keeps it
+there: the commands and the solver back-ends are imported when used, so no cvxpy, pandas or
+matplotlib on the IPM path (each costs 0.2-1 s to import), no scipy.optimize (it was imported only
+to find the Cp maximum), and Cp max / lambda_opt as constants of the closed form rather than a
+search on each new process.
 """
 
 from __future__ import annotations
@@ -18,9 +20,8 @@ import pytest
 
 from windcli.turbine import aero
 
-#: modules that the IPM dispatch must not import (heavy, and not needed for it); the numpy
-#: submodules are those that scipy's copy of numpy's namespace imported (windcli/cli/scipy_clone.py)
-#: and numpy.ma, which np.unique imports (sp.diags_array and np.setdiff1d call it)
+#: modules that the IPM dispatch must not import: the other solvers' back-ends (lazy), the
+#: plotting and table libraries of the other commands, and scipy.optimize
 HEAVY = (
     "cvxpy",
     "pandas",
@@ -29,12 +30,6 @@ HEAVY = (
     "casadi",
     "qpsolvers",
     "clarabel",
-    "numpy.f2py",
-    "numpy.testing",
-    "numpy.polynomial",
-    "numpy.ma",
-    "importlib.resources",  # tempfile, shutil, zipfile: windcli/core/shipped.py finds the files
-    "scipy.sparse.csgraph",  # the park's island check is a breadth-first pass (network/park.py)
 )
 
 PROBE = """
@@ -102,61 +97,6 @@ def test_cp_max_closed_form_is_the_maximum() -> None:
     # the printed values (sec. II-C and docs/turbine.md)
     assert aero.cp_max() == pytest.approx(0.43821, abs=5e-6)
     assert lam == pytest.approx(6.3250, abs=5e-5)
-
-
-#: prints what scipy's copy of numpy's namespace holds, after a command (or a plain import)
-CLONE_PROBE = """
-import json, sys
-if {command!r}:
-    from windcli.cli import main
-    main(["dispatch", "--case", "b"])
-else:
-    import scipy.sparse
-import numpy as np
-from windcli.cli import scipy_clone
-clone = sys.modules[scipy_clone.CLONE]
-names = dir(clone)
-print(json.dumps({{
-    "names": names,
-    "same": sorted(n for n in names if n in dir(np) and getattr(clone, n) is getattr(np, n)),
-    "numpy_all": sorted(np.__all__),
-    "numpy_dir": sorted(dir(np)),
-    "finder_left": any(f is scipy_clone._CloneFinder for f in sys.meta_path),
-}}), file=sys.stderr)
-"""
-
-
-def _clone(command: bool) -> dict[str, object]:
-    done = subprocess.run(
-        [sys.executable, "-c", CLONE_PROBE.format(command=command)],
-        capture_output=True,
-        text=True,
-        check=True,
-        timeout=120,
-    )
-    out: dict[str, object] = json.loads(done.stderr.strip().splitlines()[-1])
-    return out
-
-
-def test_scipy_clone_of_numpy_is_the_same_made_lazily() -> None:
-    """The CLI lets scipy copy numpy's namespace without importing numpy.f2py & co.
-    (windcli/cli/scipy_clone.py): the copy lists the same names as scipy's own (a plain
-    ``import scipy.sparse``), each deferred submodule is numpy's own object when asked for,
-    numpy's ``__all__`` and ``dir()`` are as they were, and the finder is gone."""
-    lean, plain = _clone(True), _clone(False)
-    assert lean["names"] == plain["names"]
-    assert lean["numpy_all"] == plain["numpy_all"]
-    assert lean["numpy_dir"] == plain["numpy_dir"]
-    assert lean["finder_left"] is False
-    names = plain["names"]
-    assert isinstance(names, list)
-    from windcli.cli import scipy_clone
-
-    deferred = sorted(scipy_clone.DEFERRED & set(names))
-    assert "f2py" in deferred and "testing" in deferred  # the step did something to check
-    same = lean["same"]
-    assert isinstance(same, list) and set(deferred) <= set(same)
-    assert lean["same"] == plain["same"]
 
 
 @pytest.mark.parametrize("seed", range(20))

@@ -88,12 +88,10 @@ def main(argv: list[str] | None = None) -> Any:
     :class:`~windcli.core.errors.OutputError`); 130 interrupted (Ctrl-C), 143 terminated (SIGTERM).
     An interrupted run removes its staged outputs and keeps the previous ones (windcli/core/io.py).
     """
-    from windcli.cli import scipy_clone
     from windcli.cli.params import FLAGS, with_flags
     from windcli.core.errors import InputError, OutputError, ParameterError
 
     _one_blas_thread()
-    scipy_clone.install()  # scipy's copy of numpy's namespace without numpy.f2py & co.
     _safe_streams()
     _SIGNALLED.clear()
     previous = _terminate_as_exit()
@@ -143,7 +141,6 @@ def main(argv: list[str] | None = None) -> Any:
             _leave_now(code)
         raise
     finally:
-        scipy_clone.uninstall()
         if previous is not None:  # main() called in-process (tests): give the handler back
             import signal
 
