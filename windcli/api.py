@@ -34,6 +34,8 @@ from windcli.sweep.run import SweepSummary
 from windcli.sweep.series import Series
 
 if TYPE_CHECKING:
+    from windcli.capability.chart import CapabilityChart
+    from windcli.capability.gridcode import GridCode, GridCodeCheck
     from windcli.dispatch.compare import Comparison
     from windcli.dispatch.shunts import ShuntPlan
     from windcli.dispatch.variants.deload import DeloadSearch
@@ -41,7 +43,16 @@ if TYPE_CHECKING:
     from windcli.resource.availability import Availability
     from windcli.turbine.operating import OperatingPoints
 
-__all__ = ["Dispatch", "Sweep", "compare", "dispatch", "load_park", "sweep"]
+__all__ = [
+    "Capability",
+    "Dispatch",
+    "Sweep",
+    "capability",
+    "compare",
+    "dispatch",
+    "load_park",
+    "sweep",
+]
 
 ParkLike = Park | str | Path | None
 
@@ -452,6 +463,126 @@ def compare(
         met_tol_mw=met_tol_mw,
         met_tol_mvar=met_tol_mvar,
     )
+
+
+@dataclass(frozen=True)
+class Capability:
+    """The P-Q chart at the grid connection, a grid code's verdict on it (``check``) and, for a
+    fixed power factor, whether Q = k P lies in the chart at each point (``pf_rows``)."""
+
+    chart: CapabilityChart
+    code: GridCode | None = None
+    check: GridCodeCheck | None = None
+    pf: float | None = None
+    pf_sense: str = "lagging"
+    q_over_p: float | None = None  #: k = +-tan(acos pf), with the power factor
+    pf_rows: tuple[dict[str, Any], ...] = ()
+
+    def csv_rows(self) -> list[dict[str, Any]]:
+        """The chart's rows (what ``windcli capability`` writes as capability.csv), each point
+        with its power-factor check and grid-code requirement where they were asked for."""
+        rows = self.chart.csv_rows()
+        point_rows = [r for r in rows if r["p_mw"] != ""]
+        if self.pf_rows:
+            for row, pf_row in zip(point_rows, self.pf_rows, strict=True):
+                row["pf_q_mvar"] = pf_row["q_mvar"]
+                row["pf_ok"] = pf_row["ok"]
+        if self.check is not None:
+            for row, pc in zip(point_rows, self.check.points, strict=True):
+                for key in ("required_q_min_mvar", "required_q_max_mvar", "margin_mvar"):
+                    value = getattr(pc, key)
+                    row[key] = "" if value is None else value
+                row["passed"] = pc.passed
+        return rows
+
+    def to_dict(self) -> dict[str, Any]:
+        """What ``windcli capability --json`` writes."""
+        data: dict[str, Any] = self.chart.as_dict()
+        if self.check is not None:
+            data["grid_code"] = self.check.as_dict()
+        if self.q_over_p is not None:
+            data["power_factor"] = {
+                "pf": self.pf,
+                "sense": self.pf_sense,
+                "q_over_p": self.q_over_p,
+                "points": list(self.pf_rows),
+            }
+        return data
+
+
+def capability(
+    park: ParkLike = None,
+    *,
+    wind_ms: float | Sequence[float] | None = None,
+    available_mw: float | Sequence[float] | None = None,
+    v_grid_pu: Sequence[float] = (0.95, 1.0, 1.05),
+    p_mw: Sequence[float] | None = None,
+    n_points: int = 21,
+    q_capability: str = "box",
+    grid_code: str | None = None,
+    pf: float | None = None,
+    pf_sense: str = "lagging",
+    reserve_mw: float = 0.0,
+    tol: float = 1e-10,
+    max_iter: int = 150,
+) -> Capability:
+    """What the park can offer at the grid connection: what ``windcli capability`` computes.
+
+    Parameters
+    ----------
+    park, wind_ms, available_mw
+        As :func:`dispatch`.
+    v_grid_pu : sequence of float
+        Grid (PCC) voltages, one curve each. [pu]
+    p_mw : sequence of float, optional
+        PCC active powers (default: ``n_points`` across the deliverable range). [MW]
+    q_capability : str
+        "box" (eq. (7)) or "machine" (the DFIG capability, docs/capability.md).
+    grid_code : str, optional
+        A grid code under data/grid_codes/ (with parameters) or a file, checked on the chart.
+    pf, pf_sense : optional
+        A fixed PCC power factor in (0, 1], "lagging" or "leading": whether Q = +-tan(acos pf) P
+        lies in the chart at each point.
+    reserve_mw : float
+        Headroom kept below the available power across the turbines. [MW]
+    tol, max_iter
+        The interior point method's relative tolerance and iteration limit.
+    """
+    from windcli.capability.chart import capability_chart
+    from windcli.capability.gridcode import check_chart, load_grid_code
+    from windcli.optimize.ipm.serial import IPMOptions
+
+    code = load_grid_code(grid_code) if grid_code is not None else None
+    k = None
+    if pf is not None:
+        from windcli.dispatch.variants.modes import pf_slope
+
+        k = pf_slope(pf, pf_sense)
+    p = load_park(park)
+    avail, _ = _availability(p, wind_ms, available_mw)
+    chart = capability_chart(
+        p,
+        avail,
+        v_grid_pu=tuple(v_grid_pu),
+        p_mw=None if p_mw is None else list(p_mw),
+        n_points=n_points,
+        q_capability=q_capability,
+        options=IPMOptions(tol=tol, max_iter=max_iter),
+        reserve_mw=reserve_mw,
+    )
+    check = check_chart(code, chart) if code is not None else None
+    pf_rows = []
+    if k is not None:
+        for pt in chart.points:
+            q = k * pt.p_mw
+            ok = (
+                pt.delivered
+                and pt.q_min_mvar is not None
+                and pt.q_max_mvar is not None
+                and pt.q_min_mvar - 1e-9 <= q <= pt.q_max_mvar + 1e-9
+            )
+            pf_rows.append({"v_grid_pu": pt.v_grid_pu, "p_mw": pt.p_mw, "q_mvar": q, "ok": ok})
+    return Capability(chart, code, check, pf, pf_sense, k, tuple(pf_rows))
 
 
 def sweep(

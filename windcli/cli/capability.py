@@ -130,37 +130,33 @@ def capability(
     delivered is reported with its reason and no numbers. Exit status 0 when every point was
     solved (delivered or shown infeasible), 1 when a solver failed at some point, 2 bad input.
     """
-    from windcli.capability.chart import capability_chart, plot_chart
-    from windcli.capability.gridcode import check_chart, load_grid_code
+    from windcli import api
+    from windcli.capability.chart import plot_chart
     from windcli.cli import render
+    from windcli.cli.params import flags_in_errors
     from windcli.core.io import check_output_path, write_json_atomic, write_text_atomic
-    from windcli.dispatch import resolve_availability
-    from windcli.network.park import load_park
-    from windcli.optimize.ipm.serial import IPMOptions
     from windcli.studies.runner import to_csv
 
     check_output_path(json_path, "--json")
     if out_dir.exists() and not out_dir.is_dir():
         raise click.UsageError(f"--out {out_dir} is a file, not a folder")
-    code = load_grid_code(grid_code) if grid_code is not None else None
-    k = None
-    if pf is not None:
-        from windcli.dispatch.variants.modes import pf_slope
-
-        k = pf_slope(pf, pf_sense)
-    park = load_park(park_path)
-    avail = resolve_availability(park, available_mw=available, wind_ms=wind)
-    chart = capability_chart(
-        park,
-        avail,
-        v_grid_pu=tuple(v_grid),
-        p_mw=p_mw,
-        n_points=points,
-        q_capability=q_capability,
-        options=IPMOptions(tol=tol, max_iter=max_iter),
-        reserve_mw=reserve_mw,
-    )
-    check = check_chart(code, chart) if code is not None else None
+    with flags_in_errors("capability"):
+        cap = api.capability(
+            park_path,
+            available_mw=available,
+            wind_ms=wind,
+            v_grid_pu=v_grid,
+            p_mw=p_mw,
+            n_points=points,
+            q_capability=q_capability,
+            grid_code=grid_code,
+            pf=pf,
+            pf_sense=pf_sense,
+            reserve_mw=reserve_mw,
+            tol=tol,
+            max_iter=max_iter,
+        )
+    chart, check = cap.chart, cap.check
     render.out.print(_table(chart, check))
     if check is not None:
         render.out.print(_verdict(check))
@@ -170,46 +166,22 @@ def capability(
                 f"no P range at V grid = {rg.v_grid_pu:g} pu: {rg.reason or 'nothing deliverable'}",
                 soft_wrap=True,
             )
-    rows = chart.csv_rows()
-    point_rows = [r for r in rows if r["p_mw"] != ""]
-    pf_rows = []
-    if k is not None:
-        for row, p in zip(point_rows, chart.points, strict=True):
-            q = k * p.p_mw
-            ok = p.delivered and p.q_min_mvar - 1e-9 <= q <= p.q_max_mvar + 1e-9  # type: ignore[operator]
-            row["pf_q_mvar"] = q
-            row["pf_ok"] = ok
-            pf_rows.append({"v_grid_pu": p.v_grid_pu, "p_mw": p.p_mw, "q_mvar": q, "ok": ok})
-        n_ok = sum(r["ok"] for r in pf_rows)
+    if cap.q_over_p is not None:
+        n_ok = sum(r["ok"] for r in cap.pf_rows)
         render.out.print(
-            f"power factor {pf:g} {pf_sense} (Q = {k:+.4f} P): inside the chart at {n_ok} of "
-            f"{len(pf_rows)} points"
+            f"power factor {pf:g} {pf_sense} (Q = {cap.q_over_p:+.4f} P): inside the chart at "
+            f"{n_ok} of {len(cap.pf_rows)} points"
         )
-    if check is not None:
-        for row, pc in zip(point_rows, check.points, strict=True):
-            row["required_q_min_mvar"] = (
-                "" if pc.required_q_min_mvar is None else pc.required_q_min_mvar
-            )
-            row["required_q_max_mvar"] = (
-                "" if pc.required_q_max_mvar is None else pc.required_q_max_mvar
-            )
-            row["margin_mvar"] = "" if pc.margin_mvar is None else pc.margin_mvar
-            row["passed"] = pc.passed
     out_dir.mkdir(parents=True, exist_ok=True)
     csv_path = out_dir / "capability.csv"
     png_path = out_dir / "capability.png"
-    write_text_atomic(csv_path, to_csv(rows))
+    write_text_atomic(csv_path, to_csv(cap.csv_rows()))
     tmp = out_dir / ".capability.png.tmp.png"
-    plot_chart(chart, str(tmp), code, pf_slope_q_over_p=k)
+    plot_chart(chart, str(tmp), cap.code, pf_slope_q_over_p=cap.q_over_p)
     tmp.replace(png_path)
     written = [str(csv_path), str(png_path)]
     if json_path is not None:
-        data: dict[str, Any] = chart.as_dict()
-        if check is not None:
-            data["grid_code"] = check.as_dict()
-        if k is not None:
-            data["power_factor"] = {"pf": pf, "sense": pf_sense, "q_over_p": k, "points": pf_rows}
-        write_json_atomic(json_path, data)
+        write_json_atomic(json_path, cap.to_dict())
         written.append(str(json_path))
     render.err.print("wrote " + ", ".join(written))
     failed = [
