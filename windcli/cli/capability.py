@@ -8,28 +8,19 @@ from typing import Any
 
 import click
 
-from windcli.cli.options import FLOAT_LIST
+from windcli.cli.options import (
+    FLOAT_LIST,
+    availability_inputs,
+    check_out_folder,
+    json_option,
+    out_option,
+    park_option,
+)
 
 
 @click.command()
-@click.option(
-    "--park",
-    "park_path",
-    type=click.Path(dir_okay=False, path_type=Path),
-    help="Park file (TOML). Default: the paper's park (Fig. 1, Table I).",
-)
-@click.option(
-    "--available",
-    type=FLOAT_LIST,
-    default=None,
-    help="Available power Po [MW]: one value for all turbines or one per turbine.",
-)
-@click.option(
-    "--wind",
-    type=FLOAT_LIST,
-    default=None,
-    help="Wind speed [m/s], one or per turbine, through the power curve. Default 12.",
-)
+@park_option()
+@availability_inputs
 @click.option(
     "--v-grid",
     type=FLOAT_LIST,
@@ -60,20 +51,11 @@ from windcli.cli.options import FLOAT_LIST
     "(vde-4120-v1..3, vde-4110, entsoe-rfg-ppm[:q_min=..,q_max=..,v_min=..,v_max=..,p_min=..,"
     "area=..]) or a file.",
 )
-@click.option(
-    "--out",
-    "out_dir",
-    type=click.Path(file_okay=False, path_type=Path),
+@out_option(
+    "Folder for capability.csv and capability.png (created if missing).",
     default=Path("results/capability"),
-    show_default=True,
-    help="Folder for capability.csv and capability.png (created if missing).",
 )
-@click.option(
-    "--json",
-    "json_path",
-    type=click.Path(dir_okay=False, path_type=Path),
-    help="Write the chart (and the grid-code check) as JSON.",
-)
+@json_option("Write the chart (and the grid-code check) as JSON.")
 @click.option(
     "--pf",
     type=float,
@@ -106,8 +88,8 @@ from windcli.cli.options import FLOAT_LIST
 )
 def capability(
     park_path: Path | None,
-    available: list[float] | None,
-    wind: list[float] | None,
+    available_mw: list[float] | None,
+    wind_ms: list[float] | None,
     v_grid: list[float],
     p_mw: list[float] | None,
     points: int,
@@ -138,13 +120,12 @@ def capability(
     from windcli.studies.runner import to_csv
 
     check_output_path(json_path, "--json")
-    if out_dir.exists() and not out_dir.is_dir():
-        raise click.UsageError(f"--out {out_dir} is a file, not a folder")
+    check_out_folder(out_dir)
     with flags_in_errors("capability"):
         cap = api.capability(
             park_path,
-            available_mw=available,
-            wind_ms=wind,
+            available_mw=available_mw,
+            wind_ms=wind_ms,
             v_grid_pu=v_grid,
             p_mw=p_mw,
             n_points=points,

@@ -9,81 +9,35 @@ from typing import Any
 
 import click
 
-from windcli.cli.options import FLOAT_LIST, finite_float, request_inputs
-from windcli.dispatch.solvers import solver_names
-
-
-def _solver_help() -> str:
-    from windcli.dispatch.solvers import REGISTRY
-
-    return "; ".join(f"{s.name}: {s.description}" for s in REGISTRY.values()) + "."
+from windcli.cli.options import (
+    FLOAT_LIST,
+    availability_options,
+    finite_float,
+    json_option,
+    met_tol_options,
+    request_inputs,
+    solver_choice_option,
+    solver_options,
+    with_options,
+)
 
 
 def dispatch_inputs(f: Callable[..., Any]) -> Callable[..., Any]:
     """The options that define one dispatch (shared by dispatch and compare)."""
     options = [
-        click.option(
-            "--available",
-            "available_mw",
-            type=FLOAT_LIST,
-            default=None,
-            help="Available power Po [MW]: one value for all turbines or one per turbine.",
-        ),
-        click.option(
-            "--wind",
-            "wind_ms",
-            type=FLOAT_LIST,
-            default=None,
-            help="Wind speed [m/s], one or per turbine, through the power curve. Default 12.",
-        ),
-        click.option(
-            "--max-iter",
-            type=click.IntRange(min=1),
-            default=None,
-            help="Iteration limit, the same for every solver. Default: each solver's own "
+        *availability_options(),
+        *solver_options(
+            max_iter="Iteration limit, the same for every solver. Default: each solver's own "
             "(docs/crosscheck.md).",
-        ),
-        click.option(
-            "--tol",
-            type=click.FloatRange(min=1e-14, max=1e-2),
-            default=1e-10,
-            show_default=True,
-            help="Relative KKT tolerance (feasibility, stationarity, complementarity), the same "
+            tol="Relative KKT tolerance (feasibility, stationarity, complementarity), the same "
             "for every solver.",
+            time_limit="Wall-time limit of the solve [s] (scp, ipopt; a solver that cannot "
+            "honour it refuses it).",
         ),
-        click.option(
-            "--time-limit",
-            "time_limit_s",
-            type=click.FloatRange(min=0.0, min_open=True, max=1e6),
-            default=None,
-            metavar="SECONDS",
-            help="Wall-time limit of the solve [s] (scp, ipopt; a solver that cannot honour it "
-            "refuses it).",
-        ),
-        click.option(
-            "--met-tol-mw",
-            type=click.FloatRange(min=0.0, max=1e3),
-            default=1e-3,
-            show_default=True,
-            help="The request counts as met when the PCC P is within this of it [MW].",
-        ),
-        click.option(
-            "--met-tol-mvar",
-            type=click.FloatRange(min=0.0, max=1e3),
-            default=1e-3,
-            show_default=True,
-            help="The request counts as met when the PCC Q is within this of it [MVAr].",
-        ),
-        click.option(
-            "--json",
-            "json_path",
-            type=click.Path(dir_okay=False, path_type=Path),
-            help="Write the result as JSON.",
-        ),
+        *met_tol_options("The request"),
+        json_option("Write the result as JSON."),
     ]
-    for option in reversed(options):
-        f = option(f)
-    return request_inputs(f)
+    return request_inputs(with_options(f, options))
 
 
 def droop_values(ctx: click.Context, param: click.Parameter, value: Any) -> Any:
@@ -98,13 +52,7 @@ def droop_values(ctx: click.Context, param: click.Parameter, value: Any) -> Any:
 
 @click.command()
 @dispatch_inputs
-@click.option(
-    "--solver",
-    type=click.Choice(solver_names()),
-    default="ipm",
-    show_default=True,
-    help=_solver_help(),
-)
+@solver_choice_option()
 @click.option(
     "--qp-solver",
     default=None,

@@ -97,16 +97,28 @@ def request_float(ctx: click.Context, param: click.Parameter, value: Any) -> Any
     return value
 
 
-def request_inputs(f: Callable[..., Any]) -> Callable[..., Any]:
-    """The park, the weights of eq. (1) and the request: options shared by dispatch, compare
-    and simulate (one definition, one wording)."""
-    options = [
-        click.option(
-            "--park",
-            "park_path",
-            type=click.Path(dir_okay=False, path_type=Path),
-            help="Park file (TOML). Default: the paper's park (Fig. 1, Table I).",
-        ),
+Decorator = Callable[[Callable[..., Any]], Callable[..., Any]]
+
+
+def with_options(f: Callable[..., Any], options: list[Decorator]) -> Callable[..., Any]:
+    """``f`` with ``options`` in the order listed (as if stacked above it)."""
+    for option in reversed(options):
+        f = option(f)
+    return f
+
+
+def park_option() -> Decorator:
+    return click.option(
+        "--park",
+        "park_path",
+        type=click.Path(dir_okay=False, path_type=Path),
+        help="Park file (TOML). Default: the paper's park (Fig. 1, Table I).",
+    )
+
+
+def weights_options() -> list[Decorator]:
+    """--case and --weights: the weights of eq. (1)."""
+    return [
         click.option(
             "--case",
             type=click.Choice(["a", "b"]),
@@ -114,23 +126,131 @@ def request_inputs(f: Callable[..., Any]) -> Callable[..., Any]:
             help="The paper's weights: a = (1, 0.5, 0), b = (1, 0.5, 0.5). Default a.",
         ),
         click.option("--weights", type=WEIGHTS, default=None, help="Weights p1,p2,p3 of eq. (1)."),
+    ]
+
+
+def availability_options() -> list[Decorator]:
+    """--available and --wind: the available power of every turbine, or its wind."""
+    return [
         click.option(
-            "--p-request",
-            type=float,
-            default=2.5,
-            show_default=True,
-            callback=request_float,
-            help="Active power requested at the grid connection [MW].",
+            "--available",
+            "available_mw",
+            type=FLOAT_LIST,
+            default=None,
+            help="Available power Po [MW]: one value for all turbines or one per turbine.",
         ),
         click.option(
-            "--q-request",
-            type=float,
-            default=1.0,
-            show_default=True,
-            callback=request_float,
-            help="Reactive power requested at the grid connection [MVAr].",
+            "--wind",
+            "wind_ms",
+            type=FLOAT_LIST,
+            default=None,
+            help="Wind speed [m/s], one or per turbine, through the power curve. Default 12.",
         ),
     ]
-    for option in reversed(options):
-        f = option(f)
-    return f
+
+
+def availability_inputs(f: Callable[..., Any]) -> Callable[..., Any]:
+    """``f`` with :func:`availability_options` (a decorator)."""
+    return with_options(f, availability_options())
+
+
+def solver_choice_option() -> Decorator:
+    """--solver: a registered solver (windcli.dispatch.solvers), each described in the help."""
+    from windcli.dispatch.solvers import REGISTRY
+
+    return click.option(
+        "--solver",
+        type=click.Choice(list(REGISTRY)),
+        default="ipm",
+        show_default=True,
+        help="; ".join(f"{s.name}: {s.description}" for s in REGISTRY.values()) + ".",
+    )
+
+
+def solver_options(max_iter: str, tol: str, time_limit: str) -> list[Decorator]:
+    """--max-iter, --tol and --time-limit, the same for every solver (with their help)."""
+    return [
+        click.option("--max-iter", type=click.IntRange(min=1), default=None, help=max_iter),
+        click.option(
+            "--tol",
+            type=click.FloatRange(min=1e-14, max=1e-2),
+            default=1e-10,
+            show_default=True,
+            help=tol,
+        ),
+        click.option(
+            "--time-limit",
+            "time_limit_s",
+            type=click.FloatRange(min=0.0, min_open=True, max=1e6),
+            default=None,
+            metavar="SECONDS",
+            help=time_limit,
+        ),
+    ]
+
+
+def met_tol_options(subject: str) -> list[Decorator]:
+    """--met-tol-mw and --met-tol-mvar: when ``subject`` ("The request") counts as met."""
+    return [
+        click.option(
+            f"--met-tol-{unit}",
+            type=click.FloatRange(min=0.0, max=1e3),
+            default=1e-3,
+            show_default=True,
+            help=f"{subject} counts as met when the PCC {x} is within this of it [{name}].",
+        )
+        for unit, x, name in (("mw", "P", "MW"), ("mvar", "Q", "MVAr"))
+    ]
+
+
+def json_option(help: str) -> Decorator:
+    return click.option(
+        "--json", "json_path", type=click.Path(dir_okay=False, path_type=Path), help=help
+    )
+
+
+def out_option(help: str, default: Path | None = None, required: bool = False) -> Decorator:
+    """--out DIR, a folder."""
+    return click.option(
+        "--out",
+        "out_dir",
+        type=click.Path(file_okay=False, path_type=Path),
+        default=default,
+        required=required,
+        show_default=default is not None,
+        help=help,
+    )
+
+
+def check_out_folder(out_dir: Path) -> None:
+    """--out must be a folder (or not exist yet)."""
+    if out_dir.exists() and not out_dir.is_dir():
+        raise click.UsageError(f"--out {out_dir} is a file, not a folder")
+
+
+def request_inputs(f: Callable[..., Any]) -> Callable[..., Any]:
+    """The park, the weights of eq. (1) and the request: options shared by dispatch, compare
+    and simulate (one definition, one wording)."""
+    return with_options(
+        f,
+        [
+            park_option(),
+            *weights_options(),
+            click.option(
+                "--p-request",
+                type=float,
+                default=2.5,
+                show_default=True,
+                callback=request_float,
+                help="Active power requested at the grid connection [MW].",
+            ),
+            click.option(
+                "--q-request",
+                type=float,
+                default=1.0,
+                show_default=True,
+                callback=request_float,
+                help="Reactive power requested at the grid connection [MVAr].",
+            ),
+        ],
+    )

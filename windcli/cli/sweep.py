@@ -3,88 +3,63 @@
 from __future__ import annotations
 
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import click
 
-from windcli.cli.options import WEIGHTS
-from windcli.dispatch.solvers import REGISTRY, solver_names
+from windcli.cli.options import (
+    met_tol_options,
+    out_option,
+    park_option,
+    solver_choice_option,
+    solver_options,
+    weights_options,
+    with_options,
+)
 
-SOLVER_HELP = "; ".join(f"{s.name}: {s.description}" for s in REGISTRY.values()) + "."
+
+def _inputs(f: Callable[..., Any]) -> Callable[..., Any]:
+    """The park, the series, the weights, the solver and its settings, the output folder."""
+    series = click.option(
+        "--series",
+        "series_path",
+        type=click.Path(dir_okay=False, path_type=Path),
+        required=True,
+        help="CSV: time, p_request_mw, q_request_mvar and wind_ms or available_mw (all turbines) "
+        "or one wind_ms:NAME / available_mw:NAME column per turbine. Times in seconds or ISO "
+        "8601.",
+    )
+    qp_solver = click.option(
+        "--qp-solver", default=None, metavar="NAME", help="As for windcli dispatch."
+    )
+    return with_options(
+        f,
+        [
+            park_option(),
+            series,
+            *weights_options(),
+            solver_choice_option(),
+            qp_solver,
+            *solver_options(
+                max_iter="Iteration limit of every step. Default: the solver's own "
+                "(docs/crosscheck.md).",
+                tol="Relative KKT tolerance of every step.",
+                time_limit="Wall-time limit of each step's solve [s] (for the solvers that "
+                "honour one).",
+            ),
+            *met_tol_options("A step's request"),
+            out_option(
+                "Folder for sweep.parquet, sweep.csv, summary.json and the chunk files.",
+                required=True,
+            ),
+        ],
+    )
 
 
 @click.command()
-@click.option(
-    "--park",
-    "park_path",
-    type=click.Path(dir_okay=False, path_type=Path),
-    help="Park file (TOML). Default: the paper's park (Fig. 1, Table I).",
-)
-@click.option(
-    "--series",
-    "series_path",
-    type=click.Path(dir_okay=False, path_type=Path),
-    required=True,
-    help="CSV: time, p_request_mw, q_request_mvar and wind_ms or available_mw (all turbines) "
-    "or one wind_ms:NAME / available_mw:NAME column per turbine. Times in seconds or ISO 8601.",
-)
-@click.option(
-    "--case",
-    type=click.Choice(["a", "b"]),
-    default=None,
-    help="The paper's weights: a = (1, 0.5, 0), b = (1, 0.5, 0.5). Default a.",
-)
-@click.option("--weights", type=WEIGHTS, default=None, help="Weights p1,p2,p3 of eq. (1).")
-@click.option(
-    "--solver",
-    type=click.Choice(solver_names()),
-    default="ipm",
-    show_default=True,
-    help=SOLVER_HELP,
-)
-@click.option("--qp-solver", default=None, metavar="NAME", help="As for windcli dispatch.")
-@click.option(
-    "--max-iter",
-    type=click.IntRange(min=1),
-    default=None,
-    help="Iteration limit of every step. Default: the solver's own (docs/crosscheck.md).",
-)
-@click.option(
-    "--tol",
-    type=click.FloatRange(min=1e-14, max=1e-2),
-    default=1e-10,
-    show_default=True,
-    help="Relative KKT tolerance of every step.",
-)
-@click.option(
-    "--time-limit",
-    type=click.FloatRange(min=0.0, min_open=True, max=1e6),
-    default=None,
-    metavar="SECONDS",
-    help="Wall-time limit of each step's solve [s] (for the solvers that honour one).",
-)
-@click.option(
-    "--met-tol-mw",
-    type=click.FloatRange(min=0.0, max=1e3),
-    default=1e-3,
-    show_default=True,
-    help="A step's request counts as met when the PCC P is within this of it [MW].",
-)
-@click.option(
-    "--met-tol-mvar",
-    type=click.FloatRange(min=0.0, max=1e3),
-    default=1e-3,
-    show_default=True,
-    help="A step's request counts as met when the PCC Q is within this of it [MVAr].",
-)
-@click.option(
-    "--out",
-    "out_dir",
-    type=click.Path(file_okay=False, path_type=Path),
-    required=True,
-    help="Folder for sweep.parquet, sweep.csv, summary.json and the chunk files.",
-)
+@_inputs
 @click.option(
     "--workers",
     type=click.IntRange(min=1),
@@ -139,7 +114,7 @@ def sweep(
     qp_solver: str | None,
     max_iter: int | None,
     tol: float,
-    time_limit: float | None,
+    time_limit_s: float | None,
     met_tol_mw: float,
     met_tol_mvar: float,
     out_dir: Path,
@@ -177,7 +152,7 @@ def sweep(
                 solver=solver,
                 tol=tol,
                 max_iter=max_iter,
-                time_limit_s=time_limit,
+                time_limit_s=time_limit_s,
                 qp_solver=qp_solver,
                 met_tol_mw=met_tol_mw,
                 met_tol_mvar=met_tol_mvar,

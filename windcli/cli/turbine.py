@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from windcli.cli.options import FLOAT_LIST, request_float, wind_float
+from windcli.cli.options import FLOAT_LIST, check_out_folder, request_float, wind_float
 
 MODEL_HELP = "Turbine model: a name under data/turbines/ or a model file. Default paper-660kW."
 
@@ -186,8 +186,7 @@ def capability(
     from windcli.turbine.model import load_turbine_model
 
     check_output_path(json_path, "--json")
-    if out_dir.exists() and not out_dir.is_dir():
-        raise click.UsageError(f"--out {out_dir} is a file, not a folder")
+    check_out_folder(out_dir)
     model = load_turbine_model(model_name)
     chart = turbine_chart(model, wind, tuple(v_pu), deload, points)
     t = Table(
