@@ -37,8 +37,10 @@ if TYPE_CHECKING:
     from windcli.capability.chart import CapabilityChart
     from windcli.capability.gridcode import GridCode, GridCodeCheck
     from windcli.dispatch.compare import Comparison
+    from windcli.dispatch.options import DispatchOptions
     from windcli.dispatch.shunts import ShuntPlan
     from windcli.dispatch.variants.deload import DeloadSearch
+    from windcli.dispatch.variants.modes import Mode
     from windcli.dispatch.variants.startstop import StartStop
     from windcli.resource.availability import Availability
     from windcli.turbine.operating import OperatingPoints
@@ -326,7 +328,7 @@ def dispatch(
         :class:`~windcli.dispatch.options.DispatchOptions`; the options that do not go together
         raise :class:`~windcli.core.errors.ParameterError` naming them.
     """
-    from windcli.dispatch.options import DispatchOptions, run_dispatch
+    from windcli.dispatch.options import DispatchOptions
     from windcli.dispatch.solvers import SolveOptions
 
     w = _weights(case, weights)
@@ -366,7 +368,7 @@ def dispatch(
     opts.check_park(p)
     mode = opts.control_mode(p)
     opts.check_variant(mode, q_request_given=q_request_mvar is not None)
-    outcome = run_dispatch(
+    return _run_variant(
         p,
         request,
         w,
@@ -379,13 +381,74 @@ def dispatch(
         met_tol_mw=s.met_tol_mw,
         met_tol_mvar=s.met_tol_mvar,
     )
-    return Dispatch(
-        outcome.result,
-        outcome.deload_search,
-        outcome.start_stop,
-        outcome.setpoints,
-        outcome.shunt_plan,
-    )
+
+
+def _run_variant(
+    park: Park,
+    request: Request,
+    weights: Weights,
+    availability: Availability,
+    variant: DispatchOptions,
+    mode: Mode | None,
+    **solve_kwargs: Any,
+) -> Dispatch:
+    """The dispatch of ``variant``'s options (checked: :meth:`DispatchOptions.check_variant`),
+    then its extras where it succeeded. ``solve_kwargs``: solver, options, qp_solver,
+    met_tol_mw, met_tol_mvar (as :func:`~windcli.dispatch.solve.solve_dispatch`)."""
+    from windcli.dispatch.solve import solve_dispatch
+
+    o = variant
+    search = start_stop = None
+    if mode is not None:
+        solve_kwargs.update(mode=mode, mode_hold=o.mode_hold, met_tol_v_pu=o.met_tol_v_pu)
+    if o.deload_search:
+        from windcli.dispatch.variants.deload import dispatch_with_deload_search
+
+        result, search = dispatch_with_deload_search(
+            park, request, weights, availability, **solve_kwargs
+        )
+    elif o.allow_stop:
+        from windcli.dispatch.variants.startstop import dispatch_with_start_stop
+
+        start_stop = dispatch_with_start_stop(
+            park,
+            request,
+            weights,
+            availability,
+            min_running=o.min_running,
+            exact_limit=o.exact_up_to,
+            **solve_kwargs,
+        )
+        result = start_stop.result
+    elif o.q_capability == "machine":
+        from windcli.capability.chart import solve_dispatch_machine
+
+        result = solve_dispatch_machine(
+            park,
+            request,
+            weights,
+            availability,
+            met_tol_mw=solve_kwargs["met_tol_mw"],
+            met_tol_mvar=solve_kwargs["met_tol_mvar"],
+        )
+    elif o.reserve_mw > 0:
+        from windcli.dispatch.variants.reserve import solve_dispatch_with_reserve
+
+        result = solve_dispatch_with_reserve(park, request, weights, availability, o.reserve_mw)
+    else:
+        result = solve_dispatch(park, request, weights, availability, **solve_kwargs)
+    if not result.success:
+        return Dispatch(result, search, start_stop)
+    setpoints = shunt_plan = None
+    if o.setpoints:
+        from windcli.dispatch.variants.deload import turbine_setpoints
+
+        setpoints = turbine_setpoints(park, availability, result)
+    if o.shunts:
+        from windcli.dispatch.shunts import plan_shunts
+
+        shunt_plan = plan_shunts(park, result)
+    return Dispatch(result, search, start_stop, setpoints, shunt_plan)
 
 
 def _availability(

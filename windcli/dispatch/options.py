@@ -3,9 +3,9 @@
 The variants (the deload search, start/stop, the machine capability, a reserve), a control mode
 at the PCC (a power factor, a voltage set-point, a Q(V) droop) and the extras computed from the
 set-points (each turbine's speed and pitch, the shunt steps) are options of
-:func:`windcli.api.dispatch`; ``windcli dispatch`` maps its flags onto them
-(windcli/cli/params.py). Every rule is a :class:`~windcli.core.errors.ParameterError` naming the
-Python parameters, checked here once for both.
+:func:`windcli.api.dispatch` (which runs the variant chosen); ``windcli dispatch`` maps its flags
+onto them (windcli/cli/params.py). Every rule is a :class:`~windcli.core.errors.ParameterError`
+naming the Python parameters, checked here once for both.
 """
 
 from __future__ import annotations
@@ -18,15 +18,8 @@ from windcli.core.errors import InputError, ParameterError
 from windcli.dispatch.variants.modes import MET_TOL_V_PU
 
 if TYPE_CHECKING:
-    from windcli.dispatch.problem import Request, Weights
-    from windcli.dispatch.result import DispatchResult
-    from windcli.dispatch.shunts import ShuntPlan
-    from windcli.dispatch.variants.deload import DeloadSearch
     from windcli.dispatch.variants.modes import Mode
-    from windcli.dispatch.variants.startstop import StartStop
     from windcli.network.park import Park
-    from windcli.resource.availability import Availability
-    from windcli.turbine.operating import OperatingPoints
 
 #: the turbines' Q limits: the park file's box (eq. (7)) or the DFIG machine capability
 Q_CAPABILITIES = ("box", "machine")
@@ -171,82 +164,3 @@ class DispatchOptions:
             )
         if self.deload_search and self.allow_stop:
             raise ParameterError("give {deload_search} or {allow_stop}, not both")
-
-
-@dataclass(frozen=True)
-class Outcome:
-    """The verified result of the chosen variant, what its search did, and the extras."""
-
-    result: DispatchResult
-    deload_search: DeloadSearch | None = None
-    start_stop: StartStop | None = None
-    setpoints: OperatingPoints | None = None
-    shunt_plan: ShuntPlan | None = None
-
-
-def run_dispatch(
-    park: Park,
-    request: Request,
-    weights: Weights,
-    availability: Availability,
-    variant: DispatchOptions,
-    mode: Mode | None,
-    **solve_kwargs: Any,
-) -> Outcome:
-    """The dispatch of ``variant``'s options (checked: :meth:`DispatchOptions.check_variant`),
-    then its extras where it succeeded. ``solve_kwargs``: solver, options, qp_solver,
-    met_tol_mw, met_tol_mvar (as :func:`~windcli.dispatch.solve.solve_dispatch`)."""
-    from windcli.dispatch.solve import solve_dispatch
-
-    o = variant
-    search = start_stop = None
-    if mode is not None:
-        solve_kwargs.update(mode=mode, mode_hold=o.mode_hold, met_tol_v_pu=o.met_tol_v_pu)
-    if o.deload_search:
-        from windcli.dispatch.variants.deload import dispatch_with_deload_search
-
-        result, search = dispatch_with_deload_search(
-            park, request, weights, availability, **solve_kwargs
-        )
-    elif o.allow_stop:
-        from windcli.dispatch.variants.startstop import dispatch_with_start_stop
-
-        start_stop = dispatch_with_start_stop(
-            park,
-            request,
-            weights,
-            availability,
-            min_running=o.min_running,
-            exact_limit=o.exact_up_to,
-            **solve_kwargs,
-        )
-        result = start_stop.result
-    elif o.q_capability == "machine":
-        from windcli.capability.chart import solve_dispatch_machine
-
-        result = solve_dispatch_machine(
-            park,
-            request,
-            weights,
-            availability,
-            met_tol_mw=solve_kwargs["met_tol_mw"],
-            met_tol_mvar=solve_kwargs["met_tol_mvar"],
-        )
-    elif o.reserve_mw > 0:
-        from windcli.dispatch.variants.reserve import solve_dispatch_with_reserve
-
-        result = solve_dispatch_with_reserve(park, request, weights, availability, o.reserve_mw)
-    else:
-        result = solve_dispatch(park, request, weights, availability, **solve_kwargs)
-    if not result.success:
-        return Outcome(result, search, start_stop)
-    setpoints = shunt_plan = None
-    if o.setpoints:
-        from windcli.dispatch.variants.deload import turbine_setpoints
-
-        setpoints = turbine_setpoints(park, availability, result)
-    if o.shunts:
-        from windcli.dispatch.shunts import plan_shunts
-
-        shunt_plan = plan_shunts(park, result)
-    return Outcome(result, search, start_stop, setpoints, shunt_plan)
