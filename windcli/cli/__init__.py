@@ -88,7 +88,7 @@ def main(argv: list[str] | None = None) -> Any:
     :class:`~windcli.core.errors.OutputError`); 130 interrupted (Ctrl-C), 143 terminated (SIGTERM).
     An interrupted run removes its staged outputs and keeps the previous ones (windcli/core/io.py).
     """
-    from windcli.cli.params import FLAGS, with_flags
+    from windcli.cli.params import command_of, flags_of, with_flags
     from windcli.core.errors import InputError, OutputError, ParameterError
 
     _one_blas_thread()
@@ -114,10 +114,12 @@ def main(argv: list[str] | None = None) -> Any:
         click.echo(f"error: {_one_line(exc.format_message())}", err=True)
         sys.exit(exc.exit_code)
     except ParameterError as exc:  # a command that did not word it (windcli/cli/params.py)
-        click.echo(f"error: {_one_line(exc.worded(FLAGS))} (see 'windcli --help')", err=True)
+        flags = flags_of(command_of(sys.argv[1:] if argv is None else argv))
+        click.echo(f"error: {_one_line(exc.worded(flags))} (see 'windcli --help')", err=True)
         sys.exit(2)
     except InputError as exc:
-        click.echo(f"error: {with_flags(exc) or exc}", err=True)
+        flags = flags_of(command_of(sys.argv[1:] if argv is None else argv))
+        click.echo(f"error: {with_flags(exc, flags) or exc}", err=True)
         sys.exit(2)
     except OutputError as exc:
         click.echo(f"error: {exc}", err=True)

@@ -10,7 +10,7 @@ point's error handler (windcli/cli/__init__.py) word every library error with th
 from __future__ import annotations
 
 import re
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 
 import click
@@ -70,8 +70,25 @@ LIBRARY_FLAGS = {
 #: every library parameter -> its flag
 FLAGS = {**PARAMETER_FLAGS, **LIBRARY_FLAGS}
 
-#: where one command spells a parameter otherwise (compare takes a list of QP solvers)
-COMMAND_FLAGS: dict[str, dict[str, str]] = {"compare": {"qp_solver": "--qp-solvers"}}
+#: a command's own parameters (those of the library function behind it), and where a command
+#: spells a parameter otherwise (compare takes a list of QP solvers)
+COMMAND_FLAGS: dict[str, dict[str, str]] = {
+    "compare": {"qp_solver": "--qp-solvers"},
+    "capability": {
+        "v_grid_pu": "--v-grid",
+        "p_mw": "--p",
+        "n_points": "--points",
+        "grid_code": "--grid-code",
+    },
+    "simulate": {  # windcli.dynamics.simulate.simulate
+        "t_end_s": "--t-end",
+        "step_s": "--step",
+        "model": "--dfig",
+        "requests": "--request-at",
+        "trips": "--trip",
+        "ramp_limit_pct_per_min": "--ramp-limit",
+    },
+}
 
 #: a verdict's suggestion (windcli.dispatch.verdict.SUGGESTIONS) -> the flag that runs it
 SUGGESTION_FLAGS = {"deload_search": "--deload-search"}
@@ -81,8 +98,24 @@ _JOINS = re.compile(r"(/|, | x )")
 
 
 def flags_of(command: str | None = None) -> dict[str, str]:
-    """Parameter -> flag for ``command`` (a command path such as ``"compare"``)."""
-    return {**FLAGS, **COMMAND_FLAGS.get(command or "", {})}
+    """Parameter -> flag for ``command`` (a command name such as ``"compare"``, or a command
+    path such as ``"turbine capability"``: its group's entries, then its own)."""
+    words = (command or "").split()
+    flags = dict(FLAGS)
+    for k in range(1, len(words) + 1):
+        flags.update(COMMAND_FLAGS.get(" ".join(words[:k]), {}))
+    return flags
+
+
+def command_of(args: Sequence[str]) -> str:
+    """The command path of a command line's arguments (``["turbine", "capability", "--v",
+    "1"]``: ``"turbine capability"``): its words before the first option."""
+    words = []
+    for a in args:
+        if a.startswith("-"):
+            break
+        words.append(a)
+    return " ".join(words[:2])
 
 
 def flagged_source(source: str, flags: Mapping[str, str]) -> str | None:
