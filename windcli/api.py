@@ -29,11 +29,8 @@ from windcli.dispatch.result import DispatchResult
 from windcli.dispatch.variants.modes import MET_TOL_V_PU
 from windcli.dispatch.verdict import MET_TOL_MVAR, MET_TOL_MW
 from windcli.network.park import Park
-from windcli.sweep.engine import CHUNK_STEPS, SweepSettings
-from windcli.sweep.run import SweepSummary
-from windcli.sweep.series import Series
 
-if TYPE_CHECKING:
+if TYPE_CHECKING:  # types only: the sweep's run and series are imported when a sweep runs
     from windcli.capability.chart import CapabilityChart
     from windcli.capability.gridcode import GridCode, GridCodeCheck
     from windcli.dispatch.compare import Comparison
@@ -43,6 +40,8 @@ if TYPE_CHECKING:
     from windcli.dispatch.variants.modes import Mode
     from windcli.dispatch.variants.startstop import StartStop
     from windcli.resource.availability import Availability
+    from windcli.sweep.engine import SweepSettings
+    from windcli.sweep.run import SweepSummary
     from windcli.turbine.operating import OperatingPoints
 
 __all__ = [
@@ -217,7 +216,7 @@ def _settings(
 ) -> SweepSettings:
     """The checked solver settings; errors name the Python parameter."""
     from windcli.dispatch.solvers import REGISTRY
-    from windcli.sweep.engine import solver_and_options
+    from windcli.sweep.engine import SweepSettings, solver_and_options
 
     if not isinstance(solver, str) or solver not in REGISTRY:
         raise InputError("solver", "value", solver, f"one of {', '.join(REGISTRY)}")
@@ -665,7 +664,7 @@ def sweep(
     workers: int = 1,
     scheduler: str | None = None,
     resume: bool = False,
-    chunk_steps: int = CHUNK_STEPS,
+    chunk_steps: int | None = None,
     warm_start: bool = False,
     batch: bool = True,
     on_start: Callable[[int, int], None] | None = None,
@@ -701,8 +700,11 @@ def sweep(
     on_start, on_chunk, on_step : callables, optional
         Progress: (total steps, steps already done), (steps in the chunk, steps done), (step).
     """
+    from windcli.sweep.engine import CHUNK_STEPS
     from windcli.sweep.run import check_run_options, run_sweep
-    from windcli.sweep.series import read_series, series_from_frame
+    from windcli.sweep.series import Series, read_series, series_from_frame
+
+    chunk_steps = CHUNK_STEPS if chunk_steps is None else chunk_steps
 
     if qp_solver is not None and solver != "scp":
         raise ParameterError("{qp_solver} applies to {solver} scp only")
