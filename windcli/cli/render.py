@@ -576,3 +576,38 @@ def start_stop_note(s: Any) -> str:
         f"start/stop ({s.method}, {s.evaluated} dispatches): stopped {stopped}; eq. (1) "
         f"{s.result.objective:.4e} pu^2 against {s.all_running.objective:.4e} with all running"
     )
+
+
+def turbine_chart_table(chart: Any) -> Table:
+    """A turbine's P-Q chart (windcli.turbine.capability.TurbineChart): five P values per
+    terminal voltage, with the limit at each end."""
+    t = Table(
+        title=(
+            f"{chart.model_name} capability at {chart.wind_speed_ms:g} m/s "
+            f"(machine base {chart.assumptions['s_base_mva']:g} MVA)"
+        ),
+        title_justify="left",
+    )
+    for c in (
+        "V (pu)",
+        "P (MW)",
+        "slip",
+        "Q min (MVAr)",
+        "Q max (MVAr)",
+        "limit Q min",
+        "limit Q max",
+    ):
+        t.add_column(c, justify="left" if c.startswith("limit") else "right")
+    step = max(1, (len(chart.p_mw) - 1) // 4)
+    for i, v in enumerate(chart.v_pu):
+        for j in range(0, len(chart.p_mw), step):
+            t.add_row(
+                f"{v:g}",
+                f"{chart.p_mw[j]:.4f}",
+                f"{chart.slip[j]:+.4f}",
+                f"{chart.q_min_mvar[i, j]:.4f}",
+                f"{chart.q_max_mvar[i, j]:.4f}",
+                chart.limit_q_min[i][j],
+                chart.limit_q_max[i][j],
+            )
+    return t

@@ -177,8 +177,6 @@ def capability(
     Writes turbine-capability.csv (v_pu, p_mw, slip, q_min_mvar, q_max_mvar, limit_q_min,
     limit_q_max, q_converter_max_mvar) and turbine-capability.png beside it.
     """
-    from rich.table import Table
-
     from windcli.cli import render
     from windcli.core.io import check_output_path, write_json_atomic, write_text_atomic
     from windcli.studies.runner import to_csv
@@ -189,36 +187,7 @@ def capability(
     check_out_folder(out_dir)
     model = load_turbine_model(model_name)
     chart = turbine_chart(model, wind, tuple(v_pu), deload, points)
-    t = Table(
-        title=(
-            f"{chart.model_name} capability at {chart.wind_speed_ms:g} m/s "
-            f"(machine base {chart.assumptions['s_base_mva']:g} MVA)"
-        ),
-        title_justify="left",
-    )
-    for c in (
-        "V (pu)",
-        "P (MW)",
-        "slip",
-        "Q min (MVAr)",
-        "Q max (MVAr)",
-        "limit Q min",
-        "limit Q max",
-    ):
-        t.add_column(c, justify="left" if c.startswith("limit") else "right")
-    step = max(1, (len(chart.p_mw) - 1) // 4)
-    for i, v in enumerate(chart.v_pu):
-        for j in range(0, len(chart.p_mw), step):
-            t.add_row(
-                f"{v:g}",
-                f"{chart.p_mw[j]:.4f}",
-                f"{chart.slip[j]:+.4f}",
-                f"{chart.q_min_mvar[i, j]:.4f}",
-                f"{chart.q_max_mvar[i, j]:.4f}",
-                chart.limit_q_min[i][j],
-                chart.limit_q_max[i][j],
-            )
-    render.out.print(t)
+    render.out.print(render.turbine_chart_table(chart))
     out_dir.mkdir(parents=True, exist_ok=True)
     csv_path = out_dir / "turbine-capability.csv"
     png_path = out_dir / "turbine-capability.png"
