@@ -19,20 +19,41 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from windcli.core.errors import InputError
+from windcli.core.errors import InputError, ParameterError
 from windcli.dispatch.problem import Request, Weights
 from windcli.dispatch.result import DispatchResult
+from windcli.dispatch.variants.modes import MET_TOL_V_PU
 from windcli.dispatch.verdict import MET_TOL_MVAR, MET_TOL_MW
 from windcli.network.park import Park
-from windcli.sweep.engine import CHUNK_STEPS, SweepSettings
-from windcli.sweep.run import SweepSummary
-from windcli.sweep.series import Series
 
-__all__ = ["Dispatch", "Sweep", "dispatch", "load_park", "sweep"]
+if TYPE_CHECKING:  # types only: the sweep's run and series are imported when a sweep runs
+    from windcli.capability.chart import CapabilityChart
+    from windcli.capability.gridcode import GridCode, GridCodeCheck
+    from windcli.dispatch.compare import Comparison
+    from windcli.dispatch.options import DispatchOptions
+    from windcli.dispatch.shunts import ShuntPlan
+    from windcli.dispatch.variants.deload import DeloadSearch
+    from windcli.dispatch.variants.modes import Mode
+    from windcli.dispatch.variants.startstop import StartStop
+    from windcli.resource.availability import Availability
+    from windcli.sweep.engine import SweepSettings
+    from windcli.sweep.run import SweepSummary
+    from windcli.turbine.operating import OperatingPoints
+
+__all__ = [
+    "Capability",
+    "Dispatch",
+    "Sweep",
+    "capability",
+    "compare",
+    "dispatch",
+    "load_park",
+    "sweep",
+]
 
 ParkLike = Park | str | Path | None
 
@@ -51,9 +72,15 @@ def load_park(park: ParkLike = None) -> Park:
 @dataclass(frozen=True)
 class Dispatch:
     """One dispatch: the verified :class:`~windcli.dispatch.result.DispatchResult` (``result``,
-    every figure) and the few that a notebook asks for first."""
+    every figure) and the few that a notebook asks for first; what the deload search or the
+    start/stop search did, and the extras asked for (each turbine's operating point, the shunt
+    steps), where the dispatch succeeded."""
 
     result: DispatchResult
+    deload_search: DeloadSearch | None = None
+    start_stop: StartStop | None = None
+    setpoints: OperatingPoints | None = None
+    shunt_plan: ShuntPlan | None = None
 
     @property
     def status(self) -> str:
@@ -95,8 +122,21 @@ class Dispatch:
         return "request not met: no set-points" if v is None else v.line()
 
     def to_dict(self) -> dict[str, Any]:
-        """What ``windcli dispatch --json`` writes."""
-        return self.result.to_dict()
+        """What ``windcli dispatch --json`` writes: the result, with the start/stop search, each
+        turbine's operating point and the shunt steps where the dispatch succeeded."""
+        data = self.result.to_dict()
+        if not self.result.success:
+            return data
+        if self.start_stop is not None:
+            data["start_stop"] = self.start_stop.to_dict()
+        op = self.setpoints
+        if op is not None:
+            rows = (op.row(i) for i in range(len(self.result.turbine_names)))
+            for row, turbine in zip(rows, data["turbines"], strict=True):
+                turbine.update({k: v for k, v in row.items() if k != "name"})
+        if self.shunt_plan is not None:
+            data["shunts"] = self.shunt_plan.rows()
+        return data
 
     def to_frame(self) -> Any:
         """The set-points as a pandas DataFrame, one row per turbine (index: turbine name).
@@ -145,7 +185,7 @@ class Sweep:
 
 def _weights(case: str | None, weights: Sequence[float] | None) -> Weights:
     if case is not None and weights is not None:
-        raise InputError("case", "value", case, "case or weights, not both")
+        raise ParameterError("give {case} or {weights}, not both")
     if weights is not None:
         try:
             w = [float(v) for v in weights]
@@ -175,8 +215,8 @@ def _settings(
     batch: bool = True,
 ) -> SweepSettings:
     """The checked solver settings; errors name the Python parameter."""
-    from windcli.dispatch.solvers import REGISTRY, OptionRefused, solvers_taking
-    from windcli.sweep.engine import solver_and_options
+    from windcli.dispatch.solvers import REGISTRY
+    from windcli.sweep.engine import SweepSettings, solver_and_options
 
     if not isinstance(solver, str) or solver not in REGISTRY:
         raise InputError("solver", "value", solver, f"one of {', '.join(REGISTRY)}")
@@ -204,13 +244,7 @@ def _settings(
         warm_start=bool(warm_start),
         batch=bool(batch),
     )
-    try:
-        backend, _ = solver_and_options(settings)
-    except OptionRefused as exc:
-        able = ", ".join(solvers_taking(exc.option)) or "none"
-        raise InputError(
-            exc.option, "value", exc.value, f"an option solver {solver!r} honours ({able} do)"
-        ) from None
+    backend, _ = solver_and_options(settings)  # OptionRefused: an option it cannot honour
     if not backend.is_installed():
         raise InputError("solver", "value", solver, f"an installed solver ({backend.install_hint})")
     return settings
@@ -238,7 +272,7 @@ def _values(name: str, value: float | Sequence[float]) -> list[float]:
 def dispatch(
     park: ParkLike = None,
     p_request_mw: float = 2.5,
-    q_request_mvar: float = 1.0,
+    q_request_mvar: float | None = None,
     *,
     case: str | None = None,
     weights: Sequence[float] | None = None,
@@ -251,6 +285,22 @@ def dispatch(
     qp_solver: str | None = None,
     met_tol_mw: float = MET_TOL_MW,
     met_tol_mvar: float = MET_TOL_MVAR,
+    wind_direction_deg: float | None = None,
+    setpoints: bool = False,
+    shunts: bool = False,
+    deload_search: bool = False,
+    allow_stop: bool = False,
+    min_running: int = 1,
+    exact_up_to: int = 10,
+    q_capability: str = "box",
+    reserve_mw: float = 0.0,
+    pf: float | None = None,
+    pf_sense: str | None = None,
+    v_set_pu: float | None = None,
+    droop: Sequence[float] | None = None,
+    droop_q_ref_mvar: float | None = None,
+    mode_hold: str = "hard",
+    met_tol_v_pu: float = MET_TOL_V_PU,
 ) -> Dispatch:
     """The optimal set-points for one request, eqs. (1)-(9): what ``windcli dispatch`` computes.
 
@@ -259,7 +309,8 @@ def dispatch(
     park : path, Park or None
         The park (None: the paper's park).
     p_request_mw, q_request_mvar : float
-        The request at the grid connection. [MW], [MVAr]
+        The request at the grid connection (Q default 1.0; none with a control mode, whose
+        target replaces it). [MW], [MVAr]
     case, weights : str or (p1, p2, p3), optional
         The weights of eq. (1): the paper's case "a" (default) or "b", or your own.
     wind_ms, available_mw : float or one per turbine, optional
@@ -269,45 +320,331 @@ def dispatch(
     tol, max_iter, time_limit_s : the solver's relative tolerance, iteration limit (None: its
         own default) and wall-time limit [s] (for the solvers that honour one)
     met_tol_mw, met_tol_mvar : how close the PCC must come to the request for request_met.
+    wind_direction_deg, setpoints, shunts, deload_search, allow_stop, min_running, exact_up_to,
+    q_capability, reserve_mw, pf, pf_sense, v_set_pu, droop, droop_q_ref_mvar, mode_hold,
+    met_tol_v_pu
+        The wakes, extras, variants and control modes of
+        :class:`~windcli.dispatch.options.DispatchOptions`; the options that do not go together
+        raise :class:`~windcli.core.errors.ParameterError` naming them.
     """
-    from windcli.dispatch.solve import solve_dispatch
+    from windcli.dispatch.options import DispatchOptions
     from windcli.dispatch.solvers import SolveOptions
-    from windcli.resource.availability import per_turbine, resolve_availability
 
     w = _weights(case, weights)
     s = _settings(solver, tol, max_iter, time_limit_s, qp_solver, met_tol_mw, met_tol_mvar)
     request = Request(
         _finite("p_request_mw", p_request_mw, "MW"),
-        _finite("q_request_mvar", q_request_mvar, "MVAr"),
+        1.0 if q_request_mvar is None else _finite("q_request_mvar", q_request_mvar, "MVAr"),
     )
-    if wind_ms is not None and available_mw is not None:
-        raise InputError("wind_ms", "value", wind_ms, "wind_ms or available_mw, not both")
+    opts = DispatchOptions(
+        solver=s.solver,
+        wind_direction_deg=wind_direction_deg,
+        setpoints=setpoints,
+        shunts=shunts,
+        deload_search=deload_search,
+        allow_stop=allow_stop,
+        min_running=min_running,
+        exact_up_to=exact_up_to,
+        q_capability=q_capability,
+        reserve_mw=reserve_mw,
+        pf=pf,
+        pf_sense=pf_sense,
+        v_set_pu=v_set_pu,
+        droop=droop,
+        droop_q_ref_mvar=droop_q_ref_mvar,
+        mode_hold=mode_hold,
+        met_tol_v_pu=met_tol_v_pu,
+    )
     p = load_park(park)
-    # checked here so that the error names the Python parameter, not the command-line flag
-    if available_mw is not None:
-        avail = resolve_availability(
-            p,
-            available_mw=list(
-                per_turbine(_values("available_mw", available_mw), p, "available_mw", "MW")
-            ),
-        )
-    else:
-        wind = None if wind_ms is None else _values("wind_ms", wind_ms)
-        avail = resolve_availability(
-            p, wind_ms=None if wind is None else list(per_turbine(wind, p, "wind_ms", "m/s"))
-        )
-    result = solve_dispatch(
+    avail, wind = _availability(p, wind_ms, available_mw)
+    opts.check_availability(wind, available_mw)
+    if wind_direction_deg is not None:
+        from windcli.resource.wake import wake_availability
+
+        assert wind is not None  # check_availability: one free-stream speed
+        wakes = wake_availability(p, float(wind[0]), wind_direction_deg)
+        avail = _availability(p, list(wakes.effective_wind_ms), None)[0]
+    opts.check_park(p)
+    mode = opts.control_mode(p)
+    opts.check_variant(mode, q_request_given=q_request_mvar is not None)
+    return _run_variant(
         p,
         request,
         w,
         avail,
+        opts,
+        mode,
         solver=s.solver,
         options=SolveOptions(tol=s.tol, max_iter=s.max_iter, time_limit_s=s.time_limit_s),
         qp_solver=s.qp_solver,
         met_tol_mw=s.met_tol_mw,
         met_tol_mvar=s.met_tol_mvar,
     )
-    return Dispatch(result)
+
+
+def _run_variant(
+    park: Park,
+    request: Request,
+    weights: Weights,
+    availability: Availability,
+    variant: DispatchOptions,
+    mode: Mode | None,
+    **solve_kwargs: Any,
+) -> Dispatch:
+    """The dispatch of ``variant``'s options (checked: :meth:`DispatchOptions.check_variant`),
+    then its extras where it succeeded. ``solve_kwargs``: solver, options, qp_solver,
+    met_tol_mw, met_tol_mvar (as :func:`~windcli.dispatch.solve.solve_dispatch`)."""
+    from windcli.dispatch.solve import solve_dispatch
+
+    o = variant
+    search = start_stop = None
+    if mode is not None:
+        solve_kwargs.update(mode=mode, mode_hold=o.mode_hold, met_tol_v_pu=o.met_tol_v_pu)
+    if o.deload_search:
+        from windcli.dispatch.variants.deload import dispatch_with_deload_search
+
+        result, search = dispatch_with_deload_search(
+            park, request, weights, availability, **solve_kwargs
+        )
+    elif o.allow_stop:
+        from windcli.dispatch.variants.startstop import dispatch_with_start_stop
+
+        start_stop = dispatch_with_start_stop(
+            park,
+            request,
+            weights,
+            availability,
+            min_running=o.min_running,
+            exact_limit=o.exact_up_to,
+            **solve_kwargs,
+        )
+        result = start_stop.result
+    elif o.q_capability == "machine":
+        from windcli.capability.chart import solve_dispatch_machine
+
+        result = solve_dispatch_machine(
+            park,
+            request,
+            weights,
+            availability,
+            met_tol_mw=solve_kwargs["met_tol_mw"],
+            met_tol_mvar=solve_kwargs["met_tol_mvar"],
+        )
+    elif o.reserve_mw > 0:
+        from windcli.dispatch.variants.reserve import solve_dispatch_with_reserve
+
+        result = solve_dispatch_with_reserve(park, request, weights, availability, o.reserve_mw)
+    else:
+        result = solve_dispatch(park, request, weights, availability, **solve_kwargs)
+    if not result.success:
+        return Dispatch(result, search, start_stop)
+    setpoints = shunt_plan = None
+    if o.setpoints:
+        from windcli.dispatch.variants.deload import turbine_setpoints
+
+        setpoints = turbine_setpoints(park, availability, result)
+    if o.shunts:
+        from windcli.dispatch.shunts import plan_shunts
+
+        shunt_plan = plan_shunts(park, result)
+    return Dispatch(result, search, start_stop, setpoints, shunt_plan)
+
+
+def _availability(
+    park: Park,
+    wind_ms: float | Sequence[float] | None,
+    available_mw: float | Sequence[float] | None,
+) -> tuple[Availability, list[float] | None]:
+    """Po of every turbine from ``available_mw`` or ``wind_ms`` (errors name the Python
+    parameter, not the command-line flag), and the wind speeds as given."""
+    from windcli.resource.availability import per_turbine, resolve_availability
+
+    if available_mw is not None and wind_ms is not None:  # InputError: only one of them
+        resolve_availability(
+            park, _values("available_mw", available_mw), _values("wind_ms", wind_ms)
+        )
+    if available_mw is not None:
+        values = list(
+            per_turbine(_values("available_mw", available_mw), park, "available_mw", "MW")
+        )
+        return resolve_availability(park, available_mw=values), None
+    wind = None if wind_ms is None else _values("wind_ms", wind_ms)
+    per = None if wind is None else list(per_turbine(wind, park, "wind_ms", "m/s"))
+    return resolve_availability(park, wind_ms=per), wind
+
+
+def compare(
+    park: ParkLike = None,
+    p_request_mw: float = 2.5,
+    q_request_mvar: float = 1.0,
+    *,
+    case: str | None = None,
+    weights: Sequence[float] | None = None,
+    wind_ms: float | Sequence[float] | None = None,
+    available_mw: float | Sequence[float] | None = None,
+    solvers: Sequence[str] | None = None,
+    qp_solvers: Sequence[str] = (),
+    tol: float = 1e-10,
+    max_iter: int | None = None,
+    time_limit_s: float | None = None,
+    met_tol_mw: float = MET_TOL_MW,
+    met_tol_mvar: float = MET_TOL_MVAR,
+) -> Comparison:
+    """The same dispatch by every solver (or those of ``solvers``; SCP also once per qpsolvers
+    back-end of ``qp_solvers``), side by side: what ``windcli compare`` computes.
+
+    Every solver gets the same ``tol``, ``max_iter`` and ``time_limit_s``; an option a chosen
+    solver cannot honour raises :class:`~windcli.dispatch.solvers.OptionRefused` before any work.
+    The other parameters are those of :func:`dispatch`.
+    """
+    from windcli.dispatch.compare import compare_solvers
+    from windcli.dispatch.solve import prepare
+    from windcli.dispatch.solvers import SolveOptions, solver_names
+
+    chosen = None if solvers is None else tuple(solvers)
+    options = SolveOptions(tol=tol, max_iter=max_iter, time_limit_s=time_limit_s)
+    for name in chosen if chosen is not None else solver_names():
+        prepare(name, options)
+    for qp in qp_solvers:
+        prepare("scp", options, qp)
+    w = _weights(case, weights)
+    request = Request(
+        _finite("p_request_mw", p_request_mw, "MW"),
+        _finite("q_request_mvar", q_request_mvar, "MVAr"),
+    )
+    p = load_park(park)
+    avail, _ = _availability(p, wind_ms, available_mw)
+    return compare_solvers(
+        p,
+        request,
+        w,
+        avail,
+        solvers=chosen,
+        qp_solvers=tuple(qp_solvers),
+        options=options,
+        met_tol_mw=met_tol_mw,
+        met_tol_mvar=met_tol_mvar,
+    )
+
+
+@dataclass(frozen=True)
+class Capability:
+    """The P-Q chart at the grid connection, a grid code's verdict on it (``check``) and, for a
+    fixed power factor, whether Q = k P lies in the chart at each point (``pf_rows``)."""
+
+    chart: CapabilityChart
+    code: GridCode | None = None
+    check: GridCodeCheck | None = None
+    pf: float | None = None
+    pf_sense: str = "lagging"
+    q_over_p: float | None = None  #: k = +-tan(acos pf), with the power factor
+    pf_rows: tuple[dict[str, Any], ...] = ()
+
+    def csv_rows(self) -> list[dict[str, Any]]:
+        """The chart's rows (what ``windcli capability`` writes as capability.csv), each point
+        with its power-factor check and grid-code requirement where they were asked for."""
+        rows = self.chart.csv_rows()
+        point_rows = [r for r in rows if r["p_mw"] != ""]
+        if self.pf_rows:
+            for row, pf_row in zip(point_rows, self.pf_rows, strict=True):
+                row["pf_q_mvar"] = pf_row["q_mvar"]
+                row["pf_ok"] = pf_row["ok"]
+        if self.check is not None:
+            for row, pc in zip(point_rows, self.check.points, strict=True):
+                for key in ("required_q_min_mvar", "required_q_max_mvar", "margin_mvar"):
+                    value = getattr(pc, key)
+                    row[key] = "" if value is None else value
+                row["passed"] = pc.passed
+        return rows
+
+    def to_dict(self) -> dict[str, Any]:
+        """What ``windcli capability --json`` writes."""
+        data: dict[str, Any] = self.chart.as_dict()
+        if self.check is not None:
+            data["grid_code"] = self.check.as_dict()
+        if self.q_over_p is not None:
+            data["power_factor"] = {
+                "pf": self.pf,
+                "sense": self.pf_sense,
+                "q_over_p": self.q_over_p,
+                "points": list(self.pf_rows),
+            }
+        return data
+
+
+def capability(
+    park: ParkLike = None,
+    *,
+    wind_ms: float | Sequence[float] | None = None,
+    available_mw: float | Sequence[float] | None = None,
+    v_grid_pu: Sequence[float] = (0.95, 1.0, 1.05),
+    p_mw: Sequence[float] | None = None,
+    n_points: int = 21,
+    q_capability: str = "box",
+    grid_code: str | None = None,
+    pf: float | None = None,
+    pf_sense: str = "lagging",
+    reserve_mw: float = 0.0,
+    tol: float = 1e-10,
+    max_iter: int = 150,
+) -> Capability:
+    """What the park can offer at the grid connection: what ``windcli capability`` computes.
+
+    Parameters
+    ----------
+    park, wind_ms, available_mw
+        As :func:`dispatch`.
+    v_grid_pu : sequence of float
+        Grid (PCC) voltages, one curve each. [pu]
+    p_mw : sequence of float, optional
+        PCC active powers (default: ``n_points`` across the deliverable range). [MW]
+    q_capability : str
+        "box" (eq. (7)) or "machine" (the DFIG capability, docs/capability.md).
+    grid_code : str, optional
+        A grid code under data/grid_codes/ (with parameters) or a file, checked on the chart.
+    pf, pf_sense : optional
+        A fixed PCC power factor in (0, 1], "lagging" or "leading": whether Q = +-tan(acos pf) P
+        lies in the chart at each point.
+    reserve_mw : float
+        Headroom kept below the available power across the turbines. [MW]
+    tol, max_iter
+        The interior point method's relative tolerance and iteration limit.
+    """
+    from windcli.capability.chart import capability_chart
+    from windcli.capability.gridcode import check_chart, load_grid_code
+    from windcli.optimize.ipm.serial import IPMOptions
+
+    code = load_grid_code(grid_code) if grid_code is not None else None
+    k = None
+    if pf is not None:
+        from windcli.dispatch.variants.modes import pf_slope
+
+        k = pf_slope(pf, pf_sense)
+    p = load_park(park)
+    avail, _ = _availability(p, wind_ms, available_mw)
+    chart = capability_chart(
+        p,
+        avail,
+        v_grid_pu=tuple(v_grid_pu),
+        p_mw=None if p_mw is None else list(p_mw),
+        n_points=n_points,
+        q_capability=q_capability,
+        options=IPMOptions(tol=tol, max_iter=max_iter),
+        reserve_mw=reserve_mw,
+    )
+    check = check_chart(code, chart) if code is not None else None
+    pf_rows = []
+    if k is not None:
+        for pt in chart.points:
+            q = k * pt.p_mw
+            ok = (
+                pt.delivered
+                and pt.q_min_mvar is not None
+                and pt.q_max_mvar is not None
+                and pt.q_min_mvar - 1e-9 <= q <= pt.q_max_mvar + 1e-9
+            )
+            pf_rows.append({"v_grid_pu": pt.v_grid_pu, "p_mw": pt.p_mw, "q_mvar": q, "ok": ok})
+    return Capability(chart, code, check, pf, pf_sense, k, tuple(pf_rows))
 
 
 def sweep(
@@ -327,7 +664,7 @@ def sweep(
     workers: int = 1,
     scheduler: str | None = None,
     resume: bool = False,
-    chunk_steps: int = CHUNK_STEPS,
+    chunk_steps: int | None = None,
     warm_start: bool = False,
     batch: bool = True,
     on_start: Callable[[int, int], None] | None = None,
@@ -363,9 +700,14 @@ def sweep(
     on_start, on_chunk, on_step : callables, optional
         Progress: (total steps, steps already done), (steps in the chunk, steps done), (step).
     """
+    from windcli.sweep.engine import CHUNK_STEPS
     from windcli.sweep.run import check_run_options, run_sweep
-    from windcli.sweep.series import read_series, series_from_frame
+    from windcli.sweep.series import Series, read_series, series_from_frame
 
+    chunk_steps = CHUNK_STEPS if chunk_steps is None else chunk_steps
+
+    if qp_solver is not None and solver != "scp":
+        raise ParameterError("{qp_solver} applies to {solver} scp only")
     check_run_options(workers, chunk_steps, resume, out_dir, scheduler)
     w = _weights(case, weights)
     s = _settings(

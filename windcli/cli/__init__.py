@@ -88,11 +88,10 @@ def main(argv: list[str] | None = None) -> Any:
     :class:`~windcli.core.errors.OutputError`); 130 interrupted (Ctrl-C), 143 terminated (SIGTERM).
     An interrupted run removes its staged outputs and keeps the previous ones (windcli/core/io.py).
     """
-    from windcli.cli import scipy_clone
-    from windcli.core.errors import InputError, OutputError
+    from windcli.cli.params import command_of, flags_of, with_flags
+    from windcli.core.errors import InputError, OutputError, ParameterError
 
     _one_blas_thread()
-    scipy_clone.install()  # scipy's copy of numpy's namespace without numpy.f2py & co.
     _safe_streams()
     _SIGNALLED.clear()
     previous = _terminate_as_exit()
@@ -114,8 +113,13 @@ def main(argv: list[str] | None = None) -> Any:
     except click.ClickException as exc:
         click.echo(f"error: {_one_line(exc.format_message())}", err=True)
         sys.exit(exc.exit_code)
+    except ParameterError as exc:  # a command that did not word it (windcli/cli/params.py)
+        flags = flags_of(command_of(sys.argv[1:] if argv is None else argv))
+        click.echo(f"error: {_one_line(exc.worded(flags))} (see 'windcli --help')", err=True)
+        sys.exit(2)
     except InputError as exc:
-        click.echo(f"error: {exc}", err=True)
+        flags = flags_of(command_of(sys.argv[1:] if argv is None else argv))
+        click.echo(f"error: {with_flags(exc, flags) or exc}", err=True)
         sys.exit(2)
     except OutputError as exc:
         click.echo(f"error: {exc}", err=True)
@@ -139,7 +143,6 @@ def main(argv: list[str] | None = None) -> Any:
             _leave_now(code)
         raise
     finally:
-        scipy_clone.uninstall()
         if previous is not None:  # main() called in-process (tests): give the handler back
             import signal
 
