@@ -155,7 +155,7 @@ def compare_paths(args: argparse.Namespace) -> None:
     level-scheduled L D L^T and SuperLU on the block-diagonal matrix."""
     import dataclasses
 
-    import windcli.optimize.ipm.batched as bi
+    import windcli.optimize.ipm.linalg as bi
     from windcli.optimize.ipm.serial import IPMOptions
 
     weights = Weights.case("b")

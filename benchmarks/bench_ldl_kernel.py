@@ -29,7 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import bench_sweep as bs
 
-import windcli.optimize.ipm.batched as batch_ipm
+import windcli.optimize.ipm.linalg as batch_ipm
 from windcli.network.generate import generate_park_doc
 from windcli.network.park import load_park, park_from_dict
 

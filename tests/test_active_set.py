@@ -24,9 +24,10 @@ from windcli.core.status import SolverStatus
 from windcli.dispatch.problem import DispatchProblem, PreparedPark, Request, Weights
 from windcli.network.generate import generate_park_doc
 from windcli.network.park import Park, load_park, park_from_dict
+from windcli.optimize.ipm import active_set
+from windcli.optimize.ipm import serial as ipm
 from windcli.optimize.ipm.active_set import PHASE, guess_active, solve_active_set
-from windcli.optimize.ipm.serial import IPMOptions, IPMResult, WarmStart, active_set, solve_ipm
-from windcli.optimize.ipm.serial import serial as ipm
+from windcli.optimize.ipm.serial import IPMOptions, IPMResult, WarmStart, solve_ipm
 from windcli.optimize.kkt import check_kkt
 from windcli.resource.availability import resolve_availability
 

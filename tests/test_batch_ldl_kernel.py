@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 from test_batch_dispatch import random_steps
 
-import windcli.optimize.ipm.batched as batch_ipm
+import windcli.optimize.ipm.linalg as batch_ipm
 from windcli import api
 from windcli.dispatch.batch import BatchDispatchProblem
 from windcli.dispatch.problem import PreparedPark, Weights

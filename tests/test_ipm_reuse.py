@@ -16,8 +16,8 @@ import pytest
 from windcli.dispatch import DispatchProblem, Request, Weights, resolve_availability
 from windcli.network.generate import generate_park_doc
 from windcli.network.park import load_park, park_from_dict
+from windcli.optimize.ipm import kkt_system as ipm_kkt
 from windcli.optimize.ipm.serial import IPMOptions, IPMResult, solve_ipm
-from windcli.optimize.ipm.serial import kkt_system as ipm_kkt
 
 FIELDS = ("objective", "primal_infeasibility", "dual_infeasibility", "complementarity", "sigma")
 

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from nlp_cases import DenseNLP, circle
 
+from windcli.optimize.ipm import polish
 from windcli.optimize.ipm.polish import (
     Derivatives,
     LinearSolve,
@@ -22,7 +23,7 @@ from windcli.optimize.ipm.polish import (
     polish_points,
     sparse_solve,
 )
-from windcli.optimize.ipm.serial import IPMOptions, polish, solve_ipm
+from windcli.optimize.ipm.serial import IPMOptions, solve_ipm
 
 
 def bounded_circle() -> DenseNLP:

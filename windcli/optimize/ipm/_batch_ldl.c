@@ -1,4 +1,4 @@
-/* The hot loops of windcli.optimize.ipm.batched.BatchLDL, compiled (optional extension).
+/* The hot loops of windcli.optimize.ipm.linalg.BatchLDL, compiled (optional extension).
  *
  * Every function does the arithmetic of the numpy path in BatchLDL (windcli/optimize/
  * batch_ipm.py) in the same order, so that the floats are the same bit for bit: products as

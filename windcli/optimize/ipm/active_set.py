@@ -61,7 +61,6 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
@@ -71,6 +70,7 @@ from scipy.linalg import lapack
 from windcli.core.status import TERMINATION_MESSAGES, SolverStatus
 from windcli.core.types import BoolArray, FloatArray
 from windcli.network.forms import with_data
+from windcli.optimize.ipm.interface import IPMOptions, IPMResult, WarmStart
 from windcli.optimize.ipm.kkt_system import DenseKKTSystem, KKTSystem, as_csr
 from windcli.optimize.ipm.state import (
     Frame,
@@ -84,10 +84,6 @@ from windcli.optimize.ipm.state import (
 from windcli.optimize.nlp import NonlinearProgram
 from windcli.optimize.records import IterationRecord, Residuals
 from windcli.optimize.scaling import Scaling, interior_point, scaling_at
-
-if TYPE_CHECKING:
-    from windcli.optimize.ipm.serial import IPMOptions, IPMResult, WarmStart
-
 
 #: the phase's name in iteration records and in ``IPMResult.warm_start``
 PHASE = "active_set"
@@ -585,10 +581,8 @@ def _result(
     kkt: KKTSystem | DenseKKTSystem,
     t_start: float,
 ) -> IPMResult:
-    """The accepted point as an :class:`~windcli.optimize.ipm.serial.IPMResult`, unscaled as the IPM
-    unscales its own (multipliers in the sign convention of :mod:`windcli.optimize.nlp`)."""
-    from windcli.optimize.ipm.serial import IPMResult
-
+    """The accepted point as an :class:`~windcli.optimize.ipm.interface.IPMResult`, unscaled as
+    the IPM unscales its own (multipliers in the sign convention of :mod:`windcli.optimize.nlp`)."""
     n = problem.n
     sf, dc = scaling.objective, scaling.eq
     il, iu = (

@@ -49,8 +49,12 @@ from windcli.core.types import BoolArray, FloatArray, IntArray
 from windcli.optimize.ipm.state import relaxed_bounds
 
 if TYPE_CHECKING:
-    from windcli.optimize.ipm.batched import BatchIPMResult, BatchNonlinearProgram
-    from windcli.optimize.ipm.serial import IPMOptions, IPMResult
+    from windcli.optimize.ipm.interface import (
+        BatchIPMResult,
+        BatchNonlinearProgram,
+        IPMOptions,
+        IPMResult,
+    )
     from windcli.optimize.nlp import NonlinearProgram
 
 
@@ -203,7 +207,7 @@ def batch_ldl_solve(
 ) -> LinearSolve:
     """All blocks at once through the batched method's L D L^T (optimize/batch_ipm.py), with the
     diagonals of :func:`sparse_solve`."""
-    from windcli.optimize.ipm.batched import BatchLDL
+    from windcli.optimize.ipm.linalg import BatchLDL
 
     # refined on the exact matrix instead of on the factor's own (REFINE_EXACT); its structure
     # is built once per pattern and process (BatchLDL's own cache)
