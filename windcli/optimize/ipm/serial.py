@@ -72,7 +72,7 @@ import functools
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import numpy.typing as npt
@@ -81,14 +81,22 @@ import scipy.sparse as sp
 from windcli.core.status import TERMINATION_MESSAGES, SolverStatus
 from windcli.core.types import FloatArray
 from windcli.network.forms import with_data
-from windcli.optimize.ipm.filter import Filter, filter_line_search, infeasibility, reference_point
+from windcli.optimize.ipm.filter import (
+    Filter,
+    LineSearchResult,
+    filter_line_search,
+    infeasibility,
+    reference_point,
+)
 from windcli.optimize.ipm.interface import DEFAULT_OPTIONS, IPMOptions, IPMResult, WarmStart
 from windcli.optimize.ipm.kkt_system import DenseKKTSystem, KKTSystem, as_csr, correct_inertia
-from windcli.optimize.ipm.mehrotra import affine_rhs, mehrotra_target, monotone_target
+from windcli.optimize.ipm.mehrotra import Target, affine_rhs, mehrotra_target, monotone_target
 from windcli.optimize.ipm.restoration import FeasibilityProblem
 from windcli.optimize.ipm.state import (
+    Direction,
     Frame,
     Iterate,
+    Measures,
     max_steps,
     measures,
     newton_direction,
@@ -190,6 +198,16 @@ def _solve_ipm(
     )
 
 
+@functools.lru_cache(maxsize=16)
+def _empty_csr(rows: int, cols: int) -> sp.csr_matrix:
+    """An all-zero CSR matrix, shared (read only: nothing writes to it; a scipy construction
+    is ~40 us, twice per solve before)."""
+    return sp.csr_matrix((rows, cols))
+
+
+_NO_H = np.zeros(0)  # h without inequalities, and the fields not yet set (never written to)
+
+
 def _solve(
     problem: NonlinearProgram,
     opt: IPMOptions,
@@ -200,20 +218,186 @@ def _solve(
     phase: str = "main",
 ) -> IPMResult:
     """One run of the method. ``stop(x)``, called after each iteration, ends the run (the
-    restoration phase's return test); a run with ``stop`` has no restoration of its own."""
+    restoration phase's return test); a run with ``stop`` has no restoration of its own.
+
+    The loop of named steps over the run's state (:class:`_Run`): measure the point and test
+    for a stop; form and factorise the KKT matrix with the inertia correction; the barrier
+    target and the Newton direction; the step bounds and the filter line search; on a failed
+    search the safeguards (stronger regularisation, monotone mode, restoration), else the step.
+    """
+    run = _start(problem, opt, x0, callback, warm, stop, phase)
+    while True:
+        st, me = _measure(run)
+        if _stop_test(run, me):
+            break
+        run.it += 1
+        wt, sig = _kkt_matrix(run, st)
+        inertia = correct_inertia(
+            run.kkt,
+            wt,
+            run.jc,
+            sig,
+            run.delta_w_boost,
+            run.delta_w_last,
+            opt.delta_w_init,
+            opt.delta_w_max,
+        )
+        if not inertia.ok:
+            run.status = SolverStatus.NUMERICAL_FAILURE
+            run.message = "The KKT matrix could not be made to have the right inertia."
+            break
+        if inertia.corrected:
+            run.delta_w_last = inertia.delta_w
+        # floor: mu is not driven far below what the stopping test needs (mu at 1e-26 makes
+        # Sigma = Z/S explode and the last steps fail) [WB06, mu_min]
+        mu_min = opt.mu_min_factor * opt.tol * (1.0 + me.xnorm) / max(run.fr.n_comp, 1)
+        tgt = _barrier_target(run, st, me, mu_min)
+        d = newton_direction(run.fr, st, run.kkt, me.rd, tgt.r_l, tgt.r_u, tgt.r_s, tgt.r_bounded)
+        tau = min(max(opt.tau_min, 1.0 - me.mu), 1.0 - 1e-12)  # < 1: stay strictly interior
+        ap_max, ad_max = max_steps(run.fr, st, d, tau)
+        ls, theta0 = _line_search(run, st, d, max(tgt.target, 0.0), tau, ap_max)
+        stalled, can_restore = _stall_test(run, me.feas, theta0)
+        if not ls.accepted or stalled:
+            if _recover(run, me, inertia.delta_w, mu_min, theta0, stalled, can_restore):
+                continue
+            break
+        _take_step(run, st, d, ls, ad_max, theta0)
+        _record(run, me, tgt.sigma, ls, ad_max, inertia.delta_w)
+        if _stop_after_step(run, me.feas, ls.alpha):
+            break
+    return _finish(run, st, me)
+
+
+@dataclass(slots=True)
+class _Run:
+    """The state of one run of :func:`_solve`: what is fixed for the run (the problem, its
+    relaxed bounds and scaling, the KKT solver) and what the iterations change (the scaled
+    primal-dual point with its functions and derivatives, and the safeguards' state)."""
+
+    problem: NonlinearProgram
+    opt: IPMOptions
+    callback: Callable[[IterationRecord], None] | None
+    stop: Callable[[FloatArray], bool] | None
+    phase: str
+    t_start: float
+    lo: FloatArray  #: relaxed bounds [WB06, sec. 3.5]
+    hi: FloatArray
+    obj_scale: float
+    c_scale: FloatArray
+    h_scale: FloatArray
+    fr: Frame
+    kkt: KKTSystem | DenseKKTSystem
+    # the point (scaled); sl, su are state, updated with the steps rather than recomputed as
+    # x - lo, so that they stay positive in floating point far below the resolution of x
+    x: FloatArray
+    s: FloatArray
+    sl: FloatArray
+    su: FloatArray
+    lam: FloatArray
+    nu: FloatArray
+    zl: FloatArray
+    zu: FloatArray
+    f: float
+    c: FloatArray
+    h: FloatArray
+    g: FloatArray
+    jc: sp.csr_matrix = field(default_factory=lambda: _empty_csr(0, 0))
+    jh: sp.csr_matrix = field(default_factory=lambda: _empty_csr(0, 0))
+    wt: sp.csr_matrix = field(default_factory=lambda: _empty_csr(0, 0))  #: W + J_h^T N/S J_h
+    # the safeguards
+    history: list[IterationRecord] = field(default_factory=list)
+    filter_: Filter = field(default_factory=Filter)
+    delta_w_last: float = 0.0
+    delta_w_boost: float = 0.0  #: extra primal regularisation after a failed line search
+    boosts: int = 0
+    #: predictor-corrector until its safeguard switches to monotone mode (or monotone from the
+    #: start: the restoration phase)
+    monotone: bool = False
+    mu_bar: float = 0.0  #: < 0: set from the first iterate's mu
+    theta_max: float | None = None
+    theta_min: float = 0.0
+    theta_log: list[float] = field(default_factory=list)  #: theta per iteration (stall test)
+    small_steps: int = 0
+    restorations: int = 0
+    resto_iterations: int = 0
+    infeasible_point: IPMResult | None = None
+    status: SolverStatus = SolverStatus.ITERATION_LIMIT
+    message: str = ""
+    it: int = 0
+    # what the last step computed for the next iteration (see _take_step)
+    joined: tuple[FloatArray, ...] | None = None
+    logs_at: tuple[FloatArray, float] | None = None
+    theta_at: tuple[FloatArray, float] | None = None
+    eq_rows: list[FloatArray | None] = field(default_factory=lambda: [None, None])
+
+    def evaluate(self, x: FloatArray) -> tuple[float, FloatArray, FloatArray]:
+        """Scaled f, c and h at x."""
+        problem = self.problem
+        f = self.obj_scale * problem.objective(x)
+        c = self.c_scale * problem.eq_constraints(x)
+        h = self.h_scale * problem.ineq_constraints(x) if self.fr.p else _NO_H
+        return f, c, h
+
+    def scale_eq(self, a: sp.spmatrix) -> sp.csr_matrix:
+        """_scale_rows(a, c_scale), with c_scale gathered per stored entry once per pattern."""
+        a = as_csr(a)
+        eq_rows = self.eq_rows
+        if eq_rows[0] is not a.indptr:
+            eq_rows[0], eq_rows[1] = a.indptr, self.c_scale[nnz_rows(a)]
+        scale = eq_rows[1]
+        assert scale is not None
+        return with_data(a, a.data * scale)
+
+    def derivatives(self, x: FloatArray) -> tuple[FloatArray, sp.csr_matrix, sp.csr_matrix]:
+        """Scaled gradient and Jacobians at x."""
+        problem = self.problem
+        g = self.obj_scale * problem.gradient(x)
+        jc = self.scale_eq(problem.eq_jacobian(x))
+        jh = (
+            _scale_rows(problem.ineq_jacobian(x), self.h_scale)
+            if self.fr.p
+            else _empty_csr(0, self.fr.n)
+        )
+        return g, jc, jh
+
+    def iterate(self) -> Iterate:
+        return Iterate(
+            self.x,
+            self.s,
+            self.sl,
+            self.su,
+            self.lam,
+            self.nu,
+            self.zl,
+            self.zu,
+            self.f,
+            self.c,
+            self.h,
+            self.g,
+            self.jc,
+            self.jh,
+        )
+
+
+def _start(
+    problem: NonlinearProgram,
+    opt: IPMOptions,
+    x0: FloatArray | None,
+    callback: Callable[[IterationRecord], None] | None,
+    warm: WarmStart | None,
+    stop: Callable[[FloatArray], bool] | None,
+    phase: str,
+) -> _Run:
+    """The run's state at its first point: interior [WB06, (3.6)-(3.7)], scaled by the
+    derivatives at the cold start, with the warm start's duals and its move onto the central
+    path where one is given."""
     t_start = time.perf_counter()
     n, m, p = problem.n, problem.m_eq, problem.m_ineq
-    # Bounds are relaxed by bound_relax * max(1, |bound|) so that a slack cannot round to zero
-    # in floating point at the end of the run [WB06, sec. 3.5].
     lo = np.asarray(problem.x_lower, dtype=float)
     hi = np.asarray(problem.x_upper, dtype=float)
     lo, hi = relaxed_bounds(lo, hi, opt.bound_relax)
-    has_l = np.isfinite(lo)
-    has_u = np.isfinite(hi)
-    il = np.flatnonzero(has_l)
-    iu = np.flatnonzero(has_u)
-
-    # ---- interior initial point [WB06, (3.6)-(3.7)] and scaling from derivatives there
+    il = np.flatnonzero(np.isfinite(lo))
+    iu = np.flatnonzero(np.isfinite(hi))
     x_cold = interior_point(
         problem,
         problem.initial_point() if x0 is None else x0,
@@ -227,507 +411,532 @@ def _solve(
         scaling, g_cold, jac_cold = scaling_at(problem, x_cold)
     else:
         scaling = Scaling.identity(m, p)
-    obj_scale, c_scale, h_scale = scaling.objective, scaling.eq, scaling.ineq
     if warm is None:
         x = x_cold
     else:
         x = interior_point(problem, warm.x, opt.warm_bound_push, opt.warm_bound_push)
-
-    no_h = np.zeros(0)  # h without inequalities (never written to)
-
-    def evaluate(x: FloatArray) -> tuple[float, FloatArray, FloatArray]:
-        f = obj_scale * problem.objective(x)
-        c = c_scale * problem.eq_constraints(x)
-        h = h_scale * problem.ineq_constraints(x) if p else no_h
-        return f, c, h
-
-    f, c, h = evaluate(x)
-    push_s = opt.bound_push if warm is None else opt.warm_bound_push
-    s = np.maximum(-h, push_s) if p else np.zeros(0)  # slack for h(x) + s = 0
-    # Bound slacks are state, updated with the steps rather than recomputed as x - lo, so that
-    # they stay positive in floating point when they are far below the resolution of x.
-    sl = x[il] - lo[il]
-    su = hi[iu] - x[iu]
-    lam = np.zeros(m)
-    nu = np.full(p, opt.z_init)
-    zl = np.full(il.size, opt.z_init)
-    zu = np.full(iu.size, opt.z_init)
-    n_comp = il.size + iu.size + p
-    if warm is not None:
-        lam, zl, zu, nu = _warm_duals(warm, opt, scaling, il, iu, sl, su, s)
-
     # the augmented system: dense (LAPACK) below dense_threshold rows, sparse (SuperLU) above
     kkt: KKTSystem | DenseKKTSystem
     if n + m <= opt.dense_threshold:
         kkt = DenseKKTSystem(n, m, opt.delta_c, opt.refine_steps)
     else:
         kkt = KKTSystem(n, m, opt.delta_c, opt.refine_steps)
-    history: list[IterationRecord] = []
-    delta_w_last = 0.0
-    filter_ = Filter()
-    # predictor-corrector until its safeguard switches to monotone mode (or monotone from the
-    # start: the restoration phase)
-    monotone = opt.monotone
-    delta_w_boost = 0.0  # extra primal regularisation after a failed line search
-    boosts = 0
-    mu_bar = -1.0 if opt.monotone else 0.0  # < 0: set from the first iterate's mu
-    theta_max: float | None = None
-    theta_min = 0.0
-    status = SolverStatus.ITERATION_LIMIT
-    message = ""
-    alpha_p = alpha_d = 1.0
-    it = 0
-    feas = stat = comp = np.inf
-    small_steps = 0
-    restorations = resto_iterations = 0
-    infeasible_point: IPMResult | None = None
-    theta_log: list[float] = []  # infeasibility at each iteration (stall test)
-    wt = _empty_csr(n, n)
-    no_rows = _empty_csr(0, n)  # J_h without inequalities
-
-    eq_rows: list[FloatArray | None] = [None, None]  # (indptr, c_scale of each stored entry)
-
-    def scale_eq(a: sp.spmatrix) -> sp.csr_matrix:
-        """_scale_rows(a, c_scale), with c_scale gathered per stored entry once per pattern."""
-        a = as_csr(a)
-        if eq_rows[0] is not a.indptr:
-            eq_rows[0], eq_rows[1] = a.indptr, c_scale[nnz_rows(a)]
-        scale = eq_rows[1]
-        assert scale is not None
-        return with_data(a, a.data * scale)
-
-    def derivatives(x: FloatArray) -> tuple[FloatArray, sp.csr_matrix, sp.csr_matrix]:
-        g = obj_scale * problem.gradient(x)
-        jc = scale_eq(problem.eq_jacobian(x))
-        jh = _scale_rows(problem.ineq_jacobian(x), h_scale) if p else no_rows
-        return g, jc, jh
-
+    fr = Frame(n, m, p, il, iu)
+    run = _Run(
+        problem=problem,
+        opt=opt,
+        callback=callback,
+        stop=stop,
+        phase=phase,
+        t_start=t_start,
+        lo=lo,
+        hi=hi,
+        obj_scale=scaling.objective,
+        c_scale=scaling.eq,
+        h_scale=scaling.ineq,
+        fr=fr,
+        kkt=kkt,
+        x=x,
+        s=_NO_H,
+        sl=_NO_H,
+        su=_NO_H,
+        lam=_NO_H,
+        nu=_NO_H,
+        zl=_NO_H,
+        zu=_NO_H,
+        f=0.0,
+        c=_NO_H,
+        h=_NO_H,
+        g=_NO_H,
+    )
+    run.monotone = opt.monotone
+    run.mu_bar = -1.0 if opt.monotone else 0.0
+    run.wt = _empty_csr(n, n)
+    run.f, run.c, run.h = run.evaluate(x)
+    push_s = opt.bound_push if warm is None else opt.warm_bound_push
+    run.s = np.maximum(-run.h, push_s) if p else np.zeros(0)  # slack for h(x) + s = 0
+    run.sl = x[il] - lo[il]
+    run.su = hi[iu] - x[iu]
+    run.lam = np.zeros(m)
+    run.nu = np.full(p, opt.z_init)
+    run.zl = np.full(il.size, opt.z_init)
+    run.zu = np.full(iu.size, opt.z_init)
+    if warm is not None:
+        run.lam, run.zl, run.zu, run.nu = _warm_duals(
+            warm, opt, scaling, il, iu, run.sl, run.su, run.s
+        )
     if x is x_cold and g_cold is not None and jac_cold is not None:
         # the scaling's own gradient and Jacobian at this very point (the same numbers as
         # derivatives(x) would compute again)
-        g = obj_scale * g_cold
-        jc = scale_eq(jac_cold)
-        jh = _scale_rows(problem.ineq_jacobian(x), h_scale) if p else no_rows
+        run.g = run.obj_scale * g_cold
+        run.jc = run.scale_eq(jac_cold)
+        run.jh = _scale_rows(problem.ineq_jacobian(x), run.h_scale) if p else _empty_csr(0, n)
     else:
-        g, jc, jh = derivatives(x)
-    if warm is not None and n_comp:
-        # ---- warm start: move the previous solution onto the central path at the barrier
-        # parameter its KKT error for this problem asks for (docs/ipm.md, "Warm start")
-        rd0 = g + rmatvec(jc, lam) + (rmatvec(jh, nu) if p else 0.0)
-        rd0[il] -= zl
-        rd0[iu] += zu
-        dn0 = max([float(np.max(np.abs(a))) for a in (lam, nu, zl, zu) if a.size] or [0.0])
-        xn0 = float(np.max(np.abs(x))) if n else 0.0
-        err0 = max(
-            float(np.max(np.abs(c), initial=0.0)) / (1.0 + xn0),
-            float(np.max(np.abs(rd0), initial=0.0)) / (1.0 + dn0),
+        run.g, run.jc, run.jh = run.derivatives(x)
+    if warm is not None and fr.n_comp:
+        _warm_to_central_path(run)
+    return run
+
+
+def _warm_to_central_path(run: _Run) -> None:
+    """Move the warm start onto the central path at the barrier parameter its KKT error for
+    this problem asks for (docs/ipm.md, "Warm start")."""
+    opt, fr, lo, hi = run.opt, run.fr, run.lo, run.hi
+    il, iu, p = fr.il, fr.iu, fr.p
+    lam, nu, zl, zu, sl, su, x = run.lam, run.nu, run.zl, run.zu, run.sl, run.su, run.x
+    rd0 = run.g + rmatvec(run.jc, lam) + (rmatvec(run.jh, nu) if p else 0.0)
+    rd0[il] -= zl
+    rd0[iu] += zu
+    dn0 = max([float(np.max(np.abs(a))) for a in (lam, nu, zl, zu) if a.size] or [0.0])
+    xn0 = float(np.max(np.abs(x))) if fr.n else 0.0
+    err0 = max(
+        float(np.max(np.abs(run.c), initial=0.0)) / (1.0 + xn0),
+        float(np.max(np.abs(rd0), initial=0.0)) / (1.0 + dn0),
+    )
+    mu_w = opt.warm_mu_factor * err0
+    if mu_w <= 0.0:
+        return
+    width = hi - lo
+    cap_l = np.minimum(opt.bound_push * np.maximum(1.0, np.abs(lo[il])), opt.bound_frac * width[il])
+    cap_u = np.minimum(opt.bound_push * np.maximum(1.0, np.abs(hi[iu])), opt.bound_frac * width[iu])
+    sl_new = np.maximum(sl, np.minimum(mu_w / zl, cap_l))
+    su_new = np.maximum(su, np.minimum(mu_w / zu, cap_u))
+    x = x.copy()
+    x[il] += sl_new - sl
+    x[iu] -= su_new - su
+    run.x = x
+    run.sl, run.su = x[il] - lo[il], hi[iu] - x[iu]
+    run.zl = np.maximum(zl, mu_w / run.sl)
+    run.zu = np.maximum(zu, mu_w / run.su)
+    if p:
+        run.nu = np.maximum(nu, mu_w / run.s)
+    run.f, run.c, run.h = run.evaluate(x)
+    run.g, run.jc, run.jh = run.derivatives(x)
+
+
+def _measure(run: _Run) -> tuple[Iterate, Measures]:
+    """The point and its measures (nothing changes x, s or the duals before the step)."""
+    st = run.iterate()
+    joined = run.joined
+    if (
+        joined is not None
+        and joined[0] is run.sl
+        and joined[1] is run.su
+        and joined[2] is run.zl
+        and joined[3] is run.zu
+    ):  # the last step made [sl, su] and [zl, zu] as one array each
+        st.__dict__["_primal_slacks"], st.__dict__["_duals"] = joined[4], joined[5]
+        logs_at = run.logs_at
+        if logs_at is not None and logs_at[0] is joined[4]:
+            st.__dict__["_logs"] = logs_at[1]  # the barrier's sum of logs here
+    return st, measures(run.fr, st)
+
+
+def _stop_test(run: _Run, me: Measures) -> bool:
+    """Non-finite measures, the relative stopping test [ZM], or the iteration limit."""
+    opt = run.opt
+    if not (math.isfinite(me.feas) and math.isfinite(me.stat) and math.isfinite(me.comp)):
+        run.status = SolverStatus.NUMERICAL_FAILURE
+        run.message = "Non-finite residuals."
+        return True
+    if me.feas <= opt.tol and me.stat <= opt.tol and me.comp <= opt.tol:
+        run.status = SolverStatus.OPTIMAL
+        return True
+    if run.it >= opt.max_iter:
+        run.status = SolverStatus.ITERATION_LIMIT
+        return True
+    return False
+
+
+def _kkt_matrix(run: _Run, st: Iterate) -> tuple[sp.csr_matrix, FloatArray]:
+    """W (+ J_h^T (N/S) J_h) and Sigma = Z_l/(X-L) + Z_u/(U-X) of the augmented system."""
+    fr, p = run.fr, run.fr.p
+    w = run.problem.lagrangian_hessian(
+        st.x, run.obj_scale, run.c_scale * st.lam, run.h_scale * st.nu if p else st.nu
+    )
+    # [zl/sl, zu/su] by one division of the concatenations, summed into x's order by one
+    # bincount (il, iu hold each index once, so each entry is 0 + zl/sl + zu/su: the same as
+    # setting zl/sl and adding zu/su, as 0 + v is v for the v > 0 here)
+    n_b = fr.il.size + fr.iu.size
+    sig = np.bincount(
+        fr.bounded, weights=st.duals[:n_b] / st.primal_slacks[:n_b], minlength=fr.n
+    ).astype(float, copy=False)
+    wt = as_csr(w)
+    if p:
+        wt = sp.csr_matrix(wt + st.jh.T @ sp.diags_array(st.nu / st.s) @ st.jh)
+    run.wt = wt
+    return wt, sig
+
+
+def _barrier_target(run: _Run, st: Iterate, me: Measures, mu_min: float) -> Target:
+    """Mehrotra's predictor-corrector target [Meh92] or, in the safeguard mode, the monotone
+    (Fiacco-McCormick) one [WB06, sec. 2.1] (module mehrotra)."""
+    fr, opt = run.fr, run.opt
+    if not run.monotone:
+        # the predictor (affine scaling); [sl zl, su zu] as one array: affine_rhs's parts are
+        # views of one product
+        products = affine_rhs(st)
+        nb = fr.il.size + fr.iu.size
+        affine = newton_direction(
+            fr, st, run.kkt, me.rd, *products, r_bounded=st.__dict__["_xz"][:nb]
         )
-        mu_w = opt.warm_mu_factor * err0
-        if mu_w > 0.0:
-            width = hi - lo
-            cap_l = np.minimum(
-                opt.bound_push * np.maximum(1.0, np.abs(lo[il])), opt.bound_frac * width[il]
-            )
-            cap_u = np.minimum(
-                opt.bound_push * np.maximum(1.0, np.abs(hi[iu])), opt.bound_frac * width[iu]
-            )
-            sl_new = np.maximum(sl, np.minimum(mu_w / zl, cap_l))
-            su_new = np.maximum(su, np.minimum(mu_w / zu, cap_u))
-            x = x.copy()
-            x[il] += sl_new - sl
-            x[iu] -= su_new - su
-            sl, su = x[il] - lo[il], hi[iu] - x[iu]
-            zl = np.maximum(zl, mu_w / sl)
-            zu = np.maximum(zu, mu_w / su)
-            if p:
-                nu = np.maximum(nu, mu_w / s)
-            f, c, h = evaluate(x)
-            g, jc, jh = derivatives(x)
-
-    fr = Frame(n, m, p, il, iu)
-    joined: tuple[FloatArray, ...] | None = None  # see the end of the loop
-    logs_at: tuple[FloatArray, float] | None = None
-    theta_at: tuple[FloatArray, float] | None = None
-
-    while True:
-        # the point and its measures (st is the iteration's state below: nothing changes x, s
-        # or the duals before the step)
-        st = Iterate(x, s, sl, su, lam, nu, zl, zu, f, c, h, g, jc, jh)
-        if (
-            joined is not None
-            and joined[0] is sl
-            and joined[1] is su
-            and joined[2] is zl
-            and joined[3] is zu
-        ):  # the last step made [sl, su] and [zl, zu] as one array each
-            st.__dict__["_primal_slacks"], st.__dict__["_duals"] = joined[4], joined[5]
-            if logs_at is not None and logs_at[0] is joined[4]:
-                st.__dict__["_logs"] = logs_at[1]  # the barrier's sum of logs here
-        me = measures(fr, st)
-        feas, stat, comp, rd, mu = me.feas, me.stat, me.comp, me.rd, me.mu
-        if not (math.isfinite(feas) and math.isfinite(stat) and math.isfinite(comp)):
-            status = SolverStatus.NUMERICAL_FAILURE
-            message = "Non-finite residuals."
-            break
-        if feas <= opt.tol and stat <= opt.tol and comp <= opt.tol:
-            status = SolverStatus.OPTIMAL
-            break
-        if it >= opt.max_iter:
-            status = SolverStatus.ITERATION_LIMIT
-            break
-        it += 1
-
-        # ---- KKT matrix
-        w = problem.lagrangian_hessian(x, obj_scale, c_scale * lam, h_scale * nu if p else nu)
-        # Sigma = Z_l/(X-L) + Z_u/(U-X): [zl/sl, zu/su] by one division of the concatenations,
-        # summed into x's order by one bincount (il, iu hold each index once, so each entry is
-        # 0 + zl/sl + zu/su: the same as setting zl/sl and adding zu/su, as 0 + v is v for the
-        # v > 0 here)
-        n_b = il.size + iu.size
-        sig = np.bincount(
-            fr.bounded, weights=st.duals[:n_b] / st.primal_slacks[:n_b], minlength=n
-        ).astype(float, copy=False)
-        wt = as_csr(w)
-        if p:
-            wt = sp.csr_matrix(wt + jh.T @ sp.diags_array(nu / s) @ jh)
-
-        # ---- inertia correction [WB06, Alg. IC]; after a failed line search the iteration is
-        # repeated with a stronger regularisation (delta_w_boost), which shortens and turns the
-        # step towards steepest descent where the reduced Hessian is nearly singular
-        inertia = correct_inertia(
-            kkt, wt, jc, sig, delta_w_boost, delta_w_last, opt.delta_w_init, opt.delta_w_max
-        )
-        delta_w = inertia.delta_w
-        if not inertia.ok:
-            status = SolverStatus.NUMERICAL_FAILURE
-            message = "The KKT matrix could not be made to have the right inertia."
-            break
-        if inertia.corrected:
-            delta_w_last = delta_w
-
-        # floor: mu is not driven far below what the stopping test needs (mu at 1e-26 makes
-        # Sigma = Z/S explode and the last steps fail) [WB06, mu_min]
-        mu_min = opt.mu_min_factor * opt.tol * (1.0 + me.xnorm) / max(n_comp, 1)
-        if not monotone:
-            # ---- predictor (affine scaling), then the corrector's target [Meh92]
-            products = affine_rhs(st)
-            # [sl zl, su zu] as one array: affine_rhs's parts are views of one product
-            affine = newton_direction(
-                fr, st, kkt, rd, *products, r_bounded=st.__dict__["_xz"][: il.size + iu.size]
-            )
-            tgt = mehrotra_target(
-                fr,
-                st,
-                affine,
-                mu,
-                feas,
-                comp,
-                opt.tol,
-                opt.sigma_min,
-                opt.sigma_max,
-                mu_min,
-                products,
-            )
-        else:
-            # ---- monotone (Fiacco-McCormick) safeguard mode [WB06, sec. 2.1]
-            tgt, mu_bar, decreased = monotone_target(fr, st, mu, mu_bar, feas, stat, mu_min)
-            if decreased:
-                filter_.clear()
-        target, sigma = tgt.target, tgt.sigma
-        d = newton_direction(fr, st, kkt, rd, tgt.r_l, tgt.r_u, tgt.r_s, tgt.r_bounded)
-        dlam, dnu = d.dlam, d.dnu
-
-        tau = min(max(opt.tau_min, 1.0 - mu), 1.0 - 1e-12)  # < 1: stay strictly interior
-        ap_max, ad_max = max_steps(fr, st, d, tau)
-
-        # ---- filter line search [WB06, sec. 2.3] (module ipm_filter)
-        mu_t = max(target, 0.0)
-        # theta of this point: the line search computed it when it accepted the point
-        theta0 = theta_at[1] if theta_at is not None and theta_at[0] is c else None
-        if theta0 is None:
-            theta0 = infeasibility(p, c, h, s)
-        if theta_max is None:
-            theta_max = 1e4 * max(1.0, theta0)
-            theta_min = 1e-4 * max(1.0, theta0)
-        ref = reference_point(fr, st, d, mu_t, theta_min, theta_max, theta0)
-        ls = filter_line_search(
+        return mehrotra_target(
             fr,
             st,
-            d,
-            ref,
-            filter_,
-            ap_max,
-            tau,
-            mu_t,
-            evaluate,
-            kkt,
-            opt.armijo_eta,
-            opt.backtrack,
-            opt.max_backtracks,
+            affine,
+            me.mu,
+            me.feas,
+            me.comp,
+            opt.tol,
+            opt.sigma_min,
+            opt.sigma_max,
+            mu_min,
+            products,
         )
-        accepted, f_type, alpha, backtracks = ls.accepted, ls.f_type, ls.alpha, ls.backtracks
-        x_new, s_new, f_new, c_new, h_new, step_x = ls.x, ls.s, ls.f, ls.c, ls.h, ls.step_x
-        # stall test: the infeasibility has not dropped by 10 % over stall_window iterations
-        # while far above the tolerance, and the multipliers diverge (scaled, > 1e3: the
-        # signature of constraints that cannot be met; feasible problems have O(1) scaled
-        # multipliers): restoration now, without the safeguards below, which cost iterations
-        # and do not help there
-        theta_log.append(theta0)
-        can_restore = (
-            opt.restoration
-            and stop is None
-            and restorations < opt.max_restorations
-            and feas > opt.tol
-        )
-        stalled = (
-            can_restore
-            and len(theta_log) > opt.stall_window
-            and feas > (opt.stall_feasibility if not restorations else opt.stall_feasibility_repeat)
-            and theta0 > 0.9 * theta_log[-1 - opt.stall_window]
-            and (
-                restorations > 0  # a restoration ran already: the stall alone is enough
-                or max(
-                    float(np.max(np.abs(lam), initial=0.0)),
-                    float(np.max(zl, initial=0.0)),
-                    float(np.max(zu, initial=0.0)),
-                    float(np.max(nu, initial=0.0)),
-                )
-                > opt.stall_multiplier
-            )
-        )
-        if not accepted or stalled:
-            if not stalled and boosts < opt.max_boosts:
-                boosts += 1
-                delta_w_boost = max(opt.delta_w_init, 100.0 * max(delta_w, delta_w_boost))
-                continue
-            if not stalled and not monotone:
-                # Safeguard: the predictor-corrector's aggressive mu (complementarity far ahead
-                # of feasibility and stationarity, typically in a nonconvex region) left no
-                # acceptable step. Continue from this point in monotone mode with mu_bar at the
-                # size of the remaining KKT error.
-                monotone = True
-                mu_bar = max(mu, 0.1 * max(feas, stat), mu_min)
-                filter_.clear()
-                boosts = 0
-                delta_w_boost = 0.0
-                continue
-            if can_restore:
-                # ---- restoration phase [WB06, sec. 3.3]: minimise the infeasibility from here
-                restorations += 1
-                filter_.augment(theta0, f)
-                resto = _restore(
-                    problem,
-                    opt,
-                    x,
-                    c_scale,
-                    h_scale,
-                    theta0,
-                    opt.restoration_kappa if restorations == 1 else opt.restoration_kappa_repeat,
-                    list(filter_.entries),
-                    theta_max,
-                    evaluate,
-                    it,
-                    callback,
-                )
-                history.extend(resto.result.history)
-                it += resto.result.iterations
-                resto_iterations += resto.result.iterations
-                x_r = resto.result.x[:n]
-                if resto.returned or resto.feasible:
-                    # resume the main method at the restored point [WB06, sec. 3.3]
-                    x = x_r
-                    f, c, h = evaluate(x)
-                    sl = x[il] - lo[il]
-                    su = hi[iu] - x[iu]
-                    if p:
-                        s = np.maximum(-h, max(mu, opt.warm_bound_push))
-                    # bound duals from the feasibility problem, kept within the safeguard
-                    # band around its final complementarity (not reset to z_init: a jump of
-                    # mu to ~1 would make the next steps tiny)
-                    mu_f = max(resto.result.stats.get("mu", mu), mu_min)
-                    k_s = opt.kappa_sigma
-                    zl = np.clip(resto.result.z_lower[:n][il], mu_f / (k_s * sl), k_s * mu_f / sl)
-                    zu = np.clip(resto.result.z_upper[:n][iu], mu_f / (k_s * su), k_s * mu_f / su)
-                    nu = np.full(p, opt.z_init)
-                    g, jc, jh = derivatives(x)
-                    lam = _least_squares_multipliers(kkt, wt, jc, g, zl, zu, il, iu)
-                    if not resto.returned:
-                        filter_.clear()
-                    theta_log.clear()
-                    boosts = 0
-                    delta_w_boost = 0.0
-                    continue
-                x, sl, su = x_r, x_r[il] - lo[il], hi[iu] - x_r[iu]
-                f, c, h = evaluate(x)
-                infeasible_point = resto.result
-                if resto.result.status is SolverStatus.OPTIMAL:
-                    status = SolverStatus.LOCALLY_INFEASIBLE
-                    message = (
-                        f"{TERMINATION_MESSAGES[status]} (restoration phase: least scaled l1 "
-                        f"infeasibility {resto.l1:.3g} after {resto.result.iterations} "
-                        "iterations)"
-                    )
-                elif resto.result.status is SolverStatus.ITERATION_LIMIT:
-                    status = SolverStatus.ITERATION_LIMIT
-                    message = (
-                        f"{TERMINATION_MESSAGES[status]} ({opt.max_iter} iterations, the last "
-                        f"{resto.result.iterations} in the restoration phase)"
-                    )
-                elif _infeasibility_stationary(jc, c):
-                    status = SolverStatus.LOCALLY_INFEASIBLE
-                    message = (
-                        f"{TERMINATION_MESSAGES[status]} (restoration phase: "
-                        f"{resto.result.status.value}, l1 infeasibility {resto.l1:.3g})"
-                    )
-                else:
-                    status = SolverStatus.NUMERICAL_FAILURE
-                    message = (
-                        "The line search could not find an acceptable step and the restoration "
-                        f"phase did not converge ({resto.result.status.value}: "
-                        f"{resto.result.message})."
-                    )
-                break
-            status = SolverStatus.NUMERICAL_FAILURE
-            message = "The line search could not find an acceptable step."
-            if feas > opt.tol and _infeasibility_stationary(jc, c):
-                status = SolverStatus.LOCALLY_INFEASIBLE
-                message = ""
-            break
-        delta_w_boost = 0.0 if delta_w_boost < 1e-12 else delta_w_boost / 10.0
-        boosts = 0
-        if not f_type:  # h-type step: remember where we were [WB06, (22)]
-            filter_.augment(theta0, f)
-        alpha_p = alpha
-        alpha_d = ad_max
-        assert x_new is not None and s_new is not None
-        x, s, f, c, h = x_new, s_new, f_new, c_new, h_new
-        # the bound slacks and duals as the concatenations [sl, su] and [zl, zu] (sl, su, zl
-        # and zu are views of them): [sl + dx[il], su - dx[iu]] is [sl, su] + dx[bounded] *
-        # bound_sign exactly, and each operation below is elementwise, so the same numbers
-        # group by group as before, in fewer calls
-        n_b = il.size + iu.size
-        if ls.slacks is not None:  # the line search formed them so, for its barrier value
-            sb = ls.slacks
-        else:
-            sb = st.primal_slacks[:n_b] + step_x[fr.bounded] * fr.bound_sign
-        sl, su = sb[: il.size], sb[il.size :]
-        lam = lam + alpha_p * dlam  # equality multipliers move with the primal step [WB06]
-        zb = st.duals[:n_b] + alpha_d * d.duals[:n_b]
-        zl, zu = zb[: il.size], zb[il.size :]
-        if p:
-            nu = nu + alpha_d * dnu
-        # keep the primal-dual Hessian close to the primal one [WB06, (16)], around the
-        # complementarity actually reached (not the predictor-corrector target, which can be
-        # 1e-40 in the last iterations and would wipe out the bound multipliers)
-        gap_new = sl @ zl + su @ zu + (s @ nu if p else 0.0)  # s @ nu: 0.0 when empty
-        mu_new = (float(gap_new) / n_comp) if n_comp else 0.0
-        if mu_new > 0:
-            k_s = opt.kappa_sigma
-            # np.clip(a, lo, hi) is minimum(maximum(a, lo), hi); written out, without its
-            # dispatch layer (the same numbers)
-            zb = np.minimum(np.maximum(zb, mu_new / (k_s * sb)), k_s * mu_new / sb)
-            zl, zu = zb[: il.size], zb[il.size :]
-            if p:
-                nu = np.minimum(np.maximum(nu, mu_new / (k_s * s)), k_s * mu_new / s)
-        # the next Iterate's concatenations are these (no inequalities: s, nu are empty)
-        joined = None if p else (sl, su, zl, zu, sb, zb)
-        logs_at = (sb, ls.logs) if ls.slacks is not None else None  # sum of log(sb)
-        theta_at = (c, ls.theta)  # the accepted point's infeasibility, for the next iteration
-        g, jc, jh = derivatives(x)
-        rec = IterationRecord(
-            iteration=it,
-            objective=f / obj_scale,
-            primal_infeasibility=float(np.abs(c / c_scale).max()) if m else 0.0,
-            dual_infeasibility=me.rd_max,  # float(np.abs(rd).max()), rd of this iteration
-            complementarity=mu,
-            sigma=sigma,
-            alpha_primal=alpha_p,
-            alpha_dual=alpha_d,
-            delta_w=delta_w,
-            backtracks=backtracks,
-            phase=phase,
-        )
-        history.append(rec)
-        if callback is not None:
-            callback(rec)
-        if stop is not None and stop(x):
-            status = SolverStatus.OPTIMAL
-            message = "stopped by the caller's test"
-            break
-        small_steps = small_steps + 1 if alpha_p < 1e-10 else 0
-        if small_steps >= 5:
-            if feas > opt.tol and _infeasibility_stationary(jc, c):
-                status = SolverStatus.LOCALLY_INFEASIBLE
-            else:
-                status = SolverStatus.NUMERICAL_FAILURE
-                message = "The step length stayed below 1e-10 for five iterations."
-            break
+    tgt, run.mu_bar, decreased = monotone_target(
+        fr, st, me.mu, run.mu_bar, me.feas, me.stat, mu_min
+    )
+    if decreased:
+        run.filter_.clear()
+    return tgt
 
+
+def _line_search(
+    run: _Run, st: Iterate, d: Direction, mu_t: float, tau: float, ap_max: float
+) -> tuple[LineSearchResult, float]:
+    """The filter line search [WB06, sec. 2.3] (module filter), and theta at the point."""
+    # theta of this point: the line search computed it when it accepted the point
+    theta_at = run.theta_at
+    theta0 = theta_at[1] if theta_at is not None and theta_at[0] is st.c else None
+    if theta0 is None:
+        theta0 = infeasibility(run.fr.p, st.c, st.h, st.s)
+    if run.theta_max is None:
+        run.theta_max = 1e4 * max(1.0, theta0)
+        run.theta_min = 1e-4 * max(1.0, theta0)
+    ref = reference_point(run.fr, st, d, mu_t, run.theta_min, run.theta_max, theta0)
+    opt = run.opt
+    ls = filter_line_search(
+        run.fr,
+        st,
+        d,
+        ref,
+        run.filter_,
+        ap_max,
+        tau,
+        mu_t,
+        run.evaluate,
+        run.kkt,
+        opt.armijo_eta,
+        opt.backtrack,
+        opt.max_backtracks,
+    )
+    return ls, theta0
+
+
+def _stall_test(run: _Run, feas: float, theta0: float) -> tuple[bool, bool]:
+    """(stalled, can restore). Stalled: the infeasibility has not dropped by 10 % over
+    stall_window iterations while far above the tolerance, and the multipliers diverge
+    (scaled, > 1e3: the signature of constraints that cannot be met; feasible problems have
+    O(1) scaled multipliers): restoration now, without the other safeguards, which cost
+    iterations and do not help there."""
+    opt, theta_log, restorations = run.opt, run.theta_log, run.restorations
+    theta_log.append(theta0)
+    can_restore = (
+        opt.restoration
+        and run.stop is None
+        and restorations < opt.max_restorations
+        and feas > opt.tol
+    )
+    stalled = (
+        can_restore
+        and len(theta_log) > opt.stall_window
+        and feas > (opt.stall_feasibility if not restorations else opt.stall_feasibility_repeat)
+        and theta0 > 0.9 * theta_log[-1 - opt.stall_window]
+        and (
+            restorations > 0  # a restoration ran already: the stall alone is enough
+            or max(
+                float(np.max(np.abs(run.lam), initial=0.0)),
+                float(np.max(run.zl, initial=0.0)),
+                float(np.max(run.zu, initial=0.0)),
+                float(np.max(run.nu, initial=0.0)),
+            )
+            > opt.stall_multiplier
+        )
+    )
+    return stalled, can_restore
+
+
+def _recover(
+    run: _Run,
+    me: Measures,
+    delta_w: float,
+    mu_min: float,
+    theta0: float,
+    stalled: bool,
+    can_restore: bool,
+) -> bool:
+    """The safeguards after a failed line search (or a stall), in order: repeat the iteration
+    with a stronger regularisation (delta_w_boost, which shortens and turns the step towards
+    steepest descent where the reduced Hessian is nearly singular), switch to monotone mode,
+    restore feasibility. True: go on iterating; False: the run stops (status set)."""
+    opt = run.opt
+    if not stalled and run.boosts < opt.max_boosts:
+        run.boosts += 1
+        run.delta_w_boost = max(opt.delta_w_init, 100.0 * max(delta_w, run.delta_w_boost))
+        return True
+    if not stalled and not run.monotone:
+        # Safeguard: the predictor-corrector's aggressive mu (complementarity far ahead of
+        # feasibility and stationarity, typically in a nonconvex region) left no acceptable
+        # step. Continue from this point in monotone mode with mu_bar at the size of the
+        # remaining KKT error.
+        run.monotone = True
+        run.mu_bar = max(me.mu, 0.1 * max(me.feas, me.stat), mu_min)
+        run.filter_.clear()
+        run.boosts = 0
+        run.delta_w_boost = 0.0
+        return True
+    if can_restore:
+        return _restoration_phase(run, me.mu, mu_min, theta0)
+    run.status = SolverStatus.NUMERICAL_FAILURE
+    run.message = "The line search could not find an acceptable step."
+    if me.feas > opt.tol and _infeasibility_stationary(run.jc, run.c):
+        run.status = SolverStatus.LOCALLY_INFEASIBLE
+        run.message = ""
+    return False
+
+
+def _restoration_phase(run: _Run, mu: float, mu_min: float, theta0: float) -> bool:
+    """Minimise the infeasibility from here [WB06, sec. 3.3]; resume the main method at the
+    restored point (True) or stop there with the phase's verdict (False)."""
+    opt, fr = run.opt, run.fr
+    n, p, il, iu = fr.n, fr.p, fr.il, fr.iu
+    run.restorations += 1
+    run.filter_.augment(theta0, run.f)
+    resto = _restore(
+        run.problem,
+        opt,
+        run.x,
+        run.c_scale,
+        run.h_scale,
+        theta0,
+        opt.restoration_kappa if run.restorations == 1 else opt.restoration_kappa_repeat,
+        list(run.filter_.entries),
+        run.theta_max,
+        run.evaluate,
+        run.it,
+        run.callback,
+    )
+    res = resto.result
+    run.history.extend(res.history)
+    run.it += res.iterations
+    run.resto_iterations += res.iterations
+    x_r = res.x[:n]
+    if resto.returned or resto.feasible:
+        # resume the main method at the restored point [WB06, sec. 3.3]
+        run.x = x = x_r
+        run.f, run.c, run.h = run.evaluate(x)
+        run.sl = sl = x[il] - run.lo[il]
+        run.su = su = run.hi[iu] - x[iu]
+        if p:
+            run.s = np.maximum(-run.h, max(mu, opt.warm_bound_push))
+        # bound duals from the feasibility problem, kept within the safeguard band around
+        # its final complementarity (not reset to z_init: a jump of mu to ~1 would make the
+        # next steps tiny)
+        mu_f = max(res.stats.get("mu", mu), mu_min)
+        k_s = opt.kappa_sigma
+        run.zl = np.clip(res.z_lower[:n][il], mu_f / (k_s * sl), k_s * mu_f / sl)
+        run.zu = np.clip(res.z_upper[:n][iu], mu_f / (k_s * su), k_s * mu_f / su)
+        run.nu = np.full(p, opt.z_init)
+        run.g, run.jc, run.jh = run.derivatives(x)
+        run.lam = _least_squares_multipliers(run.kkt, run.wt, run.jc, run.g, run.zl, run.zu, il, iu)
+        if not resto.returned:
+            run.filter_.clear()
+        run.theta_log.clear()
+        run.boosts = 0
+        run.delta_w_boost = 0.0
+        return True
+    run.x, run.sl, run.su = x_r, x_r[il] - run.lo[il], run.hi[iu] - x_r[iu]
+    run.f, run.c, run.h = run.evaluate(x_r)
+    run.infeasible_point = res
+    run.status, run.message = _restoration_verdict(run, resto)
+    return False
+
+
+def _restoration_verdict(run: _Run, resto: _Restoration) -> tuple[SolverStatus, str]:
+    """Status and message of a run that stops where a restoration phase ended."""
+    res = resto.result
+    if res.status is SolverStatus.OPTIMAL:
+        status = SolverStatus.LOCALLY_INFEASIBLE
+        return status, (
+            f"{TERMINATION_MESSAGES[status]} (restoration phase: least scaled l1 "
+            f"infeasibility {resto.l1:.3g} after {res.iterations} iterations)"
+        )
+    if res.status is SolverStatus.ITERATION_LIMIT:
+        status = SolverStatus.ITERATION_LIMIT
+        return status, (
+            f"{TERMINATION_MESSAGES[status]} ({run.opt.max_iter} iterations, the last "
+            f"{res.iterations} in the restoration phase)"
+        )
+    if _infeasibility_stationary(run.jc, run.c):
+        status = SolverStatus.LOCALLY_INFEASIBLE
+        return status, (
+            f"{TERMINATION_MESSAGES[status]} (restoration phase: {res.status.value}, l1 "
+            f"infeasibility {resto.l1:.3g})"
+        )
+    return SolverStatus.NUMERICAL_FAILURE, (
+        "The line search could not find an acceptable step and the restoration phase did not "
+        f"converge ({res.status.value}: {res.message})."
+    )
+
+
+def _take_step(
+    run: _Run, st: Iterate, d: Direction, ls: LineSearchResult, alpha_d: float, theta0: float
+) -> None:
+    """Move to the accepted point: the primal step of the line search, the duals by the
+    dual step bound, then the bound duals kept near the primal ones [WB06, (16)]."""
+    opt, fr = run.opt, run.fr
+    p, il = fr.p, fr.il
+    run.delta_w_boost = 0.0 if run.delta_w_boost < 1e-12 else run.delta_w_boost / 10.0
+    run.boosts = 0
+    if not ls.f_type:  # h-type step: remember where we were [WB06, (22)]
+        run.filter_.augment(theta0, st.f)
+    assert ls.x is not None and ls.s is not None
+    run.x, run.s, run.f, run.c, run.h = ls.x, ls.s, ls.f, ls.c, ls.h
+    s = run.s
+    # the bound slacks and duals as the concatenations [sl, su] and [zl, zu] (sl, su, zl and
+    # zu are views of them): [sl + dx[il], su - dx[iu]] is [sl, su] + dx[bounded] *
+    # bound_sign exactly, and each operation below is elementwise, so the same numbers group
+    # by group as before, in fewer calls
+    n_b = il.size + fr.iu.size
+    if ls.slacks is not None:  # the line search formed them so, for its barrier value
+        sb = ls.slacks
+    else:
+        sb = st.primal_slacks[:n_b] + ls.step_x[fr.bounded] * fr.bound_sign
+    run.sl, run.su = sb[: il.size], sb[il.size :]
+    run.lam = st.lam + ls.alpha * d.dlam  # equality multipliers move with the primal step
+    zb = st.duals[:n_b] + alpha_d * d.duals[:n_b]
+    run.zl, run.zu = zb[: il.size], zb[il.size :]
+    if p:
+        run.nu = st.nu + alpha_d * d.dnu
+    # keep the primal-dual Hessian close to the primal one [WB06, (16)], around the
+    # complementarity actually reached (not the predictor-corrector target, which can be
+    # 1e-40 in the last iterations and would wipe out the bound multipliers)
+    gap_new = run.sl @ run.zl + run.su @ run.zu + (s @ run.nu if p else 0.0)
+    mu_new = (float(gap_new) / fr.n_comp) if fr.n_comp else 0.0
+    if mu_new > 0:
+        k_s = opt.kappa_sigma
+        # np.clip(a, lo, hi) is minimum(maximum(a, lo), hi); written out, without its
+        # dispatch layer (the same numbers)
+        zb = np.minimum(np.maximum(zb, mu_new / (k_s * sb)), k_s * mu_new / sb)
+        run.zl, run.zu = zb[: il.size], zb[il.size :]
+        if p:
+            run.nu = np.minimum(np.maximum(run.nu, mu_new / (k_s * s)), k_s * mu_new / s)
+    # the next Iterate's concatenations are these (no inequalities: s, nu are empty)
+    run.joined = None if p else (run.sl, run.su, run.zl, run.zu, sb, zb)
+    run.logs_at = (sb, ls.logs) if ls.slacks is not None else None  # sum of log(sb)
+    run.theta_at = (run.c, ls.theta)  # the accepted point's theta, for the next iteration
+    run.g, run.jc, run.jh = run.derivatives(run.x)
+
+
+def _record(
+    run: _Run, me: Measures, sigma: float, ls: LineSearchResult, alpha_d: float, delta_w: float
+) -> None:
+    """The iteration's row of the history, handed to the callback."""
+    m = run.fr.m
+    rec = IterationRecord(
+        iteration=run.it,
+        objective=run.f / run.obj_scale,
+        primal_infeasibility=float(np.abs(run.c / run.c_scale).max()) if m else 0.0,
+        dual_infeasibility=me.rd_max,  # float(np.abs(rd).max()), rd of this iteration
+        complementarity=me.mu,
+        sigma=sigma,
+        alpha_primal=ls.alpha,
+        alpha_dual=alpha_d,
+        delta_w=delta_w,
+        backtracks=ls.backtracks,
+        phase=run.phase,
+    )
+    run.history.append(rec)
+    if run.callback is not None:
+        run.callback(rec)
+
+
+def _stop_after_step(run: _Run, feas: float, alpha_p: float) -> bool:
+    """The caller's test at the new point, and five steps in a row below 1e-10."""
+    if run.stop is not None and run.stop(run.x):
+        run.status = SolverStatus.OPTIMAL
+        run.message = "stopped by the caller's test"
+        return True
+    run.small_steps = run.small_steps + 1 if alpha_p < 1e-10 else 0
+    if run.small_steps < 5:
+        return False
+    if feas > run.opt.tol and _infeasibility_stationary(run.jc, run.c):
+        run.status = SolverStatus.LOCALLY_INFEASIBLE
+    else:
+        run.status = SolverStatus.NUMERICAL_FAILURE
+        run.message = "The step length stayed below 1e-10 for five iterations."
+    return True
+
+
+def _finish(run: _Run, st: Iterate, me: Measures) -> IPMResult:
+    """The result, unscaled to the problem's units."""
     if not (
-        st.x is x
-        and st.s is s
-        and st.lam is lam
-        and st.nu is nu
-        and st.zl is zl
-        and st.zu is zu
-        and st.sl is sl
-        and st.su is su
-        and st.c is c
-        and st.h is h
-        and st.g is g
-        and st.jc is jc
-        and st.jh is jh
-        and st.f == f
+        st.x is run.x
+        and st.s is run.s
+        and st.lam is run.lam
+        and st.nu is run.nu
+        and st.zl is run.zl
+        and st.zu is run.zu
+        and st.sl is run.sl
+        and st.su is run.su
+        and st.c is run.c
+        and st.h is run.h
+        and st.g is run.g
+        and st.jc is run.jc
+        and st.jh is run.jh
+        and st.f == run.f
     ):  # the point moved since the measures at the top of the last iteration
-        me = measures(fr, Iterate(x, s, sl, su, lam, nu, zl, zu, f, c, h, g, jc, jh))
-    feas, stat, comp, rd, mu = me.feas, me.stat, me.comp, me.rd, me.mu
+        me = measures(run.fr, run.iterate())
+    status, message, opt = run.status, run.message, run.opt
     if status is SolverStatus.ITERATION_LIMIT and not message:
         message = f"{TERMINATION_MESSAGES[status]} ({opt.max_iter} iterations)"
     message = message or TERMINATION_MESSAGES[status]
-
-    # ---- unscale multipliers to the problem's units
-    lam_u = c_scale * lam / obj_scale
-    nu_u = h_scale * nu / obj_scale
+    n, m, p, il, iu = run.fr.n, run.fr.m, run.fr.p, run.fr.il, run.fr.iu
+    obj_scale, c_scale, h_scale = run.obj_scale, run.c_scale, run.h_scale
+    sl, su, s, c, h = run.sl, run.su, run.s, run.c, run.h
+    lam_u = c_scale * run.lam / obj_scale
+    nu_u = h_scale * run.nu / obj_scale
     zl_full = np.zeros(n)
     zu_full = np.zeros(n)
-    zl_full[il] = zl / obj_scale
-    zu_full[iu] = zu / obj_scale
-    rd_u = rd / obj_scale
+    zl_full[il] = run.zl / obj_scale
+    zu_full[iu] = run.zu / obj_scale
+    rd_u = me.rd / obj_scale
     # array methods, not np.max/np.sum's dispatch layer (the same reductions)
     comp_abs = max(
-        [
-            float(a.max())
-            for a in (
-                sl * zl_full[il],
-                su * zu_full[iu],
-                s * nu_u,
-            )
-            if a.size
-        ]
-        or [0.0]
+        [float(a.max()) for a in (sl * zl_full[il], su * zu_full[iu], s * nu_u) if a.size] or [0.0]
     )
     primal_abs = max(
         float(np.abs(c / c_scale).max()) if m else 0.0,
         float(np.maximum(h / h_scale, 0.0).max()) if p else 0.0,
     )
     l1 = float(np.abs(c).sum() + (np.maximum(h, 0.0).sum() if p else 0.0))
-    if infeasible_point is not None:
-        # the feasibility problem's multipliers: lam per unit of c_i, z per unit of x, both in
-        # units of the scaled l1 infeasibility (docs/ipm.md)
-        lam_u = c.copy()
-        zl_full = infeasible_point.z_lower[:n].copy()
-        zu_full = infeasible_point.z_upper[:n].copy()
     residuals = Residuals(
-        feasibility=feas,
-        stationarity=stat,
-        complementarity=comp,
+        feasibility=me.feas,
+        stationarity=me.stat,
+        complementarity=me.comp,
         primal_abs=primal_abs,
         dual_abs=float(np.abs(rd_u).max()) if n else 0.0,
         complementarity_abs=comp_abs,
     )
+    infeasible_point = run.infeasible_point
     if infeasible_point is not None:
-        # the violation is the main problem's; stationarity and complementarity are those of
-        # the feasibility problem whose solution x is (the main duals mean nothing there)
+        # the feasibility problem's multipliers: lam per unit of c_i, z per unit of x, both in
+        # units of the scaled l1 infeasibility (docs/ipm.md); the violation is the main
+        # problem's; stationarity and complementarity are those of the feasibility problem
+        # whose solution x is (the main duals mean nothing there)
+        lam_u = c.copy()
+        zl_full = infeasible_point.z_lower[:n].copy()
+        zu_full = infeasible_point.z_upper[:n].copy()
         rr = infeasible_point.residuals
         residuals = replace(
             residuals,
@@ -739,33 +948,26 @@ def _solve(
     return IPMResult(
         status=status,
         message=message,
-        x=x,
-        objective=f / obj_scale,
+        x=run.x,
+        objective=run.f / obj_scale,
         lam_eq=lam_u,
         lam_ineq=nu_u,
         z_lower=zl_full,
         z_upper=zu_full,
-        iterations=it,
+        iterations=run.it,
         residuals=residuals,
-        history=tuple(history),
-        solve_time_s=time.perf_counter() - t_start,
+        history=tuple(run.history),
+        solve_time_s=time.perf_counter() - run.t_start,
         objective_scale=obj_scale,
         stats={
-            "factorisations": float(kkt.factorisations),
-            "restorations": float(restorations),
-            "mu": float(mu),
+            "factorisations": float(run.kkt.factorisations),
+            "restorations": float(run.restorations),
+            "mu": float(me.mu),
         },
-        restoration_iterations=resto_iterations,
+        restoration_iterations=run.resto_iterations,
         infeasibility_l1=l1,
         eq_scale=c_scale,
     )
-
-
-@functools.lru_cache(maxsize=16)
-def _empty_csr(rows: int, cols: int) -> sp.csr_matrix:
-    """An all-zero CSR matrix, shared (read only: nothing writes to it; a scipy construction
-    is ~40 us, twice per solve before)."""
-    return sp.csr_matrix((rows, cols))
 
 
 def _scale_rows(a: sp.spmatrix, scale: FloatArray) -> sp.csr_matrix:
