@@ -44,7 +44,6 @@ import numpy as np
 
 from windcli.core.status import TERMINATION_MESSAGES, SolverStatus
 from windcli.core.types import BoolArray, FloatArray, IntArray
-from windcli.optimize.ipm.filter import DELTA, EPS, GAMMA_F, GAMMA_THETA, S_PHI, S_THETA
 from windcli.optimize.ipm.interface import BatchIPMResult, BatchNonlinearProgram, IPMOptions
 from windcli.optimize.ipm.linalg import (
     BatchLDL,
@@ -53,6 +52,25 @@ from windcli.optimize.ipm.linalg import (
     PerPathKKT,
     ldl_path,
     scatter,
+)
+from windcli.optimize.ipm.rules import (
+    barrier_floor,
+    boosted,
+    boundary_fraction,
+    correction_growth,
+    dual_safeguard,
+    filter_corner,
+    first_correction,
+    infeasibility_limits,
+    mehrotra_centring,
+    monotone_decrease,
+    monotone_restart,
+    monotone_start,
+    relaxed_boost,
+    round_off,
+    stalled,
+    sufficient_progress,
+    switching,
 )
 from windcli.optimize.ipm.state import relaxed_bounds
 from windcli.optimize.scaling import SCALE_MAX, SCALE_MIN
@@ -113,8 +131,7 @@ class _BatchFilter:
             self.theta = np.hstack([self.theta, pad])
             self.f = np.hstack([self.f, pad.copy()])
         pos = self.count[blocks]
-        self.theta[blocks, pos] = (1 - GAMMA_THETA) * theta
-        self.f[blocks, pos] = f - GAMMA_F * theta
+        self.theta[blocks, pos], self.f[blocks, pos] = filter_corner(theta, f)
         self.count[blocks] += 1
 
     def clear(self, blocks: IntArray) -> None:
@@ -140,12 +157,24 @@ class _Local:
     f: FloatArray  #: scaled objective
     rd: FloatArray  #: gradient of the Lagrangian
     n: int
+    idx: IntArray  #: the blocks
+    pos: IntArray  #: their positions, 0..k-1
+    x: FloatArray
+    lam: FloatArray
+    g: FloatArray  #: scaled gradient
+    jd: FloatArray  #: scaled Jacobian data
+    feas: FloatArray  #: the stopping test's measures
+    stat: FloatArray
+    comp: FloatArray
+    mu: FloatArray  #: average complementarity
+    xnorm: FloatArray
+    nc: FloatArray  #: complementarity pairs
+    mu_min: FloatArray  #: the barrier target's floor
     mu_t: FloatArray = field(default_factory=lambda: np.zeros(0))  #: barrier target
     theta0: FloatArray = field(default_factory=lambda: np.zeros(0))  #: ||c||_1
     th_max: FloatArray = field(default_factory=lambda: np.zeros(0))
     th_min: FloatArray = field(default_factory=lambda: np.zeros(0))
     slope: FloatArray = field(default_factory=lambda: np.zeros(0))  #: barrier slope along dx
-    sw: FloatArray = field(default_factory=lambda: np.zeros(0))  #: (-slope)^s_phi
     phi0: FloatArray = field(default_factory=lambda: np.zeros(0))  #: barrier function
     noise: FloatArray = field(default_factory=lambda: np.zeros(0))  #: round-off level of phi0
 
@@ -209,14 +238,12 @@ def _acceptable(
     theta0, slope, noise = loc.theta0[rows], loc.slope[rows], loc.noise[rows]
     fine = np.isfinite(ph) & np.isfinite(th) & (th <= loc.th_max[rows])
     fine &= filt.allows(idx[rows], th, f_)
-    ftype = (
-        (slope < 0)
-        & (theta0 <= loc.th_min[rows])
-        & (alpha * loc.sw[rows] > DELTA * theta0**S_THETA)
+    with np.errstate(invalid="ignore"):
+        ftype = switching(slope, theta0, loc.th_min[rows], alpha)
+    ok = sufficient_progress(
+        ftype, alpha, f_, th, ph, loc.f[rows], theta0, loc.phi0[rows], slope, noise, eta
     )
-    acc_f = ph <= loc.phi0[rows] + eta * alpha * slope + noise
-    acc_h = (th <= (1 - GAMMA_THETA) * theta0) | (f_ <= loc.f[rows] - GAMMA_F * theta0 + noise)
-    return fine & np.where(ftype, acc_f, acc_h), fine & ftype
+    return fine & ok, fine & ftype
 
 
 # ---------------------------------------------------------------------------- the method
@@ -239,27 +266,269 @@ def solve_batch_ipm(
     Returns
     -------
     BatchIPMResult
+
+    Notes
+    -----
+    The loop of named steps of the serial method, over the active blocks at once: measure and
+    stop test, factorise with the inertia correction, the barrier target and the Newton
+    direction, the step bounds and the filter line search, the safeguards, the step. The rules
+    are module rules' (:mod:`windcli.optimize.ipm.rules`), shared with the serial method.
     """
     opt = options or IPMOptions()
-    t_start = time.perf_counter()
-    n, m, nb = problem.n, problem.m, problem.batch_size
-    jr, jc = (np.asarray(a, dtype=np.int64) for a in problem.jacobian_pattern)
-    hr, hc = (np.asarray(a, dtype=np.int64) for a in problem.hessian_pattern)
-    all_blocks = np.arange(nb)
+    run = _BatchRun.start(problem, opt)
+    while True:
+        a = _active_blocks(run)
+        if a is None:
+            break
+        dw, inertia_failed = _factorise(run, a)
+        r_l, r_u, target = _corrector_rhs(run, a)
+        dx, dlam, dzl, dzu = _direction(a, run.kkt, a.pos, r_l, r_u)
+        tau = boundary_fraction(a.mu, opt.tau_min)
+        ap_max, ad_max = _steps(a, dx, dzl, dzu, tau)
+        trial = _line_search(run, a, dx, tau, ap_max, target, inertia_failed)
+        failed = _safeguards(run, a, trial, dw, inertia_failed)
+        _take_steps(run, a, trial, failed, inertia_failed, dlam, dzl, dzu, ad_max)
+    result = run.result()
+    if opt.polish:
+        from windcli.optimize.ipm.polish import polish_batch_result
 
-    lo0 = np.asarray(problem.x_lower, dtype=float).reshape(nb, n)
-    hi0 = np.asarray(problem.x_upper, dtype=float).reshape(nb, n)
-    fixed = np.isfinite(lo0) & (lo0 == hi0)
+        result = polish_batch_result(problem, result, opt)
+    return result
+
+
+@dataclass
+class _BatchRun:
+    """The state of one batched run: what is fixed (patterns, relaxed bounds, fixed variables,
+    scaling, the KKT solvers) and what the iterations change, one row per block."""
+
+    problem: BatchNonlinearProgram
+    opt: IPMOptions
+    t_start: float
+    jr: IntArray  #: Jacobian pattern
+    jc: IntArray
+    hr: IntArray  #: Hessian pattern
+    hc: IntArray
+    lo: FloatArray  #: relaxed bounds (B, n)
+    hi: FloatArray
+    fixed: BoolArray  #: l = u (B, n)
+    free: BoolArray
+    has_l: BoolArray  #: a finite lower bound on a free variable
+    has_u: BoolArray
+    n_comp: FloatArray  #: complementarity pairs per block
+    j_fixed: BoolArray  #: Jacobian entries in fixed columns (zeroed in the KKT)
+    h_fixed: BoolArray
+    obj_scale: FloatArray
+    c_scale: FloatArray
+    x: FloatArray
+    kkt: PerPathKKT
+    f: FloatArray = field(default_factory=lambda: np.zeros(0))
+    c: FloatArray = field(default_factory=lambda: np.zeros(0))
+    g: FloatArray = field(default_factory=lambda: np.zeros(0))
+    jdata: FloatArray = field(default_factory=lambda: np.zeros(0))
+    sl: FloatArray = field(default_factory=lambda: np.zeros(0))  #: 1 where there is no bound
+    su: FloatArray = field(default_factory=lambda: np.zeros(0))
+    lam: FloatArray = field(default_factory=lambda: np.zeros(0))
+    zl: FloatArray = field(default_factory=lambda: np.zeros(0))  #: 0 where there is no bound
+    zu: FloatArray = field(default_factory=lambda: np.zeros(0))
+    filt: _BatchFilter = field(default_factory=lambda: _BatchFilter(0))
+    status: IntArray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    messages: list[str] = field(default_factory=list)
+    restoration_needed: BoolArray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    iterations: IntArray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    monotone: BoolArray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    delta_w_boost: FloatArray = field(default_factory=lambda: np.zeros(0))
+    delta_w_last: FloatArray = field(default_factory=lambda: np.zeros(0))
+    boosts: IntArray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    mu_bar: FloatArray = field(default_factory=lambda: np.zeros(0))
+    theta_max: FloatArray = field(default_factory=lambda: np.zeros(0))  #: NaN: not set yet
+    theta_min: FloatArray = field(default_factory=lambda: np.zeros(0))
+    small_steps: IntArray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    theta_log: FloatArray = field(default_factory=lambda: np.zeros((0, 0)))  #: stall test
+    n_log: IntArray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    active: BoolArray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+
+    @property
+    def n(self) -> int:
+        return self.problem.n
+
+    @property
+    def m(self) -> int:
+        return self.problem.m
+
+    @classmethod
+    def start(cls, problem: BatchNonlinearProgram, opt: IPMOptions) -> _BatchRun:
+        """The run at its first point: interior initial point [WB06, (3.6)] of the free
+        variables, fixed ones at their value; scaling from the derivatives there [WB06, sec.
+        3.8], free columns only."""
+        t_start = time.perf_counter()
+        n, m, nb = problem.n, problem.m, problem.batch_size
+        jr, jc = (np.asarray(a, dtype=np.int64) for a in problem.jacobian_pattern)
+        hr, hc = (np.asarray(a, dtype=np.int64) for a in problem.hessian_pattern)
+        all_blocks = np.arange(nb)
+        lo0 = np.asarray(problem.x_lower, dtype=float).reshape(nb, n)
+        hi0 = np.asarray(problem.x_upper, dtype=float).reshape(nb, n)
+        fixed = np.isfinite(lo0) & (lo0 == hi0)
+        free = ~fixed
+        lo, hi = relaxed_bounds(lo0, hi0, opt.bound_relax)  # [WB06, sec. 3.5]
+        has_l = np.isfinite(lo) & free
+        has_u = np.isfinite(hi) & free
+        n_comp = (np.sum(has_l, axis=1) + np.sum(has_u, axis=1)).astype(float)
+        j_fixed = fixed[:, jc]
+        x = _interior_start(problem, opt, lo0, hi0, fixed)
+        if opt.scale:
+            g0 = problem.gradient(x, all_blocks)
+            gmax = _rowmax(np.abs(g0), free)
+            obj_scale = np.clip(1.0 / np.maximum(gmax, 1e-300), SCALE_MIN, SCALE_MAX)
+            j0 = np.where(j_fixed, 0.0, np.abs(problem.eq_jacobian(x, all_blocks)))
+            rmax = _row_max_batched(j0, jr, m)
+            c_scale = np.clip(1.0 / np.maximum(rmax, 1e-300), SCALE_MIN, SCALE_MAX)
+        else:
+            obj_scale = np.ones(nb)
+            c_scale = np.ones((nb, m))
+        basis_attr = getattr(problem, "basis_columns", None)
+        basis = None if basis_attr is None else np.asarray(basis_attr, dtype=np.int64)
+        kkt = PerPathKKT(n, m, (hr, hc), (jr, jc), fixed, basis, opt)
+        run = cls(
+            problem, opt, t_start, jr, jc, hr, hc, lo, hi, fixed, free, has_l, has_u, n_comp,
+            j_fixed, fixed[:, hr] | fixed[:, hc], obj_scale, c_scale, x, kkt,
+        )  # fmt: skip
+        run.f, run.c = run.evaluate(x, all_blocks)
+        run.g, run.jdata = run.derivatives(x, all_blocks)
+        run.sl = np.where(has_l, x - np.where(has_l, lo, 0.0), 1.0)  # 1 where there is no bound
+        run.su = np.where(has_u, np.where(has_u, hi, 0.0) - x, 1.0)
+        run.lam = np.zeros((nb, m))
+        run.zl = np.where(has_l, opt.z_init, 0.0)
+        run.zu = np.where(has_u, opt.z_init, 0.0)
+        run.filt = _BatchFilter(nb)
+        run.status = np.full(nb, -1, dtype=np.int64)  # index into _STATUSES; -1: running
+        run.messages = [""] * nb
+        run.restoration_needed = np.zeros(nb, dtype=bool)
+        run.iterations = np.zeros(nb, dtype=np.int64)
+        run.monotone = np.full(nb, opt.monotone)
+        run.delta_w_boost = np.zeros(nb)
+        run.delta_w_last = np.zeros(nb)
+        run.boosts = np.zeros(nb, dtype=np.int64)
+        run.mu_bar = np.full(nb, -1.0 if opt.monotone else 0.0)
+        run.theta_max = np.full(nb, np.nan)
+        run.theta_min = np.zeros(nb)
+        run.small_steps = np.zeros(nb, dtype=np.int64)
+        run.theta_log = np.zeros((nb, opt.max_iter + 2))
+        run.n_log = np.zeros(nb, dtype=np.int64)
+        run.active = np.ones(nb, dtype=bool)
+        return run
+
+    def evaluate(self, xb: FloatArray, blocks: IntArray) -> tuple[FloatArray, FloatArray]:
+        f_ = self.obj_scale[blocks] * self.problem.objective(xb, blocks)
+        c_ = self.c_scale[blocks] * self.problem.eq_constraints(xb, blocks)
+        return f_, c_
+
+    def derivatives(self, xb: FloatArray, blocks: IntArray) -> tuple[FloatArray, FloatArray]:
+        g_ = self.obj_scale[blocks][:, None] * self.problem.gradient(xb, blocks)
+        g_ = np.where(self.free[blocks], g_, 0.0)
+        jd = self.c_scale[blocks][:, self.jr] * self.problem.eq_jacobian(xb, blocks)
+        jd = np.where(self.j_fixed[blocks], 0.0, jd)
+        return g_, jd
+
+    def jt_times(self, jd: FloatArray, v: FloatArray) -> FloatArray:
+        return scatter(jd * v[:, self.jr], self.jc, self.n)
+
+    def measures(
+        self, blocks: IntArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+        """(feas, stat, comp, rd, mu, xnorm) of the stopping test [ZM], as the serial
+        method's ``measures``, per block."""
+        hl, hu, fr_ = self.has_l[blocks], self.has_u[blocks], self.free[blocks]
+        zl_, zu_, lam_ = self.zl[blocks], self.zu[blocks], self.lam[blocks]
+        rd = self.g[blocks] + self.jt_times(self.jdata[blocks], lam_) - zl_ + zu_
+        rd = np.where(fr_, rd, 0.0)
+        gap = np.sum(
+            np.where(hl, self.sl[blocks] * zl_, 0.0) + np.where(hu, self.su[blocks] * zu_, 0.0), 1
+        )
+        nc = self.n_comp[blocks]
+        mu = np.where(nc > 0, gap / np.maximum(nc, 1.0), 0.0)
+        xnorm = _rowmax(np.abs(self.x[blocks]), fr_)
+        dnorm = np.maximum(
+            np.max(np.abs(lam_), axis=1, initial=0.0),
+            np.maximum(np.max(zl_, axis=1, initial=0.0), np.max(zu_, axis=1, initial=0.0)),
+        )
+        feas = np.max(np.abs(self.c[blocks]), axis=1, initial=0.0) / (1.0 + xnorm)
+        stat = np.max(np.abs(rd), axis=1, initial=0.0) / (1.0 + dnorm)
+        comp = gap / (1.0 + xnorm)
+        return feas, stat, comp, rd, mu, xnorm
+
+    def finish(self, blocks: IntArray, st: SolverStatus, msg: str = "") -> None:
+        """The blocks stop with status ``st``."""
+        if blocks.size == 0:
+            return
+        self.status[blocks] = _STATUSES.index(st)
+        for b in blocks.tolist():  # messages only (no arithmetic)
+            self.messages[b] = msg
+        self.active[blocks] = False
+
+    def result(self) -> BatchIPMResult:
+        """Final measures and unscaling."""
+        opt, problem, x = self.opt, self.problem, self.x
+        all_blocks = np.arange(problem.batch_size)
+        feas, stat, comp, rd, _, _ = self.measures(all_blocks)
+        sts = tuple(_STATUSES[i] for i in self.status)
+        msgs = []
+        for st_, msg in zip(sts, self.messages, strict=True):
+            if st_ is SolverStatus.ITERATION_LIMIT and not msg:
+                msg = f"{TERMINATION_MESSAGES[st_]} ({opt.max_iter} iterations)"
+            msgs.append(msg or TERMINATION_MESSAGES[st_])
+        os_ = self.obj_scale[:, None]
+        lam_u = self.c_scale * self.lam / os_
+        zl_u = np.where(self.has_l, self.zl, 0.0) / os_
+        zu_u = np.where(self.has_u, self.zu, 0.0) / os_
+        rd_u = rd / os_
+        comp_abs = np.maximum(
+            _rowmax(self.sl * zl_u, self.has_l), _rowmax(self.su * zu_u, self.has_u)
+        )
+        primal_abs = np.max(np.abs(self.c / self.c_scale), axis=1, initial=0.0)
+        if np.any(self.fixed):
+            # bound multipliers of the fixed variables from stationarity, split by sign (as
+            # windcli/optimize/fixed.py does), on the unscaled, unmasked derivatives
+            with np.errstate(all="ignore"):
+                g_full = problem.gradient(x, all_blocks)
+                j_full = problem.eq_jacobian(x, all_blocks)
+                v = -(g_full + self.jt_times(j_full, lam_u))
+            zl_u = np.where(self.fixed, np.maximum(-v, 0.0), zl_u)
+            zu_u = np.where(self.fixed, np.maximum(v, 0.0), zu_u)
+        return BatchIPMResult(
+            status=sts,
+            message=tuple(msgs),
+            x=x,
+            objective=self.f / self.obj_scale,
+            lam_eq=lam_u,
+            z_lower=zl_u,
+            z_upper=zu_u,
+            iterations=self.iterations,
+            feasibility=feas,
+            stationarity=stat,
+            complementarity=comp,
+            primal_abs=primal_abs,
+            dual_abs=np.max(np.abs(rd_u), axis=1, initial=0.0),
+            complementarity_abs=comp_abs,
+            restoration_needed=self.restoration_needed,
+            objective_scale=self.obj_scale,
+            eq_scale=self.c_scale,
+            solve_time_s=time.perf_counter() - self.t_start,
+            factorisations=self.kkt.factorisations,
+            polished=np.zeros(problem.batch_size, dtype=bool),
+        )
+
+
+def _interior_start(
+    problem: BatchNonlinearProgram,
+    opt: IPMOptions,
+    lo0: FloatArray,
+    hi0: FloatArray,
+    fixed: BoolArray,
+) -> FloatArray:
+    """The initial point pushed into the bounds' interior [WB06, (3.6)] (free variables), the
+    fixed ones at their value."""
+    nb, n = lo0.shape
     free = ~fixed
-    # bounds relaxed by bound_relax * max(1, |bound|) [WB06, sec. 3.5]
-    lo, hi = relaxed_bounds(lo0, hi0, opt.bound_relax)
-    has_l = np.isfinite(lo) & free
-    has_u = np.isfinite(hi) & free
-    n_comp = (np.sum(has_l, axis=1) + np.sum(has_u, axis=1)).astype(float)
-    j_fixed = fixed[:, jc]  # Jacobian entries in fixed columns (zeroed in the KKT)
-    h_fixed = fixed[:, hr] | fixed[:, hc]
-
-    # ---- interior initial point [WB06, (3.6)] (free variables), fixed ones at their value
     x = np.array(problem.initial_point(), dtype=float).reshape(nb, n)
     width = np.where(np.isfinite(lo0) & np.isfinite(hi0), hi0 - lo0, np.inf)
     with np.errstate(invalid="ignore"):
@@ -269,434 +538,374 @@ def solve_batch_ipm(
     fu = np.isfinite(hi0) & free
     x = np.where(fl, np.maximum(x, lo0 + np.where(fl, push_l, 0.0)), x)
     x = np.where(fu, np.minimum(x, hi0 - np.where(fu, push_u, 0.0)), x)
-    x = np.where(fixed, lo0, x)
+    return np.where(fixed, lo0, x)
 
-    # ---- scaling from the derivatives at x0 [WB06, sec. 3.8], free columns only
-    if opt.scale:
-        g0 = problem.gradient(x, all_blocks)
-        gmax = _rowmax(np.abs(g0), free)
-        obj_scale = np.clip(1.0 / np.maximum(gmax, 1e-300), SCALE_MIN, SCALE_MAX)
-        j0 = np.where(j_fixed, 0.0, np.abs(problem.eq_jacobian(x, all_blocks)))
-        rmax = _row_max_batched(j0, jr, m)
-        c_scale = np.clip(1.0 / np.maximum(rmax, 1e-300), SCALE_MIN, SCALE_MAX)
-    else:
-        obj_scale = np.ones(nb)
-        c_scale = np.ones((nb, m))
 
-    def evaluate(xb: FloatArray, blocks: IntArray) -> tuple[FloatArray, FloatArray]:
-        f_ = obj_scale[blocks] * problem.objective(xb, blocks)
-        c_ = c_scale[blocks] * problem.eq_constraints(xb, blocks)
-        return f_, c_
-
-    def derivatives(xb: FloatArray, blocks: IntArray) -> tuple[FloatArray, FloatArray]:
-        g_ = obj_scale[blocks][:, None] * problem.gradient(xb, blocks)
-        g_ = np.where(free[blocks], g_, 0.0)
-        jd = c_scale[blocks][:, jr] * problem.eq_jacobian(xb, blocks)
-        jd = np.where(j_fixed[blocks], 0.0, jd)
-        return g_, jd
-
-    f, c = evaluate(x, all_blocks)
-    g, jdata = derivatives(x, all_blocks)
-    sl = np.where(has_l, x - np.where(has_l, lo, 0.0), 1.0)  # 1 where there is no bound
-    su = np.where(has_u, np.where(has_u, hi, 0.0) - x, 1.0)
-    lam = np.zeros((nb, m))
-    zl = np.where(has_l, opt.z_init, 0.0)
-    zu = np.where(has_u, opt.z_init, 0.0)
-
-    basis_attr = getattr(problem, "basis_columns", None)
-    basis = None if basis_attr is None else np.asarray(basis_attr, dtype=np.int64)
-    kkt = PerPathKKT(n, m, (hr, hc), (jr, jc), fixed, basis, opt)
-    filt = _BatchFilter(nb)
-    status = np.full(nb, -1, dtype=np.int64)  # index into _STATUSES; -1: running
-    messages = [""] * nb
-    restoration_needed = np.zeros(nb, dtype=bool)
-    iterations = np.zeros(nb, dtype=np.int64)
-    monotone = np.full(nb, opt.monotone)
-    delta_w_boost = np.zeros(nb)
-    delta_w_last = np.zeros(nb)
-    boosts = np.zeros(nb, dtype=np.int64)
-    mu_bar = np.full(nb, -1.0 if opt.monotone else 0.0)
-    theta_max = np.full(nb, np.nan)
-    theta_min = np.zeros(nb)
-    small_steps = np.zeros(nb, dtype=np.int64)
-    theta_log = np.zeros((nb, opt.max_iter + 2))
-    n_log = np.zeros(nb, dtype=np.int64)
-    active = np.ones(nb, dtype=bool)
-
-    def jt_times(jd: FloatArray, v: FloatArray) -> FloatArray:
-        return scatter(jd * v[:, jr], jc, n)
-
-    def j_times(jd: FloatArray, v: FloatArray) -> FloatArray:
-        return scatter(jd * v[:, jc], jr, m)
-
-    def measures(
-        blocks: IntArray,
-    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
-        hl, hu, fr_ = has_l[blocks], has_u[blocks], free[blocks]
-        zl_, zu_ = zl[blocks], zu[blocks]
-        rd = g[blocks] + jt_times(jdata[blocks], lam[blocks]) - zl_ + zu_
-        rd = np.where(fr_, rd, 0.0)
-        gap = np.sum(np.where(hl, sl[blocks] * zl_, 0.0) + np.where(hu, su[blocks] * zu_, 0.0), 1)
-        nc = n_comp[blocks]
-        mu = np.where(nc > 0, gap / np.maximum(nc, 1.0), 0.0)
-        xnorm = _rowmax(np.abs(x[blocks]), fr_)
-        dnorm = np.maximum(
-            np.max(np.abs(lam[blocks]), axis=1, initial=0.0),
-            np.maximum(np.max(zl_, axis=1, initial=0.0), np.max(zu_, axis=1, initial=0.0)),
-        )
-        feas = np.max(np.abs(c[blocks]), axis=1, initial=0.0) / (1.0 + xnorm)
-        stat = np.max(np.abs(rd), axis=1, initial=0.0) / (1.0 + dnorm)
-        comp = gap / (1.0 + xnorm)
-        return feas, stat, comp, rd, mu, xnorm
-
-    def finish(blocks: IntArray, st: SolverStatus, msg: str = "") -> None:
-        if blocks.size == 0:
-            return
-        status[blocks] = _STATUSES.index(st)
-        for b in blocks.tolist():  # messages only (no arithmetic)
-            messages[b] = msg
-        active[blocks] = False
-
-    while True:
-        idx = np.flatnonzero(active)
-        if idx.size == 0:
-            break
-        feas, stat, comp, rd, mu, xnorm = measures(idx)
-        bad = ~(np.isfinite(feas) & np.isfinite(stat) & np.isfinite(comp))
-        finish(idx[bad], SolverStatus.NUMERICAL_FAILURE, "Non-finite residuals.")
-        conv = ~bad & (feas <= opt.tol) & (stat <= opt.tol) & (comp <= opt.tol)
-        finish(idx[conv], SolverStatus.OPTIMAL)
-        lim = ~bad & ~conv & (iterations[idx] >= opt.max_iter)
-        finish(idx[lim], SolverStatus.ITERATION_LIMIT)
-        keep = ~(bad | conv | lim)
-        idx = idx[keep]
-        feas, stat, comp, rd, mu, xnorm = (a[keep] for a in (feas, stat, comp, rd, mu, xnorm))
-        k = idx.size
-        if k == 0:
-            break
-        iterations[idx] += 1
-        pos = np.arange(k)
-        hl, hu, fr_ = has_l[idx], has_u[idx], free[idx]
-        x_a, sl_a, su_a, zl_a, zu_a = x[idx], sl[idx], su[idx], zl[idx], zu[idx]
-        lam_a, c_a, f_a, g_a, jd_a = lam[idx], c[idx], f[idx], g[idx], jdata[idx]
-
-        # ---- KKT matrices; inertia correction [WB06, Alg. IC], per block
-        w = problem.lagrangian_hessian(x_a, idx, obj_scale[idx], c_scale[idx] * lam_a)
-        w = np.where(h_fixed[idx], 0.0, w)
-        sig = np.where(hl, zl_a / sl_a, 0.0) + np.where(hu, zu_a / su_a, 0.0)
-        kkt.begin(w, np.where(fr_, sig, 1.0), jd_a, fr_, idx)
-        dw = delta_w_boost[idx].copy()
-        _, right = kkt.factorise_with(dw, pos)
-        corrected = np.zeros(k, dtype=bool)
-        wrong = np.flatnonzero(~right)
-        if wrong.size:
-            corrected[wrong] = True
-            last = delta_w_last[idx][wrong]
-            dw[wrong] = np.maximum(
-                dw[wrong], np.where(last == 0.0, opt.delta_w_init, np.maximum(1e-20, last / 3.0))
-            )
-            grow = np.where(last == 0.0, 100.0, 8.0)
-            while wrong.size:
-                _, right_w = kkt.factorise_with(dw[wrong], wrong)
-                still = ~right_w
-                dw[wrong[still]] *= grow[still]
-                over = dw[wrong] > opt.delta_w_max
-                keep_w = still & ~over
-                wrong, grow = wrong[keep_w], grow[keep_w]
-        inertia_failed = dw > opt.delta_w_max
-        delta_w_last[idx] = np.where(corrected & ~inertia_failed, dw, delta_w_last[idx])
-
-        # ---- barrier target: Mehrotra's predictor-corrector [Meh92] or the monotone mode
-        mu_min = opt.mu_min_factor * opt.tol * (1.0 + xnorm) / np.maximum(n_comp[idx], 1.0)
-        mono = monotone[idx]
-        loc = _Local(hl, hu, fr_, sl_a, su_a, zl_a, zu_a, c_a, f_a, rd, n)
-
-        # predictor (affine scaling, sigma = 0) for the predictor-corrector blocks
-        dx_a, _, dzl_a, dzu_a = _direction(
-            loc, kkt, pos, np.where(hl, sl_a * zl_a, 0.0), np.where(hu, su_a * zu_a, 0.0)
-        )
-        a_p, a_d = _steps(loc, dx_a, dzl_a, dzu_a, np.ones(k))
-        nc = n_comp[idx]
-        mu_aff = np.sum(
-            np.where(hl, (sl_a + a_p[:, None] * dx_a) * (zl_a + a_d[:, None] * dzl_a), 0.0)
-            + np.where(hu, (su_a - a_p[:, None] * dx_a) * (zu_a + a_d[:, None] * dzu_a), 0.0),
-            axis=1,
-        ) / np.maximum(nc, 1.0)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            sigma = np.where(
-                mu > 0, (np.maximum(mu_aff, 0.0) / np.where(mu > 0, mu, 1.0)) ** 3, 0.0
-            )
-        sigma = np.where(feas > 1e3 * np.maximum(comp, opt.tol), np.maximum(sigma, 0.1), sigma)
-        sigma = np.where(nc > 0, np.clip(sigma, opt.sigma_min, opt.sigma_max), 0.0)
-        target_pc = np.maximum(sigma * mu, np.minimum(mu, mu_min))
-        # monotone (Fiacco-McCormick) mode [WB06, sec. 2.1, (7)]
-        mb = mu_bar[idx].copy()
-        mb = np.where(mono & (mb < 0.0), np.maximum(mu, mu_min), mb)
-        decreased = np.zeros(k, dtype=bool)
-        if np.any(mono):
-            while True:
-                dev = np.maximum(
-                    _rowmax(np.abs(sl_a * zl_a - mb[:, None]), hl),
-                    _rowmax(np.abs(su_a * zu_a - mb[:, None]), hu),
-                )
-                err = np.maximum(np.maximum(feas, stat), dev / (1.0 + xnorm))
-                dec = mono & (mb > mu_min) & (err <= 10.0 * mb)
-                if not np.any(dec):
-                    break
-                mb = np.where(dec, np.maximum(mu_min, np.minimum(0.2 * mb, mb**1.5)), mb)
-                decreased |= dec
-            mu_bar[idx] = np.where(mono, mb, mu_bar[idx])
-            filt.clear(idx[decreased])
-        target = np.where(mono, mb, target_pc)
-        sigma = np.where(mono, np.where(mu > 0, target / np.where(mu > 0, mu, 1.0), 0.0), sigma)
-        so = np.where(mono, 0.0, 1.0)[:, None]  # second-order term only for predictor-corrector
-        r_l = np.where(hl, sl_a * zl_a + so * dx_a * dzl_a - target[:, None], 0.0)
-        r_u = np.where(hu, su_a * zu_a - so * dx_a * dzu_a - target[:, None], 0.0)
-        dx, dlam, dzl, dzu = _direction(loc, kkt, pos, r_l, r_u)
-
-        tau = np.minimum(np.maximum(opt.tau_min, 1.0 - mu), 1.0 - 1e-12)
-        ap_max, ad_max = _steps(loc, dx, dzl, dzu, tau)
-
-        # ---- filter line search [WB06, sec. 2.3] per block
-        mu_t = np.maximum(target, 0.0)
-        theta0 = np.sum(np.abs(c_a), axis=1)
-        first = np.isnan(theta_max[idx])
-        theta_max[idx[first]] = 1e4 * np.maximum(1.0, theta0[first])
-        theta_min[idx[first]] = 1e-4 * np.maximum(1.0, theta0[first])
-        th_max, th_min = theta_max[idx], theta_min[idx]
-        mt = mu_t[:, None]
-        gbar = (
-            g_a - np.where(hl & (mt > 0), mt / sl_a, 0.0) + np.where(hu & (mt > 0), mt / su_a, 0.0)
-        )
-        slope = np.sum(gbar * dx, axis=1)
-
-        loc.mu_t, loc.theta0, loc.th_max, loc.th_min, loc.slope = (
-            mu_t,
-            theta0,
-            th_max,
-            th_min,
-            slope,
-        )
-        phi0 = _barrier(loc, pos, f_a, np.zeros((k, n)))
-        loc.phi0 = phi0
-        loc.noise = 10.0 * EPS * np.maximum(1.0, np.abs(phi0))
-        with np.errstate(invalid="ignore"):
-            loc.sw = np.where(slope < 0, np.abs(slope) ** S_PHI, 0.0)
-
-        accepted = np.zeros(k, dtype=bool)
-        f_type = np.zeros(k, dtype=bool)
-        alpha = ap_max.copy()
-        n_back = np.full(k, opt.max_backtracks, dtype=np.int64)
-        x_new, f_new, c_new, step_x = x_a.copy(), f_a.copy(), c_a.copy(), np.zeros((k, n))
-        pend = pos[~inertia_failed]
-        bt = 0
-        while pend.size and bt < opt.max_backtracks:
-            # the full step alone, then LS_TRIALS backtracks of every pending block in one
-            # evaluation (the first acceptable one is taken: the serial sequence, batched)
-            nj = 1 if bt == 0 else min(LS_TRIALS, opt.max_backtracks - bt)
-            mult = opt.backtrack ** np.arange(nj)
-            rows = np.repeat(pend, nj)
-            al = (alpha[pend][:, None] * mult[None, :]).ravel()
-            stp = al[:, None] * dx[rows]
-            x_try = x_a[rows] + stp
-            f_try, c_try = evaluate(x_try, idx[rows])
-            th_try = np.sum(np.abs(c_try), axis=1)
-            ph_try = _barrier(loc, rows, f_try, stp)
-            acc, ft = _acceptable(loc, filt, idx, opt.armijo_eta, rows, al, f_try, th_try, ph_try)
-            if bt == 0:
-                soc = np.flatnonzero(~acc & (th_try >= theta0[pend]))
-                if soc.size:
-                    # second-order correction of the full step (Maratos effect) [WB06, 2.4]
-                    rs = pend[soc]
-                    rhs = np.hstack([np.zeros((soc.size, n)), -c_try[soc]])
-                    corr = kkt.solve(rhs, rs)[:, :n]
-                    corr = np.where(fr_[rs], corr, 0.0)
-                    dx_soc = stp[soc] + corr
-                    a_soc = np.minimum(
-                        _ftb(sl_a[rs], dx_soc, hl[rs], tau[rs]),
-                        _ftb(su_a[rs], -dx_soc, hu[rs], tau[rs]),
-                    )
-                    use = np.flatnonzero(a_soc >= 1.0)
-                    if use.size:
-                        r2 = rs[use]
-                        x_soc = x_a[r2] + dx_soc[use]
-                        f_soc, c_soc = evaluate(x_soc, idx[r2])
-                        th_soc = np.sum(np.abs(c_soc), axis=1)
-                        ph_soc = _barrier(loc, r2, f_soc, dx_soc[use])
-                        acc2, ft2 = _acceptable(
-                            loc, filt, idx, opt.armijo_eta, r2, alpha[r2], f_soc, th_soc, ph_soc
-                        )
-                        good = np.flatnonzero(acc2)
-                        rg = r2[good]
-                        accepted[rg] = True
-                        f_type[rg] = ft2[good]
-                        n_back[rg] = bt
-                        x_new[rg], f_new[rg], c_new[rg] = x_soc[good], f_soc[good], c_soc[good]
-                        step_x[rg] = dx_soc[use][good]
-            acc2d = acc.reshape(-1, nj)
-            hit_b = np.flatnonzero(acc2d.any(axis=1))
-            sel = hit_b * nj + np.argmax(acc2d[hit_b], axis=1)
-            rh = pend[hit_b]
-            accepted[rh] = True
-            f_type[rh] = ft[sel]
-            n_back[rh] = bt + sel - hit_b * nj
-            alpha[rh] = al[sel]
-            x_new[rh], f_new[rh], c_new[rh] = x_try[sel], f_try[sel], c_try[sel]
-            step_x[rh] = stp[sel]
-            pend = pend[~accepted[pend]]
-            alpha[pend] *= opt.backtrack**nj
-            bt += nj
-
-        # ---- stall test (restoration in the serial method)
-        slot = n_log[idx]
-        theta_log[idx, slot] = theta0
-        n_log[idx] += 1
-        can_restore = opt.restoration & (feas > opt.tol)
-        ref = np.maximum(n_log[idx] - 1 - opt.stall_window, 0)
-        big_mult = (
-            np.maximum(
-                np.max(np.abs(lam_a), axis=1, initial=0.0),
-                np.maximum(np.max(zl_a, axis=1, initial=0.0), np.max(zu_a, axis=1, initial=0.0)),
-            )
-            > opt.stall_multiplier
-        )
-        stalled = (
-            can_restore
-            & (n_log[idx] > opt.stall_window)
-            & (feas > opt.stall_feasibility)
-            & (theta0 > 0.9 * theta_log[idx, ref])
-            & big_mult
-        )
-        # ---- failures: inertia, then the safeguards of the serial method
-        finish(
-            idx[inertia_failed],
-            SolverStatus.NUMERICAL_FAILURE,
-            "The KKT matrix could not be made to have the right inertia.",
-        )
-        failed = (~accepted | stalled) & ~inertia_failed
-        boost = failed & ~stalled & (boosts[idx] < opt.max_boosts)
-        bi = idx[boost]
-        boosts[bi] += 1
-        delta_w_boost[bi] = np.maximum(
-            opt.delta_w_init, 100.0 * np.maximum(dw[boost], delta_w_boost[bi])
-        )
-        to_mono = failed & ~stalled & ~boost & ~mono
-        mi = idx[to_mono]
-        monotone[mi] = True
-        mu_bar[mi] = np.maximum(
-            np.maximum(mu[to_mono], 0.1 * np.maximum(feas, stat)[to_mono]), mu_min[to_mono]
-        )
-        filt.clear(mi)
-        boosts[mi] = 0
-        delta_w_boost[mi] = 0.0
-        give_up = failed & ~boost & ~to_mono
-        gu = idx[give_up & can_restore]
-        restoration_needed[gu] = True
-        finish(gu, SolverStatus.NUMERICAL_FAILURE, RESTORATION_MESSAGE)
-        gn = give_up & ~can_restore
-        if np.any(gn):
-            inf_stat = _infeasibility_stationary(jd_a[gn], c_a[gn], jt_times) & (feas[gn] > opt.tol)
-            finish(idx[gn][inf_stat], SolverStatus.LOCALLY_INFEASIBLE)
-            finish(
-                idx[gn][~inf_stat],
-                SolverStatus.NUMERICAL_FAILURE,
-                "The line search could not find an acceptable step.",
-            )
-
-        # ---- accepted steps
-        acc_rows = np.flatnonzero(~failed & ~inertia_failed)
-        if acc_rows.size == 0:
-            continue
-        ai = idx[acc_rows]
-        b_old = delta_w_boost[ai]
-        delta_w_boost[ai] = np.where(b_old < 1e-12, 0.0, b_old / 10.0)
-        boosts[ai] = 0
-        htype = ~f_type[acc_rows]
-        filt.augment(ai[htype], theta0[acc_rows][htype], f_a[acc_rows][htype])
-        st_x = step_x[acc_rows]
-        x[ai] = x_new[acc_rows]
-        f[ai], c[ai] = f_new[acc_rows], c_new[acc_rows]
-        hla, hua = hl[acc_rows], hu[acc_rows]
-        sl_n = np.where(hla, sl_a[acc_rows] + st_x, 1.0)
-        su_n = np.where(hua, su_a[acc_rows] - st_x, 1.0)
-        ap = alpha[acc_rows]
-        ad = ad_max[acc_rows][:, None]
-        lam[ai] = lam_a[acc_rows] + ap[:, None] * dlam[acc_rows]
-        zl_n = np.where(hla, zl_a[acc_rows] + ad * dzl[acc_rows], 0.0)
-        zu_n = np.where(hua, zu_a[acc_rows] + ad * dzu[acc_rows], 0.0)
-        # keep the primal-dual Hessian close to the primal one [WB06, (16)]
-        gap = np.sum(np.where(hla, sl_n * zl_n, 0.0) + np.where(hua, su_n * zu_n, 0.0), axis=1)
-        mu_new = np.where(nc[acc_rows] > 0, gap / np.maximum(nc[acc_rows], 1.0), 0.0)
-        ks = opt.kappa_sigma
-        pm = (mu_new > 0)[:, None]
-        mn = mu_new[:, None]
-        zl_n = np.where(pm & hla, np.clip(zl_n, mn / (ks * sl_n), ks * mn / sl_n), zl_n)
-        zu_n = np.where(pm & hua, np.clip(zu_n, mn / (ks * su_n), ks * mn / su_n), zu_n)
-        sl[ai], su[ai], zl[ai], zu[ai] = sl_n, su_n, zl_n, zu_n
-        g[ai], jdata[ai] = derivatives(x[ai], ai)
-        small_steps[ai] = np.where(ap < 1e-10, small_steps[ai] + 1, 0)
-        tiny = ai[small_steps[ai] >= 5]
-        if tiny.size:
-            fe = measures(tiny)[0]
-            inf_stat = _infeasibility_stationary(jdata[tiny], c[tiny], jt_times) & (fe > opt.tol)
-            finish(tiny[inf_stat], SolverStatus.LOCALLY_INFEASIBLE)
-            finish(
-                tiny[~inf_stat],
-                SolverStatus.NUMERICAL_FAILURE,
-                "The step length stayed below 1e-10 for five iterations.",
-            )
-
-    # ---- final measures and unscaling
-    feas, stat, comp, rd, mu, _ = measures(all_blocks)
-    sts = tuple(_STATUSES[i] for i in status)
-    msgs = []
-    for st_, msg in zip(sts, messages, strict=True):
-        if st_ is SolverStatus.ITERATION_LIMIT and not msg:
-            msg = f"{TERMINATION_MESSAGES[st_]} ({opt.max_iter} iterations)"
-        msgs.append(msg or TERMINATION_MESSAGES[st_])
-    os_ = obj_scale[:, None]
-    lam_u = c_scale * lam / os_
-    zl_u = np.where(has_l, zl, 0.0) / os_
-    zu_u = np.where(has_u, zu, 0.0) / os_
-    rd_u = rd / os_
-    comp_abs = np.maximum(_rowmax(sl * zl_u, has_l), _rowmax(su * zu_u, has_u))
-    primal_abs = np.max(np.abs(c / c_scale), axis=1, initial=0.0)
-    if np.any(fixed):
-        # bound multipliers of the fixed variables from stationarity, split by sign (as
-        # windcli/optimize/fixed.py does), on the unscaled, unmasked derivatives
-        with np.errstate(all="ignore"):
-            g_full = problem.gradient(x, all_blocks)
-            j_full = problem.eq_jacobian(x, all_blocks)
-            v = -(g_full + jt_times(j_full, lam_u))
-        zl_u = np.where(fixed, np.maximum(-v, 0.0), zl_u)
-        zu_u = np.where(fixed, np.maximum(v, 0.0), zu_u)
-    result = BatchIPMResult(
-        status=sts,
-        message=tuple(msgs),
-        x=x,
-        objective=f / obj_scale,
-        lam_eq=lam_u,
-        z_lower=zl_u,
-        z_upper=zu_u,
-        iterations=iterations,
-        feasibility=feas,
-        stationarity=stat,
-        complementarity=comp,
-        primal_abs=primal_abs,
-        dual_abs=np.max(np.abs(rd_u), axis=1, initial=0.0),
-        complementarity_abs=comp_abs,
-        restoration_needed=restoration_needed,
-        objective_scale=obj_scale,
-        eq_scale=c_scale,
-        solve_time_s=time.perf_counter() - t_start,
-        factorisations=kkt.factorisations,
-        polished=np.zeros(nb, dtype=bool),
+def _active_blocks(run: _BatchRun) -> _Local | None:
+    """Measure the running blocks, stop those that are done (non-finite measures, converged,
+    iteration limit) and return the others' arrays for this iteration (None: none is left)."""
+    opt = run.opt
+    idx = np.flatnonzero(run.active)
+    if idx.size == 0:
+        return None
+    feas, stat, comp, rd, mu, xnorm = run.measures(idx)
+    bad = ~(np.isfinite(feas) & np.isfinite(stat) & np.isfinite(comp))
+    run.finish(idx[bad], SolverStatus.NUMERICAL_FAILURE, "Non-finite residuals.")
+    conv = ~bad & (feas <= opt.tol) & (stat <= opt.tol) & (comp <= opt.tol)
+    run.finish(idx[conv], SolverStatus.OPTIMAL)
+    lim = ~bad & ~conv & (run.iterations[idx] >= opt.max_iter)
+    run.finish(idx[lim], SolverStatus.ITERATION_LIMIT)
+    keep = ~(bad | conv | lim)
+    idx = idx[keep]
+    feas, stat, comp, rd, mu, xnorm = (a[keep] for a in (feas, stat, comp, rd, mu, xnorm))
+    if idx.size == 0:
+        return None
+    run.iterations[idx] += 1
+    nc = run.n_comp[idx]
+    return _Local(
+        hl=run.has_l[idx],
+        hu=run.has_u[idx],
+        fr=run.free[idx],
+        sl=run.sl[idx],
+        su=run.su[idx],
+        zl=run.zl[idx],
+        zu=run.zu[idx],
+        c=run.c[idx],
+        f=run.f[idx],
+        rd=rd,
+        n=run.n,
+        idx=idx,
+        pos=np.arange(idx.size),
+        x=run.x[idx],
+        lam=run.lam[idx],
+        g=run.g[idx],
+        jd=run.jdata[idx],
+        feas=feas,
+        stat=stat,
+        comp=comp,
+        mu=mu,
+        xnorm=xnorm,
+        nc=nc,
+        mu_min=barrier_floor(xnorm, nc, opt.mu_min_factor, opt.tol),
     )
-    if opt.polish:
-        from windcli.optimize.ipm.polish import polish_batch_result
 
-        result = polish_batch_result(problem, result, opt)
-    return result
+
+def _factorise(run: _BatchRun, a: _Local) -> tuple[FloatArray, BoolArray]:
+    """The KKT matrices factorised with the inertia correction [WB06, Alg. IC], per block:
+    (delta_w of each block's factor, inertia failed)."""
+    opt, idx, k = run.opt, a.idx, a.idx.size
+    w = run.problem.lagrangian_hessian(a.x, idx, run.obj_scale[idx], run.c_scale[idx] * a.lam)
+    w = np.where(run.h_fixed[idx], 0.0, w)
+    sig = np.where(a.hl, a.zl / a.sl, 0.0) + np.where(a.hu, a.zu / a.su, 0.0)
+    run.kkt.begin(w, np.where(a.fr, sig, 1.0), a.jd, a.fr, idx)
+    dw = run.delta_w_boost[idx].copy()
+    _, right = run.kkt.factorise_with(dw, a.pos)
+    corrected = np.zeros(k, dtype=bool)
+    wrong = np.flatnonzero(~right)
+    if wrong.size:
+        corrected[wrong] = True
+        last = run.delta_w_last[idx][wrong]
+        dw[wrong] = first_correction(dw[wrong], last, opt.delta_w_init)
+        grow = correction_growth(last)
+        while wrong.size:
+            _, right_w = run.kkt.factorise_with(dw[wrong], wrong)
+            still = ~right_w
+            dw[wrong[still]] *= grow[still]
+            over = dw[wrong] > opt.delta_w_max
+            keep_w = still & ~over
+            wrong, grow = wrong[keep_w], grow[keep_w]
+    inertia_failed = dw > opt.delta_w_max
+    run.delta_w_last[idx] = np.where(corrected & ~inertia_failed, dw, run.delta_w_last[idx])
+    return dw, inertia_failed
+
+
+def _corrector_rhs(run: _BatchRun, a: _Local) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """(r_l, r_u, target): the barrier target of Mehrotra's predictor-corrector [Meh92] or of
+    the monotone mode [WB06, sec. 2.1], and the complementarity right-hand sides it gives."""
+    opt, hl, hu, sl, su, zl, zu = run.opt, a.hl, a.hu, a.sl, a.su, a.zl, a.zu
+    mono, mu, mu_min = run.monotone[a.idx], a.mu, a.mu_min
+    # predictor (affine scaling, sigma = 0) for the predictor-corrector blocks
+    dx_a, _, dzl_a, dzu_a = _direction(
+        a, run.kkt, a.pos, np.where(hl, sl * zl, 0.0), np.where(hu, su * zu, 0.0)
+    )
+    a_p, a_d = _steps(a, dx_a, dzl_a, dzu_a, np.ones(a.idx.size))
+    mu_aff = np.sum(
+        np.where(hl, (sl + a_p[:, None] * dx_a) * (zl + a_d[:, None] * dzl_a), 0.0)
+        + np.where(hu, (su - a_p[:, None] * dx_a) * (zu + a_d[:, None] * dzu_a), 0.0),
+        axis=1,
+    ) / np.maximum(a.nc, 1.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        _, target_pc = mehrotra_centring(
+            mu_aff, mu, a.feas, a.comp, a.nc, opt.tol, opt.sigma_min, opt.sigma_max, mu_min
+        )
+    target = np.where(mono, _monotone_target(run, a), target_pc)
+    so = np.where(mono, 0.0, 1.0)[:, None]  # second-order term only for predictor-corrector
+    r_l = np.where(hl, sl * zl + so * dx_a * dzl_a - target[:, None], 0.0)
+    r_u = np.where(hu, su * zu - so * dx_a * dzu_a - target[:, None], 0.0)
+    return r_l, r_u, target
+
+
+def _monotone_target(run: _BatchRun, a: _Local) -> FloatArray:
+    """mu_bar of the blocks in monotone (Fiacco-McCormick) mode, decreased while its barrier
+    problem is solved to 10 mu_bar [WB06, (7)] (the filter of a block whose mu_bar decreased
+    is cleared)."""
+    idx, mono, mu_min = a.idx, run.monotone[a.idx], a.mu_min
+    mb = run.mu_bar[idx].copy()
+    mb = np.where(mono & (mb < 0.0), monotone_start(a.mu, mu_min), mb)
+    if not np.any(mono):
+        return mb
+    decreased = np.zeros(idx.size, dtype=bool)
+    while True:
+        dev = np.maximum(
+            _rowmax(np.abs(a.sl * a.zl - mb[:, None]), a.hl),
+            _rowmax(np.abs(a.su * a.zu - mb[:, None]), a.hu),
+        )
+        err = np.maximum(np.maximum(a.feas, a.stat), dev / (1.0 + a.xnorm))
+        dec = mono & (mb > mu_min) & (err <= 10.0 * mb)
+        if not np.any(dec):
+            break
+        mb = np.where(dec, monotone_decrease(mb, mu_min), mb)
+        decreased |= dec
+    run.mu_bar[idx] = np.where(mono, mb, run.mu_bar[idx])
+    run.filt.clear(idx[decreased])
+    return mb
+
+
+@dataclass
+class _Trial:
+    """The line search's outcome per active block."""
+
+    accepted: BoolArray
+    f_type: BoolArray  #: accepted by the Armijo rule (no filter entry)
+    alpha: FloatArray  #: primal step length taken
+    x: FloatArray  #: the accepted point
+    f: FloatArray
+    c: FloatArray
+    step_x: FloatArray  #: x_new - x (with the second-order correction if one was taken)
+
+
+def _line_search(
+    run: _BatchRun,
+    a: _Local,
+    dx: FloatArray,
+    tau: FloatArray,
+    ap_max: FloatArray,
+    target: FloatArray,
+    inertia_failed: BoolArray,
+) -> _Trial:
+    """The filter line search [WB06, sec. 2.3] per block: the full step alone (with one
+    second-order correction), then LS_TRIALS backtracks of every pending block in one
+    evaluation (the first acceptable one is taken: the serial sequence, batched)."""
+    opt, idx, k, n = run.opt, a.idx, a.idx.size, run.n
+    _reference(run, a, dx, target)
+    tr = _Trial(
+        np.zeros(k, dtype=bool), np.zeros(k, dtype=bool), ap_max.copy(), a.x.copy(),
+        a.f.copy(), a.c.copy(), np.zeros((k, n)),
+    )  # fmt: skip
+    pend = a.pos[~inertia_failed]
+    bt = 0
+    while pend.size and bt < opt.max_backtracks:
+        nj = 1 if bt == 0 else min(LS_TRIALS, opt.max_backtracks - bt)
+        mult = opt.backtrack ** np.arange(nj)
+        rows = np.repeat(pend, nj)
+        al = (tr.alpha[pend][:, None] * mult[None, :]).ravel()
+        stp = al[:, None] * dx[rows]
+        x_try = a.x[rows] + stp
+        f_try, c_try = run.evaluate(x_try, idx[rows])
+        th_try = np.sum(np.abs(c_try), axis=1)
+        ph_try = _barrier(a, rows, f_try, stp)
+        acc, ft = _acceptable(a, run.filt, idx, opt.armijo_eta, rows, al, f_try, th_try, ph_try)
+        if bt == 0:
+            soc = np.flatnonzero(~acc & (th_try >= a.theta0[pend]))
+            if soc.size:
+                _second_order_correction(run, a, tr, pend[soc], stp[soc], c_try[soc], tau)
+        acc2d = acc.reshape(-1, nj)
+        hit_b = np.flatnonzero(acc2d.any(axis=1))
+        sel = hit_b * nj + np.argmax(acc2d[hit_b], axis=1)
+        rh = pend[hit_b]
+        tr.accepted[rh] = True
+        tr.f_type[rh] = ft[sel]
+        tr.alpha[rh] = al[sel]
+        tr.x[rh], tr.f[rh], tr.c[rh] = x_try[sel], f_try[sel], c_try[sel]
+        tr.step_x[rh] = stp[sel]
+        pend = pend[~tr.accepted[pend]]
+        tr.alpha[pend] *= opt.backtrack**nj
+        bt += nj
+    return tr
+
+
+def _reference(run: _BatchRun, a: _Local, dx: FloatArray, target: FloatArray) -> None:
+    """The line search's view of the current points: theta, its limits, the barrier function,
+    its slope along dx and its round-off level (set on ``a``)."""
+    idx, k, n = a.idx, a.idx.size, run.n
+    mu_t = np.maximum(target, 0.0)
+    theta0 = np.sum(np.abs(a.c), axis=1)
+    first = np.isnan(run.theta_max[idx])
+    run.theta_max[idx[first]], run.theta_min[idx[first]] = infeasibility_limits(theta0[first])
+    mt = mu_t[:, None]
+    gbar = (
+        a.g - np.where(a.hl & (mt > 0), mt / a.sl, 0.0) + np.where(a.hu & (mt > 0), mt / a.su, 0.0)
+    )
+    a.mu_t, a.theta0, a.th_max, a.th_min = mu_t, theta0, run.theta_max[idx], run.theta_min[idx]
+    a.slope = np.sum(gbar * dx, axis=1)
+    a.phi0 = _barrier(a, a.pos, a.f, np.zeros((k, n)))
+    a.noise = round_off(a.phi0)
+
+
+def _second_order_correction(
+    run: _BatchRun,
+    a: _Local,
+    tr: _Trial,
+    rs: IntArray,
+    stp: FloatArray,
+    c_try: FloatArray,
+    tau: FloatArray,
+) -> None:
+    """One second-order correction of the full step (Maratos effect) [WB06, sec. 2.4] for the
+    blocks at ``rs`` whose full step was rejected without reducing theta."""
+    n, idx = run.n, a.idx
+    rhs = np.hstack([np.zeros((rs.size, n)), -c_try])
+    corr = run.kkt.solve(rhs, rs)[:, :n]
+    corr = np.where(a.fr[rs], corr, 0.0)
+    dx_soc = stp + corr
+    a_soc = np.minimum(
+        _ftb(a.sl[rs], dx_soc, a.hl[rs], tau[rs]), _ftb(a.su[rs], -dx_soc, a.hu[rs], tau[rs])
+    )
+    use = np.flatnonzero(a_soc >= 1.0)
+    if not use.size:
+        return
+    r2 = rs[use]
+    x_soc = a.x[r2] + dx_soc[use]
+    f_soc, c_soc = run.evaluate(x_soc, idx[r2])
+    th_soc = np.sum(np.abs(c_soc), axis=1)
+    ph_soc = _barrier(a, r2, f_soc, dx_soc[use])
+    acc2, ft2 = _acceptable(
+        a, run.filt, idx, run.opt.armijo_eta, r2, tr.alpha[r2], f_soc, th_soc, ph_soc
+    )
+    good = np.flatnonzero(acc2)
+    rg = r2[good]
+    tr.accepted[rg] = True
+    tr.f_type[rg] = ft2[good]
+    tr.x[rg], tr.f[rg], tr.c[rg] = x_soc[good], f_soc[good], c_soc[good]
+    tr.step_x[rg] = dx_soc[use][good]
+
+
+def _safeguards(
+    run: _BatchRun, a: _Local, tr: _Trial, dw: FloatArray, inertia_failed: BoolArray
+) -> BoolArray:
+    """The stall test, then the failures: inertia, then the safeguards of the serial method
+    (stronger regularisation, monotone mode; where the serial method would restore, the block
+    stops with ``restoration_needed``). Returns the blocks whose step is not taken for a
+    failed search."""
+    opt, idx, feas = run.opt, a.idx, a.feas
+    n_log = run.n_log
+    run.theta_log[idx, n_log[idx]] = a.theta0
+    n_log[idx] += 1
+    can_restore = opt.restoration & (feas > opt.tol)
+    ref = np.maximum(n_log[idx] - 1 - opt.stall_window, 0)
+    big_mult = (
+        np.maximum(
+            np.max(np.abs(a.lam), axis=1, initial=0.0),
+            np.maximum(np.max(a.zl, axis=1, initial=0.0), np.max(a.zu, axis=1, initial=0.0)),
+        )
+        > opt.stall_multiplier
+    )
+    stall = stalled(
+        can_restore, n_log[idx], opt.stall_window, feas, opt.stall_feasibility, a.theta0,
+        run.theta_log[idx, ref],
+    ) & big_mult  # fmt: skip
+    run.finish(
+        idx[inertia_failed],
+        SolverStatus.NUMERICAL_FAILURE,
+        "The KKT matrix could not be made to have the right inertia.",
+    )
+    failed = (~tr.accepted | stall) & ~inertia_failed
+    boost = failed & ~stall & (run.boosts[idx] < opt.max_boosts)
+    bi = idx[boost]
+    run.boosts[bi] += 1
+    run.delta_w_boost[bi] = boosted(dw[boost], run.delta_w_boost[bi], opt.delta_w_init)
+    to_mono = failed & ~stall & ~boost & ~run.monotone[idx]
+    mi = idx[to_mono]
+    run.monotone[mi] = True
+    run.mu_bar[mi] = monotone_restart(
+        a.mu[to_mono], feas[to_mono], a.stat[to_mono], a.mu_min[to_mono]
+    )
+    run.filt.clear(mi)
+    run.boosts[mi] = 0
+    run.delta_w_boost[mi] = 0.0
+    give_up = failed & ~boost & ~to_mono
+    gu = idx[give_up & can_restore]
+    run.restoration_needed[gu] = True
+    run.finish(gu, SolverStatus.NUMERICAL_FAILURE, RESTORATION_MESSAGE)
+    gn = give_up & ~can_restore
+    if np.any(gn):
+        inf_stat = _infeasibility_stationary(a.jd[gn], a.c[gn], run.jt_times) & (feas[gn] > opt.tol)
+        run.finish(idx[gn][inf_stat], SolverStatus.LOCALLY_INFEASIBLE)
+        run.finish(
+            idx[gn][~inf_stat],
+            SolverStatus.NUMERICAL_FAILURE,
+            "The line search could not find an acceptable step.",
+        )
+    return failed
+
+
+def _take_steps(
+    run: _BatchRun,
+    a: _Local,
+    tr: _Trial,
+    failed: BoolArray,
+    inertia_failed: BoolArray,
+    dlam: FloatArray,
+    dzl: FloatArray,
+    dzu: FloatArray,
+    ad_max: FloatArray,
+) -> None:
+    """The accepted steps: the primal step of the line search, the duals by the dual step
+    bound, the bound duals kept near the primal ones [WB06, (16)]; then the test of five
+    steps in a row below 1e-10."""
+    opt = run.opt
+    acc_rows = np.flatnonzero(~failed & ~inertia_failed)
+    if acc_rows.size == 0:
+        return
+    ai = a.idx[acc_rows]
+    run.delta_w_boost[ai] = relaxed_boost(run.delta_w_boost[ai])
+    run.boosts[ai] = 0
+    htype = ~tr.f_type[acc_rows]  # h-type steps: remember where we were [WB06, (22)]
+    run.filt.augment(ai[htype], a.theta0[acc_rows][htype], a.f[acc_rows][htype])
+    st_x = tr.step_x[acc_rows]
+    run.x[ai] = tr.x[acc_rows]
+    run.f[ai], run.c[ai] = tr.f[acc_rows], tr.c[acc_rows]
+    hla, hua = a.hl[acc_rows], a.hu[acc_rows]
+    sl_n = np.where(hla, a.sl[acc_rows] + st_x, 1.0)
+    su_n = np.where(hua, a.su[acc_rows] - st_x, 1.0)
+    ap = tr.alpha[acc_rows]
+    ad = ad_max[acc_rows][:, None]
+    run.lam[ai] = a.lam[acc_rows] + ap[:, None] * dlam[acc_rows]
+    zl_n = np.where(hla, a.zl[acc_rows] + ad * dzl[acc_rows], 0.0)
+    zu_n = np.where(hua, a.zu[acc_rows] + ad * dzu[acc_rows], 0.0)
+    gap = np.sum(np.where(hla, sl_n * zl_n, 0.0) + np.where(hua, su_n * zu_n, 0.0), axis=1)
+    nc = a.nc[acc_rows]
+    mu_new = np.where(nc > 0, gap / np.maximum(nc, 1.0), 0.0)
+    ks = opt.kappa_sigma
+    pm = (mu_new > 0)[:, None]
+    mn = mu_new[:, None]
+    zl_n = np.where(pm & hla, dual_safeguard(zl_n, sl_n, mn, ks), zl_n)
+    zu_n = np.where(pm & hua, dual_safeguard(zu_n, su_n, mn, ks), zu_n)
+    run.sl[ai], run.su[ai], run.zl[ai], run.zu[ai] = sl_n, su_n, zl_n, zu_n
+    run.g[ai], run.jdata[ai] = run.derivatives(run.x[ai], ai)
+    run.small_steps[ai] = np.where(ap < 1e-10, run.small_steps[ai] + 1, 0)
+    tiny = ai[run.small_steps[ai] >= 5]
+    if tiny.size:
+        fe = run.measures(tiny)[0]
+        inf_stat = _infeasibility_stationary(run.jdata[tiny], run.c[tiny], run.jt_times) & (
+            fe > opt.tol
+        )
+        run.finish(tiny[inf_stat], SolverStatus.LOCALLY_INFEASIBLE)
+        run.finish(
+            tiny[~inf_stat],
+            SolverStatus.NUMERICAL_FAILURE,
+            "The step length stayed below 1e-10 for five iterations.",
+        )
 
 
 _STATUSES: list[SolverStatus] = list(SolverStatus)

@@ -1,0 +1,220 @@
+"""The rules of our interior point method, written once for both drivers: the serial one
+(:mod:`windcli.optimize.ipm.serial`, Python floats) and the batched one
+(:mod:`windcli.optimize.ipm.batched`, arrays with a leading block axis).
+
+Every rule is one function of its inputs' shape: with floats it computes with floats (the
+builtin ``max``/``min`` and a conditional expression), with arrays elementwise
+(``np.maximum``/``np.minimum``/``np.where``); the operations and their order are the same, so a
+rule gives each block of a batch the very float it gives the serial method. (The serial method
+keeps floats, not 0-d arrays, for its speed and because numpy may evaluate a power of an array
+by a vectorised routine whose last bit differs from the C library's ``pow`` used for floats:
+that, and the reductions below, are where the two drivers may differ in rounding.)
+
+What stays with each driver, and why:
+
+* the reductions (mu_aff, the complementarity gap, the norms): the serial method sums each
+  group by a dot product (BLAS), the batched one by row sums over masked arrays;
+* the filter's storage (a list against a padded array per block) and the line search's loop
+  (the batched one evaluates several backtracks of all pending blocks at once);
+* restoration and warm starts, which are not batched (a block that would restore is handed
+  back to the serial method).
+
+References: those of :mod:`windcli.optimize.ipm.serial` ([Meh92], [WB06]).
+"""
+
+from __future__ import annotations
+
+from typing import Any, TypeVar
+
+import numpy as np
+
+from windcli.core.types import FloatArray
+
+#: a float (the serial method) or an array over the blocks (the batched one)
+Num = TypeVar("Num", float, FloatArray)
+
+# filter line-search constants [WB06, sec. 3.2]
+GAMMA_THETA = 1e-5
+GAMMA_F = 1e-5
+DELTA = 1.0
+S_THETA = 1.1
+S_PHI = 2.3
+EPS = float(np.finfo(float).eps)
+
+
+def _arrays(*values: object) -> bool:
+    return any(isinstance(v, np.ndarray) for v in values)
+
+
+# the shape-generic primitives (typed Any: a float, a bool or an array, as their inputs)
+def maximum(a: Any, b: Any) -> Any:
+    """max(a, b) for floats, np.maximum for arrays."""
+    return np.maximum(a, b) if _arrays(a, b) else max(a, b)
+
+
+def minimum(a: Any, b: Any) -> Any:
+    """min(a, b) for floats, np.minimum for arrays."""
+    return np.minimum(a, b) if _arrays(a, b) else min(a, b)
+
+
+def where(cond: Any, a: Any, b: Any) -> Any:
+    """``a if cond else b`` for a bool, np.where for arrays (both sides evaluated: guard
+    divisions as the callers do)."""
+    if _arrays(cond, a, b):
+        return np.where(cond, a, b)
+    return a if cond else b
+
+
+# ---------------------------------------------------------------------------- barrier target
+def barrier_floor(xnorm: Num, n_pairs: Any, mu_min_factor: float, tol: float) -> Num:
+    """mu_min: the barrier target is not driven far below what the stopping test needs (mu at
+    1e-26 makes Sigma = Z/S explode and the last steps fail) [WB06, mu_min]."""
+    return mu_min_factor * tol * (1.0 + xnorm) / maximum(n_pairs, 1)
+
+
+def mehrotra_centring(
+    mu_aff: Num,
+    mu: Num,
+    feas: Num,
+    comp: Num,
+    n_pairs: Any,
+    tol: float,
+    sigma_min: float,
+    sigma_max: float,
+    mu_min: Num,
+) -> tuple[Num, Num]:
+    """(sigma, target) of Mehrotra's predictor-corrector [Meh92]: sigma = (mu_aff / mu)^3 from
+    the affine step's complementarity mu_aff, at least 0.1 while feasibility lags far behind
+    complementarity, within [sigma_min, sigma_max] (0 without complementarity pairs); the
+    target max(sigma mu, min(mu, mu_min))."""
+    ratio = maximum(mu_aff, 0.0) / where(mu > 0, mu, 1.0)
+    sigma = where(mu > 0, ratio**3, 0.0)
+    # safeguard: keep centring while feasibility lags far behind complementarity
+    sigma = where(feas > 1e3 * maximum(comp, tol), maximum(sigma, 0.1), sigma)
+    sigma = where(n_pairs > 0, minimum(maximum(sigma, sigma_min), sigma_max), 0.0)
+    return sigma, maximum(sigma * mu, minimum(mu, mu_min))
+
+
+def centring_of(target: Num, mu: Num) -> Num:
+    """sigma = target / mu (0 where mu = 0): the centring a fixed target amounts to."""
+    return where(mu > 0, target / where(mu > 0, mu, 1.0), 0.0)
+
+
+def monotone_start(mu: Num, mu_min: Num) -> Num:
+    """The first monotone barrier parameter: the current complementarity (not below mu_min)."""
+    return maximum(mu, mu_min)
+
+
+def monotone_decrease(mu_bar: Num, mu_min: Num) -> Num:
+    """mu_bar's decrease once its barrier problem is solved to 10 mu_bar [WB06, (7)]."""
+    return maximum(mu_min, minimum(0.2 * mu_bar, mu_bar**1.5))
+
+
+def monotone_restart(mu: Num, feas: Num, stat: Num, mu_min: Num) -> Num:
+    """mu_bar where the predictor-corrector gives way to the monotone mode after a failed line
+    search: at the size of the remaining KKT error [WB06, sec. 2.1]."""
+    return maximum(maximum(mu, 0.1 * maximum(feas, stat)), mu_min)
+
+
+def boundary_fraction(mu: Num, tau_min: float) -> Num:
+    """tau = max(tau_min, 1 - mu) of the fraction-to-the-boundary rule, < 1 (stay strictly
+    interior)."""
+    return minimum(maximum(tau_min, 1.0 - mu), 1.0 - 1e-12)
+
+
+def dual_safeguard(z: FloatArray, slack: FloatArray, mu: Num, kappa: float) -> FloatArray:
+    """The bound duals kept within [mu/(kappa s), kappa mu/s] [WB06, (16)]: the primal-dual
+    Hessian close to the primal one, around the complementarity mu actually reached."""
+    return np.minimum(np.maximum(z, mu / (kappa * slack)), kappa * mu / slack)
+
+
+# ---------------------------------------------------------------------------- regularisation
+def first_correction(delta_w_boost: Num, delta_w_last: Num, delta_w_init: float) -> Num:
+    """The first delta_w tried when the inertia is wrong [WB06, Alg. IC]: delta_w_init the
+    first time, else delta_w_last / 3 (not below 1e-20); not below delta_w_boost."""
+    return maximum(
+        delta_w_boost,
+        where(delta_w_last == 0.0, delta_w_init, maximum(1e-20, delta_w_last / 3.0)),
+    )
+
+
+def correction_growth(delta_w_last: Num) -> Num:
+    """delta_w's growth while the inertia stays wrong: x100 the first time, x8 after."""
+    return where(delta_w_last == 0.0, 100.0, 8.0)
+
+
+def boosted(delta_w: Num, delta_w_boost: Num, delta_w_init: float) -> Num:
+    """The stronger primal regularisation an iteration is repeated with after a failed line
+    search: it shortens and turns the step towards steepest descent where the reduced Hessian
+    is nearly singular."""
+    return maximum(delta_w_init, 100.0 * maximum(delta_w, delta_w_boost))
+
+
+def relaxed_boost(delta_w_boost: Num) -> Num:
+    """The boost after an accepted step: a tenth of it, 0 once below 1e-12."""
+    return where(delta_w_boost < 1e-12, 0.0, delta_w_boost / 10.0)
+
+
+# ---------------------------------------------------------------------------- the filter
+def filter_corner(theta: Num, f: Num) -> tuple[Num, Num]:
+    """The (theta, f) corner a filter entry forbids, with the margins of [WB06, (22)]."""
+    return (1 - GAMMA_THETA) * theta, f - GAMMA_F * theta
+
+
+def infeasibility_limits(theta0: Num) -> tuple[Num, Num]:
+    """(theta_max, theta_min) from the first iterate's infeasibility [WB06, sec. 3.2]: no trial
+    point above theta_max; the switching condition applies below theta_min."""
+    return 1e4 * maximum(1.0, theta0), 1e-4 * maximum(1.0, theta0)
+
+
+def round_off(phi0: Num) -> Num:
+    """The round-off level of the barrier function: changes below it count as no change
+    [WB06, sec. 3.9]."""
+    return 10.0 * EPS * maximum(1.0, abs(phi0))
+
+
+def switching(slope: Num, theta0: Num, theta_min: Num, alpha: Num) -> Any:
+    """The switching condition [WB06, (19)]: a descent direction of the barrier function,
+    theta small, and alpha (-slope)^s_phi > delta theta^s_theta (the step is then judged by
+    the Armijo rule and adds no filter entry)."""
+    sw = where(slope < 0, abs(slope) ** S_PHI, 0.0)
+    return (slope < 0) & (theta0 <= theta_min) & (alpha * sw > DELTA * theta0**S_THETA)
+
+
+def sufficient_progress(
+    f_type: Any,
+    alpha: Num,
+    f: Num,
+    theta: Num,
+    phi: Num,
+    f0: Num,
+    theta0: Num,
+    phi0: Num,
+    slope: Num,
+    noise: Num,
+    eta: float,
+) -> Any:
+    """The acceptance test of a trial point the filter allows [WB06, (18), (20)]: the Armijo
+    rule on the barrier function for an f-type step, else sufficient progress in theta or f
+    (by a margin of the round-off level ``noise``)."""
+    acc_f = phi <= phi0 + eta * alpha * slope + noise
+    acc_h = (theta <= (1 - GAMMA_THETA) * theta0) | (f <= f0 - GAMMA_F * theta0 + noise)
+    return where(f_type, acc_f, acc_h)
+
+
+# ---------------------------------------------------------------------------- stall test
+def stalled(
+    can_restore: Any,
+    n_logged: Any,
+    window: int,
+    feas: Any,
+    feas_min: float,
+    theta0: Any,
+    theta_then: Any,
+) -> Any:
+    """The stall test's first part: the infeasibility has not dropped by 10 % over ``window``
+    iterations (theta_then: theta ``window`` iterations ago) while the relative infeasibility
+    is above feas_min. The caller adds its second part, diverging multipliers (scaled, > 1e3:
+    the signature of constraints that cannot be met; feasible problems have O(1) scaled
+    multipliers), and then restores at once instead of the other safeguards."""
+    return can_restore & (n_logged > window) & (feas > feas_min) & (theta0 > 0.9 * theta_then)
