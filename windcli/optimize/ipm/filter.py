@@ -16,6 +16,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from windcli.optimize.ipm.rules import (
+    filter_corner,
+    round_off,
+    sufficient_progress,
+    switching,
+)
 from windcli.optimize.ipm.state import (
     Direction,
     FloatArray,
@@ -25,14 +31,6 @@ from windcli.optimize.ipm.state import (
     fraction_to_boundary,
 )
 from windcli.optimize.records import fast_init
-
-# filter line-search constants [WB06, sec. 3.2]
-GAMMA_THETA = 1e-5
-GAMMA_F = 1e-5
-DELTA = 1.0
-S_THETA = 1.1
-S_PHI = 2.3
-EPS = float(np.finfo(float).eps)
 
 # the reductions' ufuncs called directly: a.sum(), a.max() and a.min() of a 1-D array are these
 # very reductions behind a Python-level wrapper (numpy/_core/_methods.py, ~0.3 us a call)
@@ -52,7 +50,7 @@ class Filter:
 
     def augment(self, theta: float, f: float) -> None:
         """Forbid the region dominated by (theta, f) with the margins of [WB06, (22)]."""
-        self.entries.append(((1 - GAMMA_THETA) * theta, f - GAMMA_F * theta))
+        self.entries.append(filter_corner(theta, f))
 
     def clear(self) -> None:
         self.entries.clear()
@@ -136,18 +134,13 @@ def acceptable(
         return False, False
     if not filt.allows(theta, f):
         return False, False
-    f_type = (
-        ref.slope < 0
-        and ref.theta <= ref.theta_min
-        and alpha * (-ref.slope) ** S_PHI > DELTA * ref.theta**S_THETA
-    )
+    f_type = bool(switching(ref.slope, ref.theta, ref.theta_min, alpha))
     # changes at round-off level count as no change [WB06, sec. 3.9]
-    noise = 10.0 * EPS * max(1.0, abs(ref.phi))
-    if f_type:
-        return bool(phi <= ref.phi + eta * alpha * ref.slope + noise), True
-    return bool(
-        theta <= (1 - GAMMA_THETA) * ref.theta or f <= ref.f - GAMMA_F * ref.theta + noise
-    ), False
+    noise = round_off(ref.phi)
+    ok = sufficient_progress(
+        f_type, alpha, f, theta, phi, ref.f, ref.theta, ref.phi, ref.slope, noise, eta
+    )
+    return bool(ok), f_type
 
 
 def reference_point(

@@ -24,6 +24,7 @@ import scipy.sparse as sp
 
 from windcli.core.types import FloatArray
 from windcli.network.forms import Pattern
+from windcli.optimize.ipm.rules import correction_growth, first_correction
 from windcli.optimize.records import fast_init
 
 if TYPE_CHECKING:
@@ -391,15 +392,12 @@ def correct_inertia(
     ok, npos, nneg = kkt.factorise(w, jac, sigma, delta_w)
     if ok and npos == n and nneg == m:
         return InertiaOutcome(True, delta_w, False)
-    delta_w = max(
-        delta_w_boost,
-        delta_w_init if delta_w_last == 0.0 else max(1e-20, delta_w_last / 3.0),
-    )
+    delta_w = first_correction(delta_w_boost, delta_w_last, delta_w_init)
     while True:
         ok, npos, nneg = kkt.factorise(w, jac, sigma, delta_w)
         if ok and npos == n and nneg == m:
             break
-        delta_w *= 100.0 if delta_w_last == 0.0 else 8.0
+        delta_w *= correction_growth(delta_w_last)
         if delta_w > delta_w_max:
             break
     return InertiaOutcome(delta_w <= delta_w_max, delta_w, True)

@@ -12,6 +12,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from windcli.optimize.ipm.rules import (
+    centring_of,
+    mehrotra_centring,
+    monotone_decrease,
+    monotone_start,
+)
 from windcli.optimize.ipm.state import (
     _NONE,
     Direction,
@@ -81,14 +87,12 @@ def mehrotra_target(
             float(pa[:nl] @ za[:nl] + pa[nl:nb] @ za[nl:nb] + (pa[nb:] @ za[nb:] if p else 0.0))
             / n_comp
         )
-        sigma = (max(mu_aff, 0.0) / mu) ** 3 if mu > 0 else 0.0
-        # safeguard: keep centring while feasibility lags far behind complementarity
-        if feas > 1e3 * max(comp, tol):
-            sigma = max(sigma, 0.1)
-        sigma = float(min(max(sigma, sigma_min), sigma_max))  # np.clip without its overhead
     else:
-        sigma = 0.0
-    target = max(sigma * mu, min(mu, mu_min))
+        mu_aff = 0.0
+    sigma, target = mehrotra_centring(
+        mu_aff, mu, feas, comp, n_comp, tol, sigma_min, sigma_max, mu_min
+    )
+    sigma = float(sigma)
     if products is None:
         products = affine_rhs(st)
     if products is st.__dict__.get("_xz_parts"):  # affine_rhs's: views of one product
@@ -129,13 +133,13 @@ def monotone_target(
     'not set yet' (start at the current mu). Returns (target, new mu_bar, decreased)."""
     p = fr.p
     if mu_bar < 0.0:
-        mu_bar = max(mu, mu_min)
+        mu_bar = monotone_start(mu, mu_min)
     decreased = False
     while mu_bar > mu_min and barrier_error(st, feas, stat, mu_bar) <= 10.0 * mu_bar:
-        mu_bar = max(mu_min, min(0.2 * mu_bar, mu_bar**1.5))
+        mu_bar = monotone_decrease(mu_bar, mu_min)
         decreased = True
     target = mu_bar
-    sigma = target / mu if mu > 0 else 0.0
+    sigma = centring_of(target, mu)
     r_l = st.sl * st.zl - target
     r_u = st.su * st.zu - target
     r_s = st.s * st.nu - target if p else np.zeros(0)

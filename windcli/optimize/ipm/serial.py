@@ -92,6 +92,16 @@ from windcli.optimize.ipm.interface import DEFAULT_OPTIONS, IPMOptions, IPMResul
 from windcli.optimize.ipm.kkt_system import DenseKKTSystem, KKTSystem, as_csr, correct_inertia
 from windcli.optimize.ipm.mehrotra import Target, affine_rhs, mehrotra_target, monotone_target
 from windcli.optimize.ipm.restoration import FeasibilityProblem
+from windcli.optimize.ipm.rules import (
+    barrier_floor,
+    boosted,
+    boundary_fraction,
+    dual_safeguard,
+    infeasibility_limits,
+    monotone_restart,
+    relaxed_boost,
+    stalled,
+)
 from windcli.optimize.ipm.state import (
     Direction,
     Frame,
@@ -250,10 +260,10 @@ def _solve(
             run.delta_w_last = inertia.delta_w
         # floor: mu is not driven far below what the stopping test needs (mu at 1e-26 makes
         # Sigma = Z/S explode and the last steps fail) [WB06, mu_min]
-        mu_min = opt.mu_min_factor * opt.tol * (1.0 + me.xnorm) / max(run.fr.n_comp, 1)
+        mu_min = barrier_floor(me.xnorm, run.fr.n_comp, opt.mu_min_factor, opt.tol)
         tgt = _barrier_target(run, st, me, mu_min)
         d = newton_direction(run.fr, st, run.kkt, me.rd, tgt.r_l, tgt.r_u, tgt.r_s, tgt.r_bounded)
-        tau = min(max(opt.tau_min, 1.0 - me.mu), 1.0 - 1e-12)  # < 1: stay strictly interior
+        tau = boundary_fraction(me.mu, opt.tau_min)
         ap_max, ad_max = max_steps(run.fr, st, d, tau)
         ls, theta0 = _line_search(run, st, d, max(tgt.target, 0.0), tau, ap_max)
         stalled, can_restore = _stall_test(run, me.feas, theta0)
@@ -611,8 +621,7 @@ def _line_search(
     if theta0 is None:
         theta0 = infeasibility(run.fr.p, st.c, st.h, st.s)
     if run.theta_max is None:
-        run.theta_max = 1e4 * max(1.0, theta0)
-        run.theta_min = 1e-4 * max(1.0, theta0)
+        run.theta_max, run.theta_min = infeasibility_limits(theta0)
     ref = reference_point(run.fr, st, d, mu_t, run.theta_min, run.theta_max, theta0)
     opt = run.opt
     ls = filter_line_search(
@@ -647,23 +656,26 @@ def _stall_test(run: _Run, feas: float, theta0: float) -> tuple[bool, bool]:
         and restorations < opt.max_restorations
         and feas > opt.tol
     )
-    stalled = (
-        can_restore
-        and len(theta_log) > opt.stall_window
-        and feas > (opt.stall_feasibility if not restorations else opt.stall_feasibility_repeat)
-        and theta0 > 0.9 * theta_log[-1 - opt.stall_window]
-        and (
-            restorations > 0  # a restoration ran already: the stall alone is enough
-            or max(
-                float(np.max(np.abs(run.lam), initial=0.0)),
-                float(np.max(run.zl, initial=0.0)),
-                float(np.max(run.zu, initial=0.0)),
-                float(np.max(run.nu, initial=0.0)),
-            )
-            > opt.stall_multiplier
+    window = opt.stall_window
+    stall = stalled(
+        can_restore,
+        len(theta_log),
+        window,
+        feas,
+        opt.stall_feasibility if not restorations else opt.stall_feasibility_repeat,
+        theta0,
+        theta_log[-1 - window] if len(theta_log) > window else theta0,
+    ) and (
+        restorations > 0  # a restoration ran already: the stall alone is enough
+        or max(
+            float(np.max(np.abs(run.lam), initial=0.0)),
+            float(np.max(run.zl, initial=0.0)),
+            float(np.max(run.zu, initial=0.0)),
+            float(np.max(run.nu, initial=0.0)),
         )
+        > opt.stall_multiplier
     )
-    return stalled, can_restore
+    return stall, can_restore
 
 
 def _recover(
@@ -682,7 +694,7 @@ def _recover(
     opt = run.opt
     if not stalled and run.boosts < opt.max_boosts:
         run.boosts += 1
-        run.delta_w_boost = max(opt.delta_w_init, 100.0 * max(delta_w, run.delta_w_boost))
+        run.delta_w_boost = boosted(delta_w, run.delta_w_boost, opt.delta_w_init)
         return True
     if not stalled and not run.monotone:
         # Safeguard: the predictor-corrector's aggressive mu (complementarity far ahead of
@@ -690,7 +702,7 @@ def _recover(
         # step. Continue from this point in monotone mode with mu_bar at the size of the
         # remaining KKT error.
         run.monotone = True
-        run.mu_bar = max(me.mu, 0.1 * max(me.feas, me.stat), mu_min)
+        run.mu_bar = monotone_restart(me.mu, me.feas, me.stat, mu_min)
         run.filter_.clear()
         run.boosts = 0
         run.delta_w_boost = 0.0
@@ -744,8 +756,8 @@ def _restoration_phase(run: _Run, mu: float, mu_min: float, theta0: float) -> bo
         # next steps tiny)
         mu_f = max(res.stats.get("mu", mu), mu_min)
         k_s = opt.kappa_sigma
-        run.zl = np.clip(res.z_lower[:n][il], mu_f / (k_s * sl), k_s * mu_f / sl)
-        run.zu = np.clip(res.z_upper[:n][iu], mu_f / (k_s * su), k_s * mu_f / su)
+        run.zl = dual_safeguard(res.z_lower[:n][il], sl, mu_f, k_s)
+        run.zu = dual_safeguard(res.z_upper[:n][iu], su, mu_f, k_s)
         run.nu = np.full(p, opt.z_init)
         run.g, run.jc, run.jh = run.derivatives(x)
         run.lam = _least_squares_multipliers(run.kkt, run.wt, run.jc, run.g, run.zl, run.zu, il, iu)
@@ -796,7 +808,7 @@ def _take_step(
     dual step bound, then the bound duals kept near the primal ones [WB06, (16)]."""
     opt, fr = run.opt, run.fr
     p, il = fr.p, fr.il
-    run.delta_w_boost = 0.0 if run.delta_w_boost < 1e-12 else run.delta_w_boost / 10.0
+    run.delta_w_boost = relaxed_boost(run.delta_w_boost)
     run.boosts = 0
     if not ls.f_type:  # h-type step: remember where we were [WB06, (22)]
         run.filter_.augment(theta0, st.f)
@@ -824,13 +836,10 @@ def _take_step(
     gap_new = run.sl @ run.zl + run.su @ run.zu + (s @ run.nu if p else 0.0)
     mu_new = (float(gap_new) / fr.n_comp) if fr.n_comp else 0.0
     if mu_new > 0:
-        k_s = opt.kappa_sigma
-        # np.clip(a, lo, hi) is minimum(maximum(a, lo), hi); written out, without its
-        # dispatch layer (the same numbers)
-        zb = np.minimum(np.maximum(zb, mu_new / (k_s * sb)), k_s * mu_new / sb)
+        zb = dual_safeguard(zb, sb, mu_new, opt.kappa_sigma)
         run.zl, run.zu = zb[: il.size], zb[il.size :]
         if p:
-            run.nu = np.minimum(np.maximum(run.nu, mu_new / (k_s * s)), k_s * mu_new / s)
+            run.nu = dual_safeguard(run.nu, s, mu_new, opt.kappa_sigma)
     # the next Iterate's concatenations are these (no inequalities: s, nu are empty)
     run.joined = None if p else (run.sl, run.su, run.zl, run.zu, sb, zb)
     run.logs_at = (sb, ls.logs) if ls.slacks is not None else None  # sum of log(sb)
