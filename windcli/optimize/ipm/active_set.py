@@ -60,7 +60,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
@@ -164,198 +164,301 @@ def solve_active_set(
 ) -> ActiveSetOutcome:
     """The active-set phase from ``warm`` (module docstring), at most
     ``opt.warm_active_set_max_iter`` Newton steps. ``x0`` is where the scaling is computed, as
-    for the cold run (``problem.initial_point()`` by default)."""
-    t_start = time.perf_counter()
-    n, m, p = problem.n, problem.m_eq, problem.m_ineq
-    if p:
+    for the cold run (``problem.initial_point()`` by default).
+
+    A loop of named steps over the phase's state (:class:`_Phase`): the point moved onto the
+    held bounds; the active-set update there; the measures and the IPM's stopping test; the
+    Newton step with the active bounds held (with the inner updates on its linearisation)."""
+    if problem.m_ineq:
         return ActiveSetOutcome(None, 0, "general inequalities (m_ineq > 0) are not handled")
-    lo_b = np.asarray(problem.x_lower, dtype=float)
-    hi_b = np.asarray(problem.x_upper, dtype=float)
-    # the IPM's relaxed bounds (bound_relax, floating-point safety [WB06, sec. 3.5]): its slacks,
-    # and so its complementarity measure, are to these, and the cold run's active variables end
-    # on them; the active bounds are held there, so that warm and cold end at the same point
-    # (held at the unrelaxed bounds, the objectives differed by 1e-8 relative at tol 1e-12:
-    # z times the 1e-12 relaxation, on an objective of 7e-7 pu^2)
-    lo, hi = relaxed_bounds(lo_b, hi_b, opt.bound_relax)
-    has_l, has_u = np.isfinite(lo_b), np.isfinite(hi_b)
-    il, iu = np.flatnonzero(has_l), np.flatnonzero(has_u)
-
-    # the cold run's scaling, so that the phase stops at the cold run's test
-    if opt.scale:
-        x_cold = interior_point(
-            problem,
-            problem.initial_point() if x0 is None else x0,
-            opt.bound_push,
-            opt.bound_frac,
-        )
-        scaling = scaling_at(problem, x_cold)[0]
-    else:
-        scaling = Scaling.identity(m, p)
-    sf, dc = scaling.objective, scaling.eq
-
-    x = np.array(warm.x, dtype=float)
-    lam = np.asarray(warm.lam_eq, dtype=float) * sf / dc
-    at_lo, at_hi = guess_active(
-        x,
-        np.asarray(warm.z_lower, dtype=float) * sf,
-        np.asarray(warm.z_upper, dtype=float) * sf,
-        lo_b,
-        hi_b,
-    )
-    kkt: KKTSystem | DenseKKTSystem
-    if n + m <= opt.dense_threshold:  # the IPM's choice of factorisation
-        kkt = DenseKKTSystem(n, m, opt.delta_c, opt.refine_steps)
-    else:
-        kkt = KKTSystem(n, m, opt.delta_c, opt.refine_steps)
-    fr = Frame(n, m, 0, il, iu)
-    no_h = np.zeros(0)
-    no_rows = sp.csr_matrix((0, n))  # J_h: no inequalities
+    ph = _Phase.start(problem, opt, x0, warm, callback)
     budget = opt.warm_active_set_max_iter
-    history: list[IterationRecord] = []
-    it = 0
-    reason = ""
-    changes = 0
-    err_last = np.inf
-    diagonal = FREE_DIAGONAL  # on the free rows; INERTIA_DIAGONAL after a wrong inertia
-
-    def held_point() -> tuple[float, FloatArray, FloatArray, sp.csr_matrix, FloatArray]:
-        """x moved onto the held bounds; f, c, g, J_c there and grad L without the bound
-        multipliers (scaled)."""
-        x[at_lo] = lo[at_lo]
-        x[at_hi] = hi[at_hi]
-        f = sf * problem.objective(x)
-        c = dc * problem.eq_constraints(x)
-        g = sf * problem.gradient(x)
-        jc = _scale_rows(problem.eq_jacobian(x), dc)
-        return f, c, g, jc, g + rmatvec(jc, lam)
-
     while True:
-        f, c, g, jc, r = held_point()
-        if it > 0:
-            # ---- active-set update at the Newton point [HIK02]
-            drop_lo, drop_hi = at_lo & (r < 0.0), at_hi & (r > 0.0)
-            if drop_lo.any() or drop_hi.any():
-                # only the most negative multiplier leaves (dropping all at once, the
-                # semismooth Newton rule of [HIK02], freed several turbines' P at a time along
-                # the nearly flat valley of P splits and overshot: measured worse, docs/ipm.md)
-                wrong = np.where(drop_lo, -r, 0.0) + np.where(drop_hi, r, 0.0)
-                j = int(np.argmax(wrong))
-                drop_lo = np.zeros(n, dtype=bool)
-                drop_hi = np.zeros(n, dtype=bool)
-                (drop_lo if at_lo[j] else drop_hi)[j] = True
-            add_lo = has_l & ~at_lo & ~at_hi & (x < lo)
-            add_hi = has_u & ~at_lo & ~at_hi & (x > hi)
-            if add_lo.any() or add_hi.any():
-                # only the most violated bound (relative to the bound's size) joins: a full
-                # Newton step along the flat valley of P splits overshoots several turbines'
-                # bounds at once, and adding all of them pinned every P that carried the split
-                # (the error grew twentyfold, docs/ipm.md); the others come back inside or
-                # join at the next Newton points
-                with np.errstate(invalid="ignore"):
-                    v_lo = np.where(add_lo, (lo - x) / np.maximum(1.0, np.abs(lo)), 0.0)
-                    v_hi = np.where(add_hi, (x - hi) / np.maximum(1.0, np.abs(hi)), 0.0)
-                j = int(np.argmax(v_lo + v_hi))
-                one_lo, one_hi = bool(add_lo[j]), bool(add_hi[j])
-                add_lo = np.zeros(n, dtype=bool)
-                add_hi = np.zeros(n, dtype=bool)
-                add_lo[j], add_hi[j] = one_lo, one_hi
-            free_r = np.where(at_lo | at_hi, 0.0, r)
-            err = max(float(np.abs(c).max()) if m else 0.0, float(np.abs(free_r).max()))
-            if drop_lo.any() or drop_hi.any() or add_lo.any() or add_hi.any():
-                changes += 1
-                if changes > 1 and err > PROGRESS * err_last:
-                    # the active set keeps changing without the error falling: cycling or
-                    # wandering (seen at the steps after a 110 % request), give up
-                    reason = f"the active set changed again without progress ({changes} changes)"
-                    break
-                at_lo = (at_lo & ~drop_lo) | add_lo
-                at_hi = (at_hi & ~drop_hi) | add_hi
-                if add_lo.any() or add_hi.any():  # x moved onto the added bounds
-                    f, c, g, jc, r = held_point()
-            err_last = err
+        f, c, g, jc, r = ph.held_point()
+        if ph.it > 0:
+            point = _update_active_set(ph, (f, c, g, jc, r))
+            if point is None:
+                break
+            f, c, g, jc, r = point
         # bound multipliers of the active set from the stationarity rows; 0 elsewhere
-        zl = np.where(at_lo, r, 0.0)[il]
-        zu = np.where(at_hi, -r, 0.0)[iu]
-        st = Iterate(
-            x, no_h, x[il] - lo[il], hi[iu] - x[iu], lam, no_h, zl, zu, f, c, no_h, g, jc, no_rows
-        )
-        me = measures(fr, st)
-        if it > 0:
-            rec = IterationRecord(
-                iteration=it,
-                objective=f / sf,
-                primal_infeasibility=float(np.abs(c / dc).max()) if m else 0.0,
-                dual_infeasibility=float(np.abs(me.rd).max()) if n else 0.0,
-                complementarity=me.mu,
-                sigma=0.0,
-                alpha_primal=1.0,
-                alpha_dual=1.0,
-                delta_w=0.0,
-                backtracks=0,
-                phase=PHASE,
-            )
-            history.append(rec)
-            if callback is not None:
-                callback(rec)
+        zl = np.where(ph.at_lo, r, 0.0)[ph.fr.il]
+        zu = np.where(ph.at_hi, -r, 0.0)[ph.fr.iu]
+        st = ph.iterate(f, c, g, jc, zl, zu)
+        me = measures(ph.fr, st)
+        if ph.it > 0:
+            ph.record(f, c, me)
         if not (np.isfinite(me.feas) and np.isfinite(me.stat) and np.isfinite(me.comp)):
-            reason = "non-finite residuals"
+            ph.reason = "non-finite residuals"
             break
         inside = bool(np.all(st.sl >= 0.0) and np.all(st.su >= 0.0))
         signs = bool(np.all(zl >= 0.0) and np.all(zu >= 0.0))
         if me.feas <= opt.tol and me.stat <= opt.tol and me.comp <= opt.tol and inside and signs:
-            return ActiveSetOutcome(
-                _result(problem, x, f, c, lam, zl, zu, st, me, scaling, it, history, kkt, t_start),
-                it,
-                "",
-            )
-        if it >= budget:
-            reason = f"not converged in {budget} Newton steps ({changes} active-set changes)"
+            return ActiveSetOutcome(_result(ph, f, c, zl, zu, st, me), ph.it, "")
+        if ph.it >= budget:
+            ph.reason = f"not converged in {budget} Newton steps ({ph.changes} active-set changes)"
             break
-        it += 1
+        ph.it += 1
+        if not _newton_step(ph, jc, r, c):
+            break
+    return ActiveSetOutcome(None, ph.it, ph.reason)
 
-        # ---- Newton step on the equality-constrained KKT system, active bounds held
-        fixed = at_lo | at_hi
-        w = as_csr(problem.lagrangian_hessian(x, sf, dc * lam, no_h))
-        w_data = np.where(fixed[nnz_rows(w)] | fixed[w.indices], 0.0, w.data)
-        w_f = with_data(w, w_data)
-        j_f = with_data(jc, np.where(fixed[jc.indices], 0.0, jc.data))
-        # the identity in the fixed variables' rows, FREE_DIAGONAL in the others
-        sigma = np.where(fixed, 1.0, diagonal)
-        ok, n_pos, n_neg = kkt.factorise(w_f, j_f, sigma, 0.0)
-        if not (ok and n_pos == n and n_neg == m) and diagonal < INERTIA_DIAGONAL:
-            # a curvature at the level of FREE_DIAGONAL (INERTIA_DIAGONAL says where): one
-            # more factorisation with the larger diagonal, kept for the rest of the phase
-            diagonal = INERTIA_DIAGONAL
-            sigma = np.where(fixed, 1.0, diagonal)
-            ok, n_pos, n_neg = kkt.factorise(w_f, j_f, sigma, 0.0)
-        if not (ok and n_pos == n and n_neg == m):
-            # W + INERTIA_DIAGONAL is not positive definite on the free variables' null space
-            # of J (or J_F has lost rank): not near a strict local minimum with this active
-            # set. The IPM's inertia correction [WB06, Alg. IC] would regularise the step
-            # further, which then converges only linearly (measured: 10-40 steps instead of
-            # 2-4), so the fallback takes over at once
-            reason = "wrong inertia: the reduced Hessian is not positive definite"
-            break
-        if INNER_MAX:
-            step = _inner_active_set(
-                kkt, w, jc, r, c, x, lo, hi, has_l, has_u, at_lo, at_hi, diagonal
+
+@dataclass
+class _Phase:
+    """The state of one active-set phase (scaled as the cold IPM run would be)."""
+
+    problem: NonlinearProgram
+    opt: IPMOptions
+    callback: Callable[[IterationRecord], None] | None
+    t_start: float
+    #: the IPM's relaxed bounds (bound_relax, floating-point safety [WB06, sec. 3.5]): its
+    #: slacks, and so its complementarity measure, are to these, and the cold run's active
+    #: variables end on them; the active bounds are held there, so that warm and cold end at
+    #: the same point (held at the unrelaxed bounds, the objectives differed by 1e-8 relative
+    #: at tol 1e-12: z times the 1e-12 relaxation, on an objective of 7e-7 pu^2)
+    lo: FloatArray
+    hi: FloatArray
+    has_l: BoolArray
+    has_u: BoolArray
+    scaling: Scaling
+    x: FloatArray
+    lam: FloatArray
+    at_lo: BoolArray  #: the bounds held
+    at_hi: BoolArray
+    kkt: KKTSystem | DenseKKTSystem
+    fr: Frame
+    history: list[IterationRecord] = field(default_factory=list)
+    it: int = 0
+    reason: str = ""  #: why the phase was left (none when it converged)
+    changes: int = 0  #: active-set changes at the Newton points
+    err_last: float = np.inf
+    diagonal: float = FREE_DIAGONAL  #: on the free rows; INERTIA_DIAGONAL after a wrong inertia
+    no_rows: sp.csr_matrix | None = None  #: J_h: no inequalities
+
+    @classmethod
+    def start(
+        cls,
+        problem: NonlinearProgram,
+        opt: IPMOptions,
+        x0: FloatArray | None,
+        warm: WarmStart,
+        callback: Callable[[IterationRecord], None] | None,
+    ) -> _Phase:
+        """The warm point with the bounds it says are active, in the cold run's scaling (so
+        that the phase stops at the cold run's test)."""
+        t_start = time.perf_counter()
+        n, m = problem.n, problem.m_eq
+        lo_b = np.asarray(problem.x_lower, dtype=float)
+        hi_b = np.asarray(problem.x_upper, dtype=float)
+        lo, hi = relaxed_bounds(lo_b, hi_b, opt.bound_relax)
+        has_l, has_u = np.isfinite(lo_b), np.isfinite(hi_b)
+        if opt.scale:
+            x_cold = interior_point(
+                problem,
+                problem.initial_point() if x0 is None else x0,
+                opt.bound_push,
+                opt.bound_frac,
             )
-            if step is None:
-                reason = "non-finite Newton step"
-                break
-            dx, dlam, at_lo, at_hi = step
-            x = x + dx
-            lam = lam + dlam
-            continue
-        rhs_x = np.where(fixed, 0.0, -r)
-        sol = kkt.solve(np.concatenate([rhs_x, -c]))
-        if not np.all(np.isfinite(sol)):
-            reason = "non-finite Newton step"
-            break
-        dx = np.where(fixed, 0.0, sol[:n])
-        x = x + dx
-        lam = lam + sol[n:]
-    return ActiveSetOutcome(None, it, reason)
+            scaling = scaling_at(problem, x_cold)[0]
+        else:
+            scaling = Scaling.identity(m, 0)
+        sf, dc = scaling.objective, scaling.eq
+        x = np.array(warm.x, dtype=float)
+        lam = np.asarray(warm.lam_eq, dtype=float) * sf / dc
+        at_lo, at_hi = guess_active(
+            x,
+            np.asarray(warm.z_lower, dtype=float) * sf,
+            np.asarray(warm.z_upper, dtype=float) * sf,
+            lo_b,
+            hi_b,
+        )
+        kkt: KKTSystem | DenseKKTSystem
+        if n + m <= opt.dense_threshold:  # the IPM's choice of factorisation
+            kkt = DenseKKTSystem(n, m, opt.delta_c, opt.refine_steps)
+        else:
+            kkt = KKTSystem(n, m, opt.delta_c, opt.refine_steps)
+        fr = Frame(n, m, 0, np.flatnonzero(has_l), np.flatnonzero(has_u))
+        ph = cls(
+            problem, opt, callback, t_start, lo, hi, has_l, has_u, scaling, x, lam, at_lo,
+            at_hi, kkt, fr,
+        )  # fmt: skip
+        ph.no_rows = sp.csr_matrix((0, n))
+        return ph
+
+    def held_point(self) -> tuple[float, FloatArray, FloatArray, sp.csr_matrix, FloatArray]:
+        """x moved onto the held bounds; f, c, g, J_c there and grad L without the bound
+        multipliers (scaled)."""
+        x, problem, at_lo, at_hi = self.x, self.problem, self.at_lo, self.at_hi
+        sf, dc = self.scaling.objective, self.scaling.eq
+        x[at_lo] = self.lo[at_lo]
+        x[at_hi] = self.hi[at_hi]
+        f = sf * problem.objective(x)
+        c = dc * problem.eq_constraints(x)
+        g = sf * problem.gradient(x)
+        jc = _scale_rows(problem.eq_jacobian(x), dc)
+        return f, c, g, jc, g + rmatvec(jc, self.lam)
+
+    def iterate(
+        self,
+        f: float,
+        c: FloatArray,
+        g: FloatArray,
+        jc: sp.csr_matrix,
+        zl: FloatArray,
+        zu: FloatArray,
+    ) -> Iterate:
+        x, il, iu = self.x, self.fr.il, self.fr.iu
+        return Iterate(
+            x, _NO_H, x[il] - self.lo[il], self.hi[iu] - x[iu], self.lam, _NO_H, zl, zu, f, c,
+            _NO_H, g, jc, self.no_rows,
+        )  # fmt: skip
+
+    def record(self, f: float, c: FloatArray, me: Measures) -> None:
+        """The Newton step's row of the history, handed to the callback."""
+        n, m = self.fr.n, self.fr.m
+        rec = IterationRecord(
+            iteration=self.it,
+            objective=f / self.scaling.objective,
+            primal_infeasibility=float(np.abs(c / self.scaling.eq).max()) if m else 0.0,
+            dual_infeasibility=float(np.abs(me.rd).max()) if n else 0.0,
+            complementarity=me.mu,
+            sigma=0.0,
+            alpha_primal=1.0,
+            alpha_dual=1.0,
+            delta_w=0.0,
+            backtracks=0,
+            phase=PHASE,
+        )
+        self.history.append(rec)
+        if self.callback is not None:
+            self.callback(rec)
+
+
+_NO_H = np.zeros(0)  # h, s and nu: no inequalities (never written to)
+
+
+def _set_change(
+    r: FloatArray,
+    x: FloatArray,
+    lo: FloatArray,
+    hi: FloatArray,
+    has_l: BoolArray,
+    has_u: BoolArray,
+    at_lo: BoolArray,
+    at_hi: BoolArray,
+) -> tuple[int, int, bool, bool]:
+    """One change of the held set at (x, r) [HIK02], the rule of the Newton points and of the
+    inner updates: (j_drop, j_add, add_lo, add_hi), -1 where there is none.
+
+    * only the most negative multiplier leaves (dropping all at once, the semismooth Newton
+      rule of [HIK02], freed several turbines' P at a time along the nearly flat valley of P
+      splits and overshot: measured worse, docs/ipm.md);
+    * only the most violated bound (relative to the bound's size) joins: a full Newton step
+      along the flat valley of P splits overshoots several turbines' bounds at once, and adding
+      all of them pinned every P that carried the split (the error grew twentyfold,
+      docs/ipm.md); the others come back inside or join at the next points.
+    """
+    drop_lo, drop_hi = at_lo & (r < 0.0), at_hi & (r > 0.0)
+    j_drop = -1
+    if drop_lo.any() or drop_hi.any():
+        wrong = np.where(drop_lo, -r, 0.0) + np.where(drop_hi, r, 0.0)
+        j_drop = int(np.argmax(wrong))
+    free = ~at_lo & ~at_hi
+    add_lo = has_l & free & (x < lo)
+    add_hi = has_u & free & (x > hi)
+    if not (add_lo.any() or add_hi.any()):
+        return j_drop, -1, False, False
+    with np.errstate(invalid="ignore"):
+        v_lo = np.where(add_lo, (lo - x) / np.maximum(1.0, np.abs(lo)), 0.0)
+        v_hi = np.where(add_hi, (x - hi) / np.maximum(1.0, np.abs(hi)), 0.0)
+    j_add = int(np.argmax(v_lo + v_hi))
+    return j_drop, j_add, bool(add_lo[j_add]), bool(add_hi[j_add])
+
+
+def _update_active_set(
+    ph: _Phase, point: tuple[float, FloatArray, FloatArray, sp.csr_matrix, FloatArray]
+) -> tuple[float, FloatArray, FloatArray, sp.csr_matrix, FloatArray] | None:
+    """The active-set update at the Newton point [HIK02] (:func:`_set_change`), and the point
+    again where x moved onto an added bound. None: the set keeps changing without the error
+    falling (cycling or wandering, seen at the steps after a 110 % request): the phase gives
+    up."""
+    _, c, _, _, r = point
+    at_lo, at_hi = ph.at_lo, ph.at_hi
+    j_drop, j_add, add_lo, add_hi = _set_change(
+        r, ph.x, ph.lo, ph.hi, ph.has_l, ph.has_u, at_lo, at_hi
+    )
+    free_r = np.where(at_lo | at_hi, 0.0, r)
+    err = max(float(np.abs(c).max()) if ph.fr.m else 0.0, float(np.abs(free_r).max()))
+    if j_drop >= 0 or add_lo or add_hi:
+        ph.changes += 1
+        if ph.changes > 1 and err > PROGRESS * ph.err_last:
+            ph.reason = f"the active set changed again without progress ({ph.changes} changes)"
+            return None
+        at_lo, at_hi = at_lo.copy(), at_hi.copy()
+        if j_drop >= 0:
+            if at_lo[j_drop]:
+                at_lo[j_drop] = False
+            else:
+                at_hi[j_drop] = False
+        if add_lo or add_hi:
+            at_lo[j_add] |= add_lo
+            at_hi[j_add] |= add_hi
+        ph.at_lo, ph.at_hi = at_lo, at_hi
+        if add_lo or add_hi:  # x moved onto the added bounds
+            point = ph.held_point()
+    ph.err_last = err
+    return point
+
+
+def _newton_step(ph: _Phase, jc: sp.csr_matrix, r: FloatArray, c: FloatArray) -> bool:
+    """The Newton step on the equality-constrained KKT system with the active bounds held,
+    with the inner updates of the set on its linearisation (:func:`_inner_active_set`).
+    False: no step (wrong inertia or a non-finite step; ``ph.reason`` says which)."""
+    problem, n, m = ph.problem, ph.fr.n, ph.fr.m
+    sf, dc = ph.scaling.objective, ph.scaling.eq
+    fixed = ph.at_lo | ph.at_hi
+    w = as_csr(problem.lagrangian_hessian(ph.x, sf, dc * ph.lam, _NO_H))
+    w_data = np.where(fixed[nnz_rows(w)] | fixed[w.indices], 0.0, w.data)
+    w_f = with_data(w, w_data)
+    j_f = with_data(jc, np.where(fixed[jc.indices], 0.0, jc.data))
+    # the identity in the fixed variables' rows, FREE_DIAGONAL in the others
+    sigma = np.where(fixed, 1.0, ph.diagonal)
+    ok, n_pos, n_neg = ph.kkt.factorise(w_f, j_f, sigma, 0.0)
+    if not (ok and n_pos == n and n_neg == m) and ph.diagonal < INERTIA_DIAGONAL:
+        # a curvature at the level of FREE_DIAGONAL (INERTIA_DIAGONAL says where): one more
+        # factorisation with the larger diagonal, kept for the rest of the phase
+        ph.diagonal = INERTIA_DIAGONAL
+        sigma = np.where(fixed, 1.0, ph.diagonal)
+        ok, n_pos, n_neg = ph.kkt.factorise(w_f, j_f, sigma, 0.0)
+    if not (ok and n_pos == n and n_neg == m):
+        # W + INERTIA_DIAGONAL is not positive definite on the free variables' null space of
+        # J (or J_F has lost rank): not near a strict local minimum with this active set. The
+        # IPM's inertia correction [WB06, Alg. IC] would regularise the step further, which
+        # then converges only linearly (measured: 10-40 steps instead of 2-4), so the
+        # fallback takes over at once
+        ph.reason = "wrong inertia: the reduced Hessian is not positive definite"
+        return False
+    if INNER_MAX:
+        step = _inner_active_set(
+            ph.kkt, w, jc, r, c, ph.x, ph.lo, ph.hi, ph.has_l, ph.has_u, ph.at_lo, ph.at_hi,
+            ph.diagonal,
+        )  # fmt: skip
+        if step is None:
+            ph.reason = "non-finite Newton step"
+            return False
+        dx, dlam, ph.at_lo, ph.at_hi = step
+        ph.x = ph.x + dx
+        ph.lam = ph.lam + dlam
+        return True
+    rhs_x = np.where(fixed, 0.0, -r)
+    sol = ph.kkt.solve(np.concatenate([rhs_x, -c]))
+    if not np.all(np.isfinite(sol)):
+        ph.reason = "non-finite Newton step"
+        return False
+    dx = np.where(fixed, 0.0, sol[:n])
+    ph.x = ph.x + dx
+    ph.lam = ph.lam + sol[n:]
+    return True
 
 
 #: most active-set changes tried within one Newton step on its linearisation (0: none, the
@@ -381,6 +484,69 @@ def _column_solve(kkt: KKTSystem | DenseKKTSystem, rhs: FloatArray) -> FloatArra
         return kkt.solve(rhs)
     finally:
         kkt.refine_steps = steps
+
+
+class _Columns:
+    """Per variable j, computed when j first changes, column slot[j] of: G0, the KKT matrix's
+    column j with j free and the others held as in K0 (for j free in K0, K0's own column);
+    WC, W[:, j]; Y, K0^-1 e_j; V, K0^-1 G0_j (for j held in K0)."""
+
+    def __init__(
+        self,
+        kkt: KKTSystem | DenseKKTSystem,
+        w: sp.csr_matrix,
+        jc: sp.csr_matrix,
+        fixed0: BoolArray,
+        diagonal: float,
+    ) -> None:
+        n, m = jc.shape[1], jc.shape[0]
+        self.n, self.size = n, n + m
+        self.kkt, self.w, self.jc, self.fixed0, self.diagonal = kkt, w, jc, fixed0, diagonal
+        self.slot = np.full(n, -1, dtype=np.intp)
+        self.cap = 16
+        self.g0, self.wc, self.yu, self.vf = (
+            np.zeros((self.size, self.cap)),
+            np.zeros((n, self.cap)),
+            np.zeros((self.size, self.cap)),
+            np.zeros((self.size, self.cap)),
+        )
+        self.used = 0
+        self._csc: list[sp.csc_matrix] = []  # W and J_c by columns, built at the first change
+
+    def slots(self, idx: npt.NDArray[np.intp]) -> npt.NDArray[np.intp]:
+        """The slots of the variables ``idx``, computed where they are not yet."""
+        n, size, fixed0, slot = self.n, self.size, self.fixed0, self.slot
+        for j in idx[slot[idx] < 0]:
+            j = int(j)
+            if not self._csc:
+                self._csc.extend((self.w.tocsc(), self.jc.tocsc()))
+            w_csc, j_csc = self._csc
+            if self.used == self.cap:
+                self.cap *= 2
+                self.g0, self.wc, self.yu, self.vf = (
+                    np.hstack([a, np.zeros_like(a)]) for a in (self.g0, self.wc, self.yu, self.vf)
+                )
+            used = self.used
+            v = np.zeros(size)
+            lo_w, hi_w = w_csc.indptr[j], w_csc.indptr[j + 1]
+            v[w_csc.indices[lo_w:hi_w]] = w_csc.data[lo_w:hi_w]
+            self.wc[:, used] = v[:n]
+            w_jj = v[j]
+            v[:n][fixed0] = 0.0
+            v[j] = w_jj + self.diagonal
+            lo_j, hi_j = j_csc.indptr[j], j_csc.indptr[j + 1]
+            v[n + j_csc.indices[lo_j:hi_j]] = j_csc.data[lo_j:hi_j]
+            self.g0[:, used] = v
+            e = np.zeros(size)
+            e[j] = 1.0
+            if fixed0[j]:  # K0's column j is e_j (a held variable's row and column): K0^-1 e_j
+                self.yu[:, used] = e
+                self.vf[:, used] = _column_solve(self.kkt, v)
+            else:
+                self.yu[:, used] = _column_solve(self.kkt, e)
+            slot[j] = used
+            self.used += 1
+        return slot[idx]
 
 
 def _inner_active_set(
@@ -412,55 +578,9 @@ def _inner_active_set(
     negative multiplier dropped, one of each), until none applies, a set repeats, the inertia
     is wrong or INNER_MAX changes; the last step with the right inertia is returned with its
     set (None: no finite step)."""
-    n, m = x.size, c.size
-    size = n + m
+    n = x.size
     fixed0 = at_lo | at_hi
-    # per variable j, computed when j first changes, as column slot[j] of: G0, the KKT
-    # matrix's column j with j free and the others held as in K0 (for j free in K0, K0's own
-    # column); WC, W[:, j]; Y, K0^-1 e_j; V, K0^-1 G0_j (for j held in K0)
-    slot = np.full(n, -1, dtype=np.intp)
-    cap = 16
-    g0, wc, yu, vf = (
-        np.zeros((size, cap)),
-        np.zeros((n, cap)),
-        np.zeros((size, cap)),
-        np.zeros((size, cap)),
-    )
-    used = 0
-
-    csc: list[sp.csc_matrix] = []  # W and J_c by columns, built at the first change
-
-    def cache(idx: npt.NDArray[np.intp]) -> npt.NDArray[np.intp]:
-        nonlocal g0, wc, yu, vf, used, cap
-        for j in idx[slot[idx] < 0]:
-            j = int(j)
-            if not csc:
-                csc.extend((w.tocsc(), jc.tocsc()))
-            w_csc, j_csc = csc
-            if used == cap:
-                cap *= 2
-                g0, wc, yu, vf = (np.hstack([a, np.zeros_like(a)]) for a in (g0, wc, yu, vf))
-            v = np.zeros(size)
-            lo_w, hi_w = w_csc.indptr[j], w_csc.indptr[j + 1]
-            v[w_csc.indices[lo_w:hi_w]] = w_csc.data[lo_w:hi_w]
-            wc[:, used] = v[:n]
-            w_jj = v[j]
-            v[:n][fixed0] = 0.0
-            v[j] = w_jj + diagonal
-            lo_j, hi_j = j_csc.indptr[j], j_csc.indptr[j + 1]
-            v[n + j_csc.indices[lo_j:hi_j]] = j_csc.data[lo_j:hi_j]
-            g0[:, used] = v
-            e = np.zeros(size)
-            e[j] = 1.0
-            if fixed0[j]:  # K0's column j is e_j (a held variable's row and column): K0^-1 e_j
-                yu[:, used] = e
-                vf[:, used] = _column_solve(kkt, v)
-            else:
-                yu[:, used] = _column_solve(kkt, e)
-            slot[j] = used
-            used += 1
-        return slot[idx]
-
+    cols = _Columns(kkt, w, jc, fixed0, diagonal)
     rhs0 = np.concatenate([np.where(fixed0, 0.0, -r), -c])
     y0 = kkt.solve(rhs0)
     seen: set[bytes] = set()
@@ -475,88 +595,95 @@ def _inner_active_set(
         # the step of the held variables onto their bounds (0 for those held in K0: x is there)
         delta = np.where(cur_lo, lo - x, 0.0) + np.where(cur_hi, hi - x, 0.0)
         changed = np.flatnonzero(fixed != fixed0)
-        src = np.flatnonzero(delta)  # newly held, or held on the other bound
-        rows = np.union1d(changed, src)
-        s_rows = cache(rows)
-        y_rows = yu[:, s_rows]
-        if rows.size:
-            # K0^-1 of this set's right-hand side from y0: it differs from rhs0 by -delta_j
-            # G0_j for each moved j (K0^-1 G0_j = e_j where j is free in K0) and in the rows
-            s_src = slot[src]
-            d_src = delta[src]
-            w_delta = wc[np.ix_(rows, s_src)] @ d_src  # (W delta)[rows]
-            rhs_rows = np.where(fixed[rows], delta[rows], -r[rows] - w_delta)
-            beta = rhs_rows - (rhs0[rows] - g0[np.ix_(rows, s_src)] @ d_src)
-            y = y0 + y_rows @ beta
-            held0 = fixed0[src]
-            if held0.any():
-                y -= vf[:, s_src[held0]] @ d_src[held0]
-            y[src[~held0]] -= d_src[~held0]
-        else:
-            y = y0
-        if changed.size == 0:
-            sol = y
-        else:
-            k = changed.size
-            s_t = slot[changed]
-            y_t = yu[:, s_t]
-            freed = fixed0[changed]
-            g_t = g0[:, s_t]
-            # B: newly held j, e_j - K0[:, j] (K0^-1 of it: K0^-1 e_j - e_j); freed j, G0_j
-            # with the rows T as held now, less e_j
-            coeff = np.where(freed[:, None], 1.0, -1.0) * wc[np.ix_(changed, s_t)]  # W[T, T]
-            np.fill_diagonal(coeff, 0.0)
-            coeff[:, ~freed] = 0.0
-            b = np.where(freed, g_t, -g_t)
-            b[changed, np.arange(k)] += np.where(freed, -1.0, 1.0)
-            b[changed] += coeff
-            kb = y_t.copy()  # K0^-1 B
-            kb[changed[~freed], np.flatnonzero(~freed)] -= 1.0
-            if freed.any():
-                kb[:, freed] = vf[:, s_t[freed]] - y_t[:, freed] + y_t @ coeff[:, freed]
-            bt_y = b.T @ np.column_stack([y_t, kb, y])
-            mm = np.empty((2 * k, 2 * k))
-            mm[:k, :k] = y_t[changed]
-            mm[:k, k:] = kb[changed]
-            mm[k:, :k] = bt_y[:, :k]
-            mm[k:, k:] = b[changed] + bt_y[:, k : 2 * k]
-            mm[:k, k:] += np.eye(k)
-            mm[k:, :k] += np.eye(k)
-            mm = 0.5 * (mm + mm.T)
-            ldu, ipiv, info = _SYTRF(mm, 1)  # Bunch-Kaufman, as DenseKKTSystem
-            ok, n_pos, n_neg = DenseKKTSystem._inertia(ldu, ipiv) if info == 0 else (0, 0, 0)
-            if not (ok and n_pos == k and n_neg == k):
-                break  # the updated set's reduced Hessian is not positive definite
-            ut_y = np.concatenate([y[changed], bt_y[:, 2 * k]])
-            coef = _SYTRS(ldu, ipiv, ut_y, 1)[0]
-            sol = y - y_t @ coef[:k] - kb @ coef[k:]
-        if not np.all(np.isfinite(sol)):
+        y = _moved_rhs_solution(cols, y0, rhs0, r, fixed, delta, changed)
+        sol = y if changed.size == 0 else _woodbury(cols, y, changed)
+        if sol is None or not np.all(np.isfinite(sol)):
             break
         dx = np.where(fixed, delta, sol[:n])
         dlam = sol[n:]
         best = (dx, dlam, cur_lo.copy(), cur_hi.copy())
         # the rules of the outer loop on the linearised point
         r_lin = r + w @ dx + rmatvec(jc, dlam)
-        xn = x + dx
-        drop_lo, drop_hi = cur_lo & (r_lin < 0.0), cur_hi & (r_lin > 0.0)
-        add_lo = has_l & ~fixed & (xn < lo)
-        add_hi = has_u & ~fixed & (xn > hi)
-        change = False
-        if drop_lo.any() or drop_hi.any():
-            wrong = np.where(drop_lo, -r_lin, 0.0) + np.where(drop_hi, r_lin, 0.0)
-            j = int(np.argmax(wrong))
-            cur_lo[j] = cur_hi[j] = False
-            change = True
-        if add_lo.any() or add_hi.any():
-            with np.errstate(invalid="ignore"):
-                v_lo = np.where(add_lo, (lo - xn) / np.maximum(1.0, np.abs(lo)), 0.0)
-                v_hi = np.where(add_hi, (xn - hi) / np.maximum(1.0, np.abs(hi)), 0.0)
-            j = int(np.argmax(v_lo + v_hi))
-            cur_lo[j], cur_hi[j] = bool(add_lo[j]), bool(add_hi[j])
-            change = True
-        if not change:
+        j_drop, j_add, add_lo, add_hi = _set_change(
+            r_lin, x + dx, lo, hi, has_l, has_u, cur_lo, cur_hi
+        )
+        if j_drop >= 0:
+            cur_lo[j_drop] = cur_hi[j_drop] = False
+        if j_add >= 0:
+            cur_lo[j_add], cur_hi[j_add] = add_lo, add_hi
+        if j_drop < 0 and j_add < 0:
             break
     return best
+
+
+def _moved_rhs_solution(
+    cols: _Columns,
+    y0: FloatArray,
+    rhs0: FloatArray,
+    r: FloatArray,
+    fixed: BoolArray,
+    delta: FloatArray,
+    changed: npt.NDArray[np.intp],
+) -> FloatArray:
+    """K0^-1 of the right-hand side of the held set ``fixed``, from y0 = K0^-1 rhs0: it
+    differs from rhs0 by -delta_j G0_j for each moved j (K0^-1 G0_j = e_j where j is free in
+    K0) and in the rows of the changed and moved variables."""
+    src = np.flatnonzero(delta)  # newly held, or held on the other bound
+    rows = np.union1d(changed, src)
+    s_rows = cols.slots(rows)
+    if not rows.size:
+        return y0
+    y_rows = cols.yu[:, s_rows]
+    s_src = cols.slot[src]
+    d_src = delta[src]
+    w_delta = cols.wc[np.ix_(rows, s_src)] @ d_src  # (W delta)[rows]
+    rhs_rows = np.where(fixed[rows], delta[rows], -r[rows] - w_delta)
+    beta = rhs_rows - (rhs0[rows] - cols.g0[np.ix_(rows, s_src)] @ d_src)
+    y = y0 + y_rows @ beta
+    held0 = cols.fixed0[src]
+    if held0.any():
+        y -= cols.vf[:, s_src[held0]] @ d_src[held0]
+    y[src[~held0]] -= d_src[~held0]
+    return y
+
+
+def _woodbury(cols: _Columns, y: FloatArray, changed: npt.NDArray[np.intp]) -> FloatArray | None:
+    """The solution of the changed set's KKT system from y = K0^-1 rhs by the
+    Sherman-Morrison-Woodbury formula (:func:`_inner_active_set`); None where its inertia
+    (Haynsworth's) says the updated set's reduced Hessian is not positive definite."""
+    k = changed.size
+    s_t = cols.slot[changed]
+    y_t = cols.yu[:, s_t]
+    freed = cols.fixed0[changed]
+    g_t = cols.g0[:, s_t]
+    # B: newly held j, e_j - K0[:, j] (K0^-1 of it: K0^-1 e_j - e_j); freed j, G0_j with the
+    # rows T as held now, less e_j
+    coeff = np.where(freed[:, None], 1.0, -1.0) * cols.wc[np.ix_(changed, s_t)]  # W[T, T]
+    np.fill_diagonal(coeff, 0.0)
+    coeff[:, ~freed] = 0.0
+    b = np.where(freed, g_t, -g_t)
+    b[changed, np.arange(k)] += np.where(freed, -1.0, 1.0)
+    b[changed] += coeff
+    kb = y_t.copy()  # K0^-1 B
+    kb[changed[~freed], np.flatnonzero(~freed)] -= 1.0
+    if freed.any():
+        kb[:, freed] = cols.vf[:, s_t[freed]] - y_t[:, freed] + y_t @ coeff[:, freed]
+    bt_y = b.T @ np.column_stack([y_t, kb, y])
+    mm = np.empty((2 * k, 2 * k))
+    mm[:k, :k] = y_t[changed]
+    mm[:k, k:] = kb[changed]
+    mm[k:, :k] = bt_y[:, :k]
+    mm[k:, k:] = b[changed] + bt_y[:, k : 2 * k]
+    mm[:k, k:] += np.eye(k)
+    mm[k:, :k] += np.eye(k)
+    mm = 0.5 * (mm + mm.T)
+    ldu, ipiv, info = _SYTRF(mm, 1)  # Bunch-Kaufman, as DenseKKTSystem
+    ok, n_pos, n_neg = DenseKKTSystem._inertia(ldu, ipiv) if info == 0 else (0, 0, 0)
+    if not (ok and n_pos == k and n_neg == k):
+        return None
+    ut_y = np.concatenate([y[changed], bt_y[:, 2 * k]])
+    coef = _SYTRS(ldu, ipiv, ut_y, 1)[0]
+    return np.asarray(y - y_t @ coef[:k] - kb @ coef[k:])
 
 
 def _scale_rows(a: sp.spmatrix, scale: FloatArray) -> sp.csr_matrix:
@@ -566,25 +693,18 @@ def _scale_rows(a: sp.spmatrix, scale: FloatArray) -> sp.csr_matrix:
 
 
 def _result(
-    problem: NonlinearProgram,
-    x: FloatArray,
+    ph: _Phase,
     f: float,
     c: FloatArray,
-    lam: FloatArray,
     zl: FloatArray,
     zu: FloatArray,
     st: Iterate,
     me: Measures,
-    scaling: Scaling,
-    iterations: int,
-    history: list[IterationRecord],
-    kkt: KKTSystem | DenseKKTSystem,
-    t_start: float,
 ) -> IPMResult:
     """The accepted point as an :class:`~windcli.optimize.ipm.interface.IPMResult`, unscaled as
     the IPM unscales its own (multipliers in the sign convention of :mod:`windcli.optimize.nlp`)."""
-    n = problem.n
-    sf, dc = scaling.objective, scaling.eq
+    problem, x, lam, n = ph.problem, ph.x, ph.lam, ph.fr.n
+    sf, dc = ph.scaling.objective, ph.scaling.eq
     il, iu = (
         np.flatnonzero(np.isfinite(problem.x_lower)),
         np.flatnonzero(np.isfinite(problem.x_upper)),
@@ -613,13 +733,13 @@ def _result(
         lam_ineq=np.zeros(0),
         z_lower=zl_full,
         z_upper=zu_full,
-        iterations=iterations,
+        iterations=ph.it,
         residuals=residuals,
-        history=tuple(history),
-        solve_time_s=time.perf_counter() - t_start,
+        history=tuple(ph.history),
+        solve_time_s=time.perf_counter() - ph.t_start,
         objective_scale=sf,
         stats={
-            "factorisations": float(kkt.factorisations),
+            "factorisations": float(ph.kkt.factorisations),
             "restorations": 0.0,
             "mu": float(me.mu),
         },
