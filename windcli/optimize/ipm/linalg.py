@@ -253,6 +253,44 @@ def _groups(sorted_keys: IntArray) -> tuple[IntArray, IntArray]:
     return sorted_keys[starts], starts.astype(np.int64)
 
 
+_SolvePlan = list[tuple[IntArray, IntArray, IntArray, IntArray]]
+
+
+def _elimination_tree(lr: IntArray, lc: IntArray, size: int) -> tuple[list[list[int]], IntArray]:
+    """The rows of each column of L (the fill of the lower triangle's triplets lr >= lc) and
+    each column's level in the elimination tree (leaves 0; a parent above its children)."""
+    a_cols: list[set[int]] = [set() for _ in range(size)]
+    for i, j in zip(lr.tolist(), lc.tolist(), strict=True):
+        if i > j:
+            a_cols[j].add(i)
+    children: list[list[int]] = [[] for _ in range(size)]
+    l_cols: list[list[int]] = []
+    for j in range(size):
+        st_ = set(a_cols[j])
+        for ch in children[j]:
+            st_.update(i for i in l_cols[ch] if i > j)
+        col = sorted(st_)
+        l_cols.append(col)
+        if col:
+            children[col[0]].append(j)
+    level = np.zeros(size, dtype=np.int64)
+    for j in range(size):
+        for ch in children[j]:
+            level[j] = max(level[j], level[ch] + 1)
+    return l_cols, level
+
+
+def _slots(l_cols: list[list[int]], size: int) -> tuple[dict[tuple[int, int], int], int]:
+    """The value slot of each entry L_ij (after the size slots of D) and the number of slots."""
+    slot: dict[tuple[int, int], int] = {}
+    e = size
+    for j in range(size):
+        for i in l_cols[j]:
+            slot[(i, j)] = e
+            e += 1
+    return slot, e
+
+
 #: BatchLDL's structure per pattern (BatchLDL.__init__), and the attributes it consists of
 _LDL_STRUCTURES: dict[tuple[object, ...], dict[str, Any]] = {}
 _LDL_STRUCTURE_ATTRS = (
@@ -390,34 +428,15 @@ class BatchLDL:
         )
 
     def _symbolic(self, pr: IntArray, pc: IntArray) -> None:
+        """The symbolic factorisation of K's pattern in its fill-reducing order (triplet rows
+        ``pr``, columns ``pc``): the fill of L and the elimination tree, the slots of D and L,
+        the numeric factorisation's and the solves' plans level by level of the tree, and the
+        solves' level order."""
         size = self.size
         lower = pr >= pc
         lr, lc = pr[lower], pc[lower]
-        a_cols: list[set[int]] = [set() for _ in range(size)]
-        for i, j in zip(lr.tolist(), lc.tolist(), strict=True):
-            if i > j:
-                a_cols[j].add(i)
-        children: list[list[int]] = [[] for _ in range(size)]
-        l_cols: list[list[int]] = []
-        for j in range(size):
-            st_ = set(a_cols[j])
-            for ch in children[j]:
-                st_.update(i for i in l_cols[ch] if i > j)
-            col = sorted(st_)
-            l_cols.append(col)
-            if col:
-                children[col[0]].append(j)
-        level = np.zeros(size, dtype=np.int64)
-        for j in range(size):
-            for ch in children[j]:
-                level[j] = max(level[j], level[ch] + 1)
-        slot: dict[tuple[int, int], int] = {}
-        e = size
-        for j in range(size):
-            for i in l_cols[j]:
-                slot[(i, j)] = e
-                e += 1
-        self.n_slots = e
+        l_cols, level = _elimination_tree(lr, lc, size)
+        slot, self.n_slots = _slots(l_cols, size)
         # initial values: the lower triangle's triplets summed into D and L slots
         tgt = np.array(
             [j if i == j else slot[(i, j)] for i, j in zip(lr.tolist(), lc.tolist(), strict=True)],
@@ -427,6 +446,15 @@ class BatchLDL:
         self._init = sp.csr_matrix(
             (np.ones(trip.size), (tgt, trip)), shape=(self.n_slots + 1, self.n_triplets)
         )  # the last slot stays zero: the padding of the solves' gathers
+        fwd, bwd = self._level_plans(l_cols, level, slot)
+        self._solve_order(l_cols, level, fwd, bwd)
+
+    def _level_plans(
+        self, l_cols: list[list[int]], level: IntArray, slot: dict[tuple[int, int], int]
+    ) -> tuple[_SolvePlan, _SolvePlan]:
+        """The numeric factorisation's updates per level of the elimination tree (set as
+        ``_levels``) and the forward and backward solves' entries per level (returned)."""
+        size = self.size
         # rows of L: for each j, the columns k < j with L_jk != 0
         l_rows: list[list[int]] = [[] for _ in range(size)]
         for k, col in enumerate(l_cols):
@@ -489,6 +517,13 @@ class BatchLDL:
             o = np.argsort(bk, kind="stable")
             bu, bstarts = _groups(bk[o])
             bwd.append((bs[o], bj[o], bu, bstarts))
+        return fwd, bwd
+
+    def _solve_order(
+        self, l_cols: list[list[int]], level: IntArray, fwd: _SolvePlan, bwd: _SolvePlan
+    ) -> None:
+        """The solves' plans in level order (below), and the permutations to and from it."""
+        size = self.size
         # The solves run in "level order": the columns renumbered level by level (children
         # before parents, so a topological order of the tree), the roots last in each level.
         # Then the rows a level updates are one contiguous range (a slice, no gather or
