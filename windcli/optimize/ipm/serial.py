@@ -433,32 +433,26 @@ def _start(
         kkt = KKTSystem(n, m, opt.delta_c, opt.refine_steps)
     fr = Frame(n, m, p, il, iu)
     run = _Run(
-        problem=problem,
-        opt=opt,
-        callback=callback,
-        stop=stop,
-        phase=phase,
-        t_start=t_start,
-        lo=lo,
-        hi=hi,
-        obj_scale=scaling.objective,
-        c_scale=scaling.eq,
-        h_scale=scaling.ineq,
-        fr=fr,
-        kkt=kkt,
-        x=x,
-        s=_NO_H,
-        sl=_NO_H,
-        su=_NO_H,
-        lam=_NO_H,
-        nu=_NO_H,
-        zl=_NO_H,
-        zu=_NO_H,
-        f=0.0,
-        c=_NO_H,
-        h=_NO_H,
-        g=_NO_H,
-    )
+        problem,
+        opt,
+        callback,
+        stop,
+        phase,
+        t_start,
+        lo,
+        hi,
+        scaling.objective,
+        scaling.eq,
+        scaling.ineq,
+        fr,
+        kkt,
+        x,
+        *(_NO_H,) * 7,
+        0.0,
+        _NO_H,
+        _NO_H,
+        _NO_H,
+    )  # fmt: skip  (s, sl, su, lam, nu, zl, zu; f, c, h, g: set below)
     run.monotone = opt.monotone
     run.mu_bar = -1.0 if opt.monotone else 0.0
     run.wt = _empty_csr(n, n)
@@ -889,22 +883,9 @@ def _stop_after_step(run: _Run, feas: float, alpha_p: float) -> bool:
 
 def _finish(run: _Run, st: Iterate, me: Measures) -> IPMResult:
     """The result, unscaled to the problem's units."""
-    if not (
-        st.x is run.x
-        and st.s is run.s
-        and st.lam is run.lam
-        and st.nu is run.nu
-        and st.zl is run.zl
-        and st.zu is run.zu
-        and st.sl is run.sl
-        and st.su is run.su
-        and st.c is run.c
-        and st.h is run.h
-        and st.g is run.g
-        and st.jc is run.jc
-        and st.jh is run.jh
-        and st.f == run.f
-    ):  # the point moved since the measures at the top of the last iteration
+    fields = ("x", "s", "lam", "nu", "zl", "zu", "sl", "su", "c", "h", "g", "jc", "jh")
+    if st.f != run.f or any(getattr(st, k) is not getattr(run, k) for k in fields):
+        # the point moved since the measures at the top of the last iteration
         me = measures(run.fr, run.iterate())
     status, message, opt = run.status, run.message, run.opt
     if status is SolverStatus.ITERATION_LIMIT and not message:
