@@ -204,62 +204,52 @@ def filter_line_search(
 ) -> LineSearchResult:
     """Backtracking from alpha_max by ``backtrack`` until a trial point is acceptable."""
     n, p, il, iu = fr.n, fr.p, fr.il, fr.iu
-    x, s, dx, ds = st.x, st.s, d.dx, d.ds
+    s, dx, ds = st.s, d.dx, d.ds
     alpha = alpha_max
     for k in range(max_backtracks):
         step = alpha * dx
-        x_try = x + step
         s_try = s + alpha * ds if p else s
-        f_try, c_try, h_try = evaluate(x_try)
-        theta_try = infeasibility(p, c_try, h_try, s_try)
-        phi_try, v_try, logs_try = _barrier_parts(fr, st, mu_t, f_try, step, s_try)
-        accepted, f_type = acceptable(ref, filt, alpha, f_try, theta_try, phi_try, eta)
-        if accepted:
-            return LineSearchResult(
-                True,
-                f_type,
-                alpha,
-                k,
-                x_try,
-                s_try,
-                f_try,
-                c_try,
-                h_try,
-                step,
-                theta_try,
-                None if p else v_try,
-                logs_try,
-            )
-        if k == 0 and theta_try >= ref.theta:
+        trial = _try_step(fr, st, ref, filt, evaluate, mu_t, eta, alpha, k, step, s_try)
+        if trial.accepted:
+            return trial
+        if k == 0 and trial.theta >= ref.theta:
             # second-order correction of the full step (Maratos effect) [WB06, sec. 2.4]
-            corr = kkt.solve(np.concatenate([np.zeros(n), -c_try]))[:n]
+            corr = kkt.solve(np.concatenate([np.zeros(n), -trial.c]))[:n]
             dx_soc = alpha * dx + corr  # x + alpha dx + corr, J corr = -c(x + alpha dx)
             a_soc = fraction_to_boundary(
                 np.concatenate((st.sl, st.su)), np.concatenate((dx_soc[il], -dx_soc[iu])), tau
             )
             if a_soc >= 1.0:
-                x_soc = x + dx_soc
-                f_soc, c_soc, h_soc = evaluate(x_soc)
-                theta_soc = infeasibility(p, c_soc, h_soc, s_try)
-                phi_soc, v_soc, logs_soc = _barrier_parts(fr, st, mu_t, f_soc, dx_soc, s_try)
-                accepted, f_type = acceptable(ref, filt, alpha, f_soc, theta_soc, phi_soc, eta)
-                if accepted:
-                    return LineSearchResult(
-                        True,
-                        f_type,
-                        alpha,
-                        k,
-                        x_soc,
-                        s_try,
-                        f_soc,
-                        c_soc,
-                        h_soc,
-                        dx_soc,
-                        theta_soc,
-                        None if p else v_soc,
-                        logs_soc,
-                    )
+                trial = _try_step(fr, st, ref, filt, evaluate, mu_t, eta, alpha, k, dx_soc, s_try)
+                if trial.accepted:
+                    return trial
         alpha *= backtrack
     return LineSearchResult(
         False, False, alpha, max_backtracks, st.x, st.s, st.f, st.c, st.h, np.zeros(n)
     )
+
+
+def _try_step(
+    fr: Frame,
+    st: Iterate,
+    ref: Reference,
+    filt: Filter,
+    evaluate: Evaluate,
+    mu_t: float,
+    eta: float,
+    alpha: float,
+    k: int,
+    step: FloatArray,
+    s_try: FloatArray,
+) -> LineSearchResult:
+    """The trial point x + step (slacks s_try) judged by :func:`acceptable`: the result of the
+    line search if it is accepted; its theta and c serve the second-order correction if not."""
+    x_try = st.x + step
+    f_try, c_try, h_try = evaluate(x_try)
+    theta_try = infeasibility(fr.p, c_try, h_try, s_try)
+    phi_try, v_try, logs_try = _barrier_parts(fr, st, mu_t, f_try, step, s_try)
+    accepted, f_type = acceptable(ref, filt, alpha, f_try, theta_try, phi_try, eta)
+    return LineSearchResult(
+        accepted, f_type, alpha, k, x_try, s_try, f_try, c_try, h_try, step, theta_try,
+        None if fr.p else v_try, logs_try,
+    )  # fmt: skip
