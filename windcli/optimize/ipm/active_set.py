@@ -16,7 +16,7 @@ which Newton's method solves in a few steps near a solution: each step is one fa
     [ J_F          -dc I  ] [lam+]  =  [ -c               ]
 
 (W the Lagrangian's Hessian of the new problem, F the free variables) through the IPM's own KKT
-system (module ipm_kkt; the fixed variables' rows and columns replaced by the identity, so that
+system (module kkt_system; the fixed variables' rows and columns replaced by the identity, so that
 the pattern and the inertia test, n positive and m negative pivots [WB06, sec. 3.1], are the
 IPM's; a wrong inertia is corrected once with a small diagonal, INERTIA_DIAGONAL, and ends the
 phase if it persists, see below). The bound multipliers are the stationarity residuals of the

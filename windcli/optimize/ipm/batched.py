@@ -19,7 +19,12 @@ dense and batched (:class:`NullSpaceKKT`: the inertia test is the reduced Hessia
 definiteness); larger ones by our own L D L^T in one fill-reducing order, vectorised over the
 blocks level by level of the elimination tree (:class:`BatchLDL`; inertia from D per block).
 :class:`BlockKKT` (SuperLU on the block-diagonal matrix of all blocks, pivots mapped back to
-their blocks) is kept for comparison.
+their blocks) is kept for comparison. All of them are in module linalg.
+
+The rules (Mehrotra's centring, the mu updates, tau, the inertia-correction sequence, the
+filter's tests, the stall test) are module rules', the serial method's own; where the two
+methods differ, and why, is said there. ``solve_batch_ipm`` is a short loop of named steps over
+the run's state ``_BatchRun``.
 
 What is not batched: the restoration phase [WB06, sec. 3.3] and the warm start. A block that
 would enter restoration (line search failed after the safeguards, or the stall test) stops with

@@ -5,7 +5,8 @@
 Every rule is one function of its inputs' shape: with floats it computes with floats (the
 builtin ``max``/``min`` and a conditional expression), with arrays elementwise
 (``np.maximum``/``np.minimum``/``np.where``); the operations and their order are the same, so a
-rule gives each block of a batch the very float it gives the serial method. (The serial method
+rule gives each block of a batch the very float it gives the serial method from the same
+inputs. (The serial method
 keeps floats, not 0-d arrays, for its speed and because numpy may evaluate a power of an array
 by a vectorised routine whose last bit differs from the C library's ``pow`` used for floats:
 that, and the reductions below, are where the two drivers may differ in rounding.)
@@ -18,6 +19,15 @@ What stays with each driver, and why:
   (the batched one evaluates several backtracks of all pending blocks at once);
 * restoration and warm starts, which are not batched (a block that would restore is handed
   back to the serial method).
+
+Where the batched iterates part from the serial ones although the rules are one: rounding.
+The batched linear algebra is another (the null-space method and our L D L^T against LAPACK's
+Bunch-Kaufman and SuperLU, with the fixed variables kept as identity rows where the serial
+adapter, windcli/optimize/fixed.py, removes them, so another fill-reducing order), the sums
+above are other sums, and where the optimum is not fixed by the tolerance that rounding moves
+the path and its length (docs/ipm.md, "Agreement with the serial IPM, and where it stops";
+the strict xfail of tests/test_sweep_batch_qa.py, 42 batched iterations against 83 serial,
+records such a parting: folding the copies into these rules changed no float of either).
 
 References: those of :mod:`windcli.optimize.ipm.serial` ([Meh92], [WB06]).
 """

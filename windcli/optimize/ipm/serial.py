@@ -42,8 +42,13 @@ Method (references at the end):
   the point moved onto the central path at a barrier parameter set by its KKT error for the new
   problem, with an automatic cold restart when it fails.
 * Small KKT systems (``dense_threshold``) are factorised dense (LAPACK Bunch-Kaufman), larger
-  ones sparse (SuperLU) (module ipm_kkt). The parts of an iteration are modules of their own:
-  ipm_kkt, ipm_state, ipm_mehrotra, ipm_filter (docs/ipm.md, "Code layout").
+  ones sparse (SuperLU) (module kkt_system). The parts of an iteration are modules of their
+  own: kkt_system (the augmented system, the inertia correction), state (the iterate, its
+  measures, the Newton direction, the step bounds), mehrotra (the barrier target), filter (the
+  line search); their rules (sigma, the mu updates, tau, the filter's tests, the
+  regularisation sequence, the stall test) are in rules, shared with the batched method
+  (module batched); the options and results in interface. ``_solve`` is a short loop of named
+  steps over the run's state ``_Run``.
 * Automatic scaling [WB06, sec. 3.8]: the objective by 1/||grad f(x0)||_inf and each constraint
   row by 1/||grad c_i(x0)||_inf (both within [1e-6, 1e6]); all tests and reports are unscaled
   back where stated.
