@@ -9,7 +9,9 @@ rule gives each block of a batch the very float it gives the serial method from 
 inputs. (The serial method
 keeps floats, not 0-d arrays, for its speed and because numpy may evaluate a power of an array
 by a vectorised routine whose last bit differs from the C library's ``pow`` used for floats:
-that, and the reductions below, are where the two drivers may differ in rounding.)
+measured, mu_bar**1.5 of :func:`monotone_decrease` by 1 ulp, tests/test_ipm_rules.py. That,
+and the reductions below, are where the two drivers may differ in rounding; the batched rows
+and the serial histories are kept as they were recorded, so neither is moved to the other's.)
 
 What stays with each driver, and why:
 
