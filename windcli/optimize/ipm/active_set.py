@@ -337,15 +337,18 @@ class _Phase:
 _NO_H = np.zeros(0)  # h, s and nu: no inequalities (never written to)
 
 
+@dataclass(frozen=True)
+class _Bounds:
+    """The bounds the set is held at (relaxed) and which are finite."""
+
+    lo: FloatArray
+    hi: FloatArray
+    has_l: BoolArray
+    has_u: BoolArray
+
+
 def _set_change(
-    r: FloatArray,
-    x: FloatArray,
-    lo: FloatArray,
-    hi: FloatArray,
-    has_l: BoolArray,
-    has_u: BoolArray,
-    at_lo: BoolArray,
-    at_hi: BoolArray,
+    r: FloatArray, x: FloatArray, bounds: _Bounds, at_lo: BoolArray, at_hi: BoolArray
 ) -> tuple[int, int, bool, bool]:
     """One change of the held set at (x, r) [HIK02], the rule of the Newton points and of the
     inner updates: (j_drop, j_add, add_lo, add_hi), -1 where there is none.
@@ -358,14 +361,15 @@ def _set_change(
       all of them pinned every P that carried the split (the error grew twentyfold,
       docs/ipm.md); the others come back inside or join at the next points.
     """
+    lo, hi = bounds.lo, bounds.hi
     drop_lo, drop_hi = at_lo & (r < 0.0), at_hi & (r > 0.0)
     j_drop = -1
     if drop_lo.any() or drop_hi.any():
         wrong = np.where(drop_lo, -r, 0.0) + np.where(drop_hi, r, 0.0)
         j_drop = int(np.argmax(wrong))
     free = ~at_lo & ~at_hi
-    add_lo = has_l & free & (x < lo)
-    add_hi = has_u & free & (x > hi)
+    add_lo = bounds.has_l & free & (x < lo)
+    add_hi = bounds.has_u & free & (x > hi)
     if not (add_lo.any() or add_hi.any()):
         return j_drop, -1, False, False
     with np.errstate(invalid="ignore"):
@@ -384,9 +388,8 @@ def _update_active_set(
     up."""
     _, c, _, _, r = point
     at_lo, at_hi = ph.at_lo, ph.at_hi
-    j_drop, j_add, add_lo, add_hi = _set_change(
-        r, ph.x, ph.lo, ph.hi, ph.has_l, ph.has_u, at_lo, at_hi
-    )
+    bounds = _Bounds(ph.lo, ph.hi, ph.has_l, ph.has_u)
+    j_drop, j_add, add_lo, add_hi = _set_change(r, ph.x, bounds, at_lo, at_hi)
     free_r = np.where(at_lo | at_hi, 0.0, r)
     err = max(float(np.abs(c).max()) if ph.fr.m else 0.0, float(np.abs(free_r).max()))
     if j_drop >= 0 or add_lo or add_hi:
@@ -581,6 +584,7 @@ def _inner_active_set(
     n = x.size
     fixed0 = at_lo | at_hi
     cols = _Columns(kkt, w, jc, fixed0, diagonal)
+    bounds = _Bounds(lo, hi, has_l, has_u)
     rhs0 = np.concatenate([np.where(fixed0, 0.0, -r), -c])
     y0 = kkt.solve(rhs0)
     seen: set[bytes] = set()
@@ -604,9 +608,7 @@ def _inner_active_set(
         best = (dx, dlam, cur_lo.copy(), cur_hi.copy())
         # the rules of the outer loop on the linearised point
         r_lin = r + w @ dx + rmatvec(jc, dlam)
-        j_drop, j_add, add_lo, add_hi = _set_change(
-            r_lin, x + dx, lo, hi, has_l, has_u, cur_lo, cur_hi
-        )
+        j_drop, j_add, add_lo, add_hi = _set_change(r_lin, x + dx, bounds, cur_lo, cur_hi)
         if j_drop >= 0:
             cur_lo[j_drop] = cur_hi[j_drop] = False
         if j_add >= 0:
