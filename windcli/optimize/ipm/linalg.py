@@ -55,6 +55,18 @@ def scatter(values: FloatArray, index: IntArray, size: int) -> FloatArray:
     return np.asarray(out, dtype=float).reshape(k, size)
 
 
+def _fill_reducing_order(mat: sp.csc_matrix) -> IntArray:
+    """SuperLU's MMD order on A^T + A with static diagonal pivots (what the serial sparse path
+    uses): old index -> new position; the natural order where SuperLU stops (singular)."""
+    try:
+        lu = spla.splu(
+            mat, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True}
+        )
+    except RuntimeError:
+        return np.arange(mat.shape[0], dtype=np.int64)
+    return np.asarray(lu.perm_c, dtype=np.int64)
+
+
 class BlockKKT:
     """The augmented systems of many blocks, factorised together.
 
@@ -143,16 +155,7 @@ class BlockKKT:
             mat0 = sp.csc_matrix(
                 (data0, self._pattern.indices, self._pattern.indptr), shape=(size, size)
             )
-            try:
-                lu0 = spla.splu(
-                    mat0,
-                    permc_spec="MMD_AT_PLUS_A",
-                    diag_pivot_thresh=0.0,
-                    options={"SymmetricMode": True},
-                )
-                self.inv_perm = np.asarray(lu0.perm_c, dtype=np.int64)
-            except RuntimeError:
-                self.inv_perm = np.arange(size, dtype=np.int64)
+            self.inv_perm = _fill_reducing_order(mat0)
             self.perm = np.argsort(self.inv_perm)
             self._set_pattern(self.inv_perm[self._rows], self.inv_perm[self._cols])
         data = np.asarray((self._sum @ values.T).T)
@@ -358,16 +361,7 @@ class BatchLDL:
         probe = np.where(rows == cols, np.where(rows < n, 10.0, -10.0), 1e-3)
         data = np.bincount(pat.slot, weights=probe, minlength=pat.nnz)
         mat = sp.csc_matrix((data, pat.indices, pat.indptr), shape=(size, size))
-        try:
-            lu = spla.splu(
-                mat,
-                permc_spec="MMD_AT_PLUS_A",
-                diag_pivot_thresh=0.0,
-                options={"SymmetricMode": True},
-            )
-            inv_perm = np.asarray(lu.perm_c, dtype=np.int64)
-        except RuntimeError:  # pragma: no cover (the probe matrix is not singular in practice)
-            inv_perm = np.arange(size, dtype=np.int64)
+        inv_perm = _fill_reducing_order(mat)
         self.inv_perm = inv_perm  # old index -> new position
         self.perm = np.argsort(inv_perm)  # new position -> old index
         pr, pc = inv_perm[rows], inv_perm[cols]
