@@ -54,25 +54,30 @@ S_PHI = 2.3
 EPS = float(np.finfo(float).eps)
 
 
-def _arrays(*values: object) -> bool:
-    return any(isinstance(v, np.ndarray) for v in values)
+_ndarray = np.ndarray
 
 
-# the shape-generic primitives (typed Any: a float, a bool or an array, as their inputs)
+# the shape-generic primitives (typed Any: a float, a bool or an array, as their inputs); the
+# type tests written out, not by a generator over *args: they run a dozen times per serial
+# iteration
 def maximum(a: Any, b: Any) -> Any:
     """max(a, b) for floats, np.maximum for arrays."""
-    return np.maximum(a, b) if _arrays(a, b) else max(a, b)
+    if isinstance(a, _ndarray) or isinstance(b, _ndarray):
+        return np.maximum(a, b)
+    return max(a, b)
 
 
 def minimum(a: Any, b: Any) -> Any:
     """min(a, b) for floats, np.minimum for arrays."""
-    return np.minimum(a, b) if _arrays(a, b) else min(a, b)
+    if isinstance(a, _ndarray) or isinstance(b, _ndarray):
+        return np.minimum(a, b)
+    return min(a, b)
 
 
 def where(cond: Any, a: Any, b: Any) -> Any:
     """``a if cond else b`` for a bool, np.where for arrays (both sides evaluated: guard
     divisions as the callers do)."""
-    if _arrays(cond, a, b):
+    if isinstance(cond, _ndarray) or isinstance(a, _ndarray) or isinstance(b, _ndarray):
         return np.where(cond, a, b)
     return a if cond else b
 
