@@ -38,6 +38,11 @@ def _samples() -> dict[str, np.ndarray]:
 
 
 CASES = {
+    "kkt_measures": lambda s: rules.kkt_measures(
+        s["feas"], s["xnorm"], s["stat"], s["comp"], s["mu"]
+    ),
+    "converged": lambda s: rules.converged(s["feas"], s["stat"], s["comp"], 1e-6),
+    "mean_complementarity": lambda s: rules.mean_complementarity(s["mu"], s["n_pairs"]),
     "barrier_floor": lambda s: rules.barrier_floor(s["xnorm"], s["n_pairs"], 1e-5, 1e-10),
     "mehrotra_centring": lambda s: rules.mehrotra_centring(
         s["mu_aff"], s["mu"], s["feas"], s["comp"], s["n_pairs"], 1e-10, 0.0, 1.0, s["mu_min"]

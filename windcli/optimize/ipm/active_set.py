@@ -72,6 +72,7 @@ from windcli.core.types import BoolArray, FloatArray
 from windcli.network.forms import with_data
 from windcli.optimize.ipm.interface import IPMOptions, IPMResult, WarmStart
 from windcli.optimize.ipm.kkt_system import DenseKKTSystem, KKTSystem, as_csr
+from windcli.optimize.ipm.rules import converged
 from windcli.optimize.ipm.state import (
     Frame,
     Iterate,
@@ -192,7 +193,7 @@ def solve_active_set(
             break
         inside = bool(np.all(st.sl >= 0.0) and np.all(st.su >= 0.0))
         signs = bool(np.all(zl >= 0.0) and np.all(zu >= 0.0))
-        if me.feas <= opt.tol and me.stat <= opt.tol and me.comp <= opt.tol and inside and signs:
+        if converged(me.feas, me.stat, me.comp, opt.tol) and inside and signs:
             return ActiveSetOutcome(_result(ph, f, c, zl, zu, st, me), ph.it, "")
         if ph.it >= budget:
             ph.reason = f"not converged in {budget} Newton steps ({ph.changes} active-set changes)"

@@ -62,11 +62,14 @@ from windcli.optimize.ipm.rules import (
     barrier_floor,
     boosted,
     boundary_fraction,
+    converged,
     correction_growth,
     dual_safeguard,
     filter_corner,
     first_correction,
     infeasibility_limits,
+    kkt_measures,
+    mean_complementarity,
     mehrotra_centring,
     monotone_decrease,
     monotone_restart,
@@ -449,16 +452,19 @@ class _BatchRun:
         gap = np.sum(
             np.where(hl, self.sl[blocks] * zl_, 0.0) + np.where(hu, self.su[blocks] * zu_, 0.0), 1
         )
-        nc = self.n_comp[blocks]
-        mu = np.where(nc > 0, gap / np.maximum(nc, 1.0), 0.0)
+        mu = mean_complementarity(gap, self.n_comp[blocks])
         xnorm = _rowmax(np.abs(self.x[blocks]), fr_)
         dnorm = np.maximum(
             np.max(np.abs(lam_), axis=1, initial=0.0),
             np.maximum(np.max(zl_, axis=1, initial=0.0), np.max(zu_, axis=1, initial=0.0)),
         )
-        feas = np.max(np.abs(self.c[blocks]), axis=1, initial=0.0) / (1.0 + xnorm)
-        stat = np.max(np.abs(rd), axis=1, initial=0.0) / (1.0 + dnorm)
-        comp = gap / (1.0 + xnorm)
+        feas, stat, comp = kkt_measures(
+            np.max(np.abs(self.c[blocks]), axis=1, initial=0.0),
+            xnorm,
+            np.max(np.abs(rd), axis=1, initial=0.0),
+            dnorm,
+            gap,
+        )
         return feas, stat, comp, rd, mu, xnorm
 
     def finish(self, blocks: IntArray, st: SolverStatus, msg: str = "") -> None:
@@ -556,7 +562,7 @@ def _active_blocks(run: _BatchRun) -> _Local | None:
     feas, stat, comp, rd, mu, xnorm = run.measures(idx)
     bad = ~(np.isfinite(feas) & np.isfinite(stat) & np.isfinite(comp))
     run.finish(idx[bad], SolverStatus.NUMERICAL_FAILURE, "Non-finite residuals.")
-    conv = ~bad & (feas <= opt.tol) & (stat <= opt.tol) & (comp <= opt.tol)
+    conv = ~bad & converged(feas, stat, comp, opt.tol)
     run.finish(idx[conv], SolverStatus.OPTIMAL)
     lim = ~bad & ~conv & (run.iterations[idx] >= opt.max_iter)
     run.finish(idx[lim], SolverStatus.ITERATION_LIMIT)
@@ -889,8 +895,7 @@ def _take_steps(
     zl_n = np.where(hla, a.zl[acc_rows] + ad * dzl[acc_rows], 0.0)
     zu_n = np.where(hua, a.zu[acc_rows] + ad * dzu[acc_rows], 0.0)
     gap = np.sum(np.where(hla, sl_n * zl_n, 0.0) + np.where(hua, su_n * zu_n, 0.0), axis=1)
-    nc = a.nc[acc_rows]
-    mu_new = np.where(nc > 0, gap / np.maximum(nc, 1.0), 0.0)
+    mu_new = mean_complementarity(gap, a.nc[acc_rows])
     ks = opt.kappa_sigma
     pm = (mu_new > 0)[:, None]
     mn = mu_new[:, None]

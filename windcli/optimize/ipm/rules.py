@@ -82,6 +82,23 @@ def where(cond: Any, a: Any, b: Any) -> Any:
     return a if cond else b
 
 
+# ---------------------------------------------------------------------------- stopping test
+def kkt_measures(viol: Num, xnorm: Num, rd_max: Num, dnorm: Num, gap: Num) -> tuple[Num, Num, Num]:
+    """(feas, stat, comp) of the relative stopping test [ZM]: ||c||_inf / (1 + ||x||_inf),
+    ||grad L||_inf / (1 + ||(lam, nu, z)||_inf), sum(slack * dual) / (1 + ||x||_inf)."""
+    return viol / (1.0 + xnorm), rd_max / (1.0 + dnorm), gap / (1.0 + xnorm)
+
+
+def converged(feas: Num, stat: Num, comp: Num, tol: float) -> Any:
+    """The stopping test: all three relative measures at most ``tol``."""
+    return (feas <= tol) & (stat <= tol) & (comp <= tol)
+
+
+def mean_complementarity(gap: Num, n_pairs: Any) -> Num:
+    """mu = sum(slack * dual) / n_pairs (0 without complementarity pairs)."""
+    return where(n_pairs > 0, gap / maximum(n_pairs, 1), 0.0)
+
+
 # ---------------------------------------------------------------------------- barrier target
 def barrier_floor(xnorm: Num, n_pairs: Any, mu_min_factor: float, tol: float) -> Num:
     """mu_min: the barrier target is not driven far below what the stopping test needs (mu at

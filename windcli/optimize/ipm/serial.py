@@ -101,8 +101,10 @@ from windcli.optimize.ipm.rules import (
     barrier_floor,
     boosted,
     boundary_fraction,
+    converged,
     dual_safeguard,
     infeasibility_limits,
+    mean_complementarity,
     monotone_restart,
     relaxed_boost,
     stalled,
@@ -548,7 +550,7 @@ def _stop_test(run: _Run, me: Measures) -> bool:
         run.status = SolverStatus.NUMERICAL_FAILURE
         run.message = "Non-finite residuals."
         return True
-    if me.feas <= opt.tol and me.stat <= opt.tol and me.comp <= opt.tol:
+    if converged(me.feas, me.stat, me.comp, opt.tol):
         run.status = SolverStatus.OPTIMAL
         return True
     if run.it >= opt.max_iter:
@@ -833,7 +835,7 @@ def _take_step(
     # complementarity actually reached (not the predictor-corrector target, which can be
     # 1e-40 in the last iterations and would wipe out the bound multipliers)
     gap_new = run.sl @ run.zl + run.su @ run.zu + (s @ run.nu if p else 0.0)
-    mu_new = (float(gap_new) / fr.n_comp) if fr.n_comp else 0.0
+    mu_new = mean_complementarity(float(gap_new), fr.n_comp)
     if mu_new > 0:
         zb = dual_safeguard(zb, sb, mu_new, opt.kappa_sigma)
         run.zl, run.zu = zb[: il.size], zb[il.size :]

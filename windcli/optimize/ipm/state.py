@@ -14,6 +14,7 @@ import numpy.typing as npt
 import scipy.sparse as sp
 
 from windcli.core.types import FloatArray
+from windcli.optimize.ipm.rules import kkt_measures, mean_complementarity
 from windcli.optimize.records import fast_init
 
 IndexArray = npt.NDArray[np.int64]
@@ -187,7 +188,7 @@ def measures(fr: Frame, st: Iterate) -> Measures:
     rd[iu] += st.zu
     # s @ nu is an empty dot without inequalities: 0.0
     gap = float(st.sl @ st.zl + st.su @ st.zu + (st.s @ st.nu if p else 0.0))
-    mu = gap / n_comp if n_comp else 0.0
+    mu = mean_complementarity(gap, n_comp)
     if not p and n and m and n_comp:
         # the five largest |values| (x, lam, the duals, c, rd) by one reduceat over one array
         # instead of ten reductions and absolute values: max is exact, so the same numbers.
@@ -196,10 +197,7 @@ def measures(fr: Frame, st: Iterate) -> Measures:
         a = np.abs(np.concatenate((st.x, st.lam, st.duals, st.c, rd)))
         xnorm, lam_max, dual_max, viol, rd_max = np.maximum.reduceat(a, fr.norm_offsets).tolist()
         dnorm = max(lam_max, dual_max)
-        viol = max(viol, 0.0)
-        feas = viol / (1.0 + xnorm)
-        stat = rd_max / (1.0 + dnorm)
-        comp = gap / (1.0 + xnorm)
+        feas, stat, comp = kkt_measures(max(viol, 0.0), xnorm, rd_max, dnorm, gap)
         return Measures(feas, stat, comp, rd, mu, xnorm, rd_max)
     xnorm = _absmax(st.x) if n else 0.0
     # the bound and slack duals are > 0 (the fraction-to-the-boundary rule keeps them so):
@@ -209,11 +207,9 @@ def measures(fr: Frame, st: Iterate) -> Measures:
         _absmax(st.c) if m else 0.0,
         _absmax(st.h + st.s) if p else 0.0,
     )
-    feas = viol / (1.0 + xnorm)
     rd_max = _absmax(rd) if n else 0.0
-    stat = rd_max / (1.0 + dnorm) if n else 0.0
-    comp = gap / (1.0 + xnorm)
-    return Measures(feas, stat, comp, rd, mu, xnorm, rd_max)
+    feas, stat, comp = kkt_measures(viol, xnorm, rd_max, dnorm, gap)
+    return Measures(feas, stat if n else 0.0, comp, rd, mu, xnorm, rd_max)
 
 
 @fast_init
