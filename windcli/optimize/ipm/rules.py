@@ -16,7 +16,11 @@ and the serial histories are kept as they were recorded, so neither is moved to 
 What stays with each driver, and why:
 
 * the reductions (mu_aff, the complementarity gap, the norms): the serial method sums each
-  group by a dot product (BLAS), the batched one by row sums over masked arrays;
+  group by a dot product (BLAS), the batched one by row sums over masked arrays; so too the
+  fraction-to-the-boundary bound (the same ratio -tau v / dv of each entry, its minimum over
+  a gathered vector against over each masked row: state.fraction_to_boundary, batched._ftb)
+  and the Newton direction's elimination of the bound duals (state.newton_direction,
+  batched._direction);
 * the filter's storage (a list against a padded array per block) and the line search's loop
   (the batched one evaluates several backtracks of all pending blocks at once);
 * restoration and warm starts, which are not batched (a block that would restore is handed
