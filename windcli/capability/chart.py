@@ -34,7 +34,7 @@ import scipy.sparse as sp
 
 # the machine-capability dispatch lives in windcli/capability/machine.py; its entry point is
 # still importable from here (windcli/cli/dispatch.py imports it so)
-from windcli.capability.machine import WIDE_Q, MachineConstraints, machine_arrays, models_of
+from windcli.capability.machine import WIDE_Q, MachineConstraints, machine_arrays
 from windcli.capability.machine import solve_dispatch_machine as solve_dispatch_machine
 from windcli.core.errors import InputError
 from windcli.core.status import SolverStatus
@@ -46,7 +46,7 @@ from windcli.network.park import Park
 from windcli.optimize.compose import ExtendedProblem, Extension
 from windcli.optimize.ipm.serial import IPMOptions, solve_ipm
 from windcli.optimize.nlp import NonlinearProgram
-from windcli.resource.availability import Availability
+from windcli.resource.availability import Availability, park_fleet
 from windcli.turbine.capability import LIMITS, CapabilityArrays
 
 Q_CAPABILITIES = ("box", "machine")
@@ -580,7 +580,7 @@ def p_range(model: ChartModel, options: IPMOptions | None = None) -> RangeSolve:
 
 
 def installed_mw(park: Park) -> float:
-    return float(sum(m.rated_power_mw for m in models_of(park)))
+    return float(sum(park_fleet(park).rated_power_mw.tolist()))
 
 
 def _check_requested(ranges: Sequence[PRange], p_mw: Sequence[float]) -> None:

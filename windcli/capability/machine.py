@@ -21,7 +21,7 @@ from windcli.dispatch.variants.variant import DispatchLike, DispatchVariant
 from windcli.network.park import Park
 from windcli.optimize.compose import Extension
 from windcli.optimize.ipm.serial import IPMOptions
-from windcli.resource.availability import Availability
+from windcli.resource.availability import Availability, park_fleet
 from windcli.turbine.capability import (
     CapabilityArrays,
     SpeedLine,
@@ -107,27 +107,15 @@ class MachineConstraints(Extension):
         return np.concatenate([pp, pv, pv, vv])
 
 
-def models_of(park: Park) -> list[Any]:
-    from windcli.turbine.model import load_turbine_model
-
-    return [load_turbine_model(name) for name in park.turbine_model]
-
-
 def machine_arrays(park: Park, availability: Availability) -> tuple[CapabilityArrays, FloatArray]:
     """Per-turbine capability coefficients and speed lines (one model load per distinct model)."""
-    models = models_of(park)
-    caps = {}
-    for m in models:
-        if m.name not in caps:
-            caps[m.name] = load_capability(m)
-    cap_list = [caps[m.name] for m in models]
+    fleet = park_fleet(park)
+    caps = [load_capability(m) for m in fleet.models]
+    cap_list = [caps[k] for k in fleet.model_index]
     ng = park.n_turbine
     a = np.empty(ng)
     b = np.empty(ng)
-    names = np.asarray(park.turbine_model)
-    for name in sorted(set(park.turbine_model)):
-        sel = names == name
-        model = next(m for m in models if m.name == name or m.source.endswith(f"{name}.toml"))
+    for model, sel in fleet.groups():
         if availability.wind_ms is not None:
             wind = availability.wind_ms[sel]
         else:

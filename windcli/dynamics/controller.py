@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from windcli.core.errors import InputError
-from windcli.core.types import BoolArray, FloatArray, IntArray
+from windcli.core.types import BoolArray, FloatArray
 from windcli.dynamics.dae import ParkDAE
 from windcli.dynamics.events import (
     AERO_MIN_WIND_MS,
@@ -42,6 +42,7 @@ from windcli.network.powerflow import PowerFlowModel
 if TYPE_CHECKING:
     from windcli.dispatch.problem import Request
     from windcli.resource.availability import Availability
+    from windcli.turbine.fleet import Fleet
 
 #: set-points within this of Po are "give all you have": the turbine stays on the optimum curve
 #: (14) (as windcli.turbine.operating.SETPOINT_TOL_MW: the IPM meets its bounds to ~1e-8 MW)
@@ -50,20 +51,18 @@ AT_PO_TOL_MW = 1e-6
 
 def operating(
     park: Park,
-    groups: dict[str, IntArray],
+    fleet: Fleet,
     wind: FloatArray,
     p_set_mw: FloatArray | None,
     source: str,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """(Po [MW], omega_ref [pu], steady pitch [deg]) per turbine from the turbine issue's model:
     the speed reference (24) of each set-point on the deloaded line (17)/(23) (None: Po)."""
-    from windcli.turbine.model import load_turbine_model
     from windcli.turbine.operating import operating_points
 
     n = park.n_turbine
     po, w_ref, beta = np.empty(n), np.empty(n), np.empty(n)
-    for name, sel in groups.items():
-        m = load_turbine_model(name)
+    for m, sel in fleet.groups():
         op = operating_points(
             m,
             wind[sel],
@@ -125,7 +124,7 @@ def checked_dispatch(
 
 def dispatch_requests(
     park: Park,
-    groups: dict[str, IntArray],
+    fleet: Fleet,
     schedule: DispatchSchedule,
     timeline: OutageTimeline,
     rule: DispatchRule,
@@ -178,7 +177,7 @@ def dispatch_requests(
         p_set = np.where(off, 0.0, np.clip(res.p_mw, 0.0, avail_d.p_max_mw))
         # the operating point of a turbine out of the dispatch is not used: Po (0 if stopped)
         p_ops = np.where(off, avail.p_max_mw, p_set)
-        _, w_ref, beta_ss = operating(park, groups, w_r, p_ops, "dispatch set-point")
+        _, w_ref, beta_ss = operating(park, fleet, w_r, p_ops, "dispatch set-point")
         applied.append(
             AppliedRequest(
                 t_s=ev.t_s,
@@ -212,7 +211,7 @@ class ParkController:
         self,
         park: Park,
         params: TurbineParams,
-        groups: dict[str, IntArray],
+        fleet: Fleet,
         dae: ParkDAE,
         timeline: OutageTimeline,
         applied: list[AppliedRequest],
@@ -220,9 +219,7 @@ class ParkController:
         ramp_limit_mw_s: float | None,
         step_s: float,
     ) -> None:
-        from windcli.turbine.model import load_turbine_model
-
-        self.park, self.params, self.groups, self.dae = park, params, groups, dae
+        self.park, self.params, self.fleet, self.dae = park, params, fleet, dae
         self.timeline = timeline
         self.wind: WindSchedule = timeline.wind
         self.applied = applied
@@ -236,9 +233,7 @@ class ParkController:
         self.stop_from: dict[int, tuple[float, float, float, float]] = {}
         self.brake_mj = np.zeros(nt)
         self.brake = np.zeros(nt)  #: the rotor brake's torque in force [pu]
-        self.cut_out_ms = np.empty(nt)
-        for name, sel in groups.items():
-            self.cut_out_ms[sel] = load_turbine_model(name).cut_out_ms
+        self.cut_out_ms = fleet.per_turbine(lambda m: m.cut_out_ms)
         self.ramp: SpeedRamp | None = None
         self.sp_ramp: SetpointRamp | None = None
         self._po_cache: dict[bytes, FloatArray] = {}
@@ -248,7 +243,7 @@ class ParkController:
         """Po of each turbine at the wind ``w`` [MW] (a stopped turbine has none: 0)."""
         key = w.tobytes()
         if key not in self._po_cache:
-            po = operating(self.park, self.groups, w, None, "--wind")[0]
+            po = operating(self.park, self.fleet, w, None, "--wind")[0]
             self._po_cache[key] = np.nan_to_num(po)
         return self._po_cache[key]
 
@@ -302,7 +297,7 @@ class ParkController:
         # place for the operating point (its speed reference is held, below)
         p_cmd = np.where(np.isfinite(p_set) & ~out, p_set, np.nan)
         p_ops = None if not np.isfinite(p_cmd).any() else self.fill(p_cmd, w)
-        _, w_ref, _ = operating(self.park, self.groups, w, p_ops, "set-point")
+        _, w_ref, _ = operating(self.park, self.fleet, w, p_ops, "set-point")
         w_ref = np.where(out | ~np.isfinite(w_ref), omega_ref_now, w_ref)
         # the power reference's cap: the available power, or the output before the event when
         # that was more (a wind drop: the rotor's kinetic energy eases the fall; supervisor.py)
@@ -453,7 +448,7 @@ class ParkController:
         feather are not modelled: the rotor is at its speed at once)."""
         nt, dae = self.nt, self.dae
         w = self.wind.at(t)
-        po, w_r0, b0 = operating(self.park, self.groups, w, None, "--wind")
+        po, w_r0, b0 = operating(self.park, self.fleet, w, None, "--wind")
         _, vm_now, _ = dae.split(z_now)
         ok = np.isfinite(po)
         x_ss, _ = dae.model.steady_state(

@@ -3,6 +3,8 @@ and the sparse Jacobian of one implicit trapezoidal step, and the turbine consta
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
@@ -12,6 +14,9 @@ from windcli.dynamics.machines.reduced import Setpoints, TurbineModel, TurbinePa
 from windcli.network.forms import Pattern
 from windcli.network.park import Park
 from windcli.network.powerflow import PowerFlowModel
+
+if TYPE_CHECKING:
+    from windcli.turbine.fleet import Fleet
 
 #: relative finite-difference step of the per-turbine Jacobian blocks: about sqrt(machine eps),
 #: the usual forward-difference choice (the Jacobian only steers Newton; the residual decides)
@@ -23,48 +28,30 @@ FD_REL_STEP = 1.5e-8
 DENSE_NETWORK_BUSES = 100
 
 
-def turbine_params(park: Park) -> tuple[TurbineParams, dict[str, npt.NDArray[np.int64]]]:
-    """Per-turbine model constants from each turbine's model file; the turbines of each model."""
+def turbine_params(park: Park) -> tuple[TurbineParams, Fleet]:
+    """Per-turbine model constants from each turbine's model file; the park's fleet (the
+    turbines of each model)."""
+    from windcli.resource.availability import park_fleet
     from windcli.turbine.aero import k_opt_pu
-    from windcli.turbine.model import load_turbine_model
 
-    n = park.n_turbine
-    cols: dict[str, FloatArray] = {
-        k: np.empty(n)
-        for k in (
-            "h_s",
-            "xm_pu",
-            "xss_pu",
-            "xrr_pu",
-            "rr_pu",
-            "radius_m",
-            "omega_t_base_rad_s",
-            "wind_power_coef",
-            "k_opo_pu",
-            "pitch_max_deg",
-            "rated_mw",
-        )
-    }
-    groups: dict[str, npt.NDArray[np.int64]] = {}
-    names = np.asarray(park.turbine_model)
-    for name in sorted(set(park.turbine_model)):
-        sel = np.flatnonzero(names == name)
-        groups[name] = sel
-        m = load_turbine_model(name)
-        cols["h_s"][sel] = m.inertia_h_s
-        cols["xm_pu"][sel] = m.xm_pu
-        cols["xss_pu"][sel] = m.xs_pu + m.xm_pu
-        cols["xrr_pu"][sel] = m.xr_pu + m.xm_pu
-        cols["rr_pu"][sel] = m.rr_pu
-        cols["radius_m"][sel] = m.rotor_radius_m
-        cols["omega_t_base_rad_s"][sel] = m.omega_turbine_base_rad_s
-        cols["wind_power_coef"][sel] = (
-            0.5 * m.air_density_kgm3 * m.area_m2 / (m.rated_power_kw * 1e3)
-        )  # Eq. (10)
-        cols["k_opo_pu"][sel] = k_opt_pu(m)  # Eq. (14)-(15)
-        cols["pitch_max_deg"][sel] = m.pitch_max_deg
-        cols["rated_mw"][sel] = m.rated_power_mw
-    return TurbineParams(**cols), groups
+    fleet = park_fleet(park)
+    per = fleet.per_turbine
+    params = TurbineParams(
+        h_s=per(lambda m: m.inertia_h_s),
+        xm_pu=per(lambda m: m.xm_pu),
+        xss_pu=per(lambda m: m.xs_pu + m.xm_pu),
+        xrr_pu=per(lambda m: m.xr_pu + m.xm_pu),
+        rr_pu=per(lambda m: m.rr_pu),
+        radius_m=per(lambda m: m.rotor_radius_m),
+        omega_t_base_rad_s=per(lambda m: m.omega_turbine_base_rad_s),
+        wind_power_coef=per(
+            lambda m: 0.5 * m.air_density_kgm3 * m.area_m2 / (m.rated_power_kw * 1e3)
+        ),  # Eq. (10)
+        k_opo_pu=per(k_opt_pu),  # Eq. (14)-(15)
+        pitch_max_deg=per(lambda m: m.pitch_max_deg),
+        rated_mw=per(lambda m: m.rated_power_mw),
+    )
+    return params, fleet
 
 
 class ParkDAE:

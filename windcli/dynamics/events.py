@@ -19,6 +19,7 @@ from windcli.network.park import Park
 
 if TYPE_CHECKING:
     from windcli.dispatch.problem import Weights
+    from windcli.turbine.fleet import Fleet
 
 
 #: the largest wind speed accepted in a wind file or --wind [m/s] (about the strongest gust ever
@@ -99,13 +100,9 @@ class StopRecord:
     t_restart_s: float
 
 
-def check_wind(
-    park: Park, groups: dict[str, npt.NDArray[np.int64]], wind: WindSchedule
-) -> npt.NDArray[np.bool_]:
+def check_wind(park: Park, fleet: Fleet, wind: WindSchedule) -> npt.NDArray[np.bool_]:
     """One finite wind speed >= 0 per turbine and row; returns where each turbine runs
     (cut-in..cut-out of its model), shape (rows, turbines). Outside it the turbine stops."""
-    from windcli.turbine.model import load_turbine_model
-
     w = np.asarray(wind.wind_ms, dtype=float)
     if w.ndim != 2 or w.shape[1] != park.n_turbine:
         raise InputError(
@@ -124,8 +121,7 @@ def check_wind(
             f"a wind speed in [0, {WIND_MAX_MS:g}] m/s",
         )
     running = np.zeros(w.shape, dtype=bool)
-    for name, sel in groups.items():
-        m = load_turbine_model(name)
+    for m, sel in fleet.groups():
         running[:, sel] = (w[:, sel] >= m.cut_in_ms) & (w[:, sel] <= m.cut_out_ms)
     return running
 

@@ -46,7 +46,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from windcli.core.errors import InputError
-from windcli.core.types import FloatArray, IntArray
+from windcli.core.types import FloatArray
 from windcli.dynamics.controller import DispatchFailed, ParkController, dispatch_requests, operating
 from windcli.dynamics.dae import ParkDAE, turbine_params
 from windcli.dynamics.events import (
@@ -86,6 +86,7 @@ from windcli.network.park import Park
 
 if TYPE_CHECKING:
     from windcli.dispatch.problem import Weights
+    from windcli.turbine.fleet import Fleet
 
 __all__ = [
     "DEFAULT_MODEL",
@@ -173,8 +174,8 @@ def simulate(
     t_wall = time.perf_counter()
     tm = machine_model(model, gains)
     check_run(park, requests, wind, trips, t_end_s, step_s, len(tm.state_names))
-    params, groups = turbine_params(park)
-    running = check_wind(park, groups, wind)
+    params, fleet = turbine_params(park)
+    running = check_wind(park, fleet, wind)
     outs = tuple(outages(wind, running, t_end_s, STOP_RAMP_S))
     installed_mw = float(np.sum(params.rated_mw))
     _check_requests(requests, weights, installed_mw)
@@ -185,7 +186,7 @@ def simulate(
     # the pre-request operating point, then the dispatch of every request (with the wind at its
     # time) and of the park controller's re-dispatches, before integrating
     dae = ParkDAE(park, params, tm)
-    init = _initial_point(park, params, groups, dae, timeline, q_initial_mvar)
+    init = _initial_point(park, params, fleet, dae, timeline, q_initial_mvar)
     schedule = DispatchSchedule.build(
         requests,
         timeline=timeline,
@@ -199,12 +200,12 @@ def simulate(
     rule: DispatchRule = WindcliDispatch(park, weights) if dispatch is None else dispatch
     try:
         applied = dispatch_requests(
-            park, groups, schedule, timeline, rule, dae.pf, frequency, lfsm, installed_mw
+            park, fleet, schedule, timeline, rule, dae.pf, frequency, lfsm, installed_mw
         )
     except DispatchFailed as failed:
         return failed_before_start(park, failed.event, failed.why, step_s, t_end_s, wind, t_wall)
     ctl = ParkController(
-        park, params, groups, dae, timeline, applied, q_initial_mvar, ramp_limit_mw_s, step_s
+        park, params, fleet, dae, timeline, applied, q_initial_mvar, ramp_limit_mw_s, step_s
     )
 
     # ---- events, samples and the integration from the pre-request point
@@ -275,7 +276,7 @@ class InitialPoint:
 def _initial_point(
     park: Park,
     params: TurbineParams,
-    groups: dict[str, IntArray],
+    fleet: Fleet,
     dae: ParkDAE,
     timeline: OutageTimeline,
     q_initial_mvar: float,
@@ -284,7 +285,7 @@ def _initial_point(
     power flow of it, so that the run is flat until the first event."""
     tm, rated = dae.model, params.rated_mw
     w0 = timeline.wind.at(0.0)
-    po0, omega0, beta0 = operating(park, groups, w0, None, "--wind")
+    po0, omega0, beta0 = operating(park, fleet, w0, None, "--wind")
     # a turbine stopped from the start: no output, its (held) rotor at 1 pu, blades feathered
     po0 = np.nan_to_num(po0, nan=0.0)
     omega0 = np.where(np.isfinite(omega0), omega0, 1.0)

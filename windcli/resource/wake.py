@@ -46,7 +46,9 @@ import numpy as np
 from windcli.core.errors import InputError
 from windcli.core.types import FloatArray
 from windcli.network.park import Park
-from windcli.turbine.model import TurbineModel, load_turbine_model
+from windcli.resource.availability import park_fleet
+from windcli.turbine import operating
+from windcli.turbine.model import TurbineModel
 
 #: thrust coefficient at the power coefficient's maximum (the design point); V80 data 0.79-0.82
 CT_AT_CP_MAX = 0.80
@@ -102,11 +104,9 @@ class WakeAvailability:
 
 
 def available_power_mw(model: TurbineModel, wind_ms: Any) -> FloatArray:
-    """Our power curve: Po(U) = optimum power (10)-(16) capped at rated, 0 when stopped. [MW]"""
-    from windcli.turbine.operating import optimum_point
-
-    _, po_pu, _ = optimum_point(model, np.asarray(wind_ms, dtype=float))
-    return np.asarray(np.where(np.isnan(po_pu), 0.0, po_pu) * model.rated_power_mw)
+    """Our power curve: Po(U) = optimum power (10)-(16) capped at rated, 0 when stopped, eq. (6)
+    (:func:`windcli.turbine.operating.available_power_mw` without the stopped mask). [MW]"""
+    return operating.available_power_mw(model, np.asarray(wind_ms, dtype=float))[0]
 
 
 def ct_from_cp(cp: Any, cp_design: float, ct_at_cp_max: float = CT_AT_CP_MAX) -> FloatArray:
@@ -284,21 +284,18 @@ def wake_availability_sweep(
         )
     if wake_model not in WAKE_MODELS:
         raise InputError("--wake-model", "name", wake_model, f"one of {sorted(WAKE_MODELS)}")
-    names = sorted(set(park.turbine_model))
-    models = [load_turbine_model(n) for n in names]
-    types = np.array([names.index(m) for m in park.turbine_model])
+    fleet = park_fleet(park)
+    types = fleet.model_index
     given = {} if curves is None else curves
     tables = [
-        given.get(n) or model_curve(m, ct_at_cp_max) for n, m in zip(names, models, strict=True)
+        given.get(n) or model_curve(m, ct_at_cp_max)
+        for n, m in zip(fleet.model_names, fleet.models, strict=True)
     ]
     wfm = wind_farm_model(wake_model, pywake_turbines(tables))
     ws_eff, p_pywake, ct = run_pywake(wfm, park.turbine_x_m, park.turbine_y_m, types, u, wds)
-    p_avail = np.zeros_like(ws_eff)
-    p_free = np.zeros(park.n_turbine)
-    for k, model in enumerate(models):  # one vectorised call per turbine model
-        sel = types == k
-        p_avail[:, sel] = available_power_mw(model, ws_eff[:, sel])
-        p_free[sel] = available_power_mw(model, np.full(int(sel.sum()), u))
+    # one vectorised call per turbine model
+    p_avail = fleet.available_power_mw(ws_eff)[0]
+    p_free = fleet.available_power_mw(np.full(park.n_turbine, u))[0]
     return tuple(
         WakeAvailability(
             wind_speed_ms=u,

@@ -34,7 +34,7 @@ from windcli.dispatch.problem import Request, Weights
 from windcli.dispatch.result import DispatchResult
 from windcli.dispatch.verdict import MET_TOL_MVAR, MET_TOL_MW
 from windcli.network.park import Park
-from windcli.resource.availability import Availability, resolve_availability
+from windcli.resource.availability import Availability, park_fleet, resolve_availability
 from windcli.sweep.allocator import tune_allocator
 
 #: steps per chunk by default: a day of 10-minute steps. One cold start per chunk; at most this
@@ -228,23 +228,12 @@ class StepSolver:
         park = self.park
         if kind != "wind_ms":
             return [resolve_availability(park, available_mw=list(v)) for v in values]
-        from windcli.turbine.model import load_turbine_model
-        from windcli.turbine.operating import optimum_point
-
-        n = values.shape[0]
-        p_max = np.zeros((n, park.n_turbine))
-        stopped = np.zeros((n, park.n_turbine), dtype=bool)
-        models = np.asarray(park.turbine_model)
-        for name in sorted(set(park.turbine_model)):
-            sel = models == name
-            model = load_turbine_model(name)
-            _, po_pu, _ = optimum_point(model, values[:, sel])
-            stopped[:, sel] = np.isnan(po_pu)
-            p_max[:, sel] = np.where(np.isnan(po_pu), 0.0, po_pu) * model.rated_power_mw
-        source = "wind_ms (turbine model: " + ", ".join(sorted(set(park.turbine_model))) + ")"
+        fleet = park_fleet(park)
+        p_max, stopped = fleet.available_power_mw(values)
+        source = "wind_ms (turbine model: " + ", ".join(fleet.model_names) + ")"
         return [
             Availability.for_park(park, p_max[k], source, stopped=stopped[k], wind_ms=values[k])
-            for k in range(n)
+            for k in range(len(values))
         ]
 
     @property

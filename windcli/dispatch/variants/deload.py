@@ -29,23 +29,26 @@ def turbine_setpoints(park: Park, availability: Availability, result: DispatchRe
 
     Needs the wind speed of each turbine (``--wind``), not only its available power.
     """
-    from windcli.turbine.model import load_turbine_model
+    from windcli.resource.availability import park_fleet
     from windcli.turbine.operating import operating_points
 
     if availability.wind_ms is None:
         raise InputError(
             "--setpoints", "wind speed", None, "--wind MS (the speed and pitch need the wind)"
         )
-    models = sorted(set(park.turbine_model))
-    if len(models) > 1:  # one model per call: the paper's parks use one; say so for others
+    fleet = park_fleet(park)
+    if len(fleet.models) > 1:  # one model per call: the paper's parks use one; say so for others
         raise InputError(
-            park.source, "[[turbine]] model", ", ".join(models), "one turbine model per park"
+            park.source,
+            "[[turbine]] model",
+            ", ".join(fleet.model_names),
+            "one turbine model per park",
         )
     deload = park.turbine_deload_pct
     if "deload_pct" in result.extra:
         deload = np.asarray(result.extra["deload_pct"], dtype=float)
     return operating_points(
-        load_turbine_model(models[0]),
+        fleet.models[0],
         availability.wind_ms,
         np.clip(result.p_mw, 0.0, availability.p_max_mw),
         deload,
@@ -94,14 +97,15 @@ def dispatch_with_deload_search(
 ) -> tuple[DispatchResult, DeloadSearch]:
     """Dispatch; if the request lies below the deloaded range, widen it and dispatch again."""
     from windcli.dispatch.solve import solve_dispatch
-    from windcli.turbine.model import load_turbine_model
+    from windcli.resource.availability import park_fleet
     from windcli.turbine.operating import smallest_deload_pct
 
     first = solve_dispatch(park, request, weights, availability, **solve_kwargs)
     deload = park.turbine_deload_pct.copy()
     if not needs_wider_range(first):
         return first, DeloadSearch(False, park.turbine_names, deload, ())
-    max_pct = np.array([load_turbine_model(m).deload_max_pct for m in park.turbine_model])
+    fleet = park_fleet(park)
+    max_pct = fleet.per_turbine(lambda m: m.deload_max_pct)
     wide = dataclasses.replace(
         availability,
         p_min_mw=(1.0 - max_pct / 100.0) * availability.p_max_mw,  # Eq. (18)-(19), widest curve
@@ -111,10 +115,11 @@ def dispatch_with_deload_search(
     p1 = availability.p_min_mw
     below = (second.p_mw < p1 - BINDING_TOL) & (availability.p_max_mw > 0)
     if np.any(below):
-        models = sorted(set(park.turbine_model))
-        found = smallest_deload_pct(
-            load_turbine_model(models[0]), availability.p_max_mw, second.p_mw, deload
-        )
+        found = np.empty(park.n_turbine)
+        for model, sel in fleet.groups():  # each turbine's curves are its model's
+            found[sel] = smallest_deload_pct(
+                model, availability.p_max_mw[sel], second.p_mw[sel], deload[sel]
+            )
         deload = np.where(below & np.isfinite(found), found, deload)
     moved = tuple(n for n, b in zip(park.turbine_names, below, strict=True) if b)
     search = DeloadSearch(True, park.turbine_names, deload, moved)
