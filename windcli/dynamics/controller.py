@@ -243,8 +243,8 @@ class ParkController:
         """Po of each turbine at the wind ``w`` [MW] (a stopped turbine has none: 0)."""
         key = w.tobytes()
         if key not in self._po_cache:
-            po = operating(self.park, self.fleet, w, None, "--wind")[0]
-            self._po_cache[key] = np.nan_to_num(po)
+            # the one Po of eq. (6) (0 where stopped); the wind was checked on entry
+            self._po_cache[key] = self.fleet.available_power_mw(w)[0]
         return self._po_cache[key]
 
     def fill(self, p_cmd: FloatArray, w: FloatArray) -> FloatArray:
