@@ -26,13 +26,14 @@ from windcli.core.types import FloatArray, IntArray
 from windcli.dispatch.evaluate import Objective, ParkEquations, pattern_rows_cols
 from windcli.dispatch.problem import PreparedPark, Request, Weights, objective_hessian_diagonal
 from windcli.dispatch.solvers.base import SolveOptions, SolverOutcome
+from windcli.optimize.nlp import StoredBounds
 from windcli.resource.availability import Availability
 
 #: steps solved together at most (memory: a few hundred kB per block on 40 turbines)
 DEFAULT_MAX_BATCH = 512
 
 
-class BatchDispatchProblem:
+class BatchDispatchProblem(StoredBounds):
     """Eqs. (1)-(9) of ``prepared``'s park for B steps; implements
     :class:`~windcli.optimize.ipm.batched.BatchNonlinearProgram`.
 
@@ -104,14 +105,6 @@ class BatchDispatchProblem:
     @property
     def batch_size(self) -> int:
         return self._b
-
-    @property
-    def x_lower(self) -> FloatArray:
-        return self._lo
-
-    @property
-    def x_upper(self) -> FloatArray:
-        return self._hi
 
     @property
     def basis_columns(self) -> IntArray:

@@ -56,6 +56,7 @@ from windcli.network.park import Park
 from windcli.network.powerflow import PowerFlowModel
 from windcli.network.thevenin import thevenin_network
 from windcli.network.ybus import build_admittance
+from windcli.optimize.nlp import StoredBounds
 
 
 @dataclass(frozen=True)
@@ -567,7 +568,7 @@ def _per_turbine_pu(values: FloatArray, n: int, base: float, what: str) -> Float
     return arr / base
 
 
-class DispatchProblem:
+class DispatchProblem(StoredBounds):
     """Eqs. (1)-(9) for ``park``; implements :class:`~windcli.optimize.nlp.NonlinearProgram`.
 
     Parameters
@@ -688,14 +689,6 @@ class DispatchProblem:
     @property
     def m_ineq(self) -> int:
         return 0
-
-    @property
-    def x_lower(self) -> FloatArray:
-        return self._lo
-
-    @property
-    def x_upper(self) -> FloatArray:
-        return self._hi
 
     def voltage(self, x: FloatArray) -> npt.NDArray[np.complex128]:
         """Complex bus voltages of ``x`` (grid bus fixed), one per bus of :attr:`net` (with a

@@ -22,7 +22,7 @@ import numpy.typing as npt
 import scipy.sparse as sp
 
 from windcli.core.types import FloatArray
-from windcli.optimize.nlp import NonlinearProgram
+from windcli.optimize.nlp import NonlinearProgram, StoredBounds
 
 R = TypeVar("R")
 
@@ -34,7 +34,7 @@ def fixed_mask(problem: NonlinearProgram) -> npt.NDArray[np.bool_]:
     return np.isfinite(lo) & (lo == hi)
 
 
-class WithoutFixed:
+class WithoutFixed(StoredBounds):
     """``problem`` over its free variables; implements
     :class:`~windcli.optimize.nlp.NonlinearProgram`.
 
@@ -81,14 +81,6 @@ class WithoutFixed:
     @property
     def m_ineq(self) -> int:
         return self.problem.m_ineq
-
-    @property
-    def x_lower(self) -> FloatArray:
-        return self._lo
-
-    @property
-    def x_upper(self) -> FloatArray:
-        return self._hi
 
     def initial_point(self) -> FloatArray:
         return self.reduced(self.problem.initial_point())

@@ -27,6 +27,22 @@ import scipy.sparse as sp
 from windcli.core.types import FloatArray
 
 
+class StoredBounds:
+    """The bounds ``x_lower <= x <= x_upper`` of an NLP held as the arrays ``_lo`` and ``_hi``
+    (a mixin for the problems that build their bounds once)."""
+
+    _lo: FloatArray
+    _hi: FloatArray
+
+    @property
+    def x_lower(self) -> FloatArray:
+        return self._lo
+
+    @property
+    def x_upper(self) -> FloatArray:
+        return self._hi
+
+
 class NonlinearProgram(Protocol):
     """What a problem must provide. Jacobians are sparse (m x n); the Hessian is the sparse,
     symmetric (full, not triangular) n x n Hessian of

@@ -142,25 +142,20 @@ def _series(
         if name in known:
             continue
         kind, sep, turbine = name.partition(":")
-        if sep and kind in KINDS:
-            near = difflib.get_close_matches(turbine, names, n=1)
+        if sep and kind in KINDS:  # a per-turbine column naming no turbine of the park
+            bad, near = turbine, difflib.get_close_matches(turbine, names, n=1)
             hint = f" (did you mean {kind}:{near[0]}?)" if near else ""
-            raise InputError(
-                source,
-                f"column {name!r}",
-                turbine,
-                f"a turbine of {park.source}{hint}; turbines: {', '.join(names[:8])}"
-                + (" ..." if len(names) > 8 else ""),
+            expected = f"a turbine of {park.source}{hint}; turbines: {', '.join(names[:8])}" + (
+                " ..." if len(names) > 8 else ""
             )
-        near = difflib.get_close_matches(name, known, n=1)
-        hint = f" (did you mean {near[0]!r}?)" if near else ""
-        raise InputError(
-            source,
-            f"column {name!r}",
-            name,
-            "time, p_request_mw, q_request_mvar and wind_ms / available_mw (or one "
-            f"wind_ms:NAME / available_mw:NAME per turbine){hint}",
-        )
+        else:
+            bad, near = name, difflib.get_close_matches(name, known, n=1)
+            hint = f" (did you mean {near[0]!r}?)" if near else ""
+            expected = (
+                "time, p_request_mw, q_request_mvar and wind_ms / available_mw (or one "
+                f"wind_ms:NAME / available_mw:NAME per turbine){hint}"
+            )
+        raise InputError(source, f"column {name!r}", bad, expected)
     for name in ("time", *REQUEST_COLUMNS):
         if name not in columns:
             raise InputError(source, "header", ",".join(columns), f"a column {name!r}")
