@@ -111,7 +111,7 @@ def test_points_across_the_range_and_its_ends() -> None:
 
 
 def test_p_outside_every_range_is_bad_input() -> None:
-    with pytest.raises(InputError, match="--p"):
+    with pytest.raises(InputError, match="p_mw"):
         capability_chart(PARK, AVAIL, (1.0,), p_mw=(3.0,))
 
 

@@ -370,7 +370,7 @@ def build_chart_model(
     """The problem data at grid voltage ``v_grid_pu``: the park with that grid set-point and,
     for ``q_capability = "machine"``, wide Q bounds (7) and the capability inequalities."""
     if q_capability not in Q_CAPABILITIES:
-        raise InputError("--q-capability", "value", q_capability, f"one of {Q_CAPABILITIES}")
+        raise InputError("q_capability", "value", q_capability, f"one of {Q_CAPABILITIES}")
     changes: dict[str, Any] = {"grid_v_pu": float(v_grid_pu)}
     if q_capability == "machine":
         arr, s_machine = machine if machine is not None else machine_arrays(park, availability)
@@ -593,7 +593,7 @@ def _check_requested(ranges: Sequence[PRange], p_mw: Sequence[float]) -> None:
         for p in p_mw:
             if not (np.isfinite(p) and lo_all - tol <= p <= hi_all + tol):
                 raise InputError(
-                    "--p",
+                    "p_mw",
                     "value",
                     p,
                     f"a PCC active power the park can deliver: {lo_all:.6g} .. {hi_all:.6g} MW "
@@ -745,9 +745,9 @@ def capability_chart(
     opt = options or IPMOptions()
     for v in v_grid_pu:
         if not (np.isfinite(v) and v > 0):
-            raise InputError("--v-grid", "value", v, "a positive grid voltage [pu]")
+            raise InputError("v_grid_pu", "value", v, "a positive grid voltage [pu]")
     if p_mw is None and n_points < 2:
-        raise InputError("--points", "value", n_points, "at least 2 points")
+        raise InputError("n_points", "value", n_points, "at least 2 points")
     machine = machine_arrays(park, availability) if q_capability == "machine" else None
     models = [
         build_chart_model(park, availability, v, q_capability, machine, reserve_mw)

@@ -121,7 +121,7 @@ def load_grid_code(spec: str) -> GridCode:
         for item in params_text.split(","):
             key, eq, value = item.partition("=")
             if not eq or not key.strip():
-                raise InputError("--grid-code", "parameter", item, "key=value")
+                raise InputError("grid_code", "parameter", item, "key=value")
             params[key.strip()] = value.strip()
     path = Path(name)
     if path.suffix == ".toml" and path.is_file():
@@ -130,7 +130,7 @@ def load_grid_code(spec: str) -> GridCode:
         res = shipped.files("windcli.data").joinpath(GRID_CODE_DIR, f"{name}.toml")
         if not res.is_file():
             raise InputError(
-                "--grid-code",
+                "grid_code",
                 "name",
                 name,
                 f"one of {grid_code_names()} or the path of a grid code file (.toml)",
@@ -195,7 +195,7 @@ def grid_code_from_dict(
     if kind == "table":
         if params:
             raise InputError(
-                "--grid-code", "parameters", ",".join(params), f"none ({head['name']} takes none)"
+                "grid_code", "parameters", ",".join(params), f"none ({head['name']} takes none)"
             )
         qv = _table(doc, "qv", "v", source) if "qv" in doc else None
         return _make(head, pq=_table(doc, "pq", "p", source), qv=qv, file=source)
@@ -211,20 +211,20 @@ def _rfg(
     known = ("area", "q_min", "q_max", "v_min", "v_max", "p_min")
     for key in params:
         if key not in known:
-            raise InputError("--grid-code", "parameter", key, f"one of {known}")
+            raise InputError("grid_code", "parameter", key, f"one of {known}")
     areas = doc.get("areas", {})
     area = str(params.get("area", defaults.get("area", "")))
     if area not in areas:
-        raise InputError("--grid-code", "area", area, f"one of {sorted(areas)}")
+        raise InputError("grid_code", "area", area, f"one of {sorted(areas)}")
 
     def num(key: str) -> float:
         raw = params.get(key, defaults.get(key))
         try:
             value = float(str(raw))
         except (TypeError, ValueError):
-            raise InputError("--grid-code", key, raw, "a number") from None
+            raise InputError("grid_code", key, raw, "a number") from None
         if not math.isfinite(value):
-            raise InputError("--grid-code", key, raw, "a finite number")
+            raise InputError("grid_code", key, raw, "a finite number")
         return value
 
     q_min, q_max = num("q_min"), num("q_max")
@@ -234,10 +234,10 @@ def _rfg(
     o_lo, o_hi = float(outer.get("q_min", -math.inf)), float(outer.get("q_max", math.inf))
     limits = areas[area]
     if not q_min <= q_max:
-        raise InputError("--grid-code", "q_min", q_min, f"at most q_max = {q_max}")
+        raise InputError("grid_code", "q_min", q_min, f"at most q_max = {q_max}")
     if q_min < o_lo or q_max > o_hi:
         raise InputError(
-            "--grid-code",
+            "grid_code",
             "q_min..q_max",
             f"{q_min}..{q_max}",
             f"a range inside the outer envelope {o_lo}..{o_hi} Q/Pmax",
@@ -246,7 +246,7 @@ def _rfg(
     def span_at_most(what: str, lo: float, hi: float, key: str, unit: str) -> None:
         if hi - lo > float(limits[key]) + 1e-12:
             raise InputError(
-                "--grid-code",
+                "grid_code",
                 f"{what}_max - {what}_min",
                 round(hi - lo, 12),
                 f"at most {limits[key]} {unit} (Table 9, {area})",
@@ -254,10 +254,10 @@ def _rfg(
 
     span_at_most("q", q_min, q_max, "q_range", "Q/Pmax")
     if not 0 < v_min < v_max:
-        raise InputError("--grid-code", "v_min..v_max", f"{v_min}..{v_max}", "0 < v_min < v_max")
+        raise InputError("grid_code", "v_min..v_max", f"{v_min}..{v_max}", "0 < v_min < v_max")
     span_at_most("v", v_min, v_max, "v_span", "pu")
     if not 0.0 <= p_min < 1.0:
-        raise InputError("--grid-code", "p_min", p_min, "a fraction of Pmax in [0, 1)")
+        raise InputError("grid_code", "p_min", p_min, "a fraction of Pmax in [0, 1)")
     if p_min > 0:
         pq = Table((0.0, p_min, p_min, 1.0), (0.0, 0.0, q_min, q_min), (0.0, 0.0, q_max, q_max))
     else:
