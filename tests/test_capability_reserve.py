@@ -45,7 +45,7 @@ def test_reserve_held_exactly_where_it_binds(reserve: float) -> None:
 
 
 def test_reserve_beyond_the_headroom_is_bad_input() -> None:
-    with pytest.raises(InputError, match="--reserve-mw"):
+    with pytest.raises(InputError, match="reserve_mw"):
         solve_dispatch_with_reserve(PARK, REQ, CASE_B, AVAIL, 0.6)  # > 5 x 0.1137 MW
 
 

@@ -96,7 +96,7 @@ def test_min_running_is_respected_and_checked(paper) -> None:
     avail = resolve_availability(paper)
     s = dispatch_with_start_stop(paper, Request(0.5, 0.3), Weights.case("b"), avail, min_running=3)
     assert int(s.running.sum()) >= 3
-    with pytest.raises(InputError, match="min-running"):
+    with pytest.raises(InputError, match="min_running"):
         dispatch_with_start_stop(paper, Request(0.5, 0.3), Weights.case("b"), avail, min_running=6)
 
 

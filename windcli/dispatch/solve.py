@@ -188,7 +188,7 @@ def solve_dispatch(
     backend, opts = prepare(solver, options, qp_solver)
     check_mode_applies(park, mode, backend.name)
     if mode_hold not in HOLDS:
-        raise InputError("--mode-hold", "value", mode_hold, f"one of {HOLDS}")
+        raise InputError("mode_hold", "value", mode_hold, f"one of {HOLDS}")
     hard = mode_hold == "hard"
 
     def run(hard: bool) -> tuple[DispatchLike, DispatchResult]:

@@ -34,7 +34,7 @@ def turbine_setpoints(park: Park, availability: Availability, result: DispatchRe
 
     if availability.wind_ms is None:
         raise InputError(
-            "--setpoints", "wind speed", None, "--wind MS (the speed and pitch need the wind)"
+            "setpoints", "wind speed", None, "wind_ms (the speed and pitch need the wind)"
         )
     models = sorted(set(park.turbine_model))
     if len(models) > 1:  # one model per call: the paper's parks use one; say so for others

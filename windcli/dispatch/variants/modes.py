@@ -81,9 +81,9 @@ DEADBAND_RANGE = (0.0, 0.5)
 def pf_slope(pf: float, sense: str) -> float:
     """k = Q/P of a power factor: +tan(acos pf) lagging (Q delivered), - leading."""
     if not (math.isfinite(pf) and 0.0 < pf <= 1.0):
-        raise InputError("--pf", "value", pf, "a power factor in (0, 1]")
+        raise InputError("pf", "value", pf, "a power factor in (0, 1]")
     if sense not in PF_SENSES:
-        raise InputError("--pf-sense", "value", sense, f"one of {PF_SENSES}")
+        raise InputError("pf_sense", "value", sense, f"one of {PF_SENSES}")
     k = math.tan(math.acos(pf))
     return k if sense == "lagging" else -k
 
@@ -176,7 +176,9 @@ class VoltageSetpoint:
     def __post_init__(self) -> None:
         lo, hi = V_SET_RANGE
         if not (math.isfinite(self.v_set_pu) and lo <= self.v_set_pu <= hi):
-            raise InputError("--v-set", "value", self.v_set_pu, f"a voltage in [{lo:g}, {hi:g}] pu")
+            raise InputError(
+                "v_set_pu", "value", self.v_set_pu, f"a voltage in [{lo:g}, {hi:g}] pu"
+            )
 
     def needs_v(self) -> bool:
         return True
@@ -222,9 +224,9 @@ class Droop:
             ("deadband_pu", self.deadband_pu, DEADBAND_RANGE, "a deadband [pu]"),
         ):
             if not (math.isfinite(value) and lo <= value <= hi):
-                raise InputError("--droop", name, value, f"{what} in [{lo:g}, {hi:g}]")
+                raise InputError("droop", name, value, f"{what} in [{lo:g}, {hi:g}]")
         if not (math.isfinite(self.q_ref_mvar) and self.q_ref_mvar > 0):
-            raise InputError("--droop-q-ref", "value", self.q_ref_mvar, "a positive Q [MVAr]")
+            raise InputError("droop_q_ref_mvar", "value", self.q_ref_mvar, "a positive Q [MVAr]")
 
     @property
     def s_pu(self) -> float:
@@ -311,7 +313,7 @@ def check_mode_applies(park: Park, mode: Mode | None, solver: str = "ipm") -> No
     """:class:`InputError` when the mode cannot be studied on this park or with this solver."""
     if mode is not None and mode.kind == "v_set" and not park.has_thevenin:
         raise InputError(
-            "--v-set",
+            "v_set_pu",
             "park",
             park.source,
             "a park whose grid responds: a Thevenin grid ([grid] s_sc_mva, x_over_r; "
@@ -321,7 +323,7 @@ def check_mode_applies(park: Park, mode: Mode | None, solver: str = "ipm") -> No
     # by their applies_to, so that windcli compare skips them)
     if mode is not None and solver not in ("ipm", "scp"):
         raise InputError(
-            "--solver", "value", solver, "ipm or scp with a control mode (docs/control-modes.md)"
+            "solver", "value", solver, "ipm or scp with a control mode (docs/control-modes.md)"
         )
 
 

@@ -72,7 +72,7 @@ class ReserveProblem(DispatchVariant[ReserveRow]):
         room_mw = float(np.sum(base.p_max_pu - base.p_min_pu)) * s
         if not (np.isfinite(reserve_mw) and 0.0 <= reserve_mw <= room_mw + 1e-12):
             raise InputError(
-                "--reserve-mw",
+                "reserve_mw",
                 "value",
                 reserve_mw,
                 f"a reserve in [0, {room_mw:.6g}] MW (the turbines' headroom sum(Po - Pmin))",

@@ -133,7 +133,7 @@ def dispatch_with_start_stop(
     candidates = np.flatnonzero(availability.running)
     if min_running < 1 or min_running > max(candidates.size, 1):
         raise InputError(
-            "--min-running",
+            "min_running",
             "value",
             min_running,
             f"1 to {candidates.size} (the turbines with available power)",
