@@ -148,7 +148,7 @@ def test_availability_errors() -> None:
         resolve_availability(PAPER, available_mw=[0.5, 0.5])
     with pytest.raises(InputError, match="finite"):
         resolve_availability(PAPER, available_mw=[float("nan")])
-    with pytest.raises(InputError, match="--wind"):  # 10 m/s is valid since issue 4
+    with pytest.raises(InputError, match="wind_ms"):  # 10 m/s is valid since issue 4
         resolve_availability(PAPER, wind_ms=[-10.0])
     with pytest.raises(InputError):
         resolve_availability(PAPER, available_mw=[0.5], wind_ms=[12.0])

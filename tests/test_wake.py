@@ -180,11 +180,11 @@ def test_missing_positions_is_an_input_error() -> None:
 
 def test_bad_wind_options() -> None:
     park = load_park()
-    with pytest.raises(InputError, match="--wind-direction"):
+    with pytest.raises(InputError, match="wind_direction_deg"):
         wake.wake_availability(park, 10.0, float("nan"))
-    with pytest.raises(InputError, match="--wind"):
+    with pytest.raises(InputError, match="wind_speed_ms"):
         wake.wake_availability(park, -1.0, 270.0)
-    with pytest.raises(InputError, match="--wake-model"):
+    with pytest.raises(InputError, match="wake_model"):
         wake.wake_availability(park, 10.0, 270.0, wake_model="fuga")
 
 

@@ -59,12 +59,13 @@ PARAMETER_FLAGS = {
     "met_tol_v_pu": "--met-tol-v",
 }
 
-#: the parameters of the library functions behind the other commands (turbine) -> flag;
-#: with PARAMETER_FLAGS, the whole map (:data:`FLAGS`)
+#: the parameters of the library functions behind the other commands (turbine, park wake,
+#: park wake-sweep) -> flag; with PARAMETER_FLAGS, the whole map (:data:`FLAGS`)
 LIBRARY_FLAGS = {
     "wind_speed_ms": "--wind",
     "v_pu": "--v",
     "p_set_mw": "--p-set",
+    "wake_model": "--wake-model",
 }
 
 #: every library parameter -> its flag

@@ -138,7 +138,7 @@ def resolve_availability(
                 f"{park.turbine_model[i]!r})",
             )
         return Availability.for_park(park, p_max, "--available")
-    wind = per_turbine([12.0] if wind_ms is None else wind_ms, park, "--wind", "m/s")
+    wind = per_turbine([12.0] if wind_ms is None else wind_ms, park, "wind_ms", "m/s")
     p_max, stopped = turbine_power_curve_mw(park, wind)
     return Availability.for_park(
         park,

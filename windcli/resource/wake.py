@@ -158,7 +158,7 @@ def _pywake() -> Any:
         import py_wake
     except ImportError:
         raise InputError(
-            "--wind-direction", "py_wake", "not installed", "pip install 'windcli[wake]'"
+            "wind_direction_deg", "py_wake", "not installed", "pip install 'windcli[wake]'"
         ) from None
     return py_wake
 
@@ -193,7 +193,7 @@ def wind_farm_model(wake_model: str, turbines: Any) -> Any:
         return Bastankhah_PorteAgel_2014(site, turbines, k=0.0324555)
     if wake_model == "noj":
         return Jensen_1983(site, turbines)
-    raise InputError("--wake-model", "name", wake_model, f"one of {sorted(WAKE_MODELS)}")
+    raise InputError("wake_model", "name", wake_model, f"one of {sorted(WAKE_MODELS)}")
 
 
 def run_pywake(
@@ -234,7 +234,7 @@ def wake_availability(
     speed [m/s] and the direction it comes from [deg, clockwise from north; 270 = from the west,
     blowing towards +x]; the options as in :func:`wake_availability_sweep`."""
     if isinstance(wind_direction_deg, bool) or not isinstance(wind_direction_deg, int | float):
-        raise InputError("--wind-direction", "value", wind_direction_deg, "degrees from north")
+        raise InputError("wind_direction_deg", "value", wind_direction_deg, "degrees from north")
     return wake_availability_sweep(
         park,
         wind_speed_ms,
@@ -273,9 +273,9 @@ def wake_availability_sweep(
         Tabulated curves the wake model uses instead of those of our models (e.g. a maker's
         thrust curve); the available power is still our power curve at the effective wind.
     """
-    u = _check("--wind", wind_speed_ms, 0.0, 100.0, "a free-stream speed in [0, 100] m/s")
+    u = _check("wind_speed_ms", wind_speed_ms, 0.0, 100.0, "a free-stream speed in [0, 100] m/s")
     wds = [
-        _check("--wind-direction", float(d), -360.0, 720.0, "degrees from north") % 360.0
+        _check("wind_direction_deg", float(d), -360.0, 720.0, "degrees from north") % 360.0
         for d in np.atleast_1d(np.asarray(wind_directions_deg, dtype=float))
     ]  # PyWake's wind rose is tabulated on [0, 360)
     if park.turbine_x_m is None or park.turbine_y_m is None:
@@ -283,7 +283,7 @@ def wake_availability_sweep(
             park.source, "turbine[0].x_m", None, "turbine positions x_m, y_m (for the wake model)"
         )
     if wake_model not in WAKE_MODELS:
-        raise InputError("--wake-model", "name", wake_model, f"one of {sorted(WAKE_MODELS)}")
+        raise InputError("wake_model", "name", wake_model, f"one of {sorted(WAKE_MODELS)}")
     names = sorted(set(park.turbine_model))
     models = [load_turbine_model(n) for n in names]
     types = np.array([names.index(m) for m in park.turbine_model])
