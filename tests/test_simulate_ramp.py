@@ -99,7 +99,7 @@ def _flat(limit: float | None) -> SimulationResult:
 
 def test_bad_limit() -> None:
     for bad in (0.0, -1.0, float("inf")):
-        with pytest.raises(InputError, match="--ramp-limit"):
+        with pytest.raises(InputError, match="ramp_limit_pct_per_min"):
             _flat(bad)
 
 

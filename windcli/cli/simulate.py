@@ -250,7 +250,7 @@ def simulate(
         },
     )
     out = OutputDir(out_dir, "--out", OUT_FILES)
-    with _progress_bar(t_end, step) as progress, flags_in_errors():
+    with _progress_bar(t_end, step) as progress, flags_in_errors("simulate"):
         result = simulate_park(
             park_path,
             case=case,

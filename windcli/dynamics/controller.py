@@ -248,7 +248,7 @@ class ParkController:
         """Po of each turbine at the wind ``w`` [MW] (a stopped turbine has none: 0)."""
         key = w.tobytes()
         if key not in self._po_cache:
-            po = operating(self.park, self.groups, w, None, "--wind")[0]
+            po = operating(self.park, self.groups, w, None, "wind_ms")[0]
             self._po_cache[key] = np.nan_to_num(po)
         return self._po_cache[key]
 
@@ -453,7 +453,7 @@ class ParkController:
         feather are not modelled: the rotor is at its speed at once)."""
         nt, dae = self.nt, self.dae
         w = self.wind.at(t)
-        po, w_r0, b0 = operating(self.park, self.groups, w, None, "--wind")
+        po, w_r0, b0 = operating(self.park, self.groups, w, None, "wind_ms")
         _, vm_now, _ = dae.split(z_now)
         ok = np.isfinite(po)
         x_ss, _ = dae.model.steady_state(

@@ -192,7 +192,7 @@ def _check_requests(
                 )
     for name, w in zip(("p1", "p2", "p3"), weights.as_tuple(), strict=True):
         if not (math.isfinite(w) and 0.0 <= w <= WEIGHT_LIMIT):
-            raise InputError("--weights", name, w, f"a finite weight in [0, {WEIGHT_LIMIT:g}]")
+            raise InputError("weights", name, w, f"a finite weight in [0, {WEIGHT_LIMIT:g}]")
 
 
 def _n_samples(events: Sequence[float], t_end_s: float, step_s: float) -> int:
@@ -223,15 +223,15 @@ def check_run(
     """The run's length and step positive, every request within the run, and the samples within
     :data:`MAX_STORED_VALUES` (``n_states`` states a turbine)."""
     if not (math.isfinite(step_s) and step_s > 0):
-        raise InputError("--step", "step", step_s, "a positive number of seconds")
+        raise InputError("step_s", "step", step_s, "a positive number of seconds")
     if not (math.isfinite(t_end_s) and t_end_s > 0):
-        raise InputError("--t-end", "t_end", t_end_s, "a positive number of seconds")
+        raise InputError("t_end_s", "t_end", t_end_s, "a positive number of seconds")
     if step_s > t_end_s:
-        raise InputError("--step", "step", step_s, f"at most the run length {t_end_s:g} s")
+        raise InputError("step_s", "step", step_s, f"at most the run length {t_end_s:g} s")
     for ev in requests:
         if not (math.isfinite(ev.t_s) and 0.0 <= ev.t_s < t_end_s):
             raise InputError(
-                "--request-at", "request time", ev.t_s, f"a time in [0, {t_end_s:g}) s (the run)"
+                "requests", "request time", ev.t_s, f"a time in [0, {t_end_s:g}) s (the run)"
             )
     n_samples = _n_samples(
         [ev.t_s for ev in requests]
@@ -244,7 +244,7 @@ def check_run(
     if n_samples * per_sample > MAX_STORED_VALUES:
         most = MAX_STORED_VALUES // per_sample
         raise InputError(
-            "--t-end/--step",
+            "t_end_s/step_s",
             "samples",
             n_samples,
             f"at most {most} (what this park's {park.n_turbine} turbines can keep in memory; "
@@ -257,11 +257,9 @@ def trip_times(park: Park, trips: Sequence[TripEvent], t_end_s: float) -> FloatA
     trip_time = np.full(park.n_turbine, np.inf)
     for tr in trips:
         if tr.name not in park.turbine_names:
-            raise InputError(
-                "--trip", "turbine", tr.name, f"one of {', '.join(park.turbine_names)}"
-            )
+            raise InputError("trips", "turbine", tr.name, f"one of {', '.join(park.turbine_names)}")
         if not (math.isfinite(tr.t_s) and 0.0 < tr.t_s < t_end_s):
-            raise InputError("--trip", "trip time", tr.t_s, f"a time in (0, {t_end_s:g}) s")
+            raise InputError("trips", "trip time", tr.t_s, f"a time in (0, {t_end_s:g}) s")
         i = park.turbine_names.index(tr.name)
         trip_time[i] = min(trip_time[i], tr.t_s)
     return trip_time

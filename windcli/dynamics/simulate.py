@@ -252,7 +252,10 @@ def _ramp_limit_mw_s(ramp_limit_pct_per_min: float | None, installed_mw: float) 
         return None
     if not (math.isfinite(ramp_limit_pct_per_min) and ramp_limit_pct_per_min > 0):
         raise InputError(
-            "--ramp-limit", "ramp limit", ramp_limit_pct_per_min, "a positive % per minute"
+            "ramp_limit_pct_per_min",
+            "ramp limit",
+            ramp_limit_pct_per_min,
+            "a positive % per minute",
         )
     return ramp_limit_pct_per_min / 100.0 * installed_mw / 60.0
 
@@ -284,7 +287,7 @@ def _initial_point(
     power flow of it, so that the run is flat until the first event."""
     tm, rated = dae.model, params.rated_mw
     w0 = timeline.wind.at(0.0)
-    po0, omega0, beta0 = operating(park, groups, w0, None, "--wind")
+    po0, omega0, beta0 = operating(park, groups, w0, None, "wind_ms")
     # a turbine stopped from the start: no output, its (held) rotor at 1 pu, blades feathered
     po0 = np.nan_to_num(po0, nan=0.0)
     omega0 = np.where(np.isfinite(omega0), omega0, 1.0)

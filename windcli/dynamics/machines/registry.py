@@ -97,7 +97,7 @@ def machine_model(name: str, gains: ControlGains | None = None) -> TurbineModel:
     missing ones at their defaults)."""
     row = MACHINE_MODELS.get(name)
     if row is None:
-        raise InputError("--dfig", "model", name, "one of " + ", ".join(MODELS))
+        raise InputError("model", "model", name, "one of " + ", ".join(MODELS))
     if gains is not None and not isinstance(gains, row.gains):
         gains = row.gains(**{f.name: getattr(gains, f.name) for f in fields(gains)})
     return row.build(gains)
