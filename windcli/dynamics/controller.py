@@ -448,7 +448,7 @@ class ParkController:
         feather are not modelled: the rotor is at its speed at once)."""
         nt, dae = self.nt, self.dae
         w = self.wind.at(t)
-        po, w_r0, b0 = operating(self.park, self.fleet, w, None, "--wind")
+        po, w_r0, b0 = operating(self.park, self.fleet, w, None, "wind_ms")
         _, vm_now, _ = dae.split(z_now)
         ok = np.isfinite(po)
         x_ss, _ = dae.model.steady_state(
