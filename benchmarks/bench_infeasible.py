@@ -1,5 +1,5 @@
 """Infeasible dispatches: our verdict and iterations against IPOPT's, on the hostile parks of
-tests/test_infeasible.py and three 1000-turbine requests (a figure, not an assertion).
+tests/dispatch/test_infeasible.py and three 1000-turbine requests (a figure, not an assertion).
 
 Run from the repository root::
 

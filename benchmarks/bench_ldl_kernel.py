@@ -10,7 +10,7 @@ the numpy path (``batch_ipm._kernel`` set aside for the run), (b) IPOPT built on
 warm-started (bench_sweep.run_ipopt), each round in that order. Interleaving in one process
 keeps the machine's load drift out of the ratios as far as it can; the figures are the medians
 over the rounds of each rate and of the per-round ratios. The rows of (a) and (a') are compared
-(they are the same bits: tests/test_batch_ldl_kernel.py). Results go to
+(they are the same bits: tests/optimize/test_batch_ldl_kernel.py). Results go to
 benchmarks/results/ldl_kernel.json. Figures, not assertions.
 """
 

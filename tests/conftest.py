@@ -7,7 +7,7 @@ examples (what found the cases now pinned as regressions in the tests and tests/
 Tests marked ``slow`` (the longest runs) are deselected locally and run in CI: they run when the
 environment sets ``CI`` (as CI runners do), with ``--runslow``, or when ``-m`` names the marker
 (``-m slow`` runs only them), or when a test is named by its node id
-(``tests/test_sweep.py::test_killed_sweep_resumes``).
+(``tests/sweep/test_sweep.py::test_killed_sweep_resumes``).
 """
 
 from __future__ import annotations

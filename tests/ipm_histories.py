@@ -10,7 +10,8 @@ Two records:
   dense (LAPACK) path, recorded when it was added.
 
 ``python tests/ipm_histories.py [sparse|default]`` (from the repository root) records them;
-tests/test_ipm_histories.py compares fresh runs against the files. Record only on purpose (a
+tests/optimize/test_ipm_histories.py compares fresh runs against the files. Record only on purpose
+(a
 change of the method's arithmetic), never to make the guard pass.
 """
 
@@ -38,7 +39,8 @@ DATA = Path(__file__).resolve().parent / "data"
 PATH = DATA / "ipm_histories.json"
 #: record -> (file, options)
 #: (polish off: the records are of the method's iterations and where they end, recorded before
-#: the polish existed; tests/test_polish.py checks that the polish leaves the iterations alone)
+#: the polish existed; tests/optimize/test_polish.py checks that the polish leaves the iterations
+# alone)
 RECORDS: dict[str, tuple[Path, IPMOptions]] = {
     "sparse": (PATH, IPMOptions(dense_threshold=0, polish=False)),
     "default": (DATA / "ipm_histories_default.json", IPMOptions(polish=False)),
@@ -58,7 +60,7 @@ FIELDS = (
 
 
 def box_concave() -> DenseNLP:
-    """min -x1^2 - x2^2 on [-1, 2]^2 from (1, 1.2) (tests/test_ipm.py)."""
+    """min -x1^2 - x2^2 on [-1, 2]^2 from (1, 1.2) (tests/optimize/test_ipm.py)."""
     return DenseNLP(
         n=2,
         f=lambda x: -(x @ x),

@@ -22,7 +22,7 @@ with the numerics done for all steps together:
   Verdict and DispatchResult objects are then made in a Python loop (no loop over turbines).
 
 Nothing is judged differently: the status rule, the messages and the verdict are those of
-:func:`~windcli.dispatch.solve.judge` (tests/test_batch_judge.py holds every field of every
+:func:`~windcli.dispatch.solve.judge` (tests/dispatch/test_batch_judge.py holds every field of every
 step to the serial path).
 
 Scope: plain :class:`~windcli.dispatch.problem.DispatchProblem` of an infinite-bus park (what

@@ -12,7 +12,7 @@ it; the weights and requests are arguments, so one evaluator serves steps of dif
 Every row is a point's own numbers: the same operations in the same order as for one point, so
 the equalities, the Jacobian, the Hessian and the gradient at a row are those of
 :class:`~windcli.dispatch.problem.DispatchProblem` at that point to the bit
-(tests/test_evaluate.py).
+(tests/dispatch/test_evaluate.py).
 The serial problem is not computed through this class, for two reasons said once here:
 
 * speed: the serial interior point method evaluates one point per call, where this class's
@@ -96,7 +96,8 @@ def _hessian_sum(pp: PreparedPark) -> sp.csr_matrix:
     2 in the matrix, or left out where it is zero. Each row keeps its entries in their order,
     the factors are exact (a sign, a power of two) and a zero left out adds nothing to a sum
     that starts at +0, so the sums are those of the stacked triplets bit for bit
-    (tests/test_batch_dispatch.py), from a third of the values and without stacking the twelve
+    (tests/dispatch/test_batch_dispatch.py), from a third of the values and without stacking the
+    twelve
     triplet blocks."""
     h = _slot_sum(pp.hessian_pattern).tocoo()  # entries in CSR order
     keep = pp.hessian_kept
@@ -123,7 +124,7 @@ def _jacobian_sum(pp: PreparedPark) -> sp.csr_matrix:
     stacked Jacobian ([Re d_theta, Re d_vm, Im d_theta, Im d_vm] of the kept power-form terms,
     [-Re d_theta, -Re d_vm] of the loss form's, the constants) is one of them times +-1 (the
     constant: 1 times it), exact factors, in the same order in every row: the same sums bit for
-    bit (tests/test_batch_dispatch.py), from fewer values and no stack."""
+    bit (tests/dispatch/test_batch_dispatch.py), from fewer values and no stack."""
     h = _slot_sum(pp.jacobian_pattern).tocoo()  # entries in CSR order
     ns, nl = pp.sbus.a.size, pp.loss.a.size
     s_keep, l_keep = pp.jacobian_kept

@@ -361,7 +361,7 @@ class PreparedPark:
         :class:`~windcli.network.forms.VoltageForm` (negation and the multiplication by -1 are
         the same operation in IEEE arithmetic; an entry that is zero there is a gathered zero
         here, up to the sign of zero, which the summation into the pattern removes), summed in
-        the same order, so the same matrices to the bit (tests/test_problem_gather.py).
+        the same order, so the same matrices to the bit (tests/dispatch/test_problem_gather.py).
         """
         nb = self.net.n_bus
         pos = np.empty(nb, dtype=np.int64)
@@ -591,7 +591,7 @@ class DispatchProblem(StoredBounds):
 
     The park's equations at k points are :class:`~windcli.dispatch.evaluate.ParkEquations`;
     this problem's equalities, Jacobian, Hessian and gradient are its k = 1 row to the bit
-    (tests/test_evaluate.py), computed here by one gather per call instead, for the serial
+    (tests/dispatch/test_evaluate.py), computed here by one gather per call instead, for the serial
     interior point method's speed (windcli/dispatch/evaluate.py says why, and what differs).
 
     Attributes

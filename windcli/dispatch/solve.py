@@ -62,8 +62,9 @@ SOLVERS = solver_names()
 #: be below KKT_CHECK_FLOOR: the checker estimates the multipliers by least squares over the
 #: bounds it finds active (within 1e-7, kkt.ACTIVE_TOL), so it does not resolve finer than that
 #: where bounds are weakly active: at IPM points converged to 1e-10 it measured up to 1.1e-7
-#: (hypothesis, tests/test_rules.py, unequal availability at 82 % of the range) and 7.2e-8
-#: (tests/test_stopped.py, five of six turbines stopped). A wrong point measures 1e-3 or more
+#: (hypothesis, tests/dispatch/test_rules.py, unequal availability at 82 % of the range) and 7.2e-8
+#: (tests/dispatch/test_stopped.py, five of six turbines stopped). A wrong point measures 1e-3 or
+# more
 #: (the coinciding-bounds error of the checker measured 4.5e-2).
 KKT_CHECK_FACTOR = 100.0
 KKT_CHECK_FLOOR = 1e-6

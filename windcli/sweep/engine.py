@@ -338,7 +338,7 @@ class StepSolver:
         converges to a point the independent checks contradict is solved again cold here: a
         warm start can cost time, never a wrong result. It can, however, end at another local
         optimum than the cold solve after a large change between steps (the checks accept a
-        KKT point; docs/scale.md, tests/test_sweep.py).
+        KKT point; docs/scale.md, tests/sweep/test_sweep.py).
         """
         a = availability
         t0 = time.perf_counter()
@@ -397,7 +397,7 @@ class StepSolver:
             # where it is not accepted, the single dispatch's cold solve, which takes the fixed
             # variables (a stopped turbine's P = Q = 0) out: solve_ipm's own cold fallback
             # solves the whole problem, and a stopped turbine's row then moved from the single
-            # dispatch by up to 3.3e-7 MW (tests/test_sweep.py)
+            # dispatch by up to 3.3e-7 MW (tests/sweep/test_sweep.py)
             t_phase = time.perf_counter()
             phase = solve_active_set(problem, options, None, warm)
             if phase.result is None:

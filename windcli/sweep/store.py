@@ -182,7 +182,7 @@ def frame_csv(frame: Any) -> str:
     The text of ``frame.to_csv(index=False, float_format="%.10g", lineterminator="\\n")``
     (the booleans as true/false), written column by column: pandas formats each float
     through a Python call of its own, 0.25 s of a 2000-step 40-turbine sweep (~13 s), this
-    0.08 s (tests/test_sweep.py compares the two). One difference, kept: a text with a
+    0.08 s (tests/sweep/test_sweep.py compares the two). One difference, kept: a text with a
     carriage return is quoted here (RFC 4180), where pandas writing "\\n" lines leaves it bare."""
     cols: list[list[str]] = []
     for name in frame.columns:

@@ -58,7 +58,7 @@ def power_coefficient(tip_speed_ratio: ArrayLike, pitch_deg: ArrayLike) -> Float
 #: 0.22 exp(-12.5 u) (116 - 12.5 (116 u - 5)), vanishes once, at u* = (116 + 62.5) / (12.5 * 116);
 #: Cp rises before it and falls after it, so u* is the maximum, lambda_opt = 1 / (u* + 0.035).
 #: (Formerly a bounded scalar minimisation on each new process, 0.9 s with the scipy.optimize
-#: import; the two agree to its 1e-10 tolerance, tests/test_turbine.py.)
+#: import; the two agree to its 1e-10 tolerance, tests/turbine/test_turbine.py.)
 _U_OPT = (116.0 + 12.5 * 5.0) / (12.5 * 116.0)  # 1/lambda_i at the optimum, Eqs. (11)-(12)
 _LAMBDA_OPT = 1.0 / (_U_OPT + 0.035)  # Eq. (12) at beta = 0
 _CP_MAX = 0.22 * (116.0 * _U_OPT - 5.0) * math.exp(-12.5 * _U_OPT)  # Eq. (11)

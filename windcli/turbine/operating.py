@@ -242,7 +242,8 @@ def steady_state_pitch_deg(
     tol = 1e-12 * np.abs(p)
     # the scan's first point, beta = 0, for all; the rest of the scan and the bisection only
     # where it is not crossed there (above rated wind): below rated beta = 0 at once. The same
-    # elementwise arithmetic on fewer elements, so the same bits (tests/test_turbine.py); the
+    # elementwise arithmetic on fewer elements, so the same bits (tests/turbine/test_turbine.py);
+    # the
     # whole scan for every step was a fifth of a profiled 144-step 40-turbine sweep chunk
     beta = np.zeros(len(p))
     pitch = ~(aerodynamic_power_pu(model, w, grid[0], u) - p <= tol)

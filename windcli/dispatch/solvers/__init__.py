@@ -1,7 +1,8 @@
 """The dispatch solvers, one module each, behind one protocol, and the registry that lists them.
 
 The CLI's ``--solver`` choices, ``windcli compare``, the solver table of docs/crosscheck.md and
-the contract tests (tests/test_solvers.py) all read :data:`REGISTRY`. Importing this package is
+the contract tests (tests/dispatch/test_solvers.py) all read :data:`REGISTRY`. Importing this
+package is
 cheap: each back-end imports its numerical dependencies (numpy, scipy, cvxpy, casadi) only when
 it solves.
 """

@@ -35,7 +35,7 @@ if TYPE_CHECKING:  # pragma: no cover
 #: (windcli/optimize/ipm/polish.py, docs/ipm.md "Polishing the optimum"). Below, the stop at tol
 #: already pins the point down: batched and single paper-park rows agree to 2.5e-10 MW over
 #: bench_sweep.py's 300 steps and to 2.8e-7 MW over 400 random steps unpolished
-#: (tests/test_sweep_batch_qa.py), and the polish would cost a paper-park solve 11-16 %
+#: (tests/sweep/test_sweep_batch_qa.py), and the polish would cost a paper-park solve 11-16 %
 #: (its two evaluations are about one iteration's), enough to make it slower than IPOPT's.
 #: Above (the 40-turbine park: 450 rows), unpolished rows were 1.6e-4 MVAr apart. The size
 #: of the whole problem, so that the batch (which keeps stopped turbines in) and the single

@@ -25,7 +25,7 @@ Sign convention of the multipliers. IPOPT, and CasADi with it, use the Lagrangia
 ``L = f + lam_g^T g + lam_x^T x`` [WB06], [CasADi]; with equalities ``g(x) = 0`` this is
 ``L = f + lam^T c`` of :mod:`windcli.optimize.nlp`, so ``lam_eq = lam_g`` with no change of sign.
 ``lam_x`` is positive at an active upper bound and negative at an active lower bound, so
-``z_upper = max(lam_x, 0)`` and ``z_lower = max(-lam_x, 0)``. tests/test_ipopt_reference.py
+``z_upper = max(lam_x, 0)`` and ``z_lower = max(-lam_x, 0)``. tests/dispatch/test_ipopt_reference.py
 checks both against our interior point method.
 
 Scaling and termination (what it takes to reach the same point as ours). The dispatch objective

@@ -18,7 +18,7 @@ Two methods:
   read from that order without a solve; k - 1, k and k + 1 are dispatched and the best kept, then
   improved by swaps (one stopped turbine for one running one) while eq. (1) decreases, within a
   budget of dispatches. It is compared with enumeration wherever enumeration is possible
-  (tests/test_startstop.py, benchmarks/bench_startstop.py).
+  (tests/dispatch/test_startstop.py, benchmarks/bench_startstop.py).
 
 Ties (several running sets with the same objective, e.g. case a where any split meeting the
 request has objective 0) go to the set with more turbines running, then to lower losses: a stop

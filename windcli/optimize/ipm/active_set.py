@@ -476,7 +476,7 @@ _SYTRF, _SYTRS = lapack.dsytrf, lapack.dsytrs
 #: (the Newton step's own solve keeps the IPM's refine_steps). Measured on the sweep chain of
 #: 40 turbines (docs/ipm.md, round 5): 1 gives the same iterations on every step as 3, in
 #: 10-30 % less CPU time; 0 (the regularised factor alone) breaks the Woodbury identity, whose
-#: solves must all be of one operator, beyond the 1e-6 of tests/test_active_set.py
+#: solves must all be of one operator, beyond the 1e-6 of tests/optimize/test_active_set.py
 COLUMN_REFINE = 1
 
 

@@ -1,5 +1,5 @@
 """The filter line search of our interior point method [WB06, sec. 2.3-2.4] (split out of
-:mod:`windcli.optimize.ipm.serial` to be tested alone: tests/test_ipm_parts.py).
+:mod:`windcli.optimize.ipm.serial` to be tested alone: tests/optimize/test_ipm_parts.py).
 
 A trial point is accepted when the filter of (infeasibility, objective) pairs allows it and it
 makes sufficient progress in either; where the direction is a good descent direction of the

@@ -1,7 +1,7 @@
 """The augmented (KKT) system of our interior point method: assembly, factorisation, inertia and
 the inertia correction [WB06, sec. 3.1] (split out of :mod:`windcli.optimize.ipm.serial` to be
 tested
-alone: tests/test_ipm_parts.py).
+alone: tests/optimize/test_ipm_parts.py).
 
     K = [ W + Sigma + dw I     J^T   ]
         [ J                  -dc I   ]

@@ -1,6 +1,6 @@
 """The barrier target of our interior point method: Mehrotra's predictor-corrector [Meh92,
 TQ98] and the monotone (Fiacco-McCormick) safeguard mode [WB06, sec. 2.1] (split out of
-:mod:`windcli.optimize.ipm.serial` to be tested alone: tests/test_ipm_parts.py).
+:mod:`windcli.optimize.ipm.serial` to be tested alone: tests/optimize/test_ipm_parts.py).
 
 Both return the complementarity right-hand sides r_* = X Z e (+ second-order term) - target of
 the direction that is taken.

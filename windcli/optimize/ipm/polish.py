@@ -14,7 +14,7 @@ known, the optimum solves the equality-constrained KKT system
 
 where Newton's method converges quadratically: one step from the method's point takes the
 error from 1e-8 to 1e-14 and the points of two runs to 1e-14 of each other (measured on the
-steps of tests/test_sweep_batch_qa.py::test_forty_turbines_q_set_points_to_1e_6). At a
+steps of tests/sweep/test_sweep_batch_qa.py::test_forty_turbines_q_set_points_to_1e_6). At a
 converged interior point the active bounds are those whose multiplier exceeds their slack,
 z > x - lo (z > hi - x): complementarity slack * z ~ mu splits the two sets some six decades
 from either side (:func:`windcli.optimize.ipm.active_set.guess_active` uses the same test). The
@@ -122,7 +122,7 @@ class KKTBlocks:
 #: rows' diagonal and the dual regularisation delta_c; the factors themselves are not
 #: refined): FREE_DIAGONAL (1e-10) against a curvature of ~1e-9 along the flat reactive split
 #: (40-turbine park, scaled units) leaves 8 % of the step undone, 4e-7 MVAr; two steps bring
-#: it to the dense path's 3e-9 MVAr (tests/test_sweep_batch_qa.py)
+#: it to the dense path's 3e-9 MVAr (tests/sweep/test_sweep_batch_qa.py)
 REFINE_EXACT = 2
 
 

@@ -9,7 +9,7 @@ rule gives each block of a batch the very float it gives the serial method from 
 inputs. (The serial method
 keeps floats, not 0-d arrays, for its speed and because numpy may evaluate a power of an array
 by a vectorised routine whose last bit differs from the C library's ``pow`` used for floats:
-measured, mu_bar**1.5 of :func:`monotone_decrease` by 1 ulp, tests/test_ipm_rules.py. That,
+measured, mu_bar**1.5 of :func:`monotone_decrease` by 1 ulp, tests/optimize/test_ipm_rules.py. That,
 and the reductions below, are where the two drivers may differ in rounding; the batched rows
 and the serial histories are kept as they were recorded, so neither is moved to the other's.)
 
@@ -32,7 +32,7 @@ Bunch-Kaufman and SuperLU, with the fixed variables kept as identity rows where 
 adapter, windcli/optimize/fixed.py, removes them, so another fill-reducing order), the sums
 above are other sums, and where the optimum is not fixed by the tolerance that rounding moves
 the path and its length (docs/ipm.md, "Agreement with the serial IPM, and where it stops";
-the strict xfail of tests/test_sweep_batch_qa.py, 42 batched iterations against 83 serial,
+the strict xfail of tests/sweep/test_sweep_batch_qa.py, 42 batched iterations against 83 serial,
 records such a parting: folding the copies into these rules changed no float of either).
 
 References: those of :mod:`windcli.optimize.ipm.serial` ([Meh92], [WB06]).

@@ -1,7 +1,7 @@
 """Iteration state of our interior point method and what is computed from it alone: the KKT
 measures of the stopping test, the Newton direction for given complementarity right-hand sides,
 and the fraction-to-the-boundary step bounds (split out of :mod:`windcli.optimize.ipm.serial` to be
-tested alone: tests/test_ipm_parts.py). All quantities are scaled.
+tested alone: tests/optimize/test_ipm_parts.py). All quantities are scaled.
 """
 
 from __future__ import annotations

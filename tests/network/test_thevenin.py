@@ -170,7 +170,7 @@ def test_dispatch_with_a_thevenin_grid(case: str) -> None:
 
 def test_infinite_bus_problem_is_unchanged() -> None:
     """Without s_sc_mva the problem has the infinite bus's size and rows (Table II rests on
-    that; tests/test_table2.py holds the figures)."""
+    that; tests/studies/test_table2.py holds the figures)."""
     av = resolve_availability(PAPER)
     prob = DispatchProblem(PAPER, Request(2.5, 1.0), Weights.case("b"), av.p_max_mw, av.p_min_mw)
     assert prob.net is PAPER and prob.prepared.pcc_free_index is None
@@ -227,7 +227,8 @@ def test_simulate_refuses_a_thevenin_grid(
 def test_power_flow_matches_pandapower_with_the_source_behind_z() -> None:
     """An independent Newton (pandapower, when installed): its external grid at a source bus
     behind Z_th (a per-unit impedance), every park branch an impedance as in
-    tests/test_pandapower_reference.py; the PCC voltage and the power entering Z_th agree."""
+    tests/network/test_pandapower_reference.py; the PCC voltage and the power entering Z_th
+    agree."""
     pp = pytest.importorskip("pandapower")
     import warnings
 

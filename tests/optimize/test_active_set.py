@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
 
 from bench_sweep import make_series
 
@@ -31,7 +31,7 @@ from windcli.optimize.ipm.serial import IPMOptions, IPMResult, WarmStart, solve_
 from windcli.optimize.kkt import check_kkt
 from windcli.resource.availability import resolve_availability
 
-#: tol 1e-12, as tests/test_warmstart.py and for its reason: at 1e-10 two correct solves of
+#: tol 1e-12, as tests/optimize/test_warmstart.py and for its reason: at 1e-10 two correct solves of
 #: the same optimum agree only to ~1e-7 in the objective where the request is nearly met.
 #: The phase's fallback is the cold solve, as the sweep asks (windcli/sweep/engine.py)
 OPTIONS = IPMOptions(tol=1e-12, warm_active_set_fallback="cold")
@@ -114,7 +114,7 @@ def test_accepted_points_are_the_cold_optimum(name: str, n: int) -> None:
     """Every accepted point: optimal, within the bounds, bound multipliers >= 0, a KKT point
     by the shared checker, and the cold optimum to 1e-9 relative in the objective or a
     distinct local optimum (objectives apart by > 1e-5, points by > 1e-3 pu; nothing between,
-    the logic of tests/test_warmstart.py). Its history rows are the phase's, one per Newton
+    the logic of tests/optimize/test_warmstart.py). Its history rows are the phase's, one per Newton
     step."""
     distinct = 0
     for k, s in enumerate(chain(name, n)):
@@ -129,7 +129,8 @@ def test_accepted_points_are_the_cold_optimum(name: str, n: int) -> None:
         assert np.all(w.z_lower >= 0.0) and np.all(w.z_upper >= 0.0), f"step {k}"
         assert len(w.history) == w.iterations and all(r.phase == PHASE for r in w.history)
         assert w.warm_iterations_discarded == 0
-        # the checker's least-squares multipliers at the point: 1e-8, as tests/test_warmstart.py
+        # the checker's least-squares multipliers at the point: 1e-8, as
+        # tests/optimize/test_warmstart.py
         assert check_kkt(p, w.x).worst < 1e-8, f"step {k}"
         rel = abs(w.objective - s.cold.objective) / abs(s.cold.objective)
         if rel > 1e-9:
@@ -227,7 +228,7 @@ def test_the_phase_off_is_the_interior_point_warm_start_exactly() -> None:
     """``warm_active_set=False``: the result is today's interior point warm start, bit for bit
     (the same run as without the phase: ipm._solve with the warm start)."""
     steps = chain("paper", 12)
-    # the polish off: it follows either run and is tested alone (tests/test_polish.py)
+    # the polish off: it follows either run and is tested alone (tests/optimize/test_polish.py)
     opt = replace(OPTIONS, warm_active_set=False, polish=False)
     for k in range(1, 12):
         problem, ws = steps[k].problem, steps[k - 1].cold.warm()

@@ -14,7 +14,7 @@ PAPER = load_park()
 
 def _run(redispatch: bool):  # type: ignore[no-untyped-def]
     # 12 m/s, the request at 2 s, a drop of the wind to 11 m/s at 4 s (short run: set-points,
-    # not settling, are checked here; settling is tests/test_simulate.py's subject)
+    # not settling, are checked here; settling is tests/dynamics/test_simulate.py's subject)
     wind = WindSchedule(t_s=np.array([0.0, 4.0]), wind_ms=np.array([[12.0] * 5, [11.0] * 5]))
     return simulate(
         PAPER,

@@ -17,7 +17,7 @@ from windcli.cli import cli, main
 from windcli.cli.params import PARAMETER_FLAGS
 from windcli.core.errors import InputError
 
-DOCS = Path(__file__).resolve().parents[1] / "docs" / "api.md"
+DOCS = Path(__file__).resolve().parents[2] / "docs" / "api.md"
 
 
 def test_the_documented_example_runs(capsys: pytest.CaptureFixture[str]) -> None:

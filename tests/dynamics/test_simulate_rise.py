@@ -118,7 +118,7 @@ def test_speed_does_not_undershoot(rise: tuple[str, SimulationResult]) -> None:
     # measured now: at most 7e-4 pu below, case a 2.3 -> 2.6 MW)
     assert np.all(r.omega_pu[late][:, on] >= low[on] - 0.01)
     # the new reference is reached: 20 s after the rise within 2e-3 pu (the slow speed mode on
-    # the optimum curve, tau ~ 5 s, as tests/test_simulate.py)
+    # the optimum curve, tau ~ 5 s, as tests/dynamics/test_simulate.py)
     assert np.allclose(r.omega_pu[-1, on], after.omega_ref_pu[on], atol=2e-3)
 
 

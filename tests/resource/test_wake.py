@@ -25,7 +25,7 @@ from py_wake.examples.data import hornsrev1
 
 from windcli.resource import wake
 
-DATA = Path(__file__).resolve().parents[1] / "data"
+DATA = Path(__file__).resolve().parents[2] / "data"
 
 
 def two_turbine_row(spacing_m: float, model: str = "vestas-v80", dy_m: float = 0.0) -> Park:

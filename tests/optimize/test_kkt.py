@@ -79,7 +79,7 @@ def test_ipopt_finds_the_same_optimum_and_passes(name: str) -> None:
     prob = FIXED[name]
     ours, ref = solve_ipm(prob), solve_ipopt(prob, tol=1e-10)
     assert ref.status.success, ref.message
-    # both stop on 1e-10 relative KKT residuals (tests/test_ipopt_reference.py's reasoning)
+    # both stop on 1e-10 relative KKT residuals (tests/dispatch/test_ipopt_reference.py's reasoning)
     assert abs(ours.objective - ref.objective) <= max(1e-6 * abs(ref.objective), 1e-12)
     # IPOPT relaxes bounds by 1e-8 relative (its bound_relax_factor) and stops at 1e-10 in
     # its own measure: 1e-7 is the same allowance as test_crosscheck's for IPOPT points
@@ -244,7 +244,7 @@ def test_general_inequalities_hs071() -> None:
     import sys
     from pathlib import Path
 
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
     from nlp_cases import hs071
 
     from windcli.optimize.ipm.serial import solve_ipm

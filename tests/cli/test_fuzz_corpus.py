@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 from test_hostile import run
 
-CORPUS = Path(__file__).parent / "data" / "fuzz"
+CORPUS = Path(__file__).parents[1] / "data" / "fuzz"
 COMMANDS = {"park-check": ["park", "check"], "dispatch": ["dispatch", "--park"]}
 
 

@@ -58,7 +58,7 @@ def test_the_requests_are_still_met(limited: SimulationResult) -> None:
     i60 = int(np.searchsorted(r.t_s, 60.0 - 1e-9))
     assert r.pcc_p_mw[i60] == pytest.approx(r.requests[0].dispatch_pcc_p_mw, rel=0.01)
     assert r.pcc_p_mw[-1] == pytest.approx(r.requests[1].dispatch_pcc_p_mw, rel=0.01)
-    # the rise's conditions of tests/test_simulate_rise.py hold with the limit too
+    # the rise's conditions of tests/dynamics/test_simulate_rise.py hold with the limit too
     late = r.t_s >= 60.0
     top = np.maximum(r.requests[0].pitch_steady_deg, r.requests[1].pitch_steady_deg)
     assert np.all(r.pitch_deg[late] <= top + 0.5)

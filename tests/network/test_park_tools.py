@@ -197,7 +197,8 @@ def _compare(park: Park, vm: np.ndarray, va_deg: np.ndarray, p_grid: float, q_gr
     ours = solve_power_flow(park, _injections(park)[2])
     assert ours.converged
     d = ours.delivered_pu * park.s_mva
-    # the figures of docs/park-tools.md: pytest -s -k gives_our_power_flow tests/test_park_tools.py
+    # the figures of docs/park-tools.md: pytest -s -k gives_our_power_flow
+    # tests/network/test_park_tools.py
     print(
         f"{park.name}: |V| {np.max(np.abs(ours.v_pu - vm)):.1e} pu, angle "
         f"{np.max(np.abs(np.degrees(ours.theta_rad) - va_deg)):.1e} deg, PCC P "

@@ -16,7 +16,7 @@ import pytest
 from windcli.dispatch import DispatchResult, Request, Weights, resolve_availability, solve_dispatch
 from windcli.network.park import load_park
 
-REF = json.loads((Path(__file__).parent / "data" / "table2_reference.json").read_text())
+REF = json.loads((Path(__file__).parents[1] / "data" / "table2_reference.json").read_text())
 PAPER = REF["paper"]
 
 # The IPM converges to 1e-10 relative; limits are relaxed by 1e-12 relative inside it, so a

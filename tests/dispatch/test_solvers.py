@@ -46,7 +46,7 @@ PAPER = load_park()
 PAPER_AVAIL = resolve_availability(PAPER)
 FEEDERS = park_from_dict(generate_park_doc(3, 4))
 FEEDERS_AVAIL = resolve_availability(FEEDERS, available_mw=[0.5685])
-DOCS = Path(__file__).resolve().parents[1] / "docs" / "crosscheck.md"
+DOCS = Path(__file__).resolve().parents[2] / "docs" / "crosscheck.md"
 
 INSTALLED = [n for n, s in REGISTRY.items() if s.is_installed()]
 

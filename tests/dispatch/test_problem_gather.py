@@ -6,7 +6,8 @@ Exact equality, no tolerance: the evaluations do the same floating-point operati
 order (negation is multiplication by -1 in IEEE arithmetic; entries that are zero in the triplet
 forms are gathered zeros, which can differ only in the sign of zero, and np.array_equal counts
 -0.0 == 0.0, as the sums into the pattern do). The IPM's iteration histories
-(tests/test_ipm_histories.py) depend on it; this test says where a difference would come from.
+(tests/optimize/test_ipm_histories.py) depend on it; this test says where a difference would come
+from.
 """
 
 from __future__ import annotations

@@ -28,14 +28,14 @@ from windcli.resource.availability import resolve_availability
 from windcli.sweep.engine import StepSolver, SweepSettings
 
 PAPER = ("WT02", "WT04", "WT06", "WT08", "WT10")
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 #: set-points of the batch against one by one: the promise's 1e-6 MW / MVAr (the batch rounds
 #: differently from the serial IPM; measured up to 2.8e-7 MW on 400 random paper-park steps)
 SET_TOL = 1e-6
 #: two optima are "the same" when eq. (1) agrees to this (rounding of one optimum: measured
 #: 5e-13 pu^2 at most here); above it the two ended at different local optima, where the
-#: promise lets set-points differ (tests/test_sweep_batch.py uses the same rule)
+#: promise lets set-points differ (tests/sweep/test_sweep_batch.py uses the same rule)
 SAME_OPT_ABS, SAME_OPT_REL = 1e-12, 1e-9
 
 
@@ -107,7 +107,7 @@ def _check_batch_against_alone(
     park: Park, weights: Weights, settings: SweepSettings, requests: list, avails: list
 ) -> dict[str, int]:
     """The batch's step against the same step solved alone (the single dispatch's code path,
-    held to `windcli dispatch --json` to 1e-12 by tests/test_sweep.py). Returns counts."""
+    held to `windcli dispatch --json` to 1e-12 by tests/sweep/test_sweep.py). Returns counts."""
     solver = StepSolver(park, weights, settings)
     assert solver.batches
     batched = solver.solve_batch(requests, avails)

@@ -240,7 +240,7 @@ def test_relative_model_path_is_found_beside_the_park(
 ) -> None:
     from windcli.turbine.model import model_names
 
-    model_src = Path(__file__).parents[1] / "data" / "turbines" / f"{model_names()[0]}.toml"
+    model_src = Path(__file__).parents[2] / "data" / "turbines" / f"{model_names()[0]}.toml"
     folder = tmp_path / "parks"
     folder.mkdir()
     (folder / "mine.toml").write_text(
@@ -409,7 +409,7 @@ def test_study_not_utf8(tmp_path: Path) -> None:
 def test_unknown_turbine_model_key(tmp_path: Path) -> None:
     from windcli.turbine.model import model_names
 
-    src = Path(__file__).parents[1] / "data" / "turbines" / f"{model_names()[0]}.toml"
+    src = Path(__file__).parents[2] / "data" / "turbines" / f"{model_names()[0]}.toml"
     text = src.read_text(encoding="utf-8").replace("rs_pu = 0.067", "Rs_pu = 0.067")
     bad = write(tmp_path / "m.toml", text)
     result = run(["turbine", "operating-point", "--model", str(bad), "--wind", "12"])
@@ -426,7 +426,7 @@ def test_park_generate_with_huge_feeders(tmp_path: Path) -> None:
 
 # ---- study files ------------------------------------------------------------------------------
 
-STUDY = (Path(__file__).parents[1] / "studies" / "table2.toml").read_text(encoding="utf-8")
+STUDY = (Path(__file__).parents[2] / "studies" / "table2.toml").read_text(encoding="utf-8")
 
 
 @pytest.mark.parametrize(

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
 
 import bench_warmstart as walk
 
@@ -101,7 +101,7 @@ def test_a_bad_warm_start_restarts_cold() -> None:
         z_upper=np.zeros(n),
     )
     # the interior point warm start's own restart (the active-set phase has its test in
-    # tests/test_active_set.py)
+    # tests/optimize/test_active_set.py)
     res = solve_ipm(problem, IPMOptions(warm_max_iter=3, warm_active_set=False), warm_start=bad)
     assert res.warm_start == "restarted"
     assert res.warm_iterations_discarded == 3

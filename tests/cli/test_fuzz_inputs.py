@@ -341,7 +341,7 @@ def test_wind_file_reader_fuzz(tmp_path_factory: pytest.TempPathFactory, text: s
 # ---- study files ---------------------------------------------------------------------------------
 
 STUDY_DOC = tomllib.loads(
-    (Path(__file__).parents[1] / "studies" / "table2.toml").read_text(encoding="utf-8")
+    (Path(__file__).parents[2] / "studies" / "table2.toml").read_text(encoding="utf-8")
 )
 
 
