@@ -73,14 +73,10 @@ class Limit:
     detail: str = ""  #: the machine limit (stator_current, rotor_current, rotor_voltage) or 'box'
 
     def as_dict(self) -> dict[str, Any]:
-        out: dict[str, Any] = {
-            "kind": self.kind,
-            "where": self.where,
-            "bound": self.bound,
-            "marginal": self.marginal,
-        }
-        if self.detail:
-            out["detail"] = self.detail
+        """Its fields in order, ``detail`` only where there is one."""
+        out = dataclasses.asdict(self)
+        if not self.detail:
+            del out["detail"]
         return out
 
 

@@ -22,7 +22,7 @@ infeasibility ||c(x)||^2 / 2 (the bound multipliers of that feasibility problem,
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
@@ -72,12 +72,8 @@ class Limit:
         return LIMIT_LABELS[self.kind]
 
     def to_dict(self) -> dict[str, Any]:
-        return {
-            "kind": self.kind,
-            "where": self.where,
-            "bound": self.bound,
-            "marginal": self.marginal,
-        }
+        """{kind, where, bound, marginal}, its fields in order."""
+        return asdict(self)
 
 
 @dataclass(frozen=True)
