@@ -52,6 +52,7 @@ from windcli.dispatch.solve import (
     check_tolerances,
     judge,
     result_from_outcome,
+    verdict_of_point,
 )
 from windcli.dispatch.solvers.base import SolverOutcome
 from windcli.dispatch.verdict import (
@@ -61,7 +62,6 @@ from windcli.dispatch.verdict import (
     MET_TOL_MW,
     Limit,
     Verdict,
-    assess,
     infeasibility_marginals,
 )
 from windcli.network.powerflow import solve_power_flow_batch
@@ -434,18 +434,15 @@ def _judge_group(
         ok = status is SolverStatus.OPTIMAL
         infeasible = status in _INFEASIBLE
         active = limits.of_step(k, problem, steps.x[k], ok, infeasible)
-        verdict = assess(
-            pcc_p_mw=view.pcc_p_mw[k] if ok else float("nan"),
-            pcc_q_mvar=view.pcc_q_mvar[k] if ok else float("nan"),
-            request_p_mw=problem.request.p_mw,
-            request_q_mvar=problem.request.q_mvar,
-            control=None,
-            active=active,
+        verdict = verdict_of_point(
+            problem,
+            view.pcc_p_mw[k],
+            view.pcc_q_mvar[k],
+            active,
+            ok=ok,
+            infeasible=infeasible,
             met_tol_mw=met_tol_mw,
             met_tol_mvar=met_tol_mvar,
-            loss_weight=problem.weights.p3 > 0,
-            infeasible=infeasible,
-            n_running=int(np.count_nonzero(problem.running)),
         )
         out.append(
             view.result(k, problem, outcome, name, status, message, verdict, builds[k], tols)

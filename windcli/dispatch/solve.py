@@ -43,6 +43,7 @@ from windcli.dispatch.verdict import (
     MET_TOL_MVAR,
     MET_TOL_MW,
     ControlCheck,
+    Limit,
     Verdict,
     active_limits,
     assess,
@@ -324,11 +325,44 @@ def _verdict(
             request_q_mvar = problem.mode.q_target_mvar(result.pcc_p_mw, problem.v_pcc(x))
         else:
             control = ControlCheck(problem.mode.kind, problem.mode.describe(), "-", nan, tol, "")
-    return assess(
-        pcc_p_mw=result.pcc_p_mw if ok else nan,
-        pcc_q_mvar=result.pcc_q_mvar if ok else nan,
-        request_p_mw=problem.request.p_mw,
+    return verdict_of_point(
+        problem,
+        result.pcc_p_mw,
+        result.pcc_q_mvar,
+        active,
+        ok=ok,
+        infeasible=infeasible,
+        met_tol_mw=met_tol_mw,
+        met_tol_mvar=met_tol_mvar,
         request_q_mvar=request_q_mvar,
+        control=control,
+    )
+
+
+def verdict_of_point(
+    problem: DispatchLike,
+    pcc_p_mw: float,
+    pcc_q_mvar: float,
+    active: list[Limit],
+    *,
+    ok: bool,
+    infeasible: bool,
+    met_tol_mw: float,
+    met_tol_mvar: float,
+    request_q_mvar: float | None = None,
+    control: ControlCheck | None = None,
+) -> Verdict:
+    """:func:`~windcli.dispatch.verdict.assess` of a point of ``problem`` (the serial judge and
+    each step of :func:`~windcli.dispatch.batch_judge.judge_batch`): the PCC's P, Q [MW, MVAr]
+    where the solve is ``ok`` (nan otherwise) against the problem's request, or against
+    ``request_q_mvar``, a control mode's Q target; the loss weight and the running turbines
+    are the problem's."""
+    nan = float("nan")
+    return assess(
+        pcc_p_mw=pcc_p_mw if ok else nan,
+        pcc_q_mvar=pcc_q_mvar if ok else nan,
+        request_p_mw=problem.request.p_mw,
+        request_q_mvar=problem.request.q_mvar if request_q_mvar is None else request_q_mvar,
         control=control,
         active=active,
         met_tol_mw=met_tol_mw,
