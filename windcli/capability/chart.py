@@ -780,7 +780,7 @@ def plot_chart(
 ) -> None:
     """The PCC P-Q chart (Q on x, P on y), one closed curve per grid voltage, the grid-code
     envelope (the required Q range) dashed in the same colour, as a PNG."""
-    from windcli.core.plotting import pyplot
+    from windcli.core.plotting import pyplot, save_pq_chart
 
     plt = pyplot()
 
@@ -814,16 +814,12 @@ def plot_chart(
         ps = [p.p_mw for p in chart.points]
         pp = np.linspace(min(ps), max(ps), 2)
         ax.plot(pf_slope_q_over_p * pp, pp, "k:", lw=1.2, label=f"Q = {pf_slope_q_over_p:+.3f} P")
-    ax.axvline(0.0, color="0.5", lw=0.6)
-    ax.set_xlabel("PCC reactive power Q [MVAr] (> 0 delivered, overexcited)")
-    ax.set_ylabel("PCC active power P [MW]")
-    ax.set_title(
-        f"P-Q chart at the grid connection: park '{chart.park_name}', Q capability "
+    save_pq_chart(
+        fig,
+        ax,
+        path,
+        q_label="PCC reactive power Q [MVAr] (> 0 delivered, overexcited)",
+        p_label="PCC active power P [MW]",
+        title=f"P-Q chart at the grid connection: park '{chart.park_name}', Q capability "
         f"'{chart.q_capability}', {chart.availability_source}",
-        fontsize=9,
     )
-    ax.grid(alpha=0.3)
-    if ax.get_legend_handles_labels()[0]:  # nothing to label when no voltage has a chart
-        ax.legend(fontsize=8)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)

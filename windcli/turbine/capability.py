@@ -495,7 +495,7 @@ def turbine_chart(
 
 def plot_turbine_chart(chart: TurbineChart, path: str) -> None:
     """The turbine's P-Q chart (Q on x, P on y, one closed curve per voltage) as a PNG."""
-    from windcli.core.plotting import pyplot
+    from windcli.core.plotting import pyplot, save_pq_chart
 
     plt = pyplot()
 
@@ -504,15 +504,12 @@ def plot_turbine_chart(chart: TurbineChart, path: str) -> None:
         q = np.concatenate([chart.q_min_mvar[i], chart.q_max_mvar[i][::-1]])
         p = np.concatenate([chart.p_mw, chart.p_mw[::-1]])
         ax.plot(q, p, lw=1.5, label=f"V = {v:g} pu")
-    ax.axvline(0.0, color="0.5", lw=0.6)
-    ax.set_xlabel("reactive power Q [MVAr] (> 0 overexcited)")
-    ax.set_ylabel("active power P [MW]")
-    ax.set_title(
-        f"{chart.model_name} at {chart.wind_speed_ms:g} m/s: P in [P1, Po] "
+    save_pq_chart(
+        fig,
+        ax,
+        path,
+        q_label="reactive power Q [MVAr] (> 0 overexcited)",
+        p_label="active power P [MW]",
+        title=f"{chart.model_name} at {chart.wind_speed_ms:g} m/s: P in [P1, Po] "
         f"({chart.deload_pct:g} % deload), slip {chart.slip[0]:.3f}..{chart.slip[-1]:.3f}",
-        fontsize=9,
     )
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
