@@ -17,6 +17,9 @@ from windcli.core.status import SolverStatus
 from windcli.core.types import BoolArray, FloatArray, IntArray
 from windcli.optimize.records import IterationRecord, Residuals
 
+#: (rows, columns) of a sparse matrix's triplets: a pattern whose values come as data arrays
+Triplets = tuple[IntArray, IntArray]
+
 
 @dataclass(frozen=True)
 class IPMOptions:
@@ -183,10 +186,10 @@ class BatchNonlinearProgram(Protocol):
     def x_upper(self) -> FloatArray: ...  # (B, n)
 
     @property
-    def jacobian_pattern(self) -> tuple[IntArray, IntArray]: ...
+    def jacobian_pattern(self) -> Triplets: ...
 
     @property
-    def hessian_pattern(self) -> tuple[IntArray, IntArray]: ...
+    def hessian_pattern(self) -> Triplets: ...
 
     def initial_point(self) -> FloatArray: ...  # (B, n)
 

@@ -27,15 +27,13 @@ import scipy.sparse.linalg as spla
 
 from windcli.core.types import BoolArray, FloatArray, IntArray
 from windcli.network.forms import Pattern
-from windcli.optimize.ipm.interface import IPMOptions
+from windcli.optimize.ipm.interface import IPMOptions, Triplets
 
 #: the sparse path's factorisation: "ldl" (BatchLDL) or "superlu" (BlockKKT, for comparison)
 _SPARSE = "ldl"
 
 
-def _kkt_triplets(
-    n: int, m: int, w_pattern: tuple[IntArray, IntArray], j_pattern: tuple[IntArray, IntArray]
-) -> tuple[IntArray, IntArray]:
+def _kkt_triplets(n: int, m: int, w_pattern: Triplets, j_pattern: Triplets) -> Triplets:
     """Rows and columns of K = [[W + diag, J^T], [J, -dc I]]'s triplets: W's, the n diagonal
     entries, J's, J^T's and the m diagonal entries, in that order (the order the value arrays
     of the factorisations follow)."""
@@ -67,7 +65,46 @@ def _fill_reducing_order(mat: sp.csc_matrix) -> IntArray:
     return np.asarray(lu.perm_c, dtype=np.int64)
 
 
-class BlockKKT:
+class _SparseKKT:
+    """What the two sparse factorisations of the blocks (:class:`BlockKKT`, :class:`BatchLDL`)
+    share: their settings, an iteration's values (:meth:`begin`) and the counters. The
+    structure of the patterns is each one's own (:meth:`_build`), and so is what
+    :meth:`begin` forgets (:meth:`_forget`)."""
+
+    n: int
+    m: int
+
+    def __init__(
+        self,
+        n: int,
+        m: int,
+        w_pattern: Triplets,
+        j_pattern: Triplets,
+        delta_c: float,
+        refine_steps: int,
+    ) -> None:
+        self.delta_c = delta_c
+        self.refine_steps = refine_steps
+        self.factorisations = 0
+        self._build(n, m, w_pattern, j_pattern)
+
+    def _build(self, n: int, m: int, w_pattern: Triplets, j_pattern: Triplets) -> None:
+        """The structure of K's pattern (n, m and the blocks' W and J triplets)."""
+        raise NotImplementedError
+
+    def _forget(self, k: int) -> None:
+        """Forget the factors: a new iteration with k blocks."""
+        raise NotImplementedError
+
+    def begin(self, w: FloatArray, diag: FloatArray, jd: FloatArray, free: BoolArray) -> None:
+        """A new iteration with k blocks (positions 0..k-1): W data, the (1,1) block's
+        diagonal additions without delta_w (Sigma; 1 for a fixed variable), J data and the
+        free variables of each block. Forgets the factors."""
+        self._w, self._diag, self._jd, self._free = w, diag, jd, free
+        self._forget(w.shape[0])
+
+
+class BlockKKT(_SparseKKT):
     """The augmented systems of many blocks, factorised together.
 
     Per block K = [[W + Sigma + dw I, J^T], [J, -dc I]] on one fixed pattern. The blocks
@@ -79,23 +116,12 @@ class BlockKKT:
     it.
     """
 
-    def __init__(
-        self,
-        n: int,
-        m: int,
-        w_pattern: tuple[IntArray, IntArray],
-        j_pattern: tuple[IntArray, IntArray],
-        delta_c: float,
-        refine_steps: int,
-    ) -> None:
+    def _build(self, n: int, m: int, w_pattern: Triplets, j_pattern: Triplets) -> None:
         self.n, self.m, self.size = n, m, n + m
-        self.delta_c = delta_c
-        self.refine_steps = refine_steps
         self._rows, self._cols = _kkt_triplets(n, m, w_pattern, j_pattern)
         self.perm: IntArray | None = None  # new position -> old index (per block)
         self.inv_perm: IntArray | None = None
         self._set_pattern(self._rows, self._cols)
-        self.factorisations = 0
         self.refinements = 0
         self.solves = 0
         self._groups: list[tuple[IntArray, spla.SuperLU, sp.csc_matrix]] = []
@@ -116,12 +142,7 @@ class BlockKKT:
         k = w_data.shape[0]
         return np.hstack([w_data, diag, j_data, j_data, np.full((k, self.m), -self.delta_c)])
 
-    def begin(self, w: FloatArray, diag: FloatArray, jd: FloatArray, free: BoolArray) -> None:
-        """A new iteration with k blocks (positions 0..k-1): W data, the (1,1) block's
-        diagonal additions without delta_w (Sigma; 1 for a fixed variable), J data and the
-        free variables of each block. Forgets the factors."""
-        k = w.shape[0]
-        self._w, self._diag, self._jd, self._free = w, diag, jd, free
+    def _forget(self, k: int) -> None:
         self._groups = []
         self._owner = np.full(k, -1, dtype=np.int64)
         self._slot_in_group = np.zeros(k, dtype=np.int64)
@@ -256,7 +277,23 @@ def _groups(sorted_keys: IntArray) -> tuple[IntArray, IntArray]:
     return sorted_keys[starts], starts.astype(np.int64)
 
 
-_SolvePlan = list[tuple[IntArray, IntArray, IntArray, IntArray]]
+_SolveStep = tuple[IntArray, IntArray, IntArray, IntArray]
+_SolvePlan = list[_SolveStep]
+
+
+def _solve_step(
+    entries: list[tuple[int, int]], slot: dict[tuple[int, int], int], updated: int
+) -> _SolveStep:
+    """One level of a triangular solve: the entries (i, j) of L it uses, grouped by the index
+    they update (``updated`` 0: the row i, the forward solve; 1: the column j, the backward
+    one), each group's terms in their order; returned as (L's slots, the other index, the
+    updated indices, where each group starts)."""
+    ent = np.array(entries, dtype=np.int64).reshape(-1, 2)
+    slots = np.array([slot[e] for e in entries], dtype=np.int64)
+    key, other = ent[:, updated], ent[:, 1 - updated]
+    o = np.argsort(key, kind="stable")
+    uniq, starts = _groups(key[o])
+    return slots[o], other[o], uniq, starts
 
 
 def _elimination_tree(lr: IntArray, lc: IntArray, size: int) -> tuple[list[list[int]], IntArray]:
@@ -303,7 +340,7 @@ _LDL_STRUCTURE_ATTRS = (
 )  # fmt: skip
 
 
-class BatchLDL:
+class BatchLDL(_SparseKKT):
     """The same systems, factorised by our own L D L^T, vectorised over the blocks.
 
     Every block has the same pattern and, with static diagonal pivots in one fixed
@@ -317,18 +354,7 @@ class BatchLDL:
     fail. Arrays are slot-major ((slots, k)), so every gather is a contiguous row copy.
     """
 
-    def __init__(
-        self,
-        n: int,
-        m: int,
-        w_pattern: tuple[IntArray, IntArray],
-        j_pattern: tuple[IntArray, IntArray],
-        delta_c: float,
-        refine_steps: int,
-    ) -> None:
-        self.delta_c = delta_c
-        self.refine_steps = refine_steps
-        self.factorisations = 0
+    def _build(self, n: int, m: int, w_pattern: Triplets, j_pattern: Triplets) -> None:
         self._kern = _kernel
         #: the path this solver runs, "c" or "numpy" (:func:`ldl_path`)
         self.path = "numpy" if self._kern is None else "c"
@@ -345,13 +371,7 @@ class BatchLDL:
             _LDL_STRUCTURES[key] = cached
         self.__dict__.update(cached)
 
-    def _structure(
-        self,
-        n: int,
-        m: int,
-        w_pattern: tuple[IntArray, IntArray],
-        j_pattern: tuple[IntArray, IntArray],
-    ) -> None:
+    def _structure(self, n: int, m: int, w_pattern: Triplets, j_pattern: Triplets) -> None:
         self.n, self.m, self.size = n, m, n + m
         size = self.size
         rows, cols = _kkt_triplets(n, m, w_pattern, j_pattern)
@@ -458,8 +478,8 @@ class BatchLDL:
         self._levels: list[
             tuple[IntArray, IntArray, IntArray, IntArray, int, IntArray, IntArray, IntArray]
         ] = []
-        fwd: list[tuple[IntArray, IntArray, IntArray, IntArray]] = []
-        bwd: list[tuple[IntArray, IntArray, IntArray, IntArray]] = []
+        fwd: _SolvePlan = []
+        bwd: _SolvePlan = []
         for lev in range(n_levels):
             cols_l = np.flatnonzero(level == lev)
             t, p_, q, kk = [], [], [], []
@@ -493,24 +513,10 @@ class BatchLDL:
                     lj,
                 )
             )
-            # forward solve: rows j of this level, entries L_jk
-            fs = np.array(
-                [slot[(j, k)] for j in cols_l.tolist() for k in l_rows[j]], dtype=np.int64
-            )
-            fk = np.array([k for j in cols_l.tolist() for k in l_rows[j]], dtype=np.int64)
-            fj = np.array([j for j in cols_l.tolist() for _ in l_rows[j]], dtype=np.int64)
-            o = np.argsort(fj, kind="stable")
-            fu, fstarts = _groups(fj[o])
-            fwd.append((fs[o], fk[o], fu, fstarts))
-            # backward solve: columns k of this level, entries L_jk
-            bs = np.array(
-                [slot[(i, k)] for k in cols_l.tolist() for i in l_cols[k]], dtype=np.int64
-            )
-            bj = np.array([i for k in cols_l.tolist() for i in l_cols[k]], dtype=np.int64)
-            bk = np.array([k for k in cols_l.tolist() for _ in l_cols[k]], dtype=np.int64)
-            o = np.argsort(bk, kind="stable")
-            bu, bstarts = _groups(bk[o])
-            bwd.append((bs[o], bj[o], bu, bstarts))
+            # forward solve: rows j of this level, entries L_jk, each updating its row j
+            fwd.append(_solve_step([(j, k) for j in cols_l.tolist() for k in l_rows[j]], slot, 0))
+            # backward solve: columns k of this level, entries L_ik, each updating its column k
+            bwd.append(_solve_step([(i, k) for k in cols_l.tolist() for i in l_cols[k]], slot, 1))
         return fwd, bwd
 
     def _solve_order(
@@ -605,9 +611,7 @@ class BatchLDL:
             out.append(np.concatenate([a[first], rest.ravel()]))
         return out[0], out[1], out[2], starts, width
 
-    def begin(self, w: FloatArray, diag: FloatArray, jd: FloatArray, free: BoolArray) -> None:
-        k = w.shape[0]
-        self._w, self._diag, self._jd, self._free = w, diag, jd, free
+    def _forget(self, k: int) -> None:
         self._k = k
         # the factor's arrays are made by the first factorisation (_keep): a factorisation of
         # all blocks, the usual case, keeps its own arrays, and zeroing four (entries, k)
@@ -766,8 +770,8 @@ class PerPathKKT:
         self,
         n: int,
         m: int,
-        w_pattern: tuple[IntArray, IntArray],
-        j_pattern: tuple[IntArray, IntArray],
+        w_pattern: Triplets,
+        j_pattern: Triplets,
         fixed: BoolArray,
         basis: IntArray | None,
         opt: IPMOptions,
@@ -853,12 +857,7 @@ class NullSpaceKKT:
     """
 
     def __init__(
-        self,
-        n: int,
-        m: int,
-        w_pattern: tuple[IntArray, IntArray],
-        j_pattern: tuple[IntArray, IntArray],
-        basis: IntArray,
+        self, n: int, m: int, w_pattern: Triplets, j_pattern: Triplets, basis: IntArray
     ) -> None:
         self.n, self.m = n, m
         self.basis = basis

@@ -46,6 +46,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from windcli.core.types import BoolArray, FloatArray, IntArray
+from windcli.optimize.ipm.interface import Triplets
 from windcli.optimize.ipm.state import relaxed_bounds
 
 if TYPE_CHECKING:
@@ -88,9 +89,9 @@ class KKTBlocks:
     the Hessian's and the Jacobian's patterns with their values (k, nnz), zero in the held
     rows and columns, and the free variables (k, n)."""
 
-    w_pattern: tuple[IntArray, IntArray]
+    w_pattern: Triplets
     w: FloatArray
-    j_pattern: tuple[IntArray, IntArray]
+    j_pattern: Triplets
     jd: FloatArray
     free: BoolArray
 
@@ -199,11 +200,7 @@ def sparse_solve(delta_c: float) -> LinearSolve:
 
 
 def batch_ldl_solve(
-    n: int,
-    m: int,
-    w_pattern: tuple[IntArray, IntArray],
-    j_pattern: tuple[IntArray, IntArray],
-    delta_c: float,
+    n: int, m: int, w_pattern: Triplets, j_pattern: Triplets, delta_c: float
 ) -> LinearSolve:
     """All blocks at once through the batched method's L D L^T (optimize/batch_ipm.py), with the
     diagonals of :func:`sparse_solve`."""
