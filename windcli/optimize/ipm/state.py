@@ -7,7 +7,7 @@ tested alone: tests/test_ipm_parts.py). All quantities are scaled.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol, cast
+from typing import Any, Protocol, cast
 
 import numpy as np
 import numpy.typing as npt
@@ -37,6 +37,16 @@ def relaxed_bounds(
     return lo, hi
 
 
+def _joined(obj: object, key: str, *parts: npt.NDArray[Any]) -> npt.NDArray[Any]:
+    """np.concatenate(parts), made on first use and kept in ``obj.__dict__[key]`` by hand (a
+    frozen dataclass's lazily computed property: functools' cached_property takes a lock on its
+    first access, Python 3.11, a few us per iteration)."""
+    v: npt.NDArray[Any] | None = obj.__dict__.get(key)
+    if v is None:
+        v = obj.__dict__[key] = np.concatenate(parts)
+    return v
+
+
 class LinearSolver(Protocol):
     def solve(self, rhs: FloatArray) -> FloatArray: ...
 
@@ -63,10 +73,7 @@ class Frame:
     def bounded(self) -> IndexArray:
         """[il, iu]: x[bounded] * bound_sign is [x[il], -x[iu]] (one gather and one product
         instead of two gathers, a negation and a concatenation; -v is v * -1.0 exactly)."""
-        v: IndexArray | None = self.__dict__.get("_bounded")
-        if v is None:
-            v = self.__dict__["_bounded"] = np.concatenate((self.il, self.iu))
-        return v
+        return _joined(self, "_bounded", self.il, self.iu)
 
     @property
     def norm_offsets(self) -> IndexArray:
@@ -110,23 +117,16 @@ class Iterate:
     jc: sp.csr_matrix
     jh: sp.csr_matrix
 
-    # computed on first use and kept in the instance's __dict__ by hand: functools'
-    # cached_property takes a lock on its first access (Python 3.11), a few us per iteration
+    # computed on first use and kept in the instance's __dict__ (_joined)
     @property
     def primal_slacks(self) -> FloatArray:
         """[sl, su, s]: every primal quantity the fraction-to-the-boundary rule keeps > 0."""
-        v: FloatArray | None = self.__dict__.get("_primal_slacks")
-        if v is None:
-            v = self.__dict__["_primal_slacks"] = np.concatenate((self.sl, self.su, self.s))
-        return v
+        return _joined(self, "_primal_slacks", self.sl, self.su, self.s)
 
     @property
     def duals(self) -> FloatArray:
         """[zl, zu, nu]: the duals it keeps > 0."""
-        v: FloatArray | None = self.__dict__.get("_duals")
-        if v is None:
-            v = self.__dict__["_duals"] = np.concatenate((self.zl, self.zu, self.nu))
-        return v
+        return _joined(self, "_duals", self.zl, self.zu, self.nu)
 
 
 @fast_init
