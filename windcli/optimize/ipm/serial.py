@@ -84,7 +84,7 @@ import numpy.typing as npt
 import scipy.sparse as sp
 
 from windcli.core.status import TERMINATION_MESSAGES, SolverStatus
-from windcli.core.types import FloatArray
+from windcli.core.types import FloatArray, IntArray
 from windcli.network.forms import with_data
 from windcli.optimize.ipm.filter import (
     Filter,
@@ -473,9 +473,7 @@ def _start(
     run.zl = np.full(il.size, opt.z_init)
     run.zu = np.full(iu.size, opt.z_init)
     if warm is not None:
-        run.lam, run.zl, run.zu, run.nu = _warm_duals(
-            warm, opt, scaling, il, iu, run.sl, run.su, run.s
-        )
+        run.lam, run.zl, run.zu, run.nu = _warm_duals(warm, opt, scaling, il, iu, run.s.size)
     if x is x_cold and g_cold is not None and jac_cold is not None:
         # the scaling's own gradient and Jacobian at this very point (the same numbers as
         # derivatives(x) would compute again)
@@ -983,16 +981,10 @@ def _infeasibility_stationary(jc: sp.csr_matrix, c: FloatArray) -> bool:
 
 
 def _warm_duals(
-    warm: WarmStart,
-    opt: IPMOptions,
-    scaling: Scaling,
-    il: npt.NDArray[np.int64],
-    iu: npt.NDArray[np.int64],
-    sl: FloatArray,
-    su: FloatArray,
-    s: FloatArray,
+    warm: WarmStart, opt: IPMOptions, scaling: Scaling, il: IntArray, iu: IntArray, p: int
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-    """Scaled duals (lam, z_l, z_u, nu) of a warm start, safeguarded.
+    """Scaled duals (lam, z_l, z_u, nu) of a warm start, safeguarded (bounds at ``il`` and
+    ``iu``, ``p`` inequalities).
 
     * multipliers scaled as the run scales the problem (lam~ = lam s_f / d_c, z~ = z s_f);
     * bound duals floored at ``warm_mult_push`` (strictly interior).
@@ -1001,8 +993,8 @@ def _warm_duals(
     lam = np.asarray(warm.lam_eq, dtype=float) * sf / dc
     zl = np.maximum(np.asarray(warm.z_lower, dtype=float)[il] * sf, opt.warm_mult_push)
     zu = np.maximum(np.asarray(warm.z_upper, dtype=float)[iu] * sf, opt.warm_mult_push)
-    if s.size:
-        nu0 = warm.lam_ineq if warm.lam_ineq is not None else np.full(s.size, opt.z_init / sf)
+    if p:
+        nu0 = warm.lam_ineq if warm.lam_ineq is not None else np.full(p, opt.z_init / sf)
         nu = np.maximum(np.asarray(nu0, dtype=float) * sf / dh, opt.warm_mult_push)
     else:
         nu = np.zeros(0)
