@@ -50,6 +50,23 @@ static void release(buf_t *bufs, int n) {
         if (bufs[i].held) PyBuffer_Release(&bufs[i].view);
 }
 
+/* An entry point's n buffers from its arguments o: kinds[i] 'd' (float64) or 'i' (int64), the
+ * one at ``out`` writable. b is zeroed first, so that finish(b, n, 0) is safe after a failure. */
+static int get_bufs(PyObject *const *o, buf_t *b, int n, const char *kinds,
+                    const char *const *names, int out) {
+    memset(b, 0, (size_t)n * sizeof *b);
+    for (int i = 0; i < n; i++)
+        if (get_buf(o[i], &b[i], kinds[i], i == out, names[i]) != 0) return -1;
+    return 0;
+}
+
+/* An entry point's return: its n buffers released, then None (ok) or NULL (the error set). */
+static PyObject *finish(buf_t *b, int n, int ok) {
+    release(b, n);
+    if (!ok) return NULL;
+    Py_RETURN_NONE;
+}
+
 #define LEN(b) ((Py_ssize_t)((b).view.len / 8))
 #define DPTR(b) ((double *)(b).view.buf)
 #define IPTR(b) ((const idx_t *)(b).view.buf)
@@ -72,6 +89,17 @@ static int check_indptr(const idx_t *ip, Py_ssize_t rows, Py_ssize_t nnz, const 
     for (Py_ssize_t i = 0; !bad && i < rows; i++) bad = ip[i + 1] < ip[i];
     if (bad) PyErr_Format(PyExc_ValueError, "%s: bad indptr", fn);
     return bad ? -1 : 0;
+}
+
+/* Whether the ng group starts st of n_terms terms are bad for np.add.reduceat's groups (width
+ * 0): not starting at 0, or a group empty (the starts not increasing, the last at n_terms). */
+static int bad_starts(const idx_t *st, idx_t ng, idx_t n_terms) {
+    int bad = ng < 1 || st[0] != 0;
+    for (idx_t g = 0; !bad && g < ng; g++) {
+        idx_t end = g + 1 < ng ? st[g + 1] : n_terms;
+        bad = st[g] >= end;
+    }
+    return bad;
 }
 
 /* ------------------------------------------------------------------ numpy's sums */
@@ -167,6 +195,19 @@ static void subtract_groups(double *out, const idx_t *out_rows, idx_t out0, cons
     }
 }
 
+/* subtract_groups' buffers: t (max_terms + 1 rows of k) and acc (k values); -1 with
+ * MemoryError set and nothing held when they cannot be had. */
+static int scratch(Py_ssize_t max_terms, Py_ssize_t k, double **t, double **acc) {
+    *t = (double *)PyMem_RawMalloc((size_t)(max_terms + 1) * (size_t)k * sizeof(double));
+    *acc = (double *)PyMem_RawMalloc((size_t)k * sizeof(double));
+    if (*t && *acc) return 0;
+    PyMem_RawFree(*t);
+    PyMem_RawFree(*acc);
+    *t = *acc = NULL;
+    PyErr_NoMemory();
+    return -1;
+}
+
 /* ------------------------------------------------------------------ csr_matvecs */
 /* y (rows, k) = A x as scipy.sparse's csr_matvecs computes it: y = 0, then y += a * x[j] for
  * the entries of each row in stored order. */
@@ -175,11 +216,8 @@ static PyObject *csr_matvecs(PyObject *self, PyObject *args) {
     Py_ssize_t k;
     if (!PyArg_ParseTuple(args, "OOOOOn", &o[0], &o[1], &o[2], &o[3], &o[4], &k)) return NULL;
     buf_t b[5];
-    memset(b, 0, sizeof b);
-    const char kinds[5] = {'i', 'i', 'd', 'd', 'd'};
     const char *names[5] = {"indptr", "indices", "data", "x", "y"};
-    for (int i = 0; i < 5; i++)
-        if (get_buf(o[i], &b[i], kinds[i], i == 4, names[i]) != 0) goto fail;
+    if (get_bufs(o, b, 5, "iiddd", names, 4) != 0) goto fail;
     if (k <= 0 || LEN(b[3]) % k || LEN(b[4]) % k || LEN(b[0]) != LEN(b[4]) / k + 1 ||
         LEN(b[1]) != LEN(b[2])) {
         PyErr_SetString(PyExc_ValueError, "csr_matvecs: inconsistent shapes");
@@ -204,11 +242,9 @@ static PyObject *csr_matvecs(PyObject *self, PyObject *args) {
         }
         Py_END_ALLOW_THREADS
     }
-    release(b, 5);
-    Py_RETURN_NONE;
+    return finish(b, 5, 1);
 fail:
-    release(b, 5);
-    return NULL;
+    return finish(b, 5, 0);
 }
 
 /* ------------------------------------------------------------------ refinement residual */
@@ -223,11 +259,8 @@ static PyObject *kkt_residual(PyObject *self, PyObject *args) {
                           &o[7], &delta_c, &k))
         return NULL;
     buf_t b[8];
-    memset(b, 0, sizeof b);
-    const char kinds[8] = {'i', 'i', 'd', 'i', 'i', 'd', 'd', 'd'};
     const char *names[8] = {"indptr", "indices", "data", "pc", "lower", "vals", "sol", "b_res"};
-    for (int i = 0; i < 8; i++)
-        if (get_buf(o[i], &b[i], kinds[i], i == 7, names[i]) != 0) goto fail;
+    if (get_bufs(o, b, 8, "iidiiddd", names, 7) != 0) goto fail;
     {
         double *acc = NULL;
         Py_ssize_t n = LEN(b[4]), nt = LEN(b[3]);
@@ -268,11 +301,9 @@ static PyObject *kkt_residual(PyObject *self, PyObject *args) {
         Py_END_ALLOW_THREADS
         PyMem_RawFree(acc);
     }
-    release(b, 8);
-    Py_RETURN_NONE;
+    return finish(b, 8, 1);
 fail:
-    release(b, 8);
-    return NULL;
+    return finish(b, 8, 0);
 }
 
 /* ------------------------------------------------------------------ factorisation */
@@ -287,11 +318,8 @@ static PyObject *factorise(PyObject *self, PyObject *args) {
                           &o[7], &o[8], &k))
         return NULL;
     buf_t b[9];
-    memset(b, 0, sizeof b);
-    const char kinds[9] = {'d', 'i', 'i', 'i', 'i', 'i', 'i', 'i', 'i'};
     const char *names[9] = {"s", "meta", "pp", "q", "kk", "starts", "uniq", "ls", "lj"};
-    for (int i = 0; i < 9; i++)
-        if (get_buf(o[i], &b[i], kinds[i], i == 0, names[i]) != 0) goto fail;
+    if (get_bufs(o, b, 9, "diiiiiiii", names, 0) != 0) goto fail;
     {
         double *t = NULL, *acc = NULL;
         if (k <= 0 || LEN(b[0]) % k || LEN(b[1]) % 7 || LEN(b[3]) != LEN(b[2]) ||
@@ -314,31 +342,15 @@ static PyObject *factorise(PyObject *self, PyObject *args) {
             int bad = m[0] < 0 || pp_len < 0 || m[0] + pp_len > LEN(b[2]) || m[2] < 0 || ng < 0 ||
                       m[2] + ng > LEN(b[5]) || m[5] < 0 || m[6] < 0 ||
                       m[5] + m[6] > LEN(b[7]) || w < 0;
-            if (!bad && pp_len > 0) {
-                if (w == 0) {
-                    bad = ng < 1 || st[m[2]] != 0;
-                    for (idx_t g = 0; !bad && g < ng; g++) {
-                        idx_t end = g + 1 < ng ? st[m[2] + g + 1] : pp_len;
-                        bad = st[m[2] + g] >= end;
-                    }
-                } else {
-                    bad = pp_len != ng * w;
-                }
-            }
+            if (!bad && pp_len > 0)
+                bad = w == 0 ? bad_starts(st + m[2], ng, pp_len) : pp_len != ng * w;
             if (bad) {
                 PyErr_Format(PyExc_ValueError, "factorise: bad level %zd", l);
                 goto fail;
             }
             if (pp_len > max_terms) max_terms = pp_len;
         }
-        t = (double *)PyMem_RawMalloc((size_t)(max_terms + 1) * (size_t)k * sizeof(double));
-        acc = (double *)PyMem_RawMalloc((size_t)k * sizeof(double));
-        if (!t || !acc) {
-            PyMem_RawFree(t);
-            PyMem_RawFree(acc);
-            PyErr_NoMemory();
-            goto fail;
-        }
+        if (scratch(max_terms, k, &t, &acc) != 0) goto fail;
         Py_BEGIN_ALLOW_THREADS
         for (Py_ssize_t l = 0; l < n_levels; l++) {
             const idx_t *m = meta + 7 * l;
@@ -358,11 +370,9 @@ static PyObject *factorise(PyObject *self, PyObject *args) {
         PyMem_RawFree(t);
         PyMem_RawFree(acc);
     }
-    release(b, 9);
-    Py_RETURN_NONE;
+    return finish(b, 9, 1);
 fail:
-    release(b, 9);
-    return NULL;
+    return finish(b, 9, 0);
 }
 
 /* ------------------------------------------------------------------ solves */
@@ -382,11 +392,7 @@ static int run_levels(double *y, Py_ssize_t yrows, const double *lv, Py_ssize_t 
             int bad = lo < 0 || hi > yrows - 1 || ng < 1 || io < 0 || a < 0 || nterm < 1 ||
                       c > lv_rows || io + nterm > n_idx || w < 0;
             if (!bad && w == 0) {
-                bad = so < 0 || so + ng > n_st || st[so] != 0;
-                for (idx_t g = 0; !bad && g < ng; g++) {
-                    idx_t end = g + 1 < ng ? st[so + g + 1] : nterm;
-                    bad = st[so + g] >= end;
-                }
+                bad = so < 0 || so + ng > n_st || bad_starts(st + so, ng, nterm);
             } else if (!bad) {
                 bad = nterm != ng * w;
             }
@@ -411,12 +417,9 @@ static PyObject *solve(PyObject *self, PyObject *args) {
                           &o[7], &o[8], &o[9], &k))
         return NULL;
     buf_t b[10];
-    memset(b, 0, sizeof b);
-    const char kinds[10] = {'d', 'd', 'd', 'd', 'i', 'i', 'i', 'i', 'i', 'i'};
     const char *names[10] = {"y",        "lf",       "lb",       "dr",       "fwd_meta",
                              "fwd_idx",  "fwd_st",   "bwd_meta", "bwd_idx",  "bwd_st"};
-    for (int i = 0; i < 10; i++)
-        if (get_buf(o[i], &b[i], kinds[i], i == 0, names[i]) != 0) goto fail;
+    if (get_bufs(o, b, 10, "ddddiiiiii", names, 0) != 0) goto fail;
     {
         double *t = NULL, *acc = NULL;
         if (k <= 0 || LEN(b[0]) % k || LEN(b[1]) % k || LEN(b[2]) % k || LEN(b[4]) % 7 ||
@@ -440,14 +443,7 @@ static PyObject *solve(PyObject *self, PyObject *args) {
                          (badf ? badf : badb) - 1);
             goto fail;
         }
-        t = (double *)PyMem_RawMalloc((size_t)(max_terms + 1) * (size_t)k * sizeof(double));
-        acc = (double *)PyMem_RawMalloc((size_t)k * sizeof(double));
-        if (!t || !acc) {
-            PyMem_RawFree(t);
-            PyMem_RawFree(acc);
-            PyErr_NoMemory();
-            goto fail;
-        }
+        if (scratch(max_terms, k, &t, &acc) != 0) goto fail;
         double *y = DPTR(b[0]);
         const double *dr = DPTR(b[3]);
         Py_ssize_t n = (yrows - 1) * k;
@@ -461,11 +457,9 @@ static PyObject *solve(PyObject *self, PyObject *args) {
         PyMem_RawFree(t);
         PyMem_RawFree(acc);
     }
-    release(b, 10);
-    Py_RETURN_NONE;
+    return finish(b, 10, 1);
 fail:
-    release(b, 10);
-    return NULL;
+    return finish(b, 10, 0);
 }
 
 /* ------------------------------------------------------------------ module */
