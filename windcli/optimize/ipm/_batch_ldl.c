@@ -50,23 +50,6 @@ static void release(buf_t *bufs, int n) {
         if (bufs[i].held) PyBuffer_Release(&bufs[i].view);
 }
 
-/* An entry point's n buffers from its arguments o: kinds[i] 'd' (float64) or 'i' (int64), the
- * one at ``out`` writable. b is zeroed first, so that finish(b, n, 0) is safe after a failure. */
-static int get_bufs(PyObject *const *o, buf_t *b, int n, const char *kinds,
-                    const char *const *names, int out) {
-    memset(b, 0, (size_t)n * sizeof *b);
-    for (int i = 0; i < n; i++)
-        if (get_buf(o[i], &b[i], kinds[i], i == out, names[i]) != 0) return -1;
-    return 0;
-}
-
-/* An entry point's return: its n buffers released, then None (ok) or NULL (the error set). */
-static PyObject *finish(buf_t *b, int n, int ok) {
-    release(b, n);
-    if (!ok) return NULL;
-    Py_RETURN_NONE;
-}
-
 #define LEN(b) ((Py_ssize_t)((b).view.len / 8))
 #define DPTR(b) ((double *)(b).view.buf)
 #define IPTR(b) ((const idx_t *)(b).view.buf)
@@ -211,99 +194,77 @@ static int scratch(Py_ssize_t max_terms, Py_ssize_t k, double **t, double **acc)
 /* ------------------------------------------------------------------ csr_matvecs */
 /* y (rows, k) = A x as scipy.sparse's csr_matvecs computes it: y = 0, then y += a * x[j] for
  * the entries of each row in stored order. */
-static PyObject *csr_matvecs(PyObject *self, PyObject *args) {
-    PyObject *o[5];
-    Py_ssize_t k;
-    if (!PyArg_ParseTuple(args, "OOOOOn", &o[0], &o[1], &o[2], &o[3], &o[4], &k)) return NULL;
-    buf_t b[5];
-    const char *names[5] = {"indptr", "indices", "data", "x", "y"};
-    if (get_bufs(o, b, 5, "iiddd", names, 4) != 0) goto fail;
+static int csr_matvecs_body(buf_t *b, double d, Py_ssize_t k) {
+    (void)d;
     if (k <= 0 || LEN(b[3]) % k || LEN(b[4]) % k || LEN(b[0]) != LEN(b[4]) / k + 1 ||
         LEN(b[1]) != LEN(b[2])) {
         PyErr_SetString(PyExc_ValueError, "csr_matvecs: inconsistent shapes");
-        goto fail;
+        return -1;
     }
-    {
-        Py_ssize_t rows = LEN(b[4]) / k, xrows = LEN(b[3]) / k;
-        const idx_t *ip = IPTR(b[0]), *ix = IPTR(b[1]);
-        const double *ad = DPTR(b[2]), *x = DPTR(b[3]);
-        double *y = DPTR(b[4]);
-        if (check_indptr(ip, rows, LEN(b[1]), "csr_matvecs") != 0) goto fail;
-        if (check_range(ix, LEN(b[1]), 0, xrows, "indices") != 0) goto fail;
-        Py_BEGIN_ALLOW_THREADS
-        for (Py_ssize_t i = 0; i < rows; i++) {
-            double *yi = y + i * k;
-            for (Py_ssize_t c = 0; c < k; c++) yi[c] = 0.0;
-            for (idx_t jj = ip[i]; jj < ip[i + 1]; jj++) {
-                const double a = ad[jj];
-                const double *xj = x + (Py_ssize_t)ix[jj] * k;
-                for (Py_ssize_t c = 0; c < k; c++) yi[c] += a * xj[c];
-            }
+    Py_ssize_t rows = LEN(b[4]) / k, xrows = LEN(b[3]) / k;
+    const idx_t *ip = IPTR(b[0]), *ix = IPTR(b[1]);
+    const double *ad = DPTR(b[2]), *x = DPTR(b[3]);
+    double *y = DPTR(b[4]);
+    if (check_indptr(ip, rows, LEN(b[1]), "csr_matvecs") != 0) return -1;
+    if (check_range(ix, LEN(b[1]), 0, xrows, "indices") != 0) return -1;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t i = 0; i < rows; i++) {
+        double *yi = y + i * k;
+        for (Py_ssize_t c = 0; c < k; c++) yi[c] = 0.0;
+        for (idx_t jj = ip[i]; jj < ip[i + 1]; jj++) {
+            const double a = ad[jj];
+            const double *xj = x + (Py_ssize_t)ix[jj] * k;
+            for (Py_ssize_t c = 0; c < k; c++) yi[c] += a * xj[c];
         }
-        Py_END_ALLOW_THREADS
     }
-    return finish(b, 5, 1);
-fail:
-    return finish(b, 5, 0);
+    Py_END_ALLOW_THREADS
+    return 0;
 }
 
 /* ------------------------------------------------------------------ refinement residual */
 /* res = b - K sol, K's triplets ``vals`` (n_triplets, k) at level-order columns pc: as
  *   res = b - kmat @ (vals * sol[pc]);  res[lower] -= delta_c * sol[lower]
  * (kmat: CSR (N, n_triplets); lower: 1 for the (2,2) block's rows, 0 elsewhere). */
-static PyObject *kkt_residual(PyObject *self, PyObject *args) {
-    PyObject *o[8];
-    double delta_c;
-    Py_ssize_t k;
-    if (!PyArg_ParseTuple(args, "OOOOOOOOdn", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5], &o[6],
-                          &o[7], &delta_c, &k))
-        return NULL;
-    buf_t b[8];
-    const char *names[8] = {"indptr", "indices", "data", "pc", "lower", "vals", "sol", "b_res"};
-    if (get_bufs(o, b, 8, "iidiiddd", names, 7) != 0) goto fail;
-    {
-        double *acc = NULL;
-        Py_ssize_t n = LEN(b[4]), nt = LEN(b[3]);
-        if (k <= 0 || LEN(b[5]) != nt * k || LEN(b[6]) != n * k || LEN(b[7]) != n * k ||
-            LEN(b[0]) != n + 1 || LEN(b[1]) != LEN(b[2])) {
-            PyErr_SetString(PyExc_ValueError, "kkt_residual: inconsistent shapes");
-            goto fail;
-        }
-        const idx_t *ip = IPTR(b[0]), *ix = IPTR(b[1]), *pc = IPTR(b[3]), *lower = IPTR(b[4]);
-        const double *ad = DPTR(b[2]), *vals = DPTR(b[5]), *sol = DPTR(b[6]);
-        double *res = DPTR(b[7]);
-        if (check_indptr(ip, n, LEN(b[1]), "kkt_residual") != 0) goto fail;
-        if (check_range(ix, LEN(b[1]), 0, nt, "indices") != 0 ||
-            check_range(pc, nt, 0, n, "pc") != 0)
-            goto fail;
-        acc = (double *)PyMem_RawMalloc((size_t)k * sizeof(double));
-        if (!acc) {
-            PyErr_NoMemory();
-            goto fail;
-        }
-        Py_BEGIN_ALLOW_THREADS
-        for (Py_ssize_t i = 0; i < n; i++) {
-            for (Py_ssize_t c = 0; c < k; c++) acc[c] = 0.0;
-            for (idx_t jj = ip[i]; jj < ip[i + 1]; jj++) {
-                const double a = ad[jj];
-                const idx_t t = ix[jj];
-                const double *v = vals + (Py_ssize_t)t * k;
-                const double *s = sol + (Py_ssize_t)pc[t] * k;
-                for (Py_ssize_t c = 0; c < k; c++) acc[c] += a * (v[c] * s[c]);
-            }
-            double *r = res + i * k;  /* holds b on entry */
-            for (Py_ssize_t c = 0; c < k; c++) r[c] = r[c] - acc[c];
-            if (lower[i]) {
-                const double *s = sol + i * k;
-                for (Py_ssize_t c = 0; c < k; c++) r[c] = r[c] - delta_c * s[c];
-            }
-        }
-        Py_END_ALLOW_THREADS
-        PyMem_RawFree(acc);
+static int kkt_residual_body(buf_t *b, double delta_c, Py_ssize_t k) {
+    double *acc = NULL;
+    Py_ssize_t n = LEN(b[4]), nt = LEN(b[3]);
+    if (k <= 0 || LEN(b[5]) != nt * k || LEN(b[6]) != n * k || LEN(b[7]) != n * k ||
+        LEN(b[0]) != n + 1 || LEN(b[1]) != LEN(b[2])) {
+        PyErr_SetString(PyExc_ValueError, "kkt_residual: inconsistent shapes");
+        return -1;
     }
-    return finish(b, 8, 1);
-fail:
-    return finish(b, 8, 0);
+    const idx_t *ip = IPTR(b[0]), *ix = IPTR(b[1]), *pc = IPTR(b[3]), *lower = IPTR(b[4]);
+    const double *ad = DPTR(b[2]), *vals = DPTR(b[5]), *sol = DPTR(b[6]);
+    double *res = DPTR(b[7]);
+    if (check_indptr(ip, n, LEN(b[1]), "kkt_residual") != 0) return -1;
+    if (check_range(ix, LEN(b[1]), 0, nt, "indices") != 0 ||
+        check_range(pc, nt, 0, n, "pc") != 0)
+        return -1;
+    acc = (double *)PyMem_RawMalloc((size_t)k * sizeof(double));
+    if (!acc) {
+        PyErr_NoMemory();
+        return -1;
+    }
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t i = 0; i < n; i++) {
+        for (Py_ssize_t c = 0; c < k; c++) acc[c] = 0.0;
+        for (idx_t jj = ip[i]; jj < ip[i + 1]; jj++) {
+            const double a = ad[jj];
+            const idx_t t = ix[jj];
+            const double *v = vals + (Py_ssize_t)t * k;
+            const double *s = sol + (Py_ssize_t)pc[t] * k;
+            for (Py_ssize_t c = 0; c < k; c++) acc[c] += a * (v[c] * s[c]);
+        }
+        double *r = res + i * k;  /* holds b on entry */
+        for (Py_ssize_t c = 0; c < k; c++) r[c] = r[c] - acc[c];
+        if (lower[i]) {
+            const double *s = sol + i * k;
+            for (Py_ssize_t c = 0; c < k; c++) r[c] = r[c] - delta_c * s[c];
+        }
+    }
+    Py_END_ALLOW_THREADS
+    PyMem_RawFree(acc);
+    return 0;
 }
 
 /* ------------------------------------------------------------------ factorisation */
@@ -311,68 +272,57 @@ fail:
  * pp_off, pp_len, st_off, n_groups, width, ls_off, ls_len; per level
  *   t = s[pp] * s[q] * s[kk];  s[uniq] -= (the groups of t);  s[ls] /= s[lj]
  * (pp, q, kk at pp_off; starts and uniq at st_off; ls and lj at ls_off). */
-static PyObject *factorise(PyObject *self, PyObject *args) {
-    PyObject *o[9];
-    Py_ssize_t k;
-    if (!PyArg_ParseTuple(args, "OOOOOOOOOn", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5], &o[6],
-                          &o[7], &o[8], &k))
-        return NULL;
-    buf_t b[9];
-    const char *names[9] = {"s", "meta", "pp", "q", "kk", "starts", "uniq", "ls", "lj"};
-    if (get_bufs(o, b, 9, "diiiiiiii", names, 0) != 0) goto fail;
-    {
-        double *t = NULL, *acc = NULL;
-        if (k <= 0 || LEN(b[0]) % k || LEN(b[1]) % 7 || LEN(b[3]) != LEN(b[2]) ||
-            LEN(b[4]) != LEN(b[2]) || LEN(b[6]) != LEN(b[5]) || LEN(b[8]) != LEN(b[7])) {
-            PyErr_SetString(PyExc_ValueError, "factorise: inconsistent shapes");
-            goto fail;
-        }
-        Py_ssize_t rows = LEN(b[0]) / k, n_levels = LEN(b[1]) / 7, max_terms = 0;
-        const idx_t *meta = IPTR(b[1]), *pp = IPTR(b[2]), *q = IPTR(b[3]), *kk = IPTR(b[4]);
-        const idx_t *st = IPTR(b[5]), *uq = IPTR(b[6]), *ls = IPTR(b[7]), *lj = IPTR(b[8]);
-        double *s = DPTR(b[0]);
-        if (check_range(pp, LEN(b[2]), 0, rows, "pp") || check_range(q, LEN(b[3]), 0, rows, "q") ||
-            check_range(kk, LEN(b[4]), 0, rows, "kk") ||
-            check_range(uq, LEN(b[6]), 0, rows, "uniq") ||
-            check_range(ls, LEN(b[7]), 0, rows, "ls") || check_range(lj, LEN(b[8]), 0, rows, "lj"))
-            goto fail;
-        for (Py_ssize_t l = 0; l < n_levels; l++) {
-            const idx_t *m = meta + 7 * l;
-            idx_t pp_len = m[1], ng = m[3], w = m[4];
-            int bad = m[0] < 0 || pp_len < 0 || m[0] + pp_len > LEN(b[2]) || m[2] < 0 || ng < 0 ||
-                      m[2] + ng > LEN(b[5]) || m[5] < 0 || m[6] < 0 ||
-                      m[5] + m[6] > LEN(b[7]) || w < 0;
-            if (!bad && pp_len > 0)
-                bad = w == 0 ? bad_starts(st + m[2], ng, pp_len) : pp_len != ng * w;
-            if (bad) {
-                PyErr_Format(PyExc_ValueError, "factorise: bad level %zd", l);
-                goto fail;
-            }
-            if (pp_len > max_terms) max_terms = pp_len;
-        }
-        if (scratch(max_terms, k, &t, &acc) != 0) goto fail;
-        Py_BEGIN_ALLOW_THREADS
-        for (Py_ssize_t l = 0; l < n_levels; l++) {
-            const idx_t *m = meta + 7 * l;
-            idx_t off = m[0], nterm = m[1], so = m[2], ng = m[3], w = m[4];
-            if (nterm > 0) {
-                terms_t T = {s, NULL, pp + off, q + off, kk + off, NULL, k};
-                subtract_groups(s, uq + so, 0, &T, (Py_ssize_t)nterm, st + so, (Py_ssize_t)ng, w,
-                                k, t, acc);
-            }
-            for (idx_t e = 0; e < m[6]; e++) {
-                double *x = s + (Py_ssize_t)ls[m[5] + e] * k;
-                const double *dj = s + (Py_ssize_t)lj[m[5] + e] * k;
-                for (Py_ssize_t c = 0; c < k; c++) x[c] = x[c] / dj[c];
-            }
-        }
-        Py_END_ALLOW_THREADS
-        PyMem_RawFree(t);
-        PyMem_RawFree(acc);
+static int factorise_body(buf_t *b, double d, Py_ssize_t k) {
+    (void)d;
+    double *t = NULL, *acc = NULL;
+    if (k <= 0 || LEN(b[0]) % k || LEN(b[1]) % 7 || LEN(b[3]) != LEN(b[2]) ||
+        LEN(b[4]) != LEN(b[2]) || LEN(b[6]) != LEN(b[5]) || LEN(b[8]) != LEN(b[7])) {
+        PyErr_SetString(PyExc_ValueError, "factorise: inconsistent shapes");
+        return -1;
     }
-    return finish(b, 9, 1);
-fail:
-    return finish(b, 9, 0);
+    Py_ssize_t rows = LEN(b[0]) / k, n_levels = LEN(b[1]) / 7, max_terms = 0;
+    const idx_t *meta = IPTR(b[1]), *pp = IPTR(b[2]), *q = IPTR(b[3]), *kk = IPTR(b[4]);
+    const idx_t *st = IPTR(b[5]), *uq = IPTR(b[6]), *ls = IPTR(b[7]), *lj = IPTR(b[8]);
+    double *s = DPTR(b[0]);
+    if (check_range(pp, LEN(b[2]), 0, rows, "pp") || check_range(q, LEN(b[3]), 0, rows, "q") ||
+        check_range(kk, LEN(b[4]), 0, rows, "kk") ||
+        check_range(uq, LEN(b[6]), 0, rows, "uniq") ||
+        check_range(ls, LEN(b[7]), 0, rows, "ls") || check_range(lj, LEN(b[8]), 0, rows, "lj"))
+        return -1;
+    for (Py_ssize_t l = 0; l < n_levels; l++) {
+        const idx_t *m = meta + 7 * l;
+        idx_t pp_len = m[1], ng = m[3], w = m[4];
+        int bad = m[0] < 0 || pp_len < 0 || m[0] + pp_len > LEN(b[2]) || m[2] < 0 || ng < 0 ||
+                  m[2] + ng > LEN(b[5]) || m[5] < 0 || m[6] < 0 ||
+                  m[5] + m[6] > LEN(b[7]) || w < 0;
+        if (!bad && pp_len > 0)
+            bad = w == 0 ? bad_starts(st + m[2], ng, pp_len) : pp_len != ng * w;
+        if (bad) {
+            PyErr_Format(PyExc_ValueError, "factorise: bad level %zd", l);
+            return -1;
+        }
+        if (pp_len > max_terms) max_terms = pp_len;
+    }
+    if (scratch(max_terms, k, &t, &acc) != 0) return -1;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t l = 0; l < n_levels; l++) {
+        const idx_t *m = meta + 7 * l;
+        idx_t off = m[0], nterm = m[1], so = m[2], ng = m[3], w = m[4];
+        if (nterm > 0) {
+            terms_t T = {s, NULL, pp + off, q + off, kk + off, NULL, k};
+            subtract_groups(s, uq + so, 0, &T, (Py_ssize_t)nterm, st + so, (Py_ssize_t)ng, w,
+                            k, t, acc);
+        }
+        for (idx_t e = 0; e < m[6]; e++) {
+            double *x = s + (Py_ssize_t)ls[m[5] + e] * k;
+            const double *dj = s + (Py_ssize_t)lj[m[5] + e] * k;
+            for (Py_ssize_t c = 0; c < k; c++) x[c] = x[c] / dj[c];
+        }
+    }
+    Py_END_ALLOW_THREADS
+    PyMem_RawFree(t);
+    PyMem_RawFree(acc);
+    return 0;
 }
 
 /* ------------------------------------------------------------------ solves */
@@ -410,57 +360,105 @@ static int run_levels(double *y, Py_ssize_t yrows, const double *lv, Py_ssize_t 
 /* (L D L^T)^-1 b in level order, as BatchLDL._solve_reg: y (N + 1, k) holds b in its first N
  * rows and 0 in the last (the padding's row); the forward levels with lf, y[:N] /= dr, the
  * backward levels (reversed) with lb. */
-static PyObject *solve(PyObject *self, PyObject *args) {
-    PyObject *o[10];
-    Py_ssize_t k;
-    if (!PyArg_ParseTuple(args, "OOOOOOOOOOn", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5], &o[6],
-                          &o[7], &o[8], &o[9], &k))
-        return NULL;
-    buf_t b[10];
-    const char *names[10] = {"y",        "lf",       "lb",       "dr",       "fwd_meta",
-                             "fwd_idx",  "fwd_st",   "bwd_meta", "bwd_idx",  "bwd_st"};
-    if (get_bufs(o, b, 10, "ddddiiiiii", names, 0) != 0) goto fail;
-    {
-        double *t = NULL, *acc = NULL;
-        if (k <= 0 || LEN(b[0]) % k || LEN(b[1]) % k || LEN(b[2]) % k || LEN(b[4]) % 7 ||
-            LEN(b[7]) % 7 || LEN(b[3]) != LEN(b[0]) - k) {
-            PyErr_SetString(PyExc_ValueError, "solve: inconsistent shapes");
-            goto fail;
-        }
-        Py_ssize_t yrows = LEN(b[0]) / k, nf = LEN(b[4]) / 7, nb = LEN(b[7]) / 7;
-        const idx_t *fm = IPTR(b[4]), *bm = IPTR(b[7]);
-        Py_ssize_t max_terms = 0;
-        for (Py_ssize_t l = 0; l < nf; l++)
-            if (fm[7 * l + 5] - fm[7 * l + 4] > max_terms) max_terms = fm[7 * l + 5] - fm[7 * l + 4];
-        for (Py_ssize_t l = 0; l < nb; l++)
-            if (bm[7 * l + 5] - bm[7 * l + 4] > max_terms) max_terms = bm[7 * l + 5] - bm[7 * l + 4];
-        int badf = run_levels(NULL, yrows, NULL, LEN(b[1]) / k, fm, nf, IPTR(b[5]), LEN(b[5]),
-                              IPTR(b[6]), LEN(b[6]), 0, k, NULL, NULL, 1);
-        int badb = run_levels(NULL, yrows, NULL, LEN(b[2]) / k, bm, nb, IPTR(b[8]), LEN(b[8]),
-                              IPTR(b[9]), LEN(b[9]), 0, k, NULL, NULL, 1);
-        if (badf || badb) {
-            PyErr_Format(PyExc_ValueError, "solve: bad %s level %d", badf ? "forward" : "backward",
-                         (badf ? badf : badb) - 1);
-            goto fail;
-        }
-        if (scratch(max_terms, k, &t, &acc) != 0) goto fail;
-        double *y = DPTR(b[0]);
-        const double *dr = DPTR(b[3]);
-        Py_ssize_t n = (yrows - 1) * k;
-        Py_BEGIN_ALLOW_THREADS
-        run_levels(y, yrows, DPTR(b[1]), LEN(b[1]) / k, fm, nf, IPTR(b[5]), LEN(b[5]), IPTR(b[6]),
-                   LEN(b[6]), 0, k, t, acc, 0);
-        for (Py_ssize_t e = 0; e < n; e++) y[e] = y[e] / dr[e];
-        run_levels(y, yrows, DPTR(b[2]), LEN(b[2]) / k, bm, nb, IPTR(b[8]), LEN(b[8]), IPTR(b[9]),
-                   LEN(b[9]), 1, k, t, acc, 0);
-        Py_END_ALLOW_THREADS
-        PyMem_RawFree(t);
-        PyMem_RawFree(acc);
+static int solve_body(buf_t *b, double d, Py_ssize_t k) {
+    (void)d;
+    double *t = NULL, *acc = NULL;
+    if (k <= 0 || LEN(b[0]) % k || LEN(b[1]) % k || LEN(b[2]) % k || LEN(b[4]) % 7 ||
+        LEN(b[7]) % 7 || LEN(b[3]) != LEN(b[0]) - k) {
+        PyErr_SetString(PyExc_ValueError, "solve: inconsistent shapes");
+        return -1;
     }
-    return finish(b, 10, 1);
-fail:
-    return finish(b, 10, 0);
+    Py_ssize_t yrows = LEN(b[0]) / k, nf = LEN(b[4]) / 7, nb = LEN(b[7]) / 7;
+    const idx_t *fm = IPTR(b[4]), *bm = IPTR(b[7]);
+    Py_ssize_t max_terms = 0;
+    for (Py_ssize_t l = 0; l < nf; l++)
+        if (fm[7 * l + 5] - fm[7 * l + 4] > max_terms) max_terms = fm[7 * l + 5] - fm[7 * l + 4];
+    for (Py_ssize_t l = 0; l < nb; l++)
+        if (bm[7 * l + 5] - bm[7 * l + 4] > max_terms) max_terms = bm[7 * l + 5] - bm[7 * l + 4];
+    int badf = run_levels(NULL, yrows, NULL, LEN(b[1]) / k, fm, nf, IPTR(b[5]), LEN(b[5]),
+                          IPTR(b[6]), LEN(b[6]), 0, k, NULL, NULL, 1);
+    int badb = run_levels(NULL, yrows, NULL, LEN(b[2]) / k, bm, nb, IPTR(b[8]), LEN(b[8]),
+                          IPTR(b[9]), LEN(b[9]), 0, k, NULL, NULL, 1);
+    if (badf || badb) {
+        PyErr_Format(PyExc_ValueError, "solve: bad %s level %d", badf ? "forward" : "backward",
+                     (badf ? badf : badb) - 1);
+        return -1;
+    }
+    if (scratch(max_terms, k, &t, &acc) != 0) return -1;
+    double *y = DPTR(b[0]);
+    const double *dr = DPTR(b[3]);
+    Py_ssize_t n = (yrows - 1) * k;
+    Py_BEGIN_ALLOW_THREADS
+    run_levels(y, yrows, DPTR(b[1]), LEN(b[1]) / k, fm, nf, IPTR(b[5]), LEN(b[5]), IPTR(b[6]),
+               LEN(b[6]), 0, k, t, acc, 0);
+    for (Py_ssize_t e = 0; e < n; e++) y[e] = y[e] / dr[e];
+    run_levels(y, yrows, DPTR(b[2]), LEN(b[2]) / k, bm, nb, IPTR(b[8]), LEN(b[8]), IPTR(b[9]),
+               LEN(b[9]), 1, k, t, acc, 0);
+    Py_END_ALLOW_THREADS
+    PyMem_RawFree(t);
+    PyMem_RawFree(acc);
+    return 0;
 }
+
+/* ------------------------------------------------------------------ entry points */
+#define MAX_BUFS 10
+
+/* An entry point: its name, n buffers (kinds[i] 'd' float64 or 'i' int64; the one at ``out``
+ * writable), then a float where ``with_d``, then k, the number of blocks; and its body, which
+ * checks the shapes and computes (0, or -1 with the error set). */
+typedef int (*body_t)(buf_t *b, double d, Py_ssize_t k);
+typedef struct {
+    const char *fn;
+    int n, out, with_d;
+    const char *kinds;
+    const char *names[MAX_BUFS];
+    body_t body;
+} entry_t;
+
+/* Run entry e on args (what PyArg_ParseTuple's "O...O[d]n" takes: d as its "d", k as its "n"):
+ * the buffers acquired, the body run on them, the buffers released; None, or NULL with the
+ * error set. */
+static PyObject *run_entry(const entry_t *e, PyObject *args) {
+    Py_ssize_t want = e->n + e->with_d + 1, got = PyTuple_GET_SIZE(args);
+    if (got != want) {
+        PyErr_Format(PyExc_TypeError, "%s() takes exactly %zd arguments (%zd given)", e->fn, want,
+                     got);
+        return NULL;
+    }
+    double d = 0.0;
+    if (e->with_d) {
+        d = PyFloat_AsDouble(PyTuple_GET_ITEM(args, e->n));
+        if (d == -1.0 && PyErr_Occurred()) return NULL;
+    }
+    Py_ssize_t k = PyNumber_AsSsize_t(PyTuple_GET_ITEM(args, want - 1), PyExc_OverflowError);
+    if (k == -1 && PyErr_Occurred()) return NULL;
+    buf_t b[MAX_BUFS];
+    memset(b, 0, sizeof b);
+    int bad = 0;
+    for (int i = 0; !bad && i < e->n; i++)
+        bad = get_buf(PyTuple_GET_ITEM(args, i), &b[i], e->kinds[i], i == e->out, e->names[i]);
+    if (!bad) bad = e->body(b, d, k);
+    release(b, e->n);
+    if (bad) return NULL;
+    Py_RETURN_NONE;
+}
+
+static const entry_t ENTRIES[] = {
+    {"csr_matvecs", 5, 4, 0, "iiddd", {"indptr", "indices", "data", "x", "y"}, csr_matvecs_body},
+    {"kkt_residual", 8, 7, 1, "iidiiddd",
+     {"indptr", "indices", "data", "pc", "lower", "vals", "sol", "b_res"}, kkt_residual_body},
+    {"factorise", 9, 0, 0, "diiiiiiii",
+     {"s", "meta", "pp", "q", "kk", "starts", "uniq", "ls", "lj"}, factorise_body},
+    {"solve", 10, 0, 0, "ddddiiiiii",
+     {"y", "lf", "lb", "dr", "fwd_meta", "fwd_idx", "fwd_st", "bwd_meta", "bwd_idx", "bwd_st"},
+     solve_body},
+};
+
+/* the module's functions (the module object unused) */
+static PyObject *csr_matvecs(PyObject *m, PyObject *args) { return run_entry(&ENTRIES[0], args); }
+static PyObject *kkt_residual(PyObject *m, PyObject *args) { return run_entry(&ENTRIES[1], args); }
+static PyObject *factorise(PyObject *m, PyObject *args) { return run_entry(&ENTRIES[2], args); }
+static PyObject *solve(PyObject *m, PyObject *args) { return run_entry(&ENTRIES[3], args); }
 
 /* ------------------------------------------------------------------ module */
 static PyMethodDef methods[] = {
