@@ -393,9 +393,7 @@ class _BatchRun:
         else:
             obj_scale = np.ones(nb)
             c_scale = np.ones((nb, m))
-        basis_attr = getattr(problem, "basis_columns", None)
-        basis = None if basis_attr is None else np.asarray(basis_attr, dtype=np.int64)
-        kkt = PerPathKKT(n, m, (hr, hc), (jr, jc), fixed, basis, opt)
+        kkt = PerPathKKT(problem, fixed, opt)
         run = cls(
             problem, opt, t_start, jr, jc, hr, hc, lo, hi, fixed, free, has_l, has_u, n_comp,
             j_fixed, fixed[:, hr] | fixed[:, hc], obj_scale, c_scale, x, kkt,

@@ -27,7 +27,7 @@ import scipy.sparse.linalg as spla
 
 from windcli.core.types import BoolArray, FloatArray, IntArray
 from windcli.network.forms import Pattern
-from windcli.optimize.ipm.interface import IPMOptions, Triplets
+from windcli.optimize.ipm.interface import BatchNonlinearProgram, IPMOptions, Triplets
 
 #: the sparse path's factorisation: "ldl" (BatchLDL) or "superlu" (BlockKKT, for comparison)
 _SPARSE = "ldl"
@@ -757,28 +757,30 @@ class BatchLDL(_SparseKKT):
         return np.asarray(sol.T[:, self._inv_r])
 
 
+def _int64_pattern(pattern: Triplets) -> Triplets:
+    """A pattern's rows and columns as int64 arrays (as a problem may give them otherwise)."""
+    rows, cols = pattern
+    return np.asarray(rows, dtype=np.int64), np.asarray(cols, dtype=np.int64)
+
+
 class PerPathKKT:
-    """Routes each block to its linear-algebra path, as the serial method chooses it for the
-    block's own problem, which has no fixed variables (optimize/fixed.py): dense (here the
-    null-space method) when its n + m is at most ``dense_threshold``, sparse (here
+    """Routes each block of ``problem`` to its linear-algebra path, as the serial method chooses
+    it for the block's own problem, which has no fixed variables (``fixed`` (B, n);
+    optimize/fixed.py): dense (here the null-space method on the problem's ``basis_columns``,
+    where it gives them) when its n + m is at most ``dense_threshold``, sparse (here
     :class:`BatchLDL`) above. All blocks of a path share one solver: the sparse path uses the
     fill-reducing order of the whole pattern, with a stopped turbine's P and Q as identity
     rows; the serial method orders its reduced problem instead (docs/ipm.md: what that moves).
     """
 
-    def __init__(
-        self,
-        n: int,
-        m: int,
-        w_pattern: Triplets,
-        j_pattern: Triplets,
-        fixed: BoolArray,
-        basis: IntArray | None,
-        opt: IPMOptions,
-    ) -> None:
-        self.n, self.m = n, m
-        self._wp, self._jp = w_pattern, j_pattern
+    def __init__(self, problem: BatchNonlinearProgram, fixed: BoolArray, opt: IPMOptions) -> None:
+        m = problem.m
+        self.n, self.m = problem.n, m
+        self._wp = _int64_pattern(problem.hessian_pattern)
+        self._jp = _int64_pattern(problem.jacobian_pattern)
         self._opt = opt
+        basis_attr = getattr(problem, "basis_columns", None)
+        basis = None if basis_attr is None else np.asarray(basis_attr, dtype=np.int64)
         self._basis = basis
         n_free = np.sum(~fixed, axis=1)
         dense = (n_free + m <= opt.dense_threshold) & (basis is not None)
