@@ -69,7 +69,19 @@ class _SparseKKT:
     """What the two sparse factorisations of the blocks (:class:`BlockKKT`, :class:`BatchLDL`)
     share: their settings, an iteration's values (:meth:`begin`) and the counters. The
     structure of the patterns is each one's own (:meth:`_build`), and so is what
-    :meth:`begin` forgets (:meth:`_forget`)."""
+    :meth:`begin` forgets (:meth:`_forget`).
+
+    Parameters
+    ----------
+    n, m : int
+        Variables and equality rows of a block (K is (n + m) x (n + m)).
+    w_pattern, j_pattern : Triplets
+        (rows, columns) of W's triplets (both triangles) and of J's.
+    delta_c : float
+        The dual regularisation (the (2,2) block -dc I).
+    refine_steps : int
+        At most this many steps of iterative refinement per solve.
+    """
 
     n: int
     m: int
@@ -331,7 +343,7 @@ def _slots(l_cols: list[list[int]], size: int) -> tuple[dict[tuple[int, int], in
     return slot, e
 
 
-#: BatchLDL's structure per pattern (BatchLDL.__init__), and the attributes it consists of
+#: BatchLDL's structure per pattern (BatchLDL._build), and the attributes it consists of
 _LDL_STRUCTURES: dict[tuple[object, ...], dict[str, Any]] = {}
 _LDL_STRUCTURE_ATTRS = (
     "n", "m", "size", "n_triplets", "inv_perm", "perm", "_pr", "_pc", "n_slots", "_init",
