@@ -203,13 +203,13 @@ def met_tol_options(subject: str) -> list[Decorator]:
     ]
 
 
-def json_option(help: str) -> Decorator:
+def json_option(help: str | None) -> Decorator:
     return click.option(
         "--json", "json_path", type=click.Path(dir_okay=False, path_type=Path), help=help
     )
 
 
-def out_option(help: str, default: Path | None = None, required: bool = False) -> Decorator:
+def out_option(help: str | None, default: Path | None = None, required: bool = False) -> Decorator:
     """--out DIR, a folder."""
     return click.option(
         "--out",

@@ -6,11 +6,24 @@ from pathlib import Path
 
 import click
 
+from windcli.cli.options import Decorator, json_option, out_option
+
 
 @click.group()
 def park() -> None:
     """Inspect, check, generate, draw, import and export park files; wake-aware availability
     (TOML schema: docs/park-format.md; tools: docs/park-tools.md, docs/wake.md)."""
+
+
+def wake_model_option(help: str | None = None) -> Decorator:
+    """--wake-model: PyWake's wake model (resource/wake.py's WAKE_MODELS)."""
+    return click.option(
+        "--wake-model",
+        type=click.Choice(["bastankhah", "noj"]),
+        default="bastankhah",
+        show_default=True,
+        help=help,
+    )
 
 
 @park.command("check")
@@ -190,14 +203,8 @@ def draw(path: Path | None, dispatch_json: Path | None, site: bool, output: Path
     required=True,
     help="Direction the wind comes from, clockwise from north [deg] (270 = from the west).",
 )
-@click.option(
-    "--wake-model",
-    type=click.Choice(["bastankhah", "noj"]),
-    default="bastankhah",
-    show_default=True,
-    help="PyWake's wake model (docs/wake.md).",
-)
-@click.option("--json", "json_path", type=click.Path(dir_okay=False, path_type=Path), default=None)
+@wake_model_option("PyWake's wake model (docs/wake.md).")
+@json_option(help=None)
 def wake(
     path: Path | None,
     wind_ms: float,
@@ -278,12 +285,7 @@ def _directions(text: str) -> list[float]:
 @click.option("--p-request", type=float, default=2.5, show_default=True, help="[MW]")
 @click.option("--q-request", type=float, default=1.0, show_default=True, help="[MVAr]")
 @click.option("--case", type=click.Choice(["a", "b"]), default="b", show_default=True)
-@click.option(
-    "--wake-model",
-    type=click.Choice(["bastankhah", "noj"]),
-    default="bastankhah",
-    show_default=True,
-)
+@wake_model_option()
 @click.option(
     "--solver",
     type=click.Choice(["ipm", "scp", "socp", "ipopt"]),
@@ -291,7 +293,7 @@ def _directions(text: str) -> list[float]:
     show_default=True,
     help="The dispatch solver (as windcli dispatch --solver).",
 )
-@click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), default=None)
+@out_option(help=None)
 def wake_sweep(
     path: Path | None,
     wind_ms: float,

@@ -7,6 +7,8 @@ from pathlib import Path
 
 import click
 
+from windcli.cli.options import out_option
+
 #: what each study kind writes in --out (an existing folder may hold only these: it is replaced
 #: as one set)
 STUDY_FILES = {
@@ -15,13 +17,9 @@ STUDY_FILES = {
 }
 
 
-OUT_OPTION = click.option(
-    "--out",
-    "out_dir",
-    type=click.Path(file_okay=False, path_type=Path),
-    default=None,
-    help="Folder for the CSV, Markdown and PNG files (created if missing; replaced as one set). "
-    "Default: results/NAME.",
+OUT_OPTION = out_option(
+    "Folder for the CSV, Markdown and PNG files (created if missing; replaced as one set). "
+    "Default: results/NAME."
 )
 
 

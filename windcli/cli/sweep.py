@@ -108,23 +108,9 @@ def _inputs(f: Callable[..., Any]) -> Callable[..., Any]:
 def sweep(
     park_path: Path | None,
     series_path: Path,
-    case: str | None,
-    weights: list[float] | None,
-    solver: str,
-    qp_solver: str | None,
-    max_iter: int | None,
-    tol: float,
-    time_limit_s: float | None,
-    met_tol_mw: float,
-    met_tol_mvar: float,
     out_dir: Path,
-    workers: int,
-    scheduler: str | None,
-    resume: bool,
-    chunk_steps: int,
-    warm_start: bool,
-    batch: bool,
     require_met: bool,
+    **options: Any,
 ) -> None:
     """A dispatch per step of a time series of requests and winds (or available powers).
 
@@ -142,30 +128,17 @@ def sweep(
     from windcli.cli.params import flags_in_errors
 
     progress = _Progress(render.err)
+    serial = options["workers"] == 1 and options["scheduler"] is None  # steps reported one by one
     try:
         with flags_in_errors("sweep"):
             result = api.sweep(
                 series_path,
                 park_path,
-                case=case,
-                weights=weights,
-                solver=solver,
-                tol=tol,
-                max_iter=max_iter,
-                time_limit_s=time_limit_s,
-                qp_solver=qp_solver,
-                met_tol_mw=met_tol_mw,
-                met_tol_mvar=met_tol_mvar,
                 out_dir=out_dir,
-                workers=workers,
-                scheduler=scheduler,
-                resume=resume,
-                chunk_steps=chunk_steps,
-                warm_start=warm_start,
-                batch=batch,
                 on_start=progress.start,
                 on_chunk=progress.chunk,
-                on_step=progress.step if (workers == 1 and scheduler is None) else None,
+                on_step=progress.step if serial else None,
+                **options,
             )
     except KeyboardInterrupt:
         progress.stop()

@@ -6,9 +6,31 @@ from pathlib import Path
 
 import click
 
-from windcli.cli.options import FLOAT_LIST, check_out_folder, request_float, wind_float
+from windcli.cli.options import (
+    FLOAT_LIST,
+    Decorator,
+    check_out_folder,
+    json_option,
+    out_option,
+    request_float,
+    wind_float,
+)
 
 MODEL_HELP = "Turbine model: a name under data/turbines/ or a model file. Default paper-660kW."
+
+
+def model_option() -> Decorator:
+    """--model: a turbine model by name or file (every turbine command)."""
+    return click.option(
+        "--model", "model_name", default="paper-660kW", show_default=True, help=MODEL_HELP
+    )
+
+
+def deload_option(help: str) -> Decorator:
+    """--deload [%], in [0, 100): the deloaded curve of eq. (17); None is the model's."""
+    return click.option(
+        "--deload", type=click.FloatRange(0, 100, max_open=True), default=None, help=help
+    )
 
 
 @click.group()
@@ -17,7 +39,7 @@ def turbine() -> None:
 
 
 @turbine.command()
-@click.option("--model", "model_name", default="paper-660kW", show_default=True, help=MODEL_HELP)
+@model_option()
 @click.option(
     "--wind",
     type=FLOAT_LIST,
@@ -25,20 +47,11 @@ def turbine() -> None:
     show_default=True,
     help="Wind speeds of the curves [m/s].",
 )
-@click.option(
-    "--deload",
-    type=click.FloatRange(0, 100, max_open=True),
-    default=None,
-    help="Deload of the deloaded curve [%]. Default: the model's (20).",
-)
-@click.option(
-    "--out",
-    "out_dir",
-    type=click.Path(file_okay=False, path_type=Path),
-    default=Path("results/turbine"),
-    show_default=True,
-    help="Folder for turbine-curves.csv and turbine-curves.png (created if missing; replaced "
+@deload_option("Deload of the deloaded curve [%]. Default: the model's (20).")
+@out_option(
+    "Folder for turbine-curves.csv and turbine-curves.png (created if missing; replaced "
     "as one set).",
+    default=Path("results/turbine"),
 )
 def curves(model_name: str, wind: list[float], deload: float | None, out_dir: Path) -> None:
     """Optimum and deloaded power curves against generator speed (the paper's Figs. 3 and 4).
@@ -71,7 +84,7 @@ def _model_file(model_name: str) -> Path | None:
 
 
 @turbine.command("operating-point")
-@click.option("--model", "model_name", default="paper-660kW", show_default=True, help=MODEL_HELP)
+@model_option()
 @click.option("--wind", type=float, required=True, callback=wind_float, help="Wind speed [m/s].")
 @click.option(
     "--p-set",
@@ -80,23 +93,13 @@ def _model_file(model_name: str) -> Path | None:
     callback=request_float,
     help="Active power set-point [MW]. Default: Po, the optimum point.",
 )
-@click.option(
-    "--deload",
-    type=click.FloatRange(0, 100, max_open=True),
-    default=None,
-    help="Deloaded curve in use before any search [%]. Default: the model's (20).",
-)
+@deload_option("Deloaded curve in use before any search [%]. Default: the model's (20).")
 @click.option(
     "--no-search",
     is_flag=True,
     help="Refuse a set-point below P1 instead of searching for a deeper deloaded curve.",
 )
-@click.option(
-    "--json",
-    "json_path",
-    type=click.Path(dir_okay=False, path_type=Path),
-    help="Write the operating point as JSON (keys name quantity and unit).",
-)
+@json_option("Write the operating point as JSON (keys name quantity and unit).")
 def operating_point(
     model_name: str,
     wind: float,
@@ -130,7 +133,7 @@ def operating_point(
 
 
 @turbine.command("capability")
-@click.option("--model", "model_name", default="paper-660kW", show_default=True, help=MODEL_HELP)
+@model_option()
 @click.option("--wind", type=float, required=True, callback=wind_float, help="Wind speed [m/s].")
 @click.option(
     "--v",
@@ -140,27 +143,13 @@ def operating_point(
     show_default=True,
     help="Terminal voltages [pu]: one curve each.",
 )
-@click.option(
-    "--deload",
-    type=click.FloatRange(0, 100, max_open=True),
-    default=None,
-    help="Deload of the P range [P1, Po] [%]. Default: the model's (20).",
-)
+@deload_option("Deload of the P range [P1, Po] [%]. Default: the model's (20).")
 @click.option("--points", type=click.IntRange(min=2), default=41, show_default=True)
-@click.option(
-    "--out",
-    "out_dir",
-    type=click.Path(file_okay=False, path_type=Path),
+@out_option(
+    "Folder for turbine-capability.csv and turbine-capability.png (created if missing).",
     default=Path("results/turbine"),
-    show_default=True,
-    help="Folder for turbine-capability.csv and turbine-capability.png (created if missing).",
 )
-@click.option(
-    "--json",
-    "json_path",
-    type=click.Path(dir_okay=False, path_type=Path),
-    help="Write the chart as JSON.",
-)
+@json_option("Write the chart as JSON.")
 def capability(
     model_name: str,
     wind: float,
