@@ -191,16 +191,8 @@ def _lim(lim: Any) -> str:
 
 
 def _table(chart: Any, check: Any) -> Any:
-    from rich.table import Table
+    from windcli.cli.render import titled_table
 
-    t = Table(
-        title=(
-            f"P-Q chart at the grid connection of park '{chart.park_name}' (Q capability: "
-            f"{chart.q_capability}; {chart.availability_source}; installed "
-            f"{chart.installed_mw:.4g} MW)"
-        ),
-        title_justify="left",
-    )
     cols = [
         "V grid (pu)",
         "P (MW)",
@@ -211,8 +203,13 @@ def _table(chart: Any, check: Any) -> Any:
     ]
     if check is not None:
         cols += ["required (MVAr)", "margin (MVAr)", "grid code"]
-    for c in cols:
-        t.add_column(c, justify="left" if c.startswith("limit") or c == "grid code" else "right")
+    t = titled_table(
+        f"P-Q chart at the grid connection of park '{chart.park_name}' (Q capability: "
+        f"{chart.q_capability}; {chart.availability_source}; installed "
+        f"{chart.installed_mw:.4g} MW)",
+        cols,
+        left=("limit at Q min", "limit at Q max", "grid code"),
+    )
     for i, p in enumerate(chart.points):
         row = [
             f"{p.v_grid_pu:g}",

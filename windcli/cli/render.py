@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from typing import TYPE_CHECKING, Any
 
 from rich import box
@@ -36,6 +36,17 @@ def _console(stderr: bool = False) -> Console:
 
 out = _console()
 err = _console(stderr=True)
+
+
+def titled_table(
+    title: str, columns: Sequence[str], left: Collection[str] = (), **table: Any
+) -> Table:
+    """A table titled on the left whose ``columns`` are right-justified (numbers) but for those
+    in ``left`` (names, states, notes); ``table`` goes to rich's Table (caption, box, ...)."""
+    t = Table(title=title, title_justify="left", **table)
+    for col in columns:
+        t.add_column(col, justify="left" if col in left else "right")
+    return t
 
 
 def dispatch_table(r: DispatchResult) -> Table:
@@ -156,20 +167,21 @@ def failure_report(r: DispatchResult) -> str:
 
 
 def iteration_table(history: Sequence[IterationRecord]) -> Table:
-    t = Table(title="Interior point iterations", title_justify="left")
-    for col in [
-        "it",
-        "objective",
-        "inf_pr",
-        "inf_du",
-        "mu",
-        "sigma",
-        "alpha_pr",
-        "alpha_du",
-        "delta_w",
-        "ls",
-    ]:
-        t.add_column(col, justify="right")
+    t = titled_table(
+        "Interior point iterations",
+        [
+            "it",
+            "objective",
+            "inf_pr",
+            "inf_du",
+            "mu",
+            "sigma",
+            "alpha_pr",
+            "alpha_du",
+            "delta_w",
+            "ls",
+        ],
+    )
     for h in history:
         t.add_row(
             str(h.iteration),
@@ -349,61 +361,38 @@ def operating_point_table(op: OperatingPoints) -> Table:
 
 def setpoints_table(names: Sequence[str], op: OperatingPoints) -> Table:
     """Each turbine's speed reference and pitch for its dispatched set-point."""
-    t = Table(
-        title=f"Turbine operating points ('{op.model_name}'; {op.calibration})",
-        title_justify="left",
+    # (column, values, format): the quantities shown as "stopped" for a stopped turbine
+    values = [
+        ("P set (MW)", op.p_set_mw, ".4f"),
+        ("deload (%)", op.deload_pct, "g"),
+        ("omega_r0 (pu)", op.omega_r0_pu, ".4f"),
+        ("omega_r1 (pu)", op.omega_r1_pu, ".4f"),
+        ("omega_ref (pu)", op.omega_ref_pu, ".4f"),
+        ("beta (deg)", op.pitch_deg, ".3f"),
+        ("lambda", op.tip_speed_ratio, ".3f"),
+        ("Cp", op.cp, ".4f"),
+        ("T_mec (pu)", op.t_mec_pu, ".4f"),
+    ]
+    t = titled_table(
+        f"Turbine operating points ('{op.model_name}'; {op.calibration})",
+        ["Turbine", "wind (m/s)", *(col for col, _, _ in values), "state"],
+        left=("Turbine", "state"),
     )
-    for col in [
-        "Turbine",
-        "wind (m/s)",
-        "P set (MW)",
-        "deload (%)",
-        "omega_r0 (pu)",
-        "omega_r1 (pu)",
-        "omega_ref (pu)",
-        "beta (deg)",
-        "lambda",
-        "Cp",
-        "T_mec (pu)",
-        "state",
-    ]:
-        t.add_column(col, justify="left" if col in ("Turbine", "state") else "right")
     states = op.state()
     for i, name in enumerate(names):
         s = bool(op.stopped[i])
-        t.add_row(
-            name,
-            f"{op.wind_speed_ms[i]:g}",
-            _fmt(float(op.p_set_mw[i]), ".4f", s),
-            _fmt(float(op.deload_pct[i]), "g", s),
-            _fmt(float(op.omega_r0_pu[i]), ".4f", s),
-            _fmt(float(op.omega_r1_pu[i]), ".4f", s),
-            _fmt(float(op.omega_ref_pu[i]), ".4f", s),
-            _fmt(float(op.pitch_deg[i]), ".3f", s),
-            _fmt(float(op.tip_speed_ratio[i]), ".3f", s),
-            _fmt(float(op.cp[i]), ".4f", s),
-            _fmt(float(op.t_mec_pu[i]), ".4f", s),
-            states[i],
-        )
+        cells = (_fmt(float(v[i]), spec, s) for _, v, spec in values)
+        t.add_row(name, f"{op.wind_speed_ms[i]:g}", *cells, states[i])
     return t
 
 
 def shunt_table(plan: ShuntPlan) -> Table:
     """Shunt steps, shunt and generator reactive power per turbine (sec. II-A)."""
-    t = Table(
-        title="Shunt post-processing (sec. II-A): Q_gen = Q_inj - V^2 y_sh, |V^2 y_sh| <= |Q_inj|",
-        title_justify="left",
+    t = titled_table(
+        "Shunt post-processing (sec. II-A): Q_gen = Q_inj - V^2 y_sh, |V^2 y_sh| <= |Q_inj|",
+        ["Turbine", "bank", "V (pu)", "Q_inj (MVAr)", "steps", "shunt (MVAr)", "generator (MVAr)"],
+        left=("Turbine", "bank"),
     )
-    for col in [
-        "Turbine",
-        "bank",
-        "V (pu)",
-        "Q_inj (MVAr)",
-        "steps",
-        "shunt (MVAr)",
-        "generator (MVAr)",
-    ]:
-        t.add_column(col, justify="left" if col in ("Turbine", "bank") else "right")
     for r in plan.rows():
         bank = (
             "none"
@@ -434,38 +423,27 @@ def shunt_table(plan: ShuntPlan) -> Table:
 
 def curves_table(c: PowerCurves) -> Table:
     """The optimum and deloaded points of each wind speed of a curve set."""
-    t = Table(
-        title=(
-            f"'{c.model_name}': k_opo = {c.k_opo_mw:.4f} MW/pu^3, k_op1 = {c.k_op1_mw:.4f} "
-            f"MW/pu^3, {c.deload_pct:g} % deload, speed limit {c.speed_max_pu:g} pu"
-        ),
-        title_justify="left",
-        caption=(f"calibration: {c.calibration}"),
+    # (column, values): the quantities shown as "stopped" at a wind speed outside cut-in/out
+    values = [
+        ("Po (MW)", c.po_mw),
+        ("omega_r0 (pu)", c.omega_r0_pu),
+        ("P1 (MW)", c.p1_mw),
+        ("omega_r1 (pu)", c.omega_r1_pu),
+        ("omega_r1 unlimited (pu)", c.omega_r1_unlimited_pu),
+    ]
+    t = titled_table(
+        f"'{c.model_name}': k_opo = {c.k_opo_mw:.4f} MW/pu^3, k_op1 = {c.k_op1_mw:.4f} "
+        f"MW/pu^3, {c.deload_pct:g} % deload, speed limit {c.speed_max_pu:g} pu",
+        ["wind (m/s)", *(col for col, _ in values), "note"],
+        left=("note",),
+        caption=f"calibration: {c.calibration}",
         caption_justify="left",
     )
-    for col in [
-        "wind (m/s)",
-        "Po (MW)",
-        "omega_r0 (pu)",
-        "P1 (MW)",
-        "omega_r1 (pu)",
-        "omega_r1 unlimited (pu)",
-        "note",
-    ]:
-        t.add_column(col, justify="left" if col == "note" else "right")
     for i, u in enumerate(c.wind_speed_ms):
         s = bool(c.stopped[i])
         limited = not s and c.omega_r1_unlimited_pu[i] > c.speed_max_pu
         note = "stopped" if s else ("speed-limited: pitch takes over" if limited else "")
-        t.add_row(
-            f"{u:g}",
-            _fmt(float(c.po_mw[i]), ".4f", s),
-            _fmt(float(c.omega_r0_pu[i]), ".4f", s),
-            _fmt(float(c.p1_mw[i]), ".4f", s),
-            _fmt(float(c.omega_r1_pu[i]), ".4f", s),
-            _fmt(float(c.omega_r1_unlimited_pu[i]), ".4f", s),
-            note,
-        )
+        t.add_row(f"{u:g}", *(_fmt(float(v[i]), ".4f", s) for _, v in values), note)
     return t
 
 
@@ -483,8 +461,7 @@ def simulation_table(s: dict[str, Any]) -> Table:
     title = f"Simulation of park '{s['park']}', step {s['step_s']:g} s, {s['t_end_s']:g} s"
     if req is not None:
         title += f": request {req['p_mw']:.4f} MW, {req['q_mvar']:.4f} MVAr at {req['t_s']:g} s"
-    t = Table(title=title, title_justify="left")
-    for col in (
+    columns = (
         "Turbine",
         "P set (MW)",
         "P end (MW)",
@@ -493,8 +470,8 @@ def simulation_table(s: dict[str, Any]) -> Table:
         "omega (pu)",
         "beta (deg)",
         "settling (s)",
-    ):
-        t.add_column(col, justify="left" if col == "Turbine" else "right")
+    )
+    t = titled_table(title, columns, left=("Turbine",))
     for row in s["turbines"]:
         settle = row.get("settling_time_s")
         t.add_row(
@@ -581,23 +558,12 @@ def start_stop_note(s: Any) -> str:
 def turbine_chart_table(chart: Any) -> Table:
     """A turbine's P-Q chart (windcli.turbine.capability.TurbineChart): five P values per
     terminal voltage, with the limit at each end."""
-    t = Table(
-        title=(
-            f"{chart.model_name} capability at {chart.wind_speed_ms:g} m/s "
-            f"(machine base {chart.assumptions['s_base_mva']:g} MVA)"
-        ),
-        title_justify="left",
+    t = titled_table(
+        f"{chart.model_name} capability at {chart.wind_speed_ms:g} m/s "
+        f"(machine base {chart.assumptions['s_base_mva']:g} MVA)",
+        ["V (pu)", "P (MW)", "slip", "Q min (MVAr)", "Q max (MVAr)", "limit Q min", "limit Q max"],
+        left=("limit Q min", "limit Q max"),
     )
-    for c in (
-        "V (pu)",
-        "P (MW)",
-        "slip",
-        "Q min (MVAr)",
-        "Q max (MVAr)",
-        "limit Q min",
-        "limit Q max",
-    ):
-        t.add_column(c, justify="left" if c.startswith("limit") else "right")
     step = max(1, (len(chart.p_mw) - 1) // 4)
     for i, v in enumerate(chart.v_pu):
         for j in range(0, len(chart.p_mw), step):

@@ -17,6 +17,7 @@ from rich.table import Table
 from rich.text import Text
 from rich.tree import Tree as RichTree
 
+from windcli.cli.render import titled_table
 from windcli.network.park import Park
 from windcli.network.topology import Tree, spanning_tree
 
@@ -44,6 +45,14 @@ def park_header(park: Park) -> str:
     )
 
 
+def _turbines_at_bus(park: Park) -> dict[int, list[str]]:
+    """The names of the turbines at each bus that has one."""
+    at_bus: dict[int, list[str]] = {}
+    for name, b in zip(park.turbine_names, park.turbine_bus, strict=True):
+        at_bus.setdefault(int(b), []).append(name)
+    return at_bus
+
+
 def bus_table(park: Park) -> Table:
     t = Table(title="Buses", title_justify="left")
     for col, just in [
@@ -54,9 +63,7 @@ def bus_table(park: Park) -> Table:
         ("Turbines", "left"),
     ]:
         t.add_column(col, justify=just)  # type: ignore[arg-type]
-    at_bus: dict[int, list[str]] = {}
-    for name, b in zip(park.turbine_names, park.turbine_bus, strict=True):
-        at_bus.setdefault(int(b), []).append(name)
+    at_bus = _turbines_at_bus(park)
     for b, name in enumerate(park.bus_names):
         kv = float(park.bus_kv[b])
         role = "grid (slack, PCC)" if b == park.grid_bus else ("turbine" if b in at_bus else "")
@@ -210,13 +217,8 @@ def _branch_label(park: Park, k: int) -> str:
 def tree_drawing(park: Park, tree: Tree | None = None) -> RichTree:
     """The network as a text tree from the grid bus: each child is 'branch -> bus <- turbine'."""
     tree = spanning_tree(park) if tree is None else tree
-    at_bus: dict[int, list[str]] = {}
-    for name, b in zip(park.turbine_names, park.turbine_bus, strict=True):
-        at_bus.setdefault(int(b), []).append(name)
-    size = np.ones(park.n_bus, dtype=np.int64)  # buses in each subtree: leaves drawn first
-    for b in reversed(tree.order()):
-        if tree.parent[b] >= 0:
-            size[tree.parent[b]] += size[b]
+    at_bus = _turbines_at_bus(park)
+    size = tree.subtree_sizes()  # the smaller subtrees drawn first
     root = RichTree(Text.from_markup(_bus_label(park, tree.root, at_bus)), guide_style="dim")
     stack: list[tuple[int, RichTree]] = [(tree.root, root)]
     while stack:
@@ -241,15 +243,12 @@ def wake_table(w: WakeAvailability) -> Table:
     """Each turbine's wind and available power with and without the wakes of the others."""
     from windcli.resource.wake import WAKE_MODELS
 
-    t = Table(
-        title=(
-            f"Wake-aware availability: free stream {w.wind_speed_ms:g} m/s from "
-            f"{w.wind_direction_deg:g} deg; {WAKE_MODELS[w.wake_model]} (PyWake)"
-        ),
-        title_justify="left",
+    t = titled_table(
+        f"Wake-aware availability: free stream {w.wind_speed_ms:g} m/s from "
+        f"{w.wind_direction_deg:g} deg; {WAKE_MODELS[w.wake_model]} (PyWake)",
+        ("Turbine", "U eff (m/s)", "Ct", "Po (MW)", "Po free (MW)", "Loss (%)"),
+        left=("Turbine",),
     )
-    for col in ("Turbine", "U eff (m/s)", "Ct", "Po (MW)", "Po free (MW)", "Loss (%)"):
-        t.add_column(col, justify="left" if col == "Turbine" else "right")
     for i, name in enumerate(w.turbine_names):
         free = float(w.p_free_mw[i])
         loss = 0.0 if free == 0 else 100.0 * (1 - float(w.p_available_mw[i]) / free)
@@ -275,28 +274,23 @@ def wake_table(w: WakeAvailability) -> Table:
 
 def sweep_table(s: DirectionSweep) -> Table:
     """One row per wind direction: available and delivered power, losses, who carries most."""
-    t = Table(
-        title=(
-            f"Optimal split against wind direction: park '{s.park_name}', "
-            f"{s.wind_speed_ms:g} m/s, {s.wake_model} wakes, request {s.request.p_mw:g} MW / "
-            f"{s.request.q_mvar:g} MVAr, weights {s.weights.as_tuple()}"
+    t = titled_table(
+        f"Optimal split against wind direction: park '{s.park_name}', "
+        f"{s.wind_speed_ms:g} m/s, {s.wake_model} wakes, request {s.request.p_mw:g} MW / "
+        f"{s.request.q_mvar:g} MVAr, weights {s.weights.as_tuple()}",
+        (
+            "Direction (deg)",
+            "Sum Po (MW)",
+            "Wake loss (%)",
+            "PCC P (MW)",
+            "PCC Q (MVAr)",
+            "Losses (kW)",
+            "Largest P",
+            "Smallest P",
+            "Status",
         ),
-        title_justify="left",
+        left=("Largest P", "Smallest P", "Status"),
     )
-    for col in (
-        "Direction (deg)",
-        "Sum Po (MW)",
-        "Wake loss (%)",
-        "PCC P (MW)",
-        "PCC Q (MVAr)",
-        "Losses (kW)",
-        "Largest P",
-        "Smallest P",
-        "Status",
-    ):
-        t.add_column(
-            col, justify="left" if col in ("Largest P", "Smallest P", "Status") else "right"
-        )
     free = float(s.p_free_mw.sum())
     for j, d in enumerate(s.directions_deg):
         avail = float(s.p_available_mw[j].sum())
