@@ -31,8 +31,6 @@ from windcli.dispatch.solvers import solver_names
 )
 def compare(
     park_path: Path | None,
-    case: str | None,
-    weights: list[float] | None,
     p_request: float,
     q_request: float,
     json_path: Path | None,
@@ -75,8 +73,6 @@ def compare(
             park_path,
             p_request,
             q_request,
-            case=case,
-            weights=weights,
             solvers=chosen,
             qp_solvers=qps,
             **options,

@@ -200,8 +200,6 @@ def droop_values(ctx: click.Context, param: click.Parameter, value: Any) -> Any:
 @click.option("-v", "--verbose", is_flag=True, help="Print the iteration table.")
 def dispatch(
     park_path: Path | None,
-    case: str | None,
-    weights: list[float] | None,
     p_request: float,
     q_request: float,
     json_path: Path | None,
@@ -232,14 +230,7 @@ def dispatch(
     source = click.get_current_context().get_parameter_source("q_request")
     q_given = source is click.core.ParameterSource.COMMANDLINE  # else a control mode may hold Q
     with flags_in_errors("dispatch"):
-        d = api.dispatch(
-            park_path,
-            p_request,
-            q_request if q_given else None,
-            case=case,
-            weights=weights,
-            **options,
-        )
+        d = api.dispatch(park_path, p_request, q_request if q_given else None, **options)
     show_dispatch(d, json_path, csv_path, verbose)
     if require_met and not d.request_met:
         sys.exit(3)
@@ -278,65 +269,38 @@ def show_dispatch(d: Any, json_path: Path | None, csv_path: Path | None, verbose
         write_text_atomic(csv_path, setpoints_csv(result))
 
 
-def setpoints_csv(result: object) -> str:
+def setpoints_csv(r: object) -> str:
     """Per-turbine set-points as CSV text (RFC 4180 quoting: names may hold commas or quotes).
 
     The park's verdict (request_met, shortfalls) is repeated on every row, so that the file stays
     one rectangular table."""
-    import csv
-    import io
     import math
 
     from windcli.dispatch.result import DispatchResult
+    from windcli.studies.runner import to_csv
 
-    assert isinstance(result, DispatchResult)
-    buf = io.StringIO()
-    writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(
+    assert isinstance(r, DispatchResult)
+    marks, running = r.binding(), r.is_running
+    # empty where no Q is asked (a voltage set-point)
+    q_shortfall = r.shortfall_q_mvar if math.isfinite(r.shortfall_q_mvar) or not r.success else ""
+    return to_csv(
         [
-            "name",
-            "bus",
-            "running",
-            "p_mw",
-            "q_mvar",
-            "v_pu",
-            "p_min_mw",
-            "p_max_mw",
-            "q_min_mvar",
-            "q_max_mvar",
-            "binding",
-            "request_met",
-            "shortfall_p_mw",
-            "shortfall_q_mvar",
+            {
+                "name": name,
+                "bus": r.turbine_buses[i],
+                "running": str(bool(running[i])).lower(),
+                "p_mw": float(r.p_mw[i]),
+                "q_mvar": float(r.q_mvar[i]),
+                "v_pu": float(r.v_pu[i]),
+                "p_min_mw": float(r.p_min_mw[i]),
+                "p_max_mw": float(r.p_max_mw[i]),
+                "q_min_mvar": float(r.q_min_mvar[i]),
+                "q_max_mvar": float(r.q_max_mvar[i]),
+                "binding": marks[i],
+                "request_met": str(r.request_met).lower(),
+                "shortfall_p_mw": float(r.shortfall_p_mw),
+                "shortfall_q_mvar": q_shortfall,
+            }
+            for i, name in enumerate(r.turbine_names)
         ]
     )
-    marks = result.binding()
-    running = result.is_running
-    for i, n in enumerate(result.turbine_names):
-        writer.writerow(
-            [
-                n,
-                result.turbine_buses[i],
-                str(bool(running[i])).lower(),
-                *(
-                    f"{v:.10g}"
-                    for v in (
-                        result.p_mw[i],
-                        result.q_mvar[i],
-                        result.v_pu[i],
-                        result.p_min_mw[i],
-                        result.p_max_mw[i],
-                        result.q_min_mvar[i],
-                        result.q_max_mvar[i],
-                    )
-                ),
-                marks[i],
-                str(result.request_met).lower(),
-                f"{result.shortfall_p_mw:.10g}",
-                # empty where no Q is asked (a voltage set-point)
-                f"{result.shortfall_q_mvar:.10g}"
-                if math.isfinite(result.shortfall_q_mvar) or not result.success
-                else "",
-            ]
-        )
-    return buf.getvalue()

@@ -54,15 +54,9 @@ def _turbines_at_bus(park: Park) -> dict[int, list[str]]:
 
 
 def bus_table(park: Park) -> Table:
-    t = Table(title="Buses", title_justify="left")
-    for col, just in [
-        ("Bus", "left"),
-        ("kV", "right"),
-        ("Z base (ohm)", "right"),
-        ("Role", "left"),
-        ("Turbines", "left"),
-    ]:
-        t.add_column(col, justify=just)  # type: ignore[arg-type]
+    t = titled_table(
+        "Buses", ("Bus", "kV", "Z base (ohm)", "Role", "Turbines"), left=("Bus", "Role", "Turbines")
+    )
     at_bus = _turbines_at_bus(park)
     for b, name in enumerate(park.bus_names):
         kv = float(park.bus_kv[b])
@@ -78,23 +72,22 @@ def bus_table(park: Park) -> Table:
 
 
 def branch_table(park: Park) -> Table:
-    t = Table(
-        title=f"Branches (impedances in pu on {park.s_mva:g} MVA; ohm at the from bus's kV)",
-        title_justify="left",
+    t = titled_table(
+        f"Branches (impedances in pu on {park.s_mva:g} MVA; ohm at the from bus's kV)",
+        (
+            "Branch",
+            "From",
+            "To",
+            "Kind",
+            "R+jX (pu)",
+            "B (pu)",
+            "Tap",
+            "Shift (deg)",
+            "Length (km)",
+            "R+jX (ohm)",
+        ),
+        left=("Branch", "From", "To", "Kind"),
     )
-    for col, just in [
-        ("Branch", "left"),
-        ("From", "left"),
-        ("To", "left"),
-        ("Kind", "left"),
-        ("R+jX (pu)", "right"),
-        ("B (pu)", "right"),
-        ("Tap", "right"),
-        ("Shift (deg)", "right"),
-        ("Length (km)", "right"),
-        ("R+jX (ohm)", "right"),
-    ]:
-        t.add_column(col, justify=just)  # type: ignore[arg-type]
     for k, name in enumerate(park.branch_names):
         f, to = int(park.branch_from[k]), int(park.branch_to[k])
         r, x = float(park.branch_r_pu[k]), float(park.branch_x_pu[k])
@@ -118,18 +111,11 @@ def branch_table(park: Park) -> Table:
 def line_parameter_table(park: Park) -> Table:
     """The lines as the paper's Table I prints them: impedance [pu], distance [km] and the
     reactance Xt of the turbine (stator) transformer that leaves the line's far end."""
-    t = Table(
-        title=f"Line parameters (as the paper's Table I; pu on {park.s_mva:g} MVA)",
-        title_justify="left",
+    t = titled_table(
+        f"Line parameters (as the paper's Table I; pu on {park.s_mva:g} MVA)",
+        ("Line", "Line impedance (pu)", "Dist. (km)", "Xt (pu)", "Turbine transformer"),
+        left=("Line", "Turbine transformer"),
     )
-    for col, just in [
-        ("Line", "left"),
-        ("Line impedance (pu)", "right"),
-        ("Dist. (km)", "right"),
-        ("Xt (pu)", "right"),
-        ("Turbine transformer", "left"),
-    ]:
-        t.add_column(col, justify=just)  # type: ignore[arg-type]
     turbine_buses = set(int(b) for b in park.turbine_bus)
     for k in np.flatnonzero(park.branch_is_line):
         to = int(park.branch_to[k])
@@ -152,22 +138,13 @@ def line_parameter_table(park: Park) -> Table:
 
 
 def turbine_table(park: Park) -> Table:
-    t = Table(title="Turbines", title_justify="left")
-    cols = [
-        ("Turbine", "left"),
-        ("Bus", "left"),
-        ("kV", "right"),
-        ("Qmin..Qmax (MVAr)", "right"),
-        ("Deload (%)", "right"),
-        ("Model", "left"),
-    ]
+    cols = ["Turbine", "Bus", "kV", "Qmin..Qmax (MVAr)", "Deload (%)", "Model"]
     positions = park.turbine_x_m is not None and park.turbine_y_m is not None
     if positions:
-        cols.append(("x, y (m)", "right"))
+        cols.append("x, y (m)")
     if park.has_shunts:
-        cols.append(("Shunt bank", "left"))
-    for col, just in cols:
-        t.add_column(col, justify=just)  # type: ignore[arg-type]
+        cols.append("Shunt bank")
+    t = titled_table("Turbines", cols, left=("Turbine", "Bus", "Model", "Shunt bank"))
     for i, name in enumerate(park.turbine_names):
         b = int(park.turbine_bus[i])
         row = [
