@@ -281,26 +281,31 @@ def setpoints_csv(r: object) -> str:
 
     assert isinstance(r, DispatchResult)
     marks, running = r.binding(), r.is_running
-    # empty where no Q is asked (a voltage set-point)
+    quantities = {  # per turbine, in column order
+        "p_mw": r.p_mw,
+        "q_mvar": r.q_mvar,
+        "v_pu": r.v_pu,
+        "p_min_mw": r.p_min_mw,
+        "p_max_mw": r.p_max_mw,
+        "q_min_mvar": r.q_min_mvar,
+        "q_max_mvar": r.q_max_mvar,
+    }
+    # the shortfall in Q is empty where no Q is asked (a voltage set-point)
     q_shortfall = r.shortfall_q_mvar if math.isfinite(r.shortfall_q_mvar) or not r.success else ""
-    return to_csv(
-        [
-            {
-                "name": name,
-                "bus": r.turbine_buses[i],
-                "running": str(bool(running[i])).lower(),
-                "p_mw": float(r.p_mw[i]),
-                "q_mvar": float(r.q_mvar[i]),
-                "v_pu": float(r.v_pu[i]),
-                "p_min_mw": float(r.p_min_mw[i]),
-                "p_max_mw": float(r.p_max_mw[i]),
-                "q_min_mvar": float(r.q_min_mvar[i]),
-                "q_max_mvar": float(r.q_max_mvar[i]),
-                "binding": marks[i],
-                "request_met": str(r.request_met).lower(),
-                "shortfall_p_mw": float(r.shortfall_p_mw),
-                "shortfall_q_mvar": q_shortfall,
-            }
-            for i, name in enumerate(r.turbine_names)
-        ]
-    )
+    verdict = {
+        "request_met": str(r.request_met).lower(),
+        "shortfall_p_mw": float(r.shortfall_p_mw),
+        "shortfall_q_mvar": q_shortfall,
+    }
+    rows = [
+        {
+            "name": name,
+            "bus": r.turbine_buses[i],
+            "running": str(bool(running[i])).lower(),
+            **{column: float(values[i]) for column, values in quantities.items()},
+            "binding": marks[i],
+            **verdict,
+        }
+        for i, name in enumerate(r.turbine_names)
+    ]
+    return to_csv(rows)
