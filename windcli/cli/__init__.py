@@ -13,25 +13,19 @@ import click
 
 from windcli import __version__
 
-#: command name -> (module, attribute, short help)
-COMMANDS = {
-    "dispatch": ("windcli.cli.dispatch", "dispatch", "Optimal P/Q set-points for every turbine."),
-    "compare": (
-        "windcli.cli.compare",
-        "compare",
-        "The same dispatch by every solver, side by side.",
-    ),
-    "study": ("windcli.cli.study", "study", "Run a study (the paper's tables and beyond)."),
-    "park": ("windcli.cli.park", "park", "Inspect, check and generate park files."),
-    "turbine": ("windcli.cli.turbine", "turbine", "Turbine power curves and operating points."),
-    "simulate": ("windcli.cli.simulate", "simulate", "Time response of the park to a request."),
-    "capability": (
-        "windcli.cli.capability",
-        "capability",
-        "The P-Q chart at the grid connection; grid-code pass/fail.",
-    ),
-    "sweep": ("windcli.cli.sweep", "sweep", "A dispatch per step of a time series, in chunks."),
+#: command name -> short help; each command is the attribute of that name in windcli/cli/NAME.py
+SHORT_HELP = {
+    "dispatch": "Optimal P/Q set-points for every turbine.",
+    "compare": "The same dispatch by every solver, side by side.",
+    "study": "Run a study (the paper's tables and beyond).",
+    "park": "Inspect, check and generate park files.",
+    "turbine": "Turbine power curves and operating points.",
+    "simulate": "Time response of the park to a request.",
+    "capability": "The P-Q chart at the grid connection; grid-code pass/fail.",
+    "sweep": "A dispatch per step of a time series, in chunks.",
 }
+#: command name -> (module, attribute, short help)
+COMMANDS = {name: (f"windcli.cli.{name}", name, text) for name, text in SHORT_HELP.items()}
 
 
 class LazyGroup(click.Group):

@@ -23,6 +23,7 @@ from windcli.cli.options import (
 @availability_inputs
 @click.option(
     "--v-grid",
+    "v_grid_pu",
     type=FLOAT_LIST,
     default="0.95,1.0,1.05",
     show_default=True,
@@ -31,6 +32,7 @@ from windcli.cli.options import (
 @click.option("--p", "p_mw", type=FLOAT_LIST, default=None, help="PCC active powers [MW].")
 @click.option(
     "--points",
+    "n_points",
     type=click.IntRange(min=2),
     default=21,
     show_default=True,
@@ -87,21 +89,7 @@ from windcli.cli.options import (
     help="Relative stopping tolerance of the interior point method.",
 )
 def capability(
-    park_path: Path | None,
-    available_mw: list[float] | None,
-    wind_ms: list[float] | None,
-    v_grid: list[float],
-    p_mw: list[float] | None,
-    points: int,
-    q_capability: str,
-    grid_code: str | None,
-    out_dir: Path,
-    json_path: Path | None,
-    pf: float | None,
-    pf_sense: str,
-    reserve_mw: float,
-    max_iter: int,
-    tol: float,
+    park_path: Path | None, out_dir: Path, json_path: Path | None, **options: Any
 ) -> None:
     """What the park can offer at the grid connection: the least and the largest PCC Q for each
     PCC P, within every turbine's P range and Q capability and the park's voltage limits.
@@ -122,21 +110,7 @@ def capability(
     check_output_path(json_path, "--json")
     check_out_folder(out_dir)
     with flags_in_errors("capability"):
-        cap = api.capability(
-            park_path,
-            available_mw=available_mw,
-            wind_ms=wind_ms,
-            v_grid_pu=v_grid,
-            p_mw=p_mw,
-            n_points=points,
-            q_capability=q_capability,
-            grid_code=grid_code,
-            pf=pf,
-            pf_sense=pf_sense,
-            reserve_mw=reserve_mw,
-            tol=tol,
-            max_iter=max_iter,
-        )
+        cap = api.capability(park_path, **options)
     chart, check = cap.chart, cap.check
     render.out.print(_table(chart, check))
     if check is not None:
@@ -150,8 +124,8 @@ def capability(
     if cap.q_over_p is not None:
         n_ok = sum(r["ok"] for r in cap.pf_rows)
         render.out.print(
-            f"power factor {pf:g} {pf_sense} (Q = {cap.q_over_p:+.4f} P): inside the chart at "
-            f"{n_ok} of {len(cap.pf_rows)} points"
+            f"power factor {cap.pf:g} {cap.pf_sense} (Q = {cap.q_over_p:+.4f} P): inside the "
+            f"chart at {n_ok} of {len(cap.pf_rows)} points"
         )
     out_dir.mkdir(parents=True, exist_ok=True)
     csv_path = out_dir / "capability.csv"
