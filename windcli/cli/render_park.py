@@ -17,6 +17,7 @@ from rich.table import Table
 from rich.text import Text
 from rich.tree import Tree as RichTree
 
+from windcli.cli.render import titled_table
 from windcli.network.park import Park
 from windcli.network.topology import Tree, spanning_tree
 
@@ -44,19 +45,19 @@ def park_header(park: Park) -> str:
     )
 
 
-def bus_table(park: Park) -> Table:
-    t = Table(title="Buses", title_justify="left")
-    for col, just in [
-        ("Bus", "left"),
-        ("kV", "right"),
-        ("Z base (ohm)", "right"),
-        ("Role", "left"),
-        ("Turbines", "left"),
-    ]:
-        t.add_column(col, justify=just)  # type: ignore[arg-type]
+def _turbines_at_bus(park: Park) -> dict[int, list[str]]:
+    """The names of the turbines at each bus that has one."""
     at_bus: dict[int, list[str]] = {}
     for name, b in zip(park.turbine_names, park.turbine_bus, strict=True):
         at_bus.setdefault(int(b), []).append(name)
+    return at_bus
+
+
+def bus_table(park: Park) -> Table:
+    t = titled_table(
+        "Buses", ("Bus", "kV", "Z base (ohm)", "Role", "Turbines"), left=("Bus", "Role", "Turbines")
+    )
+    at_bus = _turbines_at_bus(park)
     for b, name in enumerate(park.bus_names):
         kv = float(park.bus_kv[b])
         role = "grid (slack, PCC)" if b == park.grid_bus else ("turbine" if b in at_bus else "")
@@ -71,23 +72,22 @@ def bus_table(park: Park) -> Table:
 
 
 def branch_table(park: Park) -> Table:
-    t = Table(
-        title=f"Branches (impedances in pu on {park.s_mva:g} MVA; ohm at the from bus's kV)",
-        title_justify="left",
+    t = titled_table(
+        f"Branches (impedances in pu on {park.s_mva:g} MVA; ohm at the from bus's kV)",
+        (
+            "Branch",
+            "From",
+            "To",
+            "Kind",
+            "R+jX (pu)",
+            "B (pu)",
+            "Tap",
+            "Shift (deg)",
+            "Length (km)",
+            "R+jX (ohm)",
+        ),
+        left=("Branch", "From", "To", "Kind"),
     )
-    for col, just in [
-        ("Branch", "left"),
-        ("From", "left"),
-        ("To", "left"),
-        ("Kind", "left"),
-        ("R+jX (pu)", "right"),
-        ("B (pu)", "right"),
-        ("Tap", "right"),
-        ("Shift (deg)", "right"),
-        ("Length (km)", "right"),
-        ("R+jX (ohm)", "right"),
-    ]:
-        t.add_column(col, justify=just)  # type: ignore[arg-type]
     for k, name in enumerate(park.branch_names):
         f, to = int(park.branch_from[k]), int(park.branch_to[k])
         r, x = float(park.branch_r_pu[k]), float(park.branch_x_pu[k])
@@ -111,18 +111,11 @@ def branch_table(park: Park) -> Table:
 def line_parameter_table(park: Park) -> Table:
     """The lines as the paper's Table I prints them: impedance [pu], distance [km] and the
     reactance Xt of the turbine (stator) transformer that leaves the line's far end."""
-    t = Table(
-        title=f"Line parameters (as the paper's Table I; pu on {park.s_mva:g} MVA)",
-        title_justify="left",
+    t = titled_table(
+        f"Line parameters (as the paper's Table I; pu on {park.s_mva:g} MVA)",
+        ("Line", "Line impedance (pu)", "Dist. (km)", "Xt (pu)", "Turbine transformer"),
+        left=("Line", "Turbine transformer"),
     )
-    for col, just in [
-        ("Line", "left"),
-        ("Line impedance (pu)", "right"),
-        ("Dist. (km)", "right"),
-        ("Xt (pu)", "right"),
-        ("Turbine transformer", "left"),
-    ]:
-        t.add_column(col, justify=just)  # type: ignore[arg-type]
     turbine_buses = set(int(b) for b in park.turbine_bus)
     for k in np.flatnonzero(park.branch_is_line):
         to = int(park.branch_to[k])
@@ -145,22 +138,13 @@ def line_parameter_table(park: Park) -> Table:
 
 
 def turbine_table(park: Park) -> Table:
-    t = Table(title="Turbines", title_justify="left")
-    cols = [
-        ("Turbine", "left"),
-        ("Bus", "left"),
-        ("kV", "right"),
-        ("Qmin..Qmax (MVAr)", "right"),
-        ("Deload (%)", "right"),
-        ("Model", "left"),
-    ]
+    cols = ["Turbine", "Bus", "kV", "Qmin..Qmax (MVAr)", "Deload (%)", "Model"]
     positions = park.turbine_x_m is not None and park.turbine_y_m is not None
     if positions:
-        cols.append(("x, y (m)", "right"))
+        cols.append("x, y (m)")
     if park.has_shunts:
-        cols.append(("Shunt bank", "left"))
-    for col, just in cols:
-        t.add_column(col, justify=just)  # type: ignore[arg-type]
+        cols.append("Shunt bank")
+    t = titled_table("Turbines", cols, left=("Turbine", "Bus", "Model", "Shunt bank"))
     for i, name in enumerate(park.turbine_names):
         b = int(park.turbine_bus[i])
         row = [
@@ -210,13 +194,8 @@ def _branch_label(park: Park, k: int) -> str:
 def tree_drawing(park: Park, tree: Tree | None = None) -> RichTree:
     """The network as a text tree from the grid bus: each child is 'branch -> bus <- turbine'."""
     tree = spanning_tree(park) if tree is None else tree
-    at_bus: dict[int, list[str]] = {}
-    for name, b in zip(park.turbine_names, park.turbine_bus, strict=True):
-        at_bus.setdefault(int(b), []).append(name)
-    size = np.ones(park.n_bus, dtype=np.int64)  # buses in each subtree: leaves drawn first
-    for b in reversed(tree.order()):
-        if tree.parent[b] >= 0:
-            size[tree.parent[b]] += size[b]
+    at_bus = _turbines_at_bus(park)
+    size = tree.subtree_sizes()  # the smaller subtrees drawn first
     root = RichTree(Text.from_markup(_bus_label(park, tree.root, at_bus)), guide_style="dim")
     stack: list[tuple[int, RichTree]] = [(tree.root, root)]
     while stack:
@@ -241,15 +220,12 @@ def wake_table(w: WakeAvailability) -> Table:
     """Each turbine's wind and available power with and without the wakes of the others."""
     from windcli.resource.wake import WAKE_MODELS
 
-    t = Table(
-        title=(
-            f"Wake-aware availability: free stream {w.wind_speed_ms:g} m/s from "
-            f"{w.wind_direction_deg:g} deg; {WAKE_MODELS[w.wake_model]} (PyWake)"
-        ),
-        title_justify="left",
+    t = titled_table(
+        f"Wake-aware availability: free stream {w.wind_speed_ms:g} m/s from "
+        f"{w.wind_direction_deg:g} deg; {WAKE_MODELS[w.wake_model]} (PyWake)",
+        ("Turbine", "U eff (m/s)", "Ct", "Po (MW)", "Po free (MW)", "Loss (%)"),
+        left=("Turbine",),
     )
-    for col in ("Turbine", "U eff (m/s)", "Ct", "Po (MW)", "Po free (MW)", "Loss (%)"):
-        t.add_column(col, justify="left" if col == "Turbine" else "right")
     for i, name in enumerate(w.turbine_names):
         free = float(w.p_free_mw[i])
         loss = 0.0 if free == 0 else 100.0 * (1 - float(w.p_available_mw[i]) / free)
@@ -275,28 +251,23 @@ def wake_table(w: WakeAvailability) -> Table:
 
 def sweep_table(s: DirectionSweep) -> Table:
     """One row per wind direction: available and delivered power, losses, who carries most."""
-    t = Table(
-        title=(
-            f"Optimal split against wind direction: park '{s.park_name}', "
-            f"{s.wind_speed_ms:g} m/s, {s.wake_model} wakes, request {s.request.p_mw:g} MW / "
-            f"{s.request.q_mvar:g} MVAr, weights {s.weights.as_tuple()}"
+    t = titled_table(
+        f"Optimal split against wind direction: park '{s.park_name}', "
+        f"{s.wind_speed_ms:g} m/s, {s.wake_model} wakes, request {s.request.p_mw:g} MW / "
+        f"{s.request.q_mvar:g} MVAr, weights {s.weights.as_tuple()}",
+        (
+            "Direction (deg)",
+            "Sum Po (MW)",
+            "Wake loss (%)",
+            "PCC P (MW)",
+            "PCC Q (MVAr)",
+            "Losses (kW)",
+            "Largest P",
+            "Smallest P",
+            "Status",
         ),
-        title_justify="left",
+        left=("Largest P", "Smallest P", "Status"),
     )
-    for col in (
-        "Direction (deg)",
-        "Sum Po (MW)",
-        "Wake loss (%)",
-        "PCC P (MW)",
-        "PCC Q (MVAr)",
-        "Losses (kW)",
-        "Largest P",
-        "Smallest P",
-        "Status",
-    ):
-        t.add_column(
-            col, justify="left" if col in ("Largest P", "Smallest P", "Status") else "right"
-        )
     free = float(s.p_free_mw.sum())
     for j, d in enumerate(s.directions_deg):
         avail = float(s.p_available_mw[j].sum())
