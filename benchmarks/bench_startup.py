@@ -24,12 +24,12 @@ Byte code: windcli's modules are compiled into their ``__pycache__`` before the 
 does at install time and as the first run of an editable install does), so that the figure is
 that of an installed windcli. Where PYTHONDONTWRITEBYTECODE is set (this session's machine sets
 it) and nothing compiled them, every run would compile windcli's ~45 modules from source again,
-~0.08 s of CPU (docs/startup.md, "Round 2"); ``--no-compile`` measures that case.
+~0.08 s of CPU (docs/notes/startup.md, "Round 2"); ``--no-compile`` measures that case.
 A figure, not an assertion: nothing here fails on a slow run.
 
 ``--instructions`` also counts the instructions of one run of each command under valgrind
 (callgrind), a figure that the other processes on a shared machine do not change (two runs of
-one tree agree to 0.05 %, docs/startup.md "Round 3"); each run takes ~30 s under valgrind.
+one tree agree to 0.05 %, docs/notes/startup.md "Round 3"); each run takes ~30 s under valgrind.
 """
 
 from __future__ import annotations

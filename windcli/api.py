@@ -39,6 +39,7 @@ if TYPE_CHECKING:  # types only: the sweep's run and series are imported when a 
     from windcli.dispatch.variants.deload import DeloadSearch
     from windcli.dispatch.variants.modes import Mode
     from windcli.dispatch.variants.startstop import StartStop
+    from windcli.dynamics.result import SimulationResult
     from windcli.resource.availability import Availability
     from windcli.sweep.engine import SweepSettings
     from windcli.sweep.run import SweepSummary
@@ -420,7 +421,7 @@ def _run_variant(
         )
         result = start_stop.result
     elif o.q_capability == "machine":
-        from windcli.capability.chart import solve_dispatch_machine
+        from windcli.capability.machine import solve_dispatch_machine
 
         result = solve_dispatch_machine(
             park,
@@ -645,6 +646,22 @@ def capability(
             )
             pf_rows.append({"v_grid_pu": pt.v_grid_pu, "p_mw": pt.p_mw, "q_mvar": q, "ok": ok})
     return Capability(chart, code, check, pf, pf_sense, k, tuple(pf_rows))
+
+
+def simulate(park: ParkLike = None, **options: Any) -> SimulationResult:
+    """The park's time response to the operator's requests (sec. III, Figs. 7-14): what
+    ``windcli simulate`` computes.
+
+    ``park`` is a path, a loaded :class:`~windcli.network.park.Park` or None (the paper's);
+    ``options`` are the keyword parameters of :func:`windcli.dynamics.run.simulate_park`
+    (``case``/``weights``, ``p_request_mw``, ``q_request_mvar``, ``request_at_s`` or
+    ``requests_file``, ``wind_ms`` or ``wind_file``, ``t_end_s``, ``step_s``, ``model``,
+    ``trips``, ``ramp_limit_pct_per_min``, ``frequency_file``, ...), with the same rules about
+    which go together. The dynamics are imported only when a simulation runs.
+    """
+    from windcli.dynamics.run import simulate_park
+
+    return simulate_park(park, **options)
 
 
 def sweep(

@@ -132,3 +132,16 @@ def test_cli_says_the_flag(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
     err = capsys.readouterr().err
     assert info.value.code == 2
     assert err.startswith("error: --resume: folder"), err
+
+
+def test_simulate_is_the_library_simulation() -> None:
+    """api.simulate is the front door of windcli.dynamics.run.simulate_park: the same run, and
+    its option rules (bad input names the Python parameter)."""
+    from windcli.dynamics.run import simulate_park
+
+    kw = {"case": "b", "t_end_s": 1.0, "request_at_s": 0.2, "model": "reduced"}
+    ours, theirs = api.simulate(None, **kw), simulate_park(None, **kw)
+    assert ours.status == theirs.status == "completed"
+    np.testing.assert_array_equal(ours.pcc_p_mw, theirs.pcc_p_mw)
+    with pytest.raises(InputError, match="case"):
+        api.simulate(case="b", weights=(1.0, 0.0, 0.0))

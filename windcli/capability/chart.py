@@ -35,7 +35,6 @@ import scipy.sparse as sp
 # the machine-capability dispatch lives in windcli/capability/machine.py; its entry point is
 # still importable from here (windcli/cli/dispatch.py imports it so)
 from windcli.capability.machine import WIDE_Q, MachineConstraints, machine_arrays
-from windcli.capability.machine import solve_dispatch_machine as solve_dispatch_machine
 from windcli.core.errors import InputError
 from windcli.core.status import SolverStatus
 from windcli.core.types import FloatArray, IntArray

@@ -149,8 +149,8 @@ def _one_blas_thread() -> None:
     """One OpenBLAS thread for this process (and its workers), unless the user set
     OPENBLAS_NUM_THREADS. Why: numpy and scipy each load their own OpenBLAS, and each starts a
     pool of threads when it loads, which costs ~0.06 s of CPU per ``windcli`` run on this
-    2-core machine (benchmarks/bench_startup.py, docs/startup.md "Round 2") and buys nothing: the
-    dense work of a command is a KKT factorisation of at most a few hundred rows (the sweep's
+    2-core machine (benchmarks/bench_startup.py, docs/notes/startup.md "Round 2") and buys nothing:
+    the dense work of a command is a KKT factorisation of at most a few hundred rows (the sweep's
     workers are limited to one thread already, docs/scale.md). Only before numpy is imported
     (the console script); in-process callers keep their environment as it is."""
     if "numpy" not in sys.modules:

@@ -30,7 +30,7 @@ def _console(stderr: bool = False) -> Console:
     # markup=False: every string is shown as it is, so that a park, bus or turbine name such as
     # "[/bold]" can neither break the output (MarkupError) nor restyle it; windcli styles nothing
     # through markup. emoji=False likewise (a name "T:x:" stays "T:x:", not a cross mark), and rich
-    # then never loads its table of emoji codes (~0.003 s at start-up, docs/startup.md)
+    # then never loads its table of emoji codes (~0.003 s at start-up, docs/notes/startup.md)
     return Console(stderr=stderr, highlight=False, width=width, markup=False, emoji=False)
 
 

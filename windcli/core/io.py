@@ -306,7 +306,7 @@ def json_safe(data: Any) -> Any:
 
 def json_text(data: Any) -> str:
     """Standard JSON (RFC 8259: no NaN or Infinity), indented, keys in their given order."""
-    import json  # here: only --json writes it (start-up, docs/startup.md)
+    import json  # here: only --json writes it (start-up, docs/notes/startup.md)
 
     return json.dumps(json_safe(data), indent=2, allow_nan=False, ensure_ascii=False) + "\n"
 

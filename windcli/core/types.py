@@ -9,5 +9,7 @@ FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 ComplexArray = npt.NDArray[np.complex128]
 BoolArray = npt.NDArray[np.bool_]
+#: (rows, columns) of a sparse matrix's triplets: a pattern whose values come as data arrays
+Triplets = tuple[IntArray, IntArray]
 
-__all__ = ["BoolArray", "ComplexArray", "FloatArray", "IntArray"]
+__all__ = ["BoolArray", "ComplexArray", "FloatArray", "IntArray", "Triplets"]

@@ -27,7 +27,7 @@ def checked_number(
 
 def nearest_key(key: str, known: Iterable[str]) -> str:
     """The known key nearest to ``key`` (difflib's similarity ratio, case ignored)."""
-    import difflib  # here: only an input error asks (start-up, docs/startup.md)
+    import difflib  # here: only an input error asks (start-up, docs/notes/startup.md)
 
     lowered = {k.lower(): k for k in sorted(known)}
     best = difflib.get_close_matches(key.lower(), list(lowered), n=1, cutoff=0.0)

@@ -35,10 +35,11 @@ import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
 
+from windcli.core.pattern import Pattern
 from windcli.core.types import BoolArray, ComplexArray, FloatArray, IntArray
 from windcli.dispatch.problem import Layout, PreparedPark, objective_gradient
 from windcli.network import batch_forms as bf
-from windcli.network.forms import Pattern, VoltageForm
+from windcli.network.forms import VoltageForm
 from windcli.network.powerflow import solve_power_flow_batch
 
 

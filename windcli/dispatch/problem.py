@@ -50,8 +50,9 @@ import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
 
+from windcli.core.pattern import Pattern
 from windcli.core.types import BoolArray, ComplexArray, FloatArray, IntArray
-from windcli.network.forms import Pattern, VoltageForm
+from windcli.network.forms import VoltageForm
 from windcli.network.park import Park
 from windcli.network.powerflow import PowerFlowModel
 from windcli.network.thevenin import thevenin_network
@@ -344,7 +345,7 @@ class PreparedPark:
         h_cols = np.concatenate([col_th[hj], col_vm[hj], col_th[hi], col_vm[hj], obj])
         self._hess = Pattern.from_triplets(h_rows, h_cols, (lay.n, lay.n))
         self._build_gathers()
-        # the patterns' validated CSR matrices (windcli.network.forms.with_data), built with
+        # the patterns' validated CSR matrices (windcli.core.pattern.with_data), built with
         # the patterns, once per prepared park: lazily, they were built by the first
         # evaluation, i.e. inside the first solve of every new park (two scipy constructions)
         _ = self._jac.csr_template, self._hess.csr_template

@@ -9,9 +9,9 @@ import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
 
+from windcli.core.pattern import Pattern
 from windcli.core.types import FloatArray
 from windcli.dynamics.machines.reduced import Setpoints, TurbineModel, TurbineParams
-from windcli.network.forms import Pattern
 from windcli.network.park import Park
 from windcli.network.powerflow import PowerFlowModel
 

@@ -25,9 +25,10 @@ import numpy.typing as npt
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from windcli.core.pattern import Pattern, bin_sums
 from windcli.core.static_lu import StaticLU
 from windcli.core.types import ComplexArray, FloatArray
-from windcli.network.forms import Pattern, VoltageForm, bin_sums
+from windcli.network.forms import VoltageForm
 from windcli.network.park import Park
 from windcli.network.thevenin import delivery_branch, thevenin_network
 from windcli.network.ybus import Admittance, build_admittance

@@ -15,7 +15,7 @@ The extended problem, with the base's variables, rows and multipliers first::
 
 The Jacobians and the Hessian are the base's matrices with the extension's triplets (fixed
 rows and columns, values at each x) summed in after the base's entries, on a pattern built at the
-first call (:class:`~windcli.network.forms.Pattern`), so the base's matrices must keep one
+first call (:class:`~windcli.core.pattern.Pattern`), so the base's matrices must keep one
 sparsity pattern from call to call (as the dispatch problems do: explicit zeros stay); a base
 matrix with nothing added is returned as the base gives it (widened by empty columns for new
 variables). The numbers, and the order in which duplicates are summed, are those of the
@@ -31,8 +31,8 @@ from typing import Generic, TypeVar
 import numpy as np
 import scipy.sparse as sp
 
+from windcli.core.pattern import Pattern
 from windcli.core.types import FloatArray, IntArray
-from windcli.network.forms import Pattern
 from windcli.optimize.nlp import NonlinearProgram
 
 _EMPTY_I = np.zeros(0, dtype=np.int64)

@@ -132,7 +132,7 @@ def row_scaling(scale: FloatArray) -> sp.csr_array:
     """diag(scale) as a CSR array, entry for entry what ``sp.diags_array(scale).tocsr()`` is (the
     zeros left out, int32 indices while they fit), so that ``row_scaling(s) @ J`` is the same
     product. Built without ``dia_array``, whose constructor calls ``np.unique``, which imports
-    numpy.ma (~0.013 s of a ``windcli dispatch``, docs/startup.md "Round 3")."""
+    numpy.ma (~0.013 s of a ``windcli dispatch``, docs/notes/startup.md "Round 3")."""
     scale = np.asarray(scale, dtype=np.float64)
     n = scale.size
     keep = scale != 0.0

@@ -3,9 +3,10 @@ conditions with a guessed set of active bounds held fixed (docs/ipm.md, "Warm st
 active-set phase").
 
 An interior point warm start from a neighbouring optimum still has to walk down the barrier
-(docs/ipm.md, "Why the sweep series warm-starts poorly"). A previous primal-dual solution,
-however, nearly tells which bounds are active at the new optimum. With those bounds held at the
-*new* problem's bound values, the optimum is a solution of the equality-constrained KKT system
+(docs/notes/ipm-rounds.md, "Why the sweep series warm-starts poorly"). A previous primal-dual
+solution, however, nearly tells which bounds are active at the new optimum. With those bounds
+held at the *new* problem's bound values, the optimum is a solution of the equality-constrained
+KKT system
 
     grad f(x) + J(x)^T lam - z_l + z_u = 0      (the rows of the free variables)
     c(x) = 0,   x_i = bound_i for i active,
@@ -67,9 +68,9 @@ import numpy.typing as npt
 import scipy.sparse as sp
 from scipy.linalg import lapack
 
+from windcli.core.pattern import with_data
 from windcli.core.status import TERMINATION_MESSAGES, SolverStatus
 from windcli.core.types import BoolArray, FloatArray
-from windcli.network.forms import with_data
 from windcli.optimize.ipm.interface import IPMOptions, IPMResult, WarmStart
 from windcli.optimize.ipm.kkt_system import DenseKKTSystem, KKTSystem, as_csr
 from windcli.optimize.ipm.rules import converged

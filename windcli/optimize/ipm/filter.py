@@ -64,24 +64,18 @@ def infeasibility(p: int, c: FloatArray, h: FloatArray, s: FloatArray) -> float:
     return float(_sum(np.abs(c)) + (_sum(np.abs(h + s)) if p else 0.0))
 
 
-def barrier_value(
-    fr: Frame, st: Iterate, mu_t: float, f: float, dx: FloatArray, s: FloatArray
-) -> float:
-    """Barrier function at x + dx (bound slacks from the step, as the state carries them).
-
-    A slack <= 0 (or NaN) makes the sum of logs non-finite and the barrier value infinite; it
-    is tested first, so that the logs never warn and need no ``np.errstate`` (~3 us per call).
-    The slacks [sl + dx[il], su - dx[iu]] are formed by one gather, ``dx[bounded] *
-    bound_sign`` (x - d is x + (-d) exactly); each group's logs are summed alone, as before."""
-    return _barrier_parts(fr, st, mu_t, f, dx, s)[0]
-
-
 def _barrier_parts(
     fr: Frame, st: Iterate, mu_t: float, f: float, dx: FloatArray, s: FloatArray
 ) -> tuple[float, FloatArray | None, float]:
-    """:func:`barrier_value`, and the bound slacks [sl + dx[il], su - dx[iu]] and the sum of
-    logs it computed (None and NaN where it did not), for the caller that moves to the point
-    (the IPM's next slacks are these very numbers, and its next barrier value takes the sum)."""
+    """The barrier function at x + dx (bound slacks from the step, as the state carries them),
+    and the bound slacks [sl + dx[il], su - dx[iu]] and the sum of logs it computed (None and
+    NaN where it did not), for the caller that moves to the point (the IPM's next slacks are
+    these very numbers, and its next barrier value takes the sum).
+
+    A slack <= 0 (or NaN) makes the sum of logs non-finite and the barrier value infinite; it
+    is tested first, so that the logs never warn and need no ``np.errstate`` (~3 us per call).
+    The slacks are formed by one gather, ``dx[bounded] * bound_sign`` (x - d is x + (-d)
+    exactly); each group's logs are summed alone."""
     if mu_t <= 0:
         return f, None, math.nan
     nl = fr.il.size
@@ -96,7 +90,7 @@ def _barrier_parts(
 
 
 def _barrier_here(fr: Frame, st: Iterate, mu_t: float) -> float:
-    """:func:`barrier_value` at the current point (dx = 0: sl + 0 is sl, so the same number
+    """The barrier function at the current point (dx = 0: sl + 0 is sl, so the same number
     without the zero step), on the state's concatenated slacks [sl, su, s]."""
     if mu_t <= 0:
         return st.f

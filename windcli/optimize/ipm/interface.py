@@ -14,11 +14,8 @@ from typing import Protocol
 import numpy as np
 
 from windcli.core.status import SolverStatus
-from windcli.core.types import BoolArray, FloatArray, IntArray
+from windcli.core.types import BoolArray, FloatArray, IntArray, Triplets
 from windcli.optimize.records import IterationRecord, Residuals
-
-#: (rows, columns) of a sparse matrix's triplets: a pattern whose values come as data arrays
-Triplets = tuple[IntArray, IntArray]
 
 
 @dataclass(frozen=True)

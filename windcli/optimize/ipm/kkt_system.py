@@ -22,8 +22,8 @@ import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
 
+from windcli.core.pattern import Pattern
 from windcli.core.types import FloatArray
-from windcli.network.forms import Pattern
 from windcli.optimize.ipm.rules import correction_growth, first_correction
 from windcli.optimize.records import fast_init
 
@@ -265,7 +265,7 @@ class DenseKKTSystem:
 
     def _remember(self, w: sp.csr_matrix, jac: sp.csr_matrix) -> None:
         # the index arrays themselves: matrices of one fixed pattern share them
-        # (windcli.network.forms.with_data), so the next call can skip the comparison
+        # (windcli.core.pattern.with_data), so the next call can skip the comparison
         self._key_refs = (w.indptr, w.indices, jac.indptr, jac.indices)
         self._key_ids = tuple(id(a) for a in self._key_refs)
 

@@ -25,9 +25,9 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from windcli.core.types import BoolArray, FloatArray, IntArray
-from windcli.network.forms import Pattern
-from windcli.optimize.ipm.interface import BatchNonlinearProgram, IPMOptions, Triplets
+from windcli.core.pattern import Pattern
+from windcli.core.types import BoolArray, FloatArray, IntArray, Triplets
+from windcli.optimize.ipm.interface import BatchNonlinearProgram, IPMOptions
 
 #: the sparse path's factorisation: "ldl" (BatchLDL) or "superlu" (BlockKKT, for comparison)
 _SPARSE = "ldl"

@@ -45,8 +45,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from windcli.core.types import BoolArray, FloatArray, IntArray
-from windcli.optimize.ipm.interface import Triplets
+from windcli.core.types import BoolArray, FloatArray, IntArray, Triplets
 from windcli.optimize.ipm.state import relaxed_bounds
 
 if TYPE_CHECKING:

@@ -31,9 +31,9 @@ The batched linear algebra is another (the null-space method and our L D L^T aga
 Bunch-Kaufman and SuperLU, with the fixed variables kept as identity rows where the serial
 adapter, windcli/optimize/fixed.py, removes them, so another fill-reducing order), the sums
 above are other sums, and where the optimum is not fixed by the tolerance that rounding moves
-the path and its length (docs/ipm.md, "Agreement with the serial IPM, and where it stops";
-the strict xfail of tests/sweep/test_sweep_batch_qa.py, 42 batched iterations against 83 serial,
-records such a parting: folding the copies into these rules changed no float of either).
+the path and its length (docs/notes/ipm-rounds.md, "Agreement with the serial IPM, and where it
+stops"; the strict xfail of tests/sweep/test_sweep_batch_qa.py, 42 batched iterations against 83
+serial, records such a parting: folding the copies into these rules changed no float of either).
 
 References: those of :mod:`windcli.optimize.ipm.serial` ([Meh92], [WB06]).
 """

@@ -83,9 +83,9 @@ import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
 
+from windcli.core.pattern import with_data
 from windcli.core.status import TERMINATION_MESSAGES, SolverStatus
 from windcli.core.types import FloatArray, IntArray
-from windcli.network.forms import with_data
 from windcli.optimize.ipm.filter import (
     Filter,
     LineSearchResult,
@@ -967,7 +967,7 @@ def _finish(run: _Run, st: Iterate, me: Measures) -> IPMResult:
 
 def _scale_rows(a: sp.spmatrix, scale: FloatArray) -> sp.csr_matrix:
     """diag(scale) @ a, keeping a's pattern (explicit zeros included; index arrays shared with
-    ``a``, not validated again: windcli.network.forms.with_data)."""
+    ``a``, not validated again: windcli.core.pattern.with_data)."""
     a = as_csr(a)
     return with_data(a, a.data * scale[nnz_rows(a)])
 

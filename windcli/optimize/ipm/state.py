@@ -149,7 +149,7 @@ _ROWS: dict[int, tuple[npt.NDArray[np.int32 | np.int64], IndexArray]] = {}
 
 def nnz_rows(a: sp.csr_matrix) -> IndexArray:
     """Row index of each stored entry of the CSR matrix ``a``, kept per ``indptr`` array: the
-    matrices of one fixed pattern share it (windcli.network.forms.with_data), so an IPM run
+    matrices of one fixed pattern share it (windcli.core.pattern.with_data), so an IPM run
     computes it once instead of twice per iteration. The cache holds the indptr array itself,
     so its id cannot be reused by another array while the entry lives; nothing modifies an
     indptr in place."""
