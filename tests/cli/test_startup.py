@@ -99,67 +99,6 @@ def test_cp_max_closed_form_is_the_maximum() -> None:
     assert lam == pytest.approx(6.3250, abs=5e-5)
 
 
-@pytest.mark.parametrize("seed", range(20))
-def test_row_scaling_is_the_diagonal_matrix_it_replaces(seed: int) -> None:
-    """kkt.row_scaling (built without dia_array, which imports numpy.ma) is sp.diags_array's
-    diagonal in CSR, array for array, and so gives the same product with a Jacobian: bit for
-    bit (the same CSR-CSR product routine on the same operands), zeros of the scale included."""
-    import scipy.sparse as sp
-
-    from windcli.optimize.kkt import row_scaling
-
-    rng = np.random.default_rng(seed)
-    m, n = (int(v) for v in rng.integers(1, 40, 2))
-    scale = rng.random(m)
-    scale[rng.random(m) < 0.2] = 0.0
-    jac = sp.csr_matrix(sp.random(m, n, density=0.3, random_state=seed, format="csr"))
-    ours, theirs = row_scaling(scale), sp.diags_array(scale).tocsr()
-    for a, b in ((ours, theirs), (ours @ jac, theirs @ jac)):
-        assert a.shape == b.shape
-        assert a.indptr.dtype == b.indptr.dtype and a.indices.dtype == b.indices.dtype
-        assert np.array_equal(a.indptr, b.indptr) and np.array_equal(a.indices, b.indices)
-        assert np.array_equal(a.data, b.data)
-
-
-@pytest.mark.parametrize("package", ["windcli.data", "windcli.studydefs"])
-def test_shipped_files_is_what_importlib_resources_gives(package: str) -> None:
-    """windcli.core.shipped.files (no importlib.resources at start-up) is, for a package installed
-    as
-    files, the same Path as importlib.resources.files, and it lists the same files."""
-    from importlib import resources
-
-    from windcli.core import shipped
-
-    ours, theirs = shipped.files(package), resources.files(package)
-    assert type(ours) is type(theirs) and ours == theirs
-    assert sorted(p.name for p in ours.iterdir()) == sorted(p.name for p in theirs.iterdir())
-
-
-@pytest.mark.parametrize("seed", range(30))
-def test_island_check_finds_what_connected_components_finds(seed: int) -> None:
-    """park._check_connected (a breadth-first pass, no scipy.sparse.csgraph at start-up) names
-    the same first island bus as scipy's connected_components, or none when there is none."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
-    from windcli.core.errors import InputError
-    from windcli.network.park import _check_connected
-
-    rng = np.random.default_rng(seed)
-    n = int(rng.integers(1, 30))
-    m = int(rng.integers(0, 2 * n))
-    f, t = rng.integers(0, n, m), rng.integers(0, n, m)
-    grid = int(rng.integers(0, n))
-    names = [f"B{k}" for k in range(n)]
-    _, labels = connected_components(coo_matrix((np.ones(m), (f, t)), shape=(n, n)), directed=False)
-    island = np.flatnonzero(labels != labels[grid])
-    if island.size:
-        with pytest.raises(InputError, match=f"'B{island[0]}'.*island of {island.size} bus"):
-            _check_connected("park", names, grid, f, t)
-    else:
-        _check_connected("park", names, grid, f, t)
-
-
 def test_the_consoles_print_names_as_they_are() -> None:
     """render's consoles neither read markup nor replace emoji codes (so rich's emoji table is
     never loaded): a name such as "T:x: [/bold]" is printed as it is."""

@@ -257,3 +257,29 @@ def test_non_utf8_file(tmp_path: Path, doc: Doc) -> None:
     with pytest.raises(InputError) as info:
         load_park(path)
     assert info.value.source == str(path)
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_island_check_finds_what_connected_components_finds(seed: int) -> None:
+    """park._check_connected names the first bus of an island, with the island's size, as
+    scipy's connected_components labels it from a random edge list, or nothing when there is
+    none (the message of a park file whose buses are not all connected to the grid)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    from windcli.core.errors import InputError
+    from windcli.network.park import _check_connected
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 30))
+    m = int(rng.integers(0, 2 * n))
+    f, t = rng.integers(0, n, m), rng.integers(0, n, m)
+    grid = int(rng.integers(0, n))
+    names = [f"B{k}" for k in range(n)]
+    _, labels = connected_components(coo_matrix((np.ones(m), (f, t)), shape=(n, n)), directed=False)
+    island = np.flatnonzero(labels != labels[grid])
+    if island.size:
+        with pytest.raises(InputError, match=f"'B{island[0]}'.*island of {island.size} bus"):
+            _check_connected("park", names, grid, f, t)
+    else:
+        _check_connected("park", names, grid, f, t)

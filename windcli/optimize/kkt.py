@@ -128,20 +128,6 @@ class KKTReport:
         return self.worst <= tol
 
 
-def row_scaling(scale: FloatArray) -> sp.csr_array:
-    """diag(scale) as a CSR array, entry for entry what ``sp.diags_array(scale).tocsr()`` is (the
-    zeros left out, int32 indices while they fit), so that ``row_scaling(s) @ J`` is the same
-    product. Built without ``dia_array``, whose constructor calls ``np.unique``, which imports
-    numpy.ma (~0.013 s of a ``windcli dispatch``, docs/notes/startup.md "Round 3")."""
-    scale = np.asarray(scale, dtype=np.float64)
-    n = scale.size
-    keep = scale != 0.0
-    index = np.int32 if n < np.iinfo(np.int32).max else np.int64
-    indptr = np.zeros(n + 1, dtype=index)
-    np.cumsum(keep, out=indptr[1:])
-    return sp.csr_array((scale[keep], np.flatnonzero(keep).astype(index), indptr), shape=(n, n))
-
-
 def check_kkt(
     problem: NonlinearProgram,
     x: FloatArray,
@@ -172,7 +158,7 @@ def check_kkt(
         float(np.max(np.maximum(h, 0.0))) if p_in else 0.0,
     )
     g = sf * problem.gradient(x)
-    jt = sp.csr_matrix(row_scaling(cs) @ problem.eq_jacobian(x)).T.tocsc()
+    jt = sp.csr_matrix(sp.diags_array(cs).tocsr() @ problem.eq_jacobian(x)).T.tocsc()
     slack_l = x - lo
     slack_u = hi - x
     near_l = np.isfinite(lo) & (slack_l <= active_tol * np.maximum(1.0, np.abs(lo)))
