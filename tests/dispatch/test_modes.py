@@ -324,6 +324,9 @@ def test_cli_require_met_on_a_missed_target(thevenin_file: Path) -> None:
         (["--pf", "0.9", "--v-set", "1.0"], "one control mode"),
         (["--pf", "0.9", "--q-request", "0.3"], "--q-request"),
         (["--pf", "0.9", "--solver", "socp"], "--solver"),
+        # SCP's subproblems cannot take the mode's target term: refused, not a traceback
+        (["--case", "b", "--pf", "0.95", "--solver", "scp"], "ipm with a control mode"),
+        (["--droop", "1.0,4", "--solver", "scp"], "--solver"),
         (["--pf", "0.9", "--allow-stop"], "--allow-stop"),
         (["--v-set", "1.0"], "Thevenin"),  # the paper park: an infinite bus
         (["--v-set", "3"], "--v-set"),

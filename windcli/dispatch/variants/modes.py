@@ -319,11 +319,17 @@ def check_mode_applies(park: Park, mode: Mode | None, solver: str = "ipm") -> No
             "a park whose grid responds: a Thevenin grid ([grid] s_sc_mva, x_over_r; "
             "docs/control-modes.md); on the infinite bus the PCC voltage is fixed",
         )
-    # the other solvers write their own equations of eq. (1) (a Thevenin grid alone is refused
-    # by their applies_to, so that windcli compare skips them)
-    if mode is not None and solver not in ("ipm", "scp"):
+    # socp and ipopt write their own equations of eq. (1) (a Thevenin grid alone is refused by
+    # their applies_to, so that windcli compare skips them); scp solves the problem's own
+    # equations, but its QP subproblems need an objective with a diagonal Hessian, and a mode's
+    # term p2 r(x)^2 couples P_d, Q_d (and V_pcc): refused here rather than failing inside SCP
+    if mode is not None and solver != "ipm":
         raise InputError(
-            "solver", "value", solver, "ipm or scp with a control mode (docs/control-modes.md)"
+            "solver",
+            "value",
+            solver,
+            "ipm with a control mode (scp's subproblems need an objective with a diagonal "
+            "Hessian, which a mode's target term is not; docs/control-modes.md)",
         )
 
 
