@@ -15,6 +15,7 @@ docs/api.md has the whole story.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -36,10 +37,12 @@ if TYPE_CHECKING:  # types only: the sweep's run and series are imported when a 
     from windcli.dispatch.compare import Comparison
     from windcli.dispatch.options import DispatchOptions
     from windcli.dispatch.shunts import ShuntPlan
+    from windcli.dispatch.solvers import SolveOptions
     from windcli.dispatch.variants.deload import DeloadSearch
     from windcli.dispatch.variants.modes import Mode
     from windcli.dispatch.variants.startstop import StartStop
     from windcli.dynamics.result import SimulationResult
+    from windcli.optimize.ipm.interface import IPMOptions
     from windcli.resource.availability import Availability
     from windcli.sweep.engine import SweepSettings
     from windcli.sweep.run import SweepSummary
@@ -428,13 +431,23 @@ def _run_variant(
             request,
             weights,
             availability,
+            solve_kwargs["options"],  # tol and max_iter, as every dispatch honours them
             met_tol_mw=solve_kwargs["met_tol_mw"],
             met_tol_mvar=solve_kwargs["met_tol_mvar"],
         )
     elif o.reserve_mw > 0:
         from windcli.dispatch.variants.reserve import solve_dispatch_with_reserve
 
-        result = solve_dispatch_with_reserve(park, request, weights, availability, o.reserve_mw)
+        result = solve_dispatch_with_reserve(
+            park,
+            request,
+            weights,
+            availability,
+            o.reserve_mw,
+            _ipm_options(solve_kwargs["options"]),
+            met_tol_mw=solve_kwargs["met_tol_mw"],
+            met_tol_mvar=solve_kwargs["met_tol_mvar"],
+        )
     else:
         result = solve_dispatch(park, request, weights, availability, **solve_kwargs)
     if not result.success:
@@ -449,6 +462,17 @@ def _run_variant(
 
         shunt_plan = plan_shunts(park, result)
     return Dispatch(result, search, start_stop, setpoints, shunt_plan)
+
+
+def _ipm_options(options: SolveOptions) -> IPMOptions:
+    """Our IPM's options for a variant that calls it directly: the neutral ``tol`` and
+    ``max_iter`` (None: the IPM's own limit) of every dispatch."""
+    from windcli.optimize.ipm.interface import IPMOptions
+
+    base = IPMOptions(tol=options.tol)
+    return (
+        base if options.max_iter is None else dataclasses.replace(base, max_iter=options.max_iter)
+    )
 
 
 def _availability(

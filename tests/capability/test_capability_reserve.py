@@ -57,3 +57,20 @@ def test_chart_with_a_reserve() -> None:
     assert 0.27 < top_free - top_held < 0.3
     assert held.points[-1].limit_q_max.kind == "reserve"
     assert held.ranges[0].p_min_mw == pytest.approx(free.ranges[0].p_min_mw, abs=1e-7)
+
+
+@pytest.mark.parametrize("variant", [{"reserve_mw": 0.3}, {"q_capability": "machine"}])
+def test_the_variants_honour_the_solver_and_met_tolerances(variant: dict[str, object]) -> None:
+    """The reserve and the machine capability take max_iter, tol and the met tolerances as
+    every dispatch does (they were ignored: the reserve ran at the IPM's defaults and judged
+    against 1 kW / 1 kVAr whatever was asked)."""
+    from windcli import api
+
+    capped = api.dispatch(case="b", max_iter=3, **variant)
+    assert capped.status == "iteration_limit" and capped.result.iterations == 3
+    # case b at 2.45 MW misses by about 1.06 kW (the loss trade-off): not met at the default
+    # 1 kW, met at 100 kW
+    strict = api.dispatch(case="b", p_request_mw=2.45, **variant)
+    loose = api.dispatch(case="b", p_request_mw=2.45, met_tol_mw=0.1, met_tol_mvar=0.1, **variant)
+    assert strict.status == loose.status == "optimal"
+    assert not strict.request_met and loose.request_met

@@ -17,6 +17,7 @@ import numpy as np
 
 from windcli.core.types import FloatArray, IntArray
 from windcli.dispatch.problem import DispatchProblem, Request, Weights
+from windcli.dispatch.solvers.base import SolveOptions
 from windcli.dispatch.variants.variant import DispatchLike, DispatchVariant
 from windcli.network.park import Park
 from windcli.optimize.compose import Extension
@@ -145,7 +146,7 @@ def solve_dispatch_machine(
     request: Request,
     weights: Weights,
     availability: Availability,
-    options: IPMOptions | None = None,
+    options: SolveOptions | IPMOptions | None = None,
     met_tol_mw: float = 1e-3,
     met_tol_mvar: float = 1e-3,
 ) -> Any:

@@ -25,7 +25,7 @@ from windcli.core.types import FloatArray, IntArray
 from windcli.dispatch.problem import DispatchProblem, Request, Weights
 from windcli.dispatch.result import DispatchResult
 from windcli.dispatch.variants.variant import DispatchVariant, dispatch_problem
-from windcli.dispatch.verdict import Limit
+from windcli.dispatch.verdict import MET_TOL_MVAR, MET_TOL_MW, Limit
 from windcli.network.park import Park
 from windcli.optimize.compose import Extension
 from windcli.optimize.ipm.serial import IPMOptions, solve_ipm
@@ -99,6 +99,8 @@ def solve_dispatch_with_reserve(
     availability: Availability,
     reserve_mw: float,
     options: IPMOptions | None = None,
+    met_tol_mw: float = MET_TOL_MW,
+    met_tol_mvar: float = MET_TOL_MVAR,
 ) -> DispatchResult:
     """The dispatch (1)-(9) with a reserve of ``reserve_mw`` below the available power, by our
     interior point method, verified as :func:`windcli.dispatch.solve.result_from_point` does.
@@ -127,7 +129,7 @@ def solve_dispatch_with_reserve(
     }
     tol = (options or IPMOptions()).tol
     result = result_from_point(problem, res, "ipm", build, extra=extra, tol=tol)
-    judged = judge(problem, result, tol)
+    judged = judge(problem, result, tol, met_tol_mw, met_tol_mvar)
     v = judged.verdict
     if v is not None and binding and not v.request_met and not v.infeasible:
         # the reserve row is a constraint, not a bound: name it beside the bounds it competes with
