@@ -1,4 +1,4 @@
-"""``windcli simulate``: parse, call :func:`windcli.dynamics.run.simulate_park`, render: the
+"""``windcli simulate``: parse, call :func:`windcli.api.simulate`, render: the
 park's time response to system operator requests (Figs. 7-14)."""
 
 from __future__ import annotations
@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 import click
 
 from windcli.cli.options import FLOAT_LIST, finite_float, request_inputs
+from windcli.dynamics.machines.registry import MODELS
 
 if TYPE_CHECKING:
     from windcli.core.io import OutputDir
@@ -110,7 +111,7 @@ _OPTIONS = [
     _shown(
         "--dfig",
         "dfig_model",
-        type=click.Choice(["reduced", "third-order", "fifth-order"]),  # MODELS, kept light
+        type=click.Choice(MODELS),  # the one table of machine models
         default="third-order",
         help="Turbine model: third-order (rotor flux transients, cascaded PI rotor-side control "
         "with converter limits), reduced (current-controlled) or fifth-order (the third-order "
@@ -233,9 +234,9 @@ def simulate(
     workers = FigureWorkers(0 if no_figures else min(default_workers(), 1 if stems else 2))
     click.get_current_context().call_on_close(workers.close)
 
+    from windcli.api import simulate
     from windcli.cli.params import flags_in_errors
     from windcli.core.io import OutputDir, check_outputs, write_json_atomic
-    from windcli.dynamics.run import simulate_park
     from windcli.dynamics.summary import FigureStyle, summary_dict
     from windcli.dynamics.supervisor import LfsmSettings
 
@@ -251,7 +252,7 @@ def simulate(
     )
     out = OutputDir(out_dir, "--out", OUT_FILES)
     with _progress_bar(t_end, step) as progress, flags_in_errors("simulate"):
-        result = simulate_park(
+        result = simulate(
             park_path,
             case=case,
             weights=weights,
