@@ -478,3 +478,29 @@ def test_bad_output_path_is_rejected_before_anything_is_written(
     assert_one_error_line(err)
     assert out == ""
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    ("args", "line"),
+    [
+        # click's required option: a shared --out option without a default must still be required
+        (["sweep", "--series", "{csv}", "--case", "b"], "Missing option '--out'"),
+        # the library's rules worded with the flags, as dispatch words the same rule
+        (["simulate", "--case", "b", "--weights", "1,0,0"], "give --case or --weights, not both"),
+        (
+            ["simulate", "--wind", "12", "--wind-file", "{csv}"],
+            "give --wind or --wind-file, not both",
+        ),
+        (["simulate", "--step", "0"], "--step: value = 0.0: expected a positive, finite number"),
+    ],
+)
+def test_usage_errors_name_the_flags(
+    args: list[str], line: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    csv = tmp_path / "s.csv"
+    csv.write_text("time,p_request_mw,q_request_mvar,wind_ms\n0,2.0,0.8,12\n")
+    with pytest.raises(SystemExit) as info:
+        main([a.format(csv=csv) for a in args])
+    err = capsys.readouterr().err
+    assert info.value.code == 2 and line in err and "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1

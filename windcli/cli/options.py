@@ -211,14 +211,13 @@ def json_option(help: str | None) -> Decorator:
 
 def out_option(help: str | None, default: Path | None = None, required: bool = False) -> Decorator:
     """--out DIR, a folder."""
+    # no default= at all without one: click counts an explicit default=None as a value, and
+    # required=True would then never fire (windcli sweep without --out ran and wrote nothing)
+    folder = click.Path(file_okay=False, path_type=Path)
+    if default is None:
+        return click.option("--out", "out_dir", type=folder, required=required, help=help)
     return click.option(
-        "--out",
-        "out_dir",
-        type=click.Path(file_okay=False, path_type=Path),
-        default=default,
-        required=required,
-        show_default=default is not None,
-        help=help,
+        "--out", "out_dir", type=folder, default=default, show_default=True, help=help
     )
 
 

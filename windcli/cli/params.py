@@ -88,6 +88,7 @@ COMMAND_FLAGS: dict[str, dict[str, str]] = {
         "requests": "--request-at",
         "trips": "--trip",
         "ramp_limit_pct_per_min": "--ramp-limit",
+        "wind_file": "--wind-file",
     },
 }
 

@@ -219,9 +219,9 @@ def check_run(
     """The run's length and step positive, every request within the run, and the samples within
     :data:`MAX_STORED_VALUES` (``n_states`` states a turbine)."""
     if not (math.isfinite(step_s) and step_s > 0):
-        raise InputError("step_s", "step", step_s, "a positive number of seconds")
+        raise InputError("step_s", "value", step_s, "a positive, finite number of seconds")
     if not (math.isfinite(t_end_s) and t_end_s > 0):
-        raise InputError("t_end_s", "t_end", t_end_s, "a positive number of seconds")
+        raise InputError("t_end_s", "value", t_end_s, "a positive, finite number of seconds")
     if step_s > t_end_s:
         raise InputError("step_s", "step", step_s, f"at most the run length {t_end_s:g} s")
     for ev in requests:

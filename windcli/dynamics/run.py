@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from windcli.core.errors import InputError
+from windcli.core.errors import InputError, ParameterError
 from windcli.dynamics.events import RequestEvent, TripEvent, WindSchedule
 from windcli.dynamics.result import SimulationResult
 from windcli.dynamics.supervisor import LfsmSettings
@@ -61,9 +61,9 @@ def simulate_park(
     from windcli.resource.availability import per_turbine
 
     if case is not None and weights is not None:
-        raise InputError("case", "value", case, "the weights by case or by value, not both")
+        raise ParameterError("give {case} or {weights}, not both")
     if wind_ms is not None and wind_file is not None:
-        raise InputError("wind_ms", "value", wind_ms, "a constant wind or a wind file, not both")
+        raise ParameterError("give {wind_ms} or {wind_file}, not both")
     w = Weights(*weights) if weights is not None else Weights.case(case or "a")
     source = park
     if not isinstance(park, Park):
