@@ -26,7 +26,6 @@ from windcli.dispatch.solvers import (
     SolverBase,
     SolverOutcome,
     get_solver,
-    solver_names,
 )
 from windcli.dispatch.solvers.base import DEFAULT_TOL
 from windcli.dispatch.variants.modes import (
@@ -55,9 +54,6 @@ from windcli.optimize.ipm.serial import IPMOptions
 from windcli.optimize.kkt import KKTReport, active_tol_for, check_kkt
 from windcli.optimize.records import Residuals
 from windcli.resource.availability import Availability
-
-#: the registered solvers (windcli.dispatch.solvers.REGISTRY), for callers of the old name
-SOLVERS = solver_names()
 
 #: the shared KKT check must be within this factor of the solver's tolerance, and never needs to
 #: be below KKT_CHECK_FLOOR: the checker estimates the multipliers by least squares over the

@@ -40,7 +40,6 @@ ACTIVE_TOL = 1e-6
 #: (a degenerate active bound stops nothing)
 MARGINAL_FLOOR = 1e-6
 
-LIMIT_KINDS = ("p_max", "p_min", "q_max", "q_min", "v_max", "v_min", "angle")
 #: the paper's symbols, for the verdict line and the Binding column
 LIMIT_LABELS = {
     "p_max": "Po",

@@ -30,10 +30,6 @@ from windcli.network.park import Park
 if TYPE_CHECKING:
     from windcli.turbine.fleet import Fleet
 
-#: (wind speed [m/s], available power [MW]) points the paper states, sec. III-A; the turbine
-#: model reproduces them (tests/turbine/test_turbine.py)
-PAPER_POWER_CURVE_MW = {12.0: 0.5685}
-
 
 @dataclass(frozen=True)
 class Availability:

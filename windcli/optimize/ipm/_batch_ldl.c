@@ -1,7 +1,7 @@
 /* The hot loops of windcli.optimize.ipm.linalg.BatchLDL, compiled (optional extension).
  *
- * Every function does the arithmetic of the numpy path in BatchLDL (windcli/optimize/
- * batch_ipm.py) in the same order, so that the floats are the same bit for bit: products as
+ * Every function does the arithmetic of the numpy path in BatchLDL (windcli/optimize/ipm/
+ * linalg.py) in the same order, so that the floats are the same bit for bit: products as
  * numpy evaluates them left to right ((a*b)*c), the padded sums as t_0 + (t_1 + ... + t_w-1)
  * with the inner sum from +0.0 left to right (what ndarray.sum over an outer axis does), the sums wider
  * than the padding as np.add.reduceat does (t_0 + numpy's pairwise sum of the rest), and the

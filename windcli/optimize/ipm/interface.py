@@ -74,7 +74,7 @@ class IPMOptions:
     monotone: bool = False  #: monotone (Fiacco-McCormick) barrier updates from the start
     #: KKT systems of at most this many rows (n + m) are factorised dense (docs/ipm.md)
     dense_threshold: int = 100
-    #: after an optimal stop, one Newton step with the active bounds held (optimize/polish.py,
+    #: after an optimal stop, one Newton step with the active bounds held (optimize/ipm/polish.py,
     #: docs/ipm.md "Polishing"): the optimum to round-off rather than to tol
     polish: bool = True
     stall_window: int = 10  #: restoration when theta fell < 10 % over this many iterations
@@ -229,7 +229,7 @@ class BatchIPMResult:
     solve_time_s: float  #: the whole batch [s]
     #: factorisations (inertia tests on the null-space path), each covering many blocks
     factorisations: int
-    #: (B,) True where the optimal point was polished (optimize/polish.py)
+    #: (B,) True where the optimal point was polished (optimize/ipm/polish.py)
     polished: BoolArray = field(default_factory=lambda: np.zeros(0, dtype=bool))
 
     @property

@@ -168,7 +168,7 @@ def sparse_solve(delta_c: float) -> LinearSolve:
     """One block at a time through the serial method's sparse KKT system (SuperLU, static
     diagonal pivots, the dual regularisation delta_c removed by refinement): FREE_DIAGONAL on
     the free rows, once more with INERTIA_DIAGONAL where the inertia is wrong, as the
-    active-set phase does (optimize/active_set.py); NaN where it stays wrong (no strict
+    active-set phase does (optimize/ipm/active_set.py); NaN where it stays wrong (no strict
     minimum with this active set)."""
     import scipy.sparse as sp
 
@@ -201,7 +201,7 @@ def sparse_solve(delta_c: float) -> LinearSolve:
 def batch_ldl_solve(
     n: int, m: int, w_pattern: Triplets, j_pattern: Triplets, delta_c: float
 ) -> LinearSolve:
-    """All blocks at once through the batched method's L D L^T (optimize/batch_ipm.py), with the
+    """All blocks at once through the batched method's L D L^T (optimize/ipm/linalg.py), with the
     diagonals of :func:`sparse_solve`."""
     from windcli.optimize.ipm.linalg import BatchLDL
 
@@ -439,7 +439,7 @@ def polish(start: Start, evaluate: Evaluate, solve: LinearSolve) -> Polished:
         redo = np.flatnonzero(~out.accepted & np.any(change, axis=1))
         if redo.size == 0:
             break
-        # one bound at a time, as the active-set phase changes its set (optimize/active_set.py):
+        # one bound at a time, as the active-set phase changes its set (optimize/ipm/active_set.py):
         # the most violated joins, the most negative multiplier's leaves (all at once, both
         # bounds of a constraint's two free variables could join, and then none of the split
         # is left to meet it); the guess z > slack, forced: inf holds a bound, 0 frees it
