@@ -42,7 +42,9 @@ from rich.console import Console
 from rich.table import Table
 
 from windcli.dispatch import Request, Weights, resolve_availability, solve_dispatch
-from windcli.dynamics.simulate import MODELS, RequestEvent, WindSchedule, simulate
+from windcli.dynamics.events import RequestEvent, WindSchedule
+from windcli.dynamics.machines.registry import MODELS
+from windcli.dynamics.simulate import simulate
 from windcli.network.generate import generate_park_doc
 from windcli.network.park import Park, load_park, park_from_dict
 

@@ -18,7 +18,9 @@ from pathlib import Path
 import numpy as np
 
 from windcli.dispatch.problem import Weights
-from windcli.dynamics.simulate import RequestEvent, SimulationResult, WindSchedule, simulate
+from windcli.dynamics.events import RequestEvent, WindSchedule
+from windcli.dynamics.result import SimulationResult
+from windcli.dynamics.simulate import simulate
 from windcli.network.park import load_park
 
 RUNS = (

@@ -9,7 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from test_hostile import run
+from cli_runs import run
 
 CORPUS = Path(__file__).parents[1] / "data" / "fuzz"
 COMMANDS = {"park-check": ["park", "check"], "dispatch": ["dispatch", "--park"]}

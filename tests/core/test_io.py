@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from test_hostile import run
+from cli_runs import run
 
 import windcli.core.io as wio
 from windcli.core.errors import InputError, OutputError

@@ -14,30 +14,16 @@ import dataclasses
 
 import numpy as np
 import pytest
+from batch_steps import random_steps
 
 import windcli.optimize.ipm.batched as batch_ipm
 from windcli.core.errors import InputError
 from windcli.core.status import SolverStatus
 from windcli.dispatch.batch import BatchDispatchProblem, solve_dispatch_batch
-from windcli.dispatch.problem import PreparedPark, Request, Weights
+from windcli.dispatch.problem import PreparedPark, Weights
 from windcli.dispatch.solvers import SolveOptions, WarmStart, get_solver
 from windcli.network.generate import generate_park_doc
 from windcli.network.park import load_park, park_from_dict
-from windcli.resource.availability import rated_power_mw, resolve_availability
-
-
-def random_steps(park, n: int, seed: int):
-    rng = np.random.default_rng(seed)
-    rated = np.asarray(rated_power_mw(park), dtype=float)
-    requests, avail = [], []
-    for _ in range(n):
-        po = rng.uniform(0.2, 1.0, park.n_turbine) * rated
-        po[rng.random(park.n_turbine) < 0.125] = 0.0
-        av = resolve_availability(park, available_mw=list(po))
-        p = float(rng.uniform(0.3, 1.1) * av.p_max_mw.sum())
-        requests.append(Request(p, float(rng.uniform(-0.3, 0.3) * p)))
-        avail.append(av)
-    return requests, avail
 
 
 def serial_outcomes(prepared, weights, requests, avail, options):

@@ -15,13 +15,9 @@ from hypothesis import strategies as st
 
 from windcli.cli import cli, main
 from windcli.dispatch.problem import Weights
-from windcli.dynamics.simulate import (
-    RequestEvent,
-    SimulationResult,
-    WindSchedule,
-    _step_grid,
-    simulate,
-)
+from windcli.dynamics.events import RequestEvent, WindSchedule, _step_grid
+from windcli.dynamics.result import SimulationResult
+from windcli.dynamics.simulate import simulate
 from windcli.dynamics.summary import energy_balance, settling_times_s
 from windcli.network.park import load_park
 from windcli.turbine.model import load_turbine_model

@@ -8,7 +8,8 @@ import pytest
 
 from windcli.core.errors import InputError
 from windcli.dispatch.problem import Request, Weights
-from windcli.dynamics.simulate import RequestEvent, TripEvent, WindSchedule, simulate
+from windcli.dynamics.events import RequestEvent, TripEvent, WindSchedule
+from windcli.dynamics.simulate import simulate
 from windcli.dynamics.supervisor import DispatchRule, DispatchSetpoints, WindcliDispatch
 from windcli.network.park import load_park
 from windcli.resource.availability import Availability

@@ -14,9 +14,11 @@ from click.testing import CliRunner
 from windcli.cli import cli
 from windcli.dispatch.problem import Weights
 from windcli.dynamics.dae import _tile_params, turbine_params
+from windcli.dynamics.events import RequestEvent, WindSchedule
 from windcli.dynamics.machines import fifth_order as f5
 from windcli.dynamics.machines.third_order import OMEGA_B_RAD_S
-from windcli.dynamics.simulate import RequestEvent, SimulationResult, WindSchedule, simulate
+from windcli.dynamics.result import SimulationResult
+from windcli.dynamics.simulate import simulate
 from windcli.dynamics.summary import energy_balance
 from windcli.network.park import load_park
 

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from test_hostile import run
+from cli_runs import run
 
 from windcli.dynamics.figure_worker import COST, default_workers, share
 from windcli.dynamics.figures import STEMS

@@ -13,7 +13,9 @@ from click.testing import CliRunner
 
 from windcli.cli import cli, main
 from windcli.dispatch.problem import Weights
-from windcli.dynamics.simulate import RequestEvent, SimulationResult, WindSchedule, simulate
+from windcli.dynamics.events import RequestEvent, WindSchedule
+from windcli.dynamics.result import SimulationResult
+from windcli.dynamics.simulate import simulate
 from windcli.dynamics.summary import frequency_response
 from windcli.dynamics.supervisor import FrequencySchedule, LfsmSettings
 from windcli.network.park import load_park

@@ -11,7 +11,7 @@ import threading
 from pathlib import Path
 
 import pytest
-from test_hostile import assert_bad_input, run
+from cli_runs import assert_bad_input, run
 
 WIND = b"t_s,wind_ms\n0,12\n"
 

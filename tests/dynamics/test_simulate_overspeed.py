@@ -7,14 +7,9 @@ import numpy as np
 import pytest
 
 from windcli.dispatch.problem import Weights
-from windcli.dynamics.events import STOP_RAMP_S
-from windcli.dynamics.simulate import (
-    OVERSPEED_TRIP_PU,
-    RequestEvent,
-    SimulationResult,
-    WindSchedule,
-    simulate,
-)
+from windcli.dynamics.events import OVERSPEED_TRIP_PU, STOP_RAMP_S, RequestEvent, WindSchedule
+from windcli.dynamics.result import SimulationResult
+from windcli.dynamics.simulate import simulate
 from windcli.dynamics.summary import energy_balance
 from windcli.network.park import load_park
 

@@ -14,7 +14,9 @@ from click.testing import CliRunner
 from windcli.cli import cli
 from windcli.core.errors import InputError
 from windcli.dispatch.problem import Weights
-from windcli.dynamics.simulate import RequestEvent, SimulationResult, WindSchedule, simulate
+from windcli.dynamics.events import RequestEvent, WindSchedule
+from windcli.dynamics.result import SimulationResult
+from windcli.dynamics.simulate import simulate
 from windcli.dynamics.summary import largest_ramp_pct_per_min, ramp_summary
 from windcli.network.park import load_park
 

@@ -6,7 +6,8 @@ import numpy as np
 
 from windcli.dispatch import Request, resolve_availability, solve_dispatch
 from windcli.dispatch.problem import Weights
-from windcli.dynamics.simulate import RequestEvent, WindSchedule, simulate
+from windcli.dynamics.events import RequestEvent, WindSchedule
+from windcli.dynamics.simulate import simulate
 from windcli.network.park import load_park
 
 PAPER = load_park()

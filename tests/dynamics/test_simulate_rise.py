@@ -8,14 +8,9 @@ import numpy as np
 import pytest
 
 from windcli.dispatch.problem import Weights
-from windcli.dynamics.simulate import (
-    AppliedRequest,
-    RequestEvent,
-    SimulationResult,
-    TripEvent,
-    WindSchedule,
-    simulate,
-)
+from windcli.dynamics.events import RequestEvent, TripEvent, WindSchedule
+from windcli.dynamics.result import AppliedRequest, SimulationResult
+from windcli.dynamics.simulate import simulate
 from windcli.dynamics.supervisor import SpeedRamp
 from windcli.network.park import load_park
 from windcli.turbine.model import load_turbine_model

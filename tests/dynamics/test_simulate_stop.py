@@ -13,13 +13,9 @@ from click.testing import CliRunner
 
 from windcli.cli import cli
 from windcli.dispatch.problem import Weights
-from windcli.dynamics.simulate import (
-    STOP_RAMP_S,
-    RequestEvent,
-    SimulationResult,
-    WindSchedule,
-    simulate,
-)
+from windcli.dynamics.events import STOP_RAMP_S, RequestEvent, WindSchedule
+from windcli.dynamics.result import SimulationResult
+from windcli.dynamics.simulate import simulate
 from windcli.dynamics.summary import energy_balance, summary_dict
 from windcli.network.park import load_park
 

@@ -15,8 +15,11 @@ from click.testing import CliRunner
 
 from windcli.cli import cli
 from windcli.dispatch.problem import Weights
+from windcli.dynamics.events import RequestEvent, WindSchedule
+from windcli.dynamics.machines.registry import MODELS
 from windcli.dynamics.machines.third_order import ThirdOrderGains
-from windcli.dynamics.simulate import MODELS, RequestEvent, SimulationResult, WindSchedule, simulate
+from windcli.dynamics.result import SimulationResult
+from windcli.dynamics.simulate import simulate
 from windcli.dynamics.summary import energy_balance, settling_times_s
 from windcli.network.park import load_park
 from windcli.turbine.model import load_turbine_model

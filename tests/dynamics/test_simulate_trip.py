@@ -12,7 +12,8 @@ from click.testing import CliRunner
 from windcli.cli import cli
 from windcli.core.errors import InputError
 from windcli.dispatch.problem import Weights
-from windcli.dynamics.simulate import RequestEvent, TripEvent, WindSchedule, simulate
+from windcli.dynamics.events import RequestEvent, TripEvent, WindSchedule
+from windcli.dynamics.simulate import simulate
 from windcli.dynamics.summary import energy_balance
 from windcli.network.park import load_park
 

@@ -16,7 +16,7 @@ import sys
 
 import numpy as np
 import pytest
-from test_batch_dispatch import random_steps
+from batch_steps import random_steps
 
 import windcli.optimize.ipm.linalg as batch_ipm
 from windcli import api

@@ -51,7 +51,6 @@ from windcli.dynamics.controller import DispatchFailed, ParkController, dispatch
 from windcli.dynamics.dae import ParkDAE, turbine_params
 from windcli.dynamics.events import (
     AERO_MIN_WIND_MS,
-    OVERSPEED_TRIP_PU,
     STOP_RAMP_S,
     OutageTimeline,
     RequestEvent,
@@ -67,9 +66,8 @@ from windcli.dynamics.events import (
 from windcli.dynamics.integrator import NewtonState, StepOutcome, trapezoid_step
 from windcli.dynamics.machines import reduced as dfig
 from windcli.dynamics.machines.reduced import ControlGains, Setpoints, TurbineParams
-from windcli.dynamics.machines.registry import DEFAULT_MODEL, MODELS, machine_model
+from windcli.dynamics.machines.registry import DEFAULT_MODEL, machine_model
 from windcli.dynamics.result import (
-    AppliedRequest,
     SimulationResult,
     Trajectory,
     build_result,
@@ -88,19 +86,7 @@ if TYPE_CHECKING:
     from windcli.dispatch.problem import Weights
     from windcli.turbine.fleet import Fleet
 
-__all__ = [
-    "DEFAULT_MODEL",
-    "MODELS",
-    "OVERSPEED_TRIP_PU",
-    "STOP_RAMP_S",
-    "AppliedRequest",
-    "RequestEvent",
-    "SimulationResult",
-    "TripEvent",
-    "WindSchedule",
-    "_step_grid",
-    "simulate",
-]
+__all__ = ["Q_INITIAL_MVAR", "simulate"]
 
 #: the paper's pre-request reactive injection of every turbine, sec. III-A [MVAr]
 Q_INITIAL_MVAR = 0.27
