@@ -162,7 +162,7 @@ class PreparedPark:
         self.adm = build_admittance(net)
         nb = net.n_bus
         self.slack = net.grid_bus
-        self.free = np.flatnonzero(np.arange(nb) != self.slack)  # (setdiff1d imports numpy.ma)
+        self.free = np.flatnonzero(np.arange(nb) != self.slack)  # every bus but the slack, in order
         self.order = np.concatenate([self.free, [self.slack]])  # row order of the balance equations
         self.lines = np.flatnonzero(net.branch_is_line)
         self.layout = Layout(self.free.size, park.n_turbine, self.lines.size)

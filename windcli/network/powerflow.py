@@ -109,7 +109,7 @@ class PowerFlowModel:
             adm = build_admittance(self.net)
         self.adm = adm
         self.slack = self.net.grid_bus
-        self.pq = np.flatnonzero(np.arange(nb) != self.slack)  # (setdiff1d imports numpy.ma)
+        self.pq = np.flatnonzero(np.arange(nb) != self.slack)  # every bus but the slack, in order
         self.form = VoltageForm.bus_injections(self.adm.ybus)
         # Jacobian triplets: rows P(pq), Q(pq); columns theta(pq), |V|(pq)
         npq = self.pq.size

@@ -22,6 +22,7 @@ from windcli.optimize.ipm.rules import (
     sufficient_progress,
     switching,
 )
+from windcli.optimize.ipm.rules import sum_1d as _sum
 from windcli.optimize.ipm.state import (
     Direction,
     FloatArray,
@@ -31,10 +32,6 @@ from windcli.optimize.ipm.state import (
     fraction_to_boundary,
 )
 from windcli.optimize.records import fast_init
-
-# the reductions' ufuncs called directly: a.sum(), a.max() and a.min() of a 1-D array are these
-# very reductions behind a Python-level wrapper (numpy/_core/_methods.py, ~0.3 us a call)
-_sum = np.add.reduce
 
 Evaluate = Callable[[FloatArray], tuple[float, FloatArray, FloatArray]]
 

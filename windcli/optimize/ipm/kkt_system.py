@@ -25,16 +25,12 @@ import scipy.sparse as sp
 from windcli.core.pattern import Pattern
 from windcli.core.types import FloatArray
 from windcli.optimize.ipm.rules import correction_growth, first_correction
+from windcli.optimize.ipm.rules import max_1d as _max
+from windcli.optimize.ipm.rules import sum_1d as _sum
 from windcli.optimize.records import fast_init
 
 if TYPE_CHECKING:
     import scipy.sparse.linalg as spla
-
-
-# the reductions' ufuncs called directly: a.sum(), a.max() and a.min() of a 1-D array are these
-# very reductions behind a Python-level wrapper (numpy/_core/_methods.py, ~0.3 us a call)
-_sum = np.add.reduce
-_max = np.maximum.reduce
 
 
 #: what was built for a pattern of K, by the *values* of W's and J's index arrays, so that the

@@ -46,6 +46,12 @@ import numpy as np
 
 from windcli.core.types import FloatArray
 
+# the reductions' ufuncs called directly: a.sum(), a.max() and a.min() of a 1-D array are these
+# very reductions behind a Python-level wrapper (numpy/_core/_methods.py, ~0.3 us a call)
+sum_1d = np.add.reduce
+max_1d = np.maximum.reduce
+min_1d = np.minimum.reduce
+
 #: a float (the serial method) or an array over the blocks (the batched one)
 Num = TypeVar("Num", float, FloatArray)
 

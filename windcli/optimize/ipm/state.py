@@ -15,14 +15,11 @@ import scipy.sparse as sp
 
 from windcli.core.types import FloatArray
 from windcli.optimize.ipm.rules import kkt_measures, mean_complementarity
+from windcli.optimize.ipm.rules import max_1d as _max
+from windcli.optimize.ipm.rules import min_1d as _min
 from windcli.optimize.records import fast_init
 
 IndexArray = npt.NDArray[np.int64]
-
-# the reductions' ufuncs called directly: a.sum(), a.max() and a.min() of a 1-D array are these
-# very reductions behind a Python-level wrapper (numpy/_core/_methods.py, ~0.3 us a call)
-_max = np.maximum.reduce
-_min = np.minimum.reduce
 
 
 def relaxed_bounds(
