@@ -156,7 +156,7 @@ def compare_paths(args: argparse.Namespace) -> None:
     import dataclasses
 
     import windcli.optimize.ipm.linalg as bi
-    from windcli.optimize.ipm.serial import IPMOptions
+    from windcli.optimize.ipm.interface import IPMOptions
 
     weights = Weights.case("b")
     bs = max(args.batch_sizes)

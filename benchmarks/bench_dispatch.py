@@ -51,7 +51,8 @@ from windcli.dispatch.solvers import SolveOptions, get_solver
 from windcli.dispatch.solvers.ipopt import solve_ipopt
 from windcli.network.generate import generate_park_doc
 from windcli.network.park import Park, load_park, park_from_dict
-from windcli.optimize.ipm.serial import IPMOptions, solve_ipm
+from windcli.optimize.ipm.interface import IPMOptions
+from windcli.optimize.ipm.serial import solve_ipm
 
 RESULTS = Path(__file__).resolve().parent / "results" / "dispatch.json"
 AVAILABLE_MW = 0.5685  #: Po of every generated turbine, the paper's 12 m/s point (sec. III-A)

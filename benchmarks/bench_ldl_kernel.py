@@ -6,7 +6,7 @@ Run from the repository root::
 
 In one process, on bench_sweep.py's series of the generated 40-turbine park (case b, tol
 1e-10), rounds of: (a) ``windcli.api.sweep`` with one worker and the kernel, (a') the same with
-the numpy path (``batch_ipm._kernel`` set aside for the run), (b) IPOPT built once and
+the numpy path (``linalg._kernel`` set aside for the run), (b) IPOPT built once and
 warm-started (bench_sweep.run_ipopt), each round in that order. Interleaving in one process
 keeps the machine's load drift out of the ratios as far as it can; the figures are the medians
 over the rounds of each rate and of the per-round ratios. The rows of (a) and (a') are compared
@@ -29,7 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import bench_sweep as bs
 
-import windcli.optimize.ipm.linalg as batch_ipm
+import windcli.optimize.ipm.linalg as linalg
 from windcli.network.generate import generate_park_doc
 from windcli.network.park import load_park, park_from_dict
 
@@ -42,7 +42,7 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--park", choices=["gen40", "paper"], default="gen40")
     args = ap.parse_args()
-    kernel = batch_ipm._kernel
+    kernel = linalg._kernel
     if kernel is None:
         raise SystemExit("the kernel is not built (pip install -e . or setup.py build_ext)")
     note = bs.machine_note()
@@ -61,11 +61,11 @@ def main() -> None:
         for r in range(args.rounds):
             frames = {}
             for name, kern in (("c", kernel), ("numpy", None)):
-                batch_ipm._kernel = kern
+                linalg._kernel = kern
                 try:
                     out = bs.run_windcli(path, park, 1)
                 finally:
-                    batch_ipm._kernel = kernel
+                    linalg._kernel = kernel
                 rates[name].append(out["steps_per_s"])
                 frames[name] = out["frame"]
             ipopt = bs.run_ipopt(park, data, args.steps)

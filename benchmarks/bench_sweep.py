@@ -58,7 +58,7 @@ from windcli import api
 from windcli.dispatch.problem import PreparedPark, Request, Weights
 from windcli.network.generate import generate_park_doc
 from windcli.network.park import Park, load_park, park_from_dict
-from windcli.optimize.ipm.batched import ldl_path
+from windcli.optimize.ipm.linalg import ldl_path
 from windcli.resource.availability import resolve_availability, turbine_power_curve_mw
 from windcli.sweep.engine import CHUNK_STEPS
 

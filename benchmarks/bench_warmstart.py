@@ -28,7 +28,8 @@ import numpy as np
 from windcli.dispatch import DispatchProblem, Request, Weights
 from windcli.network.generate import generate_park_doc
 from windcli.network.park import Park, load_park, park_from_dict
-from windcli.optimize.ipm.serial import IPMOptions, IPMResult, WarmStart, solve_ipm
+from windcli.optimize.ipm.interface import IPMOptions, IPMResult, WarmStart
+from windcli.optimize.ipm.serial import solve_ipm
 
 P_MIN_MW, P_MAX_MW = 0.1, 0.66
 

@@ -32,7 +32,8 @@ from nlp_cases import DenseNLP, circle, equality_quadratic, hs071
 from windcli.dispatch import DispatchProblem, Request, Weights, resolve_availability
 from windcli.network.generate import generate_park_doc
 from windcli.network.park import load_park, park_from_dict
-from windcli.optimize.ipm.serial import IPMOptions, solve_ipm
+from windcli.optimize.ipm.interface import IPMOptions
+from windcli.optimize.ipm.serial import solve_ipm
 from windcli.optimize.nlp import NonlinearProgram
 
 DATA = Path(__file__).resolve().parent / "data"

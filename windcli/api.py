@@ -637,7 +637,7 @@ def capability(
     """
     from windcli.capability.chart import capability_chart
     from windcli.capability.gridcode import check_chart, load_grid_code
-    from windcli.optimize.ipm.serial import IPMOptions
+    from windcli.optimize.ipm.interface import IPMOptions
 
     code = load_grid_code(grid_code) if grid_code is not None else None
     k = None

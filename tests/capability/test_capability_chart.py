@@ -12,7 +12,7 @@ from windcli.capability.chart import (
 )
 from windcli.core.errors import InputError
 from windcli.network.park import load_park
-from windcli.optimize.ipm.serial import IPMOptions
+from windcli.optimize.ipm.interface import IPMOptions
 from windcli.resource.availability import resolve_availability
 
 PARK = load_park()

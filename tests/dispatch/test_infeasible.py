@@ -21,7 +21,8 @@ from windcli.core.status import SolverStatus
 from windcli.dispatch import DispatchProblem, Request, Weights, resolve_availability
 from windcli.network.generate import dumps_park, generate_park_doc
 from windcli.network.park import paper_park_path, park_from_dict
-from windcli.optimize.ipm.serial import IPMOptions, solve_ipm
+from windcli.optimize.ipm.interface import IPMOptions
+from windcli.optimize.ipm.serial import solve_ipm
 
 ipopt = pytest.importorskip("windcli.dispatch.solvers.ipopt", reason="casadi (IPOPT) not installed")
 

@@ -28,7 +28,8 @@ from windcli.dispatch.solvers.ipopt import (  # noqa: E402
 )
 from windcli.network.generate import generate_park_doc  # noqa: E402
 from windcli.network.park import load_park, park_from_dict  # noqa: E402
-from windcli.optimize.ipm.serial import IPMResult, solve_ipm  # noqa: E402
+from windcli.optimize.ipm.interface import IPMResult  # noqa: E402
+from windcli.optimize.ipm.serial import solve_ipm  # noqa: E402
 
 FloatArray = npt.NDArray[np.float64]
 

@@ -27,7 +27,8 @@ from windcli.network.park import Park, load_park, park_from_dict
 from windcli.optimize.ipm import active_set
 from windcli.optimize.ipm import serial as ipm
 from windcli.optimize.ipm.active_set import PHASE, guess_active, solve_active_set
-from windcli.optimize.ipm.serial import IPMOptions, IPMResult, WarmStart, solve_ipm
+from windcli.optimize.ipm.interface import IPMOptions, IPMResult, WarmStart
+from windcli.optimize.ipm.serial import solve_ipm
 from windcli.optimize.kkt import check_kkt
 from windcli.resource.availability import resolve_availability
 

@@ -22,8 +22,10 @@ from nlp_cases import DenseNLP
 
 from windcli.core.status import SolverStatus
 from windcli.optimize.fixed import solve_without_fixed
-from windcli.optimize.ipm.batched import BatchLDL, BlockKKT, NullSpaceKKT, solve_batch_ipm
-from windcli.optimize.ipm.serial import IPMOptions, solve_ipm
+from windcli.optimize.ipm.batched import solve_batch_ipm
+from windcli.optimize.ipm.interface import IPMOptions
+from windcli.optimize.ipm.linalg import BatchLDL, BlockKKT, NullSpaceKKT
+from windcli.optimize.ipm.serial import solve_ipm
 
 N, M = 3, 2
 J_ROWS = np.array([0, 0, 1, 1, 1])

@@ -18,17 +18,18 @@ import numpy as np
 import pytest
 from batch_steps import random_steps
 
-import windcli.optimize.ipm.linalg as batch_ipm
+import windcli.optimize.ipm.linalg as linalg
 from windcli import api
 from windcli.dispatch.batch import BatchDispatchProblem
 from windcli.dispatch.problem import PreparedPark, Weights
 from windcli.dispatch.solvers import SolveOptions, get_solver
 from windcli.network.generate import generate_park_doc
 from windcli.network.park import load_park, park_from_dict
-from windcli.optimize.ipm.batched import BatchLDL, ldl_path, solve_batch_ipm
+from windcli.optimize.ipm.batched import solve_batch_ipm
+from windcli.optimize.ipm.linalg import BatchLDL, ldl_path
 from windcli.resource.availability import turbine_power_curve_mw
 
-KERNEL = batch_ipm._kernel
+KERNEL = linalg._kernel
 needs_kernel = pytest.mark.skipif(KERNEL is None, reason="the optional extension is not built")
 
 
@@ -59,12 +60,12 @@ def both_paths(prepared: PreparedPark, k: int, dense_threshold: int | None) -> l
         opts = dataclasses.replace(opts, dense_threshold=dense_threshold)
     out = []
     for kernel in (KERNEL, None):
-        batch_ipm._kernel = kernel
+        linalg._kernel = kernel
         try:
             bp = BatchDispatchProblem.from_steps(prepared, Weights.case("b"), requests, avail)
             out.append(solve_batch_ipm(bp, opts))
         finally:
-            batch_ipm._kernel = KERNEL
+            linalg._kernel = KERNEL
     return out
 
 
@@ -112,11 +113,11 @@ def test_sweep_rows_do_not_depend_on_the_kernel(gen40: PreparedPark) -> None:
     data = series(park, 30)
     frames = []
     for kernel in (KERNEL, None):
-        batch_ipm._kernel = kernel
+        linalg._kernel = kernel
         try:
             frames.append(api.sweep(data, park, case="b", tol=1e-10).to_frame())
         finally:
-            batch_ipm._kernel = KERNEL
+            linalg._kernel = KERNEL
     c, ref = frames
     assert list(c.columns) == list(ref.columns)
     for col in c.columns:
@@ -126,7 +127,7 @@ def test_sweep_rows_do_not_depend_on_the_kernel(gen40: PreparedPark) -> None:
 def test_fallback_without_the_kernel_solves(monkeypatch) -> None:
     """With the kernel away, BatchLDL runs numpy and says so; its solves are K^-1 b (1e-9
     relative: refinement on the -1e-9 regularised factor, as in test_batch_ipm)."""
-    monkeypatch.setattr(batch_ipm, "_kernel", None)
+    monkeypatch.setattr(linalg, "_kernel", None)
     assert ldl_path() == "numpy"
     _, x, ref, path = random_kkt_solve()
     assert path == "numpy"
@@ -138,11 +139,11 @@ def test_kernel_solves_and_matches_the_fallback() -> None:
     assert ldl_path() == "c"
     right_c, x_c, ref, path = random_kkt_solve()
     assert path == "c"
-    batch_ipm._kernel = None
+    linalg._kernel = None
     try:
         right_n, x_n, _, _ = random_kkt_solve()
     finally:
-        batch_ipm._kernel = KERNEL
+        linalg._kernel = KERNEL
     np.testing.assert_allclose(x_c, ref, rtol=1e-9, atol=1e-9 * np.abs(ref).max())
     assert same_bits(right_c, right_n)
     assert same_bits(x_c, x_n)
@@ -258,7 +259,7 @@ def test_kernel_refuses_bad_input() -> None:
 def test_environment_selects_the_numpy_path() -> None:
     """WINDCLI_LDL=numpy: a process runs the numpy path even where the kernel is built (what
     benchmarks/bench_sweep.py's fallback runs use)."""
-    code = "from windcli.optimize.ipm.batched import ldl_path; print(ldl_path())"
+    code = "from windcli.optimize.ipm.linalg import ldl_path; print(ldl_path())"
     env = {**os.environ, "WINDCLI_LDL": "numpy"}
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
     assert out.returncode == 0, out.stderr

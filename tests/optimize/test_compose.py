@@ -15,7 +15,8 @@ from nlp_cases import DenseNLP, hs071
 
 from windcli.core.types import FloatArray, IntArray
 from windcli.optimize.compose import ExtendedProblem, Extension
-from windcli.optimize.ipm.serial import IPMOptions, solve_ipm
+from windcli.optimize.ipm.interface import IPMOptions
+from windcli.optimize.ipm.serial import solve_ipm
 
 
 class _FixedPattern(DenseNLP):

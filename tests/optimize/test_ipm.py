@@ -8,7 +8,8 @@ import pytest
 from nlp_cases import DenseNLP, circle, equality_quadratic, hs071
 
 from windcli.core.status import SolverStatus
-from windcli.optimize.ipm.serial import IPMOptions, solve_ipm
+from windcli.optimize.ipm.interface import IPMOptions
+from windcli.optimize.ipm.serial import solve_ipm
 
 Arr = np.ndarray
 

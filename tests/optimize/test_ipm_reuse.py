@@ -17,7 +17,8 @@ from windcli.dispatch import DispatchProblem, Request, Weights, resolve_availabi
 from windcli.network.generate import generate_park_doc
 from windcli.network.park import load_park, park_from_dict
 from windcli.optimize.ipm import kkt_system as ipm_kkt
-from windcli.optimize.ipm.serial import IPMOptions, IPMResult, solve_ipm
+from windcli.optimize.ipm.interface import IPMOptions, IPMResult
+from windcli.optimize.ipm.serial import solve_ipm
 
 FIELDS = ("objective", "primal_infeasibility", "dual_infeasibility", "complementarity", "sigma")
 

@@ -205,7 +205,7 @@ def test_without_fixed_is_the_same_nlp_on_the_free_variables() -> None:
 def test_an_ipm_point_at_a_loose_tolerance_passes_at_that_tolerance(tol: float, case: str) -> None:
     """The check can govern the status at any tolerance: an IPM point solved to ``tol`` passes
     the shared check at ``tol`` when bounds within active_tol_for(tol) count as active."""
-    from windcli.optimize.ipm.serial import IPMOptions
+    from windcli.optimize.ipm.interface import IPMOptions
     from windcli.optimize.kkt import active_tol_for
 
     av = resolve_availability(PAPER)

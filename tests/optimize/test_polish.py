@@ -14,6 +14,7 @@ import pytest
 from nlp_cases import DenseNLP, circle
 
 from windcli.optimize.ipm import polish
+from windcli.optimize.ipm.interface import IPMOptions
 from windcli.optimize.ipm.polish import (
     Derivatives,
     LinearSolve,
@@ -23,7 +24,7 @@ from windcli.optimize.ipm.polish import (
     polish_points,
     sparse_solve,
 )
-from windcli.optimize.ipm.serial import IPMOptions, solve_ipm
+from windcli.optimize.ipm.serial import solve_ipm
 
 
 def bounded_circle() -> DenseNLP:

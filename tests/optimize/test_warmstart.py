@@ -20,7 +20,8 @@ import bench_warmstart as walk
 
 from windcli.core.status import SolverStatus
 from windcli.network.park import load_park
-from windcli.optimize.ipm.serial import IPMOptions, WarmStart, solve_ipm
+from windcli.optimize.ipm.interface import IPMOptions, WarmStart
+from windcli.optimize.ipm.serial import solve_ipm
 from windcli.optimize.kkt import check_kkt
 
 PARK = load_park()

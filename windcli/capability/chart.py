@@ -43,7 +43,8 @@ from windcli.dispatch.variants.reserve import ReserveProblem
 from windcli.dispatch.variants.variant import DispatchLike
 from windcli.network.park import Park
 from windcli.optimize.compose import ExtendedProblem, Extension
-from windcli.optimize.ipm.serial import IPMOptions, solve_ipm
+from windcli.optimize.ipm.interface import IPMOptions
+from windcli.optimize.ipm.serial import solve_ipm
 from windcli.optimize.nlp import NonlinearProgram
 from windcli.resource.availability import Availability, park_fleet
 from windcli.turbine.capability import LIMITS, CapabilityArrays

@@ -25,7 +25,7 @@ from windcli.core.status import SolverStatus
 from windcli.core.types import FloatArray
 from windcli.dispatch.problem import DispatchProblem
 from windcli.dispatch.solvers.ipopt import STATUS_MAP, build_casadi_nlp
-from windcli.optimize.ipm.serial import IPMOptions
+from windcli.optimize.ipm.interface import IPMOptions
 
 
 @dataclass(frozen=True)

@@ -21,7 +21,7 @@ from windcli.dispatch.solvers.base import SolveOptions
 from windcli.dispatch.variants.variant import DispatchLike, DispatchVariant
 from windcli.network.park import Park
 from windcli.optimize.compose import Extension
-from windcli.optimize.ipm.serial import IPMOptions
+from windcli.optimize.ipm.interface import IPMOptions
 from windcli.resource.availability import Availability, park_fleet
 from windcli.turbine.capability import (
     CapabilityArrays,

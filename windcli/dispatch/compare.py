@@ -29,7 +29,7 @@ from windcli.dispatch.solvers import (
 )
 from windcli.dispatch.verdict import MET_TOL_MVAR, MET_TOL_MW
 from windcli.network.park import Park
-from windcli.optimize.ipm.serial import IPMOptions
+from windcli.optimize.ipm.interface import IPMOptions
 from windcli.resource.availability import Availability
 
 #: objectives below this [pu^2] are zero for the relative gap

@@ -50,7 +50,7 @@ from windcli.dispatch.verdict import (
     objective_marginals,
 )
 from windcli.network.park import Park
-from windcli.optimize.ipm.serial import IPMOptions
+from windcli.optimize.ipm.interface import IPMOptions
 from windcli.optimize.kkt import KKTReport, active_tol_for, check_kkt
 from windcli.optimize.records import Residuals
 from windcli.resource.availability import Availability

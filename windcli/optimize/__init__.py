@@ -4,7 +4,8 @@ Nothing here knows about wind parks (the scipy.optimize split: problem objects e
 functions and derivatives; the algorithm only sees a generic NLP).
 """
 
-from windcli.optimize.ipm.serial import IPMOptions, IPMResult, solve_ipm
+from windcli.optimize.ipm.interface import IPMOptions, IPMResult
+from windcli.optimize.ipm.serial import solve_ipm
 from windcli.optimize.nlp import NonlinearProgram
 
 __all__ = ["IPMOptions", "IPMResult", "NonlinearProgram", "solve_ipm"]

@@ -380,7 +380,8 @@ class StepSolver:
         from windcli.dispatch.solvers import SolverOutcome
         from windcli.dispatch.solvers.ipm import IPMSolver
         from windcli.optimize.ipm.active_set import solve_active_set
-        from windcli.optimize.ipm.serial import WarmStart, solve_ipm
+        from windcli.optimize.ipm.interface import WarmStart
+        from windcli.optimize.ipm.serial import solve_ipm
 
         assert isinstance(self.backend, IPMSolver)
         warm = WarmStart(x=prev.x, lam_eq=prev.lam_eq, z_lower=prev.z_lower, z_upper=prev.z_upper)

@@ -28,7 +28,7 @@ from windcli.dispatch.solvers.base import SolveOptions, SolverBase, SolverOutcom
 
 if TYPE_CHECKING:  # pragma: no cover
     from windcli.dispatch.variants.variant import DispatchLike
-    from windcli.optimize.ipm.serial import IPMOptions
+    from windcli.optimize.ipm.interface import IPMOptions
 
 
 #: dispatch problems of more rows (n + m) than this get their optimum polished
@@ -52,7 +52,7 @@ class IPMSolver(SolverBase):
     default_max_iter = 150
 
     def check_extras(self, options: SolveOptions) -> None:
-        from windcli.optimize.ipm.serial import IPMOptions
+        from windcli.optimize.ipm.interface import IPMOptions
 
         given = options.extra("ipm_options")
         if given is not None and not isinstance(given, IPMOptions):
@@ -63,7 +63,7 @@ class IPMSolver(SolverBase):
         dispatch problem of ``size`` = n + m rows (the whole problem, before its fixed
         variables are taken out): without the extra, the optimum is polished only above
         POLISH_FROM_ROWS rows (None: as IPMOptions says)."""
-        from windcli.optimize.ipm.serial import IPMOptions
+        from windcli.optimize.ipm.interface import IPMOptions
 
         base: IPMOptions = options.extra("ipm_options") or IPMOptions()
         changes: dict[str, Any] = {"tol": options.tol}
@@ -77,7 +77,8 @@ class IPMSolver(SolverBase):
         import numpy as np
 
         from windcli.optimize.fixed import solve_without_fixed
-        from windcli.optimize.ipm.serial import WarmStart, solve_ipm
+        from windcli.optimize.ipm.interface import WarmStart
+        from windcli.optimize.ipm.serial import solve_ipm
 
         ws = options.warm_start
         warm = None

@@ -169,7 +169,7 @@ def _objective_scale(problem: DispatchProblem, x0: FloatArray) -> float:
     """Our interior point method's objective scale, 1/||grad f(x0)||_inf in [1e-6, 1e6]."""
     import numpy as np
 
-    from windcli.optimize.ipm.serial import IPMOptions
+    from windcli.optimize.ipm.interface import IPMOptions
 
     opt = IPMOptions()
     lo, hi = problem.x_lower, problem.x_upper
@@ -344,7 +344,7 @@ def solve_ipopt(
 
     import numpy as np
 
-    from windcli.optimize.ipm.serial import IPMOptions
+    from windcli.optimize.ipm.interface import IPMOptions
 
     t0 = time.perf_counter()
     x_start = np.array(problem.initial_point() if x0 is None else x0, dtype=float)

@@ -15,7 +15,7 @@ from windcli.dispatch.result import DispatchResult
 from windcli.dispatch.solve import solve_dispatch
 from windcli.dispatch.variants.modes import PowerFactor
 from windcli.network.park import Park
-from windcli.optimize.ipm.serial import IPMOptions
+from windcli.optimize.ipm.interface import IPMOptions
 from windcli.resource.availability import Availability
 
 

@@ -28,7 +28,8 @@ from windcli.dispatch.variants.variant import DispatchVariant, dispatch_problem
 from windcli.dispatch.verdict import MET_TOL_MVAR, MET_TOL_MW, Limit
 from windcli.network.park import Park
 from windcli.optimize.compose import Extension
-from windcli.optimize.ipm.serial import IPMOptions, solve_ipm
+from windcli.optimize.ipm.interface import IPMOptions
+from windcli.optimize.ipm.serial import solve_ipm
 from windcli.resource.availability import Availability
 
 

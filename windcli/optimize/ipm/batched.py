@@ -51,11 +51,7 @@ from windcli.core.status import TERMINATION_MESSAGES, SolverStatus
 from windcli.core.types import BoolArray, FloatArray, IntArray
 from windcli.optimize.ipm.interface import BatchIPMResult, BatchNonlinearProgram, IPMOptions
 from windcli.optimize.ipm.linalg import (
-    BatchLDL,
-    BlockKKT,
-    NullSpaceKKT,
     PerPathKKT,
-    ldl_path,
     scatter,
 )
 from windcli.optimize.ipm.rules import (
@@ -86,15 +82,7 @@ from windcli.optimize.scaling import SCALE_MAX, SCALE_MIN
 #: backtracks evaluated together after a rejected full step (one problem evaluation for all)
 LS_TRIALS = 4
 
-__all__ = [
-    "BatchIPMResult",
-    "BatchLDL",
-    "BatchNonlinearProgram",
-    "BlockKKT",
-    "NullSpaceKKT",
-    "ldl_path",
-    "solve_batch_ipm",
-]
+__all__ = ["solve_batch_ipm"]
 
 RESTORATION_MESSAGE = (
     "The line search could not find an acceptable step; the restoration phase is not batched "

@@ -123,8 +123,6 @@ from windcli.optimize.ipm.state import (
 )
 from windcli.optimize.nlp import NonlinearProgram
 from windcli.optimize.records import IterationRecord, Residuals
-
-__all__ = ["IPMOptions", "IPMResult", "WarmStart", "solve_ipm"]
 from windcli.optimize.scaling import Scaling, interior_point, scaling_at
 
 
@@ -1095,3 +1093,6 @@ def _least_squares_multipliers(
     if not np.all(np.isfinite(lam)) or float(np.max(np.abs(lam))) > 1e3:
         return np.zeros(m)
     return np.asarray(lam)
+
+
+__all__ = ["solve_ipm"]
