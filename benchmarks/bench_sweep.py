@@ -278,7 +278,158 @@ def machine_note() -> dict[str, Any]:
     }
 
 
-def main() -> None:
+def _strip(run: dict[str, Any]) -> dict[str, Any]:
+    """A run's figures for the results file (not its objective values nor its frame)."""
+    return {k: v for k, v in run.items() if k not in ("objective", "frame")}
+
+
+def alternated_rounds(
+    name: str, park: Park, data: Any, path: Path, steps: int, repeat: int
+) -> tuple[dict[str, Any], dict[str, Any], list[tuple[dict[str, Any], dict[str, Any]]]]:
+    """(a) and (b) alternated ``repeat`` times: the machine is shared and its speed drifts over
+    minutes; a round's ratio compares runs a minute apart, the median of the rounds' ratios is
+    the figure (each round's figures are in the results). The median runs and the rounds."""
+    rounds: list[tuple[dict[str, Any], dict[str, Any]]] = []
+    for r in range(repeat):
+        a_r = run_windcli(path, park, 1)
+        b_r = run_ipopt(park, data, steps)
+        rounds.append((a_r, b_r))
+        print(
+            f"[{name}] round {r + 1}: (a) windcli 1 worker {a_r['steps_per_s']:.1f} "
+            f"steps/s, (b) IPOPT warm {b_r['steps_per_s']:.1f} steps/s, ratio "
+            f"{a_r['steps_per_s'] / b_r['steps_per_s']:.2f}"
+        )
+    a = median_run([ar for ar, _ in rounds])
+    b = median_run([br for _, br in rounds])
+    return a, b, rounds
+
+
+def serial_prefix(
+    name: str, park: Park, data: Any, tmpd: Path, a: dict[str, Any], n_ser: int
+) -> tuple[dict[str, Any], float, bool]:
+    """The first ``n_ser`` steps one by one (--no-batch): the run, the largest set-point
+    difference from the batched rows and whether every status is the same."""
+    ser_path = write_series(park, data, tmpd / f"{name}-serial.csv", n_ser)
+    a1 = run_windcli(ser_path, park, 1, batch=False)
+    print(f"[{name}] (a) windcli 1 worker, --no-batch: {a1['steps_per_s']:.1f} steps/s")
+    f1, fb = a1["frame"], a["frame"].iloc[:n_ser]
+    setpoint_cols = [c for c in f1.columns if c.startswith(("p_mw:", "q_mvar:"))]
+    batch_vs_serial = float(
+        np.nanmax(np.abs(f1[setpoint_cols].to_numpy() - fb[setpoint_cols].to_numpy()))
+    )
+    same_status = bool((f1["status"].to_numpy() == fb["status"].to_numpy()).all())
+    return a1, batch_vs_serial, same_status
+
+
+def warm_prefix(
+    name: str, park: Park, warm_path: Path, a: dict[str, Any], n_warm: int
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The first ``n_warm`` steps warm-started: the run, and its iterations and set-points
+    against the cold rows of the same steps."""
+    aw = run_windcli(warm_path, park, 1, warm=True)
+    fw, fc = aw["frame"], a["frame"].iloc[:n_warm]
+    # every step that tried a warm start: not the first of its chunk, the step before optimal
+    # (a warm row's iterations count its discarded attempts too)
+    k = np.arange(len(fw))
+    prev_ok = np.concatenate([[False], (fw["status"] == "optimal").to_numpy()[:-1]])
+    tried = (k % CHUNK_STEPS != 0) & prev_ok
+    used = fw["warm_start"].to_numpy()
+    its_w = float(fw.loc[tried, "iterations"].mean())
+    its_c = float(fc.loc[tried, "iterations"].mean())
+    its_w_used = float(fw.loc[used, "iterations"].mean())
+    its_c_used = float(fc.loc[used, "iterations"].mean())
+    print(
+        f"[{name}] (a) first {n_warm} steps, the {int(tried.sum())} that tried a warm "
+        f"start: warm {its_w:.2f} its, cold {its_c:.2f} ({int(used.sum())} used it: "
+        f"warm {its_w_used:.2f}, cold {its_c_used:.2f})"
+    )
+    # warm vs cold rows on the same steps: how far the warm start moves the answers
+    pcols = [c for c in fw.columns if c.startswith("p_mw:")]
+    qcols = [c for c in fw.columns if c.startswith("q_mvar:")]
+    figures = {
+        "warm_tried_steps": int(tried.sum()),
+        "warm_used_steps": int(used.sum()),
+        "warm_iterations_same_steps": its_w,
+        "cold_iterations_same_steps": its_c,
+        "warm_over_cold_iterations": its_w / its_c,
+        "warm_over_cold_iterations_used_steps": its_w_used / its_c_used,
+        "warm_vs_cold_max_abs_p_mw": float(
+            np.nanmax(np.abs(fw[pcols].to_numpy() - fc[pcols].to_numpy()))
+        ),
+        "warm_vs_cold_max_abs_q_mvar": float(
+            np.nanmax(np.abs(fw[qcols].to_numpy() - fc[qcols].to_numpy()))
+        ),
+    }
+    return aw, figures
+
+
+def two_workers_and_year(
+    name: str, park: Park, path: Path, tmpd: Path, b: dict[str, Any], year_steps: int
+) -> dict[str, Any]:
+    """(c): the same series on 2 worker processes, and a year of 10-minute steps on 2 workers
+    (``year_steps`` of it measured, the rest extrapolated and said so)."""
+    c = run_windcli(path, park, 2)
+    print(f"[{name}] (c) windcli 2 workers: {c['steps_per_s']:.1f} steps/s")
+    ny = min(year_steps, YEAR_STEPS)
+    ypath = write_series(park, make_series(park, ny, 11), tmpd / "year.csv", ny)
+    y = run_windcli(ypath, park, 2)
+    year_s = y["wall_s"] * YEAR_STEPS / ny
+    how = f"extrapolated from {ny} steps" if ny < YEAR_STEPS else "measured"
+    print(f"[{name}] (c) year, 2 workers: {year_s / 60:.1f} min ({how})")
+    return {
+        "c_windcli_2_workers": _strip(c),
+        "ratio_c_over_b": c["steps_per_s"] / b["steps_per_s"],
+        "year_2_workers": {
+            "measured_steps": ny,
+            "measured_wall_s": y["wall_s"],
+            "steps_per_s": y["steps_per_s"],
+            "year_wall_s": year_s,
+            "extrapolated": ny < YEAR_STEPS,
+        },
+    }
+
+
+def bench_park(name: str, args: argparse.Namespace, tmpd: Path) -> dict[str, Any]:
+    """Every measurement of one park, as the results file's row."""
+    park = load_park(None) if name == "paper" else park_from_dict(generate_park_doc(4, 10))
+    data = make_series(park, args.steps, 7)
+    path = write_series(park, data, tmpd / f"{name}.csv", args.steps)
+    n_warm = min(args.warm_steps, args.steps)  # the same first steps, warm-started
+    warm_path = write_series(park, data, tmpd / f"{name}-warm.csv", n_warm)
+    a, b, rounds = alternated_rounds(name, park, data, path, args.steps, args.repeat)
+    ratios = [ar["steps_per_s"] / br["steps_per_s"] for ar, br in rounds]
+    print(
+        f"[{name}] (a) windcli 1 worker: {a['steps_per_s']:.1f} steps/s, (b) IPOPT warm: "
+        f"{b['steps_per_s']:.1f} steps/s (medians of {args.repeat}); ratio, median of "
+        f"the rounds: {float(np.median(ratios)):.2f}"
+    )
+    a1, batch_vs_serial, same_status = serial_prefix(
+        name, park, data, tmpd, a, min(args.serial_steps, args.steps)
+    )
+    aw, warm = warm_prefix(name, park, warm_path, a, n_warm)
+    row: dict[str, Any] = {
+        "turbines": park.n_turbine,
+        "a_windcli_1_worker": _strip(a),
+        "a_serial_prefix": _strip(a1),
+        "batch_vs_serial_max_abs_setpoint_mw_mvar": batch_vs_serial,
+        "batch_vs_serial_same_status": same_status,
+        "ratio_a_serial_over_b": a1["steps_per_s"] / b["steps_per_s"],
+        "a_warm_prefix": _strip(aw),
+        "b_ipopt_warm": {k: v for k, v in b.items() if k != "objective"},
+        "ratio_a_over_b": float(np.median(ratios)),
+        "ratio_a_over_b_rounds": ratios,
+        "a_steps_per_s_rounds": [ar["steps_per_s"] for ar, _ in rounds],
+        "b_steps_per_s_rounds": [br["steps_per_s"] for _, br in rounds],
+        **{k: v for k, v in warm.items() if not k.startswith("warm_vs_cold")},
+        **objective_diffs(a["objective"], b["objective"]),
+        **{k: v for k, v in warm.items() if k.startswith("warm_vs_cold")},
+    }
+    if name == "paper":
+        row.update(two_workers_and_year(name, park, path, tmpd, b, args.year_steps))
+    return row
+
+
+def parse_args() -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--warm-steps", type=int, default=500)
@@ -299,6 +450,11 @@ def main() -> None:
     for flag, v in (("--serial-steps", args.serial_steps), ("--warm-steps", args.warm_steps)):
         if v < 2:
             ap.error(f"{flag}: expected >= 2 steps, got {v}")
+    return args
+
+
+def main() -> None:
+    args = parse_args()
     note = machine_note()
     # BatchLDL's path (40 turbines): the compiled kernel or numpy (not built); the same floats
     out: dict[str, Any] = {
@@ -324,111 +480,7 @@ def main() -> None:
         out["warmup_sweep_s"] = time.perf_counter() - warmup
         print(f"warm-up sweep (2 x 3 park, 20 steps, not counted): {out['warmup_sweep_s']:.2f} s")
         for name in args.parks:
-            park = load_park(None) if name == "paper" else park_from_dict(generate_park_doc(4, 10))
-            data = make_series(park, args.steps, 7)
-            path = write_series(park, data, tmpd / f"{name}.csv", args.steps)
-            n_warm = min(args.warm_steps, args.steps)  # the same first steps, warm-started
-            warm_path = write_series(park, data, tmpd / f"{name}-warm.csv", n_warm)
-            # (a) and (b) alternated: the machine is shared and its speed drifts over minutes;
-            # a round's ratio compares runs a minute apart, the median of the rounds' ratios
-            # is the figure (each round's figures are in the results)
-            rounds: list[tuple[dict[str, Any], dict[str, Any]]] = []
-            for r in range(args.repeat):
-                a_r = run_windcli(path, park, 1)
-                b_r = run_ipopt(park, data, args.steps)
-                rounds.append((a_r, b_r))
-                print(
-                    f"[{name}] round {r + 1}: (a) windcli 1 worker {a_r['steps_per_s']:.1f} "
-                    f"steps/s, (b) IPOPT warm {b_r['steps_per_s']:.1f} steps/s, ratio "
-                    f"{a_r['steps_per_s'] / b_r['steps_per_s']:.2f}"
-                )
-            ratios = [ar["steps_per_s"] / br["steps_per_s"] for ar, br in rounds]
-            a = median_run([ar for ar, _ in rounds])
-            b = median_run([br for _, br in rounds])
-            print(
-                f"[{name}] (a) windcli 1 worker: {a['steps_per_s']:.1f} steps/s, (b) IPOPT warm: "
-                f"{b['steps_per_s']:.1f} steps/s (medians of {args.repeat}); ratio, median of "
-                f"the rounds: {float(np.median(ratios)):.2f}"
-            )
-            n_ser = min(args.serial_steps, args.steps)
-            ser_path = write_series(park, data, tmpd / f"{name}-serial.csv", n_ser)
-            a1 = run_windcli(ser_path, park, 1, batch=False)
-            print(f"[{name}] (a) windcli 1 worker, --no-batch: {a1['steps_per_s']:.1f} steps/s")
-            f1, fb = a1["frame"], a["frame"].iloc[:n_ser]
-            setpoint_cols = [c for c in f1.columns if c.startswith(("p_mw:", "q_mvar:"))]
-            batch_vs_serial = float(
-                np.nanmax(np.abs(f1[setpoint_cols].to_numpy() - fb[setpoint_cols].to_numpy()))
-            )
-            same_status = bool((f1["status"].to_numpy() == fb["status"].to_numpy()).all())
-            aw = run_windcli(warm_path, park, 1, warm=True)
-            fw, fc = aw["frame"], a["frame"].iloc[:n_warm]
-            # every step that tried a warm start: not the first of its chunk, the step before
-            # optimal (a warm row's iterations count its discarded attempts too)
-            k = np.arange(len(fw))
-            prev_ok = np.concatenate([[False], (fw["status"] == "optimal").to_numpy()[:-1]])
-            tried = (k % CHUNK_STEPS != 0) & prev_ok
-            used = fw["warm_start"].to_numpy()
-            its_w = float(fw.loc[tried, "iterations"].mean())
-            its_c = float(fc.loc[tried, "iterations"].mean())
-            its_w_used = float(fw.loc[used, "iterations"].mean())
-            its_c_used = float(fc.loc[used, "iterations"].mean())
-            print(
-                f"[{name}] (a) first {n_warm} steps, the {int(tried.sum())} that tried a warm "
-                f"start: warm {its_w:.2f} its, cold {its_c:.2f} ({int(used.sum())} used it: "
-                f"warm {its_w_used:.2f}, cold {its_c_used:.2f})"
-            )
-            row: dict[str, Any] = {
-                "turbines": park.n_turbine,
-                "a_windcli_1_worker": {
-                    k: v for k, v in a.items() if k not in ("objective", "frame")
-                },
-                "a_serial_prefix": {k: v for k, v in a1.items() if k not in ("objective", "frame")},
-                "batch_vs_serial_max_abs_setpoint_mw_mvar": batch_vs_serial,
-                "batch_vs_serial_same_status": same_status,
-                "ratio_a_serial_over_b": a1["steps_per_s"] / b["steps_per_s"],
-                "a_warm_prefix": {k: v for k, v in aw.items() if k not in ("objective", "frame")},
-                "b_ipopt_warm": {k: v for k, v in b.items() if k != "objective"},
-                "ratio_a_over_b": float(np.median(ratios)),
-                "ratio_a_over_b_rounds": ratios,
-                "a_steps_per_s_rounds": [ar["steps_per_s"] for ar, _ in rounds],
-                "b_steps_per_s_rounds": [br["steps_per_s"] for _, br in rounds],
-                "warm_tried_steps": int(tried.sum()),
-                "warm_used_steps": int(used.sum()),
-                "warm_iterations_same_steps": its_w,
-                "cold_iterations_same_steps": its_c,
-                "warm_over_cold_iterations": its_w / its_c,
-                "warm_over_cold_iterations_used_steps": its_w_used / its_c_used,
-                **objective_diffs(a["objective"], b["objective"]),
-            }
-            # warm vs cold rows on the same steps: how far the warm start moves the answers
-            pcols = [c for c in fw.columns if c.startswith("p_mw:")]
-            qcols = [c for c in fw.columns if c.startswith("q_mvar:")]
-            row["warm_vs_cold_max_abs_p_mw"] = float(
-                np.nanmax(np.abs(fw[pcols].to_numpy() - fc[pcols].to_numpy()))
-            )
-            row["warm_vs_cold_max_abs_q_mvar"] = float(
-                np.nanmax(np.abs(fw[qcols].to_numpy() - fc[qcols].to_numpy()))
-            )
-            if name == "paper":
-                c = run_windcli(path, park, 2)
-                print(f"[{name}] (c) windcli 2 workers: {c['steps_per_s']:.1f} steps/s")
-                row["c_windcli_2_workers"] = {
-                    k: v for k, v in c.items() if k not in ("objective", "frame")
-                }
-                row["ratio_c_over_b"] = c["steps_per_s"] / b["steps_per_s"]
-                ny = min(args.year_steps, YEAR_STEPS)
-                ypath = write_series(park, make_series(park, ny, 11), tmpd / "year.csv", ny)
-                y = run_windcli(ypath, park, 2)
-                year_s = y["wall_s"] * YEAR_STEPS / ny
-                row["year_2_workers"] = {
-                    "measured_steps": ny,
-                    "measured_wall_s": y["wall_s"],
-                    "steps_per_s": y["steps_per_s"],
-                    "year_wall_s": year_s,
-                    "extrapolated": ny < YEAR_STEPS,
-                }
-                how = f"extrapolated from {ny} steps" if ny < YEAR_STEPS else "measured"
-                print(f"[{name}] (c) year, 2 workers: {year_s / 60:.1f} min ({how})")
+            row = bench_park(name, args, tmpd)
             out["parks"][name] = row
             print(json.dumps(row, indent=2, default=float))
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
