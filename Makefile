@@ -11,7 +11,7 @@ STAMP   = $(VENV)/.installed
 $(STAMP): pyproject.toml setup.py windcli/optimize/ipm/_batch_ldl.c
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e ".[dev,reference,qp,wake,dask]"
+	$(BIN)/python -m pip install --quiet -e ".[dev,reference,qp,wake,dask,windio]"
 	touch $(STAMP)
 
 table2: $(STAMP)
