@@ -257,3 +257,29 @@ def test_the_machine_capability_burns_no_losses() -> None:
     r = d.result
     # inside the machine's Q range at each turbine's P and V (1e-6 MVAr: the IPM's tolerance)
     assert np.all(r.q_mvar >= r.q_min_mvar - 1e-6) and np.all(r.q_mvar <= r.q_max_mvar + 1e-6)
+
+
+@pytest.mark.parametrize(
+    "request_kw",
+    [
+        {"case": "b", "p_request_mw": 0.3, "q_request_mvar": 0.1},  # replaced: injections held
+        {"case": "a"},  # replaced: delivery held
+    ],
+)
+def test_a_replaced_answer_names_the_limits_of_its_own_point(request_kw) -> None:
+    """A least-loss replacement reports the bounds active at the point it reports, not at eq.
+    (1)'s optimum it replaced (which marked turbines at Qmax whose reported Q is inside the box)."""
+    ours = api.dispatch(**request_kw)
+    r = ours.result
+    assert r.extra["loss_excess"].get("held") in {"injections", "delivery"}
+    assert r.x is not None and r.verdict is not None
+    q = dict(zip(r.turbine_names, r.q_mvar, strict=True))
+    p = dict(zip(r.turbine_names, r.p_mw, strict=True))
+    bounds = {"q_max": q, "q_min": q, "p_max": p, "p_min": p}
+    kinds = set()
+    for lim in r.verdict.binding:
+        if lim.kind in bounds:
+            kinds.add(lim.kind)
+            # 1e-6 MW/MVAr: the verdict's own activity test is 1e-6 in these units
+            assert bounds[lim.kind][lim.where] == pytest.approx(lim.bound, abs=1e-6), lim
+    assert kinds  # some bound is active at every such answer (the test can fail)

@@ -346,6 +346,26 @@ def with_least_loss(
     return _least_loss_answer(problem, result, ll, own, excess, "injections", *tols)
 
 
+#: the bounds (6)-(9) that :func:`active_limits` names; other kinds are a variant's rows
+_BOUND_KINDS = frozenset({"angle", "v_min", "v_max", "p_min", "p_max", "q_min", "q_max"})
+
+
+def _limits_at(problem: DispatchLike, x: FloatArray, limits: Any) -> list[Any]:
+    """The limits active at a replacement point ``x``: its own active bounds (6)-(9), with the
+    dispatch's marginal where the dispatch had the same limit (0 where only the new point reaches
+    it: eq. (1)'s multiplier is not known there), and the dispatch's other rows as they were.
+
+    (The dispatch's own list would mark a turbine at Qmax whose least-loss Q is inside its box.)
+    """
+    zero = np.zeros_like(x)
+    marginal = {(lim.kind, lim.where): lim.marginal for lim in limits}
+    now = [
+        dataclasses.replace(lim, marginal=marginal.get((lim.kind, lim.where), 0.0))
+        for lim in active_limits(problem, x, zero, zero)
+    ]
+    return now + [lim for lim in limits if lim.kind not in _BOUND_KINDS]
+
+
 def _least_loss_answer(
     problem: DispatchLike,
     result: DispatchResult,
@@ -392,7 +412,7 @@ def _least_loss_answer(
         p_min_mw=problem.p_min_pu * base,
         p_max_mw=problem.p_max_pu * base,
     )
-    active = list(result.verdict.binding)
+    active = _limits_at(problem, x, result.verdict.binding)
     control = None
     request_q = problem.request.q_mvar
     if isinstance(problem, ModeProblem):
