@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -44,7 +44,7 @@ if TYPE_CHECKING:  # types only: the sweep's run and series are imported when a 
     from windcli.dynamics.result import SimulationResult
     from windcli.resource.availability import Availability
     from windcli.sweep.engine import SweepSettings
-    from windcli.sweep.run import SweepSummary
+    from windcli.sweep.run import FleetRun, SweepSummary
     from windcli.turbine.operating import OperatingPoints
 
 #: the public names: the entry points, their result objects, the park argument's type and the
@@ -53,6 +53,7 @@ if TYPE_CHECKING:  # types only: the sweep's run and series are imported when a 
 __all__ = [
     "Capability",
     "Dispatch",
+    "FleetSweep",
     "InputError",
     "ParameterError",
     "ParkLike",
@@ -63,6 +64,7 @@ __all__ = [
     "load_park",
     "simulate",
     "sweep",
+    "sweep_fleet",
 ]
 
 ParkLike = Park | str | Path | None
@@ -760,6 +762,121 @@ def _series_of(series: str | Path | Any, park: Park) -> Any:
     )
 
 
+#: the parameters of :func:`sweep` that say how every step is solved (the rest say who runs it)
+_STEP_OPTIONS = (
+    "case",
+    "weights",
+    "solver",
+    "tol",
+    "max_iter",
+    "time_limit_s",
+    "qp_solver",
+    "met_tol_mw",
+    "met_tol_mvar",
+    "objective",
+    "warm_start",
+    "batch",
+    "wind_direction_deg",
+    "deload_search",
+    "allow_stop",
+    "min_running",
+    "exact_up_to",
+    "q_capability",
+    "reserve_mw",
+    "pf",
+    "pf_sense",
+    "v_set_pu",
+    "droop",
+    "droop_q_ref_mvar",
+    "mode_hold",
+    "met_tol_v_pu",
+)
+
+
+def _step_options(params: Mapping[str, Any]) -> dict[str, Any]:
+    return {k: params[k] for k in _STEP_OPTIONS}
+
+
+def _sweep_inputs(
+    series: Any,
+    park: ParkLike,
+    *,
+    case: str | None,
+    weights: Sequence[float] | None,
+    solver: str,
+    tol: float,
+    max_iter: int | None,
+    time_limit_s: float | None,
+    qp_solver: str | None,
+    met_tol_mw: float | None,
+    met_tol_mvar: float | None,
+    objective: str,
+    warm_start: bool,
+    batch: bool,
+    wind_direction_deg: float | None,
+    deload_search: bool,
+    allow_stop: bool,
+    min_running: int,
+    exact_up_to: int,
+    q_capability: str,
+    reserve_mw: float,
+    pf: float | None,
+    pf_sense: str | None,
+    v_set_pu: float | None,
+    droop: Sequence[float] | None,
+    droop_q_ref_mvar: float | None,
+    mode_hold: str,
+    met_tol_v_pu: float,
+) -> tuple[Park, Any, Weights, Any]:
+    """One park's sweep inputs: the park, its series (read and checked), the weights and the
+    settings of every step (the park's own grid-code tolerances)."""
+    w = _weights(case, weights)
+    p = load_park(park)
+    met = resolve_tolerance(p, met_tol_mw, met_tol_mvar)
+    s = _settings(
+        solver,
+        tol,
+        max_iter,
+        time_limit_s,
+        qp_solver,
+        met.p_mw,
+        met.q_mvar,
+        warm_start,
+        batch,
+    )
+    s = dataclasses.replace(s, objective=_objective(objective))
+    variant = _variant_options(
+        s.solver,
+        dict(
+            wind_direction_deg=wind_direction_deg,
+            deload_search=deload_search,
+            allow_stop=allow_stop,
+            min_running=min_running,
+            exact_up_to=exact_up_to,
+            q_capability=q_capability,
+            reserve_mw=reserve_mw,
+            pf=pf,
+            pf_sense=pf_sense,
+            v_set_pu=v_set_pu,
+            droop=droop,
+            droop_q_ref_mvar=droop_q_ref_mvar,
+            mode_hold=mode_hold,
+            met_tol_v_pu=met_tol_v_pu,
+        ),
+    )
+    if variant is not None:  # the rules of dispatch, before the series is read
+        from windcli.dispatch.variants.modes import check_mode_applies
+
+        mode = variant.control_mode(p)
+        variant.check_variant(mode, q_request_given=False)
+        check_mode_applies(p, mode, s.solver)  # as dispatch: a mode with scp is refused at once
+    data = _series_of(series, p)
+    if variant is not None:
+        _check_free_stream(variant, data.kind, data.values)
+        s = dataclasses.replace(s, variant=variant)
+    return p, data, w, s
+
+
 def sweep(
     series: str | Path | Any,
     park: ParkLike = None,
@@ -845,50 +962,7 @@ def sweep(
     if qp_solver is not None and solver != "scp":
         raise ParameterError("{qp_solver} applies to {solver} scp only")
     check_run_options(workers, chunk_steps, resume, out_dir, scheduler)
-    w = _weights(case, weights)
-    p = load_park(park)
-    met = resolve_tolerance(p, met_tol_mw, met_tol_mvar)
-    s = _settings(
-        solver,
-        tol,
-        max_iter,
-        time_limit_s,
-        qp_solver,
-        met.p_mw,
-        met.q_mvar,
-        warm_start,
-        batch,
-    )
-    s = dataclasses.replace(s, objective=_objective(objective))
-    variant = _variant_options(
-        s.solver,
-        dict(
-            wind_direction_deg=wind_direction_deg,
-            deload_search=deload_search,
-            allow_stop=allow_stop,
-            min_running=min_running,
-            exact_up_to=exact_up_to,
-            q_capability=q_capability,
-            reserve_mw=reserve_mw,
-            pf=pf,
-            pf_sense=pf_sense,
-            v_set_pu=v_set_pu,
-            droop=droop,
-            droop_q_ref_mvar=droop_q_ref_mvar,
-            mode_hold=mode_hold,
-            met_tol_v_pu=met_tol_v_pu,
-        ),
-    )
-    if variant is not None:  # the rules of dispatch, before the series is read
-        from windcli.dispatch.variants.modes import check_mode_applies
-
-        mode = variant.control_mode(p)
-        variant.check_variant(mode, q_request_given=False)
-        check_mode_applies(p, mode, s.solver)  # as dispatch: a mode with scp is refused at once
-    data = _series_of(series, p)
-    if variant is not None:
-        _check_free_stream(variant, data.kind, data.values)
-        s = dataclasses.replace(s, variant=variant)
+    p, data, w, s = _sweep_inputs(series, park, **_step_options(locals()))
     run = run_sweep(
         p,
         data,
@@ -904,3 +978,73 @@ def sweep(
         on_step=on_step,
     )
     return Sweep(run.frame, run.summary, run.files)
+
+
+@dataclass(frozen=True)
+class FleetSweep:
+    """A fleet's sweep: each park's :class:`Sweep` by its name in the fleet file, the fleet's
+    totals (:class:`~windcli.sweep.run.FleetRun`) and the files written."""
+
+    sweeps: dict[str, Sweep]
+    run: FleetRun
+    files: tuple[Path, ...] = ()
+
+
+def sweep_fleet(
+    fleet: str | Path,
+    *,
+    out_dir: str | Path | None = None,
+    workers: int = 1,
+    scheduler: str | None = None,
+    resume: bool = False,
+    chunk_steps: int | None = None,
+    on_start: Callable[[int, int], None] | None = None,
+    on_chunk: Callable[[int, int], None] | None = None,
+    on_step: Callable[[int], None] | None = None,
+    **step_options: Any,
+) -> FleetSweep:
+    """The sweeps of a fleet file's parks in one run (``windcli sweep --fleet``).
+
+    ``fleet`` is a fleet file (windcli/sweep/fleet.py: ``[[park]]`` tables of name, park and
+    series). ``step_options`` are :func:`sweep`'s parameters that say how every step is solved
+    (``case``, ``weights``, ``solver``, ..., the variants), the same for every park; each park
+    keeps its own grid-code tolerances. The run's parameters are :func:`sweep`'s; the chunks of
+    all parks share the workers or the Dask cluster, and each park's rows are those
+    :func:`sweep` gives it alone. With ``out_dir``: one folder per park (its sweep.parquet,
+    sweep.csv, summary.json) and the fleet's totals in ``fleet.json``.
+    """
+    import inspect
+
+    from windcli.sweep.engine import CHUNK_STEPS
+    from windcli.sweep.fleet import read_fleet
+    from windcli.sweep.run import FleetMember, check_run_options, run_fleet
+
+    unknown = sorted(set(step_options) - set(_STEP_OPTIONS))
+    if unknown:
+        raise ParameterError(f"sweep_fleet() takes no parameter {unknown[0]!r}")
+    defaults = {
+        k: v.default for k, v in inspect.signature(sweep).parameters.items() if k in _STEP_OPTIONS
+    }
+    chunk_steps = CHUNK_STEPS if chunk_steps is None else chunk_steps
+    check_run_options(workers, chunk_steps, resume, out_dir, scheduler)
+    if step_options.get("qp_solver") is not None and step_options.get("solver") != "scp":
+        raise ParameterError("{qp_solver} applies to {solver} scp only")
+    members = []
+    for entry in read_fleet(fleet).entries:
+        p, data, w, s = _sweep_inputs(
+            entry.series_path, entry.park_path, **{**defaults, **step_options}
+        )
+        members.append(FleetMember(entry.name, p, data, w, s))
+    run = run_fleet(
+        members,
+        out_dir=out_dir,
+        workers=workers,
+        scheduler=scheduler,
+        resume=resume,
+        chunk_steps=chunk_steps,
+        on_start=on_start,
+        on_chunk=on_chunk,
+        on_step=on_step,
+    )
+    sweeps = {k: Sweep(r.frame, r.summary, r.files) for k, r in run.runs.items()}
+    return FleetSweep(sweeps, run, run.files)

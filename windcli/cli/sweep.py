@@ -32,10 +32,19 @@ def _inputs(f: Callable[..., Any]) -> Callable[..., Any]:
         "--series",
         "series_path",
         type=INPUT_FILE,
-        required=True,
+        default=None,
         help="CSV: time, p_request_mw, q_request_mvar and wind_ms or available_mw (all turbines) "
         "or one wind_ms:NAME / available_mw:NAME column per turbine. Times in seconds or ISO "
-        "8601.",
+        "8601. Required unless --fleet is given.",
+    )
+    fleet = click.option(
+        "--fleet",
+        "fleet_path",
+        type=INPUT_FILE,
+        default=None,
+        help="A fleet file (TOML: [[park]] tables of name, park and series; docs/scale.md "
+        '"Fleets") instead of --park and --series: every park swept with the same options in '
+        "one run, its chunks sharing the workers; DIR/NAME per park and DIR/fleet.json.",
     )
     qp_solver = click.option(
         "--qp-solver", default=None, metavar="NAME", help="As for windcli dispatch."
@@ -45,6 +54,7 @@ def _inputs(f: Callable[..., Any]) -> Callable[..., Any]:
         [
             park_option(),
             series,
+            fleet,
             *weights_options(),
             solver_choice_option(),
             qp_solver,
@@ -61,7 +71,14 @@ def _inputs(f: Callable[..., Any]) -> Callable[..., Any]:
                 "Folder for sweep.parquet, sweep.csv, summary.json and the chunk files.",
                 required=True,
                 # windcli/sweep/store.py: OUTPUTS and CHUNK_DIR (not imported: start-up)
-                owned=("sweep.parquet", "sweep.csv", "summary.json", "chunks", "chunks/*"),
+                owned=(
+                    "sweep.parquet",
+                    "sweep.csv",
+                    "summary.json",
+                    "chunks",
+                    "chunks/*",
+                    "fleet.json",  # --fleet: windcli/sweep/run.py FLEET_SUMMARY
+                ),
                 replaced=False,  # written into chunk by chunk (windcli/sweep/store.py)
             ),
         ],
@@ -118,7 +135,8 @@ def _inputs(f: Callable[..., Any]) -> Callable[..., Any]:
 )
 def sweep(
     park_path: Path | None,
-    series_path: Path,
+    series_path: Path | None,
+    fleet_path: Path | None,
     out_dir: Path,
     require_met: bool,
     **options: Any,
@@ -140,19 +158,25 @@ def sweep(
     from windcli.cli.params import flags_in_errors
     from windcli.cli.progress import StepProgress
 
+    if (series_path is None) == (fleet_path is None):
+        raise click.UsageError("give --series or --fleet (one of them)")
+    if fleet_path is not None and park_path is not None:
+        raise click.UsageError("--park and --fleet do not go together: the fleet names its parks")
     progress = StepProgress("sweep", "steps", render.err)
     serial = options["workers"] == 1 and options["scheduler"] is None  # steps reported one by one
+    calls = dict(
+        out_dir=out_dir,
+        on_start=progress.start,
+        on_chunk=progress.chunk,
+        on_step=progress.step if serial else None,
+        **options,
+    )
     try:
         with flags_in_errors("sweep"):
-            result = api.sweep(
-                series_path,
-                park_path,
-                out_dir=out_dir,
-                on_start=progress.start,
-                on_chunk=progress.chunk,
-                on_step=progress.step if serial else None,
-                **options,
-            )
+            if fleet_path is not None:
+                fleet = api.sweep_fleet(fleet_path, **calls)
+            else:
+                result = api.sweep(series_path, park_path, **calls)
     except KeyboardInterrupt:
         progress.stop()
         render.err.print(
@@ -163,6 +187,9 @@ def sweep(
         sys.exit(130)
     finally:
         progress.stop()
+    if fleet_path is not None:
+        _fleet_done(fleet, require_met)
+        return
     s = result.summary
     render.out.print(_summary_table(s.to_dict()))
     render.err.print("wrote " + ", ".join(map(str, result.files)), soft_wrap=True)
@@ -175,6 +202,56 @@ def sweep(
         )
         sys.exit(1)
     if require_met and s.n_not_met:
+        sys.exit(3)
+
+
+def _fleet_done(fleet: Any, require_met: bool) -> None:
+    """The fleet's table (a row per park and the totals), the files, and the exit status."""
+    from rich import box
+    from rich.table import Table
+
+    from windcli.cli import render
+
+    t = Table(title="fleet sweep", box=box.SIMPLE_HEAD)
+    for col in ("park", "steps", "not optimal", "not met", "delivered MWh", "losses MWh"):
+        t.add_column(col, justify="left" if col == "park" else "right")
+    for name, sw in fleet.sweeps.items():
+        d = sw.summary.to_dict()
+        delivered, losses = d["energy_delivered_mwh"], d["losses_mwh"]
+        t.add_row(
+            name,
+            str(d["steps"]),
+            str(d["not_optimal"]),
+            str(d["not_met"]),
+            "-" if delivered is None else f"{delivered:.4f}",
+            "-" if losses is None else f"{losses:.4f}",
+        )
+    run = fleet.run.to_dict()
+    t.add_row(
+        "all",
+        str(run["steps"]),
+        str(run["not_optimal"]),
+        str(run["not_met"]),
+        "-" if run["energy_delivered_mwh"] is None else f"{run['energy_delivered_mwh']:.4f}",
+        "-" if run["losses_mwh"] is None else f"{run['losses_mwh']:.4f}",
+        style="bold",
+    )
+    render.out.print(t)
+    rate = run["run"]["steps_per_s"]
+    render.err.print(
+        f"{'-' if rate is None else format(rate, '.1f')} steps/s ({_workers(run['run'])}); "
+        f"wrote {len(fleet.files)} files, the fleet's totals in "
+        f"{next((str(f) for f in fleet.files if f.name == 'fleet.json'), '-')}",
+        soft_wrap=True,
+    )
+    if fleet.run.n_not_optimal:
+        render.err.print(
+            f"error: {fleet.run.n_not_optimal} of {fleet.run.n_step} steps not optimal; "
+            "their rows (in each park's folder) carry the status and message",
+            soft_wrap=True,
+        )
+        sys.exit(1)
+    if require_met and fleet.run.n_not_met:
         sys.exit(3)
 
 

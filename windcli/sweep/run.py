@@ -3,6 +3,7 @@ Dask), write each chunk as it finishes, then the table and the summary."""
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -186,6 +187,130 @@ def check_run_options(
         raise InputError("scheduler", "value", scheduler, "'local' or a Dask scheduler address")
 
 
+@dataclass
+class _ParkSweep:
+    """One park's part of a run: its spec and chunks, the chunks still to compute, where its
+    rows go (a :class:`SweepStore` or frames in memory), and how many were computed now."""
+
+    park: Park
+    series: Series
+    spec: SweepSpec
+    chunks: list[Any]
+    todo: list[Any]
+    store: SweepStore | None
+    resumed_steps: int
+    chunk_steps: int
+    frames: dict[int, Any] = field(default_factory=dict)
+    computed: int = 0
+
+    def write(self, rows: ChunkRows) -> None:
+        """A finished chunk's rows: written as a chunk file, or kept."""
+        s = self.series
+        frame = chunk_frame(
+            rows, s.time, s.p_request_mw, s.q_request_mvar, self.park.turbine_names, s.p_limit_mw
+        )
+        if self.store is not None:
+            self.store.write_chunk(rows.index, frame)
+        else:
+            self.frames[rows.index] = frame
+        self.computed += rows.n_step
+
+    def finish(self, solve_wall_s: float, t_start: float, **run: Any) -> SweepRun:
+        """The table, its summary and the files of this park."""
+        if self.store is not None:
+            frame = self.store.read_chunks(len(self.chunks))
+        else:
+            import pandas as pd
+
+            frame = pd.concat([self.frames[i] for i in range(len(self.chunks))], ignore_index=True)
+        summary = summarize(
+            frame,
+            self.series.step_hours,
+            computed_steps=self.computed,
+            resumed_steps=self.resumed_steps,
+            wall_time_s=time.perf_counter() - t_start,
+            steps_per_s=(
+                self.computed / solve_wall_s if solve_wall_s > 0 and self.computed else float("nan")
+            ),
+            chunk_steps=self.chunk_steps,
+            **run,
+        )
+        files: tuple[Path, ...] = ()
+        if self.store is not None:
+            files = tuple(self.store.finish(frame, summary.to_dict()))
+        return SweepRun(frame, summary, files)
+
+
+def _prepare(
+    park: Park,
+    series: Series,
+    weights: Weights,
+    settings: SweepSettings,
+    out_dir: str | Path | None,
+    resume: bool,
+    chunk_steps: int,
+    out_name: str = "out_dir",
+) -> _ParkSweep:
+    """Cut one park's series into chunks and open its output folder (the chunks already
+    written there are not recomputed with ``resume``)."""
+    spec = SweepSpec(park, weights, settings, series.kind)
+    limit = series.p_limit_mw
+    arrays = (series.time, series.p_request_mw, series.q_request_mvar, series.values)
+    token = make_token(spec, arrays if limit is None else (*arrays, limit), chunk_steps)
+    spec = SweepSpec(park, weights, settings, series.kind, token)
+    chunks = cut(series.p_request_mw, series.q_request_mvar, series.values, chunk_steps, limit)
+    store = SweepStore(out_dir, out_name) if out_dir is not None else None
+    done: set[int] = set()
+    if store is not None:
+        manifest = {
+            "token": token,
+            "n_step": series.n_step,
+            "n_chunks": len(chunks),
+            "chunk_steps": chunk_steps,
+            "series": series.source,
+            "park": park.source,
+        }
+        done = store.open(manifest, resume)
+    todo = [c for c in chunks if c.index not in done]
+    resumed = sum(c.n_step for c in chunks if c.index in done)
+    return _ParkSweep(park, series, spec, chunks, todo, store, resumed, chunk_steps)
+
+
+def _execute(
+    parts: dict[str, _ParkSweep],
+    workers: int,
+    scheduler: str | None,
+    on_step: Callable[[int], None] | None,
+    on_chunk: Callable[[int, int], None] | None,
+) -> dict[str, Any]:
+    """Every part's chunks on one pool of workers (:mod:`windcli.sweep.scale`); each finished
+    chunk is written to its part as it comes. Returns what the cluster reported."""
+    specs = {k: part.spec for k, part in parts.items()}
+    jobs = [(k, c) for k, part in parts.items() for c in part.todo]
+    total_done = sum(part.resumed_steps for part in parts.values())
+
+    def on_done(key: str, rows: ChunkRows) -> None:
+        nonlocal total_done
+        parts[key].write(rows)
+        total_done += rows.n_step
+        if on_chunk is not None:
+            on_chunk(rows.n_step, total_done)
+
+    if scheduler is not None:
+        from windcli.sweep.scale import run_dask
+
+        return run_dask(specs, jobs, on_done, scheduler, workers)
+    if workers > 1 and len(jobs) > 1:
+        from windcli.sweep.scale import run_processes
+
+        run_processes(specs, jobs, on_done, min(workers, len(jobs)))
+    else:
+        from windcli.sweep.scale import run_serial
+
+        run_serial(specs, jobs, on_done, on_step)
+    return {}
+
+
 def run_sweep(
     park: Park,
     series: Series,
@@ -201,7 +326,8 @@ def run_sweep(
     on_chunk: Callable[[int, int], None] | None = None,
     on_start: Callable[[int, int], None] | None = None,
 ) -> SweepRun:
-    """Run the sweep of ``series`` on ``park`` (module docstring).
+    """Run the sweep of ``series`` on ``park`` (module docstring): a fleet of one
+    (:func:`run_fleet`).
 
     ``on_start(total_steps, steps_already_done)``, ``on_chunk(steps_in_chunk, total_done)`` and
     ``on_step(step_index)`` (serial runs only) report progress. Errors name the Python
@@ -209,79 +335,136 @@ def run_sweep(
     """
     check_run_options(workers, chunk_steps, resume, out_dir, scheduler)
     t_start = time.perf_counter()
-    spec = SweepSpec(park, weights, settings, series.kind)
-    limit = series.p_limit_mw
-    arrays = (series.time, series.p_request_mw, series.q_request_mvar, series.values)
-    token = make_token(spec, arrays if limit is None else (*arrays, limit), chunk_steps)
-    spec = SweepSpec(park, weights, settings, series.kind, token)
-    chunks = cut(series.p_request_mw, series.q_request_mvar, series.values, chunk_steps, limit)
-    store = SweepStore(out_dir, "out_dir") if out_dir is not None else None
-    done: set[int] = set()
-    if store is not None:
-        manifest = {
-            "token": token,
-            "n_step": series.n_step,
-            "n_chunks": len(chunks),
-            "chunk_steps": chunk_steps,
-            "series": series.source,
-            "park": park.source,
-        }
-        done = store.open(manifest, resume)
-    frames: dict[int, Any] = {}
-    names = park.turbine_names
-    todo = [c for c in chunks if c.index not in done]
-    resumed_steps = sum(c.n_step for c in chunks if c.index in done)
-    computed = 0
+    part = _prepare(park, series, weights, settings, out_dir, resume, chunk_steps)
     if on_start is not None:
-        on_start(series.n_step, resumed_steps)
-
-    def on_done(rows: ChunkRows) -> None:
-        nonlocal computed
-        frame = chunk_frame(
-            rows, series.time, series.p_request_mw, series.q_request_mvar, names, limit
-        )
-        if store is not None:
-            store.write_chunk(rows.index, frame)
-        else:
-            frames[rows.index] = frame
-        computed += rows.n_step
-        if on_chunk is not None:
-            on_chunk(rows.n_step, resumed_steps + computed)
-
-    extra: dict[str, Any] = {}
+        on_start(series.n_step, part.resumed_steps)
     t_solve = time.perf_counter()
-    if scheduler is not None:
-        from windcli.sweep.scale import run_dask
-
-        extra = run_dask(spec, todo, on_done, scheduler, workers)
-    elif workers > 1 and len(todo) > 1:
-        from windcli.sweep.scale import run_processes
-
-        run_processes(spec, todo, on_done, min(workers, len(todo)))
-    else:
-        from windcli.sweep.scale import run_serial
-
-        run_serial(spec, todo, on_done, on_step)
+    extra = _execute({"": part}, workers, scheduler, on_step, on_chunk)
     solve_wall = time.perf_counter() - t_solve
-    if store is not None:
-        frame = store.read_chunks(len(chunks))
-    else:
-        import pandas as pd
+    return part.finish(solve_wall, t_start, workers=workers, scheduler=scheduler, extra=extra)
 
-        frame = pd.concat([frames[i] for i in range(len(chunks))], ignore_index=True)
-    summary = summarize(
-        frame,
-        series.step_hours,
-        computed_steps=computed,
-        resumed_steps=resumed_steps,
-        wall_time_s=time.perf_counter() - t_start,
-        steps_per_s=computed / solve_wall if solve_wall > 0 and computed else float("nan"),
-        workers=workers,
-        scheduler=scheduler,
-        chunk_steps=chunk_steps,
-        extra=extra,
-    )
+
+@dataclass(frozen=True)
+class FleetMember:
+    """One park of a fleet: its name (its output folder), park, series and settings."""
+
+    name: str
+    park: Park
+    series: Series
+    weights: Weights
+    settings: SweepSettings
+
+
+@dataclass(frozen=True)
+class FleetRun:
+    """Each park's :class:`SweepRun` by name, and how the whole run went."""
+
+    runs: dict[str, SweepRun]
+    wall_time_s: float
+    steps_per_s: float
+    workers: int
+    scheduler: str | None
+    extra: dict[str, Any] = field(default_factory=dict)
     files: tuple[Path, ...] = ()
-    if store is not None:
-        files = tuple(store.finish(frame, summary.to_dict()))
-    return SweepRun(frame, summary, files)
+
+    @property
+    def n_step(self) -> int:
+        return sum(r.summary.n_step for r in self.runs.values())
+
+    @property
+    def n_not_optimal(self) -> int:
+        return sum(r.summary.n_not_optimal for r in self.runs.values())
+
+    @property
+    def n_not_met(self) -> int:
+        return sum(r.summary.n_not_met for r in self.runs.values())
+
+    def to_dict(self) -> dict[str, Any]:
+        def total(key: str) -> float | None:
+            values = [r.summary.to_dict()[key] for r in self.runs.values()]
+            return None if any(v is None for v in values) else float(sum(values))
+
+        return {
+            "parks": {k: r.summary.to_dict() for k, r in self.runs.items()},
+            "steps": self.n_step,
+            "not_optimal": self.n_not_optimal,
+            "not_met": self.n_not_met,
+            "energy_requested_mwh": total("energy_requested_mwh"),
+            "energy_delivered_mwh": total("energy_delivered_mwh"),
+            "losses_mwh": total("losses_mwh"),
+            "run": {
+                "wall_time_s": self.wall_time_s,
+                "steps_per_s": self.steps_per_s if np.isfinite(self.steps_per_s) else None,
+                "workers": self.workers,
+                "scheduler": self.scheduler,
+                **self.extra,
+            },
+        }
+
+
+#: the fleet's own summary file in the output folder (beside one folder per park)
+FLEET_SUMMARY = "fleet.json"
+
+
+def run_fleet(
+    members: list[FleetMember],
+    *,
+    out_dir: str | Path | None = None,
+    workers: int = 1,
+    scheduler: str | None = None,
+    resume: bool = False,
+    chunk_steps: int = CHUNK_STEPS,
+    on_step: Callable[[int], None] | None = None,
+    on_chunk: Callable[[int, int], None] | None = None,
+    on_start: Callable[[int, int], None] | None = None,
+) -> FleetRun:
+    """The sweeps of several parks in one run: every park's chunks share the workers (or the
+    Dask cluster), and each park's rows are those of its own :func:`run_sweep` (the same
+    spec, chunks and engine), written to ``out_dir/NAME`` with its own summary; the fleet's
+    totals go to ``out_dir/fleet.json``."""
+    check_run_options(workers, chunk_steps, resume, out_dir, scheduler)
+    names = [m.name for m in members]
+    if not members or len(set(names)) != len(names):
+        raise InputError("fleet", "names", names, "one or more parks, each with its own name")
+    t_start = time.perf_counter()
+    parts = {
+        m.name: _prepare(
+            m.park,
+            m.series,
+            m.weights,
+            m.settings,
+            None if out_dir is None else Path(out_dir) / m.name,
+            resume,
+            chunk_steps,
+            f"fleet park {m.name!r}",
+        )
+        for m in members
+    }
+    if on_start is not None:
+        on_start(
+            sum(m.series.n_step for m in members),
+            sum(p.resumed_steps for p in parts.values()),
+        )
+    t_solve = time.perf_counter()
+    extra = _execute(parts, workers, scheduler, on_step, on_chunk)
+    solve_wall = time.perf_counter() - t_solve
+    runs = {
+        k: p.finish(solve_wall, t_start, workers=workers, scheduler=scheduler, extra=extra)
+        for k, p in parts.items()
+    }
+    computed = sum(p.computed for p in parts.values())
+    fleet = FleetRun(
+        runs,
+        time.perf_counter() - t_start,
+        computed / solve_wall if solve_wall > 0 and computed else float("nan"),
+        workers,
+        scheduler,
+        extra,
+    )
+    if out_dir is None:
+        return fleet
+    from windcli.core.io import write_json_atomic
+
+    path = write_json_atomic(Path(out_dir) / FLEET_SUMMARY, fleet.to_dict())
+    files = (*(f for r in runs.values() for f in r.files), path)
+    return dataclasses.replace(fleet, files=files)

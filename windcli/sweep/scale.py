@@ -1,93 +1,106 @@
 """Who runs the chunks: this process, N worker processes, or a Dask distributed cluster.
 
-The same function (:func:`~windcli.sweep.engine.run_chunk`) on the same chunks, so the rows are
-the same row for row whoever runs them; only the order in which chunks finish differs (each is
-written under its own index). Dask is imported only when a scheduler is asked for
-(``pip install 'windcli[dask]'``).
+A job is a chunk with the key of its :class:`~windcli.sweep.engine.SweepSpec`: one key for a
+park's sweep, one per park for a fleet's (:func:`windcli.sweep.run.run_fleet`), whose chunks
+share the workers. The same function (:func:`~windcli.sweep.engine.run_chunk`) on the same
+chunks, so the rows are the same row for row whoever runs them; only the order in which chunks
+finish differs (each is written under its own index). Dask is imported only when a scheduler
+is asked for (``pip install 'windcli[dask]'``).
 """
 
 from __future__ import annotations
 
 import multiprocessing
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from typing import Any
 
 from windcli.core.errors import InputError
 from windcli.sweep.engine import Chunk, ChunkRows, SweepSpec, run_chunk
 
-_WORKER_SPEC: SweepSpec | None = None
+#: the specs of this worker process, by key (a fleet's parks; one key for one park's sweep)
+_WORKER_SPECS: Mapping[str, SweepSpec] = {}
 
 DASK_HINT = "pip install 'windcli[dask]' (or pip install 'dask[distributed]')"
 
+#: one unit of work: the key of its spec and the chunk
+Job = tuple[str, Chunk]
+#: called with each finished job's key and rows
+OnDone = Callable[[str, ChunkRows], None]
+
 
 def run_serial(
-    spec: SweepSpec,
-    chunks: Sequence[Chunk],
-    on_done: Callable[[ChunkRows], None],
+    specs: Mapping[str, SweepSpec],
+    jobs: Sequence[Job],
+    on_done: OnDone,
     on_step: Callable[[int], None] | None = None,
 ) -> None:
-    for chunk in chunks:
-        on_done(run_chunk(spec, chunk, on_step))
+    for key, chunk in jobs:
+        on_done(key, run_chunk(specs[key], chunk, on_step))
 
 
-def _init_worker(spec: SweepSpec) -> None:
-    global _WORKER_SPEC
-    _WORKER_SPEC = spec
+def _init_worker(specs: Mapping[str, SweepSpec]) -> None:
+    global _WORKER_SPECS
+    _WORKER_SPECS = specs
 
 
-def _run_in_worker(chunk: Chunk) -> ChunkRows:
-    assert _WORKER_SPEC is not None
-    return run_chunk(_WORKER_SPEC, chunk)
+def _run_in_worker(job: Job) -> tuple[str, ChunkRows]:
+    key, chunk = job
+    return key, run_chunk(_WORKER_SPECS[key], chunk)
 
 
 def run_processes(
-    spec: SweepSpec,
-    chunks: Sequence[Chunk],
-    on_done: Callable[[ChunkRows], None],
+    specs: Mapping[str, SweepSpec],
+    jobs: Sequence[Job],
+    on_done: OnDone,
     workers: int,
 ) -> None:
-    """The chunks in ``workers`` processes (spawned: a clean interpreter each, the spec sent
+    """The jobs in ``workers`` processes (spawned: a clean interpreter each, the specs sent
     once to each). At most ``2 * workers`` chunks are queued at a time, so that an interruption
     loses little and results are written as they come."""
     ctx = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(
-        max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(spec,)
+        max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(dict(specs),)
     ) as pool:
-        _drain(lambda c: pool.submit(_run_in_worker, c), chunks, on_done, 2 * workers)
+        _drain(lambda job: pool.submit(_run_in_worker, job), jobs, on_done, 2 * workers)
 
 
 def _drain(
-    submit: Callable[[Chunk], Future[ChunkRows]],
-    chunks: Sequence[Chunk],
-    on_done: Callable[[ChunkRows], None],
+    submit: Callable[[Job], Future[tuple[str, ChunkRows]]],
+    jobs: Sequence[Job],
+    on_done: OnDone,
     window: int,
 ) -> None:
-    todo = list(chunks)[::-1]
-    running: set[Future[ChunkRows]] = set()
+    todo = list(jobs)[::-1]
+    running: set[Future[tuple[str, ChunkRows]]] = set()
     try:
         while todo or running:
             while todo and len(running) < window:
                 running.add(submit(todo.pop()))
             finished, running = wait(running, return_when=FIRST_COMPLETED)
-            for fut in sorted(finished, key=lambda f: f.result().index):
-                on_done(fut.result())
+            for fut in sorted(finished, key=lambda f: (f.result()[0], f.result()[1].index)):
+                on_done(*fut.result())
     except BaseException:
         for fut in running:
             fut.cancel()
         raise
 
 
+def _run_keyed(spec: SweepSpec, key: str, chunk: Chunk) -> tuple[str, ChunkRows]:
+    """A Dask task: the job's key with its rows (the spec scattered once per worker)."""
+    return key, run_chunk(spec, chunk)
+
+
 def run_dask(
-    spec: SweepSpec,
-    chunks: Sequence[Chunk],
-    on_done: Callable[[ChunkRows], None],
+    specs: Mapping[str, SweepSpec],
+    jobs: Sequence[Job],
+    on_done: OnDone,
     scheduler: str,
     workers: int,
 ) -> dict[str, Any]:
-    """The chunks on a Dask cluster: ``scheduler`` is a scheduler address (tcp://host:8786) or
+    """The jobs on a Dask cluster: ``scheduler`` is a scheduler address (tcp://host:8786) or
     ``local`` (a LocalCluster of ``workers`` single-threaded worker processes, started and
-    stopped here). The spec is scattered once to every worker; each chunk is one task."""
+    stopped here). Each spec is scattered once to every worker; each chunk is one task."""
     try:
         from dask.distributed import Client, LocalCluster, as_completed
     except ImportError:
@@ -118,19 +131,21 @@ def run_dask(
                 ) from None
         with client:
             n_workers = len(client.scheduler_info().get("workers", {}))
-            spec_f = client.scatter(spec, broadcast=True)
+            scattered = {k: client.scatter(v, broadcast=True) for k, v in specs.items()}
             window = max(2 * max(n_workers, 1), 2)
-            todo = list(chunks)[::-1]
+            todo = list(jobs)[::-1]
             futures = as_completed()
-            submitted = 0
-            while todo and submitted < window:
-                futures.add(client.submit(run_chunk, spec_f, todo.pop(), pure=False))
-                submitted += 1
+
+            def submit() -> None:
+                key, chunk = todo.pop()
+                futures.add(client.submit(_run_keyed, scattered[key], key, chunk, pure=False))
+
+            for _ in range(min(window, len(todo))):
+                submit()
             for fut in futures:
-                rows = fut.result()
-                on_done(rows)
+                on_done(*fut.result())
                 if todo:
-                    futures.add(client.submit(run_chunk, spec_f, todo.pop(), pure=False))
+                    submit()
             return {"dask_workers": n_workers, "dashboard": str(client.dashboard_link or "")}
     finally:
         if cluster is not None:
