@@ -326,3 +326,36 @@ def test_window_text() -> None:
     for bad in ("10-16", "10:2", "a-b:1", "10-25:1", "10-16:-1", "10-16:x%"):
         with pytest.raises(InputError):
             parse_window(bad)
+
+
+def test_measured_winds_are_pywakes_year() -> None:
+    """--measured pywake: the winds are PyWake's 10-minute record, rounded to 1 mm/s as the
+    synthetic ones; the curtailment and Q options apply as to synthetic winds."""
+    pytest.importorskip("py_wake")
+    from windcli.sweep.synthetic import measured_wind_ms, spec_from_options
+
+    ws = measured_wind_ms("pywake")
+    assert ws.shape == (52_559,)
+    spec = spec_from_options(measured="pywake", steps=None, q_fraction=0.2)
+    assert spec.steps == 52_559  # the whole record by default
+    s = generate_series(PARK, spec_from_options(measured="pywake", steps=500, q_fraction=0.2))
+    np.testing.assert_array_equal(s.wind_ms[:, 0], np.round(ws[:500], 3))
+    assert s.wind_columns == ("wind_ms",) and np.all(s.q_request_mvar >= 0)
+
+
+@pytest.mark.parametrize(
+    ("options", "field"),
+    [
+        ({"steps": 60_000}, "steps"),
+        ({"steps": 10, "step_s": 300}, "step_s"),
+        ({"steps": 10, "per_turbine": True}, "per_turbine"),
+        ({"steps": 10, "weibull_k": 3.0}, "weibull_k"),
+    ],
+)
+def test_measured_winds_refuse_what_shapes_synthetic_ones(options, field) -> None:
+    from windcli.core.errors import InputError
+    from windcli.sweep.synthetic import spec_from_options
+
+    with pytest.raises(InputError) as err:
+        generate_series(PARK, spec_from_options(measured="pywake", **options))
+    assert field in str(err.value)

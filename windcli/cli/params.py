@@ -99,6 +99,7 @@ COMMAND_FLAGS: dict[str, dict[str, str]] = {
         "curtail_level": "--curtail-level",
         "p_request_share": "--p-request-share",
         "q_fraction": "--q-fraction",
+        "measured": "--measured",
     },
     "simulate": {  # windcli.dynamics.simulate.simulate
         "t_end_s": "--t-end",

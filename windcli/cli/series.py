@@ -66,6 +66,14 @@ from windcli.sweep.synthetic import (
 )
 @click.option("--seed", type=Count(0, 2**32 - 1), default=1, show_default=True, help="Random seed.")
 @click.option(
+    "--measured",
+    type=click.Choice(["pywake"]),
+    default=None,
+    help="Measured winds instead of the synthetic ones: pywake = the year of 10-minute mean "
+    "wind speeds PyWake ships (52,559 steps, py_wake/examples/data/time_series.npz; the "
+    "default --steps is the whole record). The curtailment, set-point and Q options apply.",
+)
+@click.option(
     "--weibull-k",
     type=FINITE,
     default=WEIBULL_K,

@@ -76,6 +76,10 @@ START = "2025-01-01T00:00"
 #: the largest number of steps (ten years of 10-minute steps) and of cells written
 MAX_STEPS = 525_600
 MAX_CELLS = 50_000_000
+#: measured winds that can replace the synthetic ones (``measured=``): name -> (where, steps).
+#: "pywake": the year of 10-minute mean wind speeds PyWake ships
+#: (py_wake/examples/data/time_series.npz, array ``ws``; 52,559 steps; the `wake` extra)
+MEASURED = {"pywake": ("py_wake", "examples/data/time_series.npz", 52_559)}
 #: Gauss-Hermite nodes of the correlation map (32 and 128 agree to 1e-6 at k = 1.2, 2 and 3)
 _NODES = 64
 
@@ -161,6 +165,8 @@ class SeriesSpec:
     p_request_share: float | None = None  #: a set-point as a share of Po [-]
     q_request_mvar: float | None = None  #: a fixed Q requirement [MVAr]
     q_fraction: float | None = None  #: Q / expected P [-]
+    #: measured winds instead of the synthetic ones (a name of :data:`MEASURED`), 10-minute steps
+    measured: str | None = None
 
     def check(self) -> None:
         _whole("steps", self.steps, 1, MAX_STEPS)
@@ -184,6 +190,20 @@ class SeriesSpec:
             _real("q_request_mvar", self.q_request_mvar, -1e5, 1e5)
         if self.q_fraction is not None:
             _real("q_fraction", self.q_fraction, -10.0, 10.0)
+        if self.measured is not None:
+            if self.measured not in MEASURED:
+                raise InputError("measured", "value", self.measured, f"one of {sorted(MEASURED)}")
+            n_max = MEASURED[self.measured][2]
+            if self.steps > n_max:
+                raise InputError(
+                    "steps", "value", self.steps, f"at most the {n_max} steps measured"
+                )
+            if self.step_s != STEP_S:
+                raise InputError(
+                    "step_s", "value", self.step_s, f"{STEP_S} s, the measured winds' step"
+                )
+            if self.per_turbine:
+                raise ParameterError("{per_turbine} needs the synthetic winds, not {measured}")
         try:
             np.datetime64(self.start, "s")
         except (TypeError, ValueError):
@@ -291,15 +311,10 @@ def generate_series(park: Park, spec: SeriesSpec | None = None) -> SyntheticSeri
         )
     wind_seq, turbine_seq, curtail_seq = np.random.SeedSequence(spec.seed).spawn(3)
     time = np.datetime64(spec.start, "s") + np.arange(n) * np.timedelta64(spec.step_s, "s")
-    phi = spec.ar1 ** (spec.step_s / STEP_S)  # the same process sampled every step_s
-    phi_z = gaussian_correlation(phi, spec.weibull_k)
-    z = gaussian_ar1(np.random.default_rng(wind_seq), n, 1, phi_z)
-    if spec.per_turbine:
-        r = gaussian_correlation(spec.turbine_correlation, spec.weibull_k)
-        e = gaussian_ar1(np.random.default_rng(turbine_seq), n, len(names), phi_z)
-        z = math.sqrt(r) * z + math.sqrt(1.0 - r) * e
-    scale = weibull_scale_ms(spec.mean_wind_ms, spec.weibull_k)
-    wind = np.round(weibull_from_gaussian(z, spec.weibull_k, scale), 3)
+    if spec.measured is not None:
+        wind = np.round(measured_wind_ms(spec.measured)[:n, None], 3)
+    else:
+        wind = _synthetic_wind_ms(spec, n, len(names), wind_seq, turbine_seq)
     limit, curtailed, windows = curtailment(
         time, spec, installed, np.random.default_rng(curtail_seq)
     )
@@ -335,6 +350,49 @@ def generate_series(park: Park, spec: SeriesSpec | None = None) -> SyntheticSeri
 
 
 # ---- the model's parts
+
+
+def _synthetic_wind_ms(
+    spec: SeriesSpec,
+    n: int,
+    n_turbine: int,
+    wind_seq: np.random.SeedSequence,
+    turbine_seq: np.random.SeedSequence,
+) -> FloatArray:
+    """The winds of the AR(1) Weibull model (module docstring), (steps, columns) [m/s]."""
+    phi = spec.ar1 ** (spec.step_s / STEP_S)  # the same process sampled every step_s
+    phi_z = gaussian_correlation(phi, spec.weibull_k)
+    z = gaussian_ar1(np.random.default_rng(wind_seq), n, 1, phi_z)
+    if spec.per_turbine:
+        r = gaussian_correlation(spec.turbine_correlation, spec.weibull_k)
+        e = gaussian_ar1(np.random.default_rng(turbine_seq), n, n_turbine, phi_z)
+        z = math.sqrt(r) * z + math.sqrt(1.0 - r) * e
+    scale = weibull_scale_ms(spec.mean_wind_ms, spec.weibull_k)
+    return np.round(weibull_from_gaussian(z, spec.weibull_k, scale), 3)
+
+
+def measured_wind_ms(name: str) -> FloatArray:
+    """The measured 10-minute mean wind speeds called ``name`` (:data:`MEASURED`) [m/s].
+
+    The file is found through the installed package's location (``importlib.util.find_spec``
+    executes none of the package); a package not installed is bad input naming the extra."""
+    import importlib.util
+
+    package, relative, steps = MEASURED[name]
+    spec = importlib.util.find_spec(package)
+    if spec is None or spec.origin is None:
+        raise InputError(
+            "measured", "value", name, f"{package} installed (pip install 'windcli[wake]')"
+        )
+    path = Path(spec.origin).parent / relative
+    try:
+        with np.load(path) as data:
+            ws = np.asarray(data["ws"], dtype=float)
+    except (OSError, KeyError, ValueError) as exc:
+        raise InputError("measured", "file", str(path), f"a readable wind record ({exc})") from None
+    if ws.shape != (steps,) or not np.all(np.isfinite(ws)) or np.any(ws < 0):
+        raise InputError("measured", "file", str(path), f"{steps} finite wind speeds >= 0")
+    return ws
 
 
 def park_available_mw(fleet: Fleet, wind_ms: FloatArray) -> FloatArray:
@@ -460,7 +518,17 @@ def _whole_minutes(start: str) -> bool:
 def spec_from_options(
     *, curtail: Sequence[str] = (), curtail_level: str | None = None, **values: Any
 ) -> SeriesSpec:
-    """A :class:`SeriesSpec` from plain values (the windows and level as text)."""
+    """A :class:`SeriesSpec` from plain values (the windows and level as text); with measured
+    winds and no number of steps, the whole record."""
+    measured = values.get("measured")
+    if measured is not None:
+        defaults = SeriesSpec()
+        for key in ("weibull_k", "mean_wind_ms", "ar1", "turbine_correlation"):
+            # a value other than the default (the command line passes the defaults)
+            if values.get(key) is not None and values[key] != getattr(defaults, key):
+                raise ParameterError(f"{{{key}}} shapes the synthetic winds, not {{measured}}")
+        if measured in MEASURED and values.get("steps") is None:
+            values["steps"] = MEASURED[measured][2]
     windows = tuple(parse_window(w, "curtail") for w in curtail)
     extra: dict[str, Any] = {"curtail": windows}
     if curtail_level is not None:
