@@ -1,0 +1,120 @@
+"""The rating rows of windcli/dispatch/variants/ratings.py: values against the branch currents
+of the power flow, exact first and second derivatives against finite differences, and no rows
+(the problem itself) for a park without ratings."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+
+from windcli.core.errors import InputError
+from windcli.dispatch.problem import DispatchProblem, Request, Weights
+from windcli.dispatch.variants.ratings import (
+    RatedDispatchProblem,
+    check_solver,
+    with_ratings,
+)
+from windcli.network.generate import generate_park_doc
+from windcli.network.park import Park, load_park, park_from_dict
+
+
+def _rated_park(thevenin: bool = False) -> Park:
+    """A 2 x 2 library park with every branch rated, transformers too (the farm transformer's
+    from end is the grid bus: its columns are left out)."""
+    doc = generate_park_doc(2, 2, array_kv=66)
+    for k, b in enumerate(doc["branch"]):
+        b["rating_mva"] = 1.0 + 0.5 * k
+        b.setdefault("b_pu", 0.0)
+    if thevenin:
+        doc["grid"].update(s_sc_mva=500.0, x_over_r=10.0)
+    return park_from_dict(doc)
+
+
+def _problem(park: Park) -> RatedDispatchProblem:
+    n = park.n_turbine
+    base = DispatchProblem(
+        park, Request(2.0, 0.5), Weights.case("b"), np.full(n, 0.66), np.full(n, 0.1)
+    )
+    rated = with_ratings(base)
+    assert isinstance(rated, RatedDispatchProblem)
+    return rated
+
+
+def _point(problem: Any, seed: int) -> np.ndarray:
+    """A point away from the flat start: random angles and voltages."""
+    rng = np.random.default_rng(seed)
+    x = problem.initial_point().copy()
+    lay = problem.layout
+    x[lay.va] = rng.uniform(-0.2, 0.2, lay.n_bus_free)
+    x[lay.vm] = rng.uniform(0.9, 1.1, lay.n_bus_free)
+    return x
+
+
+@pytest.mark.parametrize("thevenin", [False, True])
+def test_the_rows_are_the_branch_currents(thevenin: bool) -> None:
+    problem = _problem(_rated_park(thevenin))
+    x = _point(problem, 1)
+    v = problem.voltage(x)
+    adm = problem.adm
+    nbr = problem.park.n_branch
+    i_f, i_t = np.abs(adm.yf @ v)[:nbr], np.abs(adm.yt @ v)[:nbr]
+    i_max = problem.park.branch_rating_mva / problem.park.s_mva
+    h = problem.ineq_constraints(x)
+    # 1e-12 pu^2: two evaluations of the same |I|^2 of order 1e-2 (rounding only)
+    np.testing.assert_allclose(h, np.r_[i_f**2 - i_max**2, i_t**2 - i_max**2], atol=1e-12)
+
+
+@pytest.mark.parametrize("thevenin", [False, True])
+def test_derivatives_against_finite_differences(thevenin: bool) -> None:
+    problem = _problem(_rated_park(thevenin))
+    x = _point(problem, 2)
+    m, n = problem.m_ineq, problem.n
+    jac = problem.ineq_jacobian(x).toarray()
+    eps = 1e-6
+    fd = np.empty((m, n))
+    for j in range(n):  # a test over a dozen columns, not a hot path
+        e = np.zeros(n)
+        e[j] = eps
+        fd[:, j] = (problem.ineq_constraints(x + e) - problem.ineq_constraints(x - e)) / (2 * eps)
+    # central differences with eps 1e-6: truncation ~eps^2 |h'''| and rounding ~1e-16 |h| / eps,
+    # both below 1e-9 of the largest entry (the admittances reach 1e2 pu, |I|^2 terms 1e4-1e5);
+    # a wrong term is off by its own size (>1e-4 of the scale)
+    np.testing.assert_allclose(jac, fd, atol=1e-9 * np.max(np.abs(jac)))
+    rng = np.random.default_rng(3)
+    nu = rng.uniform(0.1, 1.0, m)
+    lam = np.zeros(problem.m_eq)
+    hess = problem.lagrangian_hessian(x, 0.0, lam, nu).toarray()
+    fdh = np.empty((n, n))
+    for j in range(n):
+        e = np.zeros(n)
+        e[j] = eps
+        gp = problem.ineq_jacobian(x + e).T @ nu
+        gm = problem.ineq_jacobian(x - e).T @ nu
+        fdh[:, j] = (gp - gm) / (2 * eps)
+    # the same central differences, of the exact Jacobian (as above)
+    np.testing.assert_allclose(hess, fdh, atol=1e-9 * np.max(np.abs(hess)))
+    np.testing.assert_allclose(hess, hess.T, atol=0)  # both triangles, summed alike
+
+
+def test_a_park_without_ratings_is_the_problem_itself() -> None:
+    park = load_park(None)
+    n = park.n_turbine
+    base = DispatchProblem(
+        park, Request(2.5, 1.0), Weights.case("a"), np.full(n, 0.6), np.full(n, 0.1)
+    )
+    assert with_ratings(base) is base
+    rated = _problem(_rated_park()).base
+    assert with_ratings(rated, "ignore") is rated
+
+
+def test_a_solver_without_the_rows_is_refused() -> None:
+    park = _rated_park()
+    check_solver(park, "ipm")
+    for solver in ("scp", "socp", "ipopt"):
+        with pytest.raises(InputError, match="ratings"):
+            check_solver(park, solver)
+        check_solver(park, solver, "ignore")
+    with pytest.raises(InputError, match="one of enforce, ignore"):
+        check_solver(park, "ipm", "maybe")
