@@ -61,40 +61,49 @@ def test_the_rows_are_the_branch_currents(thevenin: bool) -> None:
     nbr = problem.park.n_branch
     i_f, i_t = np.abs(adm.yf @ v)[:nbr], np.abs(adm.yt @ v)[:nbr]
     i_max = problem.park.branch_rating_mva / problem.park.s_mva
-    h = problem.ineq_constraints(x)
-    # 1e-12 pu^2: two evaluations of the same |I|^2 of order 1e-2 (rounding only)
-    np.testing.assert_allclose(h, np.r_[i_f**2 - i_max**2, i_t**2 - i_max**2], atol=1e-12)
+    ext = problem.ratings
+    # 1e-12: two evaluations of the same |I|^2 / I_max^2 of order 1e-2..1e2 (rounding only)
+    np.testing.assert_allclose(
+        ext.loading_sq(x), np.r_[i_f**2, i_t**2] / np.r_[i_max, i_max] ** 2, rtol=1e-12
+    )
+    # the start lifts j to the loading (its equalities met)
+    lifted = problem.lift(x[: problem.base.n])
+    assert np.all(problem.eq_constraints(lifted)[problem.base.m_eq :] == 0.0)
+    hi = problem.x_upper[problem.base.n :]
+    assert np.all(hi == 1.0) and np.all(np.isinf(problem.x_lower[problem.base.n :]))
 
 
 @pytest.mark.parametrize("thevenin", [False, True])
 def test_derivatives_against_finite_differences(thevenin: bool) -> None:
     problem = _problem(_rated_park(thevenin))
-    x = _point(problem, 2)
-    m, n = problem.m_ineq, problem.n
-    jac = problem.ineq_jacobian(x).toarray()
+    x = problem.lift(_point(problem, 2)[: problem.base.n])
+    x[problem.base.n :] += 0.1  # off the defining equality: j enters too
+    m0, n = problem.base.m_eq, problem.n
+    m = problem.m_eq - m0
+    jac = problem.eq_jacobian(x).toarray()[m0:]
     eps = 1e-6
     fd = np.empty((m, n))
-    for j in range(n):  # a test over a dozen columns, not a hot path
+    for j in range(n):  # a test over a few dozen columns, not a hot path
         e = np.zeros(n)
         e[j] = eps
-        fd[:, j] = (problem.ineq_constraints(x + e) - problem.ineq_constraints(x - e)) / (2 * eps)
-    # central differences with eps 1e-6: truncation ~eps^2 |h'''| and rounding ~1e-16 |h| / eps,
-    # both below 1e-9 of the largest entry (the admittances reach 1e2 pu, |I|^2 terms 1e4-1e5);
-    # a wrong term is off by its own size (>1e-4 of the scale)
-    np.testing.assert_allclose(jac, fd, atol=1e-9 * np.max(np.abs(jac)))
+        fd[:, j] = (problem.eq_constraints(x + e) - problem.eq_constraints(x - e))[m0:] / (2 * eps)
+    # central differences with eps 1e-6: truncation ~eps^2 times the third derivative and
+    # rounding ~1e-16 |c| / eps, both below 1e-8 of the largest entry (|I|^2 / I_max^2 reaches
+    # 1e4 on these ratings); a wrong term is off by its own size (>1e-4 of the scale)
+    np.testing.assert_allclose(jac, fd, atol=1e-8 * np.max(np.abs(jac)))
     rng = np.random.default_rng(3)
-    nu = rng.uniform(0.1, 1.0, m)
-    lam = np.zeros(problem.m_eq)
+    lam = np.r_[np.zeros(m0), rng.uniform(-1.0, 1.0, m)]
+    nu = np.zeros(problem.m_ineq)
     hess = problem.lagrangian_hessian(x, 0.0, lam, nu).toarray()
     fdh = np.empty((n, n))
     for j in range(n):
         e = np.zeros(n)
         e[j] = eps
-        gp = problem.ineq_jacobian(x + e).T @ nu
-        gm = problem.ineq_jacobian(x - e).T @ nu
+        gp = problem.eq_jacobian(x + e).T @ lam
+        gm = problem.eq_jacobian(x - e).T @ lam
         fdh[:, j] = (gp - gm) / (2 * eps)
     # the same central differences, of the exact Jacobian (as above)
-    np.testing.assert_allclose(hess, fdh, atol=1e-9 * np.max(np.abs(hess)))
+    np.testing.assert_allclose(hess, fdh, atol=1e-8 * np.max(np.abs(hess)))
     np.testing.assert_allclose(hess, hess.T, atol=0)  # both triangles, summed alike
 
 

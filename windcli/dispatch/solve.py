@@ -44,8 +44,16 @@ from windcli.dispatch.variants.modes import (
     mode_check,
     mode_problem,
 )
+from windcli.dispatch.variants.ratings import (
+    RatedDispatchProblem,
+    rated_branches,
+    rating_limits,
+    with_ratings,
+)
+from windcli.dispatch.variants.ratings import check_solver as check_rating_solver
 from windcli.dispatch.variants.variant import DispatchLike, DispatchVariant, dispatch_problem
 from windcli.dispatch.verdict import (
+    MARGINAL_FLOOR,
     MET_TOL_MVAR,
     MET_TOL_MW,
     ControlCheck,
@@ -168,6 +176,7 @@ def solve_dispatch(
     mode_hold: str = "hard",
     met_tol_v_pu: float = MET_TOL_V_PU,
     objective: str = "least-loss",
+    ratings: str = "enforce",
 ) -> DispatchResult:
     """Solve the paper's dispatch for ``park`` and return a verified :class:`DispatchResult`.
 
@@ -198,6 +207,10 @@ def solve_dispatch(
         whose loss excess is above its bound is replaced by its least-loss point,
         windcli/dispatch/least_loss.py); "paper": the paper's literal eq. (1). Both report the
         loss excess in ``extra["loss_excess"]``.
+    ratings : {"enforce", "ignore"}
+        "enforce": every rated branch's current within its rating at both ends (rows of the
+        NLP, windcli/dispatch/variants/ratings.py; solver ipm); "ignore": the paper's problem
+        without them. A park without ratings solves the same problem either way.
 
     Raises
     ------
@@ -207,6 +220,7 @@ def solve_dispatch(
     """
     backend, opts = prepare(solver, options, qp_solver)
     check_mode_applies(park, mode, backend.name)
+    check_rating_solver(park, backend.name, ratings)
     if mode_hold not in HOLDS:
         raise InputError("mode_hold", "value", mode_hold, f"one of {HOLDS}")
     if objective not in OBJECTIVES:
@@ -215,7 +229,10 @@ def solve_dispatch(
 
     def run(hard: bool) -> tuple[DispatchLike, DispatchResult]:
         t0 = time.perf_counter()
-        problem = build_problem(park, request, weights, availability, mode, hard=hard)
+        # the problem itself where no rating is enforced
+        problem = with_ratings(
+            build_problem(park, request, weights, availability, mode, hard=hard), ratings
+        )
         build_time = time.perf_counter() - t0
         if not backend.is_installed():
             result = unavailable(
@@ -227,6 +244,8 @@ def solve_dispatch(
                 raise InputError(f"park {park.source}", "network", park.name, reason)
             outcome = backend.solve(problem, opts)
             result = result_from_outcome(problem, outcome, backend.name, build_time, opts.tol)
+        if rated_branches(park).size:  # what was done with the park's ratings, said
+            result = dataclasses.replace(result, extra={**result.extra, "ratings": ratings})
         return problem, result
 
     problem, result = run(hard)
@@ -259,6 +278,8 @@ def least_loss_problem(
     its own (the reserve's slack) has none (None)."""
     if isinstance(problem, DispatchProblem):
         return LeastLossProblem(problem, x, hold)
+    if isinstance(problem, RatedDispatchProblem):  # the ratings' rows and loadings kept
+        return RatedDispatchProblem(LeastLossProblem(problem.base, x, hold))
     base = getattr(problem, "base", None)
     if not isinstance(base, DispatchProblem) or problem.n != base.n:
         return None
@@ -498,6 +519,8 @@ def _verdict(
         if status is SolverStatus.OPTIMAL and result.kkt is not None:
             zl, zu = objective_marginals(problem, x, result.kkt.z_lower, result.kkt.z_upper)
             active = active_limits(problem, x, zl, zu)
+            floor = MARGINAL_FLOOR * float(np.max(np.abs(problem.gradient(x)), initial=0.0))
+            active += rating_limits(problem, x, result.kkt.z_upper, floor)
         elif infeasible:
             zl, zu = infeasibility_marginals(problem, x)
             active = active_limits(problem, x, zl, zu)

@@ -11,7 +11,9 @@ system operator asked. The verdict says so in the user's units:
 * ``limits``: the limits (6)-(9) that stop the request being met, ranked by their marginal value:
   the bound multiplier of the KKT point, i.e. the decrease of eq. (1) [pu^2] per pu of relaxing
   that bound (MW and MVAr on the park base, V in pu, angle in rad). Only bounds that are active
-  with a positive multiplier count; at a met request the list is empty;
+  with a positive multiplier count; at a met request the list is empty. A binding branch rating
+  (windcli/dispatch/variants/ratings.py) is the limit ``rating`` at the branch, its marginal per
+  pu of the branch's current limit;
 * ``binding``: every active limit (for the Binding column), with the same marginal.
 
 For a point of local infeasibility (no operating point meets the limits) the limits are the
@@ -50,6 +52,9 @@ LIMIT_LABELS = {
     "v_min": "Vmin",
     "angle": "angle",
     "reserve": "reserve",  # dispatch --reserve-mw (windcli/dispatch/variants/reserve.py)
+    # a branch's thermal rating (windcli/dispatch/variants/ratings.py): where is the branch's
+    # name, bound its rating [MVA], the marginal per pu of its current limit I_max
+    "rating": "rating",
 }
 
 
@@ -57,7 +62,8 @@ LIMIT_LABELS = {
 class Limit:
     """One active limit: which kind, where, its bound and its marginal value.
 
-    ``bound`` is in MW (p_*), MVAr (q_*), pu (v_*) or rad (angle). ``marginal`` is the decrease of
+    ``bound`` is in MW (p_*), MVAr (q_*), pu (v_*), rad (angle) or MVA (rating: the branch's
+    rating, sqrt(3) V_n I_max). ``marginal`` is the decrease of
     eq. (1) [pu^2] per pu of relaxing the bound (None where no multiplier is known).
     """
 
@@ -115,12 +121,15 @@ OUTCOMES = ("met", "short", "over")
 
 #: the limits that can hold a quantity below (short) or above (over) its target: a P or Q bound
 #: of that direction, the network's (V, angle) and the reserve both ways. A Pmin cannot cause a
-#: shortfall, nor Po an excess, nor a Q bound a deviation of P.
+#: shortfall, nor Po an excess, nor a Q bound a deviation of P. A branch's rating caps the
+#: current it carries, |S| / |V|: it can hold P below its target (a P shortfall) and |Q| below
+#: its target either way (a Q shortfall, or an excess where the request absorbs Q and the
+#: cable's charging or the current of P leaves less room), but never push P above it.
 DIRECTIONS = {
-    ("P", "short"): frozenset({"p_max", "v_max", "v_min", "angle", "reserve"}),
+    ("P", "short"): frozenset({"p_max", "v_max", "v_min", "angle", "reserve", "rating"}),
     ("P", "over"): frozenset({"p_min", "v_max", "v_min", "angle", "reserve"}),
-    ("Q", "short"): frozenset({"q_max", "v_max", "v_min", "angle"}),
-    ("Q", "over"): frozenset({"q_min", "v_max", "v_min", "angle"}),
+    ("Q", "short"): frozenset({"q_max", "v_max", "v_min", "angle", "rating"}),
+    ("Q", "over"): frozenset({"q_min", "v_max", "v_min", "angle", "rating"}),
 }
 
 

@@ -1,19 +1,26 @@
 """Thermal ratings in the dispatch: every rated branch's current within its rating at both ends.
 
 A departure from the paper (which rates no branch; docs/paper-deviations.md): for every branch k
-with ``[[branch]] rating_mva`` two inequality rows on the dispatch's variables (polar voltages,
-windcli/dispatch/problem.py), one per end::
+with ``[[branch]] rating_mva`` and each of its two ends, the squared loading j as a variable of
+the NLP with its defining equality and the bound j <= 1::
 
-    h_from,k = |I_from,k|^2 - I_max,k^2 <= 0,   h_to,k = |I_to,k|^2 - I_max,k^2 <= 0
-    I_max,k = rating_mva,k / s_base                                     [pu]
+    j_k - |I_k|^2 / I_max,k^2 = 0,   j_k <= 1,   I_max,k = rating_mva,k / s_base     [pu]
 
-a *current* limit (pandapower's ``max_i_ka``, IEC 60287's ampacity), not an MVA limit: the
-rating is sqrt(3) V_n I_max (docs/park-format.md), so at 1 pu voltage the two agree and at 0.95
-pu the current limit allows 5 % less MVA. Each end's current is in pu of its own side's base
-current (the Y-bus is per unit on each bus's base voltage, windcli/network/ybus.py), so a
-transformer's rating is treated as a line's. With the pi model of ybus.py the two ends of a
-branch differ by its charging and its tap; both rows are kept (an end of a long cable can be
-the larger).
+i.e. |I_from,k| <= I_max,k and |I_to,k| <= I_max,k: a *current* limit (pandapower's
+``max_i_ka``, IEC 60287's ampacity), not an MVA limit: the rating is sqrt(3) V_n I_max
+(docs/park-format.md), so at 1 pu voltage the two agree and at 0.95 pu the current limit allows
+5 % less MVA. Each end's current is in pu of its own side's base current (the Y-bus is per unit
+on each bus's base voltage, windcli/network/ybus.py), so a transformer's rating is treated as a
+line's. With the pi model of ybus.py the two ends differ by the charging and the tap; both are
+kept, and where a rating binds the optimum often has both at it (shifting Q along the cable
+evens them out).
+
+Why a variable and a bound rather than the inequality |I|^2 - I_max^2 <= 0: measured on a 2 x 4
+66 kV park with one undersized string (24 requests, tests/dispatch/test_ratings_bind.py's park),
+the inequality form ended 9 of 24 solves of our IPM at its iteration limit (its slack starts at
+the bound push 1e-2 in scaled units, where the row's whole range is ~1e-4: the voltage drop of
+the rated current across the branch, I_max / |y|), and the variable form solved all 24 (8-62
+iterations): j lives on the scale of its bound 1.
 
 With V_f, V_t the end voltages, delta = theta_f - theta_t and an end's current
 I = y_1 V_f e^{j theta_f} + y_2 V_t e^{j theta_t} (y_1, y_2 = y_ff, y_ft at the from end,
@@ -59,16 +66,18 @@ def rated_branches(park: Any) -> IntArray:
 
 
 class RatingConstraints(Extension):
-    """Two rows per rated branch, ``[from ends | to ends]`` (module docstring); h in pu^2."""
+    """Per rated branch and end, ``[from ends | to ends]``, the squared loading j (a variable,
+    j <= 1) and its defining equality j - |I|^2 / I_max^2 = 0 (module docstring)."""
 
     def __init__(self, base: DispatchProblem) -> None:
         park, net, adm = base.park, base.net, base.adm
         k = rated_branches(park)
         self.branches = k
         self.prepared = base.prepared
+        self.n_base = base.n
         self.i_max_pu = np.asarray(park.branch_rating_mva, dtype=float)[k] / park.s_mva
-        nr = k.size
-        self.m_ineq = 2 * nr
+        m = 2 * k.size
+        self.n_var = self.m_eq = m
         y1 = np.concatenate([adm.y_ff[k], adm.y_tf[k]])
         y2 = np.concatenate([adm.y_ft[k], adm.y_tt[k]])
         w = y1 * np.conj(y2)
@@ -85,14 +94,27 @@ class RatingConstraints(Extension):
         col_vm[base.free] = np.arange(lay.vm.start, lay.vm.stop)
         # columns (theta_f, theta_t, V_f, V_t) of each row; -1 at the slack (fixed, left out)
         cols = np.stack([col_th[self._f], col_th[self._t], col_vm[self._f], col_vm[self._t]], 1)
-        m = self.m_ineq
         self._jkeep = (cols >= 0).ravel()
-        self._jr = np.repeat(np.arange(m), 4)[self._jkeep]
-        self._jc = cols.ravel()[self._jkeep]
+        rows = np.arange(m)
+        # d/dx of -|I|^2 / I_max^2, then d/dj = 1
+        self._jr = np.concatenate([np.repeat(rows, 4)[self._jkeep], rows])
+        self._jc = np.concatenate([cols.ravel()[self._jkeep], base.n + rows])
         hkeep = (cols[:, :, None] >= 0) & (cols[:, None, :] >= 0)
         self._hkeep = hkeep.ravel()
         self._hr = np.broadcast_to(cols[:, :, None], (m, 4, 4)).ravel()[self._hkeep]
         self._hc = np.broadcast_to(cols[:, None, :], (m, 4, 4)).ravel()[self._hkeep]
+
+    def var_bounds(self) -> tuple[FloatArray, FloatArray]:
+        """j <= 1 (|I| <= I_max); no lower bound (j >= 0 holds by itself)."""
+        return np.full(self.n_var, -np.inf), np.ones(self.n_var)
+
+    def var_start(self, x_base: FloatArray) -> FloatArray:
+        """j at the base's point (its equalities met)."""
+        return self.current_sq_pu(x_base) / self._imax2
+
+    def loading_sq(self, x: FloatArray) -> FloatArray:
+        """|I|^2 / I_max^2 of each row's end at the voltages of ``x`` [-]."""
+        return self.current_sq_pu(x) / self._imax2
 
     def _state(self, x: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         """V_f, V_t, u, u' = du/d delta of each row at x."""
@@ -108,10 +130,10 @@ class RatingConstraints(Extension):
         vf, vt, u, _ = self._state(x)
         return self._a * vf**2 + self._b * vt**2 + 2.0 * vf * vt * u
 
-    def ineq_values(self, x: FloatArray) -> FloatArray:
-        return self.current_sq_pu(x) - self._imax2
+    def eq_values(self, x: FloatArray) -> FloatArray:
+        return x[self.n_base :] - self.current_sq_pu(x) / self._imax2
 
-    def ineq_pattern(self) -> tuple[IntArray, IntArray]:
+    def eq_pattern(self) -> tuple[IntArray, IntArray]:
         return self._jr, self._jc
 
     def _derivatives(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -141,8 +163,9 @@ class RatingConstraints(Extension):
         hess[:, 2, 3] = hess[:, 3, 2] = 2.0 * u
         return grad, hess
 
-    def ineq_jacobian_values(self, x: FloatArray) -> FloatArray:
-        return self._derivatives(x)[0].ravel()[self._jkeep]
+    def eq_jacobian_values(self, x: FloatArray) -> FloatArray:
+        grad = self._derivatives(x)[0] / self._imax2[:, None]
+        return np.concatenate([-grad.ravel()[self._jkeep], np.ones(self.n_var)])
 
     def hessian_pattern(self) -> tuple[IntArray, IntArray]:
         return self._hr, self._hc
@@ -150,10 +173,11 @@ class RatingConstraints(Extension):
     def hessian_values(
         self, x: FloatArray, obj_factor: float, lam_eq: FloatArray, lam_ineq: FloatArray
     ) -> FloatArray:
-        """sum_r nu_r Hess h_r (nu = ``lam_ineq``) on :meth:`hessian_pattern`."""
+        """sum_r lam_r Hess c_r (``lam_eq``: the rows' multipliers) on :meth:`hessian_pattern`;
+        j enters linearly."""
         hess = self._derivatives(x)[1]
-        nu = np.asarray(lam_ineq, dtype=float)
-        return (nu[:, None, None] * hess).ravel()[self._hkeep]
+        w = -np.asarray(lam_eq, dtype=float) / self._imax2
+        return (w[:, None, None] * hess).ravel()[self._hkeep]
 
 
 class RatedDispatchProblem(DispatchVariant[RatingConstraints]):
@@ -210,35 +234,31 @@ def check_solver(park: Any, solver: str, ratings: str = "enforce") -> None:
         )
 
 
-def rating_rows(problem: Any) -> tuple[RatingConstraints, int] | None:
-    """The rating extension of ``problem`` and the position of its first row among the
-    problem's inequality rows (None: no rating rows)."""
+def rating_extension(problem: Any) -> RatingConstraints | None:
+    """The rating extension of ``problem`` (None: no rating rows)."""
     ext = getattr(problem, "extension", None)
-    if isinstance(ext, RatingConstraints) and ext.m_ineq:
-        return ext, problem.m_ineq - ext.m_ineq
-    return None
+    return ext if isinstance(ext, RatingConstraints) and ext.n_var else None
 
 
-def rating_limits(problem: Any, x: FloatArray, nu_ineq: FloatArray, floor: float) -> list[Any]:
+def rating_limits(problem: Any, x: FloatArray, z_upper: FloatArray, floor: float) -> list[Any]:
     """The binding ratings at ``x`` as the verdict's limits: ``rating`` at the branch (its
     name), the bound its rating [MVA], the marginal the decrease of eq. (1) [pu^2] per pu of
-    relaxing I_max, 2 I_max (nu_from + nu_to) (the row is in pu^2 of current, so d h / d I_max =
-    -2 I_max). A row counts where its multiplier is above ``floor`` (the verdict's degenerate
-    floor) and its current within ACTIVE_TOL [MVA at 1 pu] of the rating."""
+    relaxing I_max: (2 / I_max) (z_from + z_to), z the multipliers of j <= 1 (j = |I|^2 /
+    I_max^2, so relaxing I_max by d relaxes the bound by 2 d / I_max). An end counts where its
+    multiplier is above ``floor`` (the verdict's degenerate floor) and its current within
+    ACTIVE_TOL [MVA at 1 pu] of the rating."""
     from windcli.dispatch.verdict import ACTIVE_TOL, Limit
 
-    found = rating_rows(problem)
-    if found is None or x is None or not np.size(nu_ineq):
+    ext = rating_extension(problem)
+    if ext is None or x is None or np.size(z_upper) < ext.n_base + ext.n_var:
         return []
-    ext, start = found
     nr = ext.branches.size
-    nu = np.asarray(nu_ineq, dtype=float)[start : start + 2 * nr].reshape(2, nr)
+    z = np.asarray(z_upper, dtype=float)[ext.n_base : ext.n_base + ext.n_var].reshape(2, nr)
     i_pu = np.sqrt(np.maximum(ext.current_sq_pu(x), 0.0)).reshape(2, nr)
     s = problem.park.s_mva
-    near = (ext.i_max_pu - i_pu) * s <= ACTIVE_TOL
-    act = (nu > floor) & near
+    act = (z > floor) & ((ext.i_max_pu - i_pu) * s <= ACTIVE_TOL)
     hit = np.flatnonzero(act.any(axis=0))
-    marginal = 2.0 * ext.i_max_pu * np.where(act, nu, 0.0).sum(axis=0)
+    marginal = 2.0 / ext.i_max_pu * np.where(act, z, 0.0).sum(axis=0)
     names = problem.park.branch_names
     return [
         Limit("rating", names[ext.branches[j]], float(ext.i_max_pu[j] * s), float(marginal[j]))
@@ -247,9 +267,10 @@ def rating_limits(problem: Any, x: FloatArray, nu_ineq: FloatArray, floor: float
 
 
 def casadi_rows(problem: RatedDispatchProblem, x: Any) -> Any:
-    """The rating rows h(x) <= 0 as CasADi expressions of the symbol ``x`` (the same rows, in
-    the same order, from CasADi's own arithmetic: the reference solve of
-    tests/dispatch/test_ratings_bind.py, and what the ipopt back-end needs to take them)."""
+    """The ratings as CasADi inequalities h(x) = |I|^2 - I_max^2 <= 0 of the base's variables
+    ``x`` (a symbol), from CasADi's own arithmetic and differentiation, in the order of
+    :class:`RatingConstraints`' rows: the reference solve of tests/dispatch/test_ratings_bind.py,
+    and what the ipopt back-end needs to take them."""
     import casadi as cs
 
     ext = problem.ratings
@@ -263,7 +284,7 @@ def casadi_rows(problem: RatedDispatchProblem, x: Any) -> Any:
         return float(vm_fix[b]), float(va_fix[b])
 
     rows = []
-    for r in range(ext.m_ineq):  # symbolic set-up, once per solve (not an evaluation)
+    for r in range(ext.n_var):  # symbolic set-up, once per solve (not an evaluation)
         (vf, tf), (vt, tt) = end(int(ext._f[r])), end(int(ext._t[r]))
         u = ext._c[r] * cs.cos(tf - tt) - ext._s[r] * cs.sin(tf - tt)
         rows.append(ext._a[r] * vf**2 + ext._b[r] * vt**2 + 2 * vf * vt * u - ext._imax2[r])
@@ -280,7 +301,7 @@ __all__ = [
     "check_solver",
     "enforced",
     "rated_branches",
+    "rating_extension",
     "rating_limits",
-    "rating_rows",
     "with_ratings",
 ]
