@@ -364,6 +364,7 @@ def dispatch(
     droop_q_ref_mvar: float | None = None,
     mode_hold: str = "hard",
     met_tol_v_pu: float = MET_TOL_V_PU,
+    ratings: str = "enforce",
 ) -> Dispatch:
     """The optimal set-points for one request, eqs. (1)-(9): what ``windcli dispatch`` computes.
 
@@ -397,6 +398,10 @@ def dispatch(
         The wakes, extras, variants and control modes of
         :class:`~windcli.dispatch.options.DispatchOptions`; the options that do not go together
         raise :class:`~windcli.core.errors.ParameterError` naming them.
+    ratings : {"enforce", "ignore"}
+        A park with branch ratings: keep every rated branch within its rating (rows of the NLP,
+        windcli/dispatch/variants/ratings.py; solver ipm) or solve the paper's problem without
+        them (the loading is reported either way).
     """
     from windcli.dispatch.options import DispatchOptions
     from windcli.dispatch.solvers import SolveOptions
@@ -425,6 +430,7 @@ def dispatch(
         droop_q_ref_mvar=droop_q_ref_mvar,
         mode_hold=mode_hold,
         met_tol_v_pu=met_tol_v_pu,
+        ratings=ratings,
     )
     avail, wind = _availability(p, wind_ms, available_mw)
     opts.check_availability(wind, available_mw)
@@ -437,6 +443,7 @@ def dispatch(
     opts.check_park(p)
     mode = opts.control_mode(p)
     opts.check_variant(mode, q_request_given=q_request_mvar is not None)
+    opts.check_ratings(p, mode)
     d = _run_variant(
         p,
         request,
@@ -450,6 +457,7 @@ def dispatch(
         met_tol_mw=s.met_tol_mw,
         met_tol_mvar=s.met_tol_mvar,
         objective=objective,
+        ratings=ratings,
     )
     return dataclasses.replace(d, tolerance=met)
 

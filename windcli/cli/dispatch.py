@@ -89,6 +89,15 @@ def dispatch_inputs(f: Callable[..., Any]) -> Callable[..., Any]:
     help="Exit with status 3 when the request is not met (the result is still shown).",
 )
 @objective_option()
+@click.option(
+    "--ratings",
+    type=click.Choice(["enforce", "ignore"]),
+    default="enforce",
+    show_default=True,
+    help="A park with branch ratings ([[branch]] rating_mva): keep every rated branch's current "
+    "within its rating (--solver ipm; docs/dispatch-problem.md), or ignore them (the paper's "
+    "problem; the loading is still reported).",
+)
 @click.option("-v", "--verbose", is_flag=True, help="Print the iteration table.")
 @wide_option()
 def dispatch(

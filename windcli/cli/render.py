@@ -347,9 +347,17 @@ def branch_loading_line(r: DispatchResult) -> str:
     if pct is None or not r.success or not np.isfinite(pct).any():
         return ""
     k = int(np.nanargmax(pct))
-    over = int(np.sum(pct > 100.0))
     text = f"  branch loading: at most {pct[k]:.1f} % of its rating ({r.branch_names[k]})"
-    return text + (f"; {over} rated branch(es) over 100 %" if over else "")
+    # over by more than 1e-6 of the rating: a rating the dispatch holds ends within that
+    # (docs/dispatch-problem.md, "Branch ratings"), not "over" by its round-off
+    over = int(np.sum(pct > 100.0 * (1.0 + 1e-6)))
+    text += f"; {over} rated branch(es) over 100 %" if over else ""
+    held = [lim for lim in (r.verdict.binding if r.verdict else ()) if lim.kind == "rating"]
+    if held:  # windcli/dispatch/variants/ratings.py: the ratings that bind the dispatch
+        text += "; held at its rating: " + ", ".join(
+            f"{lim.where} (marginal {lim.marginal:.3g})" for lim in held
+        )
+    return text
 
 
 def _zero(v: float) -> float:

@@ -62,6 +62,10 @@ class DispatchOptions:
         With a control mode: "hard" (the target as an equality) or "soft" (a penalty only).
     met_tol_v_pu : float
         With a control mode: a voltage target counts as met within this. [pu]
+    ratings : str
+        "enforce" (every rated branch within its rating, windcli/dispatch/variants/ratings.py;
+        solver ipm, the box (7), with the searches, no control mode, no reserve) or "ignore"
+        (the paper's problem). Only a park with ``[[branch]] rating_mva`` is concerned.
     """
 
     solver: str = "ipm"
@@ -81,6 +85,7 @@ class DispatchOptions:
     droop_q_ref_mvar: float | None = None
     mode_hold: str = "hard"
     met_tol_v_pu: float = MET_TOL_V_PU
+    ratings: str = "enforce"
 
     def check_availability(self, wind_ms: Sequence[float] | None, available_mw: object) -> None:
         """The options that need the wind (``wind_ms``, as given) rather than the available
@@ -181,6 +186,22 @@ class DispatchOptions:
             raise ParameterError(
                 "{reserve_mw} goes with {solver} ipm alone (no {deload_search}, {allow_stop})"
             )
+
+    def check_ratings(self, park: Park, mode: Mode | None) -> None:
+        """A park with branch ratings (enforced): the variants that do not take the rating rows
+        and the solvers without them are refused (``ratings`` "ignore" solves without them)."""
+        from windcli.dispatch.variants.ratings import check_solver, enforced
+
+        if not enforced(park, self.ratings):
+            return
+        if mode is not None or self.q_capability == "machine" or self.reserve_mw > 0:
+            raise ParameterError(
+                "{source} rates its branches: a control mode ({pf}, {v_set_pu}, {droop}), "
+                "{q_capability} machine and {reserve_mw} do not take the ratings yet (ratings "
+                "'ignore' solves without them)",
+                source=park.source,
+            )
+        check_solver(park, self.solver, self.ratings)
 
     def _check_needs(self, mode: Mode | None) -> None:
         """An option that only means something with another one is refused without it (rather

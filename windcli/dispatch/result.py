@@ -220,6 +220,13 @@ class DispatchResult:
                 n: _finite(float(v))
                 for n, v in zip(self.branch_names, self.branch_loading_pct, strict=True)
             },
+            # the branch ratings that bind (windcli/dispatch/variants/ratings.py): the verdict's
+            # limits of kind "rating", met or not
+            "ratings_binding": [
+                lim.to_dict()
+                for lim in (self.verdict.binding if self.verdict is not None else ())
+                if lim.kind == "rating"
+            ],
             "buses": [
                 {
                     "name": self.bus_names[k],

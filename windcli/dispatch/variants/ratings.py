@@ -17,7 +17,8 @@ evens them out).
 
 Why a variable and a bound rather than the inequality |I|^2 - I_max^2 <= 0: measured on a 2 x 4
 66 kV park with one undersized string (24 requests, tests/dispatch/test_ratings_bind.py's park),
-the inequality form ended 9 of 24 solves of our IPM at its iteration limit (its slack starts at
+the inequality form ended 6 of 24 solves of our IPM at its iteration limit, and one more at a
+worse point (its slack starts at
 the bound push 1e-2 in scaled units, where the row's whole range is ~1e-4: the voltage drop of
 the rated current across the branch, I_max / |y|), and the variable form solved all 24 (8-62
 iterations): j lives on the scale of its bound 1.
