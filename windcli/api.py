@@ -803,6 +803,7 @@ def sweep(
     droop_q_ref_mvar: float | None = None,
     mode_hold: str = "hard",
     met_tol_v_pu: float = MET_TOL_V_PU,
+    ratings: str = "enforce",
     on_start: Callable[[int, int], None] | None = None,
     on_chunk: Callable[[int, int], None] | None = None,
     on_step: Callable[[int], None] | None = None,
@@ -842,9 +843,14 @@ def sweep(
         ``wind_direction_deg`` needs the series' one ``wind_ms`` column (each step's free
         stream); with a control mode the series' ``q_request_mvar`` is not used (the mode's
         target replaces it).
+    ratings : {"enforce", "ignore"}
+        As :func:`dispatch`. The sweep's steps do not take the rating rows yet: a park with
+        branch ratings is refused unless "ignore" (its steps then solve the paper's problem,
+        each row still reports its loading).
     on_start, on_chunk, on_step : callables, optional
         Progress: (total steps, steps already done), (steps in the chunk, steps done), (step).
     """
+    from windcli.dispatch.variants.ratings import enforced
     from windcli.sweep.engine import CHUNK_STEPS
     from windcli.sweep.run import check_run_options, run_sweep
 
@@ -855,6 +861,12 @@ def sweep(
     check_run_options(workers, chunk_steps, resume, out_dir, scheduler)
     w = _weights(case, weights)
     p = load_park(park)
+    if enforced(p, ratings):  # the sweep engine's steps build the paper's problem
+        raise ParameterError(
+            "{source} rates its branches: a sweep does not hold branch ratings yet (ratings "
+            "'ignore' runs it without them; windcli dispatch holds them)",
+            source=p.source,
+        )
     met = resolve_tolerance(p, met_tol_mw, met_tol_mvar)
     s = _settings(
         solver,

@@ -116,6 +116,14 @@ def _inputs(f: Callable[..., Any]) -> Callable[..., Any]:
     is_flag=True,
     help="Exit with status 3 when some step's request is not met.",
 )
+@click.option(
+    "--ratings",
+    type=click.Choice(["enforce", "ignore"]),
+    default="enforce",
+    show_default=True,
+    help="A park with branch ratings: a sweep does not hold them yet and refuses the park "
+    "unless --ratings ignore (the paper's problem at each step, the loading still reported).",
+)
 def sweep(
     park_path: Path | None,
     series_path: Path,
