@@ -768,6 +768,19 @@ def _series_of(series: str | Path | Any, park: Park) -> Any:
     )
 
 
+def _refuse_rated(park: Park, ratings: str) -> None:
+    """A sweep of a park whose ratings are enforced is refused: the sweep engine's steps build
+    the paper's problem (windcli/sweep/engine.py), which would drop them silently."""
+    from windcli.dispatch.variants.ratings import enforced
+
+    if enforced(park, ratings):
+        raise ParameterError(
+            "{source} rates its branches: a sweep does not hold branch ratings yet (ratings "
+            "'ignore' runs it without them; windcli dispatch holds them)",
+            source=park.source,
+        )
+
+
 def sweep(
     series: str | Path | Any,
     park: ParkLike = None,
@@ -844,13 +857,10 @@ def sweep(
         stream); with a control mode the series' ``q_request_mvar`` is not used (the mode's
         target replaces it).
     ratings : {"enforce", "ignore"}
-        As :func:`dispatch`. The sweep's steps do not take the rating rows yet: a park with
-        branch ratings is refused unless "ignore" (its steps then solve the paper's problem,
-        each row still reports its loading).
+        A park with branch ratings is refused unless "ignore" (not held in sweeps yet).
     on_start, on_chunk, on_step : callables, optional
         Progress: (total steps, steps already done), (steps in the chunk, steps done), (step).
     """
-    from windcli.dispatch.variants.ratings import enforced
     from windcli.sweep.engine import CHUNK_STEPS
     from windcli.sweep.run import check_run_options, run_sweep
 
@@ -861,12 +871,7 @@ def sweep(
     check_run_options(workers, chunk_steps, resume, out_dir, scheduler)
     w = _weights(case, weights)
     p = load_park(park)
-    if enforced(p, ratings):  # the sweep engine's steps build the paper's problem
-        raise ParameterError(
-            "{source} rates its branches: a sweep does not hold branch ratings yet (ratings "
-            "'ignore' runs it without them; windcli dispatch holds them)",
-            source=p.source,
-        )
+    _refuse_rated(p, ratings)
     met = resolve_tolerance(p, met_tol_mw, met_tol_mvar)
     s = _settings(
         solver,

@@ -1,5 +1,6 @@
 """Branch ratings in park files and the loading every result reports (issue 20, item 3: the
-reporting; the rating as a constraint of the dispatch is not built yet)."""
+reporting and the export; the rating as a constraint of the dispatch is
+tests/dispatch/test_ratings_bind.py's)."""
 
 from __future__ import annotations
 
@@ -24,9 +25,14 @@ def _library_park(tmp_path: Path) -> Path:
 def test_a_library_park_carries_its_ratings(tmp_path: Path) -> None:
     park = load_park(_library_park(tmp_path))
     assert park.branch_rating_mva is not None
-    lines = park.branch_is_line
-    assert np.all(np.isfinite(park.branch_rating_mva[lines]))
-    assert np.all(np.isnan(park.branch_rating_mva[~lines]))  # transformers: none given
+    assert np.all(np.isfinite(park.branch_rating_mva))  # lines and transformers
+    # the transformers at the generator's sizes: 0.75 MVA per 0.66 MW turbine, the farm
+    # transformer 0.75 MVA per turbine (5 % reactance on those sizes)
+    k = park.branch_names.index("F1Xt1")
+    assert park.branch_rating_mva[k] == pytest.approx(0.75)
+    assert park.branch_x_pu[k] * 0.75 / park.s_mva == pytest.approx(0.05, rel=1e-4)
+    farm = park.branch_names.index("farm-transformer")
+    assert park.branch_rating_mva[farm] == pytest.approx(0.75 * park.n_turbine)
     assert load_park(None).branch_rating_mva is None  # the paper's park rates none
 
 
@@ -43,8 +49,10 @@ def test_every_result_reports_the_loading(tmp_path: Path) -> None:
     r = d.result
     assert r.success and r.branch_loading_pct is not None
     park = load_park(path)
-    # the first section of a feeder carries its 4 turbines: the most loaded line
-    k = int(np.nanargmax(r.branch_loading_pct))
+    # the first section of a feeder carries its 4 turbines: the most loaded line (the
+    # transformers, rated at their size since they are, are loaded more: 77-81 %)
+    lines = np.where(park.branch_is_line, r.branch_loading_pct, np.nan)
+    k = int(np.nanargmax(lines))
     assert park.branch_names[k].endswith("Z1")
     assert 0.0 < r.branch_loading_pct[k] < 100.0
     data = d.to_dict()
@@ -65,3 +73,11 @@ def test_pandapower_loading_equals_ours(tmp_path: Path) -> None:
     for idx, row in net.line.iterrows():
         # 1e-6 %: both power flows converge to ~1e-10 pu at 1e-10 MVA (measured 8e-11 %)
         assert net.res_line.at[idx, "loading_percent"] == pytest.approx(ours[row["name"]], abs=1e-6)
+    assert len(net.trafo) == 9  # the farm transformer and one per turbine, each at its rating
+    for idx, row in net.trafo.iterrows():
+        assert row["sn_mva"] == pytest.approx(
+            0.75 * (8 if row["name"] == "farm-transformer" else 1)
+        )
+        # the same 1e-6 % (measured 1.0e-8 %)
+        got = net.res_trafo.at[idx, "loading_percent"]
+        assert got == pytest.approx(ours[row["name"]], abs=1e-6)

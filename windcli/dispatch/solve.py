@@ -45,7 +45,11 @@ from windcli.dispatch.variants.modes import (
     mode_problem,
 )
 from windcli.dispatch.variants.ratings import (
+    HeldRatings,
     RatedDispatchProblem,
+    RatingsArg,
+    enforced,
+    hold_ratings,
     rated_branches,
     rating_limits,
     with_ratings,
@@ -176,7 +180,7 @@ def solve_dispatch(
     mode_hold: str = "hard",
     met_tol_v_pu: float = MET_TOL_V_PU,
     objective: str = "least-loss",
-    ratings: str = "enforce",
+    ratings: RatingsArg = "enforce",
 ) -> DispatchResult:
     """Solve the paper's dispatch for ``park`` and return a verified :class:`DispatchResult`.
 
@@ -209,8 +213,10 @@ def solve_dispatch(
         loss excess in ``extra["loss_excess"]``.
     ratings : {"enforce", "ignore"}
         "enforce": every rated branch's current within its rating at both ends (rows of the
-        NLP, windcli/dispatch/variants/ratings.py; solver ipm); "ignore": the paper's problem
-        without them. A park without ratings solves the same problem either way.
+        NLP for the branches an answer would overload, added until none is:
+        windcli/dispatch/variants/ratings.py, hold_ratings; solver ipm); "ignore": the
+        paper's problem without them. A park without ratings solves the same problem either
+        way.
 
     Raises
     ------
@@ -221,6 +227,27 @@ def solve_dispatch(
     backend, opts = prepare(solver, options, qp_solver)
     check_mode_applies(park, mode, backend.name)
     check_rating_solver(park, backend.name, ratings)
+    if enforced(park, ratings) and not isinstance(ratings, HeldRatings):
+
+        def held(rows: HeldRatings) -> DispatchResult:  # the same dispatch with these rows
+            return solve_dispatch(
+                park,
+                request,
+                weights,
+                availability,
+                solver=solver,
+                options=options,
+                qp_solver=qp_solver,
+                met_tol_mw=met_tol_mw,
+                met_tol_mvar=met_tol_mvar,
+                mode=mode,
+                mode_hold=mode_hold,
+                met_tol_v_pu=met_tol_v_pu,
+                objective=objective,
+                ratings=rows,
+            )
+
+        return hold_ratings(park, held)
     if mode_hold not in HOLDS:
         raise InputError("mode_hold", "value", mode_hold, f"one of {HOLDS}")
     if objective not in OBJECTIVES:
@@ -244,8 +271,8 @@ def solve_dispatch(
                 raise InputError(f"park {park.source}", "network", park.name, reason)
             outcome = backend.solve(problem, opts)
             result = result_from_outcome(problem, outcome, backend.name, build_time, opts.tol)
-        if rated_branches(park).size:  # what was done with the park's ratings, said
-            result = dataclasses.replace(result, extra={**result.extra, "ratings": ratings})
+        if ratings == "ignore" and rated_branches(park).size:  # the park's ratings not held
+            result = dataclasses.replace(result, extra={**result.extra, "ratings": "ignore"})
         return problem, result
 
     problem, result = run(hard)
@@ -279,7 +306,9 @@ def least_loss_problem(
     if isinstance(problem, DispatchProblem):
         return LeastLossProblem(problem, x, hold)
     if isinstance(problem, RatedDispatchProblem):  # the ratings' rows and loadings kept
-        return RatedDispatchProblem(LeastLossProblem(problem.base, x, hold))
+        return RatedDispatchProblem(
+            LeastLossProblem(problem.base, x, hold), problem.ratings.branches
+        )
     base = getattr(problem, "base", None)
     if not isinstance(base, DispatchProblem) or problem.n != base.n:
         return None

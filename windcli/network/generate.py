@@ -10,7 +10,9 @@ With ``array_kv`` or ``cable`` (:func:`generate_park`), the feeders are three-co
 the cable library (windcli/network/cables.py, docs/cables.md) at the array voltage instead: R, X
 and the charging B of each section per unit on the park's base, each section sized by the
 current it carries at rated power (``cable="auto"``, the default then) or one named cable
-throughout; the transformers scale with ``turbine_mw`` (docs/cables.md "Generated parks").
+throughout; the transformers scale with ``turbine_mw`` (docs/cables.md "Generated parks") and
+are rated at their sizes (``rating_mva``: 0.75 MVA per 0.66 MW turbine, the farm transformer
+0.75 MVA per turbine).
 Without those arguments the document is the paper-cable park, byte for byte as before.
 """
 
@@ -44,6 +46,12 @@ class GeneratedPark:
     doc: dict[str, Any]
     branch_rating_mva: dict[str, float] = field(default_factory=dict)
     branch_cable: dict[str, str] = field(default_factory=dict)
+
+
+def _transformer_rating(sec: _Sections, s_mva: float) -> dict[str, float]:
+    """A library park's transformer rated at its size [MVA] (the park format's rating_mva:
+    the current at each end within s_mva / (sqrt(3) V_n)); the paper-cable park rates none."""
+    return {"rating_mva": round(s_mva, 6)} if sec.library else {}
 
 
 @dataclass(frozen=True)
@@ -197,6 +205,7 @@ def generate_park(
             "to": "MV",
             "x_pu": 0.05 * 100.0 / (0.75 * n * scale),  # scale 1.0: exactly the paper's
             "kind": "transformer",
+            **_transformer_rating(sec, 0.75 * n * scale),
         }
     ]
     ratings: dict[str, float] = {}
@@ -235,6 +244,8 @@ def generate_park(
                     "to": tb,
                     "x_pu": XT_PU / scale,
                     "kind": "transformer",
+                    # Xt = 6.667 pu is 5 % on 0.75 MVA (the paper's, scaled like the turbine)
+                    **_transformer_rating(sec, 0.75 * scale),
                 }
             )
             turbines.append(

@@ -7,8 +7,9 @@ Mapping (docs/park-tools.md has the full table):
 - the grid bus -> ``ext_grid`` (``vm_pu``, ``va_degree``); MATPOWER: a generator at the ref bus;
 - lines -> pandapower ``line`` with ohm/km data: Z [ohm] = z [pu] * kV_from^2 / s_mva,
   C [nF] = b [pu] / (2 pi f Z_base) * 1e9, over ``length_km`` (1 km when the park gives none);
-- transformers -> ``trafo`` rated at the park's base (``sn_mva = s_mva``), so that
-  ``vk_percent = 100 |z_pu|`` and ``vkr_percent = 100 r_pu`` hold exactly, hv = our from bus,
+- transformers -> ``trafo`` rated at their ``rating_mva`` where they have one, else at the
+  park's base (``sn_mva = s_mva``), with ``vk_percent = 100 |z_pu| sn_mva / s_mva`` and
+  ``vkr_percent = 100 r_pu sn_mva / s_mva`` (exact at the base), hv = our from bus,
   lv = our to bus; an off-nominal ``tap`` at the from end -> ``tap_side = "hv"``, one step of
   ``100 (tap - 1)`` percent at position 1; no magnetising branch (``pfe_kw = i0_percent = 0``);
 - turbines -> static generators (``sgen``, generation positive), ``min_q_mvar``/``max_q_mvar`` =
@@ -89,6 +90,12 @@ def _max_i_ka(park: Park, k: int, bus: int) -> float:
     return float(park.branch_rating_mva[k]) / (math.sqrt(3.0) * float(park.bus_kv[bus]))
 
 
+def _rated_mva(park: Park, k: int) -> float:
+    """Branch ``k``'s rating [MVA], or the park's base where it has none."""
+    rating = park.branch_rating_mva
+    return park.s_mva if rating is None or not np.isfinite(rating[k]) else float(rating[k])
+
+
 def park_to_pandapower(park: Park, p_mw: Any = None, q_mvar: Any = None, f_hz: float = 50.0) -> Any:
     """A pandapower network of ``park``; static generators inject ``p_mw``, ``q_mvar`` (default 0).
 
@@ -136,15 +143,19 @@ def park_to_pandapower(park: Park, p_mw: Any = None, q_mvar: Any = None, f_hz: f
             )
         elif not park.branch_is_line[k] and b == 0.0 and x > 0.0:
             tap = float(park.branch_tap[k])
+            # rated at its rating_mva where it has one (pandapower's loading_percent is then
+            # ours, the current at each end over sn / (sqrt(3) vn)), else at the park base; the
+            # impedance per unit on sn_mva: vk = 100 |z_pu| sn / s_mva
+            sn = _rated_mva(park, k)
             pp.create_transformer_from_parameters(
                 net,
                 hv_bus=buses[f],
                 lv_bus=buses[t],
-                sn_mva=park.s_mva,  # rated at the park base: vk = 100 |z_pu| exactly
+                sn_mva=sn,
                 vn_hv_kv=float(park.bus_kv[f]),
                 vn_lv_kv=float(park.bus_kv[t]),
-                vkr_percent=100.0 * r,
-                vk_percent=100.0 * math.hypot(r, x),
+                vkr_percent=100.0 * r * sn / park.s_mva,
+                vk_percent=100.0 * math.hypot(r, x) * sn / park.s_mva,
                 pfe_kw=0.0,
                 i0_percent=0.0,
                 shift_degree=math.degrees(float(park.branch_shift_rad[k])),

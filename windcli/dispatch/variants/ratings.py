@@ -15,13 +15,23 @@ line's. With the pi model of ybus.py the two ends differ by the charging and the
 kept, and where a rating binds the optimum often has both at it (shifting Q along the cable
 evens them out).
 
-Why a variable and a bound rather than the inequality |I|^2 - I_max^2 <= 0: measured on a 2 x 4
-66 kV park with one undersized string (24 requests, tests/dispatch/test_ratings_bind.py's park),
-the inequality form ended 6 of 24 solves of our IPM at its iteration limit, and one more at a
-worse point (its slack starts at
-the bound push 1e-2 in scaled units, where the row's whole range is ~1e-4: the voltage drop of
-the rated current across the branch, I_max / |y|), and the variable form solved all 24 (8-62
-iterations): j lives on the scale of its bound 1.
+Which rows a solve carries (:func:`hold_ratings`, constraint generation): none at first, then
+those of every branch an answer overloads, until none is. A park whose ratings do not bind
+therefore solves the problem it solved before ratings (the same iterations, the same point),
+and a binding one carries the rows of its binding branches only. Measured by
+``python benchmarks/bench_ratings.py`` (48 requests to a 2 x 4 66 kV library park, every line
+and transformer rated, none binding): all rows at once left 15 not optimal (3120 IPM iterations
+in all, 1552 without rows), the generated rows none (1552); with ``--undersized-mva 2.3`` (one
+string's first section rated below its turbines' power: 14 requests binding) all rows at once
+left 10 not optimal, the generated rows none, in 62 solves (1879 iterations).
+
+Why a variable and a bound rather than the inequality |I|^2 - I_max^2 <= 0: in a one-off scan
+while this was built (24 requests to that undersized park, its lines rated, every row at once;
+the inequality form is no longer in the code), the inequality form ended 6 at the
+iteration limit and one more at a worse point (its slack starts at the bound push 1e-2 in
+scaled units, where the row's whole range is ~1e-4: the voltage drop of the rated current
+across the branch, I_max / |y|), and the variable form solved all 24 (8-62 iterations): j lives
+on the scale of its bound 1.
 
 With V_f, V_t the end voltages, delta = theta_f - theta_t and an end's current
 I = y_1 V_f e^{j theta_f} + y_2 V_t e^{j theta_t} (y_1, y_2 = y_ff, y_ft at the from end,
@@ -40,6 +50,8 @@ ratings existed, bit for bit).
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -70,9 +82,9 @@ class RatingConstraints(Extension):
     """Per rated branch and end, ``[from ends | to ends]``, the squared loading j (a variable,
     j <= 1) and its defining equality j - |I|^2 / I_max^2 = 0 (module docstring)."""
 
-    def __init__(self, base: DispatchProblem) -> None:
+    def __init__(self, base: DispatchProblem, branches: IntArray | None = None) -> None:
         park, net, adm = base.park, base.net, base.adm
-        k = rated_branches(park)
+        k = rated_branches(park) if branches is None else np.asarray(branches, dtype=np.int64)
         self.branches = k
         self.prepared = base.prepared
         self.n_base = base.n
@@ -185,31 +197,48 @@ class RatedDispatchProblem(DispatchVariant[RatingConstraints]):
     """Eqs. (1)-(9) with every rated branch's current within its rating at both ends
     (:class:`RatingConstraints`: a departure from the paper, module docstring)."""
 
-    def __init__(self, base: DispatchProblem) -> None:
-        super().__init__(base, RatingConstraints(base))
+    def __init__(self, base: DispatchProblem, branches: IntArray | None = None) -> None:
+        super().__init__(base, RatingConstraints(base, branches))
 
     @property
     def ratings(self) -> RatingConstraints:
         return self.extension
 
 
-def check_ratings(ratings: str) -> str:
-    if ratings not in RATINGS:
+@dataclass(frozen=True)
+class HeldRatings:
+    """The rated branches whose rows one solve of :func:`hold_ratings` carries (indices into
+    the park's branches); a ``ratings`` value of the solve functions besides :data:`RATINGS`."""
+
+    branches: tuple[int, ...]
+
+
+RatingsArg = str | HeldRatings
+
+
+def check_ratings(ratings: RatingsArg) -> RatingsArg:
+    if not isinstance(ratings, HeldRatings) and ratings not in RATINGS:
         raise InputError("ratings", "value", ratings, f"one of {', '.join(RATINGS)}")
     return ratings
 
 
-def enforced(park: Any, ratings: str = "enforce") -> bool:
-    """Whether a dispatch of ``park`` carries rating rows (a rated branch, not ignored)."""
-    return check_ratings(ratings) == "enforce" and rated_branches(park).size > 0
+def enforced(park: Any, ratings: RatingsArg = "enforce") -> bool:
+    """Whether a dispatch of ``park`` holds ratings (a rated branch, not ignored)."""
+    return check_ratings(ratings) != "ignore" and rated_branches(park).size > 0
 
 
-def with_ratings(problem: DispatchLike, ratings: str = "enforce") -> DispatchLike:
-    """``problem`` with the rating rows of its park's rated branches; the problem itself where
-    the park rates none or ``ratings`` is "ignore". Only the paper's problem itself takes them
-    (a variant's own extension is not stacked with them: refused, naming both)."""
+def with_ratings(problem: DispatchLike, ratings: RatingsArg = "enforce") -> DispatchLike:
+    """``problem`` with the rows of the rated branches ``ratings`` names (every rated branch
+    for "enforce", those of a :class:`HeldRatings`); the problem itself where there are none
+    (a park that rates none, "ignore", an empty set). Only the paper's problem itself takes
+    them (a variant's own extension is not stacked with them: refused, naming both)."""
     if not enforced(problem.park, ratings):
         return problem
+    branches = None
+    if isinstance(ratings, HeldRatings):
+        if not ratings.branches:
+            return problem
+        branches = np.array(ratings.branches, dtype=np.int64)
     if not isinstance(problem, DispatchProblem):
         raise InputError(
             "ratings",
@@ -219,10 +248,65 @@ def with_ratings(problem: DispatchLike, ratings: str = "enforce") -> DispatchLik
             "reserve and the machine capability do not take branch ratings yet (ratings "
             "'ignore' solves without them)",
         )
-    return RatedDispatchProblem(problem)
+    return RatedDispatchProblem(problem, branches)
 
 
-def check_solver(park: Any, solver: str, ratings: str = "enforce") -> None:
+#: a branch counts as over its rating above (1 + RATING_TOL) of it: the rows hold it to the
+#: IPM's tolerance (measured at most 1.2e-8 over, 2.7e-10 pu of current, on 48 requests to
+#: tests/dispatch/test_ratings_bind.py's park, 14 of them binding); a branch without rows is
+#: given them above this
+RATING_TOL = 1e-7
+
+
+def overloaded(park: Any, result: Any) -> IntArray:
+    """The rated branches over their rating in ``result`` (by its reported loading)."""
+    pct = result.branch_loading_pct
+    if pct is None or not result.success:
+        return np.zeros(0, dtype=np.int64)
+    with np.errstate(invalid="ignore"):
+        return np.flatnonzero(np.asarray(pct) > 100.0 * (1.0 + RATING_TOL))
+
+
+def hold_ratings(park: Any, solve: Callable[[HeldRatings], Any]) -> Any:
+    """The dispatch with every rated branch within its rating, by constraint generation: solved
+    first without rows, then with the rows of every branch an answer overloads, added until none
+    is (at most one round per rated branch; typically one or two solves). An answer of the
+    problem without some rows that holds every rating is an answer of the problem with them (a
+    local optimum of a larger feasible set that lies in the smaller one is one there too), so a
+    park whose ratings do not bind solves exactly the problem it solved before ratings, and a
+    binding one carries the rows of its binding branches only (measured on a 2 x 4 66 kV park
+    with every line and transformer rated: all rows at once ended 15 of 48 requests at the
+    iteration limit where the problem without them solved all 48; module docstring).
+
+    ``solve(held)`` is the whole dispatch (solve, checks, verdict, least losses) with the rows
+    of ``held``; the result reports every solve's iterations and times, and in
+    ``extra["ratings"]`` the branches held and the number of solves."""
+    import dataclasses
+
+    held: tuple[int, ...] = ()
+    spent = {"iterations": 0, "solve_time_s": 0.0, "build_time_s": 0.0}
+    solves = 0
+    while True:
+        result = solve(HeldRatings(held))
+        solves += 1
+        over = [int(k) for k in overloaded(park, result) if int(k) not in held]
+        if not over or solves > rated_branches(park).size:
+            break
+        for key in spent:
+            spent[key] += getattr(result, key)
+        held = tuple(sorted({*held, *over}))
+    names = [park.branch_names[k] for k in held]
+    info = {"ratings": "enforce", "rows_for": names, "solves": solves}
+    return dataclasses.replace(
+        result,
+        iterations=result.iterations + int(spent["iterations"]),
+        solve_time_s=result.solve_time_s + spent["solve_time_s"],
+        build_time_s=result.build_time_s + spent["build_time_s"],
+        extra={**result.extra, "ratings": info},
+    )
+
+
+def check_solver(park: Any, solver: str, ratings: RatingsArg = "enforce") -> None:
     """A solver that cannot take the rating rows is refused in one line for a rated park."""
     if enforced(park, ratings) and solver not in RATED_SOLVERS:
         raise InputError(
@@ -295,12 +379,16 @@ def casadi_rows(problem: RatedDispatchProblem, x: Any) -> Any:
 __all__ = [
     "RATED_SOLVERS",
     "RATINGS",
+    "RATING_TOL",
+    "HeldRatings",
     "RatedDispatchProblem",
     "RatingConstraints",
     "casadi_rows",
     "check_ratings",
     "check_solver",
     "enforced",
+    "hold_ratings",
+    "overloaded",
     "rated_branches",
     "rating_extension",
     "rating_limits",
