@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from windcli.core.errors import InputError
 from windcli.dispatch.problem import Request, Weights
 from windcli.dispatch.solve import solve_dispatch
 from windcli.dispatch.variants.ratings import RatedDispatchProblem, casadi_rows, with_ratings
@@ -122,3 +123,38 @@ def test_ipopt_on_the_same_constraints_finds_the_same_optimum() -> None:
     ours = _solve(park)
     # 1e-6 relative: both stop at 1e-10 of their own scaled KKT measures (measured 6.4e-8)
     assert ours.objective == pytest.approx(float(sol["f"]), rel=1e-6)
+
+
+def test_the_commands_show_the_rating(tmp_path: Any) -> None:
+    import json
+
+    from click.testing import CliRunner
+
+    from windcli.cli import cli
+    from windcli.network.generate import dumps_park
+
+    doc = generate_park_doc(2, 4, array_kv=66)
+    for b in doc["branch"]:
+        if b["name"] == RATED:
+            b["rating_mva"] = RATING_MVA
+    park = tmp_path / "rated.toml"
+    park.write_text(dumps_park(doc), encoding="utf-8")
+    args = ["dispatch", "--park", str(park), "--p-request", "5.28", "--q-request", "0"]
+    args += ["--case", "b", "--available", "0.66"]
+    res = CliRunner().invoke(cli, [*args, "--json", str(tmp_path / "d.json")])
+    assert res.exit_code == 0, res.output
+    assert "held at its rating: F1Z1" in res.output
+    assert "limited by rating at F1Z1" in res.output
+    data = json.loads((tmp_path / "d.json").read_text())
+    assert [lim["where"] for lim in data["ratings_binding"]] == [RATED]
+    res = CliRunner().invoke(cli, [*args, "--ratings", "ignore"])
+    assert res.exit_code == 0 and "held at its rating" not in res.output
+    assert "1 rated branch(es) over 100 %" in res.output
+    res = CliRunner().invoke(cli, [*args, "--solver", "scp"])
+    # an InputError: windcli's main turns it into one line and exit status 2
+    assert isinstance(res.exception, InputError) and "ratings: solver scp" in str(res.exception)
+    series = tmp_path / "s.csv"
+    series.write_text("time,p_request_mw,q_request_mvar,available_mw\n0,5.28,0,0.66\n")
+    sweep = ["sweep", "--park", str(park), "--series", str(series), "--out", str(tmp_path / "o")]
+    res = CliRunner().invoke(cli, sweep)
+    assert res.exit_code == 2 and "does not hold branch ratings yet" in res.output

@@ -81,3 +81,26 @@ def test_pandapower_loading_equals_ours(tmp_path: Path) -> None:
         # the same 1e-6 % (measured 1.0e-8 %)
         got = net.res_trafo.at[idx, "loading_percent"]
         assert got == pytest.approx(ours[row["name"]], abs=1e-6)
+
+
+def test_a_tapped_transformer_is_loaded_on_its_own_sides(tmp_path: Path) -> None:
+    """Off-nominal taps (the from end): each end's current in pu of its own side, as
+    pandapower's hv and lv currents over sn_mva / (sqrt(3) vn_kv)."""
+    pp = pytest.importorskip("pandapower")
+    from windcli.network.interop import park_to_pandapower
+
+    doc = generate_park_doc(2, 4, array_kv=66)
+    for b in doc["branch"]:
+        if b["name"] in ("F1Xt1", "farm-transformer"):
+            b["tap"] = 1.025
+    path = tmp_path / "tap.toml"
+    path.write_text(dumps_park(doc), encoding="utf-8")
+    r = api.dispatch(path, 4.0, 1.0, case="b", available_mw=0.66).result
+    assert r.success
+    net = park_to_pandapower(load_park(path), r.p_mw, r.q_mvar)
+    pp.runpp(net, tolerance_mva=1e-10)
+    ours = dict(zip(r.branch_names, r.branch_loading_pct, strict=True))
+    for idx, row in net.trafo.iterrows():
+        # 1e-6 % as above (measured 2e-10 % at the tapped ones)
+        got = net.res_trafo.at[idx, "loading_percent"]
+        assert got == pytest.approx(ours[row["name"]], abs=1e-6)
