@@ -12,6 +12,7 @@ import pytest
 from windcli.core.errors import InputError
 from windcli.dispatch.problem import DispatchProblem, Request, Weights
 from windcli.dispatch.variants.ratings import (
+    HeldRatings,
     RatedDispatchProblem,
     check_solver,
     with_ratings,
@@ -118,12 +119,15 @@ def test_a_park_without_ratings_is_the_problem_itself() -> None:
     assert with_ratings(rated, "ignore") is rated
 
 
-def test_a_solver_without_the_rows_is_refused() -> None:
+def test_a_solver_without_the_rows_is_refused_where_they_are_needed() -> None:
     park = _rated_park()
-    check_solver(park, "ipm")
+    held = HeldRatings((1, 3))
+    check_solver(park, "ipm", held)
     for solver in ("scp", "socp", "ipopt"):
-        with pytest.raises(InputError, match="ratings"):
-            check_solver(park, solver)
+        check_solver(park, solver)  # no rows asked yet: any solver
+        check_solver(park, solver, HeldRatings(()))
+        with pytest.raises(InputError, match=r"ratings: solver .* over the rating of F1Z1, F1Z2"):
+            check_solver(park, solver, held)
         check_solver(park, solver, "ignore")
     with pytest.raises(InputError, match="one of enforce, ignore"):
         check_solver(park, "ipm", "maybe")

@@ -152,7 +152,8 @@ def test_the_commands_show_the_rating(tmp_path: Any) -> None:
     assert "1 rated branch(es) over 100 %" in res.output
     res = CliRunner().invoke(cli, [*args, "--solver", "scp"])
     # an InputError: windcli's main turns it into one line and exit status 2
-    assert isinstance(res.exception, InputError) and "ratings: solver scp" in str(res.exception)
+    assert isinstance(res.exception, InputError)
+    assert "ratings: solver scp = 'an answer over the rating of F1Z1" in str(res.exception)
     series = tmp_path / "s.csv"
     series.write_text("time,p_request_mw,q_request_mvar,available_mw\n0,5.28,0,0.66\n")
     sweep = ["sweep", "--park", str(park), "--series", str(series), "--out", str(tmp_path / "o")]

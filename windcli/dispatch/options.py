@@ -64,8 +64,9 @@ class DispatchOptions:
         With a control mode: a voltage target counts as met within this. [pu]
     ratings : str
         "enforce" (every rated branch within its rating, windcli/dispatch/variants/ratings.py;
-        solver ipm, the box (7), with the searches, no control mode, no reserve) or "ignore"
-        (the paper's problem). Only a park with ``[[branch]] rating_mva`` is concerned.
+        solver ipm where a rating binds, the box (7), with the searches, no control mode, no
+        reserve) or "ignore" (the paper's problem). Only a park with ``[[branch]] rating_mva``
+        is concerned.
     """
 
     solver: str = "ipm"
@@ -189,8 +190,11 @@ class DispatchOptions:
 
     def check_ratings(self, park: Park, mode: Mode | None) -> None:
         """A park with branch ratings (enforced): the variants that do not take the rating rows
-        and the solvers without them are refused (``ratings`` "ignore" solves without them)."""
-        from windcli.dispatch.variants.ratings import check_solver, enforced
+        are refused (``ratings`` "ignore" solves without them); a solver without them is refused
+        where an answer needs them (windcli/dispatch/variants/ratings.py, check_solver)."""
+        from windcli.dispatch.variants.ratings import check_ratings, enforced
+
+        check_ratings(self.ratings)
 
         if not enforced(park, self.ratings):
             return
@@ -201,7 +205,6 @@ class DispatchOptions:
                 "'ignore' solves without them)",
                 source=park.source,
             )
-        check_solver(park, self.solver, self.ratings)
 
     def _check_needs(self, mode: Mode | None) -> None:
         """An option that only means something with another one is refused without it (rather

@@ -307,16 +307,23 @@ def hold_ratings(park: Any, solve: Callable[[HeldRatings], Any]) -> Any:
 
 
 def check_solver(park: Any, solver: str, ratings: RatingsArg = "enforce") -> None:
-    """A solver that cannot take the rating rows is refused in one line for a rated park."""
-    if enforced(park, ratings) and solver not in RATED_SOLVERS:
-        raise InputError(
-            "ratings",
-            f"solver {solver}",
-            f"{rated_branches(park).size} rated branches of {park.source}",
-            f"solver {' or '.join(RATED_SOLVERS)} (the only one that takes the rating rows; "
-            "scp takes bounds only, socp and ipopt write the paper's problem themselves), or "
-            "ratings 'ignore' for the paper's problem",
-        )
+    """A solver that cannot take the rating rows, asked to (:func:`hold_ratings` found an answer
+    over a rating), is refused in one line naming the branches; without rows any solver runs
+    (an answer that holds every rating needs none). A bad ``ratings`` value is refused too."""
+    check_ratings(ratings)
+    if not isinstance(ratings, HeldRatings) or not ratings.branches:
+        return
+    if solver in RATED_SOLVERS:
+        return
+    names = ", ".join(park.branch_names[k] for k in ratings.branches)
+    raise InputError(
+        "ratings",
+        f"solver {solver}",
+        f"an answer over the rating of {names} ({park.source})",
+        f"solver {' or '.join(RATED_SOLVERS)} (the only one that takes the rating rows; "
+        "scp takes bounds only, socp and ipopt write the paper's problem themselves), or "
+        "ratings 'ignore' for the paper's problem",
+    )
 
 
 def rating_extension(problem: Any) -> RatingConstraints | None:
