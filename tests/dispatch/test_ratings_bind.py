@@ -159,3 +159,18 @@ def test_the_commands_show_the_rating(tmp_path: Any) -> None:
     sweep = ["sweep", "--park", str(park), "--series", str(series), "--out", str(tmp_path / "o")]
     res = CliRunner().invoke(cli, sweep)
     assert res.exit_code == 2 and "does not hold branch ratings yet" in res.output
+
+
+def test_a_rating_explains_a_q_excess() -> None:
+    """Absorbing 2 MVAr at 4.4 MW (0.55 MW available each): string 1's 2.2 MW and its share of
+    the Q exceed F1Z1's 2.3 MVA, so the park absorbs less than asked (Q over) and delivers less
+    P (P short), both limited by the rating."""
+    park = _park()
+    avail = resolve_availability(park, available_mw=[0.55] * park.n_turbine)
+    r = solve_dispatch(park, Request(4.4, -2.0), Weights.case("b"), avail)
+    assert r.success
+    assert r.verdict.q.outcome == "over"  # measured 0.3473 MVAr above the request
+    assert [lim.where for lim in r.verdict.q.limits if lim.kind == "rating"] == [RATED]
+    assert [lim.where for lim in r.verdict.p.limits if lim.kind == "rating"] == [RATED]
+    assert r.extra["ratings"]["rows_for"] == [RATED]  # one string's rows, after one solve
+    assert r.extra["ratings"]["solves"] == 2
