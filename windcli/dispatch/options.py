@@ -195,7 +195,6 @@ class DispatchOptions:
         from windcli.dispatch.variants.ratings import check_ratings, enforced
 
         check_ratings(self.ratings)
-
         if not enforced(park, self.ratings):
             return
         if mode is not None or self.q_capability == "machine" or self.reserve_mw > 0:
