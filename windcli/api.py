@@ -366,6 +366,7 @@ def dispatch(
     droop_q_ref_mvar: float | None = None,
     mode_hold: str = "hard",
     met_tol_v_pu: float = MET_TOL_V_PU,
+    ratings: str = "enforce",
 ) -> Dispatch:
     """The optimal set-points for one request, eqs. (1)-(9): what ``windcli dispatch`` computes.
 
@@ -399,6 +400,10 @@ def dispatch(
         The wakes, extras, variants and control modes of
         :class:`~windcli.dispatch.options.DispatchOptions`; the options that do not go together
         raise :class:`~windcli.core.errors.ParameterError` naming them.
+    ratings : {"enforce", "ignore"}
+        A park with branch ratings: keep every rated branch within its rating (rows of the NLP,
+        windcli/dispatch/variants/ratings.py; solver ipm) or solve the paper's problem without
+        them (the loading is reported either way).
     """
     from windcli.dispatch.options import DispatchOptions
     from windcli.dispatch.solvers import SolveOptions
@@ -427,6 +432,7 @@ def dispatch(
         droop_q_ref_mvar=droop_q_ref_mvar,
         mode_hold=mode_hold,
         met_tol_v_pu=met_tol_v_pu,
+        ratings=ratings,
     )
     avail, wind = _availability(p, wind_ms, available_mw)
     opts.check_availability(wind, available_mw)
@@ -439,6 +445,7 @@ def dispatch(
     opts.check_park(p)
     mode = opts.control_mode(p)
     opts.check_variant(mode, q_request_given=q_request_mvar is not None)
+    opts.check_ratings(p, mode)
     d = _run_variant(
         p,
         request,
@@ -452,6 +459,7 @@ def dispatch(
         met_tol_mw=s.met_tol_mw,
         met_tol_mvar=s.met_tol_mvar,
         objective=objective,
+        ratings=ratings,
     )
     return dataclasses.replace(d, tolerance=met)
 
@@ -790,6 +798,7 @@ _STEP_OPTIONS = (
     "droop_q_ref_mvar",
     "mode_hold",
     "met_tol_v_pu",
+    "ratings",
 )
 
 
@@ -827,6 +836,7 @@ def _sweep_inputs(
     droop_q_ref_mvar: float | None,
     mode_hold: str,
     met_tol_v_pu: float,
+    ratings: str,
 ) -> tuple[Park, Any, Weights, Any]:
     """One park's sweep inputs: the park, its series (read and checked), the weights and the
     settings of every step (the park's own grid-code tolerances)."""
@@ -844,7 +854,10 @@ def _sweep_inputs(
         warm_start,
         batch,
     )
-    s = dataclasses.replace(s, objective=_objective(objective))
+    from windcli.dispatch.variants.ratings import check_ratings
+
+    check_ratings(ratings)
+    s = dataclasses.replace(s, objective=_objective(objective), ratings=ratings)
     variant = _variant_options(
         s.solver,
         dict(
@@ -862,6 +875,7 @@ def _sweep_inputs(
             droop_q_ref_mvar=droop_q_ref_mvar,
             mode_hold=mode_hold,
             met_tol_v_pu=met_tol_v_pu,
+            ratings=ratings,
         ),
     )
     if variant is not None:  # the rules of dispatch, before the series is read
@@ -869,6 +883,7 @@ def _sweep_inputs(
 
         mode = variant.control_mode(p)
         variant.check_variant(mode, q_request_given=False)
+        variant.check_ratings(p, mode)
         check_mode_applies(p, mode, s.solver)  # as dispatch: a mode with scp is refused at once
     data = _series_of(series, p)
     if variant is not None:
@@ -912,6 +927,7 @@ def sweep(
     droop_q_ref_mvar: float | None = None,
     mode_hold: str = "hard",
     met_tol_v_pu: float = MET_TOL_V_PU,
+    ratings: str = "enforce",
     on_start: Callable[[int, int], None] | None = None,
     on_chunk: Callable[[int, int], None] | None = None,
     on_step: Callable[[int], None] | None = None,
@@ -951,6 +967,9 @@ def sweep(
         ``wind_direction_deg`` needs the series' one ``wind_ms`` column (each step's free
         stream); with a control mode the series' ``q_request_mvar`` is not used (the mode's
         target replaces it).
+    ratings : {"enforce", "ignore"}
+        As :func:`dispatch`: a park's branch ratings are held at every step ("enforce"), or
+        not ("ignore": the paper's problem, the loadings still reported).
     on_start, on_chunk, on_step : callables, optional
         Progress: (total steps, steps already done), (steps in the chunk, steps done), (step).
     """

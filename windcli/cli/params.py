@@ -20,6 +20,7 @@ from windcli.core.errors import InputError, ParameterError
 #: windcli.api's parameters (dispatch, sweep) -> command-line flag, the same in every command
 PARAMETER_FLAGS = {
     "park": "--park",
+    "ratings": "--ratings",
     "series": "--series",
     "case": "--case",
     "weights": "--weights",

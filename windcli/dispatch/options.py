@@ -62,6 +62,11 @@ class DispatchOptions:
         With a control mode: "hard" (the target as an equality) or "soft" (a penalty only).
     met_tol_v_pu : float
         With a control mode: a voltage target counts as met within this. [pu]
+    ratings : str
+        "enforce" (every rated branch within its rating, windcli/dispatch/variants/ratings.py;
+        solver ipm where a rating binds, the box (7), with the searches, no control mode, no
+        reserve) or "ignore" (the paper's problem). Only a park with ``[[branch]] rating_mva``
+        is concerned.
     """
 
     solver: str = "ipm"
@@ -81,6 +86,7 @@ class DispatchOptions:
     droop_q_ref_mvar: float | None = None
     mode_hold: str = "hard"
     met_tol_v_pu: float = MET_TOL_V_PU
+    ratings: str = "enforce"
 
     def check_availability(self, wind_ms: Sequence[float] | None, available_mw: object) -> None:
         """The options that need the wind (``wind_ms``, as given) rather than the available
@@ -180,6 +186,23 @@ class DispatchOptions:
         if self.reserve_mw > 0 and (self.solver != "ipm" or self.deload_search or self.allow_stop):
             raise ParameterError(
                 "{reserve_mw} goes with {solver} ipm alone (no {deload_search}, {allow_stop})"
+            )
+
+    def check_ratings(self, park: Park, mode: Mode | None) -> None:
+        """A park with branch ratings (enforced): the variants that do not take the rating rows
+        are refused (``ratings`` "ignore" solves without them); a solver without them is refused
+        where an answer needs them (windcli/dispatch/variants/ratings.py, check_solver)."""
+        from windcli.dispatch.variants.ratings import check_ratings, enforced
+
+        check_ratings(self.ratings)
+        if not enforced(park, self.ratings):
+            return
+        if mode is not None or self.q_capability == "machine" or self.reserve_mw > 0:
+            raise ParameterError(
+                "{source} rates its branches: a control mode ({pf}, {v_set_pu}, {droop}), "
+                "{q_capability} machine and {reserve_mw} do not take the ratings yet (ratings "
+                "'ignore' solves without them)",
+                source=park.source,
             )
 
     def _check_needs(self, mode: Mode | None) -> None:

@@ -78,6 +78,9 @@ class SweepSettings:
     objective: str = "least-loss"
     #: the variants, control mode and wind direction of every step (None: the paper's dispatch)
     variant: DispatchOptions | None = None
+    #: the park's branch ratings held at every step ("enforce", as windcli dispatch) or not
+    #: ("ignore"): windcli/dispatch/variants/ratings.py
+    ratings: str = "enforce"
 
 
 @dataclass(frozen=True)
@@ -260,6 +263,9 @@ class StepSolver:
         self.mode = None if variant is None else variant.control_mode(park)
         self.wind_direction_deg = None if variant is None else variant.wind_direction_deg
         self._wakes: dict[float, Availability] = {}
+        from windcli.dispatch.variants.ratings import enforced
+
+        self.rated = enforced(park, settings.ratings)
 
     def availabilities(self, kind: str, values: FloatArray) -> list[Availability]:
         """Po, Pmin and the Q limits of every step of a chunk (``values``: one row per step).
@@ -322,6 +328,7 @@ class StepSolver:
             met_tol_mw=s.met_tol_mw,
             met_tol_mvar=s.met_tol_mvar,
             objective=s.objective,
+            ratings=s.ratings,
         )
         return Step(v.result, False, None)
 
@@ -419,7 +426,7 @@ class StepSolver:
             result = results[k]
             alone = outcomes[k] is not None and outcomes[k].extra.get("solved_alone", False)
             try:
-                if result is not None and (result.success or alone):
+                if result is not None and (result.success or alone) and not self._over(result):
                     step = Step(result, False, outcomes[k])
                     if self._needs_variant(step):  # below the deloaded range, or not met
                         step = self.solve_variant(requests[k], availabilities[k])
@@ -470,7 +477,32 @@ class StepSolver:
         outcome = self.backend.solve(problem, self.options)
         if spent:
             outcome = replace(outcome, iterations=outcome.iterations + spent)
-        return Step(self._judge(problem, outcome, build), False, outcome)
+        step = Step(self._judge(problem, outcome, build), False, outcome)
+        return self._held(problem, build) if self._over(step.result) else step
+
+    def _over(self, result: DispatchResult) -> bool:
+        """Whether ``result`` is over a rating the sweep holds (then solved with the rows)."""
+        if not self.rated:
+            return False
+        from windcli.dispatch.variants.ratings import overloaded
+
+        return bool(overloaded(self.park, result).size)
+
+    def _held(self, problem: Any, build_s: float) -> Step:
+        """The step with its ratings held as :func:`~windcli.dispatch.solve.solve_dispatch`
+        holds them (:func:`~windcli.dispatch.variants.ratings.hold_ratings`: the problem
+        without rows first, then with those of every branch an answer overloads), cold: the row
+        is the single dispatch's. Only steps whose answer without rows is over a rating get
+        here; the others (every step of a park whose ratings do not bind) keep the batch, whose
+        answer is then also the answer with the rows (an optimum of the larger set that lies
+        in the smaller one)."""
+        from windcli.dispatch.variants.ratings import hold_ratings, with_ratings
+
+        def solve(held: Any) -> DispatchResult:
+            rated = with_ratings(problem, held)
+            return self._judge(rated, self.backend.solve(rated, self.options), build_s)
+
+        return Step(hold_ratings(self.park, solve), False, None)
 
     def _judge(self, problem: Any, outcome: Any, build_s: float) -> DispatchResult:
         """The verified result of ``outcome`` (solve -> verify -> judge, dispatch.solve), with

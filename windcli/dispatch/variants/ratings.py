@@ -1,0 +1,403 @@
+"""Thermal ratings in the dispatch: every rated branch's current within its rating at both ends.
+
+A departure from the paper (which rates no branch; docs/paper-deviations.md): for every branch k
+with ``[[branch]] rating_mva`` and each of its two ends, the squared loading j as a variable of
+the NLP with its defining equality and the bound j <= 1::
+
+    j_k - |I_k|^2 / I_max,k^2 = 0,   j_k <= 1,   I_max,k = rating_mva,k / s_base     [pu]
+
+i.e. |I_from,k| <= I_max,k and |I_to,k| <= I_max,k: a *current* limit (pandapower's
+``max_i_ka``, IEC 60287's ampacity), not an MVA limit: the rating is sqrt(3) V_n I_max
+(docs/park-format.md), so at 1 pu voltage the two agree and at 0.95 pu the current limit allows
+5 % less MVA. Each end's current is in pu of its own side's base current (the Y-bus is per unit
+on each bus's base voltage, windcli/network/ybus.py), so a transformer's rating is treated as a
+line's. With the pi model of ybus.py the two ends differ by the charging and the tap; both are
+kept, and where a rating binds the optimum often has both at it (shifting Q along the cable
+evens them out).
+
+Which rows a solve carries (:func:`hold_ratings`, constraint generation): none at first, then
+those of every branch an answer overloads, until none is. A park whose ratings do not bind
+therefore solves the problem it solved before ratings (the same iterations, the same point),
+and a binding one carries the rows of its binding branches only. Measured by
+``python benchmarks/bench_ratings.py`` (48 requests to a 2 x 4 66 kV library park, every line
+and transformer rated, none binding): all rows at once left 15 not optimal (3120 IPM iterations
+in all, 1552 without rows), the generated rows none (1552); with ``--undersized-mva 2.3`` (one
+string's first section rated below its turbines' power: 14 requests binding) all rows at once
+left 10 not optimal, the generated rows none, in 62 solves (1879 iterations).
+
+Why a variable and a bound rather than the inequality |I|^2 - I_max^2 <= 0: in a one-off scan
+while this was built (24 requests to that undersized park, its lines rated, every row at once;
+the inequality form is no longer in the code), the inequality form ended 6 at the
+iteration limit and one more at a worse point (its slack starts at the bound push 1e-2 in
+scaled units, where the row's whole range is ~1e-4: the voltage drop of the rated current
+across the branch, I_max / |y|), and the variable form solved all 24 (8-62 iterations): j lives
+on the scale of its bound 1.
+
+With V_f, V_t the end voltages, delta = theta_f - theta_t and an end's current
+I = y_1 V_f e^{j theta_f} + y_2 V_t e^{j theta_t} (y_1, y_2 = y_ff, y_ft at the from end,
+y_tf, y_tt at the to end)::
+
+    |I|^2 = A V_f^2 + B V_t^2 + 2 V_f V_t u(delta),  u = c cos delta - s sin delta
+    A = |y_1|^2, B = |y_2|^2, c + j s = y_1 conj(y_2)
+
+whose first and second derivatives in (theta_f, theta_t, V_f, V_t) are written out in
+:meth:`RatingConstraints._derivatives` (exact; tests/dispatch/test_rating_rows.py checks them
+against finite differences). The rows are vectorised over the rated branches; a slack bus's
+voltage is fixed and its columns are left out of the pattern. A park without ratings gets no
+rows (:func:`with_ratings` returns the problem itself, so it is the problem built before
+ratings existed, bit for bit).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from windcli.core.errors import InputError
+from windcli.core.types import FloatArray, IntArray
+from windcli.dispatch.problem import DispatchProblem
+from windcli.dispatch.variants.variant import DispatchLike, DispatchVariant
+from windcli.optimize.compose import Extension
+
+#: what the dispatch does with the park's branch ratings: keep every rated branch within its
+#: rating (the default), or solve the paper's problem without them (the loading still reported)
+RATINGS = ("enforce", "ignore")
+#: the registered solvers that take the rating rows (the others write the paper's problem
+#: themselves, or take bounds only: refused with a line naming ``ratings``)
+RATED_SOLVERS = ("ipm",)
+
+
+def rated_branches(park: Any) -> IntArray:
+    """Indices of the park's branches with a rating (empty where none is given)."""
+    rating = park.branch_rating_mva
+    if rating is None:
+        return np.zeros(0, dtype=np.int64)
+    return np.flatnonzero(np.isfinite(rating))
+
+
+class RatingConstraints(Extension):
+    """Per rated branch and end, ``[from ends | to ends]``, the squared loading j (a variable,
+    j <= 1) and its defining equality j - |I|^2 / I_max^2 = 0 (module docstring)."""
+
+    def __init__(self, base: DispatchProblem, branches: IntArray | None = None) -> None:
+        park, net, adm = base.park, base.net, base.adm
+        k = rated_branches(park) if branches is None else np.asarray(branches, dtype=np.int64)
+        self.branches = k
+        self.prepared = base.prepared
+        self.n_base = base.n
+        self.i_max_pu = np.asarray(park.branch_rating_mva, dtype=float)[k] / park.s_mva
+        m = 2 * k.size
+        self.n_var = self.m_eq = m
+        y1 = np.concatenate([adm.y_ff[k], adm.y_tf[k]])
+        y2 = np.concatenate([adm.y_ft[k], adm.y_tt[k]])
+        w = y1 * np.conj(y2)
+        self._a, self._b = np.abs(y1) ** 2, np.abs(y2) ** 2
+        self._c, self._s = w.real, w.imag
+        self._imax2 = np.concatenate([self.i_max_pu, self.i_max_pu]) ** 2
+        # the network the equations see (a Thevenin source bus is appended after the park's)
+        self._f = np.concatenate([net.branch_from[k], net.branch_from[k]])
+        self._t = np.concatenate([net.branch_to[k], net.branch_to[k]])
+        lay = base.layout
+        col_th = np.full(net.n_bus, -1)
+        col_vm = np.full(net.n_bus, -1)
+        col_th[base.free] = np.arange(lay.va.start, lay.va.stop)
+        col_vm[base.free] = np.arange(lay.vm.start, lay.vm.stop)
+        # columns (theta_f, theta_t, V_f, V_t) of each row; -1 at the slack (fixed, left out)
+        cols = np.stack([col_th[self._f], col_th[self._t], col_vm[self._f], col_vm[self._t]], 1)
+        self._jkeep = (cols >= 0).ravel()
+        rows = np.arange(m)
+        # d/dx of -|I|^2 / I_max^2, then d/dj = 1
+        self._jr = np.concatenate([np.repeat(rows, 4)[self._jkeep], rows])
+        self._jc = np.concatenate([cols.ravel()[self._jkeep], base.n + rows])
+        hkeep = (cols[:, :, None] >= 0) & (cols[:, None, :] >= 0)
+        self._hkeep = hkeep.ravel()
+        self._hr = np.broadcast_to(cols[:, :, None], (m, 4, 4)).ravel()[self._hkeep]
+        self._hc = np.broadcast_to(cols[:, None, :], (m, 4, 4)).ravel()[self._hkeep]
+
+    def var_bounds(self) -> tuple[FloatArray, FloatArray]:
+        """j <= 1 (|I| <= I_max); no lower bound (j >= 0 holds by itself)."""
+        return np.full(self.n_var, -np.inf), np.ones(self.n_var)
+
+    def var_start(self, x_base: FloatArray) -> FloatArray:
+        """j at the base's point (its equalities met)."""
+        return self.current_sq_pu(x_base) / self._imax2
+
+    def loading_sq(self, x: FloatArray) -> FloatArray:
+        """|I|^2 / I_max^2 of each row's end at the voltages of ``x`` [-]."""
+        return self.current_sq_pu(x) / self._imax2
+
+    def _state(self, x: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """V_f, V_t, u, u' = du/d delta of each row at x."""
+        vm, va = self.prepared.polar(x)
+        d = va[self._f] - va[self._t]
+        cos, sin = np.cos(d), np.sin(d)
+        u = self._c * cos - self._s * sin
+        du = -self._c * sin - self._s * cos
+        return vm[self._f], vm[self._t], u, du
+
+    def current_sq_pu(self, x: FloatArray) -> FloatArray:
+        """|I|^2 at each row's end [pu^2]."""
+        vf, vt, u, _ = self._state(x)
+        return self._a * vf**2 + self._b * vt**2 + 2.0 * vf * vt * u
+
+    def eq_values(self, x: FloatArray) -> FloatArray:
+        return x[self.n_base :] - self.current_sq_pu(x) / self._imax2
+
+    def eq_pattern(self) -> tuple[IntArray, IntArray]:
+        return self._jr, self._jc
+
+    def _derivatives(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """(m, 4) gradients and (m, 4, 4) Hessians of |I|^2 in (theta_f, theta_t, V_f, V_t)."""
+        vf, vt, u, du = self._state(x)
+        vv = 2.0 * vf * vt
+        grad = np.stack(
+            [
+                vv * du,
+                -vv * du,
+                2.0 * self._a * vf + 2.0 * vt * u,
+                2.0 * self._b * vt + 2.0 * vf * u,
+            ],
+            axis=1,
+        )
+        m = vf.size
+        hess = np.empty((m, 4, 4))
+        # d2/d delta2 of u is -u; theta_f and theta_t enter through delta = theta_f - theta_t
+        hess[:, 0, 0] = hess[:, 1, 1] = -vv * u
+        hess[:, 0, 1] = hess[:, 1, 0] = vv * u
+        hess[:, 0, 2] = hess[:, 2, 0] = 2.0 * vt * du
+        hess[:, 0, 3] = hess[:, 3, 0] = 2.0 * vf * du
+        hess[:, 1, 2] = hess[:, 2, 1] = -2.0 * vt * du
+        hess[:, 1, 3] = hess[:, 3, 1] = -2.0 * vf * du
+        hess[:, 2, 2] = 2.0 * self._a
+        hess[:, 3, 3] = 2.0 * self._b
+        hess[:, 2, 3] = hess[:, 3, 2] = 2.0 * u
+        return grad, hess
+
+    def eq_jacobian_values(self, x: FloatArray) -> FloatArray:
+        grad = self._derivatives(x)[0] / self._imax2[:, None]
+        return np.concatenate([-grad.ravel()[self._jkeep], np.ones(self.n_var)])
+
+    def hessian_pattern(self) -> tuple[IntArray, IntArray]:
+        return self._hr, self._hc
+
+    def hessian_values(
+        self, x: FloatArray, obj_factor: float, lam_eq: FloatArray, lam_ineq: FloatArray
+    ) -> FloatArray:
+        """sum_r lam_r Hess c_r (``lam_eq``: the rows' multipliers) on :meth:`hessian_pattern`;
+        j enters linearly."""
+        hess = self._derivatives(x)[1]
+        w = -np.asarray(lam_eq, dtype=float) / self._imax2
+        return (w[:, None, None] * hess).ravel()[self._hkeep]
+
+
+class RatedDispatchProblem(DispatchVariant[RatingConstraints]):
+    """Eqs. (1)-(9) with every rated branch's current within its rating at both ends
+    (:class:`RatingConstraints`: a departure from the paper, module docstring)."""
+
+    def __init__(self, base: DispatchProblem, branches: IntArray | None = None) -> None:
+        super().__init__(base, RatingConstraints(base, branches))
+
+    @property
+    def ratings(self) -> RatingConstraints:
+        return self.extension
+
+
+@dataclass(frozen=True)
+class HeldRatings:
+    """The rated branches whose rows one solve of :func:`hold_ratings` carries (indices into
+    the park's branches); a ``ratings`` value of the solve functions besides :data:`RATINGS`."""
+
+    branches: tuple[int, ...]
+
+
+RatingsArg = str | HeldRatings
+
+
+def check_ratings(ratings: RatingsArg) -> RatingsArg:
+    if not isinstance(ratings, HeldRatings) and ratings not in RATINGS:
+        raise InputError("ratings", "value", ratings, f"one of {', '.join(RATINGS)}")
+    return ratings
+
+
+def enforced(park: Any, ratings: RatingsArg = "enforce") -> bool:
+    """Whether a dispatch of ``park`` holds ratings (a rated branch, not ignored)."""
+    return check_ratings(ratings) != "ignore" and rated_branches(park).size > 0
+
+
+def with_ratings(problem: DispatchLike, ratings: RatingsArg = "enforce") -> DispatchLike:
+    """``problem`` with the rows of the rated branches ``ratings`` names (every rated branch
+    for "enforce", those of a :class:`HeldRatings`); the problem itself where there are none
+    (a park that rates none, "ignore", an empty set). Only the paper's problem itself takes
+    them (a variant's own extension is not stacked with them: refused, naming both)."""
+    if not enforced(problem.park, ratings):
+        return problem
+    branches = None
+    if isinstance(ratings, HeldRatings):
+        if not ratings.branches:
+            return problem
+        branches = np.array(ratings.branches, dtype=np.int64)
+    if not isinstance(problem, DispatchProblem):
+        raise InputError(
+            "ratings",
+            "with",
+            type(problem).__name__,
+            "the dispatch (1)-(9) or its deload search and start/stop: a control mode, a "
+            "reserve and the machine capability do not take branch ratings yet (ratings "
+            "'ignore' solves without them)",
+        )
+    return RatedDispatchProblem(problem, branches)
+
+
+#: a branch counts as over its rating above (1 + RATING_TOL) of it: the rows hold it to the
+#: IPM's tolerance (measured at most 1.2e-8 over, 2.7e-10 pu of current, on 48 requests to
+#: tests/dispatch/test_ratings_bind.py's park, 14 of them binding); a branch without rows is
+#: given them above this
+RATING_TOL = 1e-7
+
+
+def overloaded(park: Any, result: Any) -> IntArray:
+    """The rated branches over their rating in ``result`` (by its reported loading)."""
+    pct = result.branch_loading_pct
+    if pct is None or not result.success:
+        return np.zeros(0, dtype=np.int64)
+    with np.errstate(invalid="ignore"):
+        return np.flatnonzero(np.asarray(pct) > 100.0 * (1.0 + RATING_TOL))
+
+
+def hold_ratings(park: Any, solve: Callable[[HeldRatings], Any]) -> Any:
+    """The dispatch with every rated branch within its rating, by constraint generation: solved
+    first without rows, then with the rows of every branch an answer overloads, added until none
+    is (at most one round per rated branch; typically one or two solves). An answer of the
+    problem without some rows that holds every rating is an answer of the problem with them (a
+    local optimum of a larger feasible set that lies in the smaller one is one there too), so a
+    park whose ratings do not bind solves exactly the problem it solved before ratings, and a
+    binding one carries the rows of its binding branches only (measured on a 2 x 4 66 kV park
+    with every line and transformer rated: all rows at once ended 15 of 48 requests at the
+    iteration limit where the problem without them solved all 48; module docstring).
+
+    ``solve(held)`` is the whole dispatch (solve, checks, verdict, least losses) with the rows
+    of ``held``; the result reports every solve's iterations and times, and in
+    ``extra["ratings"]`` the branches held and the number of solves."""
+    import dataclasses
+
+    held: tuple[int, ...] = ()
+    spent = {"iterations": 0, "solve_time_s": 0.0, "build_time_s": 0.0}
+    solves = 0
+    while True:
+        result = solve(HeldRatings(held))
+        solves += 1
+        over = [int(k) for k in overloaded(park, result) if int(k) not in held]
+        if not over or solves > rated_branches(park).size:
+            break
+        for key in spent:
+            spent[key] += getattr(result, key)
+        held = tuple(sorted({*held, *over}))
+    names = [park.branch_names[k] for k in held]
+    info = {"ratings": "enforce", "rows_for": names, "solves": solves}
+    return dataclasses.replace(
+        result,
+        iterations=result.iterations + int(spent["iterations"]),
+        solve_time_s=result.solve_time_s + spent["solve_time_s"],
+        build_time_s=result.build_time_s + spent["build_time_s"],
+        extra={**result.extra, "ratings": info},
+    )
+
+
+def check_solver(park: Any, solver: str, ratings: RatingsArg = "enforce") -> None:
+    """A solver that cannot take the rating rows, asked to (:func:`hold_ratings` found an answer
+    over a rating), is refused in one line naming the branches; without rows any solver runs
+    (an answer that holds every rating needs none). A bad ``ratings`` value is refused too."""
+    check_ratings(ratings)
+    if not isinstance(ratings, HeldRatings) or not ratings.branches:
+        return
+    if solver in RATED_SOLVERS:
+        return
+    names = ", ".join(park.branch_names[k] for k in ratings.branches)
+    raise InputError(
+        "ratings",
+        f"solver {solver}",
+        f"an answer over the rating of {names} ({park.source})",
+        f"solver {' or '.join(RATED_SOLVERS)} (the only one that takes the rating rows; "
+        "scp takes bounds only, socp and ipopt write the paper's problem themselves), or "
+        "ratings 'ignore' for the paper's problem",
+    )
+
+
+def rating_extension(problem: Any) -> RatingConstraints | None:
+    """The rating extension of ``problem`` (None: no rating rows)."""
+    ext = getattr(problem, "extension", None)
+    return ext if isinstance(ext, RatingConstraints) and ext.n_var else None
+
+
+def rating_limits(problem: Any, x: FloatArray, z_upper: FloatArray, floor: float) -> list[Any]:
+    """The binding ratings at ``x`` as the verdict's limits: ``rating`` at the branch (its
+    name), the bound its rating [MVA], the marginal the decrease of eq. (1) [pu^2] per pu of
+    relaxing I_max: (2 / I_max) (z_from + z_to), z the multipliers of j <= 1 (j = |I|^2 /
+    I_max^2, so relaxing I_max by d relaxes the bound by 2 d / I_max). An end counts where its
+    multiplier is above ``floor`` (the verdict's degenerate floor) and its current within
+    ACTIVE_TOL [MVA at 1 pu] of the rating."""
+    from windcli.dispatch.verdict import ACTIVE_TOL, Limit
+
+    ext = rating_extension(problem)
+    if ext is None or x is None or np.size(z_upper) < ext.n_base + ext.n_var:
+        return []
+    nr = ext.branches.size
+    z = np.asarray(z_upper, dtype=float)[ext.n_base : ext.n_base + ext.n_var].reshape(2, nr)
+    i_pu = np.sqrt(np.maximum(ext.current_sq_pu(x), 0.0)).reshape(2, nr)
+    s = problem.park.s_mva
+    act = (z > floor) & ((ext.i_max_pu - i_pu) * s <= ACTIVE_TOL)
+    hit = np.flatnonzero(act.any(axis=0))
+    marginal = 2.0 / ext.i_max_pu * np.where(act, z, 0.0).sum(axis=0)
+    names = problem.park.branch_names
+    return [
+        Limit("rating", names[ext.branches[j]], float(ext.i_max_pu[j] * s), float(marginal[j]))
+        for j in hit.tolist()
+    ]
+
+
+def casadi_rows(problem: RatedDispatchProblem, x: Any) -> Any:
+    """The ratings as CasADi inequalities h(x) = |I|^2 - I_max^2 <= 0 of the base's variables
+    ``x`` (a symbol), from CasADi's own arithmetic and differentiation, in the order of
+    :class:`RatingConstraints`' rows: the reference solve of tests/dispatch/test_ratings_bind.py,
+    and what the ipopt back-end needs to take them."""
+    import casadi as cs
+
+    ext = problem.ratings
+    lay = problem.layout
+    free = {int(b): i for i, b in enumerate(problem.free)}
+    vm_fix, va_fix = problem.base.prepared.polar(np.zeros(lay.n))  # the slack's fixed V, angle
+
+    def end(b: int) -> tuple[Any, Any]:
+        if b in free:
+            return x[lay.vm.start + free[b]], x[lay.va.start + free[b]]
+        return float(vm_fix[b]), float(va_fix[b])
+
+    rows = []
+    for r in range(ext.n_var):  # symbolic set-up, once per solve (not an evaluation)
+        (vf, tf), (vt, tt) = end(int(ext._f[r])), end(int(ext._t[r]))
+        u = ext._c[r] * cs.cos(tf - tt) - ext._s[r] * cs.sin(tf - tt)
+        rows.append(ext._a[r] * vf**2 + ext._b[r] * vt**2 + 2 * vf * vt * u - ext._imax2[r])
+    return cs.vertcat(*rows)
+
+
+__all__ = [
+    "RATED_SOLVERS",
+    "RATINGS",
+    "RATING_TOL",
+    "HeldRatings",
+    "RatedDispatchProblem",
+    "RatingConstraints",
+    "casadi_rows",
+    "check_ratings",
+    "check_solver",
+    "enforced",
+    "hold_ratings",
+    "overloaded",
+    "rated_branches",
+    "rating_extension",
+    "rating_limits",
+    "with_ratings",
+]
