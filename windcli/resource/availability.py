@@ -7,9 +7,14 @@ power (10)-(16), capped at the rated power above rated wind, 0 where the turbine
 0.5685 MW (sec. III-A; docs/turbine.md). Pmin = k_del Po with k_del = 1 - deload_pct/100,
 eqs. (18)-(19).
 
-A stopped turbine (wind outside cut-in / cut-out, or an available power of 0) injects neither P
-nor Q: its limits (6)-(7) are 0..0. The paper has no stopped turbines; a DFIG at standstill has no
-rotor current to control, so its reactive capability (7) is taken as zero (docs/crosscheck.md).
+A stopped turbine (wind outside cut-in / cut-out, or an available power of 0) injects no P: its
+limits (6) are 0..0. Its Q limits (7) are its model's reactive capability at standstill
+(``[converter]`` of the model file, docs/turbine.md "Reactive power at standstill"): where the
+grid-side converter may run as a STATCOM, |Q| up to its rating S within the park's eq. (7) limits,
+[max(Qmin, -S), min(Qmax, S)], with P held at 0 (the converter's own consumption, about 1 % of
+|Q|, is neglected: a departure said in docs/dispatch-problem.md); otherwise 0..0, as before. The
+paper has no stopped turbines; a DFIG at standstill has no rotor current to control, so without
+the STATCOM mode its reactive capability (7) is taken as zero (docs/crosscheck.md).
 An available power above the turbine's rated power (its model's ``rated_power_mw``) is bad input.
 """
 
@@ -36,7 +41,9 @@ class Availability:
     """Po, Pmin and the Q limits per turbine [MW, MVAr], the stopped mask, and their source.
 
     The fields are kept consistent on construction (also through ``dataclasses.replace``): a
-    turbine with Po = 0 is stopped, and a stopped turbine has Po = Pmin = 0 and Q limits 0..0.
+    turbine with Po = 0 is stopped, and a stopped turbine has Po = Pmin = 0 and the Q limits of
+    its converter at standstill (``standstill_q_min_mvar`` .. ``standstill_q_max_mvar``; 0..0
+    where those are None or the model gives no STATCOM mode).
     """
 
     p_max_mw: FloatArray
@@ -49,15 +56,25 @@ class Availability:
     stopped: npt.NDArray[np.bool_]
     #: per turbine: wind speed [m/s] when Po came from --wind (else None)
     wind_ms: FloatArray | None = None
+    #: per turbine: the Q limits (7) where stopped [MVAr]: the converter's STATCOM range within
+    #: the park's limits (:func:`standstill_q_mvar`); None: 0..0
+    standstill_q_min_mvar: FloatArray | None = None
+    standstill_q_max_mvar: FloatArray | None = None
 
     def __post_init__(self) -> None:
         p_max = np.asarray(self.p_max_mw, dtype=float)
         stopped = np.asarray(self.stopped, dtype=bool) | (p_max <= 0.0)
         object.__setattr__(self, "stopped", stopped)
         object.__setattr__(self, "p_max_mw", np.where(stopped, 0.0, p_max))
-        for name in ("p_min_mw", "q_min_mvar", "q_max_mvar"):
+        standstill = {
+            "p_min_mw": None,
+            "q_min_mvar": self.standstill_q_min_mvar,
+            "q_max_mvar": self.standstill_q_max_mvar,
+        }
+        for name, at_rest in standstill.items():
             arr = np.asarray(getattr(self, name), dtype=float)
-            object.__setattr__(self, name, np.where(stopped, 0.0, arr))
+            rest = 0.0 if at_rest is None else np.asarray(at_rest, dtype=float)
+            object.__setattr__(self, name, np.where(stopped, rest, arr))
 
     @property
     def running(self) -> npt.NDArray[np.bool_]:
@@ -73,10 +90,11 @@ class Availability:
         stopped: npt.NDArray[np.bool_] | None = None,
         wind_ms: FloatArray | None = None,
     ) -> Availability:
-        """Pmin from the park's deload (eqs. (18)-(19)) and the park's Q limits, 0 where
-        stopped."""
+        """Pmin from the park's deload (eqs. (18)-(19)) and the park's Q limits; where stopped,
+        P = 0 and Q within the converter's range at standstill (:func:`standstill_q_mvar`)."""
         p_max = np.asarray(p_max_mw, dtype=float)
         base = park.s_mva
+        q_rest = standstill_q_mvar(park)
         return cls(
             p_max_mw=p_max,
             p_min_mw=(1.0 - park.turbine_deload_pct / 100.0) * p_max,  # eqs. (18)-(19)
@@ -85,7 +103,23 @@ class Availability:
             q_max_mvar=park.turbine_q_max_pu * base,
             stopped=np.zeros(park.n_turbine, dtype=bool) if stopped is None else stopped,
             wind_ms=wind_ms,
+            standstill_q_min_mvar=None if q_rest is None else q_rest[0],
+            standstill_q_max_mvar=None if q_rest is None else q_rest[1],
         )
+
+
+def standstill_q_mvar(park: Park) -> tuple[FloatArray, FloatArray] | None:
+    """Each turbine's Q limits (7) when stopped [MVAr]: its model's grid-side converter as a
+    STATCOM (``[converter] q_at_standstill``, rating S), [max(Qmin, -S), min(Qmax, S)] of the
+    park's limits, widened to hold 0; None where no model of the park has the STATCOM mode
+    (every stopped turbine then has Q 0..0)."""
+    s_max = park_fleet(park).per_turbine(lambda m: m.standstill_q_max_mvar)
+    if not np.any(s_max > 0.0):
+        return None
+    base = park.s_mva
+    lo = np.minimum(np.maximum(park.turbine_q_min_pu * base, -s_max), 0.0)
+    hi = np.maximum(np.minimum(park.turbine_q_max_pu * base, s_max), 0.0)
+    return lo, hi
 
 
 def per_turbine(values: Sequence[float], park: Park, option: str, unit: str) -> FloatArray:

@@ -75,6 +75,7 @@ MODEL_KEYS: dict[str, frozenset[str]] = {
             "control",
             "rotor_transformer",
             "capability",
+            "converter",
         }
     ),
     "turbine": frozenset({"name", "notes"}),
@@ -128,7 +129,13 @@ MODEL_KEYS: dict[str, frozenset[str]] = {
             "gsc_rating_kva",
         }
     ),
+    #: the converter kind and its reactive capability at standstill (docs/turbine.md,
+    #: "Reactive power at standstill")
+    "converter": frozenset({"kind", "rating_kva", "q_at_standstill"}),
 }
+
+#: the converter kinds of ``[converter] kind``
+CONVERTER_KINDS = ("dfig", "full")
 
 #: upper bounds of model numbers: beyond any real turbine, and far from overflow in (10)-(25)
 MODEL_BOUNDS: dict[str, float] = {
@@ -237,9 +244,37 @@ def model_from_dict(doc: Mapping[str, Any], source: str = "<turbine>") -> Turbin
         pitch_max_deg=r.num("control", "pitch_max_deg", default=45.0, positive=True),
         calibration=calibration,
     )
+    model = dataclasses.replace(model, **_converter(doc, r, source, rated_kw))
     model = model if calibrate is None else _calibrated_on_output(model, *calibrate)
     _check_calibration_wind(model, None if calibrate is None else calibrate[1])
     return dataclasses.replace(model, run_from_ms=_run_from_ms(model))
+
+
+def _converter(doc: Mapping[str, Any], r: _Fields, source: str, rated_kw: float) -> dict[str, Any]:
+    """The ``[converter]`` table: kind ("dfig" default, or "full"), the grid-side converter's
+    rating [kVA] (full: default the rated power; DFIG: default ``[capability] gsc_rating_kva``)
+    and whether it runs as a STATCOM at standstill (default false: no Q when stopped)."""
+    conv = doc.get("converter", {})
+    kind = conv.get("kind", "dfig")
+    if kind not in CONVERTER_KINDS:
+        raise InputError(source, "converter.kind", kind, f"one of {list(CONVERTER_KINDS)}")
+    if kind == "full":
+        default = rated_kw
+    else:
+        default = r.num("capability", "gsc_rating_kva", default=math.nan, positive=True)
+    rating = r.num("converter", "rating_kva", default=default, positive=True)
+    statcom = conv.get("q_at_standstill", False)
+    if not isinstance(statcom, bool):
+        raise InputError(source, "converter.q_at_standstill", statcom, "true or false")
+    if statcom and not math.isfinite(rating):
+        raise InputError(
+            source,
+            "converter.rating_kva",
+            None,
+            "the grid-side converter's rating [kVA] (or [capability] gsc_rating_kva) with "
+            "q_at_standstill = true",
+        )
+    return {"converter_kind": kind, "converter_rating_kva": rating, "q_at_standstill": statcom}
 
 
 def _output_at_window_pu(model: TurbineModel, wind_ms: float) -> float:

@@ -55,6 +55,20 @@ class TurbineModel:
     deload_max_pct: float
     pitch_max_deg: float
     calibration: str
+    #: the converter (``[converter]`` of the model file, docs/turbine.md "Reactive power at
+    #: standstill"): "dfig" (the paper's: a partial converter on the rotor, the grid-side
+    #: converter rated for the slip power) or "full" (a full converter between the generator and
+    #: the grid)
+    converter_kind: str = "dfig"
+    #: the grid-side converter's apparent-power rating [kVA]: a full converter's is the
+    #: turbine's (its default, the rated power); a DFIG's its share ([capability]
+    #: gsc_rating_kva by default); nan where the model gives none
+    converter_rating_kva: float = math.nan
+    #: True where the grid-side converter may run as a STATCOM with the turbine stopped (wind
+    #: below cut-in or above cut-out, no available power): its Q range is then
+    #: [-S, +S] with S = converter_rating_kva (P fixed at 0). False (the default): a stopped
+    #: turbine has no reactive capability (Q fixed at 0), as before
+    q_at_standstill: bool = False
 
     @property
     def rated_power_mw(self) -> float:
@@ -78,6 +92,15 @@ class TurbineModel:
     def generator_base_rad_s(self) -> float:
         """Mechanical generator shaft speed at 1 pu [rad/s] (1500 rpm for the paper's machine)."""
         return self.synchronous_speed_rpm * 2 * math.pi / 60
+
+    @property
+    def standstill_q_max_mvar(self) -> float:
+        """The largest |Q| of the turbine stopped [MVAr]: the grid-side converter's rating where
+        it may run as a STATCOM (:attr:`q_at_standstill`), else 0 (docs/turbine.md, "Reactive
+        power at standstill")."""
+        if not self.q_at_standstill or not math.isfinite(self.converter_rating_kva):
+            return 0.0
+        return self.converter_rating_kva / 1e3
 
     def describe_calibration(self) -> str:
         return f"{self.calibration}; R = {self.rotor_radius_m:.4f} m"
