@@ -80,3 +80,108 @@ def test_standstill_q_box(tmp_path: Path) -> None:
     assert r.success and r.verdict is not None and r.verdict.request_met
     np.testing.assert_array_equal(r.p_mw, [0.0, 0.0])
     assert r.q_mvar[1] == 0.0
+
+
+def _array_66kv() -> dict:
+    """The generated 66 kV array (``park generate --array-kv 66``: 4 feeders of 10 paper
+    turbines on library cables; its charging 3.713 MVAr at 1 pu)."""
+    return generate_park_doc(4, 10, array_kv=66.0)
+
+
+def test_shunt_table_and_ybus() -> None:
+    from windcli.network.ybus import build_admittance
+
+    doc = _array_66kv()
+    plain = park_from_dict(doc)
+    doc["shunt"] = [
+        {"name": "SVR", "bus": "MV", "kind": "inductive", "step_mvar": 1.0, "steps": 4},
+        {"bus": "F1C3", "kind": "capacitive", "step_mvar": 0.5, "steps": 2, "switched": True},
+    ]
+    park = park_from_dict(doc)
+    assert park.shunt_names == ("SVR", "shunt-2")
+    assert park.shunt_steps_on is not None and park.shunt_steps_on.tolist() == [4, 0]
+    y, y0 = build_admittance(park).ybus.toarray(), build_admittance(plain).ybus.toarray()
+    expect = np.zeros_like(y)
+    mv = park.bus_names.index("MV")
+    expect[mv, mv] = -4.0j / park.s_mva  # a 4 MVAr reactor at 1 pu: B = -0.04 pu on 100 MVA
+    off = ~np.eye(y.shape[0], dtype=bool)
+    np.testing.assert_array_equal(y[off], y0[off])  # no branch term changes
+    # the diagonal by one addition onto |Y_ii| (up to ~2e3 pu here): its rounding, 2 eps |Y_ii|
+    tol = 2 * np.finfo(float).eps * np.abs(y0).max()
+    np.testing.assert_allclose(np.diag(y - y0), np.diag(expect), rtol=0, atol=tol)
+
+
+@pytest.mark.parametrize(
+    ("entry", "says"),
+    [
+        ({"bus": "NOPE", "kind": "inductive", "step_mvar": 1.0}, "shunt\\[0\\].bus"),
+        ({"bus": "MV", "kind": "resistive", "step_mvar": 1.0}, "shunt\\[0\\].kind"),
+        ({"bus": "MV", "kind": "inductive", "step_mvar": 0.0}, "shunt\\[0\\].step_mvar"),
+        ({"bus": "MV", "kind": "inductive", "step_mvar": 1.0, "steps": 0}, "shunt\\[0\\].steps"),
+        ({"bus": "MV", "kind": "inductive", "step_mvar": 1.0, "switched": "y"}, "switched"),
+        ({"bus": "MV", "kind": "inductive", "step_mvar": 1.0, "size": 2}, "shunt\\[0\\]"),
+        ({"bus": "MV", "step_mvar": 1.0}, "shunt\\[0\\].kind"),
+    ],
+)
+def test_shunt_table_errors(entry: dict, says: str) -> None:
+    doc = _array_66kv()
+    doc["shunt"] = [entry]
+    with pytest.raises(InputError, match=says):
+        park_from_dict(doc, source="shunts.toml")
+
+
+def _zero_wind(park_doc: dict, base_dir: Path | None = None):  # type: ignore[no-untyped-def]
+    """Zero wind, request (0 MW, 0 MVAr), judged with the grid codes' tolerances (the CLI's
+    default: 5 % of the turbines' full Q, 0.56 MVAr here; docs/verdict.md)."""
+    from windcli.dispatch.tolerance import default_tolerance
+
+    park = park_from_dict(park_doc, source="array66.toml", base_dir=base_dir)
+    av = resolve_availability(park, wind_ms=[0.0])
+    assert av.stopped.all()
+    tol = default_tolerance(park)
+    r = solve_dispatch(
+        park,
+        Request(0.0, 0.0),
+        Weights.case("a"),
+        av,
+        met_tol_mw=tol.p_mw,
+        met_tol_mvar=tol.q_mvar,
+    )
+    return park, r
+
+
+def test_zero_wind_dfig_array_not_met_and_says_why() -> None:
+    """The paper's DFIGs (no STATCOM mode) at zero wind: the cables' charging reaches the grid;
+    Q is over the request and the verdict names the turbines' and the reactors' share."""
+    _, r = _zero_wind(_array_66kv())
+    assert r.success and r.verdict is not None and r.verdict.q is not None
+    assert not r.request_met and r.verdict.q.outcome == "over"
+    # 3.736 MVAr measured; the charging is 3.713 MVAr at 1 pu and the array sits above 1 pu
+    assert 3.7 < r.pcc_q_mvar < 3.8
+    reason = r.verdict.q.reason
+    assert "absorb at most 0 MVAr, 40 of them stopped with no Q at standstill" in reason
+    assert "charging gives 3.713 MVAr" in reason
+    assert "charging" in r.verdict.line()
+
+
+def test_zero_wind_met_with_a_substation_reactor() -> None:
+    doc = _array_66kv()
+    doc["shunt"] = [{"name": "SVR", "bus": "MV", "kind": "inductive", "step_mvar": 1.0, "steps": 4}]
+    _, r = _zero_wind(doc)
+    assert r.success and r.request_met
+    # the 4 MVAr reactor over-compensates the ~3.7 MVAr: -0.29 MVAr, inside the met tolerance
+    assert -0.35 < r.pcc_q_mvar < -0.2
+    assert r.verdict is not None and abs(r.verdict.shortfall_q_mvar) <= r.verdict.met_tol_mvar
+
+
+def test_zero_wind_met_by_full_converters(tmp_path: Path) -> None:
+    _model_file(tmp_path, "full", 'kind = "full"\nq_at_standstill = true')
+    doc = _array_66kv()
+    for t in doc["turbine"]:
+        t["model"] = "full.toml"
+    _, r = _zero_wind(doc, base_dir=tmp_path)
+    assert r.success and r.request_met
+    # the converters absorb the charging exactly (continuous Q): within the IPM's tolerance
+    assert abs(r.pcc_q_mvar) < 1e-6
+    assert -3.8 < float(np.sum(r.q_mvar)) < -3.6
+    np.testing.assert_array_equal(r.p_mw, 0.0)

@@ -127,3 +127,50 @@ def plan_shunts(park: Any, result: Any) -> ShuntPlan:
         q_shunt_mvar=q_sh,
         q_generator_mvar=q_gen,
     )
+
+
+def charging_mvar(park: Any) -> float:
+    """The reactive power the branches' charging generates at 1 pu voltage [MVAr]: the pi
+    model's b/2 at each end (b/2 / |tap|^2 at the from end; windcli/network/ybus.py)."""
+    tap2 = np.asarray(park.branch_tap, dtype=float) ** 2
+    b = np.asarray(park.branch_b_pu, dtype=float)
+    return float(np.sum(0.5 * b * (1.0 / tap2 + 1.0)) * park.s_mva)
+
+
+def shunt_mvar(park: Any, *, switched: bool | None = None, all_steps: bool = False) -> float:
+    """The ``[[shunt]]`` banks' reactive power at 1 pu [MVAr], generation positive (reactors
+    negative): the steps in service, or every step (``all_steps``); ``switched`` True / False
+    takes only the switched / fixed banks, None both."""
+    if not park.n_shunt:
+        return 0.0
+    sel = np.ones(park.n_shunt, dtype=bool)
+    if switched is not None:
+        sel = park.shunt_switched == switched
+    steps = park.shunt_steps if all_steps else park.shunt_steps_on
+    return float(np.sum((park.shunt_sign * steps * park.shunt_step_mvar)[sel]))
+
+
+def reactive_reason(problem: Any, outcome: str) -> str:
+    """Why a Q request is not met where the turbines' Q limits (7) and the park's shunts are
+    what stops it (the verdict's Q reason, issue 20): for Q over the request, the charging of
+    the branches against what the turbines and reactors can absorb; for Q short, what the
+    turbines and capacitors can give. Figures at 1 pu voltage [MVAr]; ``outcome`` "over" or
+    "short"."""
+    park = problem.park
+    base = park.s_mva
+    charging = charging_mvar(park)
+    banks = shunt_mvar(park)
+    q_lo = float(np.sum(problem.q_min_pu) * base)
+    q_hi = float(np.sum(problem.q_max_pu) * base)
+    no_q = (problem.q_min_pu == 0.0) & (problem.q_max_pu == 0.0) & (problem.p_max_pu == 0.0)
+    n_no_q = int(np.count_nonzero(no_q))
+    stopped = f", {n_no_q} of them stopped with no Q at standstill" if n_no_q else ""
+    spare = shunt_mvar(park, switched=True, all_steps=True) - shunt_mvar(park, switched=True)
+    switched = f"; switched banks out of service {spare + 0.0:+.4g} MVAr" if spare else ""
+    network = (
+        f"the branches' charging gives {charging + 0.0:.4g} MVAr at 1 pu, the shunts in "
+        f"service {banks + 0.0:+.4g} MVAr{switched}"
+    )
+    if outcome == "over":
+        return f"the turbines absorb at most {-q_lo + 0.0:.4g} MVAr{stopped}; {network}"
+    return f"the turbines give at most {q_hi + 0.0:.4g} MVAr{stopped}; {network}"

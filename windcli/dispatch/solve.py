@@ -545,7 +545,7 @@ def verdict_of_point(
     ``request_q_mvar``, a control mode's Q target; the loss weight and the running turbines
     are the problem's."""
     nan = float("nan")
-    return assess(
+    verdict = assess(
         pcc_p_mw=pcc_p_mw if ok else nan,
         pcc_q_mvar=pcc_q_mvar if ok else nan,
         request_p_mw=problem.request.p_mw,
@@ -559,6 +559,22 @@ def verdict_of_point(
         n_running=int(np.count_nonzero(problem.running)),
         p_kind=_p_kind(problem.request),
     )
+    return _with_reactive_reason(problem, verdict)
+
+
+def _with_reactive_reason(problem: DispatchLike, verdict: Verdict) -> Verdict:
+    """The verdict with Q's reason where the turbines' Q limits (7), not the network's, keep a
+    (P, Q) request's Q from being met: the charging, the shunts and what the turbines can
+    absorb or give (:func:`~windcli.dispatch.shunts.reactive_reason`; issue 20)."""
+    q = verdict.q
+    if verdict.control is not None or q is None or q.met or q.reason:
+        return verdict
+    if any(lim.kind not in ("q_min", "q_max") for lim in q.limits):
+        return verdict  # a voltage or angle limit acts: the limits say it
+    from windcli.dispatch.shunts import reactive_reason
+
+    reason = reactive_reason(problem, q.outcome)
+    return dataclasses.replace(verdict, q=dataclasses.replace(q, reason=reason))
 
 
 def _p_kind(request: Request) -> str:

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 from scipy.sparse import coo_array
 from scipy.sparse.csgraph import connected_components
 
@@ -90,6 +91,46 @@ class Park:
     #: optional thermal rating of each branch [MVA] at 1 pu voltage (nan: none given; a cable's
     #: sqrt(3) V I_max, a transformer's rated power): the loading every result reports
     branch_rating_mva: FloatArray | None = None
+    #: ---- reactive compensation and transformer core losses (issue 20, items 4-5;
+    #: docs/park-format.md "Shunt reactors and capacitors", "Transformer no-load losses")
+    #: optional no-load (core) losses of each branch at 1 pu voltage [kW] (pandapower's
+    #: ``pfe_kw``), a magnetising conductance g = no_load_kw / (1e3 s_mva) [pu] split half at
+    #: each end of the branch's pi model (pandapower's ``trafo_model="pi"``); 0 for lines; None
+    #: where no branch gives one
+    branch_no_load_kw: FloatArray | None = None
+    #: optional ``[[shunt]]`` reactors and capacitors at any bus, one entry per shunt: its name,
+    #: bus, MVAr per step at 1 pu (> 0), number of steps, +1 capacitive / -1 inductive, whether
+    #: it is switched, and the steps in service (fixed: all of them; switched: chosen by
+    #: :mod:`windcli.dispatch.shunts`, 0 as read). The steps in service enter the admittance
+    #: matrix as a bus shunt susceptance (eqs. (2)-(3)); None: no [[shunt]] table
+    shunt_names: tuple[str, ...] | None = None
+    shunt_bus: IntArray | None = None
+    shunt_step_mvar: FloatArray | None = None
+    shunt_steps: IntArray | None = None
+    shunt_sign: FloatArray | None = None
+    shunt_switched: BoolArray | None = None
+    shunt_steps_on: IntArray | None = None
+    #: the branches of eq. (1)'s loss term: "lines" (the paper's, the default) or "all" (every
+    #: branch, transformers too: ``losses="all"`` in windcli.api, ``--losses all``); not a key of
+    #: the park file
+    loss_term: str = "lines"
+
+    @property
+    def n_shunt(self) -> int:
+        """The number of ``[[shunt]]`` entries."""
+        return 0 if self.shunt_names is None else len(self.shunt_names)
+
+    def bus_shunt_pu(self) -> npt.NDArray[np.complex128]:
+        """Each bus's shunt admittance G + jB [pu on s_mva] of the ``[[shunt]]`` steps in
+        service (MATPOWER's bus Gs + j Bs over baseMVA: capacitive B > 0 injects V^2 B), shape
+        (n_bus,); zeros without shunts."""
+        y = np.zeros(self.n_bus, dtype=complex)
+        if self.n_shunt:
+            assert self.shunt_bus is not None and self.shunt_steps_on is not None
+            assert self.shunt_step_mvar is not None and self.shunt_sign is not None
+            b = self.shunt_sign * self.shunt_steps_on * self.shunt_step_mvar / self.s_mva
+            np.add.at(y, self.shunt_bus, 1j * b)
+        return y
 
     @property
     def has_thevenin(self) -> bool:
@@ -129,7 +170,7 @@ class Park:
 #: the keys windcli knows in each table of a park file (docs/park-format.md); any other key is an
 #: error naming the nearest known one (a misspelt ``R_pu`` must not make a line lossless)
 KNOWN_KEYS: dict[str, frozenset[str]] = {
-    "": frozenset({"park", "base", "grid", "limits", "bus", "branch", "turbine"}),
+    "": frozenset({"park", "base", "grid", "limits", "bus", "branch", "turbine", "shunt"}),
     "park": frozenset({"name", "notes"}),
     "base": frozenset({"s_mva"}),
     "grid": frozenset({"bus", "v_pu", "theta_rad", "s_sc_mva", "x_over_r"}),
@@ -165,7 +206,17 @@ KNOWN_KEYS: dict[str, frozenset[str]] = {
             "y_m",
         }
     ),
+    #: a reactor or capacitor bank at any bus (docs/park-format.md, "Shunt reactors and
+    #: capacitors")
+    "shunt": frozenset({"name", "bus", "kind", "step_mvar", "steps", "switched"}),
 }
+
+#: the keys of each ``[[branch]]`` that this module reads besides KNOWN_KEYS["branch"]: a
+#: transformer's no-load (core) losses (docs/park-format.md, "Transformer no-load losses")
+BRANCH_LOSS_KEYS = frozenset({"no_load_kw"})
+KNOWN_KEYS["branch"] = KNOWN_KEYS["branch"] | BRANCH_LOSS_KEYS
+#: the largest no-load loss of one branch [kW] (1 GW: beyond any transformer)
+MAX_NO_LOAD_KW = 1e6
 
 #: the smallest series impedance |r + jx| accepted [pu]: a smaller one makes the admittance
 #: matrix numerically singular (1/|z| beyond 1e6 next to the paper's 1e-1..1e1); join the two
@@ -227,6 +278,7 @@ def park_from_dict(
     br = _read_branches(r, doc, buses)
     _check_connected(source, buses.names, grid.bus, br.from_bus, br.to_bus)
     tu = _read_turbines(r, doc, buses, grid.bus, s_mva, base_dir)
+    compensation = _read_compensation(r, doc, buses, br.is_line)
     return Park(
         name=park_name,
         source=source,
@@ -265,7 +317,68 @@ def park_from_dict(
         turbine_y_m=tu.y_m,
         grid_s_sc_mva=grid.s_sc_mva,
         grid_x_over_r=grid.x_over_r,
+        **compensation,
     )
+
+
+def _read_compensation(
+    r: _Reader, doc: Mapping[str, Any], buses: _Buses, is_line: BoolArray
+) -> dict[str, Any]:
+    """The ``[[shunt]]`` table and the branches' ``no_load_kw``: the Park's ``shunt_*`` and
+    ``branch_no_load_kw`` fields (absent: None, the park as before)."""
+    out: dict[str, Any] = {}
+    branches = doc.get("branch", [])
+    if any("no_load_kw" in b for b in branches):
+        no_load = np.zeros(len(branches))
+        for k, b in enumerate(branches):
+            if "no_load_kw" in b:
+                where = f"branch[{k}].no_load_kw"
+                if is_line[k]:
+                    raise InputError(
+                        r.source,
+                        where,
+                        b["no_load_kw"],
+                        "no key no_load_kw on a line (kind = 'transformer' has core losses)",
+                    )
+                no_load[k] = r.number(b, where, within=(0.0, MAX_NO_LOAD_KW))
+        out["branch_no_load_kw"] = no_load
+    if "shunt" not in doc:
+        return out
+    shunts = r.array_of_tables(doc, "shunt", min_len=1)
+    names, bus, step, steps, sign, switched = [], [], [], [], [], []
+    for i, t in enumerate(shunts):
+        where = f"shunt[{i}]"
+        r.known(t, "shunt", where)
+        bus.append(buses.of(r, r.string(t, f"{where}.bus"), f"{where}.bus"))
+        names.append(r.name(t, f"{where}.name") if "name" in t else f"shunt-{i + 1}")
+        kind = r.string(t, f"{where}.kind")
+        if kind not in ("capacitive", "inductive"):
+            raise InputError(r.source, f"{where}.kind", kind, "'capacitive' or 'inductive'")
+        sign.append(1.0 if kind == "capacitive" else -1.0)
+        step.append(r.number(t, f"{where}.step_mvar", within=(0.0, MAX_Q_MVAR), positive=True))
+        n = r.number(t, f"{where}.steps", default=1.0)
+        if n != int(n) or not 1 <= n <= MAX_SHUNT_STEPS:
+            raise InputError(
+                r.source, f"{where}.steps", t["steps"], f"a whole number in [1, {MAX_SHUNT_STEPS}]"
+            )
+        steps.append(int(n))
+        sw = t.get("switched", False)
+        if not isinstance(sw, bool):
+            raise InputError(r.source, f"{where}.switched", sw, "true or false")
+        switched.append(sw)
+    r.unique(names, "shunt", "name")
+    n_steps = np.array(steps, dtype=np.int64)
+    is_switched = np.array(switched, dtype=bool)
+    out.update(
+        shunt_names=tuple(names),
+        shunt_bus=np.array(bus, dtype=np.int64),
+        shunt_step_mvar=np.array(step, dtype=float),
+        shunt_steps=n_steps,
+        shunt_sign=np.array(sign, dtype=float),
+        shunt_switched=is_switched,
+        shunt_steps_on=np.where(is_switched, 0, n_steps),  # fixed: every step in service
+    )
+    return out
 
 
 def _read_header(r: _Reader, doc: Mapping[str, Any]) -> tuple[str, str]:

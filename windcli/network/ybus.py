@@ -8,6 +8,13 @@ off-nominal ratio tap = t e^{j shift} at the from end:
 
 The paper gives only series impedances (Table I) and pure transformer reactances, so b = 0 and
 tap = 1 on the paper park; they are kept for general parks.
+
+Shunt terms of eqs. (2)-(3) beyond the paper's (issue 20; docs/park-format.md): a transformer's
+no-load (core) losses as a magnetising conductance g = no_load_kw / (1e3 s_mva), half at each end
+of its pi model beside the charging (jb/2 becomes (g + jb)/2: pandapower's ``pfe_kw`` with
+``trafo_model="pi"``), and the ``[[shunt]]`` reactors and capacitors in service as a bus shunt
+G + jB on the diagonal of Y-bus (MATPOWER's bus Gs, Bs). Without them Y-bus is as before, bit for
+bit.
 """
 
 from __future__ import annotations
@@ -47,6 +54,10 @@ def build_admittance(park: Park) -> Admittance:
     ys = 1.0 / (park.branch_r_pu + 1j * park.branch_x_pu)
     tap = park.branch_tap * np.exp(1j * park.branch_shift_rad)
     ytt = ys + 0.5j * park.branch_b_pu
+    if park.branch_no_load_kw is not None:  # a Thevenin network appends Z_th last: g = 0 there
+        g = np.zeros(nl)
+        g[: park.branch_no_load_kw.size] = park.branch_no_load_kw / (1e3 * park.s_mva)
+        ytt = ytt + 0.5 * g
     yff = ytt / (tap * np.conj(tap))
     yft = -ys / np.conj(tap)
     ytf = -ys / tap
@@ -57,4 +68,7 @@ def build_admittance(park: Park) -> Admittance:
     yf = sp.csr_matrix((np.r_[yff, yft], (np.r_[rows, rows], np.r_[f, t])), shape=(nl, nb))
     yt = sp.csr_matrix((np.r_[ytf, ytt], (np.r_[rows, rows], np.r_[f, t])), shape=(nl, nb))
     ybus = sp.csr_matrix(cf.T @ yf + ct.T @ yt)
+    if park.n_shunt:  # the [[shunt]] steps in service, on the diagonal (every bus has one)
+        y_sh = park.bus_shunt_pu()
+        ybus = sp.csr_matrix(ybus + sp.diags(y_sh, format="csr"))
     return Admittance(ybus=ybus, yf=yf, yt=yt, cf=cf, ct=ct, y_ff=yff, y_ft=yft, y_tf=ytf, y_tt=ytt)
