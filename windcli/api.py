@@ -364,6 +364,7 @@ def dispatch(
     droop_q_ref_mvar: float | None = None,
     mode_hold: str = "hard",
     met_tol_v_pu: float = MET_TOL_V_PU,
+    losses: str = "lines",
 ) -> Dispatch:
     """The optimal set-points for one request, eqs. (1)-(9): what ``windcli dispatch`` computes.
 
@@ -397,12 +398,16 @@ def dispatch(
         The wakes, extras, variants and control modes of
         :class:`~windcli.dispatch.options.DispatchOptions`; the options that do not go together
         raise :class:`~windcli.core.errors.ParameterError` naming them.
+    losses : {"lines", "all"}
+        The branches of eq. (1)'s loss term: the lines, as in the paper (default), or every
+        branch, the transformers' series and no-load losses too (docs/dispatch-problem.md,
+        "Transformer losses").
     """
     from windcli.dispatch.options import DispatchOptions
     from windcli.dispatch.solvers import SolveOptions
 
     w = _weights(case, weights)
-    p = load_park(park)
+    p = with_loss_term(load_park(park), losses)
     met = resolve_tolerance(p, met_tol_mw, met_tol_mvar)
     s = _settings(solver, tol, max_iter, time_limit_s, qp_solver, met.p_mw, met.q_mvar)
     request = _request(p_request_mw, q_request_mvar, p_limit_mw)
@@ -452,6 +457,16 @@ def dispatch(
         objective=objective,
     )
     return dataclasses.replace(d, tolerance=met)
+
+
+def with_loss_term(park: Park, losses: str) -> Park:
+    """``park`` with eq. (1)'s loss term over its lines ("lines", the paper's) or over every
+    branch ("all"); an unknown choice is bad input naming ``losses``."""
+    from windcli.dispatch.problem import LOSS_TERMS
+
+    if losses not in LOSS_TERMS:
+        raise InputError("losses", "value", losses, f"one of {', '.join(LOSS_TERMS)}")
+    return park if park.loss_term == losses else dataclasses.replace(park, loss_term=losses)
 
 
 def _request(

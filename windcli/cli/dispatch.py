@@ -89,6 +89,14 @@ def dispatch_inputs(f: Callable[..., Any]) -> Callable[..., Any]:
     help="Exit with status 3 when the request is not met (the result is still shown).",
 )
 @objective_option()
+@click.option(
+    "--losses",
+    type=click.Choice(["lines", "all"]),
+    default="lines",
+    show_default=True,
+    help="The loss term of eq. (1): over the lines, as in the paper, or over every branch "
+    "(transformers' series and no-load losses too; docs/dispatch-problem.md).",
+)
 @click.option("-v", "--verbose", is_flag=True, help="Print the iteration table.")
 @wide_option()
 def dispatch(

@@ -309,12 +309,22 @@ def verdict_line(r: DispatchResult) -> str:
     return r.verdict.line(SUGGESTION_FLAGS)
 
 
+def _no_load(r: DispatchResult) -> str:
+    """': series a kW, no-load b kW' where the park's transformers have no-load losses."""
+    if not r.no_load_losses_kw:
+        return ""
+    return (
+        f": series {_zero(r.transformer_series_losses_kw):.3f} kW, no-load "
+        f"{r.no_load_losses_kw:.3f} kW"
+    )
+
+
 def dispatch_summary(r: DispatchResult) -> str:
     """Short lines (they stay readable at 80 columns)."""
     res = r.residuals
     lines = [
         f"losses {r.losses_kw:.3f} kW (lines {r.line_losses_kw:.3f} kW, transformers "
-        f"{_zero(r.transformer_losses_kw):.3f} kW); "
+        f"{_zero(r.transformer_losses_kw):.3f} kW{_no_load(r)}); "
         f"objective (1) {r.objective:.4e} pu^2",
         f"  terms: P {r.objective_terms[0]:.3e}, Q {r.objective_terms[1]:.3e}, "
         f"losses {r.objective_terms[2]:.3e}",

@@ -197,7 +197,7 @@ class PreparedPark:
         self.slack = net.grid_bus
         self.free = np.flatnonzero(np.arange(nb) != self.slack)  # every bus but the slack, in order
         self.order = np.concatenate([self.free, [self.slack]])  # row order of the balance equations
-        self.lines = np.flatnonzero(net.branch_is_line)
+        self.lines = loss_branches(park)
         self.layout = Layout(self.free.size, park.n_turbine, self.lines.size)
         self._slices = _Slices(self.layout)
         ng = park.n_turbine
@@ -547,6 +547,23 @@ class PreparedPark:
         block = self._hess_gather_one // e
         flip = (self._hess_gather_one < 5 * e) & ((block == 1) | (block == 2))
         self._hess_sign_one = np.where(flip, -self._hess_sign, self._hess_sign)
+
+
+#: the choices of eq. (1)'s loss term (``Park.loss_term``; ``losses=`` in windcli.api)
+LOSS_TERMS = ("lines", "all")
+
+
+def loss_branches(park: Park) -> IntArray:
+    """The branches of eq. (1)'s loss term (one loss variable L_k each): the lines, as in the
+    paper (``park.loss_term == "lines"``, the default), or every branch of the park, its
+    transformers too (``"all"``: their series and no-load losses; a departure said in
+    docs/paper-deviations.md). A Thevenin grid's Z_th, appended after the park's branches, is
+    never one: it is the grid's, not the park's."""
+    if park.loss_term == "lines":
+        return np.flatnonzero(park.branch_is_line)
+    if park.loss_term == "all":
+        return np.arange(park.n_branch)
+    raise ValueError(f"loss_term: expected one of {LOSS_TERMS}, got {park.loss_term!r}")
 
 
 def objective_gradient(

@@ -77,6 +77,9 @@ class DispatchResult:
     #: per branch: its loading [% of its rating] (nan: no rating); None: the park rates none
     branch_loading_pct: FloatArray | None = None
     branch_names: tuple[str, ...] = ()
+    #: the transformers' no-load (core) losses [kW] (``[[branch]] no_load_kw`` at the
+    #: answer's voltages; 0 where the park gives none): part of :attr:`transformer_losses_kw`
+    no_load_losses_kw: float = 0.0
 
     @property
     def success(self) -> bool:
@@ -100,6 +103,12 @@ class DispatchResult:
         """The losses outside the lines [kW]: the transformers' series resistance (eq. (1)'s
         loss term is over the lines, as in the paper; the park's shunt banks take no P)."""
         return self.losses_kw - self.line_losses_kw
+
+    @property
+    def transformer_series_losses_kw(self) -> float:
+        """The transformers' series (copper) losses [kW]: those outside the lines less the
+        no-load losses."""
+        return self.transformer_losses_kw - self.no_load_losses_kw
 
     @property
     def request_met(self) -> bool:
@@ -214,6 +223,8 @@ class DispatchResult:
             "losses_kw": pt(self.losses_kw),
             "line_losses_kw": pt(self.line_losses_kw),
             "transformer_losses_kw": pt(self.transformer_losses_kw),
+            "transformer_series_losses_kw": pt(self.transformer_series_losses_kw),
+            "no_load_losses_kw": pt(self.no_load_losses_kw),
             "branch_loading_pct": None
             if self.branch_loading_pct is None or not self.success
             else {

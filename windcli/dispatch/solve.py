@@ -606,6 +606,31 @@ def branch_loading_pct(problem: DispatchLike, v: Any) -> FloatArray | None:
     return np.asarray(100.0 * i_pu * park.s_mva / park.branch_rating_mva)
 
 
+def line_losses_kw(problem: DispatchLike, loss: FloatArray) -> float:
+    """The lines' losses [kW] from the loss variables of eq. (1) (``x[layout.loss]``): all of
+    them where the loss term is over the lines (the paper's), the lines' among them where it is
+    over every branch (``losses="all"``)."""
+    base = problem.park.s_mva
+    if problem.park.loss_term == "lines":
+        return float(np.sum(loss) * base * 1e3)
+    from windcli.dispatch.problem import loss_branches
+
+    park = problem.park
+    return float(np.sum(loss[park.branch_is_line[loss_branches(park)]]) * base * 1e3)
+
+
+def no_load_losses_kw(park: Park, v: Any) -> float:
+    """The transformers' no-load losses at bus voltages ``v`` [kW]: g/2 (|V_f / tap|^2 +
+    |V_t|^2) per branch, g = no_load_kw / (1e3 s_mva) (windcli/network/ybus.py); 0 without
+    ``no_load_kw``."""
+    if park.branch_no_load_kw is None:
+        return 0.0
+    vm = np.abs(np.asarray(v))
+    f, t = park.branch_from, park.branch_to
+    v2 = (vm[f] / park.branch_tap) ** 2 + vm[t] ** 2
+    return float(0.5 * np.sum(park.branch_no_load_kw * v2))
+
+
 def _replace(result: DispatchResult, **changes: Any) -> DispatchResult:
     import dataclasses
 
@@ -699,7 +724,8 @@ def result_from_point(
         pcc_q_mvar=float(qd * base),
         objective=float(res.objective) if pcc is None else float(sum(terms)),
         objective_terms=terms,
-        line_losses_kw=float(np.sum(loss) * base * 1e3),
+        line_losses_kw=line_losses_kw(problem, loss),
+        no_load_losses_kw=no_load_losses_kw(park, v),
         bus_names=park.bus_names,
         bus_v_pu=np.abs(v),
         bus_theta_rad=np.angle(v),
