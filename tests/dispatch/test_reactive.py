@@ -185,3 +185,30 @@ def test_zero_wind_met_by_full_converters(tmp_path: Path) -> None:
     assert abs(r.pcc_q_mvar) < 1e-6
     assert -3.8 < float(np.sum(r.q_mvar)) < -3.6
     np.testing.assert_array_equal(r.p_mw, 0.0)
+
+
+@pytest.mark.parametrize("reactor", [False, True])
+def test_zero_wind_steps_of_a_sweep(tmp_path: Path, reactor: bool) -> None:
+    """A sweep's zero-wind steps (wind 0 and 2 m/s, below cut-in) on the 66 kV array: not met
+    with the DFIGs alone (Q over), met with a 4 MVAr substation reactor."""
+    import pandas as pd
+
+    from windcli import api
+    from windcli.network.generate import dumps_park
+
+    doc = _array_66kv()
+    if reactor:
+        doc["shunt"] = [{"bus": "MV", "kind": "inductive", "step_mvar": 1.0, "steps": 4}]
+    path = tmp_path / "array66.toml"
+    path.write_text(dumps_park(doc), encoding="utf-8")
+    series = {
+        "time": [0.0, 600.0],
+        "p_request_mw": [0.0, 0.0],
+        "q_request_mvar": [0.0, 0.0],
+        "wind_ms": [0.0, 2.0],
+    }
+    api.sweep(series, str(path), out_dir=tmp_path / "out")
+    rows = pd.read_parquet(tmp_path / "out" / "sweep.parquet")
+    assert (rows["status"] == "optimal").all()
+    assert rows["request_met"].tolist() == [reactor, reactor]
+    assert rows["q_outcome"].tolist() == (["met", "met"] if reactor else ["over", "over"])
