@@ -73,3 +73,46 @@ def test_power_flow_matches_pandapower(park: Park) -> None:
     d = ours.delivered_pu * park.s_mva
     assert d.real == pytest.approx(-float(net.res_ext_grid.p_mw.iloc[0]), abs=1e-7)
     assert d.imag == pytest.approx(-float(net.res_ext_grid.q_mvar.iloc[0]), abs=1e-7)
+
+
+def test_exported_shunts_and_no_load_match_pandapower() -> None:
+    """``park export --format pandapower`` of a park with a substation reactor, a switched
+    capacitor (2 of 3 steps in service) and transformer no-load losses: pandapower's power flow
+    (``trafo_model="pi"``: the magnetising conductance half at each end, as ours) agrees with
+    ours, and its losses are ours."""
+    import dataclasses
+
+    from windcli.network.interop import park_to_pandapower
+
+    doc = generate_park_doc(2, 3, array_kv=33.0)
+    for b in doc["branch"]:
+        if b["kind"] == "transformer":
+            b["r_pu"] = b["x_pu"] / 10.0
+            b["no_load_kw"] = 2.5
+    doc["shunt"] = [
+        {"bus": "MV", "kind": "inductive", "step_mvar": 1.5},
+        {"bus": "F2C2", "kind": "capacitive", "step_mvar": 0.2, "steps": 3, "switched": True},
+    ]
+    park = park_from_dict(doc)
+    assert park.shunt_steps_on is not None
+    park = dataclasses.replace(park, shunt_steps_on=np.array([1, 2]))
+    rng = np.random.default_rng(5)
+    p = rng.uniform(0.3, 0.6, park.n_turbine)
+    q = rng.uniform(-0.28, 0.28, park.n_turbine)
+    s_spec = np.zeros(park.n_bus, dtype=complex)
+    np.add.at(s_spec, park.turbine_bus, (p + 1j * q) / park.s_mva)
+    ours = solve_power_flow(park, s_spec)
+    net = park_to_pandapower(park, p, q)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # pandapower's own deprecation notices
+        pp.runpp(net, tolerance_mva=1e-12, max_iteration=30, trafo_model="pi")
+    # both converge to 1e-12 pu mismatch: voltages agree to ~1e-10
+    np.testing.assert_allclose(ours.v_pu, net.res_bus.vm_pu.to_numpy(), atol=1e-8)
+    d = ours.delivered_pu * park.s_mva
+    assert d.real == pytest.approx(-float(net.res_ext_grid.p_mw.iloc[0]), abs=1e-7)
+    assert d.imag == pytest.approx(-float(net.res_ext_grid.q_mvar.iloc[0]), abs=1e-7)
+    # the shunts' Q at their voltage: pandapower's res_shunt (consumption positive)
+    v_mv = ours.v_pu[park.bus_names.index("MV")]
+    assert float(net.res_shunt.q_mvar.iloc[0]) == pytest.approx(1.5 * v_mv**2, rel=1e-8)
+    # the no-load losses as pandapower's pfe_kw (without them P_d above is 17.5 kW off)
+    assert float(net.trafo.pfe_kw.sum()) == pytest.approx(2.5 * 7, rel=1e-15)

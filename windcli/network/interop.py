@@ -10,7 +10,11 @@ Mapping (docs/park-tools.md has the full table):
 - transformers -> ``trafo`` rated at the park's base (``sn_mva = s_mva``), so that
   ``vk_percent = 100 |z_pu|`` and ``vkr_percent = 100 r_pu`` hold exactly, hv = our from bus,
   lv = our to bus; an off-nominal ``tap`` at the from end -> ``tap_side = "hv"``, one step of
-  ``100 (tap - 1)`` percent at position 1; no magnetising branch (``pfe_kw = i0_percent = 0``);
+  ``100 (tap - 1)`` percent at position 1; the magnetising branch is the no-load losses alone
+  (``pfe_kw = no_load_kw``, ``i0_percent`` its current: no magnetising susceptance; pandapower's
+  power flow is ours with ``trafo_model="pi"``);
+- ``[[shunt]]`` banks -> pandapower ``shunt`` (``q_mvar`` per step, consumption positive,
+  ``step`` in service, ``max_step``; ``windcli_switched``);
 - turbines -> static generators (``sgen``, generation positive), ``min_q_mvar``/``max_q_mvar`` =
   eq. (7); windcli's own fields (deload, model, position, shunt bank) as extra ``windcli_*``
   columns that pandapower keeps and ignores.
@@ -145,8 +149,11 @@ def park_to_pandapower(park: Park, p_mw: Any = None, q_mvar: Any = None, f_hz: f
                 vn_lv_kv=float(park.bus_kv[t]),
                 vkr_percent=100.0 * r,
                 vk_percent=100.0 * math.hypot(r, x),
-                pfe_kw=0.0,
-                i0_percent=0.0,
+                # the no-load losses as the magnetising conductance alone (i0 = its current, so
+                # that pandapower's b_m = sqrt(i0^2 - g^2) is 0); pandapower's power flow agrees
+                # with ours with trafo_model="pi" (g/2 at each end, windcli/network/ybus.py)
+                pfe_kw=_no_load_kw(park, k),
+                i0_percent=_no_load_kw(park, k) / (10.0 * park.s_mva),
                 shift_degree=math.degrees(float(park.branch_shift_rad[k])),
                 tap_side="hv",
                 tap_neutral=0,
@@ -192,7 +199,38 @@ def park_to_pandapower(park: Park, p_mw: Any = None, q_mvar: Any = None, f_hz: f
             controllable=True,
             **extra,
         )
+    _export_shunts(pp, net, park, buses)
     return net
+
+
+def _no_load_kw(park: Park, k: int) -> float:
+    """Branch ``k``'s no-load losses [kW at 1 pu] (0 without ``no_load_kw``)."""
+    return 0.0 if park.branch_no_load_kw is None else float(park.branch_no_load_kw[k])
+
+
+def _export_shunts(pp: Any, net: Any, park: Park, buses: list[Any]) -> None:
+    """The ``[[shunt]]`` banks as pandapower ``shunt`` elements: ``q_mvar`` per step at 1 pu,
+    consumption positive (a reactor +, a capacitor -), ``step`` = the steps in service,
+    ``max_step`` = the bank's; ``windcli_switched`` says whether it is switched."""
+    if not park.n_shunt:
+        return
+    assert park.shunt_names is not None and park.shunt_bus is not None
+    assert park.shunt_step_mvar is not None and park.shunt_sign is not None
+    assert park.shunt_steps is not None and park.shunt_steps_on is not None
+    assert park.shunt_switched is not None
+    for j, name in enumerate(park.shunt_names):
+        b = int(park.shunt_bus[j])
+        pp.create_shunt(
+            net,
+            buses[b],
+            q_mvar=-float(park.shunt_sign[j] * park.shunt_step_mvar[j]),
+            p_mw=0.0,
+            vn_kv=float(park.bus_kv[b]),
+            step=int(park.shunt_steps_on[j]),
+            max_step=int(park.shunt_steps[j]),
+            name=name,
+            windcli_switched=bool(park.shunt_switched[j]),
+        )
 
 
 def pandapower_json(park: Park, p_mw: Any = None, q_mvar: Any = None) -> str:
