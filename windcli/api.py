@@ -442,20 +442,29 @@ def dispatch(
     opts.check_park(p)
     mode = opts.control_mode(p)
     opts.check_variant(mode, q_request_given=q_request_mvar is not None)
-    d = _run_variant(
-        p,
-        request,
-        w,
-        avail,
-        opts,
-        mode,
-        solver=s.solver,
-        options=SolveOptions(tol=s.tol, max_iter=s.max_iter, time_limit_s=s.time_limit_s),
-        qp_solver=s.qp_solver,
-        met_tol_mw=s.met_tol_mw,
-        met_tol_mvar=s.met_tol_mvar,
-        objective=objective,
-    )
+    from windcli.dispatch.shunts import switch_banks
+
+    def run(park_now: Park) -> Dispatch:
+        return _run_variant(
+            park_now,
+            request,
+            w,
+            avail,
+            opts,
+            mode,
+            solver=s.solver,
+            options=SolveOptions(tol=s.tol, max_iter=s.max_iter, time_limit_s=s.time_limit_s),
+            qp_solver=s.qp_solver,
+            met_tol_mw=s.met_tol_mw,
+            met_tol_mvar=s.met_tol_mvar,
+            objective=objective,
+        )
+
+    # the switched [[shunt]] banks' steps, chosen between dispatches (windcli/dispatch/shunts.py)
+    p, d, rounds = switch_banks(p, run, result_of=lambda done: done.result)
+    if rounds:
+        extra = {**d.result.extra, "switched_shunts": rounds}
+        d = dataclasses.replace(d, result=dataclasses.replace(d.result, extra=extra))
     return dataclasses.replace(d, tolerance=met)
 
 

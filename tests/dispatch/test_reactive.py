@@ -212,3 +212,33 @@ def test_zero_wind_steps_of_a_sweep(tmp_path: Path, reactor: bool) -> None:
     assert (rows["status"] == "optimal").all()
     assert rows["request_met"].tolist() == [reactor, reactor]
     assert rows["q_outcome"].tolist() == (["met", "met"] if reactor else ["over", "over"])
+
+
+def test_switched_reactor_steps_chosen_between_dispatches() -> None:
+    """A switched 8 x 0.5 MVAr reactor at the substation: the dispatch at zero wind leaves
+    ~3.74 MVAr; 7 steps (about 3.5 MVAr at the bus voltage) bring Q within the grid codes'
+    tolerance and the next round keeps them."""
+    from windcli import api
+
+    doc = _array_66kv()
+    doc["shunt"] = [
+        {
+            "name": "SVR",
+            "bus": "MV",
+            "kind": "inductive",
+            "step_mvar": 0.5,
+            "steps": 8,
+            "switched": True,
+        }
+    ]
+    park = park_from_dict(doc, source="array66.toml")
+    d = api.dispatch(park, 0.0, 0.0, wind_ms=0.0)
+    assert d.success and d.request_met
+    assert d.result.extra["switched_shunts"] == [{"SVR": 7}]
+    assert abs(d.result.pcc_q_mvar) < 0.5 * 0.5  # within half a step of the request
+    # a tolerance no whole step meets: the steps settle at 7 and the verdict says what is left
+    strict = api.dispatch(park, 0.0, 0.0, wind_ms=0.0, met_tol_mvar=1e-3)
+    assert strict.success and not strict.request_met
+    assert strict.result.extra["switched_shunts"] == [{"SVR": 7}]
+    assert strict.result.verdict is not None and strict.result.verdict.q is not None
+    assert "switched banks out of service -0.5 MVAr" in strict.result.verdict.q.reason

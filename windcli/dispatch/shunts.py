@@ -16,14 +16,17 @@ Sign convention: generation positive; a capacitive step at 1 pu injects ``b_step
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 import numpy.typing as npt
 
 from windcli.core.errors import InputError
 from windcli.core.types import FloatArray, IntArray
+
+T = TypeVar("T")
 
 
 @dataclass(frozen=True)
@@ -174,3 +177,60 @@ def reactive_reason(problem: Any, outcome: str) -> str:
     if outcome == "over":
         return f"the turbines absorb at most {-q_lo + 0.0:.4g} MVAr{stopped}; {network}"
     return f"the turbines give at most {q_hi + 0.0:.4g} MVAr{stopped}; {network}"
+
+
+#: rounds of switching and dispatching again (:func:`switch_banks`): each round moves the steps
+#: by what the last answer's Q deviation asks; the deviation is nearly linear in the steps
+#: (V^2 b_step each), so one round usually settles it and a second confirms
+SWITCHING_ROUNDS = 4
+
+
+def switched_steps(park: Any, result: Any) -> IntArray:
+    """The switched ``[[shunt]]`` banks' steps in service after ``result`` (a dispatch of
+    ``park`` with its steps in service): each bank, in file order, moves by the whole steps
+    nearest to what removes the remaining Q deviation at the PCC (delivered - requested), at
+    its bus voltage (V^2 b_step per step), within 0..steps. The fixed banks keep theirs.
+
+    A departure (issue 20): the paper's shunts are the turbine banks of sec. II-A, post-processed
+    after the dispatch; these banks at any bus change the network the dispatch sees (Y-bus), so
+    their steps are chosen between dispatches (:func:`switch_banks`), not inside the NLP (its
+    variables stay continuous)."""
+    steps_on = np.array(park.shunt_steps_on, dtype=np.int64)
+    if not park.n_shunt or result.verdict is None or not np.isfinite(result.shortfall_q_mvar):
+        return steps_on
+    want = -float(result.shortfall_q_mvar)  # the Q the banks should add at the PCC [MVAr]
+    v_bus = np.asarray(result.bus_v_pu, dtype=float)[park.shunt_bus]
+    per_step = park.shunt_sign * park.shunt_step_mvar * v_bus**2  # [MVAr], generation positive
+    for j in np.flatnonzero(park.shunt_switched):
+        move = int(np.rint(want / per_step[j]))
+        new = int(np.clip(steps_on[j] + move, 0, park.shunt_steps[j]))
+        want -= (new - steps_on[j]) * per_step[j]
+        steps_on[j] = new
+    return steps_on
+
+
+def switch_banks(
+    park: Any, solve: Callable[[Any], T], result_of: Callable[[T], Any]
+) -> tuple[Any, T, list[dict[str, int]]]:
+    """Dispatch ``park`` (``solve(park)``; ``result_of`` its DispatchResult), switch its switched
+    banks by :func:`switched_steps` and dispatch again until the request is met or the steps
+    settle (at most :data:`SWITCHING_ROUNDS` rounds): the park with the steps chosen, its
+    dispatch, and each round's steps by bank name. Without switched banks: one dispatch, no
+    rounds."""
+    import dataclasses
+
+    done = solve(park)
+    rounds: list[dict[str, int]] = []
+    if park.shunt_switched is None or not np.any(park.shunt_switched):
+        return park, done, rounds
+    for _ in range(SWITCHING_ROUNDS):
+        result = result_of(done)
+        if not result.success or result.request_met:
+            break
+        steps = switched_steps(park, result)
+        if np.array_equal(steps, park.shunt_steps_on):
+            break
+        park = dataclasses.replace(park, shunt_steps_on=steps)
+        done = solve(park)
+        rounds.append(dict(zip(park.shunt_names, steps.tolist(), strict=True)))
+    return park, done, rounds
