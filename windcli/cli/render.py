@@ -309,6 +309,16 @@ def verdict_line(r: DispatchResult) -> str:
     return r.verdict.line(SUGGESTION_FLAGS)
 
 
+def switched_shunts_line(r: DispatchResult) -> str:
+    """'  switched shunts: SVR 7 steps (after 1 round)' where the park's switched [[shunt]]
+    banks were switched between dispatches (windcli/dispatch/shunts.py), else ''."""
+    rounds = r.extra.get("switched_shunts")
+    if not rounds:
+        return ""
+    steps = ", ".join(f"{name} {n} steps" for name, n in rounds[-1].items())
+    return f"  switched shunts: {steps} (after {len(rounds)} round{'s' if len(rounds) > 1 else ''})"
+
+
 def _no_load(r: DispatchResult) -> str:
     """': series a kW, no-load b kW' where the park's transformers have no-load losses."""
     if not r.no_load_losses_kw:
@@ -341,6 +351,9 @@ def dispatch_summary(r: DispatchResult) -> str:
     loading = branch_loading_line(r)
     if loading:
         lines.insert(1, loading)
+    switched = switched_shunts_line(r)
+    if switched:
+        lines.insert(1, switched)
     stopped = [n for n, run in zip(r.turbine_names, r.is_running, strict=True) if not run]
     if stopped:
         lines.append(f"stopped: {', '.join(stopped)}")
