@@ -407,7 +407,7 @@ def dispatch(
     from windcli.dispatch.solvers import SolveOptions
 
     w = _weights(case, weights)
-    p = with_loss_term(load_park(park), losses)
+    p = _with_loss_term(load_park(park), losses)
     met = resolve_tolerance(p, met_tol_mw, met_tol_mvar)
     s = _settings(solver, tol, max_iter, time_limit_s, qp_solver, met.p_mw, met.q_mvar)
     request = _request(p_request_mw, q_request_mvar, p_limit_mw)
@@ -468,7 +468,7 @@ def dispatch(
     return dataclasses.replace(d, tolerance=met)
 
 
-def with_loss_term(park: Park, losses: str) -> Park:
+def _with_loss_term(park: Park, losses: str) -> Park:
     """``park`` with eq. (1)'s loss term over its lines ("lines", the paper's) or over every
     branch ("all"); an unknown choice is bad input naming ``losses``."""
     from windcli.dispatch.problem import LOSS_TERMS
