@@ -242,3 +242,21 @@ def test_switched_reactor_steps_chosen_between_dispatches() -> None:
     assert strict.result.extra["switched_shunts"] == [{"SVR": 7}]
     assert strict.result.verdict is not None and strict.result.verdict.q is not None
     assert "switched banks out of service -0.5 MVAr" in strict.result.verdict.q.reason
+
+
+def test_shunts_with_a_thevenin_grid() -> None:
+    """The Thevenin network appends a bus and Z_th: the shunt stays at its bus, and a reactor's
+    Q at the PCC is what the dispatch delivers less (Y-bus of the expanded network)."""
+    doc = _array_66kv()
+    doc["grid"].update(s_sc_mva=500.0, x_over_r=10.0)
+    plain = park_from_dict(doc)
+    doc["shunt"] = [{"bus": "MV", "kind": "inductive", "step_mvar": 1.0, "steps": 2}]
+    park = park_from_dict(doc)
+    rs = []
+    for p in (plain, park):
+        av = resolve_availability(p, wind_ms=[0.0])
+        rs.append(solve_dispatch(p, Request(0.0, 0.0), Weights.case("a"), av))
+    assert all(r.success for r in rs)
+    dq = rs[0].pcc_q_mvar - rs[1].pcc_q_mvar
+    # 2 MVAr at 1 pu, V^2 near 1 (0.98-1.02 pu at MV) and a little more reactive loss in Z_th
+    assert 1.9 < dq < 2.1

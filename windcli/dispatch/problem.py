@@ -634,9 +634,11 @@ class DispatchProblem(StoredBounds):
     p_min_mw : array, shape (n_turbine,)
         Minimum deloaded power Pmin of each turbine [MW], eq. (6).
     q_min_mvar, q_max_mvar : array, shape (n_turbine,), optional
-        Reactive power limits of each turbine [MVAr], eq. (7) (an :class:`Availability`'s: 0..0
-        where the turbine is stopped). Default: the park's limits where Po > 0 and 0..0 where
-        Po = 0 (a turbine without wind is stopped: no P, no Q).
+        Reactive power limits of each turbine [MVAr], eq. (7) (an :class:`Availability`'s: where
+        the turbine is stopped, its converter's range at standstill, 0..0 unless its model runs
+        the grid-side converter as a STATCOM; docs/dispatch-problem.md). Default: the park's
+        limits where Po > 0 and 0..0 where Po = 0 (a turbine without wind is stopped: no P, no
+        Q).
     prepared : PreparedPark, optional
         The park's prepared parts (:meth:`prepare`); built here when not given.
 
@@ -650,7 +652,8 @@ class DispatchProblem(StoredBounds):
     p_min_pu, p_max_pu, q_min_pu, q_max_pu : array
         Bounds (6)-(7) of this problem [pu]; ``park.turbine_q_*_pu`` stay the park's data.
     running : bool array
-        Turbines that may inject: False where P and Q are both fixed at 0 (stopped).
+        Turbines that may inject: False where P and Q are both fixed at 0 (stopped; a stopped
+        turbine whose converter runs as a STATCOM has Q free and counts as running).
     """
 
     def __init__(
