@@ -75,14 +75,11 @@ def test_power_flow_matches_pandapower(park: Park) -> None:
     assert d.imag == pytest.approx(-float(net.res_ext_grid.q_mvar.iloc[0]), abs=1e-7)
 
 
-def test_exported_shunts_and_no_load_match_pandapower() -> None:
-    """``park export --format pandapower`` of a park with a substation reactor, a switched
-    capacitor (2 of 3 steps in service) and transformer no-load losses: pandapower's power flow
-    (``trafo_model="pi"``: the magnetising conductance half at each end, as ours) agrees with
-    ours, and its losses are ours."""
+def _compensated_park() -> Park:
+    """A generated 33 kV 2 x 3 park with resistive transformers with no-load losses (2.5 kW
+    each), a fixed 1.5 MVAr reactor at the substation and a switched 3 x 0.2 MVAr capacitor
+    with 2 steps in service."""
     import dataclasses
-
-    from windcli.network.interop import park_to_pandapower
 
     doc = generate_park_doc(2, 3, array_kv=33.0)
     for b in doc["branch"]:
@@ -94,8 +91,46 @@ def test_exported_shunts_and_no_load_match_pandapower() -> None:
         {"bus": "F2C2", "kind": "capacitive", "step_mvar": 0.2, "steps": 3, "switched": True},
     ]
     park = park_from_dict(doc)
-    assert park.shunt_steps_on is not None
-    park = dataclasses.replace(park, shunt_steps_on=np.array([1, 2]))
+    return dataclasses.replace(park, shunt_steps_on=np.array([1, 2]))
+
+
+def test_exported_matpower_case_with_shunts_matches_pandapower() -> None:
+    """The MATPOWER export puts the shunts and the no-load conductance in the bus Gs, Bs
+    columns: pandapower's MATPOWER reader (from_ppc) and power flow give ours."""
+    from pandapower.converter.pypower.from_ppc import from_ppc
+
+    from windcli.network.interop import matpower_case, parse_matpower
+
+    park = _compensated_park()
+    rng = np.random.default_rng(6)
+    p = rng.uniform(0.3, 0.6, park.n_turbine)
+    q = rng.uniform(-0.28, 0.28, park.n_turbine)
+    s_spec = np.zeros(park.n_bus, dtype=complex)
+    np.add.at(s_spec, park.turbine_bus, (p + 1j * q) / park.s_mva)
+    ours = solve_power_flow(park, s_spec)
+    mpc = parse_matpower(matpower_case(park, p, q), "case")
+    ppc = {"version": "2", "baseMVA": mpc["baseMVA"]}
+    ppc.update({k: mpc[k] for k in ("bus", "gen", "branch")})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # pandapower's own deprecation notices
+        net = from_ppc(ppc, f_hz=50, validate_conversion=False)
+        pp.runpp(net, tolerance_mva=1e-12, max_iteration=30)
+    order = np.argsort(net.bus.index.to_numpy())
+    # both converge to 1e-12 pu mismatch: voltages agree to ~1e-10
+    np.testing.assert_allclose(ours.v_pu, net.res_bus.vm_pu.to_numpy()[order], atol=1e-8)
+    d = ours.delivered_pu * park.s_mva
+    assert d.real == pytest.approx(-float(net.res_ext_grid.p_mw.sum()), abs=1e-7)
+    assert d.imag == pytest.approx(-float(net.res_ext_grid.q_mvar.sum()), abs=1e-7)
+
+
+def test_exported_shunts_and_no_load_match_pandapower() -> None:
+    """``park export --format pandapower`` of a park with a substation reactor, a switched
+    capacitor (2 of 3 steps in service) and transformer no-load losses: pandapower's power flow
+    (``trafo_model="pi"``: the magnetising conductance half at each end, as ours) agrees with
+    ours, and its losses are ours."""
+    from windcli.network.interop import park_to_pandapower
+
+    park = _compensated_park()
     rng = np.random.default_rng(5)
     p = rng.uniform(0.3, 0.6, park.n_turbine)
     q = rng.uniform(-0.28, 0.28, park.n_turbine)

@@ -711,12 +711,14 @@ def matpower_case(park: Park, p_mw: Any = None, q_mvar: Any = None) -> str:
         "%\tbus_i\ttype\tPd\tQd\tGs\tBs\tarea\tVm\tVa\tbaseKV\tzone\tVmax\tVmin",
         "mpc.bus = [",
     ]
+    gs_mw, bs_mvar = _matpower_bus_shunts(park)
     for b in range(park.n_bus):
         grid = b == park.grid_bus
         vm = park.grid_v_pu if grid else 1.0
         va = math.degrees(park.grid_theta_rad) if grid else 0.0
         lines.append(
-            f"\t{b + 1}\t{3 if grid else 1}\t0\t0\t0\t0\t1\t{vm!r}\t{va!r}"
+            f"\t{b + 1}\t{3 if grid else 1}\t0\t0\t{_g(gs_mw[b])}\t{_g(bs_mvar[b])}\t1"
+            f"\t{vm!r}\t{va!r}"
             f"\t{float(park.bus_kv[b])!r}\t1\t{park.v_max_pu!r}\t{park.v_min_pu!r};"
         )
     lines += [
@@ -760,6 +762,25 @@ def matpower_case(park: Park, p_mw: Any = None, q_mvar: Any = None) -> str:
     lines += cell("gen_name", ("grid", *park.turbine_names))
     lines += cell("branch_name", park.branch_names)
     return "\n".join(lines)
+
+
+def _matpower_bus_shunts(park: Park) -> tuple[FloatArray, FloatArray]:
+    """MATPOWER's bus Gs [MW] and Bs [MVAr] at 1 pu: the ``[[shunt]]`` steps in service (Bs,
+    capacitive +) and the transformers' no-load conductance, g/2 at each end (g/2 / tap^2 at the
+    from end: windcli/network/ybus.py), which MATPOWER's branch model has no place for."""
+    y = park.bus_shunt_pu() * park.s_mva
+    gs, bs = y.real.copy(), y.imag.copy()
+    if park.branch_no_load_kw is not None:
+        half_mw = 0.5 * park.branch_no_load_kw / 1e3
+        np.add.at(gs, park.branch_from, half_mw / park.branch_tap**2)
+        np.add.at(gs, park.branch_to, half_mw)
+    return gs, bs
+
+
+def _g(value: float) -> str:
+    """A bus shunt figure of a MATPOWER row: 0 as 0 (the rows of a park without shunts as
+    before), else its repr."""
+    return "0" if value == 0.0 else repr(float(value))
 
 
 _MATRIX = re.compile(r"mpc\.(\w+)\s*=\s*\[(.*?)\]\s*;", re.S)
