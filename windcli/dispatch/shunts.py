@@ -168,15 +168,18 @@ def reactive_reason(problem: Any, outcome: str) -> str:
     no_q = (problem.q_min_pu == 0.0) & (problem.q_max_pu == 0.0) & (problem.p_max_pu == 0.0)
     n_no_q = int(np.count_nonzero(no_q))
     stopped = f", {n_no_q} of them stopped with no Q at standstill" if n_no_q else ""
-    spare = shunt_mvar(park, switched=True, all_steps=True) - shunt_mvar(park, switched=True)
-    switched = f"; switched banks out of service {spare + 0.0:+.4g} MVAr" if spare else ""
-    network = (
-        f"the branches' charging gives {charging + 0.0:.4g} MVAr at 1 pu, the shunts in "
-        f"service {banks + 0.0:+.4g} MVAr{switched}"
-    )
+    network = []  # only what the park has: charging, shunts, switched steps out of service
+    if charging:
+        network.append(f"the branches' charging gives {charging + 0.0:.4g} MVAr at 1 pu")
+    if park.n_shunt:
+        network.append(f"the shunts in service {banks + 0.0:+.4g} MVAr")
+        spare = shunt_mvar(park, switched=True, all_steps=True) - shunt_mvar(park, switched=True)
+        if spare:
+            network.append(f"switched banks out of service {spare + 0.0:+.4g} MVAr")
+    rest = "; " + ", ".join(network) if network else ""
     if outcome == "over":
-        return f"the turbines absorb at most {-q_lo + 0.0:.4g} MVAr{stopped}; {network}"
-    return f"the turbines give at most {q_hi + 0.0:.4g} MVAr{stopped}; {network}"
+        return f"the turbines absorb at most {-q_lo + 0.0:.4g} MVAr{stopped}{rest}"
+    return f"the turbines give at most {q_hi + 0.0:.4g} MVAr{stopped}{rest}"
 
 
 #: rounds of switching and dispatching again (:func:`switch_banks`): each round moves the steps
