@@ -260,3 +260,13 @@ def test_shunts_with_a_thevenin_grid() -> None:
     dq = rs[0].pcc_q_mvar - rs[1].pcc_q_mvar
     # 2 MVAr at 1 pu, V^2 near 1 (0.98-1.02 pu at MV) and a little more reactive loss in Z_th
     assert 1.9 < dq < 2.1
+
+
+def test_q_reason_on_the_paper_park() -> None:
+    """No charging, no shunts: the reason is what the turbines can give (5 x 0.28 MVAr)."""
+    from windcli import api
+
+    r = api.dispatch(None, 1.8, 1.5, case="b").result
+    assert r.verdict is not None and r.verdict.q is not None
+    assert r.verdict.q.outcome == "short"
+    assert r.verdict.q.reason == "the turbines give at most 1.4 MVAr"
