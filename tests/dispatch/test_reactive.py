@@ -270,3 +270,38 @@ def test_q_reason_on_the_paper_park() -> None:
     assert r.verdict is not None and r.verdict.q is not None
     assert r.verdict.q.outcome == "short"
     assert r.verdict.q.reason == "the turbines give at most 1.4 MVAr"
+
+
+def test_batched_sweep_with_shunts_and_no_load_is_the_serial_one(tmp_path: Path) -> None:
+    """Case b (the batched IPM and judge) on a 66 kV park with a fixed reactor and transformer
+    no-load losses, from zero wind to 12 m/s: the rows equal the serial sweep's."""
+    import pandas as pd
+
+    from windcli import api
+    from windcli.network.generate import dumps_park
+
+    doc = generate_park_doc(2, 4, array_kv=66.0)
+    for b in doc["branch"]:
+        if b["kind"] == "transformer":
+            b["r_pu"] = b["x_pu"] / 10.0
+            b["no_load_kw"] = 1.0
+    doc["shunt"] = [{"bus": "MV", "kind": "inductive", "step_mvar": 0.5}]
+    path = tmp_path / "p.toml"
+    path.write_text(dumps_park(doc), encoding="utf-8")
+    series = {
+        "time": [0.0, 600.0, 1200.0, 1800.0],
+        "p_request_mw": [0.0, 2.0, 3.0, 4.0],
+        "q_request_mvar": [0.0, 0.2, -0.5, 0.1],
+        "wind_ms": [0.0, 8.0, 10.0, 12.0],
+    }
+    rows = {}
+    for batch in (True, False):
+        api.sweep(series, str(path), out_dir=tmp_path / f"out{batch}", case="b", batch=batch)
+        rows[batch] = pd.read_parquet(tmp_path / f"out{batch}" / "sweep.parquet")
+    a, b = rows[True], rows[False]
+    assert (a["status"] == "optimal").all() and (b["status"] == "optimal").all()
+    assert a["request_met"].tolist() == b["request_met"].tolist()
+    # the batched IPM follows the serial one's iterates with batched linear algebra that rounds
+    # differently (docs/ipm.md): measured 2e-11 MVAr and 4e-8 kW here
+    np.testing.assert_allclose(a["pcc_q_mvar"], b["pcc_q_mvar"], atol=1e-7)
+    np.testing.assert_allclose(a["losses_kw"], b["losses_kw"], atol=1e-5)
