@@ -12,6 +12,7 @@ import warnings
 import numpy as np
 import pytest
 
+from windcli.core.errors import InputError
 from windcli.network.generate import generate_park_doc
 from windcli.network.park import Park, load_park, park_from_dict
 from windcli.network.powerflow import solve_power_flow
@@ -151,3 +152,23 @@ def test_exported_shunts_and_no_load_match_pandapower() -> None:
     assert float(net.res_shunt.q_mvar.iloc[0]) == pytest.approx(1.5 * v_mv**2, rel=1e-8)
     # the no-load losses as pandapower's pfe_kw (without them P_d above is 17.5 kW off)
     assert float(net.trafo.pfe_kw.sum()) == pytest.approx(2.5 * 7, rel=1e-15)
+
+
+def test_pandapower_round_trip_keeps_shunts_and_no_load() -> None:
+    """park export then park import: the [[shunt]] banks (the switched one with all its steps,
+    switched) and every transformer's no_load_kw come back."""
+    from windcli.network.interop import pandapower_to_doc, park_to_pandapower
+
+    park = _compensated_park()
+    back = park_from_dict(pandapower_to_doc(park_to_pandapower(park), "net"), "net")
+    assert back.shunt_steps is not None and back.shunt_steps.tolist() == [1, 3]
+    assert back.shunt_switched is not None and back.shunt_switched.tolist() == [False, True]
+    assert back.shunt_sign is not None and back.shunt_sign.tolist() == [-1.0, 1.0]
+    np.testing.assert_allclose(back.shunt_step_mvar, [1.5, 0.2], rtol=1e-13)  # _tidy: 14 digits
+    assert back.branch_no_load_kw is not None and park.branch_no_load_kw is not None
+    order = [back.branch_names.index(n) for n in park.branch_names]
+    np.testing.assert_allclose(back.branch_no_load_kw[order], park.branch_no_load_kw, rtol=1e-13)
+    net = park_to_pandapower(park)
+    net.shunt.loc[0, "p_mw"] = 0.1
+    with pytest.raises(InputError, match=r"shunt\[0\].p_mw"):
+        pandapower_to_doc(net, "net")

@@ -645,4 +645,9 @@ def test_import_notes_dropped_magnetising_branches() -> None:
         net = _user_net(pp, "hv")
         net.trafo["i0_percent"] = 0.05
     doc = interop.pandapower_to_doc(net, "user")
-    assert "magnetising branches (pfe_kw, i0_percent) not modelled: T1" in doc["park"]["notes"]
+    # i0_percent 0.05 with no pfe_kw: a magnetising susceptance, not modelled (the no-load
+    # losses, pfe_kw, are read as no_load_kw since issue 20)
+    assert (
+        "magnetising susceptance (i0_percent beyond the no-load loss current) not modelled: T1"
+        in doc["park"]["notes"]
+    )

@@ -20,10 +20,12 @@ Mapping (docs/park-tools.md has the full table):
   columns that pandapower keeps and ignores.
 
 Importing reads the same tables from any pandapower network and also takes ``impedance`` elements
-(per unit on their own ``sn_mva``, converted to the park base). Anything the park model cannot hold
-(loads, PV generators, shunts, three-winding transformers, closed bus-bus switches, conductances,
-asymmetric impedances) is refused with the table, row and field named. Magnetising data of
-transformers (``pfe_kw``, ``i0_percent``) is dropped and said in the park's notes.
+(per unit on their own ``sn_mva``, converted to the park base) and ``shunt`` elements (as
+``[[shunt]]`` banks; one with active power is refused). Anything the park model cannot hold
+(loads, PV generators, three-winding transformers, closed bus-bus switches, conductances,
+asymmetric impedances) is refused with the table, row and field named. A transformer's
+``pfe_kw`` becomes its ``no_load_kw``; a magnetising susceptance (``i0_percent`` beyond the loss
+current) is dropped and said in the park's notes.
 
 pandapower is imported only here and only when a conversion is asked for.
 """
@@ -51,7 +53,6 @@ DEFAULT_POWER_FACTOR = 0.95
 UNSUPPORTED_TABLES = (
     "load",
     "gen",
-    "shunt",
     "trafo3w",
     "ward",
     "xward",
@@ -270,7 +271,7 @@ def _unique_names(raw: list[Any], prefix: str, index: list[Any]) -> list[str]:
 
 
 #: the tables the import reads
-READ_TABLES = ("bus", "line", "trafo", "impedance", "sgen", "ext_grid", "switch")
+READ_TABLES = ("bus", "line", "trafo", "impedance", "sgen", "ext_grid", "switch", "shunt")
 
 
 def _is_table(table: Any) -> bool:
@@ -457,7 +458,8 @@ def _trafo_branches(imp: _Import) -> list[dict[str, Any]]:
             ratio = (vn_hv / kv_hv) / (vn_lv / kv_lv)
             z_ref = (vn_lv / kv_lv) ** 2 * imp.s_mva / sn / parallel
             z_pu, r_pu = vk / 100.0 * z_ref, vkr / 100.0 * z_ref
-            if _cell(trafo, idx, "pfe_kw", 0.0) or _cell(trafo, idx, "i0_percent", 0.0):
+            no_load_kw, beyond = _no_load_of(imp, trafo, idx, where, sn, parallel, kv_lv)
+            if beyond:
                 dropped_magnetising.append(name)
             b: dict[str, Any] = {
                 "name": name,
@@ -470,16 +472,32 @@ def _trafo_branches(imp: _Import) -> list[dict[str, Any]]:
             }
             if ratio != 1.0:
                 b["tap"] = ratio
+            if no_load_kw:
+                b["no_load_kw"] = _tidy(no_load_kw)
             shift = imp.num(f"{where}.shift_degree", _cell(trafo, idx, "shift_degree", 0.0))
             if shift != 0.0:
                 b["shift_deg"] = shift
             branches.append(b)
     if dropped_magnetising:
         imp.notes.append(
-            "magnetising branches (pfe_kw, i0_percent) not modelled: "
-            + ", ".join(dropped_magnetising)
+            "magnetising susceptance (i0_percent beyond the no-load loss current) not "
+            "modelled: " + ", ".join(dropped_magnetising)
         )
     return branches
+
+
+def _no_load_of(
+    imp: _Import, trafo: Any, idx: Any, where: str, sn: float, parallel: float, kv_lv: float
+) -> tuple[float, bool]:
+    """A transformer's no-load losses as the park's ``no_load_kw`` (at its buses' nominal
+    voltage: pandapower's g is pfe_kw at vn_lv_kv, referred to the lv bus's kV, times the
+    parallel units), and whether its ``i0_percent`` asks a magnetising susceptance beyond the
+    loss current (not modelled, said in the notes)."""
+    pfe = imp.num(f"{where}.pfe_kw", _cell(trafo, idx, "pfe_kw", 0.0), nonnegative=True)
+    i0 = imp.num(f"{where}.i0_percent", _cell(trafo, idx, "i0_percent", 0.0), nonnegative=True)
+    vn_lv = imp.num(f"{where}.vn_lv_kv", trafo.at[idx, "vn_lv_kv"], positive=True)
+    i0_loss = pfe / (10.0 * sn)  # the loss current in percent of rated: 100 pfe / (1e3 sn)
+    return pfe * parallel * (kv_lv / vn_lv) ** 2, i0 > i0_loss * (1.0 + 1e-9) + 1e-15
 
 
 #: the columns of a pandapower impedance read (symmetric, no shunt admittance accepted)
@@ -646,7 +664,8 @@ def pandapower_to_doc(net: Any, source: str) -> dict[str, Any]:
             if key in br:
                 br[key] = _tidy(br[key])
     turbines = _turbines(imp)
-    return {
+    shunts = _shunts(imp)
+    doc: dict[str, Any] = {
         "park": {"name": str(net.name or Path(source).stem), "notes": "; ".join(notes)},
         "base": {"s_mva": s_mva},
         "grid": {
@@ -661,6 +680,45 @@ def pandapower_to_doc(net: Any, source: str) -> dict[str, Any]:
         "branch": branches,
         "turbine": turbines,
     }
+    if shunts:
+        doc["shunt"] = shunts
+    return doc
+
+
+def _shunts(imp: _Import) -> list[dict[str, Any]]:
+    """The in-service pandapower ``shunt`` elements as ``[[shunt]]`` banks: Q per step at the
+    bus's nominal voltage (pandapower's ``q_mvar`` at ``vn_kv``, consumption positive), the
+    steps; ``windcli_switched`` (an exported park's) makes a switched bank of ``max_step``
+    steps, otherwise a fixed bank of the ``step`` in service. A shunt with active power (a
+    conductance) is refused."""
+    out: list[dict[str, Any]] = []
+    table = _in_service(imp.net, "shunt")
+    if table is None:
+        return out
+    for idx, name, where, (bus,) in imp.rows("shunt", table, ("bus",)):
+        p = imp.num(f"{where}.p_mw", _cell(table, idx, "p_mw", 0.0))
+        if p != 0.0:
+            raise InputError(imp.source, f"{where}.p_mw", p, "0 (no shunt conductance)")
+        q = imp.num(f"{where}.q_mvar", table.at[idx, "q_mvar"])
+        kv = imp.kv_of[int(table.at[idx, "bus"])]
+        vn = imp.num(f"{where}.vn_kv", _cell(table, idx, "vn_kv", kv), positive=True)
+        step = imp.num(f"{where}.step", _cell(table, idx, "step", 1), nonnegative=True)
+        max_step = imp.num(f"{where}.max_step", _cell(table, idx, "max_step", 1), positive=True)
+        switched = bool(_cell(table, idx, "windcli_switched", False))
+        steps = max_step if switched else step
+        if q == 0.0 or steps == 0:
+            continue  # no Q in service: nothing of the network
+        out.append(
+            {
+                "name": name,
+                "bus": bus,
+                "kind": "inductive" if q > 0 else "capacitive",
+                "step_mvar": _tidy(abs(q) * (kv / vn) ** 2),
+                "steps": int(steps),
+                "switched": switched,
+            }
+        )
+    return out
 
 
 def _tidy(value: float) -> float:
