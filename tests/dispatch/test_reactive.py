@@ -187,18 +187,23 @@ def test_zero_wind_met_by_full_converters(tmp_path: Path) -> None:
     np.testing.assert_array_equal(r.p_mw, 0.0)
 
 
-@pytest.mark.parametrize("reactor", [False, True])
-def test_zero_wind_steps_of_a_sweep(tmp_path: Path, reactor: bool) -> None:
+@pytest.mark.parametrize("reactor", ["none", "fixed", "switched"])
+def test_zero_wind_steps_of_a_sweep(tmp_path: Path, reactor: str) -> None:
     """A sweep's zero-wind steps (wind 0 and 2 m/s, below cut-in) on the 66 kV array: not met
-    with the DFIGs alone (Q over), met with a 4 MVAr substation reactor."""
+    with the DFIGs alone (Q over), met with a 4 MVAr substation reactor, fixed, or switched in
+    0.5 MVAr steps (switched per step as windcli dispatch switches them)."""
     import pandas as pd
 
     from windcli import api
     from windcli.network.generate import dumps_park
 
     doc = _array_66kv()
-    if reactor:
+    if reactor == "fixed":
         doc["shunt"] = [{"bus": "MV", "kind": "inductive", "step_mvar": 1.0, "steps": 4}]
+    elif reactor == "switched":
+        doc["shunt"] = [
+            {"bus": "MV", "kind": "inductive", "step_mvar": 0.5, "steps": 8, "switched": True}
+        ]
     path = tmp_path / "array66.toml"
     path.write_text(dumps_park(doc), encoding="utf-8")
     series = {
@@ -210,8 +215,13 @@ def test_zero_wind_steps_of_a_sweep(tmp_path: Path, reactor: bool) -> None:
     api.sweep(series, str(path), out_dir=tmp_path / "out")
     rows = pd.read_parquet(tmp_path / "out" / "sweep.parquet")
     assert (rows["status"] == "optimal").all()
-    assert rows["request_met"].tolist() == [reactor, reactor]
-    assert rows["q_outcome"].tolist() == (["met", "met"] if reactor else ["over", "over"])
+    met = reactor != "none"
+    assert rows["request_met"].tolist() == [met, met]
+    assert rows["q_outcome"].tolist() == (["met", "met"] if met else ["over", "over"])
+    if reactor == "switched":  # 7 steps leave +0.213 MVAr: the cold serial dispatch of windcli
+        # dispatch, the same code path (to rounding)
+        single = api.dispatch(str(path), 0.0, 0.0, wind_ms=0.0)
+        np.testing.assert_allclose(rows["pcc_q_mvar"], single.pcc_q_mvar, atol=1e-9)
 
 
 def test_switched_reactor_steps_chosen_between_dispatches() -> None:

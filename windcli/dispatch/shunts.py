@@ -213,16 +213,19 @@ def switched_steps(park: Any, result: Any) -> IntArray:
 
 
 def switch_banks(
-    park: Any, solve: Callable[[Any], T], result_of: Callable[[T], Any]
+    park: Any,
+    solve: Callable[[Any], T],
+    result_of: Callable[[T], Any],
+    first: T | None = None,
 ) -> tuple[Any, T, list[dict[str, int]]]:
-    """Dispatch ``park`` (``solve(park)``; ``result_of`` its DispatchResult), switch its switched
-    banks by :func:`switched_steps` and dispatch again until the request is met or the steps
-    settle (at most :data:`SWITCHING_ROUNDS` rounds): the park with the steps chosen, its
-    dispatch, and each round's steps by bank name. Without switched banks: one dispatch, no
-    rounds."""
+    """Dispatch ``park`` (``solve(park)``, or ``first`` where it is already dispatched;
+    ``result_of`` its DispatchResult), switch its switched banks by :func:`switched_steps` and
+    dispatch again until the request is met or the steps settle (at most
+    :data:`SWITCHING_ROUNDS` rounds): the park with the steps chosen, its dispatch, and each
+    round's steps by bank name. Without switched banks: one dispatch, no rounds."""
     import dataclasses
 
-    done = solve(park)
+    done = solve(park) if first is None else first
     rounds: list[dict[str, int]] = []
     if park.shunt_switched is None or not np.any(park.shunt_switched):
         return park, done, rounds

@@ -679,7 +679,52 @@ def _run_chunk(spec: SweepSpec, chunk: Chunk, on_step: Callable[[int], None] | N
             previous = step if isinstance(step, Step) and step.result.success else None
             if on_step is not None:
                 on_step(chunk.start + k)
+    steps = _with_switched_banks(solver, requests, avails, steps)
     return _rows(spec, chunk, steps, time.perf_counter() - t0)
+
+
+def _with_switched_banks(
+    solver: StepSolver,
+    requests: list[Request],
+    avails: list[Availability],
+    steps: list[Step | str],
+) -> list[Step | str]:
+    """The steps a park's switched ``[[shunt]]`` banks could bring closer, dispatched again with
+    the banks switched as ``windcli dispatch`` switches them (windcli/dispatch/shunts.py,
+    :func:`~windcli.dispatch.shunts.switch_banks`; a cold serial dispatch per round); steps
+    that are met, failed, of a variant (deload search, start/stop, modes) or of a park without
+    switched banks are as solved."""
+    park = solver.park
+    if park.shunt_switched is None or not park.shunt_switched.any() or solver.variant is not None:
+        return steps
+    from windcli.dispatch.shunts import switch_banks
+    from windcli.dispatch.solve import solve_dispatch
+
+    s = solver.settings
+    out: list[Step | str] = []
+    for step, request, avail in zip(steps, requests, avails, strict=True):
+        if isinstance(step, Step) and step.result.success and not step.result.request_met:
+
+            def solve(p: Park, request: Request = request, avail: Availability = avail) -> Any:
+                return solve_dispatch(
+                    p,
+                    request,
+                    solver.weights,
+                    avail,
+                    solver=s.solver,
+                    options=solver.options,
+                    qp_solver=s.qp_solver,
+                    met_tol_mw=s.met_tol_mw,
+                    met_tol_mvar=s.met_tol_mvar,
+                    objective=s.objective,
+                )
+
+            _, result, rounds = switch_banks(park, solve, lambda r: r, first=step.result)
+            if rounds:
+                extra = {**result.extra, "switched_shunts": rounds}
+                step = Step(replace(result, extra=extra), False, None)
+        out.append(step)
+    return out
 
 
 def _rows(spec: SweepSpec, chunk: Chunk, steps: list[Step | str], elapsed_s: float) -> ChunkRows:
