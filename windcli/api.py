@@ -367,6 +367,7 @@ def dispatch(
     mode_hold: str = "hard",
     met_tol_v_pu: float = MET_TOL_V_PU,
     ratings: str = "enforce",
+    losses: str = "lines",
 ) -> Dispatch:
     """The optimal set-points for one request, eqs. (1)-(9): what ``windcli dispatch`` computes.
 
@@ -404,12 +405,16 @@ def dispatch(
         A park with branch ratings: keep every rated branch within its rating (rows of the NLP,
         windcli/dispatch/variants/ratings.py; solver ipm) or solve the paper's problem without
         them (the loading is reported either way).
+    losses : {"lines", "all"}
+        The branches of eq. (1)'s loss term: the lines, as in the paper (default), or every
+        branch, the transformers' series and no-load losses too (docs/dispatch-problem.md,
+        "Transformer losses").
     """
     from windcli.dispatch.options import DispatchOptions
     from windcli.dispatch.solvers import SolveOptions
 
     w = _weights(case, weights)
-    p = load_park(park)
+    p = _with_loss_term(load_park(park), losses)
     met = resolve_tolerance(p, met_tol_mw, met_tol_mvar)
     s = _settings(solver, tol, max_iter, time_limit_s, qp_solver, met.p_mw, met.q_mvar)
     request = _request(p_request_mw, q_request_mvar, p_limit_mw)
@@ -446,22 +451,41 @@ def dispatch(
     mode = opts.control_mode(p)
     opts.check_variant(mode, q_request_given=q_request_mvar is not None)
     opts.check_ratings(p, mode)
-    d = _run_variant(
-        p,
-        request,
-        w,
-        avail,
-        opts,
-        mode,
-        solver=s.solver,
-        options=SolveOptions(tol=s.tol, max_iter=s.max_iter, time_limit_s=s.time_limit_s),
-        qp_solver=s.qp_solver,
-        met_tol_mw=s.met_tol_mw,
-        met_tol_mvar=s.met_tol_mvar,
-        objective=objective,
-        ratings=ratings,
-    )
+    from windcli.dispatch.shunts import switch_banks
+
+    def run(park_now: Park) -> Dispatch:
+        return _run_variant(
+            park_now,
+            request,
+            w,
+            avail,
+            opts,
+            mode,
+            solver=s.solver,
+            options=SolveOptions(tol=s.tol, max_iter=s.max_iter, time_limit_s=s.time_limit_s),
+            qp_solver=s.qp_solver,
+            met_tol_mw=s.met_tol_mw,
+            met_tol_mvar=s.met_tol_mvar,
+            objective=objective,
+            ratings=ratings,
+        )
+
+    # the switched [[shunt]] banks' steps, chosen between dispatches (windcli/dispatch/shunts.py)
+    p, d, rounds = switch_banks(p, run, result_of=lambda done: done.result)
+    if rounds:
+        extra = {**d.result.extra, "switched_shunts": rounds}
+        d = dataclasses.replace(d, result=dataclasses.replace(d.result, extra=extra))
     return dataclasses.replace(d, tolerance=met)
+
+
+def _with_loss_term(park: Park, losses: str) -> Park:
+    """``park`` with eq. (1)'s loss term over its lines ("lines", the paper's) or over every
+    branch ("all"); an unknown choice is bad input naming ``losses``."""
+    from windcli.dispatch.problem import LOSS_TERMS
+
+    if losses not in LOSS_TERMS:
+        raise InputError("losses", "value", losses, f"one of {', '.join(LOSS_TERMS)}")
+    return park if park.loss_term == losses else dataclasses.replace(park, loss_term=losses)
 
 
 def _request(

@@ -204,9 +204,8 @@ def test_out_of_range_park_numbers_are_bad_input(
 def test_relative_model_path_is_found_beside_the_park(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from windcli.turbine.model import model_names
-
-    model_src = Path(__file__).parents[2] / "data" / "turbines" / f"{model_names()[0]}.toml"
+    # the paper's model file (its text is edited below)
+    model_src = Path(__file__).parents[2] / "data" / "turbines" / "paper-660kW.toml"
     folder = tmp_path / "parks"
     folder.mkdir()
     (folder / "mine.toml").write_text(
@@ -373,9 +372,7 @@ def test_study_not_utf8(tmp_path: Path) -> None:
 
 
 def test_unknown_turbine_model_key(tmp_path: Path) -> None:
-    from windcli.turbine.model import model_names
-
-    src = Path(__file__).parents[2] / "data" / "turbines" / f"{model_names()[0]}.toml"
+    src = Path(__file__).parents[2] / "data" / "turbines" / "paper-660kW.toml"  # has rs_pu 0.067
     text = src.read_text(encoding="utf-8").replace("rs_pu = 0.067", "Rs_pu = 0.067")
     bad = write(tmp_path / "m.toml", text)
     result = run(["turbine", "operating-point", "--model", str(bad), "--wind", "12"])

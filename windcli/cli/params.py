@@ -21,6 +21,7 @@ from windcli.core.errors import InputError, ParameterError
 PARAMETER_FLAGS = {
     "park": "--park",
     "ratings": "--ratings",
+    "losses": "--losses",
     "series": "--series",
     "case": "--case",
     "weights": "--weights",

@@ -197,7 +197,7 @@ class PreparedPark:
         self.slack = net.grid_bus
         self.free = np.flatnonzero(np.arange(nb) != self.slack)  # every bus but the slack, in order
         self.order = np.concatenate([self.free, [self.slack]])  # row order of the balance equations
-        self.lines = np.flatnonzero(net.branch_is_line)
+        self.lines = loss_branches(park)
         self.layout = Layout(self.free.size, park.n_turbine, self.lines.size)
         self._slices = _Slices(self.layout)
         ng = park.n_turbine
@@ -549,6 +549,23 @@ class PreparedPark:
         self._hess_sign_one = np.where(flip, -self._hess_sign, self._hess_sign)
 
 
+#: the choices of eq. (1)'s loss term (``Park.loss_term``; ``losses=`` in windcli.api)
+LOSS_TERMS = ("lines", "all")
+
+
+def loss_branches(park: Park) -> IntArray:
+    """The branches of eq. (1)'s loss term (one loss variable L_k each): the lines, as in the
+    paper (``park.loss_term == "lines"``, the default), or every branch of the park, its
+    transformers too (``"all"``: their series and no-load losses; a departure said in
+    docs/paper-deviations.md). A Thevenin grid's Z_th, appended after the park's branches, is
+    never one: it is the grid's, not the park's."""
+    if park.loss_term == "lines":
+        return np.flatnonzero(park.branch_is_line)
+    if park.loss_term == "all":
+        return np.arange(park.n_branch)
+    raise ValueError(f"loss_term: expected one of {LOSS_TERMS}, got {park.loss_term!r}")
+
+
 def objective_gradient(
     x: FloatArray,
     layout: Layout | _Slices,
@@ -617,9 +634,11 @@ class DispatchProblem(StoredBounds):
     p_min_mw : array, shape (n_turbine,)
         Minimum deloaded power Pmin of each turbine [MW], eq. (6).
     q_min_mvar, q_max_mvar : array, shape (n_turbine,), optional
-        Reactive power limits of each turbine [MVAr], eq. (7) (an :class:`Availability`'s: 0..0
-        where the turbine is stopped). Default: the park's limits where Po > 0 and 0..0 where
-        Po = 0 (a turbine without wind is stopped: no P, no Q).
+        Reactive power limits of each turbine [MVAr], eq. (7) (an :class:`Availability`'s: where
+        the turbine is stopped, its converter's range at standstill, 0..0 unless its model runs
+        the grid-side converter as a STATCOM; docs/dispatch-problem.md). Default: the park's
+        limits where Po > 0 and 0..0 where Po = 0 (a turbine without wind is stopped: no P, no
+        Q).
     prepared : PreparedPark, optional
         The park's prepared parts (:meth:`prepare`); built here when not given.
 
@@ -633,7 +652,8 @@ class DispatchProblem(StoredBounds):
     p_min_pu, p_max_pu, q_min_pu, q_max_pu : array
         Bounds (6)-(7) of this problem [pu]; ``park.turbine_q_*_pu`` stay the park's data.
     running : bool array
-        Turbines that may inject: False where P and Q are both fixed at 0 (stopped).
+        Turbines that may inject: False where P and Q are both fixed at 0 (stopped; a stopped
+        turbine whose converter runs as a STATCOM has Q free and counts as running).
     """
 
     def __init__(

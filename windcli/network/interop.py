@@ -11,16 +11,22 @@ Mapping (docs/park-tools.md has the full table):
   park's base (``sn_mva = s_mva``), with ``vk_percent = 100 |z_pu| sn_mva / s_mva`` and
   ``vkr_percent = 100 r_pu sn_mva / s_mva`` (exact at the base), hv = our from bus,
   lv = our to bus; an off-nominal ``tap`` at the from end -> ``tap_side = "hv"``, one step of
-  ``100 (tap - 1)`` percent at position 1; no magnetising branch (``pfe_kw = i0_percent = 0``);
+  ``100 (tap - 1)`` percent at position 1; the magnetising branch is the no-load losses alone
+  (``pfe_kw = no_load_kw``, ``i0_percent`` its current: no magnetising susceptance; pandapower's
+  power flow is ours with ``trafo_model="pi"``);
+- ``[[shunt]]`` banks -> pandapower ``shunt`` (``q_mvar`` per step, consumption positive,
+  ``step`` in service, ``max_step``; ``windcli_switched``);
 - turbines -> static generators (``sgen``, generation positive), ``min_q_mvar``/``max_q_mvar`` =
   eq. (7); windcli's own fields (deload, model, position, shunt bank) as extra ``windcli_*``
   columns that pandapower keeps and ignores.
 
 Importing reads the same tables from any pandapower network and also takes ``impedance`` elements
-(per unit on their own ``sn_mva``, converted to the park base). Anything the park model cannot hold
-(loads, PV generators, shunts, three-winding transformers, closed bus-bus switches, conductances,
-asymmetric impedances) is refused with the table, row and field named. Magnetising data of
-transformers (``pfe_kw``, ``i0_percent``) is dropped and said in the park's notes.
+(per unit on their own ``sn_mva``, converted to the park base) and ``shunt`` elements (as
+``[[shunt]]`` banks; one with active power is refused). Anything the park model cannot hold
+(loads, PV generators, three-winding transformers, closed bus-bus switches, conductances,
+asymmetric impedances) is refused with the table, row and field named. A transformer's
+``pfe_kw`` becomes its ``no_load_kw``; a magnetising susceptance (``i0_percent`` beyond the loss
+current) is dropped and said in the park's notes.
 
 pandapower is imported only here and only when a conversion is asked for.
 """
@@ -48,7 +54,6 @@ DEFAULT_POWER_FACTOR = 0.95
 UNSUPPORTED_TABLES = (
     "load",
     "gen",
-    "shunt",
     "trafo3w",
     "ward",
     "xward",
@@ -156,8 +161,11 @@ def park_to_pandapower(park: Park, p_mw: Any = None, q_mvar: Any = None, f_hz: f
                 vn_lv_kv=float(park.bus_kv[t]),
                 vkr_percent=100.0 * r * sn / park.s_mva,
                 vk_percent=100.0 * math.hypot(r, x) * sn / park.s_mva,
-                pfe_kw=0.0,
-                i0_percent=0.0,
+                # the no-load losses as the magnetising conductance alone (i0 = its current, so
+                # that pandapower's b_m = sqrt(i0^2 - g^2) is 0); pandapower's power flow agrees
+                # with ours with trafo_model="pi" (g/2 at each end, windcli/network/ybus.py)
+                pfe_kw=_no_load_kw(park, k),
+                i0_percent=_no_load_kw(park, k) / (10.0 * sn),
                 shift_degree=math.degrees(float(park.branch_shift_rad[k])),
                 tap_side="hv",
                 tap_neutral=0,
@@ -203,7 +211,38 @@ def park_to_pandapower(park: Park, p_mw: Any = None, q_mvar: Any = None, f_hz: f
             controllable=True,
             **extra,
         )
+    _export_shunts(pp, net, park, buses)
     return net
+
+
+def _no_load_kw(park: Park, k: int) -> float:
+    """Branch ``k``'s no-load losses [kW at 1 pu] (0 without ``no_load_kw``)."""
+    return 0.0 if park.branch_no_load_kw is None else float(park.branch_no_load_kw[k])
+
+
+def _export_shunts(pp: Any, net: Any, park: Park, buses: list[Any]) -> None:
+    """The ``[[shunt]]`` banks as pandapower ``shunt`` elements: ``q_mvar`` per step at 1 pu,
+    consumption positive (a reactor +, a capacitor -), ``step`` = the steps in service,
+    ``max_step`` = the bank's; ``windcli_switched`` says whether it is switched."""
+    if not park.n_shunt:
+        return
+    assert park.shunt_names is not None and park.shunt_bus is not None
+    assert park.shunt_step_mvar is not None and park.shunt_sign is not None
+    assert park.shunt_steps is not None and park.shunt_steps_on is not None
+    assert park.shunt_switched is not None
+    for j, name in enumerate(park.shunt_names):
+        b = int(park.shunt_bus[j])
+        pp.create_shunt(
+            net,
+            buses[b],
+            q_mvar=-float(park.shunt_sign[j] * park.shunt_step_mvar[j]),
+            p_mw=0.0,
+            vn_kv=float(park.bus_kv[b]),
+            step=int(park.shunt_steps_on[j]),
+            max_step=int(park.shunt_steps[j]),
+            name=name,
+            windcli_switched=bool(park.shunt_switched[j]),
+        )
 
 
 def pandapower_json(park: Park, p_mw: Any = None, q_mvar: Any = None) -> str:
@@ -243,7 +282,7 @@ def _unique_names(raw: list[Any], prefix: str, index: list[Any]) -> list[str]:
 
 
 #: the tables the import reads
-READ_TABLES = ("bus", "line", "trafo", "impedance", "sgen", "ext_grid", "switch")
+READ_TABLES = ("bus", "line", "trafo", "impedance", "sgen", "ext_grid", "switch", "shunt")
 
 
 def _is_table(table: Any) -> bool:
@@ -430,7 +469,8 @@ def _trafo_branches(imp: _Import) -> list[dict[str, Any]]:
             ratio = (vn_hv / kv_hv) / (vn_lv / kv_lv)
             z_ref = (vn_lv / kv_lv) ** 2 * imp.s_mva / sn / parallel
             z_pu, r_pu = vk / 100.0 * z_ref, vkr / 100.0 * z_ref
-            if _cell(trafo, idx, "pfe_kw", 0.0) or _cell(trafo, idx, "i0_percent", 0.0):
+            no_load_kw, beyond = _no_load_of(imp, trafo, idx, where, sn, parallel, kv_lv)
+            if beyond:
                 dropped_magnetising.append(name)
             b: dict[str, Any] = {
                 "name": name,
@@ -443,16 +483,32 @@ def _trafo_branches(imp: _Import) -> list[dict[str, Any]]:
             }
             if ratio != 1.0:
                 b["tap"] = ratio
+            if no_load_kw:
+                b["no_load_kw"] = _tidy(no_load_kw)
             shift = imp.num(f"{where}.shift_degree", _cell(trafo, idx, "shift_degree", 0.0))
             if shift != 0.0:
                 b["shift_deg"] = shift
             branches.append(b)
     if dropped_magnetising:
         imp.notes.append(
-            "magnetising branches (pfe_kw, i0_percent) not modelled: "
-            + ", ".join(dropped_magnetising)
+            "magnetising susceptance (i0_percent beyond the no-load loss current) not "
+            "modelled: " + ", ".join(dropped_magnetising)
         )
     return branches
+
+
+def _no_load_of(
+    imp: _Import, trafo: Any, idx: Any, where: str, sn: float, parallel: float, kv_lv: float
+) -> tuple[float, bool]:
+    """A transformer's no-load losses as the park's ``no_load_kw`` (at its buses' nominal
+    voltage: pandapower's g is pfe_kw at vn_lv_kv, referred to the lv bus's kV, times the
+    parallel units), and whether its ``i0_percent`` asks a magnetising susceptance beyond the
+    loss current (not modelled, said in the notes)."""
+    pfe = imp.num(f"{where}.pfe_kw", _cell(trafo, idx, "pfe_kw", 0.0), nonnegative=True)
+    i0 = imp.num(f"{where}.i0_percent", _cell(trafo, idx, "i0_percent", 0.0), nonnegative=True)
+    vn_lv = imp.num(f"{where}.vn_lv_kv", trafo.at[idx, "vn_lv_kv"], positive=True)
+    i0_loss = pfe / (10.0 * sn)  # the loss current in percent of rated: 100 pfe / (1e3 sn)
+    return pfe * parallel * (kv_lv / vn_lv) ** 2, i0 > i0_loss * (1.0 + 1e-9) + 1e-15
 
 
 #: the columns of a pandapower impedance read (symmetric, no shunt admittance accepted)
@@ -619,7 +675,8 @@ def pandapower_to_doc(net: Any, source: str) -> dict[str, Any]:
             if key in br:
                 br[key] = _tidy(br[key])
     turbines = _turbines(imp)
-    return {
+    shunts = _shunts(imp)
+    doc: dict[str, Any] = {
         "park": {"name": str(net.name or Path(source).stem), "notes": "; ".join(notes)},
         "base": {"s_mva": s_mva},
         "grid": {
@@ -634,6 +691,45 @@ def pandapower_to_doc(net: Any, source: str) -> dict[str, Any]:
         "branch": branches,
         "turbine": turbines,
     }
+    if shunts:
+        doc["shunt"] = shunts
+    return doc
+
+
+def _shunts(imp: _Import) -> list[dict[str, Any]]:
+    """The in-service pandapower ``shunt`` elements as ``[[shunt]]`` banks: Q per step at the
+    bus's nominal voltage (pandapower's ``q_mvar`` at ``vn_kv``, consumption positive), the
+    steps; ``windcli_switched`` (an exported park's) makes a switched bank of ``max_step``
+    steps, otherwise a fixed bank of the ``step`` in service. A shunt with active power (a
+    conductance) is refused."""
+    out: list[dict[str, Any]] = []
+    table = _in_service(imp.net, "shunt")
+    if table is None:
+        return out
+    for idx, name, where, (bus,) in imp.rows("shunt", table, ("bus",)):
+        p = imp.num(f"{where}.p_mw", _cell(table, idx, "p_mw", 0.0))
+        if p != 0.0:
+            raise InputError(imp.source, f"{where}.p_mw", p, "0 (no shunt conductance)")
+        q = imp.num(f"{where}.q_mvar", table.at[idx, "q_mvar"])
+        kv = imp.kv_of[int(table.at[idx, "bus"])]
+        vn = imp.num(f"{where}.vn_kv", _cell(table, idx, "vn_kv", kv), positive=True)
+        step = imp.num(f"{where}.step", _cell(table, idx, "step", 1), nonnegative=True)
+        max_step = imp.num(f"{where}.max_step", _cell(table, idx, "max_step", 1), positive=True)
+        switched = bool(_cell(table, idx, "windcli_switched", False))
+        steps = max_step if switched else step
+        if q == 0.0 or steps == 0:
+            continue  # no Q in service: nothing of the network
+        out.append(
+            {
+                "name": name,
+                "bus": bus,
+                "kind": "inductive" if q > 0 else "capacitive",
+                "step_mvar": _tidy(abs(q) * (kv / vn) ** 2),
+                "steps": int(steps),
+                "switched": switched,
+            }
+        )
+    return out
 
 
 def _tidy(value: float) -> float:
@@ -684,12 +780,14 @@ def matpower_case(park: Park, p_mw: Any = None, q_mvar: Any = None) -> str:
         "%\tbus_i\ttype\tPd\tQd\tGs\tBs\tarea\tVm\tVa\tbaseKV\tzone\tVmax\tVmin",
         "mpc.bus = [",
     ]
+    gs_mw, bs_mvar = _matpower_bus_shunts(park)
     for b in range(park.n_bus):
         grid = b == park.grid_bus
         vm = park.grid_v_pu if grid else 1.0
         va = math.degrees(park.grid_theta_rad) if grid else 0.0
         lines.append(
-            f"\t{b + 1}\t{3 if grid else 1}\t0\t0\t0\t0\t1\t{vm!r}\t{va!r}"
+            f"\t{b + 1}\t{3 if grid else 1}\t0\t0\t{_g(gs_mw[b])}\t{_g(bs_mvar[b])}\t1"
+            f"\t{vm!r}\t{va!r}"
             f"\t{float(park.bus_kv[b])!r}\t1\t{park.v_max_pu!r}\t{park.v_min_pu!r};"
         )
     lines += [
@@ -733,6 +831,25 @@ def matpower_case(park: Park, p_mw: Any = None, q_mvar: Any = None) -> str:
     lines += cell("gen_name", ("grid", *park.turbine_names))
     lines += cell("branch_name", park.branch_names)
     return "\n".join(lines)
+
+
+def _matpower_bus_shunts(park: Park) -> tuple[FloatArray, FloatArray]:
+    """MATPOWER's bus Gs [MW] and Bs [MVAr] at 1 pu: the ``[[shunt]]`` steps in service (Bs,
+    capacitive +) and the transformers' no-load conductance, g/2 at each end (g/2 / tap^2 at the
+    from end: windcli/network/ybus.py), which MATPOWER's branch model has no place for."""
+    y = park.bus_shunt_pu() * park.s_mva
+    gs, bs = y.real.copy(), y.imag.copy()
+    if park.branch_no_load_kw is not None:
+        half_mw = 0.5 * park.branch_no_load_kw / 1e3
+        np.add.at(gs, park.branch_from, half_mw / park.branch_tap**2)
+        np.add.at(gs, park.branch_to, half_mw)
+    return gs, bs
+
+
+def _g(value: float) -> str:
+    """A bus shunt figure of a MATPOWER row: 0 as 0 (the rows of a park without shunts as
+    before), else its repr."""
+    return "0" if value == 0.0 else repr(float(value))
 
 
 _MATRIX = re.compile(r"mpc\.(\w+)\s*=\s*\[(.*?)\]\s*;", re.S)
