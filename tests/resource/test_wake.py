@@ -49,19 +49,33 @@ def v80_library_curve() -> wake.PowerThrustCurve:
     )
 
 
+def literature(model: str) -> wake.WakeSettings:
+    """One exact direction and PyWake's literature pairing (Bastankhah_PorteAgel_2014 sums
+    linearly), to compare with PyWake's own classes."""
+    return wake.WakeSettings(
+        model=model,
+        superposition="linear" if model == "bastankhah" else "squared",
+        direction_sigma_deg=0.0,
+    )
+
+
 def library_run(model: str, x: np.ndarray, y: np.ndarray, ws: float, wd: float):  # type: ignore[no-untyped-def]
     """PyWake run directly on its own V80 (hornsrev1.V80) and its own literature model."""
-    from py_wake.literature.gaussian_models import Bastankhah_PorteAgel_2014
+    from py_wake.literature.gaussian_models import (
+        Bastankhah_PorteAgel_2014,
+        Niayifar_PorteAgel_2016,
+    )
     from py_wake.literature.noj import Jensen_1983
     from py_wake.site import UniformSite
 
     site = UniformSite(p_wd=[1.0], ti=0.06)
     v80 = hornsrev1.V80()
-    wfm = (
-        Bastankhah_PorteAgel_2014(site, v80, k=0.0324555)
-        if model == "bastankhah"
-        else Jensen_1983(site, v80)
-    )
+    wfm = {
+        "bastankhah": lambda: Bastankhah_PorteAgel_2014(site, v80, k=0.0324555),
+        "noj": lambda: Jensen_1983(site, v80),
+        # without its Gaussian overlap table (needs h5py), as windcli (docs/wake.md)
+        "niayifar": lambda: Niayifar_PorteAgel_2016(site, v80, rotorAvgModel=None),
+    }[model]()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         sim = wfm(x, y, wd=[wd], ws=[ws])
@@ -76,7 +90,7 @@ def test_two_turbine_row_reproduces_pywake(model: str, ws: float, spacing_d: flo
     function given the same V80 tables; effective wind and PyWake's power agree to rounding."""
     park = two_turbine_row(80.0 * spacing_d)
     ours = wake.wake_availability(
-        park, ws, 270.0, wake_model=model, curves={"vestas-v80": v80_library_curve()}
+        park, ws, 270.0, wake=literature(model), curves={"vestas-v80": v80_library_curve()}
     )
     assert park.turbine_x_m is not None and park.turbine_y_m is not None
     ws_ref, p_ref = library_run(model, park.turbine_x_m, park.turbine_y_m, ws, 270.0)
@@ -102,7 +116,7 @@ def test_jensen_two_turbine_row_by_hand(spacing_d: float) -> None:
     d = 2 * model.rotor_radius_m
     park = two_turbine_row(spacing_d * d, model="paper-660kW")
     u = 10.0
-    out = wake.wake_availability(park, u, 270.0, wake_model="noj")
+    out = wake.wake_availability(park, u, 270.0, wake=literature("noj"))
     ct = float(wake.thrust_coefficient(model, u))
     a = ct * (0.2460 + ct * (0.0586 + ct * 0.0883))  # Madsen et al. 2020 (PyWake's ct2a_madsen)
     x = spacing_d * d
@@ -122,11 +136,16 @@ def test_paper_park_row_west_and_east_wind_mirror() -> None:
     park = load_park()
     west = wake.wake_availability(park, 12.0, 270.0)
     east = wake.wake_availability(park, 12.0, 90.0)
-    # the row runs west to east: from the west WT02 (nearest the PCC) is free and each turbine
-    # further along sees less wind; from the east the same numbers in reverse
+    # the row runs west to east: from the west WT02 (nearest the PCC) is free and the others in
+    # its wake; from the east the same numbers in reverse (the direction Gaussian is symmetric)
     assert west.effective_wind_ms[0] == 12.0
-    assert np.all(np.diff(west.effective_wind_ms) < 0)
+    assert np.all(west.effective_wind_ms[1:] < 12.0)
     np.testing.assert_allclose(east.effective_wind_ms, west.effective_wind_ms[::-1], rtol=1e-12)
+    # one exact direction, deficits summed linearly: each turbine further along sees less wind
+    # (the default squared sum lets the third see slightly more than the second: 10.64 against
+    # 10.51 m/s, as the Horns Rev rows do, docs/wake.md)
+    exact = wake.wake_availability(park, 12.0, 270.0, wake=literature("bastankhah"))
+    assert np.all(np.diff(exact.effective_wind_ms) < 0)
     np.testing.assert_allclose(west.p_free_mw, 0.5685, rtol=1e-4)  # sec. III-A: 0.5685 MW
     assert west.wake_loss_pct > 10.0
     north = wake.wake_availability(park, 12.0, 0.0)
@@ -238,7 +257,9 @@ def test_horns_rev1_park() -> None:
 def test_horns_rev1_wakes_match_pywake_v80() -> None:
     """The whole array with the library's V80 tables: PyWake's own Horns Rev example numbers."""
     park = load_park(DATA / "horns_rev1.toml")
-    ours = wake.wake_availability(park, 8.0, 270.0, curves={"vestas-v80": v80_library_curve()})
+    ours = wake.wake_availability(
+        park, 8.0, 270.0, wake=literature("bastankhah"), curves={"vestas-v80": v80_library_curve()}
+    )
     _, p_ref = library_run(
         "bastankhah", np.asarray(hornsrev1.wt_x), np.asarray(hornsrev1.wt_y), 8.0, 270.0
     )
