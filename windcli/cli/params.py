@@ -68,6 +68,10 @@ LIBRARY_FLAGS = {
     "v_pu": "--v",
     "p_set_mw": "--p-set",
     "wake_model": "--wake-model",
+    "wake_superposition": "--wake-superposition",
+    "wake_expansion": "--wake-expansion",
+    "direction_sigma_deg": "--direction-sigma",
+    "turbulence_intensity": "--turbulence-intensity",
 }
 
 #: every library parameter -> its flag

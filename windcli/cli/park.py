@@ -13,28 +13,17 @@ from windcli.cli.options import (
     MAX_TURBINES,
     OUTPUT_FILE,
     Count,
-    Decorator,
     json_option,
     out_option,
 )
 from windcli.cli.progress import wide_option
+from windcli.cli.wake_options import wake_options, wake_settings
 
 
 @click.group()
 def park() -> None:
     """Inspect, check, generate, draw, import and export park files; wake-aware availability
     (TOML schema: docs/park-format.md; tools: docs/park-tools.md, docs/wake.md)."""
-
-
-def wake_model_option(help: str | None = None) -> Decorator:
-    """--wake-model: PyWake's wake model (resource/wake.py's WAKE_MODELS)."""
-    return click.option(
-        "--wake-model",
-        type=click.Choice(["bastankhah", "noj"]),
-        default="bastankhah",
-        show_default=True,
-        help=help,
-    )
 
 
 @park.command("check")
@@ -311,7 +300,7 @@ def draw(
     required=True,
     help="Direction the wind comes from, clockwise from north [deg] (270 = from the west).",
 )
-@wake_model_option("PyWake's wake model (docs/wake.md).")
+@wake_options
 @json_option(
     "Write each turbine's effective wind, Ct, available, free-stream and PyWake power as JSON."
 )
@@ -319,8 +308,8 @@ def wake(
     path: Path | None,
     wind_ms: float,
     direction_deg: float,
-    wake_model: str,
     json_path: Path | None,
+    **wake_choices: object,
 ) -> None:
     """Each turbine's available power behind the wakes of the others (needs positions x_m, y_m
     in the park file and PyWake: pip install 'windcli[wake]'). Default park: the paper's."""
@@ -331,7 +320,7 @@ def wake(
 
     check_output_path(json_path, "--json")
     p = load_park(path)
-    w = wake_availability(p, wind_ms, direction_deg, wake_model=wake_model)
+    w = wake_availability(p, wind_ms, direction_deg, wake=wake_settings(wake_choices))
     render.show(render_park.wake_table(w))
     render.out.print(
         "--available " + ",".join(f"{v:.5f}" for v in w.p_available_mw), soft_wrap=True
@@ -344,6 +333,10 @@ def wake(
                 "wind_speed_ms": w.wind_speed_ms,
                 "wind_direction_deg": w.wind_direction_deg,
                 "wake_model": w.wake_model,
+                "wake_superposition": w.settings.superposition_name,
+                "wake_expansion": w.settings.expansion_text,
+                "direction_sigma_deg": w.settings.direction_sigma_deg,
+                "turbulence_intensity": w.settings.turbulence_intensity,
                 "wake_loss_pct": w.wake_loss_pct,
                 "turbines": [
                     {
@@ -401,7 +394,7 @@ def _directions(text: str) -> list[float]:
     show_default=True,
     help="The weights of eq. (1): case a (1, 0.5, 0) or b (1, 0.5, 0.5).",
 )
-@wake_model_option("PyWake's wake model (docs/wake.md).")
+@wake_options
 @click.option(
     "--solver",
     type=click.Choice(["ipm", "scp", "socp", "ipopt"]),
@@ -418,11 +411,11 @@ def wake_sweep(
     p_request: float,
     q_request: float,
     case: str,
-    wake_model: str,
     solver: str,
     out_dir: Path | None,
     figure_format: str,
     dpi: int,
+    **wake_choices: object,
 ) -> None:
     """How the optimal split changes with wind direction: wake-aware Po (PyWake) and the
     paper's dispatch of one request for each direction; --out writes wake_sweep.csv and .png."""
@@ -442,7 +435,7 @@ def wake_sweep(
             _directions(directions),
             Request(p_request, q_request),
             Weights.case(case),
-            wake_model=wake_model,
+            wake=wake_settings(wake_choices),
             solver=solver,
         )
     render.show(render_park.sweep_table(s))

@@ -218,11 +218,9 @@ def tree_drawing(park: Park, tree: Tree | None = None) -> RichTree:
 
 def wake_table(w: WakeAvailability) -> Table:
     """Each turbine's wind and available power with and without the wakes of the others."""
-    from windcli.resource.wake import WAKE_MODELS
-
     t = titled_table(
         f"Wake-aware availability: free stream {w.wind_speed_ms:g} m/s from "
-        f"{w.wind_direction_deg:g} deg; {WAKE_MODELS[w.wake_model]} (PyWake)",
+        f"{w.wind_direction_deg:g} deg; {w.settings.describe()} (PyWake)",
         ("Turbine", "U eff (m/s)", "Ct", "Po (MW)", "Po free (MW)", "Loss (%)"),
         left=("Turbine",),
     )

@@ -20,7 +20,7 @@ from windcli.core.types import FloatArray
 from windcli.dispatch.problem import Request, Weights
 from windcli.network.park import Park
 from windcli.resource.availability import Availability
-from windcli.resource.wake import DEFAULT_WAKE_MODEL, wake_availability_sweep
+from windcli.resource.wake import WakeSettings, wake_availability_sweep
 
 
 @dataclass(frozen=True)
@@ -55,13 +55,18 @@ def direction_sweep(
     request: Request,
     weights: Weights,
     *,
-    wake_model: str = DEFAULT_WAKE_MODEL,
+    wake: WakeSettings | None = None,
+    wake_model: str | None = None,
     solver: str = "ipm",
 ) -> DirectionSweep:
-    """Wake-aware Po and the optimal dispatch of ``request`` for each wind direction."""
+    """Wake-aware Po and the optimal dispatch of ``request`` for each wind direction (``wake``,
+    ``wake_model``: as :func:`windcli.resource.wake.wake_availability_sweep`)."""
     from windcli.dispatch.solve import solve_dispatch
 
-    cases = wake_availability_sweep(park, wind_speed_ms, directions_deg, wake_model=wake_model)
+    cases = wake_availability_sweep(
+        park, wind_speed_ms, directions_deg, wake=wake, wake_model=wake_model
+    )
+    wake_model = cases[0].wake_model
     n_d, n_t = len(cases), park.n_turbine
     p_av = np.array([c.p_available_mw for c in cases])
     p, q = np.zeros((n_d, n_t)), np.zeros((n_d, n_t))
