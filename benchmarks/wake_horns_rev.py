@@ -57,9 +57,7 @@ def main() -> None:
     for name, prof in cols:
         dev = prof - measured
         cells = " | ".join(f"{v:.3f}" for v in prof)
-        print(
-            f"| {name} | {cells} | {np.max(np.abs(dev)):.3f} | {np.sqrt(np.mean(dev**2)):.3f} |"
-        )
+        print(f"| {name} | {cells} | {np.max(np.abs(dev)):.3f} | {np.sqrt(np.mean(dev**2)):.3f} |")
 
 
 if __name__ == "__main__":
