@@ -309,6 +309,16 @@ def _flag(name: str, value: Any) -> bool:
     return bool(value)
 
 
+def _wake(*flat: Any) -> Any:
+    """The WakeSettings of the flat wake parameters (windcli.resource.wake.settings_from), None
+    when none is given (imported only then: start-up)."""
+    if all(v is None for v in flat):
+        return None
+    from windcli.resource.wake import settings_from
+
+    return settings_from(*flat)
+
+
 def _variant_options(solver: str, given: dict[str, Any]) -> DispatchOptions | None:
     """The :class:`~windcli.dispatch.options.DispatchOptions` of a sweep or a simulation's
     re-dispatches (None: none given, the paper's dispatch)."""
@@ -349,6 +359,11 @@ def dispatch(
     met_tol_mw: float | None = None,
     met_tol_mvar: float | None = None,
     wind_direction_deg: float | None = None,
+    wake_model: str | None = None,
+    wake_superposition: str | None = None,
+    wake_expansion: float | str | None = None,
+    direction_sigma_deg: float | None = None,
+    turbulence_intensity: float | None = None,
     setpoints: bool = False,
     shunts: bool = False,
     deload_search: bool = False,
@@ -391,6 +406,10 @@ def dispatch(
         own default) and wall-time limit [s] (for the solvers that honour one)
     met_tol_mw, met_tol_mvar : how close the PCC must come to the request for request_met
         [MW, MVAr]; None: the grid codes' set-point accuracy (windcli/dispatch/tolerance.py).
+    wake_model, wake_superposition, wake_expansion, direction_sigma_deg, turbulence_intensity
+        With ``wind_direction_deg``: the wake model (``windcli.resource.wake.WakeSettings``;
+        None: the default's, bastankhah, squared sum, 5 deg direction sigma, TI 0.06;
+        docs/wake.md). Refused without a wind direction.
     wind_direction_deg, setpoints, shunts, deload_search, allow_stop, min_running, exact_up_to,
     q_capability, reserve_mw, pf, pf_sense, v_set_pu, droop, droop_q_ref_mvar, mode_hold,
     met_tol_v_pu
@@ -410,6 +429,13 @@ def dispatch(
     opts = DispatchOptions(
         solver=s.solver,
         wind_direction_deg=wind_direction_deg,
+        wake=_wake(
+            wake_model,
+            wake_superposition,
+            wake_expansion,
+            direction_sigma_deg,
+            turbulence_intensity,
+        ),
         setpoints=setpoints,
         shunts=shunts,
         deload_search=deload_search,
@@ -432,7 +458,7 @@ def dispatch(
         from windcli.resource.wake import wake_availability
 
         assert wind is not None  # check_availability: one free-stream speed
-        wakes = wake_availability(p, float(wind[0]), wind_direction_deg)
+        wakes = wake_availability(p, float(wind[0]), wind_direction_deg, wake=opts.wake)
         avail = _availability(p, list(wakes.effective_wind_ms), None)[0]
     opts.check_park(p)
     mode = opts.control_mode(p)
@@ -782,6 +808,11 @@ def sweep(
     warm_start: bool = False,
     batch: bool = True,
     wind_direction_deg: float | None = None,
+    wake_model: str | None = None,
+    wake_superposition: str | None = None,
+    wake_expansion: float | str | None = None,
+    direction_sigma_deg: float | None = None,
+    turbulence_intensity: float | None = None,
     deload_search: bool = False,
     allow_stop: bool = False,
     min_running: int = 1,
@@ -829,8 +860,9 @@ def sweep(
         docs/ipm.md): the rows are the same, faster. False: one solve after the other.
     wind_direction_deg, deload_search, allow_stop, min_running, exact_up_to, q_capability,
     reserve_mw, pf, pf_sense, v_set_pu, droop, droop_q_ref_mvar, mode_hold, met_tol_v_pu
-        As :func:`dispatch`, for every step (the same rules of which go together). A step that
-        needs a variant is dispatched as :func:`dispatch` does it; the others keep the batch.
+        As :func:`dispatch`, with its wake parameters (``wake_model``, ``wake_superposition``,
+        ``wake_expansion``, ``direction_sigma_deg``, ``turbulence_intensity``), for every step.
+        A variant's step is dispatched as :func:`dispatch` does it; the others keep the batch.
         ``wind_direction_deg`` needs the series' one ``wind_ms`` column (each step's free
         stream); with a control mode the series' ``q_request_mvar`` is not used (the mode's
         target replaces it).
@@ -849,21 +881,17 @@ def sweep(
     p = load_park(park)
     met = resolve_tolerance(p, met_tol_mw, met_tol_mvar)
     s = _settings(
-        solver,
-        tol,
-        max_iter,
-        time_limit_s,
-        qp_solver,
-        met.p_mw,
-        met.q_mvar,
-        warm_start,
-        batch,
+        solver, tol, max_iter, time_limit_s, qp_solver, met.p_mw, met.q_mvar, warm_start, batch
+    )
+    wake = _wake(
+        wake_model, wake_superposition, wake_expansion, direction_sigma_deg, turbulence_intensity
     )
     s = dataclasses.replace(s, objective=_objective(objective))
     variant = _variant_options(
         s.solver,
         dict(
             wind_direction_deg=wind_direction_deg,
+            wake=wake,
             deload_search=deload_search,
             allow_stop=allow_stop,
             min_running=min_running,

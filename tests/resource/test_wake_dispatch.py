@@ -34,3 +34,63 @@ def test_wind_direction_needs_one_wind_speed(wind, capsys) -> None:
         main(["dispatch", *wind, "--wind-direction", "270"])
     assert exc.value.code == 2
     assert "--wind-direction needs one --wind value" in capsys.readouterr().err
+
+
+# ---- the wake options wherever --wind-direction is taken -----------------------------------
+
+EXACT_NOJ = {"wake_model": "noj", "direction_sigma_deg": 0.0}
+
+
+def _settings(**flat: object):  # type: ignore[no-untyped-def]
+    from windcli.resource.wake import settings_from
+
+    return settings_from(**flat)  # type: ignore[arg-type]
+
+
+def test_dispatch_takes_the_wake_options(tmp_path) -> None:
+    from windcli.resource.wake import wake_available_mw
+
+    js = tmp_path / "w.json"
+    args = ["dispatch", "--wind", "12", "--wind-direction", "270", "--case", "b", "--json", str(js)]
+    extra = ["--wake-model", "noj", "--direction-sigma", "0"]
+    res = CliRunner().invoke(cli, args + extra, catch_exceptions=False)
+    assert res.exit_code == 0, res.output
+    po = [t["p_max_mw"] for t in json.loads(js.read_text())["turbines"]]
+    park = load_park(None)
+    want = wake_available_mw(park, 12.0, 270.0, wake=_settings(**EXACT_NOJ))
+    # the same power curve at the same effective wind speeds: equal to round-off
+    np.testing.assert_allclose(po, want, rtol=1e-12)
+    # and not the default's (Jensen's exact wake is shallower than the averaged Gaussian)
+    assert not np.allclose(want, wake_available_mw(park, 12.0, 270.0), rtol=1e-3)
+
+
+@pytest.mark.parametrize("command", ["dispatch", "sweep", "simulate"])
+def test_wake_options_need_a_wind_direction(command: str, capsys, tmp_path) -> None:
+    series = tmp_path / "s.csv"
+    series.write_text("time,p_request_mw,q_request_mvar,wind_ms\n0,2.0,0.5,10\n")
+    args = {
+        "sweep": ["--series", str(series), "--out", str(tmp_path / "o")],
+    }.get(command, ["--wind", "12"])
+    with pytest.raises(SystemExit) as exc:
+        main([command, *args, "--direction-sigma", "0"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "need --wind-direction" in err and "--direction-sigma" in err
+
+
+def test_sweep_and_simulate_take_the_wake_options(tmp_path) -> None:
+    from windcli import api
+    from windcli.resource.wake import wake_availability
+
+    series = tmp_path / "s.csv"
+    series.write_text("time,p_request_mw,q_request_mvar,wind_ms\n0,2.6,0.5,10\n")
+    rows = api.sweep(series, case="b", wind_direction_deg=270.0, **EXACT_NOJ).to_frame()
+    d = api.dispatch(p_request_mw=2.6, q_request_mvar=0.5, case="b", wind_ms=10.0,
+                     wind_direction_deg=270.0, **EXACT_NOJ)  # fmt: skip
+    # the sweep's step is the single dispatch (the batch solves it to the same tolerance)
+    assert rows["pcc_p_mw"][0] == pytest.approx(d.pcc_p_mw, abs=1e-6)
+    r = api.simulate(None, case="b", p_request_mw=2.0, q_request_mvar=0.5, wind_ms=10.0,
+                     t_end_s=6.0, step_s=0.05, model="reduced", wind_direction_deg=270.0,
+                     **EXACT_NOJ)  # fmt: skip
+    wakes = wake_availability(load_park(None), 10.0, 270.0, wake=_settings(**EXACT_NOJ))
+    np.testing.assert_array_equal(r.wind.wind_ms[0], wakes.effective_wind_ms)

@@ -517,6 +517,81 @@ def droop_values(ctx: click.Context, param: click.Parameter, value: Any) -> Any:
     return value
 
 
+def wake_options(f: Callable[..., Any]) -> Callable[..., Any]:
+    """The wake-model options with their defaults shown (a decorator, ``park wake`` and
+    ``park wake-sweep``); :func:`wake_settings` turns them into the library's ``WakeSettings``."""
+    return with_options(f, wake_option_list(defaults=True))
+
+
+def wake_option_list(defaults: bool) -> list[Decorator]:
+    """The wake-model options; ``defaults`` False: each defaults to None (the library's default,
+    said in the help), for the commands where they go with ``--wind-direction`` (dispatch,
+    sweep, simulate: the parameters of windcli.api of the same names)."""
+    from windcli.cli.wake_options import Expansion
+    from windcli.resource.wake import (
+        DEFAULT_DIRECTION_SIGMA_DEG,
+        DEFAULT_WAKE_MODEL,
+        MODEL_SUPERPOSITION,
+        SITE_TI,
+        SUPERPOSITIONS,
+        WAKE_MODELS,
+    )
+
+    pairing = ", ".join(f"{m} {s}" for m, s in MODEL_SUPERPOSITION.items())
+    opt = click.option
+    with_direction = "" if defaults else " With --wind-direction."
+    return [
+        opt(
+            "--wake-model",
+            type=click.Choice(sorted(WAKE_MODELS)),
+            default=DEFAULT_WAKE_MODEL if defaults else None,
+            show_default=defaults,
+            help="PyWake's wake deficit model: bastankhah (Gaussian, "
+            "BastankhahGaussianDeficit), noj (Jensen's top hat, NOJDeficit), niayifar "
+            "(Gaussian, expansion from the turbulence, NiayifarGaussianDeficit) "
+            f"(docs/wake.md).{'' if defaults else ' Default: bastankhah.'}{with_direction}",
+        ),
+        opt(
+            "--wake-superposition",
+            type=click.Choice(sorted(SUPERPOSITIONS)),
+            default=None,
+            help="How the deficits of several upstream turbines add: linear (PyWake's "
+            "LinearSum), squared (SquaredSum, root of the sum of squares) or max (MaxSum). "
+            f"Default: the model's ({pairing}).{with_direction}",
+        ),
+        opt(
+            "--wake-expansion",
+            type=Expansion(),
+            default=None,
+            help="The wake expansion of bastankhah and noj: a fixed k, or 'ti' for k = 0.38 "
+            "TI + 0.004 from the local turbulence (Niayifar & Porte-Agel 2016). Default: the "
+            "model's (bastankhah k = 0.0324555, noj k = 0.1; niayifar's is TI-based)."
+            + with_direction,
+        ),
+        opt(
+            "--direction-sigma",
+            "direction_sigma_deg",
+            type=Finite(min=0.0, max=30.0),
+            default=DEFAULT_DIRECTION_SIGMA_DEG if defaults else None,
+            show_default=defaults,
+            metavar="DEG",
+            help="Wind-direction uncertainty: Po is averaged over a Gaussian of this standard "
+            "deviation about the direction (5 deg: PyWake's Horns Rev validation constant, "
+            "Gaumond et al. 2014 fit 4.5-7.4 deg); 0 = the one direction exactly."
+            + ("" if defaults else " Default: 5.")
+            + with_direction,
+        ),
+        opt(
+            "--turbulence-intensity",
+            type=Finite(min=0.0, max=1.0),
+            default=SITE_TI if defaults else None,
+            show_default=defaults,
+            help="Ambient turbulence intensity of the site; used by niayifar and "
+            "--wake-expansion ti only." + ("" if defaults else " Default: 0.06.") + with_direction,
+        ),
+    ]
+
+
 def variant_options(f: Callable[..., Any]) -> Callable[..., Any]:
     """The variants, control modes and Q limits of a dispatch (the parameters of
     windcli.dispatch.options.DispatchOptions), the same flags and wording in dispatch, sweep and
@@ -543,6 +618,7 @@ def variant_options(f: Callable[..., Any]) -> Callable[..., Any]:
                 "others' wakes from a PyWake model at this direction (deg from north; needs x_m, "
                 "y_m in the park file and pip install 'windcli[wake]'; docs/wake.md).",
             ),
+            *wake_option_list(defaults=False),
             opt(
                 "--q-capability",
                 type=click.Choice(["box", "machine"]),

@@ -44,6 +44,11 @@ PARAMETER_FLAGS = {
     "available_mw": "--available",
     "wind_ms": "--wind",
     "wind_direction_deg": "--wind-direction",
+    "wake_model": "--wake-model",
+    "wake_superposition": "--wake-superposition",
+    "wake_expansion": "--wake-expansion",
+    "direction_sigma_deg": "--direction-sigma",
+    "turbulence_intensity": "--turbulence-intensity",
     "setpoints": "--setpoints",
     "shunts": "--shunts",
     "deload_search": "--deload-search",
@@ -67,11 +72,6 @@ LIBRARY_FLAGS = {
     "wind_speed_ms": "--wind",
     "v_pu": "--v",
     "p_set_mw": "--p-set",
-    "wake_model": "--wake-model",
-    "wake_superposition": "--wake-superposition",
-    "wake_expansion": "--wake-expansion",
-    "direction_sigma_deg": "--direction-sigma",
-    "turbulence_intensity": "--turbulence-intensity",
 }
 
 #: every library parameter -> its flag

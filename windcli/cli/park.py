@@ -15,9 +15,10 @@ from windcli.cli.options import (
     Count,
     json_option,
     out_option,
+    wake_options,
 )
 from windcli.cli.progress import wide_option
-from windcli.cli.wake_options import wake_options, wake_settings
+from windcli.cli.wake_options import wake_settings
 
 
 @click.group()

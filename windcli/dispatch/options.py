@@ -20,6 +20,7 @@ from windcli.dispatch.variants.modes import MET_TOL_V_PU
 if TYPE_CHECKING:
     from windcli.dispatch.variants.modes import Mode
     from windcli.network.park import Park
+    from windcli.resource.wake import WakeSettings
 
 #: the turbines' Q limits: the park file's box (eq. (7)) or the DFIG machine capability
 Q_CAPABILITIES = ("box", "machine")
@@ -38,6 +39,9 @@ class DispatchOptions:
     wind_direction_deg : float, optional
         With one ``wind_ms`` (the free stream): each turbine's wind behind the others' wakes
         (windcli/resource/wake.py). [deg from north]
+    wake : WakeSettings, optional
+        The wake model for ``wind_direction_deg`` (None: windcli.resource.wake.DEFAULT_WAKE);
+        refused without a wind direction.
     setpoints, shunts : bool
         Add each turbine's speed reference and pitch (eqs. (17)-(24); needs ``wind_ms``), or the
         shunt steps of the park's banks (sec. II-A).
@@ -66,6 +70,7 @@ class DispatchOptions:
 
     solver: str = "ipm"
     wind_direction_deg: float | None = None
+    wake: WakeSettings | None = None
     setpoints: bool = False
     shunts: bool = False
     deload_search: bool = False
@@ -81,6 +86,13 @@ class DispatchOptions:
     droop_q_ref_mvar: float | None = None
     mode_hold: str = "hard"
     met_tol_v_pu: float = MET_TOL_V_PU
+
+    def __post_init__(self) -> None:
+        if self.wake is not None and self.wind_direction_deg is None:
+            raise ParameterError(
+                "the wake options ({wake_model}, {direction_sigma_deg}, ...) need "
+                "{wind_direction_deg}"
+            )
 
     def check_availability(self, wind_ms: Sequence[float] | None, available_mw: object) -> None:
         """The options that need the wind (``wind_ms``, as given) rather than the available

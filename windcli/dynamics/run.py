@@ -59,7 +59,9 @@ def simulate_park(
 
     ``variant``: the parameters of :func:`windcli.api.dispatch` for the park controller's
     dispatches (``deload_search``, ``allow_stop``, ``min_running``, ``exact_up_to``,
-    ``q_capability``, ``reserve_mw``, ``wind_direction_deg``, ``pf``, ``pf_sense``,
+    ``q_capability``, ``reserve_mw``, ``wind_direction_deg`` with the wake parameters
+    (``wake_model``, ``wake_superposition``, ``wake_expansion``, ``direction_sigma_deg``,
+    ``turbulence_intensity``), ``pf``, ``pf_sense``,
     ``droop``, ``droop_q_ref_mvar``, ``mode_hold``, ``met_tol_v_pu``; :func:`_rule`), with the same
     rules of which go together.
     """
@@ -127,6 +129,11 @@ VARIANT_PARAMETERS = (
     "q_capability",
     "reserve_mw",
     "wind_direction_deg",
+    "wake_model",
+    "wake_superposition",
+    "wake_expansion",
+    "direction_sigma_deg",
+    "turbulence_intensity",
     "pf",
     "pf_sense",
     "v_set_pu",
@@ -154,7 +161,11 @@ def _rule(
     unknown = sorted(set(given) - set(VARIANT_PARAMETERS))
     if unknown:
         raise TypeError(f"simulate_park() got an unexpected keyword argument {unknown[0]!r}")
-    opts = DispatchOptions(**given)
+    from windcli.resource.wake import WAKE_PARAMETERS, settings_from
+
+    flat = {k: v for k, v in given.items() if k not in WAKE_PARAMETERS}
+    wake = settings_from(**{k: given[k] for k in WAKE_PARAMETERS if k in given})
+    opts = DispatchOptions(**flat, wake=wake)
     if opts == DispatchOptions():
         return None, speeds
     if opts.wind_direction_deg is not None:
@@ -164,7 +175,7 @@ def _rule(
             )
         from windcli.resource.wake import wake_availability
 
-        wakes = wake_availability(park, float(speeds[0]), opts.wind_direction_deg)
+        wakes = wake_availability(park, float(speeds[0]), opts.wind_direction_deg, wake=opts.wake)
         speeds = [float(v) for v in wakes.effective_wind_ms]
     mode = opts.control_mode(park)
     opts.check_variant(mode, q_request_given=q_request_given)

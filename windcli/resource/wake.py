@@ -159,6 +159,42 @@ class WakeSettings:
 
 DEFAULT_WAKE = WakeSettings()
 
+#: the flat parameters of windcli.api (dispatch, sweep, simulate) that make a WakeSettings
+WAKE_PARAMETERS = (
+    "wake_model",
+    "wake_superposition",
+    "wake_expansion",
+    "direction_sigma_deg",
+    "turbulence_intensity",
+)
+
+
+def settings_from(
+    wake_model: str | None = None,
+    wake_superposition: str | None = None,
+    wake_expansion: float | str | None = None,
+    direction_sigma_deg: float | None = None,
+    turbulence_intensity: float | None = None,
+) -> WakeSettings | None:
+    """The WakeSettings of the flat parameters (None: the default's value), or None when none
+    is given (the default settings)."""
+    if (wake_model, wake_superposition, wake_expansion, direction_sigma_deg) == (None,) * 4 and (
+        turbulence_intensity is None
+    ):
+        return None
+    d = DEFAULT_WAKE
+    return WakeSettings(
+        model=d.model if wake_model is None else wake_model,
+        superposition=wake_superposition,
+        expansion=wake_expansion,
+        direction_sigma_deg=(
+            d.direction_sigma_deg if direction_sigma_deg is None else direction_sigma_deg
+        ),
+        turbulence_intensity=(
+            d.turbulence_intensity if turbulence_intensity is None else turbulence_intensity
+        ),
+    )
+
 
 @dataclass(frozen=True)
 class PowerThrustCurve:

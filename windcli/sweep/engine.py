@@ -259,6 +259,7 @@ class StepSolver:
         self.variant = None if variant is None or variant.plain else variant
         self.mode = None if variant is None else variant.control_mode(park)
         self.wind_direction_deg = None if variant is None else variant.wind_direction_deg
+        self.wake = None if variant is None else variant.wake
         self._wakes: dict[float, Availability] = {}
 
     def availabilities(self, kind: str, values: FloatArray) -> list[Availability]:
@@ -289,7 +290,7 @@ class StepSolver:
             from windcli.resource.wake import wake_availability
 
             assert self.wind_direction_deg is not None
-            wakes = wake_availability(self.park, free_ms, self.wind_direction_deg)
+            wakes = wake_availability(self.park, free_ms, self.wind_direction_deg, wake=self.wake)
             self._wakes[free_ms] = resolve_availability(
                 self.park, wind_ms=list(wakes.effective_wind_ms)
             )
