@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -94,3 +95,42 @@ def test_sweep_and_simulate_take_the_wake_options(tmp_path) -> None:
                      **EXACT_NOJ)  # fmt: skip
     wakes = wake_availability(load_park(None), 10.0, 270.0, wake=_settings(**EXACT_NOJ))
     np.testing.assert_array_equal(r.wind.wind_ms[0], wakes.effective_wind_ms)
+
+
+def _study(**values: object) -> dict[str, object]:
+    return {
+        "study": {"name": "w", "kind": "scenarios", "park": "paper_park.toml"},
+        "defaults": {"case": "b", "wind_ms": 12.0, "p_mw": 2.5, "q_mvar": 0.5},
+        "scenario": [{"name": "s", **values}],
+    }
+
+
+def test_a_study_takes_the_wake_keys() -> None:
+    from windcli.resource.wake import wake_availability
+    from windcli.studies.scenario import read_study, run_study
+
+    data = Path(__file__).resolve().parents[2] / "data"
+    doc = _study(wind_direction_deg=270.0, **EXACT_NOJ)
+    run = run_study(read_study(doc, "w.toml", data))
+    want = wake_availability(load_park(None), 12.0, 270.0, wake=_settings(**EXACT_NOJ))
+    # the same curve at the same wind: the sum to round-off
+    assert run.rows[0]["available_mw"] == pytest.approx(want.p_available_mw.sum(), rel=1e-12)
+    default = wake_availability(load_park(None), 12.0, 270.0)
+    assert abs(want.p_available_mw.sum() - default.p_available_mw.sum()) > 0.01  # not the default
+
+
+@pytest.mark.parametrize(
+    ("values", "message"),
+    [
+        ({"direction_sigma_deg": 0.0}, "direction_sigma_deg = 0.0: expected only with wind_dir"),
+        ({"wind_direction_deg": 270.0, "wake_model": "fuga"}, "wake_model = 'fuga'"),
+        ({"wind_direction_deg": 270.0, "direction_sigma_deg": 99.0}, "direction_sigma_deg = 99"),
+    ],
+)
+def test_bad_wake_keys_in_a_study(values: dict[str, object], message: str) -> None:
+    from windcli.core.errors import InputError
+    from windcli.studies.scenario import read_study
+
+    with pytest.raises(InputError, match=message) as info:
+        read_study(_study(**values), "w.toml", None)
+    assert "w.toml" in str(info.value) and "scenario 's'" in str(info.value)

@@ -17,6 +17,9 @@ Every scenario key (and ``[defaults]``):
 ``wind_factors``          multiplies ``wind_ms`` per turbine (a wake deficit along a feeder)
 ``wind_direction_deg``    with one ``wind_ms`` (the free stream): each turbine's wind behind the
                           wakes of the others (windcli/resource/wake.py, PyWake; needs x_m, y_m)
+``wake_model`` ...        with ``wind_direction_deg``: ``wake_model``, ``wake_superposition``,
+                          ``wake_expansion``, ``direction_sigma_deg``, ``turbulence_intensity``
+                          as the options of the same names (docs/wake.md)
 ``available_mw``          available power instead of wind, one value or per turbine [MW]
 ``solver``                a dispatch solver (ipm, scp, socp, ipopt)
 ``deload_search``         widen the deloaded range when the request is below it (sec. II-C)
@@ -58,6 +61,11 @@ SCENARIO_KEYS = {
     "wind_ms",
     "wind_factors",
     "wind_direction_deg",
+    "wake_model",
+    "wake_superposition",
+    "wake_expansion",
+    "direction_sigma_deg",
+    "turbulence_intensity",
     "available_mw",
     "solver",
     "deload_search",
@@ -312,6 +320,26 @@ def _grid_values(source: str, key: str, v: Any) -> list[Any]:
     )
 
 
+def _wake_settings(v: Mapping[str, Any]) -> Any:
+    """The WakeSettings of a scenario's wake keys (None: none given, the default)."""
+    from windcli.resource.wake import WAKE_PARAMETERS, settings_from
+
+    return settings_from(**{k: v[k] for k in WAKE_PARAMETERS if k in v})
+
+
+def _check_wake(source: str, where: str, v: Mapping[str, Any]) -> None:
+    """The wake keys: only with ``wind_direction_deg``, each a valid setting."""
+    from windcli.resource.wake import WAKE_PARAMETERS
+
+    given = [k for k in WAKE_PARAMETERS if k in v]
+    if given and "wind_direction_deg" not in v:
+        raise InputError(source, where + given[0], v[given[0]], "only with wind_direction_deg")
+    try:
+        _wake_settings(v)
+    except InputError as e:  # named by the library's parameter: the key of the same name
+        raise InputError(source, where + e.source, e.value, e.expected) from None
+
+
 def _number(source: str, key: str, v: Any, lo: float = -math.inf, hi: float = math.inf) -> float:
     if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
         raise InputError(source, key, v, "a finite number")
@@ -349,6 +377,7 @@ def _check_scenario(source: str, sc: Scenario) -> None:
         _number(source, where + "wind_direction_deg", v["wind_direction_deg"], 0.0, 360.0)
         if isinstance(v.get("wind_ms", 12.0), list):
             raise InputError(source, where + "wind_ms", v["wind_ms"], "one free-stream speed")
+    _check_wake(source, where, v)
     if "wind_ms" in v and "available_mw" in v:
         raise InputError(source, where + "available_mw", v["available_mw"], "not with wind_ms")
     for key in ("deload_search", "allow_stop"):
@@ -508,7 +537,9 @@ def run_study(spec: StudySpec) -> StudyRun:
         if wind is not None and "wind_direction_deg" in v:
             from windcli.resource.wake import wake_availability
 
-            wa = wake_availability(park, float(wind), float(v["wind_direction_deg"]))
+            wa = wake_availability(
+                park, float(wind), float(v["wind_direction_deg"]), wake=_wake_settings(v)
+            )
             avail = resolve_availability(park, wind_ms=list(wa.effective_wind_ms))
         elif wind is not None:
             w_arr = np.broadcast_to(np.asarray(wind, dtype=float), (park.n_turbine,)).copy()
