@@ -13,6 +13,15 @@ against; its wake models are plain numpy (no compiled parts, installs from PyPI 
 tabulated power and thrust curve in one call (``PowerCtTabular``), and are validated by DTU
 against Horns Rev measurements. FLORIS would serve equally for the physics.
 
+Wake model (:class:`WakeSettings`, docs/wake.md "Model choices"): PyWake's deficit model
+(Bastankhah's Gaussian [2], Jensen's top hat [3], Niayifar's turbulence-based Gaussian [5]), its
+superposition (linear, squared [6], max) and wake expansion (k, or from the turbulence). The
+wind direction is uncertain: by default each turbine's Po is the mean of its Po over a Gaussian
+of directions of standard deviation 5 deg about the stated one (PyWake's Horns Rev validation
+constant; Gaumond et al. fitted 4.5-7.4 deg at Horns Rev 1 [7]); with it the default matches the
+Horns Rev 1 rows at 270 deg within 0.067 of the measured normalised power (tests/resource/
+test_wake_benchmark.py).
+
 Thrust curve (the paper gives none). Loss-corrected actuator-disc momentum theory
 (Burton et al., *Wind Energy Handbook*, sec. 3.2):
 
@@ -32,6 +41,11 @@ References
    Energy 70, 2014.
 .. [3] N. O. Jensen, "A note on wind generator interaction", Risoe-M-2411, 1983.
 .. [4] T. Burton, N. Jenkins, D. Sharpe, E. Bossanyi, Wind Energy Handbook, 2nd ed., Wiley, 2011.
+.. [5] A. Niayifar, F. Porte-Agel, "Analytical modeling of wind farms: a new approach for power
+   prediction", Energies 9, 741, 2016.
+.. [6] I. Katic, J. Hojstrup, N. O. Jensen, "A simple model for cluster efficiency", EWEC 1986.
+.. [7] M. Gaumond et al., "Evaluation of the wind direction uncertainty and its impact on wake
+   modeling at the Horns Rev offshore wind farm", Wind Energy 17, 1169-1178, 2014.
 """
 
 from __future__ import annotations
