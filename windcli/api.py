@@ -311,6 +311,16 @@ def _flag(name: str, value: Any) -> bool:
     return bool(value)
 
 
+def _wake(*flat: Any) -> Any:
+    """The WakeSettings of the flat wake parameters (windcli.resource.wake.settings_from), None
+    when none is given (imported only then: start-up)."""
+    if all(v is None for v in flat):
+        return None
+    from windcli.resource.wake import settings_from
+
+    return settings_from(*flat)
+
+
 def _variant_options(solver: str, given: dict[str, Any]) -> DispatchOptions | None:
     """The :class:`~windcli.dispatch.options.DispatchOptions` of a sweep or a simulation's
     re-dispatches (None: none given, the paper's dispatch)."""
@@ -351,6 +361,11 @@ def dispatch(
     met_tol_mw: float | None = None,
     met_tol_mvar: float | None = None,
     wind_direction_deg: float | None = None,
+    wake_model: str | None = None,
+    wake_superposition: str | None = None,
+    wake_expansion: float | str | None = None,
+    direction_sigma_deg: float | None = None,
+    turbulence_intensity: float | None = None,
     setpoints: bool = False,
     shunts: bool = False,
     deload_search: bool = False,
@@ -395,6 +410,10 @@ def dispatch(
         own default) and wall-time limit [s] (for the solvers that honour one)
     met_tol_mw, met_tol_mvar : how close the PCC must come to the request for request_met
         [MW, MVAr]; None: the grid codes' set-point accuracy (windcli/dispatch/tolerance.py).
+    wake_model, wake_superposition, wake_expansion, direction_sigma_deg, turbulence_intensity
+        With ``wind_direction_deg``: the wake model (``windcli.resource.wake.WakeSettings``;
+        None: the default's, bastankhah, squared sum, 5 deg direction sigma, TI 0.06;
+        docs/wake.md). Refused without a wind direction.
     wind_direction_deg, setpoints, shunts, deload_search, allow_stop, min_running, exact_up_to,
     q_capability, reserve_mw, pf, pf_sense, v_set_pu, droop, droop_q_ref_mvar, mode_hold,
     met_tol_v_pu
@@ -422,6 +441,13 @@ def dispatch(
     opts = DispatchOptions(
         solver=s.solver,
         wind_direction_deg=wind_direction_deg,
+        wake=_wake(
+            wake_model,
+            wake_superposition,
+            wake_expansion,
+            direction_sigma_deg,
+            turbulence_intensity,
+        ),
         setpoints=setpoints,
         shunts=shunts,
         deload_search=deload_search,
@@ -439,19 +465,11 @@ def dispatch(
         met_tol_v_pu=met_tol_v_pu,
         ratings=ratings,
     )
-    avail, wind = _availability(p, wind_ms, available_mw)
-    opts.check_availability(wind, available_mw)
-    if wind_direction_deg is not None:
-        from windcli.resource.wake import wake_availability
-
-        assert wind is not None  # check_availability: one free-stream speed
-        wakes = wake_availability(p, float(wind[0]), wind_direction_deg)
-        avail = _availability(p, list(wakes.effective_wind_ms), None)[0]
+    avail = _dispatch_availability(p, opts, wind_ms, available_mw)
     opts.check_park(p)
     mode = opts.control_mode(p)
     opts.check_variant(mode, q_request_given=q_request_mvar is not None)
     opts.check_ratings(p, mode)
-    from windcli.dispatch.shunts import switch_banks
 
     def run(park_now: Park) -> Dispatch:
         return _run_variant(
@@ -470,12 +488,38 @@ def dispatch(
             ratings=ratings,
         )
 
-    # the switched [[shunt]] banks' steps, chosen between dispatches (windcli/dispatch/shunts.py)
-    p, d, rounds = switch_banks(p, run, result_of=lambda done: done.result)
+    return dataclasses.replace(_with_switched_banks(p, run), tolerance=met)
+
+
+def _dispatch_availability(
+    p: Park,
+    opts: DispatchOptions,
+    wind_ms: float | Sequence[float] | None,
+    available_mw: float | Sequence[float] | None,
+) -> Availability:
+    """Po, Pmin and the Q limits of a dispatch: from the winds (behind the wakes, at a wind
+    direction) or the available powers, checked against the options."""
+    avail, wind = _availability(p, wind_ms, available_mw)
+    opts.check_availability(wind, available_mw)
+    if opts.wind_direction_deg is not None:
+        from windcli.resource.wake import wake_availability
+
+        assert wind is not None  # check_availability: one free-stream speed
+        wakes = wake_availability(p, float(wind[0]), opts.wind_direction_deg, wake=opts.wake)
+        avail = _availability(p, list(wakes.effective_wind_ms), None)[0]
+    return avail
+
+
+def _with_switched_banks(p: Park, run: Callable[[Park], Dispatch]) -> Dispatch:
+    """``run``'s dispatch with the switched [[shunt]] banks' steps chosen between dispatches
+    (windcli/dispatch/shunts.py), the rounds in the result's ``extra["switched_shunts"]``."""
+    from windcli.dispatch.shunts import switch_banks
+
+    _, d, rounds = switch_banks(p, run, result_of=lambda done: done.result)
     if rounds:
         extra = {**d.result.extra, "switched_shunts": rounds}
         d = dataclasses.replace(d, result=dataclasses.replace(d.result, extra=extra))
-    return dataclasses.replace(d, tolerance=met)
+    return d
 
 
 def _with_loss_term(park: Park, losses: str) -> Park:
@@ -823,6 +867,11 @@ _STEP_OPTIONS = (
     "mode_hold",
     "met_tol_v_pu",
     "ratings",
+    "wake_model",
+    "wake_superposition",
+    "wake_expansion",
+    "direction_sigma_deg",
+    "turbulence_intensity",
 )
 
 
@@ -861,6 +910,11 @@ def _sweep_inputs(
     mode_hold: str,
     met_tol_v_pu: float,
     ratings: str,
+    wake_model: str | None,
+    wake_superposition: str | None,
+    wake_expansion: float | str | None,
+    direction_sigma_deg: float | None,
+    turbulence_intensity: float | None,
 ) -> tuple[Park, Any, Weights, Any]:
     """One park's sweep inputs: the park, its series (read and checked), the weights and the
     settings of every step (the park's own grid-code tolerances)."""
@@ -882,10 +936,14 @@ def _sweep_inputs(
 
     check_ratings(ratings)
     s = dataclasses.replace(s, objective=_objective(objective), ratings=ratings)
+    wake = _wake(
+        wake_model, wake_superposition, wake_expansion, direction_sigma_deg, turbulence_intensity
+    )
     variant = _variant_options(
         s.solver,
         dict(
             wind_direction_deg=wind_direction_deg,
+            wake=wake,
             deload_search=deload_search,
             allow_stop=allow_stop,
             min_running=min_running,
@@ -938,6 +996,11 @@ def sweep(
     warm_start: bool = False,
     batch: bool = True,
     wind_direction_deg: float | None = None,
+    wake_model: str | None = None,
+    wake_superposition: str | None = None,
+    wake_expansion: float | str | None = None,
+    direction_sigma_deg: float | None = None,
+    turbulence_intensity: float | None = None,
     deload_search: bool = False,
     allow_stop: bool = False,
     min_running: int = 1,
@@ -986,8 +1049,9 @@ def sweep(
         docs/ipm.md): the rows are the same, faster. False: one solve after the other.
     wind_direction_deg, deload_search, allow_stop, min_running, exact_up_to, q_capability,
     reserve_mw, pf, pf_sense, v_set_pu, droop, droop_q_ref_mvar, mode_hold, met_tol_v_pu
-        As :func:`dispatch`, for every step (the same rules of which go together). A step that
-        needs a variant is dispatched as :func:`dispatch` does it; the others keep the batch.
+        As :func:`dispatch`, with its wake parameters (``wake_model``, ``wake_superposition``,
+        ``wake_expansion``, ``direction_sigma_deg``, ``turbulence_intensity``), for every step.
+        A variant's step is dispatched as :func:`dispatch` does it; the others keep the batch.
         ``wind_direction_deg`` needs the series' one ``wind_ms`` column (each step's free
         stream); with a control mode the series' ``q_request_mvar`` is not used (the mode's
         target replaces it).
