@@ -79,3 +79,128 @@ def test_a_broken_tree_is_refused_in_one_line(tmp_path: Path) -> None:
     path.write_text(bad, encoding="utf-8")
     with pytest.raises(InputError, match=r"electrical_collection_array\.edges"):
         read_plant(path)
+
+
+# --- windIO's own examples (the windio package), the side file, the schema, routing ----------
+
+windIO = pytest.importorskip("windIO")
+EXAMPLES = Path(windIO.__file__).parent / "examples" / "plant" / "plant_wind_farm"
+#: every example plant with turbines and a layout, its turbine count (the files' x lists)
+EXAMPLE_COUNTS = {
+    "IEA37_case_study_1_2_wind_farm.yaml": 16,
+    "IEA37_case_study_3_wind_farm.yaml": 25,
+    "IEA37_case_study_4_wind_farm.yaml": 81,
+    "multiple_types.yaml": 25,
+}
+
+
+@pytest.mark.parametrize("name", sorted(EXAMPLE_COUNTS))
+def test_every_windio_example_plant_imports_with_a_routed_tree(name: str) -> None:
+    from windcli.network import routing
+    from windcli.network.windio import import_plant, read_yaml
+
+    doc, plant = import_plant(EXAMPLES / name, turbine_model="iea-10mw")
+    park = park_from_dict(doc)
+    n = EXAMPLE_COUNTS[name]
+    assert park.n_turbine == plant.n_turbine == n
+    # positions: the file's, shifted to the south-west corner
+    raw = read_yaml(EXAMPLES / name)["layouts"][0]["coordinates"]
+    assert park.turbine_x_m is not None and park.turbine_y_m is not None
+    x = np.asarray(raw["x"]) - min(raw["x"])
+    y = np.asarray(raw["y"]) - min(raw["y"])
+    order = np.argsort([int(t[2:]) for t in park.turbine_names])
+    # 1e-3 m: the park file rounds positions to mm
+    np.testing.assert_allclose(park.turbine_x_m[order], x, atol=1e-3)
+    np.testing.assert_allclose(park.turbine_y_m[order], y, atol=1e-3)
+    assert int(park.branch_is_line.sum()) == n  # a tree: one cable per turbine
+    assert plant.edges.size != 0 and plant.routing  # the files have no collection array
+    # no string carries more than the largest 66 kV copper cable
+    up = plant.edges[:, 1]
+    carried = routing.downstream_mw(up, plant.rated_power_mw())
+    cap = routing.string_capacity_mw(66.0, "copper")
+    assert carried[up < 0].max() <= cap * (1 + 1e-12)  # 1e-12: the join test's round-off slack
+    # each section's cable holds the current of what it carries at 66 kV, unity power factor
+    amps = plant.cable_current_capacity_a[plant.edges[:, 2]]
+    assert np.all(amps >= carried * 1e3 / (math.sqrt(3) * 66.0))
+
+
+def test_two_turbine_types_keep_their_ratings() -> None:
+    from windcli.network.windio import read_plant
+
+    plant = read_plant(EXAMPLES / "multiple_types.yaml")
+    kinds, index = plant.types()
+    assert kinds[0].rated_power_mw == pytest.approx(10.0)
+    # the 15 MW type has a Cp curve and no rated power: the curve's highest, above 15 MW
+    assert kinds[1].rated_power_mw > 15.0
+    expected = [1, 0, 0, 0, 0, 0, 1, 1, 1, 0, 0, 1, 0, 0, 0, 0, 0, 0, 1, 0, 0, 1, 0, 1, 1]
+    assert index.tolist() == expected  # the file's layouts.turbine_types
+
+
+def test_routing_keeps_strings_within_a_small_capacity() -> None:
+    from windcli.network import routing
+
+    rng = np.random.default_rng(7)
+    x, y = rng.uniform(0, 5000, 40), rng.uniform(0, 5000, 40)
+    w = np.full(40, 10.0)
+    up = routing.esau_williams(x, y, np.array([2500.0]), np.array([2500.0]), w, 45.0)
+    carried = routing.downstream_mw(up, w)
+    assert carried[up < 0].max() <= 40.0  # at most 4 turbines of 10 MW under 45 MW
+    assert (up < 0).sum() >= 10  # 40 turbines, at most 4 per string: at least 10 strings
+    # the tree is shorter than a star (every turbine its own cable to the substation)
+    star = np.hypot(x - 2500, y - 2500).sum()
+    tree = sum(
+        math.hypot(x[i] - (x[u] if u >= 0 else 2500), y[i] - (y[u] if u >= 0 else 2500))
+        for i, u in enumerate(up.tolist())
+    )
+    assert tree < 0.7 * star
+
+
+def test_the_side_file_sets_what_the_plant_does_not_hold(tmp_path: Path) -> None:
+    from windcli.network.windio import electrical_from_file, import_plant
+
+    side = tmp_path / "el.toml"
+    side.write_text('array_kv = 33\ngrid_kv = 150\nsubstation_mva = 250\nmodel = "x"\n')
+    el = electrical_from_file(side)
+    assert (el.array_kv, el.grid_kv, el.substation_mva) == (33.0, 150.0, 250.0)
+    doc, _ = import_plant(EXAMPLES / "IEA37_case_study_3_wind_farm.yaml", el, "iea-10mw")
+    park = park_from_dict(doc)
+    assert sorted(set(park.bus_kv.tolist())) == [0.69, 33.0, 150.0]
+    side.write_text("array_kv = -1\n")
+    with pytest.raises(InputError, match="array_kv"):
+        electrical_from_file(side)
+    side.write_text("array_voltage = 33\n")
+    with pytest.raises(InputError, match="array_voltage"):
+        electrical_from_file(side)
+
+
+def test_a_plant_against_the_schema_is_refused_in_one_line(tmp_path: Path) -> None:
+    from windcli.network.windio import read_plant
+
+    text = (EXAMPLES / "IEA37_case_study_1_2_wind_farm.yaml").read_text(encoding="utf-8")
+    (tmp_path / "bad.yaml").write_text(text.replace("name: IEA Wind", "title: IEA Wind", 1))
+    with pytest.raises(InputError, match="required") as info:
+        read_plant(tmp_path / "bad.yaml")
+    assert "\n" not in str(info.value) and "bad.yaml" in str(info.value)
+
+
+def _main(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str]:
+    """The entry point's exit code and stderr (as tests/cli/test_cli.py's run_main)."""
+    from windcli.cli import main
+
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+        raise SystemExit(0)
+    code = info.value.code
+    return (0 if code is None else int(code)), capsys.readouterr().err
+
+
+def test_park_import_windio_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "p.toml"
+    code, err = _main(["park", "import", str(ROWP / "ROWP_Regular.yaml"), "-o", str(out)], capsys)
+    assert code == 0, err
+    assert "windIO 1.x" in err  # the older forms it read are said
+    assert load_park(str(out)).n_turbine == 74
+    plant = str(EXAMPLES / "multiple_types.yaml")
+    code, err = _main(["park", "import", plant, "-o", str(out)], capsys)
+    assert code == 2 and "15MW" in err  # no shipped Cp model of the 15 MW turbine
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1

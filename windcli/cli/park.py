@@ -205,14 +205,60 @@ def export(path: Path | None, fmt: str, output: Path) -> None:
     )
 
 
+def _xy(text: str | None, option: str) -> tuple[float, float] | None:
+    """X,Y [m] of an option, or None."""
+    import math
+
+    from windcli.core.errors import InputError
+
+    if text is None:
+        return None
+    try:
+        x, y = (float(v) for v in text.split(","))
+    except ValueError:
+        raise InputError(option, "value", text, "X,Y in metres (two numbers)") from None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise InputError(option, "value", text, "finite X,Y in metres")
+    return x, y
+
+
 @park.command("import")
 @click.argument("source", type=INPUT_FILE)
 @click.option(
     "--format",
     "fmt",
-    type=click.Choice(["pandapower", "matpower"]),
+    type=click.Choice(["pandapower", "matpower", "windio"]),
     default=None,
-    help="Default: matpower for a .m file, pandapower otherwise.",
+    help="Default: matpower for a .m file, windio for .yaml/.yml, pandapower otherwise.",
+)
+@click.option(
+    "--electrical",
+    type=INPUT_FILE,
+    default=None,
+    help="windio: a TOML side file for what a windIO plant does not hold (array_kv, material, "
+    "grid_kv, substation_transformers, substation_mva, substation_x_pct, substation_r_pct, "
+    "turbine_transformer_mva_per_mw, turbine_x_pct, turbine_r_pct, power_factor, deload_pct, "
+    "s_base_mva). Defaults, ASSUMPTIONS of typical values (docs/park-tools.md): 66 kV copper "
+    "library cables (the ROWP's 300/480/655 A are the library's 66 kV copper ratings), 220 kV "
+    "grid bus, 2 x 400 MVA 220/66 kV transformers (14 %, 0.25 %), turbine transformers 1.1 MVA "
+    "per MW (9 %, 0.6 %), power factor 0.95, deload 20 %, 100 MVA base.",
+)
+@click.option(
+    "--turbine-model",
+    default="cp",
+    show_default=True,
+    metavar="cp|NAME|FILE.toml",
+    help="windio: the windcli turbine model of the plant's turbines: cp = the shipped Cp model "
+    "(data/turbines) of each type's rated power and rotor (iea-10mw for the IEA 10 MW), or one "
+    "model name or file for every turbine.",
+)
+@click.option(
+    "--substation",
+    default=None,
+    metavar="X,Y",
+    help="windio, a plant without electrical_substations: the substation position [m, the "
+    "file's coordinates]. Default: the layout's centroid (a rotor diameter south of it if a "
+    "turbine stands there).",
 )
 @click.option(
     "-o",
@@ -221,9 +267,18 @@ def export(path: Path | None, fmt: str, output: Path) -> None:
     required=True,
     help="The park file to write (TOML, docs/park-format.md).",
 )
-def import_(source: Path, fmt: str | None, output: Path) -> None:
-    """Convert a pandapower JSON network or a MATPOWER case into a park file (TOML), checked
-    as any park file is. Static generators (MATPOWER: generators off the ref bus) are turbines."""
+def import_(
+    source: Path,
+    fmt: str | None,
+    electrical: Path | None,
+    turbine_model: str,
+    substation: str | None,
+    output: Path,
+) -> None:
+    """Convert a pandapower JSON network, a MATPOWER case or a windIO plant (IEA Wind Task 37
+    wind_farm, checked against windIO's schema; a plant without a collection array gets a
+    routed one) into a park file (TOML), checked as any park file is. Static generators
+    (MATPOWER: generators off the ref bus) are turbines."""
     from windcli.cli import render
     from windcli.core.io import check_output_path, write_text_atomic
     from windcli.network import interop
@@ -231,7 +286,18 @@ def import_(source: Path, fmt: str | None, output: Path) -> None:
     from windcli.network.park import park_from_dict
 
     check_output_path(output, "-o/--output")
-    doc = interop.read_foreign(source, fmt)
+    if fmt is None and source.suffix.lower() in {".yaml", ".yml"}:
+        fmt = "windio"
+    said: tuple[str, ...] = ()
+    if fmt == "windio":
+        from windcli.network import windio
+
+        el = None if electrical is None else windio.electrical_from_file(electrical)
+        xy = _xy(substation, "--substation")
+        doc, plant = windio.import_plant(source, el, turbine_model, xy)
+        said = plant.notes + plant.routing
+    else:
+        doc = interop.read_foreign(source, fmt)
     p = park_from_dict(doc, source=str(source))  # the park file's checks, naming the source
     write_text_atomic(output, dumps_park(doc))
     render.out.print(
@@ -240,8 +306,10 @@ def import_(source: Path, fmt: str | None, output: Path) -> None:
         f"{p.n_turbine} turbines)",
         soft_wrap=True,
     )
-    if doc["park"].get("notes"):
+    if doc["park"].get("notes") and fmt != "windio":
         render.err.print(f"note: {doc['park']['notes']}", soft_wrap=True)
+    for text in said:
+        render.err.print(f"note: {text}", soft_wrap=True)
 
 
 @park.command("draw")

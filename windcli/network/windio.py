@@ -45,8 +45,18 @@ def _yaml_loader(root: Path) -> Any:
     return Loader
 
 
+def _require_yaml(source: str) -> None:
+    try:
+        import yaml  # noqa: F401
+    except ImportError:
+        raise InputError(
+            source, "windIO", "PyYAML not installed", "pip install 'windcli[windio]'"
+        ) from None
+
+
 def read_yaml(path: str | Path) -> Any:
     """A windIO YAML file with its ``!include`` files (YAML ones read, others left as paths)."""
+    _require_yaml(str(path))
     import yaml
 
     p = Path(path)
@@ -62,7 +72,8 @@ def read_yaml(path: str | Path) -> Any:
 
 @dataclass(frozen=True)
 class WindioTurbine:
-    """The ``turbines`` block of a plant: performance and geometry, SI units as in windIO."""
+    """A windIO turbine (``turbines`` or one of ``turbine_types``): performance and geometry, SI
+    units as in windIO; ``power_source`` says where the power curve came from."""
 
     name: str
     rated_power_mw: float
@@ -74,11 +85,16 @@ class WindioTurbine:
     power_mw: FloatArray
     ct_wind_speeds_ms: FloatArray
     ct: FloatArray
+    power_source: str = "the file's power_curve"
 
 
 @dataclass(frozen=True)
 class WindioPlant:
-    """A windIO ``wind_farm``: layout, substations, collection tree and its cable types."""
+    """A windIO ``wind_farm``: layout, substations, collection tree and its cable types.
+
+    ``edges`` is empty where the file has no ``electrical_collection_array`` (:func:`routed`
+    designs one), and the substation arrays are empty where it has no ``electrical_substations``.
+    """
 
     name: str
     source: str
@@ -90,11 +106,34 @@ class WindioPlant:
     edges: IntArray
     cable_cross_section_mm2: FloatArray
     cable_current_capacity_a: FloatArray
+    #: the first (or only) turbine type
     turbine: WindioTurbine
+    #: every turbine type, and each turbine's index into it (all 0 for a plant of one type)
+    turbine_types: tuple[WindioTurbine, ...] = ()
+    turbine_type: IntArray | None = None
+    #: what the reader did that the file does not say (older windIO forms read, a tree routed)
+    notes: tuple[str, ...] = ()
+    #: how :func:`routed` made the tree and placed the substation (empty: the file's tree)
+    routing: tuple[str, ...] = ()
 
     @property
     def n_turbine(self) -> int:
         return int(self.x_m.size)
+
+    @property
+    def has_tree(self) -> bool:
+        return bool(self.edges.shape[0])
+
+    def types(self) -> tuple[tuple[WindioTurbine, ...], IntArray]:
+        """The turbine types and each turbine's type index."""
+        kinds = self.turbine_types or (self.turbine,)
+        index = self.turbine_type
+        return kinds, np.zeros(self.n_turbine, np.int64) if index is None else index
+
+    def rated_power_mw(self) -> FloatArray:
+        """Each turbine's rated power [MW]."""
+        kinds, index = self.types()
+        return np.array([k.rated_power_mw for k in kinds], dtype=float)[index]
 
 
 def _field(source: str, doc: Any, path: str) -> Any:
@@ -117,53 +156,272 @@ def _array(source: str, doc: Any, path: str, *, dtype: Any = float) -> Any:
     return arr
 
 
+#: the IEA Wind Task 37 case studies' power curve where a file gives only rated power and rated
+#: wind: P = P_rated ((U - U_in) / (U_rated - U_in))^3 from cut-in to rated, P_rated to cut-out
+#: (Baker et al., "Best practices for wake model and optimization algorithm selection in wind
+#: farm layout optimization", AIAA SciTech 2019, the IEA37 case studies' turbine definition)
+CUBIC_POINTS = 41
+
+
+def _power_curve(source: str, doc: Any, rated_mw: float) -> tuple[Any, Any, str]:
+    """The power curve of a turbine's ``performance`` block [m/s, MW] and where it came from."""
+    perf = "performance"
+    block = doc[perf] if isinstance(doc, dict) and isinstance(doc.get(perf), dict) else {}
+    if "power_curve" in block:
+        u = _array(source, doc, f"{perf}.power_curve.power_wind_speeds")
+        p = _array(source, doc, f"{perf}.power_curve.power_values") / 1e6
+        if u.shape != p.shape or u.ndim != 1 or u.size < 2 or np.any(np.diff(u) <= 0):
+            raise InputError(
+                source,
+                f"{perf}.power_curve.power_wind_speeds",
+                u.size,
+                "increasing wind speeds, one per power value",
+            )
+        return u, p, "the file's power_curve"
+    if "Cp_curve" in block:
+        u = _array(source, doc, f"{perf}.Cp_curve.Cp_wind_speeds")
+        cp = _array(source, doc, f"{perf}.Cp_curve.Cp_values")
+        d = float(_field(source, doc, "rotor_diameter"))
+        rho = 1.225  # ISO standard air (the windIO file holds no density)
+        p = np.minimum(0.5 * rho * math.pi * d**2 / 4 * cp * u**3 / 1e6, rated_mw)
+        return u, p, "the file's Cp_curve at 1.225 kg/m^3, capped at rated power"
+    u_in = float(_field(source, doc, f"{perf}.cutin_wind_speed"))
+    u_r = float(_field(source, doc, f"{perf}.rated_wind_speed"))
+    if not u_r > u_in:
+        raise InputError(source, f"{perf}.rated_wind_speed", u_r, f"more than cut-in {u_in:g}")
+    u = np.linspace(u_in, u_r, CUBIC_POINTS)
+    return u, rated_mw * ((u - u_in) / (u_r - u_in)) ** 3, "the IEA37 cubic (rated wind)"
+
+
 def _turbine(source: str, doc: Any) -> WindioTurbine:
     perf = "performance"
+    block = doc.get(perf) if isinstance(doc, dict) else None
+    block = block if isinstance(block, dict) else {}
+    given = "rated_power" in block
+    rated_mw = float(_field(source, doc, f"{perf}.rated_power")) / 1e6 if given else math.inf
+    u, p, how = _power_curve(source, doc, rated_mw)
+    if not given:  # windIO's Cp_curve form needs no rated power: the curve's highest power
+        rated_mw = float(p.max())
+        how += "; rated power = the curve's highest"
+    running = u[p > 0]
+    if not running.size:
+        raise InputError(source, f"{perf}", None, "a power curve with some power above 0")
+    cut_in = block.get("cutin_wind_speed", float(running.min()))
+    cut_out = block.get("cutout_wind_speed", float(running.max()))
+    if "cutin_wind_speed" not in block or "cutout_wind_speed" not in block:
+        how += "; cut-in / cut-out = the curve's first / last wind with power"
     return WindioTurbine(
         name=str(_field(source, doc, "name")),
-        rated_power_mw=float(_field(source, doc, f"{perf}.rated_power")) / 1e6,
+        rated_power_mw=rated_mw,
         rotor_diameter_m=float(_field(source, doc, "rotor_diameter")),
         hub_height_m=float(_field(source, doc, "hub_height")),
-        cut_in_ms=float(_field(source, doc, f"{perf}.cutin_wind_speed")),
-        cut_out_ms=float(_field(source, doc, f"{perf}.cutout_wind_speed")),
-        power_wind_speeds_ms=_array(source, doc, f"{perf}.power_curve.power_wind_speeds"),
-        power_mw=_array(source, doc, f"{perf}.power_curve.power_values") / 1e6,
+        cut_in_ms=float(cut_in),
+        cut_out_ms=float(cut_out),
+        power_wind_speeds_ms=u,
+        power_mw=p,
         ct_wind_speeds_ms=_array(source, doc, f"{perf}.Ct_curve.Ct_wind_speeds"),
         ct=_array(source, doc, f"{perf}.Ct_curve.Ct_values"),
+        power_source=how,
     )
 
 
-def read_plant(path: str | Path) -> WindioPlant:
-    """A windIO plant (a ``wind_farm`` file, or a system file whose ``wind_farm`` it includes)."""
+def _windio_2(doc: dict[str, Any]) -> tuple[dict[str, Any], list[str]]:
+    """The document in windIO 2.x form, and what was changed: the ROWP files (written for
+    windIO 1.x) name their layout (``layouts: {initial_layout: ...}``), give the substations as
+    one ``coordinates`` mapping, and their cables a ``current_capacity`` and no ``cost``."""
+    import copy
+
+    out, said = copy.deepcopy(doc), []
+    lay = out.get("layouts")
+    if isinstance(lay, dict) and "coordinates" not in lay and lay:
+        out["layouts"] = list(lay.values())
+        said.append(f"layouts named {list(lay)} (windIO 1.x) read as a list")
+    subs = out.get("electrical_substations")
+    if isinstance(subs, dict) and "coordinates" in subs:
+        out["electrical_substations"] = [{"electrical_substation": subs}]
+        said.append("electrical_substations as one coordinates mapping (windIO 1.x)")
+    cab = out.get("electrical_collection_array", {}).get("cables")
+    if isinstance(cab, dict):
+        if "capacity" not in cab and "current_capacity" in cab:
+            cab["capacity"] = cab["current_capacity"]
+            said.append("cables' current_capacity (windIO 1.x) as their capacity [A]")
+        if "cost" not in cab:
+            cab["cost"] = []  # windcli does not read cable costs
+            said.append("cables without cost (not used)")
+        cab.setdefault("cable_type", list(range(len(cab.get("cross_section", [])))))
+    return out, said
+
+
+def validate_plant(doc: dict[str, Any], source: str) -> bool:
+    """Check a ``wind_farm`` document against windIO's schema with the windio package's schema
+    and reference registry (``windIO.validator``, its non-restrictive mode: keys the schema does
+    not name are allowed, as windIO.validate(restrictive=False)). The first error (jsonschema's
+    best match) is one :class:`InputError` naming the field. False where windio is not installed.
+    """
+    try:
+        import jsonschema
+        from windIO.schemas import schemaPath
+        from windIO.validator import registry
+        from windIO.yaml import load_yaml
+    except ImportError:
+        return False
+    schema = load_yaml(schemaPath / "plant" / "wind_farm.yaml")
+    validator = jsonschema.validators.validator_for(schema)(schema, registry=registry)
+    err = jsonschema.exceptions.best_match(validator.iter_errors(doc))
+    if err is None:
+        return True
+    where = ".".join(str(k) for k in err.absolute_path) or "wind_farm"
+    expected = {
+        "required": f"its required fields ({err.message})",
+        "type": f"of type {err.validator_value}",
+        "oneOf": "one of the schema's forms",
+    }.get(str(err.validator), err.message[:160])
+    value = err.instance if not isinstance(err.instance, dict | list) else type(err.instance)
+    raise InputError(source, where, value, f"{expected} (windIO schema plant/wind_farm)")
+
+
+def read_plant(path: str | Path, *, validate: bool = True) -> WindioPlant:
+    """A windIO plant (a ``wind_farm`` file, or a system file whose ``wind_farm`` it includes),
+    checked against windIO's schema when the windio package is installed (``validate``)."""
     source = str(path)
     doc = read_yaml(path)
     if isinstance(doc, dict) and isinstance(doc.get("wind_farm"), dict):
         doc = doc["wind_farm"]
     if not isinstance(doc, dict):
         raise InputError(source, "wind_farm", type(doc).__name__, "a windIO wind_farm mapping")
-    layout = _field(source, doc, "layouts")
-    if isinstance(layout, dict) and "coordinates" not in layout and len(layout) >= 1:
-        layout = next(iter(layout.values()))  # ROWP: layouts.initial_layout.coordinates
+    doc, said = _windio_2(doc)
+    if validate:
+        validate_plant(doc, source)
+    layouts = _field(source, doc, "layouts")
+    if isinstance(layouts, list):
+        if not layouts:
+            raise InputError(source, "layouts", layouts, "at least one layout")
+        if len(layouts) > 1:
+            said.append(f"the first of {len(layouts)} layouts")
+        layout = layouts[0]
+    else:
+        layout = layouts
     x = _array(source, {"l": layout}, "l.coordinates.x")
     y = _array(source, {"l": layout}, "l.coordinates.y")
     if x.shape != y.shape or x.ndim != 1 or x.size == 0:
         raise InputError(source, "layouts.coordinates", (x.shape, y.shape), "x and y of one length")
-    edges = _array(source, doc, "electrical_collection_array.edges", dtype=np.int64)
+    kinds, index = _turbine_types(source, doc, layout, x.size)
+    sx, sy = _substations(source, doc)
     cab = "electrical_collection_array.cables"
+    if "electrical_collection_array" in doc:
+        edges = _array(source, doc, "electrical_collection_array.edges", dtype=np.int64)
+        sizes = _array(source, doc, f"{cab}.cross_section")
+        amps = _array(source, doc, f"{cab}.capacity")
+    else:
+        edges, sizes, amps = np.zeros(0, np.int64), np.zeros(0), np.zeros(0)
     plant = WindioPlant(
         name=str(doc.get("name", Path(path).stem)),
         source=source,
         x_m=x,
         y_m=y,
-        substation_x_m=_array(source, doc, "electrical_substations.coordinates.x"),
-        substation_y_m=_array(source, doc, "electrical_substations.coordinates.y"),
+        substation_x_m=sx,
+        substation_y_m=sy,
         edges=edges.reshape(-1, 3) if edges.size else edges.reshape(0, 3),
-        cable_cross_section_mm2=_array(source, doc, f"{cab}.cross_section"),
-        cable_current_capacity_a=_array(source, doc, f"{cab}.current_capacity"),
-        turbine=_turbine(source, _field(source, doc, "turbines")),
+        cable_cross_section_mm2=sizes,
+        cable_current_capacity_a=amps,
+        turbine=kinds[0],
+        turbine_types=kinds,
+        turbine_type=index,
+        notes=tuple(said),
     )
-    _check_tree(plant)
+    if plant.has_tree:
+        if not sx.size:
+            raise InputError(
+                source, "electrical_substations", None, "the substations the tree's -1.. name"
+            )
+        _check_tree(plant)
     return plant
+
+
+def _substations(source: str, doc: dict[str, Any]) -> tuple[FloatArray, FloatArray]:
+    subs = doc.get("electrical_substations")
+    if subs is None:
+        return np.zeros(0), np.zeros(0)
+    xs, ys = [], []
+    for k, item in enumerate(subs if isinstance(subs, list) else [subs]):
+        where = {"s": item}
+        path = "s.electrical_substation.coordinates" if "electrical_substation" in item else ""
+        path = path or "s.coordinates"
+        xs.append(np.atleast_1d(_array(source, where, f"{path}.x")))
+        ys.append(np.atleast_1d(_array(source, where, f"{path}.y")))
+        if xs[-1].shape != ys[-1].shape:
+            raise InputError(source, f"electrical_substations[{k}]", None, "x and y of one length")
+    return np.concatenate(xs), np.concatenate(ys)
+
+
+def _turbine_types(
+    source: str, doc: dict[str, Any], layout: Any, n: int
+) -> tuple[tuple[WindioTurbine, ...], IntArray]:
+    """The turbine types and each turbine's type: ``turbines`` (one type), or ``turbine_types``
+    with the layout's ``turbine_types`` per position."""
+    if "turbines" in doc:
+        return (_turbine(source, _field(source, doc, "turbines")),), np.zeros(n, np.int64)
+    table = _field(source, doc, "turbine_types")
+    if not isinstance(table, dict) or not table:
+        raise InputError(source, "turbine_types", table, "a mapping of turbine types")
+    keys = sorted(table, key=lambda k: int(k))
+    kinds = tuple(_turbine(source, table[k]) for k in keys)
+    per = _array(source, {"l": layout}, "l.turbine_types", dtype=np.int64)
+    pos = {int(k): i for i, k in enumerate(keys)}
+    if per.shape != (n,) or not set(per.tolist()) <= set(pos):
+        raise InputError(
+            source, "layouts.turbine_types", per.tolist()[:5], f"{n} keys of {sorted(pos)}"
+        )
+    return kinds, np.array([pos[int(t)] for t in per], dtype=np.int64)
+
+
+def routed(
+    plant: WindioPlant,
+    electrical: Electrical | None = None,
+    substation_xy_m: tuple[float, float] | None = None,
+) -> WindioPlant:
+    """``plant`` with a collection tree: its own, or one routed by Esau-Williams
+    (:mod:`windcli.network.routing`) under the capacity of the library's largest cable at the
+    array voltage, each section sized from the library. A plant without substations gets one at
+    ``substation_xy_m`` (default: the centroid of the layout, an ASSUMPTION)."""
+    import dataclasses
+
+    from windcli.network import routing
+
+    if plant.has_tree:
+        return plant
+    el = electrical or Electrical()
+    said: list[str] = []
+    sx, sy = plant.substation_x_m, plant.substation_y_m
+    if substation_xy_m is not None:
+        sx, sy = np.array([substation_xy_m[0]]), np.array([substation_xy_m[1]])
+        said.append(f"substation at ({sx[0]:g}, {sy[0]:g}) m as given")
+    elif not sx.size:
+        sx, sy = np.array([plant.x_m.mean()]), np.array([plant.y_m.mean()])
+        said.append("substation at the layout's centroid (the file has none)")
+        clear_m = plant.turbine.rotor_diameter_m
+        if np.hypot(plant.x_m - sx[0], plant.y_m - sy[0]).min() < clear_m:
+            sy = sy - clear_m  # a turbine stands there: one rotor diameter south of it
+            said[-1] += f", moved {clear_m:g} m (a rotor diameter) south clear of a turbine"
+    rated = plant.rated_power_mw()
+    cap = routing.string_capacity_mw(el.array_kv, el.material)
+    up = routing.esau_williams(plant.x_m, plant.y_m, sx, sy, rated, cap)
+    edges, sizes, amps = routing.sized_edges(up, rated, el.array_kv, el.material)
+    said.append(
+        f"collection tree routed by Esau-Williams under {cap:.1f} MW per string "
+        f"(the largest {el.array_kv:g} kV {el.material} library cable)"
+    )
+    out = dataclasses.replace(
+        plant,
+        substation_x_m=sx,
+        substation_y_m=sy,
+        edges=edges,
+        cable_cross_section_mm2=sizes,
+        cable_current_capacity_a=amps,
+        routing=tuple(said),
+    )
+    _check_tree(out)
+    return out
 
 
 def _check_tree(plant: WindioPlant) -> None:
@@ -194,6 +452,13 @@ def _check_tree(plant: WindioPlant) -> None:
             "electrical_collection_array.edges",
             int(kinds.max()),
             f"cable types 0..{n_types - 1}",
+        )
+    if plant.cable_current_capacity_a.size != n_types:
+        raise InputError(
+            src,
+            "electrical_collection_array.cables.capacity",
+            plant.cable_current_capacity_a.size,
+            f"{n_types} current capacities [A], one per cross_section",
         )
 
 
@@ -227,6 +492,53 @@ class Electrical:
     #: the windcli turbine model the park's turbines use
     model: str = "iea-10mw"
     s_base_mva: float = 100.0
+
+
+#: the side file's fields that are numbers, and the least each may be (exclusive: >)
+_POSITIVE = {
+    "array_kv",
+    "grid_kv",
+    "substation_mva",
+    "substation_x_pct",
+    "turbine_transformer_mva_per_mw",
+    "turbine_x_pct",
+    "power_factor",
+    "s_base_mva",
+}
+
+
+def electrical_from_file(path: str | Path) -> Electrical:
+    """The ``Electrical`` of a side file (TOML, its field names as keys, any subset; the rest
+    keep their defaults): ``park import --format windio --electrical FILE``."""
+    import dataclasses
+
+    from windcli.core.io import read_input_text
+    from windcli.core.validate import check_known_keys, checked_number, parse_toml
+
+    source = str(path)
+    doc = parse_toml(read_input_text(Path(path), "electrical side file (TOML)"), source)
+    fields = {f.name: f for f in dataclasses.fields(Electrical)}
+    check_known_keys(source, doc, frozenset(fields), "")
+    values: dict[str, Any] = {}
+    for key, raw in doc.items():
+        default = fields[key].default
+        if isinstance(default, str):
+            if not isinstance(raw, str) or not raw:
+                raise InputError(source, key, raw, "a non-empty string")
+            values[key] = raw
+            continue
+        v = checked_number(source, key, raw, positive=key in _POSITIVE, nonnegative=True)
+        if isinstance(default, int) and not isinstance(default, bool):
+            if v != int(v) or v < 1:
+                raise InputError(source, key, raw, "a whole number of at least 1")
+            v = int(v)
+        values[key] = v
+    el = dataclasses.replace(Electrical(), **values)
+    if not 0.0 < el.power_factor <= 1.0:
+        raise InputError(source, "power_factor", el.power_factor, "a power factor in (0, 1]")
+    if el.deload_pct >= 100.0:
+        raise InputError(source, "deload_pct", el.deload_pct, "a percentage in [0, 100)")
+    return el
 
 
 def _tree_order(plant: WindioPlant) -> tuple[IntArray, IntArray, IntArray]:
@@ -265,12 +577,22 @@ def _tree_order(plant: WindioPlant) -> tuple[IntArray, IntArray, IntArray]:
     return up.astype(np.int64), kind, turbine_order.astype(np.int64)
 
 
-def plant_park_doc(plant: WindioPlant, electrical: Electrical | None = None) -> dict[str, Any]:
-    """The park document (docs/park-format.md) of a windIO plant."""
+def plant_park_doc(
+    plant: WindioPlant,
+    electrical: Electrical | None = None,
+    models: list[str] | None = None,
+) -> dict[str, Any]:
+    """The park document (docs/park-format.md) of a windIO plant (its tree routed by
+    :func:`routed` where it has none); ``models``: the windcli turbine model of each turbine type
+    (default: ``electrical.model`` for every type)."""
     from windcli.network import cables as lib
 
     el = electrical or Electrical()
+    plant = routed(plant, el)
+    routing_notes = "".join(f"; {t}" for t in plant.routing)
     n = plant.n_turbine
+    kinds, type_index = plant.types()
+    names = models if models is not None else [el.model] * len(kinds)
     up, kind, order = _tree_order(plant)
     x0, y0 = float(plant.x_m.min()), float(plant.y_m.min())
     x, y = plant.x_m - x0, plant.y_m - y0
@@ -298,9 +620,10 @@ def plant_park_doc(plant: WindioPlant, electrical: Electrical | None = None) -> 
             )
     by_size = {c.cross_section_mm2: c for c in lib.cables(el.array_kv, el.material)}
     turbines: list[dict[str, Any]] = []
-    trafo_mva = el.turbine_transformer_mva_per_mw * plant.turbine.rated_power_mw
-    q_mvar = plant.turbine.rated_power_mw * math.tan(math.acos(el.power_factor))
     for i in order.tolist():
+        rated_mw = kinds[int(type_index[i])].rated_power_mw
+        trafo_mva = el.turbine_transformer_mva_per_mw * rated_mw
+        q_mvar = rated_mw * math.tan(math.acos(el.power_factor))
         u = int(up[i])
         size = float(plant.cable_cross_section_mm2[kind[i]])
         if size not in by_size:
@@ -350,7 +673,7 @@ def plant_park_doc(plant: WindioPlant, electrical: Electrical | None = None) -> 
                 "q_min_mvar": -round(q_mvar, 6),
                 "q_max_mvar": round(q_mvar, 6),
                 "deload_pct": el.deload_pct,
-                "model": el.model,
+                "model": names[int(type_index[i])],
             }
         )
     turbines.sort(key=lambda t: t["name"])
@@ -361,6 +684,7 @@ def plant_park_doc(plant: WindioPlant, electrical: Electrical | None = None) -> 
                 f"{plant.name}; imported from windIO {Path(plant.source).name}: {n} turbines, "
                 f"{el.array_kv:g} kV {el.material} cables of the cable library at the file's "
                 f"cross-sections; origin E {x0:.3f} m, N {y0:.3f} m of the file's coordinates"
+                + routing_notes
             ),
         },
         "base": {"s_mva": s},
@@ -370,6 +694,45 @@ def plant_park_doc(plant: WindioPlant, electrical: Electrical | None = None) -> 
         "branch": branches,
         "turbine": turbines,
     }
+
+
+def cp_model_for(turbine: WindioTurbine, source: str) -> str:
+    """The shipped Cp-model turbine (data/turbines) of the same rated power and rotor as a windIO
+    turbine (``--turbine-model cp``): rated power equal to 1e-6 and printed diameter to 1 %."""
+    from windcli.turbine.model import load_turbine_model, model_names
+
+    for name in model_names():
+        m = load_turbine_model(name)
+        if math.isclose(m.rated_power_mw, turbine.rated_power_mw, rel_tol=1e-6) and math.isclose(
+            m.diameter_printed_m, turbine.rotor_diameter_m, rel_tol=0.01
+        ):
+            return name
+    raise InputError(
+        source,
+        "turbines",
+        f"{turbine.name} ({turbine.rated_power_mw:g} MW, {turbine.rotor_diameter_m:g} m)",
+        f"a turbine with a shipped Cp model of its rated power and rotor ({model_names()}); "
+        "give one with --turbine-model NAME|FILE.toml",
+    )
+
+
+def import_plant(
+    path: str | Path,
+    electrical: Electrical | None = None,
+    turbine_model: str = "cp",
+    substation_xy_m: tuple[float, float] | None = None,
+) -> tuple[dict[str, Any], WindioPlant]:
+    """``windcli park import --format windio``: the park document of a windIO plant and the
+    plant as read (its tree routed where the file has none). ``turbine_model``: ``cp`` (each
+    turbine type's shipped Cp model, :func:`cp_model_for`) or a model name or file for all."""
+    el = electrical or Electrical()
+    plant = routed(read_plant(path), el, substation_xy_m)
+    kinds, _ = plant.types()
+    if turbine_model == "cp":
+        models = [cp_model_for(k, str(path)) for k in kinds]
+    else:
+        models = [turbine_model] * len(kinds)
+    return plant_park_doc(plant, el, models), plant
 
 
 HEADER = """\
