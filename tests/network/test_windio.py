@@ -204,3 +204,66 @@ def test_park_import_windio_cli(tmp_path: Path, capsys: pytest.CaptureFixture[st
     code, err = _main(["park", "import", plant, "-o", str(out)], capsys)
     assert code == 2 and "15MW" in err  # no shipped Cp model of the 15 MW turbine
     assert "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+def _branches(park: object) -> dict[str, tuple[object, ...]]:
+    """Each branch by name: its ends (bus names), kind, r, x, b [pu], length [km], rating."""
+    from windcli.network.park import Park
+
+    assert isinstance(park, Park) and park.branch_rating_mva is not None
+    names = park.bus_names
+    return {
+        n: (
+            names[park.branch_from[k]],
+            names[park.branch_to[k]],
+            bool(park.branch_is_line[k]),
+            float(park.branch_r_pu[k]),
+            float(park.branch_x_pu[k]),
+            float(park.branch_b_pu[k]),
+            float(park.branch_length_km[k]),
+            float(park.branch_rating_mva[k]),
+        )
+        for k, n in enumerate(park.branch_names)
+    }
+
+
+@pytest.mark.parametrize(
+    "plant", [ROWP / "ROWP_Regular.yaml", EXAMPLES / "IEA37_case_study_3_wind_farm.yaml"]
+)
+def test_round_trip_windio_park_windio_park_gives_the_same_park(
+    plant: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    first, back, second = tmp_path / "a.toml", tmp_path / "a.yaml", tmp_path / "b.toml"
+    args = ["--turbine-model", "iea-10mw"]
+    assert _main(["park", "import", str(plant), *args, "-o", str(first)], capsys)[0] == 0
+    code, err = _main(["park", "export", str(first), "--format", "windio", "-o", str(back)], capsys)
+    assert code == 0, err
+    windIO.validate(str(back), "plant/wind_farm", restrictive=False)  # raises if not valid
+    assert _main(["park", "import", str(back), *args, "-o", str(second)], capsys)[0] == 0
+    a, b = load_park(str(first)), load_park(str(second))
+    assert a.turbine_names == b.turbine_names and a.turbine_model == b.turbine_model
+    assert a.bus_names == b.bus_names or sorted(a.bus_names) == sorted(b.bus_names)
+    ba, bb = _branches(a), _branches(b)
+    assert ba.keys() == bb.keys()
+    for name, ra in ba.items():
+        rb = bb[name]
+        assert ra[:3] == rb[:3]  # the same tree: ends and kind of every branch
+        # 2 mm: positions are written to the mm and lengths to 1e-6 km (the substation is found
+        # from its cables' lengths), so a length agrees to 2 mm and R, X, B (in proportion)
+        # to 2 mm of it; plus 1e-12 pu, the park file's rounding of impedances
+        km = float(ra[6])  # NaN for a transformer (no length): compared as NaN == NaN
+        np.testing.assert_allclose(rb[6], km, atol=2e-6, rtol=0.0)
+        rel = 2e-6 / km if ra[2] else 0.0
+        np.testing.assert_allclose(ra[3:6], rb[3:6], rtol=rel, atol=1e-12)
+        assert ra[7] == pytest.approx(rb[7], rel=1e-9)  # ratings: 6-decimal MVA both ways
+    np.testing.assert_allclose(a.turbine_x_m, b.turbine_x_m, atol=1e-3)  # mm, as written
+
+
+def test_export_windio_refuses_what_windio_cannot_hold_in_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code, err = _main(
+        ["park", "export", "--format", "windio", "-o", str(tmp_path / "x.yaml")], capsys
+    )
+    # the paper's park: its 15 kV cable has no rating (windIO's cables need a capacity)
+    assert code == 2 and "rating_mva" in err and len(err.strip().splitlines()) == 1

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import click
 
@@ -169,26 +170,56 @@ def show(path: Path | None, no_tree: bool, wide: bool) -> None:
         render.out.print(render_park.tree_drawing(p))
 
 
+def _windio_turbines(park: Any) -> dict[str, dict[str, Any]]:
+    """The windIO turbine block of each of a park's turbine models: its power curve (Po of
+    eq. (6)) and Ct as the wake model takes them (windcli.resource.wake.model_curve)."""
+    import math
+
+    from windcli.network.windio import turbine_block
+    from windcli.resource.wake import model_curve
+    from windcli.turbine.model import load_turbine_model
+
+    blocks = {}
+    for name in sorted(set(park.turbine_model)):
+        m = load_turbine_model(name)
+        c = model_curve(m)
+        hub = m.hub_height_m if math.isfinite(m.hub_height_m) else c.hub_height_m
+        blocks[name] = turbine_block(
+            m.name,
+            m.rated_power_mw,
+            m.diameter_printed_m,
+            hub,
+            m.cut_in_ms,
+            m.cut_out_ms,
+            c.wind_ms,
+            c.power_mw,
+            c.ct,
+        )
+    return blocks
+
+
 @park.command("export")
 @click.argument("path", type=INPUT_FILE, required=False)
 @click.option(
     "--format",
     "fmt",
-    type=click.Choice(["pandapower", "matpower"]),
+    type=click.Choice(["pandapower", "matpower", "windio"]),
     default="pandapower",
     show_default=True,
-    help="pandapower's JSON network, or a MATPOWER case file (.m).",
+    help="pandapower's JSON network, a MATPOWER case file (.m), or a windIO wind_farm (YAML: "
+    "positions, substations, the collection tree, its cables and the turbines' curves).",
 )
 @click.option(
     "-o",
     "--output",
     type=OUTPUT_FILE,
     required=True,
-    help="The network file to write (pandapower JSON or MATPOWER .m).",
+    help="The network file to write (pandapower JSON, MATPOWER .m or windIO YAML).",
 )
 def export(path: Path | None, fmt: str, output: Path) -> None:
-    """Write a park (default: the paper's) as a pandapower JSON network or a MATPOWER case, per
-    unit on the park's base (mapping: docs/park-tools.md). Turbines inject P = Q = 0."""
+    """Write a park (default: the paper's) as a pandapower JSON network, a MATPOWER case, per
+    unit on the park's base, or a windIO plant (mapping: docs/park-tools.md). Turbines inject
+    P = Q = 0."""
     from windcli.cli import render
     from windcli.core.io import check_output_path, write_text_atomic
     from windcli.network import interop
@@ -196,7 +227,14 @@ def export(path: Path | None, fmt: str, output: Path) -> None:
 
     check_output_path(output, "-o/--output")
     p = load_park(path)
-    text = interop.pandapower_json(p) if fmt == "pandapower" else interop.matpower_case(p)
+    if fmt == "windio":
+        from windcli.network import windio
+
+        text = windio.dumps_plant(windio.park_plant_doc(p, _windio_turbines(p)))
+    elif fmt == "pandapower":
+        text = interop.pandapower_json(p)
+    else:
+        text = interop.matpower_case(p)
     write_text_atomic(output, text)
     render.out.print(
         f"{output!s}: park '{p.name}' as {fmt} "

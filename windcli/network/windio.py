@@ -19,12 +19,15 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from windcli.core.errors import InputError
 from windcli.core.types import FloatArray, IntArray
+
+if TYPE_CHECKING:
+    from windcli.network.park import Park
 
 
 def _yaml_loader(root: Path) -> Any:
@@ -763,6 +766,202 @@ def plant_park_toml(path: str | Path, electrical: Electrical | None = None, out:
     plant = read_plant(path)
     head = HEADER.format(name=plant.name, file=Path(path).name, out=out or "PARK.toml")
     return head + dumps_park(plant_park_doc(plant, electrical))
+
+
+# --- park -> windIO (``windcli park export --format windio``) -----------------------------------
+
+
+def turbine_block(
+    name: str,
+    rated_power_mw: float,
+    rotor_diameter_m: float,
+    hub_height_m: float,
+    cut_in_ms: float,
+    cut_out_ms: float,
+    wind_ms: Any,
+    power_mw: Any,
+    ct: Any,
+) -> dict[str, Any]:
+    """A windIO ``turbines`` block (SI units: W, m, m/s) from tabulated power [MW] and Ct."""
+    u = np.asarray(wind_ms, dtype=float)
+    return {
+        "name": name,
+        "performance": {
+            "rated_power": float(rated_power_mw * 1e6),
+            "cutin_wind_speed": float(cut_in_ms),
+            "cutout_wind_speed": float(cut_out_ms),
+            "power_curve": {
+                "power_values": [round(float(p) * 1e6, 6) for p in np.asarray(power_mw)],
+                "power_wind_speeds": [round(float(v), 10) for v in u],
+            },
+            "Ct_curve": {
+                "Ct_values": [round(float(c), 9) for c in np.asarray(ct)],
+                "Ct_wind_speeds": [round(float(v), 10) for v in u],
+            },
+        },
+        "hub_height": float(hub_height_m),
+        "rotor_diameter": float(rotor_diameter_m),
+    }
+
+
+def _node_of_turbines(park: Park) -> dict[int, int]:
+    """Each bus that is a turbine's node in windIO's sense (the turbine bus, or the bus across
+    its turbine transformer where lines meet the collection array) -> the turbine's index."""
+    node = {int(b): i for i, b in enumerate(park.turbine_bus)}
+    line = park.branch_is_line
+    touches_line = set(park.branch_from[line].tolist()) | set(park.branch_to[line].tolist())
+    for k in np.flatnonzero(~line).tolist():
+        a, b = int(park.branch_from[k]), int(park.branch_to[k])
+        for t_bus, other in ((a, b), (b, a)):
+            if t_bus in node and t_bus not in touches_line and other not in node:
+                node[other] = node[t_bus]
+    return node
+
+
+def _cable_type(park: Park, k: int) -> tuple[float, float]:
+    """(cross-section [mm^2], current capacity [A]) of line ``k``: the library cable whose R per
+    km matches the line's at its voltage (within 1 %), and its rating's current."""
+    from windcli.network import cables as lib
+
+    where = f"branch[{k}] ({park.branch_names[k]})"
+    kv = float(park.bus_kv[park.branch_from[k]])
+    km = float(park.branch_length_km[k])
+    rating = None if park.branch_rating_mva is None else float(park.branch_rating_mva[k])
+    if not (math.isfinite(km) and km > 0):
+        raise InputError(park.source, f"{where}.length_km", km, "a length (windIO: positions)")
+    if rating is None or not math.isfinite(rating):
+        raise InputError(park.source, f"{where}.rating_mva", None, "a rating (windIO: capacity)")
+    r_ohm_km = float(park.branch_r_pu[k]) * kv**2 / park.s_mva / km
+    fits = [c for c in lib.cables(kv) if math.isclose(c.r_ohm_per_km, r_ohm_km, rel_tol=0.01)]
+    if not fits:
+        raise InputError(
+            park.source,
+            f"{where}.r_pu",
+            f"{r_ohm_km:.4g} ohm/km",
+            f"the R of a {kv:g} kV library cable (windIO cables are cross-sections; "
+            "docs/cables.md)",
+        )
+    amps = rating * 1e3 / (math.sqrt(3.0) * kv)
+    # copper and aluminium cables of different sizes can share an R: the rating's current
+    # (the cable's ampacity, where the park came from the library) decides, then the nearer R
+    best = min(
+        fits,
+        key=lambda c: (
+            not math.isclose(c.ampacity_a, amps, rel_tol=1e-3),
+            abs(c.r_ohm_per_km - r_ohm_km),
+        ),
+    )
+    return float(best.cross_section_mm2), round(amps, 6)
+
+
+def _trilaterated(xy: FloatArray, d_m: FloatArray) -> tuple[float, float]:
+    """The point at distances ``d_m`` from the points ``xy`` (n, 2): the least-squares solution
+    of |p - c_i|^2 = d_i^2 less the first (linear), refined by Gauss-Newton. A substation the park
+    file holds no position of is where its cables' lengths put it. [m]"""
+    if xy.shape[0] < 3:  # not determined: at the first cable's length south of its turbine
+        return float(xy[0, 0]), float(xy[0, 1] - d_m[0])
+    a = 2 * (xy[1:] - xy[0])
+    rhs = d_m[0] ** 2 - d_m[1:] ** 2 + (xy[1:] ** 2).sum(1) - (xy[0] ** 2).sum()
+    p = np.linalg.lstsq(a, rhs, rcond=None)[0]
+    for _ in range(20):  # Gauss-Newton on |p - c_i| - d_i
+        diff = p - xy
+        dist = np.maximum(np.hypot(diff[:, 0], diff[:, 1]), 1e-9)
+        jac = diff / dist[:, None]
+        p = p - np.linalg.lstsq(jac, dist - d_m, rcond=None)[0]
+    return float(p[0]), float(p[1])
+
+
+def park_plant_doc(park: Park, turbine_types: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """The windIO ``wind_farm`` of a park: its turbine positions, the substations (where the
+    lines to them put them), the collection tree and its cable types (cross-sections of the
+    library cables, current capacities from the ratings); ``turbine_types``: a windIO turbine
+    block (:func:`turbine_block`) per model name of the park."""
+    src = park.source
+    if park.turbine_x_m is None or park.turbine_y_m is None:
+        raise InputError(src, "turbine.x_m", None, "turbine positions (windIO: a layout)")
+    x, y = park.turbine_x_m, park.turbine_y_m
+    node = _node_of_turbines(park)
+    lines = np.flatnonzero(park.branch_is_line).tolist()
+    subs: list[int] = []  # bus indices of the substations, in order of first use
+    ends: list[tuple[int, int]] = []
+    for k in lines:
+        pair = []
+        for b in (int(park.branch_from[k]), int(park.branch_to[k])):
+            if b not in node and b not in subs:
+                subs.append(b)
+            pair.append(node[b] if b in node else -1 - subs.index(b))
+        if pair[0] < 0 and pair[1] < 0:
+            raise InputError(
+                src,
+                f"branch[{k}] ({park.branch_names[k]})",
+                "between two buses without turbines",
+                "lines between turbines and substations (windIO's edges)",
+            )
+        ends.append((pair[0], pair[1]))
+    types: list[tuple[float, float]] = []
+    edges = []
+    for k, (a, b) in zip(lines, ends, strict=True):
+        t = _cable_type(park, k)
+        if t not in types:
+            types.append(t)
+        edges.append([a, b, types.index(t)])
+    xy = np.column_stack([x, y])
+    sub_xy = []
+    for j in range(len(subs)):
+        near = [
+            (a + b + 1 + j, k)  # the other end: a turbine
+            for k, (a, b) in zip(lines, ends, strict=True)
+            if -1 - j in (a, b)
+        ]
+        if not near:
+            raise InputError(src, "bus", park.bus_names[subs[j]], "a line to a turbine")
+        idx = np.array([t for t, _ in near])
+        d = np.array([park.branch_length_km[k] * 1e3 for _, k in near])
+        sub_xy.append(_trilaterated(xy[idx], d))
+    names = sorted(set(park.turbine_model))
+    layout: dict[str, Any] = {
+        "coordinates": {"x": [float(v) for v in x], "y": [float(v) for v in y]},
+        "turbine_identifiers": list(park.turbine_names),
+    }
+    doc: dict[str, Any] = {"name": park.name, "layouts": layout}
+    if len(names) == 1:
+        doc["turbines"] = turbine_types[names[0]]
+    else:
+        doc["turbine_types"] = {i: turbine_types[m] for i, m in enumerate(names)}
+        layout["turbine_types"] = [names.index(m) for m in park.turbine_model]
+    doc["electrical_substations"] = [
+        {"electrical_substation": {"coordinates": {"x": [round(sx, 3)], "y": [round(sy, 3)]}}}
+        for sx, sy in sub_xy
+    ]
+    doc["electrical_collection_array"] = {
+        "edges": edges,
+        "cables": {
+            "cable_type": list(range(len(types))),
+            "cross_section": [t[0] for t in types],
+            "capacity": [t[1] for t in types],
+            "cost": [],  # not in a park file; the schema requires the list
+        },
+    }
+    return doc
+
+
+def dumps_plant(doc: dict[str, Any]) -> str:
+    """A windIO document as YAML (lists of numbers on one line, as windIO's examples)."""
+    _require_yaml("windIO")
+    import yaml
+
+    class Dumper(yaml.SafeDumper):
+        pass
+
+    def seq(dumper: Any, data: list[Any]) -> Any:
+        flow = all(isinstance(v, int | float) for v in data) or all(
+            isinstance(v, list) for v in data
+        )
+        return dumper.represent_sequence("tag:yaml.org,2002:seq", data, flow_style=flow or None)
+
+    Dumper.add_representer(list, seq)
+    head = "# windIO wind_farm written by windcli park export --format windio\n"
+    return head + yaml.dump(doc, Dumper=Dumper, sort_keys=False, width=100)
 
 
 if __name__ == "__main__":  # python -m windcli.network.windio PLANT.yaml [OUT_NAME]

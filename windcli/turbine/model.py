@@ -104,6 +104,7 @@ MODEL_KEYS: dict[str, frozenset[str]] = {
             "air_density_kgm3",
             "inertia_h_s",
             "gearbox_ratio",
+            "hub_height_m",
         }
     ),
     "calibration": frozenset({"wind_ms", "p_mw"}),
@@ -144,6 +145,7 @@ MODEL_BOUNDS: dict[str, float] = {
     "air_density_kgm3": 10.0,
     "inertia_h_s": 1e3,
     "gearbox_ratio": 1e4,
+    "hub_height_m": 2e3,
     "speed_min_pu": 10.0,
     "speed_max_pu": 10.0,
     "wind_ms": 100.0,
@@ -236,6 +238,7 @@ def model_from_dict(doc: Mapping[str, Any], source: str = "<turbine>") -> Turbin
         deload_max_pct=deload_max,
         pitch_max_deg=r.num("control", "pitch_max_deg", default=45.0, positive=True),
         calibration=calibration,
+        hub_height_m=r.num("rotor", "hub_height_m", default=math.nan, positive=True),
     )
     model = model if calibrate is None else _calibrated_on_output(model, *calibrate)
     _check_calibration_wind(model, None if calibrate is None else calibrate[1])

@@ -55,6 +55,8 @@ class TurbineModel:
     deload_max_pct: float
     pitch_max_deg: float
     calibration: str
+    #: hub height [m] (informative: windIO export, wake models; NaN where the file gives none)
+    hub_height_m: float = math.nan
 
     @property
     def rated_power_mw(self) -> float:
