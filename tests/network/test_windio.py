@@ -267,3 +267,39 @@ def test_export_windio_refuses_what_windio_cannot_hold_in_one_line(
     )
     # the paper's park: its 15 kV cable has no rating (windIO's cables need a capacity)
     assert code == 2 and "rating_mva" in err and len(err.strip().splitlines()) == 1
+
+
+def test_generate_routes_a_csv_layout_and_a_windio_layout(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    lay = tmp_path / "lay.csv"
+    rows = [f"{1000 * (i % 5)},{1000 * (i // 5)}" for i in range(20)]
+    lay.write_text("x_m,y_m,kind\n" + "\n".join(rows) + "\n2000,-800,substation\n")
+    out = tmp_path / "g.toml"
+    code, err = _main(["park", "generate", "--layout", str(lay), "-o", str(out)], capsys)
+    assert code == 0, err
+    park = load_park(str(out))
+    assert park.n_turbine == 20 and set(park.turbine_model) == {"iea-10mw"}
+    assert int(park.branch_is_line.sum()) == 20  # a tree
+    # 33 kV: the largest copper cable carries 40.9 MW, so at most 4 turbines of 10 MW a string
+    code, err = _main(
+        ["park", "generate", "--layout", str(lay), "--array-kv", "33", "-o", str(out)], capsys
+    )
+    assert code == 0, err
+    park = load_park(str(out))
+    assert park.branch_rating_mva is not None
+    first = [
+        k
+        for k in np.flatnonzero(park.branch_is_line)
+        if park.bus_names[park.branch_from[k]] == "OSS1"
+    ]
+    assert len(first) >= 5  # 20 turbines, at most 4 per string
+    # a windIO plant's positions: its tree set aside, a tree of its own routed
+    code, err = _main(
+        ["park", "generate", "--layout", str(ROWP / "ROWP_Regular.yaml"), "-o", str(out)], capsys
+    )
+    assert code == 0 and "set aside" in err
+    assert load_park(str(out)).n_turbine == 74
+    lay.write_text("x_m,y_m\n0,zero\n")
+    code, err = _main(["park", "generate", "--layout", str(lay), "-o", str(out)], capsys)
+    assert code == 2 and "row 2" in err and len(err.strip().splitlines()) == 1

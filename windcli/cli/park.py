@@ -98,6 +98,30 @@ def check(path: Path | None) -> None:
     help="Conductor of the library cables (with --array-kv).",
 )
 @click.option(
+    "--layout",
+    type=INPUT_FILE,
+    default=None,
+    help="A real layout to route a collection tree for: a windIO plant (YAML; its positions and "
+    "substations) or a CSV of x_m,y_m[,kind] (kind: turbine or substation) [m]. The tree: "
+    "Esau-Williams under the largest library cable's capacity at --array-kv (default 66), each "
+    "section sized from the library (docs/park-tools.md); --feeders, --per-feeder, --cable "
+    "are not used.",
+)
+@click.option(
+    "--turbine-model",
+    default="cp",
+    show_default=True,
+    metavar="cp|NAME|FILE.toml",
+    help="With --layout: the turbines' model; cp: a windIO plant's types' shipped Cp models "
+    "(as park import), iea-10mw for a CSV layout's turbines.",
+)
+@click.option(
+    "--substation",
+    default=None,
+    metavar="X,Y",
+    help="With --layout: the substation position [m] (default: the layout's, else its centroid).",
+)
+@click.option(
     "-o",
     "--output",
     type=OUTPUT_FILE,
@@ -111,16 +135,38 @@ def generate(
     array_kv: str | None,
     cable: str | None,
     material: str,
+    layout: Path | None,
+    turbine_model: str,
+    substation: str | None,
     output: Path,
 ) -> None:
     """Write a park of FEEDERS radial feeders with paper-like turbines and cables (or, with
-    --array-kv, cables from the library)."""
+    --array-kv, cables from the library), or with --layout a real layout's routed tree."""
     from windcli.cli import render
     from windcli.cli.params import with_flags
     from windcli.core.errors import InputError
     from windcli.core.io import write_text_atomic
     from windcli.network.generate import dumps_park, generate_park_doc
 
+    if layout is not None:
+        from windcli.network import windio
+
+        doc, plant = windio.route_layout(
+            layout,
+            windio.Electrical(array_kv=float(array_kv or 66.0), material=material),
+            turbine_model,
+            _xy(substation, "--substation"),
+            meshed=meshed,
+        )
+        write_text_atomic(output, dumps_park(doc))
+        render.out.print(
+            f"{output!s}: park '{doc['park']['name']}', {len(doc['turbine'])} turbines of "
+            f"{layout!s}, {int((plant.edges[:, 1] < 0).sum())} strings routed",
+            soft_wrap=True,
+        )
+        for text in plant.notes + plant.routing:
+            render.err.print(f"note: {text}", soft_wrap=True)
+        return
     try:
         doc = generate_park_doc(
             feeders,

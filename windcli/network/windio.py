@@ -685,9 +685,9 @@ def plant_park_doc(
             "name": Path(plant.source).stem.lower().replace("_", "-"),
             "notes": (
                 f"{plant.name}; imported from windIO {Path(plant.source).name}: {n} turbines, "
-                f"{el.array_kv:g} kV {el.material} cables of the cable library at the file's "
-                f"cross-sections; origin E {x0:.3f} m, N {y0:.3f} m of the file's coordinates"
-                + routing_notes
+                f"{el.array_kv:g} kV {el.material} cables of the cable library at the "
+                f"{'routed tree' if plant.routing else 'file'}'s cross-sections; "
+                f"origin E {x0:.3f} m, N {y0:.3f} m of the file's coordinates" + routing_notes
             ),
         },
         "base": {"s_mva": s},
@@ -697,6 +697,65 @@ def plant_park_doc(
         "branch": branches,
         "turbine": turbines,
     }
+
+
+def read_layout(path: str | Path, turbine_model: str = "iea-10mw") -> WindioPlant:
+    """A layout to route (``park generate --layout``): a windIO plant's positions and substations
+    (a tree it has is set aside), or a CSV file with columns ``x_m,y_m`` and optionally ``kind``
+    (``turbine``, the default, or ``substation``) [m], whose turbines are ``turbine_model``'s."""
+    import csv
+    import dataclasses
+
+    from windcli.turbine.model import load_turbine_model
+
+    p = Path(path)
+    if p.suffix.lower() in {".yaml", ".yml"}:
+        plant = read_plant(p)
+        return dataclasses.replace(
+            plant,
+            edges=np.zeros((0, 3), np.int64),
+            cable_cross_section_mm2=np.zeros(0),
+            cable_current_capacity_a=np.zeros(0),
+            notes=(*plant.notes, "positions only: any collection array of the file set aside"),
+        )
+    from windcli.core.io import read_input_text
+
+    rows = list(csv.DictReader(read_input_text(p, "layout file (CSV)").splitlines()))
+    if not rows or not {"x_m", "y_m"} <= set(rows[0]):
+        raise InputError(str(p), "columns", list(rows[0]) if rows else [], "x_m,y_m[,kind]")
+    xy: dict[str, list[tuple[float, float]]] = {"turbine": [], "substation": []}
+    for i, row in enumerate(rows):
+        kind = (row.get("kind") or "turbine").strip()
+        if kind not in xy:
+            raise InputError(str(p), f"row {i + 2}.kind", kind, "turbine or substation")
+        try:
+            x, y = float(row["x_m"]), float(row["y_m"])
+        except (TypeError, ValueError):
+            raise InputError(str(p), f"row {i + 2}", row, "numbers x_m, y_m [m]") from None
+        if not (math.isfinite(x) and math.isfinite(y)):
+            raise InputError(str(p), f"row {i + 2}", row, "finite x_m, y_m [m]")
+        xy[kind].append((x, y))
+    if not xy["turbine"]:
+        raise InputError(str(p), "rows", 0, "at least one turbine")
+    m = load_turbine_model(turbine_model)
+    empty = np.zeros(0)
+    turbine = WindioTurbine(
+        m.name, m.rated_power_mw, m.diameter_printed_m, m.hub_height_m, m.cut_in_ms,
+        m.cut_out_ms, empty, empty, empty, empty, f"the turbine model {turbine_model}",
+    )  # fmt: skip
+    t, s = np.array(xy["turbine"]), np.array(xy["substation"]).reshape(-1, 2)
+    return WindioPlant(
+        name=p.stem,
+        source=str(p),
+        x_m=t[:, 0],
+        y_m=t[:, 1],
+        substation_x_m=s[:, 0],
+        substation_y_m=s[:, 1],
+        edges=np.zeros((0, 3), np.int64),
+        cable_cross_section_mm2=empty,
+        cable_current_capacity_a=empty,
+        turbine=turbine,
+    )
 
 
 def cp_model_for(turbine: WindioTurbine, source: str) -> str:
@@ -732,6 +791,32 @@ def import_plant(
     plant = routed(read_plant(path), el, substation_xy_m)
     kinds, _ = plant.types()
     if turbine_model == "cp":
+        models = [cp_model_for(k, str(path)) for k in kinds]
+    else:
+        models = [turbine_model] * len(kinds)
+    return plant_park_doc(plant, el, models), plant
+
+
+def route_layout(
+    path: str | Path,
+    electrical: Electrical | None = None,
+    turbine_model: str = "iea-10mw",
+    substation_xy_m: tuple[float, float] | None = None,
+    *,
+    meshed: bool = False,
+) -> tuple[dict[str, Any], WindioPlant]:
+    """``windcli park generate --layout``: the park of a layout (:func:`read_layout`) with a
+    routed tree (:func:`routed`); a windIO plant's turbines take ``turbine_model``, or with
+    ``cp`` each type's shipped Cp model."""
+    if meshed:
+        raise InputError("--meshed", "value", True, "a radial tree (--layout routes one)")
+    el = electrical or Electrical()
+    csv_model = "iea-10mw" if turbine_model == "cp" else turbine_model
+    plant = routed(read_layout(path, csv_model), el, substation_xy_m)
+    kinds, _ = plant.types()
+    if turbine_model == "cp" and plant.turbine.power_source.startswith("the turbine model"):
+        models = [csv_model]
+    elif turbine_model == "cp":
         models = [cp_model_for(k, str(path)) for k in kinds]
     else:
         models = [turbine_model] * len(kinds)
