@@ -331,10 +331,11 @@ def _xy(text: str | None, option: str) -> tuple[float, float] | None:
     "--turbine-model",
     default="cp",
     show_default=True,
-    metavar="cp|NAME|FILE.toml",
+    metavar="cp|curve|NAME|FILE.toml",
     help="windio: the windcli turbine model of the plant's turbines: cp = the shipped Cp model "
-    "(data/turbines) of each type's rated power and rotor (iea-10mw for the IEA 10 MW), or one "
-    "model name or file for every turbine.",
+    "(data/turbines) of each type's rated power and rotor (iea-10mw for the IEA 10 MW); curve = "
+    "the file's power and Ct curves as given (a power-curve model file per type written beside "
+    "the park, docs/turbine.md); or one model name or file for every turbine.",
 )
 @click.option(
     "--substation",
@@ -380,9 +381,19 @@ def import_(
         xy = _xy(substation, "--substation")
         doc, plant = windio.import_plant(source, el, turbine_model, xy)
         said = plant.notes + plant.routing
+        if turbine_model == "curve":  # each type's power-curve model file beside the park
+            deload = (el or windio.Electrical()).deload_pct
+            files = windio.curve_model_files(plant, output, deload)
+            for t in doc["turbine"]:
+                k = int(t["model"].removeprefix("turbine-").removesuffix(".toml"))
+                t["model"] = list(files)[k].name
+            for path, text in files.items():
+                write_text_atomic(path, text)
+                said += (f"wrote {path!s} (a power-curve turbine model)",)
     else:
         doc = interop.read_foreign(source, fmt)
-    p = park_from_dict(doc, source=str(source))  # the park file's checks, naming the source
+    # the park file's checks, naming the source; relative model files are beside the output
+    p = park_from_dict(doc, source=str(source), base_dir=output.parent)
     write_text_atomic(output, dumps_park(doc))
     render.out.print(
         f"{output!s}: park '{p.name}' from "

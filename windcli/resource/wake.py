@@ -127,7 +127,12 @@ def ct_from_cp(cp: Any, cp_design: float, ct_at_cp_max: float = CT_AT_CP_MAX) ->
 def thrust_coefficient(
     model: TurbineModel, wind_ms: Any, ct_at_cp_max: float = CT_AT_CP_MAX
 ) -> FloatArray:
-    """Ct(U) of our turbine model: :func:`ct_from_cp` of the Cp of our power curve. [-]"""
+    """Ct(U) of our turbine model: :func:`ct_from_cp` of the Cp of our power curve; a
+    power-curve model's own Ct curve (windcli/turbine/power_curve.py). [-]"""
+    if model.power_curve is not None:
+        from windcli.turbine import power_curve
+
+        return power_curve.thrust_coefficient(model, wind_ms)
     from windcli.turbine.aero import cp_max
     from windcli.turbine.operating import SEGMENT_SPEED_MIN, line_segment, optimum_aero_power_pu
 

@@ -154,10 +154,133 @@ MODEL_BOUNDS: dict[str, float] = {
 }
 
 
+#: the keys of a power-curve model file (docs/turbine.md "Power-curve turbines")
+CURVE_KEYS: dict[str, frozenset[str]] = {
+    "": frozenset({"turbine", "generator", "rotor", "control", "power_curve"}),
+    "turbine": frozenset({"name", "notes"}),
+    "generator": frozenset({"rated_power_kw"}),
+    "rotor": frozenset({"diameter_m", "hub_height_m", "cut_in_ms", "cut_out_ms"}),
+    "control": frozenset({"deload_pct", "deload_step_pct", "deload_max_pct"}),
+    "power_curve": frozenset({"wind_speeds_ms", "power_kw", "ct_wind_speeds_ms", "ct"}),
+}
+
+
+def _curve(source: str, table: Mapping[str, Any], speeds: str, values: str) -> tuple[Any, Any]:
+    """Two lists of one length of finite numbers, the first increasing: one curve."""
+    import numpy as np
+
+    out = []
+    for key in (speeds, values):
+        raw = table.get(key)
+        try:
+            arr = np.asarray(raw, dtype=float)
+        except (TypeError, ValueError):
+            arr = np.zeros(0)
+        if arr.ndim != 1 or arr.size < 2 or not np.all(np.isfinite(arr)):
+            raise InputError(source, f"power_curve.{key}", raw, "a list of at least 2 numbers")
+        out.append(arr)
+    u, v = out
+    if u.size != v.size:
+        raise InputError(source, f"power_curve.{values}", v.size, f"{u.size} values, one a speed")
+    if np.any(np.diff(u) <= 0) or u[0] < 0:
+        raise InputError(source, f"power_curve.{speeds}", u.tolist()[:5], "increasing speeds >= 0")
+    if np.any(v < 0):
+        raise InputError(source, f"power_curve.{values}", float(v.min()), "values >= 0")
+    return u, v
+
+
+def curve_model_from_dict(doc: Mapping[str, Any], source: str = "<turbine>") -> TurbineModel:
+    """A power-curve model (windcli/turbine/power_curve.py): Po and Ct from the curve; no Cp,
+    generator or speed-window data (NaN, 0 for the counts)."""
+    from windcli.core.validate import check_known_keys
+    from windcli.turbine.parameters import PowerCurve
+
+    check_known_keys(source, doc, CURVE_KEYS[""], "")
+    for section, value in doc.items():
+        if not isinstance(value, dict):
+            raise InputError(source, f"[{section}]", value, "a table")
+        check_known_keys(source, value, CURVE_KEYS[section], section)
+    r = _Fields(doc, source)
+    rated_kw = r.num("generator", "rated_power_kw", positive=True)
+    cut_in = r.num("rotor", "cut_in_ms", positive=True)
+    cut_out = r.num("rotor", "cut_out_ms", positive=True)
+    if cut_out <= cut_in:
+        raise InputError(source, "rotor.cut_out_ms", cut_out, f"more than cut_in_ms = {cut_in}")
+    u, p_kw = _curve(source, doc["power_curve"], "wind_speeds_ms", "power_kw")
+    # 1e-4: published curves overshoot their rating by round-off (the IEA 10 MW's windIO curve
+    # reaches 10000.04 kW); Po is capped at the rated power (windcli/turbine/power_curve.py)
+    if p_kw.max() > rated_kw * (1 + 1e-4):
+        raise InputError(
+            source, "power_curve.power_kw", float(p_kw.max()), f"at most {rated_kw:g} kW (rated)"
+        )
+    uc, ct = _curve(source, doc["power_curve"], "ct_wind_speeds_ms", "ct")
+    if ct.max() > 3.0:  # beyond any rotor's thrust (momentum theory: 1 at a = 1/2; 2-3 stalled)
+        raise InputError(source, "power_curve.ct", float(ct.max()), "thrust coefficients <= 3")
+    deload = r.num("control", "deload_pct", default=20.0, nonnegative=True)
+    deload_max = r.num("control", "deload_max_pct", default=80.0, positive=True)
+    for key, v in (("deload_pct", deload), ("deload_max_pct", deload_max)):
+        if v >= 100.0:
+            raise InputError(source, f"control.{key}", v, "a percentage in [0, 100)")
+    diameter = r.num("rotor", "diameter_m", positive=True)
+    nan = math.nan
+    return TurbineModel(
+        name=r.string("turbine", "name"),
+        source=source,
+        notes=r.text("turbine", "notes"),
+        rated_power_kw=rated_kw,
+        rated_voltage_v=nan,
+        rs_pu=nan,
+        xs_pu=nan,
+        rr_pu=nan,
+        xr_pu=nan,
+        xm_pu=nan,
+        synchronous_speed_rpm=nan,
+        poles=0,
+        rated_slip_pct=nan,
+        dc_voltage_v=nan,
+        dc_capacitor_uf=nan,
+        blades=0,
+        diameter_printed_m=diameter,
+        rotor_radius_m=diameter / 2,
+        cut_in_ms=cut_in,
+        cut_out_ms=cut_out,
+        run_from_ms=cut_in,
+        air_density_kgm3=nan,
+        inertia_h_s=nan,
+        gearbox_ratio=nan,
+        speed_min_pu=nan,
+        speed_max_pu=nan,
+        deload_pct=deload,
+        deload_step_pct=r.num("control", "deload_step_pct", default=5.0, positive=True),
+        deload_max_pct=deload_max,
+        pitch_max_deg=nan,
+        calibration=f"power curve of {source} (no Cp aerodynamics)",
+        hub_height_m=r.num("rotor", "hub_height_m", default=math.nan, positive=True),
+        power_curve=PowerCurve(
+            tuple(u.tolist()), tuple(p_kw.tolist()), tuple(uc.tolist()), tuple(ct.tolist())
+        ),
+    )
+
+
 def model_from_dict(doc: Mapping[str, Any], source: str = "<turbine>") -> TurbineModel:
-    """Build and validate a :class:`TurbineModel` from a parsed model document."""
+    """Build and validate a :class:`TurbineModel` from a parsed model document: the paper's Cp
+    model, or with a ``[power_curve]`` table a power-curve model (:func:`curve_model_from_dict`)."""
     from windcli.core.validate import check_known_keys
 
+    if "power_curve" in doc:
+        from windcli.turbine import power_curve
+
+        model = curve_model_from_dict(doc, source)
+        if not power_curve.DISPATCH_WIRED:
+            raise InputError(
+                source,
+                "power_curve",
+                model.name,
+                "a Cp-model turbine: power-curve models are read and checked "
+                "(windcli.turbine.model.curve_model_from_dict) but not yet used by the "
+                'availability and the dispatch (docs/turbine.md, "Power-curve turbines")',
+            )
+        return model
     check_known_keys(source, doc, MODEL_KEYS[""], "")
     for section, value in doc.items():
         if not isinstance(value, dict):

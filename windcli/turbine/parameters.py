@@ -12,6 +12,18 @@ from dataclasses import dataclass
 
 
 @dataclass(frozen=True)
+class PowerCurve:
+    """A tabulated power and thrust curve, as a windIO turbine gives it (the power-curve model,
+    docs/turbine.md "Power-curve turbines"): Po(U) and Ct(U) by linear interpolation. Tuples, so
+    that a model stays hashable."""
+
+    wind_speeds_ms: tuple[float, ...]
+    power_kw: tuple[float, ...]
+    ct_wind_speeds_ms: tuple[float, ...]
+    ct: tuple[float, ...]
+
+
+@dataclass(frozen=True)
 class TurbineModel:
     """One turbine type, SI units and percentages as named; derived per-unit bases as properties.
 
@@ -57,6 +69,10 @@ class TurbineModel:
     calibration: str
     #: hub height [m] (informative: windIO export, wake models; NaN where the file gives none)
     hub_height_m: float = math.nan
+    #: a power-curve model's curve (its Po and Ct); None for the paper's Cp model, whose Po comes
+    #: from the aerodynamics (10)-(16). A power-curve model has no generator, drive-train or
+    #: speed-window data: those fields are NaN (0 for the counts)
+    power_curve: PowerCurve | None = None
 
     @property
     def rated_power_mw(self) -> float:
