@@ -303,3 +303,23 @@ def test_generate_routes_a_csv_layout_and_a_windio_layout(
     lay.write_text("x_m,y_m\n0,zero\n")
     code, err = _main(["park", "generate", "--layout", str(lay), "-o", str(out)], capsys)
     assert code == 2 and "row 2" in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["park", "generate", "--substation", "1,2"],
+        ["park", "generate", "--turbine-model", "iea-10mw"],
+        ["park", "import", "SRC.json", "--electrical", "SRC.json"],
+        ["park", "import", "SRC.json", "--turbine-model", "iea-10mw"],
+    ],
+)
+def test_windio_options_are_refused_without_what_they_need(
+    args: list[str], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    src = tmp_path / "net.json"
+    src.write_text("{}")
+    argv = [str(src) if a == "SRC.json" else a for a in args] + ["-o", str(tmp_path / "o.toml")]
+    code, err = _main(argv, capsys)
+    assert code == 2 and "only with" in err
+    assert not (tmp_path / "o.toml").exists()

@@ -15,6 +15,7 @@ from windcli.cli.options import (
     OUTPUT_FILE,
     Count,
     Decorator,
+    NeedsOption,
     json_option,
     out_option,
 )
@@ -109,6 +110,8 @@ def check(path: Path | None) -> None:
 )
 @click.option(
     "--turbine-model",
+    cls=NeedsOption,
+    needs=("layout",),
     default="cp",
     show_default=True,
     metavar="cp|NAME|FILE.toml",
@@ -117,6 +120,8 @@ def check(path: Path | None) -> None:
 )
 @click.option(
     "--substation",
+    cls=NeedsOption,
+    needs=("layout",),
     default=None,
     metavar="X,Y",
     help="With --layout: the substation position [m] (default: the layout's, else its centroid).",
@@ -374,6 +379,14 @@ def import_(
     if fmt is None and source.suffix.lower() in {".yaml", ".yml"}:
         fmt = "windio"
     said: tuple[str, ...] = ()
+    windio_only = {
+        "--electrical": electrical is not None,
+        "--turbine-model": turbine_model != "cp",
+        "--substation": substation is not None,
+    }
+    for flag, given in windio_only.items():
+        if given and fmt != "windio":
+            raise click.UsageError(f"{flag}: only with --format windio (or a .yaml plant)")
     if fmt == "windio":
         from windcli.network import windio
 
