@@ -323,3 +323,19 @@ def test_windio_options_are_refused_without_what_they_need(
     code, err = _main(argv, capsys)
     assert code == 2 and "only with" in err
     assert not (tmp_path / "o.toml").exists()
+
+
+def test_bounds_of_the_side_file_and_of_routing(tmp_path: Path) -> None:
+    from windcli.network import routing
+    from windcli.network.windio import electrical_from_file
+
+    side = tmp_path / "el.toml"
+    side.write_text("substation_transformers = 100000000\n")  # would build 1e8 branches
+    with pytest.raises(InputError, match="1 to 20"):
+        electrical_from_file(side)
+    side.write_text("grid_kv = 1e300\n")
+    with pytest.raises(InputError, match="at most 1e6"):
+        electrical_from_file(side)
+    n = routing.MAX_ROUTED_TURBINES + 1
+    with pytest.raises(InputError, match="at most 1000 turbines"):
+        routing.esau_williams(np.zeros(n), np.arange(n), np.zeros(1), np.zeros(1), np.ones(n), 9.0)

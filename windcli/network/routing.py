@@ -28,6 +28,10 @@ import numpy as np
 from windcli.core.errors import InputError
 from windcli.core.types import FloatArray, IntArray
 
+#: the most turbines routed: Esau-Williams costs n^2 per join and n joins (measured on this
+#: 2-core machine: 0.23 s for 300 turbines, 13.5 s for 1000); the largest farms have a few hundred
+MAX_ROUTED_TURBINES = 1000
+
 
 def string_capacity_mw(array_kv: float, material: str) -> float:
     """The power of the library's largest cable at ``array_kv``: sqrt(3) V I_max [MW at unity
@@ -61,6 +65,10 @@ def esau_williams(
     x, y = np.asarray(x_m, dtype=float), np.asarray(y_m, dtype=float)
     w = np.asarray(weight_mw, dtype=float)
     n = x.size
+    if n > MAX_ROUTED_TURBINES:
+        raise InputError(
+            "routing", "turbines", n, f"at most {MAX_ROUTED_TURBINES} turbines to route a tree for"
+        )
     if w.max(initial=0.0) > capacity_mw:
         raise InputError(
             "routing", "turbine rating", float(w.max()), f"at most {capacity_mw:g} MW per string"

@@ -533,9 +533,11 @@ def electrical_from_file(path: str | Path) -> Electrical:
             continue
         v = checked_number(source, key, raw, positive=key in _POSITIVE, nonnegative=True)
         if isinstance(default, int) and not isinstance(default, bool):
-            if v != int(v) or v < 1:
-                raise InputError(source, key, raw, "a whole number of at least 1")
+            if v != int(v) or not 1 <= v <= 20:  # 20: beyond any substation's transformer count
+                raise InputError(source, key, raw, "a whole number from 1 to 20")
             v = int(v)
+        elif v > 1e6:  # every number: at most 1e6 (kV, MVA, %), as a turbine model file's
+            raise InputError(source, key, raw, "a number of at most 1e6")
         values[key] = v
     el = dataclasses.replace(Electrical(), **values)
     if not 0.0 < el.power_factor <= 1.0:
