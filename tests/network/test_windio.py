@@ -99,7 +99,8 @@ def test_every_windio_example_plant_imports_with_a_routed_tree(name: str) -> Non
     from windcli.network import routing
     from windcli.network.windio import import_plant, read_yaml
 
-    doc, plant = import_plant(EXAMPLES / name, turbine_model="iea-10mw")
+    # esau-williams: fast and the same where optiwindnet is installed (its test is marked slow)
+    doc, plant = import_plant(EXAMPLES / name, turbine_model="iea-10mw", router="esau-williams")
     park = park_from_dict(doc)
     n = EXAMPLE_COUNTS[name]
     assert park.n_turbine == plant.n_turbine == n
@@ -162,7 +163,9 @@ def test_the_side_file_sets_what_the_plant_does_not_hold(tmp_path: Path) -> None
     side.write_text('array_kv = 33\ngrid_kv = 150\nsubstation_mva = 250\nmodel = "x"\n')
     el = electrical_from_file(side)
     assert (el.array_kv, el.grid_kv, el.substation_mva) == (33.0, 150.0, 250.0)
-    doc, _ = import_plant(EXAMPLES / "IEA37_case_study_3_wind_farm.yaml", el, "iea-10mw")
+    doc, _ = import_plant(
+        EXAMPLES / "IEA37_case_study_3_wind_farm.yaml", el, "iea-10mw", router="esau-williams"
+    )
     park = park_from_dict(doc)
     assert sorted(set(park.bus_kv.tolist())) == [0.69, 33.0, 150.0]
     side.write_text("array_kv = -1\n")
@@ -234,7 +237,7 @@ def test_round_trip_windio_park_windio_park_gives_the_same_park(
     plant: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     first, back, second = tmp_path / "a.toml", tmp_path / "a.yaml", tmp_path / "b.toml"
-    args = ["--turbine-model", "iea-10mw"]
+    args = ["--turbine-model", "iea-10mw", "--router", "esau-williams"]
     assert _main(["park", "import", str(plant), *args, "-o", str(first)], capsys)[0] == 0
     code, err = _main(["park", "export", str(first), "--format", "windio", "-o", str(back)], capsys)
     assert code == 0, err
@@ -269,6 +272,9 @@ def test_export_windio_refuses_what_windio_cannot_hold_in_one_line(
     assert code == 2 and "rating_mva" in err and len(err.strip().splitlines()) == 1
 
 
+EW = ["--router", "esau-williams"]  # fast, and the same with optiwindnet installed
+
+
 def test_generate_routes_a_csv_layout_and_a_windio_layout(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -276,14 +282,15 @@ def test_generate_routes_a_csv_layout_and_a_windio_layout(
     rows = [f"{1000 * (i % 5)},{1000 * (i // 5)}" for i in range(20)]
     lay.write_text("x_m,y_m,kind\n" + "\n".join(rows) + "\n2000,-800,substation\n")
     out = tmp_path / "g.toml"
-    code, err = _main(["park", "generate", "--layout", str(lay), "-o", str(out)], capsys)
+    code, err = _main(["park", "generate", "--layout", str(lay), *EW, "-o", str(out)], capsys)
     assert code == 0, err
     park = load_park(str(out))
     assert park.n_turbine == 20 and set(park.turbine_model) == {"iea-10mw"}
     assert int(park.branch_is_line.sum()) == 20  # a tree
     # 33 kV: the largest copper cable carries 40.9 MW, so at most 4 turbines of 10 MW a string
     code, err = _main(
-        ["park", "generate", "--layout", str(lay), "--array-kv", "33", "-o", str(out)], capsys
+        ["park", "generate", "--layout", str(lay), "--array-kv", "33", *EW, "-o", str(out)],
+        capsys,
     )
     assert code == 0, err
     park = load_park(str(out))
@@ -296,12 +303,13 @@ def test_generate_routes_a_csv_layout_and_a_windio_layout(
     assert len(first) >= 5  # 20 turbines, at most 4 per string
     # a windIO plant's positions: its tree set aside, a tree of its own routed
     code, err = _main(
-        ["park", "generate", "--layout", str(ROWP / "ROWP_Regular.yaml"), "-o", str(out)], capsys
+        ["park", "generate", "--layout", str(ROWP / "ROWP_Regular.yaml"), *EW, "-o", str(out)],
+        capsys,
     )
     assert code == 0 and "set aside" in err
     assert load_park(str(out)).n_turbine == 74
     lay.write_text("x_m,y_m\n0,zero\n")
-    code, err = _main(["park", "generate", "--layout", str(lay), "-o", str(out)], capsys)
+    code, err = _main(["park", "generate", "--layout", str(lay), *EW, "-o", str(out)], capsys)
     assert code == 2 and "row 2" in err and len(err.strip().splitlines()) == 1
 
 
@@ -339,3 +347,41 @@ def test_bounds_of_the_side_file_and_of_routing(tmp_path: Path) -> None:
     n = routing.MAX_ROUTED_TURBINES + 1
     with pytest.raises(InputError, match="at most 1000 turbines"):
         routing.esau_williams(np.zeros(n), np.arange(n), np.zeros(1), np.zeros(1), np.ones(n), 9.0)
+
+
+def test_the_router_is_said_and_optiwindnet_is_asked_for_where_missing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from windcli.network import routing
+
+    plant = str(EXAMPLES / "IEA37_case_study_3_wind_farm.yaml")
+    out = str(tmp_path / "p.toml")
+    code, err = _main(["park", "import", plant, "--router", "esau-williams", "-o", out], capsys)
+    assert code == 0 and "Esau-Williams" in err
+    if routing.optiwindnet_installed():
+        return  # the optiwindnet test below
+    code, err = _main(["park", "import", plant, "--router", "optiwindnet", "-o", out], capsys)
+    assert code == 2 and "windcli[windio]" in err
+    code, err = _main(["park", "import", plant, "-o", out], capsys)  # auto: Esau-Williams
+    assert code == 0 and "Esau-Williams" in err
+
+
+@pytest.mark.slow  # optiwindnet's HGS router: 5 s of search and its compilation (~15 s)
+def test_optiwindnet_routes_the_rowp_near_its_published_tree() -> None:
+    pytest.importorskip("optiwindnet")
+    from windcli.network import routing
+    from windcli.network.windio import read_layout
+
+    plant = read_layout(ROWP / "ROWP_Regular.yaml")
+    w = plant.rated_power_mw()
+    sx, sy = plant.substation_x_m, plant.substation_y_m
+    up, how = routing.route_tree(plant.x_m, plant.y_m, sx, sy, w, 70.0, "optiwindnet")
+    assert "optiwindnet" in how
+    assert routing.downstream_mw(up, w)[up < 0].max() <= 70.0  # 7 turbines a string
+    km = sum(
+        math.hypot(plant.x_m[i] - (plant.x_m[u] if u >= 0 else sx[0]),
+                   plant.y_m[i] - (plant.y_m[u] if u >= 0 else sy[0]))
+        for i, u in enumerate(up.tolist())
+    ) / 1e3  # fmt: skip
+    # within 1 % of the published 139.48 km (measured 139.58 km; the HGS search is stochastic)
+    assert km == pytest.approx(139.48, rel=0.01)

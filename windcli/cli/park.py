@@ -39,6 +39,21 @@ def wake_model_option(help: str | None = None) -> Decorator:
     )
 
 
+def router_option(needs: tuple[str, ...] | None = None) -> Decorator:
+    """--router: how a layout without a tree gets one (windcli/network/routing.py)."""
+    extra: dict[str, Any] = {} if needs is None else {"cls": NeedsOption, "needs": needs}
+    return click.option(
+        "--router",
+        type=click.Choice(["auto", "optiwindnet", "esau-williams"]),
+        default="auto",
+        show_default=True,
+        help="The collection tree of a layout without one: optiwindnet's HGS router "
+        "(crossing-free; pip install 'windcli[windio]'), Esau-Williams (windcli's own), or auto: "
+        "optiwindnet where installed, else Esau-Williams (docs/park-tools.md).",
+        **extra,
+    )
+
+
 @park.command("check")
 @click.argument("path", type=INPUT_FILE, required=False)
 def check(path: Path | None) -> None:
@@ -126,6 +141,7 @@ def check(path: Path | None) -> None:
     metavar="X,Y",
     help="With --layout: the substation position [m] (default: the layout's, else its centroid).",
 )
+@router_option(needs=("layout",))
 @click.option(
     "-o",
     "--output",
@@ -143,6 +159,7 @@ def generate(
     layout: Path | None,
     turbine_model: str,
     substation: str | None,
+    router: str,
     output: Path,
 ) -> None:
     """Write a park of FEEDERS radial feeders with paper-like turbines and cables (or, with
@@ -162,6 +179,7 @@ def generate(
             turbine_model,
             _xy(substation, "--substation"),
             meshed=meshed,
+            router=router,
         )
         write_text_atomic(output, dumps_park(doc))
         render.out.print(
@@ -350,6 +368,7 @@ def _xy(text: str | None, option: str) -> tuple[float, float] | None:
     "file's coordinates]. Default: the layout's centroid (a rotor diameter south of it if a "
     "turbine stands there).",
 )
+@router_option()
 @click.option(
     "-o",
     "--output",
@@ -363,6 +382,7 @@ def import_(
     electrical: Path | None,
     turbine_model: str,
     substation: str | None,
+    router: str,
     output: Path,
 ) -> None:
     """Convert a pandapower JSON network, a MATPOWER case or a windIO plant (IEA Wind Task 37
@@ -383,6 +403,7 @@ def import_(
         "--electrical": electrical is not None,
         "--turbine-model": turbine_model != "cp",
         "--substation": substation is not None,
+        "--router": router != "auto",
     }
     for flag, given in windio_only.items():
         if given and fmt != "windio":
@@ -392,7 +413,7 @@ def import_(
 
         el = None if electrical is None else windio.electrical_from_file(electrical)
         xy = _xy(substation, "--substation")
-        doc, plant = windio.import_plant(source, el, turbine_model, xy)
+        doc, plant = windio.import_plant(source, el, turbine_model, xy, router)
         said = plant.notes + plant.routing
         if turbine_model == "curve":  # each type's power-curve model file beside the park
             deload = (el or windio.Electrical()).deload_pct

@@ -6,7 +6,8 @@ heuristic for the capacitated minimum spanning tree [1], with the substations as
 string's capacity the power the library's largest cable at the array voltage carries
 (:func:`string_capacity_mw`). Lengths are straight lines; cable crossings are not prevented (the
 heuristic rarely makes them on regular layouts; optiwindnet [2] designs crossing-free trees, and
-``park generate --layout`` uses it where it is installed: docs/park-tools.md).
+``park generate --layout`` and ``park import`` use it where it is installed, :func:`route_tree`:
+docs/park-tools.md).
 
 Each section's cable is then the library's smallest cable whose ampacity holds the current of the
 turbines it carries at rated power, unity power factor and nominal voltage (the sizing rule of
@@ -102,6 +103,110 @@ def esau_williams(
         load[cj] += load[ci]
         comp[comp == ci] = cj
     return up.astype(np.int64)
+
+
+#: the routers of :func:`route_tree`: optiwindnet's hybrid genetic search where installed
+ROUTERS = ("auto", "optiwindnet", "esau-williams")
+#: optiwindnet's HGS time limit [s] (measured on the ROWP regular layout, 7 turbines a string:
+#: 139.58 km in 5 s against the published 139.48 km; docs/park-tools.md)
+HGS_TIME_LIMIT_S = 5.0
+
+
+def optiwindnet_installed() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("optiwindnet") is not None
+
+
+def optiwindnet_tree(
+    x_m: FloatArray,
+    y_m: FloatArray,
+    root_x_m: FloatArray,
+    root_y_m: FloatArray,
+    weight_mw: FloatArray,
+    capacity_mw: float,
+    time_limit_s: float = HGS_TIME_LIMIT_S,
+) -> IntArray:
+    """Each turbine's upstream node (as :func:`esau_williams`) of optiwindnet's tree [2]: its
+    hybrid-genetic-search router (``HGSRouter``), crossing-free, under ``capacity_mw`` per string
+    (in turbines where all are rated alike, else in MW). Lengths stay straight lines: a detour
+    optiwindnet routes around another cable is not kept."""
+    try:
+        from optiwindnet.api import HGSRouter, WindFarmNetwork
+    except ImportError:
+        raise InputError(
+            "routing", "optiwindnet", "not installed", "pip install 'windcli[windio]'"
+        ) from None
+    w = np.asarray(weight_mw, dtype=float)
+    turbines = np.column_stack([x_m, y_m])
+    roots = np.column_stack([root_x_m, root_y_m])
+    kwargs: dict[str, object]
+    if np.all(w == w[0]):
+        kwargs = {"cables": [int(capacity_mw / w[0] * (1 + 1e-12))]}
+    else:
+        kwargs = {"cables": [capacity_mw], "turbine_powers": w.tolist(), "power_unit": "MW"}
+    net = WindFarmNetwork(
+        turbinesC=turbines,
+        substationsC=roots,
+        router=HGSRouter(time_limit=time_limit_s, seed=0),  # seeded: the same search each run
+        **kwargs,
+    )
+    net.optimize()
+    n_root = roots.shape[0]
+
+    # optiwindnet numbers its R substations -R..-1 in their order (substation k is k - R);
+    # windIO's and ours: -1 - k
+    def ours(v: int) -> int:
+        return v if v >= 0 else -1 - (v + n_root)
+
+    return _parents(w.size, [(ours(int(a)), ours(int(b))) for a, b in net.S.edges])
+
+
+def _parents(n: int, edges: list[tuple[int, int]]) -> IntArray:
+    """Each turbine's upstream node in a tree given as undirected edges between turbines
+    0..n-1 and roots -1 - k (root k), breadth first from the roots."""
+    nbr: dict[int, list[int]] = {}
+    for a, b in edges:
+        nbr.setdefault(a, []).append(b)
+        nbr.setdefault(b, []).append(a)
+    up = np.full(n, n, dtype=np.int64)  # n: not reached
+    queue = [r for r in nbr if r < 0]
+    seen = set(queue)
+    while queue:
+        node = queue.pop(0)
+        for other in nbr[node]:
+            if other not in seen:
+                seen.add(other)
+                up[other] = node
+                queue.append(other)
+    if np.any(up == n):
+        missing = np.flatnonzero(up == n).tolist()[:5]
+        raise InputError("routing", "tree", missing, "a tree reaching every turbine")
+    return up
+
+
+def route_tree(
+    x_m: FloatArray,
+    y_m: FloatArray,
+    root_x_m: FloatArray,
+    root_y_m: FloatArray,
+    weight_mw: FloatArray,
+    capacity_mw: float,
+    router: str = "auto",
+) -> tuple[IntArray, str]:
+    """A capacitated radial tree and the router that made it: ``optiwindnet`` (where installed;
+    ``auto`` takes it then), else ``esau-williams``."""
+    if router not in ROUTERS:
+        raise InputError("--router", "value", router, f"one of {list(ROUTERS)}")
+    use = router if router != "auto" else (
+        "optiwindnet" if optiwindnet_installed() else "esau-williams"
+    )  # fmt: skip
+    if use == "optiwindnet":
+        if x_m.size > MAX_ROUTED_TURBINES:
+            raise InputError("routing", "turbines", x_m.size, f"at most {MAX_ROUTED_TURBINES}")
+        up = optiwindnet_tree(x_m, y_m, root_x_m, root_y_m, weight_mw, capacity_mw)
+        return up, f"optiwindnet's HGS router ({HGS_TIME_LIMIT_S:g} s)"
+    return esau_williams(x_m, y_m, root_x_m, root_y_m, weight_mw, capacity_mw), "Esau-Williams"
 
 
 def downstream_mw(up: IntArray, weight_mw: FloatArray) -> FloatArray:

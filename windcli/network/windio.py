@@ -383,6 +383,7 @@ def routed(
     plant: WindioPlant,
     electrical: Electrical | None = None,
     substation_xy_m: tuple[float, float] | None = None,
+    router: str = "auto",
 ) -> WindioPlant:
     """``plant`` with a collection tree: its own, or one routed by Esau-Williams
     (:mod:`windcli.network.routing`) under the capacity of the library's largest cable at the
@@ -409,10 +410,10 @@ def routed(
             said[-1] += f", moved {clear_m:g} m (a rotor diameter) south clear of a turbine"
     rated = plant.rated_power_mw()
     cap = routing.string_capacity_mw(el.array_kv, el.material)
-    up = routing.esau_williams(plant.x_m, plant.y_m, sx, sy, rated, cap)
+    up, how = routing.route_tree(plant.x_m, plant.y_m, sx, sy, rated, cap, router)
     edges, sizes, amps = routing.sized_edges(up, rated, el.array_kv, el.material)
     said.append(
-        f"collection tree routed by Esau-Williams under {cap:.1f} MW per string "
+        f"collection tree routed by {how} under {cap:.1f} MW per string "
         f"(the largest {el.array_kv:g} kV {el.material} library cable)"
     )
     out = dataclasses.replace(
@@ -837,12 +838,13 @@ def import_plant(
     electrical: Electrical | None = None,
     turbine_model: str = "cp",
     substation_xy_m: tuple[float, float] | None = None,
+    router: str = "auto",
 ) -> tuple[dict[str, Any], WindioPlant]:
     """``windcli park import --format windio``: the park document of a windIO plant and the
     plant as read (its tree routed where the file has none). ``turbine_model``: ``cp`` (each
     turbine type's shipped Cp model, :func:`cp_model_for`) or a model name or file for all."""
     el = electrical or Electrical()
-    plant = routed(read_plant(path), el, substation_xy_m)
+    plant = routed(read_plant(path), el, substation_xy_m, router)
     kinds, _ = plant.types()
     if turbine_model == "cp":
         models = [cp_model_for(k, str(path)) for k in kinds]
@@ -882,6 +884,7 @@ def route_layout(
     substation_xy_m: tuple[float, float] | None = None,
     *,
     meshed: bool = False,
+    router: str = "auto",
 ) -> tuple[dict[str, Any], WindioPlant]:
     """``windcli park generate --layout``: the park of a layout (:func:`read_layout`) with a
     routed tree (:func:`routed`); a windIO plant's turbines take ``turbine_model``, or with
@@ -890,7 +893,7 @@ def route_layout(
         raise InputError("--meshed", "value", True, "a radial tree (--layout routes one)")
     el = electrical or Electrical()
     csv_model = "iea-10mw" if turbine_model == "cp" else turbine_model
-    plant = routed(read_layout(path, csv_model), el, substation_xy_m)
+    plant = routed(read_layout(path, csv_model), el, substation_xy_m, router)
     kinds, _ = plant.types()
     if turbine_model == "cp" and plant.turbine.power_source.startswith("the turbine model"):
         models = [csv_model]
