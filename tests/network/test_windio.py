@@ -385,3 +385,31 @@ def test_optiwindnet_routes_the_rowp_near_its_published_tree() -> None:
     ) / 1e3  # fmt: skip
     # within 1 % of the published 139.48 km (measured 139.58 km; the HGS search is stochastic)
     assert km == pytest.approx(139.48, rel=0.01)
+
+
+def test_turbine_model_curve_writes_each_types_curve_beside_the_park(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from windcli.core.validate import parse_toml
+    from windcli.turbine import power_curve
+    from windcli.turbine.model import curve_model_from_dict
+
+    out = tmp_path / "mt.toml"
+    argv = ["park", "import", str(EXAMPLES / "multiple_types.yaml"), "--turbine-model", "curve"]
+    argv += [*EW, "-o", str(out)]
+    code, err = _main(argv, capsys)
+    assert code == 2 and "not yet used" in err and not out.exists()  # until the hook is in
+    # as it will run once windcli.turbine.operating takes Po from a curve model
+    monkeypatch.setattr(power_curve, "DISPATCH_WIRED", True)
+    code, err = _main(argv, capsys)
+    assert code == 0, err
+    park = load_park(str(out))
+    files = sorted(tmp_path.glob("mt-turbine-*.toml"))
+    assert [f.name for f in files] == ["mt-turbine-0.toml", "mt-turbine-1.toml"]
+    assert {Path(m).name for m in park.turbine_model} == {f.name for f in files}
+    models = [curve_model_from_dict(parse_toml(f.read_text(), f.name), f.name) for f in files]
+    assert models[0].rated_power_mw == pytest.approx(10.0)
+    assert models[1].rated_power_mw > 15.0  # the 15 MW type's Cp curve's highest power
+    # each turbine takes its type's file (the layout's turbine_types: positions 0 and 1 differ)
+    assert Path(park.turbine_model[0]).name == "mt-turbine-1.toml"
+    assert Path(park.turbine_model[1]).name == "mt-turbine-0.toml"
