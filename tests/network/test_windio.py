@@ -413,3 +413,17 @@ def test_turbine_model_curve_writes_each_types_curve_beside_the_park(
     # each turbine takes its type's file (the layout's turbine_types: positions 0 and 1 differ)
     assert Path(park.turbine_model[0]).name == "mt-turbine-1.toml"
     assert Path(park.turbine_model[1]).name == "mt-turbine-0.toml"
+
+
+SYSTEMS = EXAMPLES.parent / "wind_energy_system"
+
+
+@pytest.mark.parametrize("name", sorted(p.name for p in SYSTEMS.glob("*.yaml")))
+def test_every_windio_system_example_imports_its_wind_farm(name: str) -> None:
+    from windcli.network.windio import import_plant, read_yaml
+
+    farm = read_yaml(SYSTEMS / name)["wind_farm"]  # the !include'd wind_farm file, read
+    n = len(farm["layouts"][0]["coordinates"]["x"])
+    doc, plant = import_plant(SYSTEMS / name, turbine_model="iea-10mw", router="esau-williams")
+    assert plant.n_turbine == n == park_from_dict(doc).n_turbine
+    assert plant.n_turbine in EXAMPLE_COUNTS.values()  # one of the wind_farm examples
