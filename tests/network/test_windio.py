@@ -427,3 +427,19 @@ def test_every_windio_system_example_imports_its_wind_farm(name: str) -> None:
     doc, plant = import_plant(SYSTEMS / name, turbine_model="iea-10mw", router="esau-williams")
     assert plant.n_turbine == n == park_from_dict(doc).n_turbine
     assert plant.n_turbine in EXAMPLE_COUNTS.values()  # one of the wind_farm examples
+
+
+def test_hostile_yaml_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = str(tmp_path / "o.toml")
+    cases = {
+        # nested aliases: exponentially large once walked
+        "laughs.yaml": "a: &a [1, 1]\nb: &b [*a, *a]\nc: [*b, *b]\n",
+        "self.yaml": "name: x\nlayouts: !include self.yaml\n",  # includes itself
+        "missing.yaml": "name: x\nturbines: !include nowhere.yaml\n",
+        "broken.yaml": "name: [x\n",
+    }
+    for name, text in cases.items():
+        (tmp_path / name).write_text(text)
+        code, err = _main(["park", "import", str(tmp_path / name), "-o", out], capsys)
+        assert code == 2, (name, err)
+        assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, (name, err)

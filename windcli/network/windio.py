@@ -31,18 +31,36 @@ if TYPE_CHECKING:
     from windcli.network.park import Park
 
 
-def _yaml_loader(root: Path) -> Any:
-    """A PyYAML safe loader that resolves windIO's ``!include FILE`` relative to ``root``."""
+#: the deepest chain of ``!include`` files read (windIO's examples: 2, a system including a farm
+#: including a turbine)
+MAX_INCLUDE_DEPTH = 8
+
+
+def _yaml_loader(root: Path, chain: tuple[Path, ...]) -> Any:
+    """A PyYAML safe loader that resolves windIO's ``!include FILE`` relative to ``root`` and
+    reads no aliases (``*name``: windIO files need none, and a document of nested aliases is
+    exponentially large once walked)."""
     import yaml
 
     class Loader(yaml.SafeLoader):
-        pass
+        def compose_node(self, parent: Any, index: Any) -> Any:
+            if self.check_event(yaml.events.AliasEvent):
+                mark = self.peek_event().start_mark
+                raise yaml.YAMLError(f"a YAML alias (*name) at line {mark.line + 1}: not read")
+            return super().compose_node(parent, index)
 
     def include(loader: Any, node: Any) -> Any:
         name = loader.construct_scalar(node)
         path = root / name
         if path.suffix.lower() in {".yaml", ".yml"}:
-            return read_yaml(path)
+            if path.resolve() in chain or len(chain) >= MAX_INCLUDE_DEPTH:
+                raise InputError(
+                    str(chain[-1]),
+                    "!include",
+                    name,
+                    f"a file not already being read, at most {MAX_INCLUDE_DEPTH} deep",
+                )
+            return read_yaml(path, _chain=chain)
         return {"!include": str(path)}  # netCDF and other binary data: the path, not read
 
     Loader.add_constructor("!include", include)
@@ -58,18 +76,18 @@ def _require_yaml(source: str) -> None:
         ) from None
 
 
-def read_yaml(path: str | Path) -> Any:
+def read_yaml(path: str | Path, *, _chain: tuple[Path, ...] = ()) -> Any:
     """A windIO YAML file with its ``!include`` files (YAML ones read, others left as paths)."""
     _require_yaml(str(path))
     import yaml
 
+    from windcli.core.io import read_input_text
+
     p = Path(path)
+    text = read_input_text(p, "windIO YAML file")  # a regular file, bounded, UTF-8
     try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise InputError(str(p), "file", str(p), f"a readable windIO YAML file ({exc})") from None
-    try:
-        return yaml.load(text, Loader=_yaml_loader(p.parent))  # a SafeLoader subclass
+        loader = _yaml_loader(p.parent, (*_chain, p.resolve()))
+        return yaml.load(text, Loader=loader)  # a SafeLoader subclass
     except yaml.YAMLError as exc:
         raise InputError(str(p), "YAML", str(exc).splitlines()[0], "valid YAML") from None
 
