@@ -443,3 +443,15 @@ def test_hostile_yaml_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[
         code, err = _main(["park", "import", str(tmp_path / name), "-o", out], capsys)
         assert code == 2, (name, err)
         assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, (name, err)
+
+
+def test_a_fractional_edge_index_is_refused(tmp_path: Path) -> None:
+    text = (ROWP / "ROWP_Regular.yaml").read_text(encoding="utf-8")
+    assert "[0, 2, 0]" in text
+    (tmp_path / "IEA37_10MW_turbine.yaml").write_text(
+        (ROWP / "IEA37_10MW_turbine.yaml").read_text(encoding="utf-8"), encoding="utf-8"
+    )
+    path = tmp_path / "plant.yaml"
+    path.write_text(text.replace("[0, 2, 0]", "[0, 2.5, 0]", 1), encoding="utf-8")
+    with pytest.raises(InputError, match="whole numbers"):  # not truncated to turbine 2
+        read_plant(path)

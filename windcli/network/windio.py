@@ -170,11 +170,15 @@ def _field(source: str, doc: Any, path: str) -> Any:
 def _array(source: str, doc: Any, path: str, *, dtype: Any = float) -> Any:
     value = _field(source, doc, path)
     try:
-        arr = np.asarray(value, dtype=dtype)
-    except (TypeError, ValueError):
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError, OverflowError):
         raise InputError(source, path, value, "a list of numbers") from None
-    if dtype is float and not np.all(np.isfinite(arr)):
-        raise InputError(source, path, value, "finite numbers")
+    if not np.all(np.isfinite(arr)) or np.any(np.abs(arr) > 1e12):
+        raise InputError(source, path, value, "finite numbers (at most 1e12)")
+    if dtype is not float:
+        if np.any(arr != np.round(arr)):
+            raise InputError(source, path, value, "whole numbers (indices)")
+        return arr.astype(dtype)
     return arr
 
 
