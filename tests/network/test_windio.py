@@ -455,3 +455,38 @@ def test_a_fractional_edge_index_is_refused(tmp_path: Path) -> None:
     path.write_text(text.replace("[0, 2, 0]", "[0, 2.5, 0]", 1), encoding="utf-8")
     with pytest.raises(InputError, match="whole numbers"):  # not truncated to turbine 2
         read_plant(path)
+
+
+def test_turbine_identifiers_name_the_turbines_and_come_back(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import yaml
+
+    from windcli.network.windio import read_yaml
+
+    doc = read_yaml(EXAMPLES / "IEA37_case_study_1_2_wind_farm.yaml")
+    names = [f"N{i:02d}" for i in range(16)][::-1]  # not in file order
+    doc["layouts"][0]["turbine_identifiers"] = names
+    plant = tmp_path / "named.yaml"
+    plant.write_text(yaml.safe_dump(doc))
+    first, back, second = tmp_path / "a.toml", tmp_path / "a.yaml", tmp_path / "b.toml"
+    args = ["--turbine-model", "iea-10mw", *EW]
+    assert _main(["park", "import", str(plant), *args, "-o", str(first)], capsys)[0] == 0
+    a = load_park(str(first))
+    assert sorted(a.turbine_names) == sorted(names)
+    # the file's first position is turbine N15's
+    k = a.turbine_names.index("N15")
+    assert a.turbine_x_m is not None and a.turbine_x_m[k] == pytest.approx(
+        -min(doc["layouts"][0]["coordinates"]["x"]), abs=1e-3
+    )
+    assert (
+        _main(["park", "export", str(first), "--format", "windio", "-o", str(back)], capsys)[0] == 0
+    )
+    assert _main(["park", "import", str(back), *args, "-o", str(second)], capsys)[0] == 0
+    b = load_park(str(second))
+    assert a.turbine_names == b.turbine_names
+    assert _branches(a).keys() == _branches(b).keys()
+    doc["layouts"][0]["turbine_identifiers"] = ["same"] * 16
+    plant.write_text(yaml.safe_dump(doc))
+    code, err = _main(["park", "import", str(plant), *args, "-o", str(first)], capsys)
+    assert code == 2 and "turbine_identifiers" in err

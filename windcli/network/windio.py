@@ -137,6 +137,8 @@ class WindioPlant:
     notes: tuple[str, ...] = ()
     #: how :func:`routed` made the tree and placed the substation (empty: the file's tree)
     routing: tuple[str, ...] = ()
+    #: the layout's ``turbine_identifiers`` (the park's turbine names), or empty: WT01, WT02, ...
+    identifiers: tuple[str, ...] = ()
 
     @property
     def n_turbine(self) -> int:
@@ -332,6 +334,16 @@ def read_plant(path: str | Path, *, validate: bool = True) -> WindioPlant:
     if x.shape != y.shape or x.ndim != 1 or x.size == 0:
         raise InputError(source, "layouts.coordinates", (x.shape, y.shape), "x and y of one length")
     kinds, index = _turbine_types(source, doc, layout, x.size)
+    ids = layout.get("turbine_identifiers", []) if isinstance(layout, dict) else []
+    if ids and (
+        not isinstance(ids, list)
+        or len(ids) != x.size
+        or not all(isinstance(t, str) and t.strip() for t in ids)
+        or len(set(ids)) != len(ids)
+    ):
+        raise InputError(
+            source, "layouts.turbine_identifiers", ids, f"{x.size} distinct names, one a turbine"
+        )
     sx, sy = _substations(source, doc)
     cab = "electrical_collection_array.cables"
     if "electrical_collection_array" in doc:
@@ -354,6 +366,7 @@ def read_plant(path: str | Path, *, validate: bool = True) -> WindioPlant:
         turbine_types=kinds,
         turbine_type=index,
         notes=tuple(said),
+        identifiers=tuple(str(t).strip() for t in ids),
     )
     if plant.has_tree:
         if not sx.size:
@@ -628,7 +641,7 @@ def plant_park_doc(
     sx, sy = plant.substation_x_m - x0, plant.substation_y_m - y0
     s = el.s_base_mva
     width = max(2, len(str(n)))
-    wt = [f"WT{i + 1:0{width}d}" for i in range(n)]
+    wt = list(plant.identifiers) or [f"WT{i + 1:0{width}d}" for i in range(n)]
     node = [f"C{i + 1:0{width}d}" for i in range(n)]
     subs = [f"OSS{j + 1}" for j in range(sx.size)]
     buses: list[dict[str, Any]] = [{"name": "PCC", "kv": el.grid_kv}]
