@@ -71,6 +71,9 @@ PARAMETER_FLAGS = {
 #: the parameters of the library functions behind the other commands (turbine, park wake,
 #: park wake-sweep) -> flag; with PARAMETER_FLAGS, the whole map (:data:`FLAGS`)
 LIBRARY_FLAGS = {
+    "router": "--router",  # park import / generate --layout (windcli/network/routing.py)
+    "meshed": "--meshed",
+    "turbine_model": "--turbine-model",
     "wind_speed_ms": "--wind",
     "v_pu": "--v",
     "p_set_mw": "--p-set",

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import click
 
@@ -13,6 +14,8 @@ from windcli.cli.options import (
     MAX_TURBINES,
     OUTPUT_FILE,
     Count,
+    Decorator,
+    NeedsOption,
     json_option,
     out_option,
     wake_options,
@@ -25,6 +28,21 @@ from windcli.cli.wake_options import wake_settings
 def park() -> None:
     """Inspect, check, generate, draw, import and export park files; wake-aware availability
     (TOML schema: docs/park-format.md; tools: docs/park-tools.md, docs/wake.md)."""
+
+
+def router_option(needs: tuple[str, ...] | None = None) -> Decorator:
+    """--router: how a layout without a tree gets one (windcli/network/routing.py)."""
+    extra: dict[str, Any] = {} if needs is None else {"cls": NeedsOption, "needs": needs}
+    return click.option(
+        "--router",
+        type=click.Choice(["auto", "optiwindnet", "esau-williams"]),
+        default="auto",
+        show_default=True,
+        help="The collection tree of a layout without one: optiwindnet's HGS router "
+        "(crossing-free; pip install 'windcli[windio]'), Esau-Williams (windcli's own), or auto: "
+        "optiwindnet where installed, else Esau-Williams (docs/park-tools.md).",
+        **extra,
+    )
 
 
 @park.command("check")
@@ -87,6 +105,35 @@ def check(path: Path | None) -> None:
     help="Conductor of the library cables (with --array-kv).",
 )
 @click.option(
+    "--layout",
+    type=INPUT_FILE,
+    default=None,
+    help="A real layout to route a collection tree for: a windIO plant (YAML; its positions and "
+    "substations) or a CSV of x_m,y_m[,kind] (kind: turbine or substation) [m]. The tree: "
+    "Esau-Williams under the largest library cable's capacity at --array-kv (default 66), each "
+    "section sized from the library (docs/park-tools.md); --feeders, --per-feeder, --cable "
+    "are not used.",
+)
+@click.option(
+    "--turbine-model",
+    cls=NeedsOption,
+    needs=("layout",),
+    default="cp",
+    show_default=True,
+    metavar="cp|NAME|FILE.toml",
+    help="With --layout: the turbines' model; cp: a windIO plant's types' shipped Cp models "
+    "(as park import), iea-10mw for a CSV layout's turbines.",
+)
+@click.option(
+    "--substation",
+    cls=NeedsOption,
+    needs=("layout",),
+    default=None,
+    metavar="X,Y",
+    help="With --layout: the substation position [m] (default: the layout's, else its centroid).",
+)
+@router_option(needs=("layout",))
+@click.option(
     "-o",
     "--output",
     type=OUTPUT_FILE,
@@ -100,16 +147,40 @@ def generate(
     array_kv: str | None,
     cable: str | None,
     material: str,
+    layout: Path | None,
+    turbine_model: str,
+    substation: str | None,
+    router: str,
     output: Path,
 ) -> None:
     """Write a park of FEEDERS radial feeders with paper-like turbines and cables (or, with
-    --array-kv, cables from the library)."""
+    --array-kv, cables from the library), or with --layout a real layout's routed tree."""
     from windcli.cli import render
     from windcli.cli.params import with_flags
     from windcli.core.errors import InputError
     from windcli.core.io import write_text_atomic
     from windcli.network.generate import dumps_park, generate_park_doc
 
+    if layout is not None:
+        from windcli.network import windio
+
+        doc, plant = windio.route_layout(
+            layout,
+            windio.Electrical(array_kv=float(array_kv or 66.0), material=material),
+            turbine_model,
+            _xy(substation, "--substation"),
+            meshed=meshed,
+            router=router,
+        )
+        write_text_atomic(output, dumps_park(doc))
+        render.out.print(
+            f"{output!s}: park '{doc['park']['name']}', {len(doc['turbine'])} turbines of "
+            f"{layout!s}, {int((plant.edges[:, 1] < 0).sum())} strings routed",
+            soft_wrap=True,
+        )
+        for text in plant.notes + plant.routing:
+            render.err.print(f"note: {text}", soft_wrap=True)
+        return
     try:
         doc = generate_park_doc(
             feeders,
@@ -159,26 +230,56 @@ def show(path: Path | None, no_tree: bool, wide: bool) -> None:
         render.out.print(render_park.tree_drawing(p))
 
 
+def _windio_turbines(park: Any) -> dict[str, dict[str, Any]]:
+    """The windIO turbine block of each of a park's turbine models: its power curve (Po of
+    eq. (6)) and Ct as the wake model takes them (windcli.resource.wake.model_curve)."""
+    import math
+
+    from windcli.network.windio import turbine_block
+    from windcli.resource.wake import model_curve
+    from windcli.turbine.model import load_turbine_model
+
+    blocks = {}
+    for name in sorted(set(park.turbine_model)):
+        m = load_turbine_model(name)
+        c = model_curve(m)
+        hub = m.hub_height_m if math.isfinite(m.hub_height_m) else c.hub_height_m
+        blocks[name] = turbine_block(
+            m.name,
+            m.rated_power_mw,
+            m.diameter_printed_m,
+            hub,
+            m.cut_in_ms,
+            m.cut_out_ms,
+            c.wind_ms,
+            c.power_mw,
+            c.ct,
+        )
+    return blocks
+
+
 @park.command("export")
 @click.argument("path", type=INPUT_FILE, required=False)
 @click.option(
     "--format",
     "fmt",
-    type=click.Choice(["pandapower", "matpower"]),
+    type=click.Choice(["pandapower", "matpower", "windio"]),
     default="pandapower",
     show_default=True,
-    help="pandapower's JSON network, or a MATPOWER case file (.m).",
+    help="pandapower's JSON network, a MATPOWER case file (.m), or a windIO wind_farm (YAML: "
+    "positions, substations, the collection tree, its cables and the turbines' curves).",
 )
 @click.option(
     "-o",
     "--output",
     type=OUTPUT_FILE,
     required=True,
-    help="The network file to write (pandapower JSON or MATPOWER .m).",
+    help="The network file to write (pandapower JSON, MATPOWER .m or windIO YAML).",
 )
 def export(path: Path | None, fmt: str, output: Path) -> None:
-    """Write a park (default: the paper's) as a pandapower JSON network or a MATPOWER case, per
-    unit on the park's base (mapping: docs/park-tools.md). Turbines inject P = Q = 0."""
+    """Write a park (default: the paper's) as a pandapower JSON network, a MATPOWER case, per
+    unit on the park's base, or a windIO plant (mapping: docs/park-tools.md). Turbines inject
+    P = Q = 0."""
     from windcli.cli import render
     from windcli.core.io import check_output_path, write_text_atomic
     from windcli.network import interop
@@ -186,7 +287,14 @@ def export(path: Path | None, fmt: str, output: Path) -> None:
 
     check_output_path(output, "-o/--output")
     p = load_park(path)
-    text = interop.pandapower_json(p) if fmt == "pandapower" else interop.matpower_case(p)
+    if fmt == "windio":
+        from windcli.network import windio
+
+        text = windio.dumps_plant(windio.park_plant_doc(p, _windio_turbines(p)))
+    elif fmt == "pandapower":
+        text = interop.pandapower_json(p)
+    else:
+        text = interop.matpower_case(p)
     write_text_atomic(output, text)
     render.out.print(
         f"{output!s}: park '{p.name}' as {fmt} "
@@ -195,15 +303,63 @@ def export(path: Path | None, fmt: str, output: Path) -> None:
     )
 
 
+def _xy(text: str | None, option: str) -> tuple[float, float] | None:
+    """X,Y [m] of an option, or None."""
+    import math
+
+    from windcli.core.errors import InputError
+
+    if text is None:
+        return None
+    try:
+        x, y = (float(v) for v in text.split(","))
+    except ValueError:
+        raise InputError(option, "value", text, "X,Y in metres (two numbers)") from None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise InputError(option, "value", text, "finite X,Y in metres")
+    return x, y
+
+
 @park.command("import")
 @click.argument("source", type=INPUT_FILE)
 @click.option(
     "--format",
     "fmt",
-    type=click.Choice(["pandapower", "matpower"]),
+    type=click.Choice(["pandapower", "matpower", "windio"]),
     default=None,
-    help="Default: matpower for a .m file, pandapower otherwise.",
+    help="Default: matpower for a .m file, windio for .yaml/.yml, pandapower otherwise.",
 )
+@click.option(
+    "--electrical",
+    type=INPUT_FILE,
+    default=None,
+    help="windio: a TOML side file for what a windIO plant does not hold (array_kv, material, "
+    "grid_kv, substation_transformers, substation_mva, substation_x_pct, substation_r_pct, "
+    "turbine_transformer_mva_per_mw, turbine_x_pct, turbine_r_pct, power_factor, deload_pct, "
+    "s_base_mva). Defaults, ASSUMPTIONS of typical values (docs/park-tools.md): 66 kV copper "
+    "library cables (the ROWP's 300/480/655 A are the library's 66 kV copper ratings), 220 kV "
+    "grid bus, 2 x 400 MVA 220/66 kV transformers (14 %, 0.25 %), turbine transformers 1.1 MVA "
+    "per MW (9 %, 0.6 %), power factor 0.95, deload 20 %, 100 MVA base.",
+)
+@click.option(
+    "--turbine-model",
+    default="cp",
+    show_default=True,
+    metavar="cp|curve|NAME|FILE.toml",
+    help="windio: the windcli turbine model of the plant's turbines: cp = the shipped Cp model "
+    "(data/turbines) of each type's rated power and rotor (iea-10mw for the IEA 10 MW); curve = "
+    "the file's power and Ct curves as given (a power-curve model file per type written beside "
+    "the park, docs/turbine.md); or one model name or file for every turbine.",
+)
+@click.option(
+    "--substation",
+    default=None,
+    metavar="X,Y",
+    help="windio, a plant without electrical_substations: the substation position [m, the "
+    "file's coordinates]. Default: the layout's centroid (a rotor diameter south of it if a "
+    "turbine stands there).",
+)
+@router_option()
 @click.option(
     "-o",
     "--output",
@@ -211,9 +367,19 @@ def export(path: Path | None, fmt: str, output: Path) -> None:
     required=True,
     help="The park file to write (TOML, docs/park-format.md).",
 )
-def import_(source: Path, fmt: str | None, output: Path) -> None:
-    """Convert a pandapower JSON network or a MATPOWER case into a park file (TOML), checked
-    as any park file is. Static generators (MATPOWER: generators off the ref bus) are turbines."""
+def import_(
+    source: Path,
+    fmt: str | None,
+    electrical: Path | None,
+    turbine_model: str,
+    substation: str | None,
+    router: str,
+    output: Path,
+) -> None:
+    """Convert a pandapower JSON network, a MATPOWER case or a windIO plant (IEA Wind Task 37
+    wind_farm, checked against windIO's schema; a plant without a collection array gets a
+    routed one) into a park file (TOML), checked as any park file is. Static generators
+    (MATPOWER: generators off the ref bus) are turbines."""
     from windcli.cli import render
     from windcli.core.io import check_output_path, write_text_atomic
     from windcli.network import interop
@@ -221,8 +387,38 @@ def import_(source: Path, fmt: str | None, output: Path) -> None:
     from windcli.network.park import park_from_dict
 
     check_output_path(output, "-o/--output")
-    doc = interop.read_foreign(source, fmt)
-    p = park_from_dict(doc, source=str(source))  # the park file's checks, naming the source
+    if fmt is None and source.suffix.lower() in {".yaml", ".yml"}:
+        fmt = "windio"
+    said: tuple[str, ...] = ()
+    windio_only = {
+        "--electrical": electrical is not None,
+        "--turbine-model": turbine_model != "cp",
+        "--substation": substation is not None,
+        "--router": router != "auto",
+    }
+    for flag, given in windio_only.items():
+        if given and fmt != "windio":
+            raise click.UsageError(f"{flag}: only with --format windio (or a .yaml plant)")
+    if fmt == "windio":
+        from windcli.network import windio
+
+        el = None if electrical is None else windio.electrical_from_file(electrical)
+        xy = _xy(substation, "--substation")
+        doc, plant = windio.import_plant(source, el, turbine_model, xy, router)
+        said = plant.notes + plant.routing
+        if turbine_model == "curve":  # each type's power-curve model file beside the park
+            deload = (el or windio.Electrical()).deload_pct
+            files = windio.curve_model_files(plant, output, deload)
+            for t in doc["turbine"]:
+                k = int(t["model"].removeprefix("turbine-").removesuffix(".toml"))
+                t["model"] = list(files)[k].name
+            for path, text in files.items():
+                write_text_atomic(path, text)
+                said += (f"wrote {path!s} (a power-curve turbine model)",)
+    else:
+        doc = interop.read_foreign(source, fmt)
+    # the park file's checks, naming the source; relative model files are beside the output
+    p = park_from_dict(doc, source=str(source), base_dir=output.parent)
     write_text_atomic(output, dumps_park(doc))
     render.out.print(
         f"{output!s}: park '{p.name}' from "
@@ -230,8 +426,10 @@ def import_(source: Path, fmt: str | None, output: Path) -> None:
         f"{p.n_turbine} turbines)",
         soft_wrap=True,
     )
-    if doc["park"].get("notes"):
+    if doc["park"].get("notes") and fmt != "windio":
         render.err.print(f"note: {doc['park']['notes']}", soft_wrap=True)
+    for text in said:
+        render.err.print(f"note: {text}", soft_wrap=True)
 
 
 @park.command("draw")

@@ -125,6 +125,9 @@ def optimum_point(
     omega_r0_pu, po_pu, beta0_deg : numpy.ndarray
         [pu], [pu of rated power], [deg]
     """
+    from windcli.turbine.power_curve import require_cp_model
+
+    require_cp_model(model, "the optimum point's speed and pitch")
     u = np.asarray(wind_speed_ms, dtype=float)
     running = running_mask(model, u)
     u_run = np.where(running, u, model.cut_in_ms)  # keep the arithmetic finite; masked below
@@ -212,6 +215,10 @@ def available_power_mw(
     stopped, and the stopped mask: :func:`optimum_point`'s Po times the rated power (the one
     place Po in MW is made; a park's, per turbine, is
     :meth:`windcli.turbine.fleet.Fleet.available_power_mw`)."""
+    if model.power_curve is not None:  # a power-curve model: Po is its curve (power_curve.py)
+        from windcli.turbine import power_curve
+
+        return power_curve.available_power_mw(model, wind_speed_ms)
     _, po_pu, _ = optimum_point(model, wind_speed_ms)
     stopped = np.isnan(po_pu)
     return np.where(stopped, 0.0, po_pu) * model.rated_power_mw, stopped
