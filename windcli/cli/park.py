@@ -39,7 +39,7 @@ def router_option(needs: tuple[str, ...] | None = None) -> Decorator:
         default="auto",
         show_default=True,
         help="The collection tree of a layout without one: optiwindnet's HGS router "
-        "(crossing-free; pip install 'windcli[windio]'), Esau-Williams (windcli's own), or auto: "
+        "(crossing-free; pip install 'windcli[route]'), Esau-Williams (windcli's own), or auto: "
         "optiwindnet where installed, else Esau-Williams (docs/park-tools.md).",
         **extra,
     )

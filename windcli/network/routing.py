@@ -135,7 +135,7 @@ def optiwindnet_tree(
         from optiwindnet.api import HGSRouter, WindFarmNetwork
     except ImportError:
         raise InputError(
-            "routing", "optiwindnet", "not installed", "pip install 'windcli[windio]'"
+            "routing", "optiwindnet", "not installed", "pip install 'windcli[route]'"
         ) from None
     w = np.asarray(weight_mw, dtype=float)
     turbines = np.column_stack([x_m, y_m])
