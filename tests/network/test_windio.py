@@ -361,7 +361,7 @@ def test_the_router_is_said_and_optiwindnet_is_asked_for_where_missing(
     if routing.optiwindnet_installed():
         return  # the optiwindnet test below
     code, err = _main(["park", "import", plant, "--router", "optiwindnet", "-o", out], capsys)
-    assert code == 2 and "windcli[windio]" in err
+    assert code == 2 and "windcli[route]" in err
     code, err = _main(["park", "import", plant, "-o", out], capsys)  # auto: Esau-Williams
     assert code == 0 and "Esau-Williams" in err
 
