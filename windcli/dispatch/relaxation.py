@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 
 from windcli.core.status import TERMINATION_MESSAGES, SolverStatus
-from windcli.core.types import FloatArray
+from windcli.core.types import FloatArray, IntArray
 from windcli.dispatch.problem import DispatchProblem
 from windcli.network.park import Park
 from windcli.optimize.scaling import compute_scaling
@@ -78,25 +78,175 @@ class RelaxationResult:
         )
 
 
+@dataclass(frozen=True)
+class RelaxationTree:
+    """The park's branches as the relaxation sees them: parallel branches (the ROWP's two
+    substation transformers) merged into one pi equivalent per bus pair, each edge oriented
+    from the grid bus outward (``parent`` -> ``child``), edges in breadth-first order.
+
+    Merging is exact for nominal-ratio branches: the two pi models in parallel are one pi model
+    with y = sum y_k and b = sum b_k, and branch k carries the share y_k / y of the series
+    current, so its loss is r_k |y_k / y|^2 l (``share_r``), linear in the edge's l.
+    """
+
+    parent: IntArray  #: per edge, the bus towards the grid
+    child: IntArray  #: per edge, the bus away from it
+    r: FloatArray  #: per edge [pu]
+    x: FloatArray  #: per edge [pu]
+    b: FloatArray  #: per edge, total charging [pu]
+    edge_of: IntArray  #: per park branch, its edge
+    share_r: FloatArray  #: per park branch, r_k |y_k / y|^2: its active loss per unit l [pu]
+    share_x: FloatArray  #: per park branch, x_k |y_k / y|^2: its reactive loss per unit l [pu]
+
+    @property
+    def n_edge(self) -> int:
+        return int(self.parent.size)
+
+
+def relaxation_tree(park: Park) -> RelaxationTree | None:
+    """The park's tree of distinct bus pairs (see :class:`RelaxationTree`); None when the bus
+    pairs do not form a tree (a meshed park)."""
+    fb, tb = park.branch_from, park.branch_to
+    lo, hi = np.minimum(fb, tb), np.maximum(fb, tb)
+    pairs, edge_of = np.unique(lo * park.n_bus + hi, return_inverse=True)
+    edge_of = np.asarray(edge_of).ravel()
+    n_edge = pairs.size
+    if n_edge != park.n_bus - 1 or np.any(lo == hi):
+        return None
+    z = park.branch_r_pu + 1j * park.branch_x_pu
+    with np.errstate(divide="ignore", invalid="ignore"):
+        y_k = 1.0 / z
+    y = np.zeros(n_edge, dtype=complex)
+    np.add.at(y, edge_of, y_k)
+    b = np.zeros(n_edge)
+    np.add.at(b, edge_of, park.branch_b_pu)
+    z_edge = 1.0 / y
+    share = np.abs(y_k / y[edge_of]) ** 2
+    a, c = pairs // park.n_bus, pairs % park.n_bus
+    # orient from the grid bus outward (breadth first over the bus pairs)
+    nbr: list[list[int]] = [[] for _ in range(park.n_bus)]
+    for e in range(n_edge):
+        nbr[int(a[e])].append(e)
+        nbr[int(c[e])].append(e)
+    parent = np.full(n_edge, -1)
+    child = np.full(n_edge, -1)
+    order: list[int] = []
+    seen = np.zeros(park.n_bus, dtype=bool)
+    seen[park.grid_bus] = True
+    queue = [park.grid_bus]
+    while queue:
+        bus = queue.pop(0)
+        for e in nbr[bus]:
+            other = int(c[e]) if a[e] == bus else int(a[e])
+            if not seen[other]:
+                seen[other] = True
+                parent[e], child[e] = bus, other
+                order.append(e)
+                queue.append(other)
+    if len(order) != n_edge:
+        return None  # not connected (a park file is checked on loading; kept for safety)
+    perm = np.asarray(order)
+    inv = np.empty(n_edge, dtype=np.int64)
+    inv[perm] = np.arange(n_edge)
+    return RelaxationTree(
+        parent=parent[perm],
+        child=child[perm],
+        r=z_edge.real[perm],
+        x=z_edge.imag[perm],
+        b=b[perm],
+        edge_of=inv[edge_of],
+        share_r=park.branch_r_pu * share,
+        share_x=park.branch_x_pu * share,
+    )
+
+
 def is_radial(park: Park | DispatchProblem) -> bool:
-    """A tree: the branch-flow relaxation's networks (``park``, or a problem's park)."""
+    """A tree of distinct bus pairs (parallel branches count once): the branch-flow
+    relaxation's networks (``park``, or a problem's park)."""
     if isinstance(park, DispatchProblem):
         park = park.park
-    return park.n_branch == park.n_bus - 1  # connected (checked on loading) and a tree
+    return relaxation_tree(park) is not None
+
+
+@dataclass(frozen=True)
+class FlowBounds:
+    """Valid bounds on each edge's flows over every AC-feasible point (bound tightening).
+
+    At the child end of edge e (parent -> child) the series element delivers
+    P_t + j Q_t = S_f - z l into the child's subtree, which balances it exactly:
+
+        P_t = -sum_sub p_i + sum_internal r_j l_j
+        Q_t = -sum_sub q_i - sum_sub b_i v_i + sum_internal x_j l_j
+
+    (sums over the subtree's buses and over the edges inside it, b_i the half charging at bus
+    i), and l_e = (P_t^2 + Q_t^2) / v_child. With the turbines' limits (6)-(7), the voltage band
+    (8) and the internal edges' own bounds (leaves first) this bounds P_t, Q_t and l_e.
+    """
+
+    pt_lo: FloatArray
+    pt_hi: FloatArray
+    qt_lo: FloatArray
+    qt_hi: FloatArray
+    l_hi: FloatArray
+    v_lo: FloatArray  #: per bus, v = |V|^2
+    v_hi: FloatArray
+
+
+def flow_bounds(problem: DispatchProblem, tree: RelaxationTree) -> FlowBounds:
+    """:class:`FlowBounds` of ``problem`` on ``tree`` (all per unit)."""
+    park = problem.park
+    nb, ne = park.n_bus, tree.n_edge
+    v_lo = np.full(nb, park.v_min_pu**2)
+    v_hi = np.full(nb, park.v_max_pu**2)
+    v_lo[park.grid_bus] = v_hi[park.grid_bus] = park.grid_v_pu**2
+    b_bus = np.zeros(nb)
+    np.add.at(b_bus, tree.parent, tree.b / 2)
+    np.add.at(b_bus, tree.child, tree.b / 2)
+    bv_lo = np.minimum(b_bus * v_lo, b_bus * v_hi)
+    bv_hi = np.maximum(b_bus * v_lo, b_bus * v_hi)
+    # per bus: [own turbines' sums, then accumulated over the subtree below it]
+    acc = np.zeros((7, nb))
+    tb = park.turbine_bus
+    for row, vals in enumerate(
+        (problem.p_min_pu, problem.p_max_pu, problem.q_min_pu, problem.q_max_pu)
+    ):
+        np.add.at(acc[row], tb, vals)
+    acc[4], acc[5] = bv_lo, bv_hi
+    # acc[6]: the subtree's internal losses' upper bound, r l (active); xl_lo/xl_hi reactive
+    xl = np.zeros((2, nb))
+    out = np.zeros((5, ne))
+    for e in range(ne - 1, -1, -1):  # leaves first (reverse breadth-first order)
+        c = tree.child[e]
+        p_lo, p_hi, q_lo, q_hi, s_lo, s_hi, r_int = acc[:, c]
+        pt_lo, pt_hi = -p_hi, -p_lo + r_int
+        qt_lo, qt_hi = -q_hi - s_hi + xl[0, c], -q_lo - s_lo + xl[1, c]
+        l_hi = (max(pt_lo**2, pt_hi**2) + max(qt_lo**2, qt_hi**2)) / v_lo[c]
+        out[:, e] = pt_lo, pt_hi, qt_lo, qt_hi, l_hi
+        p = tree.parent[e]
+        acc[:, p] += acc[:, c]
+        acc[6, p] += tree.r[e] * l_hi
+        xl[:, p] += xl[:, c] + np.sort([0.0, tree.x[e] * l_hi])
+    return FlowBounds(out[0], out[1], out[2], out[3], out[4], v_lo, v_hi)
 
 
 def solve_relaxation(
-    problem: DispatchProblem, tol: float = 1e-10, max_iter: int = 500
+    problem: DispatchProblem, tol: float = 1e-10, max_iter: int = 500, *, tighten: bool = True
 ) -> RelaxationResult:
     """Solve the DistFlow SOCP relaxation of ``problem`` (a radial park); ``tol`` and
-    ``max_iter`` are Clarabel's (gap and feasibility tolerances, iteration limit per pass)."""
+    ``max_iter`` are Clarabel's (gap and feasibility tolerances, iteration limit per pass).
+
+    ``tighten`` adds the valid inequalities of :func:`_tightening` (bounds on each edge's flows
+    and current, and the concave envelope of |S|^2 = v l over them); ``tighten=False`` is the
+    plain relaxation of Farivar & Low (the figures in docs/crosscheck.md compare both).
+    """
     import cvxpy as cp
+    import scipy.sparse as sp
 
     park = problem.park
     t0 = time.perf_counter()
-    nb, nl, ng = park.n_bus, park.n_branch, park.n_turbine
     empty = _empty(problem)
-    if not is_radial(problem):
+    tree = relaxation_tree(park)
+    if tree is None:
         return empty(
             SolverStatus.NUMERICAL_FAILURE,
             "The branch-flow relaxation needs a radial network (a tree); this park is meshed.",
@@ -108,19 +258,15 @@ def solve_relaxation(
             "The branch-flow relaxation here handles nominal-ratio branches only.",
             t0,
         )
+    nb, nl, ng = park.n_bus, tree.n_edge, park.n_turbine
     sf = compute_scaling(problem, problem.initial_point()).objective
-    f, t = park.branch_from, park.branch_to
-    r, x, b = park.branch_r_pu, park.branch_x_pu, park.branch_b_pu
-    P = cp.Variable(nl)
-    Q = cp.Variable(nl)
+    f, t = tree.parent, tree.child
+    r, x, b = tree.r, tree.x, tree.b
+    P, Q = cp.Variable(nl), cp.Variable(nl)
     ell = cp.Variable(nl, nonneg=True)
     v = cp.Variable(nb)
-    pg = cp.Variable(ng)
-    qg = cp.Variable(ng)
-    pd = cp.Variable()
-    qd = cp.Variable()
-    import scipy.sparse as sp
-
+    pg, qg = cp.Variable(ng), cp.Variable(ng)
+    pd, qd = cp.Variable(), cp.Variable()
     cf = sp.csr_matrix((np.ones(nl), (np.arange(nl), f)), shape=(nl, nb))
     ct = sp.csr_matrix((np.ones(nl), (np.arange(nl), t)), shape=(nl, nb))
     cg = sp.csr_matrix((np.ones(ng), (park.turbine_bus, np.arange(ng))), shape=(nb, ng))
@@ -144,9 +290,11 @@ def solve_relaxation(
     ]
     free = problem.free
     cons += [v[free] >= park.v_min_pu**2, v[free] <= park.v_max_pu**2]
+    if tighten:
+        cons += _tightening(flow_bounds(problem, tree), tree, P, Q, ell, v)
     w = problem.weights
     lines = problem.lines
-    loss = cp.multiply(r[lines], ell[lines])
+    loss = cp.multiply(tree.share_r[lines], ell[tree.edge_of[lines]])
     objective = (
         w.p1 * cp.square(pd - problem.p_total_pu)
         + w.p2 * cp.square(qd - problem.q_total_pu)
@@ -158,40 +306,9 @@ def solve_relaxation(
     build = time.perf_counter() - t0
     t1 = time.perf_counter()
     try:
-        # Two passes: the first finds the order of magnitude of the optimum; the second solves
-        # with the objective scaled to ~1 there, so that Clarabel's relative tolerances resolve
-        # the loss term (~1e-7 pu^2 in the paper's case b) instead of the whole objective.
-        first: tuple[str, float, list[np.ndarray | None]] | None = None
-        for attempt in range(2):
-            try:
-                with warnings.catch_warnings():  # "may be inaccurate": the status says it
-                    warnings.simplefilter("ignore")
-                    prob.solve(
-                        solver=cp.CLARABEL,
-                        tol_gap_abs=tol,
-                        tol_gap_rel=tol,
-                        tol_feas=tol,
-                        max_iter=max_iter,
-                    )
-            except cp.error.SolverError:
-                if first is None:
-                    raise
-                prob_status, prob_value = first[0], first[1]  # keep the first pass
-                for var, val in zip(variables, first[2], strict=True):
-                    var.value = val
-                used_scale = sf
-                break
-            prob_status = prob.status
-            prob_value = float(prob.value) if prob.value is not None else float("nan")
-            used_scale = _value(scale)
-            if attempt == 1 or prob_status not in ("optimal", "optimal_inaccurate"):
-                break
-            value = prob_value / _value(scale)
-            target = float(np.clip(1.0 / value, sf, 1e3 * sf)) if value > 0 else sf
-            if abs(np.log10(target / _value(scale))) < 1:
-                break  # already well scaled
-            first = (prob_status, prob_value, [var.value for var in variables])
-            scale.value = target
+        prob_status, prob_value, used_scale = _solve_scaled(
+            prob, scale, variables, sf, tol, max_iter
+        )
     except cp.error.SolverError as exc:
         return empty(SolverStatus.NUMERICAL_FAILURE, f"Clarabel failed: {exc}", t0)
     solve = time.perf_counter() - t1
@@ -202,7 +319,7 @@ def solve_relaxation(
     pv, qv, lv, vv = (np.asarray(a.value, dtype=float) for a in (P, Q, ell, v))
     vf = vv[f]
     with np.errstate(divide="ignore", invalid="ignore"):
-        exact_l = (pv**2 + qv**2) / vf
+        excess = np.maximum(lv - (pv**2 + qv**2) / vf, 0.0)[tree.edge_of]  # per park branch
         slack_rel = np.where(vf * lv > 0, (vf * lv - pv**2 - qv**2) / (vf * lv), 0.0)
     note = " (Clarabel: optimal_inaccurate)" if prob_status == "optimal_inaccurate" else ""
     return RelaxationResult(
@@ -215,12 +332,103 @@ def solve_relaxation(
         pcc_p_mw=_value(pd) * base,
         pcc_q_mvar=_value(qd) * base,
         branch_names=park.branch_names,
-        fictitious_loss_kw=np.maximum(r * (lv - exact_l), 0.0) * base * 1e3,
-        fictitious_q_kvar=x * np.maximum(lv - exact_l, 0.0) * base * 1e3,
-        cone_slack_rel=np.maximum(slack_rel, 0.0),
+        fictitious_loss_kw=tree.share_r * excess * base * 1e3,
+        fictitious_q_kvar=tree.share_x * excess * base * 1e3,
+        cone_slack_rel=np.maximum(slack_rel, 0.0)[tree.edge_of],
         build_time_s=build,
         solve_time_s=solve,
     )
+
+
+def _tightening(
+    fb: FlowBounds, tree: RelaxationTree, P: Any, Q: Any, ell: Any, v: Any
+) -> list[Any]:
+    """Valid inequalities of the relaxation from :class:`FlowBounds` (bound tightening).
+
+    With P_t = P - r l, Q_t = Q - x l at the child end and v_t the child's v:
+
+    * the bounds on P_t, Q_t and l;
+    * |S_t|^2 = v_t l bounded above by the concave envelope of P_t^2 + Q_t^2 over those bounds
+      (the secant y^2 <= (lo + hi) y - lo hi of each), with v_t l bounded below by its
+      McCormick under-estimators v_lo l and v_hi l + l_hi v_t - v_hi l_hi.
+
+    The relaxation's cone bounds l from below only: where eq. (1) rewards losses (a park over its
+    request, every turbine at Pmin) it raises l above any AC current (fictitious losses); these
+    inequalities cap l by what the limits (6)-(8) allow. (Cf. Coffrin, Hijazi, Van Hentenryck,
+    "Strengthening convex relaxations with bound tightening for power network optimization",
+    CP 2015: the same idea on the bus injection model's W variables.)
+    """
+    import cvxpy as cp
+
+    r, x, t = tree.r, tree.x, tree.child
+    pt = P - cp.multiply(r, ell)
+    qt = Q - cp.multiply(x, ell)
+    secant = (
+        cp.multiply(fb.pt_lo + fb.pt_hi, pt)
+        - fb.pt_lo * fb.pt_hi
+        + cp.multiply(fb.qt_lo + fb.qt_hi, qt)
+        - fb.qt_lo * fb.qt_hi
+    )
+    vt = v[t]
+    # each row divided by its size (l_hi, the flows' range): Clarabel's feasibility tolerance
+    # is absolute, and rows of ~1e-5 pu^2 (a 2 MW turbine on 100 MVA) ended optimal_inaccurate
+    ls = np.maximum(fb.l_hi, 1e-300)
+    ps = np.maximum(fb.pt_hi - fb.pt_lo, 1e-12)
+    qs = np.maximum(fb.qt_hi - fb.qt_lo, 1e-12)
+    return [
+        cp.multiply(1 / ls, ell) <= 1.0,
+        cp.multiply(1 / ps, pt - fb.pt_lo) >= 0.0,
+        cp.multiply(1 / ps, fb.pt_hi - pt) >= 0.0,
+        cp.multiply(1 / qs, qt - fb.qt_lo) >= 0.0,
+        cp.multiply(1 / qs, fb.qt_hi - qt) >= 0.0,
+        cp.multiply(1 / ls, secant - cp.multiply(fb.v_lo[t], ell)) >= 0.0,
+        cp.multiply(
+            1 / ls,
+            secant - cp.multiply(fb.v_hi[t], ell) - cp.multiply(fb.l_hi, vt) + fb.v_hi[t] * fb.l_hi,
+        )
+        >= 0.0,
+    ]
+
+
+def _solve_scaled(
+    prob: Any, scale: Any, variables: list[Any], sf: float, tol: float, max_iter: int
+) -> tuple[str, float, float]:
+    """Two passes: the first finds the order of magnitude of the optimum; the second solves
+    with the objective scaled to ~1 there, so that Clarabel's relative tolerances resolve the
+    loss term (~1e-7 pu^2 in the paper's case b) instead of the whole objective. Returns
+    Clarabel's status, the scaled optimal value and the scale it was solved with."""
+    import cvxpy as cp
+
+    first: tuple[str, float, list[np.ndarray | None]] | None = None
+    for attempt in range(2):
+        try:
+            with warnings.catch_warnings():  # "may be inaccurate": the status says it
+                warnings.simplefilter("ignore")
+                prob.solve(
+                    solver=cp.CLARABEL,
+                    tol_gap_abs=tol,
+                    tol_gap_rel=tol,
+                    tol_feas=tol,
+                    max_iter=max_iter,
+                )
+        except cp.error.SolverError:
+            if first is None:
+                raise
+            for var, val in zip(variables, first[2], strict=True):
+                var.value = val
+            return first[0], first[1], sf  # keep the first pass
+        prob_status = prob.status
+        prob_value = float(prob.value) if prob.value is not None else float("nan")
+        used_scale = _value(scale)
+        if attempt == 1 or prob_status not in ("optimal", "optimal_inaccurate"):
+            break
+        value = prob_value / _value(scale)
+        target = float(np.clip(1.0 / value, sf, 1e3 * sf)) if value > 0 else sf
+        if abs(np.log10(target / _value(scale))) < 1:
+            break  # already well scaled
+        first = (prob_status, prob_value, [var.value for var in variables])
+        scale.value = target
+    return prob_status, prob_value, used_scale
 
 
 _STATUS = {
