@@ -364,6 +364,7 @@ def dispatch(
     droop_q_ref_mvar: float | None = None,
     mode_hold: str = "hard",
     met_tol_v_pu: float = MET_TOL_V_PU,
+    certify: bool = False,
 ) -> Dispatch:
     """The optimal set-points for one request, eqs. (1)-(9): what ``windcli dispatch`` computes.
 
@@ -397,6 +398,10 @@ def dispatch(
         The wakes, extras, variants and control modes of
         :class:`~windcli.dispatch.options.DispatchOptions`; the options that do not go together
         raise :class:`~windcli.core.errors.ParameterError` naming them.
+    certify : bool
+        Also solve the branch-flow relaxation and report the answer's gap to its bound
+        (``result.extra["certificate"]``: "certified (gap x)" or "not certified (gap x)";
+        windcli/dispatch/certificate.py); a variant or a park outside the relaxation says why not.
     """
     from windcli.dispatch.options import DispatchOptions
     from windcli.dispatch.solvers import SolveOptions
@@ -451,7 +456,39 @@ def dispatch(
         met_tol_mvar=s.met_tol_mvar,
         objective=objective,
     )
+    if certify and d.result.success:
+        d = dataclasses.replace(
+            d, result=_certified(p, request, w, avail, opts, mode, d.result, s.tol)
+        )
     return dataclasses.replace(d, tolerance=met)
+
+
+def _certified(
+    park: Park,
+    request: Request,
+    weights: Weights,
+    availability: Availability,
+    variant: DispatchOptions,
+    mode: Mode | None,
+    result: DispatchResult,
+    tol: float,
+) -> DispatchResult:
+    """``result`` with the relaxation's certificate (windcli/dispatch/certificate.py): of the
+    plain problem (1)-(9); a variant of it (a control mode, the machine capability, a reserve,
+    a deload or start/stop search) is outside the relaxation and says so."""
+    from windcli.dispatch.certificate import certify
+    from windcli.dispatch.solve import build_problem
+
+    plain = (
+        mode is None
+        and variant.q_capability == "box"
+        and not variant.reserve_mw
+        and not variant.deload_search
+        and not variant.allow_stop
+    )
+    problem: object = build_problem(park, request, weights, availability) if plain else None
+    cert = certify(problem, result.objective, tol=tol)
+    return dataclasses.replace(result, extra={**result.extra, "certificate": cert.to_dict()})
 
 
 def _request(

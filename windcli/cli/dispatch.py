@@ -89,6 +89,13 @@ def dispatch_inputs(f: Callable[..., Any]) -> Callable[..., Any]:
     help="Exit with status 3 when the request is not met (the result is still shown).",
 )
 @objective_option()
+@click.option(
+    "--certify",
+    is_flag=True,
+    help="Also solve the branch-flow relaxation (radial parks) and report the answer's gap to "
+    "its lower bound on eq. (1): 'certified (gap x)' below 1e-6 relative, else 'not certified "
+    "(gap x)' (docs/crosscheck.md).",
+)
 @click.option("-v", "--verbose", is_flag=True, help="Print the iteration table.")
 @wide_option()
 def dispatch(

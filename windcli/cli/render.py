@@ -328,6 +328,9 @@ def dispatch_summary(r: DispatchResult) -> str:
     excess = loss_excess_line(r)
     if excess:
         lines.insert(1, excess)
+    cert = certificate_line(r)
+    if cert:
+        lines.insert(lines.index(next(x for x in lines if x.startswith("status "))) + 1, cert)
     loading = branch_loading_line(r)
     if loading:
         lines.insert(1, loading)
@@ -337,6 +340,25 @@ def dispatch_summary(r: DispatchResult) -> str:
     if r.solver != "ipm":
         lines.append(f"{r.solver}: {with_flag_names(r.message)}")
     return "\n".join(lines)
+
+
+def certificate_line(r: DispatchResult) -> str:
+    """'  global optimum: certified (gap 2.1e-11; bound 7.8e-06 pu^2)' or, where the relaxation's
+    bound does not confirm the local optimum, 'not certified', or ''."""
+    c = r.extra.get("certificate")
+    if not c:
+        return ""
+    if c.get("certified"):
+        head = "  global optimum: certified"
+    elif c.get("bound") is not None and c["bound"] == c["bound"]:
+        head = "  global optimum: NOT certified (a local optimum; the relaxation leaves"
+        return (
+            f"{head} a gap of {c['gap_rel']:.1e} relative, {c['gap_abs']:.2e} pu^2 to its bound "
+            f"{c['bound']:.4e} pu^2)"
+        )
+    else:
+        return f"  global optimum: {c['text']}"
+    return f"{head} (gap {c['gap_rel']:.1e}; bound {c['bound']:.4e} pu^2)"
 
 
 def branch_loading_line(r: DispatchResult) -> str:
@@ -504,6 +526,15 @@ def _excess_kw(r: DispatchResult) -> float:
     return float("nan") if v is None else float(v)
 
 
+def _certified_status(comp: Comparison, r: DispatchResult) -> str:
+    """The status, with 'certified' / 'not certified' where the relaxation's bound judges it:
+    a local optimum the bound does not confirm is never shown as 'optimal' alone."""
+    ok = comp.certified(r)
+    if ok is None:
+        return r.status.value
+    return f"{r.status.value}, {'certified' if ok else 'NOT certified'}"
+
+
 def comparison_summary(comp: Comparison) -> Grid:
     """One row per solver: status, objective, gap, totals, effort and the checks."""
     cols = [
@@ -530,7 +561,7 @@ def comparison_summary(comp: Comparison) -> Grid:
         rows.append(
             (
                 r.solver,
-                r.status.value,
+                _certified_status(comp, r),
                 _num(r.objective, ".6e"),
                 _num(gap_abs, ".1e"),
                 _num(gap_rel, ".1e"),
@@ -546,7 +577,11 @@ def comparison_summary(comp: Comparison) -> Grid:
                 "-" if r.kkt is None else f"{r.kkt.worst:.1e}",
             )
         )
-    bound = "-" if comp.bound is None else f"{comp.bound:.6e} pu^2"
+    bound = f"{comp.bound:.6e} pu^2" if comp.bound is not None else "-"
+    if comp.bound is None and comp.bound_note:
+        bound += f" ({comp.bound_note})"
+    elif comp.bound is not None:
+        bound += "; certified: gap <= 1e-6 relative or 1e-12 pu^2"
     return Grid(
         "Solvers compared (gap: objective - relaxation bound; KKT: shared checker)",
         cols,

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from windcli.core.errors import InputError
+from windcli.dispatch.certificate import OBJECTIVE_FLOOR, gap_of, is_certified
 from windcli.dispatch.problem import Request, Weights
 from windcli.dispatch.result import DispatchResult
 from windcli.dispatch.solve import build_problem, prepare, solve_dispatch
@@ -32,9 +33,6 @@ from windcli.network.park import Park
 from windcli.optimize.ipm.interface import IPMOptions
 from windcli.resource.availability import Availability
 
-#: objectives below this [pu^2] are zero for the relative gap
-OBJECTIVE_FLOOR = 1e-14
-
 __all__ = ["OBJECTIVE_FLOOR", "Comparison", "compare_solvers", "installed_qp_solvers"]
 
 
@@ -46,13 +44,22 @@ class Comparison:
     skipped: tuple[tuple[str, str], ...] = ()
     #: the solver-neutral options every solver was given
     options: SolveOptions | None = None
+    #: why there is no bound (the park is outside the relaxation, or it failed), or ""
+    bound_note: str = ""
 
     def gap(self, r: DispatchResult) -> tuple[float, float]:
         """(absolute [pu^2], relative) gap of ``r`` to the bound; nan where unknown."""
-        if self.bound is None or not math.isfinite(r.objective):
+        if self.bound is None:
             return float("nan"), float("nan")
-        gap = r.objective - self.bound
-        return gap, gap / max(abs(r.objective), OBJECTIVE_FLOOR)
+        return gap_of(r.objective, self.bound)
+
+    def certified(self, r: DispatchResult) -> bool | None:
+        """``r``'s point certified globally optimal by the bound (windcli/dispatch/
+        certificate.py: gap within 1e-6 relative or 1e-12 pu^2); None where there is no bound
+        or no point."""
+        if self.bound is None or not r.success:
+            return None
+        return is_certified(*self.gap(r))
 
     def to_dict(self) -> dict[str, Any]:
         rows = []
@@ -61,8 +68,9 @@ class Comparison:
             gap_abs, gap_rel = self.gap(r)
             d["gap_abs"] = gap_abs
             d["gap_rel"] = gap_rel
+            d["certified"] = self.certified(r)
             rows.append(d)
-        out: dict[str, Any] = {"bound": self.bound, "solvers": rows}
+        out: dict[str, Any] = {"bound": self.bound, "bound_note": self.bound_note, "solvers": rows}
         if self.options is not None:
             out["options"] = {
                 "tol": self.options.tol,
@@ -137,7 +145,26 @@ def compare_solvers(
     for r in results:
         if r.solver.startswith("socp") and "bound" in r.extra:
             bound = float(r.extra["bound"])
-    return Comparison(results=tuple(results), bound=bound, skipped=tuple(skipped), options=base)
+    note = ""
+    if bound is None:  # socp not run (or failed): the bound alone, so that every row has its gap
+        bound, note = _bound(problem, base.tol)
+    return Comparison(
+        results=tuple(results),
+        bound=bound,
+        skipped=tuple(skipped),
+        options=base,
+        bound_note=note,
+    )
+
+
+def _bound(problem: Any, tol: float) -> tuple[float | None, str]:
+    """The relaxation's bound of ``problem`` and "", or None and why not."""
+    from windcli.dispatch.certificate import certify
+
+    cert = certify(problem, float("nan"), tol=tol)
+    if math.isfinite(cert.bound):
+        return cert.bound, ""
+    return None, cert.message
 
 
 def _neutral(options: SolveOptions | IPMOptions | None) -> SolveOptions:

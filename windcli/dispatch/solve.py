@@ -168,6 +168,7 @@ def solve_dispatch(
     mode_hold: str = "hard",
     met_tol_v_pu: float = MET_TOL_V_PU,
     objective: str = "least-loss",
+    certify: bool = False,
 ) -> DispatchResult:
     """Solve the paper's dispatch for ``park`` and return a verified :class:`DispatchResult`.
 
@@ -198,6 +199,10 @@ def solve_dispatch(
         whose loss excess is above its bound is replaced by its least-loss point,
         windcli/dispatch/least_loss.py); "paper": the paper's literal eq. (1). Both report the
         loss excess in ``extra["loss_excess"]``.
+    certify : bool
+        Also solve the branch-flow relaxation and report the answer's gap to its bound in
+        ``extra["certificate"]`` (windcli/dispatch/certificate.py): "certified (gap x)" or "not
+        certified (gap x)", or why it does not apply.
 
     Raises
     ------
@@ -246,7 +251,21 @@ def solve_dispatch(
             )
         result = dataclasses.replace(result, extra={**result.extra, "mode_hold": hold})
     judged = judge(problem, result, opts.tol, met_tol_mw, met_tol_mvar, met_tol_v_pu)
-    return with_least_loss(problem, judged, opts, objective, met_tol_mw, met_tol_mvar, met_tol_v_pu)
+    final = with_least_loss(
+        problem, judged, opts, objective, met_tol_mw, met_tol_mvar, met_tol_v_pu
+    )
+    return with_certificate(problem, final, opts.tol) if certify else final
+
+
+def with_certificate(problem: DispatchLike, result: DispatchResult, tol: float) -> DispatchResult:
+    """``result`` with the relaxation's certificate of its objective in
+    ``extra["certificate"]`` (windcli/dispatch/certificate.py); a failed answer has none."""
+    from windcli.dispatch.certificate import certify
+
+    if not result.success:
+        return result
+    cert = certify(problem, result.objective, tol=tol)
+    return dataclasses.replace(result, extra={**result.extra, "certificate": cert.to_dict()})
 
 
 def least_loss_problem(
