@@ -77,6 +77,14 @@ class SCPOptions:
     snap_tol: float = 1e-9  #: a variable this close to a bound (relative) is put on it
     polish_below: float = 1e-5  #: try the Newton polish (:func:`_polish`) below this KKT measure
     polish_steps: int = 6  #: Newton (and active-set) steps of one polish
+    #: the equalities' curvature in the QP model (:func:`_model_hessian`): "off" (eq. (1)'s
+    #: Hessian alone), "on", or "auto": off until SCP crawls (``crawl_after`` accepted steps
+    #: in a row, each lowering the objective by less than ``crawl_rel`` relative, at a trust
+    #: region that does not grow), then on; and a stall with one model is retried once with
+    #: the other before it is reported
+    curvature: str = "auto"
+    crawl_after: int = 8
+    crawl_rel: float = 1e-3
 
     def validate(self) -> None:
         """Refuse options that cannot be honoured (ValueError naming the option)."""
@@ -90,6 +98,10 @@ class SCPOptions:
         if int(self.max_iter) != self.max_iter or self.max_iter < 0:
             raise ValueError(
                 f"SCPOptions.max_iter = {self.max_iter!r}: expected a whole number >= 0"
+            )
+        if self.curvature not in ("off", "on", "auto"):
+            raise ValueError(
+                f"SCPOptions.curvature = {self.curvature!r}: expected 'off', 'on' or 'auto'"
             )
         if not self.time_limit_s > 0:
             raise ValueError(
@@ -402,6 +414,10 @@ class _State:
     it: int = 0
     report: KKTReport | None = None
     x_changed: bool = True
+    curvature: bool = False  #: the QP model has the equalities' curvature (:func:`_model_hessian`)
+    switches: int = 0  #: how often "auto" switched the model
+    crawl: int = 0  #: accepted steps in a row that lowered the objective by < crawl_rel
+    x_start: FloatArray | None = None  #: the starting point (a crawl restarts from it)
 
     def solve_qp(self, qp: QPData) -> QPSolution:
         t0 = time.perf_counter()
@@ -464,10 +480,17 @@ def solve_scp(
     st = _State(
         x, f, c, jac, h_diag, qp_solver, opt.delta_init, opt.rho, np.zeros(problem.m_eq), []
     )
+    st.curvature = opt.curvature == "on"
+    st.x_start = x.copy()
     while True:
         stop = _test_iterate(ctx, st) or _limits(ctx, st) or _iterate(ctx, st, callback)
+        if stop is not None and stop[0] is SolverStatus.STALLED and _switch_model(ctx, st):
+            continue  # "auto": the other model from the same point
         if stop is not None:
             break
+    if st.switches:
+        model = "with" if st.curvature else "without"
+        stop = (stop[0], f"{stop[1]} (QP model {model} the equalities' curvature at the end)")
     status, message = stop
     if status is SolverStatus.OPTIMAL and st.report is not None:
         lam_u = st.report.lam_eq  # the checker's multipliers, unscaled, at the converged point
@@ -579,6 +602,7 @@ def _iterate(
         st.lam = sol.lam / kappa
         return _zero_step(ctx, st)
     x_try, f_try, c_try, ratio, accepted, sol = _try_step(ctx, st, qp, sol, pred, phi)
+    f_prev = st.f
     if accepted:
         st.x, st.f, st.c = x_try, f_try, c_try
         st.x_changed = True
@@ -586,9 +610,14 @@ def _iterate(
         # exact-penalty condition rho > ||lam||_inf (scaled) [NW06, Thm. 17.3]
         st.rho = max(st.rho, 2.0 * float(np.max(np.abs(st.lam))) if st.lam.size else st.rho)
         st.jac = ctx.jacobian(st.x)
-        st.h_diag = objective_hessian_diagonal(ctx.problem, st.x, ctx.sf)
-        if ratio > 0.75 and step >= 0.99 * st.delta:
+        grew = ratio > 0.75 and step >= 0.99 * st.delta
+        if grew:
             st.delta = min(2.0 * st.delta, opt.delta_max)
+        slow = abs(f_prev - st.f) < opt.crawl_rel * max(abs(f_prev), 1e-300) and not grew
+        st.crawl = st.crawl + 1 if slow else 0
+        if st.crawl >= opt.crawl_after and opt.curvature == "auto" and not st.curvature:
+            _restart_with_curvature(ctx, st)
+        st.h_diag = _model_hessian(ctx, st.x, st.lam, st.curvature)
     if ratio < 0.25:
         st.delta = 0.25 * min(st.delta, step)
     rec = SCPIteration(
@@ -613,6 +642,53 @@ def _iterate(
             f"met ({_kkt_text(st.report)}, tol = {opt.tol:g}): the method stalled.",
         )
     return None
+
+
+def _model_hessian(ctx: _Context, x: FloatArray, lam: FloatArray, curvature: bool) -> FloatArray:
+    """The QP model's diagonal Hessian (scaled units): eq. (1)'s own, plus, with
+    ``curvature``, the positive part of the diagonal of the equalities' curvature
+    sum lam_i cs_i grad^2 c_i at the last QP's multipliers ``lam`` (scaled): a convex stand-in
+    for the Lagrangian's Hessian (any positive semidefinite model Hessian keeps Sl1QP globally
+    convergent [NW06, sec. 18.5]). Where eq. (1) rewards losses (a park over its request) the
+    optimum is set by the power flow's curvature, which a model without it sees only through
+    the trust region (measured: a crawl of 1e-4 per iteration at a radius of 1e-4)."""
+    h = objective_hessian_diagonal(ctx.problem, x, ctx.sf)
+    if not curvature or not lam.size or not np.any(lam):
+        return h
+    w = ctx.problem.lagrangian_hessian(x, 0.0, ctx.cs * lam, np.zeros(ctx.problem.m_ineq))
+    extra = np.maximum(np.asarray(sp.csr_matrix(w).diagonal(), dtype=float), 0.0)
+    return np.asarray(h + np.where(np.isfinite(extra), extra, 0.0), dtype=float)
+
+
+def _restart_with_curvature(ctx: _Context, st: _State) -> None:
+    """A linear crawl (``crawl_after`` accepted steps in a row, each lowering the objective by
+    less than ``crawl_rel``, the trust region held small by the model's missing curvature):
+    start again from the starting point with the curvature in the model. Measured on the ROWP,
+    400 MW / -150 MVAr, 8 MW per turbine, case b: without it SCP lowered eq. (1) by ~1e-4 per
+    iteration at a radius of 1e-4 and met its 200-iteration limit; from the crawl's point the
+    model with curvature made no progress either (its steps raised the l1 merit), while from
+    the start it converges in 14 iterations."""
+    assert st.x_start is not None
+    st.curvature, st.switches, st.crawl = True, st.switches + 1, 0
+    st.x = st.x_start.copy()
+    st.f, st.c = ctx.evaluate(st.x)
+    st.jac = ctx.jacobian(st.x)
+    st.delta, st.rho = ctx.opt.delta_init, ctx.opt.rho
+    st.lam = np.zeros_like(st.lam)
+    st.x_changed = True
+
+
+def _switch_model(ctx: _Context, st: _State) -> bool:
+    """Under ``curvature="auto"``, a stall with one QP model is retried once with the other
+    from the same point (trust region reset); False when there is nothing left to try."""
+    if ctx.opt.curvature != "auto" or st.switches >= 2:
+        return False
+    st.curvature = not st.curvature
+    st.switches += 1
+    st.crawl = 0
+    st.delta = ctx.opt.delta_init
+    st.h_diag = _model_hessian(ctx, st.x, st.lam, st.curvature)
+    return True
 
 
 def _zero_step(ctx: _Context, st: _State) -> _Stop:
