@@ -600,7 +600,7 @@ def _iterate(
     step = float(np.max(np.abs(d))) if d.size else 0.0
     if step <= 1e-15 * (1.0 + float(np.max(np.abs(x)))) or pred < -1e-12 * max(1.0, abs(phi)):
         st.lam = sol.lam / kappa
-        return _zero_step(ctx, st)
+        return _zero_step(ctx, st, pred, phi)
     x_try, f_try, c_try, ratio, accepted, sol = _try_step(ctx, st, qp, sol, pred, phi)
     f_prev = st.f
     if accepted:
@@ -691,19 +691,35 @@ def _switch_model(ctx: _Context, st: _State) -> bool:
     return True
 
 
-def _zero_step(ctx: _Context, st: _State) -> _Stop:
+def _zero_step(ctx: _Context, st: _State, pred: float = 0.0, phi: float = 0.0) -> _Stop:
     """The QP's step is zero (or predicts an increase of the merit function): x is a stationary
-    point of the QP model, and the KKT check did not pass: say so, never "optimal"."""
+    point of the QP model, and the KKT check did not pass: say so, never "optimal", with the
+    figures that say why (the residuals, the predicted change against the merit function)."""
     feas = ctx.infeasibility(st.c)
     if feas > max(1e-8, ctx.opt.tol):
         return (
             SolverStatus.LOCALLY_INFEASIBLE,
             f"The linearised constraints cannot be met near this point (||c||_inf = {feas:.1e}).",
         )
+    rep = st.report
+    parts = (
+        ""
+        if rep is None
+        else f"feasibility {rep.feasibility:.1e}, stationarity {rep.stationarity:.1e}, "
+        f"complementarity {rep.complementarity:.1e}; "
+    )
+    why = (
+        f"the QP's predicted decrease of the l1 merit function is {pred:.1e} against its value "
+        f"{phi:.3e} (penalty {st.rho:.1e}), i.e. below what the QP solver resolves: SCP's "
+        "convex model cannot reach the tolerance here"
+        if pred < 0
+        else "its step is zero"
+    )
     return (
         SolverStatus.STALLED,
         "The method stalled: its model predicts no further decrease, but the "
-        f"shared KKT check is not met ({_kkt_text(st.report)}, tol = {ctx.opt.tol:g}).",
+        f"shared KKT check is not met ({_kkt_text(st.report)}, tol = {ctx.opt.tol:g}; "
+        f"{parts}{why}).",
     )
 
 
