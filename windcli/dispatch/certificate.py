@@ -110,7 +110,9 @@ def certify(problem: object, objective: float, tol: float = 1e-10) -> Certificat
     reason = SOCP.applies_to(problem)
     if reason is not None:
         return Certificate(nan, objective, nan, nan, False, RELAXATION, 0.0, f"needs {reason}")
-    rel = solve_relaxation(problem, tol=tol)
+    # the point's own objective is an upper bound on the optimum: the cut tightens the bound
+    upper = objective if math.isfinite(objective) else None
+    rel = solve_relaxation(problem, tol=tol, upper_bound=upper)
     time_s = rel.build_time_s + rel.solve_time_s
     if not rel.success:
         return Certificate(nan, objective, nan, nan, False, RELAXATION, time_s, rel.message)

@@ -145,9 +145,13 @@ def compare_solvers(
     for r in results:
         if r.solver.startswith("socp") and "bound" in r.extra:
             bound = float(r.extra["bound"])
-    note = ""
-    if bound is None:  # socp not run (or failed): the bound alone, so that every row has its gap
-        bound, note = _bound(problem, base.tol)
+    # the relaxation with the objective cut of the best verified point (the tighter bound;
+    # also where socp was not run, so that every row has its gap)
+    feasible = [r.objective for r in results if r.success and math.isfinite(r.objective)]
+    cut, note = _bound(problem, base.tol, min(feasible) if feasible else float("nan"))
+    if cut is not None:
+        bound = cut if bound is None else max(bound, cut)
+        note = ""
     return Comparison(
         results=tuple(results),
         bound=bound,
@@ -157,11 +161,12 @@ def compare_solvers(
     )
 
 
-def _bound(problem: Any, tol: float) -> tuple[float | None, str]:
-    """The relaxation's bound of ``problem`` and "", or None and why not."""
+def _bound(problem: Any, tol: float, upper: float) -> tuple[float | None, str]:
+    """The relaxation's bound of ``problem`` (cut at ``upper``, eq. (1) at a verified point;
+    nan: no cut) and "", or None and why not."""
     from windcli.dispatch.certificate import certify
 
-    cert = certify(problem, float("nan"), tol=tol)
+    cert = certify(problem, upper, tol=tol)
     if math.isfinite(cert.bound):
         return cert.bound, ""
     return None, cert.message

@@ -28,6 +28,7 @@ References: M. E. Baran, F. F. Wu, IEEE Trans. Power Delivery 4(2), 1989; M. Far
 
 from __future__ import annotations
 
+import math
 import time
 import warnings
 from collections.abc import Callable
@@ -190,10 +191,23 @@ class FlowBounds:
     l_hi: FloatArray
     v_lo: FloatArray  #: per bus, v = |V|^2
     v_hi: FloatArray
+    #: at the from end, P_f = P_t + r l and Q_f = Q_t + x l (at the grid bus also within what an
+    #: objective cut allows, :func:`flow_bounds`' ``pd_range``, ``qd_range``)
+    pf_lo: FloatArray
+    pf_hi: FloatArray
+    qf_lo: FloatArray
+    qf_hi: FloatArray
 
 
-def flow_bounds(problem: DispatchProblem, tree: RelaxationTree) -> FlowBounds:
-    """:class:`FlowBounds` of ``problem`` on ``tree`` (all per unit)."""
+def flow_bounds(
+    problem: DispatchProblem,
+    tree: RelaxationTree,
+    pd_range: tuple[float, float] | None = None,
+    qd_range: tuple[float, float] | None = None,
+) -> FlowBounds:
+    """:class:`FlowBounds` of ``problem`` on ``tree`` (all per unit); ``pd_range``,
+    ``qd_range``: intervals of the delivered P_d, Q_d that every point of interest lies in
+    (from an objective cut, :func:`delivery_ranges`), which bound the grid bus's edge."""
     park = problem.park
     nb, ne = park.n_bus, tree.n_edge
     v_lo = np.full(nb, park.v_min_pu**2)
@@ -226,11 +240,56 @@ def flow_bounds(problem: DispatchProblem, tree: RelaxationTree) -> FlowBounds:
         acc[:, p] += acc[:, c]
         acc[6, p] += tree.r[e] * l_hi
         xl[:, p] += xl[:, c] + np.sort([0.0, tree.x[e] * l_hi])
-    return FlowBounds(out[0], out[1], out[2], out[3], out[4], v_lo, v_hi)
+    pt_lo, pt_hi, qt_lo, qt_hi, l_hi = out
+    rl = np.sort(np.stack([np.zeros(ne), tree.r * l_hi]), axis=0)  # r l's range per edge
+    xl = np.sort(np.stack([np.zeros(ne), tree.x * l_hi]), axis=0)
+    pf_lo, pf_hi = pt_lo + rl[0], pt_hi + rl[1]
+    qf_lo, qf_hi = qt_lo + xl[0], qt_hi + xl[1]
+    root = np.flatnonzero(tree.parent == park.grid_bus)
+    if root.size == 1 and pd_range is not None and qd_range is not None:
+        # the grid bus's balance: P_f = -P_d, Q_f = -Q_d + b_grid v_grid (v_grid fixed)
+        e, vg = int(root[0]), v_lo[park.grid_bus]
+        bg = b_bus[park.grid_bus] * vg
+        pf_lo[e], pf_hi[e] = max(pf_lo[e], -pd_range[1]), min(pf_hi[e], -pd_range[0])
+        qf_lo[e], qf_hi[e] = max(qf_lo[e], -qd_range[1] + bg), min(qf_hi[e], -qd_range[0] + bg)
+        l_hi[e] = min(
+            l_hi[e], (max(pf_lo[e] ** 2, pf_hi[e] ** 2) + max(qf_lo[e] ** 2, qf_hi[e] ** 2)) / vg
+        )
+        pt_lo[e], pt_hi[e] = (
+            max(pt_lo[e], pf_lo[e] - max(rl[1, e], 0.0)),
+            min(pt_hi[e], pf_hi[e] - rl[0, e]),
+        )
+        qt_lo[e] = max(qt_lo[e], qf_lo[e] - xl[1, e])
+        qt_hi[e] = min(qt_hi[e], qf_hi[e] - xl[0, e])
+    return FlowBounds(pt_lo, pt_hi, qt_lo, qt_hi, l_hi, v_lo, v_hi, pf_lo, pf_hi, qf_lo, qf_hi)
+
+
+def delivery_ranges(
+    problem: DispatchProblem, upper_bound: float
+) -> tuple[tuple[float, float], tuple[float, float]] | None:
+    """The P_d and Q_d [pu] that eq. (1) <= ``upper_bound`` allows: p1 (P_d - P)^2 <= f and
+    p2 (Q_d - Q)^2 <= f (the other terms are >= 0), widened by 1e-6 relative for round-off.
+    Any point at least as good as a known feasible one (``upper_bound`` its objective), the
+    global optimum among them, lies there: an optimality-based bound (Coffrin et al. 2015's
+    OBBT with the objective cut, here solved in closed form). None without weights on both."""
+    w = problem.weights
+    if not (math.isfinite(upper_bound) and upper_bound >= 0 and w.p1 > 0 and w.p2 > 0):
+        return None
+    ub = upper_bound * (1 + 1e-6) + 1e-16
+    dp, dq = math.sqrt(ub / w.p1), math.sqrt(ub / w.p2)
+    return (problem.p_total_pu - dp, problem.p_total_pu + dp), (
+        problem.q_total_pu - dq,
+        problem.q_total_pu + dq,
+    )
 
 
 def solve_relaxation(
-    problem: DispatchProblem, tol: float = 1e-10, max_iter: int = 500, *, tighten: bool = True
+    problem: DispatchProblem,
+    tol: float = 1e-10,
+    max_iter: int = 500,
+    *,
+    tighten: bool = True,
+    upper_bound: float | None = None,
 ) -> RelaxationResult:
     """Solve the DistFlow SOCP relaxation of ``problem`` (a radial park); ``tol`` and
     ``max_iter`` are Clarabel's (gap and feasibility tolerances, iteration limit per pass).
@@ -238,6 +297,9 @@ def solve_relaxation(
     ``tighten`` adds the valid inequalities of :func:`_tightening` (bounds on each edge's flows
     and current, and the concave envelope of |S|^2 = v l over them); ``tighten=False`` is the
     plain relaxation of Farivar & Low (the figures in docs/crosscheck.md compare both).
+    ``upper_bound``: eq. (1) at a known feasible point (with ``tighten``): the delivered P and
+    Q are then held to what it allows (:func:`delivery_ranges`), which bounds the substation's
+    edge; the result is still a lower bound on the global optimum.
     """
     import cvxpy as cp
     import scipy.sparse as sp
@@ -291,7 +353,12 @@ def solve_relaxation(
     free = problem.free
     cons += [v[free] >= park.v_min_pu**2, v[free] <= park.v_max_pu**2]
     if tighten:
-        cons += _tightening(flow_bounds(problem, tree), tree, P, Q, ell, v)
+        ranges = None if upper_bound is None else delivery_ranges(problem, upper_bound)
+        if ranges is not None:
+            (pd_lo, pd_hi), (qd_lo, qd_hi) = ranges
+            cons += [pd >= pd_lo, pd <= pd_hi, qd >= qd_lo, qd <= qd_hi]
+        fb = flow_bounds(problem, tree, *(ranges or (None, None)))
+        cons += _tightening(fb, tree, P, Q, ell, v)
     w = problem.weights
     lines = problem.lines
     loss = cp.multiply(tree.share_r[lines], ell[tree.edge_of[lines]])
@@ -360,31 +427,61 @@ def _tightening(
     """
     import cvxpy as cp
 
-    r, x, t = tree.r, tree.x, tree.child
-    pt = P - cp.multiply(r, ell)
-    qt = Q - cp.multiply(x, ell)
-    secant = (
-        cp.multiply(fb.pt_lo + fb.pt_hi, pt)
-        - fb.pt_lo * fb.pt_hi
-        + cp.multiply(fb.qt_lo + fb.qt_hi, qt)
-        - fb.qt_lo * fb.qt_hi
+    r, x, f, t = tree.r, tree.x, tree.parent, tree.child
+    # the child end (P_t, Q_t, v_t) and the from end (P_f = P_t + r l, Q_f = Q_t + x l, v_f):
+    # |S|^2 = v l at both; at the grid bus v_f is fixed and the from end's envelope is exact
+    # in v (the substation transformers carried the largest fictitious losses without it)
+    ends = (
+        (
+            P - cp.multiply(r, ell),
+            Q - cp.multiply(x, ell),
+            t,
+            fb.pt_lo,
+            fb.pt_hi,
+            fb.qt_lo,
+            fb.qt_hi,
+        ),
+        (P, Q, f, fb.pf_lo, fb.pf_hi, fb.qf_lo, fb.qf_hi),
     )
-    vt = v[t]
+    ls = np.maximum(fb.l_hi, 1e-300)
+    cons: list[Any] = [cp.multiply(1 / ls, ell) <= 1.0]
+    for p_e, q_e, bus, p_lo, p_hi, q_lo, q_hi in ends:
+        cons += _envelope(
+            p_e, q_e, v[bus], ell, (p_lo, p_hi, q_lo, q_hi), fb.v_lo[bus], fb.v_hi[bus], fb.l_hi
+        )
+    return cons
+
+
+def _envelope(
+    p: Any,
+    q: Any,
+    v_end: Any,
+    ell: Any,
+    box: tuple[FloatArray, FloatArray, FloatArray, FloatArray],
+    v_lo: FloatArray,
+    v_hi: FloatArray,
+    l_hi: FloatArray,
+) -> list[Any]:
+    """Rows of :func:`_tightening` at one end of every edge: p, q within ``box`` = (p_lo, p_hi,
+    q_lo, q_hi), and v l = p^2 + q^2 <= secant(p) + secant(q), with v l bounded below by its
+    McCormick under-estimators v_lo l and v_hi l + l_hi v - v_hi l_hi."""
+    import cvxpy as cp
+
+    p_lo, p_hi, q_lo, q_hi = box
+    secant = cp.multiply(p_lo + p_hi, p) - p_lo * p_hi + cp.multiply(q_lo + q_hi, q) - q_lo * q_hi
     # each row divided by its size (l_hi, the flows' range): Clarabel's feasibility tolerance
     # is absolute, and rows of ~1e-5 pu^2 (a 2 MW turbine on 100 MVA) ended optimal_inaccurate
-    ls = np.maximum(fb.l_hi, 1e-300)
-    ps = np.maximum(fb.pt_hi - fb.pt_lo, 1e-12)
-    qs = np.maximum(fb.qt_hi - fb.qt_lo, 1e-12)
+    ls = np.maximum(l_hi, 1e-300)
+    ps = np.maximum(p_hi - p_lo, 1e-12)
+    qs = np.maximum(q_hi - q_lo, 1e-12)
     return [
-        cp.multiply(1 / ls, ell) <= 1.0,
-        cp.multiply(1 / ps, pt - fb.pt_lo) >= 0.0,
-        cp.multiply(1 / ps, fb.pt_hi - pt) >= 0.0,
-        cp.multiply(1 / qs, qt - fb.qt_lo) >= 0.0,
-        cp.multiply(1 / qs, fb.qt_hi - qt) >= 0.0,
-        cp.multiply(1 / ls, secant - cp.multiply(fb.v_lo[t], ell)) >= 0.0,
+        cp.multiply(1 / ps, p - p_lo) >= 0.0,
+        cp.multiply(1 / ps, p_hi - p) >= 0.0,
+        cp.multiply(1 / qs, q - q_lo) >= 0.0,
+        cp.multiply(1 / qs, q_hi - q) >= 0.0,
+        cp.multiply(1 / ls, secant - cp.multiply(v_lo, ell)) >= 0.0,
         cp.multiply(
-            1 / ls,
-            secant - cp.multiply(fb.v_hi[t], ell) - cp.multiply(fb.l_hi, vt) + fb.v_hi[t] * fb.l_hi,
+            1 / ls, secant - cp.multiply(v_hi, ell) - cp.multiply(l_hi, v_end) + v_hi * l_hi
         )
         >= 0.0,
     ]
