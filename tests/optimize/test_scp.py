@@ -77,6 +77,7 @@ def test_time_limit_is_honoured() -> None:
         (SCPOptions(max_iter=-1), "max_iter"),
         (SCPOptions(max_iter=2.5), "max_iter"),  # type: ignore[arg-type]
         (SCPOptions(time_limit_s=0.0), "time_limit_s"),
+        (SCPOptions(curvature="exact"), "curvature"),
     ],
 )
 def test_options_that_cannot_be_honoured_are_refused(options: SCPOptions, field: str) -> None:
@@ -110,3 +111,52 @@ def test_scp_with_stopped_turbines() -> None:
     assert np.all(res.x[lay.pg][av.stopped] == 0) and np.all(res.x[lay.qg][av.stopped] == 0)
     ours = solve_ipm(prob)
     assert abs(res.objective - ours.objective) <= 1e-8 * ours.objective
+
+
+def test_a_stall_says_why_with_its_residuals() -> None:
+    """A QP solved only to 1e-6 cannot resolve the merit's decrease near the optimum: SCP
+    stalls and says so with the predicted change against the merit's value (exit 1 in the CLI,
+    as any solver that does not converge)."""
+    prob = _problem(PAPER, req=(1.8, 1.0))
+    res = solve_scp(prob, SCPOptions(qp_tol=1e-6))
+    assert res.status is SolverStatus.STALLED, res.message
+    assert "predicted decrease of the l1 merit function" in res.message
+    assert "penalty" in res.message
+
+
+def test_curvature_models_agree_where_both_converge() -> None:
+    """The three QP models ("off", "auto", "on") reach the same optimum on the paper park's
+    case b (they differ in the path only)."""
+    prob = _problem(PAPER, req=(2.5, 1.0))
+    objs = []
+    for model in ("off", "auto", "on"):
+        res = solve_scp(prob, SCPOptions(curvature=model))
+        assert res.success, (model, res.message)
+        objs.append(res.objective)
+    # three KKT points to 1e-10 of one strictly convex-near-optimum problem: ~1e-9 relative
+    assert max(objs) - min(objs) <= 1e-8 * min(objs)
+
+
+@pytest.mark.slow
+def test_scp_converges_on_the_rowp_over_its_request() -> None:
+    """The issue's request on the 74-turbine array (400 MW / -150 MVAr, 8 MW per turbine, case
+    b): SCP used to meet its 200-iteration limit crawling; "auto" restarts with the
+    equalities' curvature in its model and converges within the limit (80 iterations measured,
+    ~15 s on the shared machine)."""
+    from pathlib import Path
+
+    rowp = load_park(Path(__file__).resolve().parents[2] / "data" / "rowp_regular.toml")
+    av = resolve_availability(rowp, available_mw=[8.0])
+    prob = DispatchProblem(
+        rowp,
+        Request(400.0, -150.0),
+        Weights.case("b"),
+        av.p_max_mw,
+        av.p_min_mw,
+        av.q_min_mvar,
+        av.q_max_mvar,
+    )
+    res = solve_scp(prob)
+    assert res.success, res.message
+    assert res.iterations <= SCPOptions().max_iter
+    assert check_kkt(prob, res.x).worst <= SCPOptions().tol
