@@ -250,3 +250,25 @@ def test_compare_reports_the_gap_without_socp() -> None:
     assert r.exit_code == 0, r.output
     assert "optimal, certified" in r.output
     assert "relaxation bound (lower bound on the global optimum): 1.60" in r.output
+
+
+def test_solve_dispatch_certify_and_a_meshed_park() -> None:
+    """solve_dispatch(certify=True) carries the certificate; on a meshed park the certificate
+    says why there is none, and compare says so beside its bound."""
+    from windcli.dispatch.compare import compare_solvers
+    from windcli.network.generate import generate_park_doc
+    from windcli.network.park import park_from_dict
+
+    av = resolve_availability(PAPER)
+    r = solve_dispatch(PAPER, Request(2.5, 1.0), Weights.case("b"), av, certify=True)
+    assert r.extra["certificate"]["certified"] is True
+    meshed = park_from_dict(generate_park_doc(2, 2, meshed=True))
+    av_m = resolve_availability(meshed, available_mw=[0.5685])
+    rm = solve_dispatch(meshed, Request(1.5, 0.5), Weights.case("b"), av_m, certify=True)
+    assert rm.success
+    cert = rm.extra["certificate"]
+    assert cert["certified"] is False and "radial" in cert["text"]
+    comp = compare_solvers(meshed, Request(1.5, 0.5), Weights.case("b"), av_m, solvers=("ipm",))
+    assert comp.bound is None and "radial" in comp.bound_note
+    row = comp.to_dict()["solvers"][0]
+    assert row["certified"] is None
