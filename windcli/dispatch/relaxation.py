@@ -204,15 +204,58 @@ def flow_bounds(
     tree: RelaxationTree,
     pd_range: tuple[float, float] | None = None,
     qd_range: tuple[float, float] | None = None,
+    rounds: int = 3,
 ) -> FlowBounds:
     """:class:`FlowBounds` of ``problem`` on ``tree`` (all per unit); ``pd_range``,
     ``qd_range``: intervals of the delivered P_d, Q_d that every point of interest lies in
-    (from an objective cut, :func:`delivery_ranges`), which bound the grid bus's edge."""
+    (from an objective cut, :func:`delivery_ranges`), which bound the grid bus's edge.
+
+    Alternates the flows' bounds given the voltages' (leaves first) and the voltages' given the
+    flows' (from the grid bus out, :func:`_voltage_bounds`), ``rounds`` times or until the
+    voltage bounds stop moving."""
+    park = problem.park
+    v_lo = np.full(park.n_bus, park.v_min_pu**2)
+    v_hi = np.full(park.n_bus, park.v_max_pu**2)
+    v_lo[park.grid_bus] = v_hi[park.grid_bus] = park.grid_v_pu**2
+    fb = _flows_given_voltages(problem, tree, v_lo, v_hi, pd_range, qd_range)
+    for _ in range(rounds):
+        v_lo2, v_hi2 = _voltage_bounds(tree, fb)
+        moved = float(np.max(np.abs(v_lo2 - fb.v_lo)) + np.max(np.abs(v_hi2 - fb.v_hi)))
+        fb = _flows_given_voltages(problem, tree, v_lo2, v_hi2, pd_range, qd_range)
+        if moved < 1e-9:
+            break
+    return fb
+
+
+def _voltage_bounds(tree: RelaxationTree, fb: FlowBounds) -> tuple[FloatArray, FloatArray]:
+    """Bounds on v = |V|^2 from the grid bus out: the voltage drop
+    v_child = v_parent - 2 (r P_f + x Q_f) + |z|^2 l over the flows' bounds, within the band (8)
+    (an interval that came out empty, from round-off, keeps the band's)."""
+    v_lo, v_hi = fb.v_lo.copy(), fb.v_hi.copy()
+    z2 = tree.r**2 + tree.x**2
+    for e in range(tree.n_edge):  # breadth-first: a parent before its children
+        p, c = tree.parent[e], tree.child[e]
+        rp = sorted((tree.r[e] * fb.pf_lo[e], tree.r[e] * fb.pf_hi[e]))
+        xq = sorted((tree.x[e] * fb.qf_lo[e], tree.x[e] * fb.qf_hi[e]))
+        drop_lo = 2 * (rp[0] + xq[0]) - z2[e] * fb.l_hi[e]
+        drop_hi = 2 * (rp[1] + xq[1])
+        lo, hi = max(v_lo[c], v_lo[p] - drop_hi), min(v_hi[c], v_hi[p] - drop_lo)
+        if lo <= hi:
+            v_lo[c], v_hi[c] = lo, hi
+    return v_lo, v_hi
+
+
+def _flows_given_voltages(
+    problem: DispatchProblem,
+    tree: RelaxationTree,
+    v_lo: FloatArray,
+    v_hi: FloatArray,
+    pd_range: tuple[float, float] | None,
+    qd_range: tuple[float, float] | None,
+) -> FlowBounds:
+    """The flows' bounds of :func:`flow_bounds` for the voltage bounds ``v_lo``, ``v_hi``."""
     park = problem.park
     nb, ne = park.n_bus, tree.n_edge
-    v_lo = np.full(nb, park.v_min_pu**2)
-    v_hi = np.full(nb, park.v_max_pu**2)
-    v_lo[park.grid_bus] = v_hi[park.grid_bus] = park.grid_v_pu**2
     b_bus = np.zeros(nb)
     np.add.at(b_bus, tree.parent, tree.b / 2)
     np.add.at(b_bus, tree.child, tree.b / 2)
@@ -359,6 +402,7 @@ def solve_relaxation(
             cons += [pd >= pd_lo, pd <= pd_hi, qd >= qd_lo, qd <= qd_hi]
         fb = flow_bounds(problem, tree, *(ranges or (None, None)))
         cons += _tightening(fb, tree, P, Q, ell, v)
+        cons += [v[free] >= fb.v_lo[free], v[free] <= fb.v_hi[free]]
     w = problem.weights
     lines = problem.lines
     loss = cp.multiply(tree.share_r[lines], ell[tree.edge_of[lines]])
