@@ -28,6 +28,7 @@ References: M. E. Baran, F. F. Wu, IEEE Trans. Power Delivery 4(2), 1989; M. Far
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 import warnings
@@ -197,6 +198,7 @@ class FlowBounds:
     pf_hi: FloatArray
     qf_lo: FloatArray
     qf_hi: FloatArray
+    l_lo: FloatArray  #: the least current^2 any AC point has on the edge
 
 
 def flow_bounds(
@@ -284,6 +286,8 @@ def _flows_given_voltages(
         acc[6, p] += tree.r[e] * l_hi
         xl[:, p] += xl[:, c] + np.sort([0.0, tree.x[e] * l_hi])
     pt_lo, pt_hi, qt_lo, qt_hi, l_hi = out
+    # the least current: l = (P_t^2 + Q_t^2) / v_t >= (min P_t^2 + min Q_t^2) / v_hi
+    l_lo = (_min_square(pt_lo, pt_hi) + _min_square(qt_lo, qt_hi)) / v_hi[tree.child]
     rl = np.sort(np.stack([np.zeros(ne), tree.r * l_hi]), axis=0)  # r l's range per edge
     xl = np.sort(np.stack([np.zeros(ne), tree.x * l_hi]), axis=0)
     pf_lo, pf_hi = pt_lo + rl[0], pt_hi + rl[1]
@@ -304,7 +308,14 @@ def _flows_given_voltages(
         )
         qt_lo[e] = max(qt_lo[e], qf_lo[e] - xl[1, e])
         qt_hi[e] = min(qt_hi[e], qf_hi[e] - xl[0, e])
-    return FlowBounds(pt_lo, pt_hi, qt_lo, qt_hi, l_hi, v_lo, v_hi, pf_lo, pf_hi, qf_lo, qf_hi)
+    return FlowBounds(
+        pt_lo, pt_hi, qt_lo, qt_hi, l_hi, v_lo, v_hi, pf_lo, pf_hi, qf_lo, qf_hi, l_lo
+    )
+
+
+def _min_square(lo: FloatArray, hi: FloatArray) -> FloatArray:
+    """min y^2 over lo <= y <= hi."""
+    return np.where((lo <= 0) & (hi >= 0), 0.0, np.minimum(lo**2, hi**2))
 
 
 def delivery_ranges(
@@ -319,7 +330,9 @@ def delivery_ranges(
     if not (math.isfinite(upper_bound) and upper_bound >= 0 and w.p1 > 0 and w.p2 > 0):
         return None
     ub = upper_bound * (1 + 1e-6) + 1e-16
-    dp, dq = math.sqrt(ub / w.p1), math.sqrt(ub / w.p2)
+    # plus 1e-6 pu (100 W, 100 var on 100 MVA): an interval of ~1e-8 pu at an optimum of ~0
+    # (the paper's case a) left Clarabel rows it could not factor
+    dp, dq = math.sqrt(ub / w.p1) + 1e-6, math.sqrt(ub / w.p2) + 1e-6
     return (problem.p_total_pu - dp, problem.p_total_pu + dp), (
         problem.q_total_pu - dq,
         problem.q_total_pu + dq,
@@ -421,11 +434,19 @@ def solve_relaxation(
             prob, scale, variables, sf, tol, max_iter
         )
     except cp.error.SolverError as exc:
-        return empty(SolverStatus.NUMERICAL_FAILURE, f"Clarabel failed: {exc}", t0)
+        prob_status, exc_text = "solver_error", f"Clarabel failed: {exc}"
+    else:
+        exc_text = ""
     solve = time.perf_counter() - t1
     status = _STATUS.get(prob_status, SolverStatus.NUMERICAL_FAILURE)
     if status is not SolverStatus.OPTIMAL or pg.value is None:
-        return empty(status, f"The relaxation is {prob_status} (Clarabel).", t0)
+        why = exc_text or f"The relaxation is {prob_status} (Clarabel)."
+        if upper_bound is not None and tighten:
+            # the cut's intervals can be too narrow for Clarabel: the bound without the cut
+            # is still a bound (a weaker one), which is what the caller then gets
+            rel = solve_relaxation(problem, tol, max_iter, tighten=True)
+            return dataclasses.replace(rel, message=f"{rel.message} (without the cut: {why})")
+        return empty(status, why, t0)
     base = park.s_mva
     pv, qv, lv, vv = (np.asarray(a.value, dtype=float) for a in (P, Q, ell, v))
     vf = vv[f]
@@ -491,7 +512,15 @@ def _tightening(
     cons: list[Any] = [cp.multiply(1 / ls, ell) <= 1.0]
     for p_e, q_e, bus, p_lo, p_hi, q_lo, q_hi in ends:
         cons += _envelope(
-            p_e, q_e, v[bus], ell, (p_lo, p_hi, q_lo, q_hi), fb.v_lo[bus], fb.v_hi[bus], fb.l_hi
+            p_e,
+            q_e,
+            v[bus],
+            ell,
+            (p_lo, p_hi, q_lo, q_hi),
+            fb.v_lo[bus],
+            fb.v_hi[bus],
+            fb.l_hi,
+            fb.l_lo,
         )
     return cons
 
@@ -505,10 +534,11 @@ def _envelope(
     v_lo: FloatArray,
     v_hi: FloatArray,
     l_hi: FloatArray,
+    l_lo: FloatArray,
 ) -> list[Any]:
     """Rows of :func:`_tightening` at one end of every edge: p, q within ``box`` = (p_lo, p_hi,
     q_lo, q_hi), and v l = p^2 + q^2 <= secant(p) + secant(q), with v l bounded below by its
-    McCormick under-estimators v_lo l and v_hi l + l_hi v - v_hi l_hi."""
+    McCormick under-estimators v_lo l + l_lo v - v_lo l_lo and v_hi l + l_hi v - v_hi l_hi."""
     import cvxpy as cp
 
     p_lo, p_hi, q_lo, q_hi = box
@@ -523,9 +553,12 @@ def _envelope(
         cp.multiply(1 / ps, p_hi - p) >= 0.0,
         cp.multiply(1 / qs, q - q_lo) >= 0.0,
         cp.multiply(1 / qs, q_hi - q) >= 0.0,
-        cp.multiply(1 / ls, secant - cp.multiply(v_lo, ell)) >= 0.0,
         cp.multiply(
             1 / ls, secant - cp.multiply(v_hi, ell) - cp.multiply(l_hi, v_end) + v_hi * l_hi
+        )
+        >= 0.0,
+        cp.multiply(
+            1 / ls, secant - cp.multiply(v_lo, ell) - cp.multiply(l_lo, v_end) + v_lo * l_lo
         )
         >= 0.0,
     ]
