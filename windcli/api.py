@@ -383,6 +383,7 @@ def dispatch(
     met_tol_v_pu: float = MET_TOL_V_PU,
     ratings: str = "enforce",
     losses: str = "lines",
+    certify: bool = False,
 ) -> Dispatch:
     """The optimal set-points for one request, eqs. (1)-(9): what ``windcli dispatch`` computes.
 
@@ -421,15 +422,15 @@ def dispatch(
         :class:`~windcli.dispatch.options.DispatchOptions`; the options that do not go together
         raise :class:`~windcli.core.errors.ParameterError` naming them.
     ratings : {"enforce", "ignore"}
-        A park with branch ratings: keep every rated branch within its rating (rows of the NLP,
-        windcli/dispatch/variants/ratings.py; solver ipm) or solve the paper's problem without
-        them (the loading is reported either way).
+        Every rated branch within its rating (NLP rows, docs/dispatch-problem.md "Branch
+        ratings"; solver ipm), or the paper's problem (the loading reported either way).
     losses : {"lines", "all"}
-        The branches of eq. (1)'s loss term: the lines, as in the paper (default), or every
-        branch, the transformers' series and no-load losses too (docs/dispatch-problem.md,
+        Eq. (1)'s loss term over the lines, as the paper, or every branch (docs/dispatch-problem.md
         "Transformer losses").
+    certify : bool
+        Also the gap to the branch-flow relaxation's bound (``result.extra["certificate"]``,
+        windcli/dispatch/certificate.py), or why it does not apply.
     """
-    from windcli.dispatch.options import DispatchOptions
     from windcli.dispatch.solvers import SolveOptions
 
     w = _weights(case, weights)
@@ -438,38 +439,9 @@ def dispatch(
     s = _settings(solver, tol, max_iter, time_limit_s, qp_solver, met.p_mw, met.q_mvar)
     request = _request(p_request_mw, q_request_mvar, p_limit_mw)
     _objective(objective)
-    opts = DispatchOptions(
-        solver=s.solver,
-        wind_direction_deg=wind_direction_deg,
-        wake=_wake(
-            wake_model,
-            wake_superposition,
-            wake_expansion,
-            direction_sigma_deg,
-            turbulence_intensity,
-        ),
-        setpoints=setpoints,
-        shunts=shunts,
-        deload_search=deload_search,
-        allow_stop=allow_stop,
-        min_running=min_running,
-        exact_up_to=exact_up_to,
-        q_capability=q_capability,
-        reserve_mw=reserve_mw,
-        pf=pf,
-        pf_sense=pf_sense,
-        v_set_pu=v_set_pu,
-        droop=droop,
-        droop_q_ref_mvar=droop_q_ref_mvar,
-        mode_hold=mode_hold,
-        met_tol_v_pu=met_tol_v_pu,
-        ratings=ratings,
-    )
+    opts = _dispatch_options(s.solver, locals())
     avail = _dispatch_availability(p, opts, wind_ms, available_mw)
-    opts.check_park(p)
-    mode = opts.control_mode(p)
-    opts.check_variant(mode, q_request_given=q_request_mvar is not None)
-    opts.check_ratings(p, mode)
+    mode = _checked_mode(p, opts, q_request_given=q_request_mvar is not None)
 
     def run(park_now: Park) -> Dispatch:
         return _run_variant(
@@ -488,7 +460,42 @@ def dispatch(
             ratings=ratings,
         )
 
-    return dataclasses.replace(_with_switched_banks(p, run), tolerance=met)
+    p, d = _with_switched_banks(p, run)
+    if certify and d.result.success:
+        d = dataclasses.replace(
+            d, result=_certified(p, request, w, avail, opts, mode, d.result, s.tol)
+        )
+    return dataclasses.replace(d, tolerance=met)
+
+
+#: windcli.resource.wake.WAKE_PARAMETERS, in settings_from's order (not imported: start-up)
+_WAKE_PARAMETERS = (
+    "wake_model",
+    "wake_superposition",
+    "wake_expansion",
+    "direction_sigma_deg",
+    "turbulence_intensity",
+)
+
+
+def _dispatch_options(solver: str, params: Mapping[str, Any]) -> DispatchOptions:
+    """The :class:`~windcli.dispatch.options.DispatchOptions` of :func:`dispatch`'s parameters
+    ``params`` (its fields by name; the wake from its flat parameters)."""
+    from windcli.dispatch.options import DispatchOptions
+
+    names = {f.name for f in dataclasses.fields(DispatchOptions)} - {"solver", "wake"}
+    wake = _wake(*(params[k] for k in _WAKE_PARAMETERS))
+    return DispatchOptions(solver=solver, wake=wake, **{k: params[k] for k in names})
+
+
+def _checked_mode(p: Park, opts: DispatchOptions, q_request_given: bool) -> Mode | None:
+    """The control mode of ``opts`` on ``p``, with the options checked against the park, the
+    mode, the request and the ratings (ParameterErrors naming them)."""
+    opts.check_park(p)
+    mode = opts.control_mode(p)
+    opts.check_variant(mode, q_request_given=q_request_given)
+    opts.check_ratings(p, mode)
+    return mode
 
 
 def _dispatch_availability(
@@ -510,16 +517,17 @@ def _dispatch_availability(
     return avail
 
 
-def _with_switched_banks(p: Park, run: Callable[[Park], Dispatch]) -> Dispatch:
-    """``run``'s dispatch with the switched [[shunt]] banks' steps chosen between dispatches
-    (windcli/dispatch/shunts.py), the rounds in the result's ``extra["switched_shunts"]``."""
+def _with_switched_banks(p: Park, run: Callable[[Park], Dispatch]) -> tuple[Park, Dispatch]:
+    """The park with the switched [[shunt]] banks' steps chosen between dispatches
+    (windcli/dispatch/shunts.py) and ``run``'s dispatch of it, the rounds in the result's
+    ``extra["switched_shunts"]``."""
     from windcli.dispatch.shunts import switch_banks
 
-    _, d, rounds = switch_banks(p, run, result_of=lambda done: done.result)
+    p, d, rounds = switch_banks(p, run, result_of=lambda done: done.result)
     if rounds:
         extra = {**d.result.extra, "switched_shunts": rounds}
         d = dataclasses.replace(d, result=dataclasses.replace(d.result, extra=extra))
-    return d
+    return p, d
 
 
 def _with_loss_term(park: Park, losses: str) -> Park:
@@ -530,6 +538,34 @@ def _with_loss_term(park: Park, losses: str) -> Park:
     if losses not in LOSS_TERMS:
         raise InputError("losses", "value", losses, f"one of {', '.join(LOSS_TERMS)}")
     return park if park.loss_term == losses else dataclasses.replace(park, loss_term=losses)
+
+
+def _certified(
+    park: Park,
+    request: Request,
+    weights: Weights,
+    availability: Availability,
+    variant: DispatchOptions,
+    mode: Mode | None,
+    result: DispatchResult,
+    tol: float,
+) -> DispatchResult:
+    """``result`` with the relaxation's certificate (windcli/dispatch/certificate.py): of the
+    plain problem (1)-(9); a variant of it (a control mode, the machine capability, a reserve,
+    a deload or start/stop search) is outside the relaxation and says so."""
+    from windcli.dispatch.certificate import certify
+    from windcli.dispatch.solve import build_problem
+
+    plain = (
+        mode is None
+        and variant.q_capability == "box"
+        and not variant.reserve_mw
+        and not variant.deload_search
+        and not variant.allow_stop
+    )
+    problem: object = build_problem(park, request, weights, availability) if plain else None
+    cert = certify(problem, result.objective, tol=tol)
+    return dataclasses.replace(result, extra={**result.extra, "certificate": cert.to_dict()})
 
 
 def _request(

@@ -4,6 +4,7 @@ charging the equipment must absorb."""
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -315,3 +316,42 @@ def test_batched_sweep_with_shunts_and_no_load_is_the_serial_one(tmp_path: Path)
     # differently (docs/ipm.md): measured 2e-11 MVAr and 4e-8 kW here
     np.testing.assert_allclose(a["pcc_q_mvar"], b["pcc_q_mvar"], atol=1e-7)
     np.testing.assert_allclose(a["losses_kw"], b["losses_kw"], atol=1e-5)
+
+
+def test_the_relaxation_refuses_what_it_does_not_model() -> None:
+    """The branch-flow relaxation has no bus-shunt terms nor the lines-and-transformers loss
+    term: socp refuses such a park in one line, and a certificate says why it is not computed
+    (a bound of another network would not be one)."""
+    from windcli import api
+    from windcli.dispatch.solvers.socp import SOLVER as SOCP
+
+    doc = _array_66kv()
+    plain = park_from_dict(doc)
+    doc["shunt"] = [{"bus": "MV", "kind": "inductive", "step_mvar": 1.0, "steps": 4}]
+    with_reactor = park_from_dict(doc)
+    for park, why in ((with_reactor, "[[shunt]]"), (plain, None)):
+        problem = api.dispatch(park, 1.0, 0.0, available_mw=0.3, case="b").result
+        assert problem.success
+        reason = SOCP.applies_to(_problem(park))
+        assert (reason is None) if why is None else (why in reason)
+    lines_all = dataclasses.replace(plain, loss_term="all")
+    assert "loss term" in SOCP.applies_to(_problem(lines_all))
+    cert = api.dispatch(with_reactor, 1.0, 0.0, available_mw=0.3, case="b", certify=True)
+    c = cert.result.extra["certificate"]
+    assert not c["certified"] and "[[shunt]]" in c["text"]
+
+
+def _problem(park):  # type: ignore[no-untyped-def]
+    from windcli.dispatch.problem import DispatchProblem, Request, Weights
+    from windcli.resource.availability import resolve_availability
+
+    a = resolve_availability(park, available_mw=[0.3] * park.n_turbine)
+    return DispatchProblem(
+        park,
+        Request(1.0, 0.0),
+        Weights.case("b"),
+        a.p_max_mw,
+        a.p_min_mw,
+        a.q_min_mvar,
+        a.q_max_mvar,
+    )

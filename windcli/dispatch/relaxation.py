@@ -28,6 +28,8 @@ References: M. E. Baran, F. F. Wu, IEEE Trans. Power Delivery 4(2), 1989; M. Far
 
 from __future__ import annotations
 
+import dataclasses
+import math
 import time
 import warnings
 from collections.abc import Callable
@@ -37,7 +39,7 @@ from typing import Any
 import numpy as np
 
 from windcli.core.status import TERMINATION_MESSAGES, SolverStatus
-from windcli.core.types import FloatArray
+from windcli.core.types import FloatArray, IntArray
 from windcli.dispatch.problem import DispatchProblem
 from windcli.network.park import Park
 from windcli.optimize.scaling import compute_scaling
@@ -78,25 +80,291 @@ class RelaxationResult:
         )
 
 
+@dataclass(frozen=True)
+class RelaxationTree:
+    """The park's branches as the relaxation sees them: parallel branches (the ROWP's two
+    substation transformers) merged into one pi equivalent per bus pair, each edge oriented
+    from the grid bus outward (``parent`` -> ``child``), edges in breadth-first order.
+
+    Merging is exact for nominal-ratio branches: the two pi models in parallel are one pi model
+    with y = sum y_k and b = sum b_k, and branch k carries the share y_k / y of the series
+    current, so its loss is r_k |y_k / y|^2 l (``share_r``), linear in the edge's l.
+    """
+
+    parent: IntArray  #: per edge, the bus towards the grid
+    child: IntArray  #: per edge, the bus away from it
+    r: FloatArray  #: per edge [pu]
+    x: FloatArray  #: per edge [pu]
+    b: FloatArray  #: per edge, total charging [pu]
+    edge_of: IntArray  #: per park branch, its edge
+    share_r: FloatArray  #: per park branch, r_k |y_k / y|^2: its active loss per unit l [pu]
+    share_x: FloatArray  #: per park branch, x_k |y_k / y|^2: its reactive loss per unit l [pu]
+
+    @property
+    def n_edge(self) -> int:
+        return int(self.parent.size)
+
+
+def relaxation_tree(park: Park) -> RelaxationTree | None:
+    """The park's tree of distinct bus pairs (see :class:`RelaxationTree`); None when the bus
+    pairs do not form a tree (a meshed park)."""
+    fb, tb = park.branch_from, park.branch_to
+    lo, hi = np.minimum(fb, tb), np.maximum(fb, tb)
+    pairs, edge_of = np.unique(lo * park.n_bus + hi, return_inverse=True)
+    edge_of = np.asarray(edge_of).ravel()
+    n_edge = pairs.size
+    if n_edge != park.n_bus - 1 or np.any(lo == hi):
+        return None
+    z = park.branch_r_pu + 1j * park.branch_x_pu
+    with np.errstate(divide="ignore", invalid="ignore"):
+        y_k = 1.0 / z
+    y = np.zeros(n_edge, dtype=complex)
+    np.add.at(y, edge_of, y_k)
+    b = np.zeros(n_edge)
+    np.add.at(b, edge_of, park.branch_b_pu)
+    z_edge = 1.0 / y
+    share = np.abs(y_k / y[edge_of]) ** 2
+    a, c = pairs // park.n_bus, pairs % park.n_bus
+    # orient from the grid bus outward (breadth first over the bus pairs)
+    nbr: list[list[int]] = [[] for _ in range(park.n_bus)]
+    for e in range(n_edge):
+        nbr[int(a[e])].append(e)
+        nbr[int(c[e])].append(e)
+    parent = np.full(n_edge, -1)
+    child = np.full(n_edge, -1)
+    order: list[int] = []
+    seen = np.zeros(park.n_bus, dtype=bool)
+    seen[park.grid_bus] = True
+    queue = [park.grid_bus]
+    while queue:
+        bus = queue.pop(0)
+        for e in nbr[bus]:
+            other = int(c[e]) if a[e] == bus else int(a[e])
+            if not seen[other]:
+                seen[other] = True
+                parent[e], child[e] = bus, other
+                order.append(e)
+                queue.append(other)
+    if len(order) != n_edge:
+        return None  # not connected (a park file is checked on loading; kept for safety)
+    perm = np.asarray(order)
+    inv = np.empty(n_edge, dtype=np.int64)
+    inv[perm] = np.arange(n_edge)
+    return RelaxationTree(
+        parent=parent[perm],
+        child=child[perm],
+        r=z_edge.real[perm],
+        x=z_edge.imag[perm],
+        b=b[perm],
+        edge_of=inv[edge_of],
+        share_r=park.branch_r_pu * share,
+        share_x=park.branch_x_pu * share,
+    )
+
+
 def is_radial(park: Park | DispatchProblem) -> bool:
-    """A tree: the branch-flow relaxation's networks (``park``, or a problem's park)."""
+    """A tree of distinct bus pairs (parallel branches count once): the branch-flow
+    relaxation's networks (``park``, or a problem's park)."""
     if isinstance(park, DispatchProblem):
         park = park.park
-    return park.n_branch == park.n_bus - 1  # connected (checked on loading) and a tree
+    return relaxation_tree(park) is not None
+
+
+@dataclass(frozen=True)
+class FlowBounds:
+    """Valid bounds on each edge's flows over every AC-feasible point (bound tightening).
+
+    At the child end of edge e (parent -> child) the series element delivers
+    P_t + j Q_t = S_f - z l into the child's subtree, which balances it exactly:
+
+        P_t = -sum_sub p_i + sum_internal r_j l_j
+        Q_t = -sum_sub q_i - sum_sub b_i v_i + sum_internal x_j l_j
+
+    (sums over the subtree's buses and over the edges inside it, b_i the half charging at bus
+    i), and l_e = (P_t^2 + Q_t^2) / v_child. With the turbines' limits (6)-(7), the voltage band
+    (8) and the internal edges' own bounds (leaves first) this bounds P_t, Q_t and l_e.
+    """
+
+    pt_lo: FloatArray
+    pt_hi: FloatArray
+    qt_lo: FloatArray
+    qt_hi: FloatArray
+    l_hi: FloatArray
+    v_lo: FloatArray  #: per bus, v = |V|^2
+    v_hi: FloatArray
+    #: at the from end, P_f = P_t + r l and Q_f = Q_t + x l (at the grid bus also within what an
+    #: objective cut allows, :func:`flow_bounds`' ``pd_range``, ``qd_range``)
+    pf_lo: FloatArray
+    pf_hi: FloatArray
+    qf_lo: FloatArray
+    qf_hi: FloatArray
+    l_lo: FloatArray  #: the least current^2 any AC point has on the edge
+
+
+def flow_bounds(
+    problem: DispatchProblem,
+    tree: RelaxationTree,
+    pd_range: tuple[float, float] | None = None,
+    qd_range: tuple[float, float] | None = None,
+    rounds: int = 3,
+) -> FlowBounds:
+    """:class:`FlowBounds` of ``problem`` on ``tree`` (all per unit); ``pd_range``,
+    ``qd_range``: intervals of the delivered P_d, Q_d that every point of interest lies in
+    (from an objective cut, :func:`delivery_ranges`), which bound the grid bus's edge.
+
+    Alternates the flows' bounds given the voltages' (leaves first) and the voltages' given the
+    flows' (from the grid bus out, :func:`_voltage_bounds`), ``rounds`` times or until the
+    voltage bounds stop moving."""
+    park = problem.park
+    v_lo = np.full(park.n_bus, park.v_min_pu**2)
+    v_hi = np.full(park.n_bus, park.v_max_pu**2)
+    v_lo[park.grid_bus] = v_hi[park.grid_bus] = park.grid_v_pu**2
+    fb = _flows_given_voltages(problem, tree, v_lo, v_hi, pd_range, qd_range)
+    for _ in range(rounds):
+        v_lo2, v_hi2 = _voltage_bounds(tree, fb)
+        moved = float(np.max(np.abs(v_lo2 - fb.v_lo)) + np.max(np.abs(v_hi2 - fb.v_hi)))
+        fb = _flows_given_voltages(problem, tree, v_lo2, v_hi2, pd_range, qd_range)
+        if moved < 1e-9:
+            break
+    return fb
+
+
+def _voltage_bounds(tree: RelaxationTree, fb: FlowBounds) -> tuple[FloatArray, FloatArray]:
+    """Bounds on v = |V|^2 from the grid bus out: the voltage drop
+    v_child = v_parent - 2 (r P_f + x Q_f) + |z|^2 l over the flows' bounds, within the band (8)
+    (an interval that came out empty, from round-off, keeps the band's)."""
+    v_lo, v_hi = fb.v_lo.copy(), fb.v_hi.copy()
+    z2 = tree.r**2 + tree.x**2
+    for e in range(tree.n_edge):  # breadth-first: a parent before its children
+        p, c = tree.parent[e], tree.child[e]
+        rp = sorted((tree.r[e] * fb.pf_lo[e], tree.r[e] * fb.pf_hi[e]))
+        xq = sorted((tree.x[e] * fb.qf_lo[e], tree.x[e] * fb.qf_hi[e]))
+        drop_lo = 2 * (rp[0] + xq[0]) - z2[e] * fb.l_hi[e]
+        drop_hi = 2 * (rp[1] + xq[1])
+        lo, hi = max(v_lo[c], v_lo[p] - drop_hi), min(v_hi[c], v_hi[p] - drop_lo)
+        if lo <= hi:
+            v_lo[c], v_hi[c] = lo, hi
+    return v_lo, v_hi
+
+
+def _flows_given_voltages(
+    problem: DispatchProblem,
+    tree: RelaxationTree,
+    v_lo: FloatArray,
+    v_hi: FloatArray,
+    pd_range: tuple[float, float] | None,
+    qd_range: tuple[float, float] | None,
+) -> FlowBounds:
+    """The flows' bounds of :func:`flow_bounds` for the voltage bounds ``v_lo``, ``v_hi``."""
+    park = problem.park
+    nb, ne = park.n_bus, tree.n_edge
+    b_bus = np.zeros(nb)
+    np.add.at(b_bus, tree.parent, tree.b / 2)
+    np.add.at(b_bus, tree.child, tree.b / 2)
+    bv_lo = np.minimum(b_bus * v_lo, b_bus * v_hi)
+    bv_hi = np.maximum(b_bus * v_lo, b_bus * v_hi)
+    # per bus: [own turbines' sums, then accumulated over the subtree below it]
+    acc = np.zeros((7, nb))
+    tb = park.turbine_bus
+    for row, vals in enumerate(
+        (problem.p_min_pu, problem.p_max_pu, problem.q_min_pu, problem.q_max_pu)
+    ):
+        np.add.at(acc[row], tb, vals)
+    acc[4], acc[5] = bv_lo, bv_hi
+    # acc[6]: the subtree's internal losses' upper bound, r l (active); xl_lo/xl_hi reactive
+    xl = np.zeros((2, nb))
+    out = np.zeros((5, ne))
+    for e in range(ne - 1, -1, -1):  # leaves first (reverse breadth-first order)
+        c = tree.child[e]
+        p_lo, p_hi, q_lo, q_hi, s_lo, s_hi, r_int = acc[:, c]
+        pt_lo, pt_hi = -p_hi, -p_lo + r_int
+        qt_lo, qt_hi = -q_hi - s_hi + xl[0, c], -q_lo - s_lo + xl[1, c]
+        l_hi = (max(pt_lo**2, pt_hi**2) + max(qt_lo**2, qt_hi**2)) / v_lo[c]
+        out[:, e] = pt_lo, pt_hi, qt_lo, qt_hi, l_hi
+        p = tree.parent[e]
+        acc[:, p] += acc[:, c]
+        acc[6, p] += tree.r[e] * l_hi
+        xl[:, p] += xl[:, c] + np.sort([0.0, tree.x[e] * l_hi])
+    pt_lo, pt_hi, qt_lo, qt_hi, l_hi = out
+    # the least current: l = (P_t^2 + Q_t^2) / v_t >= (min P_t^2 + min Q_t^2) / v_hi
+    l_lo = (_min_square(pt_lo, pt_hi) + _min_square(qt_lo, qt_hi)) / v_hi[tree.child]
+    rl = np.sort(np.stack([np.zeros(ne), tree.r * l_hi]), axis=0)  # r l's range per edge
+    xl = np.sort(np.stack([np.zeros(ne), tree.x * l_hi]), axis=0)
+    pf_lo, pf_hi = pt_lo + rl[0], pt_hi + rl[1]
+    qf_lo, qf_hi = qt_lo + xl[0], qt_hi + xl[1]
+    root = np.flatnonzero(tree.parent == park.grid_bus)
+    if root.size == 1 and pd_range is not None and qd_range is not None:
+        # the grid bus's balance: P_f = -P_d, Q_f = -Q_d + b_grid v_grid (v_grid fixed)
+        e, vg = int(root[0]), v_lo[park.grid_bus]
+        bg = b_bus[park.grid_bus] * vg
+        pf_lo[e], pf_hi[e] = max(pf_lo[e], -pd_range[1]), min(pf_hi[e], -pd_range[0])
+        qf_lo[e], qf_hi[e] = max(qf_lo[e], -qd_range[1] + bg), min(qf_hi[e], -qd_range[0] + bg)
+        l_hi[e] = min(
+            l_hi[e], (max(pf_lo[e] ** 2, pf_hi[e] ** 2) + max(qf_lo[e] ** 2, qf_hi[e] ** 2)) / vg
+        )
+        pt_lo[e], pt_hi[e] = (
+            max(pt_lo[e], pf_lo[e] - max(rl[1, e], 0.0)),
+            min(pt_hi[e], pf_hi[e] - rl[0, e]),
+        )
+        qt_lo[e] = max(qt_lo[e], qf_lo[e] - xl[1, e])
+        qt_hi[e] = min(qt_hi[e], qf_hi[e] - xl[0, e])
+    return FlowBounds(
+        pt_lo, pt_hi, qt_lo, qt_hi, l_hi, v_lo, v_hi, pf_lo, pf_hi, qf_lo, qf_hi, l_lo
+    )
+
+
+def _min_square(lo: FloatArray, hi: FloatArray) -> FloatArray:
+    """min y^2 over lo <= y <= hi."""
+    return np.where((lo <= 0) & (hi >= 0), 0.0, np.minimum(lo**2, hi**2))
+
+
+def delivery_ranges(
+    problem: DispatchProblem, upper_bound: float
+) -> tuple[tuple[float, float], tuple[float, float]] | None:
+    """The P_d and Q_d [pu] that eq. (1) <= ``upper_bound`` allows: p1 (P_d - P)^2 <= f and
+    p2 (Q_d - Q)^2 <= f (the other terms are >= 0), widened by 1e-6 relative for round-off.
+    Any point at least as good as a known feasible one (``upper_bound`` its objective), the
+    global optimum among them, lies there: an optimality-based bound (Coffrin et al. 2015's
+    OBBT with the objective cut, here solved in closed form). None without weights on both."""
+    w = problem.weights
+    if not (math.isfinite(upper_bound) and upper_bound >= 0 and w.p1 > 0 and w.p2 > 0):
+        return None
+    ub = upper_bound * (1 + 1e-6) + 1e-16
+    # plus 1e-6 pu (100 W, 100 var on 100 MVA): an interval of ~1e-8 pu at an optimum of ~0
+    # (the paper's case a) left Clarabel rows it could not factor
+    dp, dq = math.sqrt(ub / w.p1) + 1e-6, math.sqrt(ub / w.p2) + 1e-6
+    return (problem.p_total_pu - dp, problem.p_total_pu + dp), (
+        problem.q_total_pu - dq,
+        problem.q_total_pu + dq,
+    )
 
 
 def solve_relaxation(
-    problem: DispatchProblem, tol: float = 1e-10, max_iter: int = 500
+    problem: DispatchProblem,
+    tol: float = 1e-10,
+    max_iter: int = 500,
+    *,
+    tighten: bool = True,
+    upper_bound: float | None = None,
 ) -> RelaxationResult:
     """Solve the DistFlow SOCP relaxation of ``problem`` (a radial park); ``tol`` and
-    ``max_iter`` are Clarabel's (gap and feasibility tolerances, iteration limit per pass)."""
+    ``max_iter`` are Clarabel's (gap and feasibility tolerances, iteration limit per pass).
+
+    ``tighten`` adds the valid inequalities of :func:`_tightening` (bounds on each edge's flows
+    and current, and the concave envelope of |S|^2 = v l over them); ``tighten=False`` is the
+    plain relaxation of Farivar & Low (the figures in docs/crosscheck.md compare both).
+    ``upper_bound``: eq. (1) at a known feasible point (with ``tighten``): the delivered P and
+    Q are then held to what it allows (:func:`delivery_ranges`), which bounds the substation's
+    edge; the result is still a lower bound on the global optimum.
+    """
     import cvxpy as cp
+    import scipy.sparse as sp
 
     park = problem.park
     t0 = time.perf_counter()
-    nb, nl, ng = park.n_bus, park.n_branch, park.n_turbine
     empty = _empty(problem)
-    if not is_radial(problem):
+    tree = relaxation_tree(park)
+    if tree is None:
         return empty(
             SolverStatus.NUMERICAL_FAILURE,
             "The branch-flow relaxation needs a radial network (a tree); this park is meshed.",
@@ -108,19 +376,15 @@ def solve_relaxation(
             "The branch-flow relaxation here handles nominal-ratio branches only.",
             t0,
         )
+    nb, nl, ng = park.n_bus, tree.n_edge, park.n_turbine
     sf = compute_scaling(problem, problem.initial_point()).objective
-    f, t = park.branch_from, park.branch_to
-    r, x, b = park.branch_r_pu, park.branch_x_pu, park.branch_b_pu
-    P = cp.Variable(nl)
-    Q = cp.Variable(nl)
+    f, t = tree.parent, tree.child
+    r, x, b = tree.r, tree.x, tree.b
+    P, Q = cp.Variable(nl), cp.Variable(nl)
     ell = cp.Variable(nl, nonneg=True)
     v = cp.Variable(nb)
-    pg = cp.Variable(ng)
-    qg = cp.Variable(ng)
-    pd = cp.Variable()
-    qd = cp.Variable()
-    import scipy.sparse as sp
-
+    pg, qg = cp.Variable(ng), cp.Variable(ng)
+    pd, qd = cp.Variable(), cp.Variable()
     cf = sp.csr_matrix((np.ones(nl), (np.arange(nl), f)), shape=(nl, nb))
     ct = sp.csr_matrix((np.ones(nl), (np.arange(nl), t)), shape=(nl, nb))
     cg = sp.csr_matrix((np.ones(ng), (park.turbine_bus, np.arange(ng))), shape=(nb, ng))
@@ -144,9 +408,17 @@ def solve_relaxation(
     ]
     free = problem.free
     cons += [v[free] >= park.v_min_pu**2, v[free] <= park.v_max_pu**2]
+    if tighten:
+        ranges = None if upper_bound is None else delivery_ranges(problem, upper_bound)
+        if ranges is not None:
+            (pd_lo, pd_hi), (qd_lo, qd_hi) = ranges
+            cons += [pd >= pd_lo, pd <= pd_hi, qd >= qd_lo, qd <= qd_hi]
+        fb = flow_bounds(problem, tree, *(ranges or (None, None)))
+        cons += _tightening(fb, tree, P, Q, ell, v)
+        cons += [v[free] >= fb.v_lo[free], v[free] <= fb.v_hi[free]]
     w = problem.weights
     lines = problem.lines
-    loss = cp.multiply(r[lines], ell[lines])
+    loss = cp.multiply(tree.share_r[lines], ell[tree.edge_of[lines]])
     objective = (
         w.p1 * cp.square(pd - problem.p_total_pu)
         + w.p2 * cp.square(qd - problem.q_total_pu)
@@ -158,51 +430,28 @@ def solve_relaxation(
     build = time.perf_counter() - t0
     t1 = time.perf_counter()
     try:
-        # Two passes: the first finds the order of magnitude of the optimum; the second solves
-        # with the objective scaled to ~1 there, so that Clarabel's relative tolerances resolve
-        # the loss term (~1e-7 pu^2 in the paper's case b) instead of the whole objective.
-        first: tuple[str, float, list[np.ndarray | None]] | None = None
-        for attempt in range(2):
-            try:
-                with warnings.catch_warnings():  # "may be inaccurate": the status says it
-                    warnings.simplefilter("ignore")
-                    prob.solve(
-                        solver=cp.CLARABEL,
-                        tol_gap_abs=tol,
-                        tol_gap_rel=tol,
-                        tol_feas=tol,
-                        max_iter=max_iter,
-                    )
-            except cp.error.SolverError:
-                if first is None:
-                    raise
-                prob_status, prob_value = first[0], first[1]  # keep the first pass
-                for var, val in zip(variables, first[2], strict=True):
-                    var.value = val
-                used_scale = sf
-                break
-            prob_status = prob.status
-            prob_value = float(prob.value) if prob.value is not None else float("nan")
-            used_scale = _value(scale)
-            if attempt == 1 or prob_status not in ("optimal", "optimal_inaccurate"):
-                break
-            value = prob_value / _value(scale)
-            target = float(np.clip(1.0 / value, sf, 1e3 * sf)) if value > 0 else sf
-            if abs(np.log10(target / _value(scale))) < 1:
-                break  # already well scaled
-            first = (prob_status, prob_value, [var.value for var in variables])
-            scale.value = target
+        prob_status, prob_value, used_scale = _solve_scaled(
+            prob, scale, variables, sf, tol, max_iter
+        )
     except cp.error.SolverError as exc:
-        return empty(SolverStatus.NUMERICAL_FAILURE, f"Clarabel failed: {exc}", t0)
+        prob_status, exc_text = "solver_error", f"Clarabel failed: {exc}"
+    else:
+        exc_text = ""
     solve = time.perf_counter() - t1
     status = _STATUS.get(prob_status, SolverStatus.NUMERICAL_FAILURE)
     if status is not SolverStatus.OPTIMAL or pg.value is None:
-        return empty(status, f"The relaxation is {prob_status} (Clarabel).", t0)
+        why = exc_text or f"The relaxation is {prob_status} (Clarabel)."
+        if upper_bound is not None and tighten:
+            # the cut's intervals can be too narrow for Clarabel: the bound without the cut
+            # is still a bound (a weaker one), which is what the caller then gets
+            rel = solve_relaxation(problem, tol, max_iter, tighten=True)
+            return dataclasses.replace(rel, message=f"{rel.message} (without the cut: {why})")
+        return empty(status, why, t0)
     base = park.s_mva
     pv, qv, lv, vv = (np.asarray(a.value, dtype=float) for a in (P, Q, ell, v))
     vf = vv[f]
     with np.errstate(divide="ignore", invalid="ignore"):
-        exact_l = (pv**2 + qv**2) / vf
+        excess = np.maximum(lv - (pv**2 + qv**2) / vf, 0.0)[tree.edge_of]  # per park branch
         slack_rel = np.where(vf * lv > 0, (vf * lv - pv**2 - qv**2) / (vf * lv), 0.0)
     note = " (Clarabel: optimal_inaccurate)" if prob_status == "optimal_inaccurate" else ""
     return RelaxationResult(
@@ -215,12 +464,145 @@ def solve_relaxation(
         pcc_p_mw=_value(pd) * base,
         pcc_q_mvar=_value(qd) * base,
         branch_names=park.branch_names,
-        fictitious_loss_kw=np.maximum(r * (lv - exact_l), 0.0) * base * 1e3,
-        fictitious_q_kvar=x * np.maximum(lv - exact_l, 0.0) * base * 1e3,
-        cone_slack_rel=np.maximum(slack_rel, 0.0),
+        fictitious_loss_kw=tree.share_r * excess * base * 1e3,
+        fictitious_q_kvar=tree.share_x * excess * base * 1e3,
+        cone_slack_rel=np.maximum(slack_rel, 0.0)[tree.edge_of],
         build_time_s=build,
         solve_time_s=solve,
     )
+
+
+def _tightening(
+    fb: FlowBounds, tree: RelaxationTree, P: Any, Q: Any, ell: Any, v: Any
+) -> list[Any]:
+    """Valid inequalities of the relaxation from :class:`FlowBounds` (bound tightening).
+
+    With P_t = P - r l, Q_t = Q - x l at the child end and v_t the child's v:
+
+    * the bounds on P_t, Q_t and l;
+    * |S_t|^2 = v_t l bounded above by the concave envelope of P_t^2 + Q_t^2 over those bounds
+      (the secant y^2 <= (lo + hi) y - lo hi of each), with v_t l bounded below by its
+      McCormick under-estimators v_lo l and v_hi l + l_hi v_t - v_hi l_hi.
+
+    The relaxation's cone bounds l from below only: where eq. (1) rewards losses (a park over its
+    request, every turbine at Pmin) it raises l above any AC current (fictitious losses); these
+    inequalities cap l by what the limits (6)-(8) allow. (Cf. Coffrin, Hijazi, Van Hentenryck,
+    "Strengthening convex relaxations with bound tightening for power network optimization",
+    CP 2015: the same idea on the bus injection model's W variables.)
+    """
+    import cvxpy as cp
+
+    r, x, f, t = tree.r, tree.x, tree.parent, tree.child
+    # the child end (P_t, Q_t, v_t) and the from end (P_f = P_t + r l, Q_f = Q_t + x l, v_f):
+    # |S|^2 = v l at both; at the grid bus v_f is fixed and the from end's envelope is exact
+    # in v (the substation transformers carried the largest fictitious losses without it)
+    ends = (
+        (
+            P - cp.multiply(r, ell),
+            Q - cp.multiply(x, ell),
+            t,
+            fb.pt_lo,
+            fb.pt_hi,
+            fb.qt_lo,
+            fb.qt_hi,
+        ),
+        (P, Q, f, fb.pf_lo, fb.pf_hi, fb.qf_lo, fb.qf_hi),
+    )
+    ls = np.maximum(fb.l_hi, 1e-300)
+    cons: list[Any] = [cp.multiply(1 / ls, ell) <= 1.0]
+    for p_e, q_e, bus, p_lo, p_hi, q_lo, q_hi in ends:
+        cons += _envelope(
+            p_e,
+            q_e,
+            v[bus],
+            ell,
+            (p_lo, p_hi, q_lo, q_hi),
+            fb.v_lo[bus],
+            fb.v_hi[bus],
+            fb.l_hi,
+            fb.l_lo,
+        )
+    return cons
+
+
+def _envelope(
+    p: Any,
+    q: Any,
+    v_end: Any,
+    ell: Any,
+    box: tuple[FloatArray, FloatArray, FloatArray, FloatArray],
+    v_lo: FloatArray,
+    v_hi: FloatArray,
+    l_hi: FloatArray,
+    l_lo: FloatArray,
+) -> list[Any]:
+    """Rows of :func:`_tightening` at one end of every edge: p, q within ``box`` = (p_lo, p_hi,
+    q_lo, q_hi), and v l = p^2 + q^2 <= secant(p) + secant(q), with v l bounded below by its
+    McCormick under-estimators v_lo l + l_lo v - v_lo l_lo and v_hi l + l_hi v - v_hi l_hi."""
+    import cvxpy as cp
+
+    p_lo, p_hi, q_lo, q_hi = box
+    secant = cp.multiply(p_lo + p_hi, p) - p_lo * p_hi + cp.multiply(q_lo + q_hi, q) - q_lo * q_hi
+    # each row divided by its size (l_hi, the flows' range): Clarabel's feasibility tolerance
+    # is absolute, and rows of ~1e-5 pu^2 (a 2 MW turbine on 100 MVA) ended optimal_inaccurate
+    ls = np.maximum(l_hi, 1e-300)
+    ps = np.maximum(p_hi - p_lo, 1e-12)
+    qs = np.maximum(q_hi - q_lo, 1e-12)
+    return [
+        cp.multiply(1 / ps, p - p_lo) >= 0.0,
+        cp.multiply(1 / ps, p_hi - p) >= 0.0,
+        cp.multiply(1 / qs, q - q_lo) >= 0.0,
+        cp.multiply(1 / qs, q_hi - q) >= 0.0,
+        cp.multiply(
+            1 / ls, secant - cp.multiply(v_hi, ell) - cp.multiply(l_hi, v_end) + v_hi * l_hi
+        )
+        >= 0.0,
+        cp.multiply(
+            1 / ls, secant - cp.multiply(v_lo, ell) - cp.multiply(l_lo, v_end) + v_lo * l_lo
+        )
+        >= 0.0,
+    ]
+
+
+def _solve_scaled(
+    prob: Any, scale: Any, variables: list[Any], sf: float, tol: float, max_iter: int
+) -> tuple[str, float, float]:
+    """Two passes: the first finds the order of magnitude of the optimum; the second solves
+    with the objective scaled to ~1 there, so that Clarabel's relative tolerances resolve the
+    loss term (~1e-7 pu^2 in the paper's case b) instead of the whole objective. Returns
+    Clarabel's status, the scaled optimal value and the scale it was solved with."""
+    import cvxpy as cp
+
+    first: tuple[str, float, list[np.ndarray | None]] | None = None
+    for attempt in range(2):
+        try:
+            with warnings.catch_warnings():  # "may be inaccurate": the status says it
+                warnings.simplefilter("ignore")
+                prob.solve(
+                    solver=cp.CLARABEL,
+                    tol_gap_abs=tol,
+                    tol_gap_rel=tol,
+                    tol_feas=tol,
+                    max_iter=max_iter,
+                )
+        except cp.error.SolverError:
+            if first is None:
+                raise
+            for var, val in zip(variables, first[2], strict=True):
+                var.value = val
+            return first[0], first[1], sf  # keep the first pass
+        prob_status = prob.status
+        prob_value = float(prob.value) if prob.value is not None else float("nan")
+        used_scale = _value(scale)
+        if attempt == 1 or prob_status not in ("optimal", "optimal_inaccurate"):
+            break
+        value = prob_value / _value(scale)
+        target = float(np.clip(1.0 / value, sf, 1e3 * sf)) if value > 0 else sf
+        if abs(np.log10(target / _value(scale))) < 1:
+            break  # already well scaled
+        first = (prob_status, prob_value, [var.value for var in variables])
+        scale.value = target
+    return prob_status, prob_value, used_scale
 
 
 _STATUS = {

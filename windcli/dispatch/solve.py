@@ -181,6 +181,7 @@ def solve_dispatch(
     met_tol_v_pu: float = MET_TOL_V_PU,
     objective: str = "least-loss",
     ratings: RatingsArg = "enforce",
+    certify: bool = False,
 ) -> DispatchResult:
     """Solve the paper's dispatch for ``park`` and return a verified :class:`DispatchResult`.
 
@@ -217,6 +218,10 @@ def solve_dispatch(
         windcli/dispatch/variants/ratings.py, hold_ratings; solver ipm); "ignore": the
         paper's problem without them. A park without ratings solves the same problem either
         way.
+    certify : bool
+        Also solve the branch-flow relaxation and report the answer's gap to its bound in
+        ``extra["certificate"]`` (windcli/dispatch/certificate.py): "certified (gap x)" or "not
+        certified (gap x)", or why it does not apply.
 
     Raises
     ------
@@ -245,6 +250,7 @@ def solve_dispatch(
                 met_tol_v_pu=met_tol_v_pu,
                 objective=objective,
                 ratings=rows,
+                certify=certify,  # the relaxation has no rating rows: still a lower bound
             )
 
         return hold_ratings(park, held)
@@ -292,7 +298,21 @@ def solve_dispatch(
             )
         result = dataclasses.replace(result, extra={**result.extra, "mode_hold": hold})
     judged = judge(problem, result, opts.tol, met_tol_mw, met_tol_mvar, met_tol_v_pu)
-    return with_least_loss(problem, judged, opts, objective, met_tol_mw, met_tol_mvar, met_tol_v_pu)
+    final = with_least_loss(
+        problem, judged, opts, objective, met_tol_mw, met_tol_mvar, met_tol_v_pu
+    )
+    return with_certificate(problem, final, opts.tol) if certify else final
+
+
+def with_certificate(problem: DispatchLike, result: DispatchResult, tol: float) -> DispatchResult:
+    """``result`` with the relaxation's certificate of its objective in
+    ``extra["certificate"]`` (windcli/dispatch/certificate.py); a failed answer has none."""
+    from windcli.dispatch.certificate import certify
+
+    if not result.success:
+        return result
+    cert = certify(problem, result.objective, tol=tol)
+    return dataclasses.replace(result, extra={**result.extra, "certificate": cert.to_dict()})
 
 
 def least_loss_problem(

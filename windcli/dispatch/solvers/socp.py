@@ -60,6 +60,15 @@ class SOCPSolver(SolverBase):
                 "nominal-ratio branches for the branch-flow relaxation (no off-nominal tap, no "
                 "phase shift): use ipm, scp or ipopt"
             )
+        no_load = park.branch_no_load_kw
+        if np.any(park.bus_shunt_pu() != 0) or (no_load is not None and np.any(no_load > 0)):
+            # the relaxation's bus balances have no shunt terms yet: its bound would not be one
+            return (
+                "a park without [[shunt]] steps in service or transformer no-load losses (the "
+                "branch-flow relaxation does not model them): use ipm, scp or ipopt"
+            )
+        if park.loss_term != "lines":  # the relaxation's eq. (1) sums the lines' losses
+            return "eq. (1)'s loss term over the lines (losses 'lines'): use ipm, scp or ipopt"
         return None
 
     def solve(self, problem: DispatchLike, options: SolveOptions) -> SolverOutcome:
