@@ -14,7 +14,9 @@ out of the problem first (windcli/optimize/fixed.py). It has no
 wall-time limit, so ``time_limit_s`` is refused. Its own option ``ipm_options`` takes a whole
 :class:`~windcli.optimize.ipm.serial.IPMOptions` (tuning), whose ``tol`` and ``max_iter`` the
 neutral
-options then override when they are set.
+options then override when they are set. Its own option ``starts`` (a whole number >= 1, or
+"auto", the default) sets how many starts it tries and keeps the best optimum of (below,
+:data:`AUTO_STARTS`; docs/ipm.md "More than one start").
 """
 
 from __future__ import annotations
@@ -47,7 +49,13 @@ class IPMSolver(SolverBase):
     name = "ipm"
     description = "our primal-dual predictor-corrector interior point method (the paper's)"
     honours = frozenset({"tol", "max_iter", "warm_start"})
-    extras = MappingProxyType({"ipm_options": "an IPMOptions (tuning of the method)"})
+    extras = MappingProxyType(
+        {
+            "ipm_options": "an IPMOptions (tuning of the method)",
+            "starts": "how many starts (cold, the request's share, the relaxation's point, "
+            'random Q); "auto": more than one only where local optima were measured',
+        }
+    )
     module = "windcli/optimize/ipm/serial.py"
     default_max_iter = 150
 
@@ -57,6 +65,11 @@ class IPMSolver(SolverBase):
         given = options.extra("ipm_options")
         if given is not None and not isinstance(given, IPMOptions):
             raise InputError(f"solver {self.name}", "ipm_options", given, "an IPMOptions")
+        starts = options.extra("starts")
+        if starts is not None and starts != "auto" and not _whole(starts):
+            raise InputError(
+                f"solver {self.name}", "starts", starts, 'a whole number >= 1 or "auto"'
+            )
 
     def ipm_options(self, options: SolveOptions, size: int | None = None) -> IPMOptions:
         """The IPMOptions for these neutral options (and the ``ipm_options`` extra), for a
@@ -92,10 +105,11 @@ class IPMSolver(SolverBase):
             )
         # fixed variables (a stopped turbine's P = Q = 0) are taken out, as IPOPT's
         # make_parameter does: inside round-off bounds they make the Newton systems ill-posed
+        size = problem.n + problem.m_eq
         res = solve_without_fixed(
             solve_ipm,
             problem,
-            self.ipm_options(options, problem.n + problem.m_eq),
+            self.ipm_options(options, size),
             x0=None if (ws is None or warm is not None) else ws.x,
             warm_start=warm,
         )
@@ -103,8 +117,57 @@ class IPMSolver(SolverBase):
         # (the IPM's "active_set" and "used" are both a primal-dual warm start here)
         if kind and getattr(res, "warm_start", "") == "restarted":
             kind = "restarted"
-        extra = {"warm_start": kind} if kind else {}
+        extra: dict[str, Any] = {"warm_start": kind} if kind else {}
+        n_starts = 1 if ws is not None else starts_for(problem, options.extra("starts"))
+        if n_starts > 1:
+            from windcli.dispatch.solvers.multistart import best_of_starts
+
+            res, extra["starts"] = best_of_starts(
+                problem,
+                res,
+                n_starts,
+                lambda x0: solve_without_fixed(
+                    solve_ipm, problem, self.ipm_options(options, size), x0=x0
+                ),
+            )
         return outcome_of(res, self.name, history=res.history, extra=extra)
+
+
+def _whole(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool) and v >= 1
+
+
+#: ``starts="auto"``: the number of starts where the request's P lies outside what the
+#: turbines can give (below sum Pmin or above sum Po) on a park of at least
+#: AUTO_MIN_TURBINES turbines, else 1. Why there only: on the 74-turbine ROWP
+#: (data/rowp_regular.toml), over 16 random requests (``python benchmarks/bench_dispatch.py
+#: --park data/rowp_regular.toml --requests 14 --starts 6``), the starts ended at different
+#: optima (spread 6e-4 to 3e-2 relative) only on the requests below sum Pmin: eq. (1)'s P
+#: term then burns losses by circulating Q between turbines at +Qmax and -Qmax, and which
+#: turbines take which sign is a combinatorial choice with one local optimum per choice (two
+#: runs ended 6.57 MVAr = 2 Qmax apart on one turbine). Inside the reach the starts ended
+#: within 1.5e-5 relative of each other (1e-8 but one), so more starts there would only cost
+#: time (each start is about one solve). The paper park (5 turbines) and small parks: one
+#: start, as before (their recorded histories and figures unchanged).
+AUTO_STARTS = 3
+AUTO_MIN_TURBINES = 20
+
+
+def starts_for(problem: DispatchLike, starts: Any) -> int:
+    """How many starts the IPM tries on ``problem`` for the option ``starts`` (1 for a problem
+    that cannot place a start from turbine injections)."""
+    if not hasattr(problem, "state_from_injections"):
+        return 1
+    if _whole(starts):
+        return int(starts)
+    p_total = getattr(problem, "p_total_pu", None)
+    p_min, p_max = getattr(problem, "p_min_pu", None), getattr(problem, "p_max_pu", None)
+    if p_total is None or p_min is None or p_max is None:
+        return 1  # a variant without a P set-point (a control mode's target, a limit)
+    if problem.park.n_turbine < AUTO_MIN_TURBINES:
+        return 1
+    outside = p_total < float(sum(p_min)) or p_total > float(sum(p_max))
+    return AUTO_STARTS if outside else 1
 
 
 SOLVER = IPMSolver()

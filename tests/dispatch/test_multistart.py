@@ -1,0 +1,131 @@
+"""The ipm solver's starts (windcli/dispatch/solvers/multistart.py, docs/ipm.md "More than one
+start"): when it tries more than one, that it keeps the best optimum and reports every start;
+and on the 74-turbine ROWP, against IPOPT (issue 20's test, slow)."""
+
+from __future__ import annotations
+
+from importlib.resources import files
+
+import numpy as np
+import pytest
+
+from windcli.core.errors import InputError
+from windcli.core.status import SolverStatus
+from windcli.dispatch import DispatchProblem, Request, Weights, resolve_availability, solve_dispatch
+from windcli.dispatch.solvers import SolveOptions, get_solver
+from windcli.dispatch.solvers.ipm import AUTO_STARTS, starts_for
+from windcli.network.park import load_park
+
+PAPER = load_park()
+ROWP = str(files("windcli.data").joinpath("rowp_regular.toml"))  # the shipped ROWP
+PAPER_AVAIL = resolve_availability(PAPER)
+
+
+def _problem(park, available_mw, p_mw, q_mvar):  # type: ignore[no-untyped-def]
+    av = resolve_availability(park, available_mw=[available_mw])
+    return DispatchProblem(park, Request(p_mw, q_mvar), Weights.case("b"), av.p_max_mw, av.p_min_mw)
+
+
+def test_auto_is_one_start_on_the_paper_park() -> None:
+    """Below 20 turbines "auto" keeps the single cold start (the paper park's figures and
+    histories stay as they were), even far below sum Pmin."""
+    prob = _problem(PAPER, 0.5, 0.2, 0.0)
+    assert prob.p_total_pu < float(np.sum(prob.p_min_pu))  # the request is below sum Pmin
+    assert starts_for(prob, "auto") == 1
+    assert starts_for(prob, None) == 1
+    assert starts_for(prob, 4) == 4
+
+
+def test_auto_starts_only_outside_the_reach_on_a_large_park() -> None:
+    park = load_park(ROWP)
+    inside = _problem(park, 8.0, 0.9 * 74 * 8.0, 0.0)
+    below = _problem(park, 8.0, 0.5 * 74 * 8.0, 0.0)
+    above = _problem(park, 8.0, 1.1 * 74 * 8.0, 0.0)
+    assert starts_for(inside, "auto") == 1
+    assert starts_for(below, "auto") == AUTO_STARTS
+    assert starts_for(above, "auto") == AUTO_STARTS
+
+
+@pytest.mark.parametrize("bad", [0, -1, 1.5, True, "three"])
+def test_starts_must_be_a_whole_number_or_auto(bad: object) -> None:
+    with pytest.raises(InputError, match="starts"):
+        solve_dispatch(
+            PAPER,
+            Request(2.5, 1.0),
+            Weights.case("b"),
+            PAPER_AVAIL,
+            options=SolveOptions(extras={"starts": bad}),
+        )
+
+
+def test_the_best_start_is_kept_and_every_start_reported() -> None:
+    """Three starts on the paper park: the kept objective is the least of the reported ones,
+    the report names each start, and the kept point is the one a single run from the same
+    start reaches (the cold start's, here every start ends at the same optimum)."""
+    prob = _problem(PAPER, 0.5685, 2.5, 1.0)
+    ipm = get_solver("ipm")
+    one = ipm.solve(prob, SolveOptions())
+    three = ipm.solve(prob, SolveOptions(extras={"starts": 3}))
+    rep = three.extra["starts"]
+    assert "starts" not in one.extra  # one start: no report
+    assert rep["n"] == 3 and rep["names"][:2] == ["cold", "share"]
+    assert rep["names"][2] in ("relaxation", "random-q-1")  # the paper park is radial
+    assert three.status is SolverStatus.OPTIMAL
+    assert three.objective == min(rep["objectives"])
+    assert rep["objectives"][0] == one.objective  # the cold start is the single run
+    assert rep["iterations_total"] == sum(rep["iterations"])
+    # the paper park's case b has one optimum: every start reaches it to the solver's
+    # tolerance (1e-10 relative KKT; objectives within 1e-6 relative of ~1e-7 pu^2)
+    assert rep["spread_rel"] <= 1e-6
+
+
+def test_the_json_carries_the_report() -> None:
+    """The dispatch result's extra carries the report (the JSON writes extra whole)."""
+    r = solve_dispatch(
+        PAPER,
+        Request(2.5, 1.0),
+        Weights.case("b"),
+        PAPER_AVAIL,
+        options=SolveOptions(extras={"starts": 2}),
+        objective="paper",
+    )
+    assert r.extra["starts"]["n"] == 2
+
+
+def _requests(n: int, seed: int) -> list[tuple[float, float, float]]:
+    """Random requests on the ROWP: availability 2-10 MW per turbine, P from 0.2 to 1.2 of
+    sum Po (below sum Pmin = 0.8 sum Po, inside, above), Q of both signs up to 0.4 P."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        a = rng.uniform(2.0, 10.0)
+        p = rng.uniform(0.2, 1.2) * 74 * a
+        out.append((a, p, rng.uniform(-0.4, 0.4) * p))
+    return out
+
+
+@pytest.mark.slow
+def test_rowp_random_requests_against_ipopt() -> None:
+    """Issue 20's test on the ROWP: no failure where IPOPT converges, and the objective inside
+    the reach never above IPOPT's by more than 1e-6 relative. Below sum Pmin the starts of
+    "auto" are compared with the cold start alone: never worse (the best is kept)."""
+    from windcli.dispatch.solvers.ipopt import solve_ipopt
+
+    park = load_park(ROWP)
+    ipm = get_solver("ipm")
+    for a, p, q in _requests(8, 20):
+        prob = _problem(park, a, p, q)
+        ref = solve_ipopt(prob, x0=prob.initial_point())
+        ours = ipm.solve(prob, SolveOptions())
+        if ref.status is SolverStatus.OPTIMAL:
+            assert ours.status is SolverStatus.OPTIMAL, (a, p, q, ours.message)
+        rel = (ours.objective - ref.objective) / abs(ref.objective)
+        if starts_for(prob, "auto") == 1:
+            # inside the reach one optimum: 1e-6 relative is issue 20's bound
+            assert rel <= 1e-6, (a, p, q, rel)
+        else:
+            rep = ours.extra["starts"]
+            assert ours.objective == min(
+                f for f, s in zip(rep["objectives"], rep["statuses"], strict=True) if s == "optimal"
+            )
+            assert ours.objective <= rep["objectives"][0]
