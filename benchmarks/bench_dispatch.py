@@ -3,6 +3,8 @@
 Run from the repository root::
 
     python benchmarks/bench_dispatch.py [--sizes 50 200 1000] [--repeat N]
+    python benchmarks/bench_dispatch.py --park data/rowp_regular.toml [--requests 14] [--rounds 3]
+        [--starts auto]
 
 For the paper's park (cases a and b, request 2.5 MW / 1.0 MVAr) and generated parks of 10-turbine
 radial feeders (every turbine available 0.5685 MW, request 0.9 sum(Po) MW and 0.35 times that in
@@ -23,6 +25,17 @@ Each case is run N times (N adapted to its size) and the table gives medians; th
 ours/IPOPT is the median of the per-run ratios (both solvers timed in the same run). Results,
 every run's raw times included, are written to benchmarks/results/dispatch.json. This is a
 figure, not an assertion: nothing here fails on a slow run.
+
+With ``--park FILE`` it times random requests on that park instead (issue 22's array target):
+the two fixed requests of the real-parks issue (400 MW / -150 MVAr at 8 MW per turbine, and
+135.8 MW / -19.2 MVAr at 4.564 MW) and ``--requests`` random ones (availability 2-10 MW per
+turbine, P from 0.2 to 1.2 of sum Po: below sum Pmin, inside and above; Q of both signs up to
+0.4 P; seed ``--seed``), case b. Per request, ``--rounds`` alternated rounds of our solve
+(``solve_ipm`` from x0, one start) and IPOPT's from the same x0; then once the ``ipm`` solver
+with ``--starts`` (its multi-start, docs/ipm.md). The table: per request the median solve
+times, their ratio, both iteration counts, and the objective of ours (one start and with its
+starts) relative to IPOPT's; at the end the median ratio over the requests. Results to
+benchmarks/results/dispatch_park.json.
 """
 
 from __future__ import annotations
@@ -210,6 +223,127 @@ def summarise(case: BenchCase, runs: list[Run]) -> dict[str, Any]:
     }
 
 
+def park_requests(n_turbine: int, n: int, seed: int) -> list[tuple[float, float, float]]:
+    """(available MW per turbine, P MW, Q MVAr): the issue's two, then ``n`` random ones."""
+    rng = np.random.default_rng(seed)
+    out = [(8.0, 400.0, -150.0), (4.564, 135.8, -19.2)]
+    for _ in range(n):
+        a = float(rng.uniform(2.0, 10.0))
+        p = float(rng.uniform(0.2, 1.2)) * n_turbine * a
+        out.append((a, p, float(rng.uniform(-0.4, 0.4)) * p))
+    return out
+
+
+def park_study(path: Path, n: int, seed: int, rounds: int, starts: str) -> list[dict[str, Any]]:
+    """Our solve against IPOPT's on random requests of one park (module docstring)."""
+    park = load_park(path)
+    progress = Console(stderr=True)
+    ipm = get_solver("ipm")
+    starts_opt: int | str = starts if starts == "auto" else int(starts)
+    rows = []
+    for k, (a, p, q) in enumerate(park_requests(park.n_turbine, n, seed)):
+        av = resolve_availability(park, available_mw=[a])
+        problem = DispatchProblem(park, Request(p, q), Weights.case("b"), av.p_max_mw, av.p_min_mw)
+        x0 = problem.initial_point()
+        opt = ipm.ipm_options(SolveOptions(), problem.n + problem.m_eq)  # type: ignore[attr-defined]
+        ours_t, ref_t = [], []
+        for _ in range(rounds):  # alternated: ours, IPOPT, ours, ...
+            t0 = time.perf_counter()
+            ours = solve_ipm(problem, opt, x0=x0)
+            ours_t.append(time.perf_counter() - t0)
+            ref = solve_ipopt(problem, x0=x0)
+            ref_t.append(ref.solve_time_s)
+        multi = ipm.solve(problem, SolveOptions(extras={"starts": starts_opt}))
+        f_ref = ref.objective
+        rep = multi.extra.get("starts", {})
+        row = {
+            "available_mw": a,
+            "request_mw": p,
+            "request_mvar": q,
+            "below_pmin": bool(problem.p_total_pu < float(np.sum(problem.p_min_pu))),
+            "ours_solve_s": statistics.median(ours_t),
+            "ipopt_solve_s": statistics.median(ref_t),
+            "ratio_solve": statistics.median(o / r for o, r in zip(ours_t, ref_t, strict=True)),
+            "ours_iterations": ours.iterations,
+            "ipopt_iterations": ref.iterations,
+            "ours_status": str(ours.status),
+            "ipopt_status": str(ref.status),
+            "rel_objective": (ours.objective - f_ref) / abs(f_ref),
+            "starts": rep.get("n", 1),
+            "starts_solve_s": multi.solve_time_s,
+            "starts_rel_objective": (multi.objective - f_ref) / abs(f_ref),
+            "starts_spread_rel": rep.get("spread_rel", 0.0),
+            "ours_times_s": ours_t,
+            "ipopt_times_s": ref_t,
+        }
+        rows.append(row)
+        progress.print(
+            f"{k + 1}: {a:.3f} MW/turbine, {p:.1f} MW, {q:.1f} MVAr: "
+            f"ratio {row['ratio_solve']:.2f}, "
+            f"it {ours.iterations}/{ref.iterations}, df/f {row['rel_objective']:+.1e}, "
+            f"{row['starts']} starts df/f {row['starts_rel_objective']:+.1e}",
+            highlight=False,
+        )
+    return rows
+
+
+def render_park(rows: list[dict[str, Any]], name: str, console: Console) -> None:
+    table = Table(
+        title=f"Dispatch of {name}, case b: ours (solve_ipm, one start) vs IPOPT, per request",
+        box=box.MARKDOWN,
+        caption="ratio = median over alternated rounds of ours/IPOPT solve; df/f = (ours - "
+        "IPOPT)/IPOPT objective; starts: the ipm solver with its starts option",
+    )
+    cols = [
+        "Po MW",
+        "P MW",
+        "Q MVAr",
+        "<Pmin",
+        "ours ms",
+        "IPOPT ms",
+        "ratio",
+        "ours it",
+        "IPOPT it",
+        "status",
+        "df/f",
+        "starts",
+        "starts ms",
+        "starts df/f",
+        "spread",
+    ]
+    for col in cols:
+        table.add_column(col, justify="right", no_wrap=True)
+    for r in rows:
+        table.add_row(
+            f"{r['available_mw']:.3f}",
+            f"{r['request_mw']:.1f}",
+            f"{r['request_mvar']:.1f}",
+            "yes" if r["below_pmin"] else "",
+            f"{1e3 * r['ours_solve_s']:.0f}",
+            f"{1e3 * r['ipopt_solve_s']:.0f}",
+            f"{r['ratio_solve']:.2f}",
+            str(r["ours_iterations"]),
+            str(r["ipopt_iterations"]),
+            f"{r['ours_status']}/{r['ipopt_status']}",
+            f"{r['rel_objective']:+.1e}",
+            str(r["starts"]),
+            f"{1e3 * r['starts_solve_s']:.0f}",
+            f"{r['starts_rel_objective']:+.1e}",
+            f"{r['starts_spread_rel']:.1e}",
+        )
+    console.print(table)
+    med = statistics.median
+    console.print(
+        f"median ratio solve {med(r['ratio_solve'] for r in rows):.2f}; "
+        f"iterations above IPOPT's on "
+        f"{sum(r['ours_iterations'] > r['ipopt_iterations'] for r in rows)}"
+        f" of {len(rows)}; objective above IPOPT's by > 1e-6 (one start / starts): "
+        f"{sum(r['rel_objective'] > 1e-6 for r in rows)} / "
+        f"{sum(r['starts_rel_objective'] > 1e-6 for r in rows)}",
+        highlight=False,
+    )
+
+
 def machine_note() -> dict[str, Any]:
     import casadi
 
@@ -295,6 +429,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--render", type=Path, default=None, help="only print the table of a results file"
     )
+    parser.add_argument("--park", type=Path, default=None, help="random requests on this park")
+    parser.add_argument("--requests", type=int, default=8, help="random requests (--park)")
+    parser.add_argument("--seed", type=int, default=0, help="their seed (--park)")
+    parser.add_argument("--rounds", type=int, default=3, help="alternated rounds (--park)")
+    parser.add_argument("--starts", default="auto", help="the ipm solver's starts (--park)")
     args = parser.parse_args(argv)
 
     console = Console(width=None if sys.stdout.isatty() else 250)  # tables unwrapped in logs
@@ -302,6 +441,15 @@ def main(argv: list[str] | None = None) -> int:
     if args.render is not None:
         saved = json.loads(args.render.read_text(encoding="utf-8"))
         render(saved["cases"], saved["machine"], console)
+        return 0
+    if args.park is not None:
+        rows_park = park_study(args.park, args.requests, args.seed, args.rounds, args.starts)
+        render_park(rows_park, str(args.park), console)
+        out = args.output if args.output != RESULTS else RESULTS.with_name("dispatch_park.json")
+        out.parent.mkdir(parents=True, exist_ok=True)
+        doc_park = {"machine": machine_note(), "argv": sys.argv[1:], "requests": rows_park}
+        out.write_text(json.dumps(doc_park, indent=2) + "\n", encoding="utf-8")
+        progress.print(f"wrote {out}")
         return 0
     cases = [paper_case("a"), paper_case("b"), *(generated_case(n) for n in args.sizes)]
     run_once(cases[0])  # warm-up: imports, CasADi's IPOPT plugin, first-call caches

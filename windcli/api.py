@@ -364,6 +364,7 @@ def dispatch(
     droop_q_ref_mvar: float | None = None,
     mode_hold: str = "hard",
     met_tol_v_pu: float = MET_TOL_V_PU,
+    starts: int | str | None = None,
 ) -> Dispatch:
     """The optimal set-points for one request, eqs. (1)-(9): what ``windcli dispatch`` computes.
 
@@ -397,6 +398,10 @@ def dispatch(
         The wakes, extras, variants and control modes of
         :class:`~windcli.dispatch.options.DispatchOptions`; the options that do not go together
         raise :class:`~windcli.core.errors.ParameterError` naming them.
+    starts : int or "auto", optional
+        The ipm solver's starts (windcli/dispatch/solvers/multistart.py, docs/ipm.md): None
+        gives "auto" (more than one only on parks of 20+ turbines with P outside what they can
+        give); another solver refuses it.
     """
     from windcli.dispatch.options import DispatchOptions
     from windcli.dispatch.solvers import SolveOptions
@@ -445,7 +450,12 @@ def dispatch(
         opts,
         mode,
         solver=s.solver,
-        options=SolveOptions(tol=s.tol, max_iter=s.max_iter, time_limit_s=s.time_limit_s),
+        options=SolveOptions(
+            tol=s.tol,
+            max_iter=s.max_iter,
+            time_limit_s=s.time_limit_s,
+            extras={} if starts is None else {"starts": starts},
+        ),
         qp_solver=s.qp_solver,
         met_tol_mw=s.met_tol_mw,
         met_tol_mvar=s.met_tol_mvar,

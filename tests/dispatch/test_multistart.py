@@ -32,7 +32,7 @@ def test_auto_is_one_start_on_the_paper_park() -> None:
     prob = _problem(PAPER, 0.5, 0.2, 0.0)
     assert prob.p_total_pu < float(np.sum(prob.p_min_pu))  # the request is below sum Pmin
     assert starts_for(prob, "auto") == 1
-    assert starts_for(prob, None) == 1
+    assert starts_for(prob, None) == 1  # the solver's default: one start
     assert starts_for(prob, 4) == 4
 
 
@@ -79,6 +79,19 @@ def test_the_best_start_is_kept_and_every_start_reported() -> None:
     assert rep["spread_rel"] <= 1e-6
 
 
+def test_the_single_dispatch_asks_for_auto() -> None:
+    """solve_dispatch gives the ipm solver starts="auto" unless told (the solver's own default
+    is one start: sweeps and charts call it directly)."""
+    from windcli.dispatch.solvers.ipm import with_dispatch_starts
+
+    assert with_dispatch_starts(SolveOptions()).extra("starts") == "auto"
+    assert with_dispatch_starts(SolveOptions(extras={"starts": 2})).extra("starts") == 2
+    park = load_park(ROWP)
+    av = resolve_availability(park, available_mw=[8.0])
+    r = solve_dispatch(park, Request(400.0, -150.0), Weights.case("b"), av, objective="paper")
+    assert r.extra["starts"]["n"] == AUTO_STARTS  # 400 MW is below sum Pmin = 473.6 MW
+
+
 def test_the_json_carries_the_report() -> None:
     """The dispatch result's extra carries the report (the JSON writes extra whole)."""
     r = solve_dispatch(
@@ -116,7 +129,7 @@ def test_rowp_random_requests_against_ipopt() -> None:
     for a, p, q in _requests(8, 20):
         prob = _problem(park, a, p, q)
         ref = solve_ipopt(prob, x0=prob.initial_point())
-        ours = ipm.solve(prob, SolveOptions())
+        ours = ipm.solve(prob, SolveOptions(extras={"starts": "auto"}))
         if ref.status is SolverStatus.OPTIMAL:
             assert ours.status is SolverStatus.OPTIMAL, (a, p, q, ours.message)
         rel = (ours.objective - ref.objective) / abs(ref.objective)
@@ -129,3 +142,18 @@ def test_rowp_random_requests_against_ipopt() -> None:
                 f for f, s in zip(rep["objectives"], rep["statuses"], strict=True) if s == "optimal"
             )
             assert ours.objective <= rep["objectives"][0]
+
+
+def test_cli_starts_option() -> None:
+    """--starts N prints the one-line report; a bad value is one clear line, exit 2."""
+    from click.testing import CliRunner
+
+    from windcli.cli import cli
+
+    ok = CliRunner().invoke(cli, ["dispatch", "--case", "b", "--starts", "2"])
+    assert ok.exit_code == 0, ok.output
+    assert "starts: 2 (cold, share)" in ok.output
+    for bad in ("0", "x", "1.5"):
+        res = CliRunner().invoke(cli, ["dispatch", "--starts", bad])
+        assert res.exit_code == 2
+        assert "--starts" in res.output and "Traceback" not in res.output

@@ -261,7 +261,8 @@ BELOW_PMIN = (
     -0.1235691370479884,
     (0.5766661196026516, 0.37620290733870376, 0.0, 0.32257845212547653, 0.5971756128216801),
 )
-#: a step the batched IPM solves in 42 iterations and the serial IPM in 83
+#: a step the batched IPM solves in 42 iterations and the serial IPM in 53 (83 before the
+#: filter reset heuristic, windcli/optimize/ipm/rules.py)
 SLOW_SERIAL = (
     1.5712617189519633,
     -0.12269450822125542,
@@ -312,19 +313,20 @@ def test_a_step_the_serial_ipm_called_infeasible(tmp_path: Path) -> None:
 
 def test_max_iter_between_the_batch_and_the_serial_counts(tmp_path: Path) -> None:
     """Found here and fixed: with --max-iter 60 the batched row was 'optimal' (42 iterations)
-    where the single dispatch stops at 'iteration_limit' (it needs 83); an iteration limit now
+    where the single dispatch stopped at 'iteration_limit' (it needed 83; 53 since the filter
+    reset heuristic, so the limit is now 50, between the two counts); an iteration limit now
     turns the batch off (StepSolver.batches)."""
     series = _one_step_series(tmp_path / "s.csv", SLOW_SERIAL)
-    single = _single_dispatch(tmp_path, SLOW_SERIAL, ["--max-iter", "60"])
-    no_batch = api.sweep(series, case="b", batch=False, max_iter=60).to_frame().iloc[0]
+    single = _single_dispatch(tmp_path, SLOW_SERIAL, ["--max-iter", "50"])
+    no_batch = api.sweep(series, case="b", batch=False, max_iter=50).to_frame().iloc[0]
     assert no_batch["status"] == single["status"] == "iteration_limit"  # holds
-    batched = api.sweep(series, case="b", max_iter=60).to_frame().iloc[0]
+    batched = api.sweep(series, case="b", max_iter=50).to_frame().iloc[0]
     assert batched["status"] == single["status"]  # fails: 'optimal'
 
 
 @pytest.mark.xfail(
     strict=True,
-    reason="defect: the batched row's iterations (42) are not the single dispatch's (83): the "
+    reason="defect: the batched row's iterations (42) are not the single dispatch's (53): the "
     "batch does not follow the serial iterates on every step (docs/scale.md, docs/ipm.md)",
 )
 def test_iterations_are_the_single_dispatch_count(tmp_path: Path) -> None:
@@ -332,7 +334,7 @@ def test_iterations_are_the_single_dispatch_count(tmp_path: Path) -> None:
     single = _single_dispatch(tmp_path, SLOW_SERIAL, [])
     batched = api.sweep(series, case="b").to_frame().iloc[0]
     assert batched["status"] == single["status"] == "optimal"  # holds
-    assert int(batched["iterations"]) == single["iterations"]  # fails: 42 against 83
+    assert int(batched["iterations"]) == single["iterations"]  # fails: 42 against 53
 
 
 # ---- who runs the chunks, how they are cut, resume -----------------------------------------

@@ -89,6 +89,15 @@ def dispatch_inputs(f: Callable[..., Any]) -> Callable[..., Any]:
     help="Exit with status 3 when the request is not met (the result is still shown).",
 )
 @objective_option()
+@click.option(
+    "--starts",
+    default=None,
+    callback=lambda _ctx, _p, v: _starts(v),
+    metavar="N|auto",
+    help="Starts of the ipm solver, the best optimum kept (cold, the request's share, the "
+    "relaxation's point, random Q; docs/ipm.md). Default auto: 3 on parks of 20+ turbines "
+    "when P lies outside what the turbines can give, else 1.",
+)
 @click.option("-v", "--verbose", is_flag=True, help="Print the iteration table.")
 @wide_option()
 def dispatch(
@@ -134,6 +143,31 @@ def dispatch(
         sys.exit(3)
 
 
+def _starts(value: str | None) -> int | str | None:
+    """--starts: a whole number >= 1 or "auto" (one clear line otherwise)."""
+    if value is None or value == "auto":
+        return value
+    try:
+        n = int(value)
+    except ValueError:
+        n = 0
+    if n < 1 or str(n) != value.strip():
+        raise click.BadParameter(f"{value!r}: expected a whole number >= 1 or 'auto'")
+    return n
+
+
+def starts_note(result: Any) -> str:
+    """'  starts: 3 (cold, share, random-q-1), best share; optima 1.4e-03 apart (relative)' or
+    '' (one start)."""
+    rep = result.extra.get("starts") if isinstance(result.extra, dict) else None
+    if not rep:
+        return ""
+    return (
+        f"  starts: {rep['n']} ({', '.join(rep['names'])}), best {rep['best']}; optima "
+        f"{rep['spread_rel']:.1e} apart (relative); {rep['iterations_total']} iterations in all"
+    )
+
+
 def show_dispatch(
     d: Any, json_path: Path | None, csv_path: Path | None, verbose: bool, wide: bool = False
 ) -> None:
@@ -155,6 +189,8 @@ def show_dispatch(
     if buses is not None:
         render.out.print(buses)
     render.out.print(render.dispatch_summary(result))
+    if starts_note(result):
+        render.out.print(starts_note(result), highlight=False)
     render.out.print(render.verdict_line(result))
     if d.deload_search is not None:
         render.out.print(render.deload_search_note(d.deload_search), soft_wrap=True)

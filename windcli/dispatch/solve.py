@@ -206,6 +206,10 @@ def solve_dispatch(
         park for ``socp``).
     """
     backend, opts = prepare(solver, options, qp_solver)
+    if backend.name == "ipm":  # more than one start where local optima were measured
+        from windcli.dispatch.solvers.ipm import with_dispatch_starts
+
+        opts = with_dispatch_starts(opts)
     check_mode_applies(park, mode, backend.name)
     if mode_hold not in HOLDS:
         raise InputError("mode_hold", "value", mode_hold, f"one of {HOLDS}")

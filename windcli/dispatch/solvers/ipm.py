@@ -14,9 +14,12 @@ out of the problem first (windcli/optimize/fixed.py). It has no
 wall-time limit, so ``time_limit_s`` is refused. Its own option ``ipm_options`` takes a whole
 :class:`~windcli.optimize.ipm.serial.IPMOptions` (tuning), whose ``tol`` and ``max_iter`` the
 neutral
-options then override when they are set. Its own option ``starts`` (a whole number >= 1, or
-"auto", the default) sets how many starts it tries and keeps the best optimum of (below,
-:data:`AUTO_STARTS`; docs/ipm.md "More than one start").
+options then override when they are set. Its own option ``starts`` (a whole number >= 1, default
+1, or "auto": :data:`AUTO_STARTS` where local optima were measured) sets how many starts it
+tries and keeps the best optimum of (docs/ipm.md "More than one start"). A single dispatch
+(:func:`windcli.dispatch.solve.solve_dispatch`, ``windcli dispatch``) asks for "auto" unless
+told otherwise (:func:`with_dispatch_starts`); the sweeps and charts, which call the solver
+directly, keep one start, so that a batched sweep's step stays the serial solver's.
 """
 
 from __future__ import annotations
@@ -53,7 +56,7 @@ class IPMSolver(SolverBase):
         {
             "ipm_options": "an IPMOptions (tuning of the method)",
             "starts": "how many starts (cold, the request's share, the relaxation's point, "
-            'random Q); "auto": more than one only where local optima were measured',
+            'random Q; default 1); "auto": more than one only where local optima were measured',
         }
     )
     module = "windcli/optimize/ipm/serial.py"
@@ -153,6 +156,14 @@ AUTO_STARTS = 3
 AUTO_MIN_TURBINES = 20
 
 
+def with_dispatch_starts(options: SolveOptions) -> SolveOptions:
+    """``options`` with ``starts="auto"`` where neither a start count nor a warm start is
+    given (the single dispatch's default)."""
+    if options.warm_start is not None or "starts" in options.extras:
+        return options
+    return options.with_extras(**{**options.extras, "starts": "auto"})
+
+
 def starts_for(problem: DispatchLike, starts: Any) -> int:
     """How many starts the IPM tries on ``problem`` for the option ``starts`` (1 for a problem
     that cannot place a start from turbine injections)."""
@@ -160,6 +171,8 @@ def starts_for(problem: DispatchLike, starts: Any) -> int:
         return 1
     if _whole(starts):
         return int(starts)
+    if starts is None:
+        return 1
     p_total = getattr(problem, "p_total_pu", None)
     p_min, p_max = getattr(problem, "p_min_pu", None), getattr(problem, "p_max_pu", None)
     if p_total is None or p_min is None or p_max is None:

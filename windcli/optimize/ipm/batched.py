@@ -62,6 +62,7 @@ from windcli.optimize.ipm.rules import (
     correction_growth,
     dual_safeguard,
     filter_corner,
+    filter_reset_due,
     first_correction,
     infeasibility_limits,
     kkt_measures,
@@ -327,6 +328,9 @@ class _BatchRun:
     zl: FloatArray = field(default_factory=lambda: np.zeros(0))  #: 0 where there is no bound
     zu: FloatArray = field(default_factory=lambda: np.zeros(0))
     filt: _BatchFilter = field(default_factory=lambda: _BatchFilter(0))
+    #: the filter reset heuristic's counts (serial _Run.filter_rejections, filter_resets)
+    filt_rejections: IntArray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    filt_resets: IntArray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     status: IntArray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     messages: list[str] = field(default_factory=list)
     restoration_needed: BoolArray = field(default_factory=lambda: np.zeros(0, dtype=bool))
@@ -394,6 +398,8 @@ class _BatchRun:
         run.zl = np.where(has_l, opt.z_init, 0.0)
         run.zu = np.where(has_u, opt.z_init, 0.0)
         run.filt = _BatchFilter(nb)
+        run.filt_rejections = np.zeros(nb, dtype=np.int64)
+        run.filt_resets = np.zeros(nb, dtype=np.int64)
         run.status = np.full(nb, -1, dtype=np.int64)  # index into _STATUSES; -1: running
         run.messages = [""] * nb
         run.restoration_needed = np.zeros(nb, dtype=bool)
@@ -699,6 +705,12 @@ def _line_search(
         np.zeros(k, dtype=bool), np.zeros(k, dtype=bool), ap_max.copy(), a.x.copy(),
         a.f.copy(), a.c.copy(), np.zeros((k, n)),
     )  # fmt: skip
+    due = np.flatnonzero(filter_reset_due(run.filt_rejections[idx], run.filt_resets[idx]))
+    if due.size:  # the filter reset heuristic (rules.filter_reset_due)
+        run.filt.clear(idx[due])
+        run.filt_resets[idx[due]] += 1
+        run.filt_rejections[idx[due]] = 0
+    filtered = np.zeros(k, dtype=bool)  # the full step rejected by the filter itself
     pend = a.pos[~inertia_failed]
     bt = 0
     while pend.size and bt < opt.max_backtracks:
@@ -713,6 +725,12 @@ def _line_search(
         ph_try = _barrier(a, rows, f_try, stp)
         acc, ft = _acceptable(a, run.filt, idx, opt.armijo_eta, rows, al, f_try, th_try, ph_try)
         if bt == 0:
+            filtered[pend] = (
+                ~acc
+                & np.isfinite(th_try)
+                & (th_try <= a.th_max[pend])
+                & ~run.filt.allows(idx[pend], th_try, f_try)
+            )
             soc = np.flatnonzero(~acc & (th_try >= a.theta0[pend]))
             if soc.size:
                 _second_order_correction(run, a, tr, pend[soc], stp[soc], c_try[soc], tau)
@@ -728,6 +746,7 @@ def _line_search(
         pend = pend[~tr.accepted[pend]]
         tr.alpha[pend] *= opt.backtrack**nj
         bt += nj
+    run.filt_rejections[idx] = np.where(filtered, run.filt_rejections[idx] + 1, 0)
     return tr
 
 

@@ -176,6 +176,9 @@ class LineSearchResult:
     #: the (finite) sum of their logs, when the barrier value was computed from them
     slacks: FloatArray | None = None
     logs: float = math.nan
+    #: the full step (the first trial, before its second-order correction) was rejected by the
+    #: filter itself (finite, below theta_max): the count of the filter reset heuristic
+    full_step_filtered: bool = False
 
 
 def filter_line_search(
@@ -197,12 +200,15 @@ def filter_line_search(
     n, p, il, iu = fr.n, fr.p, fr.il, fr.iu
     s, dx, ds = st.s, d.dx, d.ds
     alpha = alpha_max
+    filtered = False
     for k in range(max_backtracks):
         step = alpha * dx
         s_try = s + alpha * ds if p else s
         trial = _try_step(fr, st, ref, filt, evaluate, mu_t, eta, alpha, k, step, s_try)
         if trial.accepted:
-            return trial
+            return _with_filtered(trial, filtered)
+        if k == 0:
+            filtered = filtered_out(ref, filt, trial.f, trial.theta)
         if k == 0 and trial.theta >= ref.theta:
             # second-order correction of the full step (Maratos effect) [WB06, sec. 2.4]
             corr = kkt.solve(np.concatenate([np.zeros(n), -trial.c]))[:n]
@@ -213,11 +219,25 @@ def filter_line_search(
             if a_soc >= 1.0:
                 trial = _try_step(fr, st, ref, filt, evaluate, mu_t, eta, alpha, k, dx_soc, s_try)
                 if trial.accepted:
-                    return trial
+                    return _with_filtered(trial, filtered)
         alpha *= backtrack
     return LineSearchResult(
-        False, False, alpha, max_backtracks, st.x, st.s, st.f, st.c, st.h, np.zeros(n)
-    )
+        False, False, alpha, max_backtracks, st.x, st.s, st.f, st.c, st.h, np.zeros(n),
+        full_step_filtered=filtered,
+    )  # fmt: skip
+
+
+def filtered_out(ref: Reference, filt: Filter, f: float, theta: float) -> bool:
+    """A trial point the filter itself rejects (finite, not above theta_max)."""
+    return math.isfinite(theta) and theta <= ref.theta_max and not filt.allows(theta, f)
+
+
+def _with_filtered(trial: LineSearchResult, filtered: bool) -> LineSearchResult:
+    if not filtered:
+        return trial
+    import dataclasses
+
+    return dataclasses.replace(trial, full_step_filtered=True)
 
 
 def _try_step(

@@ -246,6 +246,24 @@ def sufficient_progress(
     return where(f_type, acc_f, acc_h)
 
 
+#: the filter reset heuristic of IPOPT (its options filter_reset_trigger = 5 and
+#: max_filter_resets = 5): after this many successive iterations whose full step the filter
+#: rejected, the filter is emptied, at most FILTER_MAX_RESETS times a run. Why: on the
+#: 74-turbine ROWP (5.59 MW per turbine, 347.5 MW / -63.8 MVAr, case b) the filter's old
+#: entries rejected 1002 trial points against 80 rejected for progress, and the run crept with
+#: alpha = 0.004 from iteration 36 to its limit of 150 at theta 6e-7; without the filter it
+#: ended optimal in 58. IPOPT counts the iterations whose *last* rejected trial was the
+#: filter's; ours counts the full step's verdict (one test per iteration, the same in the
+#: batched driver, which evaluates the backtracks together).
+FILTER_RESET_TRIGGER = 5
+FILTER_MAX_RESETS = 5
+
+
+def filter_reset_due(rejections: Any, resets: Any) -> Any:
+    """Whether the filter is to be emptied before this iteration's line search."""
+    return (rejections >= FILTER_RESET_TRIGGER) & (resets < FILTER_MAX_RESETS)
+
+
 # ---------------------------------------------------------------------------- stall test
 def stalled(
     can_restore: Any,

@@ -103,6 +103,7 @@ from windcli.optimize.ipm.rules import (
     boundary_fraction,
     converged,
     dual_safeguard,
+    filter_reset_due,
     infeasibility_limits,
     mean_complementarity,
     monotone_restart,
@@ -334,6 +335,8 @@ class _Run:
     theta_log: list[float] = field(default_factory=list)  #: theta per iteration (stall test)
     small_steps: int = 0
     restorations: int = 0
+    filter_rejections: int = 0  #: successive iterations whose full step the filter rejected
+    filter_resets: int = 0
     resto_iterations: int = 0
     infeasible_point: IPMResult | None = None
     status: SolverStatus = SolverStatus.ITERATION_LIMIT
@@ -621,6 +624,10 @@ def _line_search(
         run.theta_max, run.theta_min = infeasibility_limits(theta0)
     ref = reference_point(run.fr, st, d, mu_t, run.theta_min, run.theta_max, theta0)
     opt = run.opt
+    if filter_reset_due(run.filter_rejections, run.filter_resets):
+        run.filter_.clear()  # the filter reset heuristic (rules.filter_reset_due)
+        run.filter_resets += 1
+        run.filter_rejections = 0
     ls = filter_line_search(
         run.fr,
         st,
@@ -636,6 +643,7 @@ def _line_search(
         opt.backtrack,
         opt.max_backtracks,
     )
+    run.filter_rejections = run.filter_rejections + 1 if ls.full_step_filtered else 0
     return ls, theta0
 
 
