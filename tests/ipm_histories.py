@@ -42,9 +42,15 @@ PATH = DATA / "ipm_histories.json"
 #: (polish off: the records are of the method's iterations and where they end, recorded before
 #: the polish existed; tests/optimize/test_polish.py checks that the polish leaves the iterations
 # alone)
+#: ("sparse" is SuperLU's path, recorded before the L D L^T path; "ldl" that path, recorded when
+#: it became the serial default, optimize/ipm/serial_ldl.py)
 RECORDS: dict[str, tuple[Path, IPMOptions]] = {
-    "sparse": (PATH, IPMOptions(dense_threshold=0, polish=False)),
+    "sparse": (PATH, IPMOptions(dense_threshold=0, polish=False, sparse_kkt="superlu")),
     "default": (DATA / "ipm_histories_default.json", IPMOptions(polish=False)),
+    "ldl": (
+        DATA / "ipm_histories_ldl.json",
+        IPMOptions(dense_threshold=0, polish=False, sparse_kkt="ldl"),
+    ),
 }
 #: the fields of IterationRecord that are recorded (all of them)
 FIELDS = (

@@ -8,6 +8,8 @@ in tests/data (tests/ipm_histories.py records them).
   pass through SuperLU and BLAS (dot products, norms) whose summation order may differ between
   library builds; a change of the method's arithmetic changes the first iterations at 1e-8 or
   more and then the step lengths and iteration counts, far above 1e-12.
+* The L D L^T sparse path (optimize/ipm/serial_ldl.py, the default sparse path where its
+  kernel is compiled), recorded when it was added: 1e-12 relative, for the same reason.
 * The default options (the dense LAPACK path below IPMOptions.dense_threshold rows), recorded
   when the dense path was added: 1e-12 relative as well, for the same reason.
 * The two paths against each other: the same statuses and iteration counts, and every quantity
@@ -63,3 +65,22 @@ def test_dense_and_sparse_paths_agree(name: str) -> None:
         scale = max(abs(h[field]) for h in sparse["history"]) or 1.0
         for k, (d, s) in enumerate(zip(dense["history"], sparse["history"], strict=True)):
             assert abs(d[field] - s[field]) <= CROSS * scale, f"{name}: iteration {k + 1}, {field}"
+
+
+#: the two sparse paths against each other: the same pivots in the same order (static diagonal
+#: pivots in SuperLU's MMD order), only the summation order of the factorisation, the solves and
+#: the refinement differs; measured when the L D L^T path was recorded, at most 1.7e-10 of a
+#: quantity's scale (sigma on meshed_2x5; sigma = (mu_aff/mu)^3 amplifies round-off threefold).
+#: 1e-8: two decades above, far below what a change of the method moves (1e-4 or more).
+LDL_CROSS = 1e-8
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_ldl_and_superlu_paths_agree(name: str) -> None:
+    superlu, ldl = RECORDED["sparse"][name], RECORDED["ldl"][name]
+    assert ldl["status"] == superlu["status"]
+    assert ldl["iterations"] == superlu["iterations"]
+    for field in FIELDS:
+        scale = max(abs(h[field]) for h in superlu["history"]) or 1.0
+        for k, (a, b) in enumerate(zip(ldl["history"], superlu["history"], strict=True)):
+            assert abs(a[field] - b[field]) <= LDL_CROSS * scale, f"{name}: iteration {k + 1}"

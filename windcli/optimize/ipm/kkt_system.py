@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, cast
+from typing import TYPE_CHECKING, Protocol, cast
 
 import numpy as np
 import numpy.typing as npt
@@ -369,8 +369,22 @@ class InertiaOutcome:
     corrected: bool  #: delta_w had to be raised above the first trial (delta_w_boost)
 
 
+class Factorisable(Protocol):
+    """What the inertia correction needs of a KKT system (KKTSystem, DenseKKTSystem and
+    serial_ldl.LDLKKTSystem)."""
+
+    n: int
+    m: int
+
+    def factorise(
+        self, w: sp.csr_matrix, jac: sp.csr_matrix, sigma: FloatArray, delta_w: float
+    ) -> tuple[bool, int, int]: ...
+
+    def solve(self, rhs: FloatArray) -> FloatArray: ...
+
+
 def correct_inertia(
-    kkt: KKTSystem | DenseKKTSystem,
+    kkt: Factorisable,
     w: sp.csr_matrix,
     jac: sp.csr_matrix,
     sigma: FloatArray,

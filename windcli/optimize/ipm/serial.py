@@ -94,7 +94,13 @@ from windcli.optimize.ipm.filter import (
     reference_point,
 )
 from windcli.optimize.ipm.interface import DEFAULT_OPTIONS, IPMOptions, IPMResult, WarmStart
-from windcli.optimize.ipm.kkt_system import DenseKKTSystem, KKTSystem, as_csr, correct_inertia
+from windcli.optimize.ipm.kkt_system import (
+    DenseKKTSystem,
+    Factorisable,
+    KKTSystem,
+    as_csr,
+    correct_inertia,
+)
 from windcli.optimize.ipm.mehrotra import Target, affine_rhs, mehrotra_target, monotone_target
 from windcli.optimize.ipm.restoration import FeasibilityProblem
 from windcli.optimize.ipm.rules import (
@@ -110,6 +116,7 @@ from windcli.optimize.ipm.rules import (
     relaxed_boost,
     stalled,
 )
+from windcli.optimize.ipm.serial_ldl import LDLKKTSystem, sparse_path
 from windcli.optimize.ipm.state import (
     Direction,
     Frame,
@@ -302,7 +309,7 @@ class _Run:
     c_scale: FloatArray
     h_scale: FloatArray
     fr: Frame
-    kkt: KKTSystem | DenseKKTSystem
+    kkt: KKTSystem | DenseKKTSystem | LDLKKTSystem
     # the point (scaled); sl, su are state, updated with the steps rather than recomputed as
     # x - lo, so that they stay positive in floating point far below the resolution of x
     x: FloatArray
@@ -433,10 +440,13 @@ def _start(
         x = x_cold
     else:
         x = interior_point(problem, warm.x, opt.warm_bound_push, opt.warm_bound_push)
-    # the augmented system: dense (LAPACK) below dense_threshold rows, sparse (SuperLU) above
-    kkt: KKTSystem | DenseKKTSystem
+    # the augmented system: dense (LAPACK) below dense_threshold rows, sparse above (our
+    # L D L^T of the batched driver, or SuperLU: IPMOptions.sparse_kkt)
+    kkt: KKTSystem | DenseKKTSystem | LDLKKTSystem
     if n + m <= opt.dense_threshold:
         kkt = DenseKKTSystem(n, m, opt.delta_c, opt.refine_steps)
+    elif sparse_path(opt.sparse_kkt) == "ldl":
+        kkt = LDLKKTSystem(n, m, opt.delta_c, opt.refine_steps)
     else:
         kkt = KKTSystem(n, m, opt.delta_c, opt.refine_steps)
     fr = Frame(n, m, p, il, iu)
@@ -1077,7 +1087,7 @@ def _restore(
 
 
 def _least_squares_multipliers(
-    kkt: KKTSystem | DenseKKTSystem,
+    kkt: Factorisable,
     w: sp.csr_matrix,
     jac: sp.csr_matrix,
     g: FloatArray,

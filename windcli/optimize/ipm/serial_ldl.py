@@ -1,0 +1,87 @@
+"""The serial method's sparse KKT path on our own L D L^T: :class:`BatchLDL` with one block.
+
+:class:`LDLKKTSystem` has the interface of :class:`~windcli.optimize.ipm.kkt_system.KKTSystem`
+(``factorise(w, jac, sigma, delta_w)`` -> (ok, n_positive, n_negative); ``solve(rhs)`` on the
+unregularised system by refinement; ``factorisations``) and factorises K = [[W + Sigma + dw I,
+J^T], [J, -dc I]] by the batched driver's L D L^T (windcli/optimize/ipm/linalg.py, with its
+compiled kernel _batch_ldl.c where it was built): static diagonal pivots in SuperLU's MMD order
+on A^T + A, the order the SuperLU path takes too, so the pivots are the same ones; the inertia
+is the signs of D; the same -dc block and refinement. What it changes: the cost. On the
+74-turbine ROWP (896 KKT rows) SuperLU's factorisation took 1.2 ms and each solve 0.25 ms
+(cProfile of one solve, docs/ipm.md "The array"), a scipy object and its checks per call;
+this path makes the serial solve the batch of one in its linear algebra as well (the house
+rule: the serial IPM is the batch of one).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+import scipy.sparse as sp
+
+from windcli.core.types import FloatArray
+from windcli.optimize.ipm.kkt_system import as_csr
+from windcli.optimize.ipm.linalg import BatchLDL
+
+_ZERO = np.zeros(1, dtype=np.int64)
+SPARSE_KKT = ("ldl", "superlu")
+
+
+def sparse_path(choice: str) -> str:
+    """The serial sparse path for IPMOptions.sparse_kkt ``choice``, checked."""
+    if choice not in SPARSE_KKT:
+        raise ValueError(f"sparse_kkt = {choice!r}: expected one of {', '.join(SPARSE_KKT)}")
+    return choice
+
+
+class LDLKKTSystem:
+    """The serial sparse KKT system on :class:`BatchLDL` (one block; module docstring)."""
+
+    def __init__(self, n: int, m: int, delta_c: float, refine_steps: int) -> None:
+        self.n, self.m = n, m
+        self.delta_c = delta_c
+        self.refine_steps = refine_steps
+        self.factorisations = 0
+        self._ldl: BatchLDL | None = None
+        self._key: tuple[npt.NDArray[np.int32], ...] | None = None
+        self._free = np.ones((1, n), dtype=bool)
+        self._dw = np.zeros(1)
+
+    def _build(self, w: sp.csr_matrix, jac: sp.csr_matrix) -> None:
+        def triplets(a: sp.csr_matrix) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+            rows = np.repeat(np.arange(a.shape[0], dtype=np.int64), np.diff(a.indptr))
+            return rows, a.indices.astype(np.int64)
+
+        self._ldl = BatchLDL(
+            self.n, self.m, triplets(w), triplets(jac), self.delta_c, self.refine_steps
+        )
+        self._key = (w.indptr.copy(), w.indices.copy(), jac.indptr.copy(), jac.indices.copy())
+
+    def factorise(
+        self, w: sp.csr_matrix, jac: sp.csr_matrix, sigma: FloatArray, delta_w: float
+    ) -> tuple[bool, int, int]:
+        """Factorise K(W + diag(sigma) + delta_w I, J); return (ok, n_positive, n_negative)."""
+        w, jac = as_csr(w), as_csr(jac)
+        key = self._key
+        if key is None or not (
+            np.array_equal(key[0], w.indptr)
+            and np.array_equal(key[1], w.indices)
+            and np.array_equal(key[2], jac.indptr)
+            and np.array_equal(key[3], jac.indices)
+        ):
+            self._build(w, jac)
+        ldl = self._ldl
+        assert ldl is not None
+        ldl.begin(w.data[None, :], np.asarray(sigma)[None, :], jac.data[None, :], self._free)
+        self._dw[0] = delta_w
+        ok, _ = ldl.factorise_with(self._dw, _ZERO)
+        self.factorisations += 1
+        if not ok[0]:
+            return False, 0, 0
+        d = ldl._dr[:, 0]
+        return True, int(np.count_nonzero(d > 0)), int(np.count_nonzero(d < 0))
+
+    def solve(self, rhs: FloatArray) -> FloatArray:
+        """Solve the unregularised system by refinement on the regularised factor."""
+        assert self._ldl is not None
+        return np.asarray(self._ldl.solve(rhs[None, :], _ZERO)[0])
