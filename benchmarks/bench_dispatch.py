@@ -31,7 +31,8 @@ the two fixed requests of the real-parks issue (400 MW / -150 MVAr at 8 MW per t
 135.8 MW / -19.2 MVAr at 4.564 MW) and ``--requests`` random ones (availability 2-10 MW per
 turbine, P from 0.2 to 1.2 of sum Po: below sum Pmin, inside and above; Q of both signs up to
 0.4 P; seed ``--seed``), case b. Per request, ``--rounds`` alternated rounds of our solve
-(``solve_ipm`` from x0, one start) and IPOPT's from the same x0; then once the ``ipm`` solver
+(``solve_ipm`` from x0, one start), the same on the SuperLU sparse path
+(``sparse_kkt="superlu"``) and IPOPT's from the same x0; then once the ``ipm`` solver
 with ``--starts`` (its multi-start, docs/ipm.md). The table: per request the median solve
 times, their ratio, both iteration counts, and the objective of ours (one start and with its
 starts) relative to IPOPT's; at the end the median ratio over the requests. Results to
@@ -246,11 +247,15 @@ def park_study(path: Path, n: int, seed: int, rounds: int, starts: str) -> list[
         problem = DispatchProblem(park, Request(p, q), Weights.case("b"), av.p_max_mw, av.p_min_mw)
         x0 = problem.initial_point()
         opt = ipm.ipm_options(SolveOptions(), problem.n + problem.m_eq)  # type: ignore[attr-defined]
-        ours_t, ref_t = [], []
-        for _ in range(rounds):  # alternated: ours, IPOPT, ours, ...
+        superlu = dataclasses.replace(opt, sparse_kkt="superlu")
+        ours_t, ref_t, slu_t = [], [], []
+        for _ in range(rounds):  # alternated: ours, ours on SuperLU, IPOPT, ours, ...
             t0 = time.perf_counter()
             ours = solve_ipm(problem, opt, x0=x0)
             ours_t.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            solve_ipm(problem, superlu, x0=x0)
+            slu_t.append(time.perf_counter() - t0)
             ref = solve_ipopt(problem, x0=x0)
             ref_t.append(ref.solve_time_s)
         multi = ipm.solve(problem, SolveOptions(extras={"starts": starts_opt}))
@@ -264,6 +269,10 @@ def park_study(path: Path, n: int, seed: int, rounds: int, starts: str) -> list[
             "ours_solve_s": statistics.median(ours_t),
             "ipopt_solve_s": statistics.median(ref_t),
             "ratio_solve": statistics.median(o / r for o, r in zip(ours_t, ref_t, strict=True)),
+            "superlu_solve_s": statistics.median(slu_t),
+            "ratio_ldl_superlu": statistics.median(
+                o / u for o, u in zip(ours_t, slu_t, strict=True)
+            ),
             "ours_iterations": ours.iterations,
             "ipopt_iterations": ref.iterations,
             "ours_status": str(ours.status),
@@ -320,6 +329,7 @@ def render_park(rows: list[dict[str, Any]], name: str, console: Console) -> None
             f"{r['request_mvar']:.1f}",
             "yes" if r["below_pmin"] else "",
             f"{1e3 * r['ours_solve_s']:.0f}",
+            f"{1e3 * r['superlu_solve_s']:.0f}",
             f"{1e3 * r['ipopt_solve_s']:.0f}",
             f"{r['ratio_solve']:.2f}",
             str(r["ours_iterations"]),
@@ -334,7 +344,10 @@ def render_park(rows: list[dict[str, Any]], name: str, console: Console) -> None
     console.print(table)
     med = statistics.median
     console.print(
-        f"median ratio solve {med(r['ratio_solve'] for r in rows):.2f}; "
+        f"median ratio solve {med(r['ratio_solve'] for r in rows):.2f} (not below sum Pmin "
+        f"{med(r['ratio_solve'] for r in rows if not r['below_pmin']):.2f}, below sum Pmin "
+        f"{med(r['ratio_solve'] for r in rows if r['below_pmin']):.2f}); ours L D L^T / "
+        f"SuperLU {med(r['ratio_ldl_superlu'] for r in rows):.2f}; "
         f"iterations above IPOPT's on "
         f"{sum(r['ours_iterations'] > r['ipopt_iterations'] for r in rows)}"
         f" of {len(rows)}; objective above IPOPT's by > 1e-6 (one start / starts): "

@@ -120,8 +120,11 @@ def _requests(n: int, seed: int) -> list[tuple[float, float, float]]:
 @pytest.mark.slow
 def test_rowp_random_requests_against_ipopt() -> None:
     """Issue 20's test on the ROWP: no failure where IPOPT converges, and the objective inside
-    the reach never above IPOPT's by more than 1e-6 relative. Below sum Pmin the starts of
-    "auto" are compared with the cold start alone: never worse (the best is kept)."""
+    the reach never above IPOPT's by more than 1e-6 relative. Outside the reach (below sum Pmin
+    or above sum Po) the starts of "auto" are compared with the cold start alone: never worse
+    (the best is kept). Not asserted, because it does not hold: below sum Pmin, IPOPT's optimum
+    against ours (docs/ipm.md "The array": the local optima of the Q signs; 3 of 16 requests
+    of bench_dispatch.py --park end above IPOPT's with the starts)."""
     from windcli.dispatch.solvers.ipopt import solve_ipopt
 
     park = load_park(ROWP)
@@ -141,7 +144,8 @@ def test_rowp_random_requests_against_ipopt() -> None:
             assert ours.objective == min(
                 f for f, s in zip(rep["objectives"], rep["statuses"], strict=True) if s == "optimal"
             )
-            assert ours.objective <= rep["objectives"][0]
+            if rep["statuses"][0] == "optimal":  # the cold start's optimum, if it had one
+                assert ours.objective <= rep["objectives"][0]
 
 
 def test_cli_starts_option() -> None:
@@ -157,3 +161,16 @@ def test_cli_starts_option() -> None:
         res = CliRunner().invoke(cli, ["dispatch", "--starts", bad])
         assert res.exit_code == 2
         assert "--starts" in res.output and "Traceback" not in res.output
+
+
+def test_auto_retries_a_failed_first_start() -> None:
+    """ "auto" tries the other starts where the first one did not end optimal, on any park
+    (here the paper park with an iteration limit of 3 that no start meets: every start is
+    reported, and the kept result is the cold one, as none is optimal)."""
+    prob = _problem(PAPER, 0.5685, 2.5, 1.0)
+    out = get_solver("ipm").solve(prob, SolveOptions(max_iter=3, extras={"starts": "auto"}))
+    rep = out.extra["starts"]
+    assert rep["n"] == AUTO_STARTS
+    assert set(rep["statuses"]) == {"iteration_limit"}
+    assert out.status is SolverStatus.ITERATION_LIMIT and rep["best"] == "cold"
+    assert out.objective == rep["objectives"][0]

@@ -29,6 +29,7 @@ from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
 
 from windcli.core.errors import InputError
+from windcli.core.status import SolverStatus
 from windcli.dispatch.solvers.base import SolveOptions, SolverBase, SolverOutcome, outcome_of
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -121,7 +122,10 @@ class IPMSolver(SolverBase):
         if kind and getattr(res, "warm_start", "") == "restarted":
             kind = "restarted"
         extra: dict[str, Any] = {"warm_start": kind} if kind else {}
-        n_starts = 1 if ws is not None else starts_for(problem, options.extra("starts"))
+        starts = options.extra("starts")
+        n_starts = 1 if ws is not None else starts_for(problem, starts)
+        if n_starts == 1 and ws is None and starts == "auto" and res.status in RETRY:
+            n_starts = AUTO_STARTS  # a failed first answer: try the other starts too
         if n_starts > 1:
             from windcli.dispatch.solvers.multistart import best_of_starts
 
@@ -154,6 +158,10 @@ def _whole(v: Any) -> bool:
 #: start, as before (their recorded histories and figures unchanged).
 AUTO_STARTS = 3
 AUTO_MIN_TURBINES = 20
+#: ``starts="auto"`` also tries AUTO_STARTS starts, on any park, where the first one ended with
+#: one of these: on the ROWP a cold start inside the reach ran to the 150-iteration limit
+#: where the request's share ended optimal (tests/dispatch/test_multistart.py, slow)
+RETRY = frozenset({SolverStatus.ITERATION_LIMIT, SolverStatus.NUMERICAL_FAILURE})
 
 
 def with_dispatch_starts(options: SolveOptions) -> SolveOptions:
