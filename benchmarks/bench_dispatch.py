@@ -309,6 +309,7 @@ def render_park(rows: list[dict[str, Any]], name: str, console: Console) -> None
         "Q MVAr",
         "<Pmin",
         "ours ms",
+        "SuperLU ms",
         "IPOPT ms",
         "ratio",
         "ours it",

@@ -147,15 +147,15 @@ def _whole(v: Any) -> bool:
 #: ``starts="auto"``: the number of starts where the request's P lies outside what the
 #: turbines can give (below sum Pmin or above sum Po) on a park of at least
 #: AUTO_MIN_TURBINES turbines, else 1. Why there only: on the 74-turbine ROWP
-#: (data/rowp_regular.toml), over 16 random requests (``python benchmarks/bench_dispatch.py
-#: --park data/rowp_regular.toml --requests 14 --starts 6``), the starts ended at different
-#: optima (spread 6e-4 to 3e-2 relative) only on the requests below sum Pmin: eq. (1)'s P
-#: term then burns losses by circulating Q between turbines at +Qmax and -Qmax, and which
-#: turbines take which sign is a combinatorial choice with one local optimum per choice (two
-#: runs ended 6.57 MVAr = 2 Qmax apart on one turbine). Inside the reach the starts ended
-#: within 1.5e-5 relative of each other (1e-8 but one), so more starts there would only cost
-#: time (each start is about one solve). The paper park (5 turbines) and small parks: one
-#: start, as before (their recorded histories and figures unchanged).
+#: (data/rowp_regular.toml), over 16 requests (``python benchmarks/bench_dispatch.py --park
+#: data/rowp_regular.toml --requests 14``, docs/ipm.md "The array"), the starts ended at
+#: different optima (spread 3.8e-4 to 2.3e-2 relative) only on the requests below sum Pmin:
+#: eq. (1)'s P term then burns losses by circulating Q between turbines at +Qmax and -Qmax, and
+#: which turbines take which sign is a combinatorial choice with one local optimum per choice
+#: (two runs ended 6.57 MVAr = 2 Qmax apart on one turbine). Elsewhere the starts ended within
+#: 1.3e-8 relative of each other, so more starts there would only cost time (each start is
+#: about one solve). The paper park (5 turbines) and small parks: one start, as before (their
+#: recorded histories and figures unchanged).
 AUTO_STARTS = 3
 AUTO_MIN_TURBINES = 20
 #: ``starts="auto"`` also tries AUTO_STARTS starts, on any park, where the first one ended with
