@@ -401,7 +401,7 @@ def dispatch(
     starts : int or "auto", optional
         The ipm solver's starts (windcli/dispatch/solvers/multistart.py, docs/ipm.md): None
         gives "auto" (more than one only on parks of 20+ turbines with P outside what they can
-        give); another solver refuses it.
+        give, or where the first start fails); another solver refuses it.
     """
     from windcli.dispatch.options import DispatchOptions
     from windcli.dispatch.solvers import SolveOptions

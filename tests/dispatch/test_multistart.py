@@ -164,13 +164,17 @@ def test_cli_starts_option() -> None:
 
 
 def test_auto_retries_a_failed_first_start() -> None:
-    """ "auto" tries the other starts where the first one did not end optimal, on any park
-    (here the paper park with an iteration limit of 3 that no start meets: every start is
-    reported, and the kept result is the cold one, as none is optimal)."""
-    prob = _problem(PAPER, 0.5685, 2.5, 1.0)
-    out = get_solver("ipm").solve(prob, SolveOptions(max_iter=3, extras={"starts": "auto"}))
+    """ "auto" tries the other starts where the first one did not end optimal on a large park
+    (the ROWP inside the reach, with an iteration limit of 3 that no start meets: every start is
+    reported, and the kept result is the cold one, as none is optimal); on the paper park it
+    keeps the one start (a single dispatch there stays a sweep's step)."""
+    ipm = get_solver("ipm")
+    limited = SolveOptions(max_iter=3, extras={"starts": "auto"})
+    out = ipm.solve(_problem(load_park(ROWP), 8.0, 0.9 * 74 * 8.0, 0.0), limited)
     rep = out.extra["starts"]
     assert rep["n"] == AUTO_STARTS
     assert set(rep["statuses"]) == {"iteration_limit"}
     assert out.status is SolverStatus.ITERATION_LIMIT and rep["best"] == "cold"
     assert out.objective == rep["objectives"][0]
+    small = ipm.solve(_problem(PAPER, 0.5685, 2.5, 1.0), limited)
+    assert small.status is SolverStatus.ITERATION_LIMIT and "starts" not in small.extra

@@ -96,7 +96,7 @@ def dispatch_inputs(f: Callable[..., Any]) -> Callable[..., Any]:
     metavar="N|auto",
     help="Starts of the ipm solver, the best optimum kept (cold, the request's share, the "
     "relaxation's point, random Q; docs/ipm.md). Default auto: 3 on parks of 20+ turbines "
-    "when P lies outside what the turbines can give, else 1.",
+    "when P lies outside what the turbines can give or the first start fails, else 1.",
 )
 @click.option("-v", "--verbose", is_flag=True, help="Print the iteration table.")
 @wide_option()

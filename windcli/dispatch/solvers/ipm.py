@@ -125,7 +125,8 @@ class IPMSolver(SolverBase):
         starts = options.extra("starts")
         n_starts = 1 if ws is not None else starts_for(problem, starts)
         if n_starts == 1 and ws is None and starts == "auto" and res.status in RETRY:
-            n_starts = AUTO_STARTS  # a failed first answer: try the other starts too
+            # a failed first answer on a large park: try the other starts too
+            n_starts = AUTO_STARTS if problem.park.n_turbine >= AUTO_MIN_TURBINES else 1
         if n_starts > 1:
             from windcli.dispatch.solvers.multistart import best_of_starts
 
@@ -158,9 +159,11 @@ def _whole(v: Any) -> bool:
 #: recorded histories and figures unchanged).
 AUTO_STARTS = 3
 AUTO_MIN_TURBINES = 20
-#: ``starts="auto"`` also tries AUTO_STARTS starts, on any park, where the first one ended with
-#: one of these: on the ROWP a cold start inside the reach ran to the 150-iteration limit
-#: where the request's share ended optimal (tests/dispatch/test_multistart.py, slow)
+#: ``starts="auto"`` also tries AUTO_STARTS starts on a park of AUTO_MIN_TURBINES or more
+#: where the first one ended with one of these: on the ROWP a cold start inside the reach ran
+#: to the 150-iteration limit where the request's share ended optimal
+#: (tests/dispatch/test_multistart.py, slow). Not on small parks: there the single dispatch
+#: stays a sweep's step exactly (tests/sweep/test_sweep_batch_qa.py, the --max-iter case)
 RETRY = frozenset({SolverStatus.ITERATION_LIMIT, SolverStatus.NUMERICAL_FAILURE})
 
 
