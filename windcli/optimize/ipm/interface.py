@@ -75,7 +75,7 @@ class IPMOptions:
     #: KKT systems of at most this many rows (n + m) are factorised dense (docs/ipm.md)
     dense_threshold: int = 100
     #: the serial sparse path's factorisation (above dense_threshold): "ldl" (the batched
-    #: driver's L D L^T on one block, optimize/ipm/serial_ldl.py: 0.78x SuperLU's solve time on
+    #: driver's L D L^T on one block, optimize/ipm/serial_ldl.py: 0.76x SuperLU's solve time on
     #: the ROWP with its compiled kernel, docs/ipm.md "The array") or "superlu". "ldl" with or
     #: without the kernel (the same bits either way; without it 2x SuperLU's time)
     sparse_kkt: str = "ldl"
