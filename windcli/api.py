@@ -384,6 +384,7 @@ def dispatch(
     ratings: str = "enforce",
     losses: str = "lines",
     certify: bool = False,
+    starts: int | str | None = None,
 ) -> Dispatch:
     """The optimal set-points for one request, eqs. (1)-(9): what ``windcli dispatch`` computes.
 
@@ -430,6 +431,10 @@ def dispatch(
     certify : bool
         Also the gap to the branch-flow relaxation's bound (``result.extra["certificate"]``,
         windcli/dispatch/certificate.py), or why it does not apply.
+    starts : int or "auto", optional
+        The ipm solver's starts (windcli/dispatch/solvers/multistart.py, docs/ipm.md): None
+        gives "auto" (more than one only on parks of 20+ turbines with P outside what they can
+        give, or where the first start fails); another solver refuses it.
     """
     from windcli.dispatch.solvers import SolveOptions
 
@@ -452,7 +457,12 @@ def dispatch(
             opts,
             mode,
             solver=s.solver,
-            options=SolveOptions(tol=s.tol, max_iter=s.max_iter, time_limit_s=s.time_limit_s),
+            options=SolveOptions(
+                tol=s.tol,
+                max_iter=s.max_iter,
+                time_limit_s=s.time_limit_s,
+                extras={} if starts is None else {"starts": starts},
+            ),
             qp_solver=s.qp_solver,
             met_tol_mw=s.met_tol_mw,
             met_tol_mvar=s.met_tol_mvar,

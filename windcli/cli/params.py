@@ -22,6 +22,7 @@ PARAMETER_FLAGS = {
     "park": "--park",
     "ratings": "--ratings",
     "certify": "--certify",
+    "starts": "--starts",
     "losses": "--losses",
     "series": "--series",
     "case": "--case",

@@ -230,6 +230,10 @@ def solve_dispatch(
         park for ``socp``).
     """
     backend, opts = prepare(solver, options, qp_solver)
+    if backend.name == "ipm":  # more than one start where local optima were measured
+        from windcli.dispatch.solvers.ipm import with_dispatch_starts
+
+        opts = with_dispatch_starts(opts)
     check_mode_applies(park, mode, backend.name)
     check_rating_solver(park, backend.name, ratings)
     if enforced(park, ratings) and not isinstance(ratings, HeldRatings):

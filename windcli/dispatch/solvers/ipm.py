@@ -14,7 +14,12 @@ out of the problem first (windcli/optimize/fixed.py). It has no
 wall-time limit, so ``time_limit_s`` is refused. Its own option ``ipm_options`` takes a whole
 :class:`~windcli.optimize.ipm.serial.IPMOptions` (tuning), whose ``tol`` and ``max_iter`` the
 neutral
-options then override when they are set.
+options then override when they are set. Its own option ``starts`` (a whole number >= 1, default
+1, or "auto": :data:`AUTO_STARTS` where local optima were measured) sets how many starts it
+tries and keeps the best optimum of (docs/ipm.md "More than one start"). A single dispatch
+(:func:`windcli.dispatch.solve.solve_dispatch`, ``windcli dispatch``) asks for "auto" unless
+told otherwise (:func:`with_dispatch_starts`); the sweeps and charts, which call the solver
+directly, keep one start, so that a batched sweep's step stays the serial solver's.
 """
 
 from __future__ import annotations
@@ -24,6 +29,7 @@ from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
 
 from windcli.core.errors import InputError
+from windcli.core.status import SolverStatus
 from windcli.dispatch.solvers.base import SolveOptions, SolverBase, SolverOutcome, outcome_of
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -47,7 +53,13 @@ class IPMSolver(SolverBase):
     name = "ipm"
     description = "our primal-dual predictor-corrector interior point method (the paper's)"
     honours = frozenset({"tol", "max_iter", "warm_start"})
-    extras = MappingProxyType({"ipm_options": "an IPMOptions (tuning of the method)"})
+    extras = MappingProxyType(
+        {
+            "ipm_options": "an IPMOptions (tuning of the method)",
+            "starts": "how many starts (cold, the request's share, the relaxation's point, "
+            'random Q; default 1); "auto": more than one only where local optima were measured',
+        }
+    )
     module = "windcli/optimize/ipm/serial.py"
     default_max_iter = 150
 
@@ -57,6 +69,11 @@ class IPMSolver(SolverBase):
         given = options.extra("ipm_options")
         if given is not None and not isinstance(given, IPMOptions):
             raise InputError(f"solver {self.name}", "ipm_options", given, "an IPMOptions")
+        starts = options.extra("starts")
+        if starts is not None and starts != "auto" and not _whole(starts):
+            raise InputError(
+                f"solver {self.name}", "starts", starts, 'a whole number >= 1 or "auto"'
+            )
 
     def ipm_options(self, options: SolveOptions, size: int | None = None) -> IPMOptions:
         """The IPMOptions for these neutral options (and the ``ipm_options`` extra), for a
@@ -92,10 +109,11 @@ class IPMSolver(SolverBase):
             )
         # fixed variables (a stopped turbine's P = Q = 0) are taken out, as IPOPT's
         # make_parameter does: inside round-off bounds they make the Newton systems ill-posed
+        size = problem.n + problem.m_eq
         res = solve_without_fixed(
             solve_ipm,
             problem,
-            self.ipm_options(options, problem.n + problem.m_eq),
+            self.ipm_options(options, size),
             x0=None if (ws is None or warm is not None) else ws.x,
             warm_start=warm,
         )
@@ -103,8 +121,77 @@ class IPMSolver(SolverBase):
         # (the IPM's "active_set" and "used" are both a primal-dual warm start here)
         if kind and getattr(res, "warm_start", "") == "restarted":
             kind = "restarted"
-        extra = {"warm_start": kind} if kind else {}
+        extra: dict[str, Any] = {"warm_start": kind} if kind else {}
+        starts = options.extra("starts")
+        n_starts = 1 if ws is not None else starts_for(problem, starts)
+        if n_starts == 1 and ws is None and starts == "auto" and res.status in RETRY:
+            # a failed first answer on a large park: try the other starts too
+            n_starts = AUTO_STARTS if problem.park.n_turbine >= AUTO_MIN_TURBINES else 1
+        if n_starts > 1:
+            from windcli.dispatch.solvers.multistart import best_of_starts
+
+            res, extra["starts"] = best_of_starts(
+                problem,
+                res,
+                n_starts,
+                lambda x0: solve_without_fixed(
+                    solve_ipm, problem, self.ipm_options(options, size), x0=x0
+                ),
+            )
         return outcome_of(res, self.name, history=res.history, extra=extra)
+
+
+def _whole(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool) and v >= 1
+
+
+#: ``starts="auto"``: the number of starts where the request's P lies outside what the
+#: turbines can give (below sum Pmin or above sum Po) on a park of at least
+#: AUTO_MIN_TURBINES turbines, else 1. Why there only: on the 74-turbine ROWP
+#: (data/rowp_regular.toml), over 16 requests (``python benchmarks/bench_dispatch.py --park
+#: data/rowp_regular.toml --requests 14``, docs/ipm.md "The array"), the starts ended at
+#: different optima (spread 3.8e-4 to 2.3e-2 relative) only on the requests below sum Pmin:
+#: eq. (1)'s P term then burns losses by circulating Q between turbines at +Qmax and -Qmax, and
+#: which turbines take which sign is a combinatorial choice with one local optimum per choice
+#: (two runs ended 6.57 MVAr = 2 Qmax apart on one turbine). Elsewhere the starts ended within
+#: 1.3e-8 relative of each other, so more starts there would only cost time (each start is
+#: about one solve). The paper park (5 turbines) and small parks: one start, as before (their
+#: recorded histories and figures unchanged).
+AUTO_STARTS = 3
+AUTO_MIN_TURBINES = 20
+#: ``starts="auto"`` also tries AUTO_STARTS starts on a park of AUTO_MIN_TURBINES or more
+#: where the first one ended with one of these: on the ROWP a cold start inside the reach ran
+#: to the 150-iteration limit where the request's share ended optimal
+#: (tests/dispatch/test_multistart.py, slow). Not on small parks: there the single dispatch
+#: stays a sweep's step exactly (tests/sweep/test_sweep_batch_qa.py, the --max-iter case)
+RETRY = frozenset({SolverStatus.ITERATION_LIMIT, SolverStatus.NUMERICAL_FAILURE})
+
+
+def with_dispatch_starts(options: SolveOptions) -> SolveOptions:
+    """``options`` with ``starts="auto"`` where neither a start count nor a warm start is
+    given (the single dispatch's default)."""
+    if options.warm_start is not None or "starts" in options.extras:
+        return options
+    return options.with_extras(**{**options.extras, "starts": "auto"})
+
+
+def starts_for(problem: DispatchLike, starts: Any) -> int:
+    """How many starts the IPM tries on ``problem`` for the option ``starts`` (1 for a problem
+    that cannot place a start from turbine injections)."""
+    if not hasattr(problem, "state_from_injections"):
+        return 1
+    if _whole(starts):
+        return int(starts)
+    if starts is None:
+        return 1
+    p_total = getattr(problem, "p_total_pu", None)
+    p_min, p_max = getattr(problem, "p_min_pu", None), getattr(problem, "p_max_pu", None)
+    if p_total is None or p_min is None or p_max is None:
+        return 1  # a variant without a P set-point (a control mode's target, a limit)
+    if problem.park.n_turbine < AUTO_MIN_TURBINES:
+        return 1
+    outside = p_total < float(sum(p_min)) or p_total > float(sum(p_max))
+    return AUTO_STARTS if outside else 1
 
 
 SOLVER = IPMSolver()

@@ -94,7 +94,13 @@ from windcli.optimize.ipm.filter import (
     reference_point,
 )
 from windcli.optimize.ipm.interface import DEFAULT_OPTIONS, IPMOptions, IPMResult, WarmStart
-from windcli.optimize.ipm.kkt_system import DenseKKTSystem, KKTSystem, as_csr, correct_inertia
+from windcli.optimize.ipm.kkt_system import (
+    DenseKKTSystem,
+    Factorisable,
+    KKTSystem,
+    as_csr,
+    correct_inertia,
+)
 from windcli.optimize.ipm.mehrotra import Target, affine_rhs, mehrotra_target, monotone_target
 from windcli.optimize.ipm.restoration import FeasibilityProblem
 from windcli.optimize.ipm.rules import (
@@ -103,12 +109,14 @@ from windcli.optimize.ipm.rules import (
     boundary_fraction,
     converged,
     dual_safeguard,
+    filter_reset_due,
     infeasibility_limits,
     mean_complementarity,
     monotone_restart,
     relaxed_boost,
     stalled,
 )
+from windcli.optimize.ipm.serial_ldl import LDLKKTSystem, sparse_path
 from windcli.optimize.ipm.state import (
     Direction,
     Frame,
@@ -301,7 +309,7 @@ class _Run:
     c_scale: FloatArray
     h_scale: FloatArray
     fr: Frame
-    kkt: KKTSystem | DenseKKTSystem
+    kkt: KKTSystem | DenseKKTSystem | LDLKKTSystem
     # the point (scaled); sl, su are state, updated with the steps rather than recomputed as
     # x - lo, so that they stay positive in floating point far below the resolution of x
     x: FloatArray
@@ -334,6 +342,8 @@ class _Run:
     theta_log: list[float] = field(default_factory=list)  #: theta per iteration (stall test)
     small_steps: int = 0
     restorations: int = 0
+    filter_rejections: int = 0  #: successive iterations whose full step the filter rejected
+    filter_resets: int = 0
     resto_iterations: int = 0
     infeasible_point: IPMResult | None = None
     status: SolverStatus = SolverStatus.ITERATION_LIMIT
@@ -430,10 +440,13 @@ def _start(
         x = x_cold
     else:
         x = interior_point(problem, warm.x, opt.warm_bound_push, opt.warm_bound_push)
-    # the augmented system: dense (LAPACK) below dense_threshold rows, sparse (SuperLU) above
-    kkt: KKTSystem | DenseKKTSystem
+    # the augmented system: dense (LAPACK) below dense_threshold rows, sparse above (our
+    # L D L^T of the batched driver, or SuperLU: IPMOptions.sparse_kkt)
+    kkt: KKTSystem | DenseKKTSystem | LDLKKTSystem
     if n + m <= opt.dense_threshold:
         kkt = DenseKKTSystem(n, m, opt.delta_c, opt.refine_steps)
+    elif sparse_path(opt.sparse_kkt) == "ldl":
+        kkt = LDLKKTSystem(n, m, opt.delta_c, opt.refine_steps)
     else:
         kkt = KKTSystem(n, m, opt.delta_c, opt.refine_steps)
     fr = Frame(n, m, p, il, iu)
@@ -621,6 +634,10 @@ def _line_search(
         run.theta_max, run.theta_min = infeasibility_limits(theta0)
     ref = reference_point(run.fr, st, d, mu_t, run.theta_min, run.theta_max, theta0)
     opt = run.opt
+    if filter_reset_due(run.filter_rejections, run.filter_resets):
+        run.filter_.clear()  # the filter reset heuristic (rules.filter_reset_due)
+        run.filter_resets += 1
+        run.filter_rejections = 0
     ls = filter_line_search(
         run.fr,
         st,
@@ -636,6 +653,7 @@ def _line_search(
         opt.backtrack,
         opt.max_backtracks,
     )
+    run.filter_rejections = run.filter_rejections + 1 if ls.full_step_filtered else 0
     return ls, theta0
 
 
@@ -1069,7 +1087,7 @@ def _restore(
 
 
 def _least_squares_multipliers(
-    kkt: KKTSystem | DenseKKTSystem,
+    kkt: Factorisable,
     w: sp.csr_matrix,
     jac: sp.csr_matrix,
     g: FloatArray,
