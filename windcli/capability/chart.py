@@ -451,6 +451,20 @@ def active_limits(model: ChartModel, res: Any) -> tuple[Limit, ...]:
 # ------------------------------------------------------------------------------------------
 
 
+def _start_point(
+    model: ChartModel, name: str, sense: float, x_warm: FloatArray | None, p_inj_pu: float
+) -> FloatArray | None:
+    """The start ``name`` of an end: "warm" the given point, "cold" None (the problem's own
+    initial point), else a heuristic fill: farthest-first for q_min (the grid's reactive
+    consumption grows with the distance the current travels), nearest-first for q_max."""
+    if name == "warm":
+        return x_warm
+    if name == "cold":
+        return None
+    far = name == "far" or (name == "heuristic" and sense > 0)
+    return model.heuristic_start(p_inj_pu, sense, far_first=far)
+
+
 def _solve_multistart(
     model: ChartModel,
     prob: ChartProblem,
@@ -471,15 +485,7 @@ def _solve_multistart(
     t = 0.0
     tried_cold = False
     for name in starts:
-        if name == "warm":
-            x0 = x_warm
-        elif name == "cold":
-            x0 = None
-        else:
-            # "heuristic": farthest-first for q_min (the grid's reactive consumption grows with
-            # the distance the current travels), nearest-first for q_max
-            far = name == "far" or (name == "heuristic" and prob.sense > 0)
-            x0 = model.heuristic_start(p_inj_pu, prob.sense, far_first=far)
+        x0 = _start_point(model, name, prob.sense, x_warm, p_inj_pu)
         res = solve_ipm(prob, options, x0=x0)
         its += res.iterations
         t += res.solve_time_s
@@ -495,15 +501,9 @@ def _solve_multistart(
     return (best if best is not None else last), its, t
 
 
-def _end(
-    model: ChartModel,
-    prob: ChartProblem,
-    options: IPMOptions,
-    x0: FloatArray | None,
-    p_inj_pu: float,
-    starts: Sequence[str] = STARTS,
-) -> EndPoint:
-    res, its, t = _solve_multistart(model, prob, options, x0, p_inj_pu, starts)
+def _end_point(model: ChartModel, res: Any, its: int, t: float) -> EndPoint:
+    """The chart's end from a solve ``res`` (an IPMResult or a ChartSolve), with the
+    iterations and time of all its starts."""
     base = model.base
     lay, s = base.layout, base.park.s_mva
     x = np.asarray(res.x)
@@ -520,6 +520,53 @@ def _end(
     )
 
 
+def _end(
+    model: ChartModel,
+    prob: ChartProblem,
+    options: IPMOptions,
+    x0: FloatArray | None,
+    p_inj_pu: float,
+    starts: Sequence[str] = STARTS,
+) -> EndPoint:
+    res, its, t = _solve_multistart(model, prob, options, x0, p_inj_pu, starts)
+    return _end_point(model, res, its, t)
+
+
+def batchable(model: ChartModel) -> bool:
+    """True where the batched interior point method takes the chart's problems: the box
+    capability (7) without reserve (windcli/capability/chart_batch.py says why)."""
+    return model.machine is None and isinstance(model.base, DispatchProblem)
+
+
+def _solve_jobs(
+    model: ChartModel,
+    target: str,
+    jobs: Sequence[tuple[float, float, FloatArray | None]],
+    options: IPMOptions,
+) -> list[Any]:
+    """The problems (sense, p_pu, start) of one grid voltage in one batched call. A block the
+    batch does not settle (it would need the restoration phase, which is not batched) is
+    solved again by the serial method from the same start; its iterations and time include
+    the batch's."""
+    from windcli.capability.chart_batch import solve_chart_batch
+
+    base = model.base
+    assert isinstance(base, DispatchProblem)
+    out: list[Any] = solve_chart_batch(
+        base, target, [j[0] for j in jobs], [j[1] for j in jobs], [j[2] for j in jobs], options
+    )
+    for k, r in enumerate(out):
+        if r.restoration_needed:
+            sense, p_pu, x0 = jobs[k]
+            alone = solve_ipm(model.problem(target, sense, p_pu), options, x0=x0)
+            out[k] = dataclasses.replace(
+                alone,
+                iterations=alone.iterations + r.iterations,
+                solve_time_s=alone.solve_time_s + r.solve_time_s,
+            )
+    return out
+
+
 @dataclass(frozen=True)
 class RangeSolve:
     """The two range solves at one grid voltage."""
@@ -531,25 +578,36 @@ class RangeSolve:
     limits_high: tuple[Limit, ...] = ()
 
 
-def p_range(model: ChartModel, options: IPMOptions | None = None) -> RangeSolve:
-    """The deliverable PCC P at this grid voltage (two solves: max and min P_d, Q free)."""
+def p_range(
+    model: ChartModel, options: IPMOptions | None = None, batched: bool = False
+) -> RangeSolve:
+    """The deliverable PCC P at this grid voltage (two solves: max and min P_d, Q free).
+
+    ``batched``: the four solves (one for the largest P_d, three starts for the least) in one
+    call of the batched method (:func:`batchable` models only), each block the serial solve
+    from its start."""
     opt = options or IPMOptions()
     base = model.base
     lay, s = base.layout, base.park.s_mva
     v = base.park.grid_v_pu
-    hi = solve_ipm(model.problem("p", -1.0), opt)
     # the least P_d wastes the most power in losses: nonconvex (the losses grow with |Q| either
     # way), so it is solved from the initial point and from every turbine at Pmin with all Q
     # absorbed and with all Q delivered; the best is kept
-    lo_prob = model.problem("p", +1.0)
     p_low = float(np.sum(base.p_min_pu))
-    lo = None
-    for x0 in (
+    lo_starts = (
         None,
         model.heuristic_start(p_low, +1.0, far_first=True),
         model.heuristic_start(p_low, -1.0, far_first=True),
-    ):
-        r = solve_ipm(lo_prob, opt, x0=x0)
+    )
+    if batched:
+        jobs = [(-1.0, 0.0, None)] + [(+1.0, 0.0, x0) for x0 in lo_starts]
+        hi, *lo_runs = _solve_jobs(model, "p", jobs, opt)
+    else:
+        hi = solve_ipm(model.problem("p", -1.0), opt)
+        lo_prob = model.problem("p", +1.0)
+        lo_runs = [solve_ipm(lo_prob, opt, x0=x0) for x0 in lo_starts]
+    lo = None
+    for r in lo_runs:
         if lo is None or (
             r.status.success and (not lo.status.success or r.objective < lo.objective)
         ):
@@ -597,6 +655,106 @@ def _check_requested(ranges: Sequence[PRange], p_mw: Sequence[float]) -> None:
                 )
 
 
+@dataclass(frozen=True)
+class _Curve:
+    """The interior points of one grid voltage's chart: their PCC P [pu] in increasing order
+    and the turbines' total injection for the heuristic starts [pu]."""
+
+    model: ChartModel
+    rs: RangeSolve
+    p_pu: list[float]
+    p_inj_pu: list[float]
+
+    def chains(self) -> tuple[tuple[float, list[int], FloatArray | None], ...]:
+        """(sense, order, first warm start): each end follows its own curve from the range end
+        it grows out of: the q_min ends upwards from the least P (whose point absorbs), the
+        q_max ends downwards from the largest P (continuation: the warm start is the neighbour
+        on that side)."""
+        idx = list(range(len(self.p_pu)))
+        return ((+1.0, idx, self.rs.x_low), (-1.0, idx[::-1], self.rs.x_high))
+
+
+def _ends_serial(
+    curve: _Curve, opt: IPMOptions, warm_start: bool, starts: Sequence[str]
+) -> dict[tuple[int, float], EndPoint]:
+    """Each end by the serial method, one after the other along its chain, from every start
+    (the warm one the neighbour's solution)."""
+    model = curve.model
+    ends: dict[tuple[int, float], EndPoint] = {}
+    for sense, order, x_first in curve.chains():
+        x_prev = x_first if warm_start else None
+        for i in order:
+            prob = model.problem("q", sense, curve.p_pu[i])
+            end_pt = _end(model, prob, opt, x_prev, curve.p_inj_pu[i], starts)
+            ends[(i, sense)] = end_pt
+            if warm_start and end_pt.status.success:
+                x_prev = end_pt.x
+    return ends
+
+
+def _ends_batched(
+    curve: _Curve, opt: IPMOptions, warm_pass: bool, starts: Sequence[str]
+) -> dict[tuple[int, float], EndPoint]:
+    """Every end of the curve by the batched method: one call for every start but the warm
+    one (all independent); with ``warm_pass`` a second call for the warm start of each end
+    from its neighbour's best of the first (the chain's first from the range solve), as the
+    serial chain takes it but from the first call's best (measured in docs/capability.md: it
+    moves the chart by less than the local optima do, at about twice the time, so it is off
+    by default). The best successful block of each end is kept. An end none of whose blocks
+    succeeded is solved again by the serial multi-start from its neighbour's best (today's
+    path, whose cold retry it then also gets)."""
+    model = curve.model
+    keys = [(i, sense) for sense, order, _ in curve.chains() for i in order]
+    cold_starts = list(dict.fromkeys(n for n in starts if n != "warm"))
+    runs: dict[tuple[int, float], list[Any]] = {k: [] for k in keys}
+
+    def run(todo: list[tuple[tuple[int, float], FloatArray | None]]) -> None:
+        jobs = [(k[1], curve.p_pu[k[0]], x0) for k, x0 in todo]
+        for (k, _), r in zip(todo, _solve_jobs(model, "q", jobs, opt), strict=True):
+            runs[k].append(r)
+
+    run(
+        [
+            (k, _start_point(model, name, k[1], None, curve.p_inj_pu[k[0]]))
+            for k in keys
+            for name in cold_starts
+        ]
+    )
+    best = {k: _best(rs) for k, rs in runs.items()}
+    warm_from: dict[tuple[int, float], FloatArray | None] = {}
+    for sense, order, x_first in curve.chains():
+        x_prev = x_first
+        for i in order:
+            warm_from[(i, sense)] = x_prev
+            b = best[(i, sense)]
+            x_prev = b.x if b is not None else x_prev
+    if warm_pass and "warm" in starts:
+        run([(k, warm_from[k]) for k in keys])
+    ends: dict[tuple[int, float], EndPoint] = {}
+    for k in keys:
+        b = _best(runs[k])
+        its = sum(r.iterations for r in runs[k])
+        t = sum(r.solve_time_s for r in runs[k])
+        if b is None:  # nothing settled: the serial multi-start
+            prob = model.problem("q", k[1], curve.p_pu[k[0]])
+            res, its2, t2 = _solve_multistart(
+                model, prob, opt, warm_from[k], curve.p_inj_pu[k[0]], starts
+            )
+            ends[k] = _end_point(model, res, its + its2, t + t2)
+        else:
+            ends[k] = _end_point(model, b, its, t)
+    return ends
+
+
+def _best(results: Sequence[Any]) -> Any:
+    """The successful result with the least objective (the first of equals), or None."""
+    best = None
+    for r in results:
+        if r.status.success and (best is None or r.objective < best.objective):
+            best = r
+    return best
+
+
 def _points_at(
     model: ChartModel,
     rs: RangeSolve,
@@ -605,8 +763,11 @@ def _points_at(
     opt: IPMOptions,
     warm_start: bool,
     starts: Sequence[str],
+    batched: bool = False,
+    batch_warm: bool = False,
 ) -> list[ChartPoint]:
-    """The chart points at one grid voltage (its range solve ``rs`` done)."""
+    """The chart points at one grid voltage (its range solve ``rs`` done); ``batched``: the
+    ends by the batched method (:func:`_ends_batched`), else one by one (:func:`_ends_serial`)."""
     r = rs.p_range
     v = model.base.park.grid_v_pu
     s = model.base.park.s_mva
@@ -662,21 +823,12 @@ def _points_at(
         for j in solve_at
     }
 
-    # each end follows its own curve from the range end it grows out of: the q_min ends
-    # upwards from the least P (whose point absorbs), the q_max ends downwards from the
-    # largest P (continuation: the warm start is the neighbour on that side)
-    ends: dict[tuple[int, float], EndPoint] = {}
-    for sense, order, x_prev in (
-        (+1.0, solve_at, rs.x_low),
-        (-1.0, solve_at[::-1], rs.x_high),
-    ):
-        x_prev = x_prev if warm_start else None
-        for j in order:
-            p = targets[j]
-            end_pt = _end(model, model.problem("q", sense, p / s), opt, x_prev, p_inj[j], starts)
-            ends[(j, sense)] = end_pt
-            if warm_start and end_pt.status.success:
-                x_prev = end_pt.x
+    curve = _Curve(model, rs, [targets[j] / s for j in solve_at], [p_inj[j] for j in solve_at])
+    if batched:
+        got = _ends_batched(curve, opt, warm_start and batch_warm, starts)
+    else:
+        got = _ends_serial(curve, opt, warm_start, starts)
+    ends = {(solve_at[i], sense): e for (i, sense), e in got.items()}
     for j, p in enumerate(targets):
         if j in fixed:
             points.append(fixed[j])
@@ -729,6 +881,8 @@ def capability_chart(
     warm_start: bool = True,
     starts: Sequence[str] = STARTS,
     reserve_mw: float = 0.0,
+    batched: bool = True,
+    batch_warm: bool = False,
 ) -> CapabilityChart:
     """The PCC P-Q chart: for each grid voltage and PCC active power, the Q range [MVAr].
 
@@ -736,6 +890,13 @@ def capability_chart(
     voltage (its two ends are the range solves themselves: there the Q range is one point).
     A requested P outside every voltage's deliverable range is an :class:`InputError`; outside
     one voltage's range only, that point is reported not delivered, with the reason.
+
+    ``batched`` (the default): where the batched interior point method takes the problems
+    (:func:`batchable`: the box capability without reserve), each grid voltage's range solves
+    are one batched call and its points' ends another, from every start but the warm one
+    (``batch_warm``: and a second call for the warm starts along the curve;
+    :func:`_ends_batched`); ``batched=False``, the machine capability and a reserve solve
+    each end alone, one start after the other, warm along the curve (:func:`_ends_serial`).
     """
     t0 = time.perf_counter()
     opt = options or IPMOptions()
@@ -749,13 +910,14 @@ def capability_chart(
         build_chart_model(park, availability, v, q_capability, machine, reserve_mw)
         for v in v_grid_pu
     ]
-    solves = [p_range(model, opt) for model in models]
+    use_batch = [batched and batchable(model) for model in models]
+    solves = [p_range(model, opt, b) for model, b in zip(models, use_batch, strict=True)]
     ranges = [rs.p_range for rs in solves]
     if p_mw is not None:
         _check_requested(ranges, p_mw)
     points: list[ChartPoint] = []
-    for model, rs in zip(models, solves, strict=True):
-        points.extend(_points_at(model, rs, p_mw, n_points, opt, warm_start, starts))
+    for model, rs, b in zip(models, solves, use_batch, strict=True):
+        points.extend(_points_at(model, rs, p_mw, n_points, opt, warm_start, starts, b, batch_warm))
     wind = None if availability.wind_ms is None else tuple(float(w) for w in availability.wind_ms)
     return CapabilityChart(
         park_name=park.name,
