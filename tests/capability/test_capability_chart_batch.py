@@ -1,0 +1,92 @@
+"""The PCC chart by the batched interior point method (windcli/capability/chart_batch.py)
+against the serial chart it replaces, point for point."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from windcli.capability.chart import batchable, build_chart_model, capability_chart, solve_ipm
+from windcli.capability.chart_batch import solve_chart_batch
+from windcli.network.generate import generate_park_doc
+from windcli.network.park import load_park, park_from_dict
+from windcli.optimize.ipm.interface import IPMOptions
+from windcli.resource.availability import resolve_availability
+
+PARK = load_park()
+AVAIL = resolve_availability(PARK)  # 12 m/s
+GEN = park_from_dict(generate_park_doc(2, 5))  # 10 turbines on two radial feeders
+GEN_AVAIL = resolve_availability(GEN, available_mw=[0.5685])
+
+
+def _compare(park, avail, v_grid, n_points):  # type: ignore[no-untyped-def]
+    batched = capability_chart(park, avail, v_grid, n_points=n_points)
+    serial = capability_chart(park, avail, v_grid, n_points=n_points, batched=False)
+    assert len(batched.points) == len(serial.points)
+    for rb, rs in zip(batched.ranges, serial.ranges, strict=True):
+        # the range solves: the same solves from the same starts; 1e-8 MW is the solver's
+        # 1e-10 relative tolerance on 100 MVA with room for the polish's last step
+        assert rb.p_min_mw == pytest.approx(rs.p_min_mw, abs=1e-8)
+        assert rb.p_max_mw == pytest.approx(rs.p_max_mw, abs=1e-8)
+    d_min, d_max = [], []
+    for b, s in zip(batched.points, serial.points, strict=True):
+        assert b.p_mw == pytest.approx(s.p_mw, abs=1e-8)
+        assert b.delivered and s.delivered, (b.reason, s.reason)
+        d_min.append(b.q_min_mvar - s.q_min_mvar)
+        d_max.append(b.q_max_mvar - s.q_max_mvar)
+    return np.array(d_min), np.array(d_max)
+
+
+@pytest.mark.parametrize(
+    ("park", "avail", "v_grid", "q_min_tol"),
+    [(PARK, AVAIL, (0.95, 1.0, 1.05), 1e-4), (GEN, GEN_AVAIL, (1.0,), 5e-4)],
+    ids=["paper", "generated-10"],
+)
+def test_batched_chart_equals_the_serial_chart(park, avail, v_grid, q_min_tol) -> None:  # type: ignore[no-untyped-def]
+    """Each q_min end within ``q_min_tol`` of the serial chart's, each q_max end within 1e-7.
+
+    Not bit for bit: the serial chart also starts each end from its neighbour's solution
+    (warm), the batched one from the heuristic fill and the cold start only, and the q_min end
+    is nonconvex in the split of P among the turbines (docs/capability.md, "Local optima").
+    1e-4 MVAr on the paper park is the issue's tolerance against IPOPT (its local optima
+    differ by up to ~6e-5 MVAr); 5e-4 MVAr on the generated park, whose P split has more
+    vertices: measured 1.4e-4 at one of its seven points, and 5e-4 is the median difference of
+    the two solvers' q_min ends on 200 turbines (docs/capability.md, "Speed"). The q_max end
+    is one optimum: 1e-7 MVAr (the solver's tolerance on 100 MVA with room for the two
+    methods' different linear algebra; measured 2e-11)."""
+    d_min, d_max = _compare(park, avail, v_grid, 7)
+    assert np.max(np.abs(d_min)) <= q_min_tol
+    assert np.max(np.abs(d_max)) <= 1e-7
+
+
+def test_a_block_is_the_serial_solve_from_its_start() -> None:
+    """One batched call against the serial solves from the same starts. The q_max end is one
+    optimum: 1e-9 MVAr (the 1e-10 relative stopping test on 100 MVA, both polished). The q_min
+    end is nonconvex and the two methods' iterates part (the batched line search evaluates
+    its backtracks together, its linear algebra is another; docs/ipm.md), so they may end in
+    neighbouring local optima: 1e-4 MVAr, as against IPOPT (measured here: 3.8e-5)."""
+    model = build_chart_model(PARK, AVAIL, 1.0)
+    assert batchable(model)
+    opt = IPMOptions()
+    jobs = []
+    for p_pu in (0.023, 0.025, 0.027):
+        for sense in (+1.0, -1.0):
+            jobs.append((sense, p_pu, None))
+            jobs.append((sense, p_pu, model.heuristic_start(p_pu + 7e-4, sense, sense > 0)))
+    out = solve_chart_batch(
+        model.base, "q", [j[0] for j in jobs], [j[1] for j in jobs], [j[2] for j in jobs], opt
+    )
+    lay = model.base.layout
+    for (sense, p_pu, x0), b in zip(jobs, out, strict=True):
+        ref = solve_ipm(model.problem("q", sense, p_pu), opt, x0=x0)
+        assert b.status.success and ref.status.success
+        assert b.x[lay.pd] == pytest.approx(p_pu, abs=1e-12)  # the P_d row holds
+        tol = 1e-9 if sense < 0 else 1e-4
+        assert b.x[lay.qd] * 100 == pytest.approx(ref.x[lay.qd] * 100, abs=tol), (sense, p_pu)
+
+
+def test_machine_and_reserve_charts_stay_serial() -> None:
+    machine = build_chart_model(PARK, AVAIL, 1.0, "machine")
+    reserve = build_chart_model(PARK, AVAIL, 1.0, reserve_mw=0.3)
+    assert not batchable(machine) and not batchable(reserve)
+    assert batchable(build_chart_model(PARK, AVAIL, 1.0))
