@@ -1,26 +1,35 @@
-"""Benchmark: the PCC P-Q chart by our interior point method against IPOPT, point for point.
+"""Benchmark: the PCC P-Q chart by our interior point method against an IPOPT chart.
 
 Run from the repository root::
 
-    python benchmarks/bench_capability.py [--points 50] [--sizes 5 200] [--q-capability box]
+    python benchmarks/bench_capability.py [--park FILE] [--points 50] [--v-grid 1.0]
+        [--rounds 3] [--q-capability box] [--no-process] [--cli]
 
-For the paper's park (5 turbines, 12 m/s) and a generated park of 200 turbines (20 radial feeders
-of 10, every turbine available 0.5685 MW), at grid voltages 0.95, 1.0 and 1.05 pu, the chart at
-``--points`` PCC powers across the deliverable range (the two ends are the range solves
-themselves, so the points between them are the ones timed). Each point is two problems
-(least and largest PCC Q with the PCC P fixed), each solved from the same starts by both
-solvers: the previous point's solution (warm), the heuristic fill and the problem's initial point
-(cold); the best is kept (docs/capability.md, "Local optima").
+One park (default the paper's, 12 m/s; ``--park FILE`` with ``--available MW`` or ``--wind``),
+the chart at ``--points`` PCC powers across the deliverable range at each ``--v-grid`` voltage,
+by three solvers:
 
-* ours: :func:`windcli.capability.chart.capability_chart`, the solve times of every start
-  (``solve_ipm`` including its own set-up per call);
-* IPOPT: :class:`windcli.capability.chart_ipopt.ChartIpopt` (one CasADi build per voltage, not
-  timed per point; its build time is reported apart), the IPOPT calls of every start.
+* ``batched``: :func:`windcli.capability.chart.capability_chart` as the command runs it (each
+  grid voltage's ends in one batched IPM call, the heuristic fill and cold starts; the range
+  solves serial);
+* ``serial``: the same with ``batched=False`` (each end alone, warm along the curve, then the
+  heuristic fill, then cold: the chart before the batch);
+* ``ipopt``: the same chart by IPOPT through CasADi (:class:`~windcli.capability.chart_ipopt.
+  ChartIpopt`, one build per voltage and target, counted): the range solves from the same
+  starts as ours, the interior points from the serial chart's starts (warm along the curve,
+  heuristic fill, cold), the best of each end kept.
 
-Both are timed in the same run on the same points. The table gives, per park and voltage, the
-time per point (both ends, all starts) of each solver, their ratio, the iterations per point and
-the largest difference between the two charts [MVAr]. Results go to
-benchmarks/results/capability.json. A figure, not an assertion.
+Two measures, each over ``--rounds`` rounds in which the solvers alternate (the order reversed
+every other round) and reported as medians, with the ratios to IPOPT taken in the same run:
+
+* in process: the wall time of the chart (its range solves and every end) after a warm-up run;
+* whole processes (unless ``--no-process``): ``python benchmarks/bench_capability.py --worker
+  SOLVER ...`` timed from outside, imports, park loading and model building included, the
+  chart written as JSON; with ``--cli`` also the command ``windcli capability --json`` (which
+  also writes the CSV and the figure).
+
+The largest difference between the charts [MVAr] is reported (batched against serial and
+against IPOPT). Results go to benchmarks/results/capability.json. A figure, not an assertion.
 """
 
 from __future__ import annotations
@@ -29,7 +38,10 @@ import argparse
 import json
 import os
 import platform
+import statistics
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -38,167 +50,252 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
-from windcli.capability.chart import STARTS, build_chart_model, capability_chart
-from windcli.network.generate import generate_park_doc
-from windcli.network.park import load_park, park_from_dict
-from windcli.resource.availability import resolve_availability
-
-VOLTAGES = (0.95, 1.0, 1.05)
+SOLVERS = ("batched", "serial", "ipopt")
 
 
-def park_for(size: int) -> tuple[Any, Any, str]:
-    if size == 5:
-        park = load_park()
-        return park, resolve_availability(park), "paper 5"
-    if size % 10:
-        raise SystemExit("generated parks come in feeders of 10 turbines")
-    park = park_from_dict(generate_park_doc(size // 10, 10))
-    return park, resolve_availability(park, available_mw=[0.5685]), f"generated {size}"
+def _load(args: argparse.Namespace) -> tuple[Any, Any]:
+    from windcli.network.park import load_park
+    from windcli.resource.availability import resolve_availability
+
+    park = load_park(args.park) if args.park else load_park()
+    if args.available is not None:
+        return park, resolve_availability(park, available_mw=[args.available])
+    return park, resolve_availability(park, wind_ms=[args.wind])
 
 
 def ipopt_chart(
-    model: Any,
-    chart_points: list[Any],
-    loss: tuple[float, float, float, float],
-    x_ends: tuple[Any, Any],
-) -> dict[str, Any]:
-    """IPOPT on the chart's interior points with the same starts and the same continuation as
-    ours: q_min upwards from the least P, q_max downwards from the largest."""
+    park: Any, avail: Any, v_grid: tuple[float, ...], n_points: int, q_capability: str
+) -> list[tuple[float, float, float, float]]:
+    """The chart by IPOPT: rows (v, P, q_min, q_max) [pu, MW, MVAr], NaN where it failed."""
+    from windcli.capability.chart import STARTS, build_chart_model
     from windcli.capability.chart_ipopt import ChartIpopt
 
-    t0 = time.perf_counter()
-    ip = ChartIpopt(model)
-    build = time.perf_counter() - t0
-    p_lo, p_hi, loss_lo, loss_hi = loss
-    s = model.base.park.s_mva
-    q: dict[tuple[int, float], float] = {}
-    t_total, its = 0.0, 0
-    idx = list(range(len(chart_points)))
-    for sense, order, x_prev in ((+1.0, idx, x_ends[0]), (-1.0, idx[::-1], x_ends[1])):
-        for i in order:
-            pt = chart_points[i]
-            frac = (pt.p_mw - p_lo) / (p_hi - p_lo)
-            p_inj = (1 - frac) * loss_lo + frac * loss_hi + pt.p_mw / s
-            starts = []
-            for name in STARTS:
-                if name == "warm":
-                    starts.append(x_prev)
-                elif name == "cold":
-                    starts.append(None)
-                else:
-                    starts.append(model.heuristic_start(p_inj, sense, far_first=sense > 0))
-            best, n_it, dt = ip.solve_best(pt.p_mw, sense, starts)
-            t_total += dt
-            its += n_it
-            if best.status.success:
-                x_prev = best.x
-            q[(i, sense)] = best.q_mvar if best.status.success else np.nan
-    pairs = [(q[(i, 1.0)], q[(i, -1.0)]) for i in idx]
-    return {"build_s": build, "solve_s": t_total, "iterations": its, "q": pairs}
-
-
-def run(size: int, n_points: int, q_capability: str) -> list[dict[str, Any]]:
-    park, avail, label = park_for(size)
-    rows = []
-    for v in VOLTAGES:
-        t0 = time.perf_counter()
-        chart = capability_chart(park, avail, (v,), n_points=n_points, q_capability=q_capability)
-        wall = time.perf_counter() - t0
-        inner = [p for p in chart.points[1:-1] if p.delivered]
-        r = chart.ranges[0]
+    rows: list[tuple[float, float, float, float]] = []
+    for v in v_grid:
         model = build_chart_model(park, avail, v, q_capability)
-        lay = model.base.layout
-        # the losses at the two range ends, for the heuristic fill (as capability_chart does)
-        from windcli.capability.chart import p_range
-
-        rs = p_range(model)
-        assert rs.x_low is not None and rs.x_high is not None
-        loss = (
-            float(r.p_min_mw),
-            float(r.p_max_mw),
-            float(rs.x_low[lay.pg].sum() - rs.x_low[lay.pd]),
-            float(rs.x_high[lay.pg].sum() - rs.x_high[lay.pd]),
-        )
-        ref = ipopt_chart(model, inner, loss, (rs.x_low, rs.x_high))
-        ours_s = sum(p.solve_time_s for p in inner)
-        ours_it = sum(p.iterations for p in inner)
-        dq = [
-            max(abs(p.q_min_mvar - a), abs(p.q_max_mvar - b))
-            for p, (a, b) in zip(inner, ref["q"], strict=True)
-        ]
-        n = max(len(inner), 1)
-        rows.append(
-            {
-                "park": label,
-                "n_turbine": park.n_turbine,
-                "v_grid_pu": v,
-                "q_capability": q_capability,
-                "points_timed": len(inner),
-                "ours_s_per_point": ours_s / n,
-                "ipopt_s_per_point": ref["solve_s"] / n,
-                "ratio_ours_over_ipopt": ours_s / ref["solve_s"] if ref["solve_s"] else None,
-                "ours_iterations_per_point": ours_it / n,
-                "ipopt_iterations_per_point": ref["iterations"] / n,
-                "ipopt_build_s": ref["build_s"],
-                "ours_chart_wall_s": wall,
-                "max_abs_dq_mvar": float(np.nanmax(dq)) if dq else None,
-                "median_abs_dq_mvar": float(np.nanmedian(dq)) if dq else None,
-            }
-        )
+        base, lay, s = model.base, model.base.layout, park.s_mva
+        rng = ChartIpopt(model, target="p")
+        hi = rng.solve(0.0, -1.0)
+        p_low = float(np.sum(base.p_min_pu))
+        lo = None  # the least P_d from three starts, kept as p_range keeps it
+        for x0 in (
+            None,
+            model.heuristic_start(p_low, +1.0, far_first=True),
+            model.heuristic_start(p_low, -1.0, far_first=True),
+        ):
+            e = rng.solve(0.0, +1.0, x0)
+            if lo is None or (
+                e.status.success and (not lo.status.success or e.x[lay.pd] < lo.x[lay.pd])
+            ):
+                lo = e
+        assert lo is not None
+        if not (hi.status.success and lo.status.success):
+            continue
+        p_lo, p_hi = float(lo.x[lay.pd] * s), float(hi.x[lay.pd] * s)
+        loss_lo = float(lo.x[lay.pg].sum() - lo.x[lay.pd])
+        loss_hi = float(hi.x[lay.pg].sum() - hi.x[lay.pd])
+        ps = np.linspace(p_lo, p_hi, n_points)[1:-1]
+        ip = ChartIpopt(model)
+        q: dict[tuple[int, float], float] = {}
+        idx = list(range(ps.size))
+        for sense, order, x_prev in ((+1.0, idx, lo.x), (-1.0, idx[::-1], hi.x)):
+            for i in order:
+                frac = (ps[i] - p_lo) / (p_hi - p_lo)
+                p_inj = (1 - frac) * loss_lo + frac * loss_hi + ps[i] / s
+                starts: list[Any] = []
+                for name in STARTS:
+                    if name == "warm":
+                        starts.append(x_prev)
+                    elif name == "cold":
+                        starts.append(None)
+                    else:
+                        starts.append(model.heuristic_start(p_inj, sense, far_first=sense > 0))
+                best, _, _ = ip.solve_best(float(ps[i]), sense, starts)
+                if best.status.success:
+                    x_prev = best.x
+                q[(i, sense)] = best.q_mvar if best.status.success else np.nan
+        q_end_lo, q_end_hi = float(lo.x[lay.qd] * s), float(hi.x[lay.qd] * s)
+        rows.append((v, p_lo, q_end_lo, q_end_lo))
+        rows.extend((v, float(ps[i]), q[(i, 1.0)], q[(i, -1.0)]) for i in idx)
+        rows.append((v, p_hi, q_end_hi, q_end_hi))
     return rows
 
 
+def chart_rows(
+    solver: str, park: Any, avail: Any, v_grid: tuple[float, ...], n: int, q_capability: str
+) -> list[tuple[float, float, float, float]]:
+    """The chart by ``solver``: rows (v, P, q_min, q_max)."""
+    if solver == "ipopt":
+        return ipopt_chart(park, avail, v_grid, n, q_capability)
+    from windcli.capability.chart import capability_chart
+
+    ch = capability_chart(
+        park, avail, v_grid, n_points=n, q_capability=q_capability, batched=solver == "batched"
+    )
+    nan = float("nan")
+    return [
+        (
+            p.v_grid_pu,
+            p.p_mw,
+            nan if p.q_min_mvar is None else p.q_min_mvar,
+            nan if p.q_max_mvar is None else p.q_max_mvar,
+        )
+        for p in ch.points
+    ]
+
+
+def _worker(args: argparse.Namespace) -> int:
+    """One whole process: load, build, solve, write the chart as JSON."""
+    park, avail = _load(args)
+    rows = chart_rows(args.worker, park, avail, tuple(args.v_grid), args.points, args.q_capability)
+    Path(args.out).write_text(json.dumps(rows))
+    return 0
+
+
+def _max_dq(a: list[Any], b: list[Any]) -> float | None:
+    if len(a) != len(b):
+        return None
+    x, y = np.array(a, dtype=float), np.array(b, dtype=float)
+    return float(np.nanmax(np.abs(x[:, 2:] - y[:, 2:])))
+
+
+def _flags(args: argparse.Namespace) -> list[str]:
+    out = ["--points", str(args.points), "--q-capability", args.q_capability]
+    out += ["--v-grid", *(str(v) for v in args.v_grid)]
+    if args.park:
+        out += ["--park", args.park]
+    if args.available is not None:
+        out += ["--available", str(args.available)]
+    else:
+        out += ["--wind", str(args.wind)]
+    return out
+
+
+def _timed(cmd: list[str]) -> float:
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
+    t0 = time.perf_counter()
+    subprocess.run(cmd, check=True, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return time.perf_counter() - t0
+
+
+def whole_processes(args: argparse.Namespace, solvers: list[str]) -> dict[str, list[float]]:
+    times: dict[str, list[float]] = {s: [] for s in solvers}
+    with tempfile.TemporaryDirectory() as tmp:
+        for r in range(args.rounds):
+            order = solvers if r % 2 == 0 else solvers[::-1]
+            for solver in order:
+                out = os.path.join(tmp, f"{solver}.json")
+                if solver == "cli":
+                    code = (
+                        "import sys; from windcli.cli import main; sys.argv[0] = 'windcli'; main()"
+                    )
+                    cmd = [sys.executable, "-c", code, "capability", "--points", str(args.points)]
+                    cmd += ["--v-grid", ",".join(str(v) for v in args.v_grid)]
+                    cmd += ["--q-capability", args.q_capability, "--json", out, "--out", tmp]
+                    if args.park:
+                        cmd += ["--park", args.park]
+                    if args.available is not None:
+                        cmd += ["--available", str(args.available)]
+                    else:
+                        cmd += ["--wind", str(args.wind)]
+                else:
+                    cmd = [sys.executable, __file__, "--worker", solver, "--out", out]
+                    cmd += _flags(args)
+                times[solver].append(_timed(cmd))
+    return times
+
+
+def in_process(
+    args: argparse.Namespace, park: Any, avail: Any
+) -> tuple[dict[str, list[float]], dict[str, list[Any]]]:
+    v_grid = tuple(args.v_grid)
+    charts = {
+        s: chart_rows(s, park, avail, v_grid, args.points, args.q_capability) for s in SOLVERS
+    }
+    times: dict[str, list[float]] = {s: [] for s in SOLVERS}
+    for r in range(args.rounds):
+        order = SOLVERS if r % 2 == 0 else SOLVERS[::-1]
+        for solver in order:
+            t0 = time.perf_counter()
+            chart_rows(solver, park, avail, v_grid, args.points, args.q_capability)
+            times[solver].append(time.perf_counter() - t0)
+    return times, charts
+
+
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    ap.add_argument("--park", default=None, help="park file (default: the paper's park)")
+    ap.add_argument("--wind", type=float, default=12.0)
+    ap.add_argument("--available", type=float, default=None, help="Po of every turbine [MW]")
     ap.add_argument("--points", type=int, default=50)
-    ap.add_argument("--sizes", type=int, nargs="+", default=[5, 200])
+    ap.add_argument("--v-grid", type=float, nargs="+", default=[1.0])
+    ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--q-capability", choices=["box", "machine"], default="box")
-    ap.add_argument("--out", type=Path, default=Path("benchmarks/results/capability.json"))
+    ap.add_argument("--no-process", action="store_true", help="in-process times only")
+    ap.add_argument("--cli", action="store_true", help="also time the whole command")
+    ap.add_argument("--worker", choices=SOLVERS, default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--out", default="benchmarks/results/capability.json")
     args = ap.parse_args(argv)
+    if args.worker:
+        return _worker(args)
     try:
         import casadi  # noqa: F401
     except ImportError:
         print("IPOPT reference needs casadi: pip install 'windcli[reference]'", file=sys.stderr)
         return 1
-    rows: list[dict[str, Any]] = []
-    for size in args.sizes:
-        rows.extend(run(size, args.points, args.q_capability))
+    park, avail = _load(args)
+    t_in, charts = in_process(args, park, avail)
+    procs = [*SOLVERS, "cli"] if args.cli else list(SOLVERS)
+    t_proc = {} if args.no_process else whole_processes(args, procs)
+    med = {k: statistics.median(v) for k, v in t_in.items()}
+    med_p = {k: statistics.median(v) for k, v in t_proc.items()}
     console = Console()
-    t = Table(title=f"PCC chart, {args.points} points per voltage, starts {STARTS}")
-    for c in (
-        "park",
-        "V (pu)",
-        "points",
-        "ours s/pt",
-        "IPOPT s/pt",
-        "ours/IPOPT",
-        "ours it/pt",
-        "IPOPT it/pt",
-        "max |dQ| MVAr",
-    ):
-        t.add_column(c, justify="left" if c == "park" else "right")
-    for r in rows:
+    title = (
+        f"PCC chart of {park.name} ({park.n_turbine} turbines), {args.points} points at "
+        f"{', '.join(f'{v:g}' for v in args.v_grid)} pu; medians of {args.rounds} rounds"
+    )
+    t = Table(title=title)
+    for c in ("solver", "in process s", "/ IPOPT", "whole process s", "/ IPOPT"):
+        t.add_column(c, justify="left" if c == "solver" else "right")
+    for s in procs:
+        a = med.get(s)
+        b = med_p.get(s)
         t.add_row(
-            r["park"],
-            f"{r['v_grid_pu']:g}",
-            str(r["points_timed"]),
-            f"{r['ours_s_per_point']:.4f}",
-            f"{r['ipopt_s_per_point']:.4f}",
-            f"{r['ratio_ours_over_ipopt']:.2f}",
-            f"{r['ours_iterations_per_point']:.1f}",
-            f"{r['ipopt_iterations_per_point']:.1f}",
-            f"{r['max_abs_dq_mvar']:.2e}",
+            s,
+            "" if a is None else f"{a:.3f}",
+            "" if a is None else f"{a / med['ipopt']:.2f}",
+            "" if b is None else f"{b:.3f}",
+            "" if b is None else f"{b / med_p['ipopt']:.2f}",
         )
     console.print(t)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
+    dq_serial = _max_dq(charts["batched"], charts["serial"])
+    dq_ipopt = _max_dq(charts["batched"], charts["ipopt"])
+    console.print(f"max |dQ| batched-serial {dq_serial} MVAr, batched-IPOPT {dq_ipopt} MVAr")
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
     note = {
         "python": platform.python_version(),
         "machine": platform.machine(),
         "cpus": os.cpu_count(),
         "load_1min": os.getloadavg()[0],
     }
-    args.out.write_text(json.dumps({"machine": note, "rows": rows}, indent=2))
-    console.print(f"wrote {args.out}")
+    result = {
+        "machine": note,
+        "park": park.name,
+        "n_turbine": park.n_turbine,
+        "points": args.points,
+        "v_grid_pu": args.v_grid,
+        "q_capability": args.q_capability,
+        "rounds": args.rounds,
+        "in_process_s": t_in,
+        "whole_process_s": t_proc,
+        "median_in_process_s": med,
+        "median_whole_process_s": med_p,
+        "max_abs_dq_batched_serial_mvar": dq_serial,
+        "max_abs_dq_batched_ipopt_mvar": dq_ipopt,
+    }
+    out.write_text(json.dumps(result, indent=2))
+    console.print(f"wrote {out}")
     return 0
 
 

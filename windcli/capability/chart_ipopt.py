@@ -73,7 +73,11 @@ def _machine_rows(model: ChartModel, x: Any, cs: Any) -> Any:
 class ChartIpopt:
     """IPOPT for the q_min / q_max problems of one :class:`ChartModel` (one build, many solves)."""
 
-    def __init__(self, model: ChartModel, tol: float = 1e-10, max_iter: int = 500) -> None:
+    def __init__(
+        self, model: ChartModel, tol: float = 1e-10, max_iter: int = 500, target: str = "q"
+    ) -> None:
+        """``target = "q"``: min sense * Q_d with P_d = P (the chart's ends); ``"p"``: min
+        sense * P_d, Q free (the range solves; the P given to :meth:`solve` is not used)."""
         import casadi as cs
 
         t0 = time.perf_counter()
@@ -84,8 +88,8 @@ class ChartIpopt:
         lay = base.layout
         x, _, g = build_casadi_nlp(base)
         par = cs.SX.sym("par", 2)  # PCC P [pu], sense (+1 minimise Q_d, -1 maximise)
-        rows = [g, x[lay.pd] - par[0]]
-        self.m_eq = base.m_eq + 1
+        rows = [g, x[lay.pd] - par[0]] if target == "q" else [g]
+        self.m_eq = base.m_eq + (1 if target == "q" else 0)
         self.m_ineq = 0
         if model.machine is not None:
             rows.append(_machine_rows(model, x, cs))
@@ -102,7 +106,12 @@ class ChartIpopt:
         self.solver = cs.nlpsol(
             "windcli_chart",
             "ipopt",
-            {"x": x, "p": par, "f": par[1] * x[lay.qd], "g": cs.vertcat(*rows)},
+            {
+                "x": x,
+                "p": par,
+                "f": par[1] * x[lay.qd if target == "q" else lay.pd],
+                "g": cs.vertcat(*rows),
+            },
             {"print_time": False, "ipopt": opts},
         )
         self.lbg = np.concatenate([np.zeros(self.m_eq), np.full(self.m_ineq, -np.inf)])
