@@ -209,12 +209,11 @@ def in_process(
     args: argparse.Namespace, park: Any, avail: Any
 ) -> tuple[dict[str, list[float]], dict[str, list[Any]]]:
     v_grid = tuple(args.v_grid)
-    charts = {
-        s: chart_rows(s, park, avail, v_grid, args.points, args.q_capability) for s in SOLVERS
-    }
-    times: dict[str, list[float]] = {s: [] for s in SOLVERS}
+    n, q_cap, solvers = args.points, args.q_capability, list(args.solvers)
+    charts = {s: chart_rows(s, park, avail, v_grid, n, q_cap) for s in solvers}  # warm-up
+    times: dict[str, list[float]] = {s: [] for s in solvers}
     for r in range(args.rounds):
-        order = SOLVERS if r % 2 == 0 else SOLVERS[::-1]
+        order = solvers if r % 2 == 0 else solvers[::-1]
         for solver in order:
             t0 = time.perf_counter()
             chart_rows(solver, park, avail, v_grid, args.points, args.q_capability)
@@ -231,6 +230,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--v-grid", type=float, nargs="+", default=[1.0])
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--q-capability", choices=["box", "machine"], default="box")
+    ap.add_argument("--solvers", nargs="+", choices=SOLVERS, default=list(SOLVERS))
     ap.add_argument("--no-process", action="store_true", help="in-process times only")
     ap.add_argument("--cli", action="store_true", help="also time the whole command")
     ap.add_argument("--worker", choices=SOLVERS, default=None, help=argparse.SUPPRESS)
@@ -245,7 +245,9 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     park, avail = _load(args)
     t_in, charts = in_process(args, park, avail)
-    procs = [*SOLVERS, "cli"] if args.cli else list(SOLVERS)
+    if "ipopt" not in args.solvers:
+        ap.error("--solvers: the ratios need ipopt")
+    procs = [*args.solvers, "cli"] if args.cli else list(args.solvers)
     t_proc = {} if args.no_process else whole_processes(args, procs)
     med = {k: statistics.median(v) for k, v in t_in.items()}
     med_p = {k: statistics.median(v) for k, v in t_proc.items()}
@@ -268,8 +270,8 @@ def main(argv: list[str] | None = None) -> int:
             "" if b is None else f"{b / med_p['ipopt']:.2f}",
         )
     console.print(t)
-    dq_serial = _max_dq(charts["batched"], charts["serial"])
-    dq_ipopt = _max_dq(charts["batched"], charts["ipopt"])
+    dq_serial = _max_dq(charts["batched"], charts["serial"]) if "serial" in charts else None
+    dq_ipopt = _max_dq(charts["batched"], charts["ipopt"]) if "batched" in charts else None
     console.print(f"max |dQ| batched-serial {dq_serial} MVAr, batched-IPOPT {dq_ipopt} MVAr")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)

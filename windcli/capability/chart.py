@@ -540,31 +540,47 @@ def batchable(model: ChartModel) -> bool:
 
 def _solve_jobs(
     model: ChartModel,
-    target: str,
     jobs: Sequence[tuple[float, float, FloatArray | None]],
     options: IPMOptions,
 ) -> list[Any]:
-    """The problems (sense, p_pu, start) of one grid voltage in one batched call. A block the
-    batch does not settle (it would need the restoration phase, which is not batched) is
-    solved again by the serial method from the same start; its iterations and time include
-    the batch's."""
+    """The Q ends (sense, p_pu, start) of one grid voltage in one batched call. A block the
+    batch hands back (it would need the restoration phase, which is not batched) is marked
+    ``restoration_needed`` (:func:`_settle` decides whether the serial method solves it)."""
     from windcli.capability.chart_batch import solve_chart_batch
 
     base = model.base
     assert isinstance(base, DispatchProblem)
-    out: list[Any] = solve_chart_batch(
-        base, target, [j[0] for j in jobs], [j[1] for j in jobs], [j[2] for j in jobs], options
+    return list(
+        solve_chart_batch(
+            base, "q", [j[0] for j in jobs], [j[1] for j in jobs], [j[2] for j in jobs], options
+        )
     )
-    for k, r in enumerate(out):
-        if r.restoration_needed:
-            sense, p_pu, x0 = jobs[k]
-            alone = solve_ipm(model.problem(target, sense, p_pu), options, x0=x0)
-            out[k] = dataclasses.replace(
-                alone,
-                iterations=alone.iterations + r.iterations,
-                solve_time_s=alone.solve_time_s + r.solve_time_s,
-            )
-    return out
+
+
+def _settle(
+    model: ChartModel,
+    runs: dict[tuple[int, float], list[Any]],
+    starts_of: dict[tuple[int, float], list[FloatArray | None]],
+    p_pu: Sequence[float],
+    options: IPMOptions,
+) -> None:
+    """Of an end none of whose blocks succeeded, the blocks that needed the restoration
+    phase are solved again by the serial method from their own start (its iterations and
+    time include the batch's). Where another start of the end succeeded they are left failed:
+    a failed start of a multi-start (measured on a 70-turbine array: these serial solves took
+    a fifth of the chart's time, and the ends kept were the other starts' anyway)."""
+    for key, rs in runs.items():
+        if any(r.status.success for r in rs):
+            continue
+        for k, r in enumerate(rs):
+            if getattr(r, "restoration_needed", False):
+                prob = model.problem("q", key[1], p_pu[key[0]])
+                alone = solve_ipm(prob, options, x0=starts_of[key][k])
+                rs[k] = dataclasses.replace(
+                    alone,
+                    iterations=alone.iterations + r.iterations,
+                    solve_time_s=alone.solve_time_s + r.solve_time_s,
+                )
 
 
 @dataclass(frozen=True)
@@ -703,11 +719,14 @@ def _ends_batched(
     keys = [(i, sense) for sense, order, _ in curve.chains() for i in order]
     cold_starts = list(dict.fromkeys(n for n in starts if n != "warm"))
     runs: dict[tuple[int, float], list[Any]] = {k: [] for k in keys}
+    starts_of: dict[tuple[int, float], list[FloatArray | None]] = {k: [] for k in keys}
 
     def run(todo: list[tuple[tuple[int, float], FloatArray | None]]) -> None:
         jobs = [(k[1], curve.p_pu[k[0]], x0) for k, x0 in todo]
-        for (k, _), r in zip(todo, _solve_jobs(model, "q", jobs, opt), strict=True):
+        for (k, x0), r in zip(todo, _solve_jobs(model, jobs, opt), strict=True):
             runs[k].append(r)
+            starts_of[k].append(x0)
+        _settle(model, runs, starts_of, curve.p_pu, opt)
 
     run(
         [
