@@ -210,14 +210,16 @@ def in_process(
 ) -> tuple[dict[str, list[float]], dict[str, list[Any]]]:
     v_grid = tuple(args.v_grid)
     n, q_cap, solvers = args.points, args.q_capability, list(args.solvers)
-    charts = {s: chart_rows(s, park, avail, v_grid, n, q_cap) for s in solvers}  # warm-up
+    charts: dict[str, list[Any]] = {}
     times: dict[str, list[float]] = {s: [] for s in solvers}
-    for r in range(args.rounds):
+    # round 0 is a warm-up (imports, first calls), not counted unless it is the only one
+    for r in range(args.rounds + (1 if args.rounds > 1 else 0)):
         order = solvers if r % 2 == 0 else solvers[::-1]
         for solver in order:
             t0 = time.perf_counter()
-            chart_rows(solver, park, avail, v_grid, args.points, args.q_capability)
-            times[solver].append(time.perf_counter() - t0)
+            charts[solver] = chart_rows(solver, park, avail, v_grid, n, q_cap)
+            if r > 0 or args.rounds == 1:
+                times[solver].append(time.perf_counter() - t0)
     return times, charts
 
 

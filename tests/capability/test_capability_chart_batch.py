@@ -73,9 +73,7 @@ def test_a_block_is_the_serial_solve_from_its_start() -> None:
         for sense in (+1.0, -1.0):
             jobs.append((sense, p_pu, None))
             jobs.append((sense, p_pu, model.heuristic_start(p_pu + 7e-4, sense, sense > 0)))
-    out = solve_chart_batch(
-        model.base, "q", [j[0] for j in jobs], [j[1] for j in jobs], [j[2] for j in jobs], opt
-    )
+    out = solve_chart_batch([model.base], "q", [(0, *j) for j in jobs], opt)
     lay = model.base.layout
     for (sense, p_pu, x0), b in zip(jobs, out, strict=True):
         ref = solve_ipm(model.problem("q", sense, p_pu), opt, x0=x0)

@@ -538,30 +538,30 @@ def batchable(model: ChartModel) -> bool:
     return model.machine is None and isinstance(model.base, DispatchProblem)
 
 
+#: an end of one chart curve: (curve, point, sense)
+_Key = tuple[int, int, float]
+
+
 def _solve_jobs(
-    model: ChartModel,
-    jobs: Sequence[tuple[float, float, FloatArray | None]],
+    models: Sequence[ChartModel],
+    jobs: Sequence[tuple[int, float, float, FloatArray | None]],
     options: IPMOptions,
 ) -> list[Any]:
-    """The Q ends (sense, p_pu, start) of one grid voltage in one batched call. A block the
-    batch hands back (it would need the restoration phase, which is not batched) is marked
-    ``restoration_needed`` (:func:`_settle` decides whether the serial method solves it)."""
+    """The Q ends (model, sense, p_pu, start) of the chart's grid voltages in one batched
+    call. A block the batch hands back (it would need the restoration phase, which is not
+    batched) is marked ``restoration_needed`` (:func:`_settle` decides whether the serial
+    method solves it)."""
     from windcli.capability.chart_batch import solve_chart_batch
 
-    base = model.base
-    assert isinstance(base, DispatchProblem)
-    return list(
-        solve_chart_batch(
-            base, "q", [j[0] for j in jobs], [j[1] for j in jobs], [j[2] for j in jobs], options
-        )
-    )
+    bases = [m.base for m in models]
+    assert all(isinstance(b, DispatchProblem) for b in bases)
+    return list(solve_chart_batch(bases, "q", jobs, options))  # type: ignore[arg-type]
 
 
 def _settle(
-    model: ChartModel,
-    runs: dict[tuple[int, float], list[Any]],
-    starts_of: dict[tuple[int, float], list[FloatArray | None]],
-    p_pu: Sequence[float],
+    curves: Sequence[_Curve],
+    runs: dict[_Key, list[Any]],
+    starts_of: dict[_Key, list[FloatArray | None]],
     options: IPMOptions,
 ) -> None:
     """Of an end none of whose blocks succeeded, the blocks that needed the restoration
@@ -572,9 +572,10 @@ def _settle(
     for key, rs in runs.items():
         if any(r.status.success for r in rs):
             continue
+        c, i, sense = key
         for k, r in enumerate(rs):
             if getattr(r, "restoration_needed", False):
-                prob = model.problem("q", key[1], p_pu[key[0]])
+                prob = curves[c].model.problem("q", sense, curves[c].p_pu[i])
                 alone = solve_ipm(prob, options, x0=starts_of[key][k])
                 rs[k] = dataclasses.replace(
                     alone,
@@ -705,59 +706,67 @@ def _ends_serial(
 
 
 def _ends_batched(
-    curve: _Curve, opt: IPMOptions, warm_pass: bool, starts: Sequence[str]
-) -> dict[tuple[int, float], EndPoint]:
-    """Every end of the curve by the batched method: one call for every start but the warm
-    one (all independent); with ``warm_pass`` a second call for the warm start of each end
-    from its neighbour's best of the first (the chain's first from the range solve), as the
-    serial chain takes it but from the first call's best (measured in docs/capability.md: it
-    moves the chart by less than the local optima do, at about twice the time, so it is off
-    by default). The best successful block of each end is kept. An end none of whose blocks
-    succeeded is solved again by the serial multi-start from its neighbour's best (today's
-    path, whose cold retry it then also gets)."""
-    model = curve.model
-    keys = [(i, sense) for sense, order, _ in curve.chains() for i in order]
+    curves: Sequence[_Curve], opt: IPMOptions, warm_pass: bool, starts: Sequence[str]
+) -> list[dict[tuple[int, float], EndPoint]]:
+    """Every end of every curve (one per grid voltage) by the batched method: one call for
+    every start but the warm one (all independent, all voltages together); with
+    ``warm_pass`` a second call for the warm start of each end from its neighbour's best of
+    the first (the chain's first from the range solve), as the serial chain takes it but from
+    the first call's best (measured in docs/capability.md: it moves the chart by less than
+    the local optima do, at about twice the time, so it is off by default). The best
+    successful block of each end is kept. An end none of whose blocks succeeded is solved
+    again by the serial multi-start from its neighbour's best (today's path, whose cold retry
+    it then also gets)."""
+    models = [cv.model for cv in curves]
+    keys: list[_Key] = [
+        (c, i, sense)
+        for c, cv in enumerate(curves)
+        for sense, order, _ in cv.chains()
+        for i in order
+    ]
     cold_starts = list(dict.fromkeys(n for n in starts if n != "warm"))
-    runs: dict[tuple[int, float], list[Any]] = {k: [] for k in keys}
-    starts_of: dict[tuple[int, float], list[FloatArray | None]] = {k: [] for k in keys}
+    runs: dict[_Key, list[Any]] = {k: [] for k in keys}
+    starts_of: dict[_Key, list[FloatArray | None]] = {k: [] for k in keys}
 
-    def run(todo: list[tuple[tuple[int, float], FloatArray | None]]) -> None:
-        jobs = [(k[1], curve.p_pu[k[0]], x0) for k, x0 in todo]
-        for (k, x0), r in zip(todo, _solve_jobs(model, jobs, opt), strict=True):
+    def run(todo: list[tuple[_Key, FloatArray | None]]) -> None:
+        jobs = [(k[0], k[2], curves[k[0]].p_pu[k[1]], x0) for k, x0 in todo]
+        for (k, x0), r in zip(todo, _solve_jobs(models, jobs, opt), strict=True):
             runs[k].append(r)
             starts_of[k].append(x0)
-        _settle(model, runs, starts_of, curve.p_pu, opt)
+        _settle(curves, runs, starts_of, opt)
 
     run(
         [
-            (k, _start_point(model, name, k[1], None, curve.p_inj_pu[k[0]]))
+            (k, _start_point(models[k[0]], name, k[2], None, curves[k[0]].p_inj_pu[k[1]]))
             for k in keys
             for name in cold_starts
         ]
     )
     best = {k: _best(rs) for k, rs in runs.items()}
-    warm_from: dict[tuple[int, float], FloatArray | None] = {}
-    for sense, order, x_first in curve.chains():
-        x_prev = x_first
-        for i in order:
-            warm_from[(i, sense)] = x_prev
-            b = best[(i, sense)]
-            x_prev = b.x if b is not None else x_prev
+    warm_from: dict[_Key, FloatArray | None] = {}
+    for c, cv in enumerate(curves):
+        for sense, order, x_first in cv.chains():
+            x_prev = x_first
+            for i in order:
+                warm_from[(c, i, sense)] = x_prev
+                b = best[(c, i, sense)]
+                x_prev = b.x if b is not None else x_prev
     if warm_pass and "warm" in starts:
         run([(k, warm_from[k]) for k in keys])
-    ends: dict[tuple[int, float], EndPoint] = {}
+    ends: list[dict[tuple[int, float], EndPoint]] = [{} for _ in curves]
     for k in keys:
-        b = _best(runs[k])
+        c, i, sense = k
+        model, b = models[c], _best(runs[k])
         its = sum(r.iterations for r in runs[k])
         t = sum(r.solve_time_s for r in runs[k])
         if b is None:  # nothing settled: the serial multi-start
-            prob = model.problem("q", k[1], curve.p_pu[k[0]])
+            prob = model.problem("q", sense, curves[c].p_pu[i])
             res, its2, t2 = _solve_multistart(
-                model, prob, opt, warm_from[k], curve.p_inj_pu[k[0]], starts
+                model, prob, opt, warm_from[k], curves[c].p_inj_pu[i], starts
             )
-            ends[k] = _end_point(model, res, its + its2, t + t2)
+            ends[c][(i, sense)] = _end_point(model, res, its + its2, t + t2)
         else:
-            ends[k] = _end_point(model, b, its, t)
+            ends[c][(i, sense)] = _end_point(model, b, its, t)
     return ends
 
 
@@ -770,31 +779,36 @@ def _best(results: Sequence[Any]) -> Any:
     return best
 
 
-def _points_at(
-    model: ChartModel,
-    rs: RangeSolve,
-    p_mw: Sequence[float] | None,
-    n_points: int,
-    opt: IPMOptions,
-    warm_start: bool,
-    starts: Sequence[str],
-    batched: bool = False,
-    batch_warm: bool = False,
-) -> list[ChartPoint]:
-    """The chart points at one grid voltage (its range solve ``rs`` done); ``batched``: the
-    ends by the batched method (:func:`_ends_batched`), else one by one (:func:`_ends_serial`)."""
+@dataclass(frozen=True)
+class _Plan:
+    """One grid voltage's chart before its ends are solved: the PCC powers [MW], the points
+    settled without a solve (outside the range, at its ends), and the curve of the others."""
+
+    v: float
+    targets: list[float]
+    fixed: dict[int, ChartPoint]
+    solve_at: list[int]
+    curve: _Curve | None
+
+
+def _plan(model: ChartModel, rs: RangeSolve, p_mw: Sequence[float] | None, n_points: int) -> _Plan:
+    """The chart points at one grid voltage (its range solve ``rs`` done): which are settled
+    by the range solves and which need their two ends solved."""
     r = rs.p_range
     v = model.base.park.grid_v_pu
     s = model.base.park.s_mva
-    points: list[ChartPoint] = []
     if not r.ok:
         ps = list(p_mw) if p_mw is not None else []
-        return [ChartPoint(v, float(p), None, None, None, None, reason=r.reason) for p in ps]
+        none = {
+            j: ChartPoint(v, float(p), None, None, None, None, reason=r.reason)
+            for j, p in enumerate(ps)
+        }
+        return _Plan(v, [float(p) for p in ps], none, [], None)
     assert r.p_min_mw is not None and r.p_max_mw is not None
     if p_mw is not None:
         targets = sorted(float(p) for p in p_mw)
     else:
-        targets = list(np.linspace(r.p_min_mw, r.p_max_mw, n_points))
+        targets = [float(p) for p in np.linspace(r.p_min_mw, r.p_max_mw, n_points)]
     lay = model.base.layout
     loss_lo = loss_hi = 0.0
     if rs.x_low is not None and rs.x_high is not None:
@@ -831,22 +845,24 @@ def _points_at(
     # the turbines' total injection for the heuristic starts: P plus the losses,
     # interpolated between those of the two range ends
     p_bottom = float(r.p_min_mw)
-    p_inj = {
-        j: (1 - (targets[j] - p_bottom) / span) * loss_lo
+    p_inj = [
+        (1 - (targets[j] - p_bottom) / span) * loss_lo
         + (targets[j] - p_bottom) / span * loss_hi
         + targets[j] / s
         for j in solve_at
-    }
+    ]
+    curve = _Curve(model, rs, [targets[j] / s for j in solve_at], p_inj)
+    return _Plan(v, targets, fixed, solve_at, curve if solve_at else None)
 
-    curve = _Curve(model, rs, [targets[j] / s for j in solve_at], [p_inj[j] for j in solve_at])
-    if batched:
-        got = _ends_batched(curve, opt, warm_start and batch_warm, starts)
-    else:
-        got = _ends_serial(curve, opt, warm_start, starts)
-    ends = {(solve_at[i], sense): e for (i, sense), e in got.items()}
-    for j, p in enumerate(targets):
-        if j in fixed:
-            points.append(fixed[j])
+
+def _assemble(plan: _Plan, got: dict[tuple[int, float], EndPoint]) -> list[ChartPoint]:
+    """The chart points of one grid voltage from its plan and its solved ends."""
+    v = plan.v
+    ends = {(plan.solve_at[i], sense): e for (i, sense), e in got.items()}
+    points: list[ChartPoint] = []
+    for j, p in enumerate(plan.targets):
+        if j in plan.fixed:
+            points.append(plan.fixed[j])
             continue
         lo_end, hi_end = ends[(j, +1.0)], ends[(j, -1.0)]
         its = lo_end.iterations + hi_end.iterations
@@ -930,9 +946,17 @@ def capability_chart(
     ranges = [rs.p_range for rs in solves]
     if p_mw is not None:
         _check_requested(ranges, p_mw)
-    points: list[ChartPoint] = []
-    for model, rs, b in zip(models, solves, use_batch, strict=True):
-        points.extend(_points_at(model, rs, p_mw, n_points, opt, warm_start, starts, b, batch_warm))
+    plans = [_plan(m, rs, p_mw, n_points) for m, rs in zip(models, solves, strict=True)]
+    got: list[dict[tuple[int, float], EndPoint]] = [{} for _ in plans]
+    together = [k for k, pl in enumerate(plans) if pl.curve is not None and use_batch[k]]
+    curves = [c for c in (plans[k].curve for k in together) if c is not None]
+    solved = _ends_batched(curves, opt, warm_start and batch_warm, starts)
+    for k, e in zip(together, solved, strict=True):
+        got[k] = e
+    for k, pl in enumerate(plans):
+        if pl.curve is not None and k not in together:
+            got[k] = _ends_serial(pl.curve, opt, warm_start, starts)
+    points = [pt for pl, g in zip(plans, got, strict=True) for pt in _assemble(pl, g)]
     wind = None if availability.wind_ms is None else tuple(float(w) for w in availability.wind_ms)
     return CapabilityChart(
         park_name=park.name,

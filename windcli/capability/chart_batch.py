@@ -25,12 +25,39 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from windcli.core.status import SolverStatus
-from windcli.core.types import BoolArray, FloatArray, IntArray
+from windcli.core.types import BoolArray, ComplexArray, FloatArray, IntArray
 from windcli.dispatch.batch import BatchDispatchProblem
-from windcli.dispatch.problem import DispatchProblem, Weights
+from windcli.dispatch.evaluate import ParkEquations
+from windcli.dispatch.problem import DispatchProblem, PreparedPark, Weights
 from windcli.optimize.ipm.interface import IPMOptions
 
 __all__ = ["BatchChartProblem", "ChartSolve", "solve_chart_batch"]
+
+
+class _GridEquations(ParkEquations):
+    """The park's batched equations with the grid (slack) voltage of each point given
+    (:attr:`v_now`, (k,), set before each evaluation): the grid voltage is the only difference
+    between the chart's problems at two grid voltages, so their ends share one batch. The
+    kept terms of the last points (:meth:`ParkEquations.terms`) are reused only for the same
+    points at the same grid voltages."""
+
+    def __init__(self, prepared: PreparedPark) -> None:
+        super().__init__(prepared)
+        self.v_now: FloatArray | None = None
+        self._v_at: FloatArray | None = None
+
+    def polar(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
+        vm, va = super().polar(x)
+        if self.v_now is not None:
+            vm[:, self.prepared.slack] = self.v_now
+        return vm, va
+
+    def terms(self, x: FloatArray) -> tuple[FloatArray, FloatArray, ComplexArray, ComplexArray]:
+        v = self.v_now
+        if v is None or self._v_at is None or not np.array_equal(v, self._v_at):
+            self._at = None
+        self._v_at = None if v is None else v.copy()
+        return super().terms(x)
 
 
 class BatchChartProblem(BatchDispatchProblem):
@@ -48,6 +75,10 @@ class BatchChartProblem(BatchDispatchProblem):
         The PCC P of each block [pu] (with ``target = "q"``).
     starts : array (B, n)
         Each block's initial point (the serial ``x0``).
+    v_grid_pu : array (B,), optional
+        Each block's grid voltage [pu] (default ``base``'s): the problems of the chart at
+        several grid voltages in one batch (their bounds are the same: build_chart_model
+        changes only the grid voltage of the box-capability problem).
     """
 
     def __init__(
@@ -57,6 +88,7 @@ class BatchChartProblem(BatchDispatchProblem):
         sense: FloatArray,
         p_pu: FloatArray,
         starts: FloatArray,
+        v_grid_pu: FloatArray | None = None,
     ) -> None:
         nb = int(np.size(sense))
         s = base.park.s_mva
@@ -72,6 +104,9 @@ class BatchChartProblem(BatchDispatchProblem):
             tile(base.q_max_pu),
         )
         lay = self.layout
+        self.equations = _GridEquations(base.prepared)
+        v = np.full(nb, base.park.grid_v_pu) if v_grid_pu is None else np.asarray(v_grid_pu)
+        self.v_grid_pu = v.astype(float).reshape(nb)
         self.sense = np.asarray(sense, dtype=float).reshape(nb)
         self.p_pu = np.asarray(p_pu, dtype=float).reshape(nb)
         self.col = lay.qd if target == "q" else lay.pd
@@ -114,13 +149,19 @@ class BatchChartProblem(BatchDispatchProblem):
         g[:, self.col] = self.sense[blocks]
         return g
 
+    def _at_blocks(self, blocks: IntArray) -> None:
+        assert isinstance(self.equations, _GridEquations)
+        self.equations.v_now = self.v_grid_pu[blocks]
+
     def eq_constraints(self, x: FloatArray, blocks: IntArray) -> FloatArray:
+        self._at_blocks(blocks)
         c = super().eq_constraints(x, blocks)
         if not self.m_extra:
             return c
         return np.hstack([c, (x[:, self.layout.pd] - self.p_pu[blocks])[:, None]])
 
     def eq_jacobian(self, x: FloatArray, blocks: IntArray) -> FloatArray:
+        self._at_blocks(blocks)
         jd = super().eq_jacobian(x, blocks)
         if not self.m_extra:
             return jd
@@ -130,6 +171,7 @@ class BatchChartProblem(BatchDispatchProblem):
         self, x: FloatArray, blocks: IntArray, obj_factor: FloatArray, lam_eq: FloatArray
     ) -> FloatArray:
         # the objective and the P_d row are linear: the network rows' curvature alone
+        self._at_blocks(blocks)
         return super().lagrangian_hessian(x, blocks, obj_factor, lam_eq[:, : self.m_net])
 
 
@@ -150,33 +192,41 @@ class ChartSolve:
 
 
 def solve_chart_batch(
-    base: DispatchProblem,
+    bases: Sequence[DispatchProblem],
     target: str,
-    sense: Sequence[float],
-    p_pu: Sequence[float],
-    starts: Sequence[FloatArray | None],
+    jobs: Sequence[tuple[int, float, float, FloatArray | None]],
     options: IPMOptions,
 ) -> list[ChartSolve]:
-    """Solve the blocks (sense, p_pu, start) in one batched call; a start ``None`` is the
-    problem's own initial point (the serial cold start). Blocks the batched method hands back
-    (``restoration_needed``: the restoration phase is not batched) are marked, for the caller
-    to solve with the serial method."""
-    if not len(sense):
+    """Solve the blocks (base index, sense, p_pu, start) in one batched call: ``bases`` are
+    the chart's problems at its grid voltages (one park, the same bounds); a start ``None``
+    is that problem's own initial point (the serial cold start). Blocks the batched method
+    hands back (``restoration_needed``: the restoration phase is not batched) are marked, for
+    the caller to solve with the serial method."""
+    if not len(jobs):
         return []
     from windcli.optimize.ipm.batched import solve_batch_ipm
 
     t0 = time.perf_counter()
-    cold: FloatArray | None = None
+    cold: dict[int, FloatArray] = {}
     x0 = []
-    for st in starts:
+    for c, _, _, st in jobs:
         if st is None:
-            cold = base.initial_point() if cold is None else cold
-            x0.append(cold)
+            if c not in cold:
+                cold[c] = bases[c].initial_point()
+            x0.append(cold[c])
         else:
             x0.append(np.asarray(st, dtype=float))
-    prob = BatchChartProblem(base, target, np.asarray(sense), np.asarray(p_pu), np.stack(x0))
+    v = np.array([bases[j[0]].park.grid_v_pu for j in jobs], dtype=float)
+    prob = BatchChartProblem(
+        bases[0],
+        target,
+        np.array([j[1] for j in jobs]),
+        np.array([j[2] for j in jobs]),
+        np.stack(x0),
+        v,
+    )
     res = solve_batch_ipm(prob, options)
-    each = (time.perf_counter() - t0) / len(sense)
+    each = (time.perf_counter() - t0) / len(jobs)
     need: BoolArray = np.asarray(res.restoration_needed, dtype=bool)
     return [
         ChartSolve(
@@ -190,5 +240,5 @@ def solve_chart_batch(
             z_upper=res.z_upper[b].copy(),
             restoration_needed=bool(need[b]),
         )
-        for b in range(len(sense))
+        for b in range(len(jobs))
     ]
