@@ -595,30 +595,52 @@ class RangeSolve:
     limits_high: tuple[Limit, ...] = ()
 
 
-def p_range(model: ChartModel, options: IPMOptions | None = None) -> RangeSolve:
-    """The deliverable PCC P at this grid voltage (two solves: max and min P_d, Q free).
+def _low_starts(model: ChartModel) -> tuple[FloatArray | None, ...]:
+    """The least P_d wastes the most power in losses: nonconvex (the losses grow with |Q|
+    either way), so it is solved from the initial point and from every turbine at Pmin with
+    all Q absorbed and with all Q delivered; the best is kept."""
+    p_low = float(np.sum(model.base.p_min_pu))
+    return (
+        None,
+        model.heuristic_start(p_low, +1.0, far_first=True),
+        model.heuristic_start(p_low, -1.0, far_first=True),
+    )
 
-    Serial in every chart: in one batched call the four solves took twice the serial time on
-    the paper park and 0.8-1.1 times it on a 70-turbine array (measured, same run), as one slow
-    block holds the call."""
+
+def p_range(model: ChartModel, options: IPMOptions | None = None) -> RangeSolve:
+    """The deliverable PCC P at this grid voltage (two solves: max and min P_d, Q free)."""
     opt = options or IPMOptions()
+    hi = solve_ipm(model.problem("p", -1.0), opt)
+    lo_prob = model.problem("p", +1.0)
+    return _range_solve(model, hi, [solve_ipm(lo_prob, opt, x0=x0) for x0 in _low_starts(model)])
+
+
+def p_ranges_batched(models: Sequence[ChartModel], options: IPMOptions) -> list[RangeSolve]:
+    """:func:`p_range` at each grid voltage (:func:`batchable` models of one park), the four
+    solves of every voltage in one batched call, each block the serial solve from its start;
+    a block that needs the restoration phase (not batched) is solved by the serial method."""
+    from windcli.capability.chart_batch import solve_chart_batch
+
+    jobs: list[tuple[int, float, float, FloatArray | None]] = []
+    for c, model in enumerate(models):
+        jobs.append((c, -1.0, 0.0, None))
+        jobs.extend((c, +1.0, 0.0, x0) for x0 in _low_starts(model))
+    bases = [m.base for m in models]
+    out: list[Any] = solve_chart_batch(bases, "p", jobs, options)  # type: ignore[arg-type]
+    for k, r in enumerate(out):
+        if r.restoration_needed:
+            c, sense, _, x0 = jobs[k]
+            alone = solve_ipm(models[c].problem("p", sense), options, x0=x0)
+            out[k] = dataclasses.replace(alone, iterations=alone.iterations + r.iterations)
+    return [_range_solve(m, out[4 * c], out[4 * c + 1 : 4 * c + 4]) for c, m in enumerate(models)]
+
+
+def _range_solve(model: ChartModel, hi: Any, lo_runs: Sequence[Any]) -> RangeSolve:
+    """The range from the largest-P_d solve and the least-P_d solves (the first successful one
+    with the least P_d is kept)."""
     base = model.base
     lay, s = base.layout, base.park.s_mva
     v = base.park.grid_v_pu
-    hi = solve_ipm(model.problem("p", -1.0), opt)
-    # the least P_d wastes the most power in losses: nonconvex (the losses grow with |Q| either
-    # way), so it is solved from the initial point and from every turbine at Pmin with all Q
-    # absorbed and with all Q delivered; the best is kept
-    lo_prob = model.problem("p", +1.0)
-    p_low = float(np.sum(base.p_min_pu))
-    lo_runs = [
-        solve_ipm(lo_prob, opt, x0=x0)
-        for x0 in (
-            None,
-            model.heuristic_start(p_low, +1.0, far_first=True),
-            model.heuristic_start(p_low, -1.0, far_first=True),
-        )
-    ]
     lo = None
     for r in lo_runs:
         if lo is None or (
@@ -942,7 +964,13 @@ def capability_chart(
         for v in v_grid_pu
     ]
     use_batch = [batched and batchable(model) for model in models]
-    solves = [p_range(model, opt) for model in models]
+    in_batch = [k for k, b in enumerate(use_batch) if b]
+    batch_ranges = dict(
+        zip(in_batch, p_ranges_batched([models[k] for k in in_batch], opt), strict=True)
+    )
+    solves = [
+        batch_ranges[k] if k in batch_ranges else p_range(m, opt) for k, m in enumerate(models)
+    ]
     ranges = [rs.p_range for rs in solves]
     if p_mw is not None:
         _check_requested(ranges, p_mw)
