@@ -20,7 +20,9 @@ by three solvers:
   heuristic fill, cold), the best of each end kept.
 
 Two measures, each over ``--rounds`` rounds in which the solvers alternate (the order reversed
-every other round) and reported as medians, with the ratios to IPOPT taken in the same run:
+every other round) and reported as medians with their ratio to IPOPT's, and as the median over
+rounds of each round's own ratio ("per round": in process / whole process; the two runs of a
+round are close in time, so a load that drifts between rounds moves both):
 
 * in process: the wall time of the chart (its range solves and every end) after a warm-up run;
 * whole processes (unless ``--no-process``): ``python benchmarks/bench_capability.py --worker
@@ -253,13 +255,23 @@ def main(argv: list[str] | None = None) -> int:
     t_proc = {} if args.no_process else whole_processes(args, procs)
     med = {k: statistics.median(v) for k, v in t_in.items()}
     med_p = {k: statistics.median(v) for k, v in t_proc.items()}
+
+    def round_ratios(t: dict[str, list[float]]) -> dict[str, float]:
+        """The median over rounds of each round's ratio to IPOPT (the two runs of a round are
+        close in time, so a load that drifts between rounds moves both)."""
+        return {
+            k: statistics.median(a / b for a, b in zip(v, t["ipopt"], strict=True))
+            for k, v in t.items()
+        }
+
+    rr, rr_p = round_ratios(t_in), (round_ratios(t_proc) if t_proc else {})
     console = Console()
     title = (
         f"PCC chart of {park.name} ({park.n_turbine} turbines), {args.points} points at "
         f"{', '.join(f'{v:g}' for v in args.v_grid)} pu; medians of {args.rounds} rounds"
     )
     t = Table(title=title)
-    for c in ("solver", "in process s", "/ IPOPT", "whole process s", "/ IPOPT"):
+    for c in ("solver", "in process s", "/ IPOPT", "whole process s", "/ IPOPT", "per round"):
         t.add_column(c, justify="left" if c == "solver" else "right")
     for s in procs:
         a = med.get(s)
@@ -270,6 +282,7 @@ def main(argv: list[str] | None = None) -> int:
             "" if a is None else f"{a / med['ipopt']:.2f}",
             "" if b is None else f"{b:.3f}",
             "" if b is None else f"{b / med_p['ipopt']:.2f}",
+            " / ".join(f"{d[s]:.2f}" for d in (rr, rr_p) if s in d),
         )
     console.print(t)
     dq_serial = _max_dq(charts["batched"], charts["serial"]) if "serial" in charts else None
@@ -295,6 +308,8 @@ def main(argv: list[str] | None = None) -> int:
         "whole_process_s": t_proc,
         "median_in_process_s": med,
         "median_whole_process_s": med_p,
+        "median_round_ratio_in_process": rr,
+        "median_round_ratio_whole_process": rr_p,
         "max_abs_dq_batched_serial_mvar": dq_serial,
         "max_abs_dq_batched_ipopt_mvar": dq_ipopt,
     }
