@@ -734,8 +734,8 @@ def _ends_batched(
     every start but the warm one (all independent, all voltages together); with
     ``warm_pass`` a second call for the warm start of each end from its neighbour's best of
     the first (the chain's first from the range solve), as the serial chain takes it but from
-    the first call's best (measured in docs/capability.md: it moves the chart by less than
-    the local optima do, at about twice the time, so it is off by default). The best
+    the first call's best (docs/capability.md, "Batched": it lowered some q_min ends by up to
+    1.3e-4 MVAr at 1.0-1.5x the time on the parks measured, so it is off by default). The best
     successful block of each end is kept. An end none of whose blocks succeeded is solved
     again by the serial multi-start from its neighbour's best (today's path, whose cold retry
     it then also gets)."""

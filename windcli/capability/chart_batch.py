@@ -3,8 +3,9 @@
 Every end of the chart (least or largest PCC Q at a PCC P, and the P range's two solves) is the
 dispatch problem's network (2)-(9) with its objective (1) replaced by ``sense * y`` (y = Q_d or
 P_d) and, for a Q end, the row P_d - P = 0 (:class:`windcli.capability.chart.ChartTarget`).
-They differ only in the sense, the PCC P and the start, so a curve's ends at one grid voltage are
-one :class:`BatchChartProblem`: the park's batched equations of
+They differ only in the sense, the PCC P, the start and the grid (slack) voltage, so the chart's
+ends at all its grid voltages are one :class:`BatchChartProblem` (and its range solves another):
+the park's batched equations of
 :class:`~windcli.dispatch.batch.BatchDispatchProblem` (the same equations, patterns and initial
 point as the serial problem) with that objective and that row, solved by
 :func:`~windcli.optimize.ipm.batched.solve_batch_ipm`. Each block starts from its own point, as
