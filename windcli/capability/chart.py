@@ -15,6 +15,12 @@ used, its objective (1) is replaced; the machine capability rows are
 :class:`~windcli.capability.machine.MachineConstraints`. The deliverable range of
 P is found first by two more solves (maximise and minimise P_d, Q free).
 
+With the box capability and no reserve the chart's problems are solved many at once: the range
+solves of every grid voltage in one call of the batched interior point method, every interior
+point's ends in another (windcli/capability/chart_batch.py; :func:`_ends_batched`); the machine
+capability, a reserve and ``batched=False`` solve each end alone (:func:`_ends_serial`). A
+point's ``solve_time_s`` is then its blocks' shares of the batched calls' wall time.
+
 The binding limit at each end is read from the multipliers: each active bound or capability
 inequality is a :class:`Limit` (``kind``: p_max, p_min, q_max, q_min, v_max, v_min, angle;
 ``where``: the turbine or bus; ``marginal``: how much the end of the chart moves per unit of that
