@@ -28,7 +28,8 @@ round are close in time, so a load that drifts between rounds moves both):
 * whole processes (unless ``--no-process``): ``python benchmarks/bench_capability.py --worker
   SOLVER ...`` timed from outside, imports, park loading and model building included, the
   chart written as JSON; with ``--cli`` also the command ``windcli capability --json`` (which
-  also writes the CSV and the figure).
+  also writes the CSV and the figure). Bytecode is cached (in a temporary folder) as for an
+  installed package, after an uncounted first round.
 
 The largest difference between the charts [MVAr] is reported (batched against serial and
 against IPOPT). Results go to benchmarks/results/capability.json. A figure, not an assertion.
@@ -173,8 +174,13 @@ def _flags(args: argparse.Namespace) -> list[str]:
     return out
 
 
-def _timed(cmd: list[str]) -> float:
-    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
+def _timed(cmd: list[str], pycache: str) -> float:
+    """Wall time of one process. Bytecode is cached in ``pycache`` (outside the source tree),
+    whatever PYTHONDONTWRITEBYTECODE says, as an installed package has its .pyc files: without
+    it every process compiles windcli's sources again (0.4 s of the paper park's process in a
+    profile), which is not what a user's process pays."""
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "PYTHONPYCACHEPREFIX": pycache}
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
     t0 = time.perf_counter()
     subprocess.run(cmd, check=True, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     return time.perf_counter() - t0
@@ -183,7 +189,9 @@ def _timed(cmd: list[str]) -> float:
 def whole_processes(args: argparse.Namespace, solvers: list[str]) -> dict[str, list[float]]:
     times: dict[str, list[float]] = {s: [] for s in solvers}
     with tempfile.TemporaryDirectory() as tmp:
-        for r in range(args.rounds):
+        pycache = os.path.join(tmp, "pycache")
+        # round 0 fills the bytecode cache and is not counted
+        for r in range(args.rounds + 1):
             order = solvers if r % 2 == 0 else solvers[::-1]
             for solver in order:
                 out = os.path.join(tmp, f"{solver}.json")
@@ -203,7 +211,9 @@ def whole_processes(args: argparse.Namespace, solvers: list[str]) -> dict[str, l
                 else:
                     cmd = [sys.executable, __file__, "--worker", solver, "--out", out]
                     cmd += _flags(args)
-                times[solver].append(_timed(cmd))
+                dt = _timed(cmd, pycache)
+                if r > 0:
+                    times[solver].append(dt)
     return times
 
 
