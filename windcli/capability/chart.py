@@ -15,6 +15,12 @@ used, its objective (1) is replaced; the machine capability rows are
 :class:`~windcli.capability.machine.MachineConstraints`. The deliverable range of
 P is found first by two more solves (maximise and minimise P_d, Q free).
 
+With the box capability and no reserve the chart's problems are solved many at once: the range
+solves of every grid voltage in one call of the batched interior point method, every interior
+point's ends in another (windcli/capability/chart_batch.py; :func:`_ends_batched`); the machine
+capability, a reserve and ``batched=False`` solve each end alone (:func:`_ends_serial`). A
+point's ``solve_time_s`` is then its blocks' shares of the batched calls' wall time.
+
 The binding limit at each end is read from the multipliers: each active bound or capability
 inequality is a :class:`Limit` (``kind``: p_max, p_min, q_max, q_min, v_max, v_min, angle;
 ``where``: the turbine or bus; ``marginal``: how much the end of the chart moves per unit of that
@@ -451,6 +457,20 @@ def active_limits(model: ChartModel, res: Any) -> tuple[Limit, ...]:
 # ------------------------------------------------------------------------------------------
 
 
+def _start_point(
+    model: ChartModel, name: str, sense: float, x_warm: FloatArray | None, p_inj_pu: float
+) -> FloatArray | None:
+    """The start ``name`` of an end: "warm" the given point, "cold" None (the problem's own
+    initial point), else a heuristic fill: farthest-first for q_min (the grid's reactive
+    consumption grows with the distance the current travels), nearest-first for q_max."""
+    if name == "warm":
+        return x_warm
+    if name == "cold":
+        return None
+    far = name == "far" or (name == "heuristic" and sense > 0)
+    return model.heuristic_start(p_inj_pu, sense, far_first=far)
+
+
 def _solve_multistart(
     model: ChartModel,
     prob: ChartProblem,
@@ -471,15 +491,7 @@ def _solve_multistart(
     t = 0.0
     tried_cold = False
     for name in starts:
-        if name == "warm":
-            x0 = x_warm
-        elif name == "cold":
-            x0 = None
-        else:
-            # "heuristic": farthest-first for q_min (the grid's reactive consumption grows with
-            # the distance the current travels), nearest-first for q_max
-            far = name == "far" or (name == "heuristic" and prob.sense > 0)
-            x0 = model.heuristic_start(p_inj_pu, prob.sense, far_first=far)
+        x0 = _start_point(model, name, prob.sense, x_warm, p_inj_pu)
         res = solve_ipm(prob, options, x0=x0)
         its += res.iterations
         t += res.solve_time_s
@@ -495,15 +507,9 @@ def _solve_multistart(
     return (best if best is not None else last), its, t
 
 
-def _end(
-    model: ChartModel,
-    prob: ChartProblem,
-    options: IPMOptions,
-    x0: FloatArray | None,
-    p_inj_pu: float,
-    starts: Sequence[str] = STARTS,
-) -> EndPoint:
-    res, its, t = _solve_multistart(model, prob, options, x0, p_inj_pu, starts)
+def _end_point(model: ChartModel, res: Any, its: int, t: float) -> EndPoint:
+    """The chart's end from a solve ``res`` (an IPMResult or a ChartSolve), with the
+    iterations and time of all its starts."""
     base = model.base
     lay, s = base.layout, base.park.s_mva
     x = np.asarray(res.x)
@@ -520,6 +526,70 @@ def _end(
     )
 
 
+def _end(
+    model: ChartModel,
+    prob: ChartProblem,
+    options: IPMOptions,
+    x0: FloatArray | None,
+    p_inj_pu: float,
+    starts: Sequence[str] = STARTS,
+) -> EndPoint:
+    res, its, t = _solve_multistart(model, prob, options, x0, p_inj_pu, starts)
+    return _end_point(model, res, its, t)
+
+
+def batchable(model: ChartModel) -> bool:
+    """True where the batched interior point method takes the chart's problems: the box
+    capability (7) without reserve (windcli/capability/chart_batch.py says why)."""
+    return model.machine is None and isinstance(model.base, DispatchProblem)
+
+
+#: an end of one chart curve: (curve, point, sense)
+_Key = tuple[int, int, float]
+
+
+def _solve_jobs(
+    models: Sequence[ChartModel],
+    jobs: Sequence[tuple[int, float, float, FloatArray | None]],
+    options: IPMOptions,
+) -> list[Any]:
+    """The Q ends (model, sense, p_pu, start) of the chart's grid voltages in one batched
+    call. A block the batch hands back (it would need the restoration phase, which is not
+    batched) is marked ``restoration_needed`` (:func:`_settle` decides whether the serial
+    method solves it)."""
+    from windcli.capability.chart_batch import solve_chart_batch
+
+    bases = [m.base for m in models]
+    assert all(isinstance(b, DispatchProblem) for b in bases)
+    return list(solve_chart_batch(bases, "q", jobs, options))  # type: ignore[arg-type]
+
+
+def _settle(
+    curves: Sequence[_Curve],
+    runs: dict[_Key, list[Any]],
+    starts_of: dict[_Key, list[FloatArray | None]],
+    options: IPMOptions,
+) -> None:
+    """Of an end none of whose blocks succeeded, the blocks that needed the restoration
+    phase are solved again by the serial method from their own start (its iterations and
+    time include the batch's). Where another start of the end succeeded they are left failed:
+    a failed start of a multi-start (measured on a 70-turbine array: these serial solves took
+    a fifth of the chart's time, and the ends kept were the other starts' anyway)."""
+    for key, rs in runs.items():
+        if any(r.status.success for r in rs):
+            continue
+        c, i, sense = key
+        for k, r in enumerate(rs):
+            if getattr(r, "restoration_needed", False):
+                prob = curves[c].model.problem("q", sense, curves[c].p_pu[i])
+                alone = solve_ipm(prob, options, x0=starts_of[key][k])
+                rs[k] = dataclasses.replace(
+                    alone,
+                    iterations=alone.iterations + r.iterations,
+                    solve_time_s=alone.solve_time_s + r.solve_time_s,
+                )
+
+
 @dataclass(frozen=True)
 class RangeSolve:
     """The two range solves at one grid voltage."""
@@ -531,25 +601,54 @@ class RangeSolve:
     limits_high: tuple[Limit, ...] = ()
 
 
-def p_range(model: ChartModel, options: IPMOptions | None = None) -> RangeSolve:
-    """The deliverable PCC P at this grid voltage (two solves: max and min P_d, Q free)."""
-    opt = options or IPMOptions()
-    base = model.base
-    lay, s = base.layout, base.park.s_mva
-    v = base.park.grid_v_pu
-    hi = solve_ipm(model.problem("p", -1.0), opt)
-    # the least P_d wastes the most power in losses: nonconvex (the losses grow with |Q| either
-    # way), so it is solved from the initial point and from every turbine at Pmin with all Q
-    # absorbed and with all Q delivered; the best is kept
-    lo_prob = model.problem("p", +1.0)
-    p_low = float(np.sum(base.p_min_pu))
-    lo = None
-    for x0 in (
+def _low_starts(model: ChartModel) -> tuple[FloatArray | None, ...]:
+    """The least P_d wastes the most power in losses: nonconvex (the losses grow with |Q|
+    either way), so it is solved from the initial point and from every turbine at Pmin with
+    all Q absorbed and with all Q delivered; the best is kept."""
+    p_low = float(np.sum(model.base.p_min_pu))
+    return (
         None,
         model.heuristic_start(p_low, +1.0, far_first=True),
         model.heuristic_start(p_low, -1.0, far_first=True),
-    ):
-        r = solve_ipm(lo_prob, opt, x0=x0)
+    )
+
+
+def p_range(model: ChartModel, options: IPMOptions | None = None) -> RangeSolve:
+    """The deliverable PCC P at this grid voltage (two solves: max and min P_d, Q free)."""
+    opt = options or IPMOptions()
+    hi = solve_ipm(model.problem("p", -1.0), opt)
+    lo_prob = model.problem("p", +1.0)
+    return _range_solve(model, hi, [solve_ipm(lo_prob, opt, x0=x0) for x0 in _low_starts(model)])
+
+
+def p_ranges_batched(models: Sequence[ChartModel], options: IPMOptions) -> list[RangeSolve]:
+    """:func:`p_range` at each grid voltage (:func:`batchable` models of one park), the four
+    solves of every voltage in one batched call, each block the serial solve from its start;
+    a block that needs the restoration phase (not batched) is solved by the serial method."""
+    from windcli.capability.chart_batch import solve_chart_batch
+
+    jobs: list[tuple[int, float, float, FloatArray | None]] = []
+    for c, model in enumerate(models):
+        jobs.append((c, -1.0, 0.0, None))
+        jobs.extend((c, +1.0, 0.0, x0) for x0 in _low_starts(model))
+    bases = [m.base for m in models]
+    out: list[Any] = solve_chart_batch(bases, "p", jobs, options)  # type: ignore[arg-type]
+    for k, r in enumerate(out):
+        if r.restoration_needed:
+            c, sense, _, x0 = jobs[k]
+            alone = solve_ipm(models[c].problem("p", sense), options, x0=x0)
+            out[k] = dataclasses.replace(alone, iterations=alone.iterations + r.iterations)
+    return [_range_solve(m, out[4 * c], out[4 * c + 1 : 4 * c + 4]) for c, m in enumerate(models)]
+
+
+def _range_solve(model: ChartModel, hi: Any, lo_runs: Sequence[Any]) -> RangeSolve:
+    """The range from the largest-P_d solve and the least-P_d solves (the first successful one
+    with the least P_d is kept)."""
+    base = model.base
+    lay, s = base.layout, base.park.s_mva
+    v = base.park.grid_v_pu
+    lo = None
+    for r in lo_runs:
         if lo is None or (
             r.status.success and (not lo.status.success or r.objective < lo.objective)
         ):
@@ -597,28 +696,147 @@ def _check_requested(ranges: Sequence[PRange], p_mw: Sequence[float]) -> None:
                 )
 
 
-def _points_at(
-    model: ChartModel,
-    rs: RangeSolve,
-    p_mw: Sequence[float] | None,
-    n_points: int,
-    opt: IPMOptions,
-    warm_start: bool,
-    starts: Sequence[str],
-) -> list[ChartPoint]:
-    """The chart points at one grid voltage (its range solve ``rs`` done)."""
+@dataclass(frozen=True)
+class _Curve:
+    """The interior points of one grid voltage's chart: their PCC P [pu] in increasing order
+    and the turbines' total injection for the heuristic starts [pu]."""
+
+    model: ChartModel
+    rs: RangeSolve
+    p_pu: list[float]
+    p_inj_pu: list[float]
+
+    def chains(self) -> tuple[tuple[float, list[int], FloatArray | None], ...]:
+        """(sense, order, first warm start): each end follows its own curve from the range end
+        it grows out of: the q_min ends upwards from the least P (whose point absorbs), the
+        q_max ends downwards from the largest P (continuation: the warm start is the neighbour
+        on that side)."""
+        idx = list(range(len(self.p_pu)))
+        return ((+1.0, idx, self.rs.x_low), (-1.0, idx[::-1], self.rs.x_high))
+
+
+def _ends_serial(
+    curve: _Curve, opt: IPMOptions, warm_start: bool, starts: Sequence[str]
+) -> dict[tuple[int, float], EndPoint]:
+    """Each end by the serial method, one after the other along its chain, from every start
+    (the warm one the neighbour's solution)."""
+    model = curve.model
+    ends: dict[tuple[int, float], EndPoint] = {}
+    for sense, order, x_first in curve.chains():
+        x_prev = x_first if warm_start else None
+        for i in order:
+            prob = model.problem("q", sense, curve.p_pu[i])
+            end_pt = _end(model, prob, opt, x_prev, curve.p_inj_pu[i], starts)
+            ends[(i, sense)] = end_pt
+            if warm_start and end_pt.status.success:
+                x_prev = end_pt.x
+    return ends
+
+
+def _ends_batched(
+    curves: Sequence[_Curve], opt: IPMOptions, warm_pass: bool, starts: Sequence[str]
+) -> list[dict[tuple[int, float], EndPoint]]:
+    """Every end of every curve (one per grid voltage) by the batched method: one call for
+    every start but the warm one (all independent, all voltages together); with
+    ``warm_pass`` a second call for the warm start of each end from its neighbour's best of
+    the first (the chain's first from the range solve), as the serial chain takes it but from
+    the first call's best (docs/capability.md, "Batched": it lowered some q_min ends by up to
+    1.3e-4 MVAr at 1.0-1.5x the time on the parks measured, so it is off by default). The best
+    successful block of each end is kept. An end none of whose blocks succeeded is solved
+    again by the serial multi-start from its neighbour's best (today's path, whose cold retry
+    it then also gets)."""
+    models = [cv.model for cv in curves]
+    keys: list[_Key] = [
+        (c, i, sense)
+        for c, cv in enumerate(curves)
+        for sense, order, _ in cv.chains()
+        for i in order
+    ]
+    cold_starts = list(dict.fromkeys(n for n in starts if n != "warm"))
+    runs: dict[_Key, list[Any]] = {k: [] for k in keys}
+    starts_of: dict[_Key, list[FloatArray | None]] = {k: [] for k in keys}
+
+    def run(todo: list[tuple[_Key, FloatArray | None]]) -> None:
+        jobs = [(k[0], k[2], curves[k[0]].p_pu[k[1]], x0) for k, x0 in todo]
+        for (k, x0), r in zip(todo, _solve_jobs(models, jobs, opt), strict=True):
+            runs[k].append(r)
+            starts_of[k].append(x0)
+        _settle(curves, runs, starts_of, opt)
+
+    run(
+        [
+            (k, _start_point(models[k[0]], name, k[2], None, curves[k[0]].p_inj_pu[k[1]]))
+            for k in keys
+            for name in cold_starts
+        ]
+    )
+    best = {k: _best(rs) for k, rs in runs.items()}
+    warm_from: dict[_Key, FloatArray | None] = {}
+    for c, cv in enumerate(curves):
+        for sense, order, x_first in cv.chains():
+            x_prev = x_first
+            for i in order:
+                warm_from[(c, i, sense)] = x_prev
+                b = best[(c, i, sense)]
+                x_prev = b.x if b is not None else x_prev
+    if warm_pass and "warm" in starts:
+        run([(k, warm_from[k]) for k in keys])
+    ends: list[dict[tuple[int, float], EndPoint]] = [{} for _ in curves]
+    for k in keys:
+        c, i, sense = k
+        model, b = models[c], _best(runs[k])
+        its = sum(r.iterations for r in runs[k])
+        t = sum(r.solve_time_s for r in runs[k])
+        if b is None:  # nothing settled: the serial multi-start
+            prob = model.problem("q", sense, curves[c].p_pu[i])
+            res, its2, t2 = _solve_multistart(
+                model, prob, opt, warm_from[k], curves[c].p_inj_pu[i], starts
+            )
+            ends[c][(i, sense)] = _end_point(model, res, its + its2, t + t2)
+        else:
+            ends[c][(i, sense)] = _end_point(model, b, its, t)
+    return ends
+
+
+def _best(results: Sequence[Any]) -> Any:
+    """The successful result with the least objective (the first of equals), or None."""
+    best = None
+    for r in results:
+        if r.status.success and (best is None or r.objective < best.objective):
+            best = r
+    return best
+
+
+@dataclass(frozen=True)
+class _Plan:
+    """One grid voltage's chart before its ends are solved: the PCC powers [MW], the points
+    settled without a solve (outside the range, at its ends), and the curve of the others."""
+
+    v: float
+    targets: list[float]
+    fixed: dict[int, ChartPoint]
+    solve_at: list[int]
+    curve: _Curve | None
+
+
+def _plan(model: ChartModel, rs: RangeSolve, p_mw: Sequence[float] | None, n_points: int) -> _Plan:
+    """The chart points at one grid voltage (its range solve ``rs`` done): which are settled
+    by the range solves and which need their two ends solved."""
     r = rs.p_range
     v = model.base.park.grid_v_pu
     s = model.base.park.s_mva
-    points: list[ChartPoint] = []
     if not r.ok:
         ps = list(p_mw) if p_mw is not None else []
-        return [ChartPoint(v, float(p), None, None, None, None, reason=r.reason) for p in ps]
+        none = {
+            j: ChartPoint(v, float(p), None, None, None, None, reason=r.reason)
+            for j, p in enumerate(ps)
+        }
+        return _Plan(v, [float(p) for p in ps], none, [], None)
     assert r.p_min_mw is not None and r.p_max_mw is not None
     if p_mw is not None:
         targets = sorted(float(p) for p in p_mw)
     else:
-        targets = list(np.linspace(r.p_min_mw, r.p_max_mw, n_points))
+        targets = [float(p) for p in np.linspace(r.p_min_mw, r.p_max_mw, n_points)]
     lay = model.base.layout
     loss_lo = loss_hi = 0.0
     if rs.x_low is not None and rs.x_high is not None:
@@ -655,31 +873,24 @@ def _points_at(
     # the turbines' total injection for the heuristic starts: P plus the losses,
     # interpolated between those of the two range ends
     p_bottom = float(r.p_min_mw)
-    p_inj = {
-        j: (1 - (targets[j] - p_bottom) / span) * loss_lo
+    p_inj = [
+        (1 - (targets[j] - p_bottom) / span) * loss_lo
         + (targets[j] - p_bottom) / span * loss_hi
         + targets[j] / s
         for j in solve_at
-    }
+    ]
+    curve = _Curve(model, rs, [targets[j] / s for j in solve_at], p_inj)
+    return _Plan(v, targets, fixed, solve_at, curve if solve_at else None)
 
-    # each end follows its own curve from the range end it grows out of: the q_min ends
-    # upwards from the least P (whose point absorbs), the q_max ends downwards from the
-    # largest P (continuation: the warm start is the neighbour on that side)
-    ends: dict[tuple[int, float], EndPoint] = {}
-    for sense, order, x_prev in (
-        (+1.0, solve_at, rs.x_low),
-        (-1.0, solve_at[::-1], rs.x_high),
-    ):
-        x_prev = x_prev if warm_start else None
-        for j in order:
-            p = targets[j]
-            end_pt = _end(model, model.problem("q", sense, p / s), opt, x_prev, p_inj[j], starts)
-            ends[(j, sense)] = end_pt
-            if warm_start and end_pt.status.success:
-                x_prev = end_pt.x
-    for j, p in enumerate(targets):
-        if j in fixed:
-            points.append(fixed[j])
+
+def _assemble(plan: _Plan, got: dict[tuple[int, float], EndPoint]) -> list[ChartPoint]:
+    """The chart points of one grid voltage from its plan and its solved ends."""
+    v = plan.v
+    ends = {(plan.solve_at[i], sense): e for (i, sense), e in got.items()}
+    points: list[ChartPoint] = []
+    for j, p in enumerate(plan.targets):
+        if j in plan.fixed:
+            points.append(plan.fixed[j])
             continue
         lo_end, hi_end = ends[(j, +1.0)], ends[(j, -1.0)]
         its = lo_end.iterations + hi_end.iterations
@@ -729,6 +940,8 @@ def capability_chart(
     warm_start: bool = True,
     starts: Sequence[str] = STARTS,
     reserve_mw: float = 0.0,
+    batched: bool = True,
+    batch_warm: bool = False,
 ) -> CapabilityChart:
     """The PCC P-Q chart: for each grid voltage and PCC active power, the Q range [MVAr].
 
@@ -736,6 +949,13 @@ def capability_chart(
     voltage (its two ends are the range solves themselves: there the Q range is one point).
     A requested P outside every voltage's deliverable range is an :class:`InputError`; outside
     one voltage's range only, that point is reported not delivered, with the reason.
+
+    ``batched`` (the default): where the batched interior point method takes the problems
+    (:func:`batchable`: the box capability without reserve), each grid voltage's points' ends
+    are one batched call, from every start but the warm one
+    (``batch_warm``: and a second call for the warm starts along the curve;
+    :func:`_ends_batched`); ``batched=False``, the machine capability and a reserve solve
+    each end alone, one start after the other, warm along the curve (:func:`_ends_serial`).
     """
     t0 = time.perf_counter()
     opt = options or IPMOptions()
@@ -749,13 +969,28 @@ def capability_chart(
         build_chart_model(park, availability, v, q_capability, machine, reserve_mw)
         for v in v_grid_pu
     ]
-    solves = [p_range(model, opt) for model in models]
+    use_batch = [batched and batchable(model) for model in models]
+    in_batch = [k for k, b in enumerate(use_batch) if b]
+    batch_ranges = dict(
+        zip(in_batch, p_ranges_batched([models[k] for k in in_batch], opt), strict=True)
+    )
+    solves = [
+        batch_ranges[k] if k in batch_ranges else p_range(m, opt) for k, m in enumerate(models)
+    ]
     ranges = [rs.p_range for rs in solves]
     if p_mw is not None:
         _check_requested(ranges, p_mw)
-    points: list[ChartPoint] = []
-    for model, rs in zip(models, solves, strict=True):
-        points.extend(_points_at(model, rs, p_mw, n_points, opt, warm_start, starts))
+    plans = [_plan(m, rs, p_mw, n_points) for m, rs in zip(models, solves, strict=True)]
+    got: list[dict[tuple[int, float], EndPoint]] = [{} for _ in plans]
+    together = [k for k, pl in enumerate(plans) if pl.curve is not None and use_batch[k]]
+    curves = [c for c in (plans[k].curve for k in together) if c is not None]
+    solved = _ends_batched(curves, opt, warm_start and batch_warm, starts)
+    for k, e in zip(together, solved, strict=True):
+        got[k] = e
+    for k, pl in enumerate(plans):
+        if pl.curve is not None and k not in together:
+            got[k] = _ends_serial(pl.curve, opt, warm_start, starts)
+    points = [pt for pl, g in zip(plans, got, strict=True) for pt in _assemble(pl, g)]
     wind = None if availability.wind_ms is None else tuple(float(w) for w in availability.wind_ms)
     return CapabilityChart(
         park_name=park.name,
