@@ -58,21 +58,34 @@ def operating(
     source: str,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """(Po [MW], omega_ref [pu], steady pitch [deg]) per turbine from the turbine issue's model:
-    the speed reference (24) of each set-point on the deloaded line (17)/(23) (None: Po)."""
+    the speed reference (24) of each set-point on the deloaded line (17)/(23) (None: Po).
+
+    ``wind`` and ``p_set_mw`` are (n_turbine,) or (k, n_turbine): k events at once, one call
+    of the (vectorised) operating points per turbine model for all of them (the per-call cost,
+    not the points, is what a call costs: 4 ms for the paper park's five turbines, measured)."""
     from windcli.turbine.operating import operating_points
 
-    n = park.n_turbine
-    po, w_ref, beta = np.empty(n), np.empty(n), np.empty(n)
+    wind = np.asarray(wind, dtype=float)
+    w2 = np.atleast_2d(wind)
+    k, n = w2.shape
+    p2 = None if p_set_mw is None else np.atleast_2d(np.asarray(p_set_mw, dtype=float))
+    po, w_ref, beta = np.empty((k, n)), np.empty((k, n)), np.empty((k, n))
     for m, sel in fleet.groups():
+        names = tuple(park.turbine_names[i] for i in sel)
         op = operating_points(
             m,
-            wind[sel],
-            None if p_set_mw is None else p_set_mw[sel],
-            park.turbine_deload_pct[sel],
+            w2[:, sel].ravel(),
+            None if p2 is None else p2[:, sel].ravel(),
+            np.tile(park.turbine_deload_pct[sel], k),
             source=source,
-            names=tuple(park.turbine_names[i] for i in sel),
+            names=names * k,
         )
-        po[sel], w_ref[sel], beta[sel] = op.po_mw, op.omega_ref_pu, op.pitch_deg
+        shape = (k, len(sel))
+        po[:, sel] = op.po_mw.reshape(shape)
+        w_ref[:, sel] = op.omega_ref_pu.reshape(shape)
+        beta[:, sel] = op.pitch_deg.reshape(shape)
+    if wind.ndim == 1:
+        return po[0], w_ref[0], beta[0]
     return po, w_ref, beta
 
 
@@ -92,11 +105,13 @@ def checked_dispatch(
     availability: Availability,
     park: Park,
     pf: PowerFlowModel,
+    known: DispatchSetpoints | None = None,
 ) -> DispatchSetpoints:
-    """The rule's set-points, checked (one finite P and Q per turbine, nothing from a stopped
-    one); the PCC from the load flow of the set-points when the rule gives none."""
+    """The rule's set-points (``known``: its answer already computed), checked (one finite P
+    and Q per turbine, nothing from a stopped one); the PCC from the load flow of the
+    set-points when the rule gives none."""
     nt = park.n_turbine
-    out = rule(request, availability)
+    out = rule(request, availability) if known is None else known
     if not out.success:
         return out
     p = np.asarray(out.p_mw, dtype=float)
@@ -147,34 +162,21 @@ def dispatch_requests(
     turbine the wind stops) and is out of the dispatches until its ramp has ended; from then on
     every dispatch may run it again, and the first that does restarts it (the restart of
     :meth:`ParkController.restart`, then its set-point ramp)."""
-    from windcli.dispatch import resolve_availability
-
     applied: list[AppliedRequest] = []
+    winds: list[FloatArray] = []  #: the wind and the operating points' set-points of each event
+    p_ops: list[FloatArray] = []
     held: dict[int, float] = {}  #: the rule's stopped turbines -> the time of their stop
     made: list[Outage] = []
-    for ev in schedule.requests:
-        w_r = timeline.wind.at(ev.t_s)
-        avail = resolve_availability(park, wind_ms=list(w_r))
-        off = timeline.out_of_dispatch(ev.t_s)  # tripped, stopping or stopped: no P, no Q
-        for i, t_stop in held.items():  # still on its stop ramp: out of this dispatch too
-            off[i] |= ev.t_s < t_stop + STOP_RAMP_S - 1e-12
-        run_now = timeline.running_at(ev.t_s)
-        avail = dataclasses.replace(
-            avail,
-            p_max_mw=np.where(run_now, np.nan_to_num(avail.p_max_mw), 0.0),
-            p_min_mw=np.where(run_now, np.nan_to_num(avail.p_min_mw), 0.0),
-        )
-        # tripped, stopping or stopped: out of the dispatch (stopped: Po = Pmin = 0, Q 0..0)
-        avail_d = dataclasses.replace(
-            avail,
-            p_max_mw=np.where(off, 0.0, avail.p_max_mw),
-            p_min_mw=np.where(off, 0.0, avail.p_min_mw),
-            stopped=avail.stopped | off,
-        )
+    ahead = _dispatch_ahead(park, schedule, timeline, rule, frequency)
+    for k, ev in enumerate(schedule.requests):
+        w_r, avail, avail_d, off = _event_availability(park, timeline, ev.t_s, held)
         p_req = ev.request().p_mw  # the P eq. (1) tracks: the set-point, the cap or the lower
         f_now = base_pcc = droop = None
+        # the rule's answer solved ahead with the others (valid while no turbine is held by
+        # the rule's own stops: the availabilities ahead were made without them)
+        known = ahead[k] if not held else None
         try:
-            res = checked_dispatch(rule, ev.request(), avail_d, park, pf)
+            res = checked_dispatch(rule, ev.request(), avail_d, park, pf, known)
             if frequency is not None and res.success:
                 # P(f) at the park level: the droop's change on top of what the request gives
                 f_now = frequency.at(ev.t_s)
@@ -195,8 +197,8 @@ def dispatch_requests(
             off = off | rule_off
         p_set = np.where(off, 0.0, np.clip(res.p_mw, 0.0, avail_d.p_max_mw))
         # the operating point of a turbine out of the dispatch is not used: Po (0 if stopped)
-        p_ops = np.where(off, avail.p_max_mw, p_set)
-        _, w_ref, beta_ss = operating(park, fleet, w_r, p_ops, "dispatch set-point")
+        winds.append(w_r)
+        p_ops.append(np.where(off, avail.p_max_mw, p_set))
         applied.append(
             AppliedRequest(
                 t_s=ev.t_s,
@@ -204,8 +206,8 @@ def dispatch_requests(
                 q_request_mvar=ev.q_mvar,
                 p_set_mw=p_set,
                 q_set_mvar=np.where(off, 0.0, np.asarray(res.q_mvar, dtype=float)),
-                omega_ref_pu=w_ref,
-                pitch_steady_deg=beta_ss,
+                omega_ref_pu=np.full(park.n_turbine, np.nan),  # below: all events at once
+                pitch_steady_deg=np.full(park.n_turbine, np.nan),
                 dispatch_status=res.status,
                 dispatch_pcc_p_mw=float(res.pcc_p_mw),  # type: ignore[arg-type]
                 dispatch_pcc_q_mvar=float(res.pcc_q_mvar),  # type: ignore[arg-type]
@@ -216,7 +218,68 @@ def dispatch_requests(
             )
         )
     made.extend(Outage(i, t, t + STOP_RAMP_S, np.inf) for i, t in held.items())
+    if applied:  # the speed references (24) and steady pitches of every event in one call
+        _, w_ref, beta_ss = operating(
+            park, fleet, np.stack(winds), np.stack(p_ops), "dispatch set-point"
+        )
+        applied = [
+            dataclasses.replace(a, omega_ref_pu=w_ref[k], pitch_steady_deg=beta_ss[k])
+            for k, a in enumerate(applied)
+        ]
     return applied, tuple(made)
+
+
+def _event_availability(
+    park: Park, timeline: OutageTimeline, t_s: float, held: dict[int, float]
+) -> tuple[FloatArray, Availability, Availability, BoolArray]:
+    """The wind at ``t_s``, the turbines' availability there (Po, Pmin 0 where the wind stops
+    them), the availability the dispatch gets (tripped, stopping, stopped and ``held``
+    turbines out: Po = Pmin = 0, marked stopped) and the mask of those out of it."""
+    from windcli.dispatch import resolve_availability
+
+    w_r = timeline.wind.at(t_s)
+    avail = resolve_availability(park, wind_ms=list(w_r))
+    off = timeline.out_of_dispatch(t_s)  # tripped, stopping or stopped: no P, no Q
+    for i, t_stop in held.items():  # still on its stop ramp: out of this dispatch too
+        off[i] |= t_s < t_stop + STOP_RAMP_S - 1e-12
+    run_now = timeline.running_at(t_s)
+    avail = dataclasses.replace(
+        avail,
+        p_max_mw=np.where(run_now, np.nan_to_num(avail.p_max_mw), 0.0),
+        p_min_mw=np.where(run_now, np.nan_to_num(avail.p_min_mw), 0.0),
+    )
+    # tripped, stopping or stopped: out of the dispatch (stopped: Po = Pmin = 0, Q 0..0)
+    avail_d = dataclasses.replace(
+        avail,
+        p_max_mw=np.where(off, 0.0, avail.p_max_mw),
+        p_min_mw=np.where(off, 0.0, avail.p_min_mw),
+        stopped=avail.stopped | off,
+    )
+    return w_r, avail, avail_d, off
+
+
+def _dispatch_ahead(
+    park: Park,
+    schedule: DispatchSchedule,
+    timeline: OutageTimeline,
+    rule: DispatchRule,
+    frequency: FrequencySchedule | None,
+) -> list[DispatchSetpoints | None]:
+    """The rule's answers to every scheduled request at once, where the rule solves many
+    together (``rule.many``, :meth:`~windcli.dynamics.supervisor.WindcliDispatch.many`: the
+    batched interior point method) and none depends on another's answer (no frequency
+    response, whose second dispatch starts from the first's PCC); None for a request left to
+    the rule's own call. Every request is independent otherwise: its wind, trips and stops
+    are known before the run."""
+    many = getattr(rule, "many", None)
+    n = len(schedule.requests)
+    if many is None or frequency is not None or n < 2:
+        return [None] * n
+    avails = [_event_availability(park, timeline, ev.t_s, {})[2] for ev in schedule.requests]
+    answers: list[DispatchSetpoints | None] = many(
+        [ev.request() for ev in schedule.requests], avails
+    )
+    return answers
 
 
 def _rule_stops(
@@ -271,6 +334,9 @@ class ParkController:
         self.ramp: SpeedRamp | None = None
         self.sp_ramp: SetpointRamp | None = None
         self._po_cache: dict[bytes, FloatArray] = {}
+        #: the speed references of the set-points in force from each event time on
+        #: (:meth:`plan_speed_references`; a time not in it is computed when it comes)
+        self._speed_refs: dict[float, FloatArray] = {}
 
     # ---- available power
     def po(self, w: FloatArray) -> FloatArray:
@@ -313,25 +379,12 @@ class ParkController:
         set-point ramp (the PCC ramp limit) that start at ``t`` from the states ``x_now`` with
         outputs ``p_now``, the speed reference ``omega_ref_now`` and the P set-points
         ``p_set_now`` (inf: the optimum curve) in force until ``t`` (None: no ramp). [pu]"""
-        nt, rated = self.nt, self.rated
-        w = self.wind.at(t)
-        out = self.timeline.out_of_dispatch(t)
-        last = [a for a in self.applied if a.t_s <= t + 1e-12]
-        if last:
-            a = last[-1]
-            at_po = (a.p_set_mw >= self.po(w) - AT_PO_TOL_MW) & ~out
-            p_set = np.where(at_po, np.inf, a.p_set_mw)
-            q_set = a.q_set_mvar
-        else:
-            p_set, q_set = np.full(nt, np.inf), np.full(nt, self.q_initial_mvar)
-        p_set = np.where(out, 0.0, p_set)
-        q_set = np.where(out, 0.0, q_set)
+        rated = self.rated
+        w, out, p_set, q_set, p_ops = self._commands(t)
         online = (~self.timeline.breaker_open(t)).astype(float)  # tripped or stopped
-        # a turbine out of the dispatch has no set-point of its own: Po (0 if stopped) in its
-        # place for the operating point (its speed reference is held, below)
-        p_cmd = np.where(np.isfinite(p_set) & ~out, p_set, np.nan)
-        p_ops = None if not np.isfinite(p_cmd).any() else self.fill(p_cmd, w)
-        _, w_ref, _ = operating(self.park, self.fleet, w, p_ops, "set-point")
+        w_ref = self._speed_refs.get(t)
+        if w_ref is None:
+            _, w_ref, _ = operating(self.park, self.fleet, w, p_ops, "set-point")
         w_ref = np.where(out | ~np.isfinite(w_ref), omega_ref_now, w_ref)
         # the power reference's cap: the available power, or the output before the event when
         # that was more (a wind drop: the rotor's kinetic energy eases the fall; supervisor.py)
@@ -379,6 +432,55 @@ class ParkController:
             if self.ramp is not None:
                 s = dataclasses.replace(s, omega_ref_pu=self.ramp.at(t))
         return s
+
+    def _commands(
+        self, t: float
+    ) -> tuple[FloatArray, BoolArray, FloatArray, FloatArray, FloatArray | None]:
+        """The wind at ``t``, the turbines out of the dispatch, the P and Q set-points in force
+        from ``t`` [MW, MVAr; inf: the optimum curve] and the set-points of the operating points
+        (None: every turbine at Po): what depends on the time alone, not on the states."""
+        nt = self.nt
+        w = self.wind.at(t)
+        out = self.timeline.out_of_dispatch(t)
+        last = [a for a in self.applied if a.t_s <= t + 1e-12]
+        if last:
+            a = last[-1]
+            at_po = (a.p_set_mw >= self.po(w) - AT_PO_TOL_MW) & ~out
+            p_set = np.where(at_po, np.inf, a.p_set_mw)
+            q_set = a.q_set_mvar
+        else:
+            p_set, q_set = np.full(nt, np.inf), np.full(nt, self.q_initial_mvar)
+        p_set = np.where(out, 0.0, p_set)
+        q_set = np.where(out, 0.0, q_set)
+        # a turbine out of the dispatch has no set-point of its own: Po (0 if stopped) in its
+        # place for the operating point (its speed reference is held, setpoints_at)
+        p_cmd = np.where(np.isfinite(p_set) & ~out, p_set, np.nan)
+        p_ops = None if not np.isfinite(p_cmd).any() else self.fill(p_cmd, w)
+        return w, out, p_set, q_set, p_ops
+
+    def plan_speed_references(self, times: list[float]) -> None:
+        """The speed references (24) of the set-points in force from each event time on, for
+        all events in one call of the operating points per kind (with set-points, all at Po):
+        they depend on the time alone (:meth:`_commands`); :meth:`setpoints_at` takes them."""
+        with_p: list[tuple[float, FloatArray, FloatArray]] = []
+        at_po: list[tuple[float, FloatArray]] = []
+        for t in times:
+            w, _, _, _, p_ops = self._commands(t)
+            if p_ops is None:
+                at_po.append((t, w))
+            else:
+                with_p.append((t, w, p_ops))
+        if with_p:
+            winds = np.stack([w for _, w, _ in with_p])
+            _, refs, _ = operating(
+                self.park, self.fleet, winds, np.stack([p for _, _, p in with_p]), "set-point"
+            )
+            self._speed_refs.update({t: refs[k] for k, (t, _, _) in enumerate(with_p)})
+        if at_po:
+            _, refs, _ = operating(
+                self.park, self.fleet, np.stack([w for _, w in at_po]), None, "set-point"
+            )
+            self._speed_refs.update({t: refs[k] for k, (t, _) in enumerate(at_po)})
 
     def step_setpoints(self, t0: float, t1: float, x_n: FloatArray, setp: Setpoints) -> Setpoints:
         """The inputs at the end ``t1`` of the step from ``t0`` (the trapezoidal rule's): the

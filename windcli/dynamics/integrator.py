@@ -56,6 +56,14 @@ class NewtonState:
         self.lu = None
         self.past = []
 
+    def restart(self) -> None:
+        """Drop the predictor's history (an event changed the inputs: the trajectory has a kink
+        there) and keep the LU factors: an event changes the Jacobian little (the set-points
+        enter it through the control law only), and factors that no longer contract Newton by
+        4x are refreshed at once (:func:`trapezoid_step`). Measured on a run with an event
+        every second: one factorisation per event was most of the integration's time there."""
+        self.past = []
+
     def predict(self, z: FloatArray, h: float) -> FloatArray:
         """The start of Newton for the step of length ``h`` from ``z``: the extrapolation
         through ``z`` and the past solutions at the same step (``z`` itself when none), of the

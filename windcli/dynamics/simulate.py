@@ -198,6 +198,7 @@ def simulate(
 
     # ---- events, samples and the integration from the pre-request point
     events = sorted({*(a.t_s for a in applied), *timeline.event_times(t_end_s)})
+    ctl.plan_speed_references([0.0, *(t for t in events if t > 0.0)])
     traj = Trajectory.empty(_step_grid(events, t_end_s, step_s), park.n_turbine, dae.ns, park.n_bus)
     setp = ctl.start(init.x, init.p_out_pu, init.omega_pu, init.po_mw, init.setpoints)
     traj.record(0, init.x, *dae.split(init.z)[1:], tm.electrical_pq(params, init.x, init.v_t, setp))
@@ -349,7 +350,7 @@ def _integrate(
             x_n, z, setp = ctl.at_event(t0, x_n, z, traj.p_pu[k - 1], traj.q_pu[k - 1], setp)
             _, vm0, _ = dae.split(z)
             f_n = dae.state_derivatives(x_n, vm0[tb], setp)
-            newton.forget()
+            newton.restart()
         setp = ctl.step_setpoints(t0, t1, x_n, setp)
         h = t1 - t0
         step = trapezoid_step(dae, z, h, x_n, f_n, setp, newton, tol, max_iter)

@@ -26,8 +26,9 @@ trajectory), its rate chosen from the shaft's energy balance, Kundur 1994, (3.9)
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -37,6 +38,7 @@ from windcli.core.types import FloatArray
 if TYPE_CHECKING:
     from windcli.dispatch.options import DispatchOptions
     from windcli.dispatch.problem import Request, Weights
+    from windcli.dispatch.result import DispatchResult
     from windcli.network.park import Park
     from windcli.resource.availability import Availability
 
@@ -345,6 +347,7 @@ class WindcliDispatch:
         self.variant = None if variant is None or variant.plain else variant
         self.mode = None if variant is None else variant.control_mode(park)
         self.objective = objective
+        self._prepared: Any = None  #: the park's PreparedPark, made by the first batch
 
     def __call__(self, request: Request, availability: Availability) -> DispatchSetpoints:
         from windcli.dispatch import solve_dispatch
@@ -378,14 +381,115 @@ class WindcliDispatch:
                 met_tol_mvar=MET_TOL_MVAR,
                 objective=self.objective,
             ).result
-        stopped = ~np.asarray(res.is_running, dtype=bool) & ~off
-        return DispatchSetpoints(
-            p_mw=np.asarray(res.p_mw, dtype=float),
-            q_mvar=np.asarray(res.q_mvar, dtype=float),
-            success=bool(res.success),
-            status=str(res.status),
-            message=res.message,
-            pcc_p_mw=float(res.pcc_p_mw),
-            pcc_q_mvar=float(res.pcc_q_mvar),
-            stopped=stopped if stopped.any() else None,
+        return _setpoints(res, off)
+
+    def many(
+        self, requests: Sequence[Request], availabilities: Sequence[Availability]
+    ) -> list[DispatchSetpoints | None]:
+        """The set-points of many requests at once, each what :meth:`__call__` gives it: the
+        batched interior point method, its batched checks and the batched least-loss solve
+        (windcli.dispatch.batch, batch_judge, least_loss), as ``windcli sweep`` solves a
+        chunk of steps (windcli/sweep/engine.py, ``StepSolver.solve_batch``). None for a
+        request the caller must dispatch alone: the plain dispatch only (no variant or mode,
+        objective "least-loss", no turbine out of the dispatch), and every step the batch does
+        not end verified optimal (then solved alone by the caller, so the answer is the single
+        dispatch's: the batch saves time, it does not change a result)."""
+        from windcli.dispatch.batch import solve_dispatch_batch_starts
+        from windcli.dispatch.batch_judge import judge_batch
+        from windcli.dispatch.problem import PreparedPark
+        from windcli.dispatch.solve import prepare
+        from windcli.dispatch.verdict import MET_TOL_MVAR, MET_TOL_MW
+
+        out: list[DispatchSetpoints | None] = [None] * len(requests)
+        if self.variant is not None or self.mode is not None or self.objective != "least-loss":
+            return out
+        idx = [k for k, a in enumerate(availabilities) if not np.asarray(a.stopped).any()]
+        if len(idx) < 2:
+            return out
+        backend, opts = prepare("ipm")
+        if self._prepared is None:
+            self._prepared = PreparedPark(self.park)
+        prepared = self._prepared
+        reqs = [requests[k] for k in idx]
+        avs = [availabilities[k] for k in idx]
+        problems = [
+            prepared.problem(r, self.weights, a.p_max_mw, a.p_min_mw, a.q_min_mvar, a.q_max_mvar)
+            for r, a in zip(reqs, avs, strict=True)
+        ]
+        try:
+            outcomes, starts = solve_dispatch_batch_starts(prepared, self.weights, reqs, avs, opts)
+            results = judge_batch(
+                problems,
+                outcomes,
+                backend.name,
+                0.0,
+                opts.tol,
+                MET_TOL_MW,
+                MET_TOL_MVAR,
+                initial_points=starts,
+            )
+            least = _least_losses(prepared, backend, opts, problems, reqs, avs, results)
+        except Exception:  # the batch is a shortcut: every request is then dispatched alone
+            return out
+        off = np.zeros(self.park.n_turbine, dtype=bool)
+        for j, k in enumerate(idx):
+            answer = least[j]
+            if answer is not None:
+                out[k] = _setpoints(answer, off)
+        return out
+
+
+def _setpoints(res: DispatchResult, off: npt.NDArray[np.bool_]) -> DispatchSetpoints:
+    """A dispatch result as the rule's set-points (``off``: the turbines out of it)."""
+    stopped = ~np.asarray(res.is_running, dtype=bool) & ~off
+    return DispatchSetpoints(
+        p_mw=np.asarray(res.p_mw, dtype=float),
+        q_mvar=np.asarray(res.q_mvar, dtype=float),
+        success=bool(res.success),
+        status=str(res.status),
+        message=res.message,
+        pcc_p_mw=float(res.pcc_p_mw),
+        pcc_q_mvar=float(res.pcc_q_mvar),
+        stopped=stopped if stopped.any() else None,
+    )
+
+
+def _least_losses(
+    prepared: Any,
+    backend: Any,
+    opts: Any,
+    problems: list[Any],
+    requests: list[Request],
+    avails: list[Availability],
+    results: Sequence[DispatchResult],
+) -> list[DispatchResult | None]:
+    """Each verified optimal result with its loss excess from the batched least-loss solve,
+    as :func:`windcli.dispatch.solve.with_least_loss` reports it; None for a result that is
+    not optimal, whose least-loss solve does not end optimal in the batch, or that burns
+    losses (the caller dispatches those alone: the single dispatch then replaces it by its
+    least-loss point). The same steps as ``windcli sweep``'s (sweep/engine.py,
+    ``StepSolver._least_loss_batch``)."""
+    from windcli.dispatch.least_loss import LossExcess, excess_bound, least_losses_batch_kw
+
+    out: list[DispatchResult | None] = [None] * len(results)
+    ok = [k for k, r in enumerate(results) if r.success and r.x is not None]
+    if not ok:
+        return out
+    x = np.stack([np.asarray(results[k].x) for k in ok])
+    ipm_opts = backend.ipm_options(opts, problems[0].n + problems[0].m_eq)
+    least, its = least_losses_batch_kw(
+        prepared, [requests[k] for k in ok], [avails[k] for k in ok], x, ipm_opts
+    )
+    for j, k in enumerate(ok):
+        r = results[k]
+        e = LossExcess(
+            r.losses_kw,
+            float(least[j]),
+            r.losses_kw - float(least[j]),
+            excess_bound(r.losses_kw),
+            "optimal",
+            int(its[j]),
         )
+        if np.isfinite(least[j]) and not e.burnt:
+            out[k] = dataclasses.replace(r, extra={**r.extra, "loss_excess": e.to_dict()})
+    return out

@@ -189,13 +189,13 @@ def pitch_derivatives(
     """Pitch PI and servo (Fig. 5) into ``dx[:, X_PITCH]``, ``dx[:, PITCH]`` (both models)."""
     err = x[:, OMEGA] - s.omega_ref_pu
     raw = g.kp_pitch_deg_per_pu * err + x[:, X_PITCH]
-    beta_ref = np.clip(raw, 0.0, p.pitch_max_deg)
+    beta_ref = np.minimum(np.maximum(raw, 0.0), p.pitch_max_deg)  # np.clip, without its wrapper
     # back-calculation anti-windup (Astrom & Hagglund): continuous in the states, so that the
     # implicit step's Newton iteration has a solution at the limits (conditional integration
     # switches discontinuously and the discrete equations can have none there)
     dx[:, X_PITCH] = g.ki_pitch_deg_per_pu_s * err + (beta_ref - raw) / g.pitch_tracking_s
     rate = g.pitch_rate_deg_s
-    dx[:, PITCH] = np.clip((beta_ref - x[:, PITCH]) / g.pitch_servo_s, -rate, rate)
+    dx[:, PITCH] = np.minimum(np.maximum((beta_ref - x[:, PITCH]) / g.pitch_servo_s, -rate), rate)
 
 
 def derivatives(

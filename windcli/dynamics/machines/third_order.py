@@ -249,7 +249,11 @@ class ThirdOrderDFIG:
         vq_raw = kpi * (iq_raw - i_qr) + x[:, X_IQ] + c_q
         id_ref, iq_ref, v_dr, v_qr = id_raw, iq_raw, vd_raw, vq_raw
         i_lim2, v_lim2 = g.i_r_max_pu**2, g.v_r_max_pu**2
-        if np.any(id_raw**2 + iq_raw**2 > i_lim2) or np.any(vd_raw**2 + vq_raw**2 > v_lim2):
+        limited = bool(
+            (id_raw * id_raw + iq_raw * iq_raw).max() > i_lim2
+            or (vd_raw * vd_raw + vq_raw * vq_raw).max() > v_lim2
+        )
+        if limited:
             # a limit acts: fixed-point passes on P = P_s - P_r,in(P) (contraction ~0.005)
             for _ in range(P_LOOP_PASSES):
                 iq_raw = g.kp_p * (p_ref - p_out) + x[:, X_P]
@@ -268,12 +272,17 @@ class ThirdOrderDFIG:
         k_v = OMEGA_B_RAD_S * c.k_mr
         dx[:, E_D] = -(e_d + c.xss_xp * i_qs) / c.t0 + w_s * e_q - k_v * v_qr
         dx[:, E_Q] = -(e_q - c.xss_xp * i_ds) / c.t0 - w_s * e_d + k_v * v_dr
-        # outer PI loops, back-calculation anti-windup on the current limit
-        dx[:, X_P] = g.ki_p_per_s * e_pp + (iq_ref - iq_raw) / g.outer_tracking_s
-        dx[:, X_Q] = g.ki_q_per_s * e_qq + (id_ref - id_raw) / g.outer_tracking_s
-        # inner PI loops, back-calculation anti-windup on the voltage limit
-        dx[:, X_ID] = c.ki_i * (id_ref - i_dr) + (v_dr - vd_raw) / g.inner_tracking_s
-        dx[:, X_IQ] = c.ki_i * (iq_ref - i_qr) + (v_qr - vq_raw) / g.inner_tracking_s
+        # outer PI loops, back-calculation anti-windup on the current limit; inner PI loops,
+        # back-calculation anti-windup on the voltage limit
+        dx[:, X_P] = g.ki_p_per_s * e_pp
+        dx[:, X_Q] = g.ki_q_per_s * e_qq
+        dx[:, X_ID] = c.ki_i * (id_ref - i_dr)
+        dx[:, X_IQ] = c.ki_i * (iq_ref - i_qr)
+        if limited:  # without a limit acting the tracking terms are exactly zero
+            dx[:, X_P] += (iq_ref - iq_raw) / g.outer_tracking_s
+            dx[:, X_Q] += (id_ref - id_raw) / g.outer_tracking_s
+            dx[:, X_ID] += (v_dr - vd_raw) / g.inner_tracking_s
+            dx[:, X_IQ] += (v_qr - vq_raw) / g.inner_tracking_s
         return dx, p_out, q_s
 
     def electrical_pq(
