@@ -22,12 +22,31 @@ simulate call (the dispatch and the initial power flow included) and of the disp
 step, Newton iterations and Jacobian factorisations, and the time per turbine and simulated
 second, for each turbine model (``windcli simulate --dfig``). Written to
 benchmarks/results/simulate.json. A figure, not an assertion.
+
+Issue 22's targets (``--targets``; results in benchmarks/results/simulate_targets.json)::
+
+    python benchmarks/bench_simulate.py --targets [--park FILE] [--rounds 3]
+        [--hour-t-end 3600] [--hour-step 0.1] [--write-inputs DIR]
+
+* **the array**: the ``simulate`` call of ``--park FILE`` (default: a stand-in of the 74-turbine
+  66 kV array, :func:`standin_array`; the lead re-runs it on data/rowp_regular.toml) for 30 s,
+  third order, 10 ms steps, one request at 5 s (0.88 of the available power at 12 m/s, Q 0.3 of
+  the turbines' Q limit), its ``wall_time_s`` and CPU time and the real-time factor
+  30 s / wall_time_s (target: 100);
+* **the paper park's hour**: the whole command ``windcli simulate --requests-file R --wind-file
+  W --t-end 3600 --step S --no-figures --json J`` in a fresh process (target: 10 s), with a
+  regulation-style request every 2 s and 1 Hz wind written by :func:`write_regulation_inputs`
+  (``--write-inputs DIR`` writes them and stops, for running the command by hand).
+
+The two alternate in each of ``--rounds`` rounds; medians are reported, and the CPU time beside
+the wall time (on a shared machine the wall time grows with the load, the CPU time much less).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import platform
 import statistics
@@ -202,8 +221,179 @@ def command_timings(repeat: int, models: list[str], serial: bool = False) -> dic
     return out
 
 
+# --------------------------------------------------------------------------- issue 22's targets
+def standin_array(n_turbine: int = 74) -> Park:
+    """A stand-in of the 74-turbine 66 kV array until data/rowp_regular.toml is there: the
+    generator's 10 feeders of 8 at 66 kV (library cables) with the last turbine of the first
+    80 - ``n_turbine`` feeders removed (paper-like 660 kW turbines: the simulation's cost is per
+    turbine and bus, not per MW)."""
+    doc = generate_park_doc(10, 8, array_kv=66, turbine_mw=0.66, name=f"standin-{n_turbine}")
+    drop = {f"F{i}{kind}8" for i in range(1, 81 - n_turbine) for kind in ("C", "T")}
+    doc["bus"] = [b for b in doc["bus"] if b["name"] not in drop]
+    doc["branch"] = [b for b in doc["branch"] if b["from"] not in drop and b["to"] not in drop]
+    doc["turbine"] = [t for t in doc["turbine"] if t["bus"] not in drop]
+    return park_from_dict(doc, source=f"standin_array({n_turbine})")
+
+
+def _available(park: Park, wind_ms: float) -> tuple[float, float]:
+    """The park's available power at ``wind_ms`` everywhere and its turbines' Q limit [MW, MVAr]."""
+    av = resolve_availability(park, wind_ms=[wind_ms] * park.n_turbine)
+    return float(np.nansum(av.p_max_mw)), float(np.sum(av.q_max_mvar))
+
+
+def write_regulation_inputs(
+    folder: Path, park: Park, t_end_s: float, seed: int = 22
+) -> tuple[Path, Path]:
+    """A regulation-style request every 2 s and a 1 Hz wind for ``t_end_s`` seconds, written as
+    ``requests.csv`` (t_s,p_mw,q_mvar) and ``wind.csv`` (t_s,wind_ms) in ``folder``.
+
+    The request follows a signal r in [-1, 1] like PJM's RegD (a fast, energy-neutral regulation
+    signal, sent every 2 s): here a bounded AR(1) random walk, r_k = clip(0.95 r_(k-1) + 0.3 e_k,
+    -1, 1), e_k standard normal; P = 0.88 Po + 0.06 Po r and Q = Q_max (0.3 + 0.2 r), Po the
+    park's available power at 12 m/s and Q_max the sum of the turbines' Q limits. The wind is
+    one speed for every turbine, an AR(1) process about 12 m/s (0.98 per second, 0.15 m/s
+    innovations, within 10.5-14 m/s), sampled every second. Seeded: the same files every run."""
+    rng = np.random.default_rng(seed)
+    po_mw, q_max = _available(park, 12.0)
+    n_w = math.ceil(t_end_s)
+    w = np.empty(n_w)
+    w[0] = 12.0
+    for i in range(1, n_w):
+        w[i] = 12.0 + 0.98 * (w[i - 1] - 12.0) + 0.15 * rng.standard_normal()
+    w = np.clip(w, 10.5, 14.0)
+    n_r = math.ceil(t_end_s / 2.0)
+    r = np.empty(n_r)
+    r[0] = 0.0
+    for i in range(1, n_r):
+        r[i] = min(1.0, max(-1.0, 0.95 * r[i - 1] + 0.3 * rng.standard_normal()))
+    folder.mkdir(parents=True, exist_ok=True)
+    req, wind = folder / "requests.csv", folder / "wind.csv"
+    rows = [
+        f"{2 * k + 1},{po_mw * (0.88 + 0.06 * r[k]):.6f},{q_max * (0.3 + 0.2 * r[k]):.6f}"
+        for k in range(n_r)
+        if 2 * k + 1 < t_end_s
+    ]
+    req.write_text("t_s,p_mw,q_mvar\n" + "\n".join(rows) + "\n")
+    wind.write_text("t_s,wind_ms\n" + "".join(f"{i},{w[i]:.4f}\n" for i in range(n_w)))
+    return req, wind
+
+
+def _array_run(park: Park) -> dict[str, float]:
+    po_mw, q_max = _available(park, 12.0)
+    c0 = time.process_time()
+    r = simulate(
+        park,
+        requests=[RequestEvent(5.0, 0.88 * po_mw, 0.3 * q_max)],
+        weights=Weights.case("b"),
+        wind=WindSchedule.constant([12.0], park.n_turbine),
+        t_end_s=30.0,
+        step_s=0.01,
+        model="third-order",
+    )
+    if r.status != "completed":
+        raise RuntimeError(f"the array's run: {r.message}")
+    return {
+        "wall_time_s": r.wall_time_s,
+        "cpu_s": time.process_time() - c0,
+        "newton_iterations": r.newton_iterations,
+        "factorizations": r.factorizations,
+    }
+
+
+def _hour_run(req: Path, wind: Path, t_end: float, step: float, tmp: Path) -> dict[str, float]:
+    js = tmp / "hour.json"
+    cmd = [
+        str(Path(sys.executable).parent / "windcli"),
+        *("simulate", "--requests-file", str(req), "--wind-file", str(wind)),
+        *("--t-end", f"{t_end:g}", "--step", f"{step:g}", "--no-figures"),
+        *("--out", str(tmp / "hour"), "--json", str(js)),
+    ]
+    c0 = os.times()
+    total = _timed(cmd)
+    c1 = os.times()
+    d = json.loads(js.read_text())
+    if d["status"] != "completed":
+        raise RuntimeError(f"the hour's run: {d['message']}")
+    return {
+        "total_s": total,
+        "cpu_s": (c1.children_user - c0.children_user) + (c1.children_system - c0.children_system),
+        "wall_time_s": float(d["wall_time_s"]),
+        "newton_iterations": float(d["newton_iterations"]),
+        "dispatches": float(len(d["requests"])),
+    }
+
+
+def targets(args: argparse.Namespace) -> None:
+    """Issue 22's two simulation targets, alternated over ``args.rounds`` rounds (module
+    docstring)."""
+    array = load_park(args.park) if args.park else standin_array()
+    paper = load_park()
+    with tempfile.TemporaryDirectory() as tmp_name:
+        tmp = Path(tmp_name)
+        req, wind = write_regulation_inputs(tmp, paper, args.hour_t_end)
+        arr: list[dict[str, float]] = []
+        hour: list[dict[str, float]] = []
+        load_before = os.getloadavg()
+        _array_run(array)  # warm-up: imports, caches
+        for _ in range(args.rounds):
+            arr.append(_array_run(array))
+            hour.append(_hour_run(req, wind, args.hour_t_end, args.hour_step, tmp))
+
+    def med(rows: list[dict[str, float]], key: str) -> float:
+        return float(statistics.median(r[key] for r in rows))
+
+    out = {
+        "rounds": args.rounds,
+        "cpus": os.cpu_count(),
+        "load_average_1_5_15_before": load_before,
+        "load_average_1_5_15_after": os.getloadavg(),
+        "array": {
+            "park": array.name,
+            "source": str(array.source),
+            "turbines": array.n_turbine,
+            "buses": array.n_bus,
+            "run": "30 s, third order, 10 ms steps, a request at 5 s",
+            "wall_time_s": med(arr, "wall_time_s"),
+            "cpu_s": med(arr, "cpu_s"),
+            "real_time_factor": 30.0 / med(arr, "wall_time_s"),
+            "real_time_factor_cpu": 30.0 / med(arr, "cpu_s"),
+            "rounds": arr,
+        },
+        "hour": {
+            "park": paper.name,
+            "run": f"{args.hour_t_end:g} s, third order, {args.hour_step:g} s steps, requests "
+            "every 2 s (RegD-like), 1 Hz wind, whole command without figures",
+            "total_s": med(hour, "total_s"),
+            "cpu_s": med(hour, "cpu_s"),
+            "simulate_call_s": med(hour, "wall_time_s"),
+            "rounds": hour,
+        },
+    }
+    a, h = out["array"], out["hour"]
+    Console().print(
+        f"array {a['park']} ({a['turbines']} turbines): wall_time_s {a['wall_time_s']:.3f} s "
+        f"(CPU {a['cpu_s']:.3f} s): {a['real_time_factor']:.1f}x real time "
+        f"({a['real_time_factor_cpu']:.1f}x on CPU time); target 100x"
+    )
+    Console().print(
+        f"paper park, {args.hour_t_end:g} s at {args.hour_step:g} s: whole command "
+        f"{h['total_s']:.2f} s (CPU {h['cpu_s']:.2f} s, "
+        f"simulate call {h['simulate_call_s']:.2f} s); "
+        f"target 10 s for 3600 s; load average {load_before[0]:.2f} on {os.cpu_count()} CPUs"
+    )
+    path = Path(__file__).parent / "results" / "simulate_targets.json"
+    path.parent.mkdir(exist_ok=True)
+    path.write_text(json.dumps(out, indent=2) + "\n")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--targets", action="store_true", help="issue 22's two targets only")
+    ap.add_argument("--park", type=Path, default=None, help="--targets: the array's park file")
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--hour-t-end", type=float, default=3600.0)
+    ap.add_argument("--hour-step", type=float, default=0.1)
+    ap.add_argument("--write-inputs", type=Path, default=None, help="write the hour's inputs")
     ap.add_argument("--sizes", type=int, nargs="*", default=[50, 200])
     ap.add_argument("--step", type=float, default=0.01)
     ap.add_argument("--t-end", type=float, default=30.0)
@@ -217,6 +407,13 @@ def main() -> None:
         "with --figures overview",
     )
     args = ap.parse_args()
+    if args.write_inputs is not None:
+        files = write_regulation_inputs(args.write_inputs, load_park(), args.hour_t_end)
+        Console().print(f"wrote {files[0]} and {files[1]}")
+        return
+    if args.targets:
+        targets(args)
+        return
     rows = []
     for model in args.models:
         rows.append(case(load_park(), RequestEvent(5.0, 2.5, 1.0), args.step, args.t_end, model))
