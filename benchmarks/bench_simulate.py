@@ -23,10 +23,13 @@ step, Newton iterations and Jacobian factorisations, and the time per turbine an
 second, for each turbine model (``windcli simulate --dfig``). Written to
 benchmarks/results/simulate.json. A figure, not an assertion.
 
-Issue 22's targets (``--targets``; results in benchmarks/results/simulate_targets.json)::
+Issue 22's targets (``--targets``; results in benchmarks/results/simulate_targets.json) and
+their profiles (``--profile array|hour``, docs/dynamics.md "Where the time goes")::
 
     python benchmarks/bench_simulate.py --targets [--park FILE] [--rounds 3]
         [--hour-t-end 3600] [--hour-step 0.1] [--write-inputs DIR]
+    python benchmarks/bench_simulate.py --profile array [--park FILE]
+    python benchmarks/bench_simulate.py --profile hour [--hour-t-end 60] [--hour-step 0.1]
 
 * **the array**: the ``simulate`` call of ``--park FILE`` (default: a stand-in of the 74-turbine
   66 kV array, :func:`standin_array`; the lead re-runs it on data/rowp_regular.toml) for 30 s,
@@ -386,8 +389,103 @@ def targets(args: argparse.Namespace) -> None:
     path.write_text(json.dumps(out, indent=2) + "\n")
 
 
+#: the parts of a run the profile reports: (label, file suffix, function name)
+PROFILE_PARTS = (
+    ("simulate (the call)", "dynamics/simulate.py", "simulate"),
+    ("dispatches of the events", "dynamics/controller.py", "dispatch_requests"),
+    ("  solved ahead in one batch", "dynamics/controller.py", "_dispatch_ahead"),
+    ("  serial dispatches (solve_dispatch)", "dispatch/solve.py", "solve_dispatch"),
+    ("  serial least-loss solves", "dispatch/solve.py", "with_least_loss"),
+    ("integration", "dynamics/simulate.py", "_integrate"),
+    ("  trapezoidal steps", "dynamics/integrator.py", "trapezoid_step"),
+    ("    residuals", "dynamics/dae.py", "residual"),
+    ("      turbine model", "machines/third_order.py", "evaluate"),
+    ("    LU solves", "~", "<method 'solve' of 'SuperLU' objects>"),
+    ("    Jacobians", "dynamics/dae.py", "jacobian"),
+    ("    predictor", "dynamics/integrator.py", "predict"),
+    ("    predictor's degree", "dynamics/integrator.py", "accept"),
+    ("  set-points between events", "dynamics/controller.py", "step_setpoints"),
+    ("  events (set-points, ramps)", "dynamics/controller.py", "at_event"),
+    ("result (post-processing)", "dynamics/result.py", "build_result"),
+)
+
+
+def profile(args: argparse.Namespace) -> None:
+    """One run under cProfile with the CPU time as its clock (on a loaded machine the wall
+    clock counts the waits), the parts of :data:`PROFILE_PARTS` with their calls and
+    cumulative CPU time: ``--profile array`` (the array's 30 s) or ``hour`` (the paper park
+    over ``--hour-t-end`` s at ``--hour-step``). cProfile's own overhead inflates the parts
+    with many small calls; the shares, not the seconds, are the figure."""
+    import cProfile
+    import pstats
+
+    from windcli.dynamics.inputs import read_requests_file, read_wind_file
+
+    if args.profile == "array":
+        park = load_park(args.park) if args.park else standin_array()
+        po_mw, q_max = _available(park, 12.0)
+        kw: dict[str, object] = {
+            "requests": [RequestEvent(5.0, 0.88 * po_mw, 0.3 * q_max)],
+            "wind": WindSchedule.constant([12.0], park.n_turbine),
+            "t_end_s": 30.0,
+            "step_s": 0.01,
+        }
+        what = f"{park.name} ({park.n_turbine} turbines), 30 s, third order, 10 ms"
+    else:
+        park = load_park()
+        tmp = Path(tempfile.mkdtemp())
+        req, wind = write_regulation_inputs(tmp, park, args.hour_t_end)
+        kw = {
+            "requests": read_requests_file(req),
+            "wind": read_wind_file(wind, park),
+            "t_end_s": args.hour_t_end,
+            "step_s": args.hour_step,
+        }
+        what = (
+            f"paper park, {args.hour_t_end:g} s at {args.hour_step:g} s, a request every 2 s, "
+            "1 Hz wind"
+        )
+    run = {"weights": Weights.case("b"), "model": "third-order", **kw}
+    po_mw, q_max = _available(park, 12.0)
+    warm = [RequestEvent(5.0, 0.88 * po_mw, 0.3 * q_max)]  # imports and caches, not profiled
+    simulate(
+        park,
+        **{
+            **run,
+            "t_end_s": 6.0,
+            "requests": warm,
+            "wind": WindSchedule.constant([12.0], park.n_turbine),
+        },
+    )  # type: ignore[arg-type]
+    prof = cProfile.Profile(time.process_time)
+    prof.enable()
+    r = simulate(park, **run)  # type: ignore[arg-type]
+    prof.disable()
+    stats = pstats.Stats(prof).stats  # type: ignore[attr-defined]
+    total = next(
+        v[3]
+        for k, v in stats.items()
+        if k[0].endswith("dynamics/simulate.py") and k[2] == "simulate"
+    )
+    table = Table(title=f"where the time goes: {what} (CPU time under cProfile)")
+    for col in ("part", "calls", "CPU (s)", "share"):
+        table.add_column(col, justify="left" if col == "part" else "right")
+    for label, suffix, name in PROFILE_PARTS:
+        rows = [v for k, v in stats.items() if k[0].endswith(suffix) and k[2] == name]
+        if not rows:
+            continue
+        calls, cum = sum(v[1] for v in rows), sum(v[3] for v in rows)
+        table.add_row(label, str(calls), f"{cum:.3f}", f"{100 * cum / total:.0f} %")
+    Console().print(table)
+    Console().print(
+        f"{r.status}; {r.newton_iterations} Newton iterations, {r.factorizations} "
+        f"factorisations, {len(r.requests)} dispatches; wall_time_s {r.wall_time_s:.2f}"
+    )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--profile", choices=("array", "hour"), default=None)
     ap.add_argument("--targets", action="store_true", help="issue 22's two targets only")
     ap.add_argument("--park", type=Path, default=None, help="--targets: the array's park file")
     ap.add_argument("--rounds", type=int, default=3)
@@ -413,6 +511,9 @@ def main() -> None:
         return
     if args.targets:
         targets(args)
+        return
+    if args.profile:
+        profile(args)
         return
     rows = []
     for model in args.models:

@@ -167,9 +167,13 @@ def dispatch_requests(
     p_ops: list[FloatArray] = []
     held: dict[int, float] = {}  #: the rule's stopped turbines -> the time of their stop
     made: list[Outage] = []
-    ahead = _dispatch_ahead(park, schedule, timeline, rule, frequency)
+    # every event's availability without the rule's stops (those are known as they come)
+    free = [_event_availability(park, timeline, ev.t_s, {}) for ev in schedule.requests]
+    ahead = _dispatch_ahead(schedule, [f[2] for f in free], rule, frequency)
     for k, ev in enumerate(schedule.requests):
-        w_r, avail, avail_d, off = _event_availability(park, timeline, ev.t_s, held)
+        w_r, avail, avail_d, off = (
+            _event_availability(park, timeline, ev.t_s, held) if held else free[k]
+        )
         p_req = ev.request().p_mw  # the P eq. (1) tracks: the set-point, the cap or the lower
         f_now = base_pcc = droop = None
         # the rule's answer solved ahead with the others (valid while no turbine is held by
@@ -259,23 +263,22 @@ def _event_availability(
 
 
 def _dispatch_ahead(
-    park: Park,
     schedule: DispatchSchedule,
-    timeline: OutageTimeline,
+    avails: list[Availability],
     rule: DispatchRule,
     frequency: FrequencySchedule | None,
 ) -> list[DispatchSetpoints | None]:
-    """The rule's answers to every scheduled request at once, where the rule solves many
-    together (``rule.many``, :meth:`~windcli.dynamics.supervisor.WindcliDispatch.many`: the
-    batched interior point method) and none depends on another's answer (no frequency
-    response, whose second dispatch starts from the first's PCC); None for a request left to
-    the rule's own call. Every request is independent otherwise: its wind, trips and stops
-    are known before the run."""
+    """The rule's answers to every scheduled request (with the availabilities ``avails``) at
+    once, where the rule solves many together (``rule.many``,
+    :meth:`~windcli.dynamics.supervisor.WindcliDispatch.many`: the batched interior point
+    method) and none depends on another's answer (no frequency response, whose second
+    dispatch starts from the first's PCC); None for a request left to the rule's own call.
+    Every request is independent otherwise: its wind, trips and stops are known before the
+    run."""
     many = getattr(rule, "many", None)
     n = len(schedule.requests)
     if many is None or frequency is not None or n < 2:
         return [None] * n
-    avails = [_event_availability(park, timeline, ev.t_s, {})[2] for ev in schedule.requests]
     answers: list[DispatchSetpoints | None] = many(
         [ev.request() for ev in schedule.requests], avails
     )

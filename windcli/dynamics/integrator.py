@@ -32,6 +32,8 @@ PREDICTOR_ORDER = 3
 #: the weights of the extrapolation z_{n+1} = sum_k c_k z_{n-k} through q+1 equally spaced points
 #: (Newton's backward differences: c_k = (-1)^k binomial(q+1, k+1))
 _EXTRAPOLATION = {0: (1.0,), 1: (2.0, -1.0), 2: (3.0, -3.0, 1.0), 3: (4.0, -6.0, 4.0, -1.0)}
+#: the same as a lower-triangular matrix: row q holds the weights of degree q
+_WEIGHTS = np.array([[*_EXTRAPOLATION[q], *([0.0] * (PREDICTOR_ORDER - q))] for q in range(4)])
 
 
 @dataclass
@@ -48,7 +50,7 @@ class NewtonState:
     past_h: float = -1.0
     #: the predictor's degree for the next step (chosen in :meth:`accept`)
     order: int = PREDICTOR_ORDER
-    _preds: list[FloatArray] = field(default_factory=list, repr=False)
+    _preds: FloatArray = field(default_factory=lambda: np.zeros((0, 0)), repr=False)
 
     def forget(self) -> None:
         """Drop the factors and the predictor's history (an event changed the inputs: the
@@ -70,15 +72,13 @@ class NewtonState:
         degree whose prediction of the last step came closest (:meth:`accept`)."""
         if self.past and abs(h - self.past_h) > 1e-12 * max(h, 1.0):
             self.past = []
-        pts = [z, *self.past]
-        self._preds = []
-        for q in range(len(pts)):  # every degree the history allows (a few vector sums)
-            c = _EXTRAPOLATION[q]
-            out = c[0] * z
-            for ck, zk in zip(c[1:], pts[1 : q + 1], strict=True):
-                out += ck * zk
-            self._preds.append(out)
-        return self._preds[min(self.order, len(pts) - 1)]
+        m = 1 + len(self.past)
+        # every degree the history allows at once: row q of the weights times the points (one
+        # matrix product instead of a vector sum per weight: the step's fixed cost is numpy's
+        # per-call cost, not the arithmetic)
+        pts = np.stack([z, *self.past]) if self.past else z[None, :]
+        self._preds = _WEIGHTS[:m, :m] @ pts
+        return self._preds[min(self.order, m - 1)]
 
     def accept(self, z_old: FloatArray, h: float, z_new: FloatArray) -> None:
         """The step of length ``h`` from ``z_old`` converged to ``z_new``: ``z_old`` joins the
@@ -91,8 +91,7 @@ class NewtonState:
             self.past = []
         preds = self._preds
         if len(preds) > 1:
-            errs = [float(np.max(np.abs(zp - z_new))) for zp in preds]
-            self.order = int(np.argmin(errs))
+            self.order = int(np.argmin(np.abs(preds - z_new).max(axis=1)))
         else:
             self.order = PREDICTOR_ORDER
         self.past = [z_old, *self.past][:PREDICTOR_ORDER]

@@ -464,12 +464,14 @@ def _least_losses(
     results: Sequence[DispatchResult],
 ) -> list[DispatchResult | None]:
     """Each verified optimal result with its loss excess from the batched least-loss solve,
-    as :func:`windcli.dispatch.solve.with_least_loss` reports it; None for a result that is
-    not optimal, whose least-loss solve does not end optimal in the batch, or that burns
-    losses (the caller dispatches those alone: the single dispatch then replaces it by its
-    least-loss point). The same steps as ``windcli sweep``'s (sweep/engine.py,
-    ``StepSolver._least_loss_batch``)."""
+    as :func:`windcli.dispatch.solve.with_least_loss` reports it; a result whose least-loss
+    solve does not end optimal in the batch, or that burns losses, goes through the serial
+    ``with_least_loss`` (which replaces it by its least-loss point); None for a result that
+    is not optimal (the caller dispatches it alone). The same steps as ``windcli sweep``'s
+    (sweep/engine.py, ``StepSolver._least_loss_batch``)."""
     from windcli.dispatch.least_loss import LossExcess, excess_bound, least_losses_batch_kw
+    from windcli.dispatch.solve import with_least_loss
+    from windcli.dispatch.verdict import MET_TOL_MVAR, MET_TOL_MW
 
     out: list[DispatchResult | None] = [None] * len(results)
     ok = [k for k, r in enumerate(results) if r.success and r.x is not None]
@@ -492,4 +494,6 @@ def _least_losses(
         )
         if np.isfinite(least[j]) and not e.burnt:
             out[k] = dataclasses.replace(r, extra={**r.extra, "loss_excess": e.to_dict()})
+        else:
+            out[k] = with_least_loss(problems[k], r, opts, "least-loss", MET_TOL_MW, MET_TOL_MVAR)
     return out
