@@ -7,9 +7,13 @@ run ends."""
 from __future__ import annotations
 
 import dataclasses
+import json
+from pathlib import Path
 
 import numpy as np
+from click.testing import CliRunner
 
+from windcli.cli import cli
 from windcli.dispatch import resolve_availability
 from windcli.dispatch.problem import Request, Weights
 from windcli.dynamics.controller import operating
@@ -127,3 +131,50 @@ def test_a_run_with_an_event_every_second_ends_where_the_serial_dispatches_end()
     # measured 4.5e-10 MW over a minute of such events; 1e-7 MW leaves room for the run
     np.testing.assert_allclose(batched.pcc_p_mw, serial.pcc_p_mw, rtol=0, atol=1e-7)
     np.testing.assert_allclose(batched.omega_pu, serial.omega_pu, rtol=0, atol=1e-8)
+
+
+# ---- --output-step: a long run written at a coarser step ------------------------------------
+
+
+def test_every_keeps_the_first_sample_of_each_output_step_and_the_last() -> None:
+    r = simulate(
+        PAPER,
+        requests=[RequestEvent(0.52, 2.5, 1.0)],  # an event off the output grid
+        weights=WEIGHTS,
+        wind=WindSchedule.constant([12.0], 5),
+        t_end_s=2.03,
+        step_s=0.01,
+    )
+    assert r.success, r.message
+    thin = r.every(0.25)
+    keep = [int(np.flatnonzero(np.isclose(r.t_s, t))[0]) for t in thin.t_s]
+    # the multiples of 0.25 s (each a step boundary here) and the last sample, 2.03 s
+    np.testing.assert_allclose(thin.t_s, [*(0.25 * np.arange(9)), 2.03], rtol=0, atol=1e-12)
+    for name in ("p_mw", "q_mvar", "omega_pu", "pcc_p_mw", "states", "rotor_loss_mw"):
+        np.testing.assert_array_equal(getattr(thin, name), getattr(r, name)[keep])  # the same
+    np.testing.assert_array_equal(thin.h_s, r.h_s)  # per turbine: untouched
+    assert thin.requests == r.requests and thin.wall_time_s == r.wall_time_s
+    assert r.every(None) is r and r.every(0.01) is r  # not above the step: every sample
+
+
+def test_cli_output_step_thins_the_series_not_the_summary(tmp_path: Path) -> None:
+    runs = {}
+    for label, extra in (("all", []), ("thin", ["--output-step", "0.5"])):
+        out, js = tmp_path / label, tmp_path / f"{label}.json"
+        res = CliRunner().invoke(
+            cli,
+            [
+                *("simulate", "--case", "b", "--t-end", "6", "--step", "0.02", "--no-figures"),
+                *("--out", str(out), "--json", str(js), *extra),
+            ],
+        )
+        assert res.exit_code == 0, res.output
+        rows = (out / "simulate.csv").read_text().splitlines()
+        runs[label] = (rows, json.loads(js.read_text()))
+    (all_rows, all_js), (thin_rows, thin_js) = runs["all"], runs["thin"]
+    assert len(all_rows) == 1 + 301 and len(thin_rows) == 1 + 13  # header, 0..6 s every 0.5 s
+    assert set(thin_rows) <= set(all_rows)  # the same samples, fewer of them
+    for key in ("turbines", "pcc"):
+        assert thin_js[key] == all_js[key]  # the summary is the whole run's
+    bad = CliRunner().invoke(cli, ["simulate", "--output-step", "0", "--no-figures"])
+    assert bad.exit_code == 2 and "--output-step" in bad.output

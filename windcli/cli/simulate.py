@@ -85,6 +85,14 @@ _OPTIONS = [
     _shown("--t-end", type=FINITE, default=40.0, help="Run length [s]."),
     _shown("--step", type=FINITE, default=0.01, help="Integration step [s]."),
     click.option(
+        "--output-step",
+        type=Finite(0.0, min_open=True),
+        default=None,
+        help="Write the series (CSV, Parquet, figures) every this many seconds: the first "
+        "sample at or after each multiple, and the last (default: every step). The JSON "
+        "summary is the whole run's.",
+    ),
+    click.option(
         "--wind",
         type=FLOAT_LIST,
         default=None,
@@ -209,6 +217,7 @@ def simulate(
     requests_file: Path | None,
     t_end: float,
     step: float,
+    output_step: float | None,
     wind: list[float] | None,
     wind_file: Path | None,
     out_dir: Path,
@@ -306,7 +315,9 @@ def simulate(
         else "weights p = (" + ", ".join(f"{v:g}" for v in weights) + ")"
     )
     style = FigureStyle(fmt=figure_format, dpi=dpi, context=context)
-    written = _write_outputs(result, out, workers, style, stems, draw=not no_figures)
+    written = _write_outputs(
+        result.every(output_step), out, workers, style, stems, draw=not no_figures
+    )
     if json_path is not None:
         written.append(write_json_atomic(json_path, summary))
     _report(result, summary, written)

@@ -3,6 +3,7 @@ post-processing into MW, MVAr, pu and deg (:func:`build_result`, vectorised over
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 
@@ -89,6 +90,30 @@ class SimulationResult:
     #: energy into the rotor's magnetic field since t = 0, the integral of
     #: Re(conj(i_r) d psi_r)/omega_b (None: flux not a state) [MJ], (n_samples, n_turbine)
     rotor_field_mj: FloatArray | None = None
+
+    def every(self, output_step_s: float | None) -> SimulationResult:
+        """The samples at an output step of ``output_step_s`` (None, or not above the
+        integration step: all of them): the first sample at or after each multiple of it,
+        and the last. Every series is thinned alike (the fields with one row per sample); the
+        rest (requests, counts, wall time) is the run's. For writing a long run: the summary
+        (settling, energy balance, ramps) is the whole run's, computed before. [s]"""
+        n = self.t_s.size
+        if output_step_s is None or n < 3 or output_step_s <= self.step_s * (1.0 + 1e-9):
+            return self
+        # the sample times in output steps; a sample within 1e-9 of a multiple counts as on it
+        slot = np.floor(self.t_s / output_step_s + 1e-9)
+        keep = np.flatnonzero(np.diff(slot, prepend=-1.0) > 0)
+        if keep[-1] != n - 1:
+            keep = np.append(keep, n - 1)
+        series = {
+            f.name: getattr(self, f.name)[keep]
+            for f in dataclasses.fields(self)
+            if isinstance(getattr(self, f.name), np.ndarray)
+            and getattr(self, f.name).ndim >= 1
+            and getattr(self, f.name).shape[0] == n
+            and f.name not in ("h_s", "rated_mw")  # per turbine, not per sample
+        }
+        return dataclasses.replace(self, **series)
 
     @property
     def success(self) -> bool:
