@@ -124,7 +124,7 @@ def trapezoid_step(
         state.lu = None
     z_new = state.predict(z, h)
     r, f = dae.residual(z_new, x_n, f_n, h, setp)
-    norm = float(np.max(np.abs(r)))
+    norm = float(np.abs(r).max())  # the method: no wrapper per call
     it = 0
     fresh = False  # the LU in use was factorised during this step
     while norm > tol:
@@ -141,7 +141,7 @@ def trapezoid_step(
         z_new = z_new + state.lu.solve(-r)
         prev = norm
         r, f = dae.residual(z_new, x_n, f_n, h, setp)
-        norm = float(np.max(np.abs(r)))
+        norm = float(np.abs(r).max())
         it += 1
         if norm > CONTRACTION * prev and not fresh:
             state.lu = None  # a stale Jacobian that converges slowly: refresh it
