@@ -53,12 +53,9 @@ def test_the_stalling_direction_is_no_degenerate_availability() -> None:
     assert 95.0 < float(w.p_available_mw.sum()) < 100.0  # measured 98.74 MW
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="the IPM's barrier parameter collapses early and the iterates jam at the Pmin bounds "
-    "(docs/wake.md); the fix belongs in windcli/optimize/ipm",
-)
 def test_the_ipm_converges_at_187_5_deg() -> None:
+    """Once 150 iterations at the limit; optimal since the filter reset and the retry of a
+    failed first start on large parks (docs/ipm.md, measured 151 iterations in all)."""
     r = solve_at(187.5)
     assert r.status.value == "optimal", f"{r.status.value} after {r.iterations} iterations"
 
@@ -66,8 +63,8 @@ def test_the_ipm_converges_at_187_5_deg() -> None:
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="the IPM stops at its iteration limit on 12 of the 25 directions (docs/wake.md); the "
-    "fix belongs in windcli/optimize/ipm",
+    reason="the IPM stops at its iteration limit at 330 deg, 1 of the 25 directions (12 before "
+    "the filter reset and the retry of a failed start; docs/wake.md)",
 )
 def test_the_ipm_converges_at_every_direction_of_the_sweep() -> None:
     from windcli.studies.wake_direction import direction_sweep

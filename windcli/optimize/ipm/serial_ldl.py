@@ -24,6 +24,8 @@ from windcli.optimize.ipm.kkt_system import as_csr
 from windcli.optimize.ipm.linalg import BatchLDL
 
 _ZERO = np.zeros(1, dtype=np.int64)
+#: per KKT shape and J pattern, the union of the W patterns factorised so far (see _w_values)
+_W_UNIONS: dict[tuple[int, int, bytes, bytes], npt.NDArray[np.int64]] = {}
 SPARSE_KKT = ("ldl", "superlu")
 
 
@@ -44,35 +46,68 @@ class LDLKKTSystem:
         self.factorisations = 0
         self._ldl: BatchLDL | None = None
         self._key: tuple[npt.NDArray[np.int32], ...] | None = None
+        #: W's entries the structure was built for (row * n + col, sorted): the union of every
+        #: pattern W has had in this solve, so that W's entries that come and go with the
+        #: values (a Hessian term whose multiplier is zero) cost no new symbolic factorisation
+        #: (measured: 40 % of a ROWP sweep's least-loss solves rebuilt it, 48 ms each)
+        self._w_keys = np.zeros(0, dtype=np.int64)
         self._free = np.ones((1, n), dtype=bool)
         self._dw = np.zeros(1)
 
-    def _build(self, w: sp.csr_matrix, jac: sp.csr_matrix) -> None:
-        def triplets(a: sp.csr_matrix) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
-            rows = np.repeat(np.arange(a.shape[0], dtype=np.int64), np.diff(a.indptr))
-            return rows, a.indices.astype(np.int64)
-
+    def _build(self, w_keys: npt.NDArray[np.int64], jac: sp.csr_matrix) -> None:
+        rows = np.repeat(np.arange(jac.shape[0], dtype=np.int64), np.diff(jac.indptr))
+        w_pattern = (w_keys // self.n, w_keys % self.n)
         self._ldl = BatchLDL(
-            self.n, self.m, triplets(w), triplets(jac), self.delta_c, self.refine_steps
+            self.n,
+            self.m,
+            w_pattern,
+            (rows, jac.indices.astype(np.int64)),
+            self.delta_c,
+            self.refine_steps,
         )
-        self._key = (w.indptr.copy(), w.indices.copy(), jac.indptr.copy(), jac.indices.copy())
+        self._w_keys = w_keys
+        self._key = (jac.indptr.copy(), jac.indices.copy())
+
+    def _w_values(self, w: sp.csr_matrix, jac: sp.csr_matrix) -> FloatArray:
+        """W's values on the structure's W entries (zeros where W has none), the structure
+        rebuilt on the union of the patterns where W has an entry outside it."""
+        rows = np.repeat(np.arange(w.shape[0], dtype=np.int64), np.diff(w.indptr))
+        keys = rows * self.n + w.indices.astype(np.int64)
+        known = self._w_keys
+        pos = np.searchsorted(known, keys)
+        inside = (
+            bool(np.all(pos < known.size))
+            and bool(np.all(known[np.minimum(pos, known.size - 1)] == keys))
+            if known.size
+            else keys.size == 0
+        )
+        key = self._key
+        same_jac = key is not None and (
+            np.array_equal(key[0], jac.indptr) and np.array_equal(key[1], jac.indices)
+        )
+        if not (inside and same_jac and self._ldl is not None):
+            # the widest W pattern seen with this shape and J (every solve of a sweep's or a
+            # chart's problems of one park), so that BatchLDL's structure cache finds it
+            j_key = (self.n, self.m, jac.indptr.tobytes(), jac.indices.tobytes())
+            union = np.union1d(_W_UNIONS.get(j_key, known), keys)
+            if len(_W_UNIONS) >= 16 and j_key not in _W_UNIONS:
+                _W_UNIONS.pop(next(iter(_W_UNIONS)))
+            _W_UNIONS[j_key] = union
+            self._build(union, jac)
+            pos = np.searchsorted(self._w_keys, keys)
+        values = np.zeros(self._w_keys.size)
+        np.add.at(values, pos, w.data)
+        return values
 
     def factorise(
         self, w: sp.csr_matrix, jac: sp.csr_matrix, sigma: FloatArray, delta_w: float
     ) -> tuple[bool, int, int]:
         """Factorise K(W + diag(sigma) + delta_w I, J); return (ok, n_positive, n_negative)."""
         w, jac = as_csr(w), as_csr(jac)
-        key = self._key
-        if key is None or not (
-            np.array_equal(key[0], w.indptr)
-            and np.array_equal(key[1], w.indices)
-            and np.array_equal(key[2], jac.indptr)
-            and np.array_equal(key[3], jac.indices)
-        ):
-            self._build(w, jac)
+        w_values = self._w_values(w, jac)
         ldl = self._ldl
         assert ldl is not None
-        ldl.begin(w.data[None, :], np.asarray(sigma)[None, :], jac.data[None, :], self._free)
+        ldl.begin(w_values[None, :], np.asarray(sigma)[None, :], jac.data[None, :], self._free)
         self._dw[0] = delta_w
         ok, _ = ldl.factorise_with(self._dw, _ZERO)
         self.factorisations += 1
