@@ -391,7 +391,10 @@ def two_workers_and_year(
 
 def bench_park(name: str, args: argparse.Namespace, tmpd: Path) -> dict[str, Any]:
     """Every measurement of one park, as the results file's row."""
-    park = load_park(None) if name == "paper" else park_from_dict(generate_park_doc(4, 10))
+    if name == "rowp":  # the IEA Wind 740-10-MW reference plant (74 turbines, 66 kV)
+        park = load_park(str(Path(__file__).parents[1] / "data" / "rowp_regular.toml"))
+    else:
+        park = load_park(None) if name == "paper" else park_from_dict(generate_park_doc(4, 10))
     data = make_series(park, args.steps, 7)
     path = write_series(park, data, tmpd / f"{name}.csv", args.steps)
     n_warm = min(args.warm_steps, args.steps)  # the same first steps, warm-started
@@ -437,7 +440,7 @@ def parse_args() -> argparse.Namespace:
         "--serial-steps", type=int, default=400, help="steps of the one-by-one run (--no-batch)"
     )
     ap.add_argument("--year-steps", type=int, default=5256, help="steps of the year run (c)")
-    ap.add_argument("--parks", nargs="+", default=["paper", "gen40"])
+    ap.add_argument("--parks", nargs="+", default=["paper", "gen40"], help="paper, gen40, rowp")
     ap.add_argument(
         "--repeat",
         type=int,
