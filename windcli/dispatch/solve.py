@@ -392,6 +392,7 @@ def with_least_loss(
     met_tol_mw: float = MET_TOL_MW,
     met_tol_mvar: float = MET_TOL_MVAR,
     met_tol_v_pu: float = MET_TOL_V_PU,
+    known: LossExcess | None = None,
 ) -> DispatchResult:
     """``result`` with its loss excess in ``extra["loss_excess"]``; under the "least-loss"
     objective, an answer that burns losses (excess above its bound) is replaced:
@@ -403,21 +404,46 @@ def with_least_loss(
       higher by the excess (said over the request where it is).
 
     The replacement is judged against the same request with the dispatch's own active limits
-    (those of eq. (1), which say what holds the P up)."""
+    (those of eq. (1), which say what holds the P up). ``known`` is ``result``'s excess where it
+    was computed already (a sweep's batched least-loss solve): a burnt, met answer then goes to
+    the delivered P and Q's least losses without solving its injections' again."""
     if not result.success:
         return result
+    tols = (met_tol_mw, met_tol_mvar, met_tol_v_pu)
+    met = abs(result.pcc_p_mw - problem.request.p_mw) <= met_tol_mw
+    tried = known is not None and known.burnt and met and objective != "paper"
+    if tried:
+        assert known is not None
+        replaced = _delivery_answer(problem, result, options, known, tols)
+        if replaced is not None:
+            return replaced
     excess, ll = least_loss_solve(problem, result, options)
     if objective == "paper" or ll is None or not excess.burnt:
         return _replace(result, extra={**result.extra, "loss_excess": excess.to_dict()})
-    tols = (met_tol_mw, met_tol_mvar, met_tol_v_pu)
-    if abs(result.pcc_p_mw - problem.request.p_mw) <= met_tol_mw:
-        _, held = least_loss_solve(problem, result, options, hold="delivery")
-        if held is not None:
-            own, _ = least_loss_solve(problem, held, options)
-            if np.isfinite(own.excess_kw) and not own.burnt:
-                return _least_loss_answer(problem, result, held, own, excess, "delivery", *tols)
+    if met and not tried:
+        replaced = _delivery_answer(problem, result, options, excess, tols)
+        if replaced is not None:
+            return replaced
     own = dataclasses.replace(excess, losses_kw=ll.losses_kw, excess_kw=0.0)
     return _least_loss_answer(problem, result, ll, own, excess, "injections", *tols)
+
+
+def _delivery_answer(
+    problem: DispatchLike,
+    result: DispatchResult,
+    options: SolveOptions,
+    burnt: LossExcess,
+    tols: tuple[float, float, float],
+) -> DispatchResult | None:
+    """The least losses at ``result``'s delivered P and Q as the answer, if that point's own
+    excess is within the bound (None otherwise: the injections' least-loss point then)."""
+    _, held = least_loss_solve(problem, result, options, hold="delivery")
+    if held is None:
+        return None
+    own, _ = least_loss_solve(problem, held, options)
+    if np.isfinite(own.excess_kw) and not own.burnt:
+        return _least_loss_answer(problem, result, held, own, burnt, "delivery", *tols)
+    return None
 
 
 #: the bounds (6)-(9) that :func:`active_limits` names; other kinds are a variant's rows

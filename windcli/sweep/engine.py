@@ -562,9 +562,15 @@ class StepSolver:
             )
             if np.isfinite(least[j]) and not e.burnt:
                 out[k] = replace(r, extra={**r.extra, "loss_excess": e.to_dict()})
-            else:
+            else:  # the batch's excess, where it has one, spares the fallback one solve
                 out[k] = sv.with_least_loss(
-                    problems[k], r, self.options, s.objective, s.met_tol_mw, s.met_tol_mvar
+                    problems[k],
+                    r,
+                    self.options,
+                    s.objective,
+                    s.met_tol_mw,
+                    s.met_tol_mvar,
+                    known=e if np.isfinite(least[j]) else None,
                 )
         return out
 
