@@ -34,7 +34,7 @@ SLOW_STUDIES = {"start-stop"}
     [pytest.param(n, marks=pytest.mark.slow) if n in SLOW_STUDIES else n for n in SCENARIO_STUDIES],
 )
 def test_shipped_study_claims_hold(name: str) -> None:
-    if name.startswith("wake"):
+    if name.startswith("wake") or name == "rowp-year":  # rowp-year: PyWake's measured year
         pytest.importorskip("py_wake")  # the optional extra .[wake]
     run = run_study(_reduced(name))
     assert run.claims, f"study {name} asserts nothing"
@@ -110,6 +110,14 @@ def test_a_failing_claim_exits_1(tmp_path: Path) -> None:
             "claim[0].kind",
         ),
         ('[study]\nname = "x"\nkind = "scenarios"\n[[scenario]]\nrules = ["best"]\n', "rules"),
+        (
+            '[study]\nname = "x"\nkind = "scenarios"\n[defaults]\nobjective = "cheap"\n',
+            "defaults.objective",
+        ),
+        (
+            '[study]\nname = "x"\nkind = "scenarios"\n[series]\nmeasured = "nowhere"\n',
+            "series.measured",
+        ),
     ],
 )
 def test_bad_study_files_name_the_key(tmp_path: Path, text: str, needle: str, capsys) -> None:
@@ -149,3 +157,18 @@ def test_a_scenario_takes_a_p_limit() -> None:
     with pytest.raises(InputError, match="p_limit_mw"):
         bad = {**doc, "scenario": [{"name": "neg", "p_limit_mw": -1.0}]}
         run_study(read_study(bad, "<test>", None))
+
+
+def test_a_measured_series_steps_its_10_minute_record() -> None:
+    """``[series] measured = "pywake"``: PyWake's 10-minute winds, ``every`` counting 10-minute
+    steps and each scenario standing for its share of hours (rowp-year: every 36th, 6 h)."""
+    pytest.importorskip("py_wake")
+    from windcli.resource.measured import measured_wind_ms
+
+    spec = load_study_file("rowp-year")
+    assert len(spec.scenarios) == 1460  # 52,559 steps, every 36th
+    ws = measured_wind_ms("pywake")
+    second = spec.scenarios[1]
+    assert (second.name, second.time_h, second.step_h) == ("t=6h", 6.0, 6.0)
+    assert second.values["wind_ms"] == pytest.approx(ws[36])
+    assert second.values["objective"] == "paper"

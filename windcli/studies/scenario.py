@@ -72,6 +72,7 @@ SCENARIO_KEYS = {
     "allow_stop",
     "min_running",
     "rules",
+    "objective",
     "paper",
 }
 TOP_KEYS = {"study", "defaults", "grid", "scenario", "series", "chart", "figure", "claim"}
@@ -89,7 +90,16 @@ OUTPUT_FILES = (
     "*.svg",
     "*.pdf",
 )
-SERIES_KEYS = {"synthetic", "hours", "every", "seed", "curtailed_share", "curtailment", "pf"}
+SERIES_KEYS = {
+    "synthetic",
+    "measured",
+    "hours",
+    "every",
+    "seed",
+    "curtailed_share",
+    "curtailment",
+    "pf",
+}
 FIGURE_KEYS = {"name", "title", "x", "y", "by", "xscale", "yscale", "xlabel", "ylabel"}
 CLAIM_KEYS = {
     "text",
@@ -206,9 +216,11 @@ def read_study(doc: Mapping[str, Any], source: str, base_dir: Path | None) -> St
         raise InputError(source, "study.park", park, "a park in data/ or a path to a park file")
     defaults = dict(_table(source, doc, "defaults"))
     _unknown(source, "defaults.", defaults.keys(), SCENARIO_KEYS - {"name", "paper"})
+    _check_objective(source, "defaults.objective", defaults)
     scenarios: list[Scenario] = []
     for i, sc in enumerate(_tables(source, doc, "scenario")):
         _unknown(source, f"scenario[{i}].", sc.keys(), SCENARIO_KEYS)
+        _check_objective(source, f"scenario[{i}].objective", sc)
         paper = sc.get("paper", {})
         if not isinstance(paper, Mapping):
             raise InputError(source, f"scenario[{i}].paper", paper, "a table of numbers")
@@ -441,37 +453,66 @@ def synthetic_wind_ms(hours: int, seed: int) -> np.ndarray:
     return 8.5 * (-np.log1p(-u)) ** 0.5
 
 
+def _check_objective(source: str, field: str, table: Mapping[str, Any]) -> None:
+    """A study's ``objective`` is one of the dispatch's (windcli/dispatch/solve.py)."""
+    from windcli.dispatch.least_loss import OBJECTIVES
+
+    if "objective" in table and table["objective"] not in OBJECTIVES:
+        raise InputError(source, field, table["objective"], f"one of {', '.join(OBJECTIVES)}")
+
+
 def _series_scenarios(
     source: str, series: Mapping[str, Any], defaults: Mapping[str, Any]
 ) -> list[Scenario]:
-    if series.get("synthetic", "year-hourly") != "year-hourly":
-        raise InputError(source, "series.synthetic", series.get("synthetic"), '"year-hourly"')
-    hours = int(_number(source, "series.hours", series.get("hours", 8760), 1, 87600))
-    every = int(_number(source, "series.every", series.get("every", 1), 1, 8760))
+    wind, step_h = _series_wind(source, series)
+    n = wind.size
+    every = int(_number(source, "series.every", series.get("every", 1), 1, n))
     seed = int(_number(source, "series.seed", series.get("seed", 1), 0, 2**31))
     share = _number(source, "series.curtailed_share", series.get("curtailed_share", 0.2), 0, 1)
     curtail = _number(source, "series.curtailment", series.get("curtailment", 0.8), 0, 1)
     pf = _number(source, "series.pf", series.get("pf", 0.95), 0.01, 1.0)
-    wind = synthetic_wind_ms(hours, seed)
     rng = np.random.default_rng(seed + 1)
-    curtailed = rng.random(hours) < share
+    curtailed = rng.random(n) < share
     tan_phi = math.tan(math.acos(pf))
     out = []
-    for t in range(0, hours, every):
+    for t in range(0, n, every):
         out.append(
             Scenario(
-                f"t={t}h",
+                f"t={t * step_h:g}h",
                 {
                     **defaults,
                     "wind_ms": float(wind[t]),
                     "_p_share": curtail if curtailed[t] else 1.0,
                     "_tan_phi": tan_phi,
                 },
-                time_h=float(t),
-                step_h=float(every),
+                time_h=float(t * step_h),
+                step_h=float(every * step_h),
             )
         )
     return out
+
+
+def _series_wind(source: str, series: Mapping[str, Any]) -> tuple[np.ndarray, float]:
+    """The series' winds [m/s] and their step [h]: the synthetic hourly year (``synthetic =
+    "year-hourly"``, ``hours`` of it) or, with ``measured = "pywake"``, PyWake's measured
+    10-minute record (windcli/resource/measured.py; ``hours`` of it, default all)."""
+    if "measured" in series:
+        from windcli.resource.measured import MEASURED, measured_wind_ms
+
+        if "synthetic" in series:
+            raise InputError(source, "series.measured", series["measured"], "no series.synthetic")
+        if series["measured"] not in MEASURED:
+            raise InputError(source, "series.measured", series["measured"], f"{sorted(MEASURED)}")
+        wind = measured_wind_ms(series["measured"])
+        hours = _number(
+            source, "series.hours", series.get("hours", wind.size / 6), 1, wind.size / 6
+        )
+        return wind[: round(hours * 6)], 1.0 / 6.0
+    if series.get("synthetic", "year-hourly") != "year-hourly":
+        raise InputError(source, "series.synthetic", series.get("synthetic"), '"year-hourly"')
+    hours = int(_number(source, "series.hours", series.get("hours", 8760), 1, 87600))
+    seed = int(_number(source, "series.seed", series.get("seed", 1), 0, 2**31))
+    return synthetic_wind_ms(hours, seed), 1.0
 
 
 # ---- running
@@ -652,7 +693,13 @@ def _optimum_row(
 ) -> dict[str, Any]:
     from windcli.dispatch import solve_dispatch
 
-    kwargs: dict[str, Any] = {"solver": v.get("solver", "ipm"), **met}
+    # eq. (1) with no losses burnt (the default, docs/dispatch-problem.md) or as written
+    # ("paper"): a study whose claims compare eq. (1) across methods asks for the latter
+    kwargs: dict[str, Any] = {
+        "solver": v.get("solver", "ipm"),
+        "objective": v.get("objective", "least-loss"),
+        **met,
+    }
     extra: dict[str, Any] = {}
     if v.get("allow_stop"):
         from windcli.dispatch.variants.startstop import dispatch_with_start_stop

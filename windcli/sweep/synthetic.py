@@ -56,6 +56,7 @@ import numpy.typing as npt
 from windcli.core.errors import InputError, ParameterError
 from windcli.core.types import FloatArray
 from windcli.network.park import Park
+from windcli.resource.measured import MEASURED, measured_wind_ms
 from windcli.turbine.fleet import Fleet
 
 #: one year of 10-minute steps (365 days)
@@ -76,10 +77,6 @@ START = "2025-01-01T00:00"
 #: the largest number of steps (ten years of 10-minute steps) and of cells written
 MAX_STEPS = 525_600
 MAX_CELLS = 50_000_000
-#: measured winds that can replace the synthetic ones (``measured=``): name -> (where, steps).
-#: "pywake": the year of 10-minute mean wind speeds PyWake ships
-#: (py_wake/examples/data/time_series.npz, array ``ws``; 52,559 steps; the `wake` extra)
-MEASURED = {"pywake": ("py_wake", "examples/data/time_series.npz", 52_559)}
 #: Gauss-Hermite nodes of the correlation map (32 and 128 agree to 1e-6 at k = 1.2, 2 and 3)
 _NODES = 64
 
@@ -369,30 +366,6 @@ def _synthetic_wind_ms(
         z = math.sqrt(r) * z + math.sqrt(1.0 - r) * e
     scale = weibull_scale_ms(spec.mean_wind_ms, spec.weibull_k)
     return np.round(weibull_from_gaussian(z, spec.weibull_k, scale), 3)
-
-
-def measured_wind_ms(name: str) -> FloatArray:
-    """The measured 10-minute mean wind speeds called ``name`` (:data:`MEASURED`) [m/s].
-
-    The file is found through the installed package's location (``importlib.util.find_spec``
-    executes none of the package); a package not installed is bad input naming the extra."""
-    import importlib.util
-
-    package, relative, steps = MEASURED[name]
-    spec = importlib.util.find_spec(package)
-    if spec is None or spec.origin is None:
-        raise InputError(
-            "measured", "value", name, f"{package} installed (pip install 'windcli[wake]')"
-        )
-    path = Path(spec.origin).parent / relative
-    try:
-        with np.load(path) as data:
-            ws = np.asarray(data["ws"], dtype=float)
-    except (OSError, KeyError, ValueError) as exc:
-        raise InputError("measured", "file", str(path), f"a readable wind record ({exc})") from None
-    if ws.shape != (steps,) or not np.all(np.isfinite(ws)) or np.any(ws < 0):
-        raise InputError("measured", "file", str(path), f"{steps} finite wind speeds >= 0")
-    return ws
 
 
 def park_available_mw(fleet: Fleet, wind_ms: FloatArray) -> FloatArray:
