@@ -16,6 +16,7 @@ docs/api.md has the whole story.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -884,8 +885,10 @@ def _series_of(series: str | Path | Any, park: Park) -> Any:
     )
 
 
-#: the parameters of :func:`sweep` that say how every step is solved (the rest say who runs it)
-_STEP_OPTIONS = (
+#: the parameters of :func:`sweep` that say how every step is solved (the rest say who runs
+#: it): these, the variants of :class:`~windcli.dispatch.options.DispatchOptions` (its fields
+#: but the solver, the wake settings and the single dispatch's extras) and the wake parameters
+_STEP_SETTINGS = (
     "case",
     "weights",
     "solver",
@@ -898,31 +901,20 @@ _STEP_OPTIONS = (
     "objective",
     "warm_start",
     "batch",
-    "wind_direction_deg",
-    "deload_search",
-    "allow_stop",
-    "min_running",
-    "exact_up_to",
-    "q_capability",
-    "reserve_mw",
-    "pf",
-    "pf_sense",
-    "v_set_pu",
-    "droop",
-    "droop_q_ref_mvar",
-    "mode_hold",
-    "met_tol_v_pu",
-    "ratings",
-    "wake_model",
-    "wake_superposition",
-    "wake_expansion",
-    "direction_sigma_deg",
-    "turbulence_intensity",
 )
 
 
+@functools.cache
+def _step_option_names() -> tuple[str, ...]:
+    from windcli.dispatch.options import DispatchOptions
+
+    own = {"solver", "wake", "setpoints", "shunts"}  # set by the sweep itself, or dispatch's only
+    fields = tuple(f.name for f in dataclasses.fields(DispatchOptions) if f.name not in own)
+    return (*_STEP_SETTINGS, *fields, *_WAKE_PARAMETERS)
+
+
 def _step_options(params: Mapping[str, Any]) -> dict[str, Any]:
-    return {k: params[k] for k in _STEP_OPTIONS}
+    return {k: params[k] for k in _step_option_names()}
 
 
 def _sweep_inputs(
@@ -1172,11 +1164,13 @@ def sweep_fleet(
     from windcli.sweep.fleet import read_fleet
     from windcli.sweep.run import FleetMember, check_run_options, run_fleet
 
-    unknown = sorted(set(step_options) - set(_STEP_OPTIONS))
+    unknown = sorted(set(step_options) - set(_step_option_names()))
     if unknown:
         raise ParameterError(f"sweep_fleet() takes no parameter {unknown[0]!r}")
     defaults = {
-        k: v.default for k, v in inspect.signature(sweep).parameters.items() if k in _STEP_OPTIONS
+        k: v.default
+        for k, v in inspect.signature(sweep).parameters.items()
+        if k in _step_option_names()
     }
     chunk_steps = CHUNK_STEPS if chunk_steps is None else chunk_steps
     check_run_options(workers, chunk_steps, resume, out_dir, scheduler)
