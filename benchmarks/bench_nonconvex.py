@@ -96,6 +96,11 @@ def study(path: Path, n: int, seed: int, rounds: int) -> list[dict[str, Any]]:
                 "auto_best": rep.get("best", "cold"),
                 "swaps": rep.get("swaps", 0),
                 "swap_search_s": rep.get("swap_search_s", 0.0),
+                # where auto's time went: making the starts (the relaxation's solve among
+                # them), the IPM runs, the search (the rest: the solver's own overhead)
+                "auto_starts_s": sum(rep.get("start_s", [0.0])),
+                "auto_ipm_s": sum(rep.get("solve_s", [auto.solve_time_s])),
+                "repeats": rep.get("repeats", 0),
                 "t_off_s": statistics.median(t_off),
                 "t_on_s": statistics.median(t_on),
                 "t_ipopt_s": statistics.median(t_ref),
@@ -115,7 +120,7 @@ def render(rows: list[dict[str, Any]], name: str, console: Console) -> None:
     )
     cols = ["Po MW", "P MW", "Q MVAr", "<Pmin", "it off", "it on", "IPOPT it", "df/f off"]
     cols += ["df/f on", "auto df/f", "runs", "best", "swaps", "off ms", "on ms", "IPOPT ms"]
-    cols += ["auto ms", "search ms"]
+    cols += ["auto ms", "starts ms", "IPM ms", "search ms"]
     for col in cols:
         table.add_column(col, justify="right", no_wrap=True)
     for r in rows:
@@ -137,6 +142,8 @@ def render(rows: list[dict[str, Any]], name: str, console: Console) -> None:
             f"{1e3 * r['t_on_s']:.0f}",
             f"{1e3 * r['t_ipopt_s']:.0f}",
             f"{1e3 * r['t_auto_s']:.0f}",
+            f"{1e3 * r['auto_starts_s']:.0f}",
+            f"{1e3 * r['auto_ipm_s']:.0f}",
             f"{1e3 * r['swap_search_s']:.0f}",
         )
     console.print(table)
@@ -158,6 +165,22 @@ def render(rows: list[dict[str, Any]], name: str, console: Console) -> None:
         f"{med(r['t_on_s'] / r['t_ipopt_s'] for r in rows):.2f} / "
         f"{med(r['t_auto_s'] / r['t_ipopt_s'] for r in rows):.2f} / "
         f"{med(r['t_one_s'] / r['t_ipopt_s'] for r in rows):.2f}",
+        highlight=False,
+    )
+    t_auto = sum(r["t_auto_s"] for r in below)
+    if not below or t_auto <= 0:
+        return
+    parts = {
+        "making the starts (the relaxation's among them)": sum(r["auto_starts_s"] for r in below),
+        "the IPM runs": sum(r["auto_ipm_s"] for r in below),
+        "the swap search": sum(r["swap_search_s"] for r in below),
+    }
+    parts["the rest"] = t_auto - sum(parts.values())
+    console.print(
+        f"auto below sum Pmin ({len(below)} requests): {1e3 * t_auto:.0f} ms, of which "
+        + ", ".join(f"{k} {1e3 * v:.0f} ms ({100 * v / t_auto:.0f} %)" for k, v in parts.items())
+        + f"; IPM runs {sum(r['auto_runs'] for r in below)}, repeats skipped "
+        f"{sum(r['repeats'] for r in below)}",
         highlight=False,
     )
 

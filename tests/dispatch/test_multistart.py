@@ -207,6 +207,49 @@ def test_the_swap_search_leaves_a_local_optimum_below_pmin() -> None:
     assert resolved.objective < first.objective
 
 
+def test_a_repeated_optimum_is_searched_from_once() -> None:
+    """On the ROWP at 8 MW per turbine, 400 MW / -150 MVAr (below sum Pmin) the three starts
+    of "auto" end at one optimum (measured: objectives within 1e-14 relative, the injections
+    within SAME_POINT_PU): the swap search runs from the first only and the two others are
+    reported as repeats; the search from another start's optimum would have taken the same
+    moves to the same point. The report says where the time went, one entry per run."""
+    import dataclasses
+
+    from windcli.dispatch.solvers.multistart import (
+        SAME_POINT_PU,
+        candidate_starts,
+        swap_search,
+    )
+    from windcli.optimize.fixed import solve_without_fixed
+    from windcli.optimize.ipm.serial import solve_ipm
+
+    prob = _problem(load_park(ROWP), 8.0, 400.0, -150.0)
+    ipm = get_solver("ipm")
+    out = ipm.solve(prob, SolveOptions(extras={"starts": "auto"}))
+    rep = out.extra["starts"]
+    assert rep["names"] == ["cold", "share", "relaxation"]
+    assert rep["repeats"] == 2
+    assert len(rep["start_s"]) == len(rep["solve_s"]) == rep["n"]
+    assert rep["start_s"][0] == 0.0 and rep["start_s"][2] > 0.0  # the relaxation's solve
+    # the returned time is every part's (sums of the same floats, so to round-off)
+    parts = sum(rep["solve_s"]) + sum(rep["start_s"]) + rep["swap_search_s"]
+    assert out.solve_time_s == pytest.approx(parts, rel=1e-12)
+    # what the skip left out: the search from the share start's optimum, as from the cold one's
+    opts = ipm.ipm_options(SolveOptions(), prob.n + prob.m_eq)  # type: ignore[attr-defined]
+    opts = dataclasses.replace(opts, nonconvex_monotone=True)
+    cold = solve_without_fixed(solve_ipm, prob, opts)
+    share = solve_without_fixed(solve_ipm, prob, opts, x0=next(candidate_starts(prob))[1])
+    lay = prob.layout
+    gap = max(
+        float(np.max(np.abs(np.asarray(cold.x)[s] - np.asarray(share.x)[s])))
+        for s in (lay.pg, lay.qg)
+    )
+    assert gap <= SAME_POINT_PU
+    from_cold, from_share = (swap_search(prob, np.asarray(r.x)) for r in (cold, share))
+    assert from_cold[2] == from_share[2]  # the same number of moves
+    assert float(np.max(np.abs(from_cold[0] - from_share[0]))) <= SAME_POINT_PU
+
+
 def test_cli_starts_option() -> None:
     """--starts N prints the one-line report; a bad value is one clear line, exit 2."""
     from click.testing import CliRunner

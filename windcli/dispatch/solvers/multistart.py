@@ -173,6 +173,57 @@ def _searchable(problem: Any) -> bool:
     return isinstance(problem, DispatchProblem) and problem.park.n_turbine > 1
 
 
+#: two optima whose turbine injections differ by at most this [pu] (1e-5 MW on the ROWP's
+#: 100 MVA base) are one optimum: the swap search (deterministic) would repeat itself from the
+#: second. Starts that end at one local optimum agree far closer: the stop at tol 1e-10 and the
+#: polish pin the injections to ~1e-10 pu (seen: objectives equal to 1e-12 relative)
+SAME_POINT_PU = 1e-7
+
+
+def _seen(problem: Any, x: FloatArray, points: list[FloatArray]) -> bool:
+    """Whether ``x``'s turbine injections are within SAME_POINT_PU of one of ``points``'."""
+    lay = problem.layout
+    inj = np.concatenate([x[lay.pg], x[lay.qg]])
+    return any(
+        float(np.max(np.abs(inj - np.concatenate([y[lay.pg], y[lay.qg]])))) <= SAME_POINT_PU
+        for y in points
+    )
+
+
+def _search_all(
+    problem: Any,
+    optimal: list[tuple[str, IPMResult]],
+    solve: Callable[[FloatArray], IPMResult],
+) -> tuple[list[tuple[str, IPMResult]], dict[str, Any]]:
+    """The swap search from every optimum of ``optimal`` (in order), and the IPM once more
+    from each point it moved to: the new runs, and what it cost (``swaps``, ``swap_search_s``,
+    ``repeats``). An optimum already searched from (within SAME_POINT_PU), or a moved-to point
+    already solved from, is skipped: the search and the IPM are deterministic, so the same
+    point gives the same run (``repeats`` counts the skips)."""
+    runs: list[tuple[str, IPMResult]] = []
+    searched: list[FloatArray] = []
+    landed: list[FloatArray] = []
+    swaps, repeats, search_s = 0, 0, 0.0
+    for name, res in optimal:
+        x = np.asarray(res.x, dtype=float)
+        if _seen(problem, x, searched):
+            repeats += 1
+            continue
+        searched.append(x)
+        t0 = time.perf_counter()
+        x_s, _, moved = swap_search(problem, x)
+        search_s += time.perf_counter() - t0
+        if not moved:
+            continue
+        swaps += moved
+        if _seen(problem, x_s, landed):
+            repeats += 1
+            continue
+        landed.append(x_s)
+        runs.append((f"{name}+swaps", solve(x_s)))
+    return runs, {"swaps": swaps, "swap_search_s": search_s, "repeats": repeats}
+
+
 def best_of_starts(
     problem: DispatchLike,
     first: IPMResult,
@@ -184,37 +235,36 @@ def best_of_starts(
     Best: the optimal result of least objective (a non-optimal one is kept only where no start
     is optimal, then the first). The returned result's ``iterations`` and ``history`` are the
     kept start's; its ``solve_time_s`` is the sum over all starts (the time the answer cost).
-    Then the swap search (:func:`swap_search`) from every start's optimum; where it moved, one
-    more run from its point (named ``<start>+swaps``), kept where it is better.
+    Then the swap search (:func:`swap_search`) from every start's optimum (once per distinct
+    optimum, :func:`_search_all`); where it moved, one more run from its point (named
+    ``<start>+swaps``), kept where it is better.
     The report: ``n``, ``names``, ``statuses``, ``objectives``, ``iterations`` (one each),
     ``best`` (its name), ``iterations_total``, ``spread_rel`` = (max - min) / |min| over the
     optimal objectives (0 for one optimum; NaN for none), ``swaps`` (the moves the search
-    took) and ``swap_search_s`` (its time, in the returned ``solve_time_s`` too).
+    took), ``swap_search_s`` (its time, in the returned ``solve_time_s`` too), ``repeats``
+    (searches and runs skipped as repeats), and where the time went: ``start_s`` (per run,
+    making its start: the power flow, the relaxation's solve for its start; 0 for the cold
+    one and the re-solves) and ``solve_s`` (per run, the IPM's).
     """
     runs: list[tuple[str, IPMResult]] = [("cold", first)]
-    for name, x0 in candidate_starts(problem) if n_starts > 1 else ():
-        if len(runs) >= n_starts:
-            break
+    start_s = [0.0]
+    starts = candidate_starts(problem)
+    while len(runs) < n_starts:
+        t0 = time.perf_counter()
+        name, x0 = next(starts)
+        start_s.append(time.perf_counter() - t0)
         runs.append((name, solve(x0)))
     optimal = [(n, r) for n, r in runs if r.status is SolverStatus.OPTIMAL]
-    best_name, best = min(optimal, key=lambda nr: nr[1].objective) if optimal else runs[0]
-    swaps, search_s = 0, 0.0
+    search: dict[str, Any] = {"swaps": 0, "swap_search_s": 0.0, "repeats": 0}
     if _searchable(problem):
         # the search from every start's optimum: on the ROWP the cold start's led to IPOPT's
         # optimum where the best start's (the relaxation's) stayed 9e-4 above it
-        for name, res in list(optimal):
-            t0 = time.perf_counter()
-            x_s, _, moved = swap_search(problem, np.asarray(res.x, dtype=float))
-            search_s += time.perf_counter() - t0
-            if not moved:
-                continue
-            swaps += moved
-            again = solve(x_s)
-            runs.append((f"{name}+swaps", again))
-            if again.status is SolverStatus.OPTIMAL:
-                optimal.append((f"{name}+swaps", again))
-                if again.objective < best.objective:
-                    best_name, best = f"{name}+swaps", again
+        more, search = _search_all(problem, optimal, solve)
+        runs += more
+        start_s += [0.0] * len(more)
+        optimal += [(n, r) for n, r in more if r.status is SolverStatus.OPTIMAL]
+    # the first of the least (min keeps the first): a re-solve only where strictly better
+    best_name, best = min(optimal, key=lambda nr: nr[1].objective) if optimal else runs[0]
     f_opt = [r.objective for _, r in optimal]
     f_min = min(f_opt) if f_opt else math.nan
     spread = (
@@ -229,8 +279,12 @@ def best_of_starts(
         "iterations_total": int(sum(r.iterations for _, r in runs)),
         "best": best_name,
         "spread_rel": float(spread),
-        "swaps": int(swaps),
-        "swap_search_s": float(search_s),
+        "swaps": int(search["swaps"]),
+        "swap_search_s": float(search["swap_search_s"]),
+        "repeats": int(search["repeats"]),
+        "start_s": [float(t) for t in start_s],
+        "solve_s": [float(r.solve_time_s) for _, r in runs],
     }
-    total_time = float(sum(r.solve_time_s for _, r in runs)) + search_s
+    total_time = float(sum(r.solve_time_s for _, r in runs)) + search["swap_search_s"]
+    total_time += float(sum(start_s))
     return dataclasses.replace(best, solve_time_s=total_time), info
