@@ -250,6 +250,20 @@ def test_a_repeated_optimum_is_searched_from_once() -> None:
     assert float(np.max(np.abs(from_cold[0] - from_share[0]))) <= SAME_POINT_PU
 
 
+def test_the_relaxation_start_only_where_the_first_two_agree() -> None:
+    """ "auto" solves the relaxation for its start only where the cold and share starts ended
+    at one optimum: on the ROWP at 7.508 MW per turbine, 327.2 MW / -95.5 MVAr they end at
+    two (measured 5e-5 relative apart), so the third start is the first random one and no
+    relaxation is solved (its start is made in a power flow's time, not the SOCP's)."""
+    prob = _problem(load_park(ROWP), 7.508, 327.2, -95.5)
+    out = get_solver("ipm").solve(prob, SolveOptions(extras={"starts": "auto"}))
+    rep = out.extra["starts"]
+    assert rep["names"][:3] == ["cold", "share", "random-q-1"]
+    assert "relaxation" not in rep["names"]
+    cold, share = rep["objectives"][:2]
+    assert abs(cold - share) > 1e-6 * abs(cold)  # two optima, not one reached twice
+
+
 def test_cli_starts_option() -> None:
     """--starts N prints the one-line report; a bad value is one clear line, exit 2."""
     from click.testing import CliRunner

@@ -12,7 +12,11 @@ mid-range, :meth:`DispatchProblem.initial_point`):
    set-point would give;
 2. ``relaxation``: the injections of the branch-flow SOCP relaxation
    (windcli/dispatch/relaxation.py) where it applies (a radial park, parallel branches such
-   as the ROWP's two substation transformers merged into one: :func:`relaxation_tree`);
+   as the ROWP's two substation transformers merged into one: :func:`relaxation_tree`), and
+   only where the cold and share starts ended at one optimum (or none): the relaxation's solve
+   is the dearest start (cvxpy and Clarabel), and it was needed where the two cheap starts
+   agreed; where they had already found two optima a random start served as well
+   (docs/ipm.md "The cost of auto");
 3. ``random-q-K``: P at the request's share, each turbine's Q drawn uniformly from its box
    (seed K, so the runs repeat): the optima measured apart on the ROWP below sum Pmin differ in
    which turbines sit at +Qmax and which at -Qmax, and random signs sample that choice.
@@ -76,11 +80,16 @@ def _relaxation_injections(problem: Any) -> tuple[FloatArray, FloatArray] | None
     return rel.p_mw / base, rel.q_mvar / base
 
 
-def candidate_starts(problem: DispatchLike) -> Iterator[tuple[str, FloatArray]]:
-    """The starts after the cold one, in order (module docstring), as (name, x0)."""
+def candidate_starts(
+    problem: DispatchLike, alike: Callable[[], bool] = lambda: True
+) -> Iterator[tuple[str, FloatArray]]:
+    """The starts after the cold one, in order (module docstring), as (name, x0), made as they
+    are asked for. ``alike`` is asked once, when the relaxation's start is next: whether the
+    runs so far ended at one optimum; only then is the relaxation solved for its start, else
+    the random starts follow at once (the rule and its measurements: :func:`best_of_starts`)."""
     pg, qg = _share_injections(problem)
     yield "share", problem.state_from_injections(pg, qg)
-    rel = _relaxation_injections(problem)
+    rel = _relaxation_injections(problem) if alike() else None
     if rel is not None:
         yield "relaxation", problem.state_from_injections(*rel)
     k = 0
@@ -248,7 +257,16 @@ def best_of_starts(
     """
     runs: list[tuple[str, IPMResult]] = [("cold", first)]
     start_s = [0.0]
-    starts = candidate_starts(problem)
+
+    def alike() -> bool:  # the optimal runs so far at one point (or none optimal)
+        points: list[FloatArray] = []
+        for _, r in runs:
+            x = np.asarray(r.x, dtype=float)
+            if r.status is SolverStatus.OPTIMAL and not _seen(problem, x, points):
+                points.append(x)
+        return len(points) <= 1
+
+    starts = candidate_starts(problem, alike)
     while len(runs) < n_starts:
         t0 = time.perf_counter()
         name, x0 = next(starts)
