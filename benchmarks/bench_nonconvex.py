@@ -12,8 +12,10 @@ options the dispatch gives it, without and with ``IPMOptions.nonconvex_monotone`
 "Far below Pmin"), and IPOPT (CasADi), ``--rounds`` alternated rounds each (median times); then
 once the ``ipm`` solver with ``starts="auto"`` (its starts, the nonconvex rule and the swap
 search: what ``windcli dispatch`` runs) and once with ``starts=1`` (one start and the
-search). The table: iterations, the objective relative to IPOPT's, the solve times; at the end
-the sums and counts (``starts=1``'s only there). A figure, not an assertion: the
+search). The table: iterations, the objective relative to IPOPT's, the solve times (auto's split
+into making its starts, the relaxation's SOCP among them, its IPM runs and its search, from its
+report); at the end the sums and counts (``starts=1``'s only there) and where auto's time went
+on the requests below sum Pmin (docs/ipm.md "The cost of auto"). A figure, not an assertion: the
 machine is shared, so times are only meaningful as ratios within one run.
 """
 

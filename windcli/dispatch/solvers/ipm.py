@@ -160,6 +160,10 @@ def _whole(v: Any) -> bool:
 #: either ROWP park; one start and the search (``starts=1``) on 0 of the regular park's and 2
 #: of the irregular one's (1.6e-3 and 1.2e-5), at about a seventh of the time. The paper park
 #: (5 turbines) and small parks: one start, no search (their recorded histories unchanged).
+#: The third start is the relaxation's only where the cold and share starts ended at one
+#: optimum, else the first random one (multistart.py, docs/ipm.md "The cost of auto"): the
+#: relaxation's SOCP was a third of auto's time, and over 116 requests below sum Pmin (both
+#: parks, seeds 0-5) the rule left 3 above IPOPT's by more than 1e-6 against 5 with it always.
 AUTO_STARTS = 3
 AUTO_MIN_TURBINES = 20
 #: ``starts="auto"`` also tries AUTO_STARTS starts on a park of AUTO_MIN_TURBINES or more
