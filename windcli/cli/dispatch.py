@@ -113,7 +113,7 @@ def dispatch_inputs(f: Callable[..., Any]) -> Callable[..., Any]:
     "relaxation's point, random Q; docs/ipm.md). Default auto: 3 on parks of 20+ turbines "
     "when P lies below what the turbines can come down to or the first start fails, else 1; "
     "there, with any N, the swap search of the Q signs from each optimum. 1 is the fast "
-    "choice (on the ROWP a fifth to a quarter of auto's median time, docs/ipm.md).",
+    "choice (on the ROWP a third to a half of auto's median time, docs/ipm.md).",
 )
 @click.option("-v", "--verbose", is_flag=True, help="Print the iteration table.")
 @wide_option()
