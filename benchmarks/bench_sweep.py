@@ -693,6 +693,7 @@ def main() -> None:
     }
     print(f"machine: {note}")
     print(f"BatchLDL path: {ldl_path()}")
+    RESULTS.parent.mkdir(parents=True, exist_ok=True)  # a fresh clone has no results/ yet
     if args.ipopt_series:
         out["rowp_series"] = series_rounds(args.ipopt_series, args.repeat)
         SERIES.write_text(json.dumps(out, indent=2, default=float) + "\n", encoding="utf-8")
@@ -722,7 +723,6 @@ def main() -> None:
             row = bench_park(name, args, tmpd)
             out["parks"][name] = row
             print(json.dumps(row, indent=2, default=float))
-    RESULTS.parent.mkdir(parents=True, exist_ok=True)
     RESULTS.write_text(json.dumps(out, indent=2, default=float) + "\n", encoding="utf-8")
     print(f"wrote {RESULTS}")
 

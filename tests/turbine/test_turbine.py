@@ -32,6 +32,7 @@ from windcli.turbine.operating import (
     deloaded_point,
     deloaded_power_eq23,
     optimum_point,
+    optimum_speed_power,
     speed_reference_pu,
 )
 
@@ -132,6 +133,17 @@ def test_rated_wind_and_limits() -> None:
     np.testing.assert_allclose(po[3:5], 1.0)  # capped at 660 kW above rated wind
     assert (w0[1:5] <= MODEL.speed_max_pu).all()
     assert (beta0[3:5] > 0).all()  # pitch limits the power above rated wind
+
+
+def test_optimum_speed_power_is_the_optimum_point_without_its_pitch() -> None:
+    # the available power's path (no pitch scan) and the optimum point's agree bit for bit on
+    # every segment: stopped below the window and above cut-out, speed-min, MPPT, rated
+    u = np.concatenate([[3.0, 4.2, MODEL.run_from_ms, 25.0, 25.1], np.linspace(4.3, 24.9, 207)])
+    w0, po, beta0 = optimum_point(MODEL, u)
+    w0_fast, po_fast = optimum_speed_power(MODEL, u)
+    np.testing.assert_array_equal(w0_fast, w0)
+    np.testing.assert_array_equal(po_fast, po)
+    assert (beta0[(u > 14.0) & (u <= 25.0)] > 0).all() and np.isnan(po_fast[[0, 1, 4]]).all()
 
 
 def test_deloaded_line_end_points() -> None:

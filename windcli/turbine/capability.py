@@ -192,10 +192,10 @@ def speed_line(
 
     A stopped turbine (wind outside cut-in/cut-out) gets omega_r = 1 (s = 0): its P range is 0.
     """
-    from windcli.turbine.operating import deloaded_point, optimum_point
+    from windcli.turbine.operating import deloaded_point, optimum_speed_power
 
     u = np.atleast_1d(np.asarray(wind_speed_ms, dtype=float))
-    w0, po, _ = optimum_point(model, u)
+    w0, po = optimum_speed_power(model, u)
     stopped = np.isnan(po)
     w0 = np.where(stopped, 1.0, w0)
     po = np.where(stopped, 0.0, po)
@@ -215,14 +215,14 @@ def wind_for_available_power(model: TurbineModel, p_mw: npt.ArrayLike) -> FloatA
     stopped turbine (NaN), Po at rated power gives the rated wind speed.
     """
     from windcli.turbine.aero import rated_wind_ms
-    from windcli.turbine.operating import optimum_point
+    from windcli.turbine.operating import optimum_speed_power
 
     p = np.atleast_1d(np.asarray(p_mw, dtype=float)) / model.rated_power_mw
     lo = np.full(p.shape, model.run_from_ms)
     hi = np.full(p.shape, min(rated_wind_ms(model), model.cut_out_ms))
     for _ in range(60):
         mid = 0.5 * (lo + hi)
-        _, po, _ = optimum_point(model, mid)
+        _, po = optimum_speed_power(model, mid)
         below = po < p
         lo = np.where(below, mid, lo)
         hi = np.where(below, hi, mid)
@@ -538,7 +538,12 @@ def turbine_chart(
     n_points: int = 41,
 ) -> TurbineChart:
     """Q range over P in [P1, Po] at ``wind_speed_ms``, one curve per terminal voltage."""
-    from windcli.turbine.operating import check_wind, optimum_point, running_mask, running_range
+    from windcli.turbine.operating import (
+        check_wind,
+        optimum_speed_power,
+        running_mask,
+        running_range,
+    )
 
     u = check_wind([wind_speed_ms])
     if not bool(running_mask(model, u)[0]):
@@ -554,7 +559,7 @@ def turbine_chart(
     cap = load_capability(model)
     deload = model.deload_pct if deload_pct is None else float(deload_pct)
     line = speed_line(model, u, [deload])
-    _, po, _ = optimum_point(model, u)
+    _, po = optimum_speed_power(model, u)
     p = np.linspace((1.0 - deload / 100.0) * po[0], po[0], n_points)
     arr = CapabilityArrays.of(
         [cap] * p.size, SpeedLine(np.full(p.size, line.a[0]), np.full(p.size, line.b[0]))

@@ -23,7 +23,7 @@ from windcli.turbine.operating import (
     check_wind,
     deloaded_point,
     operating_line,
-    optimum_point,
+    optimum_speed_power,
 )
 
 #: wind speeds of the operating line drawn in Fig. 3 (cut-in to cut-out on this grid) [m/s]
@@ -102,7 +102,7 @@ def power_curves(
     rated = model.rated_power_mw
     w = np.linspace(0.2, model.speed_max_pu + 0.1, n_points)
     p_wind = aerodynamic_power_pu(model, w[None, :], 0.0, u[:, None]) * rated  # Eq. (10)
-    w0, po, _ = optimum_point(model, u)
+    w0, po = optimum_speed_power(model, u)
     w1, w1_free, p1 = deloaded_point(model, u, d, w0, po)
     k_opo = k_opt_pu(model) * rated  # Eq. (15)
     # k_op1 (20): the unlimited deloaded point of a wind below rated, P1 / omega_r1^3 (one value),
@@ -110,7 +110,7 @@ def power_curves(
     # and the points leave the curves (14), (20) (a departure, docs/turbine.md "Speed window")
     u_mppt = model.speed_min_pu / float(optimum_speed_pu(model, 1.0))  # Eq. (13), (16)
     u_ref = np.array([max(model.cut_in_ms, u_mppt)])
-    w0r, por, _ = optimum_point(model, u_ref)
+    w0r, por = optimum_speed_power(model, u_ref)
     _, w1r, p1r = deloaded_point(model, u_ref, d, w0r, por)
     k_op1 = float(p1r[0] / w1r[0] ** 3) * rated  # Eq. (20)
     return PowerCurves(

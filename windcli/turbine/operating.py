@@ -108,7 +108,28 @@ def speed_window_error(
 def optimum_point(
     model: TurbineModel, wind_speed_ms: ArrayLike
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """The optimum point (omega_r0, Po) and its pitch angle beta_0 for each wind speed.
+    """The optimum point (omega_r0, Po) of :func:`optimum_speed_power` and its pitch angle
+    beta_0 for each wind speed: 0 below rated wind, above it from
+    :func:`steady_state_pitch_deg` (the rotor takes the rated power plus its loss).
+
+    Returns
+    -------
+    omega_r0_pu, po_pu, beta0_deg : numpy.ndarray
+        [pu], [pu of rated power], [deg]; NaN where the turbine is stopped
+    """
+    running, u_run, omega0, po = _optimum_unmasked(model, wind_speed_ms)
+    po_mec = po + rotor_loss_of_output_pu(model, po, omega0)  # = p_free below rated wind
+    beta0 = steady_state_pitch_deg(model, omega0, u_run, po_mec)  # 0 below rated, (25) above
+    nan = np.nan
+    return np.where(running, omega0, nan), np.where(running, po, nan), np.where(running, beta0, nan)
+
+
+def optimum_speed_power(
+    model: TurbineModel, wind_speed_ms: ArrayLike
+) -> tuple[FloatArray, FloatArray]:
+    """The optimum point (omega_r0, Po) for each wind speed without its pitch angle: what the
+    available power of eq. (6) needs (the pitch's scan and bisection were 6 % of the CPU of a
+    profiled 2000-step sweep of the 74-turbine ROWP, every step above rated wind pitched).
 
     Po is the electrical output: the optimum power P_opt less the rotor copper loss at the
     reference reactive output and voltage (:mod:`windcli.turbine.losses`; a departure,
@@ -116,15 +137,23 @@ def optimum_point(
     beta_0 = 0, with omega_r0 held in the speed window (:func:`operating_speed_pu`; a departure:
     at speed_min or speed_max the power is Cp(lambda, 0) of (11)-(12) at that speed's lambda,
     not Cp max). Above rated wind: Po = the rated power, omega_r0 the optimum speed capped at the
-    speed limit (the reference of (25)), beta_0 > 0 from :func:`steady_state_pitch_deg` (the
-    rotor takes the rated power plus its loss).
+    speed limit (the reference of (25)); pitch limits the rotor (:func:`optimum_point`).
     Wind speeds outside [cut-in, cut-out] give NaN (the turbine is stopped).
 
     Returns
     -------
-    omega_r0_pu, po_pu, beta0_deg : numpy.ndarray
-        [pu], [pu of rated power], [deg]
+    omega_r0_pu, po_pu : numpy.ndarray
+        [pu], [pu of rated power]
     """
+    running, _, omega0, po = _optimum_unmasked(model, wind_speed_ms)
+    return np.where(running, omega0, np.nan), np.where(running, po, np.nan)
+
+
+def _optimum_unmasked(
+    model: TurbineModel, wind_speed_ms: ArrayLike
+) -> tuple[BoolArray, FloatArray, FloatArray, FloatArray]:
+    """(running, the wind speeds with cut-in where stopped, omega_r0, Po): the optimum point's
+    arithmetic on every element, before the stopped ones are masked."""
     from windcli.turbine.power_curve import require_cp_model
 
     require_cp_model(model, "the optimum point's speed and pitch")
@@ -137,10 +166,7 @@ def optimum_point(
     # mechanical power less the rotor copper loss R_r |i_r|^2 at the reference Q and V, capped
     # at the rated power above rated wind
     po = np.minimum(p_free - rotor_loss_pu(model, p_free, omega0), 1.0)
-    po_mec = po + rotor_loss_of_output_pu(model, po, omega0)  # = p_free below rated wind
-    beta0 = steady_state_pitch_deg(model, omega0, u_run, po_mec)  # 0 below rated, (25) above
-    nan = np.nan
-    return np.where(running, omega0, nan), np.where(running, po, nan), np.where(running, beta0, nan)
+    return running, u_run, omega0, po
 
 
 #: the segments of the operating line along the wind speed (:func:`line_segment`)
@@ -159,7 +185,7 @@ def line_segment(
     optimum point's Po when already computed (else :func:`optimum_point`'s).
     """
     u = np.asarray(wind_speed_ms, dtype=float)
-    po = optimum_point(model, u)[1] if po_pu is None else np.asarray(po_pu, dtype=float)
+    po = optimum_speed_power(model, u)[1] if po_pu is None else np.asarray(po_pu, dtype=float)
     w_opt = optimum_speed_pu(model, u)  # Eq. (13), (16)
     seg = np.where(
         w_opt < model.speed_min_pu,
@@ -198,7 +224,7 @@ def operating_line(model: TurbineModel, wind_speed_ms: ArrayLike) -> OperatingLi
     segments: speed_min, the paper's optimum lambda (13)-(16), the speed limit, the rated power
     (25). Vectorised over the wind speeds."""
     u = check_wind(wind_speed_ms)
-    w0, po, _ = optimum_point(model, u)
+    w0, po = optimum_speed_power(model, u)
     return OperatingLine(
         model_name=model.name,
         wind_speed_ms=u,
@@ -212,14 +238,14 @@ def available_power_mw(
     model: TurbineModel, wind_speed_ms: ArrayLike
 ) -> tuple[FloatArray, BoolArray]:
     """The available power Po of eq. (6) at each wind speed [MW], 0 where the turbine is
-    stopped, and the stopped mask: :func:`optimum_point`'s Po times the rated power (the one
+    stopped, and the stopped mask: :func:`optimum_speed_power`'s Po times the rated power (the one
     place Po in MW is made; a park's, per turbine, is
     :meth:`windcli.turbine.fleet.Fleet.available_power_mw`)."""
     if model.power_curve is not None:  # a power-curve model: Po is its curve (power_curve.py)
         from windcli.turbine import power_curve
 
         return power_curve.available_power_mw(model, wind_speed_ms)
-    _, po_pu, _ = optimum_point(model, wind_speed_ms)
+    _, po_pu = optimum_speed_power(model, wind_speed_ms)
     stopped = np.isnan(po_pu)
     return np.where(stopped, 0.0, po_pu) * model.rated_power_mw, stopped
 
@@ -561,7 +587,7 @@ def operating_points(
     d_in = np.broadcast_to(
         np.asarray(model.deload_pct if deload_pct is None else deload_pct, dtype=float), (n,)
     ).copy()
-    w0, po, _beta0 = optimum_point(model, u)
+    w0, po = optimum_speed_power(model, u)
     stopped = np.isnan(po)
     segment = line_segment(model, u, po)
     rated = model.rated_power_mw
