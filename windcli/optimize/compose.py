@@ -66,6 +66,12 @@ class Extension:
         """The new variables' values at a point ``x_base`` of the base (a start)."""
         return _none()
 
+    def var_scale(self) -> FloatArray | None:
+        """The new variables' scales d (the method's variables d y, windcli/optimize/scaling.py
+        ``VariableScaled``), or None: none declared (1 for each, unless the base declares
+        scales, :attr:`ExtendedProblem.variable_scale`)."""
+        return None
+
     def objective(self, x: FloatArray) -> float | None:
         """The added objective term f_e(x), or None (no term)."""
         return None
@@ -194,6 +200,19 @@ class ExtendedProblem(Generic[B, E]):
     @property
     def x_upper(self) -> FloatArray:
         return self._hi if self.extension.n_var else self.base.x_upper
+
+    @property
+    def variable_scale(self) -> FloatArray | None:
+        """The scales of the base's variables then the extension's (1 where one side declares
+        none), or None where neither declares any (windcli/optimize/nlp.py)."""
+        base = getattr(self.base, "variable_scale", None)
+        ext = self.extension.var_scale() if self.extension.n_var else None
+        if base is None and ext is None:
+            return None
+        d_base = np.ones(self._n_base) if base is None else np.asarray(base, dtype=float)
+        if not self.extension.n_var:
+            return d_base
+        return np.append(d_base, np.ones(self.extension.n_var) if ext is None else ext)
 
     def initial_point(self) -> FloatArray:
         return self.lift(self.base.initial_point())

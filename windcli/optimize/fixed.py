@@ -82,6 +82,12 @@ class WithoutFixed(StoredBounds):
     def m_ineq(self) -> int:
         return self.problem.m_ineq
 
+    @property
+    def variable_scale(self) -> FloatArray | None:
+        """The free variables' declared scales (windcli/optimize/nlp.py), or None."""
+        d = getattr(self.problem, "variable_scale", None)
+        return None if d is None else np.asarray(d, dtype=float)[self.free]
+
     def initial_point(self) -> FloatArray:
         return self.reduced(self.problem.initial_point())
 

@@ -13,6 +13,15 @@ Lagrangian and sign convention (used by every result in windcli):
 with nu, z_l, z_u >= 0 at a KKT point. ``lam_i`` is the sensitivity of the optimal objective to a
 perturbation c_i(x) = -eps_i, i.e. d f*/d eps_i.
 
+A problem may declare per-variable scales as an optional attribute ``variable_scale`` (n
+positive numbers d, or None; not part of the protocol, read by
+:func:`windcli.optimize.scaling.declared_scale`): our IPM then works in x~ = d x (IPOPT's
+``nlp_scaling_method=user-scaling``, Waechter and Biegler 2006, sec. 3.8;
+windcli/optimize/scaling.py ``VariableScaled``), with its stopping test and its answer in x.
+Without it, or with None, the method runs on x itself.
+:class:`~windcli.optimize.compose.ExtendedProblem` and
+:class:`~windcli.optimize.fixed.WithoutFixed` pass their parts' scales on.
+
 A problem with extra variables, rows or objective terms on top of another is an
 :class:`~windcli.optimize.compose.ExtendedProblem` (windcli/optimize/compose.py); one with its
 fixed variables taken out is a :class:`~windcli.optimize.fixed.WithoutFixed`.

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from windcli.core.pattern import with_data
 from windcli.core.types import FloatArray
 from windcli.optimize.nlp import NonlinearProgram
 
@@ -89,3 +90,89 @@ def interior_point(
     x[has_l] = np.maximum(x[has_l], lo[has_l] + push_l[has_l])
     x[has_u] = np.minimum(x[has_u], hi[has_u] - push_u[has_u])
     return x
+
+
+# ------------------------------------------------------------------------ variable scaling
+def declared_scale(problem: object) -> FloatArray | None:
+    """The per-variable scales ``problem`` declares (its optional ``variable_scale``: d with
+    the method's variables x~ = d x, IPOPT's ``x_scaling`` [WB06, sec. 3.8]), or None where it
+    declares none (then the method runs on the problem itself, bit for bit as before)."""
+    d = getattr(problem, "variable_scale", None)
+    return None if d is None else np.asarray(d, dtype=float)
+
+
+class VariableScaled:
+    """``problem`` in the scaled variables x~ = d x (d > 0 per variable): a
+    :class:`~windcli.optimize.nlp.NonlinearProgram` whose functions are the problem's at
+    x = x~ / d, so that grad~ = grad / d, J~ = J D^-1 and W~ = D^-1 W D^-1; the rows, their
+    values and their multipliers are the problem's. Where d is 1 every number is the problem's
+    (x / 1 and v / 1 are x and v exactly)."""
+
+    def __init__(self, problem: NonlinearProgram, d: FloatArray) -> None:
+        self.problem = problem
+        self.d = np.asarray(d, dtype=float)
+        if self.d.shape != (problem.n,) or not np.all(np.isfinite(self.d) & (self.d > 0)):
+            raise ValueError("variable_scale must be n finite positive numbers")
+        self._lo = self.d * np.asarray(problem.x_lower, dtype=float)
+        self._hi = self.d * np.asarray(problem.x_upper, dtype=float)
+
+    def scaled(self, x: FloatArray) -> FloatArray:
+        """x~ = d x."""
+        return self.d * np.asarray(x, dtype=float)
+
+    def unscaled(self, xs: FloatArray) -> FloatArray:
+        """x = x~ / d."""
+        return np.asarray(xs, dtype=float) / self.d
+
+    def _columns(self, a: sp.spmatrix) -> sp.csr_matrix:
+        a = a if isinstance(a, sp.csr_matrix) else sp.csr_matrix(a)
+        return with_data(a, a.data / self.d[a.indices])
+
+    @property
+    def n(self) -> int:
+        return self.problem.n
+
+    @property
+    def m_eq(self) -> int:
+        return self.problem.m_eq
+
+    @property
+    def m_ineq(self) -> int:
+        return self.problem.m_ineq
+
+    @property
+    def x_lower(self) -> FloatArray:
+        return self._lo
+
+    @property
+    def x_upper(self) -> FloatArray:
+        return self._hi
+
+    def initial_point(self) -> FloatArray:
+        return self.scaled(self.problem.initial_point())
+
+    def objective(self, x: FloatArray) -> float:
+        return self.problem.objective(self.unscaled(x))
+
+    def gradient(self, x: FloatArray) -> FloatArray:
+        return np.asarray(self.problem.gradient(self.unscaled(x))) / self.d
+
+    def eq_constraints(self, x: FloatArray) -> FloatArray:
+        return self.problem.eq_constraints(self.unscaled(x))
+
+    def eq_jacobian(self, x: FloatArray) -> sp.csr_matrix:
+        return self._columns(self.problem.eq_jacobian(self.unscaled(x)))
+
+    def ineq_constraints(self, x: FloatArray) -> FloatArray:
+        return self.problem.ineq_constraints(self.unscaled(x))
+
+    def ineq_jacobian(self, x: FloatArray) -> sp.csr_matrix:
+        return self._columns(self.problem.ineq_jacobian(self.unscaled(x)))
+
+    def lagrangian_hessian(
+        self, x: FloatArray, obj_factor: float, lam_eq: FloatArray, lam_ineq: FloatArray
+    ) -> sp.csr_matrix:
+        w = self.problem.lagrangian_hessian(self.unscaled(x), obj_factor, lam_eq, lam_ineq)
+        w = w if isinstance(w, sp.csr_matrix) else sp.csr_matrix(w)
+        rows = np.repeat(np.arange(w.shape[0]), np.diff(w.indptr))
+        return with_data(w, w.data / (self.d[rows] * self.d[w.indices]))

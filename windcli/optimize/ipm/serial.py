@@ -51,7 +51,9 @@ Method (references at the end):
   steps over the run's state ``_Run``.
 * Automatic scaling [WB06, sec. 3.8]: the objective by 1/||grad f(x0)||_inf and each constraint
   row by 1/||grad c_i(x0)||_inf (both within [1e-6, 1e6]); all tests and reports are unscaled
-  back where stated.
+  back where stated. A problem may declare variable scales d (its ``variable_scale``, IPOPT's
+  user scaling): the method then runs in x~ = d x (:func:`_solve_scaled`), its stopping test
+  and its answer in x.
 * Stopping (relative, after MATPOWER MIPS [ZM]): feasibility ||c||_inf/(1 + ||x||_inf), stationarity
   ||grad L||_inf / (1 + ||(lam, nu, z)||_inf), complementarity sum(slack*z)/(1 + ||x||_inf), all in
   scaled units, below ``tol`` (1e-10 by default).
@@ -138,7 +140,13 @@ from windcli.optimize.ipm.state import (
 )
 from windcli.optimize.nlp import NonlinearProgram
 from windcli.optimize.records import IterationRecord, Residuals
-from windcli.optimize.scaling import Scaling, interior_point, scaling_at
+from windcli.optimize.scaling import (
+    Scaling,
+    VariableScaled,
+    declared_scale,
+    interior_point,
+    scaling_at,
+)
 
 
 def solve_ipm(
@@ -173,12 +181,46 @@ def solve_ipm(
     IPMResult
     """
     opt = options or DEFAULT_OPTIONS
+    d = declared_scale(problem)
+    if d is not None:
+        return _solve_scaled(VariableScaled(problem, d), opt, x0, callback, warm_start)
     res = _solve_ipm(problem, opt, x0, callback, warm_start)
     if not opt.polish:
         return res
     from windcli.optimize.ipm.polish import polish_result
 
     return polish_result(problem, res, opt)
+
+
+def _solve_scaled(
+    scaled: VariableScaled,
+    opt: IPMOptions,
+    x0: FloatArray | None,
+    callback: Callable[[IterationRecord], None] | None,
+    warm_start: WarmStart | None,
+) -> IPMResult:
+    """:func:`solve_ipm` on a problem that declares variable scales (docs/ipm.md, "Variable
+    scaling" [WB06, sec. 3.8]): the method (the start and its bound push, z_init, delta_w, the
+    warm start's phases, the restoration) on the problem in x~ = d x, with its stopping test
+    in the problem's variables (state.measures); the point and the bound multipliers mapped
+    back (x = x~ / d, z = d z~; the rows' multipliers are the problem's), then the polish in
+    the problem's variables (its active-bound test z > slack is not invariant to d)."""
+    d = scaled.d
+    if warm_start is not None:
+        warm_start = replace(
+            warm_start,
+            x=scaled.scaled(warm_start.x),
+            z_lower=np.asarray(warm_start.z_lower, dtype=float) / d,
+            z_upper=np.asarray(warm_start.z_upper, dtype=float) / d,
+        )
+    xs0 = None if x0 is None else scaled.scaled(x0)
+    res = _solve_ipm(scaled, opt, xs0, callback, warm_start)
+    res = replace(res, x=scaled.unscaled(res.x), z_lower=d * res.z_lower, z_upper=d * res.z_upper)
+    if not opt.polish:
+        return res
+    from windcli.optimize.ipm.polish import polish_result
+
+    return polish_result(scaled.problem, res, opt)
 
 
 def _solve_ipm(
@@ -461,7 +503,8 @@ def _start(
         kkt = LDLKKTSystem(n, m, opt.delta_c, opt.refine_steps)
     else:
         kkt = KKTSystem(n, m, opt.delta_c, opt.refine_steps)
-    fr = Frame(n, m, p, il, iu)
+    # a problem in scaled variables is measured in its own (state.measures)
+    fr = Frame(n, m, p, il, iu, problem.d if isinstance(problem, VariableScaled) else None)
     run = _Run(
         problem,
         opt,
@@ -939,6 +982,8 @@ def _finish(run: _Run, st: Iterate, me: Measures) -> IPMResult:
     zl_full[il] = run.zl / obj_scale
     zu_full[iu] = run.zu / obj_scale
     rd_u = me.rd / obj_scale
+    if run.fr.var_scale is not None:  # grad L in the problem's variables (state.measures)
+        rd_u = run.fr.var_scale * rd_u
     # array methods, not np.max/np.sum's dispatch layer (the same reductions)
     comp_abs = max(
         [float(a.max()) for a in (sl * zl_full[il], su * zu_full[iu], s * nu_u) if a.size] or [0.0]

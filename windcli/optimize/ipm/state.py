@@ -57,6 +57,10 @@ class Frame:
     p: int  #: inequalities (with slacks s: h(x) + s = 0)
     il: IndexArray  #: variables with a finite lower bound
     iu: IndexArray  #: variables with a finite upper bound
+    #: the problem's declared variable scales d (x~ = d x; windcli/optimize/scaling.py
+    #: ``VariableScaled``), or None: the stopping test's measures are then taken in the
+    #: problem's own variables (x = x~ / d, grad L = d grad~ L, z = d z~), as without them
+    var_scale: FloatArray | None = None
 
     @property
     def n_comp(self) -> int:
@@ -186,6 +190,8 @@ def measures(fr: Frame, st: Iterate) -> Measures:
     # s @ nu is an empty dot without inequalities: 0.0
     gap = float(st.sl @ st.zl + st.su @ st.zu + (st.s @ st.nu if p else 0.0))
     mu = mean_complementarity(gap, n_comp)
+    if fr.var_scale is not None:
+        return _unscaled_measures(fr, st, rd, gap, mu, fr.var_scale)
     if not p and n and m and n_comp:
         # the five largest |values| (x, lam, the duals, c, rd) by one reduceat over one array
         # instead of ten reductions and absolute values: max is exact, so the same numbers.
@@ -205,6 +211,25 @@ def measures(fr: Frame, st: Iterate) -> Measures:
         _absmax(st.h + st.s) if p else 0.0,
     )
     rd_max = _absmax(rd) if n else 0.0
+    feas, stat, comp = kkt_measures(viol, xnorm, rd_max, dnorm, gap)
+    return Measures(feas, stat if n else 0.0, comp, rd, mu, xnorm, rd_max)
+
+
+def _unscaled_measures(
+    fr: Frame, st: Iterate, rd: FloatArray, gap: float, mu: float, d: FloatArray
+) -> Measures:
+    """:func:`measures` of a run in scaled variables x~ = d x, its stopping test in the
+    problem's variables: ||x||, ||grad L|| and the bound duals' norm of x = x~ / d,
+    grad L = d grad~ L and z = d z~ (the rows, their multipliers and the products slack * dual
+    are the same in both). ``rd`` stays the scaled grad~ L (the Newton step's right-hand side);
+    ``xnorm`` and ``rd_max`` are the unscaled ones (the barrier floor, the history)."""
+    n, m, p = fr.n, fr.m, fr.p
+    xnorm = _absmax(st.x / d) if n else 0.0
+    dnorm = max(
+        _absmax(st.lam), _posmax(st.nu), _posmax(d[fr.il] * st.zl), _posmax(d[fr.iu] * st.zu)
+    )
+    viol = max(_absmax(st.c) if m else 0.0, _absmax(st.h + st.s) if p else 0.0)
+    rd_max = _absmax(d * rd) if n else 0.0
     feas, stat, comp = kkt_measures(viol, xnorm, rd_max, dnorm, gap)
     return Measures(feas, stat if n else 0.0, comp, rd, mu, xnorm, rd_max)
 
