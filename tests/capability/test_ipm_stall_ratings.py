@@ -10,7 +10,10 @@ IPM ends at the iteration limit (measured 150 iterations at P_d 4.617 MW against
 is mended. With the rows as inequalities it is solved (14 iterations, at IPOPT's P_d), but that
 form was measured worse on the chart's Q ends and on the single machine dispatch, so it is not
 the chart's (ratings.py, "Two forms"); it is held here as a plain test, and both forms are held
-to the same answer and the same binding limits where both solve (1.0 pu). Last, the single
+to the same answer and the same binding limits where both solve (1.0 pu). With the loadings'
+scales declared to the IPM (``RatedDispatchProblem(..., scaled=True)``; docs/ipm.md, "Variable
+scaling") the chart's form is solved too (10 iterations, at IPOPT's P_d): a plain test, though
+the chart does not declare them (the single machine dispatch did worse with them). Last, the single
 machine dispatch on that park at 4.4 MW / -2.0 MVAr, optimal since a transformer's two ends
 carry one row. tests/optimize/ipm_stall_ratings.py reproduces all 12 range solves of the chart."""
 
@@ -28,6 +31,7 @@ from windcli.capability.machine import machine_arrays
 from windcli.dispatch.variants.ratings import RatedDispatchProblem, rated_branches
 from windcli.optimize.ipm.interface import IPMOptions
 from windcli.optimize.ipm.serial import solve_ipm
+from windcli.optimize.scaling import declared_scale
 
 V_GRID_PU = 0.95
 
@@ -39,16 +43,16 @@ REL_TOL = 1e-6
 FORMS_RTOL = 1e-6
 
 
-def _model(v_grid_pu: float, form: str | None = None) -> ChartModel:
+def _model(v_grid_pu: float, form: str | None = None, scaled: bool = False) -> ChartModel:
     """The chart's model holding every rated branch, with the rows in ``form`` (None: the
-    chart's own, ``ChartModel.holding``)."""
+    chart's own, ``ChartModel.holding``), their loadings' scales declared where ``scaled``."""
     park = _park()
     avail = _avail(park)
     rated = [int(k) for k in rated_branches(park)]
     free = build_chart_model(park, avail, v_grid_pu, "machine", machine_arrays(park, avail))
     model = free.holding(rated)
     if form is not None:
-        base = RatedDispatchProblem(free.network, np.array(rated), form)
+        base = RatedDispatchProblem(free.network, np.array(rated), form, scaled)
         model = dataclasses.replace(model, base=base)
     return model
 
@@ -72,6 +76,14 @@ def _against_ipopt(model: ChartModel) -> None:
 )
 def test_the_largest_pd_with_machine_and_ratings_matches_ipopt() -> None:
     _against_ipopt(_model(V_GRID_PU))
+
+
+def test_the_largest_pd_with_the_loadings_scales_declared_matches_ipopt() -> None:
+    """The chart's form of the rows with j's scales declared: the method runs in d j
+    (docs/ipm.md, "Variable scaling"), its answer in j, at IPOPT's P_d."""
+    model = _model(V_GRID_PU, "variable", scaled=True)
+    assert declared_scale(model.problem("p", -1.0)) is not None
+    _against_ipopt(model)
 
 
 def test_the_largest_pd_with_the_rows_as_inequalities_matches_ipopt() -> None:

@@ -11,11 +11,14 @@ rating rows of every rated branch (windcli/dispatch/variants/ratings.py, ``with_
     python tests/optimize/ipm_stall_ratings.py --show 0.95 hi     # one run's history
     python tests/optimize/ipm_stall_ratings.py --form inequality  # the rows as inequalities
     python tests/optimize/ipm_stall_ratings.py --ipopt            # IPOPT (CasADi) beside
+    python tests/optimize/ipm_stall_ratings.py --scaled           # j's scale declared
 
 (from the repository root, PYTHONPATH=. OPENBLAS_NUM_THREADS=1). ``--form`` chooses the rows'
 form (windcli/dispatch/variants/ratings.py, "Two forms"): "auto" (the default) the one the
 chart gives them (``rating_form``), "variable" the loading j with its equality and bound,
 "inequality" |I|^2 / I_max^2 - 1 <= 0 (IPOPT's reference form, windcli/capability/chart_ipopt.py).
+``--scaled`` has the variable form's rows declare their loadings' scales to the IPM
+(``RatedDispatchProblem(..., scaled=True)``; docs/ipm.md, "Variable scaling").
 """
 
 from __future__ import annotations
@@ -42,9 +45,12 @@ from windcli.optimize.nlp import NonlinearProgram
 V_GRID = (0.95, 1.0, 1.05)
 
 
-def problems(form: str) -> list[tuple[float, str, ChartModel, NonlinearProgram, Any]]:
+def problems(
+    form: str, scaled: bool = False
+) -> list[tuple[float, str, ChartModel, NonlinearProgram, Any]]:
     """(grid voltage, name, model, problem, start) of the 12 range solves, with the rating
-    rows in ``form`` ("auto": the one :func:`rating_form` gives the chart, the inequality)."""
+    rows in ``form`` ("auto": the one :func:`rating_form` gives the chart), their loadings'
+    scales declared where ``scaled`` (the variable form)."""
     park = _park()
     avail = _avail(park)
     rated = [int(k) for k in rated_branches(park)]
@@ -53,8 +59,10 @@ def problems(form: str) -> list[tuple[float, str, ChartModel, NonlinearProgram, 
     for v in V_GRID:
         free = build_chart_model(park, avail, v, "machine", machine)
         model = free.holding(rated)
-        if form != "auto":  # the rows in the form asked, in place of the chart's own
-            base = RatedDispatchProblem(free.network, np.array(rated), form)
+        if form != "auto" or scaled:  # the rows asked for, in place of the chart's own
+            base = RatedDispatchProblem(
+                free.network, np.array(rated), "variable" if form == "auto" else form, scaled
+            )
             model = dataclasses.replace(model, base=base)
         starts = [("hi", -1.0, None)] + [
             (f"lo{i}", 1.0, x0) for i, x0 in enumerate(_low_starts(model))
@@ -78,13 +86,14 @@ def _history(res: Any) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--form", choices=("auto", *RATING_FORMS), default="auto")
+    ap.add_argument("--scaled", action="store_true", help="declare j's scales to the IPM")
     ap.add_argument("--max-iter", type=int, default=150)
     ap.add_argument("--show", nargs=2, metavar=("V", "NAME"), help="print this run's history")
     ap.add_argument("--ipopt", action="store_true", help="IPOPT on the same problems")
     args = ap.parse_args()
     show = None if args.show is None else (float(args.show[0]), args.show[1])
     ipopt: dict[float, Any] = {}
-    for v, name, model, prob, x0 in problems(args.form):
+    for v, name, model, prob, x0 in problems(args.form, args.scaled):
         t = time.perf_counter()
         res = solve_ipm(prob, IPMOptions(max_iter=args.max_iter), x0=x0)
         dt = time.perf_counter() - t

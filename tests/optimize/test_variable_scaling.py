@@ -8,6 +8,9 @@
   where d is a power of two: a division by 2^k only moves the exponent).
 * Scales of powers of two on hs071 and the paper park's case b: the same optimum (to the
   tolerance below), and the result is in the problem's variables.
+* The rating rows, asked to (``scaled``), declare d = 1 / G for their loadings j,
+  G = 2 max(|y_1|, |y_2|) / I_max (rounded to a power of two); nothing unasked or in the
+  inequality form.
 """
 
 from __future__ import annotations
@@ -18,6 +21,10 @@ import numpy as np
 import pytest
 from ipm_histories import CASES
 
+from tests.dispatch.test_ratings_bind import _avail, _park
+from windcli.dispatch.problem import Request, Weights
+from windcli.dispatch.variants.ratings import RatedDispatchProblem, RatingConstraints
+from windcli.dispatch.variants.variant import dispatch_problem
 from windcli.optimize.fixed import WithoutFixed
 from windcli.optimize.ipm.interface import IPMOptions
 from windcli.optimize.ipm.serial import solve_ipm
@@ -104,3 +111,24 @@ def test_scales_keep_the_optimum(name: str) -> None:
     assert np.all(scaled.x >= problem.x_lower - 1e-9) and np.all(scaled.x <= problem.x_upper + 1e-9)
     r = scaled.residuals
     assert max(r.feasibility, r.stationarity, r.complementarity) <= IPMOptions().tol
+
+
+def test_the_rating_rows_declare_their_loadings_scale() -> None:
+    park = _park()
+    base = dispatch_problem(park, Request(4.4, -2.0), Weights.case("b"), _avail(park))
+    assert declared_scale(RatedDispatchProblem(base, form="variable")) is None  # not asked
+    rated = RatedDispatchProblem(base, form="variable", scaled=True)
+    rows: RatingConstraints = rated.ratings
+    d = rows.var_scale()
+    assert d is not None and d.shape == (rows.n_var,)
+    adm = base.adm
+    k = rows.branches[rows.row_branch]
+    y = np.maximum(np.abs(adm.y_ff[k]), np.abs(adm.y_ft[k]))  # the from ends (one per branch)
+    g = 2.0 * y / rows.i_max_pu[rows.row_branch]
+    np.testing.assert_array_equal(np.log2(d), -np.round(np.log2(g)))  # a power of two near 1/G
+    full = rated.variable_scale
+    assert full is not None
+    np.testing.assert_array_equal(full[: base.n], np.ones(base.n))
+    np.testing.assert_array_equal(full[base.n :], d)
+    ineq = RatedDispatchProblem(base, form="inequality", scaled=True)
+    assert ineq.ratings.var_scale() is None and declared_scale(ineq) is None

@@ -175,9 +175,16 @@ class RatingConstraints(Extension):
     |I|^2 / I_max^2 - 1 <= 0. ``form`` None: the one :func:`rating_form` gives ``base``."""
 
     def __init__(
-        self, base: DispatchLike, branches: IntArray | None = None, form: str | None = None
+        self,
+        base: DispatchLike,
+        branches: IntArray | None = None,
+        form: str | None = None,
+        scaled: bool = False,
     ) -> None:
         park, net, adm = base.park, base.net, base.adm
+        #: declare the loadings' scales to the IPM (:meth:`var_scale`); off by default
+        #: (docs/ipm.md, "Rating rows with the machine capability": measured, not taken)
+        self.scaled = scaled
         k = rated_branches(park) if branches is None else np.asarray(branches, dtype=np.int64)
         self.form = rating_form(base.m_ineq > 0) if form is None else check_form(form)
         self.branches = k
@@ -231,6 +238,17 @@ class RatingConstraints(Extension):
     def var_bounds(self) -> tuple[FloatArray, FloatArray]:
         """j <= 1 (|I| <= I_max); no lower bound (j >= 0 holds by itself)."""
         return np.full(self.n_var, -np.inf), np.ones(self.n_var)
+
+    def var_scale(self) -> FloatArray | None:
+        """With :attr:`scaled`, the loadings' scales d = 1 / G, G = 2 max(|y_1|, |y_2|) / I_max,
+        rounded to a power of two (so that d j is exact): G is the size of
+        d(|I|^2 / I_max^2)/dV at |I| = I_max, the row's largest derivative, by which the row
+        scaling divides it, so that d j has a coefficient ~1 in the scaled row (docs/ipm.md,
+        "Variable scaling"). None without :attr:`scaled` and in the inequality form (no j)."""
+        if not (self.n_var and self.scaled):
+            return None
+        g = 2.0 * np.sqrt(np.maximum(self._a, self._b)) / self.i_max_pu[self.row_branch]
+        return np.exp2(-np.round(np.log2(g)))
 
     def var_start(self, x_base: FloatArray) -> FloatArray:
         """j at the base's point (its equalities met; none in the inequality form)."""
@@ -333,12 +351,17 @@ class RatingConstraints(Extension):
 class RatedDispatchProblem(DispatchVariant[RatingConstraints]):
     """Eqs. (1)-(9) with every rated branch's current within its rating at both ends
     (:class:`RatingConstraints`: a departure from the paper, module docstring), in the rows'
-    ``form`` (None: :func:`rating_form` of ``base``)."""
+    ``form`` (None: :func:`rating_form` of ``base``), the loadings' scales declared to the IPM
+    where ``scaled`` (:meth:`RatingConstraints.var_scale`)."""
 
     def __init__(
-        self, base: DispatchLike, branches: IntArray | None = None, form: str | None = None
+        self,
+        base: DispatchLike,
+        branches: IntArray | None = None,
+        form: str | None = None,
+        scaled: bool = False,
     ) -> None:
-        super().__init__(base, RatingConstraints(base, branches, form))
+        super().__init__(base, RatingConstraints(base, branches, form, scaled))
 
     @property
     def ratings(self) -> RatingConstraints:
