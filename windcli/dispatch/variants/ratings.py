@@ -78,6 +78,14 @@ Which form where, measured on the park of tests/dispatch/test_ratings_bind.py (F
   variable form, 50 with the inequality form (with both rows of a transformer: a range at 1.0
   pu only, 8 of 21 failed, against ranges at 0.95 and 1.0 pu, 38 of 42 failed).
 
+**Declared scales (off).** In the variable form the rows can declare their loadings' scales
+to the IPM (``scaled=True``, :meth:`RatingConstraints.var_scale`: d = 1 / G, G = 2 max(|y_1|,
+|y_2|) / I_max, a power of two; docs/ipm.md, "Variable scaling"): j's coefficient in its
+scaled row is ~1e-4 otherwise. Measured with them: the chart's 12 range solves 12 of 12
+optimal (4 without), the box dispatch's every-row solves 0 of 48 not optimal (6), but the
+single machine dispatch's rated solves 18 of 26 optimal (23) and the batched chart no longer
+the serial one (the batched method takes no scales); so no builder asks for them.
+
 With V_f, V_t the end voltages, delta = theta_f - theta_t and an end's current
 I = y_1 V_f e^{j theta_f} + y_2 V_t e^{j theta_t} (y_1, y_2 = y_ff, y_ft at the from end,
 y_tf, y_tt at the to end)::
