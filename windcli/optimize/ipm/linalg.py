@@ -1153,7 +1153,17 @@ class NullSpaceKKT:
         wr, wc = w_pattern
         jr, jc = j_pattern
         self._w_flat = wr * n + wc
-        self._j_flat = jr * n + jc
+        # J's entries straight into J_B (k, m, m) and J_N (k, m, nu), each C order: J
+        # scattered whole and then gathered at the basis columns cost 3.3 of the 58 ms of a
+        # begin of 1865 blocks (the paper park's hour, best of 7), the gathered J_B's copy to
+        # C order 2.8 more
+        pos = np.empty(n, dtype=np.int64)
+        pos[basis] = np.arange(m)
+        pos[self.other] = np.arange(self.nu)
+        in_b = np.isin(jc, basis)
+        self._jb_sel, self._jn_sel = np.flatnonzero(in_b), np.flatnonzero(~in_b)
+        self._jb_flat = jr[in_b] * m + pos[jc[in_b]]
+        self._jn_flat = jr[~in_b] * self.nu + pos[jc[~in_b]]
         self.factorisations = 0
 
     def begin(self, w: FloatArray, diag: FloatArray, jd: FloatArray, free: BoolArray) -> None:
@@ -1161,13 +1171,13 @@ class NullSpaceKKT:
         b, o, nu = self.basis, self.other, self.nu
         h0 = scatter(w, self._w_flat, n * n).reshape(k, n, n)
         h0[:, np.arange(n), np.arange(n)] += diag
-        jac = scatter(jd, self._j_flat, m * n).reshape(k, m, n)
-        jb, jn = jac[:, :, b], jac[:, :, o]
-        ok = np.all(np.isfinite(h0), axis=(1, 2)) & np.all(np.isfinite(jac), axis=(1, 2))
+        jb = scatter(jd[:, self._jb_sel], self._jb_flat, m * m).reshape(k, m, m)
+        jn = scatter(jd[:, self._jn_sel], self._jn_flat, m * nu).reshape(k, m, nu)
+        ok = np.all(np.isfinite(h0), axis=(1, 2)) & np.all(np.isfinite(jd), axis=1)
         eye_m = np.eye(m)
-        # a non-finite block: the identity in its place; C order either way (the gathered
-        # columns are not, and the einsums of solve round by their operands' layout)
-        jb = np.ascontiguousarray(jb) if np.all(ok) else np.where(ok[:, None, None], jb, eye_m)
+        # a non-finite block: the identity in its place; C order either way (the einsums of
+        # solve round by their operands' layout)
+        jb = jb if np.all(ok) else np.where(ok[:, None, None], jb, eye_m)
         inv = np.empty_like(jb)
         try:
             inv[:] = np.linalg.inv(jb)
