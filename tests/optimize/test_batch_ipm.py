@@ -285,6 +285,49 @@ def test_both_linear_algebra_paths_solve_and_count_inertia() -> None:
                 )
 
 
+def test_the_null_space_path_sums_repeated_jacobian_entries_and_drops_non_finite_blocks() -> None:
+    """J's entries go straight into J_B and J_N (NullSpaceKKT.begin): a pattern that gives an
+    entry in two parts, in the basis (0, 0) and outside it (1, 1), solves as the pattern with
+    their sums does, bit for bit (the parts are summed in their order either way); a block with
+    a non-finite entry fails its inertia test alone, the others' solutions unchanged."""
+    rng = np.random.default_rng(11)
+    k = 20
+    w = rng.normal(0.0, 1.0, (k, H_ROWS.size))
+    w[:, 3] = w[:, 2]
+    jd = rng.normal(0.0, 1.0, (k, J_ROWS.size))
+    jd[:, 0] = np.abs(jd[:, 0]) + 0.5
+    jd[:, 4] = 1.0
+    sig = rng.uniform(0.5, 2.0, (k, N))
+    free = np.ones((k, N), dtype=bool)
+    rhs = rng.normal(0.0, 1.0, (k, N + M))
+    pos, basis = np.arange(k), np.array([0, 2])
+    part = rng.uniform(0.2, 0.8, (k, 2))
+    first = jd.copy()  # entries 0 = (0, 0) and 3 = (1, 1) in two parts, the second at the end
+    first[:, [0, 3]] *= part
+    extra = jd[:, [0, 3]] * (1.0 - part)
+    split = np.column_stack([first, extra])
+    merged = first.copy()
+    merged[:, [0, 3]] += extra
+    rows2, cols2 = np.r_[J_ROWS, 0, 1], np.r_[J_COLS, 0, 1]
+    a = NullSpaceKKT(N, M, (H_ROWS, H_COLS), (rows2, cols2), basis)
+    b = NullSpaceKKT(N, M, (H_ROWS, H_COLS), (J_ROWS, J_COLS), basis)
+    out = []
+    for lin, vals in ((a, split), (b, merged)):
+        lin.begin(w, sig, vals, free)
+        _, right = lin.factorise_with(np.zeros(k), pos)
+        out.append((right, lin.solve(rhs, pos)))
+    np.testing.assert_array_equal(out[0][0], out[1][0])
+    np.testing.assert_array_equal(out[0][1], out[1][1])
+    bad = 4
+    merged[bad, 1] = np.nan
+    b.begin(w, sig, merged, free)
+    ok, right = b.factorise_with(np.zeros(k), pos)
+    assert not ok[bad] and not right[bad]
+    others = np.flatnonzero(out[1][0] & (pos != bad))
+    assert others.size > 0 and right[others].all()
+    np.testing.assert_array_equal(b.solve(rhs, pos)[others], out[1][1][others])
+
+
 def test_a_block_whose_reduced_hessian_will_not_invert_fails_alone(monkeypatch) -> None:
     """A block that passes the null-space path's eigenvalue test but whose R does not invert
     (positive to round-off only) fails its inertia test alone: the others keep their factor.
