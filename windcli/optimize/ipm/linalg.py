@@ -1192,7 +1192,7 @@ class NullSpaceKKT:
         z[:, b, :] = -inv @ jn
         z[:, o, :] = np.eye(nu)
         fixed_u = ~free[:, o]
-        z[:, :, :] = np.where(fixed_u[:, None, :], 0.0, z)  # du = 0 for fixed variables
+        np.copyto(z, 0.0, where=fixed_u[:, None, :])  # du = 0 for fixed variables (in place)
         hz = h0 @ z
         r0 = np.swapaxes(z, 1, 2) @ hz
         fz = free[:, :, None] * z
@@ -1215,14 +1215,17 @@ class NullSpaceKKT:
         r = self._r0[p] + delta_w[:, None, None] * self._g[p]
         ok = self._ok[p] & np.all(np.isfinite(r), axis=(1, 2))
         eye = np.eye(self.nu)
-        r = np.where(ok[:, None, None], r, eye)
+        if not np.all(ok):  # the identity in a failed block's place (r is a new array)
+            r[~ok] = eye
         # the smallest eigenvalue of the Jacobi-scaled R (unit diagonal; inertia unchanged by
         # Sylvester's law): R's diagonal spans many decades where Sigma is large, and the
         # unscaled eigenvalues' absolute round-off would decide the sign of the smallest
         dg = np.diagonal(r, axis1=1, axis2=2)
         pos_diag = np.all(dg > 0.0, axis=1)
         s_ = 1.0 / np.sqrt(np.where(pos_diag[:, None], dg, 1.0))
-        rs = np.where(pos_diag[:, None, None], r * s_[:, :, None] * s_[:, None, :], eye)
+        rs = r * s_[:, :, None] * s_[:, None, :]
+        if not np.all(pos_diag):
+            rs[~pos_diag] = eye
         try:
             ev = np.linalg.eigvalsh(rs)[:, 0] if self.nu else np.ones(p.size)
         except np.linalg.LinAlgError:
