@@ -323,9 +323,23 @@ def solve_chart_batch(
     the chart's problems at its grid voltages (one park, the same bounds); a start ``None``
     is that problem's own initial point (the serial cold start). Blocks the batched method
     hands back (``restoration_needed``: the restoration phase is not batched) are marked, for
-    the caller to solve with the serial method."""
+    the caller to solve with the serial method. The blocks are dealt between this process and a
+    forked one where a second core may be used (windcli/capability/chart_workers.py: the same
+    results, round-off aside)."""
     if not len(jobs):
         return []
+    from windcli.capability.chart_workers import split_solve
+
+    return split_solve(lambda part: _solve_part(bases, target, part, options), jobs)
+
+
+def _solve_part(
+    bases: Sequence[DispatchLike],
+    target: str,
+    jobs: Sequence[tuple[int, float, float, FloatArray | None]],
+    options: IPMOptions,
+) -> list[ChartSolve]:
+    """:func:`solve_chart_batch`'s blocks ``jobs`` in one batched call in this process."""
     from windcli.optimize.ipm.batched import solve_batch_ipm
 
     t0 = time.perf_counter()

@@ -1,0 +1,122 @@
+"""The chart's batched calls on two cores: the blocks dealt between this process and a forked one.
+
+A block of a batched call is the serial solve of its end from its start; its result does not
+depend on the call's other blocks beyond round-off (docs/ipm.md, "Rounding"; measured on the
+ROWP's chart: every end's Q the same to the CSV's 1e-7 MVAr with each call split in two,
+docs/capability.md "Where the time goes"). So a call's blocks can be solved in two processes
+and put back in their order: the same chart, in about half the wall time where a second core is
+free (the same CPU time).
+
+The second process is forked (it inherits the problem as it stands in memory: nothing is
+pickled on the way in; its results come back pickled through a pipe). Only where forking is
+safe and can help: the platform forks, the process may use two or more CPUs, it is not a
+daemonic worker (which may not have children), and every other thread is a daemon (rich's
+refresh thread is one: a spinner on a terminal); else the call stays in this process. A child
+that fails or dies has its part solved here, so the outcome is the same either way.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import threading
+from collections.abc import Callable, Sequence
+from typing import Any, TypeVar
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+#: the processes a batched call may use: None decides (:func:`workers_available`), 1 keeps
+#: every call in this process (tests set it)
+WORKERS: int | None = None
+
+#: a call of fewer blocks stays in one process: the range solves' 12 blocks on the ROWP are
+#: 0.5 s mostly in one failing block's 130 iterations, which no split shortens (measured)
+MIN_BLOCKS = 16
+
+
+def workers_available() -> int:
+    """2 where a batched call may fork a second process (above), else 1; :data:`WORKERS`
+    where it is set."""
+    if WORKERS is not None:
+        return max(1, int(WORKERS))
+    if "fork" not in multiprocessing.get_all_start_methods():
+        return 1
+    if multiprocessing.current_process().daemon:
+        return 1
+    main = threading.main_thread()
+    if threading.current_thread() is not main:
+        return 1
+    if any(t is not main and not t.daemon for t in threading.enumerate()):
+        return 1
+    try:
+        n_cpu = len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        n_cpu = os.cpu_count() or 1
+    return 2 if n_cpu >= 2 else 1
+
+
+def split_solve(
+    solve: Callable[[list[T]], list[R]], items: Sequence[T], workers: int | None = None
+) -> list[R]:
+    """``solve(items)``, one result per item in their order, with the items dealt in turn to
+    ``workers`` processes (default :func:`workers_available`): the first part solved here, the
+    others in forked children at the same time (dealt in turn so that each part gets the
+    easy and the hard ends alike)."""
+    n_proc = workers_available() if workers is None else max(1, workers)
+    if n_proc <= 1 or len(items) < MIN_BLOCKS:
+        return solve(list(items))
+    parts = [list(range(w, len(items), n_proc)) for w in range(n_proc)]
+    ctx = multiprocessing.get_context("fork")
+    children: list[tuple[list[int], Any, Any]] = []
+    out: list[Any] = [None] * len(items)
+    try:
+        for idx in parts[1:]:
+            recv, send = ctx.Pipe(duplex=False)
+            proc = ctx.Process(target=_child, args=(solve, [items[i] for i in idx], send))
+            proc.daemon = True
+            proc.start()
+            send.close()
+            children.append((idx, proc, recv))
+        for i, r in zip(parts[0], solve([items[i] for i in parts[0]]), strict=True):
+            out[i] = r
+        while children:
+            idx, proc, recv = children.pop(0)
+            got = _receive(recv)
+            proc.join()
+            if got is None:  # the child failed: its part here
+                got = solve([items[i] for i in idx])
+            for i, r in zip(idx, got, strict=True):
+                out[i] = r
+    finally:
+        for _, proc, recv in children:  # interrupted: no child outlives the call
+            proc.terminate()
+            proc.join()
+            recv.close()
+    return out
+
+
+def _receive(recv: Any) -> list[Any] | None:
+    """The child's results, or None where it failed or died."""
+    try:
+        ok, got = recv.recv()
+    except (EOFError, OSError):
+        ok, got = False, None
+    finally:
+        recv.close()
+    return list(got) if ok else None
+
+
+def _child(solve: Callable[[list[Any]], list[Any]], items: list[Any], send: Any) -> None:
+    """A forked child's work: its part solved and sent back, (False, None) where it raised
+    or its results do not pickle (the parent then solves the part itself)."""
+    try:
+        payload: tuple[bool, Any] = (True, solve(items))
+    except BaseException:
+        payload = (False, None)
+    try:
+        send.send(payload)
+    except Exception:
+        send.send((False, None))
+    finally:
+        send.close()
