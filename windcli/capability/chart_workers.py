@@ -23,6 +23,8 @@ import threading
 from collections.abc import Callable, Sequence
 from typing import Any, TypeVar
 
+import numpy as np
+
 T = TypeVar("T")
 R = TypeVar("R")
 
@@ -33,6 +35,9 @@ WORKERS: int | None = None
 #: a call of fewer blocks stays in one process: the range solves' 12 blocks on the ROWP are
 #: 0.5 s mostly in one failing block's 130 iterations, which no split shortens (measured)
 MIN_BLOCKS = 16
+
+#: the seed of the shuffle that deals the blocks (fixed: a chart is dealt the same each run)
+DEAL_SEED = 2212
 
 
 def workers_available() -> int:
@@ -59,14 +64,18 @@ def workers_available() -> int:
 def split_solve(
     solve: Callable[[list[T]], list[R]], items: Sequence[T], workers: int | None = None
 ) -> list[R]:
-    """``solve(items)``, one result per item in their order, with the items dealt in turn to
+    """``solve(items)``, one result per item in their order, with the items dealt to
     ``workers`` processes (default :func:`workers_available`): the first part solved here, the
-    others in forked children at the same time (dealt in turn so that each part gets the
-    easy and the hard ends alike)."""
+    others in forked children at the same time. Dealt in a fixed shuffled order, not in turn:
+    the chart's blocks come as (end, start) pairs, so dealing in turn would give one process
+    every heuristic start and the other every cold one, whose iterations differ (on the ROWP
+    20.96 against 18.19 a block in the first call, 35.2 against 32.2 in the second); a part
+    is a batched call, as long as its slowest block."""
     n_proc = workers_available() if workers is None else max(1, workers)
     if n_proc <= 1 or len(items) < MIN_BLOCKS:
         return solve(list(items))
-    parts = [list(range(w, len(items), n_proc)) for w in range(n_proc)]
+    order = np.random.default_rng(DEAL_SEED).permutation(len(items))
+    parts = [sorted(int(i) for i in order[w::n_proc]) for w in range(n_proc)]
     ctx = multiprocessing.get_context("fork")
     children: list[tuple[list[int], Any, Any]] = []
     out: list[Any] = [None] * len(items)
