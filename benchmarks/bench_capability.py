@@ -43,7 +43,9 @@ chart (ours by constraint generation, IPOPT's with the rows of every rated branc
 (``ignore``); an earlier commit's sources (``--baseline``) that have no ratings in the chart run
 without them.
 
-The largest difference between the charts [MVAr] is reported (batched against serial and
+The ratios are to IPOPT's chart; without ``ipopt`` in ``--solvers``, to the baseline's batched
+worker (``--baseline`` needed: before and after a change, the in-process times then without a
+ratio). The largest difference between the charts [MVAr] is reported (batched against serial and
 against IPOPT). Results go to benchmarks/results/capability.json. A figure, not an assertion.
 """
 
@@ -242,6 +244,14 @@ def _timed(cmd: list[str], pycache: str, source: str | None = None) -> tuple[flo
     return wall, cpu
 
 
+def _baseline_has(folder: str | None, flag: str) -> bool:
+    """Whether the baseline's command line knows ``flag`` (its windcli/cli sources name it)."""
+    if folder is None:
+        return False
+    files = (Path(folder) / "windcli" / "cli").glob("*.py")
+    return any(flag in f.read_text(encoding="utf-8") for f in files)
+
+
 def whole_processes(
     args: argparse.Namespace, solvers: list[str]
 ) -> tuple[dict[str, list[float]], dict[str, list[float]]]:
@@ -272,9 +282,12 @@ def whole_processes(
                         cmd += ["--available", str(args.available)]
                     else:
                         cmd += ["--wind", str(args.wind)]
-                    if kind == "cli" and at != "base":  # main before this drew it always
+                    # a baseline older than --no-figure drew the figure always, one older
+                    # than the chart's ratings had none
+                    here = at != "base"
+                    if kind == "cli" and (here or _baseline_has(args.baseline, "no-figure")):
                         cmd.append("--no-figure")
-                    if at != "base":  # the chart before this had no ratings
+                    if here or _baseline_has(args.baseline, "--ratings"):
                         cmd += ["--ratings", args.ratings]
                 else:
                     cmd = [sys.executable, __file__, "--worker", kind, "--out", out]
@@ -338,11 +351,14 @@ def main(argv: list[str] | None = None) -> int:
     except ImportError:
         print("IPOPT reference needs casadi: pip install 'windcli[reference]'", file=sys.stderr)
         return 1
+    # the reference of the ratios: IPOPT's chart, or without it the baseline's batched worker
+    # (before and after one change, under one load)
+    ref = "ipopt" if "ipopt" in args.solvers else "batched@base"
+    if ref == "batched@base" and (args.baseline is None or args.no_process):
+        ap.error("--solvers: the ratios need ipopt, or --baseline DIR and whole processes")
     load_start = os.getloadavg()[0]
     park, avail = _load(args)
     t_in, charts = in_process(args, park, avail)
-    if "ipopt" not in args.solvers:
-        ap.error("--solvers: the ratios need ipopt")
     procs = list(args.solvers) + (list(COMMANDS) if args.cli else [])
     if args.baseline:
         procs += [b for b in BASELINE if args.cli or not b.startswith("cli")]
@@ -352,10 +368,12 @@ def main(argv: list[str] | None = None) -> int:
     med_c = {k: statistics.median(v) for k, v in c_proc.items()}
 
     def round_ratios(t: dict[str, list[float]]) -> dict[str, float]:
-        """The median over rounds of each round's ratio to IPOPT (the two runs of a round are
-        close in time, so a load that drifts between rounds moves both)."""
+        """The median over rounds of each round's ratio to the reference (the two runs of a
+        round are close in time, so a load that drifts between rounds moves both)."""
+        if ref not in t:
+            return {}
         return {
-            k: statistics.median(a / b for a, b in zip(v, t["ipopt"], strict=True))
+            k: statistics.median(a / b for a, b in zip(v, t[ref], strict=True))
             for k, v in t.items()
         }
 
@@ -369,8 +387,9 @@ def main(argv: list[str] | None = None) -> int:
         f"{', '.join(f'{v:g}' for v in args.v_grid)} pu; medians of {args.rounds} rounds"
     )
     t = Table(title=title)
-    cols = ("solver", "in process s", "/ IPOPT", "whole process s", "/ IPOPT", "per round")
-    for c in (*cols, "process CPU s", "/ IPOPT"):
+    per = f"/ {ref}"
+    cols = ("solver", "in process s", per, "whole process s", per, "per round")
+    for c in (*cols, "process CPU s", per):
         t.add_column(c, justify="left" if c == "solver" else "right")
     for s in procs:
         a = med.get(s)
@@ -379,16 +398,18 @@ def main(argv: list[str] | None = None) -> int:
         t.add_row(
             s,
             "" if a is None else f"{a:.3f}",
-            "" if a is None else f"{a / med['ipopt']:.2f}",
+            "" if a is None or ref not in med else f"{a / med[ref]:.2f}",
             "" if b is None else f"{b:.3f}",
-            "" if b is None else f"{b / med_p['ipopt']:.2f}",
+            "" if b is None else f"{b / med_p[ref]:.2f}",
             " / ".join(f"{d[s]:.2f}" for d in (rr, rr_p) if s in d),
             "" if u is None else f"{u:.3f}",
-            "" if u is None else f"{u / med_c['ipopt']:.2f}",
+            "" if u is None else f"{u / med_c[ref]:.2f}",
         )
     console.print(t)
     dq_serial = _max_dq(charts["batched"], charts["serial"]) if "serial" in charts else None
-    dq_ipopt = _max_dq(charts["batched"], charts["ipopt"]) if "batched" in charts else None
+    dq_ipopt = (
+        _max_dq(charts["batched"], charts["ipopt"]) if {"batched", "ipopt"} <= set(charts) else None
+    )
     console.print(f"max |dQ| batched-serial {dq_serial} MVAr, batched-IPOPT {dq_ipopt} MVAr")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -408,6 +429,7 @@ def main(argv: list[str] | None = None) -> int:
         "q_capability": args.q_capability,
         "ratings": args.ratings,
         "rounds": args.rounds,
+        "ratios_to": ref,
         "in_process_s": t_in,
         "whole_process_s": t_proc,
         "median_in_process_s": med,
