@@ -24,18 +24,18 @@ def _tagged(items: list[int]) -> list[tuple[int, int]]:
 @needs_fork
 def test_split_keeps_the_order_and_uses_a_second_process() -> None:
     items = list(range(40))
-    got = cw.split_solve(_tagged, items, workers=2)
+    got = cw.split_solve(_tagged, items, workers=2, size=cw.MIN_WORK)
     assert [g[0] for g in got] == [i * i for i in items]
     pids = {g[1] for g in got}
     assert os.getpid() in pids
     assert len(pids) == 2  # the other half was solved in the child
 
 
-def test_few_items_or_one_worker_stay_here() -> None:
-    assert {p for _, p in cw.split_solve(_tagged, list(range(cw.MIN_BLOCKS - 1)), 2)} == {
-        os.getpid()
-    }
-    assert {p for _, p in cw.split_solve(_tagged, list(range(40)), 1)} == {os.getpid()}
+def test_little_work_or_one_worker_stays_here() -> None:
+    little = cw.split_solve(_tagged, list(range(40)), 2, size=cw.MIN_WORK // 40 - 1)
+    assert {p for _, p in little} == {os.getpid()}
+    one = cw.split_solve(_tagged, list(range(40)), 1, size=cw.MIN_WORK)
+    assert {p for _, p in one} == {os.getpid()}
 
 
 @needs_fork
@@ -47,7 +47,7 @@ def test_a_failing_child_has_its_part_solved_here() -> None:
             raise RuntimeError("the child fails")
         return _tagged(items)
 
-    got = cw.split_solve(only_here, list(range(40)), workers=2)
+    got = cw.split_solve(only_here, list(range(40)), workers=2, size=cw.MIN_WORK)
     assert got == [(i * i, parent) for i in range(40)]
 
 
@@ -60,11 +60,13 @@ def test_workers_setting_overrides(monkeypatch: pytest.MonkeyPatch) -> None:
 
 @needs_fork
 def test_the_chart_is_the_same_in_one_or_two_processes(monkeypatch: pytest.MonkeyPatch) -> None:
-    """The paper park's chart at three voltages (its first ends' call has 108 blocks, split in
-    two): every point as in one process. Bit for bit where measured; 1e-9 MVAr allows the
-    round-off by which a block may depend on its batch (docs/ipm.md, "Rounding")."""
+    """The paper park's chart at three voltages (its first ends' call, 108 blocks, split in two
+    with the work threshold lifted: a chart this small stays in one process by default): every
+    point as in one process. Bit for bit where measured; 1e-9 MVAr allows the round-off by which
+    a block may depend on its batch (docs/ipm.md, "Rounding")."""
     park = load_park()
     avail = resolve_availability(park)
+    monkeypatch.setattr(cw, "MIN_WORK", 0)
     charts = []
     for w in (1, 2):
         monkeypatch.setattr(cw, "WORKERS", w)

@@ -330,7 +330,8 @@ def solve_chart_batch(
         return []
     from windcli.capability.chart_workers import split_solve
 
-    return split_solve(lambda part: _solve_part(bases, target, part, options), jobs)
+    n = bases[0].n
+    return split_solve(lambda part: _solve_part(bases, target, part, options), jobs, size=n)
 
 
 def _solve_part(

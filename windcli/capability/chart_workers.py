@@ -17,13 +17,10 @@ that fails or dies has its part solved here, so the outcome is the same either w
 
 from __future__ import annotations
 
-import multiprocessing
 import os
 import threading
 from collections.abc import Callable, Sequence
 from typing import Any, TypeVar
-
-import numpy as np
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -32,9 +29,14 @@ R = TypeVar("R")
 #: every call in this process (tests set it)
 WORKERS: int | None = None
 
-#: a call of fewer blocks stays in one process: the range solves' 12 blocks on the ROWP are
-#: 0.5 s mostly in one failing block's 130 iterations, which no split shortens (measured)
-MIN_BLOCKS = 16
+#: a call of less work than this (blocks x variables a block) stays in one process: the
+#: batched method's cost per iteration is then mostly its fixed part, which a split pays twice,
+#: besides the fork. Measured: the paper park's chart at 1.0 pu, 50 points (its ends' call 192
+#: blocks x 39 variables, 7,488) took 0.63 s of CPU and 1.52 s of wall time split against
+#: 0.44 s and 1.01 s whole (medians of six alternated, load 3.5-4); the ROWP's calls are
+#: 119,016 (the ends' first), 81,168 and 23,562 (the ends solved again with rows), its range
+#: call 6,264 (12 blocks, whose time is one failing block's 130 iterations: no split shortens it)
+MIN_WORK = 20_000
 
 #: the seed of the shuffle that deals the blocks (fixed: a chart is dealt the same each run)
 DEAL_SEED = 2212
@@ -45,6 +47,8 @@ def workers_available() -> int:
     where it is set."""
     if WORKERS is not None:
         return max(1, int(WORKERS))
+    import multiprocessing
+
     if "fork" not in multiprocessing.get_all_start_methods():
         return 1
     if multiprocessing.current_process().daemon:
@@ -62,7 +66,10 @@ def workers_available() -> int:
 
 
 def split_solve(
-    solve: Callable[[list[T]], list[R]], items: Sequence[T], workers: int | None = None
+    solve: Callable[[list[T]], list[R]],
+    items: Sequence[T],
+    workers: int | None = None,
+    size: int = 1,
 ) -> list[R]:
     """``solve(items)``, one result per item in their order, with the items dealt to
     ``workers`` processes (default :func:`workers_available`): the first part solved here, the
@@ -70,10 +77,17 @@ def split_solve(
     the chart's blocks come as (end, start) pairs, so dealing in turn would give one process
     every heuristic start and the other every cold one, whose iterations differ (on the ROWP
     20.96 against 18.19 a block in the first call, 35.2 against 32.2 in the second); a part
-    is a batched call, as long as its slowest block."""
-    n_proc = workers_available() if workers is None else max(1, workers)
-    if n_proc <= 1 or len(items) < MIN_BLOCKS:
+    is a batched call, as long as its slowest block. ``size``: an item's work (a block's
+    variables); less than :data:`MIN_WORK` in all stays here."""
+    if len(items) * size < MIN_WORK:
         return solve(list(items))
+    n_proc = workers_available() if workers is None else max(1, workers)
+    if n_proc <= 1:
+        return solve(list(items))
+    import multiprocessing
+
+    import numpy as np
+
     order = np.random.default_rng(DEAL_SEED).permutation(len(items))
     parts = [sorted(int(i) for i in order[w::n_proc]) for w in range(n_proc)]
     ctx = multiprocessing.get_context("fork")
