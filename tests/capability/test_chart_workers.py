@@ -77,3 +77,13 @@ def test_the_chart_is_the_same_in_one_or_two_processes(monkeypatch: pytest.Monke
         if a.delivered:
             assert b.q_min_mvar == pytest.approx(a.q_min_mvar, abs=1e-9)
             assert b.q_max_mvar == pytest.approx(a.q_max_mvar, abs=1e-9)
+
+
+def test_no_split_where_the_cores_are_taken(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The load average decides (this process counts about 1): on 2 CPUs 1.2 leaves a core,
+    3.0 does not."""
+    monkeypatch.setattr(os, "getloadavg", lambda: (1.2, 1.0, 1.0))
+    assert cw._idle_core(2)
+    monkeypatch.setattr(os, "getloadavg", lambda: (3.0, 1.0, 1.0))
+    assert not cw._idle_core(2)
+    assert not cw._idle_core(1)

@@ -727,14 +727,25 @@ def _end_point(model: ChartModel, res: Any, its: int, t: float) -> EndPoint:
     )
 
 
+#: loadings this close to the largest [% of a rating] are ties (a held rating is met to about
+#: 1e-9 %: "no end more than 1.1e-9 % over" on the ROWP, docs/capability.md)
+LOADING_TIE_PCT = 1e-6
+
+
 def most_loaded(model: ChartModel, x: FloatArray | None) -> tuple[float, str]:
     """The most loaded rated branch at the point ``x`` of ``model.base``: its loading [% of its
-    rating] and name; (nan, "") where the park rates none."""
+    rating] and name; (nan, "") where the park rates none. Of branches loaded within
+    :data:`LOADING_TIE_PCT` of the largest (several held at their rating) the first in the
+    park's order is named, so that round-off does not choose (it did: on the ROWP's chart,
+    where up to a dozen turbine transformers sit at 100 %, the same chart split between two
+    processes named other ties at 18 ends)."""
     pct = None if x is None else model.loading_pct(x)
     if pct is None or not np.any(np.isfinite(pct)):
         return float("nan"), ""
-    k = int(np.nanargmax(pct))
-    return float(pct[k]), model.base.park.branch_names[k]
+    top = float(np.nanmax(pct))
+    with np.errstate(invalid="ignore"):
+        k = int(np.flatnonzero(pct >= top - LOADING_TIE_PCT)[0])
+    return top, model.base.park.branch_names[k]
 
 
 def _over(model: ChartModel, x: FloatArray | None) -> set[int]:

@@ -9,9 +9,10 @@ free (the same CPU time).
 
 The second process is forked (it inherits the problem as it stands in memory: nothing is
 pickled on the way in; its results come back pickled through a pipe). Only where forking is
-safe and can help: the platform forks, the process may use two or more CPUs, it is not a
-daemonic worker (which may not have children), and every other thread is a daemon (rich's
-refresh thread is one: a spinner on a terminal); else the call stays in this process. A child
+safe and can help: the platform forks, the process may use two or more CPUs and one of them is
+likely idle (the load average), it is not a daemonic worker (which may not have children), and
+every other thread is a daemon (rich's refresh thread is one: a spinner on a terminal); else
+the call stays in this process. A child
 that fails or dies has its part solved here, so the outcome is the same either way.
 """
 
@@ -62,7 +63,20 @@ def workers_available() -> int:
         n_cpu = len(os.sched_getaffinity(0))
     except AttributeError:  # not Linux
         n_cpu = os.cpu_count() or 1
-    return 2 if n_cpu >= 2 else 1
+    return 2 if n_cpu >= 2 and _idle_core(n_cpu) else 1
+
+
+def _idle_core(n_cpu: int) -> bool:
+    """Whether a core is likely idle: the 1-minute load average (this process counts about 1)
+    below ``n_cpu - 0.5``. Where the cores are taken a split costs: on the 2-core machine at
+    load 3-5 the ROWP's command split took 16.1-29.2 s wall and 12.0-12.7 s CPU against
+    15.2-21.9 s and 9.1-10.2 s whole (three alternated pairs); with the cores free the chart
+    in process took 7.61 s against 10.12 s."""
+    try:
+        load = os.getloadavg()[0]
+    except OSError:  # not known: assume it is
+        return True
+    return load < n_cpu - 0.5
 
 
 def split_solve(
