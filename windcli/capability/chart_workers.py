@@ -2,10 +2,10 @@
 
 A block of a batched call is the serial solve of its end from its start; its result does not
 depend on the call's other blocks beyond round-off (docs/ipm.md, "Rounding"; measured on the
-ROWP's chart: every end's Q the same to the CSV's 1e-7 MVAr with each call split in two,
-docs/capability.md "Where the time goes"). So a call's blocks can be solved in two processes
-and put back in their order: the same chart, in about half the wall time where a second core is
-free (the same CPU time).
+ROWP's chart: every end within 1.0e-10 MVAr with each call split in two, docs/capability.md
+"Two processes"). So a call's blocks can be solved in two processes and put back in their
+order: the same chart, each call in about half its wall time where the second core is free
+(measured: the ROWP's chart in process 10.12 -> 7.61 s; its CPU time the same or more).
 
 The second process is forked (it inherits the problem as it stands in memory: nothing is
 pickled on the way in; its results come back pickled through a pipe). Only where forking is
