@@ -43,6 +43,10 @@ chart (ours by constraint generation, IPOPT's with the rows of every rated branc
 (``ignore``); an earlier commit's sources (``--baseline``) that have no ratings in the chart run
 without them.
 
+``--compare REF.json NEW.json``: two ``windcli capability --json`` charts of the same points
+row by row (each end not worse than the reference's by more than 1e-6 MVAr, every point still
+delivered and within its ratings), nothing timed.
+
 The ratios are to IPOPT's chart; without ``ipopt`` in ``--solvers``, to the baseline's batched
 worker (``--baseline`` needed: before and after a change, the in-process times then without a
 ratio). The largest difference between the charts [MVAr] is reported (batched against serial and
@@ -317,6 +321,62 @@ def in_process(
     return times, charts
 
 
+#: an end is worse than the reference's by more than this [MVAr] plus COMPARE_REL of |Q|: the
+#: IPM stops at 1e-10 in pu of 100 MVA, so one optimum is found again to about 1e-8 MVAr
+COMPARE_ABS_MVAR, COMPARE_REL = 1e-6, 1e-9
+#: the chart's own test of a rating (RATING_TOL 1e-7 of it) [%]
+COMPARE_RATING_PCT = 100.0 * (1.0 + 1e-7)
+
+
+def compare_charts(ref_path: str, new_path: str) -> int:
+    """Two ``windcli capability --json`` charts of the same points, row by row: each end's Q
+    against the reference's (a q_min above it, a q_max below it, is worse), whether each point
+    is delivered in both, each end's most loaded branch within its rating, the ranges. Prints
+    every worse end and a summary; returns 1 where an end is worse, a point no longer
+    delivered or over a rating, else 0."""
+    import math
+
+    a, b = (json.loads(Path(f).read_text(encoding="utf-8")) for f in (ref_path, new_path))
+    if len(a["points"]) != len(b["points"]):
+        print("the charts have different points")
+        return 1
+    worse = better = same = lost = over = 0
+    max_worse = max_better = max_abs = 0.0
+    for pa, pb in zip(a["points"], b["points"], strict=True):
+        at = f"v={pa['v_grid_pu']} p={pa['p_mw']:.4f}"
+        if (pa["q_min_mvar"] is None) != (pb["q_min_mvar"] is None):
+            lost += pb["q_min_mvar"] is None
+            print(f"delivered differs at {at}: {pb.get('reason')}")
+            continue
+        if pa["q_min_mvar"] is None:
+            continue
+        for key, sign in (("q_min_mvar", 1.0), ("q_max_mvar", -1.0)):
+            d = sign * (pb[key] - pa[key])  # > 0: the new end is worse
+            max_abs = max(max_abs, abs(d))
+            if d > COMPARE_ABS_MVAR + COMPARE_REL * abs(pa[key]):
+                worse, max_worse = worse + 1, max(max_worse, d)
+                print(f"WORSE {key} at {at}: {pa[key]:.9f} -> {pb[key]:.9f}")
+            elif -d > COMPARE_ABS_MVAR + COMPARE_REL * abs(pa[key]):
+                better, max_better = better + 1, max(max_better, -d)
+            else:
+                same += 1
+        for key in ("max_loading_pct_q_min", "max_loading_pct_q_max"):
+            pct = pb.get(key)
+            if isinstance(pct, float) and not math.isnan(pct) and pct > COMPARE_RATING_PCT:
+                over += 1
+                print(f"OVER {key} at {at}: {pct} %")
+    for ra, rb in zip(a["ranges"], b["ranges"], strict=True):
+        for k, va in ra.items():
+            if isinstance(va, float) and abs(va - rb[k]) > 1e-6:
+                print(f"range {k} differs: {va} -> {rb[k]}")
+    print(
+        f"ends: {same} the same, {better} better (by up to {max_better:.3g} MVAr), {worse} "
+        f"worse (by up to {max_worse:.3g} MVAr); largest |dQ| {max_abs:.3g} MVAr; points no "
+        f"longer delivered {lost}; ends over a rating {over}"
+    )
+    return 1 if worse or lost or over else 0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     ap.add_argument("--park", default=None, help="park file (default: the paper's park)")
@@ -343,7 +403,16 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--worker", choices=SOLVERS, default=None, help=argparse.SUPPRESS)
     ap.add_argument("--out", default="benchmarks/results/capability.json")
+    ap.add_argument(
+        "--compare",
+        nargs=2,
+        metavar=("REF_JSON", "NEW_JSON"),
+        default=None,
+        help="compare two `windcli capability --json` charts row by row and exit",
+    )
     args = ap.parse_args(argv)
+    if args.compare:
+        return compare_charts(*args.compare)
     if args.worker:
         return _worker(args)
     try:
