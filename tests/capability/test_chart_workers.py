@@ -80,10 +80,23 @@ def test_the_chart_is_the_same_in_one_or_two_processes(monkeypatch: pytest.Monke
 
 
 def test_no_split_where_the_cores_are_taken(monkeypatch: pytest.MonkeyPatch) -> None:
-    """The load average decides (this process counts about 1): on 2 CPUs 1.2 leaves a core,
-    3.0 does not."""
+    """The idle cores decide (this process's own, sleeping in the sample, counts): 1.8 idle
+    leaves a second core, 1.2 does not; without /proc/stat the load average (this process
+    counts about 1): on 2 CPUs 1.2 leaves a core, 3.0 does not."""
+    monkeypatch.setattr(cw, "_idle_cores", lambda: 1.8)
+    assert cw._idle_core(2)
+    monkeypatch.setattr(cw, "_idle_cores", lambda: 1.2)
+    assert not cw._idle_core(2)
+    monkeypatch.setattr(cw, "_idle_cores", lambda: None)
     monkeypatch.setattr(os, "getloadavg", lambda: (1.2, 1.0, 1.0))
     assert cw._idle_core(2)
     monkeypatch.setattr(os, "getloadavg", lambda: (3.0, 1.0, 1.0))
     assert not cw._idle_core(2)
     assert not cw._idle_core(1)
+
+
+def test_the_idle_sample_is_a_share_of_the_cores() -> None:
+    idle = cw._idle_cores(0.02)
+    if idle is None:
+        pytest.skip("no /proc/stat here")
+    assert 0.0 <= idle <= (os.cpu_count() or 1) + 1e-9

@@ -9,17 +9,18 @@ order: the same chart, each call in about half its wall time where the second co
 
 The second process is forked (it inherits the problem as it stands in memory: nothing is
 pickled on the way in; its results come back pickled through a pipe). Only where forking is
-safe and can help: the platform forks, the process may use two or more CPUs and one of them is
-likely idle (the load average), it is not a daemonic worker (which may not have children), and
-every other thread is a daemon (rich's refresh thread is one: a spinner on a terminal); else
-the call stays in this process. A child
-that fails or dies has its part solved here, so the outcome is the same either way.
+safe and can help: the platform forks, the process may use two or more CPUs and a second one
+is likely idle (a short sample of /proc/stat), it is not a daemonic worker (which may not have
+children), and every other thread is a daemon (rich's refresh thread is one: a spinner on a
+terminal); else the call stays in this process. A child that fails or dies has its part
+solved here, so the outcome is the same either way.
 """
 
 from __future__ import annotations
 
 import os
 import threading
+import time
 from collections.abc import Callable, Sequence
 from typing import Any, TypeVar
 
@@ -67,16 +68,53 @@ def workers_available() -> int:
 
 
 def _idle_core(n_cpu: int) -> bool:
-    """Whether a core is likely idle: the 1-minute load average (this process counts about 1)
-    below ``n_cpu - 0.5``. Where the cores are taken a split costs: on the 2-core machine at
-    load 3-5 the ROWP's command split took 16.1-29.2 s wall and 12.0-12.7 s CPU against
-    15.2-21.9 s and 9.1-10.2 s whole (three alternated pairs); with the cores free the chart
-    in process took 7.61 s against 10.12 s."""
+    """Whether a second core is likely idle: 1.5 cores or more idle in a 50 ms sample of
+    /proc/stat taken while this process sleeps (its own core counts: so at most half a core
+    is taken by others), else, where there is no /proc/stat, the 1-minute load average (this
+    process counts about 1) below ``n_cpu - 0.5``. Not the load average first: a command run
+    again and again raises it by its own split (two processes), and would then stop
+    splitting. Where the cores are taken a split costs: on the 2-core machine at load 3-5
+    the ROWP's command split took 16.1-29.2 s wall and 12.0-12.7 s CPU against 15.2-21.9 s
+    and 9.1-10.2 s whole (three alternated pairs); with the cores free the chart in process
+    took 7.61 s against 10.12 s."""
+    idle = _idle_cores()
+    if idle is not None:
+        return idle >= 1.5
     try:
         load = os.getloadavg()[0]
-    except OSError:  # not known: assume it is
+    except (AttributeError, OSError):  # not known: assume it is
         return True
     return load < n_cpu - 0.5
+
+
+def _cpu_times() -> tuple[float, float] | None:
+    """(idle, total) CPU time of the machine so far [ticks, summed over its CPUs], from
+    /proc/stat (None where there is none); idle includes iowait."""
+    try:
+        with open("/proc/stat", encoding="ascii") as f:
+            fields = f.readline().split()
+    except OSError:
+        return None
+    if not fields or fields[0] != "cpu" or len(fields) < 6:
+        return None
+    ticks = [float(v) for v in fields[1:9]]
+    return ticks[3] + ticks[4], sum(ticks)
+
+
+def _idle_cores(interval_s: float = 0.05) -> float | None:
+    """How many cores were idle over ``interval_s`` (this process sleeping meanwhile)."""
+    first = _cpu_times()
+    if first is None:
+        return None
+    time.sleep(interval_s)
+    second = _cpu_times()
+    if second is None or second[1] <= first[1]:
+        return None
+    try:
+        n_all = os.cpu_count() or 1
+    except NotImplementedError:
+        n_all = 1
+    return n_all * (second[0] - first[0]) / (second[1] - first[1])
 
 
 def split_solve(
