@@ -43,7 +43,13 @@ chart (ours by constraint generation, IPOPT's with the rows of every rated branc
 (``ignore``); an earlier commit's sources (``--baseline``) that have no ratings in the chart run
 without them.
 
-The largest difference between the charts [MVAr] is reported (batched against serial and
+``--compare REF.json NEW.json``: two ``windcli capability --json`` charts of the same points
+row by row (each end not worse than the reference's by more than 1e-6 MVAr, every point still
+delivered and within its ratings), nothing timed.
+
+The ratios are to IPOPT's chart; without ``ipopt`` in ``--solvers``, to the baseline's batched
+worker (``--baseline`` needed: before and after a change, the in-process times then without a
+ratio). The largest difference between the charts [MVAr] is reported (batched against serial and
 against IPOPT). Results go to benchmarks/results/capability.json. A figure, not an assertion.
 """
 
@@ -242,6 +248,14 @@ def _timed(cmd: list[str], pycache: str, source: str | None = None) -> tuple[flo
     return wall, cpu
 
 
+def _baseline_has(folder: str | None, flag: str) -> bool:
+    """Whether the baseline's command line knows ``flag`` (its windcli/cli sources name it)."""
+    if folder is None:
+        return False
+    files = (Path(folder) / "windcli" / "cli").glob("*.py")
+    return any(flag in f.read_text(encoding="utf-8") for f in files)
+
+
 def whole_processes(
     args: argparse.Namespace, solvers: list[str]
 ) -> tuple[dict[str, list[float]], dict[str, list[float]]]:
@@ -272,9 +286,12 @@ def whole_processes(
                         cmd += ["--available", str(args.available)]
                     else:
                         cmd += ["--wind", str(args.wind)]
-                    if kind == "cli" and at != "base":  # main before this drew it always
+                    # a baseline older than --no-figure drew the figure always, one older
+                    # than the chart's ratings had none
+                    here = at != "base"
+                    if kind == "cli" and (here or _baseline_has(args.baseline, "no-figure")):
                         cmd.append("--no-figure")
-                    if at != "base":  # the chart before this had no ratings
+                    if here or _baseline_has(args.baseline, "--ratings"):
                         cmd += ["--ratings", args.ratings]
                 else:
                     cmd = [sys.executable, __file__, "--worker", kind, "--out", out]
@@ -304,6 +321,62 @@ def in_process(
     return times, charts
 
 
+#: an end is worse than the reference's by more than this [MVAr] plus COMPARE_REL of |Q|: the
+#: IPM stops at 1e-10 in pu of 100 MVA, so one optimum is found again to about 1e-8 MVAr
+COMPARE_ABS_MVAR, COMPARE_REL = 1e-6, 1e-9
+#: the chart's own test of a rating (RATING_TOL 1e-7 of it) [%]
+COMPARE_RATING_PCT = 100.0 * (1.0 + 1e-7)
+
+
+def compare_charts(ref_path: str, new_path: str) -> int:
+    """Two ``windcli capability --json`` charts of the same points, row by row: each end's Q
+    against the reference's (a q_min above it, a q_max below it, is worse), whether each point
+    is delivered in both, each end's most loaded branch within its rating, the ranges. Prints
+    every worse end and a summary; returns 1 where an end is worse, a point no longer
+    delivered or over a rating, else 0."""
+    import math
+
+    a, b = (json.loads(Path(f).read_text(encoding="utf-8")) for f in (ref_path, new_path))
+    if len(a["points"]) != len(b["points"]):
+        print("the charts have different points")
+        return 1
+    worse = better = same = lost = over = 0
+    max_worse = max_better = max_abs = 0.0
+    for pa, pb in zip(a["points"], b["points"], strict=True):
+        at = f"v={pa['v_grid_pu']} p={pa['p_mw']:.4f}"
+        if (pa["q_min_mvar"] is None) != (pb["q_min_mvar"] is None):
+            lost += pb["q_min_mvar"] is None
+            print(f"delivered differs at {at}: {pb.get('reason')}")
+            continue
+        if pa["q_min_mvar"] is None:
+            continue
+        for key, sign in (("q_min_mvar", 1.0), ("q_max_mvar", -1.0)):
+            d = sign * (pb[key] - pa[key])  # > 0: the new end is worse
+            max_abs = max(max_abs, abs(d))
+            if d > COMPARE_ABS_MVAR + COMPARE_REL * abs(pa[key]):
+                worse, max_worse = worse + 1, max(max_worse, d)
+                print(f"WORSE {key} at {at}: {pa[key]:.9f} -> {pb[key]:.9f}")
+            elif -d > COMPARE_ABS_MVAR + COMPARE_REL * abs(pa[key]):
+                better, max_better = better + 1, max(max_better, -d)
+            else:
+                same += 1
+        for key in ("max_loading_pct_q_min", "max_loading_pct_q_max"):
+            pct = pb.get(key)
+            if isinstance(pct, float) and not math.isnan(pct) and pct > COMPARE_RATING_PCT:
+                over += 1
+                print(f"OVER {key} at {at}: {pct} %")
+    for ra, rb in zip(a["ranges"], b["ranges"], strict=True):
+        for k, va in ra.items():
+            if isinstance(va, float) and abs(va - rb[k]) > 1e-6:
+                print(f"range {k} differs: {va} -> {rb[k]}")
+    print(
+        f"ends: {same} the same, {better} better (by up to {max_better:.3g} MVAr), {worse} "
+        f"worse (by up to {max_worse:.3g} MVAr); largest |dQ| {max_abs:.3g} MVAr; points no "
+        f"longer delivered {lost}; ends over a rating {over}"
+    )
+    return 1 if worse or lost or over else 0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     ap.add_argument("--park", default=None, help="park file (default: the paper's park)")
@@ -330,7 +403,16 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--worker", choices=SOLVERS, default=None, help=argparse.SUPPRESS)
     ap.add_argument("--out", default="benchmarks/results/capability.json")
+    ap.add_argument(
+        "--compare",
+        nargs=2,
+        metavar=("REF_JSON", "NEW_JSON"),
+        default=None,
+        help="compare two `windcli capability --json` charts row by row and exit",
+    )
     args = ap.parse_args(argv)
+    if args.compare:
+        return compare_charts(*args.compare)
     if args.worker:
         return _worker(args)
     try:
@@ -338,11 +420,14 @@ def main(argv: list[str] | None = None) -> int:
     except ImportError:
         print("IPOPT reference needs casadi: pip install 'windcli[reference]'", file=sys.stderr)
         return 1
+    # the reference of the ratios: IPOPT's chart, or without it the baseline's batched worker
+    # (before and after one change, under one load)
+    ref = "ipopt" if "ipopt" in args.solvers else "batched@base"
+    if ref == "batched@base" and (args.baseline is None or args.no_process):
+        ap.error("--solvers: the ratios need ipopt, or --baseline DIR and whole processes")
     load_start = os.getloadavg()[0]
     park, avail = _load(args)
     t_in, charts = in_process(args, park, avail)
-    if "ipopt" not in args.solvers:
-        ap.error("--solvers: the ratios need ipopt")
     procs = list(args.solvers) + (list(COMMANDS) if args.cli else [])
     if args.baseline:
         procs += [b for b in BASELINE if args.cli or not b.startswith("cli")]
@@ -352,10 +437,12 @@ def main(argv: list[str] | None = None) -> int:
     med_c = {k: statistics.median(v) for k, v in c_proc.items()}
 
     def round_ratios(t: dict[str, list[float]]) -> dict[str, float]:
-        """The median over rounds of each round's ratio to IPOPT (the two runs of a round are
-        close in time, so a load that drifts between rounds moves both)."""
+        """The median over rounds of each round's ratio to the reference (the two runs of a
+        round are close in time, so a load that drifts between rounds moves both)."""
+        if ref not in t:
+            return {}
         return {
-            k: statistics.median(a / b for a, b in zip(v, t["ipopt"], strict=True))
+            k: statistics.median(a / b for a, b in zip(v, t[ref], strict=True))
             for k, v in t.items()
         }
 
@@ -369,8 +456,9 @@ def main(argv: list[str] | None = None) -> int:
         f"{', '.join(f'{v:g}' for v in args.v_grid)} pu; medians of {args.rounds} rounds"
     )
     t = Table(title=title)
-    cols = ("solver", "in process s", "/ IPOPT", "whole process s", "/ IPOPT", "per round")
-    for c in (*cols, "process CPU s", "/ IPOPT"):
+    per = f"/ {ref}"
+    cols = ("solver", "in process s", per, "whole process s", per, "per round")
+    for c in (*cols, "process CPU s", per):
         t.add_column(c, justify="left" if c == "solver" else "right")
     for s in procs:
         a = med.get(s)
@@ -379,16 +467,18 @@ def main(argv: list[str] | None = None) -> int:
         t.add_row(
             s,
             "" if a is None else f"{a:.3f}",
-            "" if a is None else f"{a / med['ipopt']:.2f}",
+            "" if a is None or ref not in med else f"{a / med[ref]:.2f}",
             "" if b is None else f"{b:.3f}",
-            "" if b is None else f"{b / med_p['ipopt']:.2f}",
+            "" if b is None else f"{b / med_p[ref]:.2f}",
             " / ".join(f"{d[s]:.2f}" for d in (rr, rr_p) if s in d),
             "" if u is None else f"{u:.3f}",
-            "" if u is None else f"{u / med_c['ipopt']:.2f}",
+            "" if u is None else f"{u / med_c[ref]:.2f}",
         )
     console.print(t)
     dq_serial = _max_dq(charts["batched"], charts["serial"]) if "serial" in charts else None
-    dq_ipopt = _max_dq(charts["batched"], charts["ipopt"]) if "batched" in charts else None
+    dq_ipopt = (
+        _max_dq(charts["batched"], charts["ipopt"]) if {"batched", "ipopt"} <= set(charts) else None
+    )
     console.print(f"max |dQ| batched-serial {dq_serial} MVAr, batched-IPOPT {dq_ipopt} MVAr")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -408,6 +498,7 @@ def main(argv: list[str] | None = None) -> int:
         "q_capability": args.q_capability,
         "ratings": args.ratings,
         "rounds": args.rounds,
+        "ratios_to": ref,
         "in_process_s": t_in,
         "whole_process_s": t_proc,
         "median_in_process_s": med,
