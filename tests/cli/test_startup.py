@@ -108,3 +108,24 @@ def test_the_consoles_print_names_as_they_are() -> None:
     with console.capture() as captured:
         console.print("T:x: :smile: [/bold]")
     assert captured.get().strip() == "T:x: :smile: [/bold]"
+
+
+def test_python_dash_m_windcli_is_the_command() -> None:
+    """``python -m windcli`` (windcli/__main__.py) runs the same command line as the installed
+    script: its version line and a bad option's exit status 2."""
+    ok = subprocess.run(
+        [sys.executable, "-m", "windcli", "--version"],
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=120,
+    )
+    assert ok.returncode == 0 and ok.stdout.startswith("windcli, version"), ok
+    bad = subprocess.run(
+        [sys.executable, "-m", "windcli", "dispatch", "--p-request", "x"],
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=120,
+    )
+    assert bad.returncode == 2 and "Traceback" not in bad.stderr, bad
