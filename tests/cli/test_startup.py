@@ -76,10 +76,10 @@ def test_the_ipm_dispatch_imports_nothing_heavy(argv: list[str], tmp_path: objec
 
 
 def test_the_probe_sees_an_import() -> None:
-    """The probe can fail: the relaxation imports cvxpy, and the probe reports it."""
+    """The probe can fail: the relaxation imports Clarabel, and the probe reports it."""
     probe = _loaded(["dispatch", "--solver", "socp", "--case", "b"])
     assert probe["code"] == 0
-    assert "cvxpy" in probe["loaded"]
+    assert "clarabel" in probe["loaded"]
 
 
 def test_cp_max_closed_form_is_the_maximum() -> None:

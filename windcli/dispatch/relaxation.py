@@ -20,7 +20,9 @@ of (1)-(9) (the angle limits (9) are dropped; on a tree the angles follow from t
 the cone constraints are tight at the optimum the relaxation is exact; their slack per branch,
 expressed as the fictitious loss r (l - (P^2 + Q^2)/v_f), says how far it is from exact.
 
-Solved with cvxpy + Clarabel, objective scaled like our IPM's (:mod:`windcli.optimize.scaling`).
+Solved with Clarabel, its matrices written with scipy (:mod:`windcli.dispatch.relaxation_cone`;
+it was cvxpy, whose compilation was two thirds of the time), objective scaled like our IPM's
+(:mod:`windcli.optimize.scaling`).
 
 References: M. E. Baran, F. F. Wu, IEEE Trans. Power Delivery 4(2), 1989; M. Farivar, S. H. Low,
 "Branch flow model: relaxations and convexification", IEEE Trans. Power Syst. 28(3), 2013.
@@ -31,7 +33,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -41,6 +42,7 @@ import numpy as np
 from windcli.core.status import TERMINATION_MESSAGES, SolverStatus
 from windcli.core.types import FloatArray, IntArray
 from windcli.dispatch.problem import DispatchProblem
+from windcli.dispatch.relaxation_cone import Affine, ConeProgram, lin
 from windcli.network.park import Park
 from windcli.optimize.scaling import compute_scaling
 
@@ -374,7 +376,6 @@ def solve_relaxation(
     them leaves a gap). ``group_box``: bounds (lo, hi) [pu] on each
     group's summed Q (a branch-and-bound node's), the vertices drawn over what they leave.
     """
-    import cvxpy as cp
     import scipy.sparse as sp
 
     park = problem.park
@@ -397,66 +398,59 @@ def solve_relaxation(
     sf = compute_scaling(problem, problem.initial_point()).objective
     f, t = tree.parent, tree.child
     r, x, b = tree.r, tree.x, tree.b
-    P, Q = cp.Variable(nl), cp.Variable(nl)
-    ell = cp.Variable(nl, nonneg=True)
-    v = cp.Variable(nb)
-    pg, qg = cp.Variable(ng), cp.Variable(ng)
-    pd, qd = cp.Variable(), cp.Variable()
+    prog = ConeProgram()
+    P, Q = prog.variable(nl), prog.variable(nl)
+    ell = prog.variable(nl, nonneg=True)
+    v = prog.variable(nb)
+    pg, qg = prog.variable(ng), prog.variable(ng)
+    pd, qd = prog.variable(), prog.variable()
     cf = sp.csr_matrix((np.ones(nl), (np.arange(nl), f)), shape=(nl, nb))
     ct = sp.csr_matrix((np.ones(nl), (np.arange(nl), t)), shape=(nl, nb))
     cg = sp.csr_matrix((np.ones(ng), (park.turbine_bus, np.arange(ng))), shape=(nb, ng))
-    e_grid = np.zeros(nb)
-    e_grid[park.grid_bus] = 1.0
+    e_grid = sp.csr_matrix(([1.0], ([park.grid_bus], [0])), shape=(nb, 1))
     b_bus = np.asarray(cf.T @ (b / 2) + ct.T @ (b / 2))
-    p_inj = cg @ pg - e_grid * pd
-    q_inj = cg @ qg - e_grid * qd
-    cons = [
-        ct @ v
-        == cf @ v - 2 * (cp.multiply(r, P) + cp.multiply(x, Q)) + cp.multiply(r**2 + x**2, ell),
-        p_inj == cf.T @ P - ct.T @ (P - cp.multiply(r, ell)),
-        q_inj == cf.T @ Q - ct.T @ (Q - cp.multiply(x, ell)) - cp.multiply(b_bus, v),
-        # P^2 + Q^2 <= v_f l  as the rotated cone ||(2P, 2Q, v_f - l)|| <= v_f + l
-        cp.SOC(cf @ v + ell, cp.vstack([2 * P, 2 * Q, cf @ v - ell])),
-        pg >= problem.p_min_pu,
-        pg <= problem.p_max_pu,
-        qg >= problem.q_min_pu,
-        qg <= problem.q_max_pu,
-        v[park.grid_bus] == park.grid_v_pu**2,
-    ]
+    p_inj = lin(cg, pg) - lin(e_grid, pd)
+    q_inj = lin(cg, qg) - lin(e_grid, qd)
+    vf = lin(cf, v)
+    prog.eq(lin(ct, v) - (vf - 2 * (P * r + Q * x) + ell * (r**2 + x**2)))  # voltage drop
+    prog.eq(p_inj - (lin(cf.T, P) - lin(ct.T, P - ell * r)))  # bus balances
+    prog.eq(q_inj - (lin(cf.T, Q) - lin(ct.T, Q - ell * x) - v * b_bus))
+    # P^2 + Q^2 <= v_f l  as the rotated cone ||(2P, 2Q, v_f - l)|| <= v_f + l
+    prog.cones(vf + ell, [2 * P, 2 * Q, vf - ell])
+    for row in (
+        pg - problem.p_min_pu,
+        problem.p_max_pu - pg,
+        qg - problem.q_min_pu,
+        problem.q_max_pu - qg,
+    ):
+        prog.ge(row)
+    prog.eq(v[park.grid_bus] - park.grid_v_pu**2)
     free = problem.free
-    cons += [v[free] >= park.v_min_pu**2, v[free] <= park.v_max_pu**2]
+    prog.ge(v[free] - park.v_min_pu**2)
+    prog.ge(park.v_max_pu**2 - v[free])
     probes: list[_Probe] = []
     if tighten:
         ranges = None if upper_bound is None else delivery_ranges(problem, upper_bound)
         if ranges is not None:
             (pd_lo, pd_hi), (qd_lo, qd_hi) = ranges
-            cons += [pd >= pd_lo, pd <= pd_hi, qd >= qd_lo, qd <= qd_hi]
+            for row in (pd - pd_lo, pd_hi - pd, qd - qd_lo, qd_hi - qd):
+                prog.ge(row)
         fb = flow_bounds(problem, tree, *(ranges or (None, None)))
-        cons += _tightening(fb, tree, P, Q, ell, v)
-        rows, probes = _vertex_rows(problem, tree, fb, (P, Q, ell, v, qg), group_box, vertices)
-        cons += rows
-        cons += [v[free] >= fb.v_lo[free], v[free] <= fb.v_hi[free]]
+        for row in _tightening(fb, tree, P, Q, ell, v):
+            prog.ge(row)
+        probes = _vertex_rows(prog, problem, tree, fb, (P, Q, ell, v, qg), group_box, vertices)
+        prog.ge(v[free] - fb.v_lo[free])
+        prog.ge(fb.v_hi[free] - v[free])
     w = problem.weights
     lines = problem.lines
-    loss = cp.multiply(tree.share_r[lines], ell[tree.edge_of[lines]])
-    objective = (
-        w.p1 * cp.square(pd - problem.p_total_pu)
-        + w.p2 * cp.square(qd - problem.q_total_pu)
-        + w.p3 * cp.sum_squares(loss)
-    )
-    scale = cp.Parameter(nonneg=True, value=sf)
+    prog.minimise_square(w.p1, pd - problem.p_total_pu)  # eq. (1)
+    prog.minimise_square(w.p2, qd - problem.q_total_pu)
+    prog.minimise_square(w.p3, ell[tree.edge_of[lines]] * tree.share_r[lines])
     variables = [P, Q, ell, v, pg, qg, pd, qd]
-    prob = cp.Problem(cp.Minimize(scale * objective), cons)
     build = time.perf_counter() - t0
     t1 = time.perf_counter()
-    try:
-        prob_status, prob_value, used_scale = _solve_scaled(
-            prob, scale, variables, sf, tol, max_iter
-        )
-    except cp.error.SolverError as exc:
-        prob_status, exc_text = "solver_error", f"Clarabel failed: {exc}"
-    else:
-        exc_text = ""
+    prob_status, prob_value, used_scale, sol = _solve_scaled(prog, sf, tol, max_iter)
+    exc_text = f"Clarabel failed: {prob_status}" if prob_status.startswith("solver_error") else ""
     solve = time.perf_counter() - t1
     if vertices and tighten and prob_status not in _KEEP_VERTICES:
         # where Clarabel fails with the vertex rows, the bound without them is a bound
@@ -466,7 +460,7 @@ def solve_relaxation(
         why = exc_text or prob_status
         return dataclasses.replace(rel, message=f"{rel.message} (without the vertex rows: {why})")
     status = _STATUS.get(prob_status, SolverStatus.NUMERICAL_FAILURE)
-    if status is not SolverStatus.OPTIMAL or pg.value is None:
+    if status is not SolverStatus.OPTIMAL or sol is None:
         why = exc_text or f"The relaxation is {prob_status} (Clarabel)."
         if upper_bound is not None and tighten:
             # the cut's intervals can be too narrow for Clarabel: the bound without the cut
@@ -477,8 +471,8 @@ def solve_relaxation(
             return dataclasses.replace(rel, message=f"{rel.message} (without the cut: {why})")
         return empty(status, why, t0)
     return _solution(
-        problem, tree, status, prob_status, prob_value / used_scale, variables, probes,
-        (build, solve),
+        problem, tree, status, prob_status, prob_value / used_scale,
+        [var.value(sol) for var in variables], probes, sol, (build, solve),
     )  # fmt: skip
 
 
@@ -490,15 +484,17 @@ def _solution(
     bound: float,
     variables: list[Any],
     probes: list[_Probe],
+    sol: FloatArray,
     times: tuple[float, float],
 ) -> RelaxationResult:
-    """:class:`RelaxationResult` of a solved relaxation (``variables`` as solve_relaxation
-    lists them; ``times`` its build and solve times [s])."""
+    """:class:`RelaxationResult` of a solved relaxation (``variables``' values as
+    solve_relaxation lists them; ``sol`` the cone program's solution, which ``probes`` are read
+    at; ``times`` its build and solve times [s])."""
     park = problem.park
     P, Q, ell, v, pg, qg, pd, qd = variables
     f = tree.parent
     base = park.s_mva
-    pv, qv, lv, vv = (np.asarray(a.value, dtype=float) for a in (P, Q, ell, v))
+    pv, qv, lv, vv = P, Q, ell, v
     vf = vv[f]
     with np.errstate(divide="ignore", invalid="ignore"):
         excess = np.maximum(lv - (pv**2 + qv**2) / vf, 0.0)[tree.edge_of]  # per park branch
@@ -508,11 +504,11 @@ def _solution(
         status=status,
         message=TERMINATION_MESSAGES[status] + note,
         bound=bound,
-        p_mw=np.asarray(pg.value, dtype=float) * base,
-        q_mvar=np.asarray(qg.value, dtype=float) * base,
+        p_mw=pg * base,
+        q_mvar=qg * base,
         v_pu=np.sqrt(np.maximum(vv, 0.0)),
-        pcc_p_mw=_value(pd) * base,
-        pcc_q_mvar=_value(qd) * base,
+        pcc_p_mw=float(pd[0]) * base,
+        pcc_q_mvar=float(qd[0]) * base,
         branch_names=park.branch_names,
         fictitious_loss_kw=tree.share_r * excess * base * 1e3,
         fictitious_q_kvar=tree.share_x * excess * base * 1e3,
@@ -520,14 +516,14 @@ def _solution(
         build_time_s=times[0],
         solve_time_s=times[1],
         edge_excess_pu=np.maximum(lv - (pv**2 + qv**2) / vf, 0.0),
-        group_q_pu=(gv := _group_values(probes))[0],
+        group_q_pu=(gv := _group_values(probes, sol))[0],
         group_gap_pu=gv[1],
     )
 
 
 def _tightening(
-    fb: FlowBounds, tree: RelaxationTree, P: Any, Q: Any, ell: Any, v: Any
-) -> list[Any]:
+    fb: FlowBounds, tree: RelaxationTree, P: Affine, Q: Affine, ell: Affine, v: Affine
+) -> list[Affine]:
     """Valid inequalities of the relaxation from :class:`FlowBounds` (bound tightening).
 
     With P_t = P - r l, Q_t = Q - x l at the child end and v_t the child's v:
@@ -541,18 +537,16 @@ def _tightening(
     request, every turbine at Pmin) it raises l above any AC current (fictitious losses); these
     inequalities cap l by what the limits (6)-(8) allow. (Cf. Coffrin, Hijazi, Van Hentenryck,
     "Strengthening convex relaxations with bound tightening for power network optimization",
-    CP 2015: the same idea on the bus injection model's W variables.)
+    CP 2015: the same idea on the bus injection model's W variables.) Returns rows >= 0.
     """
-    import cvxpy as cp
-
     r, x, f, t = tree.r, tree.x, tree.parent, tree.child
     # the child end (P_t, Q_t, v_t) and the from end (P_f = P_t + r l, Q_f = Q_t + x l, v_f):
     # |S|^2 = v l at both; at the grid bus v_f is fixed and the from end's envelope is exact
     # in v (the substation transformers carried the largest fictitious losses without it)
     ends = (
         (
-            P - cp.multiply(r, ell),
-            Q - cp.multiply(x, ell),
+            P - ell * r,
+            Q - ell * x,
             t,
             fb.pt_lo,
             fb.pt_hi,
@@ -562,7 +556,7 @@ def _tightening(
         (P, Q, f, fb.pf_lo, fb.pf_hi, fb.qf_lo, fb.qf_hi),
     )
     ls = np.maximum(fb.l_hi, 1e-300)
-    cons: list[Any] = [cp.multiply(1 / ls, ell) <= 1.0]
+    cons: list[Affine] = [1.0 - ell * (1 / ls)]
     for p_e, q_e, bus, p_lo, p_hi, q_lo, q_hi in ends:
         cons += _envelope(
             p_e,
@@ -609,13 +603,14 @@ def vertex_groups(park: Park, tree: RelaxationTree) -> tuple[np.ndarray, list[in
 
 
 def _vertex_rows(
+    prog: ConeProgram,
     problem: DispatchProblem,
     tree: RelaxationTree,
     fb: FlowBounds,
-    variables: tuple[Any, Any, Any, Any, Any],
+    variables: tuple[Affine, Affine, Affine, Affine, Affine],
     group_box: tuple[FloatArray, FloatArray] | None,
     on: bool = True,
-) -> tuple[list[Any], list[_Probe]]:
+) -> list[_Probe]:
     """The reactive flows of a string bounded jointly: a tighter upper estimate of Q_t^2.
 
     In a group G of turbines (a string, :func:`vertex_groups`) every edge e carries
@@ -633,18 +628,16 @@ def _vertex_rows(
     with v_t l's McCormick under-estimators as in :func:`_envelope`. Valid at every AC point,
     so the bound stays a bound. ``group_box``: each group's summed Q held to [lo, hi] (a
     branch-and-bound node's), the vertices then those of the box cut by it
-    (:func:`string_vertices`). ``variables``: (P, Q, l, v, q_g). Returns the rows (stacked
-    over the groups: one cvxpy row set, which cvxpy canonicalises several times faster than one
-    per string) and what :class:`RelaxationResult`'s group fields are read from; nothing where
-    ``on`` is False."""
-    import cvxpy as cp
+    (:func:`string_vertices`). ``variables``: (P, Q, l, v, q_g). Adds the rows (stacked
+    over the groups) and the variables lam, w to ``prog`` and returns what
+    :class:`RelaxationResult`'s group fields are read from; nothing where ``on`` is False."""
     import scipy.sparse as sp
 
     P, Q, ell, v, qg = variables
     park = problem.park
     sub, groups = vertex_groups(park, tree)
     if not groups or not on:
-        return [], []
+        return []
     nb = park.n_bus
     b_bus = np.zeros(nb)
     np.add.at(b_bus, tree.parent, tree.b / 2)
@@ -659,7 +652,7 @@ def _vertex_rows(
     nt, kk = park.n_turbine, len(groups)
     vq, gi, yy, mm, edges, e_group, s_lo, s_hi = ([] for _ in range(8))
     a_rows, bounds, m0 = [], [], 0
-    for k, g in enumerate(groups):  # the groups' matrices, stacked (one cvxpy row set)
+    for k, g in enumerate(groups):  # the groups' matrices, stacked
         turb = np.flatnonzero(sub[g])
         q_lo, q_hi = problem.q_min_pu[turb], problem.q_max_pu[turb]
         a, b = (q_lo.sum(), q_hi.sum()) if group_box is None else (group_box[0][k], group_box[1][k])
@@ -683,7 +676,7 @@ def _vertex_rows(
         m0 += m
     e_all = np.concatenate(edges)
     ne_g = e_all.size
-    lam = cp.Variable(max(m0, 1), nonneg=True)
+    lam = prog.variable(max(m0, 1), nonneg=True)
     v_q = _stack(vq, (nt, max(m0, 1)))
     g_m = _stack(gi, (kk, max(m0, 1)))
     y_parts, r0 = [], 0
@@ -696,44 +689,31 @@ def _vertex_rows(
     qs = np.maximum(problem.q_max_pu - problem.q_min_pu, 1e-12)[in_group]
     a_m = sp.csr_matrix(np.vstack(a_rows))
     lo_s, hi_s, span = (np.array(col) for col in zip(*bounds, strict=True))
-    g_sum = a_m @ qg
+    g_sum = lin(a_m, qg)
     # each row divided by its size, as in _envelope (Clarabel's tolerances are absolute)
-    cons: list[Any] = [
-        cp.multiply(1 / span, g_sum - lo_s) >= 0,
-        cp.multiply(1 / span, hi_s - g_sum) >= 0,
-        g_m @ lam == 1,
-        cp.multiply(1 / qs, qg[in_group] - (v_q @ lam)[in_group]) == 0,
-    ]
-    y = y_m @ lam
-    s_e = sp.csr_matrix(np.vstack(mm)) @ qg
+    prog.ge((g_sum - lo_s) * (1 / span))
+    prog.ge((hi_s - g_sum) * (1 / span))
+    prog.eq(lin(g_m, lam) - 1.0)
+    prog.eq((qg[in_group] - lin(v_q, lam)[in_group]) * (1 / qs))
+    y = lin(y_m, lam)
+    s_e = lin(sp.csr_matrix(np.vstack(mm)), qg)
     s_lo_a, s_hi_a = np.concatenate(s_lo), np.concatenate(s_hi)
     r_lo, r_hi = rho[0, e_all], rho[1, e_all]
-    rho_e = Q[e_all] - cp.multiply(tree.x[e_all], ell[e_all]) + s_e
-    w = cp.Variable(ne_g)
+    rho_e = Q[e_all] - ell[e_all] * tree.x[e_all] + s_e
+    w = prog.variable(ne_g)
     ls = np.maximum(fb.l_hi[e_all], 1e-300)
-    cons += [
-        cp.multiply(1 / ls, w - cp.multiply(s_lo_a, rho_e) - cp.multiply(r_lo, s_e) + s_lo_a * r_lo)
-        >= 0,
-        cp.multiply(1 / ls, w - cp.multiply(s_hi_a, rho_e) - cp.multiply(r_hi, s_e) + s_hi_a * r_hi)
-        >= 0,
-    ]
+    prog.ge((w - rho_e * s_lo_a - s_e * r_lo + s_lo_a * r_lo) * (1 / ls))
+    prog.ge((w - rho_e * s_hi_a - s_e * r_hi + s_hi_a * r_hi) * (1 / ls))
     p_lo, p_hi = fb.pt_lo[e_all], fb.pt_hi[e_all]
-    pt = P[e_all] - cp.multiply(tree.r[e_all], ell[e_all])
-    upper = (
-        cp.multiply(p_lo + p_hi, pt)
-        - p_lo * p_hi
-        + y
-        - 2 * w
-        + cp.multiply(r_lo + r_hi, rho_e)
-        - r_lo * r_hi
-    )
+    pt = P[e_all] - ell[e_all] * tree.r[e_all]
+    upper = pt * (p_lo + p_hi) - p_lo * p_hi + y - 2 * w + rho_e * (r_lo + r_hi) - r_lo * r_hi
     v_t = v[tree.child[e_all]]
     for v_b, l_b in ((fb.v_hi, fb.l_hi), (fb.v_lo, fb.l_lo)):
         vb, lb = v_b[tree.child[e_all]], l_b[e_all]
-        under = cp.multiply(vb, ell[e_all]) + cp.multiply(lb, v_t) - vb * lb
-        cons.append(cp.multiply(1 / ls, upper - under) >= 0)
+        under = ell[e_all] * vb + v_t * lb - vb * lb
+        prog.ge((upper - under) * (1 / ls))
     weights = tree.r[e_all] + tree.x[e_all]
-    return cons, [(weights, np.concatenate(e_group), y, s_e, g_sum)]
+    return [(weights, np.concatenate(e_group), y, s_e, g_sum)]
 
 
 def _stack(parts: list[tuple[IntArray, IntArray, FloatArray]], shape: tuple[int, int]) -> Any:
@@ -766,94 +746,70 @@ def string_vertices(q_lo: FloatArray, q_hi: FloatArray, a: float, b: float) -> F
     return np.unique(np.round(vert, 15), axis=1) if vert.size else vert
 
 
-def _group_values(probes: list[_Probe]) -> tuple[FloatArray | None, FloatArray | None]:
-    """:class:`RelaxationResult`'s group fields at the solution (None without vertex rows)."""
+def _group_values(
+    probes: list[_Probe], sol: FloatArray
+) -> tuple[FloatArray | None, FloatArray | None]:
+    """:class:`RelaxationResult`'s group fields at the solution ``sol`` (None without vertex
+    rows)."""
     if not probes:
         return None, None
     w, e_group, y, s_e, g_sum = probes[0]
-    total = np.asarray(g_sum.value, dtype=float)
-    excess = w * np.maximum(np.asarray(y.value) - np.asarray(s_e.value) ** 2, 0.0)
+    total = g_sum.value(sol)
+    excess = w * np.maximum(y.value(sol) - s_e.value(sol) ** 2, 0.0)
     return total, np.bincount(e_group, weights=excess, minlength=total.size).astype(float)
 
 
 def _envelope(
-    p: Any,
-    q: Any,
-    v_end: Any,
-    ell: Any,
+    p: Affine,
+    q: Affine,
+    v_end: Affine,
+    ell: Affine,
     box: tuple[FloatArray, FloatArray, FloatArray, FloatArray],
     v_lo: FloatArray,
     v_hi: FloatArray,
     l_hi: FloatArray,
     l_lo: FloatArray,
-) -> list[Any]:
-    """Rows of :func:`_tightening` at one end of every edge: p, q within ``box`` = (p_lo, p_hi,
-    q_lo, q_hi), and v l = p^2 + q^2 <= secant(p) + secant(q), with v l bounded below by its
-    McCormick under-estimators v_lo l + l_lo v - v_lo l_lo and v_hi l + l_hi v - v_hi l_hi."""
-    import cvxpy as cp
-
+) -> list[Affine]:
+    """Rows (>= 0) of :func:`_tightening` at one end of every edge: p, q within ``box`` =
+    (p_lo, p_hi, q_lo, q_hi), and v l = p^2 + q^2 <= secant(p) + secant(q), with v l bounded
+    below by its McCormick under-estimators v_lo l + l_lo v - v_lo l_lo and
+    v_hi l + l_hi v - v_hi l_hi."""
     p_lo, p_hi, q_lo, q_hi = box
-    secant = cp.multiply(p_lo + p_hi, p) - p_lo * p_hi + cp.multiply(q_lo + q_hi, q) - q_lo * q_hi
+    secant = p * (p_lo + p_hi) - p_lo * p_hi + q * (q_lo + q_hi) - q_lo * q_hi
     # each row divided by its size (l_hi, the flows' range): Clarabel's feasibility tolerance
     # is absolute, and rows of ~1e-5 pu^2 (a 2 MW turbine on 100 MVA) ended optimal_inaccurate
     ls = np.maximum(l_hi, 1e-300)
     ps = np.maximum(p_hi - p_lo, 1e-12)
     qs = np.maximum(q_hi - q_lo, 1e-12)
     return [
-        cp.multiply(1 / ps, p - p_lo) >= 0.0,
-        cp.multiply(1 / ps, p_hi - p) >= 0.0,
-        cp.multiply(1 / qs, q - q_lo) >= 0.0,
-        cp.multiply(1 / qs, q_hi - q) >= 0.0,
-        cp.multiply(
-            1 / ls, secant - cp.multiply(v_hi, ell) - cp.multiply(l_hi, v_end) + v_hi * l_hi
-        )
-        >= 0.0,
-        cp.multiply(
-            1 / ls, secant - cp.multiply(v_lo, ell) - cp.multiply(l_lo, v_end) + v_lo * l_lo
-        )
-        >= 0.0,
+        (p - p_lo) * (1 / ps),
+        (p_hi - p) * (1 / ps),
+        (q - q_lo) * (1 / qs),
+        (q_hi - q) * (1 / qs),
+        (secant - ell * v_hi - v_end * l_hi + v_hi * l_hi) * (1 / ls),
+        (secant - ell * v_lo - v_end * l_lo + v_lo * l_lo) * (1 / ls),
     ]
 
 
 def _solve_scaled(
-    prob: Any, scale: Any, variables: list[Any], sf: float, tol: float, max_iter: int
-) -> tuple[str, float, float]:
+    prog: ConeProgram, sf: float, tol: float, max_iter: int
+) -> tuple[str, float, float, FloatArray | None]:
     """Two passes: the first finds the order of magnitude of the optimum; the second solves
     with the objective scaled to ~1 there, so that Clarabel's relative tolerances resolve the
     loss term (~1e-7 pu^2 in the paper's case b) instead of the whole objective. Returns
-    Clarabel's status, the scaled optimal value and the scale it was solved with."""
-    import cvxpy as cp
-
-    first: tuple[str, float, list[np.ndarray | None]] | None = None
-    for attempt in range(2):
-        try:
-            with warnings.catch_warnings():  # "may be inaccurate": the status says it
-                warnings.simplefilter("ignore")
-                prob.solve(
-                    solver=cp.CLARABEL,
-                    tol_gap_abs=tol,
-                    tol_gap_rel=tol,
-                    tol_feas=tol,
-                    max_iter=max_iter,
-                )
-        except cp.error.SolverError:
-            if first is None:
-                raise
-            for var, val in zip(variables, first[2], strict=True):
-                var.value = val
-            return first[0], first[1], sf  # keep the first pass
-        prob_status = prob.status
-        prob_value = float(prob.value) if prob.value is not None else float("nan")
-        used_scale = _value(scale)
-        if attempt == 1 or prob_status not in ("optimal", "optimal_inaccurate"):
-            break
-        value = prob_value / _value(scale)
-        target = float(np.clip(1.0 / value, sf, 1e3 * sf)) if value > 0 else sf
-        if abs(np.log10(target / _value(scale))) < 1:
-            break  # already well scaled
-        first = (prob_status, prob_value, [var.value for var in variables])
-        scale.value = target
-    return prob_status, prob_value, used_scale
+    Clarabel's status (:data:`windcli.dispatch.relaxation_cone.CLARABEL_STATUS`), the scaled
+    optimal value, the scale it was solved with and the solution (None without one)."""
+    status, value, sol = prog.solve(sf, tol, max_iter)
+    if status not in ("optimal", "optimal_inaccurate"):
+        return status, value, sf, sol
+    unscaled = value / sf
+    target = float(np.clip(1.0 / unscaled, sf, 1e3 * sf)) if unscaled > 0 else sf
+    if abs(np.log10(target / sf)) < 1:
+        return status, value, sf, sol  # already well scaled
+    status2, value2, sol2 = prog.solve(target, tol, max_iter)
+    if status2.startswith("solver_error"):
+        return status, value, sf, sol  # keep the first pass
+    return status2, value2, target, sol2
 
 
 #: Clarabel's statuses after which the vertex rows are kept (an infeasible node stays one)
@@ -868,11 +824,6 @@ _STATUS = {
     "unbounded_inaccurate": SolverStatus.UNBOUNDED,
     "user_limit": SolverStatus.ITERATION_LIMIT,
 }
-
-
-def _value(expr: Any) -> float:
-    """A scalar cvxpy variable's or parameter's value as a float."""
-    return float(np.asarray(expr.value, dtype=float))
 
 
 def _empty(problem: DispatchProblem) -> Callable[[SolverStatus, str, float], RelaxationResult]:
