@@ -13,7 +13,8 @@ it with our IPM and IPOPT (where installed), then the relaxation four ways: ``ti
 best verified objective, and that with the strings' vertex rows (``vertices=True``); then the
 branch and bound (windcli/dispatch/relaxation_bnb.py) from the last. Prints each bound, its
 gap to the best objective (absolute [pu^2] and relative), the largest fictitious losses and
-the wall time. Figures, not assertions.
+the wall time, and the search's time per node (its wall time, the IPM's rounded start
+included, over the relaxations it solved after the root). Figures, not assertions.
 """
 
 from __future__ import annotations
@@ -78,7 +79,10 @@ def main() -> None:
     _strings(prob, q_ipm, rel.q_mvar)
     if a.search > 0:
         bb = branch_and_bound(prob, best, time_limit_s=a.search, root=rel)
-        print(f"{'branch and bound':>16}: bound {bb.bound:.6e}; {bb.message}")
+        per_node = bb.time_s / max(bb.nodes - 1, 1)  # the root was solved above
+        print(
+            f"{'branch and bound':>16}: bound {bb.bound:.6e}; {bb.message}; {per_node:.2f} s a node"
+        )
 
 
 def _strings(prob: DispatchProblem, q_ipm: np.ndarray, q_rel: np.ndarray) -> None:

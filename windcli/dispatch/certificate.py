@@ -118,7 +118,7 @@ RELAXATION = (
     "branch and bound on the turbines' P, Q (windcli/dispatch/relaxation_bnb.py)"
 )
 #: wall-time budget of the branch and bound where the relaxation alone does not certify [s]
-#: (the ROWP's 400 MW / -150 MVAr: ~1 s per relaxation, docs/crosscheck.md)
+#: (the ROWP's 400 MW / -150 MVAr: 0.3-0.5 s per node on the shared machine, docs/crosscheck.md)
 SEARCH_TIME_S = 5.0
 
 

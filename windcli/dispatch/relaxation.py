@@ -449,7 +449,8 @@ def solve_relaxation(
     variables = [P, Q, ell, v, pg, qg, pd, qd]
     build = time.perf_counter() - t0
     t1 = time.perf_counter()
-    prob_status, prob_value, used_scale, sol = _solve_scaled(prog, sf, tol, max_iter)
+    guess = upper_bound if tighten else None
+    prob_status, prob_value, used_scale, sol = _solve_scaled(prog, sf, tol, max_iter, guess)
     exc_text = f"Clarabel failed: {prob_status}" if prob_status.startswith("solver_error") else ""
     solve = time.perf_counter() - t1
     if vertices and tighten and prob_status not in _KEEP_VERTICES:
@@ -792,23 +793,30 @@ def _envelope(
 
 
 def _solve_scaled(
-    prog: ConeProgram, sf: float, tol: float, max_iter: int
+    prog: ConeProgram, sf: float, tol: float, max_iter: int, guess: float | None = None
 ) -> tuple[str, float, float, FloatArray | None]:
-    """Two passes: the first finds the order of magnitude of the optimum; the second solves
-    with the objective scaled to ~1 there, so that Clarabel's relative tolerances resolve the
-    loss term (~1e-7 pu^2 in the paper's case b) instead of the whole objective. Returns
-    Clarabel's status (:data:`windcli.dispatch.relaxation_cone.CLARABEL_STATUS`), the scaled
-    optimal value, the scale it was solved with and the solution (None without one)."""
-    status, value, sol = prog.solve(sf, tol, max_iter)
+    """Up to two passes: the first finds the order of magnitude of the optimum; the second
+    solves with the objective scaled to ~1 there, so that Clarabel's relative tolerances
+    resolve the loss term (~1e-7 pu^2 in the paper's case b) instead of the whole objective.
+    ``guess``: a value the optimum is near [pu^2] (an objective cut's, which is above it and,
+    in a branch and bound, within a few per cent of it): the first pass is then scaled by it
+    and the second is needed only where the optimum is a decade off. Returns Clarabel's status
+    (:data:`windcli.dispatch.relaxation_cone.CLARABEL_STATUS`), the scaled optimal value, the
+    scale it was solved with and the solution (None without one)."""
+
+    def scale_for(value: float) -> float:
+        return float(np.clip(1.0 / value, sf, 1e3 * sf)) if value > 0 else sf
+
+    first = sf if guess is None or not math.isfinite(guess) else scale_for(guess)
+    status, value, sol = prog.solve(first, tol, max_iter)
     if status not in ("optimal", "optimal_inaccurate"):
-        return status, value, sf, sol
-    unscaled = value / sf
-    target = float(np.clip(1.0 / unscaled, sf, 1e3 * sf)) if unscaled > 0 else sf
-    if abs(np.log10(target / sf)) < 1:
-        return status, value, sf, sol  # already well scaled
+        return status, value, first, sol
+    target = scale_for(value / first)
+    if abs(np.log10(target / first)) < 1:
+        return status, value, first, sol  # already well scaled
     status2, value2, sol2 = prog.solve(target, tol, max_iter)
     if status2.startswith("solver_error"):
-        return status, value, sf, sol  # keep the first pass
+        return status, value, first, sol  # keep the first pass
     return status2, value2, target, sol2
 
 
