@@ -14,7 +14,7 @@ mid-range, :meth:`DispatchProblem.initial_point`):
    (windcli/dispatch/relaxation.py) where it applies (a radial park, parallel branches such
    as the ROWP's two substation transformers merged into one: :func:`relaxation_tree`), and
    only where the cold and share starts ended at one optimum (or none): the relaxation's solve
-   is the dearest start (cvxpy and Clarabel), and it was needed where the two cheap starts
+   is the dearest start (a Clarabel solve), and it was needed where the two cheap starts
    agreed; where they had already found two optima a random start served as well
    (docs/ipm.md "The cost of auto");
 3. ``random-q-K``: P at the request's share, each turbine's Q drawn uniformly from its box

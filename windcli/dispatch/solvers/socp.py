@@ -35,7 +35,7 @@ if TYPE_CHECKING:  # pragma: no cover
 class SOCPSolver(SolverBase):
     name = "socp"
     description = (
-        "branch-flow (DistFlow) second-order cone relaxation, cvxpy + Clarabel: a lower bound; "
+        "branch-flow (DistFlow) second-order cone relaxation, Clarabel: a lower bound; "
         "where inexact, the AC point is recovered by ipm from it"
     )
     honours = frozenset({"tol", "max_iter"})
