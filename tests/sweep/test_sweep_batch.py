@@ -141,3 +141,27 @@ def test_steps_with_the_same_inputs_are_solved_once(paper) -> None:
         # solves": a block does not depend on the others beyond it; measured 1.2e-11 MW)
         np.testing.assert_allclose(a.result.p_mw, b.result.p_mw, rtol=0, atol=1e-9)
         np.testing.assert_allclose(a.result.q_mvar, b.result.q_mvar, rtol=0, atol=1e-9)
+
+
+def test_a_step_the_plain_solve_fails_is_solved_as_windcli_dispatch(tmp_path) -> None:
+    """On a park of 20 or more turbines ``windcli dispatch`` solves with ``starts="auto"`` (the
+    nonconvex rule, other starts after a failure) and a sweep without: a step whose plain
+    solve fails is solved again as the single dispatch solves it, so that its row is not a
+    failure where the dispatch is optimal. The step: one of the four of the ROWP's measured
+    year that ended at the iteration limit (666 MW cap, 133.2 MVAr, 10.597 m/s, case b), in
+    the batch and alone; ``windcli dispatch`` is optimal in 42 iterations. Eq. (1) to 1e-9
+    relative: both stop at tol 1e-10 (the sweep's row adds the batch's and the plain solve's
+    failed iterations, not its answer)."""
+    from windcli import api
+
+    series = tmp_path / "s.csv"
+    series.write_text("time,p_limit_mw,q_request_mvar,wind_ms\n0,666.0,133.2,10.597\n")
+    park = load_park("data/rowp_regular.toml")
+    for batch in (True, False):
+        row = api.sweep(series, park, case="b", batch=batch).to_frame().iloc[0]
+        single = api.dispatch(
+            park, p_limit_mw=666.0, q_request_mvar=133.2, wind_ms=10.597, case="b"
+        )
+        assert row["status"] == "optimal" and single.result.status is SolverStatus.OPTIMAL, batch
+        assert row["objective"] == pytest.approx(single.result.objective, rel=1e-9), batch
+        assert row["iterations"] > 150  # the failed plain solve's iterations are counted

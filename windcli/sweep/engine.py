@@ -541,11 +541,34 @@ class StepSolver:
             spent = outcome.iterations
         else:
             spent = 0
-        outcome = self.backend.solve(problem, self.options)
+        outcome = self._as_dispatch_where_failed(problem, self.backend.solve(problem, self.options))
         if spent:
             outcome = replace(outcome, iterations=outcome.iterations + spent)
         step = Step(self._judge(problem, outcome, build), False, outcome)
         return self._held(problem, build) if self._over(step.result) else step
+
+    def _as_dispatch_where_failed(self, problem: Any, outcome: Any) -> Any:
+        """``outcome``, or where our IPM's cold solve of the step failed (the iteration limit, a
+        numerical failure) on a park where ``windcli dispatch`` solves otherwise, the step
+        solved as it solves it: with ``starts="auto"``, so the nonconvex rule and, after a
+        failure, the other starts (windcli/dispatch/solvers/ipm.py: on parks of
+        AUTO_MIN_TURBINES or more; below, both solves are one). A sweep calls the solver without
+        ``starts`` (its rows are the batch's, which has neither), so a step that fails there
+        would be a failed row where the single dispatch is optimal: measured, the 4 of the
+        ROWP year's 52,559 steps at the iteration limit (666 MW cap, 133.2 MVAr, 10.597-10.604
+        m/s) are optimal in ``windcli dispatch`` in 42-55 iterations. The row's iterations are
+        both solves'."""
+        from windcli.dispatch.solvers.ipm import AUTO_MIN_TURBINES, RETRY, with_dispatch_starts
+
+        if (
+            self.backend.name != "ipm"
+            or outcome.status not in RETRY
+            or self.park.n_turbine < AUTO_MIN_TURBINES
+            or "starts" in self.options.extras
+        ):
+            return outcome
+        again = self.backend.solve(problem, with_dispatch_starts(self.options))
+        return replace(again, iterations=again.iterations + outcome.iterations)
 
     def _over(self, result: DispatchResult) -> bool:
         """Whether ``result`` is over a rating the sweep holds (then solved with the rows)."""
