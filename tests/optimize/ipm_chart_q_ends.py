@@ -14,15 +14,13 @@ tests/optimize/ipm_machine_ratings.py).
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
-from tests.dispatch.test_ratings_bind import _avail, _park
-from tests.optimize.ipm_machine_ratings import _declare_scales
+from tests.optimize.ipm_machine_ratings import rated_park_from_args
 from windcli.capability.chart import build_chart_model
 from windcli.capability.machine import machine_arrays
 from windcli.optimize.ipm.interface import IPMOptions
@@ -32,13 +30,7 @@ HELD = ["F1Z1"] + [f"F{f}Xt{i}" for f in (1, 2) for i in (1, 2, 3, 4)]
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--scaled", action="store_true", help="the rows declare j's scales")
-    args = ap.parse_args()
-    if args.scaled:
-        _declare_scales()
-    park = _park()
-    avail = _avail(park)
+    park, avail = rated_park_from_args(__doc__ or "")
     held = [park.branch_names.index(name) for name in HELD]
     machine = machine_arrays(park, avail)
     ok = n = its = 0

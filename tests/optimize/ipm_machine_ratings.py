@@ -51,14 +51,19 @@ def _declare_scales() -> None:
     RatingConstraints.__init__ = scaled_init  # type: ignore[method-assign]
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def rated_park_from_args(doc: str) -> tuple[Any, Any]:
+    """The derated park and its availability, after ``--scaled`` (this script's and
+    ipm_chart_q_ends.py's one option) made the rows declare their scales where given."""
+    ap = argparse.ArgumentParser(description=doc.splitlines()[0])
     ap.add_argument("--scaled", action="store_true", help="the rows declare j's scales")
-    args = ap.parse_args()
-    if args.scaled:
+    if ap.parse_args().scaled:
         _declare_scales()
     park = _park()
-    avail = _avail(park)
+    return park, _avail(park)
+
+
+def main() -> None:
+    park, avail = rated_park_from_args(__doc__ or "")
     ok = rated = rated_ok = its = 0
     t = time.perf_counter()
     for p, q in itertools.product(P_MW, Q_MVAR):
