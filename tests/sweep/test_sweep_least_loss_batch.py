@@ -6,6 +6,7 @@ most steps (case b's p3 weighs line losses squared, not the park's losses)."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -43,6 +44,20 @@ def _steps(park, n: int, seed: int) -> tuple[list[Request], list]:
 @pytest.fixture(scope="module")
 def rowp():
     return load_park(ROOT / "data" / "rowp_regular.toml")
+
+
+def _off_and_on(rowp, monkeypatch, flag: str) -> dict[bool, tuple[list, Any]]:
+    """The batched rows and least-loss counts of the same 8 ROWP steps (``_steps(rowp, 8, 5)``)
+    with ``batch_least_loss.<flag>`` False and True."""
+    import windcli.dispatch.batch_least_loss as bll
+
+    requests, avails = _steps(rowp, 8, 5)
+    rows = {}
+    for on in (False, True):
+        monkeypatch.setattr(bll, flag, on)
+        solver = StepSolver(rowp, Weights.case("b"), SweepSettings())
+        rows[on] = (solver.solve_batch(requests, avails), solver.least_loss_counts)
+    return rows
 
 
 def test_burnt_steps_are_replaced_in_the_batch_as_alone(rowp) -> None:
@@ -107,14 +122,7 @@ def test_over_requests_take_the_injections_least_loss_point_in_the_batch() -> No
 
 def test_the_warm_passes_give_the_cold_passes_rows(rowp, monkeypatch) -> None:
     # passes 2 and 3 from the pass before (batch_least_loss.WARM_PASSES) against both cold
-    import windcli.dispatch.batch_least_loss as bll
-
-    requests, avails = _steps(rowp, 8, 5)
-    rows = {}
-    for warm in (False, True):
-        monkeypatch.setattr(bll, "WARM_PASSES", warm)
-        solver = StepSolver(rowp, Weights.case("b"), SweepSettings())
-        rows[warm] = (solver.solve_batch(requests, avails), solver.least_loss_counts)
+    rows = _off_and_on(rowp, monkeypatch, "WARM_PASSES")
     (cold, _), (warm_steps, warm_counts) = rows[False], rows[True]
     assert warm_counts.delivery >= 3, warm_counts  # the warm passes ran
     its_cold = its_warm = 0
@@ -165,14 +173,7 @@ def test_far_below_pmin_on_a_rated_park_every_row_has_its_excess() -> None:
 def test_a_delivered_point_with_free_turbines_skips_pass_three(rowp, monkeypatch) -> None:
     # batch_least_loss.settles: a delivered point with a turbine above Pmin and a free Q has
     # no excess of its own (pass 3 not solved) against the same steps with pass 3 solved
-    import windcli.dispatch.batch_least_loss as bll
-
-    requests, avails = _steps(rowp, 8, 5)
-    rows = {}
-    for skip in (False, True):
-        monkeypatch.setattr(bll, "SKIP_KNOWN", skip)
-        solver = StepSolver(rowp, Weights.case("b"), SweepSettings())
-        rows[skip] = (solver.solve_batch(requests, avails), solver.least_loss_counts)
+    rows = _off_and_on(rowp, monkeypatch, "SKIP_KNOWN")
     (solved, solved_counts), (skipped, skipped_counts) = rows[False], rows[True]
     assert solved_counts.known == 0 and skipped_counts.known >= 3, skipped_counts
     assert skipped_counts.replaced == solved_counts.replaced, (skipped_counts, solved_counts)
@@ -218,14 +219,7 @@ def test_short_steps_start_pass_one_warm(rowp, monkeypatch) -> None:
     # batch_least_loss.first_pass_warm: where the delivered P is short of the request, pass 1
     # starts from the dispatch's point and multipliers (divided by eq. (1)'s pull on P_d);
     # against the same steps with pass 1 cold
-    import windcli.dispatch.batch_least_loss as bll
-
-    requests, avails = _steps(rowp, 8, 5)  # steps 3 and 7 at 110 % of Po: short
-    rows = {}
-    for warm in (False, True):
-        monkeypatch.setattr(bll, "WARM_FIRST", warm)
-        solver = StepSolver(rowp, Weights.case("b"), SweepSettings())
-        rows[warm] = (solver.solve_batch(requests, avails), solver.least_loss_counts)
+    rows = _off_and_on(rowp, monkeypatch, "WARM_FIRST")  # steps 3 and 7 at 110 % of Po: short
     (cold, cold_counts), (warm_steps, warm_counts) = rows[False], rows[True]
     assert cold_counts.first_warm == 0 and warm_counts.first_warm == 2, warm_counts
     assert warm_counts.excess == cold_counts.excess == 8
