@@ -9,10 +9,12 @@ every case (the kernel monkeypatched away).
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
 import subprocess
 import sys
+from collections.abc import Iterator
 
 import numpy as np
 import pytest
@@ -31,6 +33,22 @@ from windcli.resource.availability import turbine_power_curve_mw
 
 KERNEL = linalg._kernel
 needs_kernel = pytest.mark.skipif(KERNEL is None, reason="the optional extension is not built")
+#: BatchLDL's three ways: the kernel's one-block plan over the blocks (plan_factorise_cols,
+#: plan_solve_cols: what runs where the kernel is built), its general entry points (factorise,
+#: refined_solve_cols, ...: linalg._PLAN_BLOCKS_MAX 0) and numpy (the kernel away)
+PATHS = ("plan", "general", "numpy")
+
+
+@contextlib.contextmanager
+def ldl_path_as(path: str) -> Iterator[None]:
+    """BatchLDL on ``path`` (one of PATHS) inside the block."""
+    old = linalg._PLAN_BLOCKS_MAX
+    linalg._kernel = None if path == "numpy" else KERNEL
+    linalg._PLAN_BLOCKS_MAX = 0 if path == "general" else old
+    try:
+        yield
+    finally:
+        linalg._kernel, linalg._PLAN_BLOCKS_MAX = KERNEL, old
 
 
 def same_bits(a: np.ndarray, b: np.ndarray) -> bool:
@@ -59,13 +77,10 @@ def both_paths(prepared: PreparedPark, k: int, dense_threshold: int | None) -> l
     if dense_threshold is not None:
         opts = dataclasses.replace(opts, dense_threshold=dense_threshold)
     out = []
-    for kernel in (KERNEL, None):
-        linalg._kernel = kernel
-        try:
+    for path in PATHS:
+        with ldl_path_as(path):
             bp = BatchDispatchProblem.from_steps(prepared, Weights.case("b"), requests, avail)
             out.append(solve_batch_ipm(bp, opts))
-        finally:
-            linalg._kernel = KERNEL
     return out
 
 
@@ -80,16 +95,17 @@ def test_batched_ipm_is_the_numpy_paths_bit_for_bit(park: str, dense_threshold, 
     the kernel and from numpy: the same bits (no tolerance: sweep rows must not depend on
     whether the extension was built)."""
     prepared = request.getfixturevalue(park)
-    c, ref = both_paths(prepared, 24, dense_threshold)
-    assert c.factorisations == ref.factorisations > 0
-    for f in dataclasses.fields(c):
-        if f.name == "solve_time_s":
-            continue
-        a, b = getattr(c, f.name), getattr(ref, f.name)
-        if isinstance(a, np.ndarray):
-            assert same_bits(a, b), f.name
-        else:
-            assert a == b, f.name
+    *kernel_paths, ref = both_paths(prepared, 24, dense_threshold)
+    for c in kernel_paths:
+        assert c.factorisations == ref.factorisations > 0
+        for f in dataclasses.fields(c):
+            if f.name == "solve_time_s":
+                continue
+            a, b = getattr(c, f.name), getattr(ref, f.name)
+            if isinstance(a, np.ndarray):
+                assert same_bits(a, b), f.name
+            else:
+                assert a == b, f.name
 
 
 def series(park, n: int) -> dict[str, np.ndarray]:
@@ -112,16 +128,14 @@ def test_sweep_rows_do_not_depend_on_the_kernel(gen40: PreparedPark) -> None:
     park = gen40.park
     data = series(park, 30)
     frames = []
-    for kernel in (KERNEL, None):
-        linalg._kernel = kernel
-        try:
+    for path in PATHS:
+        with ldl_path_as(path):
             frames.append(api.sweep(data, park, case="b", tol=1e-10).to_frame())
-        finally:
-            linalg._kernel = KERNEL
-    c, ref = frames
-    assert list(c.columns) == list(ref.columns)
-    for col in c.columns:
-        assert same_bits(c[col].to_numpy(), ref[col].to_numpy()), col
+    *kernel_paths, ref = frames
+    for c in kernel_paths:
+        assert list(c.columns) == list(ref.columns)
+        for col in c.columns:
+            assert same_bits(c[col].to_numpy(), ref[col].to_numpy()), col
 
 
 def test_fallback_without_the_kernel_solves(monkeypatch) -> None:
@@ -139,14 +153,13 @@ def test_kernel_solves_and_matches_the_fallback() -> None:
     assert ldl_path() == "c"
     right_c, x_c, ref, path = random_kkt_solve()
     assert path == "c"
-    linalg._kernel = None
-    try:
+    with ldl_path_as("general"):
+        right_g, x_g, _, _ = random_kkt_solve()
+    with ldl_path_as("numpy"):
         right_n, x_n, _, _ = random_kkt_solve()
-    finally:
-        linalg._kernel = KERNEL
     np.testing.assert_allclose(x_c, ref, rtol=1e-9, atol=1e-9 * np.abs(ref).max())
-    assert same_bits(right_c, right_n)
-    assert same_bits(x_c, x_n)
+    assert same_bits(right_c, right_n) and same_bits(right_g, right_n)
+    assert same_bits(x_c, x_n) and same_bits(x_g, x_n)
 
 
 def random_kkt_solve():
@@ -289,16 +302,17 @@ def kkt_of(prepared: PreparedPark, seed: int):
 
 
 def general_block(ldl: BatchLDL, w_values, sigma, jd, delta_w, rhs, free=None):
-    """The same block by BatchLDL's general path: begin, factorise_with and solve of two copies
-    of it (an iteration of one block takes the one-block plan, _factorise_alone; each block's
-    numbers do not depend on the others'), the first one's inertia and solution."""
-    pos = np.arange(2)
-    free = np.ones(sigma.size, bool) if free is None else free
-    ldl.begin(*(np.stack([a, a]) for a in (w_values, sigma, jd, free)))
-    ok, _ = ldl.factorise_with(np.full(2, delta_w), pos)
-    d = ldl._dr[:, 0]
-    inertia = (bool(ok[0]), int(np.count_nonzero(d > 0)), int(np.count_nonzero(d < 0)))
-    return inertia, ldl.solve(np.stack([rhs, rhs]), pos)[0]
+    """The same block by BatchLDL's general path (the kernel's general entry points:
+    linalg._PLAN_BLOCKS_MAX 0): begin, factorise_with and solve of two copies of it (each
+    block's numbers do not depend on the others'), the first one's inertia and solution."""
+    with ldl_path_as("general"):
+        pos = np.arange(2)
+        free = np.ones(sigma.size, bool) if free is None else free
+        ldl.begin(*(np.stack([a, a]) for a in (w_values, sigma, jd, free)))
+        ok, _ = ldl.factorise_with(np.full(2, delta_w), pos)
+        d = ldl._dr[:, 0]
+        inertia = (bool(ok[0]), int(np.count_nonzero(d > 0)), int(np.count_nonzero(d < 0)))
+        return inertia, ldl.solve(np.stack([rhs, rhs]), pos)[0]
 
 
 @needs_kernel
@@ -333,27 +347,38 @@ def test_one_block_plan_is_the_general_path_bit_for_bit(park: str, request) -> N
 
 
 @needs_kernel
-def test_a_batch_of_one_block_takes_the_plan_with_the_general_paths_bits(gen40) -> None:
-    """An iteration of one block (begin with k = 1, factorise_with, solve: a batch's last block,
-    a polish of one) runs the one-block plan, fixed variables (identity rows) included: the same
-    inertia and solution bits as the general path, with and without delta_w."""
+@pytest.mark.parametrize("k", [1, 3])
+def test_a_batch_takes_the_plan_with_the_general_paths_bits(gen40, k: int) -> None:
+    """An iteration of k blocks (begin, factorise_with of all and of some, solve of all and of
+    some: a batch's tail, a polish) runs the one-block plan over the blocks, fixed variables
+    (identity rows) included: the same inertia and solution bits as the general path, with and
+    without delta_w."""
     n, m, w, jac, sigma, rng = kkt_of(gen40, 12)
     rows = np.repeat(np.arange(n), np.diff(w.indptr))
     jr = np.repeat(np.arange(m), np.diff(jac.indptr))
     ldl = BatchLDL(n, m, (rows, w.indices), (jr, jac.indices), 1e-9, 3)
-    free = np.ones(n, dtype=bool)
-    free[[2 * n // 3, 2 * n // 3 + 1]] = False  # a stopped turbine's P and Q, say
+    free = np.ones((k, n), dtype=bool)
+    free[-1, [2 * n // 3, 2 * n // 3 + 1]] = False  # a stopped turbine's P and Q, say
+    ws = w.data * rng.uniform(0.5, 1.5, (k, 1))
+    sig = sigma * rng.uniform(0.5, 1.5, (k, n))
+    jd = np.repeat(jac.data[None, :], k, axis=0)
+    some = np.arange(k)[::2]
     for delta_w in (0.0, 1e-4):
-        rhs = rng.normal(0.0, 1.0, n + m)
-        ldl.begin(w.data[None, :], sigma[None, :], jac.data[None, :], free[None, :])
-        ok, right = ldl.factorise_with(np.array([delta_w]), np.zeros(1, dtype=np.int64))
-        assert ldl._block_factor  # the plan's
-        x = ldl.solve(rhs[None, :], np.zeros(1, dtype=np.int64))[0]
-        want, ref = general_block(ldl, w.data, sigma, jac.data, delta_w, rhs, free)
-        assert not ldl._block_factor
-        assert bool(ok[0]) == want[0]
-        assert bool(right[0]) == (want[0] and want[1:] == (n, m))
-        assert same_bits(x, ref)
+        rhs = rng.normal(0.0, 1.0, (k, n + m))
+        got = []
+        for path in ("plan", "general"):
+            with ldl_path_as(path):
+                ldl.begin(ws, sig, jd, free)
+                ok, right = ldl.factorise_with(np.full(k, delta_w), np.arange(k))
+                assert ldl._cols_factor == (path == "plan")
+                x_all = ldl.solve(rhs, np.arange(k))
+                ok2, right2 = ldl.factorise_with(np.full(some.size, 3.0), some)  # a correction
+                x_some = ldl.solve(rhs[some], some)
+                got.append((ok, right, x_all, ok2, right2, x_some))
+        for a, b in zip(*got, strict=True):
+            assert same_bits(a, b)
+        want, ref = general_block(ldl, ws[0], sig[0], jd[0], delta_w, rhs[0], free[0])
+        assert bool(got[0][0][0]) == want[0] and same_bits(got[0][2][0], ref)
 
 
 @needs_kernel
@@ -486,17 +511,15 @@ def test_refined_solves_of_mixed_blocks_are_numpys() -> None:
     rhs[2, 5] = np.nan
     rhs[3, ::3] = -0.0
     got = []
-    for kernel in (KERNEL, None):
-        linalg._kernel = kernel
-        try:
+    for path in PATHS:
+        with ldl_path_as(path):
             ldl = _factorised(n, m, k, system)
             sub = np.array([0, 2, 3, 7])
             got.append((ldl.solve(rhs, np.arange(k)), ldl.solve(rhs[sub], sub)))
-        finally:
-            linalg._kernel = KERNEL
-    (a_all, a_sub), (b_all, b_sub) = got
-    assert same_bits(a_all, b_all)
-    assert same_bits(a_sub, b_sub)
+    (a_all, a_sub), *others = got
+    for b_all, b_sub in others:
+        assert same_bits(a_all, b_all)
+        assert same_bits(a_sub, b_sub)
     assert np.all(np.isnan(a_all[2]))  # the NaN block
     assert not np.any(np.isnan(a_all[[0, 1, 3]]))
 
@@ -512,15 +535,47 @@ def test_refined_solves_are_each_blocks_own() -> None:
     rhs[33, ::4] = -0.0
     sub = np.array([1, 15, 16, 17, 30, 33, 39])
     got = []
-    for kernel in (KERNEL, None):
-        linalg._kernel = kernel
-        try:
+    for path in PATHS:
+        with ldl_path_as(path):
             ldl = _factorised(n, m, k, system)
             alone = np.concatenate([ldl.solve(rhs[[b]], np.array([b])) for b in range(k)])
             got.append((ldl.solve(rhs, np.arange(k)), ldl.solve(rhs[sub], sub), alone))
-        finally:
-            linalg._kernel = KERNEL
-    (a_all, a_sub, a_alone), (b_all, b_sub, b_alone) = got
+    (a_all, a_sub, a_alone), *others = got
     assert same_bits(a_all, a_alone) and same_bits(a_all[sub], a_sub)
-    assert same_bits(a_all, b_all) and same_bits(a_sub, b_sub) and same_bits(a_alone, b_alone)
+    for b_all, b_sub, b_alone in others:
+        assert same_bits(a_all, b_all) and same_bits(a_sub, b_sub) and same_bits(a_alone, b_alone)
     assert np.all(a_all[17] == 0.0)
+
+
+@needs_kernel
+def test_plan_over_blocks_refuses_bad_input(gen40) -> None:
+    """plan_factorise_cols and plan_solve_cols check their buffers' sizes and the factor's rows
+    they are given (an error, not a write out of bounds)."""
+    n, m, w, jac, sigma, _ = kkt_of(gen40, 14)
+    rows = np.repeat(np.arange(n), np.diff(w.indptr))
+    jr = np.repeat(np.arange(m), np.diff(jac.indptr))
+    ldl = BatchLDL(n, m, (rows, w.indices), (jr, jac.indices), 1e-9, 3)
+    plan, sizes = ldl._plan()
+    k, kf = 2, 3
+    lf, lb, dr, kv = (np.empty((kf, s)) for s in sizes[2:])
+    vt, s = np.empty(sizes[0]), np.empty(sizes[1])
+    wk, sk, jk = (np.repeat(a[None, :], k, axis=0) for a in (w.data, sigma, jac.data))
+    inertia = np.empty((k, 3), dtype=np.int64)
+    cols = np.array([0, 2], dtype=np.int64)
+    args = [plan, wk, sk, jk, cols, vt, s, lf, lb, dr, kv, inertia, 1e-9, k, kf]
+    KERNEL.plan_factorise_cols(*args)
+    assert np.all(inertia[:, 0] == 1) and np.all(inertia[:, 1] + inertia[:, 2] == n + m)
+    with pytest.raises(IndexError, match="cols"):
+        KERNEL.plan_factorise_cols(*args[:4], np.array([0, 3]), *args[5:])
+    with pytest.raises(ValueError, match="sigma"):
+        KERNEL.plan_factorise_cols(*args[:2], sk[:1], *args[3:])
+    with pytest.raises(ValueError, match="bad k"):
+        KERNEL.plan_factorise_cols(*args[:-2], k, k - 1)
+    rhs, out = np.ones((k, n + m)), np.empty((k, n + m))
+    KERNEL.plan_solve_cols(plan, rhs, lf, lb, dr, kv, cols, out, 1e-9, 3, k, kf)
+    with pytest.raises(IndexError, match="cols"):
+        KERNEL.plan_solve_cols(plan, rhs, lf, lb, dr, kv, cols + 1, out, 1e-9, 3, k, kf)
+    with pytest.raises(ValueError, match="out"):
+        KERNEL.plan_solve_cols(plan, rhs, lf, lb, dr, kv, cols, out[:1], 1e-9, 3, k, kf)
+    with pytest.raises(ValueError, match="PyCapsule"):  # not a plan
+        KERNEL.plan_solve_cols(object(), rhs, lf, lb, dr, kv, cols, out, 1e-9, 3, k, kf)

@@ -842,6 +842,66 @@ static int plan_bufs(PyObject *args, Py_ssize_t first, buf_t *b, int n, const ch
     return 0;
 }
 
+/* One block's factorisation by the plan (serial_factorise, plan_factorise_cols): the triplet
+ * values [W | sigma + dw | J | J | -dc] into vt, with W's n_w values w summed into the
+ * structure's W entries at w_pos (as np.add.at onto zeros; w_pos NULL: the entries themselves,
+ * n_w = nw, each 0.0 + w, as np.add.at onto zeros of positions 0..nw-1 gives them), s = init @
+ * vt, the levels, the inertia (returned: ok; n_positive, n_negative) and the factor's values in
+ * the solves' order (lf, lb, dr, kv). buf: room for the widest group's terms. */
+static int factorise1(const plan_t *p, const double *w, const idx_t *w_pos, Py_ssize_t n_w,
+                      const double *sig, const double *jd, double dw, double dc, double *vt,
+                      double *s, double *lf, double *lb, double *dr, double *kv, double *buf,
+                      Py_ssize_t *n_pos, Py_ssize_t *n_neg) {
+    Py_ssize_t n = p->n, nw = p->nw, nj = p->nj, m = p->m, slots = p->n_slots;
+    Py_ssize_t npos = 0, nneg = 0;
+    int ok = 1;
+    /* the triplet values [W | sigma + dw | J | J | -dc] */
+    for (Py_ssize_t e = 0; e < nw; e++) vt[e] = 0.0;
+    if (w_pos)
+        for (Py_ssize_t e = 0; e < n_w; e++) vt[w_pos[e]] += w[e];
+    else
+        for (Py_ssize_t e = 0; e < n_w; e++) vt[e] += w[e];
+    for (Py_ssize_t i = 0; i < n; i++) vt[nw + i] = sig[i] + dw;
+    for (Py_ssize_t e = 0; e < nj; e++) vt[nw + n + e] = vt[nw + n + nj + e] = jd[e];
+    for (Py_ssize_t i = 0; i < m; i++) vt[nw + n + 2 * nj + i] = -dc;
+    /* s = init @ vt, as csr_matvecs (a * x is x where a is 1.0) */
+    const idx_t *ip = PI(p, P_INIT_IP), *ix = PI(p, P_INIT_IX);
+    const double *ia = PD(p, P_INIT_A);
+    for (Py_ssize_t r = 0; r <= slots; r++) {
+        double y = 0.0;
+        if (p->init_ones)
+            for (idx_t jj = ip[r]; jj < ip[r + 1]; jj++) y += vt[ix[jj]];
+        else
+            for (idx_t jj = ip[r]; jj < ip[r + 1]; jj++) y += ia[jj] * vt[ix[jj]];
+        s[r] = y;
+    }
+    /* the levels */
+    const idx_t *lev = PI(p, P_F_LEV), *grp = PI(p, P_F_GRP), *ls = PI(p, P_F_LS);
+    const idx_t *lj = PI(p, P_F_LJ);
+    terms1_t T = {s, NULL, PI(p, P_F_PP), PI(p, P_F_Q), PI(p, P_F_KK)};
+    for (Py_ssize_t l = 0; l < p->len[P_F_LEV] / 4; l++) {
+        const idx_t *r = lev + 4 * l;
+        run_groups1(s, grp, r[0], r[1], &T, buf);
+        for (idx_t e = r[2]; e < r[3]; e++) s[ls[e]] = s[ls[e]] / s[lj[e]];
+    }
+    /* the inertia (BatchLDL._keep) and what the solves read */
+    for (Py_ssize_t r = 0; r <= slots; r++) ok &= isfinite(s[r]) != 0;
+    for (Py_ssize_t i = 0; i < p->size; i++) {
+        ok &= s[i] != 0.0;
+        npos += s[i] > 0.0;
+        nneg += s[i] < 0.0;
+    }
+    const idx_t *fs = PI(p, P_S_FS), *bs = PI(p, P_S_BS), *order = PI(p, P_ORDER);
+    const idx_t *kix = PI(p, P_K_IX);
+    for (Py_ssize_t e = 0; e < p->len[P_S_FS]; e++) lf[e] = s[fs[e]];
+    for (Py_ssize_t e = 0; e < p->len[P_S_BS]; e++) lb[e] = s[bs[e]];
+    for (Py_ssize_t i = 0; i < p->size; i++) dr[i] = s[order[i]];
+    for (Py_ssize_t e = 0; e < p->len[P_K_IX]; e++) kv[e] = vt[kix[e]];
+    *n_pos = npos;
+    *n_neg = nneg;
+    return ok;
+}
+
 /* serial_factorise(plan, w_data, w_pos, sigma, jd, vt, s, lf, lb, dr, kv, delta_w, delta_c)
  * -> (ok, n_positive, n_negative): BatchLDL.factorise_with of one free block (every variable
  * free: the diagonal sigma + delta_w) with the W values w_data summed into the structure's W
@@ -884,52 +944,12 @@ static PyObject *serial_factorise(PyObject *mod, PyObject *args) {
         PyErr_NoMemory();
         goto done;
     }
-    Py_ssize_t n = p->n, nw = p->nw, nj = p->nj, m = p->m, slots = p->n_slots;
-    Py_ssize_t n_w = LEN(b[0]), npos = 0, nneg = 0;
-    int ok = 1;
-    const double *w = DPTR(b[0]), *sig = DPTR(b[2]), *jd = DPTR(b[3]);
-    double *vt = DPTR(b[4]), *s = DPTR(b[5]), *lf = DPTR(b[6]), *lb = DPTR(b[7]);
-    double *dr = DPTR(b[8]), *kv = DPTR(b[9]);
+    Py_ssize_t npos = 0, nneg = 0;
+    int ok;
     Py_BEGIN_ALLOW_THREADS
-    /* the triplet values [W | sigma + dw | J | J | -dc] */
-    for (Py_ssize_t e = 0; e < nw; e++) vt[e] = 0.0;
-    for (Py_ssize_t e = 0; e < n_w; e++) vt[w_pos[e]] += w[e];
-    for (Py_ssize_t i = 0; i < n; i++) vt[nw + i] = sig[i] + dw;
-    for (Py_ssize_t e = 0; e < nj; e++) vt[nw + n + e] = vt[nw + n + nj + e] = jd[e];
-    for (Py_ssize_t i = 0; i < m; i++) vt[nw + n + 2 * nj + i] = -dc;
-    /* s = init @ vt, as csr_matvecs (a * x is x where a is 1.0) */
-    const idx_t *ip = PI(p, P_INIT_IP), *ix = PI(p, P_INIT_IX);
-    const double *ia = PD(p, P_INIT_A);
-    for (Py_ssize_t r = 0; r <= slots; r++) {
-        double y = 0.0;
-        if (p->init_ones)
-            for (idx_t jj = ip[r]; jj < ip[r + 1]; jj++) y += vt[ix[jj]];
-        else
-            for (idx_t jj = ip[r]; jj < ip[r + 1]; jj++) y += ia[jj] * vt[ix[jj]];
-        s[r] = y;
-    }
-    /* the levels */
-    const idx_t *lev = PI(p, P_F_LEV), *grp = PI(p, P_F_GRP), *ls = PI(p, P_F_LS);
-    const idx_t *lj = PI(p, P_F_LJ);
-    terms1_t T = {s, NULL, PI(p, P_F_PP), PI(p, P_F_Q), PI(p, P_F_KK)};
-    for (Py_ssize_t l = 0; l < p->len[P_F_LEV] / 4; l++) {
-        const idx_t *r = lev + 4 * l;
-        run_groups1(s, grp, r[0], r[1], &T, buf);
-        for (idx_t e = r[2]; e < r[3]; e++) s[ls[e]] = s[ls[e]] / s[lj[e]];
-    }
-    /* the inertia (BatchLDL._keep) and what the solves read */
-    for (Py_ssize_t r = 0; r <= slots; r++) ok &= isfinite(s[r]) != 0;
-    for (Py_ssize_t i = 0; i < p->size; i++) {
-        ok &= s[i] != 0.0;
-        npos += s[i] > 0.0;
-        nneg += s[i] < 0.0;
-    }
-    const idx_t *fs = PI(p, P_S_FS), *bs = PI(p, P_S_BS), *order = PI(p, P_ORDER);
-    const idx_t *kix = PI(p, P_K_IX);
-    for (Py_ssize_t e = 0; e < p->len[P_S_FS]; e++) lf[e] = s[fs[e]];
-    for (Py_ssize_t e = 0; e < p->len[P_S_BS]; e++) lb[e] = s[bs[e]];
-    for (Py_ssize_t i = 0; i < p->size; i++) dr[i] = s[order[i]];
-    for (Py_ssize_t e = 0; e < p->len[P_K_IX]; e++) kv[e] = vt[kix[e]];
+    ok = factorise1(p, DPTR(b[0]), IPTR(b[1]), LEN(b[0]), DPTR(b[2]), DPTR(b[3]), dw, dc,
+                    DPTR(b[4]), DPTR(b[5]), DPTR(b[6]), DPTR(b[7]), DPTR(b[8]), DPTR(b[9]), buf,
+                    &npos, &nneg);
     Py_END_ALLOW_THREADS
     ret = Py_BuildValue("(inn)", ok, npos, nneg);
 done:
@@ -960,6 +980,46 @@ static double max_abs(const double *a, Py_ssize_t n) {
         if (v > mx) mx = v;
     }
     return mx;
+}
+
+/* One block's refined solve by the plan (serial_solve, plan_solve_cols) into out (natural
+ * order), with the factor lf, lb, dr, kv of factorise1: the regularised solve and up to
+ * ``steps`` refinement steps on the unregularised system while max |res| > 1e-15
+ * max(max |b|, 1e-300), the residual as kkt_residual_body's. work: 3 size + 2 values and room
+ * for the widest group's terms. */
+static void solve1(const plan_t *p, const double *rhs, double *out, const double *lf,
+                   const double *lb, const double *dr, const double *kv, double dc,
+                   Py_ssize_t steps, double *work) {
+    Py_ssize_t size = p->size;
+    double *bb = work, *sol = work + size, *y = work + 2 * size + 1, *gbuf = work + 3 * size + 2;
+    const idx_t *perm_r = PI(p, P_PERM_R), *inv_r = PI(p, P_INV_R);
+    for (Py_ssize_t i = 0; i < size; i++) bb[i] = rhs[perm_r[i]];
+    double norm = max_abs(bb, size);
+    if (!(norm >= 1e-300) && !isnan(norm)) norm = 1e-300; /* np.maximum(., 1e-300) */
+    memcpy(sol, bb, (size_t)size * sizeof(double));
+    sol[size] = 0.0;
+    solve_reg1(p, sol, lf, lb, dr, gbuf);
+    const idx_t *kip = PI(p, P_K_IP), *ks = PI(p, P_K_S), *lower = PI(p, P_LOWER);
+    const double *ka = PD(p, P_K_A);
+    for (Py_ssize_t it = 0; it < steps; it++) {
+        /* res = b - K sol (kkt_residual_body, k = 1; a * x is x where a is 1.0), into y */
+        for (Py_ssize_t i = 0; i < size; i++) {
+            double acc = 0.0;
+            if (p->k_ones)
+                for (idx_t jj = kip[i]; jj < kip[i + 1]; jj++) acc += kv[jj] * sol[ks[jj]];
+            else
+                for (idx_t jj = kip[i]; jj < kip[i + 1]; jj++)
+                    acc += ka[jj] * (kv[jj] * sol[ks[jj]]);
+            double r = bb[i] - acc;
+            if (lower[i]) r = r - dc * sol[i];
+            y[i] = r;
+        }
+        if (!(max_abs(y, size) > 1e-15 * norm)) break;
+        y[size] = 0.0;
+        solve_reg1(p, y, lf, lb, dr, gbuf);
+        for (Py_ssize_t i = 0; i < size; i++) sol[i] = sol[i] + y[i];
+    }
+    for (Py_ssize_t j = 0; j < size; j++) out[j] = sol[inv_r[j]];
 }
 
 /* serial_solve(plan, rhs, out, lf, lb, dr, kv, delta_c, refine_steps): BatchLDL.solve of one
@@ -1010,41 +1070,154 @@ static PyObject *serial_solve(PyObject *mod, PyObject *args) {
     const double *kv = DPTR(b[4]);
     double *out = DPTR(b[5]);
     Py_BEGIN_ALLOW_THREADS
-    double *bb = work, *sol = work + size, *y = work + 2 * size + 1, *gbuf = work + 3 * size + 2;
-    const idx_t *perm_r = PI(p, P_PERM_R), *inv_r = PI(p, P_INV_R);
-    for (Py_ssize_t i = 0; i < size; i++) bb[i] = rhs[perm_r[i]];
-    double norm = max_abs(bb, size);
-    if (!(norm >= 1e-300) && !isnan(norm)) norm = 1e-300; /* np.maximum(., 1e-300) */
-    memcpy(sol, bb, (size_t)size * sizeof(double));
-    sol[size] = 0.0;
-    solve_reg1(p, sol, lf, lb, dr, gbuf);
-    const idx_t *kip = PI(p, P_K_IP), *ks = PI(p, P_K_S), *lower = PI(p, P_LOWER);
-    const double *ka = PD(p, P_K_A);
-    for (Py_ssize_t it = 0; it < steps; it++) {
-        /* res = b - K sol (kkt_residual_body, k = 1; a * x is x where a is 1.0), into y */
-        for (Py_ssize_t i = 0; i < size; i++) {
-            double acc = 0.0;
-            if (p->k_ones)
-                for (idx_t jj = kip[i]; jj < kip[i + 1]; jj++) acc += kv[jj] * sol[ks[jj]];
-            else
-                for (idx_t jj = kip[i]; jj < kip[i + 1]; jj++)
-                    acc += ka[jj] * (kv[jj] * sol[ks[jj]]);
-            double r = bb[i] - acc;
-            if (lower[i]) r = r - dc * sol[i];
-            y[i] = r;
-        }
-        if (!(max_abs(y, size) > 1e-15 * norm)) break;
-        y[size] = 0.0;
-        solve_reg1(p, y, lf, lb, dr, gbuf);
-        for (Py_ssize_t i = 0; i < size; i++) sol[i] = sol[i] + y[i];
-    }
-    for (Py_ssize_t j = 0; j < size; j++) out[j] = sol[inv_r[j]];
+    solve1(p, rhs, out, lf, lb, dr, kv, dc, steps, work);
     Py_END_ALLOW_THREADS
     ret = Py_None;
     Py_INCREF(ret);
 done:
     PyMem_RawFree(work);
     release(b, 6);
+    return ret;
+}
+
+/* ------------------------------------------------------------------ k blocks by the plan */
+/* A batch's iteration of few blocks ran the entry points above, which check every index array
+ * at every call and loop over the blocks inside each term (about 0.3 ms a refined solve of
+ * the 74-turbine ROWP at k = 2, against 0.04 ms for the plan's one block): plan_factorise_cols
+ * and plan_solve_cols run the plan's one-block factorisation and refined solve (factorise1,
+ * solve1) for each of k blocks in one call, the blocks' factors block-major (a row per block of
+ * kf). A block's arithmetic is the plan's, which is the general path's with one block (see the
+ * plan above), and no block's numbers depend on another's: the same floats as the general path
+ * of all k blocks at once (tests/optimize/test_batch_ldl_kernel.py). */
+
+/* the integers at args[i], i in idx (n of them), into out; -1 with the error set */
+static int sizes_at(PyObject *args, const int *idx, int n, Py_ssize_t *out) {
+    for (int i = 0; i < n; i++) {
+        out[i] = PyNumber_AsSsize_t(PyTuple_GET_ITEM(args, idx[i]), PyExc_OverflowError);
+        if (out[i] == -1 && PyErr_Occurred()) return -1;
+    }
+    return 0;
+}
+
+/* plan_factorise_cols(plan, w, sigma, jd, cols, vt, s, lf, lb, dr, kv, inertia, delta_c, k,
+ * kf): block c of k (w (k, nw): W's values at the structure's W entries; sigma (k, n): the
+ * diagonal, delta_w and the fixed variables' 1.0 included; jd (k, nj)) factorised into row
+ * cols[c] of the factor lf (kf, .), lb, dr, kv as serial_factorise with delta_w 0 and w_pos
+ * 0..nw-1; inertia (k, 3) = (ok, n_positive, n_negative). vt and s: one block's scratch. */
+static PyObject *plan_factorise_cols(PyObject *mod, PyObject *args) {
+    (void)mod;
+    if (PyTuple_GET_SIZE(args) != 15) {
+        PyErr_SetString(PyExc_TypeError, "plan_factorise_cols() takes exactly 15 arguments");
+        return NULL;
+    }
+    plan_t *p = get_plan(PyTuple_GET_ITEM(args, 0));
+    if (!p) return NULL;
+    double dc = PyFloat_AsDouble(PyTuple_GET_ITEM(args, 12));
+    if (dc == -1.0 && PyErr_Occurred()) return NULL;
+    static const int at[2] = {13, 14};
+    Py_ssize_t kk[2];
+    if (sizes_at(args, at, 2, kk) != 0) return NULL;
+    Py_ssize_t k = kk[0], kf = kk[1];
+    if (k < 0 || kf < k) {
+        PyErr_SetString(PyExc_ValueError, "plan_factorise_cols: bad k or kf");
+        return NULL;
+    }
+    static const char *const names[11] = {"w", "sigma", "jd", "cols", "vt", "s",
+                                          "lf", "lb", "dr", "kv", "inertia"};
+    const Py_ssize_t want[11] = {k * p->nw,          k * p->n,  k * p->nj,
+                                 k,                  p->n_trip, p->n_slots + 1,
+                                 kf * p->len[P_S_FS], kf * p->len[P_S_BS], kf * p->size,
+                                 kf * p->len[P_K_IX], 3 * k};
+    buf_t b[11];
+    memset(b, 0, sizeof b);
+    double *buf = NULL;
+    PyObject *ret = NULL;
+    if (plan_bufs(args, 1, b, 11, "dddiddddddi", want, 4, names, "plan_factorise_cols") != 0)
+        goto done;
+    const idx_t *cols = IPTR(b[3]);
+    if (check_range(cols, k, 0, kf, "cols") != 0) goto done;
+    buf = (double *)PyMem_RawMalloc(
+        (size_t)widest(PI(p, P_F_GRP), p->len[P_F_GRP] / 4) * sizeof(double));
+    if (!buf) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    const double *w = DPTR(b[0]), *sig = DPTR(b[1]), *jd = DPTR(b[2]);
+    double *vt = DPTR(b[4]), *s = DPTR(b[5]), *lf = DPTR(b[6]), *lb = DPTR(b[7]);
+    double *dr = DPTR(b[8]), *kv = DPTR(b[9]);
+    idx_t *inertia = (idx_t *)b[10].view.buf;
+    Py_ssize_t nfs = p->len[P_S_FS], nbs = p->len[P_S_BS], nk = p->len[P_K_IX];
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t c = 0; c < k; c++) {
+        Py_ssize_t r = (Py_ssize_t)cols[c], npos = 0, nneg = 0;
+        int ok = factorise1(p, w + c * p->nw, NULL, p->nw, sig + c * p->n, jd + c * p->nj, 0.0,
+                            dc, vt, s, lf + r * nfs, lb + r * nbs, dr + r * p->size,
+                            kv + r * nk, buf, &npos, &nneg);
+        inertia[3 * c] = ok, inertia[3 * c + 1] = npos, inertia[3 * c + 2] = nneg;
+    }
+    Py_END_ALLOW_THREADS
+    ret = Py_None;
+    Py_INCREF(ret);
+done:
+    PyMem_RawFree(buf);
+    release(b, 11);
+    return ret;
+}
+
+/* plan_solve_cols(plan, rhs, lf, lb, dr, kv, cols, out, delta_c, steps, k, kf): block c of k
+ * (rhs (k, size)) solved with row cols[c] of plan_factorise_cols' factor, as serial_solve,
+ * into out (k, size). */
+static PyObject *plan_solve_cols(PyObject *mod, PyObject *args) {
+    (void)mod;
+    if (PyTuple_GET_SIZE(args) != 12) {
+        PyErr_SetString(PyExc_TypeError, "plan_solve_cols() takes exactly 12 arguments");
+        return NULL;
+    }
+    plan_t *p = get_plan(PyTuple_GET_ITEM(args, 0));
+    if (!p) return NULL;
+    double dc = PyFloat_AsDouble(PyTuple_GET_ITEM(args, 8));
+    if (dc == -1.0 && PyErr_Occurred()) return NULL;
+    static const int at[3] = {9, 10, 11};
+    Py_ssize_t kk[3];
+    if (sizes_at(args, at, 3, kk) != 0) return NULL;
+    Py_ssize_t steps = kk[0], k = kk[1], kf = kk[2], size = p->size;
+    if (k < 0 || kf < k) {
+        PyErr_SetString(PyExc_ValueError, "plan_solve_cols: bad k or kf");
+        return NULL;
+    }
+    static const char *const names[7] = {"rhs", "lf", "lb", "dr", "kv", "cols", "out"};
+    Py_ssize_t nfs = p->len[P_S_FS], nbs = p->len[P_S_BS], nk = p->len[P_K_IX];
+    const Py_ssize_t want[7] = {k * size, kf * nfs, kf * nbs, kf * size, kf * nk, k, k * size};
+    buf_t b[7];
+    memset(b, 0, sizeof b);
+    double *work = NULL;
+    PyObject *ret = NULL;
+    if (plan_bufs(args, 1, b, 7, "dddddid", want, 6, names, "plan_solve_cols") != 0) goto done;
+    const idx_t *cols = IPTR(b[5]);
+    if (check_range(cols, k, 0, kf, "cols") != 0) goto done;
+    Py_ssize_t wb = widest(PI(p, P_S_FGRP), p->len[P_S_FGRP] / 4);
+    Py_ssize_t wb2 = widest(PI(p, P_S_BGRP), p->len[P_S_BGRP] / 4);
+    if (wb2 > wb) wb = wb2;
+    work = (double *)PyMem_RawMalloc((size_t)(3 * size + 2 + wb) * sizeof(double));
+    if (!work) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    const double *rhs = DPTR(b[0]), *lf = DPTR(b[1]), *lb = DPTR(b[2]), *dr = DPTR(b[3]);
+    const double *kv = DPTR(b[4]);
+    double *out = DPTR(b[6]);
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t c = 0; c < k; c++) {
+        Py_ssize_t r = (Py_ssize_t)cols[c];
+        solve1(p, rhs + c * size, out + c * size, lf + r * nfs, lb + r * nbs, dr + r * size,
+               kv + r * nk, dc, steps, work);
+    }
+    Py_END_ALLOW_THREADS
+    ret = Py_None;
+    Py_INCREF(ret);
+done:
+    PyMem_RawFree(work);
+    release(b, 7);
     return ret;
 }
 
@@ -1133,6 +1306,12 @@ static PyMethodDef methods[] = {
     {"serial_solve", serial_solve, METH_VARARGS,
      "serial_solve(plan, rhs, out, lf, lb, dr, kv, delta_c, refine_steps): one block's "
      "refined solve into out."},
+    {"plan_factorise_cols", plan_factorise_cols, METH_VARARGS,
+     "plan_factorise_cols(plan, w, sigma, jd, cols, vt, s, lf, lb, dr, kv, inertia, delta_c, "
+     "k, kf): k blocks' factorisations by the plan into rows cols of the factor."},
+    {"plan_solve_cols", plan_solve_cols, METH_VARARGS,
+     "plan_solve_cols(plan, rhs, lf, lb, dr, kv, cols, out, delta_c, steps, k, kf): k blocks' "
+     "refined solves by the plan with rows cols of the factor."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -257,6 +257,10 @@ class BlockKKT(_SparseKKT):
 
 
 _PAD_MAX = 8  # np.add.reduceat sums groups of up to 8 terms left to right (BatchLDL)
+#: BatchLDL factorises and solves an iteration of at most this many blocks by the one-block
+#: plan, block after block in one kernel call (plan_factorise_cols, plan_solve_cols: the same
+#: floats), more at once by the general entry points (docs/ipm.md, "Batched fixed cost")
+_PLAN_BLOCKS_MAX = 1 << 30
 
 
 def _load_kernel() -> Any:
@@ -390,6 +394,10 @@ class BatchLDL(_SparseKKT):
         self._shared = cached
         self._one: tuple[FloatArray, ...] | None = None  # factorise_block's buffers
         self._block_factor = False  #: the last factorisation was factorise_block's, by the plan
+        #: the plan's k-block factor (lf, lb, dr, kv, one row per block) and its scratch (vt, s),
+        #: kept across iterations (rows for the most blocks seen)
+        self._cols: tuple[FloatArray, ...] | None = None
+        self._cols_factor = False  #: this iteration's factor is the plan's, in _cols
 
     @classmethod
     def sharing(cls, other: BatchLDL, delta_c: float, refine_steps: int) -> BatchLDL:
@@ -646,6 +654,7 @@ class BatchLDL(_SparseKKT):
     def _forget(self, k: int) -> None:
         self._k = k
         self._block_factor = False  # factorise_block's factor is not this one
+        self._cols_factor = False
         # the factor's arrays are made by the first factorisation (_keep): a factorisation of
         # all blocks, the usual case, keeps its own arrays, and zeroing four (entries, k)
         # arrays per iteration here cost about 1 % of a 40-turbine sweep
@@ -655,9 +664,9 @@ class BatchLDL(_SparseKKT):
         self, delta_w: FloatArray, positions: IntArray
     ) -> tuple[BoolArray, BoolArray]:
         p = positions
-        if self._k == 1 and p.size == 1 and self._plan() is not None:
-            return self._factorise_alone(delta_w)
-        self._block_factor = False
+        if self._k <= _PLAN_BLOCKS_MAX and self._plan() is not None:
+            return self._factorise_cols(delta_w, p)
+        self._block_factor = self._cols_factor = False
         self.factorisations += 1
         if p.size == self._k:  # all blocks, in their order (as _keep takes them): no gathers
             w_, d_, jd_, fr_ = self._w, self._diag, self._jd, self._free
@@ -682,18 +691,40 @@ class BatchLDL(_SparseKKT):
             s = self._factorise_numpy(vt)
         return self._keep(s, vt, p)
 
-    def _factorise_alone(self, delta_w: FloatArray) -> tuple[BoolArray, BoolArray]:
-        """factorise_with of the one block of an iteration with one block (a batch's last
-        one running, a polish of one), by the one-block plan: the diagonal as factorise_with
+    def _factorise_cols(self, delta_w: FloatArray, p: IntArray) -> tuple[BoolArray, BoolArray]:
+        """factorise_with of the blocks at ``p`` of an iteration of few blocks (at most
+        ``_PLAN_BLOCKS_MAX``: a batch's tail, a polish), by the one-block plan in one kernel call
+        for all of them (_batch_ldl.c ``plan_factorise_cols``): the diagonal as factorise_with
         forms it (1 for a fixed variable), given as sigma with delta_w 0 (the plan adds +0.0,
-        which turns a -0.0 into +0.0: the factor's sums start at +0.0, where a zero's sign
-        is lost either way, so the same floats), W's values at their own positions."""
-        diag = np.where(self._free[0], self._diag[0] + delta_w[0], 1.0)
-        w = np.ascontiguousarray(self._w[0], dtype=np.float64)
-        jd = np.ascontiguousarray(self._jd[0], dtype=np.float64)
-        ok, n_pos, n_neg = self.factorise_block(w, _arange(w.size), diag, jd, 0.0)
-        right = ok and n_pos == self.n and n_neg == self.m
-        return np.array([ok]), np.array([right])
+        which turns a -0.0 into +0.0: the factor's sums start at +0.0, where a zero's sign is
+        lost either way, so the same floats), W's values at their own positions. The general
+        path's floats: each block's are the plan's, and the plan's are the general path's."""
+        plan, sizes = self._plan()  # type: ignore[misc]
+        k, cg = self._k, np.ascontiguousarray
+        bufs = self._cols
+        if bufs is None or bufs[0].shape[0] < k:
+            bufs = self._cols = (
+                *(np.empty((k, s)) for s in sizes[2:]),
+                np.empty(sizes[0]),
+                np.empty(sizes[1]),
+            )
+        lf, lb, dr, kv, vt, s = bufs
+        if p.size == k:  # all blocks, in their order (as factorise_with takes them)
+            w_, d_, jd_, fr_ = self._w, self._diag, self._jd, self._free
+            p = _arange(k)
+        else:
+            w_, d_, jd_, fr_ = self._w[p], self._diag[p], self._jd[p], self._free[p]
+        diag = np.where(fr_, d_ + delta_w[:, None], 1.0)
+        inertia = np.empty((p.size, 3), dtype=np.int64)
+        self._kern.plan_factorise_cols(
+            plan, cg(w_, dtype=np.float64), diag, cg(jd_, dtype=np.float64),
+            cg(p, dtype=np.int64), vt, s, lf, lb, dr, kv, inertia, self.delta_c, p.size,
+            lf.shape[0],
+        )  # fmt: skip
+        self.factorisations += 1
+        self._cols_factor, self._block_factor = True, False
+        ok = inertia[:, 0] != 0
+        return ok, ok & (inertia[:, 1] == self.n) & (inertia[:, 2] == self.m)
 
     def _factorise_numpy(self, vt: FloatArray) -> FloatArray:
         """The numeric factorisation's slots (n_slots + 1, k) by numpy, level by level."""
@@ -778,8 +809,16 @@ class BatchLDL(_SparseKKT):
     def solve(self, rhs: FloatArray, positions: IntArray) -> FloatArray:
         """Solve the unregularised systems of the blocks at ``positions`` (rhs (k, N))."""
         p = positions
-        if self._block_factor and self._k == 1 and p.size == 1:  # _factorise_alone's factor
-            return self.solve_block(np.ascontiguousarray(rhs[0], dtype=np.float64))[None, :]
+        if self._cols_factor:  # _factorise_cols' factor: the plan's solves, one call
+            lf, lb, dr, kv = self._cols[:4]  # type: ignore[index]
+            out = np.empty((p.size, self.size))
+            self._kern.plan_solve_cols(
+                self._plan()[0],  # type: ignore[index]
+                np.ascontiguousarray(rhs, dtype=np.float64), lf, lb, dr, kv,
+                np.ascontiguousarray(p, dtype=np.int64), out, self.delta_c, self.refine_steps,
+                p.size, lf.shape[0],
+            )  # fmt: skip
+            return out
         if self._kern is not None and p.size and hasattr(self._kern, "refined_solve_cols"):
             # the lines below in one call, the same operations in the same order, on the
             # factor's columns p without numpy's gathers (_batch_ldl.c)
@@ -866,6 +905,7 @@ class BatchLDL(_SparseKKT):
         after it."""
         made = self._plan()
         self._block_factor = made is not None
+        self._cols_factor = False  # not the k-block factor
         if made is None:
             w_values = np.zeros(self._nw)
             np.add.at(w_values, w_pos, w_data)
