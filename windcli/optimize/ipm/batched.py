@@ -179,6 +179,7 @@ class _Local:
     xnorm: FloatArray
     nc: FloatArray  #: complementarity pairs
     mu_min: FloatArray  #: the barrier target's floor
+    any_fixed: bool  #: some variable of the batch is fixed (else the free masks are all True)
     mu_t: FloatArray = field(default_factory=lambda: np.zeros(0))  #: barrier target
     theta0: FloatArray = field(default_factory=lambda: np.zeros(0))  #: ||c||_1
     th_max: FloatArray = field(default_factory=lambda: np.zeros(0))
@@ -199,10 +200,12 @@ def _direction(
     eliminated), as windcli/optimize/ipm/state.py's newton_direction, per block."""
     n, hl, hu, fr = loc.n, loc.hl, loc.hu, loc.fr
     rhs_x = -loc.rd - np.where(hl, r_l / loc.sl, 0.0) + np.where(hu, r_u / loc.su, 0.0)
-    rhs_x = np.where(fr, rhs_x, 0.0)
+    if loc.any_fixed:  # (no variable fixed: the masks are all True, the same arrays)
+        rhs_x = np.where(fr, rhs_x, 0.0)
     sol = kkt.solve(np.hstack([rhs_x, -loc.c]), pos)
     dx, dlam = sol[:, :n], sol[:, n:]
-    dx = np.where(fr, dx, 0.0)
+    if loc.any_fixed:
+        dx = np.where(fr, dx, 0.0)
     dzl = np.where(hl, -(r_l + loc.zl * dx) / loc.sl, 0.0)
     dzu = np.where(hu, (-r_u + loc.zu * dx) / loc.su, 0.0)
     return dx, dlam, dzl, dzu
@@ -339,8 +342,10 @@ class _BatchRun:
     n_comp: FloatArray  #: complementarity pairs per block
     j_fixed: BoolArray  #: Jacobian entries in fixed columns (zeroed in the KKT)
     h_fixed: BoolArray
+    any_fixed: bool  #: some block has a fixed variable (else fixed, j_fixed, h_fixed are all False)
     obj_scale: FloatArray
     c_scale: FloatArray
+    c_scale_j: FloatArray  #: c_scale at each Jacobian entry's row (B, nnz), made once
     x: FloatArray
     kkt: PerPathKKT
     f: FloatArray = field(default_factory=lambda: np.zeros(0))
@@ -418,7 +423,8 @@ class _BatchRun:
         kkt = PerPathKKT(problem, fixed, opt)
         run = cls(
             problem, opt, t_start, jr, jc, hr, hc, lo, hi, fixed, free, has_l, has_u, n_comp,
-            j_fixed, fixed[:, hr] | fixed[:, hc], obj_scale, c_scale, x, kkt,
+            j_fixed, fixed[:, hr] | fixed[:, hc], bool(np.any(fixed)), obj_scale, c_scale,
+            c_scale[:, jr], x, kkt,
         )  # fmt: skip
         run.f, run.c = run.evaluate(x, all_blocks)
         run.g, run.jdata = run.derivatives(x, all_blocks)
@@ -495,9 +501,10 @@ class _BatchRun:
 
     def derivatives(self, xb: FloatArray, blocks: IntArray) -> tuple[FloatArray, FloatArray]:
         g_ = self.obj_scale[blocks][:, None] * self.problem.gradient(xb, blocks)
-        g_ = np.where(self.free[blocks], g_, 0.0)
-        jd = self.c_scale[blocks][:, self.jr] * self.problem.eq_jacobian(xb, blocks)
-        jd = np.where(self.j_fixed[blocks], 0.0, jd)
+        jd = self.c_scale_j[blocks] * self.problem.eq_jacobian(xb, blocks)
+        if self.any_fixed:  # (none fixed: the masks are all True, the same arrays)
+            g_ = np.where(self.free[blocks], g_, 0.0)
+            jd = np.where(self.j_fixed[blocks], 0.0, jd)
         return g_, jd
 
     def jt_times(self, jd: FloatArray, v: FloatArray) -> FloatArray:
@@ -511,7 +518,8 @@ class _BatchRun:
         hl, hu, fr_ = self.has_l[blocks], self.has_u[blocks], self.free[blocks]
         zl_, zu_, lam_ = self.zl[blocks], self.zu[blocks], self.lam[blocks]
         rd = self.g[blocks] + self.jt_times(self.jdata[blocks], lam_) - zl_ + zu_
-        rd = np.where(fr_, rd, 0.0)
+        if self.any_fixed:
+            rd = np.where(fr_, rd, 0.0)
         gap = np.sum(
             np.where(hl, self.sl[blocks] * zl_, 0.0) + np.where(hu, self.su[blocks] * zu_, 0.0), 1
         )
@@ -662,6 +670,7 @@ def _active_blocks(run: _BatchRun) -> _Local | None:
         xnorm=xnorm,
         nc=nc,
         mu_min=barrier_floor(xnorm, nc, opt.mu_min_factor, opt.tol),
+        any_fixed=run.any_fixed,
     )
 
 
@@ -670,9 +679,11 @@ def _factorise(run: _BatchRun, a: _Local) -> tuple[FloatArray, BoolArray]:
     (delta_w of each block's factor, inertia failed)."""
     opt, idx, k = run.opt, a.idx, a.idx.size
     w = run.problem.lagrangian_hessian(a.x, idx, run.obj_scale[idx], run.c_scale[idx] * a.lam)
-    w = np.where(run.h_fixed[idx], 0.0, w)
     sig = np.where(a.hl, a.zl / a.sl, 0.0) + np.where(a.hu, a.zu / a.su, 0.0)
-    run.kkt.begin(w, np.where(a.fr, sig, 1.0), a.jd, a.fr, idx)
+    if run.any_fixed:  # (none fixed: the masks are all True, the same arrays)
+        w = np.where(run.h_fixed[idx], 0.0, w)
+        sig = np.where(a.fr, sig, 1.0)
+    run.kkt.begin(w, sig, a.jd, a.fr, idx)
     dw = run.delta_w_boost[idx].copy()
     _, right = run.kkt.factorise_with(dw, a.pos)
     corrected = np.zeros(k, dtype=bool)
@@ -868,7 +879,8 @@ def _second_order_correction(
     n, idx = run.n, a.idx
     rhs = np.hstack([np.zeros((rs.size, n)), -c_try])
     corr = run.kkt.solve(rhs, rs)[:, :n]
-    corr = np.where(a.fr[rs], corr, 0.0)
+    if a.any_fixed:
+        corr = np.where(a.fr[rs], corr, 0.0)
     dx_soc = stp + corr
     a_soc = np.minimum(
         _ftb(a.sl[rs], dx_soc, a.hl[rs], tau[rs]), _ftb(a.su[rs], -dx_soc, a.hu[rs], tau[rs])

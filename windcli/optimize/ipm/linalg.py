@@ -48,9 +48,27 @@ def _kkt_triplets(n: int, m: int, w_pattern: Triplets, j_pattern: Triplets) -> T
 def scatter(values: FloatArray, index: IntArray, size: int) -> FloatArray:
     """out[b, index[e]] += values[b, e] for every block b (one bincount)."""
     k = values.shape[0]
-    key = (np.arange(k)[:, None] * size + index[None, :]).ravel()
-    out = np.bincount(key, weights=values.ravel(), minlength=k * size)
+    out = np.bincount(_scatter_key(index, k, size), weights=values.ravel(), minlength=k * size)
     return np.asarray(out, dtype=float).reshape(k, size)
+
+
+#: scatter's bincount keys by (index array, k, size), the index array held and compared by
+#: identity (a pattern's, never written): the same key at every iteration of a batch, not
+#: rebuilt, a (k, entries) array, at every call
+_SCATTER_KEYS: dict[tuple[int, int, int], tuple[IntArray, IntArray]] = {}
+
+
+def _scatter_key(index: IntArray, k: int, size: int) -> IntArray:
+    """(arange(k)[:, None] * size + index[None, :]).ravel(), kept for the next call."""
+    at = (id(index), k, size)
+    hit = _SCATTER_KEYS.get(at)
+    if hit is not None and hit[0] is index:
+        return hit[1]
+    key = (np.arange(k)[:, None] * size + index[None, :]).ravel()
+    if len(_SCATTER_KEYS) >= 64:
+        _SCATTER_KEYS.pop(next(iter(_SCATTER_KEYS)))
+    _SCATTER_KEYS[at] = (index, key)
+    return key
 
 
 def _fill_reducing_order(mat: sp.csc_matrix) -> IntArray:
@@ -1112,10 +1130,14 @@ class PerPathKKT:
         if basis is not None:
             dense &= ~np.any(fixed[:, basis], axis=1)
         self._group = np.where(dense, 0, 1).astype(np.int64)
+        groups = np.unique(self._group)
+        #: the one path every block of the problem takes, if one (None: both are taken)
+        self._single = int(groups[0]) if groups.size == 1 else None
         self._solvers: dict[int, BlockKKT | BatchLDL | NullSpaceKKT] = {}
         self._members: list[tuple[int, IntArray]] = []
         self._local = np.zeros(0, dtype=np.int64)
         self._gpos = np.zeros(0, dtype=np.int64)
+        self._one_group: int | None = None  #: this iteration's one path, if one
 
     @property
     def factorisations(self) -> int:
@@ -1133,6 +1155,13 @@ class PerPathKKT:
     def begin(
         self, w: FloatArray, diag: FloatArray, jd: FloatArray, free: BoolArray, blocks: IntArray
     ) -> None:
+        self._one_group = self._single
+        if self._one_group is not None:  # every block on one path: no gathers, no scatters
+            g = self._one_group
+            if g not in self._solvers:
+                self._solvers[g] = self._make(g)
+            self._solvers[g].begin(w, diag, jd, free)
+            return
         grp = self._group[blocks]
         self._gpos = grp
         self._local = np.zeros(blocks.size, dtype=np.int64)
@@ -1148,6 +1177,8 @@ class PerPathKKT:
     def factorise_with(
         self, delta_w: FloatArray, positions: IntArray
     ) -> tuple[BoolArray, BoolArray]:
+        if self._one_group is not None:
+            return self._solvers[self._one_group].factorise_with(delta_w, positions)
         ok = np.zeros(positions.size, dtype=bool)
         right = np.zeros(positions.size, dtype=bool)
         grp = self._gpos[positions]
@@ -1159,6 +1190,8 @@ class PerPathKKT:
         return ok, right
 
     def solve(self, rhs: FloatArray, positions: IntArray) -> FloatArray:
+        if self._one_group is not None:
+            return self._solvers[self._one_group].solve(rhs, positions)
         out = np.zeros_like(rhs)
         grp = self._gpos[positions]
         for g, _ in self._members:
