@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
@@ -180,6 +181,15 @@ class _Local:
     nc: FloatArray  #: complementarity pairs
     mu_min: FloatArray  #: the barrier target's floor
     any_fixed: bool  #: some variable of the batch is fixed (else the free masks are all True)
+    hlu: BoolArray = field(default_factory=lambda: np.zeros((0, 0), dtype=bool))  #: [hl, hu]
+    slu: FloatArray = field(default_factory=lambda: np.zeros((0, 0)))  #: [sl, su]
+    zlu: FloatArray = field(default_factory=lambda: np.zeros((0, 0)))  #: [zl, zu]
+
+    def __post_init__(self) -> None:
+        self.hlu = np.hstack([self.hl, self.hu])
+        self.slu = np.hstack([self.sl, self.su])
+        self.zlu = np.hstack([self.zl, self.zu])
+
     mu_t: FloatArray = field(default_factory=lambda: np.zeros(0))  #: barrier target
     theta0: FloatArray = field(default_factory=lambda: np.zeros(0))  #: ||c||_1
     th_max: FloatArray = field(default_factory=lambda: np.zeros(0))
@@ -215,9 +225,11 @@ def _steps(
     loc: _Local, dx: FloatArray, dzl: FloatArray, dzu: FloatArray, tau: FloatArray
 ) -> tuple[FloatArray, FloatArray]:
     """(primal, dual) fraction-to-the-boundary step bounds per block."""
-    hl, hu = loc.hl, loc.hu
-    ap = np.minimum(_ftb(loc.sl, dx, hl, tau), _ftb(loc.su, -dx, hu, tau))
-    ad = np.minimum(_ftb(loc.zl, dzl, hl, tau), _ftb(loc.zu, dzu, hu, tau))
+    # each over the lower and the upper bounds side by side (the minimum of the two halves':
+    # the same numbers, in two calls instead of four)
+    hlu = loc.hlu
+    ap = _ftb(loc.slu, np.hstack([dx, -dx]), hlu, tau)
+    ad = _ftb(loc.zlu, np.hstack([dzl, dzu]), hlu, tau)
     return ap, ad
 
 
@@ -510,27 +522,31 @@ class _BatchRun:
     def jt_times(self, jd: FloatArray, v: FloatArray) -> FloatArray:
         return scatter(jd * v[:, self.jr], self.jc, self.n)
 
+    def gather(self, blocks: IntArray) -> dict[str, Any]:
+        """The per-block arrays of _GATHERED at ``blocks`` (copies), for :meth:`measures` and
+        an iteration's :class:`_Local` (gathered once for both)."""
+        return {name: getattr(self, name)[blocks] for name in _GATHERED}
+
     def measures(
-        self, blocks: IntArray
+        self, blocks: IntArray, got: dict[str, Any] | None = None
     ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
         """(feas, stat, comp, rd, mu, xnorm) of the stopping test [ZM], as the serial
-        method's ``measures``, per block."""
-        hl, hu, fr_ = self.has_l[blocks], self.has_u[blocks], self.free[blocks]
-        zl_, zu_, lam_ = self.zl[blocks], self.zu[blocks], self.lam[blocks]
-        rd = self.g[blocks] + self.jt_times(self.jdata[blocks], lam_) - zl_ + zu_
+        method's ``measures``, per block (``got``: :meth:`gather` of ``blocks``, if made)."""
+        got = self.gather(blocks) if got is None else got
+        hl, hu, fr_ = got["has_l"], got["has_u"], got["free"]
+        zl_, zu_, lam_ = got["zl"], got["zu"], got["lam"]
+        rd = got["g"] + self.jt_times(got["jdata"], lam_) - zl_ + zu_
         if self.any_fixed:
             rd = np.where(fr_, rd, 0.0)
-        gap = np.sum(
-            np.where(hl, self.sl[blocks] * zl_, 0.0) + np.where(hu, self.su[blocks] * zu_, 0.0), 1
-        )
+        gap = np.sum(np.where(hl, got["sl"] * zl_, 0.0) + np.where(hu, got["su"] * zu_, 0.0), 1)
         mu = mean_complementarity(gap, self.n_comp[blocks])
-        xnorm = _rowmax(np.abs(self.x[blocks]), fr_)
+        xnorm = _rowmax(np.abs(got["x"]), fr_)
         dnorm = np.maximum(
             np.max(np.abs(lam_), axis=1, initial=0.0),
             np.maximum(np.max(zl_, axis=1, initial=0.0), np.max(zu_, axis=1, initial=0.0)),
         )
         feas, stat, comp = kkt_measures(
-            np.max(np.abs(self.c[blocks]), axis=1, initial=0.0),
+            np.max(np.abs(got["c"]), axis=1, initial=0.0),
             xnorm,
             np.max(np.abs(rd), axis=1, initial=0.0),
             dnorm,
@@ -631,7 +647,8 @@ def _active_blocks(run: _BatchRun) -> _Local | None:
     idx = np.flatnonzero(run.active)
     if idx.size == 0:
         return None
-    feas, stat, comp, rd, mu, xnorm = run.measures(idx)
+    got = run.gather(idx)
+    feas, stat, comp, rd, mu, xnorm = run.measures(idx, got)
     bad = ~(np.isfinite(feas) & np.isfinite(stat) & np.isfinite(comp))
     run.finish(idx[bad], SolverStatus.NUMERICAL_FAILURE, "Non-finite residuals.")
     conv = ~bad & converged(feas, stat, comp, opt.tol)
@@ -639,30 +656,32 @@ def _active_blocks(run: _BatchRun) -> _Local | None:
     lim = ~bad & ~conv & (run.iterations[idx] >= opt.max_iter)
     run.finish(idx[lim], SolverStatus.ITERATION_LIMIT)
     keep = ~(bad | conv | lim)
-    idx = idx[keep]
-    feas, stat, comp, rd, mu, xnorm = (a[keep] for a in (feas, stat, comp, rd, mu, xnorm))
+    if not np.all(keep):  # (all running on: the gathered arrays as they are)
+        idx = idx[keep]
+        feas, stat, comp, rd, mu, xnorm = (a[keep] for a in (feas, stat, comp, rd, mu, xnorm))
+        got = {name: a[keep] for name, a in got.items()}
     if idx.size == 0:
         return None
     run.iterations[idx] += 1
     nc = run.n_comp[idx]
     return _Local(
-        hl=run.has_l[idx],
-        hu=run.has_u[idx],
-        fr=run.free[idx],
-        sl=run.sl[idx],
-        su=run.su[idx],
-        zl=run.zl[idx],
-        zu=run.zu[idx],
-        c=run.c[idx],
-        f=run.f[idx],
+        hl=got["has_l"],
+        hu=got["has_u"],
+        fr=got["free"],
+        sl=got["sl"],
+        su=got["su"],
+        zl=got["zl"],
+        zu=got["zu"],
+        c=got["c"],
+        f=got["f"],
         rd=rd,
         n=run.n,
         idx=idx,
         pos=np.arange(idx.size),
-        x=run.x[idx],
-        lam=run.lam[idx],
-        g=run.g[idx],
-        jd=run.jdata[idx],
+        x=got["x"],
+        lam=got["lam"],
+        g=got["g"],
+        jd=got["jdata"],
         feas=feas,
         stat=stat,
         comp=comp,
@@ -1022,6 +1041,8 @@ def _take_steps(
 
 
 _STATUSES: list[SolverStatus] = list(SolverStatus)
+#: the run's per-block arrays an iteration reads (_BatchRun.gather)
+_GATHERED = ("has_l", "has_u", "free", "sl", "su", "zl", "zu", "c", "f", "x", "lam", "g", "jdata")
 
 
 def _row_max_batched(values: FloatArray, rows: IntArray, m: int) -> FloatArray:
