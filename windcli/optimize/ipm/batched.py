@@ -233,7 +233,7 @@ def _steps(
     return ap, ad
 
 
-def _barrier(loc: _Local, rows: IntArray, f_: FloatArray, step: FloatArray) -> FloatArray:
+def _barrier(loc: _Local, rows: IntArray | slice, f_: FloatArray, step: FloatArray) -> FloatArray:
     """Barrier function at x + step for the blocks at ``rows`` (slacks from the step)."""
     hl, hu, mu_t = loc.hl[rows], loc.hu[rows], loc.mu_t[rows]
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -251,7 +251,7 @@ def _acceptable(
     filt: _BatchFilter,
     idx: IntArray,
     eta: float,
-    rows: IntArray,
+    rows: IntArray | slice,
     alpha: FloatArray,
     f_: FloatArray,
     th: FloatArray,
@@ -832,7 +832,8 @@ def _line_search(
     while pend.size and bt < opt.max_backtracks:
         nj = 1 if bt == 0 else min(LS_TRIALS, opt.max_backtracks - bt)
         mult = opt.backtrack ** np.arange(nj)
-        rows = np.repeat(pend, nj)
+        # every block's full step (the usual first trial): the rows as they are, not gathered
+        rows: IntArray | slice = slice(None) if bt == 0 and pend.size == k else np.repeat(pend, nj)
         al = (tr.alpha[pend][:, None] * mult[None, :]).ravel()
         stp = al[:, None] * dx[rows]
         x_try = a.x[rows] + stp
@@ -1000,24 +1001,26 @@ def _take_steps(
     acc_rows = np.flatnonzero(~failed & ~inertia_failed)
     if acc_rows.size == 0:
         return
-    ai = a.idx[acc_rows]
+    # every block stepping (the usual case): the rows as they are, not gathered copies
+    sel: IntArray | slice = slice(None) if acc_rows.size == a.idx.size else acc_rows
+    ai = a.idx[sel]
     run.delta_w_boost[ai] = relaxed_boost(run.delta_w_boost[ai])
     run.boosts[ai] = 0
-    htype = ~tr.f_type[acc_rows]  # h-type steps: remember where we were [WB06, (22)]
-    run.filt.augment(ai[htype], a.theta0[acc_rows][htype], a.f[acc_rows][htype])
-    st_x = tr.step_x[acc_rows]
-    run.x[ai] = tr.x[acc_rows]
-    run.f[ai], run.c[ai] = tr.f[acc_rows], tr.c[acc_rows]
-    hla, hua = a.hl[acc_rows], a.hu[acc_rows]
-    sl_n = np.where(hla, a.sl[acc_rows] + st_x, 1.0)
-    su_n = np.where(hua, a.su[acc_rows] - st_x, 1.0)
-    ap = tr.alpha[acc_rows]
-    ad = ad_max[acc_rows][:, None]
-    run.lam[ai] = a.lam[acc_rows] + ap[:, None] * dlam[acc_rows]
-    zl_n = np.where(hla, a.zl[acc_rows] + ad * dzl[acc_rows], 0.0)
-    zu_n = np.where(hua, a.zu[acc_rows] + ad * dzu[acc_rows], 0.0)
+    htype = ~tr.f_type[sel]  # h-type steps: remember where we were [WB06, (22)]
+    run.filt.augment(ai[htype], a.theta0[sel][htype], a.f[sel][htype])
+    st_x = tr.step_x[sel]
+    run.x[ai] = tr.x[sel]
+    run.f[ai], run.c[ai] = tr.f[sel], tr.c[sel]
+    hla, hua = a.hl[sel], a.hu[sel]
+    sl_n = np.where(hla, a.sl[sel] + st_x, 1.0)
+    su_n = np.where(hua, a.su[sel] - st_x, 1.0)
+    ap = tr.alpha[sel]
+    ad = ad_max[sel][:, None]
+    run.lam[ai] = a.lam[sel] + ap[:, None] * dlam[sel]
+    zl_n = np.where(hla, a.zl[sel] + ad * dzl[sel], 0.0)
+    zu_n = np.where(hua, a.zu[sel] + ad * dzu[sel], 0.0)
     gap = np.sum(np.where(hla, sl_n * zl_n, 0.0) + np.where(hua, su_n * zu_n, 0.0), axis=1)
-    mu_new = mean_complementarity(gap, a.nc[acc_rows])
+    mu_new = mean_complementarity(gap, a.nc[sel])
     ks = opt.kappa_sigma
     pm = (mu_new > 0)[:, None]
     mn = mu_new[:, None]
