@@ -233,7 +233,9 @@ def _steps(
     return ap, ad
 
 
-def _barrier(loc: _Local, rows: IntArray | slice, f_: FloatArray, step: FloatArray) -> FloatArray:
+def _barrier(
+    loc: _Local, rows: IntArray | slice, f_: FloatArray, step: FloatArray | float
+) -> FloatArray:
     """Barrier function at x + step for the blocks at ``rows`` (slacks from the step)."""
     hl, hu, mu_t = loc.hl[rows], loc.hu[rows], loc.mu_t[rows]
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -870,7 +872,7 @@ def _line_search(
 def _reference(run: _BatchRun, a: _Local, dx: FloatArray, target: FloatArray) -> None:
     """The line search's view of the current points: theta, its limits, the barrier function,
     its slope along dx and its round-off level (set on ``a``)."""
-    idx, k, n = a.idx, a.idx.size, run.n
+    idx = a.idx
     mu_t = np.maximum(target, 0.0)
     theta0 = np.sum(np.abs(a.c), axis=1)
     first = np.isnan(run.theta_max[idx])
@@ -881,7 +883,7 @@ def _reference(run: _BatchRun, a: _Local, dx: FloatArray, target: FloatArray) ->
     )
     a.mu_t, a.theta0, a.th_max, a.th_min = mu_t, theta0, run.theta_max[idx], run.theta_min[idx]
     a.slope = np.sum(gbar * dx, axis=1)
-    a.phi0 = _barrier(a, a.pos, a.f, np.zeros((k, n)))
+    a.phi0 = _barrier(a, slice(None), a.f, 0.0)  # at x itself: x + 0.0, as x + zeros
     a.noise = round_off(a.phi0)
 
 
