@@ -579,3 +579,21 @@ def test_plan_over_blocks_refuses_bad_input(gen40) -> None:
         KERNEL.plan_solve_cols(plan, rhs, lf, lb, dr, kv, cols, out[:1], 1e-9, 3, k, kf)
     with pytest.raises(ValueError, match="PyCapsule"):  # not a plan
         KERNEL.plan_solve_cols(object(), rhs, lf, lb, dr, kv, cols, out, 1e-9, 3, k, kf)
+
+
+@needs_kernel
+def test_a_kernel_without_the_plan_over_blocks_takes_the_general_path(monkeypatch) -> None:
+    """A kernel built before plan_factorise_cols (an install not rebuilt) leaves a batch's
+    factorisations and solves on the general entry points, with the same bits."""
+    n, m, k = 30, 12, 6
+    system, rhs = _banded_system(np.random.default_rng(8), n, m, k, per_row=4)
+    names = ("factorise", "solve", "kkt_residual", "csr_matvecs", "refined_solve_cols")
+    old = {a: getattr(KERNEL, a) for a in (*names, "serial_plan", "serial_factorise")}
+    got = []
+    for kernel in (KERNEL, type("Old", (), {a: staticmethod(f) for a, f in old.items()})):
+        monkeypatch.setattr(linalg, "_kernel", kernel)
+        ldl = _factorised(n, m, k, system)
+        got.append((ldl._cols_factor, ldl.solve(rhs, np.arange(k))))
+    (plan_used, x_plan), (old_used, x_old) = got
+    assert plan_used and not old_used
+    assert same_bits(x_plan, x_old)

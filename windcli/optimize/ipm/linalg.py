@@ -277,7 +277,9 @@ class BlockKKT(_SparseKKT):
 _PAD_MAX = 8  # np.add.reduceat sums groups of up to 8 terms left to right (BatchLDL)
 #: BatchLDL factorises and solves an iteration of at most this many blocks by the one-block
 #: plan, block after block in one kernel call (plan_factorise_cols, plan_solve_cols: the same
-#: floats), more at once by the general entry points (docs/ipm.md, "Batched fixed cost")
+#: floats), more at once by the general entry points: the plan was the faster at every k
+#: measured (1-256, docs/ipm.md "Batched fixed cost"), so every batch takes it; 0 sends every
+#: batch to the general entry points (the tests' comparisons)
 _PLAN_BLOCKS_MAX = 1 << 30
 
 
@@ -682,7 +684,11 @@ class BatchLDL(_SparseKKT):
         self, delta_w: FloatArray, positions: IntArray
     ) -> tuple[BoolArray, BoolArray]:
         p = positions
-        if self._k <= _PLAN_BLOCKS_MAX and self._plan() is not None:
+        if (
+            self._k <= _PLAN_BLOCKS_MAX
+            and hasattr(self._kern, "plan_factorise_cols")  # (a kernel built before: general)
+            and self._plan() is not None
+        ):
             return self._factorise_cols(delta_w, p)
         self._block_factor = self._cols_factor = False
         self.factorisations += 1
@@ -710,9 +716,9 @@ class BatchLDL(_SparseKKT):
         return self._keep(s, vt, p)
 
     def _factorise_cols(self, delta_w: FloatArray, p: IntArray) -> tuple[BoolArray, BoolArray]:
-        """factorise_with of the blocks at ``p`` of an iteration of few blocks (at most
-        ``_PLAN_BLOCKS_MAX``: a batch's tail, a polish), by the one-block plan in one kernel call
-        for all of them (_batch_ldl.c ``plan_factorise_cols``): the diagonal as factorise_with
+        """factorise_with of the blocks at ``p`` of an iteration of at most
+        ``_PLAN_BLOCKS_MAX`` blocks, by the one-block plan in one kernel call for all of them
+        (_batch_ldl.c ``plan_factorise_cols``): the diagonal as factorise_with
         forms it (1 for a fixed variable), given as sigma with delta_w 0 (the plan adds +0.0,
         which turns a -0.0 into +0.0: the factor's sums start at +0.0, where a zero's sign is
         lost either way, so the same floats), W's values at their own positions. The general
