@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
@@ -179,6 +180,16 @@ class _Local:
     xnorm: FloatArray
     nc: FloatArray  #: complementarity pairs
     mu_min: FloatArray  #: the barrier target's floor
+    any_fixed: bool  #: some variable of the batch is fixed (else the free masks are all True)
+    hlu: BoolArray = field(default_factory=lambda: np.zeros((0, 0), dtype=bool))  #: [hl, hu]
+    slu: FloatArray = field(default_factory=lambda: np.zeros((0, 0)))  #: [sl, su]
+    zlu: FloatArray = field(default_factory=lambda: np.zeros((0, 0)))  #: [zl, zu]
+
+    def __post_init__(self) -> None:
+        self.hlu = np.hstack([self.hl, self.hu])
+        self.slu = np.hstack([self.sl, self.su])
+        self.zlu = np.hstack([self.zl, self.zu])
+
     mu_t: FloatArray = field(default_factory=lambda: np.zeros(0))  #: barrier target
     theta0: FloatArray = field(default_factory=lambda: np.zeros(0))  #: ||c||_1
     th_max: FloatArray = field(default_factory=lambda: np.zeros(0))
@@ -199,10 +210,12 @@ def _direction(
     eliminated), as windcli/optimize/ipm/state.py's newton_direction, per block."""
     n, hl, hu, fr = loc.n, loc.hl, loc.hu, loc.fr
     rhs_x = -loc.rd - np.where(hl, r_l / loc.sl, 0.0) + np.where(hu, r_u / loc.su, 0.0)
-    rhs_x = np.where(fr, rhs_x, 0.0)
+    if loc.any_fixed:  # (no variable fixed: the masks are all True, the same arrays)
+        rhs_x = np.where(fr, rhs_x, 0.0)
     sol = kkt.solve(np.hstack([rhs_x, -loc.c]), pos)
     dx, dlam = sol[:, :n], sol[:, n:]
-    dx = np.where(fr, dx, 0.0)
+    if loc.any_fixed:
+        dx = np.where(fr, dx, 0.0)
     dzl = np.where(hl, -(r_l + loc.zl * dx) / loc.sl, 0.0)
     dzu = np.where(hu, (-r_u + loc.zu * dx) / loc.su, 0.0)
     return dx, dlam, dzl, dzu
@@ -212,13 +225,17 @@ def _steps(
     loc: _Local, dx: FloatArray, dzl: FloatArray, dzu: FloatArray, tau: FloatArray
 ) -> tuple[FloatArray, FloatArray]:
     """(primal, dual) fraction-to-the-boundary step bounds per block."""
-    hl, hu = loc.hl, loc.hu
-    ap = np.minimum(_ftb(loc.sl, dx, hl, tau), _ftb(loc.su, -dx, hu, tau))
-    ad = np.minimum(_ftb(loc.zl, dzl, hl, tau), _ftb(loc.zu, dzu, hu, tau))
+    # each over the lower and the upper bounds side by side (the minimum of the two halves':
+    # the same numbers, in two calls instead of four)
+    hlu = loc.hlu
+    ap = _ftb(loc.slu, np.hstack([dx, -dx]), hlu, tau)
+    ad = _ftb(loc.zlu, np.hstack([dzl, dzu]), hlu, tau)
     return ap, ad
 
 
-def _barrier(loc: _Local, rows: IntArray, f_: FloatArray, step: FloatArray) -> FloatArray:
+def _barrier(
+    loc: _Local, rows: IntArray | slice, f_: FloatArray, step: FloatArray | float
+) -> FloatArray:
     """Barrier function at x + step for the blocks at ``rows`` (slacks from the step)."""
     hl, hu, mu_t = loc.hl[rows], loc.hu[rows], loc.mu_t[rows]
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -236,7 +253,7 @@ def _acceptable(
     filt: _BatchFilter,
     idx: IntArray,
     eta: float,
-    rows: IntArray,
+    rows: IntArray | slice,
     alpha: FloatArray,
     f_: FloatArray,
     th: FloatArray,
@@ -339,8 +356,10 @@ class _BatchRun:
     n_comp: FloatArray  #: complementarity pairs per block
     j_fixed: BoolArray  #: Jacobian entries in fixed columns (zeroed in the KKT)
     h_fixed: BoolArray
+    any_fixed: bool  #: some block has a fixed variable (else fixed, j_fixed, h_fixed are all False)
     obj_scale: FloatArray
     c_scale: FloatArray
+    c_scale_j: FloatArray  #: c_scale at each Jacobian entry's row (B, nnz), made once
     x: FloatArray
     kkt: PerPathKKT
     f: FloatArray = field(default_factory=lambda: np.zeros(0))
@@ -418,7 +437,8 @@ class _BatchRun:
         kkt = PerPathKKT(problem, fixed, opt)
         run = cls(
             problem, opt, t_start, jr, jc, hr, hc, lo, hi, fixed, free, has_l, has_u, n_comp,
-            j_fixed, fixed[:, hr] | fixed[:, hc], obj_scale, c_scale, x, kkt,
+            j_fixed, fixed[:, hr] | fixed[:, hc], bool(np.any(fixed)), obj_scale, c_scale,
+            c_scale[:, jr], x, kkt,
         )  # fmt: skip
         run.f, run.c = run.evaluate(x, all_blocks)
         run.g, run.jdata = run.derivatives(x, all_blocks)
@@ -495,34 +515,40 @@ class _BatchRun:
 
     def derivatives(self, xb: FloatArray, blocks: IntArray) -> tuple[FloatArray, FloatArray]:
         g_ = self.obj_scale[blocks][:, None] * self.problem.gradient(xb, blocks)
-        g_ = np.where(self.free[blocks], g_, 0.0)
-        jd = self.c_scale[blocks][:, self.jr] * self.problem.eq_jacobian(xb, blocks)
-        jd = np.where(self.j_fixed[blocks], 0.0, jd)
+        jd = self.c_scale_j[blocks] * self.problem.eq_jacobian(xb, blocks)
+        if self.any_fixed:  # (none fixed: the masks are all True, the same arrays)
+            g_ = np.where(self.free[blocks], g_, 0.0)
+            jd = np.where(self.j_fixed[blocks], 0.0, jd)
         return g_, jd
 
     def jt_times(self, jd: FloatArray, v: FloatArray) -> FloatArray:
         return scatter(jd * v[:, self.jr], self.jc, self.n)
 
+    def gather(self, blocks: IntArray) -> dict[str, Any]:
+        """The per-block arrays of _GATHERED at ``blocks`` (copies), for :meth:`measures` and
+        an iteration's :class:`_Local` (gathered once for both)."""
+        return {name: getattr(self, name)[blocks] for name in _GATHERED}
+
     def measures(
-        self, blocks: IntArray
+        self, blocks: IntArray, got: dict[str, Any] | None = None
     ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
         """(feas, stat, comp, rd, mu, xnorm) of the stopping test [ZM], as the serial
-        method's ``measures``, per block."""
-        hl, hu, fr_ = self.has_l[blocks], self.has_u[blocks], self.free[blocks]
-        zl_, zu_, lam_ = self.zl[blocks], self.zu[blocks], self.lam[blocks]
-        rd = self.g[blocks] + self.jt_times(self.jdata[blocks], lam_) - zl_ + zu_
-        rd = np.where(fr_, rd, 0.0)
-        gap = np.sum(
-            np.where(hl, self.sl[blocks] * zl_, 0.0) + np.where(hu, self.su[blocks] * zu_, 0.0), 1
-        )
+        method's ``measures``, per block (``got``: :meth:`gather` of ``blocks``, if made)."""
+        got = self.gather(blocks) if got is None else got
+        hl, hu, fr_ = got["has_l"], got["has_u"], got["free"]
+        zl_, zu_, lam_ = got["zl"], got["zu"], got["lam"]
+        rd = got["g"] + self.jt_times(got["jdata"], lam_) - zl_ + zu_
+        if self.any_fixed:
+            rd = np.where(fr_, rd, 0.0)
+        gap = np.sum(np.where(hl, got["sl"] * zl_, 0.0) + np.where(hu, got["su"] * zu_, 0.0), 1)
         mu = mean_complementarity(gap, self.n_comp[blocks])
-        xnorm = _rowmax(np.abs(self.x[blocks]), fr_)
+        xnorm = _rowmax(np.abs(got["x"]), fr_)
         dnorm = np.maximum(
             np.max(np.abs(lam_), axis=1, initial=0.0),
             np.maximum(np.max(zl_, axis=1, initial=0.0), np.max(zu_, axis=1, initial=0.0)),
         )
         feas, stat, comp = kkt_measures(
-            np.max(np.abs(self.c[blocks]), axis=1, initial=0.0),
+            np.max(np.abs(got["c"]), axis=1, initial=0.0),
             xnorm,
             np.max(np.abs(rd), axis=1, initial=0.0),
             dnorm,
@@ -623,7 +649,8 @@ def _active_blocks(run: _BatchRun) -> _Local | None:
     idx = np.flatnonzero(run.active)
     if idx.size == 0:
         return None
-    feas, stat, comp, rd, mu, xnorm = run.measures(idx)
+    got = run.gather(idx)
+    feas, stat, comp, rd, mu, xnorm = run.measures(idx, got)
     bad = ~(np.isfinite(feas) & np.isfinite(stat) & np.isfinite(comp))
     run.finish(idx[bad], SolverStatus.NUMERICAL_FAILURE, "Non-finite residuals.")
     conv = ~bad & converged(feas, stat, comp, opt.tol)
@@ -631,30 +658,32 @@ def _active_blocks(run: _BatchRun) -> _Local | None:
     lim = ~bad & ~conv & (run.iterations[idx] >= opt.max_iter)
     run.finish(idx[lim], SolverStatus.ITERATION_LIMIT)
     keep = ~(bad | conv | lim)
-    idx = idx[keep]
-    feas, stat, comp, rd, mu, xnorm = (a[keep] for a in (feas, stat, comp, rd, mu, xnorm))
+    if not np.all(keep):  # (all running on: the gathered arrays as they are)
+        idx = idx[keep]
+        feas, stat, comp, rd, mu, xnorm = (a[keep] for a in (feas, stat, comp, rd, mu, xnorm))
+        got = {name: a[keep] for name, a in got.items()}
     if idx.size == 0:
         return None
     run.iterations[idx] += 1
     nc = run.n_comp[idx]
     return _Local(
-        hl=run.has_l[idx],
-        hu=run.has_u[idx],
-        fr=run.free[idx],
-        sl=run.sl[idx],
-        su=run.su[idx],
-        zl=run.zl[idx],
-        zu=run.zu[idx],
-        c=run.c[idx],
-        f=run.f[idx],
+        hl=got["has_l"],
+        hu=got["has_u"],
+        fr=got["free"],
+        sl=got["sl"],
+        su=got["su"],
+        zl=got["zl"],
+        zu=got["zu"],
+        c=got["c"],
+        f=got["f"],
         rd=rd,
         n=run.n,
         idx=idx,
         pos=np.arange(idx.size),
-        x=run.x[idx],
-        lam=run.lam[idx],
-        g=run.g[idx],
-        jd=run.jdata[idx],
+        x=got["x"],
+        lam=got["lam"],
+        g=got["g"],
+        jd=got["jdata"],
         feas=feas,
         stat=stat,
         comp=comp,
@@ -662,6 +691,7 @@ def _active_blocks(run: _BatchRun) -> _Local | None:
         xnorm=xnorm,
         nc=nc,
         mu_min=barrier_floor(xnorm, nc, opt.mu_min_factor, opt.tol),
+        any_fixed=run.any_fixed,
     )
 
 
@@ -670,9 +700,11 @@ def _factorise(run: _BatchRun, a: _Local) -> tuple[FloatArray, BoolArray]:
     (delta_w of each block's factor, inertia failed)."""
     opt, idx, k = run.opt, a.idx, a.idx.size
     w = run.problem.lagrangian_hessian(a.x, idx, run.obj_scale[idx], run.c_scale[idx] * a.lam)
-    w = np.where(run.h_fixed[idx], 0.0, w)
     sig = np.where(a.hl, a.zl / a.sl, 0.0) + np.where(a.hu, a.zu / a.su, 0.0)
-    run.kkt.begin(w, np.where(a.fr, sig, 1.0), a.jd, a.fr, idx)
+    if run.any_fixed:  # (none fixed: the masks are all True, the same arrays)
+        w = np.where(run.h_fixed[idx], 0.0, w)
+        sig = np.where(a.fr, sig, 1.0)
+    run.kkt.begin(w, sig, a.jd, a.fr, idx)
     dw = run.delta_w_boost[idx].copy()
     _, right = run.kkt.factorise_with(dw, a.pos)
     corrected = np.zeros(k, dtype=bool)
@@ -802,7 +834,8 @@ def _line_search(
     while pend.size and bt < opt.max_backtracks:
         nj = 1 if bt == 0 else min(LS_TRIALS, opt.max_backtracks - bt)
         mult = opt.backtrack ** np.arange(nj)
-        rows = np.repeat(pend, nj)
+        # every block's full step (the usual first trial): the rows as they are, not gathered
+        rows: IntArray | slice = slice(None) if bt == 0 and pend.size == k else np.repeat(pend, nj)
         al = (tr.alpha[pend][:, None] * mult[None, :]).ravel()
         stp = al[:, None] * dx[rows]
         x_try = a.x[rows] + stp
@@ -839,7 +872,7 @@ def _line_search(
 def _reference(run: _BatchRun, a: _Local, dx: FloatArray, target: FloatArray) -> None:
     """The line search's view of the current points: theta, its limits, the barrier function,
     its slope along dx and its round-off level (set on ``a``)."""
-    idx, k, n = a.idx, a.idx.size, run.n
+    idx = a.idx
     mu_t = np.maximum(target, 0.0)
     theta0 = np.sum(np.abs(a.c), axis=1)
     first = np.isnan(run.theta_max[idx])
@@ -850,7 +883,7 @@ def _reference(run: _BatchRun, a: _Local, dx: FloatArray, target: FloatArray) ->
     )
     a.mu_t, a.theta0, a.th_max, a.th_min = mu_t, theta0, run.theta_max[idx], run.theta_min[idx]
     a.slope = np.sum(gbar * dx, axis=1)
-    a.phi0 = _barrier(a, a.pos, a.f, np.zeros((k, n)))
+    a.phi0 = _barrier(a, slice(None), a.f, 0.0)  # at x itself: x + 0.0, as x + zeros
     a.noise = round_off(a.phi0)
 
 
@@ -868,7 +901,8 @@ def _second_order_correction(
     n, idx = run.n, a.idx
     rhs = np.hstack([np.zeros((rs.size, n)), -c_try])
     corr = run.kkt.solve(rhs, rs)[:, :n]
-    corr = np.where(a.fr[rs], corr, 0.0)
+    if a.any_fixed:
+        corr = np.where(a.fr[rs], corr, 0.0)
     dx_soc = stp + corr
     a_soc = np.minimum(
         _ftb(a.sl[rs], dx_soc, a.hl[rs], tau[rs]), _ftb(a.su[rs], -dx_soc, a.hu[rs], tau[rs])
@@ -969,24 +1003,26 @@ def _take_steps(
     acc_rows = np.flatnonzero(~failed & ~inertia_failed)
     if acc_rows.size == 0:
         return
-    ai = a.idx[acc_rows]
+    # every block stepping (the usual case): the rows as they are, not gathered copies
+    sel: IntArray | slice = slice(None) if acc_rows.size == a.idx.size else acc_rows
+    ai = a.idx[sel]
     run.delta_w_boost[ai] = relaxed_boost(run.delta_w_boost[ai])
     run.boosts[ai] = 0
-    htype = ~tr.f_type[acc_rows]  # h-type steps: remember where we were [WB06, (22)]
-    run.filt.augment(ai[htype], a.theta0[acc_rows][htype], a.f[acc_rows][htype])
-    st_x = tr.step_x[acc_rows]
-    run.x[ai] = tr.x[acc_rows]
-    run.f[ai], run.c[ai] = tr.f[acc_rows], tr.c[acc_rows]
-    hla, hua = a.hl[acc_rows], a.hu[acc_rows]
-    sl_n = np.where(hla, a.sl[acc_rows] + st_x, 1.0)
-    su_n = np.where(hua, a.su[acc_rows] - st_x, 1.0)
-    ap = tr.alpha[acc_rows]
-    ad = ad_max[acc_rows][:, None]
-    run.lam[ai] = a.lam[acc_rows] + ap[:, None] * dlam[acc_rows]
-    zl_n = np.where(hla, a.zl[acc_rows] + ad * dzl[acc_rows], 0.0)
-    zu_n = np.where(hua, a.zu[acc_rows] + ad * dzu[acc_rows], 0.0)
+    htype = ~tr.f_type[sel]  # h-type steps: remember where we were [WB06, (22)]
+    run.filt.augment(ai[htype], a.theta0[sel][htype], a.f[sel][htype])
+    st_x = tr.step_x[sel]
+    run.x[ai] = tr.x[sel]
+    run.f[ai], run.c[ai] = tr.f[sel], tr.c[sel]
+    hla, hua = a.hl[sel], a.hu[sel]
+    sl_n = np.where(hla, a.sl[sel] + st_x, 1.0)
+    su_n = np.where(hua, a.su[sel] - st_x, 1.0)
+    ap = tr.alpha[sel]
+    ad = ad_max[sel][:, None]
+    run.lam[ai] = a.lam[sel] + ap[:, None] * dlam[sel]
+    zl_n = np.where(hla, a.zl[sel] + ad * dzl[sel], 0.0)
+    zu_n = np.where(hua, a.zu[sel] + ad * dzu[sel], 0.0)
     gap = np.sum(np.where(hla, sl_n * zl_n, 0.0) + np.where(hua, su_n * zu_n, 0.0), axis=1)
-    mu_new = mean_complementarity(gap, a.nc[acc_rows])
+    mu_new = mean_complementarity(gap, a.nc[sel])
     ks = opt.kappa_sigma
     pm = (mu_new > 0)[:, None]
     mn = mu_new[:, None]
@@ -1010,6 +1046,8 @@ def _take_steps(
 
 
 _STATUSES: list[SolverStatus] = list(SolverStatus)
+#: the run's per-block arrays an iteration reads (_BatchRun.gather)
+_GATHERED = ("has_l", "has_u", "free", "sl", "su", "zl", "zu", "c", "f", "x", "lam", "g", "jdata")
 
 
 def _row_max_batched(values: FloatArray, rows: IntArray, m: int) -> FloatArray:
