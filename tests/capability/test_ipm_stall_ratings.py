@@ -4,18 +4,21 @@ solve at 0.95 pu on the derated 2 x 4 park of tests/dispatch/test_ratings_bind.p
 machine capability's six inequalities per turbine and the rating rows of every rated branch.
 
 IPOPT solves it in 13 iterations. With the rows in the form the chart gives them
-(windcli/dispatch/variants/ratings.py, ``rating_form``: the variable j with its equality) our
-IPM ends at the iteration limit (measured 150 iterations at P_d 4.617 MW against IPOPT's
-4.842 MW): a strict expected failure, whose mark must go the day the method or the rows' form
-is mended. With the rows as inequalities it is solved (14 iterations, at IPOPT's P_d), but that
-form was measured worse on the chart's Q ends and on the single machine dispatch, so it is not
-the chart's (ratings.py, "Two forms"); it is held here as a plain test, and both forms are held
-to the same answer and the same binding limits where both solve (1.0 pu). With the loadings'
-scales declared to the IPM (``RatedDispatchProblem(..., scaled=True)``; docs/ipm.md, "Variable
-scaling") the chart's form is solved too (10 iterations, at IPOPT's P_d): a plain test, though
-the chart does not declare them (the single machine dispatch did worse with them). Last, the single
-machine dispatch on that park at 4.4 MW / -2.0 MVAr, optimal since a transformer's two ends
-carry one row. tests/optimize/ipm_stall_ratings.py reproduces all 12 range solves of the chart."""
+(windcli/dispatch/variants/ratings.py, ``rating_form``: the variable j with its equality) our IPM
+ended at the iteration limit (150 iterations at P_d 4.583 MW against IPOPT's 4.842 MW), a strict
+expected failure until the method was mended: the dual regularisation delta_c = 1e-9 set its steps
+(they missed their own linearisation by 9.5 % of c at the first iteration, by 35-87 % from the
+sixth), and an inertia-corrected iteration whose step misses it is now redone with delta_c lowered
+(windcli/optimize/ipm/rules.py, ``step_misses_linearisation``): 10 iterations, at IPOPT's P_d. With
+the rows as inequalities it is solved (14 iterations, at IPOPT's P_d), but that form was measured
+worse on the chart's Q ends and on the single machine dispatch, so it is not the chart's
+(ratings.py, "Two forms"); it is held here as a plain test, and both forms are held to the same
+answer and the same binding limits where both solve (1.0 pu). With the loadings' scales declared to
+the IPM (``RatedDispatchProblem(..., scaled=True)``; docs/ipm.md, "Variable scaling") the chart's
+form is solved too (10 iterations, at IPOPT's P_d): a plain test, though the chart does not declare
+them (the single machine dispatch did worse with them). Last, the single machine dispatch on that
+park at 4.4 MW / -2.0 MVAr, optimal since a transformer's two ends carry one row.
+tests/optimize/ipm_stall_ratings.py reproduces all 12 range solves of the chart."""
 
 from __future__ import annotations
 
@@ -28,6 +31,7 @@ import pytest
 from tests.dispatch.test_ratings_bind import RATED, _avail, _park
 from windcli.capability.chart import ChartModel, active_limits, build_chart_model
 from windcli.capability.machine import machine_arrays
+from windcli.core.status import SolverStatus
 from windcli.dispatch.variants.ratings import RatedDispatchProblem, rated_branches
 from windcli.optimize.ipm.interface import IPMOptions
 from windcli.optimize.ipm.serial import solve_ipm
@@ -69,13 +73,17 @@ def _against_ipopt(model: ChartModel) -> None:
     assert np.isclose(-res.objective, ref_pd, rtol=REL_TOL, atol=0.0)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="our IPM stalls on this family with the chart's form of the rows (docs/ipm.md, "
-    "'Rating rows with the machine capability'): iteration limit where IPOPT converges",
-)
 def test_the_largest_pd_with_machine_and_ratings_matches_ipopt() -> None:
     _against_ipopt(_model(V_GRID_PU))
+
+
+def test_without_the_lowered_delta_c_the_largest_pd_stalls() -> None:
+    """The same solve with delta_c fixed at 1e-9 (``lower_delta_c=False``, the method before)
+    still ends at the iteration limit: the mend above is the lowered delta_c, not another
+    change of the method's path."""
+    res = solve_ipm(_model(V_GRID_PU).problem("p", -1.0), IPMOptions(lower_delta_c=False))
+    assert res.status is SolverStatus.ITERATION_LIMIT
+    assert res.stats["delta_c"] == IPMOptions().delta_c
 
 
 def test_the_largest_pd_with_the_loadings_scales_declared_matches_ipopt() -> None:

@@ -94,6 +94,16 @@ class IPMOptions:
     stall_feasibility: float = 1e-4  #: ... while the relative infeasibility is above this
     stall_feasibility_repeat: float = 1e-6  #: the same once a restoration has run
     stall_multiplier: float = 1e3  #: ... and the largest scaled multiplier is above this
+    #: lower delta_c where the refined Newton step misses its own linearisation
+    #: (rules.step_misses_linearisation; docs/ipm.md, "Rating rows with the machine
+    #: capability"): the iteration again with a hundredth of it, down to delta_c_min, on
+    #: problems with general inequalities while mu > lower_delta_c_mu (serial.py,
+    #: _lower_delta_c); off: delta_c fixed for the run, as before
+    lower_delta_c: bool = True
+    lower_delta_c_mu: float = 1e-4
+    #: delta_c's floor there (measured on the chart's 12 range solves: 1e-11, 1e-12, 1e-13,
+    #: 1e-14 gave 9, 10, 11, 10 of 12 optimal)
+    delta_c_min: float = 1e-13
 
     def __post_init__(self) -> None:
         if self.warm_active_set_fallback not in ("interior_point", "cold"):

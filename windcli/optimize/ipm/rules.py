@@ -339,3 +339,47 @@ def stalled(
     the signature of constraints that cannot be met; feasible problems have O(1) scaled
     multipliers), and then restores at once instead of the other safeguards."""
     return can_restore & (n_logged > window) & (feas > feas_min) & (theta0 > 0.9 * theta_then)
+
+
+# ---------------------------------------------------------------------------- delta_c
+#: the share of ||c||_1 that the refined Newton step may leave in its own linearisation,
+#: ||c + J dx||_1, before the dual regularisation is taken to set the step
+#: (:func:`step_misses_linearisation`; docs/ipm.md, "Rating rows with the machine capability":
+#: at most 7e-10 in the recorded histories, 2e-3 to 0.9 in the stalled family from its first
+#: iteration; measured 1e-5, 1e-3, 1e-2 and 1e-1 on the chart's 12 range solves: 10, 11, 10
+#: and 7 of 12 optimal)
+LINEAR_MISS = 1e-3
+#: the factor delta_c is lowered by at each miss (:func:`lowered_delta_c`)
+DELTA_C_CUT = 1e-2
+
+
+def step_misses_linearisation(miss_l1: Num, c_l1: Num, feas: Num, tol: float, delta_w: Num) -> Any:
+    """Whether the refined Newton step of an iteration whose inertia needed correcting
+    (delta_w > 0) leaves more than 1e-3 of the infeasibility in its own linearisation
+    (||c + J dx||_1 > 1e-3 ||c||_1) while the relative infeasibility is above the tolerance:
+    the dual regularisation delta_c of the augmented system, not the problem, then sets the
+    step. Newton's step meets J dx = -c; the -delta_c I block moves it by delta_c dlam, which
+    the refinement on the unregularised system removes at the rate delta_c / (delta_c +
+    lambda_min(J (W + Sigma + delta_w I)^-1 J^T)): slowly where that Schur complement is
+    small, as a large delta_w makes it. IPOPT has no delta_c unless the matrix is singular
+    [WB06, sec. 3.1]; ours is there for the static pivots' quasi-definiteness [Van95].
+
+    Why delta_w > 0: on the chart's largest P_d at 0.95 pu (a rating row's j with a
+    coefficient of 1e-4 in its scaled row, a line's two rated ends active together) the first
+    step, with delta_w = 1e-4, missed its linearisation by 9.5 % of c, and from the sixth on,
+    with delta_w = 1e2..1e4, by 35-87 %, every step then cut 2-12 times at a scaled
+    infeasibility of 3e-6 (docs/ipm.md, "Rating rows with the machine capability"). Without
+    an inertia correction the misses of that family's machine dispatches (up to 7e-2 of c at
+    their first steps) are harmless, and there delta_c = 1e-9 is what holds the two
+    near-parallel rows of a line's ends apart: lowered, 5.28 MW / 0 MVAr went from optimal in
+    31 iterations to the iteration limit, every full step raising theta 40-3000 fold. The
+    serial method asks only while mu > 1e-4 and only on problems with general inequalities
+    (serial.py, ``_lower_delta_c``, says why)."""
+    return (feas > tol) & (delta_w > 0.0) & (miss_l1 > LINEAR_MISS * c_l1)
+
+
+def lowered_delta_c(delta_c: Num, delta_c_min: float) -> Num:
+    """delta_c after a step that missed its linearisation: a hundredth of it, not below
+    ``delta_c_min`` (the static pivots' (2,2) block kept negative definite far above the
+    round-off of the scaled entries, which are O(1))."""
+    return maximum(delta_c_min, DELTA_C_CUT * delta_c)

@@ -115,11 +115,13 @@ from windcli.optimize.ipm.rules import (
     enters_monotone,
     filter_reset_due,
     infeasibility_limits,
+    lowered_delta_c,
     mean_complementarity,
     monotone_restart,
     monotone_start,
     relaxed_boost,
     stalled,
+    step_misses_linearisation,
     warm_barrier,
     warm_bound_dual,
     warm_dual,
@@ -304,6 +306,7 @@ def _solve(
             break
         run.it += 1
         wt, sig = _kkt_matrix(run, st)
+        redo = (run.delta_w_last, run.mu_bar)  # what this iteration's direction may change
         inertia = correct_inertia(
             run.kkt,
             wt,
@@ -330,6 +333,11 @@ def _solve(
             run.filter_.clear()
         tgt = _barrier_target(run, st, me, mu_min)
         d = newton_direction(run.fr, st, run.kkt, me.rd, tgt.r_l, tgt.r_u, tgt.r_s, tgt.r_bounded)
+        if opt.lower_delta_c and run.fr.m and _lower_delta_c(run, st, d, me, inertia.delta_w):
+            # the step was the dual regularisation's: this iteration again, on the new system
+            run.it -= 1
+            run.delta_w_last, run.mu_bar = redo
+            continue
         tau = boundary_fraction(me.mu, opt.tau_min)
         ap_max, ad_max = max_steps(run.fr, st, d, tau)
         ls, theta0 = _line_search(run, st, d, max(tgt.target, 0.0), tau, ap_max)
@@ -396,6 +404,10 @@ class _Run:
     theta_log: list[float] = field(default_factory=list)  #: theta per iteration (stall test)
     small_steps: int = 0
     restorations: int = 0
+    #: the times delta_c was lowered (_lower_delta_c), the factorisations of the systems
+    #: left behind
+    delta_c_lowered: int = 0
+    factorisations: int = 0
     filter_rejections: int = 0  #: successive iterations whose full step the filter rejected
     filter_resets: int = 0
     resto_iterations: int = 0
@@ -494,15 +506,7 @@ def _start(
         x = x_cold
     else:
         x = interior_point(problem, warm.x, opt.warm_bound_push, opt.warm_bound_push)
-    # the augmented system: dense (LAPACK) below dense_threshold rows, sparse above (our
-    # L D L^T of the batched driver, or SuperLU: IPMOptions.sparse_kkt)
-    kkt: KKTSystem | DenseKKTSystem | LDLKKTSystem
-    if n + m <= opt.dense_threshold:
-        kkt = DenseKKTSystem(n, m, opt.delta_c, opt.refine_steps)
-    elif sparse_path(opt.sparse_kkt) == "ldl":
-        kkt = LDLKKTSystem(n, m, opt.delta_c, opt.refine_steps)
-    else:
-        kkt = KKTSystem(n, m, opt.delta_c, opt.refine_steps)
+    kkt = _kkt_system(n, m, opt, opt.delta_c)
     # a problem in scaled variables is measured in its own (state.measures)
     fr = Frame(n, m, p, il, iu, problem.d if isinstance(problem, VariableScaled) else None)
     run = _Run(
@@ -551,6 +555,19 @@ def _start(
     if warm is not None and fr.n_comp:
         _warm_to_central_path(run)
     return run
+
+
+def _kkt_system(
+    n: int, m: int, opt: IPMOptions, delta_c: float
+) -> KKTSystem | DenseKKTSystem | LDLKKTSystem:
+    """The augmented system with dual regularisation ``delta_c``: dense (LAPACK) below
+    dense_threshold rows, sparse above (our L D L^T of the batched driver, or SuperLU:
+    IPMOptions.sparse_kkt)."""
+    if n + m <= opt.dense_threshold:
+        return DenseKKTSystem(n, m, delta_c, opt.refine_steps)
+    if sparse_path(opt.sparse_kkt) == "ldl":
+        return LDLKKTSystem(n, m, delta_c, opt.refine_steps)
+    return KKTSystem(n, m, delta_c, opt.refine_steps)
 
 
 def _warm_to_central_path(run: _Run) -> None:
@@ -679,6 +696,39 @@ def _barrier_target(run: _Run, st: Iterate, me: Measures, mu_min: float) -> Targ
     if decreased:
         run.filter_.clear()
     return tgt
+
+
+def _lower_delta_c(run: _Run, st: Iterate, d: Direction, me: Measures, delta_w: float) -> bool:
+    """Where the refined step of an iteration with an inertia correction misses its own
+    linearisation (rules.step_misses_linearisation) on a problem with general inequalities
+    while mu is above ``lower_delta_c_mu``, a new augmented system with delta_c lowered
+    (rules.lowered_delta_c) for this iteration again and the rest of the run (True).
+
+    Why while mu is large (1e-4: the first iterations, before the end game): there a miss is
+    the problem's scaling (the rating rows' j, docs/ipm.md "Rating rows with the machine
+    capability"); late misses come with large delta_w or nearly parallel active rows, where
+    delta_c's regularisation is wanted (lowered there, the paper park's machine dispatch at
+    8.5 m/s, case a, went from optimal to the iteration limit: lowered at iteration 18, mu
+    3.6e-9, delta_w 8.8). Why general inequalities only: the batched driver (batched.py) has
+    none and keeps delta_c fixed, so every problem it solves keeps its serial twin (lowered,
+    the rated box chart's least P_d parted by 7.8e-5 MW, tests/capability/
+    test_capability_ratings.py). A run that never gets past the test has the iterations of a
+    fixed delta_c bit for bit (the recorded histories miss by at most 7e-10 of c)."""
+    opt = run.opt
+    if not (run.fr.p and me.mu > opt.lower_delta_c_mu and me.feas > opt.tol and delta_w > 0.0):
+        return False
+    kkt = run.kkt
+    c_l1 = float(np.abs(st.c).sum())
+    miss_l1 = float(np.abs(st.c + st.jc @ d.dx).sum())
+    if not step_misses_linearisation(miss_l1, c_l1, me.feas, opt.tol, delta_w):
+        return False
+    delta_c = lowered_delta_c(kkt.delta_c, opt.delta_c_min)
+    if not delta_c < kkt.delta_c:  # at its floor already
+        return False
+    run.factorisations += kkt.factorisations
+    run.kkt = _kkt_system(run.fr.n, run.fr.m, opt, delta_c)
+    run.delta_c_lowered += 1
+    return True
 
 
 def _line_search(
@@ -1033,9 +1083,10 @@ def _finish(run: _Run, st: Iterate, me: Measures) -> IPMResult:
         solve_time_s=time.perf_counter() - run.t_start,
         objective_scale=obj_scale,
         stats={
-            "factorisations": float(run.kkt.factorisations),
+            "factorisations": float(run.factorisations + run.kkt.factorisations),
             "restorations": float(run.restorations),
             "mu": float(me.mu),
+            "delta_c": float(run.kkt.delta_c),
         },
         restoration_iterations=run.resto_iterations,
         infeasibility_l1=l1,
