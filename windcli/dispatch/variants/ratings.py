@@ -66,8 +66,9 @@ Which form where, measured on the park of tests/dispatch/test_ratings_bind.py (F
   iterations), inequality 3 of 6 (the others at the iteration limit); a one-off scan while
   this was built (24 requests, every row, on the expanded |I|^2 below): inequality 6 at the
   limit and one at a worse point, variable 24 of 24.
-- *with the machine capability* still the variable form, though neither is good there
-  (docs/ipm.md, "Rating rows with the machine capability: not mended (open)"). The chart's 12
+- *with the machine capability* still the variable form (docs/ipm.md, "Rating rows with the
+  machine capability: mostly mended (session 8)": with the IPM's lowered delta_c the variable
+  form solves 11 of these 12; the figures below are from before it). The chart's 12
   range solves holding all 17 rated branches: inequality 10 of 12 optimal (565 iterations in
   all; 12 of 12 with both rows of a transformer) at IPOPT's objectives, variable 4 of 12 (1187;
   6 of 12). But the rest of that family went the other way: the single machine dispatch (30
