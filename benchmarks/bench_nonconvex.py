@@ -3,20 +3,22 @@
 Run from the repository root::
 
     python benchmarks/bench_nonconvex.py [--park data/rowp_regular.toml] [--requests 14]
-        [--seed 0] [--rounds 1]
+        [--seed 0 [1 ...]] [--rounds 1] [--json rows.json]
 
 The requests are those of ``bench_dispatch.py --park`` (the real-parks issue's two and
-``--requests`` random ones: availability 2-10 MW per turbine, P from 0.2 to 1.2 of sum Po, Q
-of both signs up to 0.4 P; case b). Per request, from the same x0: ``solve_ipm`` with the
-options the dispatch gives it, without and with ``IPMOptions.nonconvex_monotone`` (docs/ipm.md
-"Far below Pmin"), and IPOPT (CasADi), ``--rounds`` alternated rounds each (median times); then
-once the ``ipm`` solver with ``starts="auto"`` (its starts, the nonconvex rule and the swap
-search: what ``windcli dispatch`` runs) and once with ``starts=1`` (one start and the
+``--requests`` random ones, per ``--seed``: availability 2-10 MW per turbine, P from 0.2 to 1.2
+of sum Po, Q of both signs up to 0.4 P; case b). Per request, from the same x0: ``solve_ipm``
+with the options the dispatch gives it, without and with ``IPMOptions.nonconvex_monotone``
+(docs/ipm.md "Far below Pmin"), and IPOPT (CasADi), ``--rounds`` alternated rounds each (median
+times); then once the ``ipm`` solver with ``starts="auto"`` (its starts, the nonconvex rule and
+the swap search: what ``windcli dispatch`` runs) and once with ``starts=1`` (one start and the
 search). The table: iterations, the objective relative to IPOPT's, the solve times (auto's split
 into making its starts, the relaxation's SOCP among them, its IPM runs and its search, from its
 report); at the end the sums and counts (``starts=1``'s only there) and where auto's time went
-on the requests below sum Pmin (docs/ipm.md "The cost of auto"). A figure, not an assertion: the
-machine is shared, so times are only meaningful as ratios within one run.
+on the requests below sum Pmin (docs/ipm.md "The cost of auto"), and there, per start, on how
+many requests it won (its run or its ``+swaps`` re-solve within WIN_REL of the least optimum of
+auto's runs; ties counted for each). A figure, not an assertion: the machine is shared, so times
+are only meaningful as ratios within one run.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import functools
+import json
 import statistics
 import sys
 import time
@@ -46,6 +49,27 @@ from windcli.network.park import load_park
 from windcli.optimize.ipm.serial import solve_ipm
 
 ROOT = Path(__file__).resolve().parents[1]
+#: a start "won" where its best optimal run is within this of the least (relative): the
+#: starts that end at one optimum agree to ~1e-12 (multistart.py, SAME_POINT_PU), distinct
+#: local optima below sum Pmin were measured 3.8e-4 apart and more
+WIN_REL = 1e-9
+
+
+def winners(rep: dict[str, Any]) -> list[str]:
+    """The starts of auto's report whose run (or ``+swaps`` re-solve) ended optimal within
+    WIN_REL of the least optimum (``cold`` alone for a report-less single start)."""
+    names = rep.get("names", ["cold"])
+    best: dict[str, float] = {}
+    for name, status, f in zip(
+        names, rep.get("statuses", ["optimal"]), rep.get("objectives", [0.0]), strict=True
+    ):
+        if status == "optimal":
+            base = name.removesuffix("+swaps")
+            best[base] = min(best.get(base, np.inf), f)
+    if not best:
+        return []
+    f_min = min(best.values())
+    return [n for n, f in best.items() if f <= f_min + WIN_REL * abs(f_min)]
 
 
 def _timed(fn: Any) -> tuple[Any, float]:
@@ -54,11 +78,12 @@ def _timed(fn: Any) -> tuple[Any, float]:
     return out, time.perf_counter() - t0
 
 
-def study(path: Path, n: int, seed: int, rounds: int) -> list[dict[str, Any]]:
+def study(path: Path, n: int, seeds: list[int], rounds: int) -> list[dict[str, Any]]:
     park = load_park(path)
     ipm = get_solver("ipm")
     rows = []
-    for a, p, q in park_requests(park.n_turbine, n, seed):
+    requests = [(s, *r) for s in seeds for r in park_requests(park.n_turbine, n, s)]
+    for seed, a, p, q in requests:
         av = resolve_availability(park, available_mw=[a])
         prob = DispatchProblem(park, Request(p, q), Weights.case("b"), av.p_max_mw, av.p_min_mw)
         x0 = prob.initial_point()
@@ -80,6 +105,7 @@ def study(path: Path, n: int, seed: int, rounds: int) -> list[dict[str, Any]]:
         f_ref = ref.objective
         rows.append(
             {
+                "seed": seed,
                 "available_mw": a,
                 "request_mw": p,
                 "request_mvar": q,
@@ -96,6 +122,7 @@ def study(path: Path, n: int, seed: int, rounds: int) -> list[dict[str, Any]]:
                 "t_one_s": t_one,
                 "auto_runs": rep.get("n", 1),
                 "auto_best": rep.get("best", "cold"),
+                "auto_winners": winners(rep),
                 "swaps": rep.get("swaps", 0),
                 "swap_search_s": rep.get("swap_search_s", 0.0),
                 # where auto's time went: making the starts (the relaxation's solve among
@@ -120,13 +147,14 @@ def render(rows: list[dict[str, Any]], name: str, console: Console) -> None:
         caption="df/f = (ours - IPOPT) / IPOPT objective; times: median of alternated rounds "
         "(auto: one run, every start and the search)",
     )
-    cols = ["Po MW", "P MW", "Q MVAr", "<Pmin", "it off", "it on", "IPOPT it", "df/f off"]
+    cols = ["seed", "Po MW", "P MW", "Q MVAr", "<Pmin", "it off", "it on", "IPOPT it", "df/f off"]
     cols += ["df/f on", "auto df/f", "runs", "best", "swaps", "off ms", "on ms", "IPOPT ms"]
     cols += ["auto ms", "starts ms", "IPM ms", "search ms"]
     for col in cols:
         table.add_column(col, justify="right", no_wrap=True)
     for r in rows:
         table.add_row(
+            str(r["seed"]),
             f"{r['available_mw']:.3f}",
             f"{r['request_mw']:.1f}",
             f"{r['request_mvar']:.1f}",
@@ -172,6 +200,19 @@ def render(rows: list[dict[str, Any]], name: str, console: Console) -> None:
     t_auto = sum(r["t_auto_s"] for r in below)
     if not below or t_auto <= 0:
         return
+    wins: dict[str, int] = {}
+    for r in below:
+        for name in r["auto_winners"]:
+            wins[name] = wins.get(name, 0) + 1
+    console.print(
+        f"below sum Pmin ({len(below)} requests): auto above IPOPT's by > 1e-6 on "
+        f"{sum(r['rel_auto'] > 1e-6 for r in below)}, below it by > 1e-6 on "
+        f"{sum(r['rel_auto'] < -1e-6 for r in below)}; median solve time / IPOPT's, auto: "
+        f"{med(r['t_auto_s'] / r['t_ipopt_s'] for r in below):.2f}; won (within {WIN_REL:.0e} "
+        "of auto's best, ties for each): "
+        + ", ".join(f"{k} {v}" for k, v in sorted(wins.items(), key=lambda kv: -kv[1])),
+        highlight=False,
+    )
     parts = {
         "making the starts (the relaxation's among them)": sum(r["auto_starts_s"] for r in below),
         "the IPM runs": sum(r["auto_ipm_s"] for r in below),
@@ -191,11 +232,15 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--park", type=Path, default=ROOT / "data" / "rowp_regular.toml")
     parser.add_argument("--requests", type=int, default=14, help="random requests")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=int, nargs="+", default=[0], help="one or more seeds")
     parser.add_argument("--rounds", type=int, default=1, help="alternated rounds")
+    parser.add_argument("--json", type=Path, default=None, help="also write the rows here")
     args = parser.parse_args(argv)
     console = Console(width=None if sys.stdout.isatty() else 250)
-    render(study(args.park, args.requests, args.seed, args.rounds), str(args.park), console)
+    rows = study(args.park, args.requests, args.seed, args.rounds)
+    if args.json is not None:
+        args.json.write_text(json.dumps(rows, indent=1))
+    render(rows, str(args.park), console)
     return 0
 
 
