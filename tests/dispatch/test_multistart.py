@@ -108,7 +108,10 @@ def test_the_single_dispatch_asks_for_auto() -> None:
     park = load_park(ROWP)
     av = resolve_availability(park, available_mw=[8.0])
     r = solve_dispatch(park, Request(400.0, -150.0), Weights.case("b"), av, objective="paper")
-    assert r.extra["starts"]["n"] == AUTO_STARTS  # 400 MW is below sum Pmin = 473.6 MW
+    # 400 MW is below sum Pmin = 473.6 MW: AUTO_STARTS starts, the relaxation's of two runs
+    # (its point and its rounding)
+    assert AUTO_STARTS == 3
+    assert r.extra["starts"]["names"] == ["cold", "share", "relaxation", "rounded"]
 
 
 def test_the_json_carries_the_report() -> None:
@@ -208,11 +211,14 @@ def test_the_swap_search_leaves_a_local_optimum_below_pmin() -> None:
 
 
 def test_a_repeated_optimum_is_searched_from_once() -> None:
-    """On the ROWP at 8 MW per turbine, 400 MW / -150 MVAr (below sum Pmin) the three starts
-    of "auto" end at one optimum (measured: objectives within 1e-14 relative, the injections
-    within SAME_POINT_PU): the swap search runs from the first only and the two others are
-    reported as repeats; the search from another start's optimum would have taken the same
-    moves to the same point. The report says where the time went, one entry per run."""
+    """On the ROWP at 8 MW per turbine, 400 MW / -150 MVAr (below sum Pmin) the four runs
+    of "auto" (cold, share, the relaxation's point and its rounding) end at one optimum
+    (measured: objectives within 7e-13 relative, the injections within SAME_POINT_PU): the
+    swap search runs from the first only and the three others are reported as repeats; the
+    search from another start's optimum would have taken the same moves to the same point
+    (the rounded start's too: with the nonconvex rule it ends where the others do, 0.460955;
+    without, solve_ipm from it ends at 0.460417). The report says where the time went, one
+    entry per run."""
     import dataclasses
 
     from windcli.dispatch.solvers.multistart import (
@@ -227,10 +233,11 @@ def test_a_repeated_optimum_is_searched_from_once() -> None:
     ipm = get_solver("ipm")
     out = ipm.solve(prob, SolveOptions(extras={"starts": "auto"}))
     rep = out.extra["starts"]
-    assert rep["names"] == ["cold", "share", "relaxation"]
-    assert rep["repeats"] == 2
+    assert rep["names"] == ["cold", "share", "relaxation", "rounded"]
+    assert rep["repeats"] == 3
     assert len(rep["start_s"]) == len(rep["solve_s"]) == rep["n"]
     assert rep["start_s"][0] == 0.0 and rep["start_s"][2] > 0.0  # the relaxation's solve
+    assert rep["start_s"][3] == 0.0  # the rounding's power flow: in the relaxation's entry
     # the returned time is every part's (sums of the same floats, so to round-off)
     parts = sum(rep["solve_s"]) + sum(rep["start_s"]) + rep["swap_search_s"]
     assert out.solve_time_s == pytest.approx(parts, rel=1e-12)
@@ -238,7 +245,7 @@ def test_a_repeated_optimum_is_searched_from_once() -> None:
     opts = ipm.ipm_options(SolveOptions(), prob.n + prob.m_eq)  # type: ignore[attr-defined]
     opts = dataclasses.replace(opts, nonconvex_monotone=True)
     cold = solve_without_fixed(solve_ipm, prob, opts)
-    share = solve_without_fixed(solve_ipm, prob, opts, x0=next(candidate_starts(prob))[1])
+    share = solve_without_fixed(solve_ipm, prob, opts, x0=next(candidate_starts(prob))[0][1])
     lay = prob.layout
     gap = max(
         float(np.max(np.abs(np.asarray(cold.x)[s] - np.asarray(share.x)[s])))
@@ -262,6 +269,66 @@ def test_the_relaxation_start_only_where_the_first_two_agree() -> None:
     assert "relaxation" not in rep["names"]
     cold, share = rep["objectives"][:2]
     assert abs(cold - share) > 1e-6 * abs(cold)  # two optima, not one reached twice
+
+
+def test_the_relaxation_rounded_finds_a_lower_optimum() -> None:
+    """Below sum Pmin the relaxation's start is also run rounded, each string all at +Qmax or
+    all at -Qmax (relaxation.rounded_injections), and that start can reach a sign choice the
+    others miss: on the ROWP at 4.093 MW per turbine, 151.0 MW / 38.0 MVAr (seed 2 of
+    benchmarks/bench_nonconvex.py's requests, rounded) cold, share and the relaxation's point
+    all ended at 0.795991 (the swap search found no move; measured before the rounded start,
+    commit 40677d8), the rounded start at 0.795738 and its swap search's re-solve at
+    0.795083. The threshold 0.7955 lies between the two local optima (5.8e-4 relative from
+    the old one, 5.3e-4 from the new; the IPM's objective is converged to ~1e-10 relative)."""
+    prob = _problem(load_park(ROWP), 4.093, 151.0, 38.0)
+    assert auto_search(prob)  # below sum Pmin on a large park: the starts and the search
+    out = get_solver("ipm").solve(prob, SolveOptions(extras={"starts": "auto"}))
+    rep = out.extra["starts"]
+    assert rep["names"][:4] == ["cold", "share", "relaxation", "rounded"]
+    assert out.status is SolverStatus.OPTIMAL
+    assert out.objective < 0.7955
+    assert rep["best"].startswith("rounded")
+    # every other start's optimum (and its search) stays at the old one
+    others = [
+        f
+        for name, f, st in zip(rep["names"], rep["objectives"], rep["statuses"], strict=True)
+        if not name.startswith("rounded") and st == "optimal"
+    ]
+    assert min(others) > 0.7955
+
+
+def test_the_rounding_keeps_the_relaxation_net_q() -> None:
+    """rounded_injections: every turbine of a vertex group at one of its Q limits, a whole
+    group at one sign, as many groups up as the relaxation's shares sum to (rounded), P the
+    relaxation's (the ROWP's 400 MW / -150 MVAr at 8 MW per turbine)."""
+    from windcli.dispatch.relaxation import (
+        relaxation_tree,
+        rounded_injections,
+        solve_relaxation,
+        vertex_groups,
+    )
+
+    park = load_park(ROWP)
+    prob = _problem(park, 8.0, 400.0, -150.0)
+    rel = solve_relaxation(prob)
+    start = rounded_injections(prob, rel)
+    assert start is not None
+    pg, qg = start
+    np.testing.assert_array_equal(pg, rel.p_mw / park.s_mva)
+    tree = relaxation_tree(park)
+    assert tree is not None
+    sub, groups = vertex_groups(park, tree)
+    lo, hi = np.asarray(prob.q_min_pu), np.asarray(prob.q_max_pu)
+    q_rel = rel.q_mvar / park.s_mva
+    shares, ups = 0.0, 0
+    for g in groups:
+        at_hi, at_lo = qg[sub[g]] == hi[sub[g]], qg[sub[g]] == lo[sub[g]]
+        assert at_hi.all() or at_lo.all()  # the whole string at one limit
+        ups += int(at_hi.all())
+        shares += float(np.mean((q_rel[sub[g]] - lo[sub[g]]) / (hi[sub[g]] - lo[sub[g]])))
+    assert ups == round(shares)
+    outside = ~sub[groups].any(axis=0)  # turbines in no group keep the relaxation's Q
+    np.testing.assert_array_equal(qg[outside], q_rel[outside])
 
 
 def test_cli_starts_option() -> None:

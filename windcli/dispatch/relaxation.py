@@ -603,6 +603,38 @@ def vertex_groups(park: Park, tree: RelaxationTree) -> tuple[np.ndarray, list[in
     return sub, groups
 
 
+def rounded_injections(
+    problem: DispatchProblem, rel: RelaxationResult
+) -> tuple[FloatArray, FloatArray] | None:
+    """(pg, qg) [pu]: the relaxation's injections with each group of :func:`vertex_groups`
+    (a string of 2..VERTEX_TURBINES turbines) all at one Q limit, None where the park is no
+    tree. The relaxation's strings are mixtures of "all at -Qmax" and "all at +Qmax"
+    (:func:`_vertex_rows`: a knapsack's fractional items); each string's share of "all at
+    +Qmax" is the mean of its turbines' (q - Qmin) / (Qmax - Qmin), and as many strings go up
+    as the shares sum to, those of the largest shares (the knapsack's rounding: the
+    relaxation's net reactive power kept), the rest down; a turbine in no group keeps the
+    relaxation's Q, and P is the relaxation's. A start for our IPM where P lies below sum Pmin
+    (the sign choice of docs/ipm.md "Far below Pmin"): the branch and bound's first upper bound
+    (relaxation_bnb.py) and a start of ``starts="auto"`` (dispatch/solvers/multistart.py)."""
+    tree = relaxation_tree(problem.park)
+    if tree is None:
+        return None
+    sub, groups = vertex_groups(problem.park, tree)
+    base = problem.park.s_mva
+    p, q = rel.p_mw / base, (rel.q_mvar / base).copy()
+    lo, hi = np.asarray(problem.q_min_pu), np.asarray(problem.q_max_pu)
+    if not groups:
+        return p, q
+    member = sub[groups].astype(float)  # groups x turbines
+    share = (q - lo) / np.maximum(hi - lo, 1e-12)
+    frac = (member @ share) / member.sum(axis=1)
+    up = np.zeros(len(groups), dtype=bool)
+    up[np.argsort(-frac)[: round(float(np.sum(frac)))]] = True
+    for k, g in enumerate(groups):
+        q[sub[g]] = (hi if up[k] else lo)[sub[g]]
+    return p, q
+
+
 def _vertex_rows(
     prog: ConeProgram,
     problem: DispatchProblem,

@@ -48,6 +48,7 @@ from windcli.dispatch.problem import DispatchProblem
 from windcli.dispatch.relaxation import (
     RelaxationResult,
     relaxation_tree,
+    rounded_injections,
     solve_relaxation,
     vertex_groups,
 )
@@ -119,7 +120,7 @@ def branch_and_bound(
     load_w = (tree.r + tree.x)[:, None] * sub  # edges x turbines
     ub, better = upper_bound, math.nan
     if improve:
-        f_new = _rounded_start(problem, root, sub, groups)
+        f_new = _rounded_start(problem, root)
         if f_new < ub - GAP_TOL_REL * abs(ub):  # better by more than the certificate resolves
             ub = better = f_new
     heap: list[tuple[float, int, FloatArray, FloatArray, RelaxationResult]] = []
@@ -242,28 +243,14 @@ def _split(
     return 2 * int(k), int(i), value, float(score[k, i])
 
 
-def _rounded_start(
-    problem: DispatchProblem, rel: RelaxationResult, sub: np.ndarray, groups: list[int]
-) -> float:
+def _rounded_start(problem: DispatchProblem, rel: RelaxationResult) -> float:
     """eq. (1) at the IPM's optimum from the relaxation's point with each string's turbines
-    all at one Q limit (the relaxation's strings are mixtures of "all at -Qmax" and "all at
-    +Qmax", :func:`windcli.dispatch.relaxation._vertex_rows`); inf where it does not
-    converge."""
+    all at one Q limit (:func:`windcli.dispatch.relaxation.rounded_injections`); inf where it
+    does not converge."""
     from windcli.optimize.ipm.serial import solve_ipm
 
-    base = problem.park.s_mva
-    p, q = rel.p_mw / base, (rel.q_mvar / base).copy()
-    lo, hi = problem.q_min_pu, problem.q_max_pu
-    # each string's share of "all at +Qmax"; as many strings up as the shares sum to (the
-    # knapsack's rounding: the relaxation's net reactive power kept)
-    frac = np.array(
-        [
-            np.mean((q[sub[g]] - lo[sub[g]]) / np.maximum(hi[sub[g]] - lo[sub[g]], 1e-12))
-            for g in groups
-        ]
-    )
-    up = set(np.argsort(-frac)[: round(float(np.sum(frac)))].tolist())
-    for k, g in enumerate(groups):
-        q[sub[g]] = (hi if k in up else lo)[sub[g]]
-    res = solve_ipm(problem, x0=problem.state_from_injections(p, q))
+    start = rounded_injections(problem, rel)
+    if start is None:
+        return math.inf
+    res = solve_ipm(problem, x0=problem.state_from_injections(*start))
     return float(res.objective) if res.status is SolverStatus.OPTIMAL else math.inf

@@ -203,11 +203,11 @@ def auto_search(problem: DispatchLike) -> bool:
     """Whether the starts are a search for the best of the sign choices (several with "auto",
     the swap search from each one's optimum with any ``starts``): a park of at least
     AUTO_MIN_TURBINES turbines and a request below sum Pmin."""
-    p_total = getattr(problem, "p_total_pu", None)
-    p_min = getattr(problem, "p_min_pu", None)
-    if p_total is None or p_min is None or not hasattr(problem, "state_from_injections"):
+    from windcli.dispatch.solvers.multistart import below_sum_pmin
+
+    if not hasattr(problem, "state_from_injections") or not below_sum_pmin(problem):
         return False
-    return problem.park.n_turbine >= AUTO_MIN_TURBINES and p_total < float(sum(p_min))
+    return problem.park.n_turbine >= AUTO_MIN_TURBINES
 
 
 def starts_for(problem: DispatchLike, starts: Any) -> int:

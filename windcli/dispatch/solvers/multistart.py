@@ -16,7 +16,12 @@ mid-range, :meth:`DispatchProblem.initial_point`):
    only where the cold and share starts ended at one optimum (or none): the relaxation's solve
    is the dearest start (a Clarabel solve), and it was needed where the two cheap starts
    agreed; where they had already found two optima a random start served as well
-   (docs/ipm.md "The cost of auto");
+   (docs/ipm.md "The cost of auto"). One start of two runs: the relaxation's point and
+   ``rounded``, the same with each string's turbines all at one Q limit (the relaxation mixes
+   "all at -Qmax" and "all at +Qmax" like a knapsack's fractional items:
+   :func:`windcli.dispatch.relaxation.rounded_injections`, the branch and bound's first upper
+   bound too): one SOCP for both; over 116 requests below sum Pmin on the ROWP its run ended
+   lower than every other start's by more than 1e-6 on 8 (docs/ipm.md "Far below Pmin");
 3. ``random-q-K``: P at the request's share, each turbine's Q drawn uniformly from its box
    (seed K, so the runs repeat): the optima measured apart on the ROWP below sum Pmin differ in
    which turbines sit at +Qmax and which at -Qmax, and random signs sample that choice.
@@ -47,6 +52,7 @@ from windcli.core.status import SolverStatus
 from windcli.core.types import FloatArray
 
 if TYPE_CHECKING:  # pragma: no cover
+    from windcli.dispatch.relaxation import RelaxationResult
     from windcli.dispatch.variants.variant import DispatchLike
     from windcli.optimize.ipm.interface import IPMResult
 
@@ -62,8 +68,8 @@ def _share_injections(problem: Any) -> tuple[FloatArray, FloatArray]:
     return pg, qg
 
 
-def _relaxation_injections(problem: Any) -> tuple[FloatArray, FloatArray] | None:
-    """The SOCP relaxation's (pg, qg) [pu], or None where it does not apply or fails."""
+def _relaxation(problem: Any) -> RelaxationResult | None:
+    """The SOCP relaxation of ``problem``, or None where it does not apply or fails."""
     from windcli.dispatch.problem import DispatchProblem
     from windcli.dispatch.relaxation import is_radial, solve_relaxation
 
@@ -74,30 +80,58 @@ def _relaxation_injections(problem: Any) -> tuple[FloatArray, FloatArray] | None
     if not is_radial(problem.park):
         return None
     rel = solve_relaxation(problem)
-    if not rel.success:
-        return None
+    return rel if rel.success else None
+
+
+def below_sum_pmin(problem: Any) -> bool:
+    """Whether the request's P lies below what the turbines can come down to (sum Pmin):
+    where eq. (1) burns losses by circulating Q and each choice of Q signs is a local optimum
+    (docs/ipm.md "Far below Pmin"); False for a problem without those figures."""
+    p_total = getattr(problem, "p_total_pu", None)
+    p_min = getattr(problem, "p_min_pu", None)
+    if p_total is None or p_min is None:
+        return False
+    return bool(p_total < float(sum(p_min)))
+
+
+def _relaxation_starts(problem: Any) -> list[tuple[str, FloatArray]]:
+    """The relaxation's start: its injections (``relaxation``) and, below sum Pmin (where the
+    Q signs are the choice), the same with each string at one Q limit (``rounded``,
+    :func:`windcli.dispatch.relaxation.rounded_injections`), as (name, x0); none where the
+    relaxation does not apply or fails."""
+    from windcli.dispatch.relaxation import rounded_injections
+
+    rel = _relaxation(problem)
+    if rel is None:
+        return []
     base = problem.park.s_mva
-    return rel.p_mw / base, rel.q_mvar / base
+    out = [("relaxation", problem.state_from_injections(rel.p_mw / base, rel.q_mvar / base))]
+    rounded = rounded_injections(problem, rel) if below_sum_pmin(problem) else None
+    if rounded is not None:
+        out.append(("rounded", problem.state_from_injections(*rounded)))
+    return out
 
 
 def candidate_starts(
     problem: DispatchLike, alike: Callable[[], bool] = lambda: True
-) -> Iterator[tuple[str, FloatArray]]:
-    """The starts after the cold one, in order (module docstring), as (name, x0), made as they
-    are asked for. ``alike`` is asked once, when the relaxation's start is next: whether the
-    runs so far ended at one optimum; only then is the relaxation solved for its start, else
-    the random starts follow at once (the rule and its measurements: :func:`best_of_starts`)."""
+) -> Iterator[list[tuple[str, FloatArray]]]:
+    """The starts after the cold one, in order (module docstring), each a list of (name, x0)
+    (one point; the relaxation's two: its point and its rounding, one SOCP for both), made as
+    they are asked for. ``alike`` is asked once, when the relaxation's start is next: whether
+    the runs so far ended at one optimum; only then is the relaxation solved for its start,
+    else the random starts follow at once (the rule and its measurements:
+    :func:`best_of_starts`)."""
     pg, qg = _share_injections(problem)
-    yield "share", problem.state_from_injections(pg, qg)
-    rel = _relaxation_injections(problem) if alike() else None
-    if rel is not None:
-        yield "relaxation", problem.state_from_injections(*rel)
+    yield [("share", problem.state_from_injections(pg, qg))]
+    rel = _relaxation_starts(problem) if alike() else []
+    if rel:
+        yield rel
     k = 0
     while True:
         k += 1
         rng = np.random.default_rng(k)
         q_lo, q_hi = np.asarray(problem.q_min_pu), np.asarray(problem.q_max_pu)
-        yield f"random-q-{k}", problem.state_from_injections(pg, rng.uniform(q_lo, q_hi))
+        yield [(f"random-q-{k}", problem.state_from_injections(pg, rng.uniform(q_lo, q_hi)))]
 
 
 #: the swap search's limits: rounds (each one model and at most SWAP_CANDIDATES power flows,
@@ -239,7 +273,8 @@ def best_of_starts(
     n_starts: int,
     solve: Callable[[FloatArray], IPMResult],
 ) -> tuple[IPMResult, dict[str, Any]]:
-    """The best of ``first`` (the cold start's result) and ``n_starts - 1`` more starts.
+    """The best of ``first`` (the cold start's result) and ``n_starts - 1`` more starts (the
+    relaxation's start is two runs, its point and its rounding: :func:`candidate_starts`).
 
     Best: the optimal result of least objective (a non-optimal one is kept only where no start
     is optimal, then the first). The returned result's ``iterations`` and ``history`` are the
@@ -252,8 +287,9 @@ def best_of_starts(
     optimal objectives (0 for one optimum; NaN for none), ``swaps`` (the moves the search
     took), ``swap_search_s`` (its time, in the returned ``solve_time_s`` too), ``repeats``
     (searches and runs skipped as repeats), and where the time went: ``start_s`` (per run,
-    making its start: the power flow, the relaxation's solve for its start; 0 for the cold
-    one and the re-solves) and ``solve_s`` (per run, the IPM's).
+    making its start: the power flow, the relaxation's solve for its start and its rounding's
+    power flow; 0 for the cold one, the rounding and the re-solves) and ``solve_s`` (per
+    run, the IPM's).
     """
     runs: list[tuple[str, IPMResult]] = [("cold", first)]
     start_s = [0.0]
@@ -267,11 +303,13 @@ def best_of_starts(
         return len(points) <= 1
 
     starts = candidate_starts(problem, alike)
-    while len(runs) < n_starts:
+    for _ in range(n_starts - 1):
         t0 = time.perf_counter()
-        name, x0 = next(starts)
-        start_s.append(time.perf_counter() - t0)
-        runs.append((name, solve(x0)))
+        group = next(starts)
+        made_s = time.perf_counter() - t0  # the group's: its power flows (and SOCP)
+        for k, (name, x0) in enumerate(group):
+            start_s.append(made_s if k == 0 else 0.0)
+            runs.append((name, solve(x0)))
     optimal = [(n, r) for n, r in runs if r.status is SolverStatus.OPTIMAL]
     search: dict[str, Any] = {"swaps": 0, "swap_search_s": 0.0, "repeats": 0}
     if _searchable(problem):
