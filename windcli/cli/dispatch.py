@@ -110,7 +110,9 @@ def dispatch_inputs(f: Callable[..., Any]) -> Callable[..., Any]:
     callback=lambda _ctx, _p, v: _starts(v),
     metavar="N|auto",
     help="Starts of the ipm solver, the best optimum kept (cold, the request's share, the "
-    "relaxation's point, random Q; docs/ipm.md). Default auto: 3 on parks of 20+ turbines "
+    "relaxation's point, random Q; docs/ipm.md). Below the turbines' summed Pmin the "
+    "relaxation's start is two runs: its point and its strings rounded to one Q sign each. "
+    "Default auto: 3 on parks of 20+ turbines "
     "when P lies below what the turbines can come down to or the first start fails, else 1; "
     "there, with any N, the swap search of the Q signs from each optimum. 1 is the fast "
     "choice (on the ROWP a third to a half of auto's median time, docs/ipm.md).",

@@ -621,7 +621,7 @@ def rounded_injections(
         return None
     sub, groups = vertex_groups(problem.park, tree)
     base = problem.park.s_mva
-    p, q = rel.p_mw / base, (rel.q_mvar / base).copy()
+    p, q = rel.p_mw / base, rel.q_mvar / base
     lo, hi = np.asarray(problem.q_min_pu), np.asarray(problem.q_max_pu)
     if not groups:
         return p, q
@@ -630,9 +630,8 @@ def rounded_injections(
     frac = (member @ share) / member.sum(axis=1)
     up = np.zeros(len(groups), dtype=bool)
     up[np.argsort(-frac)[: round(float(np.sum(frac)))]] = True
-    for k, g in enumerate(groups):
-        q[sub[g]] = (hi if up[k] else lo)[sub[g]]
-    return p, q
+    # the groups are disjoint (each the highest edge of its size on its path)
+    return p, np.where(member[up].any(axis=0), hi, np.where(member.any(axis=0), lo, q))
 
 
 def _vertex_rows(

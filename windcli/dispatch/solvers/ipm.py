@@ -164,6 +164,9 @@ def _whole(v: Any) -> bool:
 #: optimum, else the first random one (multistart.py, docs/ipm.md "The cost of auto"): the
 #: relaxation's SOCP was a third of auto's time, and over 116 requests below sum Pmin (both
 #: parks, seeds 0-5) the rule left 3 above IPOPT's by more than 1e-6 against 5 with it always.
+#: Where the relaxation is solved its start is two runs, its point and its rounding to one Q
+#: sign per string (multistart.py): on the same 116, 7 lower by more than 1e-6 (up to 6.9e-3
+#: relative), none higher, still 3 above IPOPT's, 8-11 % more IPM runs.
 AUTO_STARTS = 3
 AUTO_MIN_TURBINES = 20
 #: ``starts="auto"`` also tries AUTO_STARTS starts on a park of AUTO_MIN_TURBINES or more

@@ -16,12 +16,13 @@ mid-range, :meth:`DispatchProblem.initial_point`):
    only where the cold and share starts ended at one optimum (or none): the relaxation's solve
    is the dearest start (a Clarabel solve), and it was needed where the two cheap starts
    agreed; where they had already found two optima a random start served as well
-   (docs/ipm.md "The cost of auto"). One start of two runs: the relaxation's point and
-   ``rounded``, the same with each string's turbines all at one Q limit (the relaxation mixes
-   "all at -Qmax" and "all at +Qmax" like a knapsack's fractional items:
-   :func:`windcli.dispatch.relaxation.rounded_injections`, the branch and bound's first upper
-   bound too): one SOCP for both; over 116 requests below sum Pmin on the ROWP its run ended
-   lower than every other start's by more than 1e-6 on 8 (docs/ipm.md "Far below Pmin");
+   (docs/ipm.md "The cost of auto"). Below sum Pmin (where the Q signs are the choice) one
+   start of two runs: the relaxation's point and ``rounded``, the same with each string's
+   turbines all at one Q limit (the relaxation mixes "all at -Qmax" and "all at +Qmax" like
+   a knapsack's fractional items: :func:`windcli.dispatch.relaxation.rounded_injections`,
+   the branch and bound's first upper bound too), one SOCP for both: over 116 requests below
+   sum Pmin on the ROWP the rounded run ended lower than every other start's by more than
+   1e-6 on 7 (docs/ipm.md "The relaxation's start, rounded");
 3. ``random-q-K``: P at the request's share, each turbine's Q drawn uniformly from its box
    (seed K, so the runs repeat): the optima measured apart on the ROWP below sum Pmin differ in
    which turbines sit at +Qmax and which at -Qmax, and random signs sample that choice.
