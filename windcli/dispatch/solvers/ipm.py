@@ -164,6 +164,9 @@ def _whole(v: Any) -> bool:
 #: optimum, else the first random one (multistart.py, docs/ipm.md "The cost of auto"): the
 #: relaxation's SOCP was a third of auto's time, and over 116 requests below sum Pmin (both
 #: parks, seeds 0-5) the rule left 3 above IPOPT's by more than 1e-6 against 5 with it always.
+#: Where the relaxation is solved its start is two runs, its point and its rounding to one Q
+#: sign per string (multistart.py): on the same 116, 7 lower by more than 1e-6 (up to 6.9e-3
+#: relative), none higher, still 3 above IPOPT's, 8-11 % more IPM runs.
 AUTO_STARTS = 3
 AUTO_MIN_TURBINES = 20
 #: ``starts="auto"`` also tries AUTO_STARTS starts on a park of AUTO_MIN_TURBINES or more
@@ -203,11 +206,11 @@ def auto_search(problem: DispatchLike) -> bool:
     """Whether the starts are a search for the best of the sign choices (several with "auto",
     the swap search from each one's optimum with any ``starts``): a park of at least
     AUTO_MIN_TURBINES turbines and a request below sum Pmin."""
-    p_total = getattr(problem, "p_total_pu", None)
-    p_min = getattr(problem, "p_min_pu", None)
-    if p_total is None or p_min is None or not hasattr(problem, "state_from_injections"):
+    from windcli.dispatch.solvers.multistart import below_sum_pmin
+
+    if not hasattr(problem, "state_from_injections") or not below_sum_pmin(problem):
         return False
-    return problem.park.n_turbine >= AUTO_MIN_TURBINES and p_total < float(sum(p_min))
+    return problem.park.n_turbine >= AUTO_MIN_TURBINES
 
 
 def starts_for(problem: DispatchLike, starts: Any) -> int:
