@@ -297,6 +297,39 @@ def test_the_relaxation_rounded_finds_a_lower_optimum() -> None:
     assert min(others) > 0.7955
 
 
+def test_thorough_exchanges_whole_strings_below_sum_pmin() -> None:
+    """``starts="thorough"``: auto's runs, then below sum Pmin one more run from the best
+    exchange of two whole strings' Q signs (multistart.string_exchange). On the ROWP at 4.564
+    MW per turbine, 135.8 MW / -19.2 MVAr (bench_nonconvex.py's seed 0) auto ends at 1.742606
+    (random-q-1's swap search, measured) and the exchange's run at 1.742093: the threshold
+    1.7424 lies between the two local optima (1.2e-4 relative from the new, 1.8e-4 from the
+    old; the IPM's objective converges to ~1e-10 relative). Auto's own runs stay as they are:
+    the thorough report begins with auto's names."""
+    prob = _problem(load_park(ROWP), 4.564, 135.8, -19.2)
+    assert starts_for(prob, "thorough") == AUTO_STARTS
+    ipm = get_solver("ipm")
+    auto = ipm.solve(prob, SolveOptions(extras={"starts": "auto"}))
+    thorough = ipm.solve(prob, SolveOptions(extras={"starts": "thorough"}))
+    assert auto.status is thorough.status is SolverStatus.OPTIMAL
+    rep_a, rep_t = auto.extra["starts"], thorough.extra["starts"]
+    assert rep_t["names"][: rep_a["n"]] == rep_a["names"]
+    assert rep_t["names"][-1].endswith("+strings") and rep_t["n"] == rep_a["n"] + 1
+    assert auto.objective > 1.7424 > thorough.objective
+    assert rep_t["best"].endswith("+strings")
+
+
+def test_thorough_is_auto_where_nothing_lies_below_sum_pmin() -> None:
+    """Within the reach (and on a small park) "thorough" is "auto": the same single start, the
+    same answer bit for bit."""
+    for park, args in ((PAPER, (0.6, 2.5, 0.5)), (load_park(ROWP), (8.0, 0.9 * 74 * 8.0, 0.0))):
+        prob = _problem(park, *args)
+        ipm = get_solver("ipm")
+        a, t = (ipm.solve(prob, SolveOptions(extras={"starts": s})) for s in ("auto", "thorough"))
+        assert starts_for(prob, "thorough") == starts_for(prob, "auto") == 1
+        assert a.status is t.status is SolverStatus.OPTIMAL
+        assert np.array_equal(a.x, t.x) and a.objective == t.objective
+
+
 def test_the_rounding_keeps_the_relaxation_net_q() -> None:
     """rounded_injections: every turbine of a vertex group at one of its Q limits, a whole
     group at one sign, as many groups up as the relaxation's shares sum to (rounded), P the
@@ -340,7 +373,9 @@ def test_cli_starts_option() -> None:
     ok = CliRunner().invoke(cli, ["dispatch", "--case", "b", "--starts", "2"])
     assert ok.exit_code == 0, ok.output
     assert "starts: 2 (cold, share)" in ok.output
-    for bad in ("0", "x", "1.5"):
+    ok = CliRunner().invoke(cli, ["dispatch", "--case", "b", "--starts", "thorough"])
+    assert ok.exit_code == 0, ok.output  # the paper park: auto's one start, no report line
+    for bad in ("0", "x", "1.5", "Thorough"):
         res = CliRunner().invoke(cli, ["dispatch", "--starts", bad])
         assert res.exit_code == 2
         assert "--starts" in res.output and "Traceback" not in res.output

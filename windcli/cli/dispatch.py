@@ -108,14 +108,17 @@ def dispatch_inputs(f: Callable[..., Any]) -> Callable[..., Any]:
     "--starts",
     default=None,
     callback=lambda _ctx, _p, v: _starts(v),
-    metavar="N|auto",
+    metavar="N|auto|thorough",
     help="Starts of the ipm solver, the best optimum kept (cold, the request's share, the "
     "relaxation's point, random Q; docs/ipm.md). Below the turbines' summed Pmin the "
     "relaxation's start is two runs: its point and its strings rounded to one Q sign each. "
     "Default auto: 3 on parks of 20+ turbines "
     "when P lies below what the turbines can come down to or the first start fails, else 1; "
     "there, with any N, the swap search of the Q signs from each optimum. 1 is the fast "
-    "choice (on the ROWP a third to a half of auto's median time, docs/ipm.md).",
+    "choice (on the ROWP a third to a half of auto's median time, docs/ipm.md). thorough: "
+    "auto's, and below summed Pmin one more run from the best exchange of two whole strings' "
+    "Q signs (on the ROWP a lower optimum on 84 of 116 requests there, about a third more "
+    "time).",
 )
 @click.option("-v", "--verbose", is_flag=True, help="Print the iteration table.")
 @wide_option()
@@ -163,15 +166,15 @@ def dispatch(
 
 
 def _starts(value: str | None) -> int | str | None:
-    """--starts: a whole number >= 1 or "auto" (one clear line otherwise)."""
-    if value is None or value == "auto":
+    """--starts: a whole number >= 1, "auto" or "thorough" (one clear line otherwise)."""
+    if value is None or value in ("auto", "thorough"):
         return value
     try:
         n = int(value)
     except ValueError:
         n = 0
     if n < 1 or str(n) != value.strip():
-        raise click.BadParameter(f"{value!r}: expected a whole number >= 1 or 'auto'")
+        raise click.BadParameter(f"{value!r}: expected a whole number >= 1, 'auto' or 'thorough'")
     return n
 
 

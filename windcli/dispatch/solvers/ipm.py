@@ -15,7 +15,8 @@ wall-time limit, so ``time_limit_s`` is refused. Its own option ``ipm_options`` 
 :class:`~windcli.optimize.ipm.serial.IPMOptions` (tuning), whose ``tol`` and ``max_iter`` the
 neutral
 options then override when they are set. Its own option ``starts`` (a whole number >= 1, default
-1, or "auto": :data:`AUTO_STARTS` where local optima were measured) sets how many starts it
+1, or "auto": :data:`AUTO_STARTS` where local optima were measured, or "thorough": auto's and
+one more run from a whole-string exchange below sum Pmin) sets how many starts it
 tries and keeps the best optimum of (docs/ipm.md "More than one start"). A single dispatch
 (:func:`windcli.dispatch.solve.solve_dispatch`, ``windcli dispatch``) asks for "auto" unless
 told otherwise (:func:`with_dispatch_starts`); the sweeps and charts, which call the solver
@@ -57,7 +58,8 @@ class IPMSolver(SolverBase):
         {
             "ipm_options": "an IPMOptions (tuning of the method)",
             "starts": "how many starts (cold, the request's share, the relaxation's point, "
-            'random Q; default 1); "auto": more than one only where local optima were measured',
+            'random Q; default 1); "auto": more than one only where local optima were measured; '
+            '"thorough": auto\'s and a whole-string exchange below sum Pmin',
         }
     )
     module = "windcli/optimize/ipm/serial.py"
@@ -70,9 +72,12 @@ class IPMSolver(SolverBase):
         if given is not None and not isinstance(given, IPMOptions):
             raise InputError(f"solver {self.name}", "ipm_options", given, "an IPMOptions")
         starts = options.extra("starts")
-        if starts is not None and starts != "auto" and not _whole(starts):
+        if starts is not None and starts not in AUTO_NAMES and not _whole(starts):
             raise InputError(
-                f"solver {self.name}", "starts", starts, 'a whole number >= 1 or "auto"'
+                f"solver {self.name}",
+                "starts",
+                starts,
+                'a whole number >= 1, "auto" or "thorough"',
             )
 
     def ipm_options(self, options: SolveOptions, size: int | None = None) -> IPMOptions:
@@ -127,7 +132,7 @@ class IPMSolver(SolverBase):
         extra: dict[str, Any] = {"warm_start": kind} if kind else {}
         starts = options.extra("starts")
         n_starts = 1 if ws is not None else starts_for(problem, starts)
-        if n_starts == 1 and ws is None and starts == "auto" and res.status in RETRY:
+        if n_starts == 1 and ws is None and starts in AUTO_NAMES and res.status in RETRY:
             # a failed first answer on a large park: try the other starts too
             n_starts = AUTO_STARTS if problem.park.n_turbine >= AUTO_MIN_TURBINES else 1
         if n_starts > 1 or (ws is None and starts is not None and auto_search(problem)):
@@ -139,8 +144,15 @@ class IPMSolver(SolverBase):
                 res,
                 n_starts,
                 lambda x0: solve_without_fixed(solve_ipm, problem, ipm_opts, x0=x0),
+                strings=starts == "thorough",
             )
         return outcome_of(res, self.name, history=res.history, extra=extra)
+
+
+#: the start counts by name: "auto" (:data:`AUTO_STARTS` where local optima were measured) and
+#: "thorough" (auto's, and below sum Pmin one more run from the best whole-string exchange of
+#: the best optimum: multistart.string_exchange; docs/ipm.md "The relaxation's start, rounded")
+AUTO_NAMES = ("auto", "thorough")
 
 
 def _whole(v: Any) -> bool:
@@ -220,7 +232,7 @@ def starts_for(problem: DispatchLike, starts: Any) -> int:
         return 1
     if _whole(starts):
         return int(starts)
-    return AUTO_STARTS if starts == "auto" and auto_search(problem) else 1
+    return AUTO_STARTS if starts in AUTO_NAMES and auto_search(problem) else 1
 
 
 SOLVER = IPMSolver()

@@ -268,14 +268,67 @@ def _search_all(
     return runs, {"swaps": swaps, "swap_search_s": search_s, "repeats": repeats}
 
 
+def string_exchange(problem: Any, x: FloatArray) -> FloatArray | None:
+    """From ``x`` (an optimum below sum Pmin), the network state of the best exchange of two
+    whole strings' Q signs (``starts="thorough"``): one string mostly up (the mean of its
+    turbines' (q - Qmin) / (Qmax - Qmin) above a half) all to Qmin and one mostly down all to
+    Qmax, the net Q about kept; ranked by eq. (1) at each exchange's power flow (the strings:
+    the vertex groups of windcli/dispatch/relaxation.py, as for the rounded start). None where
+    the park is no tree or no exchange exists. The moves of :func:`swap_search` change one or
+    two turbines' signs; the optima below sum Pmin mix strings (some of a string's turbines
+    up, the rest down), and a whole string's move is what the rounded start samples from the
+    relaxation (docs/ipm.md, "The relaxation's start, rounded": on 116 ROWP requests below
+    sum Pmin one run from it lowered auto's answer on 84, by up to 6.4e-3 relative). The loop
+    is over pairs of strings (at most a few dozen on an array), one power flow each."""
+    from windcli.dispatch.relaxation import relaxation_tree, vertex_groups
+
+    tree = relaxation_tree(problem.park)
+    if tree is None:
+        return None
+    sub, groups = vertex_groups(problem.park, tree)
+    lay = problem.layout
+    q, pg = x[lay.qg], x[lay.pg]
+    lo, hi = np.asarray(problem.q_min_pu), np.asarray(problem.q_max_pu)
+    member = np.asarray(sub[groups], dtype=bool)
+    up = (member @ ((q - lo) / np.maximum(hi - lo, 1e-12))) / np.maximum(member.sum(axis=1), 1)
+    best: tuple[float, FloatArray] | None = None
+    for i in np.flatnonzero(up > 0.5):
+        for j in np.flatnonzero(up < 0.5):
+            q_new = np.where(member[i], lo, np.where(member[j], hi, q))
+            x_new = problem.state_from_injections(pg, q_new)
+            f_new = float(problem.objective(x_new))
+            if best is None or f_new < best[0]:
+                best = (f_new, x_new)
+    return None if best is None else best[1]
+
+
+def _exchange_run(
+    problem: Any,
+    optimal: list[tuple[str, IPMResult]],
+    solve: Callable[[FloatArray], IPMResult],
+) -> list[tuple[str, IPMResult, float]]:
+    """Below sum Pmin, the IPM once from :func:`string_exchange` of the best optimum so far:
+    ``[("<best>+strings", its run, the time its start took)]``, or none."""
+    if not optimal or not below_sum_pmin(problem):
+        return []
+    name, res = min(optimal, key=lambda nr: nr[1].objective)
+    t0 = time.perf_counter()
+    x0 = string_exchange(problem, np.asarray(res.x, dtype=float))
+    made_s = time.perf_counter() - t0
+    return [] if x0 is None else [(f"{name}+strings", solve(x0), made_s)]
+
+
 def best_of_starts(
     problem: DispatchLike,
     first: IPMResult,
     n_starts: int,
     solve: Callable[[FloatArray], IPMResult],
+    strings: bool = False,
 ) -> tuple[IPMResult, dict[str, Any]]:
     """The best of ``first`` (the cold start's result) and ``n_starts - 1`` more starts (the
     relaxation's start is two runs, its point and its rounding: :func:`candidate_starts`).
+    With ``strings`` (``starts="thorough"``) one more run after the swap search below sum
+    Pmin, from the best whole-string exchange of the best optimum (:func:`string_exchange`).
 
     Best: the optimal result of least objective (a non-optimal one is kept only where no start
     is optimal, then the first). The returned result's ``iterations`` and ``history`` are the
@@ -320,6 +373,11 @@ def best_of_starts(
         runs += more
         start_s += [0.0] * len(more)
         optimal += [(n, r) for n, r in more if r.status is SolverStatus.OPTIMAL]
+    for name, res, made_s in _exchange_run(problem, optimal, solve) if strings else []:
+        runs.append((name, res))
+        start_s.append(made_s)
+        if res.status is SolverStatus.OPTIMAL:
+            optimal.append((name, res))
     # the first of the least (min keeps the first): a re-solve only where strictly better
     best_name, best = min(optimal, key=lambda nr: nr[1].objective) if optimal else runs[0]
     f_opt = [r.objective for _, r in optimal]
