@@ -288,10 +288,15 @@ def test_options_the_batch_cannot_honour_are_refused(paper) -> None:
         )
 
 
-@pytest.mark.parametrize(("name", "k"), [("paper", 5), ("paper", 300), ("gen", 144)])
-def test_shared_phasors_give_the_terms_bit_for_bit(name: str, k: int) -> None:
-    """The power and loss forms' terms with the phasors computed once (cos + j sin) are those
-    of two batch_forms.terms calls (np.exp) to the bit, zero angle differences included."""
+@pytest.mark.parametrize(
+    ("name", "k", "spread"),
+    [("paper", 5, 0.2), ("paper", 300, 0.2), ("gen", 144, 0.2), ("gen", 144, 30.0)],
+)
+def test_shared_phasors_give_the_terms_bit_for_bit(name: str, k: int, spread: float) -> None:
+    """The power and loss forms' terms with the phasors computed once per bus pair (cos + j
+    sin, a backward term's sine negated) are those of two batch_forms.terms calls (np.exp) to
+    the bit: zero angle differences of either sign included, and angles of many turns
+    (``spread`` [rad]: cos and sin reduced by 2 pi)."""
     from windcli.network import batch_forms as bf
 
     park = (
@@ -305,9 +310,10 @@ def test_shared_phasors_give_the_terms_bit_for_bit(name: str, k: int) -> None:
     rng = np.random.default_rng(4)
     nb = pp.net.n_bus
     vm = 1.0 + 0.05 * rng.standard_normal((k, nb))
-    va = 0.2 * rng.standard_normal((k, nb))
+    va = spread * rng.standard_normal((k, nb))
     va[0] = 0.0
     va[1, : nb // 2] = -0.0
+    va[2, ::2] = va[2, 1::2][: va[2, ::2].size]  # pairs of buses at the same angle
     ts, tl = bf.terms_shared(pp.sbus, pp.loss, pairs, vm, va)
 
     def bits(a):
