@@ -50,11 +50,17 @@ def terms_shared(
     :func:`terms` (the same angle differences; cos + j sin is numpy's complex exponential of an
     imaginary number, bit for bit; the products in the same order). The cosines and sines are
     taken once per bus pair, not once per term (:func:`_phasors`)."""
-    a, b = form.a, form.b
     e = _phasors(_PhasorPlan.of(form), va)
-    t = np.asarray(vm[:, a] * vm[:, b] * form.yc * e)
+    t = np.asarray(vm[:, form.a] * vm[:, form.b] * form.yc * e)
     t_other = np.asarray(vm[:, other.a] * vm[:, other.b] * other.yc * e[:, pairs])
     return t, t_other
+
+
+def terms_batch(form: VoltageForm, vm: FloatArray, va: FloatArray) -> ComplexArray:
+    """:func:`terms` of ``form`` at k points (``vm``, ``va`` (k, n_bus)), the same bits, with
+    the cosines and sines once per bus pair (:func:`_phasors`): the batched power flow's."""
+    e = _phasors(_PhasorPlan.of(form), va)
+    return np.asarray(vm[:, form.a] * vm[:, form.b] * form.yc * e)
 
 
 class _PhasorPlan:

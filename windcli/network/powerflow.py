@@ -25,9 +25,10 @@ import numpy.typing as npt
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from windcli.core.pattern import Pattern, bin_sums
+from windcli.core.pattern import Pattern
 from windcli.core.static_lu import StaticLU
 from windcli.core.types import ComplexArray, FloatArray
+from windcli.network.batch_forms import terms_batch
 from windcli.network.forms import VoltageForm
 from windcli.network.park import Park
 from windcli.network.thevenin import delivery_branch, thevenin_network
@@ -300,8 +301,12 @@ def solve_power_flow_batch(
     va, vm = np.angle(v), np.abs(v)
     npq = pq.size
 
+    terms = np.empty((n_case, model.form.a.size), dtype=complex)  # at each case's last point
+
     def mismatch(idx: npt.NDArray[np.int64]) -> FloatArray:
-        ds = model.form.value(vm[idx], va[idx]) - s_spec[idx]
+        t = terms_batch(model.form, vm[idx], va[idx])
+        terms[idx] = t
+        ds = model.form.value(vm[idx], va[idx], t) - s_spec[idx]
         return np.concatenate([ds[:, pq].real, ds[:, pq].imag], axis=1)
 
     everyone = np.arange(n_case)
@@ -312,7 +317,7 @@ def solve_power_flow_batch(
     while np.any(live):
         idx = np.flatnonzero(live)
         it[idx] += 1
-        dx, ok = _newton_steps(model, vm[idx], va[idx], f[idx])
+        dx, ok = _newton_steps(model, vm[idx], va[idx], f[idx], terms[idx])
         live[idx[~ok]] = False  # the serial loop breaks: this case keeps its last point
         good = idx[ok]
         dx = dx[ok]
@@ -340,17 +345,18 @@ def solve_power_flow_batch(
 
 
 def _newton_steps(
-    model: PowerFlowModel, vm: FloatArray, va: FloatArray, f: FloatArray
+    model: PowerFlowModel, vm: FloatArray, va: FloatArray, f: FloatArray, t: ComplexArray
 ) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
     """The Newton step J dx = -f of every case (rows), and whether each one was found (a
-    singular Jacobian or a non-finite step ends that case, as in the serial solve)."""
+    singular Jacobian or a non-finite step ends that case, as in the serial solve); ``t``: the
+    form's terms at (vm, va), which the mismatch f was computed from."""
     n_case, dim = f.shape
-    d_th, d_vm = model.form.jacobian_values(vm, va)
+    d_th, d_vm = model.form.jacobian_values(vm, va, t)
     keep = model._keep
     d_th, d_vm = d_th[:, keep], d_vm[:, keep]
     values = np.concatenate([d_th.real, d_vm.real, d_th.imag, d_vm.imag], axis=1)
     pattern = model._pattern
-    data = pattern.data(values)
+    data = np.ascontiguousarray((_sums(model)[0] @ values.T).T)  # pattern.data(values)
     dx: FloatArray | None = None
     try:
         if dim <= DENSE_NEWTON_MAX:
@@ -368,10 +374,10 @@ def _newton_steps(
         dx = np.full((n_case, dim), np.nan)
     ok = np.all(np.isfinite(dx), axis=1)
     if dim > DENSE_NEWTON_MAX:  # no pivoting: keep only the steps solved to round-off
-        rows = np.repeat(np.arange(dim), np.diff(pattern.indptr))
+        sums = _sums(model)[1]
         with np.errstate(invalid="ignore", over="ignore"):
-            jdx = bin_sums(rows, data * dx[:, pattern.indices], dim)
-            scale = bin_sums(rows, np.abs(data), dim).max(axis=1) * np.abs(dx).max(axis=1)
+            jdx = np.asarray((sums @ (data * dx[:, pattern.indices]).T).T)
+            scale = np.asarray((sums @ np.abs(data).T).T).max(axis=1) * np.abs(dx).max(axis=1)
             resid = np.abs(jdx + f).max(axis=1)
             ok &= resid <= STATIC_LU_RESIDUAL * (scale + np.abs(f).max(axis=1))
     for k in np.flatnonzero(~ok):  # alone, exactly as PowerFlowModel.solve does it
@@ -384,6 +390,26 @@ def _newton_steps(
 
 
 _STATIC_LU: weakref.WeakKeyDictionary[PowerFlowModel, StaticLU] = weakref.WeakKeyDictionary()
+_SUMS: weakref.WeakKeyDictionary[PowerFlowModel, tuple[sp.csr_matrix, sp.csr_matrix]] = (
+    weakref.WeakKeyDictionary()
+)
+
+
+def _sums(model: PowerFlowModel) -> tuple[sp.csr_matrix, sp.csr_matrix]:
+    """Two 0/1 matrices of the model's Jacobian pattern, built once per model: (nnz,
+    n_triplets), whose product with triplet values sums each slot's in triplet order from +0
+    (``pattern.data``, bin_sums of the slots, bit for bit), and (dim, nnz), which sums each
+    row's data in order (bin_sums of the rows): as VoltageForm.row_sums, a product with 1.0 is
+    exact, so the same sums; for many cases at a fraction of bincount's cost."""
+    sums = _SUMS.get(model)
+    if sums is None:
+        p = model._pattern
+        n_trip, dim = p.slot.size, p.shape[0]
+        rows = np.repeat(np.arange(dim), np.diff(p.indptr))
+        slots = sp.csr_matrix((np.ones(n_trip), (p.slot, np.arange(n_trip))), (p.nnz, n_trip))
+        row_sums = sp.csr_matrix((np.ones(p.nnz), (rows, np.arange(p.nnz))), (dim, p.nnz))
+        sums = _SUMS[model] = (slots, row_sums)
+    return sums
 
 
 def _static_lu(model: PowerFlowModel) -> StaticLU:
