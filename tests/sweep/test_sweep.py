@@ -468,6 +468,21 @@ def test_interrupted_sweep_resumes_without_recomputing(
     assert summary["run"]["computed_steps"] == 4 and summary["run"]["resumed_steps"] == 6
 
 
+def test_the_table_is_its_chunk_files_read_back(tmp_path: Path) -> None:
+    """A sweep's table is made from the chunk frames it wrote, not from reading its chunk files
+    back: the same frame, every dtype and bit (Parquet round-trips each column), whatever the
+    rows hold (a stopped step's nan, a message, the least-loss columns)."""
+    from windcli.sweep.store import SweepStore
+
+    series = write_series(tmp_path / "s.csv", 10)
+    out = tmp_path / "out"
+    run = api.sweep(series, case="b", chunk_steps=3, out_dir=out)
+    read_back = SweepStore(out).read_chunks(4)
+    assert run.to_frame().equals(read_back)
+    pd.testing.assert_frame_equal(run.to_frame(), read_back, check_exact=True)
+    pd.testing.assert_frame_equal(pd.read_parquet(out / "sweep.parquet"), read_back)
+
+
 @pytest.mark.slow
 def test_killed_sweep_resumes(tmp_path: Path) -> None:
     """SIGKILL while it runs (a real process): every chunk file on disk is whole, no temporary

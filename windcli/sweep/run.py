@@ -251,8 +251,9 @@ class _ParkSweep:
         )
         if self.store is not None:
             self.store.write_chunk(rows.index, frame)
-        else:
-            self.frames[rows.index] = frame
+        # kept too, so that finish does not read the chunk files it wrote back (0.2 s of a
+        # 2000-step ROWP sweep's 10 s)
+        self.frames[rows.index] = frame
         self.computed += rows.n_step
         for key, value in rows.stats.items():
             self.stats[key] = self.stats.get(key, 0.0) + value
@@ -264,7 +265,7 @@ class _ParkSweep:
     def finish(self, solve_wall_s: float, t_start: float, **run: Any) -> SweepRun:
         """The table, its summary and the files of this park."""
         if self.store is not None:
-            frame = self.store.read_chunks(len(self.chunks))
+            frame = self.store.read_chunks(len(self.chunks), self.frames)
         else:
             import pandas as pd
 

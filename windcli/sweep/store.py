@@ -221,12 +221,20 @@ class SweepStore:
         meta = {_TOKEN_KEY: self.token.encode(), _INDEX_KEY: str(index).encode()}
         return _write_parquet_atomic(self.chunk_path(index), frame, meta)
 
-    def read_chunks(self, n_chunks: int) -> Any:
+    def read_chunks(self, n_chunks: int, written: dict[int, Any] | None = None) -> Any:
+        """The rows of every chunk, in order: ``written[i]`` where this process wrote chunk i
+        (the frame it wrote: a Parquet file reads back as the same frame, tests/sweep), the
+        chunk file otherwise (a resumed chunk; a file changed under the running sweep is an
+        input error)."""
         import pandas as pd
         import pyarrow as pa
 
+        written = written or {}
         frames = []
         for i in range(n_chunks):
+            if i in written:
+                frames.append(written[i].reset_index(drop=True))
+                continue
             try:
                 frames.append(pd.read_parquet(self.chunk_path(i)))
             except (OSError, pa.ArrowException) as exc:  # changed under the running sweep
