@@ -228,6 +228,24 @@ class Objective:
         return objective_gradient(x, layout, weights, self.p_total_pu, self.q_total_pu)
 
 
+def _j_times(t: ComplexArray, re: FloatArray, im: FloatArray | None) -> None:
+    """The real and imaginary parts of ``1j * t`` into ``re`` and ``im`` (None: not wanted):
+    numpy's complex product (0 + 1j)(a + jb) = (0 a - 1 b) + j (0 b + 1 a), term by term,
+    so the same bits (signed zeros and non-finite parts included; tests/dispatch/
+    test_batch_dispatch.py holds the Jacobian to the stacked triplets)."""
+    np.subtract(0.0 * t.real, t.imag, out=re)
+    if im is not None:
+        np.add(0.0 * t.imag, t.real, out=im)
+
+
+def _over_parts(t: ComplexArray) -> tuple[FloatArray, FloatArray]:
+    """The numerators of ``t / v`` for a real v > 0 as numpy divides a complex by a real
+    (promoted to v + 0j; Smith's rule with the ratio 0 / v = +0): (a + b 0) and (b - a 0),
+    each then times 1 / v; the same bits as the division (signed zeros and non-finite parts
+    included), at a fraction of its cost."""
+    return t.real + t.imag * 0.0, t.imag - t.real * 0.0
+
+
 class ParkEquations:
     """Eqs. (1)-(5) of ``prepared``'s park at k points at once (module docstring).
 
@@ -315,13 +333,25 @@ class ParkEquations:
     def jacobian(self, x: FloatArray) -> FloatArray:
         """Data (k, nnz) of the Jacobian of :meth:`constraints` on :attr:`jacobian_pattern`."""
         pp = self.prepared
-        vm, va, ts, tl = self.terms(x)
-        sj, sa, sb = pp.sbus.jacobian_parts(vm, va, ts)
-        lj, la, lb = pp.loss.jacobian_parts(vm, va, tl)
-        k = x.shape[0]
-        # the distinct values, one row each (k last): _jacobian_sum picks, signs and sums them
-        parts = (sj.real, sj.imag, sa.real, sa.imag, sb.real, sb.imag, lj.real, la.real, lb.real)
-        vals = np.concatenate([*(a.T for a in parts), np.ones((1, k))])
+        vm, _, ts, tl = self.terms(x)
+        # the distinct values of VoltageForm.jacobian_parts (j T, T / |V_a|, T / |V_b|), one
+        # row each (k last), written in place: _jacobian_sum picks, signs and sums them
+        sbus, loss = pp.sbus, pp.loss
+        ns, nl, k = sbus.a.size, loss.a.size, x.shape[0]
+        vals = np.empty((6 * ns + 3 * nl + 1, k))
+        inv = 1.0 / vm
+        _j_times(ts, vals[:ns].T, vals[ns : 2 * ns].T)
+        s_re, s_im = _over_parts(ts)
+        np.multiply(s_re, inv[:, sbus.a], out=vals[2 * ns : 3 * ns].T)
+        np.multiply(s_im, inv[:, sbus.a], out=vals[3 * ns : 4 * ns].T)
+        np.multiply(s_re, inv[:, sbus.b], out=vals[4 * ns : 5 * ns].T)
+        np.multiply(s_im, inv[:, sbus.b], out=vals[5 * ns : 6 * ns].T)
+        o = 6 * ns
+        _j_times(tl, vals[o : o + nl].T, None)
+        l_re, _ = _over_parts(tl)
+        np.multiply(l_re, inv[:, loss.a], out=vals[o + nl : o + 2 * nl].T)
+        np.multiply(l_re, inv[:, loss.b], out=vals[o + 2 * nl : o + 3 * nl].T)
+        vals[-1] = 1.0
         return np.asarray((self._jac_sum @ vals).T)
 
     def hessian(
