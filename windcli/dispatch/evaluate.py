@@ -246,6 +246,29 @@ def _over_parts(t: ComplexArray) -> tuple[FloatArray, FloatArray]:
     return t.real + t.imag * 0.0, t.imag - t.real * 0.0
 
 
+def _hessian_parts_into(
+    form: VoltageForm,
+    vm: FloatArray,
+    va: FloatArray,
+    mu: ComplexArray,
+    t: ComplexArray,
+    rows: FloatArray,
+) -> None:
+    """:meth:`VoltageForm.hessian_parts` of ``form`` (its terms ``t`` at ``vm``, row weights
+    ``mu``) into ``rows`` (4 n_terms, k): Re tt, Q_a, Q_b and C (tt = mu_row T), by the same
+    operations (tt as _mu_terms forms it; Re(j tt) as numpy's complex product, _j_times), the
+    same bits, without the four-part stack."""
+    n = form.a.size
+    tt = form._mu_terms(vm, va, mu, t)
+    va_, vb_ = vm[..., form.a], vm[..., form.b]
+    np.copyto(rows[:n].T, tt.real)
+    jt = np.empty_like(va_)
+    _j_times(tt, jt, None)
+    np.divide(jt, va_, out=rows[n : 2 * n].T)
+    np.divide(jt, vb_, out=rows[2 * n : 3 * n].T)
+    np.divide(tt.real, va_ * vb_, out=rows[3 * n :].T)
+
+
 class ParkEquations:
     """Eqs. (1)-(5) of ``prepared``'s park at k points at once (module docstring).
 
@@ -373,11 +396,17 @@ class ParkEquations:
         lam_q = np.empty((k, nb))
         lam_p[:, pp.order] = lam_eq[:, :nb]
         lam_q[:, pp.order] = lam_eq[:, nb : 2 * nb]
-        sp_ = pp.sbus.hessian_parts(vm, va, lam_p - 1j * lam_q, ts)
-        lp_ = pp.loss.hessian_parts(vm, va, -lam_eq[:, 2 * nb :].astype(complex), tl)
-        obj = obj_factor[:, None] * objective_diagonal
-        # the distinct values, one row each (k last): _hessian_sum picks, signs and sums them
-        vals = np.concatenate([a.T for a in (*sp_, *lp_, obj)])
+        sbus, loss = pp.sbus, pp.loss
+        ns, nl = sbus.a.size, loss.a.size
+        n_obj = np.shape(objective_diagonal)[-1]
+        # the distinct values of VoltageForm.hessian_parts ([Re t, Q_a, Q_b, C] of each form,
+        # t = mu_row T), then the objective's diagonal, one row each (k last), written in
+        # place: _hessian_sum picks, signs and sums them
+        vals = np.empty((4 * (ns + nl) + n_obj, k))
+        _hessian_parts_into(sbus, vm, va, lam_p - 1j * lam_q, ts, vals[: 4 * ns])
+        mu_loss = -lam_eq[:, 2 * nb :].astype(complex)
+        _hessian_parts_into(loss, vm, va, mu_loss, tl, vals[4 * ns : 4 * (ns + nl)])
+        np.multiply(obj_factor[:, None], objective_diagonal, out=vals[4 * (ns + nl) :].T)
         return np.asarray((self._hess_sum @ vals).T)
 
     def objective(self, x: FloatArray, f: Objective) -> FloatArray:
