@@ -227,9 +227,7 @@ def test_the_figure_unless_told_not_to(
 def test_the_chart_imports_no_plotting_or_other_solver(tmp_path: Path) -> None:
     """``windcli capability --no-figure`` imports no matplotlib (its import was 0.55 s of the
     paper park's command, docs/capability.md "Speed"), nor the other solvers' back-ends or
-    pandas; with the figure drawn in the command's process it imports matplotlib (so the probe
-    can see it), and with a figure worker the worker does, not the command."""
-    import os
+    pandas; with the figure it imports matplotlib (so the probe can see it)."""
     import subprocess
     import sys
 
@@ -242,43 +240,14 @@ def test_the_chart_imports_no_plotting_or_other_solver(tmp_path: Path) -> None:
         f"print(json.dumps([code, [m for m in {heavy!r} if m in sys.modules]]), file=sys.stderr)\n"
     )
     args = ["capability", "--v-grid", "1", "--points", "3", "--out", str(tmp_path)]
-    for extra, workers, want in (
-        (["--no-figure"], "0", []),
-        ([], "0", ["matplotlib"]),
-        ([], "1", []),
-    ):
-        (tmp_path / "capability.png").unlink(missing_ok=True)
+    for extra, want in ((["--no-figure"], []), ([], ["matplotlib"])):
         done = subprocess.run(
             [sys.executable, "-c", probe, *args, *extra],
             capture_output=True,
             text=True,
             check=False,
             timeout=120,
-            env={**os.environ, "WINDCLI_FIGURE_WORKERS": workers},
         )
         code, loaded = json.loads(done.stderr.strip().splitlines()[-1])
         assert code in (0, None), done.stderr
         assert loaded == want
-        assert (tmp_path / "capability.png").exists() == (not extra)
-
-
-@pytest.mark.parametrize("failing", [False, True], ids=["worker", "worker-fails"])
-def test_a_figure_worker_draws_the_same_figure_as_the_command(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, failing: bool
-) -> None:
-    """The chart's figure drawn by a worker process (windcli/core/figure_worker.py) is the
-    command's own, byte for byte (Agg's PNGs are deterministic); a worker that cannot run (here
-    an interpreter that exits 1 at once) is replaced by drawing in the command's process."""
-    import sys
-
-    args = ["capability", "--v-grid", "1", "--points", "3"]
-    monkeypatch.setenv("WINDCLI_FIGURE_WORKERS", "0")
-    r = invoke([*args, "--out", str(tmp_path / "own")])
-    assert r.exit_code == 0, r.output
-    monkeypatch.setenv("WINDCLI_FIGURE_WORKERS", "1")
-    if failing:
-        monkeypatch.setattr(sys, "executable", "/bin/false")
-    r = invoke([*args, "--out", str(tmp_path / "worker")])
-    assert r.exit_code == 0, r.output
-    own, worker = (tmp_path / d / "capability.png" for d in ("own", "worker"))
-    assert worker.read_bytes() == own.read_bytes()

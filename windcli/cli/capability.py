@@ -138,14 +138,6 @@ def capability(
     delivered is reported with its reason and no numbers. Exit status 0 when every point was
     solved (delivered or shown infeasible), 1 when a solver failed at some point, 2 bad input.
     """
-    from windcli.core.figure_worker import FigureWorkers, default_workers
-
-    # the figure worker starts first: matplotlib and the figure's module import while this
-    # process imports and solves the chart (windcli/core/figure_worker.py); it ends with the
-    # command
-    workers = FigureWorkers(min(default_workers(), 1) if draw else 0, imports=FIGURE_IMPORTS)
-    click.get_current_context().call_on_close(workers.close)
-
     from windcli import api
     from windcli.cli import render
     from windcli.cli.params import flags_in_errors
@@ -182,18 +174,17 @@ def capability(
         )
     out_dir.mkdir(parents=True, exist_ok=True)
     csv_path = out_dir / "capability.csv"
-    png_path = out_dir / figure_output(figure_format, dpi).name("capability")
-    figure = (chart, str(png_path), cap.code, cap.q_over_p, figure_output(figure_format, dpi))
-    if draw and workers.procs:  # it draws while this process writes the table and the JSON
-        workers.submit([[(f"{FIGURE_IMPORTS[0]}:plot_chart", figure, {})]])
     write_text_atomic(csv_path, to_csv(cap.csv_rows()))
     written = [str(csv_path)]
-    if json_path is not None:
-        write_json_atomic(json_path, cap.to_dict())
     if draw:
-        _draw(workers, figure)
+        from windcli.capability.chart import plot_chart
+
+        output = figure_output(figure_format, dpi)
+        png_path = out_dir / output.name("capability")
+        plot_chart(chart, str(png_path), cap.code, pf_slope_q_over_p=cap.q_over_p, output=output)
         written.append(str(png_path))
     if json_path is not None:
+        write_json_atomic(json_path, cap.to_dict())
         written.append(str(json_path))
     render.err.print("wrote " + ", ".join(written))
     failed = [
@@ -217,26 +208,6 @@ def capability(
             f"{failed[0].v_grid_pu:g} pu, P = {failed[0].p_mw:.4f} MW: {failed[0].reason}"
         )
         sys.exit(1)
-
-
-#: the module that draws the chart (windcli/capability/chart_figure.py), imported by the worker
-#: ahead with the grid-code module it calls
-FIGURE_IMPORTS = ("windcli.capability.chart_figure", "windcli.capability.gridcode")
-
-
-def _draw(workers: Any, figure: tuple[Any, ...]) -> None:
-    """The chart's figure: the worker's (sent by the caller), or drawn here where no worker
-    could be started or it failed (an error of the figure itself then comes from here). The
-    figure is saved whole either way (windcli/core/plotting.py, ``save_figure``)."""
-    if workers.procs:
-        try:
-            workers.wait()
-            return
-        except RuntimeError:
-            pass
-    from windcli.capability.chart import plot_chart
-
-    plot_chart(*figure)
 
 
 def _solver_failed(reason: str | None) -> bool:
