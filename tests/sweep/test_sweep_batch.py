@@ -5,6 +5,7 @@ raises - is solved alone, so that the batch can save time but never change a row
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -165,3 +166,45 @@ def test_a_step_the_plain_solve_fails_is_solved_as_windcli_dispatch(tmp_path) ->
         assert row["status"] == "optimal" and single.result.status is SolverStatus.OPTIMAL, batch
         assert row["objective"] == pytest.approx(single.result.objective, rel=1e-9), batch
         assert row["iterations"] > 150  # the failed plain solve's iterations are counted
+
+
+def test_a_step_the_batch_hands_to_the_serial_ipm_is_rescued_too(tmp_path) -> None:
+    """Issue 20: a batched step that needs the restoration phase is handed to the serial IPM by
+    the batch (windcli.dispatch.batch, ``solved_alone``); where that plain solve fails, the row
+    was kept as the failure, the rescue of the test above never ran, and the row said
+    numerical_failure where ``windcli dispatch`` is optimal. The step: 2025-01-02 18:20 of the
+    issue's series (tests/data/rowp_sweep_failed_steps.json: 444 MW cap, 88.8 MVAr, per-turbine
+    winds, case b), whose plain solve stalls after two restorations (the step length below
+    1e-10 five times, 76 iterations); ``windcli dispatch`` is optimal there (5 starts, IPOPT
+    too). Eq. (1) and the set-points to 1e-9 relative / 1e-9 MW: the row's rescue is the
+    single dispatch's solve on the same problem (measured: equal bit for bit), the margin only
+    for rounding; the row's iterations add the failed plain solve's."""
+    import json
+
+    from windcli import api
+
+    data = json.loads(Path("tests/data/rowp_sweep_failed_steps.json").read_text())
+    step = data["steps"][2]
+    assert step["time"] == "2025-01-02T18:20"
+    winds = step["wind_ms"]
+    park = load_park(data["park"])
+    names = park.turbine_names
+    series = tmp_path / "s.csv"
+    head = ",".join(["time", "p_limit_mw", "q_request_mvar", *(f"wind_ms:{n}" for n in names)])
+    body = ",".join([step["time"], repr(step["p_limit_mw"]), repr(step["q_request_mvar"])])
+    series.write_text(f"{head}\n{body},{','.join(map(repr, winds))}\n")
+    single = api.dispatch(
+        park,
+        p_limit_mw=step["p_limit_mw"],
+        q_request_mvar=step["q_request_mvar"],
+        wind_ms=winds,
+        case=data["case"],
+    ).result
+    assert single.status is SolverStatus.OPTIMAL
+    for batch in (True, False):
+        row = api.sweep(series, park, case=data["case"], batch=batch).to_frame().iloc[0]
+        assert row["status"] == "optimal", (batch, row["message"])
+        assert row["objective"] == pytest.approx(single.objective, rel=1e-9), batch
+        p = row[[f"p_mw:{n}" for n in names]].to_numpy(dtype=float)
+        np.testing.assert_allclose(p, single.p_mw, rtol=0, atol=1e-9, err_msg=str(batch))
+        assert row["iterations"] > 76  # the failed plain solve's 76 are counted

@@ -451,6 +451,13 @@ class StepSolver:
             result = results[k]
             alone = outcomes[k] is not None and outcomes[k].extra.get("solved_alone", False)
             try:
+                if alone and result is not None and not result.success:
+                    # the batch handed the step to the serial IPM (the restoration phase is not
+                    # batched) and that plain solve failed: finished as solve() finishes it, so
+                    # that the rescue (_as_dispatch_where_failed) runs; without it the row
+                    # was a failure where windcli dispatch is optimal (docs/scale.md)
+                    steps.append(self._after_alone(requests[k], availabilities[k], outcomes[k]))
+                    continue
                 if result is not None and (result.success or alone) and not self._over(result):
                     step = Step(result, False, outcomes[k])
                     if self._needs_variant(step):  # below the deloaded range, or not met
@@ -524,12 +531,7 @@ class StepSolver:
         self, request: Request, availability: Availability, previous: Step | None
     ) -> Step:
         """The paper's dispatch of one step (:meth:`solve` without the variants)."""
-        a = availability
-        t0 = time.perf_counter()
-        problem = self.prepared.problem(
-            request, self.weights, a.p_max_mw, a.p_min_mw, a.q_min_mvar, a.q_max_mvar
-        )
-        build = time.perf_counter() - t0
+        problem, build = self._problem(request, availability)
         prev = None if previous is None or not previous.result.success else previous.outcome
         if self.warm_starts and prev is not None and prev.lam_eq is not None:
             outcome, used = self._warm_ipm(problem, prev)
@@ -541,11 +543,37 @@ class StepSolver:
             spent = outcome.iterations
         else:
             spent = 0
-        outcome = self._as_dispatch_where_failed(problem, self.backend.solve(problem, self.options))
+        return self._finish(problem, self.backend.solve(problem, self.options), build, spent)
+
+    def _problem(self, request: Request, availability: Availability) -> tuple[Any, float]:
+        """The step's dispatch problem and the time its build took [s]."""
+        a = availability
+        t0 = time.perf_counter()
+        problem = self.prepared.problem(
+            request, self.weights, a.p_max_mw, a.p_min_mw, a.q_min_mvar, a.q_max_mvar
+        )
+        return problem, time.perf_counter() - t0
+
+    def _finish(self, problem: Any, plain: Any, build_s: float, spent: int = 0) -> Step:
+        """The step from its plain cold solve's outcome ``plain``: solved again as ``windcli
+        dispatch`` solves it where ``plain`` failed (:meth:`_as_dispatch_where_failed`), judged,
+        and its ratings held where it is over one; ``spent``: the iterations of a discarded
+        warm attempt, counted in the row's."""
+        outcome = self._as_dispatch_where_failed(problem, plain)
         if spent:
             outcome = replace(outcome, iterations=outcome.iterations + spent)
-        step = Step(self._judge(problem, outcome, build), False, outcome)
-        return self._held(problem, build) if self._over(step.result) else step
+        step = Step(self._judge(problem, outcome, build_s), False, outcome)
+        return self._held(problem, build_s) if self._over(step.result) else step
+
+    def _after_alone(self, request: Request, availability: Availability, plain: Any) -> Step:
+        """A batched step that the batch handed to the serial IPM, whose outcome ``plain`` (the
+        plain cold solve :meth:`_solve_plain` would run: the same call, ``self.options``)
+        failed, finished as :meth:`solve` finishes it, without solving it a second time."""
+        problem, build = self._problem(request, availability)
+        step = self._finish(problem, plain, build)
+        if self._needs_variant(step):  # below the deloaded range, or not met: the searches
+            return self.solve_variant(request, availability)
+        return step
 
     def _as_dispatch_where_failed(self, problem: Any, outcome: Any) -> Any:
         """``outcome``, or where our IPM's cold solve of the step failed (the iteration limit, a
