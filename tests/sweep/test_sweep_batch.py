@@ -168,6 +168,39 @@ def test_a_step_the_plain_solve_fails_is_solved_as_windcli_dispatch(tmp_path) ->
         assert row["iterations"] > 150  # the failed plain solve's iterations are counted
 
 
+def _failed_steps() -> dict:
+    """tests/data/rowp_sweep_failed_steps.json: issue 20's steps and where they come from."""
+    import json
+
+    return json.loads(Path("tests/data/rowp_sweep_failed_steps.json").read_text())
+
+
+def _series(path: Path, names: tuple[str, ...], steps: list[dict]) -> Path:
+    """A series CSV of ``steps`` (time, P cap, Q request and one wind per turbine)."""
+    head = ",".join(["time", "p_limit_mw", "q_request_mvar", *(f"wind_ms:{n}" for n in names)])
+    rows = [
+        ",".join(
+            [s["time"], repr(s["p_limit_mw"]), repr(s["q_request_mvar"])]
+            + [repr(w) for w in s["wind_ms"]]
+        )
+        for s in steps
+    ]
+    path.write_text("\n".join([head, *rows]) + "\n")
+    return path
+
+
+def _single(park, step: dict, case: str):
+    from windcli import api
+
+    return api.dispatch(
+        park,
+        p_limit_mw=step["p_limit_mw"],
+        q_request_mvar=step["q_request_mvar"],
+        wind_ms=step["wind_ms"],
+        case=case,
+    ).result
+
+
 def test_a_step_the_batch_hands_to_the_serial_ipm_is_rescued_too(tmp_path) -> None:
     """Issue 20: a batched step that needs the restoration phase is handed to the serial IPM by
     the batch (windcli.dispatch.batch, ``solved_alone``); where that plain solve fails, the row
@@ -179,27 +212,15 @@ def test_a_step_the_batch_hands_to_the_serial_ipm_is_rescued_too(tmp_path) -> No
     too). Eq. (1) and the set-points to 1e-9 relative / 1e-9 MW: the row's rescue is the
     single dispatch's solve on the same problem (measured: equal bit for bit), the margin only
     for rounding; the row's iterations add the failed plain solve's."""
-    import json
-
     from windcli import api
 
-    data = json.loads(Path("tests/data/rowp_sweep_failed_steps.json").read_text())
+    data = _failed_steps()
     step = data["steps"][2]
     assert step["time"] == "2025-01-02T18:20"
-    winds = step["wind_ms"]
     park = load_park(data["park"])
     names = park.turbine_names
-    series = tmp_path / "s.csv"
-    head = ",".join(["time", "p_limit_mw", "q_request_mvar", *(f"wind_ms:{n}" for n in names)])
-    body = ",".join([step["time"], repr(step["p_limit_mw"]), repr(step["q_request_mvar"])])
-    series.write_text(f"{head}\n{body},{','.join(map(repr, winds))}\n")
-    single = api.dispatch(
-        park,
-        p_limit_mw=step["p_limit_mw"],
-        q_request_mvar=step["q_request_mvar"],
-        wind_ms=winds,
-        case=data["case"],
-    ).result
+    series = _series(tmp_path / "s.csv", names, [step])
+    single = _single(park, step, data["case"])
     assert single.status is SolverStatus.OPTIMAL
     for batch in (True, False):
         row = api.sweep(series, park, case=data["case"], batch=batch).to_frame().iloc[0]
@@ -208,3 +229,27 @@ def test_a_step_the_batch_hands_to_the_serial_ipm_is_rescued_too(tmp_path) -> No
         p = row[[f"p_mw:{n}" for n in names]].to_numpy(dtype=float)
         np.testing.assert_allclose(p, single.p_mw, rtol=0, atol=1e-9, err_msg=str(batch))
         assert row["iterations"] > 76  # the failed plain solve's 76 are counted
+
+
+def test_a_warm_step_restarted_cold_that_fails_is_rescued(tmp_path) -> None:
+    """The same hole with --warm-start: 2025-01-02 17:40 warm from 17:30 (optimal); the warm
+    start's active-set phase is not accepted, the step is solved cold, that cold solve stalls
+    (85 iterations), and the row was kept as the failure (95 iterations: the phase's 10 too)
+    without the rescue. Now it is the single dispatch (optimal, 5 starts); tolerances as in the
+    test above (measured: equal bit for bit)."""
+    from windcli import api
+
+    data = _failed_steps()
+    before, step = data["step_before"], data["steps"][1]
+    assert (before["time"], step["time"]) == ("2025-01-02T17:30", "2025-01-02T17:40")
+    park = load_park(data["park"])
+    names = park.turbine_names
+    series = _series(tmp_path / "s.csv", names, [before, step])
+    single = _single(park, step, data["case"])
+    assert single.status is SolverStatus.OPTIMAL
+    rows = api.sweep(series, park, case=data["case"], warm_start=True).to_frame()
+    row = rows.iloc[1]
+    assert row["status"] == "optimal", row["message"]
+    assert row["objective"] == pytest.approx(single.objective, rel=1e-9)
+    p = row[[f"p_mw:{n}" for n in names]].to_numpy(dtype=float)
+    np.testing.assert_allclose(p, single.p_mw, rtol=0, atol=1e-9)

@@ -514,7 +514,9 @@ class StepSolver:
     def solve(self, request: Request, availability: Availability, previous: Step | None) -> Step:
         """The verified dispatch of one step, warm-started from ``previous`` where it can be.
 
-        A warm start that does not converge is restarted cold by the IPM itself; one that
+        A warm start that does not converge is restarted cold by the IPM itself (and where that
+        cold solve fails, solved again as ``windcli dispatch`` solves it,
+        :meth:`_as_dispatch_where_failed`); one that
         converges to a point the independent checks contradict is solved again cold here: a
         warm start can cost time, never a wrong result. It can, however, end at another local
         optimum than the cold solve after a large change between steps (the checks accept a
@@ -536,8 +538,10 @@ class StepSolver:
         if self.warm_starts and prev is not None and prev.lam_eq is not None:
             outcome, used = self._warm_ipm(problem, prev)
             result = self._judge(problem, outcome, build)
-            if result.success or not used:
+            if result.success:
                 return Step(result, used, outcome)
+            if not used:  # restarted cold, and that cold solve failed: the rescue, as below
+                return self._finish(problem, outcome, build)
             # the checks contradict the warm point: solved again cold below, and the row's
             # iterations are everything the step cost (docs/scale.md), the warm attempt's too
             spent = outcome.iterations
