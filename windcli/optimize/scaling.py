@@ -15,7 +15,7 @@ import scipy.sparse as sp
 
 from windcli.core.pattern import with_data
 from windcli.core.types import FloatArray
-from windcli.optimize.nlp import NonlinearProgram
+from windcli.optimize.nlp import NonlinearProgram, StoredBounds
 
 SCALE_MIN, SCALE_MAX = 1e-6, 1e6
 
@@ -101,7 +101,7 @@ def declared_scale(problem: object) -> FloatArray | None:
     return None if d is None else np.asarray(d, dtype=float)
 
 
-class VariableScaled:
+class VariableScaled(StoredBounds):
     """``problem`` in the scaled variables x~ = d x (d > 0 per variable): a
     :class:`~windcli.optimize.nlp.NonlinearProgram` whose functions are the problem's at
     x = x~ / d, so that grad~ = grad / d, J~ = J D^-1 and W~ = D^-1 W D^-1; the rows, their
@@ -139,14 +139,6 @@ class VariableScaled:
     @property
     def m_ineq(self) -> int:
         return self.problem.m_ineq
-
-    @property
-    def x_lower(self) -> FloatArray:
-        return self._lo
-
-    @property
-    def x_upper(self) -> FloatArray:
-        return self._hi
 
     def initial_point(self) -> FloatArray:
         return self.scaled(self.problem.initial_point())
